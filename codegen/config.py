@@ -1,0 +1,255 @@
+"""Robot description: parse, validate and freeze everything before any design work.
+
+The built-in default is the paper's robot (Table 1): two axes, ``left`` (A = 159, B = 11) and
+``right`` (A = 260, B = 13), Ts = 1 ms, 1200 encoder counts per wheel revolution, PWM command in
+[-1, 1].  A ``robot.toml`` replaces it; CLI flags override the file.  Every value is checked here,
+so later stages can trust the :class:`RobotSpec` they receive.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+#: Fastest allowed pole, as a fraction of the sample rate: ``|pole| * ts <= MAX_POLE_TS``.
+#: With four poles at p and the controller pole at -(4p + B), |p|*Ts = 0.25 already puts the
+#: controller pole at |c_a|*Ts > 1; beyond it the discrete design no longer resembles the
+#: continuous one (Tustin warps the poles by tens of percent) and one encoder count moves the
+#: command by several times full scale.
+MAX_POLE_TS = 0.25
+#: Slowest allowed pole (rad/s).  Slower poles give gains too small to represent in 16 bits.
+MIN_POLE_ABS = 1.0
+DISCRETIZATIONS = ("tustin", "exact")
+AXIS_NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,15}$")
+
+
+class ConfigError(ValueError):
+    """A bad input: names the field, the value it had and the limit it broke."""
+
+    def __init__(self, field_name: str, value: object, limit: str, source: str = "") -> None:
+        self.field = field_name
+        self.value = value
+        self.limit = limit
+        self.source = source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{field_name} = {value!r}: {limit}")
+
+
+@dataclass(frozen=True)
+class AxisSpec:
+    """One wheel axis of the reduced model G(s) = A / (s (s + B)).
+
+    Attributes:
+        name: C identifier-friendly axis name (``[a-z][a-z0-9_]*``).
+        A: plant gain, rad/s^2 per unit PWM duty (Table 1 lists it as N/(V kg m)).
+        B: plant pole, 1/s (viscous friction plus back-EMF over inertia).
+        counts_per_rev: encoder counts per wheel revolution (4x decoding, after the gearbox).
+        pole: the quadruple closed-loop pole p, rad/s (negative).
+        max_speed_rad_s: largest wheel speed the controller accepts from the encoder, rad/s;
+            faster readings are clamped (they can only come from a fault).  Default 2 A/B.
+    """
+
+    name: str
+    A: float
+    B: float
+    counts_per_rev: int
+    pole: float
+    max_speed_rad_s: float
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """The whole robot: sample time, discretization method and the axes, in file order."""
+
+    ts_s: float
+    discretization: str
+    axes: tuple[AxisSpec, ...]
+    pwm_top: int = 799
+    source: str = field(default="built-in paper robot", compare=False)
+
+    def axis(self, name: str) -> AxisSpec:
+        """Return the axis called ``name``."""
+        for ax in self.axes:
+            if ax.name == name:
+                return ax
+        raise KeyError(name)
+
+
+#: The documented keys: (key, unit, default, range) for the README and ``--help``.
+TOP_KEYS: dict[str, tuple[str, str, str]] = {
+    "ts": ("s", "0.001", "0 < ts <= 0.1"),
+    "pole": ("rad/s", "-50", f"-{MAX_POLE_TS}/ts <= pole <= -{MIN_POLE_ABS}"),
+    "discretization": ("-", "tustin", "tustin | exact"),
+    "pwm_top": ("timer ticks", "799", "15 <= pwm_top <= 65535"),
+}
+AXIS_KEYS: dict[str, tuple[str, str, str]] = {
+    "A": ("rad/s^2 per PWM", "required", "0 < A <= 1e5"),
+    "B": ("1/s", "required", "0 <= B <= 1e3"),
+    "counts_per_rev": ("counts", "required", "16 <= counts_per_rev <= 1048576"),
+    "pole": ("rad/s", "top-level pole", "as top-level pole"),
+    "max_speed_rad_s": ("rad/s", "2*A/B (or 100 if B = 0)", "> 0, below half the count rate"),
+}
+
+PAPER_AXES: tuple[tuple[str, float, float], ...] = (("left", 159.0, 11.0), ("right", 260.0, 13.0))
+DEFAULT_TS_S = 0.001
+DEFAULT_POLE = -50.0
+DEFAULT_COUNTS_PER_REV = 1200
+
+
+def _number(raw: Any, field_name: str, source: str) -> float:
+    """Return ``raw`` as a finite float or raise a ConfigError naming the field."""
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+        raise ConfigError(field_name, raw, "must be a number", source)
+    value = float(raw)
+    if not math.isfinite(value):
+        raise ConfigError(field_name, raw, "must be finite", source)
+    return value
+
+
+def _integer(raw: Any, field_name: str, source: str) -> int:
+    """Return ``raw`` as an int (integral floats allowed) or raise a ConfigError."""
+    value = _number(raw, field_name, source)
+    if value != int(value):
+        raise ConfigError(field_name, raw, "must be an integer", source)
+    return int(value)
+
+
+def _check_range(value: float, field_name: str, lo: float | None, hi: float | None,
+                 lo_open: bool, source: str, raw: Any) -> None:
+    if lo is not None and (value <= lo if lo_open else value < lo):
+        raise ConfigError(field_name, raw, f"must be {'>' if lo_open else '>='} {lo:g}", source)
+    if hi is not None and value > hi:
+        raise ConfigError(field_name, raw, f"must be <= {hi:g}", source)
+
+
+def check_ts(raw: Any, source: str = "", field_name: str = "ts") -> float:
+    """Validate a sample time in seconds."""
+    ts = _number(raw, field_name, source)
+    _check_range(ts, field_name, 0.0, 0.1, True, source, raw)
+    if ts < 1e-5:
+        raise ConfigError(field_name, raw, "must be >= 1e-05 (10 us)", source)
+    return ts
+
+
+def check_pole(raw: Any, ts: float, field_name: str = "pole", source: str = "") -> float:
+    """Validate a closed-loop pole (rad/s) against the sample time."""
+    p = _number(raw, field_name, source)
+    if p >= 0:
+        raise ConfigError(field_name, raw, "must be < 0 (a stable pole in the left half-plane)",
+                          source)
+    if -p < MIN_POLE_ABS:
+        raise ConfigError(field_name, raw, f"must be <= -{MIN_POLE_ABS:g} rad/s: slower poles "
+                          "give gains too small for the 16-bit integer controller", source)
+    limit = MAX_POLE_TS / ts
+    if -p > limit:
+        raise ConfigError(field_name, raw, f"too fast for ts = {ts:g} s: must be >= -{limit:g} "
+                          f"rad/s (|pole|*ts <= {MAX_POLE_TS}; faster, the controller pole "
+                          "-(4p+B) passes the sample rate and the discrete loop no longer "
+                          "matches the design)", source)
+    return p
+
+
+def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
+          source: str) -> AxisSpec:
+    prefix = f"axes.{name}"
+    if not AXIS_NAME_RE.match(name):
+        raise ConfigError(prefix, name, "axis names must match [a-z][a-z0-9_]{0,15}", source)
+    if not isinstance(table, Mapping):
+        raise ConfigError(prefix, table, "must be a table", source)
+    for key in table:
+        if key not in AXIS_KEYS:
+            raise ConfigError(f"{prefix}.{key}", table[key],
+                              f"unknown key (known: {', '.join(AXIS_KEYS)})", source)
+    for key in ("A", "B", "counts_per_rev"):
+        if key not in table:
+            raise ConfigError(f"{prefix}.{key}", None, "required key is missing", source)
+    a = _number(table["A"], f"{prefix}.A", source)
+    _check_range(a, f"{prefix}.A", 0.0, 1e5, True, source, table["A"])
+    b = _number(table["B"], f"{prefix}.B", source)
+    _check_range(b, f"{prefix}.B", 0.0, 1e3, False, source, table["B"])
+    cpr = _integer(table["counts_per_rev"], f"{prefix}.counts_per_rev", source)
+    _check_range(cpr, f"{prefix}.counts_per_rev", 16, 1 << 20, False, source,
+                 table["counts_per_rev"])
+    pole = check_pole(table.get("pole", default_pole), ts, f"{prefix}.pole", source)
+    default_speed = 2.0 * a / b if b > 0 else 100.0
+    speed = _number(table.get("max_speed_rad_s", default_speed), f"{prefix}.max_speed_rad_s",
+                    source)
+    _check_range(speed, f"{prefix}.max_speed_rad_s", 0.0, None, True, source,
+                 table.get("max_speed_rad_s", default_speed))
+    counts_per_tick = speed * ts * cpr / (2 * math.pi)
+    if counts_per_tick > 1000:
+        raise ConfigError(f"{prefix}.max_speed_rad_s", speed,
+                          f"too fast: {counts_per_tick:.0f} counts per tick (limit 1000)", source)
+    return AxisSpec(name=name, A=a, B=b, counts_per_rev=cpr, pole=pole, max_speed_rad_s=speed)
+
+
+def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSpec:
+    """Build a validated RobotSpec from parsed TOML data."""
+    for key in data:
+        if key not in TOP_KEYS and key != "axes":
+            raise ConfigError(key, data[key],
+                              f"unknown key (known: {', '.join([*TOP_KEYS, 'axes'])})", source)
+    ts = check_ts(data.get("ts", DEFAULT_TS_S), source)
+    default_pole = check_pole(data.get("pole", DEFAULT_POLE), ts, "pole", source)
+    disc = data.get("discretization", "tustin")
+    if disc not in DISCRETIZATIONS:
+        raise ConfigError("discretization", disc, "must be 'tustin' or 'exact'", source)
+    pwm_top = _integer(data.get("pwm_top", 799), "pwm_top", source)
+    _check_range(pwm_top, "pwm_top", 15, 65535, False, source, data.get("pwm_top"))
+    axes_raw = data.get("axes")
+    if not isinstance(axes_raw, Mapping) or not axes_raw:
+        raise ConfigError("axes", axes_raw, "at least one [axes.<name>] table is required",
+                          source)
+    if len(axes_raw) > 8:
+        raise ConfigError("axes", len(axes_raw), "at most 8 axes", source)
+    axes = tuple(_axis(name, tbl, ts, default_pole, source) for name, tbl in axes_raw.items())
+    return RobotSpec(ts_s=ts, discretization=disc, axes=axes, pwm_top=pwm_top, source=source)
+
+
+def paper_robot() -> RobotSpec:
+    """The paper's robot (Table 1) with the default pole and sample time."""
+    data = {"axes": {n: {"A": a, "B": b, "counts_per_rev": DEFAULT_COUNTS_PER_REV}
+                     for n, a, b in PAPER_AXES}}
+    spec = from_mapping(data, "built-in paper robot")
+    return spec
+
+
+def load(path: Path) -> RobotSpec:
+    """Read and validate a robot.toml file."""
+    source = str(path)
+    try:
+        text = path.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError("--config", source, "file does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError("--config", source, "is a directory, not a TOML file") from None
+    except OSError as exc:
+        raise ConfigError("--config", source, f"cannot be read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError("--config", source, "is not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("--config", source, f"malformed TOML: {exc}") from None
+    return from_mapping(data, source)
+
+
+def override(spec: RobotSpec, *, pole: float | None = None, ts: float | None = None,
+             discretization: str | None = None) -> RobotSpec:
+    """Apply CLI overrides; a CLI pole replaces every axis pole."""
+    ts_s = spec.ts_s if ts is None else check_ts(ts, "command line", "--ts")
+    axes = spec.axes
+    if pole is not None:
+        p = check_pole(pole, ts_s, "--pole", "command line")
+        axes = tuple(replace(ax, pole=p) for ax in axes)
+    else:
+        axes = tuple(replace(ax, pole=check_pole(ax.pole, ts_s, f"axes.{ax.name}.pole",
+                                                 spec.source)) for ax in axes)
+    disc = spec.discretization if discretization is None else discretization
+    if disc not in DISCRETIZATIONS:
+        raise ConfigError("--discretization", disc, "must be 'tustin' or 'exact'", "command line")
+    return replace(spec, ts_s=ts_s, axes=axes, discretization=disc)

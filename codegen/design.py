@@ -1,0 +1,68 @@
+"""Symbolic GPI design: solve the pole-placement conditions of the paper with sympy.
+
+Plant (eq. 13): G(s) = A / (s (s + B)).  Controller (14)-(16):
+``n1 = a2 s^2 + a1 s + a0``, ``n2 = b2 s^2 + b1 s + b0``, ``d = s (s + c_a)`` and
+``u = (n1 (theta* - theta) - n2 theta) / d``.  Conditions: (18) the characteristic polynomial
+``d g_d + g_n (n1 + n2)`` equals ``(s - p)^4``; (20) ``n1 = a2 (s - p)^2``; and ``b0 = 0`` (zero
+static error).  Solving gives the corrected Table 2 (see the paper's ERRATA).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import sympy as sp
+
+s, A, B, p = sp.symbols("s A B p")
+GAIN_NAMES = ("a0", "a1", "a2", "b0", "b1", "b2", "ca")
+a0, a1, a2, b0, b1, b2, ca = sp.symbols(" ".join(GAIN_NAMES))
+
+
+@dataclass(frozen=True)
+class SymbolicDesign:
+    """Closed forms of the seven gains in A, B and p, plus the polynomials they came from."""
+
+    gains: dict[str, sp.Expr]
+    n1: sp.Expr
+    n2: sp.Expr
+    d: sp.Expr
+    char_poly: sp.Expr
+    closed_loop: sp.Expr
+
+
+@lru_cache(maxsize=1)
+def solve() -> SymbolicDesign:
+    """Solve (18), (20) and b0 = 0 for a0, a1, a2, b0, b1, b2, c_a in closed form."""
+    n1 = a2 * s**2 + a1 * s + a0
+    n2 = b2 * s**2 + b1 * s + b0
+    d = s * (s + ca)
+    gn, gd = A, s * (s + B)
+    eq18 = sp.Poly(sp.expand(d * gd + gn * (n1 + n2) - (s - p) ** 4), s).all_coeffs()
+    eq20 = sp.Poly(sp.expand(n1 - a2 * (s - p) ** 2), s).all_coeffs()
+    equations = [*eq18, *eq20, b0]
+    unknowns = [a0, a1, a2, b0, b1, b2, ca]
+    (solution,) = sp.solve(equations, unknowns, dict=True)
+    gains = {str(k): sp.factor(v) for k, v in solution.items()}
+    subs = {sp.Symbol(k): v for k, v in gains.items()}
+    char = sp.factor(sp.expand((d * gd + gn * (n1 + n2)).subs(subs)))
+    closed = sp.factor(sp.cancel((gn * n1 / (d * gd + gn * (n1 + n2))).subs(subs)))
+    return SymbolicDesign(gains=gains, n1=n1.subs(subs), n2=n2.subs(subs), d=d.subs(subs),
+                          char_poly=char, closed_loop=closed)
+
+
+def evaluate(a_val: float, b_val: float, pole: float) -> dict[str, float]:
+    """Numeric gains for one axis (units: PWM per rad times the powers of s in n1, n2; 1/s)."""
+    design = solve()
+    values = {A: a_val, B: b_val, p: pole}
+    return {name: float(expr.subs(values)) for name, expr in design.gains.items()}
+
+
+def latex_gains() -> dict[str, str]:
+    """The closed forms as LaTeX strings, for the report."""
+    return {name: sp.latex(expr) for name, expr in solve().gains.items()}
+
+
+def text_gains() -> dict[str, str]:
+    """The closed forms as plain sympy strings, for the report."""
+    return {name: sp.sstr(expr) for name, expr in solve().gains.items()}
