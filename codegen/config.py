@@ -16,11 +16,11 @@ from pathlib import Path
 from typing import Any, Mapping
 
 #: Fastest allowed pole, as a fraction of the sample rate: ``|pole| * ts <= MAX_POLE_TS``.
-#: With four poles at p and the controller pole at -(4p + B), |p|*Ts = 0.25 already puts the
-#: controller pole at |c_a|*Ts > 1; beyond it the discrete design no longer resembles the
+#: With four poles at p and the controller pole at -(4p + B), |p|*Ts = 0.2 already puts the
+#: controller pole near |c_a|*Ts = 0.8; beyond it the discrete design no longer resembles the
 #: continuous one (Tustin warps the poles by tens of percent) and one encoder count moves the
 #: command by several times full scale.
-MAX_POLE_TS = 0.25
+MAX_POLE_TS = 0.2
 #: Slowest allowed pole (rad/s).  Slower poles give gains too small to represent in 16 bits.
 MIN_POLE_ABS = 1.0
 DISCRETIZATIONS = ("tustin", "exact")
@@ -59,6 +59,8 @@ class AxisSpec:
     counts_per_rev: int
     pole: float
     max_speed_rad_s: float
+    invert_encoder: bool = False
+    invert_motor: bool = False
 
 
 @dataclass(frozen=True)
@@ -69,6 +71,12 @@ class RobotSpec:
     discretization: str
     axes: tuple[AxisSpec, ...]
     pwm_top: int = 799
+    pwm_frequency_hz: float = 20000.0
+    zero_command: str = "brake"
+    min_duty: float = 0.0
+    feedforward: bool = True
+    trajectory_order: int = 10
+    queue_length: int = 8
     source: str = field(default="built-in paper robot", compare=False)
 
     def axis(self, name: str) -> AxisSpec:
@@ -85,13 +93,21 @@ TOP_KEYS: dict[str, tuple[str, str, str]] = {
     "pole": ("rad/s", "-50", f"-{MAX_POLE_TS}/ts <= pole <= -{MIN_POLE_ABS}"),
     "discretization": ("-", "tustin", "tustin | exact"),
     "pwm_top": ("timer ticks", "799", "15 <= pwm_top <= 65535"),
+    "pwm_frequency_hz": ("Hz", "20000", "100 <= pwm_frequency_hz <= 100000"),
+    "zero_command": ("-", "brake", "brake | coast (what the L298N does at command 0)"),
+    "min_duty": ("PWM fraction", "0 (off)", "0 <= min_duty <= 0.5 (deadband compensation)"),
+    "feedforward": ("bool", "true", "flatness feedforward theta* + 2a theta*' + a^2 theta*''"),
+    "trajectory_order": ("-", "10", "10 | 5 (Bezier polynomial order)"),
+    "queue_length": ("moves", "8", "1 <= queue_length <= 64 (motion queue per axis)"),
 }
 AXIS_KEYS: dict[str, tuple[str, str, str]] = {
     "A": ("rad/s^2 per PWM", "required", "0 < A <= 1e5"),
     "B": ("1/s", "required", "0 <= B <= 1e3"),
     "counts_per_rev": ("counts", "required", "16 <= counts_per_rev <= 1048576"),
     "pole": ("rad/s", "top-level pole", "as top-level pole"),
-    "max_speed_rad_s": ("rad/s", "2*A/B (or 100 if B = 0)", "> 0, below half the count rate"),
+    "max_speed_rad_s": ("rad/s", "2*A/B (or 100 if B = 0)", "> 0, at most 1000 counts per tick"),
+    "invert_encoder": ("bool", "false", "count the encoder backwards"),
+    "invert_motor": ("bool", "false", "swap IN1/IN2 (motor wired backwards)"),
 }
 
 PAPER_AXES: tuple[tuple[str, float, float], ...] = (("left", 159.0, 11.0), ("right", 260.0, 13.0))
@@ -184,7 +200,24 @@ def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
     if counts_per_tick > 1000:
         raise ConfigError(f"{prefix}.max_speed_rad_s", speed,
                           f"too fast: {counts_per_tick:.0f} counts per tick (limit 1000)", source)
-    return AxisSpec(name=name, A=a, B=b, counts_per_rev=cpr, pole=pole, max_speed_rad_s=speed)
+    return AxisSpec(name=name, A=a, B=b, counts_per_rev=cpr, pole=pole, max_speed_rad_s=speed,
+                    invert_encoder=_boolean(table.get("invert_encoder", False),
+                                            f"{prefix}.invert_encoder", source),
+                    invert_motor=_boolean(table.get("invert_motor", False),
+                                          f"{prefix}.invert_motor", source))
+
+
+def _boolean(raw: Any, field_name: str, source: str) -> bool:
+    if not isinstance(raw, bool):
+        raise ConfigError(field_name, raw, "must be true or false", source)
+    return raw
+
+
+def _choice(raw: Any, field_name: str, choices: tuple[Any, ...], source: str) -> Any:
+    if isinstance(raw, bool) or raw not in choices:
+        raise ConfigError(field_name, raw, "must be one of " + " | ".join(map(str, choices)),
+                          source)
+    return raw
 
 
 def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSpec:
@@ -200,6 +233,16 @@ def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSp
         raise ConfigError("discretization", disc, "must be 'tustin' or 'exact'", source)
     pwm_top = _integer(data.get("pwm_top", 799), "pwm_top", source)
     _check_range(pwm_top, "pwm_top", 15, 65535, False, source, data.get("pwm_top"))
+    freq = _number(data.get("pwm_frequency_hz", 20000.0), "pwm_frequency_hz", source)
+    _check_range(freq, "pwm_frequency_hz", 100.0, 100000.0, False, source,
+                 data.get("pwm_frequency_hz"))
+    zero = _choice(data.get("zero_command", "brake"), "zero_command", ("brake", "coast"), source)
+    min_duty = _number(data.get("min_duty", 0.0), "min_duty", source)
+    _check_range(min_duty, "min_duty", 0.0, 0.5, False, source, data.get("min_duty"))
+    feedforward = _boolean(data.get("feedforward", True), "feedforward", source)
+    order = _choice(data.get("trajectory_order", 10), "trajectory_order", (10, 5), source)
+    queue = _integer(data.get("queue_length", 8), "queue_length", source)
+    _check_range(queue, "queue_length", 1, 64, False, source, data.get("queue_length"))
     axes_raw = data.get("axes")
     if not isinstance(axes_raw, Mapping) or not axes_raw:
         raise ConfigError("axes", axes_raw, "at least one [axes.<name>] table is required",
@@ -207,7 +250,10 @@ def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSp
     if len(axes_raw) > 8:
         raise ConfigError("axes", len(axes_raw), "at most 8 axes", source)
     axes = tuple(_axis(name, tbl, ts, default_pole, source) for name, tbl in axes_raw.items())
-    return RobotSpec(ts_s=ts, discretization=disc, axes=axes, pwm_top=pwm_top, source=source)
+    return RobotSpec(ts_s=ts, discretization=disc, axes=axes, pwm_top=pwm_top,
+                     pwm_frequency_hz=freq, zero_command=zero, min_duty=min_duty,
+                     feedforward=feedforward, trajectory_order=order, queue_length=queue,
+                     source=source)
 
 
 def paper_robot() -> RobotSpec:

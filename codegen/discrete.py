@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
-from scipy import signal
+import sympy as sp
 
 from .config import AxisSpec
 from . import design
@@ -65,60 +66,86 @@ def counts_per_rad(axis: AxisSpec) -> float:
 
 
 def zoh_plant(axis: AxisSpec, ts: float) -> ZohPlant:
-    """Exact ZOH discretization of A/(s(s+B)), output in counts."""
-    kc = counts_per_rad(axis)
-    num, den, _ = signal.cont2discrete(([axis.A * kc], [1.0, axis.B, 0.0]), ts, method="zoh")
-    num = np.trim_zeros(np.squeeze(num), "f")
-    return ZohPlant(num=tuple(float(x) for x in num), den=tuple(float(x) for x in den))
+    """Exact ZOH discretization of A/(s(s+B)), output in counts, in closed form.
+
+    ``G(z) = K/B^2 ((B T + a - 1) z + (1 - a - a B T)) / ((z - 1)(z - a))``, ``a = exp(-B T)``,
+    ``K = A * counts_per_rad``; for B T -> 0 the limit ``K T^2/2 (z + 1)/(z - 1)^2``.
+    Closed forms keep the output bit-identical across machines (no LAPACK in the path).
+    """
+    k = axis.A * counts_per_rad(axis)
+    bt = axis.B * ts
+    if bt < 1e-6:
+        num = (k * ts * ts / 2.0, k * ts * ts / 2.0)
+        den = (1.0, -2.0, 1.0)
+    else:
+        a = math.exp(-bt)
+        am1 = math.expm1(-bt)
+        b2 = axis.B * axis.B
+        num = (k / b2 * (bt + am1), k / b2 * (-am1 - a * bt))
+        den = (1.0, -(1.0 + a), a)
+    return ZohPlant(num=num, den=den)
 
 
 def tustin(axis: AxisSpec, ts: float) -> DiscreteController:
-    """Bilinear-transform emulation of the continuous controller of Table 2."""
+    """Bilinear-transform emulation of the continuous controller of Table 2.
+
+    With ``s = c (z - 1)/(z + 1)``, ``c = 2/Ts``: ``n(s) (z + 1)^2`` and
+    ``d(s) (z + 1)^2 = c (z - 1)(c (z - 1) + c_a (z + 1))``, normalised so R is monic.
+    """
     g = design.evaluate(axis.A, axis.B, axis.pole)
     kc = counts_per_rad(axis)
-    d = [1.0, g["ca"], 0.0]
-    t_num, r_den = signal.bilinear([g["a2"], g["a1"], g["a0"]], d, fs=1.0 / ts)
-    s_num, _ = signal.bilinear([g["a2"] + g["b2"], g["a1"] + g["b1"], g["a0"] + g["b0"]], d,
-                               fs=1.0 / ts)
-    t_num = np.asarray(t_num) / r_den[0] / kc
-    s_num = np.asarray(s_num) / r_den[0] / kc
+    c = 2.0 / ts
+    zm1_sq, z2m1, zp1_sq = np.array([1.0, -2.0, 1.0]), np.array([1.0, 0.0, -1.0]), \
+        np.array([1.0, 2.0, 1.0])
+
+    def num(q2: float, q1: float, q0: float) -> np.ndarray:
+        return q2 * c * c * zm1_sq + q1 * c * z2m1 + q0 * zp1_sq
+
+    lead = c * c + g["ca"] * c
+    t_num = num(g["a2"], g["a1"], g["a0"]) / lead / kc
+    s_num = num(g["a2"] + g["b2"], g["a1"] + g["b1"], g["a0"] + g["b0"]) / lead / kc
     zc = (1.0 - g["ca"] * ts / 2.0) / (1.0 + g["ca"] * ts / 2.0)
     zo = (1.0 + axis.pole * ts / 2.0) / (1.0 - axis.pole * ts / 2.0)
-    n2 = s_num - t_num
-    quotient, remainder = np.polydiv(n2, [1.0, -1.0])
-    assert abs(remainder[-1]) <= 1e-9 * max(1.0, abs(n2).max()), "S - T must vanish at z = 1"
-    return DiscreteController("tustin", t0=float(t_num[0]), m0=float(quotient[0]),
-                              m1=float(quotient[1]), zc=float(zc), zo=float(zo))
+    m0, m1 = _split_n2(s_num - t_num)
+    return DiscreteController("tustin", t0=float(t_num[0]), m0=m0, m1=m1, zc=float(zc),
+                              zo=float(zo))
+
+
+def _split_n2(n2: np.ndarray) -> tuple[float, float]:
+    """Write S - T = n2 as (z - 1)(m0 z + m1); the remainder n2(1) must vanish (b0 = 0)."""
+    m0 = float(n2[0])
+    m1 = float(n2[1] + n2[0])
+    residual = float(n2[0] + n2[1] + n2[2])
+    assert abs(residual) <= 1e-9 * max(1.0, float(np.abs(n2).max())), "S - T must vanish at z=1"
+    return m0, m1
+
+
+@lru_cache(maxsize=1)
+def _z_design() -> tuple:
+    """Solve the z-domain pole placement symbolically, once: returns (exprs, lambdified)."""
+    z, rho, s0, s1, s2, a, n1, n0, zp = sp.symbols("z rho s0 s1 s2 a n1 n0 zp")
+    lhs = (z - 1) * (z - a) * (z - 1) * (z - rho) + (n1 * z + n0) * (s0 * z**2 + s1 * z + s2)
+    eqs = sp.Poly(sp.expand(lhs - (z - zp) ** 4), z).all_coeffs()
+    (sol,) = sp.solve(eqs, [rho, s0, s1, s2], dict=True)
+    exprs = tuple(sol[v] for v in (rho, s0, s1, s2))
+    return exprs, sp.lambdify((a, n1, n0, zp), exprs, "math")
 
 
 def exact(axis: AxisSpec, ts: float) -> DiscreteController:
-    """Pole placement in z for the ZOH plant: closed-loop poles exactly at exp(p Ts)."""
+    """Pole placement in z for the ZOH plant: closed-loop poles exactly at exp(p Ts).
+
+    Solves ``(z-1)(z-a) (z-1)(z-rho) + (n1 z + n0)(s0 z^2 + s1 z + s2) = (z - zp)^4``
+    (sympy, in closed form), then ``T = t0 (z - zp)^2`` with ``T(1) = S(1)``.
+    """
     plant = zoh_plant(axis, ts)
     zp = math.exp(axis.pole * ts)
-    az = np.asarray(plant.den)
-    bz = np.asarray(plant.num)
-    if bz.size == 1:
-        bz = np.array([0.0, bz[0]])
-    # A(z)(z-1)(z-rho) + B(z)(s0 z^2 + s1 z + s2) = (z - zp)^4, linear in rho, s0, s1, s2.
-    a1_ = np.polymul(az, [1.0, -1.0])           # A(z)(z-1): the part multiplying z
-    target = np.poly([zp] * 4)
-    base = np.polymul(a1_, [1.0, 0.0])          # rho = 0 contribution: A(z)(z-1) z
-    cols = [
-        -np.pad(a1_, (1, 0)),                   # d/d rho: -A(z)(z-1)
-        np.polymul(bz, [1.0, 0.0, 0.0]),
-        np.pad(np.polymul(bz, [1.0, 0.0]), (1, 0)),
-        np.pad(bz, (2, 0)),
-    ]
-    m = np.column_stack([c[-4:] for c in cols])
-    rhs = (target - base)[-4:]
-    rho, s0, s1, s2 = np.linalg.solve(m, rhs)
+    a = -plant.den[1] - 1.0
+    _, fn = _z_design()
+    rho, s0, s1, s2 = (float(x) for x in fn(a, plant.num[0], plant.num[1], zp))
     s_poly = np.array([s0, s1, s2])
-    t0 = float(np.polyval(s_poly, 1.0) / (1.0 - zp) ** 2)
-    n2 = s_poly - t0 * np.poly([zp, zp])
-    quotient, remainder = np.polydiv(n2, [1.0, -1.0])
-    assert abs(remainder[-1]) <= 1e-9 * max(1.0, abs(n2).max())
-    return DiscreteController("exact", t0=t0, m0=float(quotient[0]), m1=float(quotient[1]),
-                              zc=float(rho), zo=zp)
+    t0 = float((s0 + s1 + s2) / (1.0 - zp) ** 2)
+    m0, m1 = _split_n2(s_poly - t0 * np.array([1.0, -2.0 * zp, zp * zp]))
+    return DiscreteController("exact", t0=t0, m0=m0, m1=m1, zc=rho, zo=zp)
 
 
 def discretize(axis: AxisSpec, ts: float, method: str) -> DiscreteController:

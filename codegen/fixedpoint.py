@@ -127,52 +127,73 @@ def _term(value: float, scale_log2: int) -> Term:
     return Term(coef=int(round(target / 2**k)), k=k)
 
 
-def _l1_states(lam: float, g1: float, g2: float, n: int) -> dict[str, np.ndarray]:
+def _l1_geometric(r: float, p: float, q: float) -> float:
+    """Exact sum over k >= 0 of |r^k (p + q k)|, for 0 <= r < 1.
+
+    ``p + q k`` changes sign at most once, at k0 = -p/q; on each side the sum has a closed form
+    ``T(a) = sum_{k>=a} r^k (p + q k) = r^a (p + q a)/(1 - r) + q r^(a+1)/(1 - r)^2``.
+    """
+    def tail(a: int) -> float:
+        ra = r**a
+        return ra * (p + q * a) / (1.0 - r) + q * ra * r / (1.0 - r) ** 2
+
+    if q == 0.0:
+        return abs(p) / (1.0 - r)
+    k0 = -p / q
+    split = max(0, math.ceil(k0)) if k0 > 0 else 0
+    if split == 0:
+        return abs(tail(0))
+    return abs(tail(0) - tail(split)) + abs(tail(split))
+
+
+def _l1_states(lam: float, g1: float, g2: float) -> dict[str, tuple[float, float, float]]:
     """l1 norms of the impulse responses from each input to (x1, x2, x1 - x2).
 
-    Inputs: u (applied command), dy, eps1, eps2 (rounding errors of y1, y2).  Returns, per
-    input, the array [|x1|_1, |x2|_1, |x1 - x2|_1].  The horizon ``n`` makes the neglected tail
-    smaller than n * (1 - lam)**n / lam, which callers keep below 1e-12.
+    Inputs: u (applied command), dy, eps1, eps2 (rounding errors of y1, y2), entering the state
+    update as ``(b1, b2)``.  With both poles at r = 1 - lam the responses are
+    ``x1[k] = r^k b1``, ``x2[k] = r^k (b2 + k lam b1 / r)``: geometric times linear, summed in
+    closed form by :func:`_l1_geometric` (no truncation).
     """
-    a = np.array([[1.0 - lam, 0.0], [lam, 1.0 - lam]])
-    inputs = {
-        "u": np.array([lam, 0.0]),
-        "dy": np.array([g1, g2]),
-        "eps1": np.array([-lam, lam]),
-        "eps2": np.array([0.0, -lam]),
-    }
+    r = 1.0 - lam
+    inputs = {"u": (lam, 0.0), "dy": (g1, g2), "eps1": (-lam, lam), "eps2": (0.0, -lam)}
     out = {}
-    for name, b in inputs.items():
-        x = b.copy()
-        acc = np.zeros(3)
-        for _ in range(n):
-            acc += np.abs([x[0], x[1], x[0] - x[1]])
-            x = a @ x
-        out[name] = acc
+    for name, (b1, b2) in inputs.items():
+        out[name] = (_l1_geometric(r, b1, 0.0),
+                     _l1_geometric(r, b2, lam * b1 / r),
+                     _l1_geometric(r, b1 - b2, -lam * b1 / r))
     return out
 
 
-def plan(axis: AxisSpec, ctrl: DiscreteController, ts: float) -> FixedPointPlan:
-    """Choose Q formats and integer coefficients, and prove the bounds, for one axis."""
+def dy_limit(axis: AxisSpec, ts: float) -> int:
+    """Largest accepted position increment per tick (counts): max_speed_rad_s, rounded up."""
+    return max(2, int(math.ceil(axis.max_speed_rad_s * ts * counts_per_rad(axis))))
+
+
+def candidates(axis: AxisSpec, ctrl: DiscreteController, ts: float,
+               min_q_w: int = 9) -> list[FixedPointPlan]:
+    """Every feasible plan, one per command format q_w (with the finest lambda scaling s)."""
     real = realize(ctrl)
-    dy_max = int(math.ceil(axis.max_speed_rad_s * ts * counts_per_rad(axis)))
-    dy_max = max(dy_max, 2)
+    dy_max = dy_limit(axis, ts)
+    found: list[FixedPointPlan] = []
     last_error = "no format found"
-    for q_w in range(Q_U, 3, -1):
+    for q_w in range(Q_U, min_q_w - 1, -1):
         for s in range(24, 5, -1):
             lam = int(round(real.lam * 2**s))
             if lam > INT16_MAX:
                 continue
             if lam < MIN_LAMBDA_MANTISSA:
-                last_error = (f"lambda = 1 - zo = {real.lam:g} needs 2^{s} scaling but the "
-                              f"accumulators overflow (pole {axis.pole:g} too slow)")
+                last_error = (f"lambda = 1 - zo = {real.lam:g} would need 2^{s} scaling, but "
+                              "the accumulators overflow first")
                 break
             try:
-                return _plan_with(axis, real, q_w, s, lam, dy_max)
+                found.append(_plan_with(axis, real, q_w, s, lam, dy_max))
+                break
             except _DoesNotFit as exc:
                 last_error = str(exc)
-                continue
-    raise FixedPointError(f"axes.{axis.name}: no integer format fits: {last_error}")
+    if not found:
+        raise FixedPointError(f"axes.{axis.name}: pole = {axis.pole:g} rad/s cannot be "
+                              f"represented in 16/32-bit integers ({last_error})")
+    return found
 
 
 class _DoesNotFit(Exception):
@@ -193,10 +214,10 @@ def _plan_with(axis: AxisSpec, real: Realization, q_w: int, s: int, lam_i: int,
     lam_q = lam_i / 2**s
     g1q = g1.coef * 2**g1.k / 2**s      # in q_w LSB per count
     g2q = g2.coef * 2**g2.k / 2**s
-    n = int(math.ceil(80.0 / lam_q)) + 10
-    l1 = _l1_states(lam_q, g1q, g2q, n)
+    l1 = _l1_states(lam_q, g1q, g2q)
     u_w_max = 1 << q_w
-    lin = (l1["u"] * u_w_max + l1["dy"] * dy_max + (l1["eps1"] + l1["eps2"]) * 0.5)
+    lin = [l1["u"][i] * u_w_max + l1["dy"][i] * dy_max + (l1["eps1"][i] + l1["eps2"][i]) * 0.5
+           for i in range(3)]
     margin = 1.0 + 1e-9
     x1b = lin[0] * margin + 1.0
     x2b = lin[1] * margin + 1.0

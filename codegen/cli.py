@@ -1,0 +1,125 @@
+"""Command line: ``climbgen --pole -50 --out firmware/`` generates; subcommands do the rest.
+
+Only this module touches the filesystem.  Every bad input ends in one line on stderr,
+``climbgen: error: <field> = <value>: <limit>``, a non-zero exit status and no output written.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from . import __version__, config
+from .config import ConfigError
+from .fixedpoint import FixedPointError
+from .output import OutputError
+
+EXIT_BAD_INPUT = 2
+EXIT_OUTPUT = 1
+
+
+def _keys_help() -> str:
+    rows = ["\b", "robot.toml keys (unit; default; range):"]
+    for key, (unit, default, rng) in config.TOP_KEYS.items():
+        rows.append(f"  {key:<22} {unit}; default {default}; {rng}")
+    rows.append("  [axes.<name>]          one table per axis, any names ([a-z][a-z0-9_]*)")
+    for key, (unit, default, rng) in config.AXIS_KEYS.items():
+        rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
+    rows.append("Without --config: the paper's robot, axes left (A=159, B=11) and right "
+                "(A=260, B=13), 1200 counts/rev.")
+    return "\n".join(rows)
+
+
+def load_spec(config_path: Path | None, pole: float | None, ts: float | None,
+              discretization: str | None) -> config.RobotSpec:
+    """The validated robot description with CLI overrides applied."""
+    spec = config.paper_robot() if config_path is None else config.load(config_path)
+    return config.override(spec, pole=pole, ts=ts, discretization=discretization)
+
+
+def generate(spec: config.RobotSpec, out: Path, force: bool) -> dict[str, Any]:
+    """Design, render and write; returns the design data."""
+    from . import output, pipeline, render
+
+    data = pipeline.build(spec)
+    files = render.render(data)
+    output.write_tree(out, files, force=force)
+    return data
+
+
+def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
+    click.echo(f"climbgen {data['climbgen_version']}: wrote {nfiles} files to {out}/ "
+               f"(ts = {data['ts']:g} s, {data['discretization']})")
+    for name in data["axis_order"]:
+        ax = data["axes"][name]
+        g = ax["gains"]
+        poles = ", ".join(f"{p[0]:.2f}{p[1]:+.2f}j" for p in ax["closed_loop_poles_s"])
+        click.echo(f"  {name}: A={ax['A']:g} B={ax['B']:g} pole={ax['pole']:g}  "
+                   f"a0={g['a0']:.6g} a1={g['a1']:.6g} a2={g['a2']:.6g} b1={g['b1']:.6g} "
+                   f"b2={g['b2']:.6g} ca={g['ca']:.6g}  quantized poles [rad/s]: {poles}")
+
+
+@click.group(invoke_without_command=True, epilog=_keys_help(),
+             context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--pole", type=float, default=None,
+              help="Quadruple closed-loop pole p for every axis, rad/s (negative; default -50, "
+                   "or the per-axis pole of --config).")
+@click.option("--ts", type=float, default=None, help="Sample time, s (default 0.001).")
+@click.option("--discretization", type=click.Choice(config.DISCRETIZATIONS), default=None,
+              help="tustin: emulate the paper's continuous controller (default); exact: pole "
+                   "placement in z for the ZOH plant, poles exactly at exp(p*Ts).")
+@click.option("--config", "config_path", type=click.Path(path_type=Path, dir_okay=True),
+              default=None, help="Robot description (TOML); replaces the built-in paper robot.")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=True), default=None,
+              help="Output directory for the generated firmware (replaced atomically).")
+@click.option("--force", is_flag=True, help="Overwrite generated files that were edited by hand.")
+@click.version_option(__version__, prog_name="climbgen")
+@click.pass_context
+def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
+        config_path: Path | None, out: Path | None, force: bool) -> None:
+    """Generate integer C99 GPI position controllers for DC-motor wheels.
+
+    climbgen --pole -50 --out firmware/ derives the gains symbolically (the paper's Table 2,
+    corrected), discretizes them at Ts, plans the fixed-point arithmetic with proven bounds, and
+    writes the C sources, headers, design.json and REPORT.md into the output directory.
+    """
+    ctx.ensure_object(dict)
+    ctx.obj.update(pole=pole, ts=ts, discretization=discretization, config_path=config_path)
+    if ctx.invoked_subcommand is not None:
+        return
+    if out is None:
+        if pole is None and ts is None and discretization is None and config_path is None:
+            click.echo(ctx.get_help())
+            return
+        raise ConfigError("--out", None, "required: the directory to write the firmware into")
+    spec = load_spec(config_path, pole, ts, discretization)
+    data = generate(spec, out, force)
+    _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the CLI and turn every expected failure into one line and an exit code."""
+    try:
+        cli.main(args=argv, prog_name="climbgen", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code or 0)
+    except click.Abort:
+        click.echo("climbgen: aborted", err=True)
+        return 130
+    except click.UsageError as exc:
+        click.echo(f"climbgen: error: {exc.format_message()}", err=True)
+        return EXIT_BAD_INPUT
+    except (ConfigError, FixedPointError) as exc:
+        click.echo(f"climbgen: error: {exc}", err=True)
+        return EXIT_BAD_INPUT
+    except OutputError as exc:
+        click.echo(f"climbgen: error: {exc}", err=True)
+        return EXIT_OUTPUT
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""The design pipeline: RobotSpec -> plain, JSON-ready design data (the render input).
+
+Stages (each takes and returns plain data): symbolic gains (:mod:`design`), discrete controller
+(:mod:`discrete`), fixed-point plan (:mod:`fixedpoint`), closed-loop poles (:mod:`analysis`).
+Numbers are rounded to a fixed number of significant digits here, once, so that every
+generated file is byte-identical across machines.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from . import __version__, analysis, design, discrete, fixedpoint
+from .config import AxisSpec, RobotSpec
+
+FORMAT_VERSION = 1
+SIG = analysis.sig
+
+
+def _pole_error(plan: fixedpoint.FixedPointPlan, plant: discrete.ZohPlant,
+                reference: list[complex], ts: float) -> float:
+    """Largest distance (rad/s, s-plane) between quantized and float closed-loop poles."""
+    q = analysis.quantized_poles(plant, fixedpoint.quantized_realization(plan))
+    qs = sorted((analysis.to_s_plane(z, ts) for z in q if abs(z) > 1e-3), key=lambda c: c.real)
+    rs = sorted((analysis.to_s_plane(z, ts) for z in reference), key=lambda c: c.real)
+    if len(qs) != len(rs):
+        return math.inf
+    return max(abs(a - b) for a, b in zip(qs, rs))
+
+
+def choose_plan(axis: AxisSpec, ctrl: discrete.DiscreteController, plant: discrete.ZohPlant,
+                ts: float) -> tuple[fixedpoint.FixedPointPlan, float]:
+    """Among the feasible integer formats, the one whose loop poles are closest to the design."""
+    reference = analysis.float_poles(plant, ctrl)
+    best = None
+    for cand in fixedpoint.candidates(axis, ctrl, ts):
+        err = _pole_error(cand, plant, reference, ts)
+        if best is None or err < best[1] - 1e-9:
+            best = (cand, err)
+    assert best is not None
+    return best
+
+
+def _term(t: fixedpoint.Term) -> dict[str, int]:
+    return {"coef": t.coef, "k": t.k, "scale": 1 << t.k}
+
+
+def axis_data(axis: AxisSpec, spec: RobotSpec) -> dict[str, Any]:
+    """Everything about one axis that the templates and the report need."""
+    ts = spec.ts_s
+    gains = design.evaluate(axis.A, axis.B, axis.pole)
+    ctrl = discrete.discretize(axis, ts, spec.discretization)
+    plant = discrete.zoh_plant(axis, ts)
+    plan, pole_err = choose_plan(axis, ctrl, plant, ts)
+    real = fixedpoint.realize(ctrl)
+    qreal = fixedpoint.quantized_realization(plan)
+    fpoles = analysis.float_poles(plant, ctrl)
+    qpoles = analysis.quantized_poles(plant, qreal)
+    noise = qreal.t0 + qreal.m0
+    return {
+        "A": axis.A,
+        "B": axis.B,
+        "pole": axis.pole,
+        "counts_per_rev": axis.counts_per_rev,
+        "max_speed_rad_s": SIG(axis.max_speed_rad_s),
+        "alpha_s": SIG(-1.0 / axis.pole),
+        "gains": {k: SIG(v) for k, v in gains.items()},
+        "discretization": spec.discretization,
+        "plant_zoh": {"num": [SIG(x) for x in plant.num], "den": [SIG(x) for x in plant.den]},
+        "discrete": {
+            "t0": SIG(ctrl.t0), "m0": SIG(ctrl.m0), "m1": SIG(ctrl.m1),
+            "zc": SIG(ctrl.zc), "zo": SIG(ctrl.zo),
+            "R": [SIG(x) for x in ctrl.R], "S": [SIG(x) for x in ctrl.S],
+            "T": [SIG(x) for x in ctrl.T],
+        },
+        "realization": {k: SIG(v) for k, v in vars(real).items()},
+        "quantized_realization": {k: SIG(v) for k, v in vars(qreal).items()},
+        "fixed_point": {
+            "q_u": fixedpoint.Q_U, "q_w": plan.q_w, "s": plan.s, "q_acc": plan.q_w + plan.s,
+            "q_v": plan.q_v, "e_frac_bits": fixedpoint.E_FRAC_BITS,
+            "e_max": plan.e_max, "dy_max": plan.dy_max,
+            "e_clamp_transparent": plan.e_clamp_transparent,
+            "lam": plan.lam, "gamma1": _term(plan.gamma1), "gamma2": _term(plan.gamma2),
+            "alpha": _term(plan.alpha), "m0": _term(plan.m0), "t0": _term(plan.t0),
+            "y_round": 1 << (plan.s - 1), "y2_scale": 1 << (plan.q_v - plan.q_w),
+            "v_shift": plan.q_v - fixedpoint.Q_U, "v_round": 1 << (plan.q_v - fixedpoint.Q_U - 1),
+            "uw_shift": fixedpoint.Q_U - plan.q_w,
+        },
+        "bounds": dict(sorted(plan.bounds.items())),
+        "closed_loop_poles": analysis.as_pairs(qpoles),
+        "closed_loop_poles_s": analysis.as_pairs(
+            [analysis.to_s_plane(z, ts) for z in qpoles if abs(z) > 1e-3], 6),
+        "closed_loop_poles_float": analysis.as_pairs(fpoles),
+        "closed_loop_poles_float_s": analysis.as_pairs(
+            [analysis.to_s_plane(z, ts) for z in fpoles], 6),
+        "pole_error_rad_s": SIG(pole_err, 4),
+        "noise_gain": {
+            "pwm_per_count": SIG(noise, 6),
+            "pwm_steps_per_count": SIG(noise * spec.pwm_top, 6),
+        },
+    }
+
+
+def build(spec: RobotSpec) -> dict[str, Any]:
+    """The complete render input for one robot, JSON-ready and deterministic."""
+    sym = design.solve()
+    return {
+        "climbgen_version": __version__,
+        "format_version": FORMAT_VERSION,
+        "ts": spec.ts_s,
+        "discretization": spec.discretization,
+        "pwm_top": spec.pwm_top,
+        "derivation": {
+            "gains": design.text_gains(),
+            "latex": design.latex_gains(),
+            "characteristic_polynomial": str(sym.char_poly),
+            "closed_loop": str(sym.closed_loop),
+        },
+        "axis_order": [ax.name for ax in spec.axes],
+        "axes": {ax.name: axis_data(ax, spec) for ax in spec.axes},
+    }
