@@ -57,9 +57,11 @@ class GpiModel:
         self.state = GpiState(pos_prev=to_int32(pos))
         self.peak: dict[str, int] = {k: 0 for k in plan.bounds}
 
-    def reset(self, pos: int) -> None:
-        """Zero the states and take ``pos`` as the previous position (command 0)."""
-        self.state = GpiState(pos_prev=to_int32(pos))
+    def reset(self, pos: int, cmd: int = 0) -> None:
+        """Bumpless reset (``gpi_reset_<axis>``): hold command ``cmd`` (Q14) from position pos."""
+        p = self.plan
+        acc = (clamp(cmd, U_ONE) >> (Q_U - p.q_w)) << p.s
+        self.state = GpiState(acc1=acc, acc2=acc, pos_prev=to_int32(pos))
 
     def _see(self, name: str, value: int) -> int:
         a = abs(value)

@@ -79,8 +79,11 @@ def write_tree(out: Path, files: dict[str, str], force: bool = False) -> None:
     """Write ``files`` ({relative path: text}) as the directory ``out``, atomically."""
     keep = check(out, files, force)
     parent = out.parent if str(out.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.new-", dir=parent))
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.new-", dir=parent))
+    except OSError as exc:
+        raise OutputError(f"--out {out}: cannot write ({exc.strerror or exc})") from None
     old: Path | None = None
     try:
         for rel, text in files.items():

@@ -1,0 +1,64 @@
+"""Shared fixtures: the paper robot's design, a generated tree, and a C build helper."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from codegen import config, pipeline, render  # noqa: E402
+
+STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",
+          "-Wshadow", "-Wdouble-promotion", "-Werror"]
+IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+def need_tool(name: str) -> str:
+    """Path of a tool; skip without it locally, fail without it in CI."""
+    path = shutil.which(name)
+    if path is None:
+        if IN_CI:
+            pytest.fail(f"{name} is required in CI but not installed")
+        pytest.skip(f"{name} not installed")
+    return path
+
+
+@pytest.fixture(scope="session")
+def paper_spec() -> config.RobotSpec:
+    return config.paper_robot()
+
+
+@pytest.fixture(scope="session")
+def paper_data(paper_spec: config.RobotSpec) -> dict:
+    return pipeline.build(paper_spec)
+
+
+def write_tree(files: dict[str, str], out: Path) -> Path:
+    for rel, text in files.items():
+        p = out / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text)
+    return out
+
+
+@pytest.fixture(scope="session")
+def paper_tree(paper_data: dict, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_tree(render.render(paper_data), tmp_path_factory.mktemp("paper_fw"))
+
+
+def build_shared(sources: list[Path], out: Path, include: list[Path],
+                 extra: list[str] | None = None) -> ctypes.CDLL:
+    """Compile C sources into a shared library with the strict flag set and load it."""
+    cmd = ["gcc", *STRICT, "-O2", "-shared", "-fPIC", *(f"-I{i}" for i in include),
+           *(extra or []), *map(str, sources), "-o", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return ctypes.CDLL(str(out))
