@@ -1,0 +1,1 @@
+"""climbgen's host side: builds, co-simulation, benchmarks."""

@@ -1,0 +1,40 @@
+# climbgen: one command for the main job, one for the tests (both set themselves up).
+#   make run     generate the paper robot's firmware, build it, (co-)simulate it -> build/
+#   make test    the whole test suite
+#   make golden  refresh the committed firmware/ from the generator
+#   make bench   measured numbers (timings, sizes, cycles) -> build/bench.json
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
+OUT    ?= build
+
+.PHONY: all setup run test golden bench clean
+
+all: run
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
+	$(PY) -m pip install --quiet ".[test]"
+	rm -f $(VENV)/.installed-*
+	touch $@
+
+setup: $(STAMP)
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall .
+
+run: setup
+	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
+	$(PY) -m sim.build_check $(OUT)/firmware $(OUT)/objects
+
+test: setup
+	$(PY) -m pytest tests -q
+
+golden: setup
+	$(VENV)/bin/climbgen --pole -50 --out firmware --force
+
+bench: setup
+	$(PY) -m sim.bench --out $(OUT)/bench.json
+
+clean:
+	rm -rf $(OUT) .pytest_cache
