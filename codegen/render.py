@@ -140,5 +140,3 @@ def render(data: dict[str, Any],
         out[path] = with_banner(path, style, body, data)
     out["design.json"] = design_json(data)
     return dict(sorted(out.items()))
-
-Renderer = Callable[[dict[str, Any]], dict[str, str]]
