@@ -83,7 +83,7 @@ def axis_data(axis: AxisSpec, spec: RobotSpec) -> dict[str, Any]:
             "e_clamp_transparent": plan.e_clamp_transparent,
             "lam": plan.lam, "gamma1": _term(plan.gamma1), "gamma2": _term(plan.gamma2),
             "alpha": _term(plan.alpha), "m0": _term(plan.m0), "t0": _term(plan.t0),
-            "y_round": 1 << (plan.s - 1), "y2_scale": 1 << (plan.q_v - plan.q_w),
+            "y_round": 1 << (plan.s - 1), "acc_one": 1 << plan.s, "y2_scale": 1 << (plan.q_v - plan.q_w),
             "v_shift": plan.q_v - fixedpoint.Q_U, "v_round": 1 << (plan.q_v - fixedpoint.Q_U - 1),
             "uw_shift": fixedpoint.Q_U - plan.q_w,
         },

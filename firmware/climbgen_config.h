@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: b39b6a292242fb4285ec69b4f51fe0a13b718072c161a383ec740583aea274fd
+ * climbgen-body-sha256: a8cfa6ed0599d1817e761e4f3013652eaa8b4a52f0e2f0298d580701e1d04582
  */
 #ifndef CLIMBGEN_CONFIG_H
 #define CLIMBGEN_CONFIG_H
@@ -39,18 +39,19 @@
 #define CLIMBGEN_LEFT_Q_V 23
 #define CLIMBGEN_LEFT_E_MAX 7072        /* |e| clamp, Q4 counts (clamp is transparent) */
 #define CLIMBGEN_LEFT_DY_MAX 6        /* |dy| clamp, counts per tick (28.9091 rad/s) */
-#define CLIMBGEN_LEFT_LAM 3197        /* lambda = 1 - zo = 0.0487823486, Q16 */
-#define CLIMBGEN_LEFT_G1 32025        /* gamma1 = 0.06108284 PWM/count, x 2^8 in Q27 */
+#define CLIMBGEN_LEFT_LAM (3197)        /* lambda = 1 - zo = 0.0487823486, Q16 */
+#define CLIMBGEN_LEFT_G1 (32025)        /* gamma1 = 0.06108284 PWM/count, x 2^8 in Q27 */
 #define CLIMBGEN_LEFT_G1_SCALE INT32_C(256)
-#define CLIMBGEN_LEFT_G2 -20621        /* gamma2 = -0.0786628723 PWM/count */
+#define CLIMBGEN_LEFT_G2 (-20621)        /* gamma2 = -0.0786628723 PWM/count */
 #define CLIMBGEN_LEFT_G2_SCALE INT32_C(512)
-#define CLIMBGEN_LEFT_ALPHA -6308        /* alpha = -1.54003906, Q12 x 2^0 */
+#define CLIMBGEN_LEFT_ALPHA (-6308)        /* alpha = -1.54003906, Q12 x 2^0 */
 #define CLIMBGEN_LEFT_ALPHA_SCALE INT32_C(1)
-#define CLIMBGEN_LEFT_M0 -20795        /* -m0 = -0.317306519 PWM per count/tick, Q23 x 2^7 */
+#define CLIMBGEN_LEFT_M0 (-20795)        /* -m0 = -0.317306519 PWM per count/tick, Q23 x 2^7 */
 #define CLIMBGEN_LEFT_M0_SCALE INT32_C(128)
-#define CLIMBGEN_LEFT_T0 20716        /* t0 = 0.0790252686 PWM/count, per Q4 LSB in Q23 x 2^1 */
+#define CLIMBGEN_LEFT_T0 (20716)        /* t0 = 0.0790252686 PWM/count, per Q4 LSB in Q23 x 2^1 */
 #define CLIMBGEN_LEFT_T0_SCALE INT32_C(2)
 #define CLIMBGEN_LEFT_Y_ROUND INT32_C(32768)
+#define CLIMBGEN_LEFT_ACC_ONE INT32_C(65536)        /* 2^S */
 #define CLIMBGEN_LEFT_Y2_SCALE INT32_C(4096)
 #define CLIMBGEN_LEFT_V_SHIFT 9
 #define CLIMBGEN_LEFT_V_ROUND INT32_C(256)
@@ -87,18 +88,19 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_S >= 1 && CLIMBGEN_LEFT_V_SHIFT >= 1, left_
 #define CLIMBGEN_RIGHT_Q_V 24
 #define CLIMBGEN_RIGHT_E_MAX 9347        /* |e| clamp, Q4 counts (clamp is transparent) */
 #define CLIMBGEN_RIGHT_DY_MAX 8        /* |dy| clamp, counts per tick (40 rad/s) */
-#define CLIMBGEN_RIGHT_LAM 25575        /* lambda = 1 - zo = 0.0487804413, Q19 */
-#define CLIMBGEN_RIGHT_G1 18580        /* gamma1 = 0.0354385376 PWM/count, x 2^9 in Q28 */
+#define CLIMBGEN_RIGHT_LAM (25575)        /* lambda = 1 - zo = 0.0487804413, Q19 */
+#define CLIMBGEN_RIGHT_G1 (18580)        /* gamma1 = 0.0354385376 PWM/count, x 2^9 in Q28 */
 #define CLIMBGEN_RIGHT_G1_SCALE INT32_C(512)
-#define CLIMBGEN_RIGHT_G2 -25248        /* gamma2 = -0.0481567383 PWM/count */
+#define CLIMBGEN_RIGHT_G2 (-25248)        /* gamma2 = -0.0481567383 PWM/count */
 #define CLIMBGEN_RIGHT_G2_SCALE INT32_C(512)
-#define CLIMBGEN_RIGHT_ALPHA -24670        /* alpha = -1.5057373, Q15 x 2^1 */
+#define CLIMBGEN_RIGHT_ALPHA (-24670)        /* alpha = -1.5057373, Q15 x 2^1 */
 #define CLIMBGEN_RIGHT_ALPHA_SCALE INT32_C(2)
-#define CLIMBGEN_RIGHT_M0 -24607        /* -m0 = -0.187736511 PWM per count/tick, Q24 x 2^7 */
+#define CLIMBGEN_RIGHT_M0 (-24607)        /* -m0 = -0.187736511 PWM per count/tick, Q24 x 2^7 */
 #define CLIMBGEN_RIGHT_M0_SCALE INT32_C(128)
-#define CLIMBGEN_RIGHT_T0 25361        /* t0 = 0.0483722687 PWM/count, per Q4 LSB in Q24 x 2^1 */
+#define CLIMBGEN_RIGHT_T0 (25361)        /* t0 = 0.0483722687 PWM/count, per Q4 LSB in Q24 x 2^1 */
 #define CLIMBGEN_RIGHT_T0_SCALE INT32_C(2)
 #define CLIMBGEN_RIGHT_Y_ROUND INT32_C(262144)
+#define CLIMBGEN_RIGHT_ACC_ONE INT32_C(524288)        /* 2^S */
 #define CLIMBGEN_RIGHT_Y2_SCALE INT32_C(32768)
 #define CLIMBGEN_RIGHT_V_SHIFT 10
 #define CLIMBGEN_RIGHT_V_ROUND INT32_C(512)

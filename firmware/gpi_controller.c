@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 5cc1f615947114708638141563e69504bec12dbc4312844f1bcb7928b2d45c74
+ * climbgen-body-sha256: 99b7fe09019027ae757fb468043fb3738f7f9341950665660547f65236ca17a6
  */
 /*
  * Integer GPI controllers.  Realization (see REPORT.md):
@@ -21,36 +21,48 @@
 #error "gpi_controller.c does not match climbgen_config.h: regenerate both with the same climbgen"
 #endif
 
+/* 2^31 as an unsigned 32-bit constant. */
+#define GPI_OFFSET ((uint32_t)0x80000000UL)
+
 /* floor(x / 2^n) for 0 <= n <= 31, via an unsigned offset (no shift of a negative value). */
 static int32_t gpi_asr(int32_t x, uint8_t n)
 {
-    if (n == 0U) {
-        return x;
+    int32_t result = x;
+    if (n != 0U) {
+        uint32_t shifted = ((uint32_t)x + GPI_OFFSET) >> n;   /* < 2^31: fits int32_t */
+        uint32_t bias = GPI_OFFSET >> n;
+        result = (int32_t)shifted - (int32_t)bias;
     }
-    return (int32_t)(((uint32_t)x + UINT32_C(0x80000000)) >> n)
-        - (int32_t)(UINT32_C(0x80000000) >> n);
+    return result;
 }
 
 /* (a - b) modulo 2^32, as a signed value (wrap-safe position difference). */
 static int32_t gpi_wrapdiff(uint32_t a, uint32_t b)
 {
     uint32_t diff = a - b;
-    if (diff <= UINT32_C(0x7FFFFFFF)) {
-        return (int32_t)diff;
+    int32_t result;
+    if (diff <= (uint32_t)0x7FFFFFFFUL) {
+        result = (int32_t)diff;
+    } else {
+        uint32_t inverted = ~diff;               /* 0 .. 2^31 - 1 */
+        int32_t complement = (int32_t)inverted;
+        result = -complement - 1;
     }
-    return -(int32_t)(~diff) - 1;
+    return result;
 }
 
 /* Clamp x to [-lim, lim]. */
 static int32_t gpi_clamp(int32_t x, int32_t lim)
 {
+    int32_t result = x;
     if (x > lim) {
-        return lim;
+        result = lim;
+    } else if (x < -lim) {
+        result = -lim;
+    } else {
+        /* inside the range: unchanged */
     }
-    if (x < -lim) {
-        return -lim;
-    }
-    return x;
+    return result;
 }
 
 void gpi_init(gpi_state_t *st, int32_t pos)
@@ -78,22 +90,22 @@ int16_t gpi_step_left(gpi_state_t *st, int32_t ref_q4, int32_t pos)
     y1 = (int16_t)gpi_asr(st->acc1 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
     y2 = (int16_t)gpi_asr(st->acc2 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
     d12 = (int16_t)(y1 - y2);
-    v = (int32_t)y2 * CLIMBGEN_LEFT_Y2_SCALE
-        + (int32_t)CLIMBGEN_LEFT_ALPHA * d12 * CLIMBGEN_LEFT_ALPHA_SCALE
-        + (int32_t)CLIMBGEN_LEFT_M0 * dy * CLIMBGEN_LEFT_M0_SCALE;
-    v += (int32_t)CLIMBGEN_LEFT_T0 * e * CLIMBGEN_LEFT_T0_SCALE;
+    v = ((int32_t)y2 * CLIMBGEN_LEFT_Y2_SCALE)
+        + (((int32_t)CLIMBGEN_LEFT_ALPHA * d12) * CLIMBGEN_LEFT_ALPHA_SCALE)
+        + (((int32_t)CLIMBGEN_LEFT_M0 * dy) * CLIMBGEN_LEFT_M0_SCALE);
+    v += ((int32_t)CLIMBGEN_LEFT_T0 * e) * CLIMBGEN_LEFT_T0_SCALE;
     u = (int16_t)gpi_clamp(gpi_asr(v + CLIMBGEN_LEFT_V_ROUND, CLIMBGEN_LEFT_V_SHIFT), GPI_CMD_ONE);
     u_w = (int16_t)gpi_asr(u, CLIMBGEN_LEFT_UW_SHIFT);
-    st->acc1 += (int32_t)CLIMBGEN_LEFT_LAM * (int16_t)(u_w - y1)
-        + (int32_t)CLIMBGEN_LEFT_G1 * dy * CLIMBGEN_LEFT_G1_SCALE;
-    st->acc2 += (int32_t)CLIMBGEN_LEFT_LAM * d12 + (int32_t)CLIMBGEN_LEFT_G2 * dy * CLIMBGEN_LEFT_G2_SCALE;
+    st->acc1 += ((int32_t)CLIMBGEN_LEFT_LAM * (int16_t)(u_w - y1))
+        + (((int32_t)CLIMBGEN_LEFT_G1 * dy) * CLIMBGEN_LEFT_G1_SCALE);
+    st->acc2 += ((int32_t)CLIMBGEN_LEFT_LAM * d12) + (((int32_t)CLIMBGEN_LEFT_G2 * dy) * CLIMBGEN_LEFT_G2_SCALE);
     return u;
 }
 
 void gpi_reset_left(gpi_state_t *st, int32_t pos, int16_t cmd)
 {
     int32_t acc = (int32_t)gpi_asr(gpi_clamp(cmd, GPI_CMD_ONE), CLIMBGEN_LEFT_UW_SHIFT)
-        * ((int32_t)1 << CLIMBGEN_LEFT_S);
+        * CLIMBGEN_LEFT_ACC_ONE;
     st->acc1 = acc;
     st->acc2 = acc;
     st->pos_prev = pos;
@@ -117,22 +129,22 @@ int16_t gpi_step_right(gpi_state_t *st, int32_t ref_q4, int32_t pos)
     y1 = (int16_t)gpi_asr(st->acc1 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
     y2 = (int16_t)gpi_asr(st->acc2 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
     d12 = (int16_t)(y1 - y2);
-    v = (int32_t)y2 * CLIMBGEN_RIGHT_Y2_SCALE
-        + (int32_t)CLIMBGEN_RIGHT_ALPHA * d12 * CLIMBGEN_RIGHT_ALPHA_SCALE
-        + (int32_t)CLIMBGEN_RIGHT_M0 * dy * CLIMBGEN_RIGHT_M0_SCALE;
-    v += (int32_t)CLIMBGEN_RIGHT_T0 * e * CLIMBGEN_RIGHT_T0_SCALE;
+    v = ((int32_t)y2 * CLIMBGEN_RIGHT_Y2_SCALE)
+        + (((int32_t)CLIMBGEN_RIGHT_ALPHA * d12) * CLIMBGEN_RIGHT_ALPHA_SCALE)
+        + (((int32_t)CLIMBGEN_RIGHT_M0 * dy) * CLIMBGEN_RIGHT_M0_SCALE);
+    v += ((int32_t)CLIMBGEN_RIGHT_T0 * e) * CLIMBGEN_RIGHT_T0_SCALE;
     u = (int16_t)gpi_clamp(gpi_asr(v + CLIMBGEN_RIGHT_V_ROUND, CLIMBGEN_RIGHT_V_SHIFT), GPI_CMD_ONE);
     u_w = (int16_t)gpi_asr(u, CLIMBGEN_RIGHT_UW_SHIFT);
-    st->acc1 += (int32_t)CLIMBGEN_RIGHT_LAM * (int16_t)(u_w - y1)
-        + (int32_t)CLIMBGEN_RIGHT_G1 * dy * CLIMBGEN_RIGHT_G1_SCALE;
-    st->acc2 += (int32_t)CLIMBGEN_RIGHT_LAM * d12 + (int32_t)CLIMBGEN_RIGHT_G2 * dy * CLIMBGEN_RIGHT_G2_SCALE;
+    st->acc1 += ((int32_t)CLIMBGEN_RIGHT_LAM * (int16_t)(u_w - y1))
+        + (((int32_t)CLIMBGEN_RIGHT_G1 * dy) * CLIMBGEN_RIGHT_G1_SCALE);
+    st->acc2 += ((int32_t)CLIMBGEN_RIGHT_LAM * d12) + (((int32_t)CLIMBGEN_RIGHT_G2 * dy) * CLIMBGEN_RIGHT_G2_SCALE);
     return u;
 }
 
 void gpi_reset_right(gpi_state_t *st, int32_t pos, int16_t cmd)
 {
     int32_t acc = (int32_t)gpi_asr(gpi_clamp(cmd, GPI_CMD_ONE), CLIMBGEN_RIGHT_UW_SHIFT)
-        * ((int32_t)1 << CLIMBGEN_RIGHT_S);
+        * CLIMBGEN_RIGHT_ACC_ONE;
     st->acc1 = acc;
     st->acc2 = acc;
     st->pos_prev = pos;

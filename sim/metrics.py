@@ -1,0 +1,47 @@
+"""Tracking metrics of a run, per axis (all in rad or PWM fraction).
+
+The error is the desired trajectory theta*(t) minus the true wheel angle of the plant: not the
+encoder count and not the feedforward-shaped reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .trace import AxisTrace, Trace
+
+
+def axis_metrics(a: AxisTrace, rad_per_count: float) -> dict[str, float]:
+    """max/rms/final error, command use, overshoot beyond each move's target, lowest position."""
+    s = a.arrays()
+    err = s["desired_rad"] - s["angle_rad"]
+    u = s["u"]
+    angle = s["angle_rad"]
+    targets = s["targets_rad"]
+    overshoot = 0.0
+    start = 0
+    prev_target = 0.0
+    for i in range(1, len(targets) + 1):
+        if i == len(targets) or targets[i] != targets[start]:
+            seg = angle[start:i]
+            target = targets[start]
+            direction = np.sign(target - prev_target)
+            if direction != 0 and seg.size:
+                overshoot = max(overshoot, float(np.max(direction * (seg - target))))
+            prev_target = target
+            start = i
+    return {
+        "max_abs_error_rad": float(np.max(np.abs(err))),
+        "rms_error_rad": float(np.sqrt(np.mean(err**2))),
+        "final_error_rad": float(err[-1]),
+        "max_abs_u": float(np.max(np.abs(u))),
+        "saturated_fraction": float(np.mean(np.abs(u) >= 1.0 - 1e-9)),
+        "overshoot_rad": max(0.0, overshoot),
+        "min_position_rad": float(np.min(angle)),
+        "max_abs_error_counts": float(np.max(np.abs(err)) / rad_per_count),
+    }
+
+
+def metrics(trace: Trace, rad_per_count: dict[str, float]) -> dict[str, dict[str, float]]:
+    """Metrics of every axis, keyed by axis name."""
+    return {n: axis_metrics(a, rad_per_count[n]) for n, a in trace.axes.items()}

@@ -1,0 +1,46 @@
+"""Plots in the paper's layout (Figures 7-9): position, control signal, error; a row per axis."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .trace import Trace  # noqa: E402
+
+
+def plot(trace: Trace, title: str, path: Path) -> None:
+    """Write a PNG: columns (a) reference and position, (b) control signal, (c) error."""
+    t = np.asarray(trace.t_s)
+    names = list(trace.axes)
+    fig, axs = plt.subplots(len(names), 3, figsize=(15, 3.4 * len(names)), squeeze=False)
+    for row, name in enumerate(names):
+        s = trace.axes[name].arrays()
+        a, b, c = axs[row]
+        a.plot(t, s["desired_rad"], "k--", lw=1.2, label="desired θ*")
+        if not np.allclose(s["reference_rad"], s["desired_rad"]):
+            a.plot(t, s["reference_rad"], color="0.6", lw=0.8, label="shaped reference")
+        a.plot(t, s["angle_rad"], "b", lw=1.2, label="wheel angle θ")
+        a.set_ylabel(f"{name}\nposition (rad)")
+        a.legend(loc="best", fontsize=8)
+        b.plot(t, s["u"], "r", lw=0.8)
+        b.axhline(1.0, color="0.7", lw=0.6)
+        b.axhline(-1.0, color="0.7", lw=0.6)
+        b.set_ylabel("control (PWM)")
+        c.plot(t, s["desired_rad"] - s["angle_rad"], "g", lw=0.8)
+        c.set_ylabel("error θ* − θ (rad)")
+        for ax in (a, b, c):
+            ax.grid(True, lw=0.3)
+    for ax, label in zip(axs[0], ("(a) reference and position", "(b) control signal",
+                                  "(c) error")):
+        ax.set_title(label)
+    for ax in axs[-1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

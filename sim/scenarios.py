@@ -1,0 +1,182 @@
+"""Co-simulation scenarios: the paper's experiments built in, user scenarios from TOML.
+
+A scenario is a list of moves per axis (target angle relative to the start, duration, dwell),
+a total duration, the plant's disturbances and parameter overrides, and whether the firmware's
+flatness feedforward is on.  Built in (section 5 of the paper):
+
+* ``case1-bezier``: 0 -> pi/3 in 0.3 s (Figure 7, Bezier);
+* ``case1-step``: a pi/3 step (Figure 7, step) — a one-tick move, whose polynomial is flat at both
+  ends, so the controller sees a pure step with no feedforward;
+* ``case2``: 0 -> pi/3 in 0.8 s (Figure 8);
+* ``case3``: three moves of pi/3 up and three down, 0.8 s each, back to 0 (Figure 9).
+
+Scenario file (TOML)::
+
+    name = "heavy-climb"          # optional, default: the file name
+    duration_s = 4.0              # simulated time, s (0 < d <= 3600)
+    feedforward = true            # optional, default true
+    [plant]                       # optional
+    disturbances = true           # friction, gravity, adhesion on/off
+    inclination_deg = 90          # wall inclination, 90 = vertical
+    heading_deg = 0               # 0 = climbing straight up
+    payload_kg = 0.5              # added to the robot mass
+    [[moves]]                     # in order; 'axis' limits a move to one axis
+    target_rad = 1.0472           # relative to the start position
+    duration_s = 0.8
+    dwell_s = 0.2
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from codegen.config import ConfigError
+
+STEP_RAD = math.pi / 3
+
+
+@dataclass(frozen=True)
+class Move:
+    """One move: to ``target_rad`` (relative to the start) in ``duration_s``, then dwell."""
+
+    target_rad: float
+    duration_s: float
+    dwell_s: float = 0.0
+    axis: str | None = None
+
+
+@dataclass(frozen=True)
+class PlantSetup:
+    """Disturbances and parameter overrides of the plant for one scenario."""
+
+    disturbances: bool = True
+    inclination_deg: float = 90.0
+    heading_deg: float = 0.0
+    payload_kg: float = 0.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete co-simulation experiment."""
+
+    name: str
+    description: str
+    duration_s: float
+    moves: tuple[Move, ...]
+    feedforward: bool = True
+    plant: PlantSetup = field(default_factory=PlantSetup)
+
+    def moves_for(self, axis: str) -> tuple[Move, ...]:
+        """The moves that apply to ``axis``."""
+        return tuple(m for m in self.moves if m.axis in (None, axis))
+
+
+def _case3() -> tuple[Move, ...]:
+    up = [Move(STEP_RAD * (i + 1), 0.8, 0.4) for i in range(3)]
+    down = [Move(STEP_RAD * (2 - i), 0.8, 0.4) for i in range(3)]
+    return tuple(up + down)
+
+
+BUILTIN: dict[str, Scenario] = {
+    "case1-bezier": Scenario("case1-bezier", "0 -> pi/3 in 0.3 s (paper Figure 7, Bezier)",
+                             1.0, (Move(STEP_RAD, 0.3, 0.0),)),
+    "case1-step": Scenario("case1-step", "a pi/3 step (paper Figure 7, step input)",
+                           1.0, (Move(STEP_RAD, 0.001, 0.0),)),
+    "case2": Scenario("case2", "0 -> pi/3 in 0.8 s (paper Figure 8)",
+                      1.5, (Move(STEP_RAD, 0.8, 0.0),)),
+    "case3": Scenario("case3", "three moves of pi/3 up, three down, 0.8 s each (Figure 9)",
+                      7.8, _case3()),
+}
+
+
+def _num(raw: Any, name: str, source: str, lo: float | None = None,
+         hi: float | None = None, lo_open: bool = False) -> float:
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw):
+        raise ConfigError(name, raw, "must be a finite number", source)
+    v = float(raw)
+    if lo is not None and (v <= lo if lo_open else v < lo):
+        raise ConfigError(name, raw, f"must be {'>' if lo_open else '>='} {lo:g}", source)
+    if hi is not None and v > hi:
+        raise ConfigError(name, raw, f"must be <= {hi:g}", source)
+    return v
+
+
+def _known(table: Mapping[str, Any], keys: tuple[str, ...], prefix: str, source: str) -> None:
+    for key in table:
+        if key not in keys:
+            raise ConfigError(f"{prefix}{key}", table[key],
+                              f"unknown key (known: {', '.join(keys)})", source)
+
+
+def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Scenario:
+    """Validate parsed TOML into a Scenario."""
+    _known(data, ("name", "description", "duration_s", "feedforward", "plant", "moves"), "",
+           source)
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name:
+        raise ConfigError("name", name, "must be a non-empty string", source)
+    if "duration_s" not in data:
+        raise ConfigError("duration_s", None, "required key is missing", source)
+    duration = _num(data["duration_s"], "duration_s", source, 0.0, 3600.0, lo_open=True)
+    ff = data.get("feedforward", True)
+    if not isinstance(ff, bool):
+        raise ConfigError("feedforward", ff, "must be true or false", source)
+    pt = data.get("plant", {})
+    if not isinstance(pt, Mapping):
+        raise ConfigError("plant", pt, "must be a table", source)
+    _known(pt, ("disturbances", "inclination_deg", "heading_deg", "payload_kg"), "plant.",
+           source)
+    dist = pt.get("disturbances", True)
+    if not isinstance(dist, bool):
+        raise ConfigError("plant.disturbances", dist, "must be true or false", source)
+    plant = PlantSetup(
+        disturbances=dist,
+        inclination_deg=_num(pt.get("inclination_deg", 90.0), "plant.inclination_deg", source,
+                             0.0, 90.0),
+        heading_deg=_num(pt.get("heading_deg", 0.0), "plant.heading_deg", source, -360.0, 360.0),
+        payload_kg=_num(pt.get("payload_kg", 0.0), "plant.payload_kg", source, 0.0, 20.0),
+    )
+    raw_moves = data.get("moves", [])
+    if not isinstance(raw_moves, list) or not raw_moves:
+        raise ConfigError("moves", raw_moves, "at least one [[moves]] table is required", source)
+    moves = []
+    for i, m in enumerate(raw_moves):
+        prefix = f"moves[{i}]."
+        if not isinstance(m, Mapping):
+            raise ConfigError(f"moves[{i}]", m, "must be a table", source)
+        _known(m, ("target_rad", "duration_s", "dwell_s", "axis"), prefix, source)
+        for key in ("target_rad", "duration_s"):
+            if key not in m:
+                raise ConfigError(prefix + key, None, "required key is missing", source)
+        axis = m.get("axis")
+        if axis is not None and not isinstance(axis, str):
+            raise ConfigError(prefix + "axis", axis, "must be an axis name", source)
+        moves.append(Move(
+            target_rad=_num(m["target_rad"], prefix + "target_rad", source, -5000.0, 5000.0),
+            duration_s=_num(m["duration_s"], prefix + "duration_s", source, 0.0, 60.0,
+                            lo_open=True),
+            dwell_s=_num(m.get("dwell_s", 0.0), prefix + "dwell_s", source, 0.0, 3600.0),
+            axis=axis))
+    return Scenario(name=name, description=str(data.get("description", source)),
+                    duration_s=duration, moves=tuple(moves), feedforward=ff, plant=plant)
+
+
+def load(name_or_path: str) -> Scenario:
+    """A built-in scenario by name, or a scenario TOML file."""
+    if name_or_path in BUILTIN:
+        return BUILTIN[name_or_path]
+    path = Path(name_or_path)
+    if not path.exists():
+        raise ConfigError("--scenario", name_or_path,
+                          f"neither a built-in scenario ({', '.join(BUILTIN)}) nor a file")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError("--scenario", name_or_path, f"cannot be read ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("--scenario", name_or_path, f"malformed TOML: {exc}") from None
+    return from_mapping(data, str(path), path.stem)
