@@ -12,6 +12,7 @@ import math
 from typing import Any
 
 from . import __version__, analysis, design, discrete, fixedpoint
+from .firmware_data import firmware_data
 from .config import AxisSpec, RobotSpec
 
 FORMAT_VERSION = 1
@@ -119,4 +120,5 @@ def build(spec: RobotSpec) -> dict[str, Any]:
         },
         "axis_order": [ax.name for ax in spec.axes],
         "axes": {ax.name: axis_data(ax, spec) for ax in spec.axes},
+        "firmware": firmware_data(spec),
     }

@@ -17,6 +17,8 @@ from typing import Any, Callable
 
 import jinja2
 
+from .firmware_data import MEMORY_SCRIPTS
+
 HASH_TAG = "climbgen-body-sha256"
 HASH_RE = re.compile(HASH_TAG + r": ([0-9a-f]{64})")
 
@@ -25,8 +27,38 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
     ("climbgen_config.h.j2", "climbgen_config.h", "c"),
     ("gpi_controller.h.j2", "gpi_controller.h", "c"),
     ("gpi_controller.c.j2", "gpi_controller.c", "c"),
+    ("hal.h.j2", "hal.h", "c"),
+    ("encoder.h.j2", "encoder.h", "c"),
+    ("encoder.c.j2", "encoder.c", "c"),
+    ("l298n.h.j2", "l298n.h", "c"),
+    ("l298n.c.j2", "l298n.c", "c"),
+    ("climbgen.h.j2", "climbgen.h", "c"),
+    ("climbgen.c.j2", "climbgen.c", "c"),
+    ("Makefile.j2", "Makefile", "hash"),
+    ("ports/host/README.md.j2", "ports/host/README.md", "md"),
+    ("ports/host/host_port.h.j2", "ports/host/host_port.h", "c"),
+    ("ports/host/hal_host.c.j2", "ports/host/hal_host.c", "c"),
+    ("ports/host/main.c.j2", "ports/host/main.c", "c"),
+    ("ports/avr/README.md.j2", "ports/avr/README.md", "md"),
+    ("ports/avr/library.properties.j2", "ports/avr/library.properties", "hash"),
+    ("ports/avr/main.c.j2", "ports/avr/main.c", "c"),
+    ("ports/avr/src/avr_port.h.j2", "ports/avr/src/avr_port.h", "c"),
+    ("ports/avr/src/hal_avr.c.j2", "ports/avr/src/hal_avr.c", "c"),
+    ("ports/avr/examples/climbgen_move/climbgen_move.ino.j2",
+     "ports/avr/examples/climbgen_move/climbgen_move.ino", "c"),
+    ("ports/cortex-m/README.md.j2", "ports/cortex-m/README.md", "md"),
+    ("ports/cortex-m/stm32.h.j2", "ports/cortex-m/stm32.h", "c"),
+    ("ports/cortex-m/stm32_port.h.j2", "ports/cortex-m/stm32_port.h", "c"),
+    ("ports/cortex-m/hal_stm32.c.j2", "ports/cortex-m/hal_stm32.c", "c"),
+    ("ports/cortex-m/startup.c.j2", "ports/cortex-m/startup.c", "c"),
+    ("ports/cortex-m/main.c.j2", "ports/cortex-m/main.c", "c"),
+    ("ports/cortex-m/sections.ld.j2", "ports/cortex-m/sections.ld", "c"),
+    *(("ports/cortex-m/memory.ld.j2", path, "c") for path in MEMORY_SCRIPTS),
     ("REPORT.md.j2", "REPORT.md", "md"),
 )
+#: Directories that get their own copy of every top-level C source and header (the Arduino
+#: library in ports/avr must be self-contained: the IDE compiles only what is under src/).
+MIRROR_DIRS: tuple[str, ...] = ("ports/avr/src",)
 
 
 def template_dir() -> Path:
@@ -150,6 +182,10 @@ def render(data: dict[str, Any],
     for template, path, style in (*TEMPLATES, *extra):
         body = env.get_template(template).render(d=data, path=path)
         out[path] = with_banner(path, style, body, data)
+        if "/" not in path and path.endswith((".c", ".h")):
+            for mirror in MIRROR_DIRS:
+                copy = f"{mirror}/{path}"
+                out[copy] = with_banner(copy, style, body, data)
     out["design.json"] = design_json(data)
     return dict(sorted(out.items()))
 
