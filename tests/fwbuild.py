@@ -1,0 +1,227 @@
+"""Shared helpers of the firmware tests: generate a tree into a scratch directory and build it.
+
+Until the trajectory module is merged (templates/trajectory.{h,c}.j2, from another branch), the
+tree has no trajectory.c: :func:`generate` then writes :data:`STUB_TRAJECTORY_H` /
+:data:`STUB_TRAJECTORY_C`, a minimal private implementation of the agreed API (a linear ramp,
+no feedforward), into the scratch tree only.  Once the real module is generated, it is used.
+Everything is written below the directory the caller passes (a pytest tmp_path).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+from codegen import config, output, pipeline, render
+
+ROOT = Path(__file__).resolve().parent.parent
+WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",
+        "-Wshadow", "-Wdouble-promotion", "-Werror"]
+
+STUB_TRAJECTORY_H = r"""
+#ifndef TRAJECTORY_H
+#define TRAJECTORY_H
+/* TEST STAND-IN for the trajectory module (linear ramp, 4-entry queue). */
+#include <stdint.h>
+#include "climbgen_config.h"
+typedef struct { int32_t target; uint32_t duration; uint32_t dwell; } traj_move_t;
+typedef struct {
+    traj_move_t q[4];
+    uint8_t head;
+    uint8_t n;
+    uint8_t active;
+    int32_t from;
+    int32_t hold;
+    uint32_t t;
+} traj_state_t;
+typedef struct { uint8_t unused; } traj_cfg_t;
+extern const traj_cfg_t traj_cfg[CLIMBGEN_NUM_AXES];
+void traj_init(traj_state_t *st, int32_t pos_counts);
+uint8_t traj_push(traj_state_t *st, int32_t target_counts, uint32_t duration_ticks,
+                  uint32_t dwell_ticks);
+int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4);
+uint8_t traj_idle(const traj_state_t *st);
+#endif
+"""
+
+STUB_TRAJECTORY_C = r"""
+/* TEST STAND-IN for the trajectory module: ref = from + (target - from) t / duration. */
+#include "trajectory.h"
+const traj_cfg_t traj_cfg[CLIMBGEN_NUM_AXES] = { { 0U } };
+void traj_init(traj_state_t *st, int32_t pos_counts)
+{
+    st->head = 0U; st->n = 0U; st->active = 0U; st->from = pos_counts; st->hold = pos_counts;
+    st->t = 0U;
+}
+uint8_t traj_push(traj_state_t *st, int32_t target_counts, uint32_t duration_ticks,
+                  uint32_t dwell_ticks)
+{
+    traj_move_t *m;
+    if (st->n >= 4U || duration_ticks == 0U || duration_ticks > 1000000UL) {
+        return 0U;
+    }
+    m = &st->q[((unsigned)st->head + (unsigned)st->n) & 3U];
+    m->target = target_counts; m->duration = duration_ticks; m->dwell = dwell_ticks;
+    st->n++;
+    return 1U;
+}
+int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
+{
+    int64_t pos = st->hold;
+    (void)cfg;
+    if (st->active == 0U && st->n > 0U) {
+        st->active = 1U; st->t = 0U; st->from = st->hold;
+    }
+    if (st->active != 0U) {
+        const traj_move_t *m = &st->q[st->head];
+        st->t++;
+        if (st->t >= m->duration + m->dwell) {
+            st->hold = m->target; pos = m->target; st->active = 0U;
+            st->head = (uint8_t)(((unsigned)st->head + 1U) & 3U); st->n--;
+        } else if (st->t >= m->duration) {
+            pos = m->target;
+        } else {
+            pos = (int64_t)st->from + ((int64_t)m->target - st->from) * (int64_t)st->t
+                / (int64_t)m->duration;
+        }
+    }
+    *desired_q4 = (int32_t)(pos * 16);
+    return *desired_q4;
+}
+uint8_t traj_idle(const traj_state_t *st)
+{
+    return (uint8_t)(st->active == 0U && st->n == 0U);
+}
+"""
+
+
+def design(spec: config.RobotSpec | None = None) -> dict[str, Any]:
+    """The render input of ``spec`` (default: the paper's robot, pole -50)."""
+    return pipeline.build(spec or config.paper_robot())
+
+
+def generate(out: Path, data: dict[str, Any] | None = None) -> tuple[dict[str, Any], bool]:
+    """Render ``data`` into ``out``; returns (data, stub_used)."""
+    data = data if data is not None else design()
+    files = render.render(data)
+    output.write_tree(out, files)
+    stub = "trajectory.c" not in files
+    if stub:
+        for where in (out, out / "ports" / "avr" / "src"):
+            (where / "trajectory.h").write_text(STUB_TRAJECTORY_H)
+            (where / "trajectory.c").write_text(STUB_TRAJECTORY_C)
+    return data, stub
+
+
+def run(cmd: list[str], cwd: Path | None = None, timeout: float = 120) -> str:
+    """Run a command; on failure raise with its full output."""
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    if proc.returncode != 0:
+        raise AssertionError(f"{' '.join(map(str, cmd))} failed ({proc.returncode}):\n"
+                             f"{proc.stdout}\n{proc.stderr}")
+    return proc.stdout
+
+
+def shared_lib(tree: Path, extra_c: str = "", name: str = "libtest.so",
+               extra_flags: tuple[str, ...] = ()) -> ctypes.CDLL:
+    """Build the core sources + host port (+ ``extra_c``, a test shim) into a loadable library."""
+    srcs = [tree / s for s in json.loads((tree / "design.json").read_text())["firmware"][
+        "core_sources"]] + [tree / "ports" / "host" / "hal_host.c"]
+    if extra_c:
+        shim = tree / f"{name}.shim.c"
+        shim.write_text(extra_c)
+        srcs.append(shim)
+    lib = tree / name
+    run(["gcc", *WARN, "-O2", "-fPIC", "-shared", *extra_flags, f"-I{tree}",
+         f"-I{tree / 'ports' / 'host'}", "-o", str(lib), *map(str, srcs)])
+    return ctypes.CDLL(str(lib))
+
+
+def have(tool: str) -> bool:
+    """Is ``tool`` on PATH?"""
+    return shutil.which(tool) is not None
+
+
+UBSAN = ("-fsanitize=undefined", "-fno-sanitize-recover=all")
+_TREES: dict[str, tuple[Path, dict[str, Any], bool]] = {}
+
+
+def cached_tree(factory: Any, key: str = "default",
+                data: dict[str, Any] | None = None) -> tuple[Path, dict[str, Any], bool]:
+    """A generated tree per ``key``, once per test session (``factory``: tmp_path_factory)."""
+    if key not in _TREES:
+        tree = factory.mktemp(f"fw-{key}") / "firmware"
+        data, stub = generate(tree, data)
+        _TREES[key] = (tree, data, stub)
+    return _TREES[key]
+
+
+# ---- ctypes mirrors of the generated structs (host ABI) ----
+
+class EncCfg(ctypes.Structure):
+    """enc_cfg_t"""
+    _fields_ = [("counts_per_rev", ctypes.c_int32), ("invert", ctypes.c_uint8)]
+
+
+class EncState(ctypes.Structure):
+    """enc_state_t"""
+    _fields_ = [("pos", ctypes.c_uint32), ("last_raw", ctypes.c_uint16)]
+
+
+class EncQuad(ctypes.Structure):
+    """enc_quad_t"""
+    _fields_ = [("count", ctypes.c_uint16), ("errors", ctypes.c_uint16), ("ab", ctypes.c_uint8)]
+
+
+class L298nCfg(ctypes.Structure):
+    """l298n_cfg_t"""
+    _fields_ = [("pwm_top", ctypes.c_uint16), ("min_compare", ctypes.c_uint16),
+                ("zero_brake", ctypes.c_uint8), ("invert", ctypes.c_uint8)]
+
+
+class L298nOut(ctypes.Structure):
+    """l298n_out_t"""
+    _fields_ = [("compare", ctypes.c_uint16), ("in1", ctypes.c_uint8), ("in2", ctypes.c_uint8),
+                ("enable", ctypes.c_uint8)]
+
+
+def declare(lib: ctypes.CDLL) -> ctypes.CDLL:
+    """Set the ctypes signatures of the generated modules and the host port API."""
+    c = ctypes
+    u8, u16, u32, i16, i32 = c.c_uint8, c.c_uint16, c.c_uint32, c.c_int16, c.c_int32
+    sigs: dict[str, tuple[Any, list[Any]]] = {
+        "enc_init": (None, [c.POINTER(EncState), u16, i32]),
+        "enc_update": (i32, [c.POINTER(EncCfg), c.POINTER(EncState), u16]),
+        "enc_position": (i32, [c.POINTER(EncState)]),
+        "enc_quad_init": (None, [c.POINTER(EncQuad), u8, u8]),
+        "enc_isr_feed": (None, [c.POINTER(EncQuad), u8, u8]),
+        "l298n_map": (None, [c.POINTER(L298nCfg), i16, c.POINTER(L298nOut)]),
+        "l298n_brake": (None, [c.POINTER(L298nCfg), c.POINTER(L298nOut)]),
+        "host_hal_reset": (None, []), "host_init": (None, []), "host_tick": (None, []),
+        "host_run": (None, [u32]),
+        "host_move": (u8, [u8, i32, u32, u32]), "host_idle": (u8, [u8]),
+        "host_set_counter": (None, [u8, u16]), "host_counter": (u16, [u8]),
+        "host_quad_init": (None, [u8, u8, u8]), "host_feed_ab": (None, [u8, u8, u8]),
+        "host_encoder_errors": (u16, [u8]),
+        "host_compare": (u16, [u8]), "host_in1": (u8, [u8]), "host_in2": (u8, [u8]),
+        "host_enable": (u8, [u8]), "host_writes": (u32, []),
+        "host_position": (i32, [u8]), "host_reference_q4": (i32, [u8]),
+        "host_desired_q4": (i32, [u8]), "host_command_q14": (i16, [u8]),
+        "host_ticks": (u32, []), "host_num_axes": (u8, []), "host_pwm_top": (u16, []),
+        "host_ts_us": (u32, []), "host_counts_per_rev": (i32, [u8]),
+        "host_format_version": (u16, []),
+    }
+    for name, (res, args) in sigs.items():
+        fn = getattr(lib, name)
+        fn.restype = res
+        fn.argtypes = args
+    return lib
+
+
+def table(lib: ctypes.CDLL, name: str, struct: type, n: int) -> list[Any]:
+    """A generated const table (``extern const T name[n]``) read from the library."""
+    return list((struct * n).in_dll(lib, name))

@@ -1,0 +1,233 @@
+"""Control tick (climbgen.c) through the host port, bit-exact against Python models.
+
+Per tick and axis the C must give: position = the encoder model of the counters, reference and
+desired = what the trajectory module returns for the same pushes (a shadow instance of it, run
+beside the tick in the same library), command = codegen.model.GpiModel of (reference, position),
+outputs = the L298N model of the command.  The trajectory itself is not modelled here, so the
+test holds for the real module as well as for the test stand-in.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from typing import Any
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from codegen import config, pipeline
+from codegen.fixedpoint import FixedPointPlan, Term
+from codegen.model import GpiModel
+
+import fwbuild
+from test_encoder import M16, wrap32
+from test_l298n import model as l298n_model
+
+SHADOW = r"""
+#include "trajectory.h"
+/* A second trajectory instance per axis, fed the same pushes as the tick's (test only). */
+static traj_state_t shadow[CLIMBGEN_NUM_AXES];
+void shadow_init(uint8_t i, int32_t pos) { traj_init(&shadow[i], pos); }
+uint8_t shadow_push(uint8_t i, int32_t target, uint32_t duration, uint32_t dwell)
+{
+    return traj_push(&shadow[i], target, duration, dwell);
+}
+int32_t shadow_step(uint8_t i, int32_t *desired) { return traj_step(&traj_cfg[i], &shadow[i], desired); }
+uint8_t shadow_idle(uint8_t i) { return traj_idle(&shadow[i]); }
+"""
+
+
+def plan_of(axis: dict[str, Any]) -> FixedPointPlan:
+    """The FixedPointPlan of one axis, from its design data."""
+    f = axis["fixed_point"]
+
+    def term(key: str) -> Term:
+        return Term(f[key]["coef"], f[key]["k"])
+
+    return FixedPointPlan(q_w=f["q_w"], s=f["s"], q_v=f["q_v"], e_max=f["e_max"],
+                          dy_max=f["dy_max"], lam=f["lam"], gamma1=term("gamma1"),
+                          gamma2=term("gamma2"), alpha=term("alpha"), m0=term("m0"),
+                          t0=term("t0"), e_clamp_transparent=f["e_clamp_transparent"],
+                          bounds=dict(axis["bounds"]))
+
+
+class Harness:
+    """The C library and the models side by side."""
+
+    def __init__(self, lib: ctypes.CDLL, data: dict[str, Any]) -> None:
+        self.lib = lib
+        self.data = data
+        self.names = data["axis_order"]
+        self.n = len(self.names)
+        fw = data["firmware"]
+        self.top = data["pwm_top"]
+        self.lo = fw["min_compare"]
+        self.brake = bool(fw["zero_brake"])
+        self.invert_motor = [bool(a["invert_motor"]) for a in fw["axes"]]
+        self.invert_enc = [bool(a["invert_encoder"]) for a in fw["axes"]]
+
+    def start(self, counters: list[int]) -> None:
+        lib = self.lib
+        lib.host_hal_reset()
+        for i, c in enumerate(counters):
+            lib.host_set_counter(i, c)
+        lib.host_init()
+        self.raw = list(counters)
+        self.pos = [0] * self.n
+        self.gpi = [GpiModel(plan_of(self.data["axes"][name]), 0) for name in self.names]
+        for i in range(self.n):
+            lib.shadow_init(i, 0)
+
+    def move(self, i: int, target: int, duration: int, dwell: int) -> None:
+        got = self.lib.host_move(i, target, duration, dwell)
+        assert got == self.lib.shadow_push(i, target, duration, dwell)
+
+    def tick(self, counters: list[int]) -> None:
+        lib = self.lib
+        for i, c in enumerate(counters):
+            lib.host_set_counter(i, c)
+        writes = lib.host_writes()
+        lib.host_tick()
+        assert lib.host_writes() == writes + 3 * self.n          # dir, pwm, enable per axis
+        for i, c in enumerate(counters):
+            step = (c - self.raw[i]) & M16
+            self.raw[i] = c
+            if self.invert_enc[i]:
+                step = (-step) & M16
+            self.pos[i] = wrap32(self.pos[i] + (step - 0x10000 if step & 0x8000 else step))
+            desired = ctypes.c_int32()
+            ref = lib.shadow_step(i, ctypes.byref(desired))
+            cmd = self.gpi[i].step(ref, self.pos[i])
+            assert lib.host_position(i) == self.pos[i]
+            assert lib.host_reference_q4(i) == ref
+            assert lib.host_desired_q4(i) == desired.value
+            assert lib.host_command_q14(i) == cmd
+            assert (lib.host_compare(i), lib.host_in1(i), lib.host_in2(i), lib.host_enable(i)) \
+                == l298n_model(cmd, self.top, self.lo, self.brake, self.invert_motor[i])
+            assert lib.host_idle(i) == lib.shadow_idle(i)
+
+
+def _lib(tree: Any, name: str) -> ctypes.CDLL:
+    lib = fwbuild.declare(fwbuild.shared_lib(tree, SHADOW, name=name, extra_flags=fwbuild.UBSAN))
+    lib.shadow_step.restype = ctypes.c_int32
+    lib.shadow_step.argtypes = [ctypes.c_uint8, ctypes.POINTER(ctypes.c_int32)]
+    lib.shadow_push.restype = ctypes.c_uint8
+    lib.shadow_push.argtypes = [ctypes.c_uint8, ctypes.c_int32, ctypes.c_uint32, ctypes.c_uint32]
+    lib.shadow_init.argtypes = [ctypes.c_uint8, ctypes.c_int32]
+    lib.shadow_idle.restype = ctypes.c_uint8
+    lib.shadow_idle.argtypes = [ctypes.c_uint8]
+    return lib
+
+
+@pytest.fixture(scope="module")
+def harness(tmp_path_factory: pytest.TempPathFactory) -> Harness:
+    tree, data, _ = fwbuild.cached_tree(tmp_path_factory)
+    return Harness(_lib(tree, "libtick.so"), data)
+
+
+@pytest.fixture(scope="module")
+def coast(tmp_path_factory: pytest.TempPathFactory) -> Harness:
+    """zero_command = coast, min_duty 0.06, right motor and encoder inverted."""
+    spec = config.from_mapping({"zero_command": "coast", "min_duty": 0.06, "axes": {
+        "left": {"A": 159.0, "B": 11.0, "counts_per_rev": 1200},
+        "right": {"A": 260.0, "B": 13.0, "counts_per_rev": 1200, "invert_motor": True,
+                  "invert_encoder": True}}})
+    tree, data, _ = fwbuild.cached_tree(tmp_path_factory, "tick-coast", pipeline.build(spec))
+    return Harness(_lib(tree, "libtickc.so"), data)
+
+
+def test_init_reads_encoders_holds_and_brakes(harness: Harness, coast: Harness) -> None:
+    for h in (harness, coast):
+        h.start([65000, 123])
+        lib = h.lib
+        for i in range(h.n):
+            assert (lib.host_compare(i), lib.host_in1(i), lib.host_in2(i),
+                    lib.host_enable(i)) == (h.top, 0, 0, 1)     # braked and enabled
+            assert lib.host_position(i) == 0 and lib.host_command_q14(i) == 0
+            assert lib.host_idle(i) == 1
+        assert lib.host_writes() == 3 * h.n and lib.host_ticks() == 0
+        h.tick([65000, 123])                                   # at rest: command 0
+        for i in range(h.n):
+            assert lib.host_command_q14(i) == 0 and lib.host_reference_q4(i) == 0
+        # a zero command brakes with zero_command = brake, coasts with coast
+        assert harness is not h or lib.host_enable(0) == 1
+        assert coast is not h or lib.host_enable(0) == 0
+        assert lib.host_ticks() == 1
+
+
+def test_out_of_range_axis(harness: Harness) -> None:
+    lib = harness.lib
+    harness.start([0, 0])
+    n = harness.n
+    assert lib.host_move(n, 100, 100, 0) == 0 and lib.host_move(255, 100, 100, 0) == 0
+    for get in (lib.host_position, lib.host_reference_q4, lib.host_desired_q4,
+                lib.host_command_q14, lib.host_idle, lib.host_compare):
+        assert get(n) == 0
+    assert lib.host_num_axes() == n and lib.host_pwm_top() == harness.top
+    assert lib.host_ts_us() == 1000 and lib.host_counts_per_rev(0) == 1200
+    assert lib.host_format_version() == harness.data["format_version"]
+
+
+def test_queue_rejections_are_passed_through(harness: Harness) -> None:
+    harness.start([0, 0])
+    results = [harness.lib.host_move(0, 100 * k, 50, 0) for k in range(80)]
+    assert results[0] == 1 and results[-1] == 0          # the queue fills up
+    harness.start([0, 0])
+    for k in range(80):
+        harness.move(0, 100 * k, 50, 0)                  # same answers as the shadow
+
+
+def _plant_run(h: Harness, ticks: int, moves: dict[int, list[tuple[int, int, int, int]]],
+               counters: list[int]) -> None:
+    """Closed loop with an integer toy wheel per axis (the C sees only counter values).
+
+    A motor or encoder configured as inverted is wired backwards in the toy too, so the loop is
+    stable in every configuration.
+    """
+    h.start(counters)
+    motor = [-1 if inv else 1 for inv in h.invert_motor]
+    enc = [-1 if inv else 1 for inv in h.invert_enc]
+    speed = [0] * h.n
+    pos_q8 = [(enc[i] * c) << 8 for i, c in enumerate(counters)]
+    for t in range(ticks):
+        for (i, target, duration, dwell) in moves.get(t, []):
+            h.move(i, target, duration, dwell)
+        for i in range(h.n):
+            c, in1, in2, en = (h.lib.host_compare(i), h.lib.host_in1(i), h.lib.host_in2(i),
+                               h.lib.host_enable(i))
+            duty = 0 if not en or in1 == in2 else (c if in1 else -c)
+            speed[i] += (motor[i] * duty * 2000 // h.top - speed[i]) // 64
+            pos_q8[i] += speed[i]
+        h.tick([(enc[i] * (p >> 8)) & M16 for i, p in enumerate(pos_q8)])
+
+
+def test_closed_loop_bit_exact_long_run(harness: Harness, coast: Harness) -> None:
+    """3000 ticks, feasible and saturating moves, counters starting near the wrap."""
+    moves = {0: [(0, 1200, 600, 100), (1, -2400, 900, 0)], 5: [(0, -600, 40, 200)],
+             1500: [(1, 5000, 300, 10), (0, 70000, 1000, 0)]}
+    for h in (harness, coast):
+        _plant_run(h, 3000, moves, [65530, 3])
+        assert abs(h.lib.host_position(1) - 5000) < 50     # the loop settles on the target
+        assert abs(h.lib.host_command_q14(0)) == 1 << 14   # the fast one saturates
+
+
+@settings(max_examples=25, deadline=None)
+@given(counters=st.tuples(st.integers(0, M16), st.integers(0, M16)),
+       steps=st.lists(st.tuples(st.integers(-3000, 3000), st.integers(-3000, 3000)),
+                      min_size=1, max_size=150),
+       moves=st.lists(st.tuples(st.integers(0, 149), st.integers(0, 1),
+                                st.integers(-2**31, 2**31 - 1), st.integers(0, 400),
+                                st.integers(0, 50)), max_size=6))
+def test_tick_bit_exact_any_inputs(harness: Harness, counters: tuple[int, int],
+                                   steps: list[tuple[int, int]],
+                                   moves: list[tuple[int, int, int, int, int]]) -> None:
+    """Arbitrary counter jumps (far beyond the speed clamp) and arbitrary move requests."""
+    harness.start(list(counters))
+    raw = list(counters)
+    for t, step in enumerate(steps):
+        for (when, axis, target, duration, dwell) in moves:
+            if when == t:
+                harness.move(axis, target, duration, dwell)
+        raw = [(r + s) & M16 for r, s in zip(raw, step)]
+        harness.tick(raw)
