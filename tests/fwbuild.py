@@ -2,8 +2,8 @@
 
 Until the trajectory module is merged (templates/trajectory.{h,c}.j2, from another branch), the
 tree has no trajectory.c: :func:`generate` then writes :data:`STUB_TRAJECTORY_H` /
-:data:`STUB_TRAJECTORY_C`, a minimal private implementation of the agreed API (a linear ramp,
-no feedforward), into the scratch tree only.  Once the real module is generated, it is used.
+:data:`STUB_TRAJECTORY_C`, a minimal private implementation of the agreed API (a linear ramp with a
+crude lead, so that the reference differs from the desired position), into the scratch tree only.  Once the real module is generated, it is used.
 Everything is written below the directory the caller passes (a pytest tmp_path).
 """
 
@@ -25,7 +25,7 @@ WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-co
 STUB_TRAJECTORY_H = r"""
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
-/* TEST STAND-IN for the trajectory module (linear ramp, 4-entry queue). */
+/* TEST STAND-IN for the trajectory module (linear ramp, 4-entry queue, crude lead). */
 #include <stdint.h>
 #include "climbgen_config.h"
 typedef struct { int32_t target; uint32_t duration; uint32_t dwell; } traj_move_t;
@@ -36,6 +36,7 @@ typedef struct {
     uint8_t active;
     int32_t from;
     int32_t hold;
+    int32_t last_q4;
     uint32_t t;
 } traj_state_t;
 typedef struct { uint8_t unused; } traj_cfg_t;
@@ -49,13 +50,14 @@ uint8_t traj_idle(const traj_state_t *st);
 """
 
 STUB_TRAJECTORY_C = r"""
-/* TEST STAND-IN for the trajectory module: ref = from + (target - from) t / duration. */
+/* TEST STAND-IN for the trajectory module: desired = from + (target - from) t / duration,
+ * reference = desired + 20 (desired - previous desired), so that reference != desired. */
 #include "trajectory.h"
 const traj_cfg_t traj_cfg[CLIMBGEN_NUM_AXES] = { { 0U } };
 void traj_init(traj_state_t *st, int32_t pos_counts)
 {
     st->head = 0U; st->n = 0U; st->active = 0U; st->from = pos_counts; st->hold = pos_counts;
-    st->t = 0U;
+    st->t = 0U; st->last_q4 = pos_counts * 16;
 }
 uint8_t traj_push(traj_state_t *st, int32_t target_counts, uint32_t duration_ticks,
                   uint32_t dwell_ticks)
@@ -90,7 +92,9 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
         }
     }
     *desired_q4 = (int32_t)(pos * 16);
-    return *desired_q4;
+    pos = (int64_t)*desired_q4 + 20 * ((int64_t)*desired_q4 - st->last_q4);
+    st->last_q4 = *desired_q4;
+    return (int32_t)pos;
 }
 uint8_t traj_idle(const traj_state_t *st)
 {
