@@ -3,7 +3,7 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: 9a6268ba5f0c5de51e157e14eb53385136420a020fc6b29c89c0971c1464ac93
+# climbgen-body-sha256: 63eaca9da3f9f8d82c2a585da5699396c8c6ffdeb2d923959cd266696f67c765
 # Build the generated firmware.  Targets:
 #   make host        build/host/libclimbgen.so (the co-simulation loads it) + build/host/example
 #   make avr         build/avr/climbgen.elf/.hex (ATmega328P, Arduino Uno)
@@ -50,7 +50,7 @@ all: host avr cortex-m
 # ---- host ----
 host: $(BUILD)/host/libclimbgen.so $(BUILD)/host/example
 
-$(BUILD)/host/libclimbgen.so: $(CORE_SRC) $(CORE_HDR) hal.h ports/host/hal_host.c ports/host/host_port.h
+$(BUILD)/host/libclimbgen.so: $(CORE_SRC) $(CORE_HDR) ports/host/hal_host.c ports/host/host_port.h
 	@mkdir -p $(@D)
 	$(HOST_CC) $(WARN) $(HOST_CFLAGS) -fPIC -shared -o $@ $(CORE_SRC) ports/host/hal_host.c
 

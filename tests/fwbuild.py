@@ -108,6 +108,15 @@ def design(spec: config.RobotSpec | None = None) -> dict[str, Any]:
     return pipeline.build(spec or config.paper_robot())
 
 
+def robot(left: dict[str, Any] | None = None, right: dict[str, Any] | None = None,
+          axes: dict[str, Any] | None = None, **top: Any) -> dict[str, Any]:
+    """The render input of the paper's two axes with extra keys (robot.toml semantics)."""
+    if axes is None:
+        axes = {"left": {"A": 159.0, "B": 11.0, "counts_per_rev": 1200, **(left or {})},
+                "right": {"A": 260.0, "B": 13.0, "counts_per_rev": 1200, **(right or {})}}
+    return pipeline.build(config.from_mapping({**top, "axes": axes}))
+
+
 def generate(out: Path, data: dict[str, Any] | None = None) -> tuple[dict[str, Any], bool]:
     """Render ``data`` into ``out``; returns (data, stub_used)."""
     data = data if data is not None else design()

@@ -12,8 +12,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen import config, pipeline
-
 import fwbuild
 from fwbuild import EncCfg, EncQuad, EncState
 
@@ -200,15 +198,10 @@ def test_half_range_jump_reads_as_negative(lib: ctypes.CDLL) -> None:
     assert _run_counter(lib, 0, 0, [0x8000], True) == [-32768]
 
 
-def _inverted_design() -> dict:
-    spec = config.from_mapping({"axes": {
-        "left": {"A": 159.0, "B": 11.0, "counts_per_rev": 1200},
-        "right": {"A": 260.0, "B": 13.0, "counts_per_rev": 4096, "invert_encoder": True}}})
-    return pipeline.build(spec)
-
-
 def test_generated_config_table(tmp_path_factory: pytest.TempPathFactory) -> None:
-    tree, data, _ = fwbuild.cached_tree(tmp_path_factory, "inv-enc", _inverted_design())
+    tree, data, _ = fwbuild.cached_tree(
+        tmp_path_factory, "inv-enc",
+        fwbuild.robot(right={"counts_per_rev": 4096, "invert_encoder": True}))
     lib = fwbuild.declare(fwbuild.shared_lib(tree, name="libinv.so", extra_flags=fwbuild.UBSAN))
     cfg = fwbuild.table(lib, "enc_cfg", EncCfg, 2)
     assert [(c.counts_per_rev, c.invert) for c in cfg] == [(1200, 0), (4096, 1)]

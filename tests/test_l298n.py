@@ -8,8 +8,6 @@ for each configuration; the library is built with UBSan.
 from __future__ import annotations
 
 import ctypes
-import math
-from fractions import Fraction
 
 import pytest
 
@@ -115,15 +113,9 @@ def test_brake(lib: ctypes.CDLL) -> None:
     assert (out.compare, out.in1, out.in2, out.enable) == (1234, 0, 0, 1)
 
 
-def _design(**top: object) -> dict:
-    spec = config.from_mapping({**top, "axes": {
-        "left": {"A": 159.0, "B": 11.0, "counts_per_rev": 1200},
-        "right": {"A": 260.0, "B": 13.0, "counts_per_rev": 1200, "invert_motor": True}}})
-    return pipeline.build(spec)
-
-
 def test_generated_table_follows_config(tmp_path_factory: pytest.TempPathFactory) -> None:
-    data = _design(pwm_top=1000, zero_command="coast", min_duty=0.06)
+    data = fwbuild.robot(right={"invert_motor": True}, pwm_top=1000, zero_command="coast",
+                         min_duty=0.06)
     tree, data, _ = fwbuild.cached_tree(tmp_path_factory, "coast-deadband", data)
     lib = fwbuild.declare(fwbuild.shared_lib(tree, name="libcfg.so", extra_flags=fwbuild.UBSAN))
     cfg = fwbuild.table(lib, "l298n_cfg", L298nCfg, 2)

@@ -16,7 +16,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen import config, pipeline
 from codegen.fixedpoint import FixedPointPlan, Term
 from codegen.model import GpiModel
 
@@ -129,11 +128,9 @@ def harness(tmp_path_factory: pytest.TempPathFactory) -> Harness:
 @pytest.fixture(scope="module")
 def coast(tmp_path_factory: pytest.TempPathFactory) -> Harness:
     """zero_command = coast, min_duty 0.06, right motor and encoder inverted."""
-    spec = config.from_mapping({"zero_command": "coast", "min_duty": 0.06, "axes": {
-        "left": {"A": 159.0, "B": 11.0, "counts_per_rev": 1200},
-        "right": {"A": 260.0, "B": 13.0, "counts_per_rev": 1200, "invert_motor": True,
-                  "invert_encoder": True}}})
-    tree, data, _ = fwbuild.cached_tree(tmp_path_factory, "tick-coast", pipeline.build(spec))
+    data = fwbuild.robot(right={"invert_motor": True, "invert_encoder": True},
+                         zero_command="coast", min_duty=0.06)
+    tree, data, _ = fwbuild.cached_tree(tmp_path_factory, "tick-coast", data)
     return Harness(_lib(tree, "libtickc.so"), data)
 
 

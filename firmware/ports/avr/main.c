@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 088eea5573a2a725b66dac30d7204ae554651f2130d70168edff03100f350599
+ * climbgen-body-sha256: a35b366298f18e6c82536e64201aa97e1eede21811368af1a42f13b5803cf984
  */
 /*
  * AVR example (bare avr-gcc, make avr): every axis moves one wheel revolution out and back,
@@ -34,6 +34,7 @@ int main(void)
             continue;
         }
         climbgen_tick(&cg);
+        /* every idle axis: out to one revolution, then back to 0 */
         for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
             if (climbgen_idle(&cg, i) != 0U) {
                 int32_t target = (climbgen_desired_q4(&cg, i) == 0) ? enc_cfg[i].counts_per_rev : 0;

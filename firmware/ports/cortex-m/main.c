@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 3661701ede823ff4270f040120229f6b706bf52dc616998dc222128072500a3b
+ * climbgen-body-sha256: 0a89a96e8be4c4267399dcae27a2785a895b2339f3dd3a95715176e92012d5cc
  */
 /*
  * Cortex-M example (make cortex-m): every axis moves one wheel revolution out and back,
@@ -33,6 +33,7 @@ int main(void)
             continue;
         }
         climbgen_tick(&cg);
+        /* every idle axis: out to one revolution, then back to 0 */
         for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
             if (climbgen_idle(&cg, i) != 0U) {
                 int32_t target = (climbgen_desired_q4(&cg, i) == 0) ? enc_cfg[i].counts_per_rev : 0;

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 342925e89a362f633a03d906465547e9b94fa64cc39a2b079ae4e5761d174ec8
+ * climbgen-body-sha256: c96e93847f75bd3c8a801cd97014e8528aa297f14fe22409e121dc5b860707ed
  */
 /*
  * climbgen Arduino example: every axis moves one wheel revolution out and back,
@@ -14,6 +14,9 @@
  */
 #include <climbgen.h>
 #include <avr_port.h>
+
+#define EXAMPLE_DURATION_TICKS 2000UL
+#define EXAMPLE_DWELL_TICKS 500UL
 
 static climbgen_t cg;
 
@@ -25,14 +28,17 @@ void setup()
 
 void loop()
 {
+    uint8_t i;
+
     if (avr_port_tick_due() == 0U) {
         return;
     }
     climbgen_tick(&cg);
-    for (uint8_t i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
+    /* every idle axis: out to one revolution, then back to 0 */
+    for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
         if (climbgen_idle(&cg, i) != 0U) {
             int32_t target = (climbgen_desired_q4(&cg, i) == 0) ? enc_cfg[i].counts_per_rev : 0;
-            (void)climbgen_move(&cg, i, target, 2000UL, 500UL);
+            (void)climbgen_move(&cg, i, target, EXAMPLE_DURATION_TICKS, EXAMPLE_DWELL_TICKS);
         }
     }
 }
