@@ -3,7 +3,7 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: 63eaca9da3f9f8d82c2a585da5699396c8c6ffdeb2d923959cd266696f67c765
+# climbgen-body-sha256: 36fe5892c7f2b23344f41e6435455c22e5dce8285ff78d469ca1083554d06384
 # Build the generated firmware.  Targets:
 #   make host        build/host/libclimbgen.so (the co-simulation loads it) + build/host/example
 #   make avr         build/avr/climbgen.elf/.hex (ATmega328P, Arduino Uno)
@@ -35,7 +35,7 @@ CORE_HDR := climbgen.h climbgen_config.h encoder.h gpi_controller.h hal.h l298n.
 
 HOST_CFLAGS := -O2 -I. -Iports/host
 AVR_CFLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -ffunction-sections -fdata-sections -Iports/avr/src
-AVR_LDFLAGS := -Wl,--gc-sections
+AVR_LDFLAGS := -Wl,--gc-sections -Wl,--fatal-warnings
 AVR_SRC := $(addprefix ports/avr/src/,$(CORE_SRC) hal_avr.c) ports/avr/main.c
 ARM_CFLAGS := -mthumb -Os -ffunction-sections -fdata-sections -I. -Iports/cortex-m
 ARM_LDFLAGS := -nostartfiles --specs=nano.specs -Lports/cortex-m -Wl,--gc-sections -Wl,--fatal-warnings

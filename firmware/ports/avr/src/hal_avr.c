@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c5c44644b84e3c7c25fc39c6c95b94ae4c44652101f3aa036e10e801cfe6ccd0
+ * climbgen-body-sha256: dd0b308d37f348b6dbd68d331d76cb28a2a3ed386a12562d01394c52e2c2c785
  */
 /*
  * AVR port (see avr_port.h): hal.h on an ATmega328P.  Register names from <avr/io.h>.
@@ -80,10 +80,10 @@ static void avr_pwm_apply(uint8_t axis)
 uint16_t hal_encoder_counter(uint8_t axis)
 {
     uint16_t count = 0U;
-    uint8_t sreg;
 
     if (axis < (uint8_t)CLIMBGEN_NUM_AXES) {
-        sreg = SREG;
+        uint8_t sreg = SREG;
+
         cli();
         count = avr_quad[axis].count;
         SREG = sreg;
@@ -200,10 +200,10 @@ uint16_t avr_port_overruns(void)
 uint16_t avr_port_encoder_errors(uint8_t axis)
 {
     uint16_t errors = 0U;
-    uint8_t sreg;
 
     if (axis < (uint8_t)CLIMBGEN_NUM_AXES) {
-        sreg = SREG;
+        uint8_t sreg = SREG;
+
         cli();
         errors = avr_quad[axis].errors;
         SREG = sreg;
