@@ -100,6 +100,53 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
     _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
 
 
+@cli.command("sim")
+@click.option("--scenario", "scenarios", multiple=True, required=True,
+              help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all') or a "
+                   "scenario TOML file; repeatable.")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
+              help="Directory for metrics.json, the PNG plots and the CSV traces.")
+@click.option("--no-feedforward", is_flag=True,
+              help="Feed the controller theta* itself instead of the flatness-shaped reference.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML), as for generation.")
+@click.pass_context
+def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedforward: bool,
+            config_path: Path | None) -> None:
+    """Generate, build and co-simulate the firmware against the nonlinear plant.
+
+    The very C that will be flashed is built with its host port into a shared library and run
+    tick by tick against a physical model of the climbing robot (sim/plant.py).  Writes
+    metrics.json, <scenario>.png (the paper's figure layout) and <scenario>.csv into --out.
+    """
+    import math
+
+    from sim import cosim, report, scenarios as scen
+
+    o = ctx.obj
+    spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
+    names = [n for s in scenarios for n in (scen.BUILTIN if s == "all" else [s])]
+    loaded = [scen.load(n) for n in names]
+    for sc in loaded:
+        axes = {m.axis for m in sc.moves} - {None}
+        unknown = axes - {a.name for a in spec.axes}
+        if unknown:
+            raise ConfigError("moves.axis", sorted(unknown)[0],
+                              f"not an axis of the robot ({', '.join(a.name for a in spec.axes)})",
+                              sc.description)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out}: exists and is not a directory")
+    work = out / "work"
+    rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
+    for sc in loaded:
+        ff = sc.feedforward and not no_feedforward
+        trace, metrics = cosim.run(sc, spec, work, feedforward=ff)
+        report.write(out, sc, trace, metrics, {"feedforward": ff, "ts": spec.ts_s,
+                                              "duration_s": sc.duration_s})
+        click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
+    click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI and turn every expected failure into one line and an exit code."""
     try:

@@ -1,0 +1,95 @@
+"""Load the generated firmware's host port (``libclimbgen.so``) and drive it with ctypes.
+
+Nothing here re-implements the controller: every tick calls the real ``climbgen_tick()`` of the
+generated C, built by the generated Makefile (``make host``), exactly as it will be flashed.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+from codegen.output import OutputError
+
+FORMAT_VERSION = 1
+
+
+class BuildError(OutputError):
+    """The generated firmware did not build (or does not match); carries the compiler output."""
+
+
+def build_host(firmware: Path, build: Path) -> Path:
+    """``make -C firmware host BUILD=build``; returns the path of the shared library."""
+    r = subprocess.run(["make", "-s", "-C", str(firmware), "host", f"BUILD={build.resolve()}"],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        raise BuildError(f"make host failed in {firmware}:\n{r.stdout}{r.stderr}")
+    return build.resolve() / "host" / "libclimbgen.so"
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """The bridge pins of one axis after a tick."""
+
+    compare: int
+    in1: int
+    in2: int
+    enable: int
+
+
+class HostFirmware:
+    """The firmware in this process; one robot per loaded library file."""
+
+    def __init__(self, lib_path: Path) -> None:
+        lib = ctypes.CDLL(str(lib_path))
+        u8, u16, i16, i32, u32 = (ctypes.c_uint8, ctypes.c_uint16, ctypes.c_int16,
+                                  ctypes.c_int32, ctypes.c_uint32)
+        sig = {
+            "host_hal_reset": (None, []), "host_init": (None, []), "host_tick": (None, []),
+            "host_move": (u8, [u8, i32, u32, u32]), "host_idle": (u8, [u8]),
+            "host_set_counter": (None, [u8, u16]), "host_compare": (u16, [u8]),
+            "host_in1": (u8, [u8]), "host_in2": (u8, [u8]), "host_enable": (u8, [u8]),
+            "host_position": (i32, [u8]), "host_reference_q4": (i32, [u8]),
+            "host_desired_q4": (i32, [u8]), "host_command_q14": (i16, [u8]),
+            "host_num_axes": (u8, []), "host_pwm_top": (u16, []), "host_ts_us": (u32, []),
+            "host_counts_per_rev": (i32, [u8]), "host_format_version": (u16, []),
+        }
+        for name, (res, args) in sig.items():
+            fn = getattr(lib, name)
+            fn.restype = res
+            fn.argtypes = args
+        if lib.host_format_version() != FORMAT_VERSION:
+            raise BuildError(f"{lib_path}: format version {lib.host_format_version()} "
+                             f"!= {FORMAT_VERSION}")
+        self.lib = lib
+        self.num_axes = int(lib.host_num_axes())
+        self.pwm_top = int(lib.host_pwm_top())
+        self.ts_s = lib.host_ts_us() * 1e-6
+
+    def start(self, counters: list[int]) -> None:
+        """Reset the HAL, present the initial counters, run ``climbgen_init()``."""
+        self.lib.host_hal_reset()
+        for i, c in enumerate(counters):
+            self.lib.host_set_counter(i, c & 0xFFFF)
+        self.lib.host_init()
+
+    def move(self, axis: int, target: int, duration: int, dwell: int) -> bool:
+        """``climbgen_move``: target in counts, durations in ticks."""
+        return bool(self.lib.host_move(axis, target, duration, dwell))
+
+    def tick(self, counters: list[int]) -> list[Outputs]:
+        """Feed the 16-bit counters, run one tick, return each axis' bridge outputs."""
+        lib = self.lib
+        for i, c in enumerate(counters):
+            lib.host_set_counter(i, c & 0xFFFF)
+        lib.host_tick()
+        return [Outputs(lib.host_compare(i), lib.host_in1(i), lib.host_in2(i),
+                        lib.host_enable(i)) for i in range(self.num_axes)]
+
+    def internals(self, axis: int) -> tuple[int, int, int, int]:
+        """(position counts, reference Q4, desired Q4, command Q14) of the last tick."""
+        lib = self.lib
+        return (lib.host_position(axis), lib.host_reference_q4(axis),
+                lib.host_desired_q4(axis), lib.host_command_q14(axis))
