@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from . import __version__, analysis, design, discrete, fixedpoint
+from . import __version__, analysis, design, discrete, fixedpoint, trajectory_data
 from .config import AxisSpec, RobotSpec
 
 FORMAT_VERSION = 1
@@ -99,6 +99,7 @@ def axis_data(axis: AxisSpec, spec: RobotSpec) -> dict[str, Any]:
             "pwm_per_count": SIG(noise, 6),
             "pwm_steps_per_count": SIG(noise * spec.pwm_top, 6),
         },
+        "trajectory": trajectory_data.axis_data(axis, spec),
     }
 
 
@@ -119,4 +120,5 @@ def build(spec: RobotSpec) -> dict[str, Any]:
         },
         "axis_order": [ax.name for ax in spec.axes],
         "axes": {ax.name: axis_data(ax, spec) for ax in spec.axes},
+        "trajectory": trajectory_data.global_data(spec),
     }

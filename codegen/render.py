@@ -25,6 +25,8 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
     ("climbgen_config.h.j2", "climbgen_config.h", "c"),
     ("gpi_controller.h.j2", "gpi_controller.h", "c"),
     ("gpi_controller.c.j2", "gpi_controller.c", "c"),
+    ("trajectory.h.j2", "trajectory.h", "c"),
+    ("trajectory.c.j2", "trajectory.c", "c"),
     ("REPORT.md.j2", "REPORT.md", "md"),
 )
 
