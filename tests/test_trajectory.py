@@ -1,0 +1,416 @@
+"""The trajectory module: generated C (gcc, UBSan) against the bit-exact model, the model against
+exact rational arithmetic, queue semantics, the paper's Case 3, and cross-compilation.
+
+Every test builds in tmp directories; the shared library is compiled with
+``-fsanitize=undefined -fno-sanitize-recover=all``, so any undefined behaviour aborts the run.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import functools
+import shutil
+import subprocess
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from codegen import config, pipeline, render
+from codegen import trajectory_data as td
+from codegen import trajectory_model as tm
+
+WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",
+        "-Wshadow", "-Wdouble-promotion", "-Werror"]
+MAXD = td.MAX_DELTA_COUNTS
+SHIM = r"""
+#include <stddef.h>
+#include "trajectory.h"
+size_t shim_size(void) { return sizeof(traj_state_t); }
+void shim_run(int axis, traj_state_t *st, uint32_t n, int32_t *ref, int32_t *des, uint8_t *idle)
+{
+    uint32_t i;
+    for (i = 0U; i < n; i++) {
+        ref[i] = traj_step(&traj_cfg[axis], st, &des[i]);
+        idle[i] = traj_idle(st);
+    }
+}
+"""
+
+VARIANTS = {
+    "paper": {},
+    "order5": {"trajectory_order": 5},
+    "noff": {"feedforward": False},
+    "queue3": {"queue_length": 3},
+}
+
+
+@functools.lru_cache(maxsize=None)
+def design(variant: str) -> dict:
+    spec = dataclasses.replace(config.paper_robot(), **VARIANTS[variant])
+    return pipeline.build(spec)
+
+
+@functools.lru_cache(maxsize=None)
+def rendered(variant: str) -> dict[str, str]:
+    return render.render(design(variant))
+
+
+def write_tree(variant: str, out: Path) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    for name, text in rendered(variant).items():
+        (out / name).write_text(text)
+    return out
+
+
+class CTraj:
+    """ctypes driver of one axis of the compiled trajectory.c."""
+
+    def __init__(self, lib: ctypes.CDLL, axis: int) -> None:
+        self.lib, self.axis = lib, axis
+        self.buf = ctypes.create_string_buffer(lib.shim_size())
+
+    def init(self, pos: int) -> None:
+        self.lib.traj_init(self.buf, ctypes.c_int32(tm.wrap32(pos)))
+
+    def push(self, target: int, duration: int, dwell: int) -> bool:
+        return bool(self.lib.traj_push(self.buf, ctypes.c_int32(tm.wrap32(target)),
+                                       ctypes.c_uint32(duration & 0xFFFFFFFF),
+                                       ctypes.c_uint32(dwell & 0xFFFFFFFF)))
+
+    def idle(self) -> bool:
+        return bool(self.lib.traj_idle(self.buf))
+
+    def run(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ref = np.zeros(n, dtype=np.int32)
+        des = np.zeros(n, dtype=np.int32)
+        idle = np.zeros(n, dtype=np.uint8)
+        i32p = ctypes.POINTER(ctypes.c_int32)
+        self.lib.shim_run(self.axis, self.buf, ctypes.c_uint32(n), ref.ctypes.data_as(i32p),
+                          des.ctypes.data_as(i32p),
+                          idle.ctypes.data_as(ctypes.POINTER(ctypes.c_uint8)))
+        return ref, des, idle
+
+
+@pytest.fixture(scope="module")
+def libs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, ctypes.CDLL]:
+    out = {}
+    for variant in VARIANTS:
+        d = write_tree(variant, tmp_path_factory.mktemp(variant))
+        (d / "shim.c").write_text(SHIM)
+        so = d / "libtraj.so"
+        subprocess.run(["gcc", *WARN, "-O1", "-shared", "-fPIC", "-fsanitize=undefined",
+                        "-fno-sanitize-recover=all", "-I", str(d), str(d / "trajectory.c"),
+                        str(d / "shim.c"), "-o", str(so)], check=True, capture_output=True)
+        lib = ctypes.CDLL(str(so))
+        lib.shim_size.restype = ctypes.c_size_t
+        lib.traj_push.restype = ctypes.c_uint8
+        lib.traj_idle.restype = ctypes.c_uint8
+        out[variant] = lib
+    return out
+
+
+def pair(libs: dict[str, ctypes.CDLL], variant: str, axis: str = "left") -> tuple[CTraj, tm.TrajModel]:
+    d = design(variant)
+    c = CTraj(libs[variant], d["axis_order"].index(axis))
+    return c, tm.TrajModel(tm.TrajConfig.from_design(d, axis))
+
+
+def run_both(c: CTraj, m: tm.TrajModel, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ref, des, idle = c.run(n)
+    for i in range(n):
+        mr, md = m.step()
+        assert (int(ref[i]), int(des[i]), bool(idle[i])) == (mr, md, m.idle()), f"tick {i}"
+    return ref, des, idle
+
+
+def a_ticks(variant: str = "paper", axis: str = "left") -> Fraction:
+    spec = dataclasses.replace(config.paper_robot(), **VARIANTS[variant])
+    return td.alpha_ticks(spec.axis(axis), spec.ts_s)
+
+
+# ---- design data -------------------------------------------------------------------------
+
+def test_centred_coefficients_reproduce_the_polynomials() -> None:
+    for order, tau in td.TAU_POLYNOMIALS.items():
+        eps = td.centred_coefficients(order)
+        for y in (Fraction(-1), Fraction(-1, 3), Fraction(0), Fraction(5, 7), Fraction(1)):
+            tau_v = (1 + y) / 2
+            assert sum(Fraction(e, 1024) * y**j for j, e in enumerate(eps)) == \
+                sum(c * tau_v**i for i, c in enumerate(tau))
+    # 10th order: s(0) = 0, s(1) = 1, smooth to the 4th derivative at both ends
+    s = td.TAU_POLYNOMIALS[10]
+    for end in (0, 1):
+        for der in range(1, 5):
+            assert sum(Fraction(c) * _falling(i, der) * Fraction(end) ** (i - der)
+                       for i, c in enumerate(s) if i >= der) == 0
+
+
+def _falling(i: int, r: int) -> int:
+    out = 1
+    for t in range(r):
+        out *= i - t
+    return out
+
+
+def test_feedforward_limit_is_tight_for_the_paper_axes() -> None:
+    d = design("paper")
+    eps = d["trajectory"]["eps"]
+    for name in d["axis_order"]:
+        ax = d["axes"][name]["trajectory"]
+        assert ax["ff_enabled"] and ax["ff_min_ticks"] == 7
+        # one tick shorter, the continuous shaped reference of a 2^20-count move leaves int32,
+        # and its samples come within 10 % of it: the limit is not loose
+        a = a_ticks("paper", name)
+        assert td._exact_offset_bound(eps, float(a), 6) > 2**31
+        peak = max(abs(tm.exact_offsets(MAXD, 6, k, 10, a)[1]) for k in range(1, 6))
+        assert 0.9 * 2**31 < peak < 2**31
+    assert d["trajectory"]["bound_pre_round_error_lsb"] < 0.5
+    assert d["axes"]["left"]["trajectory"]["ff_bound_pre_round_error_lsb"] < 0.5
+
+
+def test_slow_pole_needs_longer_moves_for_feedforward() -> None:
+    spec = config.override(config.paper_robot(), pole=-5.0)
+    data = td.axis_data(spec.axes[0], spec)
+    assert data["alpha_ticks"] == pytest.approx(200.0)
+    assert 50 < data["ff_min_ticks"] < 100
+
+
+# ---- the model against exact arithmetic ---------------------------------------------------
+
+def _check_error(order: str, n: int, d: int, ks: list[int]) -> None:
+    cfg = tm.TrajConfig.from_design(design(order), "left")
+    mc = tm.setup(cfg, d, n)
+    a = a_ticks(order) if mc.ref is not None else None
+    for k in ks:
+        if not 0 < k < n:
+            continue
+        des, ref = tm.evaluate(mc, k)
+        x_des, x_ref = tm.exact_offsets(d, n, k, design(order)["trajectory"]["order"], a)
+        for got, exact in ((des, x_des), (ref, x_ref)):
+            assert abs(got - exact) < 1, (n, d, k, got, float(exact))
+            if exact.denominator == 1:
+                assert got == exact
+
+
+@settings(max_examples=400, deadline=None)
+@given(n=st.integers(10, 60000), d=st.integers(-MAXD, MAXD), data=st.data())
+def test_error_below_one_lsb_random(n: int, d: int, data: st.DataObject) -> None:
+    ks = data.draw(st.lists(st.integers(1, n - 1), min_size=1, max_size=6))
+    _check_error("paper", n, d, ks)
+
+
+@settings(max_examples=100, deadline=None)
+@given(n=st.integers(5, 60000), d=st.integers(-MAXD, MAXD), data=st.data())
+def test_error_below_one_lsb_order5(n: int, d: int, data: st.DataObject) -> None:
+    _check_error("order5", n, d, data.draw(st.lists(st.integers(1, n - 1), min_size=1,
+                                                     max_size=6)))
+
+
+@pytest.mark.parametrize("n", [7, 8, 9, 10, 11, 15, 16, 17, 100, 1023, 1024, 1025, 32767,
+                               32768, 32769, 59999, 60000])
+@pytest.mark.parametrize("d", [MAXD, -MAXD, 1, -1, 200, 0])
+def test_error_below_one_lsb_corners(n: int, d: int) -> None:
+    ks = sorted({1, 2, 3, n // 3, n // 2, (n + 1) // 2, 4 * n // 9, 5 * n // 9, n - 3, n - 2,
+                 n - 1})
+    _check_error("paper", n, d, ks)
+
+
+def test_error_below_one_lsb_every_tick_of_short_extreme_moves() -> None:
+    for n in (7, 8, 10, 12, 20, 64):
+        for d in (MAXD, -MAXD, MAXD - 1):
+            _check_error("paper", n, d, list(range(1, n)))
+
+
+# ---- C against the model -----------------------------------------------------------------
+
+move = st.tuples(st.one_of(st.integers(-MAXD, MAXD), st.sampled_from([MAXD + 1, -MAXD - 1])),
+                 st.one_of(st.integers(0, 40), st.integers(0, 400), st.sampled_from([60001])),
+                 st.integers(0, 12), st.integers(0, 300))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(variant=st.sampled_from(sorted(VARIANTS)), axis=st.sampled_from(["left", "right"]),
+       pos=st.one_of(st.integers(-2**31, 2**31 - 1), st.sampled_from([2**31 - 5, -2**31 + 3])),
+       moves=st.lists(move, max_size=10))
+def test_c_bit_exact_with_model(libs, variant, axis, pos, moves) -> None:
+    c, m = pair(libs, variant, axis)
+    c.init(pos)
+    m.init(pos)
+    for delta, duration, dwell, ticks in moves:
+        target = m.last + delta
+        assert c.push(target, duration, dwell) == m.push(target, duration, dwell)
+        run_both(c, m, ticks)
+
+
+@pytest.mark.parametrize("n,d", [(10, MAXD), (10, -MAXD), (7, MAXD), (60000, MAXD),
+                                 (32769, -MAXD), (60000, -12345), (1, MAXD), (2, -MAXD)])
+def test_long_and_extreme_moves_bit_exact_and_exact_at_the_end(libs, n: int, d: int) -> None:
+    c, m = pair(libs, "paper")
+    start = 2**31 - 100   # the move wraps the int32 position range
+    c.init(start)
+    m.init(start)
+    assert c.push(start + d, n, 0) and m.push(start + d, n, 0)
+    ref, des, idle = c.run(n + 3)
+    cfg = m.cfg
+    mc = tm.setup(cfg, d, n) if n >= 2 else None
+    base = tm.wrap32(start) << 4
+    for k in range(n + 1):
+        if 0 < k < n:
+            want_des, want_ref = tm.evaluate(mc, k)
+        else:
+            want_des = want_ref = 16 * d * (k // n)
+        assert int(des[k]) == tm.wrap32(base + want_des), k
+        assert int(ref[k]) == tm.wrap32(base + want_ref), k
+    end = tm.wrap32((start + d) << 4)
+    assert list(ref[n:]) == [end] * 3 and list(des[n:]) == [end] * 3
+    assert not idle[:n].any() and idle[n:].all()
+
+
+# ---- semantics ----------------------------------------------------------------------------
+
+def test_queue_full_and_rejected_pushes(libs) -> None:
+    for variant in ("paper", "queue3"):
+        c, m = pair(libs, variant)
+        qlen = design(variant)["trajectory"]["queue_length"]
+        c.init(0)
+        assert c.push(MAXD, 5, 0)                      # exactly 2^20 is accepted
+        assert not c.push(2 * MAXD + 1, 5, 0)          # 2^20 + 1 from the previous target
+        assert not c.push(0, 0, 0)                     # duration 0
+        assert not c.push(0, 60001, 0)                 # longer than 60 s
+        assert c.push(0, 60000, 3)                     # exactly 60 s
+        for _ in range(qlen - 2):
+            assert c.push(0, 1, 0)
+        assert not c.push(0, 1, 0)                     # full
+        c.run(1)                                       # the first move leaves the queue
+        assert c.push(0, 1, 0)
+        assert not c.push(0, 1, 0)
+
+
+def test_rejected_push_changes_nothing(libs) -> None:
+    c1, _ = pair(libs, "paper")
+    c2, _ = pair(libs, "paper")
+    for c in (c1, c2):
+        c.init(-77)
+        assert c.push(500, 30, 4)
+    assert not c2.push(500 + MAXD + 1, 30, 0) and not c2.push(0, 0, 1)
+    for c in (c1, c2):
+        assert c.push(-300, 20, 0)
+    assert all((a == b).all() for a, b in zip(c1.run(80), c2.run(80)))
+
+
+def test_wrap_safe_difference_across_int32_limits(libs) -> None:
+    c, _ = pair(libs, "paper")
+    c.init(2**31 - 10)
+    assert c.push(-2**31 + 10, 50, 0)                  # +20 counts across the wrap
+    ref, des, _ = c.run(51)
+    assert int(des[50]) == tm.wrap32((-2**31 + 10) << 4)
+    steps = np.diff(des.astype(np.int64)) % 2**32
+    assert (steps < 2**8).all()                        # monotone +20 counts, never a jump
+
+
+def test_dwell_timing_and_idle(libs) -> None:
+    c, m = pair(libs, "paper")
+    c.init(1000)
+    m.init(1000)
+    assert c.idle() and m.idle()
+    for cc in (c, m):
+        assert cc.push(1100, 20, 5) and cc.push(900, 30, 0) and cc.push(950, 10, 7)
+    assert not c.idle()
+    ref, des, idle = run_both(c, m, 80)
+    # k = 0 of the first move is the first call (the held position), targets N + dwell apart
+    assert des[0] == 1000 * 16 and des[10] > 1000 * 16
+    assert (des[20:26] == 1100 * 16).all() and des[40] < 1000 * 16
+    assert des[25 + 30] == 900 * 16 and des[60] > 900 * 16
+    assert des[55 + 10] == 950 * 16 and (des[65:] == 950 * 16).all()
+    assert not idle[:72].any() and idle[72:].all()      # 65 + dwell 7
+    assert (ref[65:] == 950 * 16).all()
+
+
+def test_case3_returns_exactly_to_zero(libs) -> None:
+    c, m = pair(libs, "paper")
+    c.init(0)
+    m.init(0)
+    steps = [200, 400, 600, 400, 200, 0]
+    for target in steps:
+        assert c.push(target, 800, 0)
+        assert m.push(target, 800, 0)
+    ref, des, idle = c.run(4802)
+    for i, target in enumerate(steps):
+        assert des[800 * (i + 1)] == 16 * target and ref[800 * (i + 1)] == 16 * target
+    assert des[-1] == 0 and ref[-1] == 0 and idle[4800:].all() and not idle[:4800].any()
+    # spot-check against the exact trajectory inside the third move (200 -> ... -> 600)
+    a = a_ticks()
+    for k in (1, 100, 355, 400, 799):
+        x_des, x_ref = tm.exact_offsets(200, 800, k, 10, a)
+        assert abs(int(des[1600 + k]) - (16 * 400 + x_des)) < 1
+        assert abs(int(ref[1600 + k]) - (16 * 400 + x_ref)) < 1
+    # bit-exact with the model on the whole sequence
+    m2 = tm.TrajModel(m.cfg)
+    m2.init(0)
+    for target in steps:
+        m2.push(target, 800, 0)
+    got = [m2.step() for _ in range(4802)]
+    assert [r for r, _ in got] == list(ref) and [x for _, x in got] == list(des)
+
+
+def test_feedforward_on_off_and_short_moves(libs) -> None:
+    for variant in ("paper", "noff"):
+        c, _ = pair(libs, variant)
+        c.init(0)
+        assert c.push(1200, 400, 0)                     # one wheel revolution in 0.4 s
+        assert c.push(1100, 6, 0)                       # shorter than ff_min_ticks
+        ref, des, _ = c.run(410)
+        if variant == "noff":
+            assert (ref == des).all()
+        else:
+            # theta_ref - theta* = 2 alpha theta*' + alpha^2 theta*'' (alpha = 20 ticks): it
+            # leads while theta* accelerates, to within 2 LSB of the exact difference
+            a = a_ticks()
+            for k in range(1, 400):
+                x_des, x_ref = tm.exact_offsets(1200, 400, k, 10, a)
+                assert abs(int(ref[k]) - int(des[k]) - (x_ref - x_des)) < 2
+            assert (ref[20:170] > des[20:170] + 16).all()
+            assert (ref[401:] == des[401:]).all()       # the 6-tick move: no feedforward
+        assert des[400] == ref[400] == 1200 * 16 and des[406] == ref[406] == 1100 * 16
+
+
+def test_order5_shape(libs) -> None:
+    c, m = pair(libs, "order5")
+    c.init(0)
+    m.init(0)
+    c.push(MAXD, 1000, 0)
+    m.push(MAXD, 1000, 0)
+    ref, des, _ = run_both(c, m, 1001)
+    assert des[500] == 16 * MAXD // 2                  # odd-symmetric: exactly half at tau = 1/2
+    assert des[1000] == 16 * MAXD
+    x = tm.exact_offsets(MAXD, 1000, 100, 5, None)[0]
+    assert abs(int(des[100]) - x) < 1 and x == 16 * MAXD * Fraction(856, 100000)
+
+
+# ---- cross-compilation --------------------------------------------------------------------
+
+CROSS = {
+    "avr": ["avr-gcc", "-mmcu=atmega328p", "-Os"],
+    "cortex-m3": ["arm-none-eabi-gcc", "-mcpu=cortex-m3", "-mthumb", "-O2"],
+    "cortex-m0plus": ["arm-none-eabi-gcc", "-mcpu=cortex-m0plus", "-mthumb", "-O2"],
+    "host-clang": ["clang", "-O2"],
+}
+
+
+@pytest.mark.parametrize("target", sorted(CROSS))
+@pytest.mark.parametrize("variant", ["paper", "order5", "noff"])
+def test_cross_compiles_with_all_warnings(tmp_path: Path, target: str, variant: str) -> None:
+    cc = CROSS[target]
+    if shutil.which(cc[0]) is None:
+        pytest.skip(f"{cc[0]} not installed")
+    d = write_tree(variant, tmp_path)
+    (d / "only_header.c").write_text('#include "trajectory.h"\n')
+    for src in ("trajectory.c", "only_header.c"):
+        proc = subprocess.run([*cc, *WARN, "-I", str(d), "-c", str(d / src), "-o",
+                               str(tmp_path / (src + ".o"))], capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
