@@ -414,3 +414,94 @@ def test_cross_compiles_with_all_warnings(tmp_path: Path, target: str, variant: 
         proc = subprocess.run([*cc, *WARN, "-I", str(d), "-c", str(d / src), "-o",
                                str(tmp_path / (src + ".o"))], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
+
+
+# ---- same bits on host, Cortex-M3 (QEMU) and ATmega328P (simavr) --------------------------
+
+CROSS_DIR = Path(__file__).parent / "cross"
+CROSS_MOVES = [(MAXD, 10, 0), (-MAXD, 10, 2), (MAXD, 7, 0), (-MAXD, 6, 0), (200, 800, 0),
+               (-123457, 33, 1), (MAXD, 2, 0), (-5, 1, 3), (777777, 257, 0), (-MAXD, 129, 0)]
+
+
+def scenario_hash(variant: str) -> int:
+    """The hash that tests/cross/scenario.c computes, from the Python model."""
+    h = 2166136261
+
+    def mix(v: int) -> None:
+        nonlocal h
+        x = v & 0xFFFFFFFF
+        for _ in range(4):
+            h = ((h ^ (x & 0xFF)) * 16777619) & 0xFFFFFFFF
+            x >>= 8
+
+    d = design(variant)
+    for axis in d["axis_order"]:
+        m = tm.TrajModel(tm.TrajConfig.from_design(d, axis))
+        last = 2147483000
+        m.init(last)
+        for delta, duration, dwell in CROSS_MOVES:
+            last = tm.wrap32(last + delta)
+            mix(int(m.push(last, duration, dwell)))
+        for t in range(1600):
+            ref, des = m.step()
+            mix(ref)
+            mix(des)
+            mix(int(m.idle()))
+            if t == 700:
+                mix(int(m.push(last + 1000, 20, 0)))
+    return h
+
+
+def _hash_of(output: str) -> int:
+    for line in output.splitlines():
+        if "HASH " in line:
+            return int(line.split("HASH ")[1][:8], 16)
+    raise AssertionError(f"no hash in {output!r}")
+
+
+@pytest.mark.parametrize("variant", ["paper", "order5"])
+def test_same_bits_on_host_arm_and_avr(tmp_path: Path, variant: str) -> None:
+    d = write_tree(variant, tmp_path / "fw")
+    srcs = [str(d / "trajectory.c"), str(CROSS_DIR / "scenario.c")]
+    want = scenario_hash(variant)
+    host = tmp_path / "host"
+    subprocess.run(["gcc", *WARN, "-O2", "-fsanitize=undefined", "-fno-sanitize-recover=all",
+                    "-I", str(d), *srcs, str(CROSS_DIR / "host_main.c"), "-o", str(host)],
+                   check=True, capture_output=True)
+    assert _hash_of(subprocess.run([str(host)], capture_output=True, text=True,
+                                   check=True).stdout) == want
+    ran = 0
+    if shutil.which("arm-none-eabi-gcc") and shutil.which("qemu-system-arm"):
+        elf = tmp_path / "arm.elf"
+        subprocess.run(["arm-none-eabi-gcc", "-mcpu=cortex-m3", "-mthumb", "-O2", "-std=c99",
+                        "--specs=nano.specs", "--specs=rdimon.specs", "-nostartfiles",
+                        "-T", str(CROSS_DIR / "arm.ld"), "-I", str(d), *srcs,
+                        str(CROSS_DIR / "arm_main.c"), "-o", str(elf)],
+                       check=True, capture_output=True)
+        proc = subprocess.run(["timeout", "60", "qemu-system-arm", "-M", "mps2-an385",
+                               "-nographic", "-semihosting", "-kernel", str(elf)],
+                              capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+        assert _hash_of(proc.stdout) == want
+        ran += 1
+    if shutil.which("avr-gcc") and shutil.which("simavr"):
+        elf = tmp_path / "avr.elf"
+        subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=c99", "-I", str(d), *srcs,
+                        str(CROSS_DIR / "avr_main.c"), "-o", str(elf)],
+                       check=True, capture_output=True)
+        proc = subprocess.run(["timeout", "120", "simavr", "-m", "atmega328p", "-f",
+                               "16000000", str(elf)], capture_output=True, text=True)
+        assert _hash_of(proc.stderr + proc.stdout) == want   # simavr prints UART0 on stderr
+        ran += 1
+    if ran == 0:
+        pytest.skip("no cross toolchain / emulator installed (host checked only)")
+
+
+@pytest.mark.skipif(shutil.which("cppcheck") is None, reason="cppcheck not installed")
+def test_cppcheck_clean(tmp_path: Path) -> None:
+    d = write_tree("paper", tmp_path)
+    proc = subprocess.run(["cppcheck", "--enable=all", "--error-exitcode=1",
+                           "--suppress=missingIncludeSystem", "--suppress=unusedFunction",
+                           "-q", "-I", str(d), str(d / "trajectory.c")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr

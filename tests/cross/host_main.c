@@ -1,0 +1,6 @@
+/* Host: print the scenario hash on stdout. */
+#include <stdio.h>
+#include <stdint.h>
+uint32_t cross_run(void);
+void cross_print_hex32(uint32_t x) { printf("HASH %08lx\n", (unsigned long)x); }
+int main(void) { cross_print_hex32(cross_run()); return 0; }
