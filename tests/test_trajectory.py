@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import functools
+import os
 import shutil
 import subprocess
 from fractions import Fraction
@@ -27,6 +28,14 @@ from codegen import trajectory_model as tm
 WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",
         "-Wshadow", "-Wdouble-promotion", "-Werror"]
 MAXD = td.MAX_DELTA_COUNTS
+IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+def missing(what: str) -> None:
+    """Skip without a toolchain locally; in CI (CI=true) that is a failure."""
+    if IN_CI:
+        pytest.fail(f"{what} is required in CI but not installed")
+    pytest.skip(f"{what} not installed")
 SHIM = r"""
 #include <stddef.h>
 #include "trajectory.h"
@@ -407,7 +416,7 @@ CROSS = {
 def test_cross_compiles_with_all_warnings(tmp_path: Path, target: str, variant: str) -> None:
     cc = CROSS[target]
     if shutil.which(cc[0]) is None:
-        pytest.skip(f"{cc[0]} not installed")
+        missing(cc[0])
     d = write_tree(variant, tmp_path)
     (d / "only_header.c").write_text('#include "trajectory.h"\n')
     for src in ("trajectory.c", "only_header.c"):
@@ -423,6 +432,7 @@ CROSS_MOVES = [(MAXD, 10, 0), (-MAXD, 10, 2), (MAXD, 7, 0), (-MAXD, 6, 0), (200,
                (-123457, 33, 1), (MAXD, 2, 0), (-5, 1, 3), (777777, 257, 0), (-MAXD, 129, 0)]
 
 
+@functools.lru_cache(maxsize=None)
 def scenario_hash(variant: str) -> int:
     """The hash that tests/cross/scenario.c computes, from the Python model."""
     h = 2166136261
@@ -459,46 +469,55 @@ def _hash_of(output: str) -> int:
     raise AssertionError(f"no hash in {output!r}")
 
 
+def _run_host(d: Path, srcs: list[str], tmp: Path) -> str:
+    exe = tmp / "host"
+    subprocess.run(["gcc", *WARN, "-O2", "-fsanitize=undefined", "-fno-sanitize-recover=all",
+                    "-I", str(d), *srcs, str(CROSS_DIR / "host_main.c"), "-o", str(exe)],
+                   check=True, capture_output=True)
+    return subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+
+
+def _run_cortex_m3(d: Path, srcs: list[str], tmp: Path) -> str:
+    elf = tmp / "arm.elf"
+    subprocess.run(["arm-none-eabi-gcc", "-mcpu=cortex-m3", "-mthumb", "-O2", "-std=c99",
+                    "--specs=nano.specs", "--specs=rdimon.specs", "-nostartfiles",
+                    "-T", str(CROSS_DIR / "arm.ld"), "-I", str(d), *srcs,
+                    str(CROSS_DIR / "arm_main.c"), "-o", str(elf)], check=True, capture_output=True)
+    proc = subprocess.run(["timeout", "60", "qemu-system-arm", "-M", "mps2-an385", "-nographic",
+                           "-semihosting", "-kernel", str(elf)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def _run_atmega328p(d: Path, srcs: list[str], tmp: Path) -> str:
+    elf = tmp / "avr.elf"
+    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=c99", "-I", str(d), *srcs,
+                    str(CROSS_DIR / "avr_main.c"), "-o", str(elf)], check=True, capture_output=True)
+    proc = subprocess.run(["timeout", "120", "simavr", "-m", "atmega328p", "-f", "16000000",
+                           str(elf)], capture_output=True, text=True)
+    return proc.stderr + proc.stdout       # simavr prints UART0 on stderr (and always exits 0)
+
+
+RUNNERS = {"host": ((), _run_host), "cortex-m3": (("arm-none-eabi-gcc", "qemu-system-arm"),
+                                                  _run_cortex_m3),
+           "atmega328p": (("avr-gcc", "simavr"), _run_atmega328p)}
+
+
+@pytest.mark.parametrize("machine", sorted(RUNNERS))
 @pytest.mark.parametrize("variant", ["paper", "order5"])
-def test_same_bits_on_host_arm_and_avr(tmp_path: Path, variant: str) -> None:
+def test_same_bits_on_host_arm_and_avr(tmp_path: Path, variant: str, machine: str) -> None:
+    tools, runner = RUNNERS[machine]
+    for tool in tools:
+        if shutil.which(tool) is None:
+            missing(tool)
     d = write_tree(variant, tmp_path / "fw")
     srcs = [str(d / "trajectory.c"), str(CROSS_DIR / "scenario.c")]
-    want = scenario_hash(variant)
-    host = tmp_path / "host"
-    subprocess.run(["gcc", *WARN, "-O2", "-fsanitize=undefined", "-fno-sanitize-recover=all",
-                    "-I", str(d), *srcs, str(CROSS_DIR / "host_main.c"), "-o", str(host)],
-                   check=True, capture_output=True)
-    assert _hash_of(subprocess.run([str(host)], capture_output=True, text=True,
-                                   check=True).stdout) == want
-    ran = 0
-    if shutil.which("arm-none-eabi-gcc") and shutil.which("qemu-system-arm"):
-        elf = tmp_path / "arm.elf"
-        subprocess.run(["arm-none-eabi-gcc", "-mcpu=cortex-m3", "-mthumb", "-O2", "-std=c99",
-                        "--specs=nano.specs", "--specs=rdimon.specs", "-nostartfiles",
-                        "-T", str(CROSS_DIR / "arm.ld"), "-I", str(d), *srcs,
-                        str(CROSS_DIR / "arm_main.c"), "-o", str(elf)],
-                       check=True, capture_output=True)
-        proc = subprocess.run(["timeout", "60", "qemu-system-arm", "-M", "mps2-an385",
-                               "-nographic", "-semihosting", "-kernel", str(elf)],
-                              capture_output=True, text=True)
-        assert proc.returncode == 0, proc.stderr
-        assert _hash_of(proc.stdout) == want
-        ran += 1
-    if shutil.which("avr-gcc") and shutil.which("simavr"):
-        elf = tmp_path / "avr.elf"
-        subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=c99", "-I", str(d), *srcs,
-                        str(CROSS_DIR / "avr_main.c"), "-o", str(elf)],
-                       check=True, capture_output=True)
-        proc = subprocess.run(["timeout", "120", "simavr", "-m", "atmega328p", "-f",
-                               "16000000", str(elf)], capture_output=True, text=True)
-        assert _hash_of(proc.stderr + proc.stdout) == want   # simavr prints UART0 on stderr
-        ran += 1
-    if ran == 0:
-        pytest.skip("no cross toolchain / emulator installed (host checked only)")
+    assert _hash_of(runner(d, srcs, tmp_path)) == scenario_hash(variant)
 
 
-@pytest.mark.skipif(shutil.which("cppcheck") is None, reason="cppcheck not installed")
 def test_cppcheck_clean(tmp_path: Path) -> None:
+    if shutil.which("cppcheck") is None:
+        missing("cppcheck")
     d = write_tree("paper", tmp_path)
     proc = subprocess.run(["cppcheck", "--enable=all", "--error-exitcode=1",
                            "--suppress=missingIncludeSystem", "--suppress=unusedFunction",
