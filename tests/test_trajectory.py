@@ -72,6 +72,7 @@ def rendered(variant: str) -> dict[str, str]:
 def write_tree(variant: str, out: Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     for name, text in rendered(variant).items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
         (out / name).write_text(text)
     return out
 
