@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 6574e1c547e6f7ecad6453c0fbaf445ef320264a4d3a335329ea19c8815e0dc4
+ * climbgen-body-sha256: c4411e63ccb79772bdd2a7103098547c37f4304bf099ab0a8c818f1eee98028c
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -38,9 +38,9 @@ CLIMBGEN_STATIC_ASSERT(TRAJ_MAX_TICKS <= 65535UL, traj_ticks_fit_time_variable);
 static const int16_t traj_eps[TRAJ_DEGREE + 1] = { 638, 1260, -630, -1680, 1260, 1512, -1260, -720, 630, 140, -126 };
 
 const traj_cfg_t traj_cfg[CLIMBGEN_NUM_AXES] = {
-    /* left: alpha = 20 ticks, feedforward from 7 ticks */
+    /* left: alpha = 20 ticks, feedforward from 7 ticks, theta_ref error before rounding < 0.251 LSB */
     { UINT64_C(5764607523034234760), UINT64_C(7205759403792793300), 7UL, 56U, 52U },
-    /* right: alpha = 20 ticks, feedforward from 7 ticks */
+    /* right: alpha = 20 ticks, feedforward from 7 ticks, theta_ref error before rounding < 0.251 LSB */
     { UINT64_C(5764607523034234760), UINT64_C(7205759403792793300), 7UL, 56U, 52U }
 };
 

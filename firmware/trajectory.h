@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 06b680952ffbdaf6b6d7770ed40a3eb98a81c11990e843488db70b468d6f61ef
+ * climbgen-body-sha256: 90465fa13dfeb44d56e29b61d83c34611acf61e9cefc8b28b64b33a840519c6e
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -24,9 +24,10 @@
  * Guarantee: for every accepted move and every tick, the returned theta_ref and *desired_q4
  * (theta*) differ from the exact real values (Q4, 1/16 count) by less than 1 LSB: each is the
  * exact value rounded down or up (exact whenever the exact value is a whole Q4 number).  Before
- * the final rounding the error is below 0.242 LSB (proof: trajectory_data.py,
- * design.json).  Moves shorter than traj_cfg[].ff_min_ticks get no feedforward
- * (theta_ref = theta*): their shaped reference would leave the int32 range.  Q4 values wrap
+ * the final rounding the error is below 1/2 LSB: 0.242 LSB for theta*, per axis for
+ * theta_ref in the traj_cfg comments (proof: trajectory_data.py; numbers: design.json).
+ * Moves shorter than traj_cfg[].ff_min_ticks get no feedforward (theta_ref = theta*): their
+ * shaped reference would leave the int32 range.  Q4 values wrap
  * modulo 2^32 like positions do (gpi_step compares them with wrap-safe differences).
  *
  * Evaluation scheme, and why (cost per tick matters, the whole two-axis tick is budgeted):
@@ -50,7 +51,7 @@
  * libgcc); on Cortex-M3 (single-cycle mul, umull) they should be some hundreds and some
  * thousands of cycles (estimates).
  *
- * Use (per axis, ax = CLIMBGEN_<AXIS>_INDEX):
+ * Use (per axis, ax = CLIMBGEN_<AXIS>_INDEX; traj_init before any other call):
  *     traj_init(&st, pos);                          hold at pos (counts)
  *     traj_push(&st, target, duration, dwell);      queue; 1 = queued, 0 = rejected
  *     ref_q4 = traj_step(&traj_cfg[ax], &st, &des_q4);   once per tick -> gpi_step_<axis>()
