@@ -1,5 +1,6 @@
 # climbgen: one command for the main job, one for the tests (both set themselves up).
-#   make run     generate the paper robot's firmware, build it, (co-)simulate it -> build/
+#   make run     generate the paper robot's firmware, build it, co-simulate it -> build/
+#   make sim     only the co-simulation of the paper's four experiments -> build/sim
 #   make test    the whole test suite
 #   make golden  refresh the committed firmware/ from the generator
 #   make bench   measured numbers (timings, sizes, cycles) -> build/bench.json
@@ -9,7 +10,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 
-.PHONY: all setup run test golden bench clean
+.PHONY: all setup run sim test golden bench clean
 
 all: run
 
@@ -26,6 +27,13 @@ setup: $(STAMP)
 run: setup
 	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
 	$(PY) -m sim.build_check $(OUT)/firmware $(OUT)/objects
+	$(MAKE) -s -C $(OUT)/firmware host BUILD=$(abspath $(OUT))/host
+	$(VENV)/bin/climbgen sim --scenario all --out $(OUT)/sim
+	$(VENV)/bin/climbgen sim --scenario case2 --no-feedforward --out $(OUT)/sim-no-feedforward
+	@echo "plots, traces and metrics: $(OUT)/sim/ and $(OUT)/sim-no-feedforward/"
+
+sim: setup
+	$(VENV)/bin/climbgen sim --scenario all --out $(OUT)/sim
 
 test: setup
 	$(PY) -m pytest tests -q

@@ -16,10 +16,11 @@ import time
 from pathlib import Path
 from typing import Callable
 
-Bench = Callable[[], dict[str, float]]
+Result = dict[str, float | dict[str, int]]
+Bench = Callable[[], Result]
 
 
-def bench_generate(runs: int = 5) -> dict[str, float]:
+def bench_generate(runs: int = 5) -> Result:
     """Cold wall time of ``climbgen --pole -50 --out DIR`` (a new process each run)."""
     times = []
     for _ in range(runs):
@@ -31,8 +32,48 @@ def bench_generate(runs: int = 5) -> dict[str, float]:
     return {"generate_cold_s_min": min(times), "generate_cold_s_median": statistics.median(times)}
 
 
+def bench_cosim() -> Result:
+    """Wall time of the four built-in scenarios (firmware already built), ticks per second."""
+    from codegen import config
+    from sim import cosim, scenarios
+
+    spec = config.paper_robot()
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        cosim.run(scenarios.BUILTIN["case2"], spec, work)          # generate + build once
+        ticks = 0
+        t0 = time.perf_counter()
+        for sc in scenarios.BUILTIN.values():
+            cosim.run(sc, spec, work)
+            ticks += int(round((sc.duration_s + cosim.PREROLL_S) / spec.ts_s))
+        wall = time.perf_counter() - t0
+    return {"cosim_four_scenarios_s": wall, "cosim_ticks_per_s": ticks / wall}
+
+
+def bench_sizes() -> Result:
+    """Flash and RAM (bytes) of the whole two-axis firmware image per port (needs toolchains)."""
+    from codegen import config, output, pipeline, render
+    from sim import bench_sizes as sizes
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "fw"
+        output.write_tree(tree, render.render(pipeline.build(config.paper_robot())))
+        measured = sizes.measure(tree)
+    flash: dict[str, int] = {}
+    ram: dict[str, int] = {}
+    for port, (f, r) in measured["ports"].items():
+        # "avr: atmega328p (Arduino Uno)" -> "avr-atmega328p"
+        family, _, rest = port.partition(":")
+        label = f"{family.strip()}-{rest.split()[0]}" if rest.strip() else family.strip()
+        flash[label] = f
+        ram[label] = r
+    return {"flash_bytes": flash, "ram_bytes": ram}
+
+
 BENCHES: list[tuple[str, Bench, str]] = [
     ("generate", bench_generate, "climbgen --pole -50 cold wall time (target < 2 s)"),
+    ("cosim", bench_cosim, "the four built-in scenarios, closed loop (target < 5 s)"),
+    ("sizes", bench_sizes, "whole two-axis firmware image per port"),
 ]
 
 
@@ -40,13 +81,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("build/bench.json"))
     args = parser.parse_args(argv)
-    results: dict[str, float] = {}
+    results: Result = {}
     for name, fn, what in BENCHES:
         got = fn()
         results.update(got)
         print(f"== {name}: {what}")
         for key, value in got.items():
-            print(f"   {key:40s} {value:12.4g}")
+            if isinstance(value, dict):
+                for sub, v in value.items():
+                    print(f"   {key + '[' + sub + ']':40s} {v:12.4g}")
+            else:
+                print(f"   {key:40s} {value:12.4g}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
     print(f"wrote {args.out}")
