@@ -4,13 +4,17 @@
 #   make test    the whole test suite
 #   make golden  refresh the committed firmware/ from the generator
 #   make bench   measured numbers (timings, sizes, cycles) -> build/bench.json
+#   make fuzz    libFuzzer (clang, UBSan+ASan) on the control tick and the encoder, FUZZ_TIME s
+#                each (-max_total_time, default 60), after 3 x 10^7 sanitized random ticks
+#                -> build/fuzz (corpora kept between runs; crashes land there too)
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
+FUZZ_TIME ?= 60
 
-.PHONY: all setup run sim test golden bench clean
+.PHONY: all setup run sim test golden bench fuzz clean
 
 all: run
 
@@ -43,6 +47,9 @@ golden: setup
 
 bench: setup
 	$(PY) -m sim.bench --out $(OUT)/bench.json
+
+fuzz: setup
+	$(PY) tests/fuzz/fzbuild.py --out $(OUT)/fuzz --time $(FUZZ_TIME)
 
 clean:
 	rm -rf $(OUT) .pytest_cache

@@ -1,0 +1,137 @@
+"""Sanitizers and fuzzing of the control tick: 10^6 checked ticks under UBSan + ASan, libFuzzer.
+
+The C drivers live in tests/fuzz/ (see fz_check.h for the invariants checked on every tick);
+``make fuzz`` runs the same programs for longer.  Here: one million random ticks of the paper's
+robot through the host port and ``climbgen_tick()``, 2 x 10^5 of a robot that takes every other
+code path (inverted encoder and motor, coast, deadband, order-5 moves, no feedforward, one axis),
+proof that the checker fails when a bound is tightened, and a short libFuzzer run of each target.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import fwbuild
+from conftest import IN_CI, need_tool
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "fuzz"))
+import fzbuild  # noqa: E402
+
+MILLION = 1_000_000
+
+
+@pytest.fixture(scope="module")
+def paper(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], Path]:
+    need_tool("gcc")
+    tree, data, _ = fwbuild.cached_tree(tmp_path_factory)
+    exe = fzbuild.build_random(tree, tmp_path_factory.mktemp("fz-paper"))
+    return tree, data, exe
+
+
+@pytest.fixture(scope="module")
+def million(paper: tuple[Path, dict[str, Any], Path]) -> dict[str, Any]:
+    _, _, exe = paper
+    proc = fzbuild.run_random(exe, seed=1, ticks=MILLION, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = fzbuild.parse_random(proc.stdout)
+    print(f"\nfz_random: {res['ticks']} ticks at {res['ticks_per_s']:.0f} ticks/s (UBSan+ASan)")
+    return res
+
+
+def test_million_ticks_under_sanitizers_stay_within_every_bound(
+        million: dict[str, Any], paper: tuple[Path, dict[str, Any], Path]) -> None:
+    _, data, _ = paper
+    assert million["ticks"] == MILLION
+    for name in data["axis_order"]:
+        bounds = data["axes"][name]["bounds"]
+        for sig, bound in bounds.items():
+            peak, c_bound = million["peaks"][(name, sig)]
+            assert c_bound == bound, f"CLIMBGEN_{name.upper()}_BOUND_{sig.upper()} != design.json"
+            assert peak <= bound, (name, sig)
+
+
+def test_random_ticks_reach_the_corners(million: dict[str, Any],
+                                        paper: tuple[Path, dict[str, Any], Path]) -> None:
+    """The run is not a gentle one: saturation, both clamps and near-worst-case states."""
+    _, data, _ = paper
+    for name in data["axis_order"]:
+        b = data["axes"][name]["bounds"]
+        peak = {sig: million["peaks"][(name, sig)][0] for sig in b}
+        assert peak["u"] == b["u"] and peak["dy"] == b["dy"] and peak["e"] == b["e"]
+        for sig in ("acc1", "acc2", "y1", "y2", "u_minus_y1"):
+            assert peak[sig] >= 0.99 * b[sig], (name, sig, peak[sig], b[sig])
+        moves, with_ff = million["evaluated"][name]
+        assert moves > 100_000 and with_ff > 100_000
+    assert million["traj_err_max"] < 1.0
+
+
+def test_other_code_paths_under_sanitizers(tmp_path: Path) -> None:
+    need_tool("gcc")
+    data = fwbuild.robot(axes={"wheel": {"A": 90.0, "B": 4.0, "counts_per_rev": 4096,
+                                          "invert_encoder": True, "invert_motor": True,
+                                          "pole": -30.0}},
+                         zero_command="coast", min_duty=0.1, trajectory_order=5,
+                         feedforward=False, queue_length=3, pwm_top=1023)
+    tree = tmp_path / "fw"
+    fwbuild.generate(tree, data)
+    exe = fzbuild.build_random(tree, tmp_path / "bin")
+    proc = fzbuild.run_random(exe, seed=7, ticks=200_000, bytes_runs=100, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = fzbuild.parse_random(proc.stdout)
+    assert res["ticks"] == 200_000
+    assert res["peaks"][("wheel", "u")][0] == 16384
+    assert res["evaluated"]["wheel"][1] == 0          # feedforward off: theta_ref = theta*
+
+
+def test_checker_fails_when_a_bound_is_tightened(paper: tuple[Path, dict[str, Any], Path]) -> None:
+    """Shrink every bound to 99.9 %: the random run must hit one and abort, naming it."""
+    _, _, exe = paper
+    proc = fzbuild.run_random(exe, seed=1, ticks=200_000, bytes_runs=0, scale=0.999)
+    assert proc.returncode != 0
+    assert re.search(r"VIOLATION after \d+ ticks: axis \w+: \w+ = -?\d+ \(limit \d+\)",
+                     proc.stderr), proc.stderr[-2000:]
+
+
+def test_checker_knows_every_bounded_signal(paper_data: dict) -> None:
+    text = (Path(fzbuild.FUZZ_DIR) / "fz_check.h").read_text()
+    block = text[text.index("#define FZ_SIGNALS(X)"):text.index("enum {")]
+    names = re.findall(r"X\(\w+, (\w+)\)", block)
+    for ax in paper_data["axes"].values():
+        assert names == sorted(ax["bounds"]), "fz_check.h FZ_SIGNALS != design.json bounds"
+
+
+@pytest.mark.parametrize("harness", sorted(fzbuild.HARNESSES))
+def test_libfuzzer_target_runs_clean(harness: str, tmp_path: Path,
+                                     tmp_path_factory: pytest.TempPathFactory) -> None:
+    need_tool("clang")
+    tree, _, _ = fwbuild.cached_tree(tmp_path_factory)
+    try:
+        exe = fzbuild.build_fuzzer(tree, tmp_path / "bin", harness)
+    except RuntimeError as exc:          # clang without libclang-rt (libFuzzer runtime)
+        if IN_CI:
+            raise
+        pytest.skip(f"cannot build a libFuzzer target: {str(exc)[-300:]}")
+    status, err, stats = fzbuild.run_fuzzer(exe, tmp_path / "corpus", tmp_path, seconds=6,
+                                            timeout=120)
+    assert status == 0, err[-3000:]
+    assert stats.get("runs", 0) > 1000, err[-2000:]
+    print(f"\nfuzz_{harness}: {stats}")
+
+
+def test_fzbuild_axes_header(paper_data: dict) -> None:
+    assert fzbuild.axes_header(paper_data).endswith(
+        "#define FZ_AXES(X) X(LEFT, left) X(RIGHT, right)\n")
+
+
+def test_make_fuzz_is_documented() -> None:
+    make = (fzbuild.ROOT / "Makefile").read_text()
+    assert re.search(r"^fuzz: ", make, re.M) and "tests/fuzz/fzbuild.py" in make
+    assert "-max_total_time" in (Path(fzbuild.FUZZ_DIR) / "fzbuild.py").read_text()
+    subprocess.run([sys.executable, str(Path(fzbuild.FUZZ_DIR) / "fzbuild.py"), "--help"],
+                   check=True, capture_output=True)
