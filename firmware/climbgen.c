@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 25db9f7fce2b62ee53a1b144474884700fcb7e6c66271aad5d2819c23f3e0db4
+ * climbgen-body-sha256: a990d9492a0e6d09c569b15e7d02a8ca43126f4a6413760c1cebe75aedb4d626
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -84,10 +84,12 @@ void climbgen_tick(climbgen_t *cg)
 uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
                       uint32_t duration_ticks, uint32_t dwell_ticks)
 {
-    if (axis >= (uint8_t)CLIMBGEN_NUM_AXES) {
-        return 0U;
+    uint8_t queued = 0U;
+
+    if (axis < (uint8_t)CLIMBGEN_NUM_AXES) {
+        queued = traj_push(&cg->axis[axis].traj, target_counts, duration_ticks, dwell_ticks);
     }
-    return traj_push(&cg->axis[axis].traj, target_counts, duration_ticks, dwell_ticks);
+    return queued;
 }
 
 uint8_t climbgen_idle(const climbgen_t *cg, uint8_t axis)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: b93695c1ea5873b049cdb76800525055f979d4e7441fe7218a520209cfab5430
+ * climbgen-body-sha256: b974096913f50e8a7739b04936eb9f9e336a0f23f24ea77d1d27932ca6b585da
  */
 /*
  * Quadrature encoders (see encoder.h).  All arithmetic on positions and counters is unsigned
@@ -25,10 +25,14 @@ const enc_cfg_t enc_cfg[CLIMBGEN_NUM_AXES] = {
 /* x modulo 2^32 as a signed value, without an out-of-range conversion. */
 static int32_t enc_to_int32(uint32_t x)
 {
+    int32_t result;
     if (x <= UINT32_C(0x7FFFFFFF)) {
-        return (int32_t)x;
+        result = (int32_t)x;
+    } else {
+        uint32_t inverted = ~x;                  /* 0 .. 2^31 - 1 */
+        result = -(int32_t)inverted - 1;
     }
-    return -(int32_t)(~x) - 1;
+    return result;
 }
 
 void enc_init(enc_state_t *st, uint16_t raw, int32_t pos)
@@ -61,15 +65,6 @@ int32_t enc_position(const enc_state_t *st)
 #define ENC_REV 2U  /* one count backward */
 #define ENC_BAD 3U  /* both channels changed: invalid */
 
-/* Transition table, index (previous AB << 2) | new AB with AB = (A << 1) | B.
- * Forward sequence 00 -> 10 -> 11 -> 01 -> 00 (A leads B). */
-static const uint8_t enc_quad_table[16] = {
-    ENC_NONE, ENC_REV,  ENC_FWD,  ENC_BAD,  /* from 00 to 00, 01, 10, 11 */
-    ENC_FWD,  ENC_NONE, ENC_BAD,  ENC_REV,  /* from 01 */
-    ENC_REV,  ENC_BAD,  ENC_NONE, ENC_FWD,  /* from 10 */
-    ENC_BAD,  ENC_FWD,  ENC_REV,  ENC_NONE, /* from 11 */
-};
-
 static uint8_t enc_levels(uint8_t a, uint8_t b)
 {
     return (uint8_t)(((a != 0U) ? 2U : 0U) | ((b != 0U) ? 1U : 0U));
@@ -84,6 +79,14 @@ void enc_quad_init(volatile enc_quad_t *q, uint8_t a, uint8_t b)
 
 void enc_isr_feed(volatile enc_quad_t *q, uint8_t a, uint8_t b)
 {
+    /* Transition table, index (previous AB << 2) | new AB with AB = (A << 1) | B.
+     * Forward sequence 00 -> 10 -> 11 -> 01 -> 00 (A leads B). */
+    static const uint8_t enc_quad_table[16] = {
+        ENC_NONE, ENC_REV,  ENC_FWD,  ENC_BAD,  /* from 00 to 00, 01, 10, 11 */
+        ENC_FWD,  ENC_NONE, ENC_BAD,  ENC_REV,  /* from 01 */
+        ENC_REV,  ENC_BAD,  ENC_NONE, ENC_FWD,  /* from 10 */
+        ENC_BAD,  ENC_FWD,  ENC_REV,  ENC_NONE, /* from 11 */
+    };
     uint8_t ab = enc_levels(a, b);
     uint8_t code = enc_quad_table[((q->ab & 3U) << 2) | ab];
 
@@ -93,7 +96,7 @@ void enc_isr_feed(volatile enc_quad_t *q, uint8_t a, uint8_t b)
     } else if (code == ENC_REV) {
         q->count = (uint16_t)(q->count - 1U);
     } else if (code == ENC_BAD) {
-        if (q->errors != UINT16_C(0xFFFF)) {
+        if (q->errors != 0xFFFFU) {
             q->errors = (uint16_t)(q->errors + 1U);
         }
     } else {

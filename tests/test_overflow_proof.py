@@ -230,8 +230,7 @@ def _horizon(lin: Lin) -> int:
 RESULTS: dict[tuple[str, str, str], tuple[int, float, int]] = {}
 
 
-def test_worst_case_sequences_reach_but_never_exceed_every_bound(
-        design, capsys: pytest.CaptureFixture[str]) -> None:
+def test_worst_case_sequences_reach_but_never_exceed_every_bound(design) -> None:
     which, lib, plans = design
     for name, plan in plans.items():
         lin = Lin.of(plan)
@@ -260,12 +259,12 @@ def test_worst_case_sequences_reach_but_never_exceed_every_bound(
                 assert peak >= TIGHT * bound, (which, name, sig, peak, bound)
             else:
                 assert sig in TRIANGLE_SIGNALS, sig
-    with capsys.disabled():      # the measured table that docs/verification.md quotes
-        print(f"\n{which}: signal, axis, peak, true supremum L, bound, peak/bound")
-        rows = sorted((k[2], k[1], v) for k, v in RESULTS.items() if k[0] == which)
-        for sig, name, (peak, lin_sup, bound) in rows:
-            print(f"  {sig:<12} {name:<6} {peak:>11} {lin_sup:>15.1f} {bound:>11}  "
-                  f"{100.0 * peak / bound:7.3f} %")
+    # the measured table that docs/verification.md quotes (pytest -s shows it)
+    print(f"\n{which}: signal, axis, peak, true supremum L, bound, peak/bound")
+    rows = sorted((k[2], k[1], v) for k, v in RESULTS.items() if k[0] == which)
+    for sig, name, (peak, lin_sup, bound) in rows:
+        print(f"  {sig:<12} {name:<6} {peak:>11} {lin_sup:>15.1f} {bound:>11}  "
+              f"{100.0 * peak / bound:7.3f} %")
 
 
 def test_state_bounds_are_the_closed_form_l1_norms(design) -> None:

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 08e195197f3da3deed89ec8c6fbbdd387c3a52788e5d50dba268da2869e4ccfa
+ * climbgen-body-sha256: aaa9d4fd54b85ce449cc1cb9b60509a43939f153c370df202d8db539002a4bd3
  */
 /*
  * Cortex-M port (see stm32_port.h): hal.h on STM32 timers and GPIO, register level.
@@ -80,7 +80,7 @@ static void stm32_clock_init(void)
     FLASH_ACR = (1UL << 8) | (1UL << 9) | (1UL << 10) | STM32_FLASH_LATENCY;
     /* PLLQ, PLLSRC = HSI, PLLP (P / 2 - 1), PLLN, PLLM; reserved bits kept */
     RCC_PLLCFGR = (RCC_PLLCFGR & ~((0xFUL << 24) | (1UL << 22) | (3UL << 16) | (0x1FFUL << 6) | 0x3FUL))
-        | (STM32_PLL_Q << 24) | ((STM32_PLL_P / 2UL - 1UL) << 16) | (STM32_PLL_N << 6) | STM32_PLL_M;
+        | (STM32_PLL_Q << 24) | ((uint32_t)((STM32_PLL_P / 2UL) - 1UL) << 16) | (STM32_PLL_N << 6) | STM32_PLL_M;
     RCC_CFGR = 4UL << 10;                              /* APB1 / 2 (at most 50 MHz) */
     RCC_CR |= 1UL << 24;
     while ((RCC_CR & (1UL << 25)) == 0UL) {
@@ -197,13 +197,14 @@ static void stm32_pwm_init(void)
 static void stm32_pwm_apply(uint8_t axis)
 {
     uint32_t c = stm32_compare[axis];
-    uint32_t mode = TIM_OCM_PWM1;
-    uint32_t shift;
+    uint32_t mode = (uint32_t)TIM_OCM_PWM1;
+    uint32_t shift = 0UL;
+    uint8_t valid = 1U;
 
-    if (stm32_enabled[axis] == 0U || c == 0UL) {
-        mode = TIM_OCM_FORCE_LOW;
+    if ((stm32_enabled[axis] == 0U) || (c == 0UL)) {
+        mode = (uint32_t)TIM_OCM_FORCE_LOW;
     } else if (c >= (uint32_t)CLIMBGEN_PWM_TOP) {
-        mode = TIM_OCM_FORCE_HIGH;
+        mode = (uint32_t)TIM_OCM_FORCE_HIGH;
     } else {
         /* PWM mode 1 at c / (TOP + 1) */
     }
@@ -217,23 +218,31 @@ static void stm32_pwm_apply(uint8_t axis)
         shift = TIM_CCMR1_OC2M_SHIFT;
         break;
     default:
-        return;
+        valid = 0U;
+        break;
     }
-    STM32_TIM1->CCMR1 = (STM32_TIM1->CCMR1 & ~(TIM_OCM_MASK << shift)) | (mode << shift);
+    if (valid != 0U) {
+        STM32_TIM1->CCMR1 = (STM32_TIM1->CCMR1 & ~(TIM_OCM_MASK << shift)) | (mode << shift);
+    }
 }
 
 /* ---- hal.h ---- */
 
 uint16_t hal_encoder_counter(uint8_t axis)
 {
+    uint16_t count = 0U;
+
     switch (axis) {
     case 0U:
-        return (uint16_t)STM32_TIM2->CNT;
+        count = (uint16_t)STM32_TIM2->CNT;
+        break;
     case 1U:
-        return (uint16_t)STM32_TIM3->CNT;
+        count = (uint16_t)STM32_TIM3->CNT;
+        break;
     default:
-        return 0U;
+        break;
     }
+    return count;
 }
 
 void hal_pwm_write(uint8_t axis, uint16_t compare)
@@ -246,14 +255,31 @@ void hal_pwm_write(uint8_t axis, uint16_t compare)
 
 void hal_dir_write(uint8_t axis, uint8_t in1, uint8_t in2)
 {
+    uint32_t set1;
+    uint32_t set2;
+
     switch (axis) {
     case 0U:
-        GPIO_BSRR(STM32_GPIOB) = ((in1 != 0U) ? (1UL << 12U) : (1UL << (12U + 16U)))
-            | ((in2 != 0U) ? (1UL << 13U) : (1UL << (13U + 16U)));
+        set1 = (1UL << 16U) << 12U;      /* BSRR: reset IN1 ... */
+        set2 = (1UL << 16U) << 13U;
+        if (in1 != 0U) {
+            set1 = 1UL << 12U;             /* ... or set it */
+        }
+        if (in2 != 0U) {
+            set2 = 1UL << 13U;
+        }
+        GPIO_BSRR(STM32_GPIOB) = set1 | set2;
         break;
     case 1U:
-        GPIO_BSRR(STM32_GPIOB) = ((in1 != 0U) ? (1UL << 14U) : (1UL << (14U + 16U)))
-            | ((in2 != 0U) ? (1UL << 15U) : (1UL << (15U + 16U)));
+        set1 = (1UL << 16U) << 14U;      /* BSRR: reset IN3 ... */
+        set2 = (1UL << 16U) << 15U;
+        if (in1 != 0U) {
+            set1 = 1UL << 14U;             /* ... or set it */
+        }
+        if (in2 != 0U) {
+            set2 = 1UL << 15U;
+        }
+        GPIO_BSRR(STM32_GPIOB) = set1 | set2;
         break;
     default:
         break;
@@ -295,20 +321,22 @@ void stm32_port_init(void)
 uint8_t stm32_port_tick_due(void)
 {
     uint8_t pending;
+    uint8_t due = 0U;
     uint32_t primask = stm32_irq_save();
 
     pending = stm32_ticks_pending;
     stm32_ticks_pending = 0U;
     stm32_irq_restore(primask);
-    if (pending == 0U) {
-        return 0U;
+    if (pending != 0U) {
+        uint16_t late = pending;                       /* ticks missed: pending - 1 */
+        uint16_t sum;
+
+        late = (uint16_t)(late - 1U);
+        sum = (uint16_t)(stm32_overruns + late);       /* wraps only past 65535: saturate */
+        stm32_overruns = (sum < stm32_overruns) ? 0xFFFFU : sum;
+        due = 1U;
     }
-    if ((uint32_t)pending - 1UL > 0xFFFFUL - stm32_overruns) {
-        stm32_overruns = 0xFFFFU;
-    } else {
-        stm32_overruns = (uint16_t)(stm32_overruns + (uint16_t)(pending - 1U));
-    }
-    return 1U;
+    return due;
 }
 
 uint16_t stm32_port_overruns(void)

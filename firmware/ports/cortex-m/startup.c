@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c39dd230c0a79e6ec9bb86babb314cb490b587dbe63e363c5a2568e10af9f046
+ * climbgen-body-sha256: 0c5f76b7294d4625b0a19bf3ea064ccce20df6e6cad1f862f8f0329a993e2297
  */
 /*
  * Cortex-M startup (M0+, M3, M4): vector table, reset handler, fault handler.  No vendor
@@ -23,8 +23,6 @@
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "startup.c does not match climbgen_config.h: regenerate both with the same climbgen"
 #endif
-
-#define STARTUP_FAULT_STATUS 250
 
 extern uint32_t _sidata;
 extern uint32_t _sdata;
@@ -50,6 +48,8 @@ typedef struct {
     startup_vector_t vectors[15];
 } startup_table_t;
 
+extern const startup_table_t startup_table;
+
 __attribute__((section(".isr_vector"), used))
 const startup_table_t startup_table = {
     &_estack,
@@ -70,6 +70,8 @@ const startup_table_t startup_table = {
 };
 
 #ifdef CLIMBGEN_SEMIHOSTING
+#define STARTUP_FAULT_STATUS 250
+
 extern void initialise_monitor_handles(void);
 
 /* -nostartfiles drops crti/crtn: newlib's exit() still calls these. */
@@ -99,10 +101,14 @@ void Reset_Handler(void)
     uint32_t *dst = &_sdata;
 
     while ((uintptr_t)dst < (uintptr_t)&_edata) {
-        *dst++ = *src++;
+        *dst = *src;
+        dst++;
+        src++;
     }
-    for (dst = &_sbss; (uintptr_t)dst < (uintptr_t)&_ebss; dst++) {
+    dst = &_sbss;
+    while ((uintptr_t)dst < (uintptr_t)&_ebss) {
         *dst = 0U;
+        dst++;
     }
 #ifdef CLIMBGEN_SEMIHOSTING
     initialise_monitor_handles();

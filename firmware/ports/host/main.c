@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 494cc31d13bd61a54adf0ca93f01482fda667d98b7f1a1064fdbcde78e569826
+ * climbgen-body-sha256: b61b366a796fa6b0e2303ec6d3bd553f0a1474bfb23b0f7f5aa382ec506d434b
  */
 /*
  * Host example: the generated firmware and the host port driving a toy wheel, printed as text.
@@ -32,30 +32,30 @@
 #define EXAMPLE_DWELL_TICKS 500UL
 #define TOY_SPEED_MAX_Q16 INT32_C(0x40000000)
 
-/* Per axis: acceleration at full duty A Ts^2 (Q16 counts/tick^2, at most 32767) and speed decay
- * per tick B Ts (Q16, at most 65536): computed by climbgen from the axis' A, B and Ts. */
-static const int32_t toy_acc_full_q16[CLIMBGEN_NUM_AXES] = {
-    INT32_C(1990), /* left: A = 159 rad/s^2 per PWM */
-    INT32_C(3254), /* right: A = 260 rad/s^2 per PWM */
-};
-static const int32_t toy_decay_q16[CLIMBGEN_NUM_AXES] = {
-    INT32_C(721), /* left: B = 11 1/s */
-    INT32_C(852), /* right: B = 13 1/s */
-};
-
 /* Signed duty the bridge applies, compare ticks (brake and coast drive nothing). */
 static int32_t toy_duty(uint8_t axis)
 {
     int32_t c = (int32_t)host_compare(axis);
+    int32_t duty = 0;
 
-    if (host_enable(axis) == 0U || host_in1(axis) == host_in2(axis)) {
-        return 0;
+    if ((host_enable(axis) != 0U) && (host_in1(axis) != host_in2(axis))) {
+        duty = (host_in1(axis) != 0U) ? c : -c;
     }
-    return (host_in1(axis) != 0U) ? c : -c;
+    return duty;
 }
 
 int main(void)
 {
+    /* Per axis: acceleration at full duty A Ts^2 (Q16 counts/tick^2, at most 32767) and speed
+     * decay per tick B Ts (Q16, at most 65536): computed by climbgen from the axis' A, B, Ts. */
+    static const int32_t toy_acc_full_q16[CLIMBGEN_NUM_AXES] = {
+        INT32_C(1990), /* left: A = 159 rad/s^2 per PWM */
+        INT32_C(3254), /* right: A = 260 rad/s^2 per PWM */
+    };
+    static const int32_t toy_decay_q16[CLIMBGEN_NUM_AXES] = {
+        INT32_C(721), /* left: B = 11 1/s */
+        INT32_C(852), /* right: B = 13 1/s */
+    };
     int32_t speed_q16[CLIMBGEN_NUM_AXES];
     uint32_t pos_q16[CLIMBGEN_NUM_AXES];
     uint32_t tick;
@@ -84,11 +84,13 @@ int main(void)
                 speed_q16[i] = TOY_SPEED_MAX_Q16;
             } else if (speed_q16[i] < -TOY_SPEED_MAX_Q16) {
                 speed_q16[i] = -TOY_SPEED_MAX_Q16;
+            } else {
+                /* within the toy's speed limit */
             }
             pos_q16[i] += (uint32_t)speed_q16[i];
             host_set_counter(i, (uint16_t)(pos_q16[i] >> 16));
-            if (tick % EXAMPLE_PRINT_EVERY == 0U) {
-                printf("%lu %u %ld %ld %ld %d %u %u %u %u\n", (unsigned long)tick, (unsigned)i,
+            if ((tick % EXAMPLE_PRINT_EVERY) == 0U) {
+                (void)printf("%lu %u %ld %ld %ld %d %u %u %u %u\n", (unsigned long)tick, (unsigned)i,
                        (long)host_position(i), (long)host_reference_q4(i),
                        (long)host_desired_q4(i), (int)host_command_q14(i),
                        (unsigned)host_compare(i), (unsigned)host_in1(i), (unsigned)host_in2(i),

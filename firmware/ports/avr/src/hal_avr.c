@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: dd0b308d37f348b6dbd68d331d76cb28a2a3ed386a12562d01394c52e2c2c785
+ * climbgen-body-sha256: 7b57c23f583088bcacd79b68b4e58ccad8dcdfe0f363295cf0f65d82b9ebccd3
  */
 /*
  * AVR port (see avr_port.h): hal.h on an ATmega328P.  Register names from <avr/io.h>.
@@ -50,7 +50,7 @@ ISR(TIMER2_COMPA_vect)
 static void avr_pwm_apply(uint8_t axis)
 {
     uint16_t c = avr_compare[axis];
-    uint8_t on = (uint8_t)(avr_enabled[axis] != 0U && c != 0U);
+    uint8_t on = ((avr_enabled[axis] != 0U) && (c != 0U)) ? 1U : 0U;
 
     if (c > (uint16_t)CLIMBGEN_PWM_TOP) {
         c = (uint16_t)CLIMBGEN_PWM_TOP;
@@ -102,21 +102,31 @@ void hal_pwm_write(uint8_t axis, uint16_t compare)
 void hal_dir_write(uint8_t axis, uint8_t in1, uint8_t in2)
 {
     uint8_t set = 0U;
+    uint8_t set1;
+    uint8_t set2;
     uint8_t mask = 0U;
+    uint8_t valid = 1U;
 
     switch (axis) {
     case 0U:
         mask = (uint8_t)((1U << 0) | (1U << 1));
-        set = (uint8_t)(((in1 != 0U) ? (1U << 0) : 0U) | ((in2 != 0U) ? (1U << 1) : 0U));
+        set1 = (in1 != 0U) ? (uint8_t)(1U << 0) : 0U;
+        set2 = (in2 != 0U) ? (uint8_t)(1U << 1) : 0U;
+        set = (uint8_t)(set1 | set2);
         break;
     case 1U:
         mask = (uint8_t)((1U << 2) | (1U << 3));
-        set = (uint8_t)(((in1 != 0U) ? (1U << 2) : 0U) | ((in2 != 0U) ? (1U << 3) : 0U));
+        set1 = (in1 != 0U) ? (uint8_t)(1U << 2) : 0U;
+        set2 = (in2 != 0U) ? (uint8_t)(1U << 3) : 0U;
+        set = (uint8_t)(set1 | set2);
         break;
     default:
-        return;
+        valid = 0U;
+        break;
     }
-    PORTC = (uint8_t)((PORTC & (uint8_t)~mask) | set);
+    if (valid != 0U) {
+        PORTC = (uint8_t)((PORTC & (uint8_t)~mask) | set);
+    }
 }
 
 void hal_enable(uint8_t axis, uint8_t on)
@@ -175,21 +185,23 @@ void avr_port_init(void)
 uint8_t avr_port_tick_due(void)
 {
     uint8_t pending;
+    uint8_t due = 0U;
     uint8_t sreg = SREG;
 
     cli();
     pending = avr_ticks_pending;
     avr_ticks_pending = 0U;
     SREG = sreg;
-    if (pending == 0U) {
-        return 0U;
+    if (pending != 0U) {
+        uint16_t late = pending;                       /* ticks missed: pending - 1 */
+        uint16_t sum;
+
+        late = (uint16_t)(late - 1U);
+        sum = (uint16_t)(avr_overruns + late);         /* wraps only past 65535: saturate */
+        avr_overruns = (sum < avr_overruns) ? 0xFFFFU : sum;
+        due = 1U;
     }
-    if ((uint16_t)(pending - 1U) > (uint16_t)(0xFFFFU - avr_overruns)) {
-        avr_overruns = 0xFFFFU;
-    } else {
-        avr_overruns = (uint16_t)(avr_overruns + (uint16_t)(pending - 1U));
-    }
-    return 1U;
+    return due;
 }
 
 uint16_t avr_port_overruns(void)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f4056178ebcc4e47d7e89785fa55f3980448ef7cd73ccf804085dffc94317166
+ * climbgen-body-sha256: 5eeeace5344d6b620dbd1aa782239d5d1d39ee209daaad40f669de876ea4e618
  */
 /*
  * L298N bridge output (see l298n.h): integer only, no division, no signed overflow.
@@ -30,10 +30,6 @@ void l298n_brake(const l298n_cfg_t *cfg, l298n_out_t *out)
 
 void l298n_map(const l298n_cfg_t *cfg, int16_t cmd_q14, l298n_out_t *out)
 {
-    uint32_t mag;
-    uint32_t lo;
-    uint8_t forward;
-
     if (cmd_q14 == 0) {
         if (cfg->zero_brake != 0U) {
             l298n_brake(cfg, out);
@@ -43,21 +39,22 @@ void l298n_map(const l298n_cfg_t *cfg, int16_t cmd_q14, l298n_out_t *out)
             out->in2 = 0U;
             out->enable = 0U;
         }
-        return;
+    } else {
+        uint8_t forward = (cmd_q14 > 0) ? 1U : 0U;
+        /* |cmd| without negating INT16_MIN: in int32_t, then saturate at full scale */
+        uint32_t mag = (uint32_t)((forward != 0U) ? (int32_t)cmd_q14 : -(int32_t)cmd_q14);
+        uint32_t lo = (cfg->min_compare < cfg->pwm_top) ? cfg->min_compare : cfg->pwm_top;
+
+        if (mag > (uint32_t)GPI_CMD_ONE) {
+            mag = (uint32_t)GPI_CMD_ONE;
+        }
+        /* lo + round(mag (top - lo) / 2^14), ties up: mag (top - lo) + 2^13 < 2^30 */
+        out->compare = (uint16_t)(lo + ((mag * ((uint32_t)cfg->pwm_top - lo) + UINT32_C(8192)) >> 14));
+        if (cfg->invert != 0U) {
+            forward = (forward == 0U) ? 1U : 0U;
+        }
+        out->in1 = forward;
+        out->in2 = (forward == 0U) ? 1U : 0U;
+        out->enable = 1U;
     }
-    forward = (uint8_t)(cmd_q14 > 0);
-    /* |cmd| without negating INT16_MIN: in int32_t, then saturate at full scale */
-    mag = (uint32_t)(forward != 0U ? (int32_t)cmd_q14 : -(int32_t)cmd_q14);
-    if (mag > (uint32_t)GPI_CMD_ONE) {
-        mag = (uint32_t)GPI_CMD_ONE;
-    }
-    lo = (cfg->min_compare < cfg->pwm_top) ? cfg->min_compare : cfg->pwm_top;
-    /* lo + round(mag (top - lo) / 2^14), ties up: mag (top - lo) + 2^13 < 2^30 */
-    out->compare = (uint16_t)(lo + ((mag * ((uint32_t)cfg->pwm_top - lo) + UINT32_C(8192)) >> 14));
-    if (cfg->invert != 0U) {
-        forward = (uint8_t)(forward == 0U);
-    }
-    out->in1 = forward;
-    out->in2 = (uint8_t)(forward == 0U);
-    out->enable = 1U;
 }

@@ -4,14 +4,14 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c4411e63ccb79772bdd2a7103098547c37f4304bf099ab0a8c818f1eee98028c
+ * climbgen-body-sha256: 50b7ce239bcebc33c36e1d5e35eb38c78266b9a62f24888f4182a2a0dee14c9f
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
  * Formats: Horner values and coefficients in 2^-6 Q4 LSB ("ulp") in int64, |value| < 2^47;
  * setup values X_j in Q14 ulp, |X_j| < 2^55; rho^j as a 63-bit mantissa and an exponent.
  * Every range below is proven for every accepted input in trajectory_data.py (design.json:
- * trajectory.bound_*, axes.<axis>.trajectory.ff_*); signed right shifts go through traj_asr64
+ * trajectory.bound_*, axes.<axis>.trajectory.ff_*); signed right shifts go through traj_round_asr64
  * (unsigned offset), conversions to signed types through traj_wrap32/64, so nothing here is
  * undefined or implementation-defined, and host, ARM and AVR compute the same bits.
  */
@@ -34,9 +34,6 @@
 CLIMBGEN_STATIC_ASSERT(TRAJ_QUEUE_LENGTH >= 1U && TRAJ_QUEUE_LENGTH <= 64U, traj_queue_length);
 CLIMBGEN_STATIC_ASSERT(TRAJ_MAX_TICKS <= 65535UL, traj_ticks_fit_time_variable);
 
-/* eps_j = 2^10 * (coefficient of y^j in s((1 + y) / 2)), |eps_j| <= 1680. */
-static const int16_t traj_eps[TRAJ_DEGREE + 1] = { 638, 1260, -630, -1680, 1260, 1512, -1260, -720, 630, 140, -126 };
-
 const traj_cfg_t traj_cfg[CLIMBGEN_NUM_AXES] = {
     /* left: alpha = 20 ticks, feedforward from 7 ticks, theta_ref error before rounding < 0.251 LSB */
     { UINT64_C(5764607523034234760), UINT64_C(7205759403792793300), 7UL, 56U, 52U },
@@ -47,25 +44,37 @@ const traj_cfg_t traj_cfg[CLIMBGEN_NUM_AXES] = {
 /* x modulo 2^32 as int32_t (no out-of-range conversion). */
 static int32_t traj_wrap32(uint32_t x)
 {
+    int32_t result;
     if (x <= UINT32_C(0x7FFFFFFF)) {
-        return (int32_t)x;
+        result = (int32_t)x;
+    } else {
+        uint32_t inverted = ~x;
+        result = -(int32_t)inverted - 1;
     }
-    return -(int32_t)(~x) - 1;
+    return result;
 }
 
 /* x modulo 2^64 as int64_t. */
 static int64_t traj_wrap64(uint64_t x)
 {
+    int64_t result;
     if (x < TRAJ_SIGN64) {
-        return (int64_t)x;
+        result = (int64_t)x;
+    } else {
+        uint64_t inverted = ~x;
+        result = -(int64_t)inverted - 1;
     }
-    return -(int64_t)(~x) - 1;
+    return result;
 }
 
-/* floor(x / 2^n), 1 <= n <= 62, without shifting a negative value. */
-static int64_t traj_asr64(int64_t x, uint8_t n)
+/* round(x / 2^n) = floor((x + 2^(n-1)) / 2^n), 1 <= n <= 62, |x| < 2^62, without shifting a
+ * negative value: the sum is formed modulo 2^64 with the offset 2^63, then shifted unsigned. */
+static int64_t traj_round_asr64(int64_t x, uint8_t n)
 {
-    return traj_wrap64(((uint64_t)x + TRAJ_SIGN64) >> n) - (int64_t)(TRAJ_SIGN64 >> n);
+    uint64_t half = (uint64_t)1 << (uint8_t)(n - 1U);
+    uint64_t shifted = ((uint64_t)x + TRAJ_SIGN64 + half) >> n;
+    uint64_t bias = TRAJ_SIGN64 >> n;
+    return traj_wrap64(shifted) - (int64_t)bias;
 }
 
 /* floor(a b / 2^sh) for 1 <= sh <= 127; the caller guarantees the result is below 2^63. */
@@ -90,23 +99,25 @@ static uint64_t traj_mulshr(uint64_t a, uint64_t b, uint8_t sh)
     lo = (p00 & TRAJ_M32) | (mid << 32);
     hi = p11 + (p01 >> 32) + (p10 >> 32) + (mid >> 32);
     if (sh >= 64U) {
-        return hi >> (uint8_t)(sh - 64U);
+        lo = hi >> (uint8_t)(sh - 64U);
+    } else {
+        lo = (lo >> sh) | (hi << (uint8_t)(64U - sh));
     }
-    return (lo >> sh) | (hi << (uint8_t)(64U - sh));
+    return lo;
 }
 
 /* sgn(x) floor(|x| a / 2^sh) for |x| < 2^63; result below 2^63 (proven by the caller). */
 static int64_t traj_smulshr(int64_t x, uint64_t a, uint8_t sh)
 {
-    uint64_t mag = x < 0 ? (uint64_t)0 - (uint64_t)x : (uint64_t)x;
+    uint64_t mag = (x < 0) ? ((uint64_t)0 - (uint64_t)x) : (uint64_t)x;
     int64_t p = traj_wrap64(traj_mulshr(mag, a, sh));
-    return x < 0 ? -p : p;
+    return (x < 0) ? -p : p;
 }
 
 /* round(x / 2^14) (ties up), |x| < 2^62. */
 static int64_t traj_round14(int64_t x)
 {
-    return traj_asr64(x + ((int64_t)1 << (TRAJ_X_FRAC_BITS - 1U)), (uint8_t)TRAJ_X_FRAC_BITS);
+    return traj_round_asr64(x, (uint8_t)TRAJ_X_FRAC_BITS);
 }
 
 /*
@@ -117,16 +128,17 @@ static int64_t traj_round14(int64_t x)
 static int64_t traj_mulv(int64_t b, int32_t v)
 {
     uint64_t ub = (uint64_t)b;
-    uint16_t m = (uint16_t)(v < 0 ? -v : v);
+    uint16_t m = (uint16_t)((v < 0) ? -v : v);
     uint16_t lo = (uint16_t)(ub & 0xFFFFU);
     uint16_t mid = (uint16_t)((ub >> 16) & 0xFFFFU);
     uint16_t hiu = (uint16_t)((ub >> 32) & 0xFFFFU);
-    int16_t hi = (int16_t)((int32_t)hiu - (int32_t)(hiu & 0x8000U) * 2);
+    uint32_t hi_sign = (uint32_t)hiu & 0x8000U;
+    int16_t hi = (int16_t)((int32_t)hiu - ((int32_t)hi_sign * 2));
     int32_t ph = (int32_t)hi * (int32_t)m;
     uint32_t pm = (uint32_t)mid * (uint32_t)m;
     uint32_t pl = (uint32_t)lo * (uint32_t)m;
     int64_t p = traj_wrap64(((uint64_t)(int64_t)ph << 16) + (uint64_t)pm + (uint64_t)(pl >> 16));
-    return v < 0 ? -p : p;
+    return (v < 0) ? -p : p;
 }
 
 /* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven). */
@@ -138,7 +150,7 @@ static int32_t traj_horner(const int64_t *c, int32_t v)
         j--;
         b = c[j] + traj_mulv(b, v);
     }
-    return (int32_t)traj_asr64(b + ((int64_t)1 << (TRAJ_GUARD_BITS - 1U)), (uint8_t)TRAJ_GUARD_BITS);
+    return (int32_t)traj_round_asr64(b, (uint8_t)TRAJ_GUARD_BITS);
 }
 
 /* 16 p + offset, modulo 2^32. */
@@ -155,9 +167,13 @@ static int32_t traj_q4(int32_t p, int32_t offset)
  */
 static void traj_setup(const traj_cfg_t *cfg, traj_state_t *st, int32_t d)
 {
+    /* eps_j = 2^10 * (coefficient of y^j in s((1 + y) / 2)), |eps_j| <= 1680. */
+    static const int16_t traj_eps[TRAJ_DEGREE + 1] = { 638, 1260, -630, -1680, 1260, 1512, -1260, -720, 630, 140, -126 };
     int64_t x[TRAJ_DEGREE + 3];
     uint32_t n = st->n;
     uint32_t rem;
+    uint32_t half_span;
+    uint32_t v_step;
     uint64_t q = 0U;
     uint64_t rho;
     uint64_t mant = (uint64_t)1 << TRAJ_RHO_BITS;
@@ -172,13 +188,15 @@ static void traj_setup(const traj_cfg_t *cfg, traj_state_t *st, int32_t d)
     rem = ((uint32_t)1 << sigma) - n;                  /* < n: 16-bit long division of rem / n */
     for (i = 0U; i < 4U; i++) {
         rem <<= 16;
-        q = (q << 16) | (uint64_t)(rem / n);
+        uint32_t digit = rem / n;
+        q = (q << 16) | (uint64_t)digit;
         rem %= n;
     }
     rho = ((uint64_t)1 << TRAJ_RHO_BITS) + (q >> 2);   /* floor(2^(62 + sigma) / n), < 2^63 */
     for (j = 0U; j <= (uint8_t)TRAJ_DEGREE; j++) {
         /* |d eps_j| < 2^31; rho^j = mant 2^(expo - 62), expo <= 10 */
-        x[j] = traj_smulshr((int64_t)((int32_t)d * (int32_t)traj_eps[j]), mant, (uint8_t)(48U - expo));
+        int32_t d_eps = d * (int32_t)traj_eps[j];
+        x[j] = traj_smulshr((int64_t)d_eps, mant, (uint8_t)(48U - expo));
         if (j < (uint8_t)TRAJ_DEGREE) {
             uint64_t p = traj_mulshr(mant, rho, (uint8_t)TRAJ_RHO_BITS);   /* in [2^62, 2^64) */
             if (p >= TRAJ_SIGN64) {
@@ -193,17 +211,19 @@ static void traj_setup(const traj_cfg_t *cfg, traj_state_t *st, int32_t d)
     for (j = 0U; j <= (uint8_t)TRAJ_DEGREE; j++) {
         st->c_des[j] = traj_round14(x[j]);
         if (st->ff != 0U) {
-            int64_t t1 = traj_smulshr(x[j + 1] * (int64_t)(j + 1U), cfg->a1,
-                                      (uint8_t)(cfg->a1_shift + sigma));
-            int64_t t2 = traj_smulshr(x[j + 2] * (int64_t)((j + 1U) * (j + 2U)), cfg->a2,
-                                      (uint8_t)(cfg->a2_shift + 2U * sigma));
+            int64_t j1 = (int64_t)j + 1;
+            int64_t t1 = traj_smulshr(x[j + 1U] * j1, cfg->a1, (uint8_t)(cfg->a1_shift + sigma));
+            int64_t t2 = traj_smulshr(x[j + 2U] * (j1 * (j1 + 1)), cfg->a2,
+                                      (uint8_t)(cfg->a2_shift + (2U * sigma)));
             st->c_ref[j] = traj_round14(x[j] + t1 + t2);
         } else {
             st->c_ref[j] = st->c_des[j];
         }
     }
-    st->v = -(int32_t)(n << (16U - sigma));
-    st->v_step = (int32_t)((uint32_t)1 << (17U - sigma));
+    half_span = n << (uint8_t)(16U - sigma);            /* N 2^(16 - sigma) <= 2^16 */
+    st->v = -(int32_t)half_span;
+    v_step = (uint32_t)1 << (uint8_t)(17U - sigma);
+    st->v_step = (int32_t)v_step;
 }
 
 /* Take the oldest queued move and make it current (k = 0). */
@@ -219,7 +239,7 @@ static void traj_start_next(const traj_cfg_t *cfg, traj_state_t *st)
     st->dwell_left = 0U;
     st->k = 0U;
     st->mode = TRAJ_MODE_MOVE;
-    st->ff = (uint8_t)((uint32_t)st->n >= cfg->ff_min_ticks ? 1U : 0U);
+    st->ff = ((uint32_t)st->n >= cfg->ff_min_ticks) ? 1U : 0U;
     st->head = (uint8_t)(st->head + 1U);
     if (st->head >= TRAJ_QUEUE_LENGTH) {
         st->head = 0U;
@@ -262,22 +282,23 @@ uint8_t traj_push(traj_state_t *st, int32_t target_counts, uint32_t duration_tic
                   uint32_t dwell_ticks)
 {
     int32_t diff = traj_wrap32((uint32_t)target_counts - (uint32_t)st->last);
-    uint8_t idx;
+    uint8_t queued = 0U;
 
-    if (st->count >= TRAJ_QUEUE_LENGTH || duration_ticks == 0U || duration_ticks > TRAJ_MAX_TICKS
-        || diff > TRAJ_MAX_DELTA || diff < -TRAJ_MAX_DELTA) {
-        return 0U;
+    if ((st->count < TRAJ_QUEUE_LENGTH) && (duration_ticks != 0U)
+        && (duration_ticks <= TRAJ_MAX_TICKS) && (diff <= TRAJ_MAX_DELTA)
+        && (diff >= -TRAJ_MAX_DELTA)) {
+        uint8_t idx = (uint8_t)(st->head + st->count);
+        if (idx >= TRAJ_QUEUE_LENGTH) {
+            idx = (uint8_t)(idx - TRAJ_QUEUE_LENGTH);
+        }
+        st->queue[idx].target = target_counts;
+        st->queue[idx].duration = (uint16_t)duration_ticks;
+        st->queue[idx].dwell = dwell_ticks;
+        st->count++;
+        st->last = target_counts;
+        queued = 1U;
     }
-    idx = (uint8_t)(st->head + st->count);
-    if (idx >= TRAJ_QUEUE_LENGTH) {
-        idx = (uint8_t)(idx - TRAJ_QUEUE_LENGTH);
-    }
-    st->queue[idx].target = target_counts;
-    st->queue[idx].duration = (uint16_t)duration_ticks;
-    st->queue[idx].dwell = dwell_ticks;
-    st->count++;
-    st->last = target_counts;
-    return 1U;
+    return queued;
 }
 
 int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
@@ -294,13 +315,15 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
         } else {
             st->v += st->v_step;                   /* |v| < 2^16 for 0 < k < n */
             des = traj_q4(st->start, traj_horner(st->c_des, st->v));
-            ref = st->ff != 0U ? traj_q4(st->start, traj_horner(st->c_ref, st->v)) : des;
+            ref = (st->ff != 0U) ? traj_q4(st->start, traj_horner(st->c_ref, st->v)) : des;
             evaluated = 1U;
         }
-    } else if (st->mode == TRAJ_MODE_DWELL && st->dwell_left > 0U) {
+    } else if ((st->mode == TRAJ_MODE_DWELL) && (st->dwell_left > 0U)) {
         st->dwell_left--;
+    } else {
+        /* idle, or the dwell is over */
     }
-    if (st->mode != TRAJ_MODE_MOVE && st->dwell_left == 0U) {
+    if ((st->mode != TRAJ_MODE_MOVE) && (st->dwell_left == 0U)) {
         if (st->count > 0U) {
             traj_start_next(cfg, st);               /* k = 0: the start value, exactly */
         } else {
@@ -308,7 +331,7 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
         }
     }
     if (evaluated == 0U) {
-        des = traj_q4(st->mode == TRAJ_MODE_MOVE ? st->start : st->target, 0);
+        des = traj_q4((st->mode == TRAJ_MODE_MOVE) ? st->start : st->target, 0);
         ref = des;
     }
     if (desired_q4 != NULL) {
@@ -319,5 +342,5 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
 
 uint8_t traj_idle(const traj_state_t *st)
 {
-    return (uint8_t)(st->mode == TRAJ_MODE_IDLE && st->count == 0U ? 1U : 0U);
+    return ((st->mode == TRAJ_MODE_IDLE) && (st->count == 0U)) ? 1U : 0U;
 }

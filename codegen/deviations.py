@@ -1,0 +1,139 @@
+"""Static-analysis deviations of the generated C: what remains after the fixes, and why.
+
+The generated tree is analysed with cppcheck (``--enable=all``), its MISRA C:2012 addon and
+``gcc -fanalyzer`` (host gcc and arm-none-eabi-gcc), in every build configuration a file is
+compiled in (tests/static_tools.py; the commands are in docs/verification.md).  Everything the
+tools report is either fixed in the templates or listed here: rule, the files it occurs in, and
+the justification.  tests/test_static_analysis.py fails on any finding that is not listed and on
+any listed (rule, file) that no longer occurs, so this table is exactly the tools' output for
+the paper robot's tree.  ``d["static_analysis"]`` (REPORT.md section 10) renders it.
+
+Files are paths in the generated tree; the Arduino library's copies of the core files
+(``ports/avr/src/<core file>``) are byte-identical to the top-level ones and count as them.
+MISRA categories are those of MISRA C:2012 (the addon ships no rule texts, only numbers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """One rule that is knowingly not followed, in the listed files."""
+
+    tool: str                  # "misra" | "cppcheck" | "gcc-analyzer"
+    rule: str                  # as the tool reports it: "misra-c2012-11.4", "unusedFunction"
+    category: str              # MISRA: "required" | "advisory"; cppcheck: its severity
+    files: tuple[str, ...]
+    justification: str
+
+    @property
+    def short(self) -> str:
+        """The rule as a reader knows it: "MISRA 11.4", "cppcheck unusedFunction"."""
+        if self.rule.startswith("misra-c2012-"):
+            return "MISRA C:2012 " + self.rule[len("misra-c2012-"):]
+        return f"{self.tool} {self.rule}"
+
+
+_PORT_HEADERS = ("ports/avr/src/avr_port.h", "ports/cortex-m/stm32_port.h")
+
+DEVIATIONS: tuple[Deviation, ...] = (
+    Deviation(
+        "misra", "misra-c2012-2.2", "required", ("gpi_controller.c",),
+        "The controller template multiplies every integer product by its exact scale 2^k "
+        "(`CLIMBGEN_<AXIS>_<COEF>_SCALE`); for this design alpha's k is 0, so one product is "
+        "multiplied by 1.  The operation is kept so that every design compiles the same "
+        "expression (the compiler removes it); whether it occurs depends on the coefficients."),
+    Deviation(
+        "misra", "misra-c2012-2.3", "advisory",
+        ("climbgen_config.h", "l298n.h", "trajectory.c", *_PORT_HEADERS),
+        "`CLIMBGEN_STATIC_ASSERT`: C99 has no `_Static_assert`, so a compile-time check is a typedef "
+        "of an array whose size is -1 when the condition fails.  The typedef is never used by "
+        "design; each one is a proven bound, a timer setting or a table limit checked by the "
+        "compiler."),
+    Deviation(
+        "misra", "misra-c2012-2.5", "advisory",
+        ("climbgen_config.h", "hal.h", "trajectory.h", "ports/cortex-m/hal_stm32.c",
+         "ports/cortex-m/startup.c", "ports/cortex-m/stm32.h", "ports/cortex-m/stm32_port.h"),
+        "Unused macros: the public configuration (every design constant and proven bound as "
+        "`CLIMBGEN_<AXIS>_*`, the version string, the PWM tolerances, TRAJ_ORDER) is there for "
+        "the application, the tests and the fuzz drivers, not for the modules; the STM32 "
+        "register map and clock constants cover three families and each build uses its own "
+        "part (the addon counts macros of inactive #if branches as well)."),
+    Deviation(
+        "misra", "misra-c2012-2.7", "advisory", ("ports/cortex-m/hal_stm32.c",),
+        "stm32_irq_restore(primask) uses its parameter only as the input operand of the "
+        "`msr primask` inline assembly, which cppcheck does not look into."),
+    Deviation(
+        "misra", "misra-c2012-8.5", "required",
+        ("ports/cortex-m/startup.c", "ports/cortex-m/stm32_port.h"),
+        "SysTick_Handler is declared in stm32_port.h (the port defines it) and, as a weak alias "
+        "of Default_Handler, in startup.c, which is also linked without the STM32 port (the QEMU "
+        "runs) and therefore cannot include stm32_port.h.  Both declarations are identical."),
+    Deviation(
+        "misra", "misra-c2012-10.8", "required", ("ports/cortex-m/hal_stm32.c",),
+        "(uint32_t)((STM32_PLL_P / 2UL) - 1UL) in the STM32F4 PLL register value: a constant "
+        "expression, which MISRA C:2012 does not count as composite (8.10.3); the addon applies "
+        "10.8 to it anyway.  Without the cast the addon reports 12.2 (it types the constant 0 "
+        "as essentially unsigned char), so the cast stays."),
+    Deviation(
+        "misra", "misra-c2012-11.4", "advisory",
+        ("ports/cortex-m/hal_stm32.c", "ports/cortex-m/startup.c"),
+        "Memory-mapped registers: STM32_REG(addr) and the STM32_TIMx pointers convert fixed "
+        "addresses from the reference manuals into volatile pointers; the startup code compares "
+        "the linker's section symbols as uintptr_t (comparing pointers to different objects "
+        "would be undefined).  Both are what register-level firmware needs; no vendor headers "
+        "are used."),
+    Deviation(
+        "misra", "misra-c2012-20.10", "advisory", ("climbgen_config.h",),
+        "CLIMBGEN_STATIC_ASSERT pastes the check's tag into the typedef name with ##, so that "
+        "a failing check names itself in the compiler's message and every check has its own "
+        "name."),
+    Deviation(
+        "misra", "misra-c2012-21.6", "required", ("ports/host/main.c",),
+        "The host example prints its trace with printf: that output is the example (and the "
+        "QEMU runs compare it byte for byte).  No firmware module uses `<stdio.h>`."),
+    Deviation(
+        "misra", "misra-c2012-21.8", "required", ("ports/cortex-m/startup.c",),
+        "exit(main()) only in the QEMU semihosting build (CLIMBGEN_SEMIHOSTING), where it hands "
+        "main's status to QEMU; on hardware the reset handler never calls exit."),
+    Deviation(
+        "cppcheck", "badBitmaskCheck", "style", ("ports/cortex-m/hal_stm32.c",),
+        "The PLL register values are composed from their fields by one formula per family; for "
+        "the chosen clocks one field is zero (PLLM - 1 on the G071, PLLP / 2 - 1 on the F411).  "
+        "Keeping the field documents the register layout and keeps other clock choices right."),
+    Deviation(
+        "cppcheck", "unusedFunction", "style",
+        ("climbgen.c", "encoder.c", "ports/avr/examples/climbgen_move/climbgen_move.ino",
+         "ports/avr/src/hal_avr.c", "ports/cortex-m/hal_stm32.c", "ports/cortex-m/startup.c",
+         "ports/host/hal_host.c"),
+        "Public API that the example programs do not happen to call (the climbgen_*() getters, "
+        "enc_position, the ISR decoder used by ISR-mode ports, the host port's co-simulation "
+        "API called through ctypes, the ports' overrun and error counters); functions called "
+        "from outside C: interrupt vectors (ISR(PCINT2_vect), ISR(TIMER2_COMPA_vect)), newlib's "
+        "_init/_fini, and the Arduino core's setup()/loop()."),
+)
+
+
+def report_data() -> dict[str, Any]:
+    """``d["static_analysis"]``: the tools, the configurations and the deviation table."""
+    return {
+        "tools": [
+            "cppcheck --enable=all --error-exitcode=1 --suppress=missingIncludeSystem "
+            "--addon=misra (MISRA C:2012, rule numbers only)",
+            "gcc -fanalyzer (host), arm-none-eabi-gcc -fanalyzer (Cortex-M0+, M3, M4)",
+        ],
+        "configurations": [
+            "core + host port", "Arduino library (ports/avr/src) + AVR main",
+            "core + Cortex-M port, once per STM32 family", "QEMU semihosting build",
+            "Arduino sketch (C++, cppcheck only)",
+        ],
+        "analyzer_clean": not any(d.tool == "gcc-analyzer" for d in DEVIATIONS),
+        "deviations": [
+            {"rule": d.rule, "name": d.short, "tool": d.tool, "category": d.category,
+             "files": list(d.files), "justification": d.justification}
+            for d in DEVIATIONS
+        ],
+    }

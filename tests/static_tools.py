@@ -1,0 +1,182 @@
+"""Run cppcheck (with its MISRA C:2012 addon) and gcc -fanalyzer over a generated tree.
+
+Every generated C file is analysed in the build configurations it is really compiled in
+(:func:`configurations`): the core modules with each port, the AVR port as the Arduino library
+(``ports/avr/src``, whose core files are byte-identical copies of the top-level ones), each
+Cortex-M family, and the QEMU semihosting build.  A finding is normalised to
+``(tool, rule, file)`` with ``tool`` one of ``cppcheck`` / ``misra`` / ``gcc-analyzer`` and
+``file`` relative to the tree (``ports/avr/src/<core file>`` folds onto ``<core file>``), so
+it can be compared with :data:`codegen.deviations.DEVIATIONS`.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+CPPCHECK = ["cppcheck", "--enable=all", "--error-exitcode=1", "--suppress=missingIncludeSystem",
+            "-q", "--template={file}:{line}:{severity}:{id}:{message}"]
+ANALYZER_WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion",
+                 "-Wsign-conversion", "-Wshadow", "-Wdouble-promotion"]
+AVR_LIBC_INCLUDE = Path("/usr/lib/avr/include")
+MIRROR = "ports/avr/src/"
+CPPCHECK_CFG = Path(__file__).resolve().parent / "cppcheck"
+
+
+@dataclass(frozen=True)
+class Config:
+    """One build configuration: sources, include directories, defines (relative to the tree)."""
+
+    name: str
+    sources: tuple[str, ...]
+    includes: tuple[str, ...]
+    defines: tuple[str, ...] = ()
+    analyzer: str | None = "gcc"        # compiler for -fanalyzer (None: not analysed)
+    analyzer_flags: tuple[str, ...] = ()
+    language: str = "c"
+    platform: str = "native"            # cppcheck --platform: native (x86-64), unix32, avr8
+
+    @property
+    def library(self) -> Path:
+        """What the system headers define for this platform (tests/cppcheck/*.cfg)."""
+        return CPPCHECK_CFG / ("avr8.cfg" if self.platform == "avr8" else "int32.cfg")
+
+
+@dataclass(frozen=True, order=True)
+class Finding:
+    tool: str
+    rule: str
+    file: str
+    line: int
+    message: str = ""
+
+    @property
+    def key(self) -> tuple[str, str, str]:
+        return (self.tool, self.rule, self.file)
+
+
+def configurations(data: dict[str, Any]) -> list[Config]:
+    """Every configuration a generated C file is compiled in (see the module docstring)."""
+    fw = data["firmware"]
+    core = tuple(fw["core_sources"])
+    cm = fw["ports"]["cortex_m"]
+    out = [Config("host", core + ("ports/host/hal_host.c", "ports/host/main.c"),
+                  (".", "ports/host"))]
+    out.append(Config("avr", tuple(MIRROR + s for s in core) + (MIRROR + "hal_avr.c",
+                                                                "ports/avr/main.c"),
+                      ("ports/avr/src",),
+                      (f"F_CPU={fw['ports']['avr']['f_cpu_hz']}UL",
+                       f"__AVR_{_avr_device(fw['ports']['avr']['mcu'])}__"),
+                      analyzer="gcc" if AVR_LIBC_INCLUDE.is_dir() else None,
+                      # avr-libc's headers on the host compiler: ISR's "signal" attribute is
+                      # AVR-only, and GCC 12 warns on every register access at a fixed small
+                      # address unless told that no page is unmapped (min-pagesize=0)
+                      analyzer_flags=("-isystem", str(AVR_LIBC_INCLUDE), "-Wno-attributes",
+                                      "--param=min-pagesize=0"),
+                      platform="avr8"))
+    for t in cm["targets"]:
+        out.append(Config(t["name"], core + tuple(f"ports/cortex-m/{f}" for f in
+                                                  ("hal_stm32.c", "startup.c", "main.c")),
+                          (".", "ports/cortex-m"), (f"CLIMBGEN_STM32_{t['family']}",),
+                          analyzer="arm-none-eabi-gcc",
+                          analyzer_flags=(f"-mcpu={t['cpu']}", "-mthumb"), platform="unix32"))
+    out.append(Config("qemu", core + ("ports/host/hal_host.c", "ports/host/main.c",
+                                      "ports/cortex-m/startup.c"),
+                      (".", "ports/host", "ports/cortex-m"), ("CLIMBGEN_SEMIHOSTING",),
+                      analyzer="arm-none-eabi-gcc",
+                      analyzer_flags=(f"-mcpu={cm['qemu'][0]['cpu']}", "-mthumb"),
+                      platform="unix32"))
+    out.append(Config("arduino-sketch",
+                      ("ports/avr/examples/climbgen_move/climbgen_move.ino",),
+                      ("ports/avr/src",), (f"F_CPU={fw['ports']['avr']['f_cpu_hz']}UL",),
+                      analyzer=None, language="c++", platform="avr8"))
+    return out
+
+
+def _avr_device(mcu: str) -> str:
+    """avr-libc's device macro for -mmcu (atmega328p -> ATmega328P)."""
+    return {"atmega328p": "ATmega328P"}.get(mcu, mcu)
+
+
+def normalise(path: str, tree: Path) -> str:
+    """A reported path relative to the tree, with the Arduino mirror folded onto the core."""
+    p = Path(path)
+    rel = (p.resolve().relative_to(tree.resolve()) if p.is_absolute()
+           else p).as_posix()
+    if rel.startswith(MIRROR) and (tree / rel[len(MIRROR):]).is_file():
+        rel = rel[len(MIRROR):]
+    return rel
+
+
+_CPPCHECK_LINE = re.compile(r"^(?P<file>[^:\n]+):(?P<line>\d+):(?P<sev>\w+):(?P<id>[\w.\-]+):"
+                            r"(?P<msg>.*)$", re.M)
+
+
+def run_cppcheck(tree: Path, cfg: Config, misra: bool = True) -> list[Finding]:
+    """cppcheck --enable=all (+ --addon=misra) on one configuration."""
+    cmd = [*CPPCHECK, *(["--addon=misra"] if misra else [])]
+    if cfg.language == "c++":
+        cmd += ["--language=c++"]
+        cmd = [c for c in cmd if c != "--addon=misra"]       # MISRA C does not apply to C++
+    else:
+        cmd += ["--std=c99"]
+    cmd += [f"--platform={cfg.platform}", f"--library={cfg.library}"]
+    cmd += [f"-I{i}" for i in cfg.includes] + [f"-D{d}" for d in cfg.defines] + list(cfg.sources)
+    with tempfile.TemporaryDirectory() as build_dir:
+        proc = subprocess.run([*cmd, f"--cppcheck-build-dir={build_dir}"], cwd=tree,
+                              capture_output=True, text=True, timeout=300)
+    found = []
+    for m in _CPPCHECK_LINE.finditer(proc.stderr):
+        rule = m.group("id")
+        tool = "misra" if rule.startswith("misra-") else "cppcheck"
+        found.append(Finding(tool, rule, normalise(m.group("file"), tree), int(m.group("line")),
+                             m.group("msg").strip()))
+    # (cppcheck's exit code ignores unusedFunction, so only "1 without findings" is odd)
+    if proc.returncode not in (0, 1) or (proc.returncode == 1 and not found):
+        raise RuntimeError(f"cppcheck ({cfg.name}) exit {proc.returncode} with "
+                           f"{len(found)} parsed findings:\n{proc.stderr[-3000:]}")
+    return found
+
+
+_GCC_LINE = re.compile(r"^(?P<file>[^:\n]+):(?P<line>\d+):\d+: (?:warning|error): "
+                       r"(?P<msg>.*?) \[(?P<id>-W[\w\-=]+)\]$", re.M)
+
+
+def run_analyzer(tree: Path, cfg: Config) -> list[Finding]:
+    """``<cc> -fanalyzer`` (with the project's warning set) on one configuration."""
+    assert cfg.analyzer is not None
+    with tempfile.TemporaryDirectory() as out:
+        cmd = [cfg.analyzer, *ANALYZER_WARN, "-fanalyzer", "-O2", *cfg.analyzer_flags,
+               *(f"-I{tree / i}" for i in cfg.includes), *(f"-D{d}" for d in cfg.defines),
+               "-S", *(str(tree / s) for s in cfg.sources)]      # no assembler: AVR asm on the host
+        proc = subprocess.run(cmd, cwd=out, capture_output=True, text=True, timeout=300)
+    found = [Finding("gcc-analyzer", m.group("id"), normalise(m.group("file"), tree),
+                     int(m.group("line")), m.group("msg"))
+             for m in _GCC_LINE.finditer(proc.stderr)]
+    if proc.returncode != 0 and not found:
+        raise RuntimeError(f"{cfg.analyzer} -fanalyzer ({cfg.name}) failed:\n{proc.stderr[-3000:]}")
+    return found
+
+
+def analyse(tree: Path, data: dict[str, Any], tools: set[str] | None = None,
+            jobs: int = 2) -> tuple[list[Finding], list[str]]:
+    """All findings of every configuration (sorted, unique), and the list of what ran."""
+    tools = tools or {"cppcheck", "gcc-analyzer"}
+    tasks = []
+    for cfg in configurations(data):
+        if "cppcheck" in tools:
+            tasks.append((f"cppcheck{'' if cfg.language == 'c++' else ' + misra'} [{cfg.name}]",
+                          lambda cfg=cfg: run_cppcheck(tree, cfg)))
+        if "gcc-analyzer" in tools and cfg.analyzer and shutil.which(cfg.analyzer):
+            tasks.append((f"{cfg.analyzer} -fanalyzer [{cfg.name}]",
+                          lambda cfg=cfg: run_analyzer(tree, cfg)))
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        results = list(pool.map(lambda t: t[1](), tasks))
+    found = sorted({f for r in results for f in r})
+    return found, [t[0] for t in tasks]
