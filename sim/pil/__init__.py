@@ -1,0 +1,8 @@
+"""Processor-in-the-loop: the generated C on the CPUs it is flashed to, back to back with the
+bit-exact Python model, and what it costs there (cycles, instructions, flash, RAM).
+
+Modules: :mod:`.vectors` (vector format, expected outputs), :mod:`.cases` (input sequences),
+:mod:`.uut` (units under test: driver, model, vectors), :mod:`.targets` (build and run per CPU),
+:mod:`.compare`, :mod:`.run` (back-to-back runs, ``python -m sim.pil``), :mod:`.cost` (cost
+figures, ``make bench`` and ``COST.md``).  C support code is in ``support/``.  See docs/pil.md.
+"""

@@ -1,0 +1,206 @@
+/*
+ * Host-side runner for the AVR PIL programs, on libsimavr (test support).
+ *
+ *   pil_simavr [-u UART_OUT] [-m MARKS_OUT] [-p PROFILE_OUT] [-c MAX_CYCLES] [-f HZ] [-v] ELF
+ *
+ * Simulates an ATmega328P (16 MHz unless -f), writes every byte the firmware sends on USART0 to
+ * UART_OUT (default stdout) and, for every write to GPIOR0 (data address 0x3E), one line
+ * "<value> <cycle>" to MARKS_OUT, with the exact cycle counter at that write.  PROFILE_OUT gets
+ * the cycles spent at every program address while a probe is open (an odd value was written to
+ * GPIOR0 and the next even one not yet): lines "<probe> <byte address> <cycles> <executions>",
+ * so that a probe's cost can be split by function and source line, and lines
+ * "stack <probe> <bytes>": the deepest stack below the stack pointer at the probe's opening mark
+ * (return addresses, saved registers, frames, libgcc helpers included).  avr_run() executes
+ * exactly one instruction, so the split is exact and sums to the mark differences.  The exit status
+ * is the firmware's exit() status (r24 when it stops in `cli; sleep`), 124 when MAX_CYCLES
+ * run out, 125 when the core crashed, 126 on a usage or load error.
+ *
+ * -v logs everything simavr says to stderr.
+ * Build: gcc -I/usr/include/simavr simavr_runner.c -lsimavr
+ */
+#include <inttypes.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include <avr_uart.h>
+#include <sim_avr.h>
+#include <sim_elf.h>
+#include <sim_io.h>
+
+#define GPIOR0_DATA_ADDR 0x3E
+#define SPL_DATA_ADDR 0x5D
+#define SPH_DATA_ADDR 0x5E
+#define MAX_PROBES 32
+#define FLASH_WORDS 16384   /* ATmega328P: 32 KB */
+
+static FILE *uart_out;
+static FILE *marks_out;
+static int log_level = LOG_WARNING;
+static int open_probe = -1;
+static uint64_t (*prof_cycles)[FLASH_WORDS];
+static uint32_t (*prof_count)[FLASH_WORDS];
+static unsigned open_sp;
+static unsigned stack_depth[MAX_PROBES];
+
+static unsigned stack_pointer(const struct avr_t *avr)
+{
+    return (unsigned)avr->data[SPL_DATA_ADDR] | ((unsigned)avr->data[SPH_DATA_ADDR] << 8);
+}
+
+static void uart_byte(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    (void)param;
+    fputc((int)(value & 0xFFU), uart_out);
+}
+
+static void gpior0_write(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
+{
+    (void)param;
+    avr->data[addr] = v;
+    if (v != 0U && (v & 1U) != 0U && (v - 1U) / 2U < MAX_PROBES) {
+        open_probe = (int)((v - 1U) / 2U);
+        open_sp = stack_pointer(avr);
+    } else {
+        open_probe = -1;
+    }
+    if (marks_out != NULL) {
+        fprintf(marks_out, "%u %" PRIu64 "\n", (unsigned)v, (uint64_t)avr->cycle);
+    }
+}
+
+static void quiet_logger(struct avr_t *avr, const int level, const char *format, va_list ap)
+{
+    (void)avr;
+    if (level <= log_level) {
+        vfprintf(stderr, format, ap);
+    }
+}
+
+int main(int argc, char **argv)
+{
+    const char *uart_path = NULL;
+    const char *marks_path = NULL;
+    const char *profile_path = NULL;
+    uint64_t max_cycles = UINT64_C(4000000000);
+    uint32_t hz = 16000000U;
+    elf_firmware_t fw;
+    avr_t *avr;
+    avr_irq_t *irq;
+    uint32_t flags = 0;
+    int opt;
+    int state;
+    int status;
+
+    while ((opt = getopt(argc, argv, "u:m:p:c:f:v")) != -1) {
+        switch (opt) {
+        case 'u': uart_path = optarg; break;
+        case 'm': marks_path = optarg; break;
+        case 'p': profile_path = optarg; break;
+        case 'c': max_cycles = strtoull(optarg, NULL, 0); break;
+        case 'f': hz = (uint32_t)strtoul(optarg, NULL, 0); break;
+        case 'v': log_level = LOG_TRACE; break;
+        default:
+            fprintf(stderr, "usage: %s [-u UART_OUT] [-m MARKS_OUT] [-p PROFILE_OUT] [-c MAX_CYCLES] "
+                    "[-f HZ] [-v] ELF\n",
+                    argv[0]);
+            return 126;
+        }
+    }
+    if (optind != argc - 1) {
+        fprintf(stderr, "%s: need exactly one firmware ELF\n", argv[0]);
+        return 126;
+    }
+    avr_global_logger_set(quiet_logger);
+    uart_out = uart_path ? fopen(uart_path, "wb") : stdout;
+    marks_out = marks_path ? fopen(marks_path, "w") : NULL;
+    if (uart_out == NULL || (marks_path != NULL && marks_out == NULL)) {
+        perror("pil_simavr: open output");
+        return 126;
+    }
+    memset(&fw, 0, sizeof fw);
+    if (elf_read_firmware(argv[optind], &fw) != 0) {
+        fprintf(stderr, "pil_simavr: cannot read %s\n", argv[optind]);
+        return 126;
+    }
+    avr = avr_make_mcu_by_name("atmega328p");
+    if (avr == NULL) {
+        fprintf(stderr, "pil_simavr: no atmega328p core in this libsimavr\n");
+        return 126;
+    }
+    avr_init(avr);
+    avr_load_firmware(avr, &fw);
+    avr->frequency = hz;
+
+    avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
+    flags &= ~(uint32_t)AVR_UART_FLAG_STDIO;
+    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT);
+    avr_irq_register_notify(irq, uart_byte, NULL);
+    avr_register_io_write(avr, GPIOR0_DATA_ADDR, gpior0_write, NULL);
+
+    if (profile_path != NULL) {
+        prof_cycles = calloc(MAX_PROBES, sizeof *prof_cycles);
+        prof_count = calloc(MAX_PROBES, sizeof *prof_count);
+        if (prof_cycles == NULL || prof_count == NULL) {
+            fprintf(stderr, "pil_simavr: out of memory\n");
+            return 126;
+        }
+    }
+    do {
+        avr_flashaddr_t pc = avr->pc;
+        avr_cycle_count_t before = avr->cycle;
+        state = avr_run(avr);
+        if (prof_cycles != NULL && open_probe >= 0 && pc / 2U < FLASH_WORDS) {
+            prof_cycles[open_probe][pc / 2U] += avr->cycle - before;
+            prof_count[open_probe][pc / 2U] += 1U;
+        }
+        if (open_probe >= 0) {
+            unsigned sp = stack_pointer(avr);
+            if (sp < open_sp && open_sp - sp > stack_depth[open_probe]) {
+                stack_depth[open_probe] = open_sp - sp;
+            }
+        }
+    } while (state != cpu_Done && state != cpu_Crashed && avr->cycle < max_cycles);
+
+    if (state == cpu_Done) {
+        status = avr->data[24];
+    } else if (state == cpu_Crashed) {
+        fprintf(stderr, "pil_simavr: core crashed at cycle %" PRIu64 "\n", (uint64_t)avr->cycle);
+        status = 125;
+    } else {
+        fprintf(stderr, "pil_simavr: still running after %" PRIu64 " cycles\n",
+                (uint64_t)avr->cycle);
+        status = 124;
+    }
+    fprintf(stderr, "pil_simavr: %" PRIu64 " cycles\n", (uint64_t)avr->cycle);
+    fflush(uart_out);
+    if (marks_out != NULL) {
+        fclose(marks_out);
+    }
+    if (profile_path != NULL) {
+        FILE *pf = fopen(profile_path, "w");
+        unsigned p;
+        unsigned w;
+        if (pf == NULL) {
+            perror("pil_simavr: open profile");
+            return 126;
+        }
+        for (p = 0; p < MAX_PROBES; ++p) {
+            for (w = 0; w < FLASH_WORDS; ++w) {
+                if (prof_count[p][w] != 0U) {
+                    fprintf(pf, "%u %u %" PRIu64 " %u\n", p, 2U * w, (uint64_t)prof_cycles[p][w],
+                            (unsigned)prof_count[p][w]);
+                }
+            }
+            if (stack_depth[p] != 0U) {
+                fprintf(pf, "stack %u %u\n", p, stack_depth[p]);
+            }
+        }
+        fclose(pf);
+    }
+    return status;
+}
