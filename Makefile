@@ -3,13 +3,16 @@
 #   make test    the whole test suite
 #   make golden  refresh the committed firmware/ from the generator
 #   make bench   measured numbers (timings, sizes, cycles) -> build/bench.json
+#   make pil     processor-in-the-loop: the generated C on host, Cortex-M3/M0+ (QEMU) and
+#                ATmega328P (simavr), back to back with the bit-exact model
+#   make cost    cycles/instructions/flash/RAM on those CPUs -> build/firmware/COST.md
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 
-.PHONY: all setup run test golden bench clean
+.PHONY: all setup run test golden bench pil cost clean
 
 all: run
 
@@ -35,6 +38,14 @@ golden: setup
 
 bench: setup
 	$(PY) -m sim.bench --out $(OUT)/bench.json
+
+pil: setup
+	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
+	$(PY) -m sim.pil --tree $(OUT)/firmware --work $(OUT)/pil
+
+cost: setup
+	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
+	$(PY) -m sim.pil.cost --report $(OUT)/firmware --work $(OUT)/pil-cost
 
 clean:
 	rm -rf $(OUT) .pytest_cache

@@ -31,8 +31,17 @@ def bench_generate(runs: int = 5) -> dict[str, float]:
     return {"generate_cold_s_min": min(times), "generate_cold_s_median": statistics.median(times)}
 
 
+def bench_pil_cost() -> dict[str, float]:
+    """Cycles (ATmega328P), instructions (Cortex-M3/M0+), flash and RAM of the generated code."""
+    from sim.pil import cost
+
+    return cost.bench()
+
+
 BENCHES: list[tuple[str, Bench, str]] = [
     ("generate", bench_generate, "climbgen --pole -50 cold wall time (target < 2 s)"),
+    ("pil_cost", bench_pil_cost, "cost on the target CPUs (sim/pil/cost.py; goals printed, "
+     "not asserted)"),
 ]
 
 

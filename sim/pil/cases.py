@@ -215,7 +215,8 @@ def controller_cases(design: dict[str, Any], plans: Sequence[FixedPointPlan],
     n = len(plans)
     cpr = [int(design["axes"][a]["counts_per_rev"]) for a in design["axis_order"]]
     cases = [
-        cosim_case(design, plans, "cosim_step_wrap_up", [I32_MAX - 300] * n, cpr, 600),
+        cosim_case(design, plans, "cosim_step_wrap_up", [I32_MAX - 300] * n,
+                   [c // 2 for c in cpr], 600),
         cosim_case(design, plans, "cosim_step_wrap_down", [I32_MIN + 200] * n,
                    [-c // 2 for c in cpr], 400),
         _per_axis(plans, "saturation", "error far beyond the clamp, both signs, wheel blocked: "

@@ -204,7 +204,7 @@ class CostReport:
             out.append(f"{pc.probe.name} ({pc.max} {pc.measure}): " + ", ".join(
                 f"{name} {v:.0f}" for name, v in pc.by_class[:5]))
             out.append("  hottest lines: " + "; ".join(
-                f"{loc} {v:.0f}" for loc, v, _ in pc.by_line[:4]))
+                f"{loc} {v:.0f} ({src[:48]})" for loc, v, src in pc.by_line[:3]))
         return out
 
     def markdown(self) -> str:
@@ -250,7 +250,8 @@ class CostReport:
             md.append("")
             if pc.by_line:
                 md += ["| source line | per call | code |", "|---|---|---|"]
-                md += [f"| {loc} | {v:.0f} | `{src[:70]}` |" for loc, v, src in pc.by_line[:TOP]]
+                md += [f"| {loc} | {v:.0f} | `{src[:70]}` |".replace("||", "\\|\\|")
+                       for loc, v, src in pc.by_line[:TOP]]
                 md.append("")
         md += ["## Flash and RAM per module", "",
                "| target | module | flash | static RAM | largest stack frame |", "|---|---|---|---|---|"]
@@ -303,16 +304,32 @@ def _func(addrs: list[int], names: list[str], pc: int) -> str:
     return names[i] if i >= 0 else "?"
 
 
-def _mnemonics(t: Target, elf: Path) -> dict[int, str]:
+def _mnemonics(t: Target, elf: Path) -> tuple[dict[int, str], set[int]]:
+    """Mnemonic at every address, and the addresses of the loop control (``dec``/``brne``) of
+    bit-by-bit shift loops (AVR: a 32-bit shift by a constant that is not a whole number of bytes
+    compiles, at -Os, into a loop of one-bit shifts; its counter belongs to the shift)."""
     out = subprocess.run([_tool(t, "objdump"), "-d", str(elf)], capture_output=True, text=True,
                          check=True).stdout
-    pat = re.compile(r"^\s*([0-9a-f]+):\s+(?:[0-9a-f]{2,8}\s)+\s*([a-z][a-z0-9.]*)")
-    m: dict[int, str] = {}
+    pat = re.compile(r"^\s*([0-9a-f]+):\s+(?:[0-9a-f]{2,8}\s)+\s*([a-z][a-z0-9.]*)(.*)$")
+    rows: list[tuple[int, str, str]] = []
     for line in out.splitlines():
         g = pat.match(line)
         if g:
-            m[int(g.group(1), 16)] = g.group(2)
-    return m
+            rows.append((int(g.group(1), 16), g.group(2), g.group(3)))
+    mn = {pc: m for pc, m, _ in rows}
+    loops: set[int] = set()
+    if t.name == "avr":
+        shifts = dict(_AVR_CLASSES)["shift/rotate"]
+        index = {pc: i for i, (pc, _, _) in enumerate(rows)}
+        for i, (pc, m, rest) in enumerate(rows):
+            tgt = re.search(r";\s*0x([0-9a-f]+)", rest)
+            if m != "brne" or not tgt or int(tgt.group(1), 16) >= pc:
+                continue
+            j = index.get(int(tgt.group(1), 16))
+            body = rows[j:i] if j is not None else []
+            if body and body[-1][1] == "dec" and all(b[1] in shifts for b in body[:-1]):
+                loops.update((body[-1][0], pc))
+    return mn, loops
 
 
 def _lines(t: Target, elf: Path, pcs: Iterable[int]) -> dict[int, str]:
@@ -354,7 +371,9 @@ _COND = ("eq", "ne", "cs", "cc", "hs", "lo", "mi", "pl", "vs", "vc", "hi", "ls",
          "gt", "le", "al")
 
 
-def _classify(target: str, mnemonic: str, func: str) -> str:
+def _classify(target: str, mnemonic: str, func: str, in_shift_loop: bool = False) -> str:
+    if in_shift_loop:
+        return "shift/rotate"
     if func.startswith(("__mul", "__umul", "__usmul", "__aeabi_lmul", "__muldi")):
         return "multiply"
     if func.startswith(("__ashl", "__ashr", "__lshr", "__aeabi_l")):
@@ -376,7 +395,7 @@ def _profile(pc_cost: dict[int, int], calls: int, prog: Program, t: Target,
              overhead: float, generated: set[str]) -> tuple[list, list, list, list[str]]:
     """Per-call split of a probe's profile by function, instruction class and source line."""
     addrs, names, _ = _symbols(t, prog.elf)
-    mn = _mnemonics(t, prog.elf)
+    mn, loops = _mnemonics(t, prog.elf)
     loc = _lines(t, prog.elf, pc_cost)
     by_func: dict[str, float] = defaultdict(float)
     by_class: dict[str, float] = defaultdict(float)
@@ -390,7 +409,7 @@ def _profile(pc_cost: dict[int, int], calls: int, prog: Program, t: Target,
         if f.startswith("__"):
             helpers.add(f)
         if not f.startswith("pil_"):
-            by_class[_classify(t.name, mn.get(pc, "?"), f)] += per
+            by_class[_classify(t.name, mn.get(pc, "?"), f, pc in loops)] += per
         if pc in loc and Path(loc[pc].rsplit(":", 1)[0]).stem in generated:
             by_line[loc[pc]] += per
     by_func["call set-up/return"] -= overhead

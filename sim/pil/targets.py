@@ -18,6 +18,7 @@ module; the link drops what is unused.  Emulators always run under ``timeout``.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import time
@@ -153,6 +154,15 @@ def build(t: Target, generated: list[Path], tree: Path, driver: dict[str, str],
     return Program(t, elf, objects)
 
 
+def _one_insn_per_block() -> list[str]:
+    """QEMU's flag for one instruction per translation block (renamed in QEMU 8.1)."""
+    r = subprocess.run(["qemu-system-arm", "--version"], capture_output=True, text=True)
+    m = re.search(r"version (\d+)\.(\d+)", r.stdout)
+    if m and (int(m.group(1)), int(m.group(2))) >= (8, 1):
+        return ["-accel", "tcg,one-insn-per-tb=on"]
+    return ["-singlestep"]
+
+
 def simavr_runner(work: Path) -> Path:
     """Build (once per work dir) the libsimavr runner."""
     exe = work / "pil_simavr"
@@ -185,7 +195,7 @@ def run(prog: Program, work: Path, marks: bool = False, trace: Path | None = Non
         cmd = ["qemu-system-arm", "-M", t.machine, "-nographic", "-monitor", "none",
                "-serial", "none", "-semihosting", "-kernel", str(prog.elf)]
         if trace is not None:
-            cmd[1:1] = ["-singlestep", "-d", "exec,nochain", "-D", str(trace)]
+            cmd[1:1] = [*_one_insn_per_block(), "-d", "exec,nochain", "-D", str(trace)]
         r = _run(cmd)
         text, err = r.stdout.decode("ascii", "replace"), r.stderr.decode(errors="replace")
         got = []

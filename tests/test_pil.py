@@ -1,0 +1,259 @@
+"""Processor-in-the-loop: the generated C on host, Cortex-M3, Cortex-M0+ (QEMU) and ATmega328P
+(simavr), back to back with the bit-exact model; the vector format; the cost measurement."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import IN_CI, ROOT, need_tool, write_tree
+from codegen import output, render
+from codegen.model import wrapdiff32
+from sim.pil import compare, cost, run, targets, uut, vectors
+from sim.pil.vectors import Case, Event, Step
+
+SEED = run.DEFAULT_SEED
+I32 = st.integers(-(2**31), 2**31 - 1)
+
+
+def need_target(name: str) -> targets.Target:
+    """The target, if its toolchain is installed: skip without it locally, fail in CI."""
+    t = targets.TARGETS[name]
+    for tool in t.tools:
+        need_tool(tool)
+    missing = t.missing()
+    if missing:
+        if IN_CI:
+            pytest.fail(f"{name}: {missing} required in CI")
+        pytest.skip(f"{name}: missing {missing}")
+    return t
+
+
+@pytest.fixture(scope="session")
+def unit(paper_tree: Path) -> uut.ControllerUut:
+    found = uut.units(run.load_design(paper_tree), paper_tree)
+    assert [u.name for u in found] == ["controller"]
+    return found[0]  # type: ignore[return-value]
+
+
+@pytest.fixture(scope="session")
+def full_cases(unit: uut.ControllerUut) -> list[Case]:
+    return unit.cases(SEED)
+
+
+@pytest.fixture(scope="session")
+def expected_full(unit: uut.ControllerUut, full_cases: list[Case]) -> vectors.Expected:
+    return vectors.expected(full_cases, unit.model)
+
+
+# --------------------------------------------------------------------------- vector format
+@st.composite
+def case_lists(draw: st.DrawFn) -> tuple[int, list[Case]]:
+    nin = draw(st.integers(1, 5))
+    step = st.tuples(*[I32] * nin).map(Step)
+    event = st.builds(Event, st.integers(0, 255), st.lists(I32, max_size=4).map(tuple))
+    runs = st.tuples(step, st.integers(1, 4)).map(lambda sr: [sr[0]] * sr[1])
+    items = st.lists(st.one_of(runs, event.map(lambda e: [e])), max_size=12)
+    cases = draw(st.lists(items.map(lambda xs: Case("c", "p", [i for x in xs for i in x])),
+                          min_size=1, max_size=4))
+    return nin, cases
+
+
+@settings(max_examples=200, deadline=None)
+@given(case_lists())
+def test_bytecode_round_trips(nc: tuple[int, list[Case]]) -> None:
+    nin, cases = nc
+    data = vectors.encode(cases, nin)
+    assert vectors.decode(data, nin) == [c.items for c in cases]
+
+
+def test_bytecode_is_compact_for_idle_and_constant_speed() -> None:
+    idle = Case("idle", "", [Event(0, (5,))] + [Step((80, 5))] * 5000)
+    ramp = Case("ramp", "", [Step((16 * k, k)) for k in range(-2000, 2000, 7)])
+    assert len(vectors.encode([idle], 2)) < 20
+    assert len(vectors.encode([ramp], 2)) < 30
+
+
+def test_full_vector_covers_the_edge_cases(unit: uut.ControllerUut, full_cases: list[Case],
+                                           expected_full: vectors.Expected) -> None:
+    assert all(isinstance(c.items[0], Event) and c.items[0].kind == uut.EV_INIT
+               for c in full_cases), "every case must start from a full reset"
+    plans = unit.plans()
+    steps = [(it.inputs, c.name) for c in full_cases for it in c.items if isinstance(it, Step)]
+    outs = [ln.split() for ln in expected_full.lines if ln[1:2] != " "]
+    assert len(outs) == len(steps) == vectors.total_steps(full_cases) > 10_000
+    for i, p in enumerate(plans):
+        refs = [s[0][2 * i] for s in steps]
+        poss = [s[0][2 * i + 1] for s in steps]
+        us = [int(o[4 * i], 16) for o in outs]
+        us = [u - (1 << 32) if u >= 1 << 31 else u for u in us]
+        assert 16384 in us and -16384 in us                                  # saturation
+        dys = [wrapdiff32(b, a) for a, b in zip(poss, poss[1:])]
+        assert any(abs(b - a) > 2**31 and abs(d) <= p.dy_max for a, b, d in
+                   zip(poss, poss[1:], dys))                                 # position wraps
+        assert {p.dy_max, -p.dy_max} <= set(dys)                             # maximum speed
+        assert any(abs(d) > p.dy_max for d in dys)                           # beyond the clamp
+        errs = [wrapdiff32(r, (q << 4) & 0xFFFFFFFF) for r, q in zip(refs, poss)]
+        assert {p.e_max, -p.e_max} <= set(errs)                              # maximum error
+        assert any(abs(e) > p.e_max for e in errs)
+        ref_wraps = [(a, b) for a, b in zip(poss, poss[1:]) if abs(a) < 2**30 and
+                     ((a << 4) < 2**31) != ((b << 4) < 2**31) and abs(b - a) < 100]
+        assert ref_wraps                                                     # pos * 16 wraps
+    idle = next(c for c in full_cases if c.name == "long_idle")
+    assert idle.steps >= 5000
+    names = {c.name for c in full_cases}
+    assert {"cosim_step_wrap_up", "random_walk", "random_raw", "bumpless_reset"} <= names
+
+
+def test_random_sequences_are_seeded(unit: uut.ControllerUut) -> None:
+    enc = lambda seed: vectors.encode(unit.cases(seed), len(unit.inputs))  # noqa: E731
+    assert enc(7) == enc(7)
+    assert enc(7) != enc(8)
+
+
+def test_cosim_case_replays_the_closed_loop(unit: uut.ControllerUut,
+                                            full_cases: list[Case]) -> None:
+    """The co-simulation case is a real closed loop: the wheel reaches the reference."""
+    case = next(c for c in full_cases if c.name == "cosim_step_wrap_up")
+    last = case.items[-1]
+    assert isinstance(last, Step)
+    for i in range(len(unit.axes)):
+        ref, pos = last.inputs[2 * i], last.inputs[2 * i + 1]
+        assert abs(wrapdiff32(ref, (pos << 4) & 0xFFFFFFFF)) <= 16 * 3
+
+
+# --------------------------------------------------------------------------- comparison
+def _host_text(unit: uut.ControllerUut, tree: Path, work: Path, cases: list[Case]) -> str:
+    t = need_target("host")
+    data = vectors.encode(cases, len(unit.inputs))
+    prog = targets.build(t, unit.sources(tree), tree, unit.driver(),
+                         vectors.c_source(data, "test"), work)
+    res = targets.run(prog, work)
+    assert res.status == 0, res.stderr
+    return res.text
+
+
+def test_compare_names_the_first_difference(unit: uut.ControllerUut, paper_tree: Path,
+                                            tmp_path: Path, full_cases: list[Case],
+                                            expected_full: vectors.Expected) -> None:
+    text = _host_text(unit, paper_tree, tmp_path, full_cases)
+    assert compare.compare(expected_full, text, full_cases, unit.outputs).ok
+    assert re.search(r"^R [0-9a-f]{8}$", text, re.M), "idle runs are run-length coded"
+    lines = text.splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln[1:2] != " " and i > 500)
+    fields = lines[k].split()
+    fields[2] = f"{int(fields[2], 16) ^ 1:08x}"
+    bad = "\n".join(lines[:k] + [" ".join(fields)] + lines[k + 1:]) + "\n"
+    v = compare.compare(expected_full, bad, full_cases, unit.outputs)
+    assert not v.ok and "acc2_left" in v.message and "step" in v.message
+    v = compare.compare(expected_full, "\n".join(lines[:-3]) + "\n", full_cases, unit.outputs)
+    assert not v.ok and "ends after" in v.message
+
+
+def test_a_changed_coefficient_is_caught(unit: uut.ControllerUut, paper_data: dict,
+                                         tmp_path: Path, full_cases: list[Case],
+                                         expected_full: vectors.Expected) -> None:
+    """The PIL detects a one-LSB change of one coefficient in the generated C."""
+    tree = write_tree(render.render(paper_data), tmp_path / "fw")
+    cfg = tree / "climbgen_config.h"
+    text, n = re.subn(r"(#define CLIMBGEN_RIGHT_T0 \(?)(-?\d+)",
+                      lambda m: m.group(1) + str(int(m.group(2)) + 1), cfg.read_text())
+    assert n == 1
+    cfg.write_text(text)
+    out = _host_text(unit, tree, tmp_path / "work", full_cases)
+    v = compare.compare(expected_full, out, full_cases, unit.outputs)
+    assert not v.ok and "_right" in v.message, v.message
+
+
+def test_a_broken_vector_stops_the_target(unit: uut.ControllerUut, paper_tree: Path,
+                                          tmp_path: Path) -> None:
+    t = need_target("host")
+    data = vectors.encode(unit.cost_cases()[:1], len(unit.inputs))[:-40]
+    prog = targets.build(t, unit.sources(paper_tree), paper_tree, unit.driver(),
+                         vectors.c_source(data, "truncated"), tmp_path)
+    res = targets.run(prog, tmp_path)
+    assert res.status == 2 and res.text.splitlines()[-1].startswith("! ")
+
+
+# --------------------------------------------------------------------------- three builds
+@pytest.mark.parametrize("target", ["host", "m3", "m0plus", "avr"])
+def test_target_matches_the_model_bit_for_bit(unit: uut.ControllerUut, paper_tree: Path,
+                                              tmp_path: Path, full_cases: list[Case],
+                                              expected_full: vectors.Expected,
+                                              target: str) -> None:
+    t = need_target(target)
+    out = run.run_unit(unit, t, paper_tree, tmp_path, full_cases)
+    assert out.ok, out.message
+    assert out.lines == len(expected_full.lines)
+    assert out.hashes == [f"{expected_full.hash:08x}"]
+    assert out.state_bytes == 12 * len(unit.axes)
+
+
+def test_make_pil_entry_point(paper_tree: Path, tmp_path: Path) -> None:
+    need_target("host")
+    r = subprocess.run([sys.executable, "-m", "sim.pil", "--tree", str(paper_tree), "--work",
+                        str(tmp_path), "--targets", "host"], capture_output=True, text=True,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert re.search(r"controller\s+host\s+ok", r.stdout)
+    make = (ROOT / "Makefile").read_text()
+    assert re.search(r"^pil: setup\n(\t.*\n)*\t\$\(PY\) -m sim\.pil ", make, re.M)
+
+
+# --------------------------------------------------------------------------- cost
+@pytest.fixture(scope="session")
+def cost_report(paper_tree: Path, tmp_path_factory: pytest.TempPathFactory) -> cost.CostReport:
+    for name in cost.COST_TARGETS:
+        need_target(name)
+    return cost.collect(paper_tree, tmp_path_factory.mktemp("cost"))
+
+
+def test_cost_figures_are_measured_and_split_exactly(cost_report: cost.CostReport,
+                                                     unit: uut.ControllerUut) -> None:
+    keys = cost_report.keys()
+    for k in ("avr_controller_cycles_per_axis", "m3_controller_instructions_per_axis",
+              "m0plus_controller_instructions_per_axis", "flash_bytes_avr", "ram_bytes_avr",
+              "flash_bytes_m3", "ram_bytes_m3", "flash_bytes_m0plus", "ram_bytes_m0plus",
+              "avr_load_pct"):
+        assert keys[k] > 0, k
+    assert len(cost_report.probes) == 3 * len(unit.axes)
+    for pc in cost_report.probes:
+        assert len(pc.values) == vectors.total_steps(unit.cost_cases())
+        assert pc.min > 20                     # a real call, not the mark overhead
+        split = sum(v for _, v in pc.by_function)
+        assert split == pytest.approx(pc.mean, abs=1e-6), (pc.target, pc.by_function)
+        assert sum(v for _, v in pc.by_class) == pytest.approx(pc.mean, abs=1e-6)
+        assert pc.by_line and pc.by_line[0][0].startswith("gpi_controller.c:")
+        if pc.target == "avr":
+            assert pc.stack is not None and pc.stack >= 4
+    ram = keys["ram_bytes_avr"]
+    assert ram == keys["ram_bytes_avr_gpi_controller"] + 12 * len(unit.axes)
+    text = cost_report.table()
+    assert "goal controller step alone" in text
+
+
+def test_cost_report_is_a_generated_file(cost_report: cost.CostReport, paper_data: dict,
+                                         tmp_path: Path) -> None:
+    """COST.md carries a valid banner, so regenerating the tree removes the stale figures."""
+    tree = write_tree(render.render(paper_data), tmp_path / "fw")
+    body = cost_report.markdown()
+    (tree / "COST.md").write_text(render.with_banner("COST.md", "md", body, paper_data))
+    recorded, got = render.split_banner((tree / "COST.md").read_text())
+    assert recorded == render.body_hash(got)
+    for heading in ("## Per call", "## CPU load at Ts", "## Goals", "## Flash and RAM"):
+        assert heading in body
+    assert body == cost_report.markdown()          # deterministic
+    output.write_tree(tree, render.render(paper_data))
+    assert not (tree / "COST.md").exists()
+
+
+def test_bench_runs_the_cost_hook() -> None:
+    from sim import bench
+
+    assert "pil_cost" in [name for name, _, _ in bench.BENCHES]
