@@ -204,7 +204,7 @@ class CostReport:
             out.append(f"{pc.probe.name} ({pc.max} {pc.measure}): " + ", ".join(
                 f"{name} {v:.0f}" for name, v in pc.by_class[:5]))
             out.append("  hottest lines: " + "; ".join(
-                f"{loc} {v:.0f} ({src[:48]})" for loc, v, src in pc.by_line[:3]))
+                f"{loc} {v:.0f} ({src[:72]})" for loc, v, src in pc.by_line[:3]))
         return out
 
     def markdown(self) -> str:
@@ -332,20 +332,36 @@ def _mnemonics(t: Target, elf: Path) -> tuple[dict[int, str], set[int]]:
     return mn, loops
 
 
-def _lines(t: Target, elf: Path, pcs: Iterable[int]) -> dict[int, str]:
+def _lines(t: Target, elf: Path, pcs: Iterable[int]) -> dict[int, tuple[str, str]]:
+    """Per address: (file:line, where) with ``where`` the innermost function and, for code
+    inlined from a helper, the line of its call site (``gpi_asr, called at line 129``)."""
     pcs = sorted(set(pcs))
     if not pcs:
         return {}
-    out = subprocess.run([_tool(t, "addr2line"), "-e", str(elf), *(hex(p) for p in pcs)],
-                         capture_output=True, text=True, check=True).stdout.splitlines()
+    out = subprocess.run([_tool(t, "addr2line"), "-a", "-f", "-i", "-e", str(elf),
+                          *(hex(p) for p in pcs)], capture_output=True, text=True,
+                         check=True).stdout.splitlines()
+    frames: dict[int, list[tuple[str, str]]] = {}
+    cur: list[tuple[str, str]] = []
+    k = 0
+    while k < len(out):
+        if out[k].startswith("0x"):
+            cur = frames.setdefault(int(out[k], 16), [])
+            k += 1
+            continue
+        cur.append((out[k], out[k + 1].split(" (discriminator")[0]))
+        k += 2
     res = {}
-    for pc, loc in zip(pcs, out):
-        loc = loc.split(" (discriminator")[0]
-        if not loc.startswith("??") and not loc.endswith(":0") and not loc.endswith(":?"):
-            res[pc] = loc
+    for pc, fr in frames.items():
+        func, loc = fr[0]
+        if loc.startswith("??") or loc.endswith(":0") or loc.endswith(":?"):
+            continue
+        where = func if len(fr) == 1 else f"{func}, called at line {fr[-1][1].rsplit(':', 1)[1]}"
+        res[pc] = (loc, where)
     return res
 
 
+_FUNC_DEF = re.compile(r"^[A-Za-z_][\w \t*]*?\b(\w+)\s*\([^;]*$")
 _AVR_CLASSES = (
     ("multiply", ("mul", "muls", "mulsu", "fmul", "fmuls", "fmulsu")),
     ("shift/rotate", ("lsl", "lsr", "asr", "ror", "rol", "swap")),
@@ -399,7 +415,7 @@ def _profile(pc_cost: dict[int, int], calls: int, prog: Program, t: Target,
     loc = _lines(t, prog.elf, pc_cost)
     by_func: dict[str, float] = defaultdict(float)
     by_class: dict[str, float] = defaultdict(float)
-    by_line: dict[str, float] = defaultdict(float)
+    by_line: dict[tuple[str, str], float] = defaultdict(float)
     helpers: set[str] = set()
     for pc, c in pc_cost.items():
         f = _func(addrs, names, pc)
@@ -410,25 +426,40 @@ def _profile(pc_cost: dict[int, int], calls: int, prog: Program, t: Target,
             helpers.add(f)
         if not f.startswith("pil_"):
             by_class[_classify(t.name, mn.get(pc, "?"), f, pc in loops)] += per
-        if pc in loc and Path(loc[pc].rsplit(":", 1)[0]).stem in generated:
+        if pc in loc and Path(loc[pc][0].rsplit(":", 1)[0]).stem in generated:
             by_line[loc[pc]] += per
     by_func["call set-up/return"] -= overhead
     by_class["call set-up/return"] = by_func["call set-up/return"]
     src_cache: dict[str, list[str]] = {}
 
-    def text(location: str) -> str:
-        path, _, line = location.rpartition(":")
+    def rows_of(path: str) -> list[str]:
         if path not in src_cache:
             try:
                 src_cache[path] = Path(path).read_text().splitlines()
             except OSError:
                 src_cache[path] = []
-        rows = src_cache[path]
-        n = int(line) if line.isdigit() else 0
-        return rows[n - 1].strip() if 0 < n <= len(rows) else ""
+        return src_cache[path]
 
-    lines = sorted(((f"{Path(k.rsplit(':', 1)[0]).name}:{k.rsplit(':', 1)[1]}", v, text(k))
-                    for k, v in by_line.items()), key=lambda x: -x[1])
+    def describe(location: str, where: str) -> str:
+        """'<function>: <code>', naming an inlined helper by the definition around the line."""
+        path, _, line = location.rpartition(":")
+        rows = rows_of(path)
+        n = int(line) if line.isdigit() else 0
+        code = rows[n - 1].strip() if 0 < n <= len(rows) else ""
+        enclosing = ""
+        for k in range(min(n, len(rows)) - 1, -1, -1):
+            m = _FUNC_DEF.match(rows[k])
+            if m:
+                enclosing = m.group(1)
+                break
+        func = where.split(",")[0]
+        if enclosing and enclosing != func:
+            where = f"{enclosing}, inlined into {where}"
+        return f"{where}: {code}"
+
+    lines = sorted(((f"{Path(k.rsplit(':', 1)[0]).name}:{k.rsplit(':', 1)[1]}", v,
+                     describe(k, fn)) for (k, fn), v in by_line.items()),
+                   key=lambda x: (-x[1], x[0]))
     return (sorted(by_func.items(), key=lambda x: -x[1]),
             sorted(by_class.items(), key=lambda x: -x[1]), lines, sorted(helpers))
 
