@@ -279,10 +279,21 @@ def _tool(t: Target, name: str) -> str:
     return {"avr": "avr-", "m3": "arm-none-eabi-", "m0plus": "arm-none-eabi-"}[t.name] + name
 
 
+_BINUTILS_CACHE: dict[tuple[str, str, float], str] = {}
+
+
+def _binutil(t: Target, tool: str, args: list[str], elf: Path) -> str:
+    """stdout of a binutils tool on an ELF (cached per file version)."""
+    key = (tool + " ".join(args), str(elf), elf.stat().st_mtime)
+    if key not in _BINUTILS_CACHE:
+        _BINUTILS_CACHE[key] = subprocess.run([_tool(t, tool), *args, str(elf)],
+                                              capture_output=True, text=True, check=True).stdout
+    return _BINUTILS_CACHE[key]
+
+
 def _symbols(t: Target, elf: Path) -> tuple[list[int], list[str], dict[str, int]]:
     """Function start addresses (sorted), their names, and sizes by name."""
-    out = subprocess.run([_tool(t, "nm"), "-n", "-S", str(elf)], capture_output=True, text=True,
-                         check=True).stdout
+    out = _binutil(t, "nm", ["-n", "-S"], elf)
     addrs: list[int] = []
     names: list[str] = []
     sizes: dict[str, int] = {}
@@ -308,8 +319,7 @@ def _mnemonics(t: Target, elf: Path) -> tuple[dict[int, str], set[int]]:
     """Mnemonic at every address, and the addresses of the loop control (``dec``/``brne``) of
     bit-by-bit shift loops (AVR: a 32-bit shift by a constant that is not a whole number of bytes
     compiles, at -Os, into a loop of one-bit shifts; its counter belongs to the shift)."""
-    out = subprocess.run([_tool(t, "objdump"), "-d", str(elf)], capture_output=True, text=True,
-                         check=True).stdout
+    out = _binutil(t, "objdump", ["-d"], elf)
     pat = re.compile(r"^\s*([0-9a-f]+):\s+(?:[0-9a-f]{2,8}\s)+\s*([a-z][a-z0-9.]*)(.*)$")
     rows: list[tuple[int, str, str]] = []
     for line in out.splitlines():
@@ -460,8 +470,8 @@ def _profile(pc_cost: dict[int, int], calls: int, prog: Program, t: Target,
     lines = sorted(((f"{Path(k.rsplit(':', 1)[0]).name}:{k.rsplit(':', 1)[1]}", v,
                      describe(k, fn)) for (k, fn), v in by_line.items()),
                    key=lambda x: (-x[1], x[0]))
-    return (sorted(by_func.items(), key=lambda x: -x[1]),
-            sorted(by_class.items(), key=lambda x: -x[1]), lines, sorted(helpers))
+    return (sorted(by_func.items(), key=lambda x: (-x[1], x[0])),
+            sorted(by_class.items(), key=lambda x: (-x[1], x[0])), lines, sorted(helpers))
 
 
 def _check_hash(u: Uut, cases: Sequence[vectors.Case], text: str, t: Target) -> None:
@@ -618,8 +628,7 @@ def collect(tree: Path, work: Path, target_names: Sequence[str] = COST_TARGETS,
             symsize.update(_symbols(t, prog.elf)[2])
         helpers[name] = [(h, symsize.get(h, 0)) for h in sorted(used)]
     if "avr" in tools:
-        tools["simavr"] = "libsimavr " + _pkg_version("libsimavr2") if _pkg_version(
-            "libsimavr2") else "libsimavr"
+        tools["simavr"] = ("libsimavr " + _pkg_version("libsimavr2")).strip()
     if "m3" in tools or "m0plus" in tools:
         tools["qemu"] = _version("qemu-system-arm")
     return CostReport(design, probes, sizes, state, helpers, tools, skipped)
