@@ -12,10 +12,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import fwbuild
 from conftest import IN_CI, ROOT, need_tool, write_tree
 from codegen import output, render
 from codegen.model import wrapdiff32
-from sim.pil import compare, cost, run, targets, uut, vectors
+from sim.pil import compare, cost, run, targets, tick, uut, vectors
 from sim.pil.vectors import Case, Event, Step
 
 SEED = run.DEFAULT_SEED
@@ -37,9 +38,10 @@ def need_target(name: str) -> targets.Target:
 
 @pytest.fixture(scope="session")
 def unit(paper_tree: Path) -> uut.ControllerUut:
-    found = uut.units(run.load_design(paper_tree), paper_tree)
-    assert [u.name for u in found] == ["controller"]
-    return found[0]  # type: ignore[return-value]
+    found = {u.name: u for u in uut.units(run.load_design(paper_tree), paper_tree)}
+    assert "controller" in found
+    assert ("tick" in found) == (paper_tree / "trajectory.c").is_file()
+    return found["controller"]  # type: ignore[return-value]
 
 
 @pytest.fixture(scope="session")
@@ -86,13 +88,12 @@ def test_full_vector_covers_the_edge_cases(unit: uut.ControllerUut, full_cases: 
                for c in full_cases), "every case must start from a full reset"
     plans = unit.plans()
     steps = [(it.inputs, c.name) for c in full_cases for it in c.items if isinstance(it, Step)]
-    outs = [ln.split() for ln in expected_full.lines if ln[1:2] != " "]
+    outs = [ln.split() for ln in expected_full.lines if ln[:1] not in "CEH"]
     assert len(outs) == len(steps) == vectors.total_steps(full_cases) > 10_000
     for i, p in enumerate(plans):
         refs = [s[0][2 * i] for s in steps]
         poss = [s[0][2 * i + 1] for s in steps]
         us = [int(o[4 * i], 16) for o in outs]
-        us = [u - (1 << 32) if u >= 1 << 31 else u for u in us]
         assert 16384 in us and -16384 in us                                  # saturation
         dys = [wrapdiff32(b, a) for a, b in zip(poss, poss[1:])]
         assert any(abs(b - a) > 2**31 and abs(d) <= p.dy_max for a, b, d in
@@ -146,9 +147,10 @@ def test_compare_names_the_first_difference(unit: uut.ControllerUut, paper_tree:
     assert compare.compare(expected_full, text, full_cases, unit.outputs).ok
     assert re.search(r"^R [0-9a-f]{8}$", text, re.M), "idle runs are run-length coded"
     lines = text.splitlines()
-    k = next(i for i, ln in enumerate(lines) if ln[1:2] != " " and i > 500)
+    k = next(i for i, ln in enumerate(lines) if ln[:1] not in "CEHRZ" and i > 500
+             and ln.split()[2] != ".")
     fields = lines[k].split()
-    fields[2] = f"{int(fields[2], 16) ^ 1:08x}"
+    fields[2] = vectors.num(int(fields[2], 16) ^ 1)
     bad = "\n".join(lines[:k] + [" ".join(fields)] + lines[k + 1:]) + "\n"
     v = compare.compare(expected_full, bad, full_cases, unit.outputs)
     assert not v.ok and "acc2_left" in v.message and "step" in v.message
@@ -222,8 +224,8 @@ def test_cost_figures_are_measured_and_split_exactly(cost_report: cost.CostRepor
               "flash_bytes_m3", "ram_bytes_m3", "flash_bytes_m0plus", "ram_bytes_m0plus",
               "avr_load_pct"):
         assert keys[k] > 0, k
-    assert len(cost_report.probes) == 3 * len(unit.axes)
-    for pc in cost_report.probes:
+    assert len([p for p in cost_report.probes if p.unit == "controller"]) == 3 * len(unit.axes)
+    for pc in (p for p in cost_report.probes if p.unit == "controller"):
         assert len(pc.values) == vectors.total_steps(unit.cost_cases())
         assert pc.min > 20                     # a real call, not the mark overhead
         split = sum(v for _, v in pc.by_function)
@@ -251,6 +253,102 @@ def test_cost_report_is_a_generated_file(cost_report: cost.CostReport, paper_dat
     assert body == cost_report.markdown()          # deterministic
     output.write_tree(tree, render.render(paper_data))
     assert not (tree / "COST.md").exists()
+
+
+# --------------------------------------------------------------------------- the whole tick
+@pytest.fixture(scope="session")
+def tick_unit(tmp_path_factory: pytest.TempPathFactory) -> tick.TickUut:
+    """The tick of the paper robot: with the generated trajectory module once it exists, until
+    then with the project's test stand-in (tests/fwbuild.py, written into the scratch tree)."""
+    tree = tmp_path_factory.mktemp("tick") / "firmware"
+    fwbuild.generate(tree)
+    found = {u.name: u for u in uut.units(run.load_design(tree), tree)}
+    assert "tick" in found
+    return found["tick"]  # type: ignore[return-value]
+
+
+@pytest.fixture(scope="session")
+def tick_vector(tick_unit: tick.TickUut, tmp_path_factory: pytest.TempPathFactory
+                ) -> tuple[list[Case], list[vectors.Record]]:
+    need_target("host")
+    need_tool("make")
+    work = tmp_path_factory.mktemp("tick-work")
+    cases = tick_unit.cases(SEED, work / "cosim")
+    return cases, run.reference(tick_unit, cases, tick_unit.tree, work)
+
+
+def _field(u: tick.TickUut, rec: vectors.Record, case: Case, name: str) -> list[int]:
+    """One output field of every step of a record."""
+    k = u.outputs.index(name)
+    vals, i, out = rec.values, 0, []
+    for item in case.items:
+        if isinstance(item, Step):
+            out.append(vals[i + k])
+            i += len(u.outputs)
+        else:
+            i += 1
+    return out
+
+
+def test_tick_reference_agrees_with_the_models(tick_unit: tick.TickUut,
+                                               tick_vector: tuple) -> None:
+    cases, records = tick_vector
+    assert tick_unit.verify(records, cases) == ""
+    ci = next(i for i, c in enumerate(cases) if c.name == "cosim_case2_and_back")
+    pos = _field(tick_unit, records[ci], cases[ci], "pos_left")
+    turn = 1200 // 6
+    assert abs(pos[1000] - turn) <= 2 and abs(pos[-1]) <= 2     # the closed loop was real
+    bad = [vectors.Record(list(r.lines), list(r.values)) for r in records]
+    k = len(tick_unit.outputs) * 500 + 1 + tick_unit.outputs.index("cmd_q14_right")
+    bad[ci].values[k + 2 * len(tick_unit.axes)] += 1          # +1 LSB, past the move events
+    assert "cmd_q14_right" in tick_unit.verify(bad, cases)
+
+
+def test_tick_vector_covers_the_edge_cases(tick_unit: tick.TickUut, tick_vector: tuple) -> None:
+    cases, records = tick_vector
+    by = {c.name: (c, r) for c, r in zip(cases, records)}
+    up, _ = by["counter_wrap_up"]
+    cs = [it.inputs[0] for it in up.items if isinstance(it, Step)]
+    assert any(a > 65000 and b < 1000 for a, b in zip(cs, cs[1:]))
+    down, _ = by["counter_wrap_down"]
+    cs = [it.inputs[0] for it in down.items if isinstance(it, Step)]
+    assert any(a < 1000 and b > 65000 for a, b in zip(cs, cs[1:]))
+    jumps, _ = by["counter_max_steps"]
+    cs = [it.inputs[0] for it in jumps.items if isinstance(it, Step)]
+    assert {(b - a) & 0xFFFF for a, b in zip(cs, cs[1:])} >= {32767, 32768, 32769}
+    queue, rec = by["motion_queue"]
+    accepted = [v for it, line in zip(queue.items, rec.lines[1:]) if isinstance(it, Event)
+                and it.kind == tick.EV_MOVE for v in [int(line.split()[1], 16)]]
+    assert 0 in accepted and 1 in accepted                     # the queue fills up and rejects
+    assert by["long_idle"][0].steps >= 2000
+
+
+@pytest.mark.parametrize("target", ["m3", "m0plus", "avr"])
+def test_tick_matches_the_host_bit_for_bit(tick_unit: tick.TickUut, tick_vector: tuple,
+                                          tmp_path: Path, target: str) -> None:
+    t = need_target(target)
+    cases, records = tick_vector
+    out = run.run_unit(tick_unit, t, tick_unit.tree, tmp_path, cases, records)
+    assert out.ok, out.message
+    assert out.lines == sum(len(r.lines) for r in records) + out.programs
+
+
+def test_tick_cost_is_split_by_module(tick_unit: tick.TickUut, tmp_path: Path) -> None:
+    for name in cost.COST_TARGETS:
+        need_target(name)
+    rep = cost.collect(tick_unit.tree, tmp_path, unit_names=["tick"])
+    keys = rep.keys()
+    for k in ("avr_tick_cycles", "m3_tick_instructions", "m0plus_tick_instructions",
+              "avr_tick_encoder_cycles_left_max", "avr_tick_controller_cycles_right_max",
+              "avr_tick_output_cycles_left_max", "m3_tick_trajectory_instructions_left_max",
+              "avr_load_pct"):
+        assert keys[k] > 0, k
+    split = dict(rep.module_split("avr"))
+    assert set(split) == {"encoder", "trajectory", "controller", "output", "tick glue + HAL"}
+    assert split["tick glue + HAL"] > 0                        # the tick is more than its parts
+    assert rep.tick_cost("avr") == keys["avr_tick_cycles"]
+    if "STAND-IN" in (tick_unit.tree / "trajectory.c").read_text():
+        assert "TEST STAND-IN" in rep.markdown()
 
 
 def test_bench_runs_the_cost_hook() -> None:

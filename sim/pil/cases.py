@@ -43,61 +43,72 @@ def _per_axis(plans: Sequence[FixedPointPlan], name: str, purpose: str,
 
 
 # ------------------------------------------------------------------------ co-simulation
-class _ZohWheel:
-    """Exact ZOH of theta'' = A u - B theta' (rad, u in PWM fraction), counts = floor."""
+class ZohPlant:
+    """Fallback plant: exact ZOH of theta'' = A u - B theta' per axis (rad, u = signed duty),
+    encoder counts = floor; the bridge is ideal (brake and coast both give u = 0)."""
 
-    def __init__(self, a: float, b: float, ts: float, cpr: float, c0: int) -> None:
-        self.a, self.b, self.ts, self.k, self.c0 = a, b, ts, cpr / (2 * math.pi), c0
-        self.th = self.w = 0.0
+    def __init__(self, design: dict[str, Any], c0: Sequence[int]) -> None:
+        self.ts = float(design["ts"])
+        self.ax = {}
+        for a, c in zip(design["axis_order"], c0):
+            d = design["axes"][a]
+            self.ax[a] = {"A": d["A"], "B": d["B"], "k": d["counts_per_rev"] / (2 * math.pi),
+                          "c0": int(c), "th": 0.0, "w": 0.0}
 
-    def counts(self) -> int:
-        return self.c0 + math.floor(self.th * self.k)
+    def counts(self, axis: str) -> int:
+        x = self.ax[axis]
+        return x["c0"] + math.floor(x["th"] * x["k"])
 
-    def step(self, u: float) -> None:
-        a, b, t = self.a, self.b, self.ts
-        if b > 1e-9:
-            e = math.exp(-b * t)
-            self.th += (1 - e) / b * self.w + a * u * (t / b - (1 - e) / b**2)
-            self.w = e * self.w + (1 - e) * a * u / b
-        else:
-            self.th += self.w * t + 0.5 * a * u * t * t
-            self.w += a * u * t
+    def counter16(self, axis: str) -> int:
+        return self.counts(axis) & 0xFFFF
+
+    def step(self, drive: dict[str, Any]) -> None:
+        t = self.ts
+        for a, bi in drive.items():
+            x = self.ax[a]
+            u = (bi.duty if bi.in1 else -bi.duty) if (bi.enable and bi.in1 != bi.in2) else 0.0
+            b = x["B"]
+            if b > 1e-9:
+                e = math.exp(-b * t)
+                x["th"] += (1 - e) / b * x["w"] + x["A"] * u * (t / b - (1 - e) / b**2)
+                x["w"] = e * x["w"] + (1 - e) * x["A"] * u / b
+            else:
+                x["th"] += x["w"] * t + 0.5 * x["A"] * u * t * t
+                x["w"] += x["A"] * u * t
+
+
+def plant_for(design: dict[str, Any], c0: Sequence[int]) -> Any:
+    """The co-simulation plant of a design, encoders starting at ``c0`` (counts): the nonlinear
+    :class:`sim.plant.Plant` (friction, gravity) whose reduced model is each axis's (A, B), or
+    :class:`ZohPlant` when the physical motor model cannot give that (A, B)."""
+    from sim.params import RobotParams, for_reduced_model
+    from sim.plant import Plant
+
+    axes = design["axis_order"]
+    try:
+        params = {a: for_reduced_model(design["axes"][a]["A"], design["axes"][a]["B"],
+                                       encoder_cpr_motor=design["axes"][a]["counts_per_rev"]
+                                       / 18.75) for a in axes}
+        return Plant(params, RobotParams(), ts=float(design["ts"]),
+                     initial_counts=dict(zip(axes, c0)))
+    except ValueError:
+        return ZohPlant(design, c0)
 
 
 def _plant(design: dict[str, Any], c0: list[int]) -> tuple[Callable[[int], int],
                                                            Callable[[list[int]], None]]:
     """(counts(axis index), step(commands Q14)) of the co-simulation plant."""
+    from sim.plant import BridgeInput
+
     axes = design["axis_order"]
-    ts = float(design["ts"])
-    try:
-        from sim.params import for_reduced_model
-        from sim.plant import BridgeInput, Plant
+    plant = plant_for(design, c0)
 
-        params = {}
-        for a in axes:
-            ax = design["axes"][a]
-            params[a] = for_reduced_model(ax["A"], ax["B"],
-                                          encoder_cpr_motor=ax["counts_per_rev"] / 18.75)
-        from sim.params import RobotParams
-        plant = Plant(params, RobotParams(), ts=ts, initial_counts=dict(zip(axes, c0)))
+    def counts(i: int) -> int:
+        return plant.counts(axes[i])
 
-        def counts(i: int) -> int:
-            return plant.counts(axes[i])
-
-        def step(us: list[int]) -> None:
-            plant.step({a: BridgeInput.signed(u / 16384.0) for a, u in zip(axes, us)})
-        return counts, step
-    except ValueError:
-        wheels = [_ZohWheel(design["axes"][a]["A"], design["axes"][a]["B"], ts,
-                            design["axes"][a]["counts_per_rev"], c) for a, c in zip(axes, c0)]
-
-        def zcounts(i: int) -> int:
-            return wheels[i].counts()
-
-        def zstep(us: list[int]) -> None:
-            for w, u in zip(wheels, us):
-                w.step(u / 16384.0)
-        return zcounts, zstep
+    def step(us: list[int]) -> None:
+        plant.step({a: BridgeInput.signed(u / 16384.0) for a, u in zip(axes, us)})
+    return counts, step
 
 
 def cosim_case(design: dict[str, Any], plans: Sequence[FixedPointPlan], name: str,

@@ -24,26 +24,32 @@ class Verdict:
 
 
 def _is_tag(line: str) -> bool:
-    """Tag lines are '<letter> <hex>'; step lines start with 8 hex digits."""
-    return line[1:2] == " "
+    """Tag lines start with an upper-case tag (or '!'); step fields are lower-case hex, '-', '.'."""
+    return line[:1] in ("C", "E", "H", "R", "Z", "!")
 
 
 def expand(text: str) -> tuple[int | None, list[str]]:
-    """(state bytes from the Z line, every other line with ``R n`` expanded)."""
+    """(state bytes from the Z line, every other line with ``R n`` and ``.`` expanded)."""
     raw = text.splitlines()
     state = None
     out: list[str] = []
+    prev: list[str] | None = None          # fields of the previous line if it was a step line
     for i, line in enumerate(raw):
         if i == 0 and line.startswith("Z "):
             state = int(line[2:], 16)
             continue
-        if line.startswith("R "):
-            if not out or _is_tag(out[-1]):
-                out.append(line)             # malformed: keep it, so that it mismatches
-                continue
+        if line.startswith("R ") and prev is not None:
             out.extend([out[-1]] * int(line[2:], 16))
             continue
-        out.append(line)
+        if _is_tag(line):
+            out.append(line)
+            prev = None
+            continue
+        fields = line.split()
+        if prev is not None and len(fields) == len(prev):
+            fields = [p if f == "." else f for f, p in zip(fields, prev)]
+        out.append(" ".join(fields))
+        prev = fields
     return state, out
 
 

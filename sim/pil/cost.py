@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 from . import targets, vectors
-from .run import load_design
+from .run import load_design, reference
 from .targets import AVR_HZ, PilError, Program, Target
 from .uut import Probe, Uut, units
 
@@ -101,6 +101,7 @@ class CostReport:
     helpers: dict[str, list[tuple[str, int]]]
     tools: dict[str, str]
     skipped: dict[str, str]
+    notes: list[str] = field(default_factory=list)
 
     # ------------------------------------------------------------------ numbers
     def keys(self) -> dict[str, float]:
@@ -108,19 +109,22 @@ class CostReport:
         out: dict[str, float] = {}
         worst: dict[tuple[str, str, str], int] = {}
         for pc in self.probes:
-            base = f"{pc.target}_{pc.probe.module}_{pc.measure}"
+            # controller unit: <t>_controller_<measure>_<axis>; tick unit: <t>_tick_<measure>
+            # for the whole tick, <t>_tick_<module>_<measure>_<axis> for its module probes
+            unit = "" if pc.unit == pc.probe.module else f"{pc.unit}_"
+            base = f"{pc.target}_{unit}{pc.probe.module}_{pc.measure}"
             tag = f"{base}_{pc.probe.axis}" if pc.probe.axis else base
+            if pc.probe.module == "tick":
+                out[tag] = pc.max
             out[f"{tag}_max"] = pc.max
             out[f"{tag}_mean"] = round(pc.mean, 2)
-            k = (pc.target, pc.probe.module, pc.measure)
-            worst[k] = max(worst.get(k, 0), pc.max)
+            if pc.probe.module == pc.unit == "controller":
+                k = (pc.target, "controller", pc.measure)
+                worst[k] = max(worst.get(k, 0), pc.max)
             if pc.stack is not None:
-                out[f"stack_bytes_{pc.target}_{pc.probe.name}"] = pc.stack
-        for (t, module, measure), v in worst.items():
-            if module == "controller":
-                out[f"{t}_controller_{measure}_per_axis"] = v
-            elif module == "tick":
-                out[f"{t}_tick_{measure}"] = v
+                out[f"stack_bytes_{pc.target}_{unit}{pc.probe.name}"] = pc.stack
+        for (t, _, measure), v in worst.items():
+            out[f"{t}_controller_{measure}_per_axis"] = v
         ts = float(self.design["ts"])
         for t in COST_TARGETS:
             total = self.tick_cost(t)
@@ -175,6 +179,7 @@ class CostReport:
             lines.append(f"{t:8s} {u + ' state (caller-owned)':22s} {v} B RAM")
         for t, reason in self.skipped.items():
             lines.append(f"{t:8s} skipped: {reason}")
+        lines += [f"note: {n}" for n in self.notes]
         lines += self.goal_lines()
         return "\n".join(lines)
 
@@ -194,18 +199,37 @@ class CostReport:
     def why(self, key: str) -> list[str]:
         """What dominates the probes behind a goal key (per-call averages)."""
         target = key.split("_")[0]
-        module = "tick" if "_tick_" in key else "controller"
+        unit = "tick" if "_tick_" in key else "controller"
         lim = next(g[1] for g in GOALS if g[0] == key)
         out = []
         for pc in self.probes:
-            if pc.target != target or pc.probe.module != module or (
-                    module == "controller" and pc.max < lim):
+            if pc.target != target or pc.unit != unit or pc.probe.module != unit or (
+                    unit == "controller" and pc.max < lim):
                 continue
             out.append(f"{pc.probe.name} ({pc.max} {pc.measure}): " + ", ".join(
                 f"{name} {v:.0f}" for name, v in pc.by_class[:5]))
+            if unit == "tick":
+                out.append("  by module (mean, each module called alone on the same state): "
+                           + ", ".join(f"{m} {v:.0f}" for m, v in self.module_split(target)))
             out.append("  hottest lines: " + "; ".join(
                 f"{loc} {v:.0f} ({src[:72]})" for loc, v, src in pc.by_line[:3]))
         return out
+
+    def module_split(self, target: str) -> list[tuple[str, float]]:
+        """Mean cost per tick of each module (sum over axes of its probe), and the rest of the
+        tick (climbgen.c glue, HAL calls, call overhead) as 'tick glue + HAL'."""
+        mods: dict[str, float] = {}
+        tick = None
+        for pc in self.probes:
+            if pc.target != target or pc.unit != "tick":
+                continue
+            if pc.probe.module == "tick":
+                tick = pc.mean
+            else:
+                mods[pc.probe.module] = mods.get(pc.probe.module, 0.0) + pc.mean
+        if tick is None:
+            return []
+        return [*mods.items(), ("tick glue + HAL", tick - sum(mods.values()))]
 
     def markdown(self) -> str:
         """COST.md: the figures, the CPU load at Ts, goals, and where the time goes."""
@@ -216,7 +240,9 @@ class CostReport:
               f"--report DIR` (see docs/pil.md).  Ts = {ts * 1e3:g} ms, axes: "
               f"{', '.join(d['axis_order'])}.  Cost vector: a closed-loop step response "
               "(co-simulation), saturation, error clamps, random inputs; every run's result hash "
-              "matched the bit-exact model.", "",
+              "matched its reference (the bit-exact model; for the tick, the host build checked "
+              "against the models of encoder, controller and L298N).", "",
+              *[f"**Note:** {n}" for n in self.notes], *([""] if self.notes else []),
               "## Per call", "",
               "| target | call | measure | min | mean | max (worst) | stack |",
               "|---|---|---|---|---|---|---|"]
@@ -315,7 +341,18 @@ def _func(addrs: list[int], names: list[str], pc: int) -> str:
     return names[i] if i >= 0 else "?"
 
 
+_MNEMONICS_CACHE: dict[tuple[str, float], tuple[dict[int, str], set[int]]] = {}
+
+
 def _mnemonics(t: Target, elf: Path) -> tuple[dict[int, str], set[int]]:
+    """:func:`_parse_mnemonics`, cached per file version."""
+    key = (str(elf), elf.stat().st_mtime)
+    if key not in _MNEMONICS_CACHE:
+        _MNEMONICS_CACHE[key] = _parse_mnemonics(t, elf)
+    return _MNEMONICS_CACHE[key]
+
+
+def _parse_mnemonics(t: Target, elf: Path) -> tuple[dict[int, str], set[int]]:
     """Mnemonic at every address, and the addresses of the loop control (``dec``/``brne``) of
     bit-by-bit shift loops (AVR: a 32-bit shift by a constant that is not a whole number of bytes
     compiles, at -Os, into a loop of one-bit shifts; its counter belongs to the shift)."""
@@ -474,8 +511,9 @@ def _profile(pc_cost: dict[int, int], calls: int, prog: Program, t: Target,
             sorted(by_class.items(), key=lambda x: (-x[1], x[0])), lines, sorted(helpers))
 
 
-def _check_hash(u: Uut, cases: Sequence[vectors.Case], text: str, t: Target) -> None:
-    exp = vectors.expected(cases, u.model)
+def _check_hash(cases: Sequence[vectors.Case], records: Sequence[vectors.Record], text: str,
+                t: Target, u: Uut) -> None:
+    exp = vectors.assemble(records, cases)
     want = f"H {exp.hash:08x}"
     if want not in text.splitlines():
         raise PilError(f"{t.name}: cost run of {u.name} computed different numbers "
@@ -492,9 +530,25 @@ def _pairs(ids: list[int], stamps: list[int], nprobes: int, t: str) -> dict[int,
     return per
 
 
-def measure(u: Uut, t: Target, tree: Path, work: Path) -> tuple[list[ProbeCost], Program, int]:
+@dataclass
+class CostVector:
+    """The cost vector of a unit and its reference (computed once, used on every target)."""
+
+    cases: list[vectors.Case]
+    records: list[vectors.Record]
+
+
+def cost_vector(u: Uut, tree: Path, work: Path) -> CostVector:
+    """The unit's cost vector and the reference its result hash must match."""
+    cases = u.cost_cases(work / "cost" / u.name / "cosim")
+    return CostVector(cases, reference(u, cases, tree, work / "cost-reference"))
+
+
+def measure(u: Uut, t: Target, tree: Path, work: Path,
+            vec: CostVector | None = None) -> tuple[list[ProbeCost], Program, int]:
     """Per-call cost of every probe of ``u`` on ``t``; also the program and the state bytes."""
-    cases = u.cost_cases()
+    vec = vec or cost_vector(u, tree, work)
+    cases = vec.cases
     nin = len(u.inputs)
     data = vectors.encode(cases, nin)
     wdir = work / "cost" / u.name / t.name
@@ -540,7 +594,7 @@ def measure(u: Uut, t: Target, tree: Path, work: Path) -> tuple[list[ProbeCost],
         measure_name = "instructions"
     if res.status != 0:
         raise PilError(f"{t.name}: cost run exited with {res.status}: {res.stderr[-300:]}")
-    _check_hash(u, cases, res.text, t)
+    _check_hash(cases, vec.records, res.text, t, u)
     per = _pairs(ids, stamps, nprobes, t.name)
     calib = per[0]
     if len(set(calib)) != 1:
@@ -606,6 +660,7 @@ def collect(tree: Path, work: Path, target_names: Sequence[str] = COST_TARGETS,
     helpers: dict[str, list[tuple[str, int]]] = {}
     skipped: dict[str, str] = {}
     tools: dict[str, str] = {}
+    vecs: dict[str, CostVector] = {}
     for name in target_names:
         t = targets.TARGETS[name]
         missing = t.missing()
@@ -617,7 +672,9 @@ def collect(tree: Path, work: Path, target_names: Sequence[str] = COST_TARGETS,
         used: set[str] = set()
         symsize: dict[str, int] = {}
         for u in found:
-            got, prog, sb = measure(u, t, tree, work)
+            if u.name not in vecs:
+                vecs[u.name] = cost_vector(u, tree, work)
+            got, prog, sb = measure(u, t, tree, work, vecs[u.name])
             probes += got
             state[(u.name, name)] = sb
             mods = [s.stem for s in u.sources(tree) if s.stem not in seen_modules]
@@ -631,7 +688,13 @@ def collect(tree: Path, work: Path, target_names: Sequence[str] = COST_TARGETS,
         tools["simavr"] = ("libsimavr " + _pkg_version("libsimavr2")).strip()
     if "m3" in tools or "m0plus" in tools:
         tools["qemu"] = _version("qemu-system-arm")
-    return CostReport(design, probes, sizes, state, helpers, tools, skipped)
+    notes = []
+    traj = tree / "trajectory.c"
+    if any(u.name == "tick" for u in found) and traj.is_file() and "STAND-IN" in traj.read_text():
+        notes.append("trajectory.c in this tree is a TEST STAND-IN (tests/fwbuild.py, int64 "
+                     "arithmetic), not the generated module: the tick and trajectory figures "
+                     "show the PIL works, not what the real tick costs.")
+    return CostReport(design, probes, sizes, state, helpers, tools, skipped, notes)
 
 
 def _pkg_version(pkg: str) -> str:

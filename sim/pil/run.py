@@ -2,7 +2,10 @@
 
 :func:`back_to_back` is what ``make pil`` and tests/test_pil.py call: for each unit of the
 generated tree and each target it builds one program per vector chunk (AVR flash holds about
-26 kB of vector), runs it, and compares every printed line with the model's prediction.
+26 kB of vector; less when the unit's code is larger), runs it, and compares every printed line
+with the reference: the bit-exact model's prediction, or for a unit whose model is incomplete
+(the tick: the trajectory has no Python model) the host (SIL) run of the same vector, itself
+checked against the partial models.
 """
 
 from __future__ import annotations
@@ -48,16 +51,64 @@ class Outcome:
     message: str = ""
 
 
-def run_unit(u: Uut, t: Target, tree: Path, work: Path, cases: Sequence[vectors.Case]) -> Outcome:
-    """Build, run and compare one unit on one target (every chunk of its vector)."""
+def reference(u: Uut, cases: Sequence[vectors.Case], tree: Path, work: Path) -> list[vectors.Record]:
+    """What every target must print, per case: the model's prediction, or, for a unit without a
+    complete model, the host (gcc, SIL) run of the same vector checked by ``u.verify``."""
+    if u.has_model:
+        return vectors.model_records(cases, u.model)
+    t = targets.TARGETS["host"]
+    missing = t.missing()
+    if missing:
+        raise PilError(f"{u.name}: the host reference needs {', '.join(missing)}")
+    data = vectors.encode(cases, len(u.inputs))
+    wdir = work / u.name / "reference"
+    prog = targets.build(t, u.sources(tree), tree, u.driver(),
+                         vectors.c_source(data, f"{u.name}, host reference"), wdir)
+    res = targets.run(prog, wdir)
+    _, lines = compare.expand(res.text)
+    if res.status != 0 or not lines or not lines[-1].startswith("H "):
+        raise PilError(f"{u.name}: host reference run failed (status {res.status}): "
+                       f"{res.stderr.strip()[-300:]}")
+    try:
+        records = vectors.text_records(lines[:-1], cases)
+    except ValueError as exc:
+        raise PilError(f"{u.name}: host reference: {exc}") from None
+    problem = u.verify(records, cases)
+    if problem:
+        raise PilError(f"{u.name}: the host reference disagrees with the models: {problem}")
+    return records
+
+
+def run_unit(u: Uut, t: Target, tree: Path, work: Path, cases: Sequence[vectors.Case],
+             records: Sequence[vectors.Record] | None = None) -> Outcome:
+    """Build, run and compare one unit on one target (every chunk of its vector).
+
+    records: the reference (:func:`reference`), computed here if not given.
+    """
     out = Outcome(u.name, t.name, ok=True, steps=vectors.total_steps(cases))
     missing = t.missing()
     if missing:
         return Outcome(u.name, t.name, ok=False, skipped="missing " + ", ".join(missing))
+    if records is None:
+        records = reference(u, cases, tree, work)
     nin = len(u.inputs)
-    for k, (first, chunk) in enumerate(vectors.split(cases, nin, VECTOR_BUDGET[t.name])):
+    budget = VECTOR_BUDGET[t.name]
+    while True:
+        try:
+            return _run_chunks(u, t, tree, work, cases, records, budget, out)
+        except targets.DoesNotFit as exc:
+            total = len(vectors.encode(cases, nin))
+            budget = int(0.75 * (budget or total))
+            if budget < 1024:
+                raise PilError(f"{exc} even with 1 kB of vector") from None
+
+
+def _run_chunks(u: Uut, t: Target, tree: Path, work: Path, cases: Sequence[vectors.Case],
+                records: Sequence[vectors.Record], budget: int | None, out: Outcome) -> Outcome:
+    nin = len(u.inputs)
+    for k, (first, chunk) in enumerate(vectors.split(cases, nin, budget)):
         data = vectors.encode(chunk, nin, first)
-        exp = vectors.expected(chunk, u.model, first)
+        exp = vectors.assemble(records[first:first + len(chunk)], chunk)
         wdir = work / u.name / t.name / f"chunk{k}"
         prog = targets.build(t, u.sources(tree), tree, u.driver(),
                              vectors.c_source(data, f"{u.name}, cases {first}.."
@@ -88,10 +139,15 @@ def back_to_back(tree: Path, work: Path, target_names: list[str] | None = None,
         raise PilError(f"{tree}: no unit under test found (no gpi_controller.c?)")
     results = []
     for u in found:
-        cases = u.cases(seed)
+        try:
+            cases = u.cases(seed, work / u.name / "cosim")
+            records = reference(u, cases, tree, work)
+        except PilError as exc:
+            results.append(Outcome(u.name, "-", ok=False, message=str(exc)))
+            continue
         for t in targets.which_targets(target_names):
             try:
-                results.append(run_unit(u, t, tree, work, cases))
+                results.append(run_unit(u, t, tree, work, cases, records))
             except PilError as exc:
                 results.append(Outcome(u.name, t.name, ok=False, message=str(exc)))
     return results

@@ -37,6 +37,10 @@ class PilError(RuntimeError):
     """A PIL program could not be built or did not run to completion."""
 
 
+class DoesNotFit(PilError):
+    """The linked program is larger than the target's flash or RAM."""
+
+
 @dataclass(frozen=True)
 class Target:
     """One CPU: compiler command, linker flags, size tool, and how programs run."""
@@ -50,6 +54,10 @@ class Target:
     machine: str = ""
     link: tuple[str, ...] = ()
     extra_tools: tuple[str, ...] = ()
+    #: Flash and static RAM of the part, bytes (0: no limit); RAM keeps ``stack_reserve`` free.
+    flash_limit: int = 0
+    ram_limit: int = 0
+    stack_reserve: int = 0
 
     @property
     def tools(self) -> tuple[str, ...]:
@@ -66,6 +74,7 @@ class Target:
 
 
 def _arm(name: str, cpu: str, title: str, machine: str, ld: str) -> Target:
+    # the linker scripts place flash and RAM; ld fails if a program overflows them
     return Target(name=name, title=title,
                   cc=("arm-none-eabi-gcc", f"-mcpu={cpu}", "-mthumb"), opt="-Os",
                   size_tool="arm-none-eabi-size", runner="qemu", machine=machine,
@@ -79,7 +88,8 @@ TARGETS: dict[str, Target] = {
     "m0plus": _arm("m0plus", "cortex-m0plus", "Cortex-M0+ (QEMU microbit, Cortex-M0 core)",
                    "microbit", "arm_microbit.ld"),
     "avr": Target("avr", "ATmega328P (simavr, 16 MHz)", ("avr-gcc", "-mmcu=atmega328p"), "-Os",
-                  "avr-size", "simavr", extra_tools=("gcc",)),
+                  "avr-size", "simavr", extra_tools=("gcc",), flash_limit=32768, ram_limit=2048,
+                  stack_reserve=512),
 }
 
 
@@ -151,6 +161,13 @@ def build(t: Target, generated: list[Path], tree: Path, driver: dict[str, str],
               "-o", str(elf)], text=True)
     if r.returncode != 0:
         raise PilError(f"{t.name}: link failed:\n{r.stderr}")
+    if t.flash_limit:
+        out = _run([t.size_tool, str(elf)], text=True).stdout.splitlines()
+        text, data, bss = (int(x) for x in out[1].split()[:3])
+        if text + data > t.flash_limit or data + bss > t.ram_limit - t.stack_reserve:
+            raise DoesNotFit(f"{t.name}: program needs {text + data} B flash (of "
+                             f"{t.flash_limit}) and {data + bss} B RAM (of {t.ram_limit}, "
+                             f"{t.stack_reserve} kept for the stack)")
     return Program(t, elf, objects)
 
 

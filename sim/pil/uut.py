@@ -8,22 +8,22 @@ A :class:`Uut` bundles
 * the bit-exact Python model that predicts every output (:class:`sim.pil.vectors.Model`);
 * its vectors: the full back-to-back vector and a shorter one for cost measurement.
 
-:func:`units` lists the units a generated tree supports.  Adding the whole control tick means
-adding one more :class:`Uut` subclass (driver with a replaying HAL, model, cases) and one line in
-:func:`units`; runner, encoding, targets, comparison and cost accounting stay as they are.
+:func:`units` lists the units a generated tree supports: the controller here, the whole control
+tick in :mod:`sim.pil.tick` (a driver that is also the replaying PIL HAL).  Runner, encoding,
+targets, comparison and cost accounting are the same for both.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from codegen.fixedpoint import FixedPointPlan, Term
 from codegen.model import GpiModel, GpiState
 
 from . import cases as casegen
-from .vectors import Case, Model, int32
+from .vectors import Case, Model, Record, int32
 
 
 @dataclass(frozen=True)
@@ -41,9 +41,13 @@ class Uut:
     name: str = ""
     #: What the unit is, one line (reports).
     title: str = ""
+    #: True: :meth:`model` predicts every output.  False: the host (gcc, SIL) run of the same
+    #: vector is the reference, checked by :meth:`verify` against the partial models there are.
+    has_model: bool = True
 
-    def __init__(self, design: dict[str, Any]) -> None:
+    def __init__(self, design: dict[str, Any], tree: Path | None = None) -> None:
         self.design = design
+        self.tree = tree
         self.axes: list[str] = list(design["axis_order"])
 
     # -- interface sizes -------------------------------------------------------------
@@ -87,15 +91,20 @@ class Uut:
                 "#endif\n")
 
     # -- model and vectors -------------------------------------------------------------
-    def model(self) -> Model:
+    def model(self) -> Model | None:
         """A fresh bit-exact model, in the reset state of a fresh target program."""
         raise NotImplementedError
 
-    def cases(self, seed: int) -> list[Case]:
-        """The full back-to-back vector (edge cases and seeded random sequences)."""
+    def verify(self, records: Sequence[Record], cases: Sequence[Case]) -> str:
+        """Check a host reference against partial models: '' or the first problem."""
+        return ""
+
+    def cases(self, seed: int, work: Path | None = None) -> list[Case]:
+        """The full back-to-back vector (edge cases and seeded random sequences); ``work`` is
+        a scratch directory for co-simulation builds (None: no closed-loop cases)."""
         raise NotImplementedError
 
-    def cost_cases(self) -> list[Case]:
+    def cost_cases(self, work: Path | None = None) -> list[Case]:
         """A shorter, representative vector for cost measurement."""
         raise NotImplementedError
 
@@ -213,16 +222,21 @@ class ControllerUut(Uut):
     def model(self) -> ControllerModel:
         return ControllerModel(self.plans())
 
-    def cases(self, seed: int) -> list[Case]:
+    def cases(self, seed: int, work: Path | None = None) -> list[Case]:
         return casegen.controller_cases(self.design, self.plans(), seed)
 
-    def cost_cases(self) -> list[Case]:
+    def cost_cases(self, work: Path | None = None) -> list[Case]:
         return casegen.controller_cost_cases(self.design, self.plans())
 
 
 def units(design: dict[str, Any], tree: Path) -> list[Uut]:
-    """Every unit under test that the generated tree ``tree`` supports."""
+    """Every unit under test that the generated tree ``tree`` supports: the controller, and the
+    whole tick once the tree has every module it needs (trajectory.c included)."""
+    from .tick import TickUut, has_tick
+
     found: list[Uut] = []
     if (tree / "gpi_controller.c").is_file():
-        found.append(ControllerUut(design))
+        found.append(ControllerUut(design, tree))
+    if has_tick(tree):
+        found.append(TickUut(design, tree))
     return found

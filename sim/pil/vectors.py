@@ -208,7 +208,14 @@ def c_source(data: bytes, what: str) -> str:
 
 # ---------------------------------------------------------------------------------- expected
 def _hex(v: int) -> str:
+    """Tag-line number: 8 hex digits of the 32-bit two's complement."""
     return f"{v & MASK32:08x}"
+
+
+def num(v: int) -> str:
+    """Step-line number: signed hex without leading zeros, as pil_runner.c prints it."""
+    v = int32(v)
+    return f"{v:x}" if v >= 0 else f"-{-v:x}"
 
 
 def _mix(h: int, v: int) -> int:
@@ -217,6 +224,15 @@ def _mix(h: int, v: int) -> int:
         h = ((h ^ (v & 0xFF)) * FNV_PRIME) & MASK32
         v >>= 8
     return h
+
+
+@dataclass
+class Record:
+    """What one case prints, in order: ``lines`` (the ``C`` line first, then one per item, ``R``
+    compression undone) and ``values`` (every step output and event value, for the hash)."""
+
+    lines: list[str]
+    values: list[int]
 
 
 @dataclass
@@ -229,33 +245,76 @@ class Expected:
     hash: int
 
 
-def expected(cases: Sequence[Case], make_model: "ModelFactory", first_id: int = 0) -> Expected:
-    """Run the vector through a fresh model and format the lines exactly like pil_runner.c
-    (without its ``R n`` compression: :func:`sim.pil.compare.expand` undoes that)."""
+def model_records(cases: Sequence[Case], make_model: "ModelFactory",
+                  first_id: int = 0) -> list[Record]:
+    """Run the cases through a fresh model; format every line exactly like pil_runner.c."""
     model = make_model()
-    lines: list[str] = []
-    where: list[tuple[int, int]] = []
-    h = FNV_OFFSET
+    out = []
     for ci, case in enumerate(cases):
-        lines.append("C " + _hex(first_id + ci))
-        where.append((ci, -1))
-        si = 0
+        rec = Record(["C " + _hex(first_id + ci)], [])
         for item in case.items:
             if isinstance(item, Event):
                 ret = int32(model.event(item.kind, item.args))
-                h = _mix(h, ret)
-                lines.append("E " + _hex(ret))
-                where.append((ci, si))
+                rec.values.append(ret)
+                rec.lines.append("E " + _hex(ret))
                 continue
-            outs = model.step(tuple(int32(v) for v in item.inputs))
-            for v in outs:
-                h = _mix(h, v)
-            lines.append(" ".join(_hex(v) for v in outs))
+            outs = [int32(v) for v in model.step(tuple(int32(v) for v in item.inputs))]
+            rec.values += outs
+            rec.lines.append(" ".join(num(v) for v in outs))
+        out.append(rec)
+    return out
+
+
+def text_records(lines: Sequence[str], cases: Sequence[Case], first_id: int = 0) -> list[Record]:
+    """Split a reference run's expanded output (no ``Z``/``H`` lines) into per-case records,
+    checking that it has the shape the cases imply.  Raises ValueError otherwise."""
+    out = []
+    k = 0
+    for ci, case in enumerate(cases):
+        want_c = "C " + _hex(first_id + ci)
+        if k >= len(lines) or lines[k] != want_c:
+            raise ValueError(f"reference output: expected '{want_c}' at line {k}")
+        n = len(case.items)
+        body = list(lines[k + 1:k + 1 + n])
+        if len(body) != n:
+            raise ValueError(f"reference output ends inside case {first_id + ci}")
+        values: list[int] = []
+        for item, line in zip(case.items, body):
+            fields = line.split()
+            if isinstance(item, Event) != (fields[:1] == ["E"]):
+                raise ValueError(f"reference output: unexpected line '{line}' in case "
+                                 f"{first_id + ci}")
+            values += [int32(int(f, 16)) for f in (fields[1:] if fields[0] == "E" else fields)]
+        out.append(Record([want_c, *body], values))
+        k += 1 + n
+    return out
+
+
+def assemble(records: Sequence[Record], cases: Sequence[Case]) -> Expected:
+    """The expected output of a program running exactly these cases (hash line included)."""
+    lines: list[str] = []
+    where: list[tuple[int, int]] = []
+    h = FNV_OFFSET
+    for ci, (rec, case) in enumerate(zip(records, cases)):
+        lines.append(rec.lines[0])
+        where.append((ci, -1))
+        si = 0
+        for item, line in zip(case.items, rec.lines[1:]):
+            lines.append(line)
             where.append((ci, si))
-            si += 1
+            if isinstance(item, Step):
+                si += 1
+        for v in rec.values:
+            h = _mix(h, v)
     lines.append("H " + _hex(h))
     where.append((-1, -1))
     return Expected(lines, where, h)
+
+
+def expected(cases: Sequence[Case], make_model: "ModelFactory", first_id: int = 0) -> Expected:
+    """Run the vector through a fresh model and format the lines exactly like pil_runner.c
+    (without its ``R n`` compression: :func:`sim.pil.compare.expand` undoes that)."""
+    return assemble(model_records(cases, make_model, first_id), cases)
 
 
 class ModelFactory(Protocol):

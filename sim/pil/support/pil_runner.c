@@ -2,10 +2,13 @@
  * PIL runner: replay the back-to-back vector through the unit under test and stream every
  * output to the host as text, one line per step (hand-written test support; see pil.h).
  *
- * Output lines (numbers in lower-case hex, 32-bit two's complement, 8 digits):
+ * Output lines (tag lines: lower-case hex, 32-bit two's complement, 8 digits):
  *   Z <state bytes>               once, first
  *   C <case id>                   at every CASE
- *   <out[0]> <out[1]> ...         after every step (PIL_NOUT fields)
+ *   <out[0]> <out[1]> ...         after every step, PIL_NOUT fields, each signed lower-case hex
+ *                                 without leading zeros ("0", "3f", "-4000"), or "." when it
+ *                                 equals the same field of the previous line, if that line was
+ *                                 a step line too
  *   R <n>                         the previous step line n more times (idle costs one line)
  *   E <value>                     after every event
  *   H <fnv1a32>                   last: FNV-1a over every output and event value (LSB first)
@@ -19,7 +22,7 @@
 
 static uint32_t pil_pos;
 static uint32_t pil_hash = UINT32_C(2166136261);
-static char pil_line[9U * (PIL_NOUT + 1U) + 2U];
+static char pil_line[10U * (PIL_NOUT + 1U) + 2U];
 static uint16_t pil_len;
 #ifndef PIL_QUIET
 static int32_t pil_prev[PIL_NOUT];
@@ -61,6 +64,32 @@ static void pil_end_run(void)
         pil_put_hex(pil_repeat);
         pil_flush();
         pil_repeat = 0U;
+    }
+}
+#endif
+
+#ifndef PIL_QUIET
+/* One step field: signed hex without leading zeros (the magnitude in unsigned arithmetic, so
+ * INT32_MIN is fine), after a separating space. */
+static void pil_put_num(int32_t value)
+{
+    static const char digits[] = "0123456789abcdef";
+    char buf[8];
+    uint8_t n = 0U;
+    uint32_t mag = (uint32_t)value;
+    if (pil_len != 0U) {
+        pil_put_char(' ');
+    }
+    if (value < 0) {
+        pil_put_char('-');
+        mag = 0U - mag;
+    }
+    do {
+        buf[n++] = digits[mag & 0xFU];
+        mag >>= 4;
+    } while (mag != 0U);
+    while (n != 0U) {
+        pil_put_char(buf[--n]);
     }
 }
 #endif
@@ -145,7 +174,14 @@ static void pil_report(const int32_t *out)
     }
     pil_end_run();
     for (k = 0U; k < PIL_NOUT; ++k) {
-        pil_put_hex((uint32_t)out[k]);
+        if (pil_have_prev != 0U && out[k] == pil_prev[k]) {
+            if (pil_len != 0U) {
+                pil_put_char(' ');
+            }
+            pil_put_char('.');
+        } else {
+            pil_put_num(out[k]);
+        }
         pil_prev[k] = out[k];
     }
     pil_flush();

@@ -1,0 +1,412 @@
+"""The whole control tick as a PIL unit: ``climbgen_tick`` through a replaying PIL HAL.
+
+The driver written here is also the HAL of the program: ``hal_encoder_counter(axis)`` returns
+the counter value of the current step of the vector, ``hal_pwm_write`` / ``hal_dir_write`` /
+``hal_enable`` record what the tick wrote.  Per step the target prints, per axis, the bridge
+outputs (compare, in1, in2, enable), the number of HAL writes, and the tick's internal state
+(position, reference, desired position, command, controller accumulators), then ``ticks``.
+
+Probes: the whole tick, then, per axis, each module's function called again on a copy of the
+state it had before the tick, with the same inputs (``enc_update``, ``traj_step``,
+``gpi_step_<axis>``, ``l298n_map``): the same computation as inside the tick, costed alone.
+The last output field counts the disagreements of those calls with the tick (always 0).
+
+Reference: the trajectory module has no Python model, so the expected outputs are the host
+(gcc, SIL) run of the same vector, and :meth:`TickUut.verify` checks that reference against the
+models that exist: the encoder extension, :class:`codegen.model.GpiModel` and the L298N
+mapping, taking the trajectory's reference from the record.  Every target must then print the
+host's bytes exactly.
+"""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+from typing import Any, Sequence
+
+from codegen.model import GpiModel
+
+from .uut import Probe, Uut, plan_from_design
+from .vectors import Case, Event, Record, Step, int32
+
+EV_INIT = 0      # args: counter per axis (0..65535)   -> climbgen_init
+EV_MOVE = 2      # args: axis, target, duration, dwell -> climbgen_move (result printed)
+EV_TICKS = 3     # no args                             -> cg.ticks (printed)
+FIELDS = ("compare", "in1", "in2", "enable", "writes", "pos", "ref_q4", "desired_q4", "cmd_q14",
+          "acc1", "acc2")
+MODULES = (("enc_update", "encoder"), ("traj_step", "trajectory"), ("gpi_step", "controller"),
+           ("l298n_map", "output"))
+
+
+def has_tick(tree: Path) -> bool:
+    """The tree has a complete control tick (climbgen.c and every core source it needs)."""
+    try:
+        import json
+
+        core = json.loads((tree / "design.json").read_text())["firmware"]["core_sources"]
+    except (OSError, KeyError, ValueError):
+        return False
+    return all((tree / s).is_file() for s in core)
+
+
+class TickUut(Uut):
+    """``climbgen_tick`` of the generated tree, with the PIL HAL."""
+
+    name = "tick"
+    title = "control tick climbgen_tick (encoder, trajectory, controller, L298N)"
+    has_model = False
+
+    @property
+    def inputs(self) -> list[str]:
+        return [f"counter_{a}" for a in self.axes]
+
+    @property
+    def outputs(self) -> list[str]:
+        return [f"{f}_{a}" for a in self.axes for f in FIELDS] + ["probe_mismatch"]
+
+    @property
+    def probes(self) -> list[Probe]:
+        out = [Probe("climbgen_tick", "tick")]
+        for a in self.axes:
+            for fn, module in MODULES:
+                name = f"gpi_step_{a}" if fn == "gpi_step" else f"{fn}[{a}]"
+                out.append(Probe(name, module, a))
+        return out
+
+    @property
+    def max_args(self) -> int:  # type: ignore[override]
+        return max(4, len(self.axes))
+
+    def sources(self, tree: Path) -> list[Path]:
+        return [tree / s for s in self.design["firmware"]["core_sources"]]
+
+    def driver(self) -> dict[str, str]:
+        n = len(self.axes)
+        nf = len(FIELDS)
+        steps = []
+        for i, a in enumerate(self.axes):
+            base = 5 + 8 * i
+            steps.append(f"""    /* axis {a}: every module again, on the state it had before the tick */
+    enc = pil_before.axis[{i}].enc;
+    PIL_MARK({base}U);
+    pos = enc_update(&enc_cfg[{i}], &enc, pil_counter[{i}]);
+    PIL_MARK({base + 1}U);
+    traj = pil_before.axis[{i}].traj;
+    PIL_MARK({base + 2}U);
+    ref = traj_step(&traj_cfg[{i}], &traj, &desired);
+    PIL_MARK({base + 3}U);
+    gpi = pil_before.axis[{i}].gpi;
+    PIL_MARK({base + 4}U);
+    cmd = gpi_step_{a}(&gpi, ref, pos);
+    PIL_MARK({base + 5}U);
+    PIL_MARK({base + 6}U);
+    l298n_map(&l298n_cfg[{i}], cmd, &drive);
+    PIL_MARK({base + 7}U);
+    bad += (pos != ax[{i}].pos) + (ref != ax[{i}].ref_q4) + (desired != ax[{i}].desired_q4)
+        + (cmd != ax[{i}].cmd_q14) + (gpi.acc1 != ax[{i}].gpi.acc1)
+        + (gpi.acc2 != ax[{i}].gpi.acc2) + (drive.compare != pil_compare[{i}])
+        + (drive.in1 != pil_in1[{i}]) + (drive.in2 != pil_in2[{i}])
+        + (drive.enable != pil_enable[{i}]);
+""")
+        outs = "".join(
+            f"    out[{nf * i + 0}] = pil_compare[{i}];\n"
+            f"    out[{nf * i + 1}] = pil_in1[{i}];\n"
+            f"    out[{nf * i + 2}] = pil_in2[{i}];\n"
+            f"    out[{nf * i + 3}] = pil_enable[{i}];\n"
+            f"    out[{nf * i + 4}] = pil_writes[{i}];\n"
+            f"    out[{nf * i + 5}] = ax[{i}].pos;\n"
+            f"    out[{nf * i + 6}] = ax[{i}].ref_q4;\n"
+            f"    out[{nf * i + 7}] = ax[{i}].desired_q4;\n"
+            f"    out[{nf * i + 8}] = ax[{i}].cmd_q14;\n"
+            f"    out[{nf * i + 9}] = ax[{i}].gpi.acc1;\n"
+            f"    out[{nf * i + 10}] = ax[{i}].gpi.acc2;\n" for i in range(n))
+        c = f"""/* PIL driver and PIL HAL for the control tick: written by sim/pil/tick.py (test support,
+ * not generated firmware).  The HAL replays the vector's counter values and records the
+ * bridge writes; probe 1 is climbgen_tick, probes 2.. each module again on a state copy. */
+#include "pil.h"
+#include "climbgen.h"
+#include "hal.h"
+
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES == {n}, pil_driver_matches_tree);
+
+static climbgen_t pil_cg;
+static climbgen_t pil_before;
+static uint16_t pil_counter[CLIMBGEN_NUM_AXES];
+static uint16_t pil_compare[CLIMBGEN_NUM_AXES];
+static uint8_t pil_in1[CLIMBGEN_NUM_AXES];
+static uint8_t pil_in2[CLIMBGEN_NUM_AXES];
+static uint8_t pil_enable[CLIMBGEN_NUM_AXES];
+static uint8_t pil_writes[CLIMBGEN_NUM_AXES];
+
+/* ---- hal.h, replaying and recording ---- */
+uint16_t hal_encoder_counter(uint8_t axis)
+{{
+    return (axis < (uint8_t)CLIMBGEN_NUM_AXES) ? pil_counter[axis] : 0U;
+}}
+
+void hal_pwm_write(uint8_t axis, uint16_t compare)
+{{
+    if (axis < (uint8_t)CLIMBGEN_NUM_AXES) {{
+        pil_compare[axis] = compare;
+        pil_writes[axis] = (uint8_t)(pil_writes[axis] + 1U);
+    }}
+}}
+
+void hal_dir_write(uint8_t axis, uint8_t in1, uint8_t in2)
+{{
+    if (axis < (uint8_t)CLIMBGEN_NUM_AXES) {{
+        pil_in1[axis] = in1;
+        pil_in2[axis] = in2;
+        pil_writes[axis] = (uint8_t)(pil_writes[axis] + 1U);
+    }}
+}}
+
+void hal_enable(uint8_t axis, uint8_t on)
+{{
+    if (axis < (uint8_t)CLIMBGEN_NUM_AXES) {{
+        pil_enable[axis] = on;
+        pil_writes[axis] = (uint8_t)(pil_writes[axis] + 1U);
+    }}
+}}
+
+/* ---- the unit under test ---- */
+static int32_t pil_u32_as_int32(uint32_t v)
+{{
+    return v <= UINT32_C(0x7FFFFFFF) ? (int32_t)v : -(int32_t)(~v) - 1;
+}}
+
+uint16_t pil_uut_state_bytes(void)
+{{
+    return (uint16_t)sizeof pil_cg;
+}}
+
+int32_t pil_uut_event(uint8_t kind, uint8_t nargs, const int32_t *a, uint8_t *ok)
+{{
+    uint8_t i;
+    if (kind == {EV_INIT}U && nargs == {n}U) {{
+        for (i = 0U; i < {n}U; ++i) {{
+            if (a[i] < 0 || a[i] > 65535) {{
+                *ok = 0U;
+                return 0;
+            }}
+            pil_counter[i] = (uint16_t)a[i];
+            pil_writes[i] = 0U;
+        }}
+        climbgen_init(&pil_cg);
+        return 0;
+    }}
+    if (kind == {EV_MOVE}U && nargs == 4U && a[0] >= 0 && a[0] <= 255) {{
+        return climbgen_move(&pil_cg, (uint8_t)a[0], a[1], (uint32_t)a[2], (uint32_t)a[3]);
+    }}
+    if (kind == {EV_TICKS}U && nargs == 0U) {{
+        return pil_u32_as_int32(pil_cg.ticks);
+    }}
+    *ok = 0U;
+    return 0;
+}}
+
+void pil_uut_step(const int32_t *in, int32_t *out)
+{{
+    const climbgen_axis_t *ax = pil_cg.axis;
+    enc_state_t enc;
+    traj_state_t traj;
+    gpi_state_t gpi;
+    l298n_out_t drive;
+    int32_t pos;
+    int32_t ref;
+    int32_t desired;
+    int16_t cmd;
+    int32_t bad = 0;
+    uint8_t i;
+
+    for (i = 0U; i < {n}U; ++i) {{
+        pil_counter[i] = (uint16_t)((uint32_t)in[i] & 0xFFFFU);
+        pil_writes[i] = 0U;
+    }}
+    pil_before = pil_cg;
+    PIL_MARK(1U);
+    PIL_MARK(2U);
+    PIL_MARK(3U);
+    climbgen_tick(&pil_cg);
+    PIL_MARK(4U);
+{"".join(steps)}{outs}    out[{nf * n}] = bad;
+}}
+"""
+        return {"pil_uut.h": self.header(), "pil_uut.c": c}
+
+    def model(self) -> None:  # type: ignore[override]
+        return None
+
+    # -- partial model check of the reference ------------------------------------------
+    def verify(self, records: Sequence[Record], cases: Sequence[Case]) -> str:
+        """Check a reference record against the encoder, controller and L298N models (the
+        trajectory's outputs are taken from the record).  Returns '' or the first problem."""
+        fw = self.design["firmware"]
+        top, lo, brake = int(self.design["pwm_top"]), int(fw["min_compare"]), fw["zero_brake"]
+        cfg = {ax["name"]: ax for ax in fw["axes"]}
+        plans = [plan_from_design(self.design["axes"][a]) for a in self.axes]
+        nf = len(FIELDS)
+        for ci, (rec, case) in enumerate(zip(records, cases)):
+            k = 0
+            enc_pos = [0] * len(self.axes)
+            last = [0] * len(self.axes)
+            gpis = [GpiModel(p) for p in plans]
+            ticks = 0
+            for item in case.items:
+                n = len(self.outputs) if isinstance(item, Step) else 1
+                vals = rec.values[k:k + n]
+                k += n
+                if isinstance(item, Event):
+                    if item.kind == EV_INIT:
+                        last = [int(c) for c in item.args]
+                        enc_pos = [0] * len(self.axes)
+                        gpis = [GpiModel(p) for p in plans]
+                        ticks = 0
+                    elif item.kind == EV_TICKS and vals != [int32(ticks)]:
+                        return f"case {ci} '{case.name}': ticks = {vals}, counted {ticks}"
+                    continue
+                ticks += 1
+                for i, a in enumerate(self.axes):
+                    f = dict(zip(FIELDS, vals[nf * i:nf * (i + 1)]))
+                    step = (item.inputs[i] - last[i]) & 0xFFFF
+                    last[i] = item.inputs[i] & 0xFFFF
+                    if cfg[a]["invert_encoder"]:
+                        step = (-step) & 0xFFFF
+                    enc_pos[i] = int32(enc_pos[i] + step - (0x10000 if step & 0x8000 else 0))
+                    cmd = gpis[i].step(f["ref_q4"], enc_pos[i])
+                    want = {"pos": enc_pos[i], "cmd_q14": cmd, "acc1": gpis[i].state.acc1,
+                            "acc2": gpis[i].state.acc2, "writes": 3,
+                            **dict(zip(("compare", "in1", "in2", "enable"),
+                                       l298n(cmd, top, lo, brake, cfg[a]["invert_motor"])))}
+                    for key, v in want.items():
+                        if f[key] != v:
+                            return (f"case {ci} '{case.name}': {key}_{a} = {f[key]}, "
+                                    f"model {v}")
+                if vals[-1] != 0:
+                    return f"case {ci} '{case.name}': the module probes disagree with the tick"
+        return ""
+
+    # -- vectors -------------------------------------------------------------------------
+    def cases(self, seed: int, work: Path | None = None) -> list[Case]:
+        return tick_cases(self, seed, work)
+
+    def cost_cases(self, work: Path | None = None) -> list[Case]:
+        return tick_cost_cases(self, work)
+
+
+def l298n(cmd: int, top: int, lo: int, zero_brake: int, invert: int) -> tuple[int, int, int, int]:
+    """(compare, in1, in2, enable) of l298n_map (l298n.h): round(|cmd| (top - lo) / 2^14)."""
+    if cmd == 0:
+        return (top, 0, 0, 1) if zero_brake else (0, 0, 0, 0)
+    mag = min(abs(cmd), 1 << 14)
+    lo = min(lo, top)
+    compare = lo + ((mag * (top - lo) + 8192) >> 14)
+    fwd = (cmd > 0) != bool(invert)
+    return compare, int(fwd), int(not fwd), 1
+
+
+# ---------------------------------------------------------------------------- tick vectors
+def _counter_case(name: str, purpose: str, c0: list[int], deltas: list[list[int]],
+                  moves: Sequence[tuple[int, int, tuple[int, int, int, int]]] = ()) -> Case:
+    """Open loop: counters start at c0 and move by deltas[k][axis] per tick; moves[(k, args)]
+    are issued before tick k."""
+    case = Case(name, purpose, [Event(EV_INIT, tuple(c & 0xFFFF for c in c0))])
+    c = list(c0)
+    by_tick: dict[int, list[tuple[int, int, int, int]]] = {}
+    for k, _, args in moves:
+        by_tick.setdefault(k, []).append(args)
+    for k, d in enumerate(deltas):
+        for args in by_tick.get(k, []):
+            case.items.append(Event(EV_MOVE, args))
+        c = [(x + dx) & 0xFFFF for x, dx in zip(c, d)]
+        case.items.append(Step(tuple(c)))
+    case.items.append(Event(EV_TICKS))
+    return case
+
+
+def cosim_tick_case(u: TickUut, work: Path, name: str, moves: list[tuple[int, int, int, int]],
+                    n: int, c0: list[int]) -> Case:
+    """Closed loop: the generated tick, built for the host (ctypes, sim/harness.py), drives the
+    nonlinear plant (sim/plant.py); the counters it saw and the moves become the vector."""
+    from sim.harness import HostFirmware, build_host
+    from sim.plant import BridgeInput
+
+    from .cases import plant_for
+
+    if u.tree is None:
+        raise ValueError("the tick's co-simulation vector needs the generated tree")
+    lib = build_host(u.tree, work / "host-harness")
+    fw = HostFirmware(lib)
+    plant = plant_for(u.design, c0)
+    top = int(u.design["pwm_top"])
+    counters = [plant.counter16(a) for a in u.axes]
+    case = Case(name, "co-simulation: the tick (host build) against the nonlinear plant, "
+                f"moves {moves}, replayed open loop", [Event(EV_INIT, tuple(counters))])
+    fw.start(counters)
+    for args in moves:
+        fw.move(*args)
+        case.items.append(Event(EV_MOVE, args))
+    for _ in range(n):
+        counters = [plant.counter16(a) for a in u.axes]
+        case.items.append(Step(tuple(counters)))
+        outs = fw.tick(counters)
+        plant.step({a: BridgeInput(duty=o.compare / top, in1=bool(o.in1), in2=bool(o.in2),
+                                   enable=bool(o.enable)) for a, o in zip(u.axes, outs)})
+    case.items.append(Event(EV_TICKS))
+    return case
+
+
+def tick_cases(u: TickUut, seed: int, work: Path | None) -> list[Case]:
+    """Full tick vector: closed-loop co-simulation, counter wraps, speed limits, the motion queue,
+    long idle, seeded random counters and moves."""
+    n = len(u.axes)
+    cpr = [int(u.design["axes"][a]["counts_per_rev"]) for a in u.axes]
+    rng = random.Random(seed * 7919 + 3)
+    out: list[Case] = []
+    if work is not None:
+        turn = [c // 6 for c in cpr]              # pi/3, the paper's move
+        moves = [(i, turn[i], 800, 200) for i in range(n)] + [(i, 0, 1, 0) for i in range(n)]
+        out.append(cosim_tick_case(u, work, "cosim_case2_and_back", moves, 2200, [0] * n))
+    up = [[8 + i for i in range(n)]] * 300
+    out.append(_counter_case("counter_wrap_up", "16-bit counters through 65535 -> 0 while a "
+                             "move runs", [65535 - 1200] * n, up,
+                             [(0, 0, (i, 2400, 300, 0)) for i in range(n)]))
+    out.append(_counter_case("counter_wrap_down", "16-bit counters through 0 -> 65535",
+                             [1200] * n, [[-(8 + i) for i in range(n)]] * 300,
+                             [(0, 0, (i, -2400, 300, 0)) for i in range(n)]))
+    jumps = [[32767] * n, [-32767] * n, [32768] * n, [1] * n, [-1] * n, [0] * n] * 10
+    out.append(_counter_case("counter_max_steps", "counter steps of +-32767 and 32768 "
+                             "(the largest the extension resolves, and its ambiguous limit)",
+                             [0] * n, jumps))
+    queue = [(0, 0, (i, 100 * (k + 1), 50, 10)) for i in range(n) for k in range(6)]
+    queue += [(0, 0, (0, 5, 0, 0)), (0, 0, (n, 5, 10, 0)), (0, 0, (255, 5, 10, 0)),
+              (0, 0, (0, 2**31 - 1, 2**31 - 1, 0))]
+    out.append(_counter_case("motion_queue", "six moves per axis (queue overflow), zero "
+                             "duration, axis out of range, extreme target", [0] * n,
+                             [[0] * n] * 400, queue))
+    out.append(_counter_case("long_idle", "a move, then 2 s holding with the wheel still",
+                             [30000] * n, [[1] * n] * 200 + [[0] * n] * 2000,
+                             [(0, 0, (i, 200, 200, 0)) for i in range(n)]))
+    rdeltas = [[rng.randint(-40, 40) for _ in range(n)] for _ in range(1000)]
+    rmoves = [(k, 0, (rng.randrange(n), rng.randint(-5000, 5000), rng.randint(1, 400),
+                      rng.randint(0, 100))) for k in range(0, 1000, 50)]
+    out.append(_counter_case("random", f"seed {seed}: random counter steps and moves",
+                             [rng.randrange(65536) for _ in range(n)], rdeltas, rmoves))
+    return out
+
+
+def tick_cost_cases(u: TickUut, work: Path | None) -> list[Case]:
+    """Cost vector of the tick: a closed-loop move (or an open-loop one) and random counters."""
+    n = len(u.axes)
+    cpr = [int(u.design["axes"][a]["counts_per_rev"]) for a in u.axes]
+    rng = random.Random(11)
+    moves = [(i, cpr[i] // 6, 200, 0) for i in range(n)]
+    out: list[Case] = []
+    if work is not None:
+        out.append(cosim_tick_case(u, work, "cosim_move", moves, 250, [0] * n))
+    else:
+        out.append(_counter_case("move", "open-loop move", [0] * n, [[1] * n] * 250,
+                                 [(0, 0, m) for m in moves]))
+    out.append(_counter_case("random", "random counter steps", [0] * n,
+                             [[rng.randint(-40, 40) for _ in range(n)] for _ in range(50)]))
+    return out
