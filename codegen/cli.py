@@ -15,6 +15,8 @@ import click
 from . import __version__, config
 from .config import ConfigError
 from .fixedpoint import FixedPointError
+from .identify import IdentifyError
+from .identify.command import identify
 from .output import OutputError
 
 EXIT_BAD_INPUT = 2
@@ -100,6 +102,9 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
     _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
 
 
+cli.add_command(identify)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI and turn every expected failure into one line and an exit code."""
     try:
@@ -112,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     except click.UsageError as exc:
         click.echo(f"climbgen: error: {exc.format_message()}", err=True)
         return EXIT_BAD_INPUT
-    except (ConfigError, FixedPointError) as exc:
+    except (ConfigError, FixedPointError, IdentifyError) as exc:
         click.echo(f"climbgen: error: {exc}", err=True)
         return EXIT_BAD_INPUT
     except OutputError as exc:

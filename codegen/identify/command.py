@@ -1,0 +1,215 @@
+"""``climbgen identify``: the click command; the only part of identification touching files.
+
+Order of work: read and validate every log and option, analyse the ramp, fit the step logs,
+build every output in memory (the robot.toml text is validated with ``codegen.config.load``
+from a temporary file), then move each output into place with one rename.  A failure at any
+point leaves existing files untouched.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+from typing import TYPE_CHECKING
+
+import click
+
+from .. import config
+from ..config import ConfigError
+from ..output import OutputError
+from .errors import IdentifyError
+
+if TYPE_CHECKING:  # the numerical modules load scipy: imported when the command runs
+    import numpy as np
+
+    from . import friction, logs
+
+DEFAULT_KP = 0.005
+PLOT_FORMATS = ("png", "pdf", "svg")
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise IdentifyError(str(path), "file does not exist") from None
+    except IsADirectoryError:
+        raise IdentifyError(str(path), "is a directory, not a log") from None
+    except UnicodeDecodeError:
+        raise IdentifyError(str(path), "is not UTF-8 text", "write the log as plain CSV "
+                            "text") from None
+    except OSError as exc:
+        raise IdentifyError(str(path), f"cannot be read ({exc.strerror})") from None
+
+
+def _write_atomic(path: Path, payload: bytes) -> None:
+    """Write payload to path via a temporary sibling and one rename."""
+    parent = path.parent if str(path.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(payload)
+        if path.exists():
+            os.chmod(tmp, path.stat().st_mode & 0o777)
+        else:
+            os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise OutputError(f"{path}: cannot write ({exc.strerror or exc})") from None
+
+
+def _validated_toml(out: Path, axis: str, values: dict[str, float | int], note: str) -> str:
+    """The new robot.toml text, proven loadable by codegen.config.load."""
+    from . import report
+
+    existing = None
+    if out.exists():
+        if out.is_dir():
+            raise OutputError(f"--out {out}: is a directory, not a robot.toml file")
+        config.load(out)  # an invalid existing file is reported as-is, never overwritten
+        existing = _read(out)
+    text = report.toml_with_axis(existing, axis, values, note)
+    parent = out.parent if str(out.parent) else Path(".")
+    probe = parent if parent.exists() else Path(tempfile.gettempdir())
+    fd, tmp = tempfile.mkstemp(prefix=".climbgen-check-", suffix=".toml", dir=probe)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        try:
+            report.check_toml(text, axis, values)
+            config.load(Path(tmp))
+        except (ValueError, ConfigError) as exc:
+            raise IdentifyError(f"--out {out}", f"cannot update [axes.{axis}] in place "
+                                f"({exc})", "write to a new file and merge by hand") from None
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return text
+
+
+def _check_options(kp: float, counts_per_rev: int, static: float | None, axis: str,
+                   plot_path: Path | None, friction_log: Path | None) -> str | None:
+    from . import friction
+
+    if not (math.isfinite(kp) and 0.0 < kp <= 1.0):
+        raise ConfigError("--kp", kp, "must be > 0 and <= 1 PWM per count")
+    if not 16 <= counts_per_rev <= 1 << 20:
+        raise ConfigError("--counts-per-rev", counts_per_rev, "must be 16..1048576")
+    if static is not None:
+        if not (math.isfinite(static) and 0.0 <= static <= friction.MAX_FRICTION):
+            raise ConfigError("--static-friction", static,
+                              f"must be 0..{friction.MAX_FRICTION:g} PWM")
+        if friction_log is not None:
+            raise ConfigError("--static-friction", static,
+                              "give either --friction-log or --static-friction, not both")
+    if not config.AXIS_NAME_RE.match(axis):
+        raise ConfigError("--axis", axis, "axis names must match [a-z][a-z0-9_]{0,15}")
+    if plot_path is None:
+        return None
+    fmt = plot_path.suffix.lower().lstrip(".")
+    if fmt not in PLOT_FORMATS:
+        raise ConfigError("--plot", str(plot_path),
+                          f"must end in {', '.join('.' + f for f in PLOT_FORMATS)}")
+    return fmt
+
+
+@click.command("identify", context_settings={"help_option_names": ["-h", "--help"]})
+@click.argument("log_paths", metavar="LOG...", nargs=-1, required=True,
+                type=click.Path(path_type=Path, dir_okay=False))
+@click.option("--kind", type=click.Choice(["auto", "ramp", "step"]), default="auto",
+              show_default=True, help="Experiment of the LOG files: open-loop PWM ramp (static "
+              "friction) or closed-loop P steps (A, B); auto tells them apart.")
+@click.option("--friction-log", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help="Ramp log giving the static friction for the step fit.")
+@click.option("--static-friction", type=float, default=None,
+              help="Known static friction, PWM fraction (both directions).")
+@click.option("--kinetic", type=click.Choice(["fit", "static"]), default="fit",
+              show_default=True, help="With a known static friction: fit the friction of the "
+              "moving wheel, or use the static value in motion too (the paper's model).")
+@click.option("--kp", type=float, default=DEFAULT_KP, show_default=True,
+              help="P gain of the step experiment, PWM per encoder count.")
+@click.option("--counts-per-rev", type=int, default=config.DEFAULT_COUNTS_PER_REV,
+              show_default=True, help="Encoder counts per wheel revolution.")
+@click.option("--axis", default="left", show_default=True,
+              help="Axis name for the [axes.<name>] table of --out.")
+@click.option("--out", "out", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help="robot.toml to write, or to update in place ([axes.<name>]: A, B, "
+                   "counts_per_rev; everything else kept).")
+@click.option("--plot", "plot_path", type=click.Path(path_type=Path, dir_okay=False),
+              default=None, help="Save measured vs fitted response (.png, .pdf or .svg).")
+def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
+             static_friction: float | None, kinetic: str, kp: float, counts_per_rev: int,
+             axis: str, out: Path | None, plot_path: Path | None) -> None:
+    """Identify A, B and the static friction of one wheel from experiment logs.
+
+    LOG files are CSV with the header t,ref,pos,u (s, rad, rad, PWM fraction in [-1, 1]), one
+    row per controller sample.  A ramp log (open-loop PWM ramp in both directions) gives the
+    static friction; step logs (reference steps under u = kp*(ref - pos) in counts) give A and
+    B of G(s) = A/(s(s+B)), fitted by simulating the same closed loop.  See docs/identify.md.
+    """
+    from . import fit as fitmod
+    from . import friction, logs, report
+
+    fmt = _check_options(kp, counts_per_rev, static_friction, axis, plot_path, friction_log)
+    ramps: list[tuple[logs.Log, np.ndarray]] = []
+    steps: list[fitmod.StepData] = []
+    per_rad = counts_per_rev / (2.0 * math.pi)
+    inputs = [(p, kind) for p in log_paths]
+    if friction_log is not None:
+        inputs.append((friction_log, "ramp"))
+    for path, k in inputs:
+        log = logs.parse(_read(path), str(path))
+        pos_c = logs.counts(log, counts_per_rev)
+        k = logs.detect_kind(log, counts_per_rev) if k == "auto" else k
+        if k == "ramp":
+            ramps.append((log, pos_c))
+        else:
+            logs.check_step(log, pos_c, kp, counts_per_rev)
+            steps.append(fitmod.StepData(log=log, ref_c=log.ref * per_rad, pos_c=pos_c))
+    if len(ramps) > 1:
+        raise IdentifyError(", ".join(r[0].source for r in ramps), "more than one ramp log",
+                            "give one ramp log (it holds both directions)")
+    if ramps and static_friction is not None:
+        raise ConfigError("--static-friction", static_friction,
+                          f"{ramps[0][0].source} is a ramp log already; give one or the other")
+    ramp: friction.RampResult | None = None
+    ramp_log: logs.Log | None = None
+    ramp_counts: np.ndarray | None = None
+    if ramps:
+        ramp_log, ramp_counts = ramps[0]
+        ramp = friction.static_friction(ramp_log, ramp_counts, counts_per_rev)
+    if not steps and out is not None:
+        raise IdentifyError(str(out), "--out needs a step log to fit A and B",
+                            "record the closed-loop step experiment and pass its log")
+    result = None
+    if steps:
+        known = ((ramp.f_pos, ramp.f_neg) if ramp is not None else
+                 (static_friction, static_friction) if static_friction is not None else None)
+        result = fitmod.fit(steps, kp, counts_per_rev, known,
+                            "ramp" if ramp is not None else "given", kinetic=kinetic)
+    toml_text = None
+    if out is not None and result is not None:
+        values: dict[str, float | int] = {"A": result.A, "B": result.B,
+                                          "counts_per_rev": counts_per_rev}
+        note = report.comment(result, ramp, static_friction, [d.log.source for d in steps])
+        toml_text = _validated_toml(out, axis, values, note)
+    image = None
+    if plot_path is not None and fmt is not None:
+        image = report.plot(result, steps, ramp, ramp_log, ramp_counts, counts_per_rev, fmt)
+    if toml_text is not None and out is not None:
+        _write_atomic(out, toml_text.encode("utf-8"))
+    if image is not None and plot_path is not None:
+        _write_atomic(plot_path, image)
+    click.echo(report.table(result, ramp, axis=axis, kp=kp, counts_per_rev=counts_per_rev,
+                            n_logs=len(steps), static_given=static_friction))
+    if toml_text is not None:
+        click.echo(f"wrote {out} ([axes.{axis}])")
+    if image is not None:
+        click.echo(f"wrote {plot_path}")

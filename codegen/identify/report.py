@@ -1,0 +1,177 @@
+"""Identification results as text: the printed table, the robot.toml axis table, the plot.
+
+Everything here returns strings or bytes; :mod:`.command` writes them.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+import tomllib
+
+import numpy as np
+
+from .fit import FitResult, StepData
+from .friction import RampResult
+from .logs import Log
+
+
+def _pm(value: float, digits: int = 4) -> str:
+    return f"+- {value:.{digits}g}" if math.isfinite(value) else "+- inf"
+
+
+def table(fit: FitResult | None, ramp: RampResult | None, *, axis: str, kp: float,
+          counts_per_rev: int, n_logs: int, static_given: float | None) -> str:
+    """The short result table printed by ``climbgen identify``."""
+    rows: list[tuple[str, str, str, str]] = []
+    if ramp is not None:
+        src = ramp.source
+        rows += [("static friction fwd", f"{ramp.f_pos:.4f}", f"(ramp; first count at "
+                  f"{ramp.raw_pos:.4f})", "PWM"),
+                 ("static friction back", f"{ramp.f_neg:.4f}", f"(ramp; first count at "
+                  f"{ramp.raw_neg:.4f})", "PWM"),
+                 ("static friction mean", f"{ramp.mean:.4f}", f"({src})", "PWM")]
+    elif static_given is not None:
+        rows.append(("static friction", f"{static_given:.4f}", "(--static-friction)", "PWM"))
+    head = f"climbgen identify: axis {axis}"
+    if fit is not None:
+        head += (f", {n_logs} step log{'s' if n_logs != 1 else ''} ({fit.n} samples, "
+                 f"{fit.steps} steps), kp {kp:g} PWM/count, {counts_per_rev} counts/rev")
+        rows = [("A", f"{fit.A:.5g}", _pm(fit.ci["A"]), "rad/s^2 per PWM"),
+                ("B", f"{fit.B:.5g}", _pm(fit.ci["B"]), "1/s")] + rows
+        if fit.kinetic == "fitted":
+            rows += [("static friction fwd", f"{fit.fs_pos:.4f}", _pm(fit.ci["f_pos"], 2),
+                      "PWM (fitted, also in motion)"),
+                     ("static friction back", f"{fit.fs_neg:.4f}", _pm(fit.ci["f_neg"], 2),
+                      "PWM (fitted, also in motion)"),
+                     ("static friction mean", f"{0.5 * (fit.fs_pos + fit.fs_neg):.4f}", "",
+                      "PWM")]
+        elif fit.kinetic == "kinetic":
+            rows += [("moving friction fwd", f"{fit.fc_pos:.4f}", _pm(fit.ci["fc_pos"], 2),
+                      "PWM (fitted)"),
+                     ("moving friction back", f"{fit.fc_neg:.4f}", _pm(fit.ci["fc_neg"], 2),
+                      "PWM (fitted)")]
+        else:
+            rows.append(("moving friction", "= static", "(--kinetic static)", ""))
+    lines = [head, f"  {'parameter':<22}{'estimate':>10}  {'95 % CI / source':<30}unit"]
+    lines += [f"  {n:<22}{v:>10}  {c:<30}{u}".rstrip() for n, v, c, u in rows]
+    if fit is not None:
+        lines.append(f"  fit: RMS residual {fit.rms_counts:.3g} counts ({fit.rms_rad * 1e3:.3g} "
+                     f"mrad), R^2 {fit.r2:.6f}, NRMSE {fit.nrmse:.2%}, {fit.nfev} simulations")
+    return "\n".join(lines)
+
+
+def comment(fit: FitResult, ramp: RampResult | None, static_given: float | None,
+            sources: list[str]) -> str:
+    """One TOML comment line recording where the numbers came from."""
+    if ramp is not None:
+        fr = f"static friction +{ramp.f_pos:.4f}/-{ramp.f_neg:.4f} PWM ({ramp.source})"
+    elif static_given is not None:
+        fr = f"static friction {static_given:.4f} PWM (given)"
+    else:
+        fr = f"static friction +{fit.fs_pos:.4f}/-{fit.fs_neg:.4f} PWM (fitted)"
+    return (f"# climbgen identify: A = {fit.A:.6g} +- {fit.ci['A']:.2g}, B = {fit.B:.6g} +- "
+            f"{fit.ci['B']:.2g} (95 %), {fr}, from {', '.join(sources)}; RMS residual "
+            f"{fit.rms_counts:.3g} counts")
+
+
+_HEADER = re.compile(r"^\s*\[\s*([^\[\]]+?)\s*\]\s*(#.*)?$")
+_ANY_HEADER = re.compile(r"^\s*\[")
+
+
+def _is_axis_header(line: str, axis: str) -> bool:
+    m = _HEADER.match(line)
+    if not m:
+        return False
+    parts = [p.strip().strip('"').strip("'") for p in m.group(1).split(".")]
+    return parts == ["axes", axis]
+
+
+def toml_with_axis(existing: str | None, axis: str, values: dict[str, float | int],
+                   note: str) -> str:
+    """``existing`` robot.toml text with ``[axes.<axis>]`` holding ``values`` (added or updated).
+
+    Other tables, keys and comments are kept; inside the axis table the given keys are
+    replaced in place (or added after the header) and a previous ``# climbgen identify:``
+    line is replaced by ``note``.  The caller validates the result.
+    """
+    def fmt(v: float | int) -> str:
+        return str(v) if isinstance(v, int) else f"{v:.6g}"
+
+    new_lines = [f"{k} = {fmt(v)}" for k, v in values.items()]
+    if existing is None or not existing.strip():
+        return "\n".join([f"[axes.{axis}]", note, *new_lines]) + "\n"
+    lines = existing.splitlines()
+    start = next((i for i, ln in enumerate(lines) if _is_axis_header(ln, axis)), None)
+    if start is None:
+        body = existing.rstrip("\n")
+        return body + "\n\n" + "\n".join([f"[axes.{axis}]", note, *new_lines]) + "\n"
+    end = next((i for i in range(start + 1, len(lines)) if _ANY_HEADER.match(lines[i])),
+               len(lines))
+    section = [ln for ln in lines[start + 1:end]
+               if not ln.lstrip().startswith("# climbgen identify:")]
+    todo = dict(zip(values, new_lines))
+    for i, ln in enumerate(section):
+        m = re.match(r"^\s*([A-Za-z0-9_\"']+)\s*=", ln)
+        key = m.group(1).strip("\"'") if m else None
+        if key in todo:
+            section[i] = todo.pop(key)
+    section = [note, *todo.values(), *section]
+    return "\n".join(lines[:start + 1] + section + lines[end:]) + "\n"
+
+
+def check_toml(text: str, axis: str, values: dict[str, float | int]) -> None:
+    """Raise ValueError unless ``text`` parses and holds ``values`` in ``[axes.<axis>]``."""
+    data = tomllib.loads(text)
+    table = data.get("axes", {}).get(axis, {})
+    for key, v in values.items():
+        got = table.get(key)
+        want = float(f"{v:.6g}") if isinstance(v, float) else v
+        if got is None or (got != want and not math.isclose(float(got), want, rel_tol=1e-9)):
+            raise ValueError(f"axes.{axis}.{key} reads back as {got!r}, not {want!r}")
+
+
+def plot(fit: FitResult | None, data: list[StepData], ramp: RampResult | None,
+         ramp_log: Log | None, ramp_counts: np.ndarray | None, counts_per_rev: int,
+         fmt: str) -> bytes:
+    """Measured vs fitted response (and the ramp log's breakaways) as an image file's bytes."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    per_rad = counts_per_rev / (2.0 * math.pi)
+    n_rows = (2 * len(data) if fit is not None else 0) + (1 if ramp is not None else 0)
+    fig = Figure(figsize=(9.0, 2.6 * n_rows + 0.6), layout="constrained")
+    axes = fig.subplots(n_rows, 1, squeeze=False)[:, 0]
+    row = 0
+    if fit is not None:
+        for d, sim in zip(data, fit.sims):
+            ax, axr = axes[row], axes[row + 1]
+            row += 2
+            ax.plot(d.log.t, d.log.ref, color="0.6", lw=0.8, ls="--", label="ref")
+            ax.plot(d.log.t, d.pos_c / per_rad, lw=1.2, label="measured")
+            ax.plot(d.log.t, sim / per_rad, lw=1.0, label="reduced model")
+            ax.set_ylabel("position [rad]")
+            ax.set_title(f"{d.log.source}: A = {fit.A:.4g}, B = {fit.B:.4g}, "
+                         f"RMS residual {fit.rms_counts:.2g} counts", fontsize=9)
+            ax.legend(loc="best", fontsize=8)
+            axr.plot(d.log.t, sim - d.pos_c, lw=0.8, color="C3")
+            axr.set_ylabel("model - measured\n[counts]")
+            axr.set_xlabel("t [s]")
+    if ramp is not None and ramp_log is not None and ramp_counts is not None:
+        ax = axes[row]
+        ax.plot(ramp_log.t, ramp_log.u, color="C0", lw=1.0)
+        ax.set_ylabel("u [PWM]", color="C0")
+        ax2 = ax.twinx()
+        ax2.plot(ramp_log.t, ramp_counts, color="C1", lw=1.0)
+        ax2.set_ylabel("pos [counts]", color="C1")
+        for i, f in ((ramp.i_pos, ramp.f_pos), (ramp.i_neg, -ramp.f_neg)):
+            ax.axvline(ramp_log.t[i], color="0.5", lw=0.8, ls=":")
+            ax.axhline(f, color="C3", lw=0.8, ls="--")
+        ax.set_title(f"{ramp.source}: static friction +{ramp.f_pos:.4f} / -{ramp.f_neg:.4f} PWM",
+                     fontsize=9)
+        ax.set_xlabel("t [s]")
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, dpi=110)
+    return buf.getvalue()
