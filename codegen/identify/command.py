@@ -12,7 +12,6 @@ import math
 import os
 import tempfile
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 import click
@@ -45,37 +44,46 @@ def _read(path: Path) -> str:
         raise IdentifyError(str(path), f"cannot be read ({exc.strerror})") from None
 
 
-def _write_atomic(path: Path, payload: bytes) -> None:
-    """Write payload to path via a temporary sibling and one rename."""
-    parent = path.parent if str(path.parent) else Path(".")
+def _write_all(outputs: list[tuple[Path, bytes]]) -> None:
+    """Write every (path, payload): all into temporary siblings first, then one rename each.
+
+    A failure while writing leaves every target as it was; only the renames remain, which do
+    not fail on a sane filesystem once the temporary files exist beside their targets.
+    """
+    staged: list[tuple[str, Path]] = []
     try:
-        parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
+        for path, payload in outputs:
+            parent = path.parent if str(path.parent) else Path(".")
+            parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
+            staged.append((tmp, path))
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(payload)
+            os.chmod(tmp, path.stat().st_mode & 0o777 if path.exists() else 0o644)
+        for tmp, path in staged:
+            os.replace(tmp, path)
     except OSError as exc:
-        raise OutputError(f"{path}: cannot write ({exc.strerror or exc})") from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(payload)
-        if path.exists():
-            os.chmod(tmp, path.stat().st_mode & 0o777)
-        else:
-            os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise OutputError(f"{path}: cannot write ({exc.strerror or exc})") from None
+        for tmp, _ in staged:
+            Path(tmp).unlink(missing_ok=True)
+        where = outputs[len(staged) - 1][0] if staged else outputs[0][0]
+        raise OutputError(f"{where}: cannot write ({exc.strerror or exc})") from None
+
+
+def _check_existing_out(out: Path) -> bool:
+    """True if --out exists; it must then be a valid robot.toml (never overwritten if not)."""
+    if not out.exists():
+        return False
+    if out.is_dir():
+        raise OutputError(f"--out {out}: is a directory, not a robot.toml file")
+    config.load(out)
+    return True
 
 
 def _validated_toml(out: Path, axis: str, values: dict[str, float | int], note: str) -> str:
     """The new robot.toml text, proven loadable by codegen.config.load."""
     from . import report
 
-    existing = None
-    if out.exists():
-        if out.is_dir():
-            raise OutputError(f"--out {out}: is a directory, not a robot.toml file")
-        config.load(out)  # an invalid existing file is reported as-is, never overwritten
-        existing = _read(out)
+    existing = _read(out) if _check_existing_out(out) else None
     text = report.toml_with_axis(existing, axis, values, note)
     parent = out.parent if str(out.parent) else Path(".")
     probe = parent if parent.exists() else Path(tempfile.gettempdir())
@@ -158,6 +166,8 @@ def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     from . import friction, logs, report
 
     fmt = _check_options(kp, counts_per_rev, static_friction, axis, plot_path, friction_log)
+    if out is not None:
+        _check_existing_out(out)
     ramps: list[tuple[logs.Log, np.ndarray]] = []
     steps: list[fitmod.StepData] = []
     per_rad = counts_per_rev / (2.0 * math.pi)
@@ -203,10 +213,13 @@ def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     image = None
     if plot_path is not None and fmt is not None:
         image = report.plot(result, steps, ramp, ramp_log, ramp_counts, counts_per_rev, fmt)
+    outputs: list[tuple[Path, bytes]] = []
     if toml_text is not None and out is not None:
-        _write_atomic(out, toml_text.encode("utf-8"))
+        outputs.append((out, toml_text.encode("utf-8")))
     if image is not None and plot_path is not None:
-        _write_atomic(plot_path, image)
+        outputs.append((plot_path, image))
+    if outputs:
+        _write_all(outputs)
     click.echo(report.table(result, ramp, axis=axis, kp=kp, counts_per_rev=counts_per_rev,
                             n_logs=len(steps), static_given=static_friction))
     if toml_text is not None:

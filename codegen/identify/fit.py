@@ -3,28 +3,39 @@
 As in the paper, the identification experiment itself is simulated: the same P controller
 (``kp``, the same encoder quantization, the same reference samples, saturation at +-1) closing
 the loop around the reduced plant ``A/(s(s+B))`` with the static-friction dead zone
-(:mod:`.simulate`), and A, B (and the friction, unless it is known) are chosen by nonlinear least
-squares (``scipy.optimize.least_squares``, trust-region reflective) to minimise the sum of
-squared differences between simulated and measured position over every sample of every log.
+(:mod:`.simulate`), and the parameters are chosen by nonlinear least squares
+(``scipy.optimize.least_squares``, trust-region reflective) to minimise the sum of squared
+differences between simulated and measured position over every sample of every log.
+
+Parameters (see :class:`_Params`): ``ln A``, ``ln B``; the friction (PWM) per direction -- the
+static friction itself when nothing is known about it (used at rest and in motion, the paper's
+model), or, when a ramp log or ``--static-friction`` gives the static friction, the friction of
+the *moving* wheel (Stribeck: a wheel that has broken away needs less than its breakaway
+torque; using the static value in motion biases B by up to 10 % on such wheels); and one
+encoder phase per log (where inside its first count the wheel started).
 
 * Start: a linear regression of the measured acceleration on ``u``, ``sgn(speed)`` and speed
-  (Savitzky-Golay derivatives of the position) gives A, B, F to start from; the friction is
-  also bounded from below by where the wheel came to rest (``|kp e| <= F``).  The simulated
-  loop's cost is rugged (quantization, stick-slip), so a few scaled starting points are
-  ranked by cost and the best ``N_STARTS`` are optimized.
-* Parameters are ``ln A``, ``ln B`` (A, B > 0) and F in PWM; the Jacobian is taken by forward
-  differences with steps large enough (``JAC_STEP``) to average over the count quantization
-  inside the simulated loop, which makes the cost piecewise constant on a fine scale.
+  (Savitzky-Golay derivatives of the position) gives A, B, F; the friction is also bounded
+  from below by where the wheel came to rest (``|kp e| <= F``).  The simulated loop's cost is
+  rugged (quantization, stick-slip), so A and B scaled together (``START_SCALES``), both
+  friction guesses and two phases are ranked by cost and the best ``N_STARTS`` are optimized.
+* The Jacobian is taken by forward differences with steps (``JAC_STEP``) large enough to
+  average over the count quantization inside the simulated loop, which makes the cost
+  piecewise constant on a fine scale.
 * 95 % confidence intervals from the Jacobian J at the optimum (central differences) and the
   residuals: the cluster-robust covariance :func:`cluster_covariance` with one cluster per
   step response, and Student's t with (steps - 1) degrees of freedom.  The textbook
   ``s^2 (J^T J)^-1`` assumes independent residuals; samples at 1 kHz are far from independent
   (model error, process noise, the resting offset inside the friction dead zone) and its
-  intervals come out about ten times too narrow.  At least ``p + 2`` steps are required.
+  intervals come out about ten times too narrow.  The intervals cover noise and step-to-step
+  variation, not systematic model error (an electrical lag tau_e biases A and B by about
+  ``-B tau_e``).
 
-A fit is refused (:class:`IdentifyError`) when it does not reproduce the logs
-(``MAX_NRMSE``), when a parameter is not determined (``MAX_REL_CI``, ``MAX_FRICTION_CI``) or
-when the optimum sits on a bound.
+A fit is refused (:class:`IdentifyError`, see :func:`_judge`) when there are fewer than
+``p + 2`` step responses, when the friction dead zone ``F/kp`` is narrower than
+``MIN_DEADZONE_COUNTS``, when it does not reproduce the logs (``MAX_NRMSE``), when A or B sit
+on a bound, when two starts end in different optima of nearly the same cost, or when A, B or a
+fitted static friction is not determined (``MAX_REL_CI``, ``MAX_FRICTION_CI``).
 """
 
 from __future__ import annotations
@@ -50,7 +61,7 @@ MAX_FRICTION_CI = 0.01
 #: The P loop's friction dead zone F/kp must span this many counts when F >= the next value.
 MIN_DEADZONE_COUNTS = 3.0
 DEADZONE_MIN_FRICTION = 0.02
-#: Two optima whose costs differ by less than this ratio must agree within the intervals.
+#: Two optima whose costs differ by less than this ratio must have overlapping intervals.
 UNIQUE_COST_RATIO = 0.2
 #: ... unless they agree within this fraction anyway.
 UNIQUE_MIN_REL = 0.01
@@ -97,8 +108,12 @@ class FitResult:
         kinetic: 'fitted', 'kinetic' or 'static' (see :class:`_Params`).
         rms_counts, rms_rad: RMS of simulated minus measured position.
         r2: 1 - SSR/SST.  nrmse: RMS(residual)/RMS(pos - mean).
-        n: samples used.  steps: step responses (clusters of the covariance).  corr_ab: correlation
-        of the A and B estimates.  sims: simulated position (counts) per log, for plots.
+        n: samples used.  steps: step responses (clusters of the covariance).
+        corr_ab: correlation of the A and B estimates.  nfev: simulations run.
+        sims: simulated position (counts) per log, for plots.
+        names: the physical parameters of the search vector (phases follow them).
+        jacobian, residual: at the optimum (counts), for diagnostics.
+        optima: (cost, search vector) of every optimized start.
     """
 
     A: float
@@ -390,7 +405,7 @@ def settling_time(a: float, b: float, kp: float, counts_per_rev: int) -> float:
 
 def _judge(res: FitResult, data: list[StepData], x: np.ndarray, par: _Params, kp: float,
            counts_per_rev: int) -> None:
-    """Raise IdentifyError unless the fit is good and well determined."""
+    """Raise IdentifyError unless the fit is good and well determined (in this order)."""
     src = ", ".join(d.log.source for d in data)
     per_rad = counts_per_rev / (2.0 * math.pi)
     settle = settling_time(res.A, res.B, kp, counts_per_rev)
@@ -428,12 +443,12 @@ def _judge(res: FitResult, data: list[StepData], x: np.ndarray, par: _Params, kp
         for i, name in enumerate(("A", "B")):
             val = res.A if name == "A" else res.B
             alt = math.exp(other[i])
-            if abs(alt - val) > max(res.ci[name], UNIQUE_MIN_REL * val):
+            if abs(alt - val) > max(2.0 * res.ci[name], UNIQUE_MIN_REL * val):
                 raise IdentifyError(src, f"the fit is not unique: another start ended at {name} "
-                                    f"= {alt:.4g} instead of {val:.4g} (outside the 95 % interval "
-                                    f"+- {res.ci[name]:.2g}) with a sum of squares only "
-                                    f"{cost / best - 1:.0%} higher", steps + "; or use a "
-                                    "smaller --kp")
+                                    f"= {alt:.4g} instead of {val:.4g} (their 95 % intervals of "
+                                    f"+- {res.ci[name]:.2g} do not overlap) with a sum of "
+                                    f"squares only {cost / best - 1:.0%} higher", steps +
+                                    "; or use a smaller --kp")
     for name in ("A", "B"):
         val = res.A if name == "A" else res.B
         rel = res.ci[name] / val if val > 0 else math.inf

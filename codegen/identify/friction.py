@@ -1,15 +1,17 @@
 """Static friction from an open-loop PWM ramp log (the first experiment of section 3.4).
 
 The PWM command ramps slowly from 0 towards +peak and (in the same log, before or after) from 0
-towards -peak, with the wheel at rest at the start of each ramp.  In each direction the static
-friction is the |u| at which the wheel starts to move.
+towards -peak, with the wheel at rest at the start of each ramp; what u does after the wheel has
+started (ramp down, drop to 0) does not matter.  In each direction the static friction is the
+|u| at which the wheel starts to move.
 
 1. Breakaway sample: the first sample from which the encoder stays at least one count ahead of
    its resting count, on a motion that reaches ``MOVE_COUNTS`` counts (single-count glitches at
    rest are ignored).  |u| there is an upper bound of the friction: the wheel started a little
-   earlier, somewhere inside its resting count.  For a ramp of ``r`` PWM/s that delay is worth
-   up to about ``r (6 delta / (A r))^(1/3)`` PWM (no Stribeck drop, delta = one count), e.g.
-   0.014 PWM for A = 50, B = 40 at 0.02 PWM/s.
+   earlier, somewhere inside its resting count.  For a ramp of ``r`` PWM/s and a distance
+   ``d`` (rad) to the next count edge that delay is worth about ``r (6 d / (A r))^(1/3)`` PWM
+   for a small B and no Stribeck drop, more for a large B: up to 0.014 PWM for A = 50, B = 40
+   at 0.02 PWM/s in the tests.
 2. Onset fit: the times at which the wheel first reaches 1, 2, ... ``ONSET_COUNTS`` counts from
    rest are fitted (least squares in time) by the reduced model driven by the logged u, from
    rest, with the friction F, A, B and the unknown place of the wheel inside its resting count
@@ -125,8 +127,10 @@ def _breakaway(log: Log, pos_c: np.ndarray, s: int) -> tuple[int, float, float]:
     if runs.size == 0:
         raise IdentifyError(src, f"the ramp never drives the wheel {word}", fix)
     for a, b in zip(runs[::2].tolist(), runs[1::2].tolist()):
+        if su[a] > MAX_START_DUTY:
+            raise IdentifyError(src, f"the {word} ramp starts at |u| = {su[a]:.3g}, not near 0",
+                                fix)
         sp = s * pos_c[a:b]
-        rest = sp[0]
         ahead = np.flatnonzero(sp - np.minimum.accumulate(sp) >= MOVE_COUNTS)
         if ahead.size == 0:
             continue
@@ -137,9 +141,6 @@ def _breakaway(log: Log, pos_c: np.ndarray, s: int) -> tuple[int, float, float]:
         behind = np.flatnonzero(seg <= rest)
         k = int(behind[-1]) + 1 if behind.size else 0
         i = a + k
-        if su[a] > MAX_START_DUTY:
-            raise IdentifyError(src, f"the {word} ramp starts at |u| = {su[a]:.3g}, not near 0",
-                                fix)
         lo = max(a, i - int(round(RATE_WINDOW_S / log.ts)))
         if i - lo < 2:
             raise IdentifyError(src, f"the wheel moved {word} as soon as the ramp started "

@@ -40,8 +40,10 @@ MAX_SPEED_RAD_S = 200.0
 COUNT_TOL = 0.2
 #: A reference change of at least this many counts is a step.
 STEP_MIN_COUNTS = 0.5
-#: Largest u change per sample in a ramp log (PWM fraction).
+#: A ramp log changes u by more than MAX_RAMP_STEP (PWM) in at most MAX_RAMP_JUMPS of its
+#: samples (jumps back to 0 at the end of a ramp are fine).
 MAX_RAMP_STEP = 0.01
+MAX_RAMP_JUMPS = 0.01
 #: Smallest u range of a ramp log (PWM fraction).
 MIN_RAMP_SPAN = 0.02
 #: The wheel must travel at least this many counts forward and backward in a step log.
@@ -190,16 +192,17 @@ def counts(log: Log, counts_per_rev: int) -> np.ndarray:
 
 
 def detect_kind(log: Log, counts_per_rev: int) -> str:
-    """'step' if the reference changes, 'ramp' if it is constant and u ramps."""
+    """'step' if the reference changes, 'ramp' if it is constant and u changes smoothly."""
     per_rad = counts_per_rev / (2.0 * math.pi)
     if float(np.ptp(log.ref)) * per_rad >= STEP_MIN_COUNTS:
         return "step"
-    du = np.abs(np.diff(log.u))
-    if float(np.ptp(log.u)) >= MIN_RAMP_SPAN and float(du.max()) <= MAX_RAMP_STEP:
+    jumps = float(np.mean(np.abs(np.diff(log.u)) > MAX_RAMP_STEP))
+    if float(np.ptp(log.u)) >= MIN_RAMP_SPAN and jumps <= MAX_RAMP_JUMPS:
         return "ramp"
+    how = (f"it spans only {np.ptp(log.u):.3g} PWM" if np.ptp(log.u) < MIN_RAMP_SPAN else
+           f"it jumps by more than {MAX_RAMP_STEP:g} PWM in {jumps:.0%} of the samples")
     raise IdentifyError(log.source, "cannot tell the experiment: ref is constant (no steps) "
-                        f"and u does not ramp (range {np.ptp(log.u):.3g}, largest change "
-                        f"{du.max():.3g} per sample)",
+                        f"and u does not ramp ({how})",
                         "record reference steps under the P controller or a slow open-loop "
                         "PWM ramp, or pass --kind")
 
@@ -262,7 +265,7 @@ def check_step(log: Log, pos_c: np.ndarray, kp: float, counts_per_rev: int) -> N
                                 "as the pos and ref it was computed from")
         raise IdentifyError(src, f"u does not follow the P law u = kp*(ref - pos) with --kp "
                             f"{kp:g} PWM/count and --counts-per-rev {counts_per_rev} "
-                            f"(deviation {dev:.3g} PWM; the log looks like kp = {implied:.3g})",
+                            f"(deviation {dev:.3g} PWM; the log looks like kp = {implied:.2g})",
                             "pass the --kp and --counts-per-rev the firmware used, and record "
                             "the experiment with a plain P controller (no feedforward, no "
                             "min_duty)")
