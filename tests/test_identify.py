@@ -342,6 +342,9 @@ BAD_LOGS: dict[str, tuple[object, list[str], str]] = {
                                             for i in range(1, len(r))]), [],
                    "not in timer ticks"),
     "encoder wrap": (lambda: _edit(_wrap), [], "pos jumps by 65536 counts"),
+    "absurd values": (lambda: _csv([["t", "ref", "pos", "u"]] + [
+        [f"{k * 0.001:.6f}", "0", repr(1.7e308 * (-1) ** k), "0"] for k in range(600)]), [],
+        "pos jumps by -inf counts"),
     "wrong counts_per_rev": (lambda: step_csv("table1-left"), ["--counts-per-rev", "1000"],
                              "not a whole number of counts"),
     "coarser counts_per_rev": (lambda: step_csv("table1-left"), ["--counts-per-rev", "2400"],

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -94,7 +95,11 @@ def _validated_toml(out: Path, axis: str, values: dict[str, float | int], note: 
         try:
             report.check_toml(text, axis, values)
             config.load(Path(tmp))
-        except (ValueError, ConfigError) as exc:
+        except ConfigError as exc:  # name the field, not the temporary file
+            raise IdentifyError(f"--out {out}", f"the updated file would not load "
+                                f"({exc.field} = {exc.value!r}: {exc.limit})",
+                                "fix that key or write to a new file") from None
+        except ValueError as exc:
             raise IdentifyError(f"--out {out}", f"cannot update [axes.{axis}] in place "
                                 f"({exc})", "write to a new file and merge by hand") from None
     finally:
@@ -162,6 +167,19 @@ def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     static friction; step logs (reference steps under u = kp*(ref - pos) in counts) give A and
     B of G(s) = A/(s(s+B)), fitted by simulating the same closed loop.  See docs/identify.md.
     """
+    import numpy as np
+
+    # Absurd logs (1e308 positions, ...) must end in one line, not in numpy's warnings.
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _identify(log_paths, kind, friction_log, static_friction, kinetic, kp, counts_per_rev,
+                  axis, out, plot_path)
+
+
+def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
+              static_friction: float | None, kinetic: str, kp: float, counts_per_rev: int,
+              axis: str, out: Path | None, plot_path: Path | None) -> None:
+    """The body of :func:`identify` (see there)."""
     from . import fit as fitmod
     from . import friction, logs, report
 

@@ -183,7 +183,7 @@ def counts(log: Log, counts_per_rev: int) -> np.ndarray:
     jumps = np.flatnonzero(np.abs(d) > max(limit, 2.0))
     if jumps.size:
         k = int(jumps[0])
-        raise IdentifyError(log.source, f"pos jumps by {d[k]:.0f} counts in one sample at row "
+        raise IdentifyError(log.source, f"pos jumps by {d[k]:.6g} counts in one sample at row "
                             f"{k + 3} (faster than {MAX_SPEED_RAD_S:g} rad/s)",
                             "the encoder counter wrapped or glitched; log the unwrapped 32-bit "
                             "count and record the experiment again")
