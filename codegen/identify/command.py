@@ -184,8 +184,9 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     from . import friction, logs, report
 
     fmt = _check_options(kp, counts_per_rev, static_friction, axis, plot_path, friction_log)
-    if out is not None:
-        _check_existing_out(out)
+    if out is not None:  # fail before the fit if the file cannot take the result
+        _validated_toml(out, axis, {"A": 1.0, "B": 1.0, "counts_per_rev": counts_per_rev},
+                        "# climbgen identify: dry run")
     ramps: list[tuple[logs.Log, np.ndarray]] = []
     steps: list[fitmod.StepData] = []
     per_rad = counts_per_rev / (2.0 * math.pi)

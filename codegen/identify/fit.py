@@ -109,7 +109,7 @@ class FitResult:
         rms_counts, rms_rad: RMS of simulated minus measured position.
         r2: 1 - SSR/SST.  nrmse: RMS(residual)/RMS(pos - mean).
         n: samples used.  steps: step responses (clusters of the covariance).
-        corr_ab: correlation of the A and B estimates.  nfev: simulations run.
+        corr_ab: correlation of the A and B estimates.  nfev: simulations of one log run.
         sims: simulated position (counts) per log, for plots.
         names: the physical parameters of the search vector (phases follow them).
         jacobian, residual: at the optimum (counts), for diagnostics.
@@ -287,8 +287,8 @@ def fit(data: list[StepData], kp: float, counts_per_rev: int,
         data: validated step logs.
         kp: P gain of the experiment, PWM per count.
         counts_per_rev: encoder counts per wheel revolution.
-        friction: (fs_pos, fs_neg) static friction in PWM if known, else None to fit one
-            symmetric friction (used at rest and in motion).
+        friction: (fs_pos, fs_neg) static friction in PWM if known, else None to fit it per
+            direction (each value used at rest and in motion).
         friction_source: 'ramp' or 'given' (ignored when friction is None).
         kinetic: with known static friction, 'fit' fits the moving wheel's friction per
             direction; 'static' uses the static friction in motion too (the paper's model).
@@ -306,7 +306,10 @@ def fit(data: list[StepData], kp: float, counts_per_rev: int,
     par = _Params(mode, friction, len(data))
     a0, b0, f0 = _regression_start(data, counts_per_rev)
 
+    runs = [0]
+
     def sim_one(x: np.ndarray, i: int) -> np.ndarray:
+        runs[0] += 1
         d = data[i]
         return closed_loop(par.plant(x), d.ref_c, d.pos_c[0] + x[par.first_phase + i], kp,
                            counts_per_rev, d.log.ts)[0]
@@ -343,18 +346,21 @@ def fit(data: list[StepData], kp: float, counts_per_rev: int,
         return np.column_stack(cols)
 
     f_rest = _resting_friction(data, kp)
-    grid = [par.start(a0 * g, b0 * g, f, ph) for g in START_SCALES
-            for f in sorted({round(f0, 6), round(f_rest, 6)}) for ph in START_PHASES]
+    grid: list[np.ndarray] = []
+    for g in START_SCALES:
+        for f in sorted({round(f0, 6), round(f_rest, 6)}):
+            for ph in START_PHASES:
+                x0 = par.start(a0 * g, b0 * g, f, ph)
+                if not any(np.array_equal(x0, y) for y in grid):  # friction known: fewer
+                    grid.append(x0)
     costs = [float(np.sum(residual(x0) ** 2)) for x0 in grid]
     order = np.argsort(costs, kind="stable")[:N_STARTS]
     res = None
-    nfev = len(grid)
     optima: list[tuple[float, np.ndarray]] = []
     for i in order.tolist():
         trial = least_squares(residual, grid[i], jac=lambda x: jac(x), bounds=(par.lo, par.hi),
                               x_scale=np.array(par.scale), method="trf", xtol=1e-6, ftol=1e-8,
                               max_nfev=100)
-        nfev += int(trial.nfev) * (1 + len(par.steps))
         optima.append((float(trial.cost), trial.x.copy()))
         if res is None or trial.cost < res.cost:
             res = trial
@@ -388,8 +394,9 @@ def fit(data: list[StepData], kp: float, counts_per_rev: int,
                        friction_source="fitted" if mode == "fitted" else friction_source,
                        kinetic=mode, rms_counts=rms_counts, rms_rad=rms_counts / per_rad,
                        r2=1.0 - ssr / sst if sst > 0 else -math.inf, nrmse=nrmse, n=n, steps=m,
-                       corr_ab=corr, nfev=nfev, sims=simulate(x), names=par.names, optima=optima,
+                       corr_ab=corr, nfev=0, sims=simulate(x), names=par.names, optima=optima,
                        jacobian=j, residual=r)
+    result.nfev = runs[0]
     if judge:
         _judge(result, data, x, par, kp, counts_per_rev)
     return result

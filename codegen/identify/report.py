@@ -53,12 +53,12 @@ def table(fit: FitResult | None, ramp: RampResult | None, *, axis: str, kp: floa
                      ("moving friction back", f"{fit.fc_neg:.4f}", _pm(fit.ci["fc_neg"], 2),
                       "PWM (fitted)")]
         else:
-            rows.append(("moving friction", "= static", "(--kinetic static)", ""))
+            rows.append(("moving friction", "= static", "(static friction used in motion)", ""))
     lines = [head, f"  {'parameter':<22}{'estimate':>10}  {'95 % CI / source':<30}unit"]
     lines += [f"  {n:<22}{v:>10}  {c:<30}{u}".rstrip() for n, v, c, u in rows]
     if fit is not None:
         lines.append(f"  fit: RMS residual {fit.rms_counts:.3g} counts ({fit.rms_rad * 1e3:.3g} "
-                     f"mrad), R^2 {fit.r2:.6f}, NRMSE {fit.nrmse:.2%}, {fit.nfev} simulations")
+                     f"mrad), R^2 {fit.r2:.6f}, NRMSE {fit.nrmse:.2%}, {fit.nfev} log simulations")
     return "\n".join(lines)
 
 
