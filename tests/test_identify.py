@@ -112,7 +112,7 @@ def test_multiple_step_logs_fit_jointly() -> None:
 # The reduced-model simulator
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, database=None)
 @given(a=st.floats(10, 1000), b=st.floats(0.5, 60), seed=st.integers(0, 2**16))
 def test_frictionless_simulation_is_the_zoh_plant(a: float, b: float, seed: int) -> None:
     """Without friction, open_loop equals codegen.discrete's ZOH transfer function."""
@@ -124,7 +124,7 @@ def test_frictionless_simulation_is_the_zoh_plant(a: float, b: float, seed: int)
     assert np.allclose(x, y, rtol=1e-9, atol=1e-6 * max(1.0, float(np.abs(y).max())))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, database=None)
 @given(a=st.floats(10, 1000), b=st.floats(2, 60), f=st.floats(0.01, 0.3),
        u0=st.floats(0.4, 1.0))
 def test_friction_stops_the_wheel_and_never_reverses_it(a: float, b: float, f: float,
@@ -151,7 +151,7 @@ def test_closed_loop_rests_inside_the_dead_zone() -> None:
 # Log parsing never fails with anything but IdentifyError
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150, deadline=None, database=None)
 @given(st.text(max_size=300))
 def test_parse_garbage_only_raises_identify_error(text: str) -> None:
     try:
@@ -164,7 +164,7 @@ _cell = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
                   st.sampled_from(["", "x", "1e999", "-0", " 3 "]))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, database=None)
 @given(st.lists(st.lists(_cell, min_size=3, max_size=5), min_size=0, max_size=600))
 def test_parse_numeric_garbage_only_raises_identify_error(rows: list[list[str]]) -> None:
     text = "t,ref,pos,u\n" + "\n".join(",".join(r) for r in rows)
