@@ -15,6 +15,8 @@ import click
 from . import __version__, config
 from .config import ConfigError
 from .fixedpoint import FixedPointError
+from .identify import IdentifyError
+from .identify.command import identify
 from .output import OutputError
 
 EXIT_BAD_INPUT = 2
@@ -146,6 +148,8 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
 
+cli.add_command(identify)
+
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI and turn every expected failure into one line and an exit code."""
@@ -159,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     except click.UsageError as exc:
         click.echo(f"climbgen: error: {exc.format_message()}", err=True)
         return EXIT_BAD_INPUT
-    except (ConfigError, FixedPointError) as exc:
+    except (ConfigError, FixedPointError, IdentifyError) as exc:
         click.echo(f"climbgen: error: {exc}", err=True)
         return EXIT_BAD_INPUT
     except OutputError as exc:
