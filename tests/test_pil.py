@@ -213,16 +213,17 @@ def test_make_pil_entry_point(paper_tree: Path, tmp_path: Path) -> None:
 def cost_report(paper_tree: Path, tmp_path_factory: pytest.TempPathFactory) -> cost.CostReport:
     for name in cost.COST_TARGETS:
         need_target(name)
-    return cost.collect(paper_tree, tmp_path_factory.mktemp("cost"))
+    return cost.collect(paper_tree, tmp_path_factory.mktemp("cost"), unit_names=["controller"])
 
 
 def test_cost_figures_are_measured_and_split_exactly(cost_report: cost.CostReport,
                                                      unit: uut.ControllerUut) -> None:
     keys = cost_report.keys()
     for k in ("avr_controller_cycles_per_axis", "m3_controller_instructions_per_axis",
-              "m0plus_controller_instructions_per_axis", "flash_bytes_avr", "ram_bytes_avr",
-              "flash_bytes_m3", "ram_bytes_m3", "flash_bytes_m0plus", "ram_bytes_m0plus",
-              "avr_load_pct"):
+              "m0plus_controller_instructions_per_axis", "flash_bytes_avr_generated",
+              "ram_bytes_avr_generated", "flash_bytes_m3_generated", "ram_bytes_m3_generated",
+              "flash_bytes_m0plus_generated", "ram_bytes_m0plus_generated", "avr_load_pct",
+              "avr_load_mean_pct"):
         assert keys[k] > 0, k
     assert len([p for p in cost_report.probes if p.unit == "controller"]) == 3 * len(unit.axes)
     for pc in (p for p in cost_report.probes if p.unit == "controller"):
@@ -234,7 +235,7 @@ def test_cost_figures_are_measured_and_split_exactly(cost_report: cost.CostRepor
         assert pc.by_line and pc.by_line[0][0].startswith("gpi_controller.c:")
         if pc.target == "avr":
             assert pc.stack is not None and pc.stack >= 4
-    ram = keys["ram_bytes_avr"]
+    ram = keys["ram_bytes_avr_generated"]
     assert ram == keys["ram_bytes_avr_gpi_controller"] + 12 * len(unit.axes)
     text = cost_report.table()
     assert "goal controller step alone" in text

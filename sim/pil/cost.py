@@ -65,6 +65,9 @@ class ProbeCost:
     by_class: list[tuple[str, float]] = field(default_factory=list)
     by_line: list[tuple[str, float, str]] = field(default_factory=list)
     stack: int | None = None
+    #: the same splits for the single most expensive call (absolute, not averaged)
+    worst_by_class: list[tuple[str, float]] = field(default_factory=list)
+    worst_by_line: list[tuple[str, float, str]] = field(default_factory=list)
 
     @property
     def max(self) -> int:
@@ -130,6 +133,9 @@ class CostReport:
             total = self.tick_cost(t)
             if total is not None:
                 out[f"{t}_load_pct"] = round(100.0 * total / (CLOCK_HZ[t] * ts), 3)
+                mean = self.tick_cost(t, "mean")
+                assert mean is not None
+                out[f"{t}_load_mean_pct"] = round(100.0 * mean / (CLOCK_HZ[t] * ts), 3)
         for t in COST_TARGETS:
             mods = [s for s in self.sizes if s.target == t]
             if not mods:
@@ -137,20 +143,23 @@ class CostReport:
             for s in mods:
                 out[f"flash_bytes_{t}_{s.module}"] = s.flash
                 out[f"ram_bytes_{t}_{s.module}"] = s.ram
+            # (flash_bytes / ram_bytes themselves are sim/bench_sizes' whole images per port)
             state = max((v for (u, tt), v in self.state_bytes.items() if tt == t), default=0)
-            out[f"flash_bytes_{t}"] = sum(s.flash for s in mods)
-            out[f"ram_bytes_{t}"] = sum(s.ram for s in mods) + state
+            out[f"flash_bytes_{t}_generated"] = sum(s.flash for s in mods)
+            out[f"ram_bytes_{t}_generated"] = sum(s.ram for s in mods) + state
         return out
 
-    def tick_cost(self, target: str) -> int | None:
-        """Worst-case cost of one control period on ``target``: the tick if it is measured,
-        else the controller step of every axis (what exists of the tick so far)."""
+    def tick_cost(self, target: str, how: str = "max") -> float | None:
+        """Cost of one control period on ``target`` (``how``: 'max', the worst case, or 'mean'):
+        the tick if it is measured, else the controller step of every axis."""
         mine = [p for p in self.probes if p.target == target]
-        tick = [p.max for p in mine if p.probe.module == "tick"]
+        tick = [p for p in mine if p.probe.module == "tick"]
         if tick:
-            return max(tick)
-        ctrl = [p.max for p in mine if p.probe.module == "controller"]
-        return sum(ctrl) if ctrl else None
+            return tick[0].max if how == "max" else round(tick[0].mean, 1)
+        ctrl = [p for p in mine if p.probe.module == p.unit == "controller"]
+        if not ctrl:
+            return None
+        return sum(p.max for p in ctrl) if how == "max" else round(sum(p.mean for p in ctrl), 1)
 
     def goals(self) -> list[tuple[str, float, str, float | None]]:
         """(key, limit, what, measured or None) for every goal."""
@@ -161,17 +170,23 @@ class CostReport:
     def table(self) -> str:
         """Fixed-width text for ``make bench``: per-call cost, load, sizes, goals."""
         ts = float(self.design["ts"])
-        lines = [f"{'target':8s} {'call':22s} {'measure':12s} {'min':>6s} {'mean':>8s} "
-                 f"{'max':>6s} {'stack B':>7s}"]
+        lines = [f"{'target':8s} {'unit':10s} {'call':22s} {'measure':12s} {'min':>7s} "
+                 f"{'mean':>9s} {'max':>7s} {'stack B':>7s}"]
         for pc in self.probes:
             st = "" if pc.stack is None else str(pc.stack)
-            lines.append(f"{pc.target:8s} {pc.probe.name:22s} {pc.measure:12s} {pc.min:6d} "
-                         f"{pc.mean:8.1f} {pc.max:6d} {st:>7s}")
+            lines.append(f"{pc.target:8s} {pc.unit:10s} {pc.probe.name:22s} {pc.measure:12s} "
+                         f"{pc.min:7d} {pc.mean:9.1f} {pc.max:7d} {st:>7s}")
         for t in COST_TARGETS:
-            total = self.tick_cost(t)
-            if total is not None:
-                lines.append(f"{t:8s} one period (worst) {total} -> {100 * total / (CLOCK_HZ[t] * ts):.2f}"
-                             f" % of Ts = {ts * 1e3:g} ms at {CLOCK_NOTE[t]}")
+            worst, mean = self.tick_cost(t), self.tick_cost(t, "mean")
+            if worst is not None and mean is not None:
+                f = CLOCK_HZ[t] * ts / 100.0
+                lines.append(f"{t:8s} one period: worst {worst:g} ({worst / f:.2f} % of Ts), mean "
+                             f"{mean:g} ({mean / f:.2f} %), Ts = {ts * 1e3:g} ms at {CLOCK_NOTE[t]}")
+            for how in ("mean", "worst"):
+                split = self.module_split(t, how)
+                if split:
+                    lines.append(f"{t:8s} tick by module ({how}): " + ", ".join(
+                        f"{m} {v:.0f}" for m, v in split))
         for s in self.sizes:
             lines.append(f"{s.target:8s} {s.module:22s} flash {s.flash:6d} B  static RAM "
                          f"{s.ram:4d} B  largest frame {s.stack_frame} B")
@@ -206,27 +221,34 @@ class CostReport:
             if pc.target != target or pc.unit != unit or pc.probe.module != unit or (
                     unit == "controller" and pc.max < lim):
                 continue
-            out.append(f"{pc.probe.name} ({pc.max} {pc.measure}): " + ", ".join(
-                f"{name} {v:.0f}" for name, v in pc.by_class[:5]))
+            out.append(f"{pc.probe.name}, worst call ({pc.max} {pc.measure}): " + ", ".join(
+                f"{name} {v:.0f}" for name, v in pc.worst_by_class[:5]))
             if unit == "tick":
-                out.append("  by module (mean, each module called alone on the same state): "
-                           + ", ".join(f"{m} {v:.0f}" for m, v in self.module_split(target)))
-            out.append("  hottest lines: " + "; ".join(
-                f"{loc} {v:.0f} ({src[:72]})" for loc, v, src in pc.by_line[:3]))
+                for how in ("worst", "mean"):
+                    out.append(f"  by module ({how}; each module called alone on the same "
+                               "state): " + ", ".join(f"{m} {v:.0f}" for m, v in
+                                                      self.module_split(target, how)))
+            out.append("  hottest lines of the worst call: " + "; ".join(
+                f"{loc} {v:.0f} ({src[:72]})" for loc, v, src in pc.worst_by_line[:3]))
         return out
 
-    def module_split(self, target: str) -> list[tuple[str, float]]:
-        """Mean cost per tick of each module (sum over axes of its probe), and the rest of the
-        tick (climbgen.c glue, HAL calls, call overhead) as 'tick glue + HAL'."""
+    def module_split(self, target: str, how: str = "mean") -> list[tuple[str, float]]:
+        """Cost per tick of each module (sum over axes of its probe; ``how``: 'mean', or 'worst':
+        the module values of the tick's most expensive step), and the rest of the tick
+        (climbgen.c glue, HAL calls, call overhead) as 'tick glue + HAL'."""
         mods: dict[str, float] = {}
         tick = None
-        for pc in self.probes:
-            if pc.target != target or pc.unit != "tick":
-                continue
+        mine = [pc for pc in self.probes if pc.target == target and pc.unit == "tick"]
+        tick_pc = next((pc for pc in mine if pc.probe.module == "tick"), None)
+        if tick_pc is None:
+            return []
+        at = tick_pc.values.index(tick_pc.max)
+        for pc in mine:
+            v = pc.mean if how == "mean" else pc.values[at]
             if pc.probe.module == "tick":
-                tick = pc.mean
+                tick = v
             else:
-                mods[pc.probe.module] = mods.get(pc.probe.module, 0.0) + pc.mean
+                mods[pc.probe.module] = mods.get(pc.probe.module, 0.0) + v
         if tick is None:
             return []
         return [*mods.items(), ("tick glue + HAL", tick - sum(mods.values()))]
@@ -238,46 +260,70 @@ class CostReport:
         md = ["# climbgen cost report (processor-in-the-loop)", "",
               f"Measured on the generated code of this directory by `python -m sim.pil.cost "
               f"--report DIR` (see docs/pil.md).  Ts = {ts * 1e3:g} ms, axes: "
-              f"{', '.join(d['axis_order'])}.  Cost vector: a closed-loop step response "
-              "(co-simulation), saturation, error clamps, random inputs; every run's result hash "
-              "matched its reference (the bit-exact model; for the tick, the host build checked "
-              "against the models of encoder, controller and L298N).", "",
+              f"{', '.join(d['axis_order'])}.  Cost vectors: closed-loop moves (co-simulation), "
+              "saturation, clamps, random inputs; every run's result hash matched its reference "
+              "(the bit-exact model; for the tick, the host build checked against the models of "
+              "encoder, controller and L298N).", "",
               *[f"**Note:** {n}" for n in self.notes], *([""] if self.notes else []),
               "## Per call", "",
-              "| target | call | measure | min | mean | max (worst) | stack |",
-              "|---|---|---|---|---|---|---|"]
+              "| target | unit | call | measure | min | mean | max (worst) | stack |",
+              "|---|---|---|---|---|---|---|---|"]
         for pc in self.probes:
             st = "—" if pc.stack is None else f"{pc.stack} B"
-            md.append(f"| {pc.target} | `{pc.probe.name}` | {pc.measure} | {pc.min} | "
+            md.append(f"| {pc.target} | {pc.unit} | `{pc.probe.name}` | {pc.measure} | {pc.min} | "
                       f"{pc.mean:.1f} | {pc.max} | {st} |")
         md += ["", "Cycles: ATmega328P under simavr, exact.  Instructions: executed instructions "
                "under QEMU, exact (QEMU has no cycle model).  Figures include argument set-up, "
-               "call and return; the cost of the marks themselves is subtracted.  Stack: deepest "
-               "stack during the call, measured (AVR, incl. return address and libgcc helpers).",
+               "call and return; the cost of the marks themselves is subtracted.  The tick "
+               "unit's module calls are each module alone, on a copy of its state, with the "
+               "inputs the tick then uses.  Stack: deepest stack during the call, measured (AVR, "
+               "incl. return address and libgcc helpers).",
                "", "## CPU load at Ts", "",
-               "| target | clock (assumed) | one period, worst case | load at Ts |", "|---|---|---|---|"]
+               "| target | clock (assumed) | one period | worst case | load | mean | load |",
+               "|---|---|---|---|---|---|---|"]
         for t in COST_TARGETS:
-            total = self.tick_cost(t)
-            if total is None:
+            worst, mean = self.tick_cost(t), self.tick_cost(t, "mean")
+            if worst is None or mean is None:
                 continue
             what = "tick" if any(p.probe.module == "tick" and p.target == t for p in self.probes) \
                 else "controller step of every axis"
             unit = "cycles" if t == "avr" else "instructions"
-            md.append(f"| {t} | {CLOCK_NOTE[t]} | {total} {unit} ({what}) | "
-                      f"{100 * total / (CLOCK_HZ[t] * ts):.2f} % |")
+            f = CLOCK_HZ[t] * ts / 100.0
+            md.append(f"| {t} | {CLOCK_NOTE[t]} | {what} | {worst:g} {unit} | {worst / f:.2f} % | "
+                      f"{mean:g} | {mean / f:.2f} % |")
+        split_targets = [t for t in COST_TARGETS if self.module_split(t)]
+        if split_targets:
+            names = [m for m, _ in self.module_split(split_targets[0])]
+            md += ["", "The tick by module (sum over the axes; mean over the cost vector, and the "
+                   "tick's most expensive period):", "",
+                   "| target | " + " | ".join(names) + " |",
+                   "|---|" + "---|" * len(names)]
+            for t in split_targets:
+                for how in ("mean", "worst"):
+                    vals = dict(self.module_split(t, how))
+                    md.append(f"| {t} ({how}) | " + " | ".join(f"{vals[n]:.0f}" for n in names)
+                              + " |")
         md += ["", "## Goals (measured, not asserted)", ""]
         md += [f"- {line}" if not line.startswith("    ") else f"  - {line.strip()}"
                for line in self.goal_lines()]
         md += ["", "## Where the time goes", ""]
         for pc in self.probes:
-            md.append(f"**{pc.target} `{pc.probe.name}`** (mean {pc.mean:.1f} {pc.measure}) — "
-                      + ", ".join(f"{n} {v:.0f}" for n, v in pc.by_class) + ".  By function: "
+            md.append(f"**{pc.target} {pc.unit} `{pc.probe.name}`** (mean {pc.mean:.1f} "
+                      f"{pc.measure}) — " + ", ".join(f"{n} {v:.0f}" for n, v in pc.by_class)
+                      + ".  By function: "
                       + ", ".join(f"`{n}` {v:.0f}" for n, v in pc.by_function) + ".")
             md.append("")
             if pc.by_line:
                 md += ["| source line | per call | code |", "|---|---|---|"]
-                md += [f"| {loc} | {v:.0f} | `{src[:70]}` |".replace("||", "\\|\\|")
+                md += [f"| {loc} | {v:.0f} | `{_md_code(src)}` |"
                        for loc, v, src in pc.by_line[:TOP]]
+                md.append("")
+            if pc.max > 1.5 * pc.mean and pc.worst_by_line:
+                md.append(f"Its most expensive call ({pc.max} {pc.measure}): " + ", ".join(
+                    f"{n} {v:.0f}" for n, v in pc.worst_by_class) + ".")
+                md += ["", "| source line | in that call | code |", "|---|---|---|"]
+                md += [f"| {loc} | {v:.0f} | `{_md_code(src)}` |"
+                       for loc, v, src in pc.worst_by_line[:TOP]]
                 md.append("")
         md += ["## Flash and RAM per module", "",
                "| target | module | flash | static RAM | largest stack frame |", "|---|---|---|---|---|"]
@@ -298,6 +344,11 @@ class CostReport:
         for t, reason in sorted(self.skipped.items()):
             md.append(f"- {t}: not measured ({reason})")
         return "\n".join(md) + "\n"
+
+
+def _md_code(src: str) -> str:
+    """Source text for a markdown table cell (no pipes, at most 70 characters)."""
+    return src[:70].replace("|", "\\|")
 
 
 # ---------------------------------------------------------------------------- binary tools
@@ -557,6 +608,7 @@ def measure(u: Uut, t: Target, tree: Path, work: Path,
     nprobes = len(u.probes) + 1
     generated = {s.stem for s in u.sources(tree)}
     profile: dict[int, dict[int, int]] = defaultdict(lambda: defaultdict(int))
+    worst: dict[int, dict[int, int]] = defaultdict(dict)     # each probe's most expensive call
     stacks: dict[int, int] = {}
     if t.runner == "simavr":
         res = targets.run(prog, wdir, marks=True, profile=wdir / "profile.txt")
@@ -566,6 +618,8 @@ def measure(u: Uut, t: Target, tree: Path, work: Path,
             parts = line.split()
             if parts[0] == "stack":
                 stacks[int(parts[1])] = int(parts[2])
+            elif parts[0] == "worst":
+                worst[int(parts[1])][int(parts[2])] = int(parts[3])
             else:
                 profile[int(parts[0])][int(parts[1])] += int(parts[2])
         measure_name = "cycles"
@@ -576,6 +630,7 @@ def measure(u: Uut, t: Target, tree: Path, work: Path,
         mark = addrs[names.index("pil_port_mark")]
         ids, stamps = [], []
         open_probe = -1
+        call: dict[int, int] = defaultdict(int)
         with trace.open("rb") as fh:
             for i, line in enumerate(fh):
                 parts = line.split(b"/")
@@ -583,6 +638,9 @@ def measure(u: Uut, t: Target, tree: Path, work: Path,
                     continue
                 pc = int(parts[1], 16)
                 if pc == mark:
+                    if open_probe >= 0 and sum(call.values()) > sum(worst[open_probe].values()):
+                        worst[open_probe] = dict(call)
+                    call.clear()
                     k = len(ids)
                     mid = 2 * (k // 2 % nprobes) + 1 + (k % 2)
                     ids.append(mid)
@@ -590,6 +648,7 @@ def measure(u: Uut, t: Target, tree: Path, work: Path,
                     open_probe = (mid - 1) // 2 if mid % 2 else -1
                 if open_probe >= 0:
                     profile[open_probe][pc] += 1
+                    call[pc] += 1
         trace.unlink()
         measure_name = "instructions"
     if res.status != 0:
@@ -604,8 +663,9 @@ def measure(u: Uut, t: Target, tree: Path, work: Path,
     for k, probe in enumerate(u.probes, start=1):
         vals = [v - over for v in per[k]]
         pf, pcl, pl, _ = _profile(profile[k], len(vals), prog, t, over, generated)
+        _, wcl, wl, _ = _profile(worst[k], 1, prog, t, over, generated)
         out.append(ProbeCost(u.name, probe, t.name, measure_name, vals, pf, pcl, pl,
-                             stacks.get(k)))
+                             stacks.get(k), wcl, wl))
     state = 0
     for line in res.text.splitlines():
         if line.startswith("Z "):

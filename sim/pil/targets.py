@@ -38,7 +38,7 @@ class PilError(RuntimeError):
 
 
 class DoesNotFit(PilError):
-    """The linked program is larger than the target's flash or RAM."""
+    """The linked program is larger than the target's flash (a shorter vector may fit)."""
 
 
 @dataclass(frozen=True)
@@ -164,10 +164,12 @@ def build(t: Target, generated: list[Path], tree: Path, driver: dict[str, str],
     if t.flash_limit:
         out = _run([t.size_tool, str(elf)], text=True).stdout.splitlines()
         text, data, bss = (int(x) for x in out[1].split()[:3])
-        if text + data > t.flash_limit or data + bss > t.ram_limit - t.stack_reserve:
+        if data + bss > t.ram_limit - t.stack_reserve:
+            raise PilError(f"{t.name}: program needs {data + bss} B of static RAM (of "
+                           f"{t.ram_limit}, {t.stack_reserve} kept for the stack)")
+        if text + data > t.flash_limit:
             raise DoesNotFit(f"{t.name}: program needs {text + data} B flash (of "
-                             f"{t.flash_limit}) and {data + bss} B RAM (of {t.ram_limit}, "
-                             f"{t.stack_reserve} kept for the stack)")
+                             f"{t.flash_limit})")
     return Program(t, elf, objects)
 
 

@@ -6,10 +6,11 @@ the counter value of the current step of the vector, ``hal_pwm_write`` / ``hal_d
 outputs (compare, in1, in2, enable), the number of HAL writes, and the tick's internal state
 (position, reference, desired position, command, controller accumulators), then ``ticks``.
 
-Probes: the whole tick, then, per axis, each module's function called again on a copy of the
-state it had before the tick, with the same inputs (``enc_update``, ``traj_step``,
-``gpi_step_<axis>``, ``l298n_map``): the same computation as inside the tick, costed alone.
-The last output field counts the disagreements of those calls with the tick (always 0).
+Probes: the whole tick and, per axis, each module's function called alone just before it, on a
+copy of the module's state and chained like the tick chains them (``enc_update`` ->
+``traj_step`` -> ``gpi_step_<axis>`` -> ``l298n_map``): the same computation as inside the
+tick, costed alone.  The last output field counts the disagreements of those calls with what
+the tick then computed (always 0).
 
 Reference: the trajectory module has no Python model, so the expected outputs are the host
 (gcc, SIL) run of the same vector, and :meth:`TickUut.verify` checks that reference against the
@@ -66,12 +67,13 @@ class TickUut(Uut):
 
     @property
     def probes(self) -> list[Probe]:
-        out = [Probe("climbgen_tick", "tick")]
+        """In execution order: each module alone, per axis, then the whole tick."""
+        out = []
         for a in self.axes:
             for fn, module in MODULES:
                 name = f"gpi_step_{a}" if fn == "gpi_step" else f"{fn}[{a}]"
                 out.append(Probe(name, module, a))
-        return out
+        return out + [Probe("climbgen_tick", "tick")]
 
     @property
     def max_args(self) -> int:  # type: ignore[override]
@@ -85,29 +87,34 @@ class TickUut(Uut):
         nf = len(FIELDS)
         steps = []
         for i, a in enumerate(self.axes):
-            base = 5 + 8 * i
-            steps.append(f"""    /* axis {a}: every module again, on the state it had before the tick */
-    enc = pil_before.axis[{i}].enc;
+            base = 3 + 8 * i
+            steps.append(f"""    /* axis {a}: each module alone, on a copy of its state, chained like the tick */
+    pil_scratch.enc = pil_cg.axis[{i}].enc;
+    pil_scratch.traj = pil_cg.axis[{i}].traj;
+    pil_scratch.gpi = pil_cg.axis[{i}].gpi;
     PIL_MARK({base}U);
-    pos = enc_update(&enc_cfg[{i}], &enc, pil_counter[{i}]);
+    pil_probe[{i}].pos = enc_update(&enc_cfg[{i}], &pil_scratch.enc, pil_counter[{i}]);
     PIL_MARK({base + 1}U);
-    traj = pil_before.axis[{i}].traj;
     PIL_MARK({base + 2}U);
-    ref = traj_step(&traj_cfg[{i}], &traj, &desired);
+    pil_probe[{i}].ref_q4 = traj_step(&traj_cfg[{i}], &pil_scratch.traj, &pil_probe[{i}].desired_q4);
     PIL_MARK({base + 3}U);
-    gpi = pil_before.axis[{i}].gpi;
     PIL_MARK({base + 4}U);
-    cmd = gpi_step_{a}(&gpi, ref, pos);
+    pil_probe[{i}].cmd_q14 = gpi_step_{a}(&pil_scratch.gpi, pil_probe[{i}].ref_q4, pil_probe[{i}].pos);
     PIL_MARK({base + 5}U);
     PIL_MARK({base + 6}U);
-    l298n_map(&l298n_cfg[{i}], cmd, &drive);
+    l298n_map(&l298n_cfg[{i}], pil_probe[{i}].cmd_q14, &pil_probe_out[{i}]);
     PIL_MARK({base + 7}U);
-    bad += (pos != ax[{i}].pos) + (ref != ax[{i}].ref_q4) + (desired != ax[{i}].desired_q4)
-        + (cmd != ax[{i}].cmd_q14) + (gpi.acc1 != ax[{i}].gpi.acc1)
-        + (gpi.acc2 != ax[{i}].gpi.acc2) + (drive.compare != pil_compare[{i}])
-        + (drive.in1 != pil_in1[{i}]) + (drive.in2 != pil_in2[{i}])
-        + (drive.enable != pil_enable[{i}]);
+    pil_probe[{i}].gpi = pil_scratch.gpi;
 """)
+        checks = "".join(f"""    bad += (pil_probe[{i}].pos != ax[{i}].pos) + (pil_probe[{i}].ref_q4 != ax[{i}].ref_q4)
+        + (pil_probe[{i}].desired_q4 != ax[{i}].desired_q4)
+        + (pil_probe[{i}].cmd_q14 != ax[{i}].cmd_q14)
+        + (pil_probe[{i}].gpi.acc1 != ax[{i}].gpi.acc1)
+        + (pil_probe[{i}].gpi.acc2 != ax[{i}].gpi.acc2)
+        + (pil_probe_out[{i}].compare != pil_compare[{i}]) + (pil_probe_out[{i}].in1 != pil_in1[{i}])
+        + (pil_probe_out[{i}].in2 != pil_in2[{i}])
+        + (pil_probe_out[{i}].enable != pil_enable[{i}]);
+""" for i in range(n))
         outs = "".join(
             f"    out[{nf * i + 0}] = pil_compare[{i}];\n"
             f"    out[{nf * i + 1}] = pil_in1[{i}];\n"
@@ -122,7 +129,7 @@ class TickUut(Uut):
             f"    out[{nf * i + 10}] = ax[{i}].gpi.acc2;\n" for i in range(n))
         c = f"""/* PIL driver and PIL HAL for the control tick: written by sim/pil/tick.py (test support,
  * not generated firmware).  The HAL replays the vector's counter values and records the
- * bridge writes; probe 1 is climbgen_tick, probes 2.. each module again on a state copy. */
+ * bridge writes; probes 1.. are each module alone on a state copy, the last the whole tick. */
 #include "pil.h"
 #include "climbgen.h"
 #include "hal.h"
@@ -130,7 +137,21 @@ class TickUut(Uut):
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES == {n}, pil_driver_matches_tree);
 
 static climbgen_t pil_cg;
-static climbgen_t pil_before;
+/* one axis's module states, copied for the module probes (a whole second climbgen_t would not
+ * fit the ATmega328P's RAM beside the first) */
+static struct {{
+    enc_state_t enc;
+    traj_state_t traj;
+    gpi_state_t gpi;
+}} pil_scratch;
+static struct {{
+    int32_t pos;
+    int32_t ref_q4;
+    int32_t desired_q4;
+    int16_t cmd_q14;
+    gpi_state_t gpi;
+}} pil_probe[CLIMBGEN_NUM_AXES];
+static l298n_out_t pil_probe_out[CLIMBGEN_NUM_AXES];
 static uint16_t pil_counter[CLIMBGEN_NUM_AXES];
 static uint16_t pil_compare[CLIMBGEN_NUM_AXES];
 static uint8_t pil_in1[CLIMBGEN_NUM_AXES];
@@ -208,14 +229,6 @@ int32_t pil_uut_event(uint8_t kind, uint8_t nargs, const int32_t *a, uint8_t *ok
 void pil_uut_step(const int32_t *in, int32_t *out)
 {{
     const climbgen_axis_t *ax = pil_cg.axis;
-    enc_state_t enc;
-    traj_state_t traj;
-    gpi_state_t gpi;
-    l298n_out_t drive;
-    int32_t pos;
-    int32_t ref;
-    int32_t desired;
-    int16_t cmd;
     int32_t bad = 0;
     uint8_t i;
 
@@ -223,13 +236,12 @@ void pil_uut_step(const int32_t *in, int32_t *out)
         pil_counter[i] = (uint16_t)((uint32_t)in[i] & 0xFFFFU);
         pil_writes[i] = 0U;
     }}
-    pil_before = pil_cg;
     PIL_MARK(1U);
     PIL_MARK(2U);
-    PIL_MARK(3U);
+{"".join(steps)}    PIL_MARK({3 + 8 * n}U);
     climbgen_tick(&pil_cg);
-    PIL_MARK(4U);
-{"".join(steps)}{outs}    out[{nf * n}] = bad;
+    PIL_MARK({4 + 8 * n}U);
+{checks}{outs}    out[{nf * n}] = bad;
 }}
 """
         return {"pil_uut.h": self.header(), "pil_uut.c": c}

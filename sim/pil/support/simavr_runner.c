@@ -10,7 +10,9 @@
  * GPIOR0 and the next even one not yet): lines "<probe> <byte address> <cycles> <executions>",
  * so that a probe's cost can be split by function and source line, and lines
  * "stack <probe> <bytes>": the deepest stack below the stack pointer at the probe's opening mark
- * (return addresses, saved registers, frames, libgcc helpers included).  avr_run() executes
+ * (return addresses, saved registers, frames, libgcc helpers included), and lines
+ * "worst <probe> <byte address> <cycles>": the profile of the probe's single most expensive call.
+ * avr_run() executes
  * exactly one instruction, so the split is exact and sums to the mark differences.  The exit status
  * is the firmware's exit() status (r24 when it stops in `cli; sleep`), 124 when MAX_CYCLES
  * run out, 125 when the core crashed, 126 on a usage or load error.
@@ -44,6 +46,42 @@ static uint64_t (*prof_cycles)[FLASH_WORDS];
 static uint32_t (*prof_count)[FLASH_WORDS];
 static unsigned open_sp;
 static unsigned stack_depth[MAX_PROBES];
+/* the current call's profile (addresses touched, cycles per word) and each probe's worst call */
+static uint32_t cur_cycles[FLASH_WORDS];
+static uint16_t touched[FLASH_WORDS];
+static unsigned n_touched;
+static uint64_t worst_total[MAX_PROBES];
+static uint16_t *worst_pc[MAX_PROBES];
+static uint32_t *worst_cyc[MAX_PROBES];
+static unsigned worst_n[MAX_PROBES];
+
+/* A probe closed: keep its profile if it is the probe's most expensive call so far. */
+static void close_call(int probe)
+{
+    uint64_t total = 0;
+    unsigned k;
+    for (k = 0; k < n_touched; ++k) {
+        total += cur_cycles[touched[k]];
+    }
+    if (probe >= 0 && (worst_n[probe] == 0U || total > worst_total[probe])) {
+        uint16_t *pcs = realloc(worst_pc[probe], (n_touched + 1U) * sizeof *pcs);
+        uint32_t *cyc = realloc(worst_cyc[probe], (n_touched + 1U) * sizeof *cyc);
+        if (pcs != NULL && cyc != NULL) {
+            for (k = 0; k < n_touched; ++k) {
+                pcs[k] = touched[k];
+                cyc[k] = cur_cycles[touched[k]];
+            }
+            worst_pc[probe] = pcs;
+            worst_cyc[probe] = cyc;
+            worst_n[probe] = n_touched;
+            worst_total[probe] = total;
+        }
+    }
+    for (k = 0; k < n_touched; ++k) {
+        cur_cycles[touched[k]] = 0U;
+    }
+    n_touched = 0U;
+}
 
 static unsigned stack_pointer(const struct avr_t *avr)
 {
@@ -61,6 +99,9 @@ static void gpior0_write(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void 
 {
     (void)param;
     avr->data[addr] = v;
+    if (prof_cycles != NULL && open_probe >= 0) {
+        close_call(open_probe);
+    }
     if (v != 0U && (v & 1U) != 0U && (v - 1U) / 2U < MAX_PROBES) {
         open_probe = (int)((v - 1U) / 2U);
         open_sp = stack_pointer(avr);
@@ -155,8 +196,13 @@ int main(int argc, char **argv)
         avr_cycle_count_t before = avr->cycle;
         state = avr_run(avr);
         if (prof_cycles != NULL && open_probe >= 0 && pc / 2U < FLASH_WORDS) {
-            prof_cycles[open_probe][pc / 2U] += avr->cycle - before;
+            uint32_t c = (uint32_t)(avr->cycle - before);
+            prof_cycles[open_probe][pc / 2U] += c;
             prof_count[open_probe][pc / 2U] += 1U;
+            if (cur_cycles[pc / 2U] == 0U) {
+                touched[n_touched++] = (uint16_t)(pc / 2U);
+            }
+            cur_cycles[pc / 2U] += c;
         }
         if (open_probe >= 0) {
             unsigned sp = stack_pointer(avr);
@@ -198,6 +244,10 @@ int main(int argc, char **argv)
             }
             if (stack_depth[p] != 0U) {
                 fprintf(pf, "stack %u %u\n", p, stack_depth[p]);
+            }
+            for (w = 0; w < worst_n[p]; ++w) {
+                fprintf(pf, "worst %u %u %u\n", p, 2U * worst_pc[p][w],
+                        (unsigned)worst_cyc[p][w]);
             }
         }
         fclose(pf);
