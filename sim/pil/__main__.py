@@ -39,7 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         print(f"PIL: {len(bad)} of {len(results)} runs FAILED", file=sys.stderr)
         return 1
-    print(f"PIL: all {len(results)} runs bit-identical with the model")
+    print(f"PIL: all {len(results)} runs bit-identical with their reference (the model; for "
+          "the tick the host build, checked against the encoder, controller and L298N models)")
     return 0
 
 

@@ -125,7 +125,8 @@ class CostReport:
                 k = (pc.target, "controller", pc.measure)
                 worst[k] = max(worst.get(k, 0), pc.max)
             if pc.stack is not None:
-                out[f"stack_bytes_{pc.target}_{unit}{pc.probe.name}"] = pc.stack
+                name = re.sub(r"[^A-Za-z0-9_]+", "_", pc.probe.name).strip("_")
+                out[f"stack_bytes_{pc.target}_{unit}{name}"] = pc.stack
         for (t, _, measure), v in worst.items():
             out[f"{t}_controller_{measure}_per_axis"] = v
         ts = float(self.design["ts"])
@@ -781,13 +782,11 @@ def write_report(tree: Path, work: Path) -> Path:
 
 def bench() -> dict[str, float]:
     """``make bench`` hook: cost of the paper robot's generated code (--pole -50)."""
-    from codegen import config, pipeline, render
+    from codegen import config, output, pipeline, render
 
     with tempfile.TemporaryDirectory(prefix="pil-cost-") as tmp:
         tree = Path(tmp) / "fw"
-        tree.mkdir()
-        for rel, text in render.render(pipeline.build(config.paper_robot())).items():
-            (tree / rel).write_text(text)
+        output.write_tree(tree, render.render(pipeline.build(config.paper_robot())))
         rep = collect(tree, Path(tmp) / "work")
     print(rep.table())
     return rep.keys()
