@@ -68,6 +68,7 @@ class ProbeCost:
     #: the same splits for the single most expensive call (absolute, not averaged)
     worst_by_class: list[tuple[str, float]] = field(default_factory=list)
     worst_by_line: list[tuple[str, float, str]] = field(default_factory=list)
+    worst_by_function: list[tuple[str, float]] = field(default_factory=list)
 
     @property
     def max(self) -> int:
@@ -321,7 +322,8 @@ class CostReport:
                 md.append("")
             if pc.max > 1.5 * pc.mean and pc.worst_by_line:
                 md.append(f"Its most expensive call ({pc.max} {pc.measure}): " + ", ".join(
-                    f"{n} {v:.0f}" for n, v in pc.worst_by_class) + ".")
+                    f"{n} {v:.0f}" for n, v in pc.worst_by_class) + ".  By function: " + ", ".join(
+                    f"`{n}` {v:.0f}" for n, v in pc.worst_by_function) + ".")
                 md += ["", "| source line | in that call | code |", "|---|---|---|"]
                 md += [f"| {loc} | {v:.0f} | `{_md_code(src)}` |"
                        for loc, v, src in pc.worst_by_line[:TOP]]
@@ -664,9 +666,9 @@ def measure(u: Uut, t: Target, tree: Path, work: Path,
     for k, probe in enumerate(u.probes, start=1):
         vals = [v - over for v in per[k]]
         pf, pcl, pl, _ = _profile(profile[k], len(vals), prog, t, over, generated)
-        _, wcl, wl, _ = _profile(worst[k], 1, prog, t, over, generated)
+        wf, wcl, wl, _ = _profile(worst[k], 1, prog, t, over, generated)
         out.append(ProbeCost(u.name, probe, t.name, measure_name, vals, pf, pcl, pl,
-                             stacks.get(k), wcl, wl))
+                             stacks.get(k), wcl, wl, wf))
     state = 0
     for line in res.text.splitlines():
         if line.startswith("Z "):
