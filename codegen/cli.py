@@ -112,9 +112,13 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
               help="Feed the controller theta* itself instead of the flatness-shaped reference.")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
               help="Robot description (TOML), as for generation.")
+@click.option("--encoder", type=click.Choice(["counter", "edges"]), default="counter",
+              show_default=True,
+              help="How the encoder reaches the firmware: a 16-bit hardware counter, or every "
+                   "A/B edge through the ISR decoder.")
 @click.pass_context
 def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedforward: bool,
-            config_path: Path | None) -> None:
+            config_path: Path | None, encoder: str) -> None:
     """Generate, build and co-simulate the firmware against the nonlinear plant.
 
     The very C that will be flashed is built with its host port into a shared library and run
@@ -142,9 +146,9 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     for sc in loaded:
         ff = sc.feedforward and not no_feedforward
-        trace, metrics = cosim.run(sc, spec, work, feedforward=ff)
+        trace, metrics = cosim.run(sc, spec, work, feedforward=ff, encoder=encoder)
         report.write(out, sc, trace, metrics, {"feedforward": ff, "ts": spec.ts_s,
-                                              "duration_s": sc.duration_s})
+                                              "duration_s": sc.duration_s, "encoder": encoder})
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
 

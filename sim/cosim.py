@@ -20,7 +20,7 @@ from codegen import config, output, pipeline, render
 from . import params as plant_params
 from .harness import HostFirmware, build_host
 from .metrics import metrics
-from .plant import BridgeInput, Disturbances, Plant
+from .plant import GRAY, BridgeInput, Disturbances, Plant
 from .scenarios import Scenario
 from .trace import AxisTrace, Trace
 
@@ -41,11 +41,23 @@ def firmware_for(spec: config.RobotSpec, feedforward: bool, workdir: Path) -> Pa
 
 
 def make_plant(spec: config.RobotSpec, scenario: Scenario) -> Plant:
-    """The nonlinear plant whose undisturbed reduced model is each axis' (A, B)."""
+    """The nonlinear plant whose undisturbed reduced model is each axis' (A, B).
+
+    The scenario may override the plant's truth per axis (A, B, static and Coulomb friction in
+    PWM units), so that a design can be tried against a plant it was not designed for.
+    """
     base = plant_params.RobotParams()
-    axes = {ax.name: replace(plant_params.for_reduced_model(ax.A, ax.B, base),
-                             encoder_cpr_motor=ax.counts_per_rev / 18.75)
-            for ax in spec.axes}
+    axes = {}
+    for ax in spec.axes:
+        o = scenario.plant.overrides_for(ax.name)
+        friction = {k: o[k] for k in ("static_duty", "coulomb_duty") if k in o}
+        try:
+            p = plant_params.for_reduced_model(o.get("A", ax.A), o.get("B", ax.B), base,
+                                               **friction)
+        except ValueError as exc:
+            raise config.ConfigError(f"plant.axes.{ax.name}", o or "(design A, B)",
+                                     f"no physical plant: {exc}", scenario.description) from None
+        axes[ax.name] = replace(p, encoder_cpr_motor=ax.counts_per_rev / p.gear_ratio)
     setup = scenario.plant
     robot = replace(base, inclination=math.radians(setup.inclination_deg),
                     heading=math.radians(setup.heading_deg), mass=base.mass + setup.payload_kg)
@@ -66,19 +78,35 @@ def applied_u(b: BridgeInput) -> float:
     return b.duty if b.in1 else -b.duty
 
 
+ENCODER_MODES = ("counter", "edges")
+
+
 def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
-        feedforward: bool | None = None) -> tuple[Trace, dict]:
-    """Run one scenario; returns the trace and the metrics."""
+        feedforward: bool | None = None, encoder: str = "counter") -> tuple[Trace, dict]:
+    """Run one scenario; returns the trace and the metrics.
+
+    ``encoder = "counter"`` presents the plant's 16-bit hardware counter to the firmware (timer
+    encoder mode); ``"edges"`` feeds every A/B transition to the firmware's ISR decoder, as the
+    pin-change interrupt of the AVR port does.
+    """
+    if encoder not in ENCODER_MODES:
+        raise ValueError(f"encoder must be one of {ENCODER_MODES}")
     ff = scenario.feedforward if feedforward is None else feedforward
     fw = HostFirmware(firmware_for(spec, ff, workdir))
     plant = make_plant(spec, scenario)
     names = [ax.name for ax in spec.axes]
     kc = {ax.name: ax.counts_per_rev / (2 * math.pi) for ax in spec.axes}
     ts = spec.ts_s
-    fw.start([plant.counter16(n) for n in names])
+    if encoder == "edges":
+        fw.start_edges([GRAY[plant.counts(n) % 4] for n in names])
+    else:
+        fw.start([plant.counter16(n) for n in names])
 
     def step() -> list[BridgeInput]:
-        outs = fw.tick([plant.counter16(n) for n in names])
+        if encoder == "edges":
+            outs = fw.tick_edges([plant.edges(n) for n in names])
+        else:
+            outs = fw.tick([plant.counter16(n) for n in names])
         drive = {n: bridge(o, fw.pwm_top, False) for n, o in zip(names, outs)}
         plant.step(drive)
         return [drive[n] for n in names]

@@ -55,6 +55,8 @@ class HostFirmware:
             "host_desired_q4": (i32, [u8]), "host_command_q14": (i16, [u8]),
             "host_num_axes": (u8, []), "host_pwm_top": (u16, []), "host_ts_us": (u32, []),
             "host_counts_per_rev": (i32, [u8]), "host_format_version": (u16, []),
+            "host_quad_init": (None, [u8, u8, u8]), "host_feed_ab": (None, [u8, u8, u8]),
+            "host_encoder_errors": (u16, [u8]),
         }
         for name, (res, args) in sig.items():
             fn = getattr(lib, name)
@@ -74,6 +76,27 @@ class HostFirmware:
         for i, c in enumerate(counters):
             self.lib.host_set_counter(i, c & 0xFFFF)
         self.lib.host_init()
+
+    def start_edges(self, levels: list[tuple[int, int]]) -> None:
+        """Like :meth:`start`, for ISR mode: the decoders begin at these A/B levels."""
+        self.lib.host_hal_reset()
+        for i, (a, b) in enumerate(levels):
+            self.lib.host_quad_init(i, a, b)
+        self.lib.host_init()
+
+    def tick_edges(self, edges: list[list[tuple[int, int]]]) -> list[Outputs]:
+        """Feed each axis' A/B edges of the last period to the ISR decoder, then tick."""
+        lib = self.lib
+        for i, seq in enumerate(edges):
+            for a, b in seq:
+                lib.host_feed_ab(i, a, b)
+        lib.host_tick()
+        return [Outputs(lib.host_compare(i), lib.host_in1(i), lib.host_in2(i),
+                        lib.host_enable(i)) for i in range(self.num_axes)]
+
+    def encoder_errors(self, axis: int) -> int:
+        """Invalid A/B transitions the ISR decoder has counted."""
+        return int(self.lib.host_encoder_errors(axis))
 
     def move(self, axis: int, target: int, duration: int, dwell: int) -> bool:
         """``climbgen_move``: target in counts, durations in ticks."""

@@ -34,8 +34,9 @@ import numpy as np
 from .params import AxisParams, RobotParams
 
 _TWO_PI = 2.0 * math.pi
-#: Quadrature levels (A, B) for count mod 4; forward motion runs 00, 01, 11, 10, 00, ...
-GRAY = ((0, 0), (0, 1), (1, 1), (1, 0))
+#: Quadrature levels (A, B) for count mod 4; forward motion runs 00, 10, 11, 01, 00, ...
+#: (A leads B, the convention of the firmware's decoder, encoder.h)
+GRAY = ((0, 0), (1, 0), (1, 1), (0, 1))
 #: Above this many Stribeck velocities the Stribeck term is below 4e-18 of (Gs - Gc): neglected.
 STRIBECK_CUT = 40.0
 

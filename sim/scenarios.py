@@ -20,6 +20,11 @@ Scenario file (TOML)::
     inclination_deg = 90          # wall inclination, 90 = vertical
     heading_deg = 0               # 0 = climbing straight up
     payload_kg = 0.5              # added to the robot mass
+    [plant.axes.left]             # optional: the plant's truth differs from the design
+    A = 170.0                     # rad/s^2 per PWM (reduced model of the physical plant)
+    B = 12.0                      # 1/s
+    static_duty = 0.08            # break-away friction, PWM fraction
+    coulomb_duty = 0.05           # sliding friction, PWM fraction
     [[moves]]                     # in order; 'axis' limits a move to one axis
     target_rad = 1.0472           # relative to the start position
     duration_s = 0.8
@@ -37,6 +42,8 @@ from typing import Any, Mapping
 from codegen.config import ConfigError
 
 STEP_RAD = math.pi / 3
+PLANT_AXIS_KEYS = {"A": (0.0, 1e5), "B": (0.0, 1e3), "static_duty": (0.0, 0.5),
+                   "coulomb_duty": (0.0, 0.5)}
 
 
 @dataclass(frozen=True)
@@ -57,6 +64,12 @@ class PlantSetup:
     inclination_deg: float = 90.0
     heading_deg: float = 0.0
     payload_kg: float = 0.0
+    #: per-axis overrides of the plant's truth: (axis, key, value) with key in PLANT_AXIS_KEYS
+    axis_overrides: tuple[tuple[str, str, float], ...] = ()
+
+    def overrides_for(self, axis: str) -> dict[str, float]:
+        """The plant overrides of one axis as a dict."""
+        return {k: v for a, k, v in self.axis_overrides if a == axis}
 
 
 @dataclass(frozen=True)
@@ -128,8 +141,22 @@ def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Sce
     pt = data.get("plant", {})
     if not isinstance(pt, Mapping):
         raise ConfigError("plant", pt, "must be a table", source)
-    _known(pt, ("disturbances", "inclination_deg", "heading_deg", "payload_kg"), "plant.",
-           source)
+    _known(pt, ("disturbances", "inclination_deg", "heading_deg", "payload_kg", "axes"),
+           "plant.", source)
+    overrides: list[tuple[str, str, float]] = []
+    axes_tbl = pt.get("axes", {})
+    if not isinstance(axes_tbl, Mapping):
+        raise ConfigError("plant.axes", axes_tbl, "must be a table of [plant.axes.<name>]",
+                          source)
+    for axis_name, tbl in axes_tbl.items():
+        prefix = f"plant.axes.{axis_name}."
+        if not isinstance(tbl, Mapping):
+            raise ConfigError(prefix[:-1], tbl, "must be a table", source)
+        _known(tbl, tuple(PLANT_AXIS_KEYS), prefix, source)
+        for key, value in tbl.items():
+            lo, hi = PLANT_AXIS_KEYS[key]
+            overrides.append((axis_name, key, _num(value, prefix + key, source, lo, hi,
+                                                   lo_open=key == "A")))
     dist = pt.get("disturbances", True)
     if not isinstance(dist, bool):
         raise ConfigError("plant.disturbances", dist, "must be true or false", source)
@@ -139,6 +166,7 @@ def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Sce
                              0.0, 90.0),
         heading_deg=_num(pt.get("heading_deg", 0.0), "plant.heading_deg", source, -360.0, 360.0),
         payload_kg=_num(pt.get("payload_kg", 0.0), "plant.payload_kg", source, 0.0, 20.0),
+        axis_overrides=tuple(overrides),
     )
     raw_moves = data.get("moves", [])
     if not isinstance(raw_moves, list) or not raw_moves:

@@ -128,3 +128,27 @@ def test_unknown_scenario_name(tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-m", "codegen.cli", "sim", "--scenario", "case9",
                         "--out", str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and "case9" in r.stderr and "built-in" in r.stderr
+
+
+def test_isr_edges_and_hardware_counter_give_the_same_run(work: Path) -> None:
+    spec = config.paper_robot()
+    sc = scenarios.BUILTIN["case1-bezier"]
+    a, _ = cosim.run(sc, spec, work, encoder="counter")
+    b, _ = cosim.run(sc, spec, work, encoder="edges")
+    for name in a.axes:
+        assert a.axes[name].counts == b.axes[name].counts
+        assert a.axes[name].u == b.axes[name].u
+
+
+def test_plant_overrides_are_applied(work: Path) -> None:
+    spec = config.paper_robot()
+    base = scenarios.BUILTIN["case2"]
+    heavy = scenarios.from_mapping(
+        {"duration_s": 1.5, "plant": {"axes": {"left": {"A": 120.0, "B": 9.0,
+                                                        "static_duty": 0.1}}},
+         "moves": [{"target_rad": math.pi / 3, "duration_s": 0.8}]}, "test", "mismatch")
+    _, m0 = cosim.run(base, spec, work)
+    _, m1 = cosim.run(heavy, spec, work)
+    assert m1["right"] == m0["right"]                   # untouched axis, identical run
+    assert m1["left"]["max_abs_u"] > m0["left"]["max_abs_u"]
+    assert m1["left"]["max_abs_error_rad"] <= 3 * COUNT  # robust to a 25 % weaker motor
