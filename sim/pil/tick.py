@@ -21,6 +21,7 @@ host's bytes exactly.
 
 from __future__ import annotations
 
+import json
 import random
 from pathlib import Path
 from typing import Any, Sequence
@@ -42,8 +43,6 @@ MODULES = (("enc_update", "encoder"), ("traj_step", "trajectory"), ("gpi_step", 
 def has_tick(tree: Path) -> bool:
     """The tree has a complete control tick (climbgen.c and every core source it needs)."""
     try:
-        import json
-
         core = json.loads((tree / "design.json").read_text())["firmware"]["core_sources"]
     except (OSError, KeyError, ValueError):
         return False
@@ -340,14 +339,18 @@ def cosim_tick_case(u: TickUut, work: Path, name: str, moves: list[tuple[int, in
                     n: int, c0: list[int]) -> Case:
     """Closed loop: the generated tick, built for the host (ctypes, sim/harness.py), drives the
     nonlinear plant (sim/plant.py); the counters it saw and the moves become the vector."""
-    from sim.harness import HostFirmware, build_host
+    from sim.harness import BuildError, HostFirmware, build_host
     from sim.plant import BridgeInput
 
     from .cases import plant_for
+    from .targets import PilError
 
     if u.tree is None:
         raise ValueError("the tick's co-simulation vector needs the generated tree")
-    lib = build_host(u.tree, work / "host-harness")
+    try:
+        lib = build_host(u.tree, work / "host-harness")
+    except (BuildError, OSError) as exc:
+        raise PilError(f"tick co-simulation: the host build failed: {exc}") from None
     fw = HostFirmware(lib)
     plant = plant_for(u.design, c0)
     top = int(u.design["pwm_top"])
