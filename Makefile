@@ -28,17 +28,16 @@ setup: $(STAMP)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall .
 
 run: setup
-	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
+	@if command -v avr-gcc >/dev/null && command -v arm-none-eabi-gcc >/dev/null \
+	    && command -v qemu-system-arm >/dev/null && [ -f /usr/include/simavr/sim_avr.h ]; then \
+	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force --measure; \
+	else echo "cross toolchains not installed: REPORT.md without sizes and cycle costs"; \
+	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force; fi
 	$(PY) -m sim.build_check $(OUT)/firmware $(OUT)/objects
 	$(MAKE) -s -C $(OUT)/firmware host BUILD=$(abspath $(OUT))/host
 	$(VENV)/bin/climbgen sim --scenario all --out $(OUT)/sim
 	$(VENV)/bin/climbgen sim --scenario case2 --no-feedforward --out $(OUT)/sim-no-feedforward
-	@if command -v avr-gcc >/dev/null && command -v arm-none-eabi-gcc >/dev/null \
-	    && command -v qemu-system-arm >/dev/null && [ -f /usr/include/simavr/sim_avr.h ]; then \
-	    $(PY) -m sim.bench_sizes --tree $(OUT)/firmware --write && \
-	    $(PY) -m sim.pil.cost --report $(OUT)/firmware --work $(OUT)/pil-cost; \
-	else echo "sizes and cycle costs skipped: cross toolchains not installed (see README)"; fi
-	@echo "firmware and REPORT.md (+ SIZES.md, COST.md): $(OUT)/firmware/"
+	@echo "firmware and REPORT.md (with measured sizes and cycles): $(OUT)/firmware/"
 	@echo "plots, traces and metrics: $(OUT)/sim/ and $(OUT)/sim-no-feedforward/"
 
 sim: setup

@@ -42,12 +42,50 @@ def load_spec(config_path: Path | None, pole: float | None, ts: float | None,
     return config.override(spec, pole=pole, ts=ts, discretization=discretization)
 
 
-def generate(spec: config.RobotSpec, out: Path, force: bool) -> dict[str, Any]:
-    """Design, render and write; returns the design data."""
+def _demote(markdown: str) -> str:
+    """Push every heading of a measured report one level down, below REPORT.md's sections."""
+    return "\n".join("##" + line if line.startswith("#") else line
+                     for line in markdown.splitlines()) + "\n"
+
+
+def measure(files: dict[str, str]) -> dict[str, str]:
+    """Build the rendered tree with the cross toolchains and measure it (sizes, cycles).
+
+    Returns markdown sections for REPORT.md: flash and RAM per module and per port
+    (sim.bench_sizes) and exact cycles / executed instructions per call (sim.pil.cost).
+    """
+    import tempfile
+
+    from sim import bench_sizes
+    from sim.pil import cost
+
+    from . import output
+
+    with tempfile.TemporaryDirectory(prefix="climbgen-measure-") as tmp:
+        tree = Path(tmp) / "firmware"
+        output.write_tree(tree, files)
+        try:
+            sizes = bench_sizes.markdown(bench_sizes.measure(tree))
+            cycles = cost.collect(tree, Path(tmp) / "work").markdown()
+        except Exception as exc:  # noqa: BLE001 - any tool failure is one clear line
+            raise OutputError(f"--measure: building or running the firmware failed "
+                              f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+                              "); it needs avr-gcc, arm-none-eabi-gcc, qemu-system-arm and "
+                              "libsimavr") from None
+    return {"sizes_markdown": _demote(sizes), "cost_markdown": _demote(cycles)}
+
+
+def generate(spec: config.RobotSpec, out: Path, force: bool,
+             measured: bool = False) -> dict[str, Any]:
+    """Design, render (and optionally measure) and write; returns the design data."""
     from . import output, pipeline, render
 
     data = pipeline.build(spec)
     files = render.render(data)
+    if measured:
+        output.check(out, files, force)
+        data["measured"] = measure(files)
+        files = render.render(data)
     output.write_tree(out, files, force=force)
     return data
 
@@ -78,10 +116,14 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), default=None,
               help="Output directory for the generated firmware (replaced atomically).")
 @click.option("--force", is_flag=True, help="Overwrite generated files that were edited by hand.")
+@click.option("--measure", is_flag=True,
+              help="Also build the firmware with the cross compilers and run it on simavr and "
+                   "QEMU; REPORT.md then shows flash/RAM per module and port and the cycles "
+                   "per tick with the CPU load (needs the toolchains; about 30 s).")
 @click.version_option(__version__, prog_name="climbgen")
 @click.pass_context
 def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
-        config_path: Path | None, out: Path | None, force: bool) -> None:
+        config_path: Path | None, out: Path | None, force: bool, measure: bool) -> None:
     """Generate integer C99 GPI position controllers for DC-motor wheels.
 
     climbgen --pole -50 --out firmware/ derives the gains symbolically (the paper's Table 2,
@@ -98,7 +140,7 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
             return
         raise ConfigError("--out", None, "required: the directory to write the firmware into")
     spec = load_spec(config_path, pole, ts, discretization)
-    data = generate(spec, out, force)
+    data = generate(spec, out, force, measured=measure)
     _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
 
 

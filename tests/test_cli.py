@@ -200,3 +200,19 @@ def test_help_documents_every_key() -> None:
     for key in [*config.TOP_KEYS, *config.AXIS_KEYS]:
         assert key in r.stdout, key
     assert "--pole" in r.stdout and "--discretization" in r.stdout
+
+
+def test_measure_puts_sizes_and_cycles_into_the_report(tmp_path: Path) -> None:
+    from conftest import need_tool
+    for tool in ("avr-gcc", "arm-none-eabi-gcc", "qemu-system-arm"):
+        need_tool(tool)
+    out = tmp_path / "fw"
+    r = climbgen("--pole", "-50", "--out", str(out), "--measure")
+    assert r.returncode == 0, r.stderr
+    report = (out / "REPORT.md").read_text()
+    assert "Measured on this machine" in report
+    assert "Per port (linked example image" in report and "Per call" in report
+    assert "gpi_step_left" in report and "CPU load at Ts" in report
+    # the measured report is still a generated file: regeneration replaces it without --force
+    assert climbgen("--pole", "-50", "--out", str(out)).returncode == 0
+    assert "Measured on this machine" not in (out / "REPORT.md").read_text()
