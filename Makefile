@@ -4,6 +4,9 @@
 #   make test    the whole test suite
 #   make golden  refresh the committed firmware/ from the generator
 #   make bench   measured numbers (timings, sizes, cycles) -> build/bench.json
+#   make pil     processor-in-the-loop: the generated C on host, Cortex-M3/M0+ (QEMU) and
+#                ATmega328P (simavr), back to back with the bit-exact model
+#   make cost    cycles/instructions/flash/RAM on those CPUs -> build/firmware/COST.md
 #   make fuzz    libFuzzer (clang, UBSan+ASan) on the control tick and the encoder, FUZZ_TIME s
 #                each (-max_total_time, default 60), after 3 x 10^7 sanitized random ticks
 #                -> build/fuzz (corpora kept between runs; crashes land there too)
@@ -14,7 +17,7 @@ STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 FUZZ_TIME ?= 60
 
-.PHONY: all setup run sim test golden bench fuzz clean
+.PHONY: all setup run sim test golden bench pil cost fuzz clean
 
 all: run
 
@@ -29,11 +32,16 @@ setup: $(STAMP)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall .
 
 run: setup
-	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
+	@if command -v avr-gcc >/dev/null && command -v arm-none-eabi-gcc >/dev/null \
+	    && command -v qemu-system-arm >/dev/null && [ -f /usr/include/simavr/sim_avr.h ]; then \
+	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force --measure; \
+	else echo "cross toolchains not installed: REPORT.md without sizes and cycle costs"; \
+	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force; fi
 	$(PY) -m sim.build_check $(OUT)/firmware $(OUT)/objects
 	$(MAKE) -s -C $(OUT)/firmware host BUILD=$(abspath $(OUT))/host
 	$(VENV)/bin/climbgen sim --scenario all --out $(OUT)/sim
 	$(VENV)/bin/climbgen sim --scenario case2 --no-feedforward --out $(OUT)/sim-no-feedforward
+	@echo "firmware and REPORT.md (with measured sizes and cycles): $(OUT)/firmware/"
 	@echo "plots, traces and metrics: $(OUT)/sim/ and $(OUT)/sim-no-feedforward/"
 
 sim: setup
@@ -47,6 +55,14 @@ golden: setup
 
 bench: setup
 	$(PY) -m sim.bench --out $(OUT)/bench.json
+
+pil: setup
+	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
+	$(PY) -m sim.pil --tree $(OUT)/firmware --work $(OUT)/pil
+
+cost: setup
+	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
+	$(PY) -m sim.pil.cost --report $(OUT)/firmware --work $(OUT)/pil-cost
 
 fuzz: setup
 	$(PY) tests/fuzz/fzbuild.py --out $(OUT)/fuzz --time $(FUZZ_TIME)

@@ -70,10 +70,19 @@ def bench_sizes() -> Result:
     return {"flash_bytes": flash, "ram_bytes": ram}
 
 
+def bench_pil_cost() -> Result:
+    """Cycles (ATmega328P), instructions (Cortex-M3/M0+), flash and RAM of the generated code."""
+    from sim.pil import cost
+
+    return dict(cost.bench())
+
+
 BENCHES: list[tuple[str, Bench, str]] = [
     ("generate", bench_generate, "climbgen --pole -50 cold wall time (target < 2 s)"),
     ("cosim", bench_cosim, "the four built-in scenarios, closed loop (target < 5 s)"),
     ("sizes", bench_sizes, "whole two-axis firmware image per port"),
+    ("pil_cost", bench_pil_cost, "cost on the target CPUs (sim/pil/cost.py; goals printed, "
+     "not asserted)"),
 ]
 
 

@@ -2,7 +2,7 @@
 gcc -fanalyzer (host gcc, arm-none-eabi-gcc), on a freshly generated tree.
 
 Every finding must be a listed deviation (codegen/deviations.py, rendered into REPORT.md
-section 10), and every listed (rule, file) must still occur: the list is exactly the tools'
+section 11), and every listed (rule, file) must still occur: the list is exactly the tools'
 output, no more, no less.  Under CI=true a missing tool fails the tests.
 """
 
@@ -103,7 +103,7 @@ def test_deviation_list_is_well_formed(tree: tuple[Path, dict[str, Any]]) -> Non
         for f in d.files:
             assert (path / f).is_file(), f
     report = (path / "REPORT.md").read_text()
-    section = report[report.index("## 10. Static analysis deviations"):]
+    section = report[report.index("## 11. Static analysis deviations"):]
     for d in deviations.DEVIATIONS:
         assert f"| {d.short} | {d.category} |" in section, d.short
     assert data["static_analysis"] == deviations.report_data()

@@ -1,0 +1,297 @@
+"""Cost of the generated code on the target CPUs: cycles, instructions, flash, RAM, stack.
+
+* ATmega328P: **exact cycles** per call.  The driver writes a probe id to GPIOR0 before and
+  after each call (``PIL_MARK``); the libsimavr runner stamps ``avr->cycle`` at each write and
+  profiles every executed address while a probe is open, so the cost splits exactly by function,
+  source line and instruction class, and the deepest stack of the call is measured too.
+* Cortex-M3 / M0+: **exact executed instructions** per call, from QEMU's one-instruction-per-
+  block execution trace (``-singlestep -d exec,nochain``): the instructions between two entries
+  of the never-inlined ``pil_port_mark``.  QEMU has no cycle model; the CPU load below assumes
+  one cycle per instruction (a lower bound) at :data:`CLOCK_HZ`.
+* Flash / RAM per generated module from ``size -A`` of its object (AVR: ``.rodata`` is RAM
+  too), stack frames from ``-fstack-usage``, caller-owned state from the program itself.
+
+The empty probe 0 (two marks back to back) is measured in the same run and subtracted, so a
+figure is the call as the caller sees it: argument set-up, call, body, return.  Every cost run
+also checks the result hash against the model, so the measured code computed the right numbers.
+
+``python -m sim.pil.cost --report DIR`` measures the generated tree DIR and writes ``DIR/COST.md``
+beside REPORT.md; :func:`bench` is the ``make bench`` hook (keys into build/bench.json).
+Nothing here asserts a goal: :data:`GOALS` are printed with the margin or the miss and its causes.
+"""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+from . import targets, vectors
+from .cost_report import (CLOCK_HZ, CLOCK_NOTE, COST_TARGETS, GOALS, CostReport, ModuleSize,
+                          ProbeCost)
+from .profile import split, symbols, tool
+from .run import load_design, reference
+from .targets import PilError, Program, Target
+from .uut import Uut, units
+
+__all__ = ["CLOCK_HZ", "CLOCK_NOTE", "COST_TARGETS", "GOALS", "CostReport", "ModuleSize",
+           "ProbeCost", "bench", "collect", "measure", "module_sizes", "write_report"]
+
+
+def _check_hash(cases: Sequence[vectors.Case], records: Sequence[vectors.Record], text: str,
+                t: Target, u: Uut) -> None:
+    exp = vectors.assemble(records, cases)
+    want = f"H {exp.hash:08x}"
+    if want not in text.splitlines():
+        raise PilError(f"{t.name}: cost run of {u.name} computed different numbers "
+                       f"(printed {text.strip()!r}, expected {want!r})")
+
+
+def _pairs(ids: list[int], stamps: list[int], nprobes: int, t: str) -> dict[int, list[int]]:
+    if len(ids) % 2 or any(ids[i] != 2 * (i // 2 % nprobes) + 1 + (i % 2)
+                           for i in range(len(ids))):
+        raise PilError(f"{t}: unexpected mark sequence {ids[:12]}...")
+    per: dict[int, list[int]] = defaultdict(list)
+    for i in range(0, len(ids), 2):
+        per[(ids[i] - 1) // 2].append(stamps[i + 1] - stamps[i])
+    return per
+
+
+@dataclass
+class CostVector:
+    """The cost vector of a unit and its reference (computed once, used on every target)."""
+
+    cases: list[vectors.Case]
+    records: list[vectors.Record]
+
+
+def cost_vector(u: Uut, tree: Path, work: Path) -> CostVector:
+    """The unit's cost vector and the reference its result hash must match."""
+    cases = u.cost_cases(work / "cost" / u.name / "cosim")
+    return CostVector(cases, reference(u, cases, tree, work / "cost-reference"))
+
+
+def measure(u: Uut, t: Target, tree: Path, work: Path,
+            vec: CostVector | None = None) -> tuple[list[ProbeCost], Program, int]:
+    """Per-call cost of every probe of ``u`` on ``t``; also the program and the state bytes."""
+    vec = vec or cost_vector(u, tree, work)
+    cases = vec.cases
+    nin = len(u.inputs)
+    data = vectors.encode(cases, nin)
+    wdir = work / "cost" / u.name / t.name
+    prog = targets.build(t, u.sources(tree), tree, u.driver(),
+                         vectors.c_source(data, f"{u.name} cost vector"), wdir, quiet=True)
+    nprobes = len(u.probes) + 1
+    generated = {s.stem for s in u.sources(tree)}
+    profile: dict[int, dict[int, int]] = defaultdict(lambda: defaultdict(int))
+    worst: dict[int, dict[int, int]] = defaultdict(dict)     # each probe's most expensive call
+    stacks: dict[int, int] = {}
+    if t.runner == "simavr":
+        res = targets.run(prog, wdir, marks=True, profile=wdir / "profile.txt")
+        ids = [m[0] for m in res.marks]
+        stamps = [m[1] for m in res.marks]
+        for line in (wdir / "profile.txt").read_text().splitlines():
+            parts = line.split()
+            if parts[0] == "stack":
+                stacks[int(parts[1])] = int(parts[2])
+            elif parts[0] == "worst":
+                worst[int(parts[1])][int(parts[2])] = int(parts[3])
+            else:
+                profile[int(parts[0])][int(parts[1])] += int(parts[2])
+        measure_name = "cycles"
+    else:
+        trace = wdir / "trace.log"
+        res = targets.run(prog, wdir, trace=trace)
+        addrs, names, _ = symbols(t, prog.elf)
+        mark = addrs[names.index("pil_port_mark")]
+        ids, stamps = [], []
+        open_probe = -1
+        call: dict[int, int] = defaultdict(int)
+        with trace.open("rb") as fh:
+            for i, line in enumerate(fh):
+                parts = line.split(b"/")
+                if len(parts) < 2:
+                    continue
+                pc = int(parts[1], 16)
+                if pc == mark:
+                    if open_probe >= 0 and sum(call.values()) > sum(worst[open_probe].values()):
+                        worst[open_probe] = dict(call)
+                    call.clear()
+                    k = len(ids)
+                    mid = 2 * (k // 2 % nprobes) + 1 + (k % 2)
+                    ids.append(mid)
+                    stamps.append(i)
+                    open_probe = (mid - 1) // 2 if mid % 2 else -1
+                if open_probe >= 0:
+                    profile[open_probe][pc] += 1
+                    call[pc] += 1
+        trace.unlink()
+        measure_name = "instructions"
+    if res.status != 0:
+        raise PilError(f"{t.name}: cost run exited with {res.status}: {res.stderr[-300:]}")
+    _check_hash(cases, vec.records, res.text, t, u)
+    per = _pairs(ids, stamps, nprobes, t.name)
+    calib = per[0]
+    if len(set(calib)) != 1:
+        raise PilError(f"{t.name}: mark overhead not constant: {sorted(set(calib))}")
+    over = calib[0]
+    out = []
+    for k, probe in enumerate(u.probes, start=1):
+        vals = [v - over for v in per[k]]
+        pf, pcl, pl, _ = split(profile[k], len(vals), prog, t, over, generated)
+        wf, wcl, wl, _ = split(worst[k], 1, prog, t, over, generated)
+        out.append(ProbeCost(u.name, probe, t.name, measure_name, vals, pf, pcl, pl,
+                             stacks.get(k), wcl, wl, wf))
+    state = 0
+    for line in res.text.splitlines():
+        if line.startswith("Z "):
+            state = int(line[2:], 16)
+    return out, prog, state
+
+
+def module_sizes(t: Target, prog: Program, modules: Iterable[str]) -> list[ModuleSize]:
+    """Flash / static RAM / largest frame of each generated module's object."""
+    out = []
+    for mod in modules:
+        obj = prog.objects[mod]
+        text = subprocess.run([tool(t, "size"), "-A", str(obj)], capture_output=True,
+                              text=True, check=True).stdout
+        flash = ram = 0
+        for line in text.splitlines():
+            parts = line.split()
+            if len(parts) < 2 or not parts[1].isdigit():
+                continue
+            name, size = parts[0], int(parts[1])
+            if name.startswith((".text", ".rodata")):
+                flash += size
+                if name.startswith(".rodata") and t.name == "avr":
+                    ram += size
+            elif name.startswith(".data"):
+                flash += size
+                ram += size
+            elif name.startswith(".bss") or name == "COMMON":
+                ram += size
+        su = obj.with_suffix(".su")
+        frames = [int(ln.split("\t")[1]) for ln in su.read_text().splitlines()] if su.is_file() else []
+        out.append(ModuleSize(t.name, mod, flash, ram, max(frames, default=0)))
+    return out
+
+
+def _version(cmd: str) -> str:
+    try:
+        r = subprocess.run([cmd, "--version"], capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return "not installed"
+    return (r.stdout or r.stderr).splitlines()[0].strip() if (r.stdout or r.stderr) else "?"
+
+
+def collect(tree: Path, work: Path, target_names: Sequence[str] = COST_TARGETS,
+            unit_names: Sequence[str] | None = None) -> CostReport:
+    """Measure every unit of ``tree`` on every available cost target."""
+    design = load_design(tree)
+    found = [u for u in units(design, tree) if not unit_names or u.name in unit_names]
+    probes: list[ProbeCost] = []
+    sizes: list[ModuleSize] = []
+    state: dict[tuple[str, str], int] = {}
+    helpers: dict[str, list[tuple[str, int]]] = {}
+    skipped: dict[str, str] = {}
+    tools: dict[str, str] = {}
+    vecs: dict[str, CostVector] = {}
+    for name in target_names:
+        t = targets.TARGETS[name]
+        missing = t.missing()
+        if missing:
+            skipped[name] = "missing " + ", ".join(missing)
+            continue
+        tools[name] = _version(t.cc[0])
+        seen_modules: set[str] = set()
+        used: set[str] = set()
+        symsize: dict[str, int] = {}
+        for u in found:
+            if u.name not in vecs:
+                vecs[u.name] = cost_vector(u, tree, work)
+            got, prog, sb = measure(u, t, tree, work, vecs[u.name])
+            probes += got
+            state[(u.name, name)] = sb
+            mods = [s.stem for s in u.sources(tree) if s.stem not in seen_modules]
+            seen_modules.update(mods)
+            sizes += module_sizes(t, prog, mods)
+            for pc in got:
+                used.update(f for f, _ in pc.by_function if f.startswith("__"))
+            symsize.update(symbols(t, prog.elf)[2])
+        helpers[name] = [(h, symsize.get(h, 0)) for h in sorted(used)]
+    if "avr" in tools:
+        tools["simavr"] = ("libsimavr " + _pkg_version("libsimavr2")).strip()
+    if "m3" in tools or "m0plus" in tools:
+        tools["qemu"] = _version("qemu-system-arm")
+    notes = []
+    traj = tree / "trajectory.c"
+    if any(u.name == "tick" for u in found) and traj.is_file() and "STAND-IN" in traj.read_text():
+        notes.append("trajectory.c in this tree is a TEST STAND-IN (tests/fwbuild.py, int64 "
+                     "arithmetic), not the generated module: the tick and trajectory figures "
+                     "show the PIL works, not what the real tick costs.")
+    return CostReport(design, probes, sizes, state, helpers, tools, skipped, notes)
+
+
+def _pkg_version(pkg: str) -> str:
+    try:
+        r = subprocess.run(["dpkg-query", "-W", "-f=${Version}", pkg], capture_output=True,
+                           text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return ""
+    return r.stdout.strip() if r.returncode == 0 else ""
+
+
+# ---------------------------------------------------------------------------- entry points
+def write_report(tree: Path, work: Path) -> Path:
+    """Measure ``tree`` and write ``tree/COST.md`` (with a climbgen banner: regenerating the
+    tree removes it, since the figures describe the code that was measured)."""
+    from codegen.render import with_banner
+
+    rep = collect(tree, work)
+    path = tree / "COST.md"
+    path.write_text(with_banner("COST.md", "md", rep.markdown(), rep.design))
+    print(rep.table())
+    return path
+
+
+def bench() -> dict[str, float]:
+    """``make bench`` hook: cost of the paper robot's generated code (--pole -50)."""
+    from codegen import config, output, pipeline, render
+
+    with tempfile.TemporaryDirectory(prefix="pil-cost-") as tmp:
+        tree = Path(tmp) / "fw"
+        output.write_tree(tree, render.render(pipeline.build(config.paper_robot())))
+        rep = collect(tree, Path(tmp) / "work")
+    print(rep.table())
+    return rep.keys()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m sim.pil.cost", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    g = parser.add_mutually_exclusive_group(required=True)
+    g.add_argument("--report", type=Path, metavar="DIR",
+                   help="measure the generated tree DIR and write DIR/COST.md")
+    g.add_argument("--tree", type=Path, metavar="DIR", help="measure DIR and print the table")
+    parser.add_argument("--work", type=Path, default=None, help="build directory (default: temp)")
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="pil-cost-") as tmp:
+        work = args.work or Path(tmp)
+        try:
+            if args.report:
+                print(f"wrote {write_report(args.report, work)}")
+            else:
+                print(collect(args.tree, work).table())
+        except PilError as exc:
+            print(f"sim.pil.cost: {exc}", file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
