@@ -175,15 +175,27 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
     names = [n for s in scenarios for n in (scen.BUILTIN if s == "all" else [s])]
     loaded = [scen.load(n) for n in names]
+    seen: dict[str, str] = {}
     for sc in loaded:
+        if sc.name in seen:
+            raise ConfigError("--scenario", sc.name, "given twice (a scenario's name names "
+                              "its output files)")
+        seen[sc.name] = sc.description
+        robot_axes = ", ".join(a.name for a in spec.axes)
         axes = {m.axis for m in sc.moves} - {None}
         unknown = axes - {a.name for a in spec.axes}
         if unknown:
             raise ConfigError("moves.axis", sorted(unknown)[0],
-                              f"not an axis of the robot ({', '.join(a.name for a in spec.axes)})",
-                              sc.description)
+                              f"not an axis of the robot ({robot_axes})", sc.description)
+        unknown = {a for a, _, _ in sc.plant.axis_overrides} - {a.name for a in spec.axes}
+        if unknown:
+            raise ConfigError(f"plant.axes.{sorted(unknown)[0]}", sorted(unknown)[0],
+                              f"not an axis of the robot ({robot_axes})", sc.description)
+        scen.check_limits(sc, spec)
+        cosim.make_plant(spec, sc)         # a plant override without a physical plant fails here
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out}: exists and is not a directory")
+    report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
     work = out / "work"
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     for sc in loaded:

@@ -240,7 +240,9 @@ def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSp
     min_duty = _number(data.get("min_duty", 0.0), "min_duty", source)
     _check_range(min_duty, "min_duty", 0.0, 0.5, False, source, data.get("min_duty"))
     feedforward = _boolean(data.get("feedforward", True), "feedforward", source)
-    order = _choice(data.get("trajectory_order", 10), "trajectory_order", (10, 5), source)
+    # an integer (10.0 would reach the firmware as a floating-point literal)
+    order = _choice(_integer(data.get("trajectory_order", 10), "trajectory_order", source),
+                    "trajectory_order", (10, 5), source)
     queue = _integer(data.get("queue_length", 8), "queue_length", source)
     _check_range(queue, "queue_length", 1, 64, False, source, data.get("queue_length"))
     axes_raw = data.get("axes")

@@ -126,6 +126,11 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
                 target = origin[i] + int(round(m.target_rad * kc[names[i]]))
                 if not fw.move(i, target, max(1, int(round(m.duration_s / ts))),
                                int(round(m.dwell_s / ts))):
+                    if fw.lib.host_idle(i):      # nothing queued: rejected, not "queue full"
+                        raise config.ConfigError(
+                            "moves.target_rad", m.target_rad,
+                            f"the firmware rejects this move of axis {names[i]} (at most "
+                            "1048576 counts from the previous target)", scenario.description)
                     break
                 pending[i].pop(0)
         drive = step()

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from codegen.output import OutputError
+
 from .plots import plot
 from .scenarios import Scenario
 from .trace import Trace
@@ -13,13 +15,32 @@ METRIC_KEYS = ("max_abs_error_rad", "rms_error_rad", "final_error_rad", "max_abs
                "saturated_fraction", "overshoot_rad", "min_position_rad")
 
 
+def read_metrics(path: Path) -> dict | None:
+    """An existing metrics.json (None if there is none); OutputError if it is not ours.
+
+    ``climbgen sim`` adds its scenarios to the metrics.json of --out; a file of that name that is
+    not JSON with a "scenarios" table belongs to someone else and is never overwritten.
+    """
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise OutputError(f"--out {path.parent}: {path.name} exists and is not a climbgen "
+                          f"metrics file ({type(exc).__name__}); move it away or choose another "
+                          "--out") from None
+    if not isinstance(data, dict) or not isinstance(data.get("scenarios"), dict):
+        raise OutputError(f"--out {path.parent}: {path.name} exists and is not a climbgen "
+                          "metrics file (no \"scenarios\" table); move it away or choose "
+                          "another --out")
+    return data
+
+
 def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict) -> list[Path]:
     """Write metrics.json, <name>.png and <name>.csv into ``out``; return the paths."""
     out.mkdir(parents=True, exist_ok=True)
     m_path = out / "metrics.json"
-    existing = json.loads(m_path.read_text()) if m_path.exists() else {}
-    if not isinstance(existing, dict) or "scenarios" not in existing:
-        existing = {"scenarios": {}}
+    existing = read_metrics(m_path) or {"scenarios": {}}
     existing["scenarios"][scenario.name] = {**meta, "axes": metrics}
     if len(existing["scenarios"]) == 1:
         existing.update({**meta, "axes": metrics, "scenario": scenario.name})

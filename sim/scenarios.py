@@ -34,14 +34,19 @@ Scenario file (TOML)::
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from codegen.config import ConfigError
+from codegen.config import ConfigError, RobotSpec
+from codegen.trajectory_data import MAX_DELTA_COUNTS, max_ticks
 
 STEP_RAD = math.pi / 3
+#: A scenario's name names its output files (<name>.png, <name>.csv in --out): a plain file
+#: name, no directory part, not hidden.
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$")
 PLANT_AXIS_KEYS = {"A": (0.0, 1e5), "B": (0.0, 1e3), "static_duty": (0.0, 0.5),
                    "coulomb_duty": (0.0, 0.5)}
 
@@ -132,6 +137,10 @@ def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Sce
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name:
         raise ConfigError("name", name, "must be a non-empty string", source)
+    if not NAME_RE.match(name):
+        raise ConfigError("name", name, "must be a plain file name (it names <name>.png and "
+                          "<name>.csv in --out): letters, digits and _ . + -, not starting with "
+                          "a dot or a dash, at most 64 characters", source)
     if "duration_s" not in data:
         raise ConfigError("duration_s", None, "required key is missing", source)
     duration = _num(data["duration_s"], "duration_s", source, 0.0, 3600.0, lo_open=True)
@@ -191,6 +200,36 @@ def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Sce
             axis=axis))
     return Scenario(name=name, description=str(data.get("description", source)),
                     duration_s=duration, moves=tuple(moves), feedforward=ff, plant=plant)
+
+
+def check_limits(scenario: Scenario, spec: RobotSpec) -> None:
+    """Raise ConfigError for a move the firmware's trajectory would reject (traj_push).
+
+    Targets are rounded to counts and durations to ticks as the co-simulation does; a move may
+    change the target by at most MAX_DELTA_COUNTS counts and last at most max_ticks(ts) ticks.
+    Without this check the co-simulation would offer the move again every tick and never run it.
+    """
+    ts = spec.ts_s
+    n_max = max_ticks(ts)
+    for ax in spec.axes:
+        kc = ax.counts_per_rev / (2 * math.pi)
+        prev = 0
+        for j, m in enumerate(scenario.moves):
+            if m.axis not in (None, ax.name):
+                continue
+            ticks = max(1, int(round(m.duration_s / ts)))
+            if ticks > n_max:
+                raise ConfigError(f"moves[{j}].duration_s", m.duration_s,
+                                  f"{ticks} ticks at ts = {ts:g} s: a move lasts at most "
+                                  f"{n_max} ticks ({n_max * ts:g} s)", scenario.description)
+            target = int(round(m.target_rad * kc))
+            if abs(target - prev) > MAX_DELTA_COUNTS:
+                raise ConfigError(f"moves[{j}].target_rad", m.target_rad,
+                                  f"axis {ax.name} moves {target - prev} counts from the "
+                                  f"previous target; a move covers at most {MAX_DELTA_COUNTS} "
+                                  f"counts ({MAX_DELTA_COUNTS / kc:.6g} rad)",
+                                  scenario.description)
+            prev = target
 
 
 def load(name_or_path: str) -> Scenario:
