@@ -60,5 +60,11 @@ cost: setup
 	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
 	$(PY) -m sim.pil.cost --report $(OUT)/firmware --work $(OUT)/pil-cost
 
+# The cross toolchains and analysers (Debian; root).  --no-install-recommends keeps it ~1 GB.
+toolchains:
+	apt-get update -qq
+	apt-get install -y -qq --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi \
+	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev
+
 clean:
 	rm -rf $(OUT) .pytest_cache
