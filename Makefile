@@ -13,7 +13,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 
-.PHONY: all setup run sim test golden bench pil cost clean
+.PHONY: all setup run sim test golden bench pil cost toolchains clean
 
 all: run
 
