@@ -12,6 +12,7 @@ import math
 import re
 import tomllib
 from dataclasses import dataclass, field, replace
+from fractions import Fraction
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -40,6 +41,41 @@ class ConfigError(ValueError):
 
 
 @dataclass(frozen=True)
+class FaultSpec:
+    """Fault-detection thresholds of one axis (see docs/faults.md); times in s, 0 = detector off.
+
+    Attributes:
+        stall_duty: |command| at or above this PWM fraction counts as saturated (stall).
+        stall_counts: the wheel "does not move" while it stays within this many counts of where
+            the saturation began.
+        stall_time_s: saturated and not moving for this long trips STALL.
+        runaway_duty: |command| at or above this PWM fraction counts as a large command.
+        runaway_counts: moving this many counts against a large command ...
+        runaway_time_s: ... for at least this long since the wheel last moved the commanded
+            way trips RUNAWAY (lost or miswired encoder, wrong motor polarity).
+        jump_counts: |position step| per tick above this many counts trips ENCODER_JUMP;
+            None = the controller's speed clamp (max_speed_rad_s per tick, rounded up); 0 = off.
+        encoder_errors: ISR mode: this many invalid quadrature transitions in the leaky bucket
+            trip ENCODER_ERRORS (0 = off).
+        encoder_leak_s: the bucket forgets one error per this many seconds.
+        tracking_rad: |theta* - position| above this angle (rad) ...
+        tracking_time_s: ... for this long trips TRACKING.
+    """
+
+    stall_duty: float = 0.95
+    stall_counts: int = 3
+    stall_time_s: float = 0.2
+    runaway_duty: float = 0.5
+    runaway_counts: int = 20
+    runaway_time_s: float = 0.2
+    jump_counts: int | None = None
+    encoder_errors: int = 8
+    encoder_leak_s: float = 0.1
+    tracking_rad: float = 0.3
+    tracking_time_s: float = 0.5
+
+
+@dataclass(frozen=True)
 class AxisSpec:
     """One wheel axis of the reduced model G(s) = A / (s (s + B)).
 
@@ -51,6 +87,7 @@ class AxisSpec:
         pole: the quadruple closed-loop pole p, rad/s (negative).
         max_speed_rad_s: largest wheel speed the controller accepts from the encoder, rad/s;
             faster readings are clamped (they can only come from a fault).  Default 2 A/B.
+        faults: fault-detection thresholds (top-level ``fault_*`` keys, per-axis overrides).
     """
 
     name: str
@@ -61,6 +98,7 @@ class AxisSpec:
     max_speed_rad_s: float
     invert_encoder: bool = False
     invert_motor: bool = False
+    faults: FaultSpec = field(default_factory=FaultSpec)
 
 
 @dataclass(frozen=True)
@@ -87,6 +125,25 @@ class RobotSpec:
         raise KeyError(name)
 
 
+#: Fault-detection keys (docs/faults.md), allowed at the top level (every axis) and per axis
+#: (overrides): key -> (unit, default, range).  Times become ticks of ts (rounded, ties up).
+FAULT_KEYS: dict[str, tuple[str, str, str]] = {
+    "fault_stall_duty": ("PWM fraction", "0.95", "0 < x <= 1: |command| >= x is saturated"),
+    "fault_stall_counts": ("counts", "3", "0 <= x <= 10000: 'not moving' = within x counts"),
+    "fault_stall_time_s": ("s", "0.2", "0 (off) or 1 tick ... 65535 ticks (65.5 s at 1 ms)"),
+    "fault_runaway_duty": ("PWM fraction", "0.5", "0 < x <= 1: |command| >= x is large"),
+    "fault_runaway_counts": ("counts", "20", "0 <= x <= 10000: wrong-way travel that trips"),
+    "fault_runaway_time_s": ("s", "0.2", "0 (off) or 1 ... 65535 ticks; above braking time"),
+    "fault_jump_counts": ("counts per tick", "max_speed_rad_s per tick, rounded up",
+                          "0 (off) or 1 <= x <= 32767"),
+    "fault_encoder_errors": ("invalid transitions", "8", "0 (off) <= x <= 65535 (ISR mode)"),
+    "fault_encoder_leak_s": ("s per error", "0.1", "1 ... 65535 ticks"),
+    "fault_tracking_rad": ("rad", "0.3", "0 < x <= 100 (|theta* - position|)"),
+    "fault_tracking_time_s": ("s", "0.5", "0 (off) or 1 ... 65535 ticks"),
+}
+#: Longest fault timer, ticks (the C keeps them in uint16_t).
+FAULT_MAX_TICKS = 65535
+
 #: The documented keys: (key, unit, default, range) for the README and ``--help``.
 TOP_KEYS: dict[str, tuple[str, str, str]] = {
     "ts": ("s", "0.001", "0 < ts <= 0.1"),
@@ -99,6 +156,7 @@ TOP_KEYS: dict[str, tuple[str, str, str]] = {
     "feedforward": ("bool", "true", "flatness feedforward theta* + 2a theta*' + a^2 theta*''"),
     "trajectory_order": ("-", "10", "10 | 5 (Bezier polynomial order)"),
     "queue_length": ("moves", "8", "1 <= queue_length <= 64 (motion queue per axis)"),
+    **FAULT_KEYS,
 }
 AXIS_KEYS: dict[str, tuple[str, str, str]] = {
     "A": ("rad/s^2 per PWM", "required", "0 < A <= 1e5"),
@@ -108,6 +166,7 @@ AXIS_KEYS: dict[str, tuple[str, str, str]] = {
     "max_speed_rad_s": ("rad/s", "2*A/B (or 100 if B = 0)", "> 0, at most 1000 counts per tick"),
     "invert_encoder": ("bool", "false", "count the encoder backwards"),
     "invert_motor": ("bool", "false", "swap IN1/IN2 (motor wired backwards)"),
+    **{k: (unit, "top-level " + k, rng) for k, (unit, _d, rng) in FAULT_KEYS.items()},
 }
 
 PAPER_AXES: tuple[tuple[str, float, float], ...] = (("left", 159.0, 11.0), ("right", 260.0, 13.0))
@@ -169,8 +228,97 @@ def check_pole(raw: Any, ts: float, field_name: str = "pole", source: str = "") 
     return p
 
 
+def fault_ticks(seconds: float, ts: float) -> int:
+    """A fault time in ticks of ts: round(seconds / ts), ties up, exact in decimal."""
+    q = Fraction(repr(float(seconds))) / Fraction(repr(float(ts)))
+    return math.floor(q + Fraction(1, 2))
+
+
+def _fault_time(raw: Any, field_name: str, ts: float, source: str, allow_off: bool) -> float:
+    value = _number(raw, field_name, source)
+    if value < 0:
+        raise ConfigError(field_name, raw, "must be >= 0" + (" (0 = off)" if allow_off else ""),
+                          source)
+    check_fault_time(value, field_name, ts, source, allow_off, raw)
+    return value
+
+
+def check_fault_time(value: float, field_name: str, ts: float, source: str, allow_off: bool,
+                     raw: Any = None) -> None:
+    """A fault time must be 0 (off, where allowed) or 1 ... FAULT_MAX_TICKS ticks of ts."""
+    raw = value if raw is None else raw
+    if value == 0 and allow_off:
+        return
+    ticks = fault_ticks(value, ts)
+    if ticks < 1:
+        raise ConfigError(field_name, raw, f"shorter than one tick (ts = {ts:g} s)"
+                          + ("; 0 turns the detector off" if allow_off else ""), source)
+    if ticks > FAULT_MAX_TICKS:
+        raise ConfigError(field_name, raw, f"must be <= {FAULT_MAX_TICKS} ticks "
+                          f"({FAULT_MAX_TICKS * ts:g} s at ts = {ts:g} s)", source)
+
+
+def _fraction(raw: Any, field_name: str, source: str) -> float:
+    value = _number(raw, field_name, source)
+    _check_range(value, field_name, 0.0, 1.0, True, source, raw)
+    return value
+
+
+def _count(raw: Any, field_name: str, source: str, lo: int, hi: int) -> int:
+    value = _integer(raw, field_name, source)
+    _check_range(value, field_name, lo, hi, False, source, raw)
+    return value
+
+
+def parse_faults(table: Mapping[str, Any], base: FaultSpec, ts: float, prefix: str,
+                 source: str) -> FaultSpec:
+    """The ``fault_*`` keys of ``table`` on top of ``base`` (validated; times checked vs ts)."""
+    def key(k: str) -> str:
+        return f"{prefix}{k}"
+
+    vals: dict[str, Any] = {}
+    if "fault_stall_duty" in table:
+        vals["stall_duty"] = _fraction(table["fault_stall_duty"], key("fault_stall_duty"), source)
+    if "fault_runaway_duty" in table:
+        vals["runaway_duty"] = _fraction(table["fault_runaway_duty"], key("fault_runaway_duty"),
+                                         source)
+    for k, attr in (("fault_stall_counts", "stall_counts"),
+                    ("fault_runaway_counts", "runaway_counts")):
+        if k in table:
+            vals[attr] = _count(table[k], key(k), source, 0, 10000)
+    if "fault_jump_counts" in table:
+        vals["jump_counts"] = _count(table["fault_jump_counts"], key("fault_jump_counts"),
+                                     source, 0, 32767)
+    if "fault_encoder_errors" in table:
+        vals["encoder_errors"] = _count(table["fault_encoder_errors"],
+                                        key("fault_encoder_errors"), source, 0, 65535)
+    for k, attr, off in (("fault_stall_time_s", "stall_time_s", True),
+                         ("fault_runaway_time_s", "runaway_time_s", True),
+                         ("fault_tracking_time_s", "tracking_time_s", True),
+                         ("fault_encoder_leak_s", "encoder_leak_s", False)):
+        if k in table:
+            vals[attr] = _fault_time(table[k], key(k), ts, source, off)
+    if "fault_tracking_rad" in table:
+        v = _number(table["fault_tracking_rad"], key("fault_tracking_rad"), source)
+        _check_range(v, key("fault_tracking_rad"), 0.0, 100.0, True, source,
+                     table["fault_tracking_rad"])
+        vals["tracking_rad"] = v
+    spec = replace(base, **vals)
+    check_faults(spec, ts, prefix, source)
+    return spec
+
+
+def check_faults(f: FaultSpec, ts: float, prefix: str = "", source: str = "") -> None:
+    """Re-check the times of ``f`` against ``ts`` (a --ts override changes the tick counts)."""
+    for k, attr, off in (("fault_stall_time_s", "stall_time_s", True),
+                         ("fault_runaway_time_s", "runaway_time_s", True),
+                         ("fault_tracking_time_s", "tracking_time_s", True),
+                         ("fault_encoder_leak_s", "encoder_leak_s", False)):
+        check_fault_time(getattr(f, attr), f"{prefix}{k}", ts, source, off)
+
+
 def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
-          source: str) -> AxisSpec:
+          source: str, faults: FaultSpec | None = None) -> AxisSpec:
     prefix = f"axes.{name}"
     if not AXIS_NAME_RE.match(name):
         raise ConfigError(prefix, name, "axis names must match [a-z][a-z0-9_]{0,15}", source)
@@ -204,7 +352,8 @@ def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
                     invert_encoder=_boolean(table.get("invert_encoder", False),
                                             f"{prefix}.invert_encoder", source),
                     invert_motor=_boolean(table.get("invert_motor", False),
-                                          f"{prefix}.invert_motor", source))
+                                          f"{prefix}.invert_motor", source),
+                    faults=parse_faults(table, faults or FaultSpec(), ts, f"{prefix}.", source))
 
 
 def _boolean(raw: Any, field_name: str, source: str) -> bool:
@@ -249,7 +398,9 @@ def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSp
                           source)
     if len(axes_raw) > 8:
         raise ConfigError("axes", len(axes_raw), "at most 8 axes", source)
-    axes = tuple(_axis(name, tbl, ts, default_pole, source) for name, tbl in axes_raw.items())
+    faults = parse_faults(data, FaultSpec(), ts, "", source)
+    axes = tuple(_axis(name, tbl, ts, default_pole, source, faults)
+                 for name, tbl in axes_raw.items())
     return RobotSpec(ts_s=ts, discretization=disc, axes=axes, pwm_top=pwm_top,
                      pwm_frequency_hz=freq, zero_command=zero, min_duty=min_duty,
                      feedforward=feedforward, trajectory_order=order, queue_length=queue,
@@ -295,6 +446,9 @@ def override(spec: RobotSpec, *, pole: float | None = None, ts: float | None = N
     else:
         axes = tuple(replace(ax, pole=check_pole(ax.pole, ts_s, f"axes.{ax.name}.pole",
                                                  spec.source)) for ax in axes)
+    for ax in axes:
+        check_faults(ax.faults, ts_s, f"axes.{ax.name}.", spec.source if ts is None
+                     else "command line --ts")
     disc = spec.discretization if discretization is None else discretization
     if disc not in DISCRETIZATIONS:
         raise ConfigError("--discretization", disc, "must be 'tustin' or 'exact'", "command line")

@@ -32,6 +32,8 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
     ("encoder.c.j2", "encoder.c", "c"),
     ("l298n.h.j2", "l298n.h", "c"),
     ("l298n.c.j2", "l298n.c", "c"),
+    ("fault.h.j2", "fault.h", "c"),
+    ("fault.c.j2", "fault.c", "c"),
     ("climbgen.h.j2", "climbgen.h", "c"),
     ("climbgen.c.j2", "climbgen.c", "c"),
     ("Makefile.j2", "Makefile", "hash"),

@@ -3,7 +3,7 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: 36fe5892c7f2b23344f41e6435455c22e5dce8285ff78d469ca1083554d06384
+# climbgen-body-sha256: 0d6a287e9515e15fe9d7b54df59256aec3a4bbb4432a50b72315ed41c6ad51c6
 # Build the generated firmware.  Targets:
 #   make host        build/host/libclimbgen.so (the co-simulation loads it) + build/host/example
 #   make avr         build/avr/climbgen.elf/.hex (ATmega328P, Arduino Uno)
@@ -30,8 +30,8 @@ AVR_PORT ?= /dev/ttyACM0
 STM32 ?= stm32f103
 
 WARN := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wsign-conversion -Wshadow -Wdouble-promotion -Werror
-CORE_SRC := climbgen.c encoder.c gpi_controller.c l298n.c trajectory.c
-CORE_HDR := climbgen.h climbgen_config.h encoder.h gpi_controller.h hal.h l298n.h trajectory.h
+CORE_SRC := climbgen.c encoder.c fault.c gpi_controller.c l298n.c trajectory.c
+CORE_HDR := climbgen.h climbgen_config.h encoder.h fault.h gpi_controller.h hal.h l298n.h trajectory.h
 
 HOST_CFLAGS := -O2 -I. -Iports/host
 AVR_CFLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -ffunction-sections -fdata-sections -Iports/avr/src

@@ -4,17 +4,24 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: b180851995830e962e06c96e4568661bbbb5d140cf28d5f90793dfb6d5441931
+ * climbgen-body-sha256: c908b5cb06188968c4d367faffbf417d28023df966f66ea3756c219a73002a9c
  */
 #ifndef CLIMBGEN_H
 #define CLIMBGEN_H
 /*
- * The control tick: per axis, encoder -> trajectory -> GPI controller -> L298N, through hal.h.
+ * The control tick: per axis, encoder -> trajectory -> fault check -> GPI controller -> L298N,
+ * through hal.h.
  *
  *   static climbgen_t cg;              caller-owned state (RAM), no globals in this module
  *   climbgen_init(&cg);                once: positions start at 0, hold, bridges braked
  *   every Ts = 1 ms:   climbgen_tick(&cg);
  *   climbgen_move(&cg, CLIMBGEN_<AXIS>_INDEX, target_counts, duration_ticks, dwell_ticks);
+ *   if (climbgen_fault(&cg, axis) != 0U) { ...find and remove the cause... climbgen_fault_clear(&cg, axis); }
+ *
+ * Faults (fault.h, docs/faults.md): a detector that trips LATCHES the axis: from that tick on the
+ * axis is braked (IN1 = IN2 = 0, enable on, compare = pwm_top: both low-side switches on, the
+ * motor terminals shorted), its command is 0, its trajectory and controller stop, and moves are
+ * rejected, until climbgen_fault_clear().  Other axes keep running.
  *
  * Units: positions and targets in encoder counts (1200/1200 per wheel revolution), int32_t, wrapping
  * modulo 2^32 (only differences are used); references in Q4 counts (1/16 count); commands in
@@ -25,6 +32,7 @@
 #include <stdint.h>
 #include "climbgen_config.h"
 #include "encoder.h"
+#include "fault.h"
 #include "gpi_controller.h"
 #include "l298n.h"
 #include "trajectory.h"
@@ -42,10 +50,12 @@ typedef struct {
     enc_state_t enc;    /**< encoder counter extension */
     traj_state_t traj;  /**< motion queue and current move */
     gpi_state_t gpi;    /**< controller */
+    fault_state_t fault; /**< fault detectors and the latched fault code */
     int32_t pos;        /**< last measured position, counts */
     int32_t ref_q4;     /**< last controller reference (feedforward-shaped), Q4 counts */
     int32_t desired_q4; /**< last desired position theta*, Q4 counts */
-    int16_t cmd_q14;    /**< last command, Q14 */
+    int16_t cmd_q14;    /**< last command, Q14 (0 while in fault) */
+    uint16_t enc_errors; /**< last invalid-transition count, hal_encoder_errors() */
 } climbgen_axis_t;
 
 /** The whole controller, caller-owned. */
@@ -57,11 +67,13 @@ typedef struct {
 /** Read the encoders (positions start at 0), hold every axis there, brake every bridge. */
 void climbgen_init(climbgen_t *cg);
 
-/** One control period: sample all encoders, then per axis trajectory, controller, output. */
+/** One control period: sample all encoders, then per axis trajectory, fault check,
+ *  controller, output (an axis in fault only gets its brake rewritten). */
 void climbgen_tick(climbgen_t *cg);
 
 /** Queue a move of axis to target (counts) in duration_ticks, then rest dwell_ticks.
- *  Returns 1 if queued, 0 if rejected (queue full, invalid move, or axis out of range). */
+ *  Returns 1 if queued, 0 if rejected (queue full, invalid move, axis in fault, or axis out of
+ *  range). */
 uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
                       uint32_t duration_ticks, uint32_t dwell_ticks);
 
@@ -79,6 +91,15 @@ int32_t climbgen_desired_q4(const climbgen_t *cg, uint8_t axis);
 
 /** Last command, Q14 (0 for an axis out of range). */
 int16_t climbgen_command_q14(const climbgen_t *cg, uint8_t axis);
+
+/** Latched fault code of the axis: OR of climbgen_fault_bit_t, 0 = none (0 out of range). */
+uint8_t climbgen_fault(const climbgen_t *cg, uint8_t axis);
+
+/** Clear the axis' fault with a bumpless restart: the move queue is emptied and the trajectory
+ *  holds the current position, the controller restarts there with command 0, the detectors
+ *  restart.  Returns the code that was cleared; 0 (and nothing happens) if the axis had no
+ *  fault or is out of range.  A cause that persists trips again after its detection time. */
+uint8_t climbgen_fault_clear(climbgen_t *cg, uint8_t axis);
 
 #ifdef __cplusplus
 }

@@ -4,13 +4,13 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: bd8fb43d678e35089b04f7092afe8401ff3d93ab572aa31d4076b02f15185f5a
+ * climbgen-body-sha256: 0b44458a4e9261bb428c80cdabb04951bdbaef687788ef021fccfe4bf82a40d7
  */
 #ifndef CLIMBGEN_HAL_H
 #define CLIMBGEN_HAL_H
 /*
  * The hardware seam.  The generated modules never touch a register: climbgen_tick() reads the
- * encoders and writes the bridge only through these four functions, which a port implements
+ * encoders and writes the bridge only through these five functions, which a port implements
  * (ports/host: plain variables; ports/avr: ATmega328P; ports/cortex-m: STM32 register level).
  * All functions are called from one context (the tick), never from an interrupt.  An axis
  * index out of range (>= CLIMBGEN_NUM_AXES) must be ignored (reads return 0).
@@ -24,7 +24,9 @@
  *                 read with interrupts masked (16-bit reads are not atomic on AVR).
  *   Either way the tick extends the 16-bit counter to a 32-bit position (encoder.h), so the
  *   counter may wrap any number of times; it must not move by 32768 counts or more between
- *   two ticks.
+ *   two ticks.  hal_encoder_errors() reports invalid quadrature transitions for the fault
+ *   detector (fault.h): ISR mode returns quad[axis].errors (read with interrupts masked);
+ *   counter mode, whose hardware does not report them, returns 0.
  *
  * Bridge output (L298N wiring model, per axis one channel):
  *   PWM on ENA/ENB    hal_pwm_write(): duty = compare / CLIMBGEN_PWM_TOP; compare 0 must give
@@ -59,6 +61,10 @@ extern "C" {
 
 /** Current value of the axis' 16-bit up/down quadrature counter (counts, wraps mod 2^16). */
 uint16_t hal_encoder_counter(uint8_t axis);
+
+/** Invalid quadrature transitions seen on the axis so far (saturating or wrapping mod 2^16;
+ *  only its increments are used); 0 if the port cannot detect them. */
+uint16_t hal_encoder_errors(uint8_t axis);
 
 /** PWM compare value of the axis' enable pin, 0 (always low) .. CLIMBGEN_PWM_TOP (always high). */
 void hal_pwm_write(uint8_t axis, uint16_t compare);

@@ -2,9 +2,11 @@
 
 Per tick and axis the C must give: position = the encoder model of the counters, reference and
 desired = what the trajectory module returns for the same pushes (a shadow instance of it, run
-beside the tick in the same library), command = codegen.model.GpiModel of (reference, position),
-outputs = the L298N model of the command.  The trajectory itself is not modelled here, so the
-test holds for the real module as well as for the test stand-in.
+beside the tick in the same library), fault code = codegen.fault_model.FaultModel of (position,
+desired, previous command), command = codegen.model.GpiModel of (reference, position) while there
+is no fault, outputs = the L298N model of the command, or the brake from the tick a fault latches
+(then the trajectory and the controller stop and moves are rejected).  The trajectory itself is
+not modelled here, so the test holds for the real module as well as for the test stand-in.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from codegen.fault_model import FaultModel
 from codegen.fixedpoint import FixedPointPlan, Term
 from codegen.model import GpiModel
 
@@ -65,6 +68,9 @@ class Harness:
         self.brake = bool(fw["zero_brake"])
         self.invert_motor = [bool(a["invert_motor"]) for a in fw["axes"]]
         self.invert_enc = [bool(a["invert_encoder"]) for a in fw["axes"]]
+        self.fault_cfg = data["faults"]["axes"]
+        lib.host_fault.restype = ctypes.c_uint8
+        lib.host_fault.argtypes = [ctypes.c_uint8]
 
     def start(self, counters: list[int]) -> None:
         lib = self.lib
@@ -75,12 +81,19 @@ class Harness:
         self.raw = list(counters)
         self.pos = [0] * self.n
         self.gpi = [GpiModel(plan_of(self.data["axes"][name]), 0) for name in self.names]
+        self.fault = [FaultModel(self.fault_cfg[i], 0, 0) for i in range(self.n)]
+        self.cmd = [0] * self.n
+        self.ref = [0] * self.n
+        self.desired = [0] * self.n
         for i in range(self.n):
             lib.shadow_init(i, 0)
 
     def move(self, i: int, target: int, duration: int, dwell: int) -> None:
         got = self.lib.host_move(i, target, duration, dwell)
-        assert got == self.lib.shadow_push(i, target, duration, dwell)
+        if self.fault[i].code:
+            assert got == 0                                     # rejected while in fault
+        else:
+            assert got == self.lib.shadow_push(i, target, duration, dwell)
 
     def tick(self, counters: list[int]) -> None:
         lib = self.lib
@@ -95,16 +108,26 @@ class Harness:
             if self.invert_enc[i]:
                 step = (-step) & M16
             self.pos[i] = wrap32(self.pos[i] + (step - 0x10000 if step & 0x8000 else step))
-            desired = ctypes.c_int32()
-            ref = lib.shadow_step(i, ctypes.byref(desired))
-            cmd = self.gpi[i].step(ref, self.pos[i])
+            braked = (self.top, 0, 0, 1)
+            if not self.fault[i].code:
+                desired = ctypes.c_int32()
+                self.ref[i] = lib.shadow_step(i, ctypes.byref(desired))
+                self.desired[i] = desired.value
+                if self.fault[i].update(self.pos[i], self.desired[i], self.cmd[i], 0) == 0:
+                    self.cmd[i] = self.gpi[i].step(self.ref[i], self.pos[i])
+                    braked = None
+                else:
+                    self.cmd[i] = 0
+            out = l298n_model(self.cmd[i], self.top, self.lo, self.brake, self.invert_motor[i])
+            assert lib.host_fault(i) == self.fault[i].code
             assert lib.host_position(i) == self.pos[i]
-            assert lib.host_reference_q4(i) == ref
-            assert lib.host_desired_q4(i) == desired.value
-            assert lib.host_command_q14(i) == cmd
+            assert lib.host_reference_q4(i) == self.ref[i]
+            assert lib.host_desired_q4(i) == self.desired[i]
+            assert lib.host_command_q14(i) == self.cmd[i]
             assert (lib.host_compare(i), lib.host_in1(i), lib.host_in2(i), lib.host_enable(i)) \
-                == l298n_model(cmd, self.top, self.lo, self.brake, self.invert_motor[i])
-            assert lib.host_idle(i) == lib.shadow_idle(i)
+                == (out if braked is None else braked)
+            if not self.fault[i].code:
+                assert lib.host_idle(i) == lib.shadow_idle(i)
 
 
 def _lib(tree: Any, name: str) -> ctypes.CDLL:
@@ -125,11 +148,17 @@ def harness(tmp_path_factory: pytest.TempPathFactory) -> Harness:
     return Harness(_lib(tree, "libtick.so"), data)
 
 
+#: robot.toml keys that switch every fault detector off.
+FAULTS_OFF = {"fault_stall_time_s": 0, "fault_runaway_time_s": 0, "fault_tracking_time_s": 0,
+              "fault_jump_counts": 0, "fault_encoder_errors": 0}
+
+
 @pytest.fixture(scope="module")
 def coast(tmp_path_factory: pytest.TempPathFactory) -> Harness:
-    """zero_command = coast, min_duty 0.06, right motor and encoder inverted."""
+    """zero_command = coast, min_duty 0.06, right motor and encoder inverted, no fault
+    detection (so arbitrary inputs reach the controller's clamps)."""
     data = fwbuild.robot(right={"invert_motor": True, "invert_encoder": True},
-                         zero_command="coast", min_duty=0.06)
+                         zero_command="coast", min_duty=0.06, **FAULTS_OFF)
     tree, data, _ = fwbuild.cached_tree(tmp_path_factory, "tick-coast", data)
     return Harness(_lib(tree, "libtickc.so"), data)
 
@@ -203,10 +232,15 @@ def test_closed_loop_bit_exact_long_run(harness: Harness, coast: Harness) -> Non
     """3000 ticks, feasible and saturating moves, counters starting near the wrap."""
     moves = {0: [(0, 1200, 600, 100), (1, -2400, 900, 0)], 5: [(0, -600, 40, 200)],
              1500: [(1, 5000, 300, 10), (0, 70000, 1000, 0)]}
-    for h in (harness, coast):
-        _plant_run(h, 3000, moves, [65530, 3])
-        assert abs(h.lib.host_position(1) - 5000) < 50     # the loop settles on the target
-        assert abs(h.lib.host_command_q14(0)) == 1 << 14   # the fast one saturates
+    _plant_run(coast, 3000, moves, [65530, 3])             # no fault detection
+    assert abs(coast.lib.host_position(1) - 5000) < 50     # the loop settles on the target
+    assert abs(coast.lib.host_command_q14(0)) == 1 << 14   # the fast one saturates
+    # with the default detectors the toy wheel cannot follow 70000 counts in 1 s: axis 0
+    # latches a fault (bit-exact with the model, tick by tick) and stays braked
+    _plant_run(harness, 3000, moves, [65530, 3])
+    assert harness.fault[0].code != 0 and harness.lib.host_command_q14(0) == 0
+    assert (harness.lib.host_in1(0), harness.lib.host_in2(0), harness.lib.host_enable(0)) == \
+        (0, 0, 1)
 
 
 @settings(max_examples=25, deadline=None)
@@ -216,15 +250,17 @@ def test_closed_loop_bit_exact_long_run(harness: Harness, coast: Harness) -> Non
        moves=st.lists(st.tuples(st.integers(0, 149), st.integers(0, 1),
                                 st.integers(-2**31, 2**31 - 1), st.integers(0, 400),
                                 st.integers(0, 50)), max_size=6))
-def test_tick_bit_exact_any_inputs(harness: Harness, counters: tuple[int, int],
+def test_tick_bit_exact_any_inputs(harness: Harness, coast: Harness, counters: tuple[int, int],
                                    steps: list[tuple[int, int]],
                                    moves: list[tuple[int, int, int, int, int]]) -> None:
-    """Arbitrary counter jumps (far beyond the speed clamp) and arbitrary move requests."""
-    harness.start(list(counters))
-    raw = list(counters)
-    for t, step in enumerate(steps):
-        for (when, axis, target, duration, dwell) in moves:
-            if when == t:
-                harness.move(axis, target, duration, dwell)
-        raw = [(r + s) & M16 for r, s in zip(raw, step)]
-        harness.tick(raw)
+    """Arbitrary counter jumps (far beyond the speed clamp) and arbitrary move requests, with
+    the fault detectors (a jump latches ENCODER_JUMP) and without (the controller's clamps)."""
+    for h in (harness, coast):
+        h.start(list(counters))
+        raw = list(counters)
+        for t, step in enumerate(steps):
+            for (when, axis, target, duration, dwell) in moves:
+                if when == t:
+                    h.move(axis, target, duration, dwell)
+            raw = [(r + s) & M16 for r, s in zip(raw, step)]
+            h.tick(raw)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 08e195197f3da3deed89ec8c6fbbdd387c3a52788e5d50dba268da2869e4ccfa
+ * climbgen-body-sha256: 0e838e95e592d483cd7e1e6336ec6a7d8094c6c20242c3f11fe6e60e09d49fbc
  */
 /*
  * Cortex-M port (see stm32_port.h): hal.h on STM32 timers and GPIO, register level.
@@ -234,6 +234,12 @@ uint16_t hal_encoder_counter(uint8_t axis)
     default:
         return 0U;
     }
+}
+
+uint16_t hal_encoder_errors(uint8_t axis)
+{
+    (void)axis;
+    return 0U; /* encoder mode counts in hardware and reports no invalid transitions */
 }
 
 void hal_pwm_write(uint8_t axis, uint16_t compare)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c07aae430caa7a8d2817680e2944fa41e9b1970dc1badbb76468a8746191a13d
+ * climbgen-body-sha256: d05be86e24c950fa85ce3448aedb6607d60b1d166eed0583f18bee5f76a02837
  */
 /*
  * Host port (see host_port.h): hal.h on plain variables, plus the co-simulation API.
@@ -27,6 +27,11 @@ static climbgen_t host_cg;
 uint16_t hal_encoder_counter(uint8_t axis)
 {
     return HOST_AXIS_OK(axis) ? host_hal.quad[axis].count : 0U;
+}
+
+uint16_t hal_encoder_errors(uint8_t axis)
+{
+    return HOST_AXIS_OK(axis) ? host_hal.quad[axis].errors : 0U;
 }
 
 void hal_pwm_write(uint8_t axis, uint16_t compare)
@@ -174,6 +179,16 @@ int32_t host_desired_q4(uint8_t axis)
 int16_t host_command_q14(uint8_t axis)
 {
     return climbgen_command_q14(&host_cg, axis);
+}
+
+uint8_t host_fault(uint8_t axis)
+{
+    return climbgen_fault(&host_cg, axis);
+}
+
+uint8_t host_fault_clear(uint8_t axis)
+{
+    return climbgen_fault_clear(&host_cg, axis);
 }
 
 uint32_t host_ticks(void)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 70448bb6fb965d70e7ebd315373b1039b7676f059e763c9fe1c54276401d148c
+ * climbgen-body-sha256: b6128eeb68c40ec0644fdda760fd30393a5d4918483af01926455852d4eb29d3
  */
 #ifndef CLIMBGEN_HOST_PORT_H
 #define CLIMBGEN_HOST_PORT_H
@@ -85,6 +85,11 @@ int32_t host_reference_q4(uint8_t axis);
 int32_t host_desired_q4(uint8_t axis);
 int16_t host_command_q14(uint8_t axis);
 uint32_t host_ticks(void);
+
+/** climbgen_fault(): latched fault code of the axis (climbgen_fault_bit_t bits), 0 = none. */
+uint8_t host_fault(uint8_t axis);
+/** climbgen_fault_clear(): bumpless restart of an axis in fault; returns the cleared code. */
+uint8_t host_fault_clear(uint8_t axis);
 
 /** Build constants, so a loader can check it has the library it expects. */
 uint8_t host_num_axes(void);

@@ -4,11 +4,11 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 25db9f7fce2b62ee53a1b144474884700fcb7e6c66271aad5d2819c23f3e0db4
+ * climbgen-body-sha256: f986d96fa15244209b061980d14b70e472d702f14b888d79a990276af06f65bc
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
- * configuration the const tables of encoder.c, l298n.c and trajectory.c.
+ * configuration the const tables of encoder.c, fault.c, l298n.c and trajectory.c.
  */
 #include "climbgen.h"
 #include "hal.h"
@@ -41,6 +41,44 @@ static void climbgen_drive(climbgen_axis_t *ax, uint8_t axis)
     climbgen_output(axis, &out);
 }
 
+/* The safe state of an axis in fault: command 0, bridge braked (whatever zero_command says). */
+static void climbgen_safe(climbgen_axis_t *ax, uint8_t axis)
+{
+    l298n_out_t out;
+
+    ax->cmd_q14 = 0;
+    l298n_brake(&l298n_cfg[axis], &out);
+    climbgen_output(axis, &out);
+}
+
+/* One axis of the tick: trajectory, fault check, then controller and bridge, or the brake. */
+static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
+{
+    if (fault_code(&ax->fault) == 0U) {
+        int32_t ref_q4 = climbgen_reference(ax, axis);
+
+        /* ax->cmd_q14 is still the command applied during the period that just ended */
+        if (fault_update(&fault_cfg[axis], &ax->fault, ax->pos, ax->desired_q4, ax->cmd_q14,
+                         ax->enc_errors) == 0U) {
+            ax->cmd_q14 = step(&ax->gpi, ref_q4, ax->pos);
+            climbgen_drive(ax, axis);
+            return;
+        }
+    }
+    climbgen_safe(ax, axis);
+}
+
+/* pos (counts) in Q4, modulo 2^32, as int32_t (no out-of-range conversion). */
+static int32_t climbgen_q4(int32_t pos)
+{
+    uint32_t x = (uint32_t)pos << GPI_REF_FRAC_BITS;
+
+    if (x <= UINT32_C(0x7FFFFFFF)) {
+        return (int32_t)x;
+    }
+    return -(int32_t)(~x) - 1;
+}
+
 void climbgen_init(climbgen_t *cg)
 {
     uint8_t i;
@@ -54,6 +92,8 @@ void climbgen_init(climbgen_t *cg)
         ax->pos = 0;
         traj_init(&ax->traj, 0);
         gpi_init(&ax->gpi, 0);
+        ax->enc_errors = hal_encoder_errors(i);
+        fault_init(&ax->fault, 0, ax->enc_errors);
         ax->ref_q4 = 0;
         ax->desired_q4 = 0;
         ax->cmd_q14 = 0;
@@ -69,22 +109,17 @@ void climbgen_tick(climbgen_t *cg)
     /* sample every encoder first, so all axes see the same instant */
     for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
         cg->axis[i].pos = enc_update(&enc_cfg[i], &cg->axis[i].enc, hal_encoder_counter(i));
+        cg->axis[i].enc_errors = hal_encoder_errors(i);
     }
-    /* axis left */
-    cg->axis[CLIMBGEN_LEFT_INDEX].cmd_q14 = gpi_step_left(&cg->axis[CLIMBGEN_LEFT_INDEX].gpi,
-        climbgen_reference(&cg->axis[CLIMBGEN_LEFT_INDEX], CLIMBGEN_LEFT_INDEX), cg->axis[CLIMBGEN_LEFT_INDEX].pos);
-    climbgen_drive(&cg->axis[CLIMBGEN_LEFT_INDEX], CLIMBGEN_LEFT_INDEX);
-    /* axis right */
-    cg->axis[CLIMBGEN_RIGHT_INDEX].cmd_q14 = gpi_step_right(&cg->axis[CLIMBGEN_RIGHT_INDEX].gpi,
-        climbgen_reference(&cg->axis[CLIMBGEN_RIGHT_INDEX], CLIMBGEN_RIGHT_INDEX), cg->axis[CLIMBGEN_RIGHT_INDEX].pos);
-    climbgen_drive(&cg->axis[CLIMBGEN_RIGHT_INDEX], CLIMBGEN_RIGHT_INDEX);
+    climbgen_axis_tick(&cg->axis[CLIMBGEN_LEFT_INDEX], CLIMBGEN_LEFT_INDEX, gpi_step_left); /* axis left */
+    climbgen_axis_tick(&cg->axis[CLIMBGEN_RIGHT_INDEX], CLIMBGEN_RIGHT_INDEX, gpi_step_right); /* axis right */
     cg->ticks++;
 }
 
 uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
                       uint32_t duration_ticks, uint32_t dwell_ticks)
 {
-    if (axis >= (uint8_t)CLIMBGEN_NUM_AXES) {
+    if (axis >= (uint8_t)CLIMBGEN_NUM_AXES || fault_code(&cg->axis[axis].fault) != 0U) {
         return 0U;
     }
     return traj_push(&cg->axis[axis].traj, target_counts, duration_ticks, dwell_ticks);
@@ -113,4 +148,31 @@ int32_t climbgen_desired_q4(const climbgen_t *cg, uint8_t axis)
 int16_t climbgen_command_q14(const climbgen_t *cg, uint8_t axis)
 {
     return (axis < (uint8_t)CLIMBGEN_NUM_AXES) ? cg->axis[axis].cmd_q14 : 0;
+}
+
+uint8_t climbgen_fault(const climbgen_t *cg, uint8_t axis)
+{
+    return (axis < (uint8_t)CLIMBGEN_NUM_AXES) ? fault_code(&cg->axis[axis].fault) : 0U;
+}
+
+uint8_t climbgen_fault_clear(climbgen_t *cg, uint8_t axis)
+{
+    climbgen_axis_t *ax;
+    uint8_t code;
+
+    if (axis >= (uint8_t)CLIMBGEN_NUM_AXES) {
+        return 0U;
+    }
+    ax = &cg->axis[axis];
+    code = fault_code(&ax->fault);
+    if (code != 0U) {
+        /* bumpless: hold where the wheel is, controller at rest there, detectors from scratch */
+        traj_init(&ax->traj, ax->pos);
+        gpi_axes[axis].reset(&ax->gpi, ax->pos, 0);
+        fault_init(&ax->fault, ax->pos, ax->enc_errors);
+        ax->cmd_q14 = 0;
+        ax->desired_q4 = climbgen_q4(ax->pos);
+        ax->ref_q4 = ax->desired_q4;
+    }
+    return code;
 }

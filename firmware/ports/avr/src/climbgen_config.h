@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: a8cfa6ed0599d1817e761e4f3013652eaa8b4a52f0e2f0298d580701e1d04582
+ * climbgen-body-sha256: 3440de76d4f82fc5e02d58a5c25c4156a0123b2a7895e648471b580db37eb7ad
  */
 #ifndef CLIMBGEN_CONFIG_H
 #define CLIMBGEN_CONFIG_H
@@ -79,6 +79,18 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_BOUND_Y1_MINUS_Y2 <= 32767 && CLIMBGEN_LEFT
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_BOUND_ACC1_UPDATE <= INT32_MAX && CLIMBGEN_LEFT_BOUND_ACC2_UPDATE <= INT32_MAX, left_accumulators_fit_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_BOUND_V <= INT32_MAX - CLIMBGEN_LEFT_V_ROUND, left_v_fits_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_S >= 1 && CLIMBGEN_LEFT_V_SHIFT >= 1, left_shifts_positive);
+/* fault detection of axis left (fault.h); a time or limit of 0 turns that detector off */
+#define CLIMBGEN_LEFT_FAULT_STALL_CMD 15565        /* Q14: saturated = |command| >= 0.95 of full PWM */
+#define CLIMBGEN_LEFT_FAULT_STALL_COUNTS 3U        /* counts: not moving = within +-3 counts */
+#define CLIMBGEN_LEFT_FAULT_STALL_TICKS 200U        /* ticks (0.2 s) saturated without moving -> STALL */
+#define CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD 8192        /* Q14: large command = |command| >= 0.5 of full PWM */
+#define CLIMBGEN_LEFT_FAULT_RUNAWAY_COUNTS 20U        /* counts moved against a large command ... */
+#define CLIMBGEN_LEFT_FAULT_RUNAWAY_TICKS 200U        /* ... for ticks (0.2 s) -> RUNAWAY */
+#define CLIMBGEN_LEFT_FAULT_JUMP_COUNTS 6U        /* counts per tick (31.4159 rad/s, = CLIMBGEN_LEFT_DY_MAX): larger steps -> ENCODER_JUMP */
+#define CLIMBGEN_LEFT_FAULT_ENCODER_ERRORS 8U        /* invalid transitions in the bucket -> ENCODER_ERRORS */
+#define CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS 100U        /* ticks (0.1 s) per forgotten error */
+#define CLIMBGEN_LEFT_FAULT_TRACKING_Q4 INT32_C(917)        /* Q4 counts: |theta* - position| limit (57.3125 counts, 0.3 rad) ... */
+#define CLIMBGEN_LEFT_FAULT_TRACKING_TICKS 500U        /* ... exceeded for ticks (0.5 s) -> TRACKING */
 
 /* ---- axis right: A = 260 rad/s^2/PWM, B = 13 1/s, pole = -50 rad/s, tustin ---- */
 #define CLIMBGEN_RIGHT_INDEX 1
@@ -128,5 +140,17 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_BOUND_Y1_MINUS_Y2 <= 32767 && CLIMBGEN_RIG
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_BOUND_ACC1_UPDATE <= INT32_MAX && CLIMBGEN_RIGHT_BOUND_ACC2_UPDATE <= INT32_MAX, right_accumulators_fit_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_BOUND_V <= INT32_MAX - CLIMBGEN_RIGHT_V_ROUND, right_v_fits_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_S >= 1 && CLIMBGEN_RIGHT_V_SHIFT >= 1, right_shifts_positive);
+/* fault detection of axis right (fault.h); a time or limit of 0 turns that detector off */
+#define CLIMBGEN_RIGHT_FAULT_STALL_CMD 15565        /* Q14: saturated = |command| >= 0.95 of full PWM */
+#define CLIMBGEN_RIGHT_FAULT_STALL_COUNTS 3U        /* counts: not moving = within +-3 counts */
+#define CLIMBGEN_RIGHT_FAULT_STALL_TICKS 200U        /* ticks (0.2 s) saturated without moving -> STALL */
+#define CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD 8192        /* Q14: large command = |command| >= 0.5 of full PWM */
+#define CLIMBGEN_RIGHT_FAULT_RUNAWAY_COUNTS 20U        /* counts moved against a large command ... */
+#define CLIMBGEN_RIGHT_FAULT_RUNAWAY_TICKS 200U        /* ... for ticks (0.2 s) -> RUNAWAY */
+#define CLIMBGEN_RIGHT_FAULT_JUMP_COUNTS 8U        /* counts per tick (41.8879 rad/s, = CLIMBGEN_RIGHT_DY_MAX): larger steps -> ENCODER_JUMP */
+#define CLIMBGEN_RIGHT_FAULT_ENCODER_ERRORS 8U        /* invalid transitions in the bucket -> ENCODER_ERRORS */
+#define CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS 100U        /* ticks (0.1 s) per forgotten error */
+#define CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 INT32_C(917)        /* Q4 counts: |theta* - position| limit (57.3125 counts, 0.3 rad) ... */
+#define CLIMBGEN_RIGHT_FAULT_TRACKING_TICKS 500U        /* ... exceeded for ticks (0.5 s) -> TRACKING */
 
 #endif /* CLIMBGEN_CONFIG_H */

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: dd0b308d37f348b6dbd68d331d76cb28a2a3ed386a12562d01394c52e2c2c785
+ * climbgen-body-sha256: 4d70cd0403b9e58bfa7fb3dd6e2833b56518b43da90b6791ff260afe1c4c71de
  */
 /*
  * AVR port (see avr_port.h): hal.h on an ATmega328P.  Register names from <avr/io.h>.
@@ -89,6 +89,20 @@ uint16_t hal_encoder_counter(uint8_t axis)
         SREG = sreg;
     }
     return count;
+}
+
+uint16_t hal_encoder_errors(uint8_t axis)
+{
+    uint16_t errors = 0U;
+
+    if (axis < (uint8_t)CLIMBGEN_NUM_AXES) {
+        uint8_t sreg = SREG;
+
+        cli();
+        errors = avr_quad[axis].errors;
+        SREG = sreg;
+    }
+    return errors;
 }
 
 void hal_pwm_write(uint8_t axis, uint16_t compare)
@@ -199,14 +213,5 @@ uint16_t avr_port_overruns(void)
 
 uint16_t avr_port_encoder_errors(uint8_t axis)
 {
-    uint16_t errors = 0U;
-
-    if (axis < (uint8_t)CLIMBGEN_NUM_AXES) {
-        uint8_t sreg = SREG;
-
-        cli();
-        errors = avr_quad[axis].errors;
-        SREG = sreg;
-    }
-    return errors;
+    return hal_encoder_errors(axis);
 }
