@@ -102,8 +102,10 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
 
 @cli.command("sim")
 @click.option("--scenario", "scenarios", multiple=True, required=True,
-              help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all') or a "
-                   "scenario TOML file; repeatable.")
+              help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all'; the "
+                   "fault injections fault-stall, fault-encoder-lost, fault-encoder-jump, "
+                   "fault-encoder-reversed, fault-encoder-shorted, fault-tracking, or 'faults') "
+                   "or a scenario TOML file; repeatable.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
               help="Directory for metrics.json, the PNG plots and the CSV traces.")
 @click.option("--no-feedforward", is_flag=True,
@@ -125,15 +127,16 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
 
     o = ctx.obj
     spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
-    names = [n for s in scenarios for n in (scen.BUILTIN if s == "all" else [s])]
+    groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
+    names = [n for s in scenarios for n in groups.get(s, [s])]
     loaded = [scen.load(n) for n in names]
     for sc in loaded:
-        axes = {m.axis for m in sc.moves} - {None}
-        unknown = axes - {a.name for a in spec.axes}
-        if unknown:
-            raise ConfigError("moves.axis", sorted(unknown)[0],
-                              f"not an axis of the robot ({', '.join(a.name for a in spec.axes)})",
-                              sc.description)
+        for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
+                           ("faults.axis", {f.axis for f in sc.faults})):
+            unknown = axes - {a.name for a in spec.axes}
+            if unknown:
+                raise ConfigError(what, sorted(unknown)[0], "not an axis of the robot "
+                                  f"({', '.join(a.name for a in spec.axes)})", sc.description)
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out}: exists and is not a directory")
     work = out / "work"
@@ -142,7 +145,9 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         ff = sc.feedforward and not no_feedforward
         trace, metrics = cosim.run(sc, spec, work, feedforward=ff)
         report.write(out, sc, trace, metrics, {"feedforward": ff, "ts": spec.ts_s,
-                                              "duration_s": sc.duration_s})
+                                              "duration_s": sc.duration_s,
+                                              "encoder": sc.encoder,
+                                              "faults": [f.describe() for f in sc.faults]})
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
 

@@ -2,9 +2,10 @@
 
 ``run(scenario, spec, workdir)`` generates the firmware for ``spec`` (feedforward as the
 scenario asks), builds it with its own Makefile, loads it and runs it against
-:class:`sim.plant.Plant`.  Before t = 0 the robot holds its position for ``PREROLL_S`` so that
-the integrator has taken up gravity, as on a robot that was standing on the wall; only t >= 0
-is recorded.
+:class:`sim.plant.Plant`, injecting the scenario's faults (a blocked wheel, a lost, jumping,
+reversed or shorted encoder, a heavy load; see :class:`EncoderFeed` and docs/faults.md).
+Before t = 0 the robot holds its position for ``PREROLL_S`` so that the integrator has taken
+up gravity, as on a robot that was standing on the wall; only t >= 0 is recorded.
 """
 
 from __future__ import annotations
@@ -20,8 +21,8 @@ from codegen import config, output, pipeline, render
 from . import params as plant_params
 from .harness import HostFirmware, build_host
 from .metrics import metrics
-from .plant import BridgeInput, Disturbances, Plant
-from .scenarios import Scenario
+from .plant import GRAY, BridgeInput, Disturbances, Plant
+from .scenarios import Fault, Scenario
 from .trace import AxisTrace, Trace
 
 PREROLL_S = 1.0
@@ -40,8 +41,10 @@ def firmware_for(spec: config.RobotSpec, feedforward: bool, workdir: Path) -> Pa
     return lib
 
 
-def make_plant(spec: config.RobotSpec, scenario: Scenario) -> Plant:
-    """The nonlinear plant whose undisturbed reduced model is each axis' (A, B)."""
+def make_plant(spec: config.RobotSpec, scenario: Scenario,
+               initial_counts: dict[str, int] | None = None) -> Plant:
+    """The nonlinear plant whose undisturbed reduced model is each axis' (A, B); its encoders
+    start at ``initial_counts`` (default 0)."""
     base = plant_params.RobotParams()
     axes = {ax.name: replace(plant_params.for_reduced_model(ax.A, ax.B, base),
                              encoder_cpr_motor=ax.counts_per_rev / 18.75)
@@ -50,7 +53,7 @@ def make_plant(spec: config.RobotSpec, scenario: Scenario) -> Plant:
     robot = replace(base, inclination=math.radians(setup.inclination_deg),
                     heading=math.radians(setup.heading_deg), mass=base.mass + setup.payload_kg)
     dist = Disturbances() if setup.disturbances else False
-    return Plant(axes, robot, ts=spec.ts_s, disturbances=dist)
+    return Plant(axes, robot, ts=spec.ts_s, disturbances=dist, initial_counts=initial_counts)
 
 
 def bridge(out, pwm_top: int, invert: bool) -> BridgeInput:
@@ -66,19 +69,123 @@ def applied_u(b: BridgeInput) -> float:
     return b.duty if b.in1 else -b.duty
 
 
+class EncoderFeed:
+    """What one axis' encoder presents to the firmware, with the injected encoder faults.
+
+    Counter input (``host_set_counter``, the STM32 timer): the plant's count, or frozen, offset
+    (jump) or mirrored at the injection (reversed).  ISR input (``host_feed_ab``, the AVR
+    decoder): the plant's A/B edges, none (frozen), swapped (reversed) or both lines carrying
+    one signal (shorted: every event is an invalid transition).  Wiring: the plant's quadrature
+    state of count c is GRAY[c % 4] = (a, b) with b leading a when counting up, the firmware's
+    decoder counts up when A leads B, so plant line b is wired to firmware A and a to B.
+    """
+
+    def __init__(self, plant: Plant, axis: str, isr: bool) -> None:
+        self.plant, self.axis, self.isr = plant, axis, isr
+        self.mode = ""                   # active encoder fault: freeze|jump|reversed|shorted
+        self.at = 0                      # plant count at the injection
+        self.jump = 0
+        self.last_fed: tuple[int, int] | None = None
+        self.invalid = 0                 # invalid transitions fed (shorted), for the tests
+
+    def inject(self, mode: str, jump: int = 0) -> None:
+        self.mode, self.at, self.jump = mode, self.plant.counts(self.axis), jump
+
+    def remove(self) -> None:
+        self.mode = ""
+
+    def counter(self) -> int | None:
+        """The 16-bit counter to present this tick (None in ISR mode)."""
+        if self.isr:
+            return None
+        c = self.plant.counts(self.axis)
+        if self.mode == "freeze":
+            c = self.at
+        elif self.mode == "jump":
+            c += self.jump
+        elif self.mode == "reversed":
+            c = 2 * self.at - c
+        return c & 0xFFFF
+
+    def levels(self) -> tuple[int, int]:
+        """Firmware (A, B) for the plant's current count (ISR start)."""
+        a, b = GRAY[self.plant.counts(self.axis) & 3]
+        self.last_fed = (b, a)
+        return b, a
+
+    def edges(self) -> list[tuple[int, int]]:
+        """The firmware (A, B) events for the plant's last step."""
+        out = []
+        for a, b in self.plant.edges(self.axis):
+            if self.mode == "freeze":
+                continue
+            if self.mode == "reversed":
+                ev = (a, b)
+            elif self.mode == "shorted":
+                ev = (b, b)
+            else:
+                ev = (b, a)
+            if self.mode == "shorted":
+                if ev == self.last_fed:
+                    continue             # the tied lines did not change: no interrupt
+                last = self.last_fed
+                if last is not None and ev[0] != last[0] and ev[1] != last[1]:
+                    self.invalid += 1        # both lines changed: the decoder counts an error
+            self.last_fed = ev
+            out.append(ev)
+        return out
+
+
+def _events(scenario: Scenario, ts: float) -> dict[int, list[tuple[str, Fault]]]:
+    """Tick -> [(action, fault)] with action inject | remove | clear (ticks after t = 0)."""
+    ev: dict[int, list[tuple[str, Fault]]] = {}
+    for f in scenario.faults:
+        for action, t in (("inject", f.at_s), ("remove", f.until_s), ("clear", f.clear_s)):
+            if t is not None:
+                ev.setdefault(int(round(t / ts)), []).append((action, f))
+    return ev
+
+
+def _apply(action: str, f: Fault, plant: Plant, feeds: dict[str, EncoderFeed],
+           fw: HostFirmware, index: int) -> None:
+    if action == "clear":
+        fw.fault_clear(index)
+    elif f.kind == "stall":
+        plant.set_locked(f.axis, action == "inject")
+    elif f.kind == "tracking":
+        plant.set_external_torque(f.axis, f.torque_nm if action == "inject" else 0.0)
+    elif action == "inject":
+        feeds[f.axis].inject(f.mode, f.jump_counts)
+    else:
+        feeds[f.axis].remove()
+
+
 def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
         feedforward: bool | None = None) -> tuple[Trace, dict]:
-    """Run one scenario; returns the trace and the metrics."""
+    """Run one scenario (with its injected faults); returns the trace and the metrics."""
     ff = scenario.feedforward if feedforward is None else feedforward
     fw = HostFirmware(firmware_for(spec, ff, workdir))
     plant = make_plant(spec, scenario)
     names = [ax.name for ax in spec.axes]
+    unknown = {f.axis for f in scenario.faults} - set(names)
+    if unknown:
+        raise config.ConfigError("faults.axis", sorted(unknown)[0],
+                                 f"not an axis of the robot ({', '.join(names)})",
+                                 scenario.description)
     kc = {ax.name: ax.counts_per_rev / (2 * math.pi) for ax in spec.axes}
     ts = spec.ts_s
-    fw.start([plant.counter16(n) for n in names])
+    isr = scenario.encoder == "isr"
+    feeds = {n: EncoderFeed(plant, n, isr) for n in names}
+    fw.start([plant.counter16(n) for n in names],
+             [feeds[n].levels() for n in names] if isr else None)
+
+    outs: list = []
 
     def step() -> list[BridgeInput]:
-        outs = fw.tick([plant.counter16(n) for n in names])
+        if isr:
+            for i, n in enumerate(names):
+                fw.feed_edges(i, feeds[n].edges())
+        outs[:] = fw.tick([feeds[n].counter() for n in names])
         drive = {n: bridge(o, fw.pwm_top, False) for n, o in zip(names, outs)}
         plant.step(drive)
         return [drive[n] for n in names]
@@ -89,12 +196,17 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
     origin = {i: fw.internals(i)[0] for i in range(len(names))}
     pending = {i: list(scenario.moves_for(n)) for i, n in enumerate(names)}
     timeline = {n: _targets(scenario.moves_for(n), ts) for n in names}
+    events = _events(scenario, ts)
     trace = Trace(axes={n: AxisTrace() for n in names})
     n_ticks = int(round(scenario.duration_s / ts))
     for k in range(n_ticks):
+        for action, f in events.get(k, []):
+            _apply(action, f, plant, feeds, fw, names.index(f.axis))
         for i in range(len(names)):
             while pending[i]:
                 m = pending[i][0]
+                if m.start_s is not None and k < int(round(m.start_s / ts)):
+                    break
                 target = origin[i] + int(round(m.target_rad * kc[names[i]]))
                 if not fw.move(i, target, max(1, int(round(m.duration_s / ts))),
                                int(round(m.dwell_s / ts))):
@@ -103,7 +215,7 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
         drive = step()
         trace.t_s.append(k * ts)
         for i, n in enumerate(names):
-            pos, ref_q4, des_q4, _cmd = fw.internals(i)
+            pos, ref_q4, des_q4, cmd = fw.internals(i)
             a = trace.axes[n]
             # count c means an angle in [c, c+1): theta* is the middle of its count interval
             a.desired_rad.append((des_q4 / 16.0 + 0.5) / kc[n] - start_angle[n])
@@ -112,7 +224,20 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
             a.counts.append(pos - origin[i])
             a.u.append(applied_u(drive[i]))
             a.targets_rad.append(timeline[n](k))
-    return trace, metrics(trace, {n: 1.0 / kc[n] for n in names})
+            a.desired_q4.append(des_q4 - 16 * origin[i])
+            a.cmd_q14.append(cmd)
+            a.fault.append(fw.fault(i))
+            o = outs[i]
+            a.bridge.append((o.compare, o.in1, o.in2, o.enable))
+            a.enc_errors.append(fw.encoder_errors(i))
+    m = metrics(trace, {n: 1.0 / kc[n] for n in names})
+    for n in names:
+        injected = [f.at_s for f in scenario.faults_for(n)]
+        if injected:
+            m[n]["fault_injected_s"] = min(injected)
+            det = m[n]["fault_detected_s"]
+            m[n]["fault_latency_s"] = None if det is None else round(det - min(injected), 9)
+    return trace, m
 
 
 def _targets(moves, ts: float):
@@ -120,6 +245,8 @@ def _targets(moves, ts: float):
     edges: list[tuple[int, float]] = []
     t = 0
     for m in moves:
+        if m.start_s is not None:
+            t = max(t, int(round(m.start_s / ts)))
         edges.append((t, m.target_rad))
         t += max(1, int(round(m.duration_s / ts))) + int(round(m.dwell_s / ts))
 

@@ -55,6 +55,9 @@ class HostFirmware:
             "host_desired_q4": (i32, [u8]), "host_command_q14": (i16, [u8]),
             "host_num_axes": (u8, []), "host_pwm_top": (u16, []), "host_ts_us": (u32, []),
             "host_counts_per_rev": (i32, [u8]), "host_format_version": (u16, []),
+            "host_fault": (u8, [u8]), "host_fault_clear": (u8, [u8]),
+            "host_quad_init": (None, [u8, u8, u8]), "host_feed_ab": (None, [u8, u8, u8]),
+            "host_encoder_errors": (u16, [u8]),
         }
         for name, (res, args) in sig.items():
             fn = getattr(lib, name)
@@ -68,25 +71,47 @@ class HostFirmware:
         self.pwm_top = int(lib.host_pwm_top())
         self.ts_s = lib.host_ts_us() * 1e-6
 
-    def start(self, counters: list[int]) -> None:
-        """Reset the HAL, present the initial counters, run ``climbgen_init()``."""
+    def start(self, counters: list[int], levels: list[tuple[int, int]] | None = None) -> None:
+        """Reset the HAL, present the initial counters (or, ISR mode, restart the decoders at
+        the A/B ``levels``, count 0), run ``climbgen_init()``."""
         self.lib.host_hal_reset()
         for i, c in enumerate(counters):
             self.lib.host_set_counter(i, c & 0xFFFF)
+        for i, (a, b) in enumerate(levels or []):
+            self.lib.host_quad_init(i, a, b)
         self.lib.host_init()
 
     def move(self, axis: int, target: int, duration: int, dwell: int) -> bool:
         """``climbgen_move``: target in counts, durations in ticks."""
         return bool(self.lib.host_move(axis, target, duration, dwell))
 
-    def tick(self, counters: list[int]) -> list[Outputs]:
-        """Feed the 16-bit counters, run one tick, return each axis' bridge outputs."""
+    def tick(self, counters: list[int | None]) -> list[Outputs]:
+        """Feed the 16-bit counters (None: leave that axis' counter, e.g. ISR mode), run one
+        tick, return each axis' bridge outputs."""
         lib = self.lib
         for i, c in enumerate(counters):
-            lib.host_set_counter(i, c & 0xFFFF)
+            if c is not None:
+                lib.host_set_counter(i, c & 0xFFFF)
         lib.host_tick()
         return [Outputs(lib.host_compare(i), lib.host_in1(i), lib.host_in2(i),
                         lib.host_enable(i)) for i in range(self.num_axes)]
+
+    def feed_edges(self, axis: int, edges: list[tuple[int, int]]) -> None:
+        """ISR mode: one pin-change event per (A, B) pair, in order (``enc_isr_feed``)."""
+        for a, b in edges:
+            self.lib.host_feed_ab(axis, a, b)
+
+    def encoder_errors(self, axis: int) -> int:
+        """ISR mode: invalid transitions the axis' decoder has counted."""
+        return int(self.lib.host_encoder_errors(axis))
+
+    def fault(self, axis: int) -> int:
+        """``climbgen_fault``: the axis' latched fault code (0 = none)."""
+        return int(self.lib.host_fault(axis))
+
+    def fault_clear(self, axis: int) -> int:
+        """``climbgen_fault_clear``: bumpless restart; returns the code that was cleared."""
+        return int(self.lib.host_fault_clear(axis))
 
     def internals(self, axis: int) -> tuple[int, int, int, int]:
         """(position counts, reference Q4, desired Q4, command Q14) of the last tick."""

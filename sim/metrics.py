@@ -1,4 +1,4 @@
-"""Tracking metrics of a run, per axis (all in rad or PWM fraction).
+"""Tracking and fault metrics of a run, per axis (rad, PWM fraction, s).
 
 The error is the desired trajectory theta*(t) minus the true wheel angle of the plant: not the
 encoder count and not the feedforward-shaped reference.
@@ -7,6 +7,8 @@ encoder count and not the feedforward-shaped reference.
 from __future__ import annotations
 
 import numpy as np
+
+from codegen.fault_data import names as fault_names
 
 from .trace import AxisTrace, Trace
 
@@ -42,6 +44,16 @@ def axis_metrics(a: AxisTrace, rad_per_count: float) -> dict[str, float]:
     }
 
 
-def metrics(trace: Trace, rad_per_count: dict[str, float]) -> dict[str, dict[str, float]]:
+def fault_metrics(a: AxisTrace, t_s: list[float]) -> dict[str, object]:
+    """The first fault the firmware latched: its code, bit names and time (s), or 0 / None."""
+    for t, code in zip(t_s, a.fault):
+        if code:
+            return {"fault_code": code, "fault_names": fault_names(code),
+                    "fault_detected_s": round(t, 9)}
+    return {"fault_code": 0, "fault_names": [], "fault_detected_s": None}
+
+
+def metrics(trace: Trace, rad_per_count: dict[str, float]) -> dict[str, dict[str, object]]:
     """Metrics of every axis, keyed by axis name."""
-    return {n: axis_metrics(a, rad_per_count[n]) for n, a in trace.axes.items()}
+    return {n: {**axis_metrics(a, rad_per_count[n]), **fault_metrics(a, trace.t_s)}
+            for n, a in trace.axes.items()}

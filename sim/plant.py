@@ -107,7 +107,8 @@ class _Axis:
 
     __slots__ = ("name", "p", "cuJ", "gJ", "kinJ", "dSJ", "statJ", "ivs", "cut", "has_fric",
                  "b_on", "b_off", "prop_on", "prop_off", "cnt_k", "cnt_off", "jw",
-                 "theta", "omega", "stuck", "theta_prev", "cross", "u_last", "mode_last")
+                 "theta", "omega", "stuck", "theta_prev", "cross", "u_last", "mode_last",
+                 "extJ", "locked")
 
 
 class Plant:
@@ -209,6 +210,8 @@ class Plant:
             ax.cross = None
             ax.u_last = 0.0
             ax.mode_last = 2
+            ax.extJ = 0.0
+            ax.locked = False
             self._axes.append(ax)
             self._by_name[name] = ax
 
@@ -278,6 +281,34 @@ class Plant:
         ax.theta_prev = ax.theta
         ax.cross = None
 
+    def set_locked(self, axis: str, locked: bool) -> None:
+        """Block the wheel mechanically (fault injection): while locked it does not turn at
+        all, whatever the drive (speed 0, angle frozen); unlocking releases it at rest."""
+        ax = self._by_name[axis]
+        ax.locked = bool(locked)
+        ax.omega = 0.0
+        ax.stuck = False
+        ax.theta_prev = ax.theta
+        ax.cross = None
+
+    def is_locked(self, axis: str) -> bool:
+        """True while :meth:`set_locked` blocks the wheel."""
+        return self._by_name[axis].locked
+
+    def set_external_torque(self, axis: str, torque_nm: float) -> None:
+        """An extra constant torque at the wheel, N m, positive along +theta (fault injection:
+        a heavy load; negative pulls down the wall like gravity).  It adds to the driving torque
+        in the dynamics and in the stick/slip test.  0 removes it."""
+        if not math.isfinite(torque_nm):
+            raise ValueError("torque_nm must be finite")
+        ax = self._by_name[axis]
+        ax.extJ = float(torque_nm) / ax.jw
+
+    def external_torque(self, axis: str) -> float:
+        """The torque set by :meth:`set_external_torque`, N m."""
+        ax = self._by_name[axis]
+        return ax.extJ * ax.jw
+
     # ------------------------------------------------------------------ dynamics
     def step(self, drive: Mapping[str, BridgeInput]) -> None:
         """Advance exactly one period ``ts`` with the bridge inputs held constant."""
@@ -302,7 +333,10 @@ class Plant:
         theta, w = ax.theta, ax.omega
         ax.theta_prev = theta
         ax.cross = None
-        fd = ax.cuJ * u - ax.gJ          # driving acceleration at w = 0 (no friction)
+        if ax.locked:                    # mechanically blocked: nothing moves
+            ax.omega = 0.0
+            return
+        fd = ax.cuJ * u - ax.gJ + ax.extJ  # driving acceleration at w = 0 (no friction)
         m01, m02, m11, m12 = ax.prop_on if on else ax.prop_off
         if not ax.has_fric:
             w1 = m11 * w + m12 * fd

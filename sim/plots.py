@@ -35,6 +35,11 @@ def plot(trace: Trace, title: str, path: Path) -> None:
         c.set_ylabel("error θ* − θ (rad)")
         for ax in (a, b, c):
             ax.grid(True, lw=0.3)
+        faulted = [i for i, code in enumerate(trace.axes[name].fault) if code]
+        if faulted:
+            for ax in (a, b, c):
+                ax.axvline(t[faulted[0]], color="m", lw=1.0, ls=":")
+            a.text(t[faulted[0]], a.get_ylim()[1], " fault", color="m", va="top", fontsize=8)
     for ax, label in zip(axs[0], ("(a) reference and position", "(b) control signal",
                                   "(c) error")):
         ax.set_title(label)

@@ -1,4 +1,10 @@
-"""Write a co-simulation run's results: metrics.json, the plot, the CSV trace, a printed table."""
+"""Write a co-simulation run's results: metrics.json, the plot, the CSV trace, a printed table.
+
+Per axis metrics.json holds the tracking metrics and the fault the firmware latched
+(``fault_code``, ``fault_names``, ``fault_detected_s``; with an injected fault also
+``fault_injected_s`` and ``fault_latency_s``); the scenario's ``faults`` list describes what was
+injected.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +16,8 @@ from .scenarios import Scenario
 from .trace import Trace
 
 METRIC_KEYS = ("max_abs_error_rad", "rms_error_rad", "final_error_rad", "max_abs_u",
-               "saturated_fraction", "overshoot_rad", "min_position_rad")
+               "saturated_fraction", "overshoot_rad", "min_position_rad", "fault_code",
+               "fault_detected_s")
 
 
 def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict) -> list[Path]:
@@ -35,15 +42,23 @@ def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict
 
 
 def table(name: str, metrics: dict, rad_per_count: dict[str, float]) -> str:
-    """A short text table of one scenario's metrics (rad and counts)."""
+    """A short text table of one scenario's metrics (rad and counts) and its faults."""
     lines = [f"{name}:",
              f"  {'axis':8s} {'max|e| rad':>11s} {'(counts)':>9s} {'rms e':>9s} {'final e':>9s}"
-             f" {'max|u|':>7s} {'sat %':>6s} {'overshoot':>10s} {'min pos':>9s}"]
+             f" {'max|u|':>7s} {'sat %':>6s} {'overshoot':>10s} {'min pos':>9s}"
+             f" {'fault':>15s} {'detected s':>10s} {'latency s':>9s}"]
     for axis, m in metrics.items():
+        fault = "+".join(m.get("fault_names", [])) or "-"
+        det = m.get("fault_detected_s")
+        lat = m.get("fault_latency_s")
         lines.append(
             f"  {axis:8s} {m['max_abs_error_rad']:11.5f} "
             f"{m['max_abs_error_rad'] / rad_per_count[axis]:9.2f} {m['rms_error_rad']:9.5f} "
             f"{m['final_error_rad']:9.5f} {m['max_abs_u']:7.3f} "
             f"{100 * m['saturated_fraction']:6.2f} {m['overshoot_rad']:10.5f} "
-            f"{m['min_position_rad']:9.5f}")
+            f"{m['min_position_rad']:9.5f} {fault:>15s} {_opt(det):>10s} {_opt(lat):>9s}")
     return "\n".join(lines)
+
+
+def _opt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3f}"

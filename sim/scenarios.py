@@ -24,6 +24,28 @@ Scenario file (TOML)::
     target_rad = 1.0472           # relative to the start position
     duration_s = 0.8
     dwell_s = 0.2
+    start_s = 1.0                 # optional: not queued before this time (default: at once)
+    [[faults]]                    # optional fault injection (docs/faults.md)
+    kind = "stall"                # stall | encoder_lost | encoder_miswired | tracking
+    axis = "left"
+    at_s = 0.3                    # the fault appears (s after t = 0)
+    until_s = 0.9                 # optional: the cause goes away
+    clear_s = 1.0                 # optional: the harness calls host_fault_clear(axis)
+
+Fault kinds and their own keys:
+
+* ``stall``: the wheel is mechanically blocked (``Plant.set_locked``).
+* ``encoder_lost``: ``mode = "freeze"`` (default; the counter stops) or ``"jump"`` (the counter
+  jumps by ``jump_counts`` once and keeps that offset; counter input only).
+* ``encoder_miswired``: ``mode = "reversed"`` (default; A and B swapped from at_s on: the count
+  runs backwards from where it was) or ``"shorted"`` (A and B tied together: only invalid
+  transitions reach the decoder; needs the ISR input, see ``encoder``).
+* ``tracking``: a heavy external load, ``torque_nm`` at the wheel (default -0.5, negative pulls
+  down the wall) (``Plant.set_external_torque``).
+
+``encoder = "counter" | "isr"`` (top level, optional) chooses how the encoder reaches the firmware:
+a 16-bit counter value per tick (default) or every A/B edge through the firmware's 4x ISR decoder
+(default when a fault needs it).
 """
 
 from __future__ import annotations
@@ -47,6 +69,52 @@ class Move:
     duration_s: float
     dwell_s: float = 0.0
     axis: str | None = None
+    start_s: float | None = None
+
+
+FAULT_KINDS = ("stall", "encoder_lost", "encoder_miswired", "tracking")
+#: per kind: its own keys and the allowed modes (first = default)
+_FAULT_KEYS: dict[str, tuple[str, ...]] = {
+    "stall": (), "encoder_lost": ("mode", "jump_counts"), "encoder_miswired": ("mode",),
+    "tracking": ("torque_nm",)}
+_FAULT_MODES: dict[str, tuple[str, ...]] = {
+    "stall": ("",), "encoder_lost": ("freeze", "jump"), "encoder_miswired": ("reversed", "shorted"),
+    "tracking": ("",)}
+ENCODER_INPUTS = ("counter", "isr")
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One injected fault (times in s after t = 0; see the module docstring)."""
+
+    kind: str
+    axis: str
+    at_s: float
+    until_s: float | None = None
+    clear_s: float | None = None
+    mode: str = ""
+    jump_counts: int = 1000
+    torque_nm: float = -0.5
+
+    def needs_isr(self) -> bool:
+        """A fault that only exists on the A/B lines (the decoder must see the edges)."""
+        return self.kind == "encoder_miswired" and self.mode == "shorted"
+
+    def needs_counter(self) -> bool:
+        """A fault that only exists as a counter value (edges cannot jump)."""
+        return self.kind == "encoder_lost" and self.mode == "jump"
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready description for metrics.json."""
+        out: dict[str, Any] = {"kind": self.kind, "axis": self.axis, "at_s": self.at_s,
+                               "until_s": self.until_s, "clear_s": self.clear_s}
+        if self.mode:
+            out["mode"] = self.mode
+        if self.kind == "encoder_lost" and self.mode == "jump":
+            out["jump_counts"] = self.jump_counts
+        if self.kind == "tracking":
+            out["torque_nm"] = self.torque_nm
+        return out
 
 
 @dataclass(frozen=True)
@@ -69,10 +137,16 @@ class Scenario:
     moves: tuple[Move, ...]
     feedforward: bool = True
     plant: PlantSetup = field(default_factory=PlantSetup)
+    faults: tuple[Fault, ...] = ()
+    encoder: str = "counter"
 
     def moves_for(self, axis: str) -> tuple[Move, ...]:
         """The moves that apply to ``axis``."""
         return tuple(m for m in self.moves if m.axis in (None, axis))
+
+    def faults_for(self, axis: str) -> tuple[Fault, ...]:
+        """The faults injected into ``axis``."""
+        return tuple(f for f in self.faults if f.axis == axis)
 
 
 def _case3() -> tuple[Move, ...]:
@@ -90,6 +164,32 @@ BUILTIN: dict[str, Scenario] = {
                       1.5, (Move(STEP_RAD, 0.8, 0.0),)),
     "case3": Scenario("case3", "three moves of pi/3 up, three down, 0.8 s each (Figure 9)",
                       7.8, _case3()),
+}
+
+
+#: The fault-injection experiments (``climbgen sim --scenario faults``): the case-2 move, or a
+#: longer climb, with one fault on one axis; the other axis must carry on undisturbed.
+_CLIMB = Move(STEP_RAD, 0.8, 0.0)
+FAULT_BUILTIN: dict[str, Scenario] = {
+    "fault-stall": Scenario(
+        "fault-stall", "left wheel blocked during the case-2 move, freed and cleared at 1 s, "
+        "moved back", 2.5, (_CLIMB, Move(0.0, 0.8, 0.0, start_s=1.3)),
+        faults=(Fault("stall", "left", 0.3, until_s=1.0, clear_s=1.0),)),
+    "fault-encoder-lost": Scenario(
+        "fault-encoder-lost", "left encoder stops counting during the case-2 move", 1.5,
+        (_CLIMB,), faults=(Fault("encoder_lost", "left", 0.3, mode="freeze"),)),
+    "fault-encoder-jump": Scenario(
+        "fault-encoder-jump", "left encoder counter jumps by 1000 counts", 1.5, (_CLIMB,),
+        faults=(Fault("encoder_lost", "left", 0.3, mode="jump", jump_counts=1000),)),
+    "fault-encoder-reversed": Scenario(
+        "fault-encoder-reversed", "right encoder A/B swapped during the case-2 move", 1.5,
+        (_CLIMB,), faults=(Fault("encoder_miswired", "right", 0.3, mode="reversed"),)),
+    "fault-encoder-shorted": Scenario(
+        "fault-encoder-shorted", "right encoder A and B shorted (ISR decoding)", 1.5, (_CLIMB,),
+        faults=(Fault("encoder_miswired", "right", 0.3, mode="shorted"),), encoder="isr"),
+    "fault-tracking": Scenario(
+        "fault-tracking", "a 0.5 N m load on the left wheel during a 4 rad climb in 2 s", 3.0,
+        (Move(4.0, 2.0, 0.0),), faults=(Fault("tracking", "left", 0.2, torque_nm=-0.5),)),
 }
 
 
@@ -114,8 +214,8 @@ def _known(table: Mapping[str, Any], keys: tuple[str, ...], prefix: str, source:
 
 def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Scenario:
     """Validate parsed TOML into a Scenario."""
-    _known(data, ("name", "description", "duration_s", "feedforward", "plant", "moves"), "",
-           source)
+    _known(data, ("name", "description", "duration_s", "feedforward", "plant", "moves",
+                  "faults", "encoder"), "", source)
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name:
         raise ConfigError("name", name, "must be a non-empty string", source)
@@ -148,7 +248,7 @@ def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Sce
         prefix = f"moves[{i}]."
         if not isinstance(m, Mapping):
             raise ConfigError(f"moves[{i}]", m, "must be a table", source)
-        _known(m, ("target_rad", "duration_s", "dwell_s", "axis"), prefix, source)
+        _known(m, ("target_rad", "duration_s", "dwell_s", "axis", "start_s"), prefix, source)
         for key in ("target_rad", "duration_s"):
             if key not in m:
                 raise ConfigError(prefix + key, None, "required key is missing", source)
@@ -160,19 +260,91 @@ def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Sce
             duration_s=_num(m["duration_s"], prefix + "duration_s", source, 0.0, 60.0,
                             lo_open=True),
             dwell_s=_num(m.get("dwell_s", 0.0), prefix + "dwell_s", source, 0.0, 3600.0),
-            axis=axis))
+            axis=axis,
+            start_s=(None if "start_s" not in m else
+                     _num(m["start_s"], prefix + "start_s", source, 0.0, 3600.0))))
+    faults = _faults(data.get("faults", []), source)
+    encoder = _encoder_input(data.get("encoder"), faults, source)
     return Scenario(name=name, description=str(data.get("description", source)),
-                    duration_s=duration, moves=tuple(moves), feedforward=ff, plant=plant)
+                    duration_s=duration, moves=tuple(moves), feedforward=ff, plant=plant,
+                    faults=faults, encoder=encoder)
+
+
+def _faults(raw: Any, source: str) -> tuple[Fault, ...]:
+    """Validate the ``[[faults]]`` tables."""
+    if not isinstance(raw, list):
+        raise ConfigError("faults", raw, "must be a list of [[faults]] tables", source)
+    out = []
+    for i, f in enumerate(raw):
+        prefix = f"faults[{i}]."
+        if not isinstance(f, Mapping):
+            raise ConfigError(f"faults[{i}]", f, "must be a table", source)
+        kind = f.get("kind")
+        if kind not in FAULT_KINDS:
+            raise ConfigError(prefix + "kind", kind, "must be one of " + " | ".join(FAULT_KINDS),
+                              source)
+        _known(f, ("kind", "axis", "at_s", "until_s", "clear_s", *_FAULT_KEYS[kind]), prefix,
+               source)
+        for key in ("axis", "at_s"):
+            if key not in f:
+                raise ConfigError(prefix + key, None, "required key is missing", source)
+        if not isinstance(f["axis"], str):
+            raise ConfigError(prefix + "axis", f["axis"], "must be an axis name", source)
+        at = _num(f["at_s"], prefix + "at_s", source, 0.0, 3600.0)
+        later = {}
+        for key in ("until_s", "clear_s"):
+            if key in f:
+                later[key] = _num(f[key], prefix + key, source, at, 3600.0, lo_open=True)
+        modes = _FAULT_MODES[kind]
+        mode = f.get("mode", modes[0])
+        if mode not in modes:
+            raise ConfigError(prefix + "mode", mode, "must be one of " + " | ".join(modes),
+                              source)
+        extra: dict[str, Any] = {}
+        if "jump_counts" in f:
+            if mode != "jump":
+                raise ConfigError(prefix + "jump_counts", f["jump_counts"],
+                                  'only with mode = "jump"', source)
+            j = _num(f["jump_counts"], prefix + "jump_counts", source, -32767.0, 32767.0)
+            if j != int(j) or j == 0:
+                raise ConfigError(prefix + "jump_counts", f["jump_counts"],
+                                  "must be a nonzero integer", source)
+            extra["jump_counts"] = int(j)
+        if "torque_nm" in f:
+            extra["torque_nm"] = _num(f["torque_nm"], prefix + "torque_nm", source, -20.0, 20.0)
+        out.append(Fault(kind=kind, axis=f["axis"], at_s=at, mode=mode, **later, **extra))
+    return tuple(out)
+
+
+def _encoder_input(raw: Any, faults: tuple[Fault, ...], source: str) -> str:
+    """``encoder``: the default follows the faults; a contradiction is an error."""
+    isr = any(f.needs_isr() for f in faults)
+    counter = any(f.needs_counter() for f in faults)
+    if isr and counter:
+        raise ConfigError("faults", "shorted + jump",
+                          "a shorted encoder needs the ISR input, a jump the counter input: "
+                          "put them in separate scenarios", source)
+    if raw is None:
+        return "isr" if isr else "counter"
+    if raw not in ENCODER_INPUTS:
+        raise ConfigError("encoder", raw, "must be one of " + " | ".join(ENCODER_INPUTS), source)
+    if (raw == "counter" and isr) or (raw == "isr" and counter):
+        raise ConfigError("encoder", raw, "contradicts a fault: shorted needs 'isr', "
+                          "jump needs 'counter'", source)
+    return str(raw)
 
 
 def load(name_or_path: str) -> Scenario:
-    """A built-in scenario by name, or a scenario TOML file."""
+    """A built-in scenario by name (paper or fault injection), or a scenario TOML file."""
     if name_or_path in BUILTIN:
         return BUILTIN[name_or_path]
+    if name_or_path in FAULT_BUILTIN:
+        return FAULT_BUILTIN[name_or_path]
     path = Path(name_or_path)
     if not path.exists():
         raise ConfigError("--scenario", name_or_path,
-                          f"neither a built-in scenario ({', '.join(BUILTIN)}) nor a file")
+                          f"neither a built-in scenario ({', '.join([*BUILTIN, *FAULT_BUILTIN])})"
+                          " nor a file")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as exc:

@@ -19,6 +19,11 @@ class AxisTrace:
     counts: list[int] = field(default_factory=list)          # encoder position (firmware)
     u: list[float] = field(default_factory=list)             # applied command, PWM fraction
     targets_rad: list[float] = field(default_factory=list)   # target of the current move
+    desired_q4: list[int] = field(default_factory=list)      # theta*, Q4 counts from the origin
+    cmd_q14: list[int] = field(default_factory=list)         # firmware command, Q14
+    fault: list[int] = field(default_factory=list)           # latched fault code after the tick
+    bridge: list[tuple[int, int, int, int]] = field(default_factory=list)  # compare, in1, in2, en
+    enc_errors: list[int] = field(default_factory=list)      # invalid transitions (ISR decoder)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The signals as numpy arrays."""
@@ -33,9 +38,9 @@ class Trace:
     axes: dict[str, AxisTrace] = field(default_factory=dict)
 
     def write_csv(self, path: Path) -> None:
-        """One row per tick: t, then for each axis desired, reference, angle, counts, u."""
+        """One row per tick: t, then for each axis desired, reference, angle, counts, u, fault."""
         names = list(self.axes)
-        cols = ["desired_rad", "reference_rad", "angle_rad", "counts", "u"]
+        cols = ["desired_rad", "reference_rad", "angle_rad", "counts", "u", "fault"]
         with open(path, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(["t_s"] + [f"{n}_{c}" for n in names for c in cols])
@@ -44,5 +49,6 @@ class Trace:
                 for n in names:
                     a = self.axes[n]
                     row += [f"{a.desired_rad[i]:.9g}", f"{a.reference_rad[i]:.9g}",
-                            f"{a.angle_rad[i]:.9g}", a.counts[i], f"{a.u[i]:.6g}"]
+                            f"{a.angle_rad[i]:.9g}", a.counts[i], f"{a.u[i]:.6g}",
+                            a.fault[i] if a.fault else 0]
                 w.writerow(row)
