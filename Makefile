@@ -4,13 +4,14 @@
 #   make test    the whole test suite
 #   make golden  refresh the committed firmware/ from the generator
 #   make bench   measured numbers (timings, sizes, cycles) -> build/bench.json
+#   make longrun one simulated hour of climbing plus a transit past 2^28 counts -> build/longrun
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 
-.PHONY: all setup run sim test golden bench clean
+.PHONY: all setup run sim test golden bench longrun clean
 
 all: run
 
@@ -43,6 +44,9 @@ golden: setup
 
 bench: setup
 	$(PY) -m sim.bench --out $(OUT)/bench.json
+
+longrun: setup
+	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out $(OUT)/longrun
 
 clean:
 	rm -rf $(OUT) .pytest_cache
