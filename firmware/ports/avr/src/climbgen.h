@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c908b5cb06188968c4d367faffbf417d28023df966f66ea3756c219a73002a9c
+ * climbgen-body-sha256: d5d15d15f0e26ee9ad5493d0ceaff67740e705aa4f5a28c90406fdf0103aef8c
  */
 #ifndef CLIMBGEN_H
 #define CLIMBGEN_H
@@ -77,7 +77,8 @@ void climbgen_tick(climbgen_t *cg);
 uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
                       uint32_t duration_ticks, uint32_t dwell_ticks);
 
-/** 1 if the axis has no move in progress or queued (0 for an axis out of range). */
+/** 1 if the axis has no move in progress or queued (0 for an axis out of range).  An axis in
+ *  fault keeps the state its trajectory had when the fault latched: check climbgen_fault() too. */
 uint8_t climbgen_idle(const climbgen_t *cg, uint8_t axis);
 
 /** Last measured position, counts (0 for an axis out of range). */
