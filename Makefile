@@ -7,13 +7,15 @@
 #   make pil     processor-in-the-loop: the generated C on host, Cortex-M3/M0+ (QEMU) and
 #                ATmega328P (simavr), back to back with the bit-exact model
 #   make cost    cycles/instructions/flash/RAM on those CPUs -> build/firmware/COST.md
+
+#   make longrun one simulated hour of climbing plus a transit past 2^28 counts -> build/longrun
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 
-.PHONY: all setup run sim test golden bench pil cost toolchains clean
+.PHONY: all setup run sim test golden bench pil cost longrun toolchains clean
 
 all: run
 
@@ -65,6 +67,9 @@ toolchains:
 	apt-get update -qq
 	apt-get install -y -qq --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi \
 	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev
+
+longrun: setup
+	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out $(OUT)/longrun
 
 clean:
 	rm -rf $(OUT) .pytest_cache

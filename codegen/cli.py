@@ -146,21 +146,22 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
 
 @cli.command("sim")
 @click.option("--scenario", "scenarios", multiple=True, required=True,
-              help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all') or a "
-                   "scenario TOML file; repeatable.")
+              help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all'; the "
+                   "fault injections fault-stall, fault-encoder-lost, fault-encoder-jump, "
+                   "fault-encoder-reversed, fault-encoder-shorted, fault-tracking, or 'faults') "
+                   "or a scenario TOML file; repeatable.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
               help="Directory for metrics.json, the PNG plots and the CSV traces.")
 @click.option("--no-feedforward", is_flag=True,
               help="Feed the controller theta* itself instead of the flatness-shaped reference.")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
               help="Robot description (TOML), as for generation.")
-@click.option("--encoder", type=click.Choice(["counter", "edges"]), default="counter",
-              show_default=True,
+@click.option("--encoder", type=click.Choice(["counter", "isr"]), default=None,
               help="How the encoder reaches the firmware: a 16-bit hardware counter, or every "
-                   "A/B edge through the ISR decoder.")
+                   "A/B edge through the ISR decoder (default: the scenario's, else counter).")
 @click.pass_context
 def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedforward: bool,
-            config_path: Path | None, encoder: str) -> None:
+            config_path: Path | None, encoder: str | None) -> None:
     """Generate, build and co-simulate the firmware against the nonlinear plant.
 
     The very C that will be flashed is built with its host port into a shared library and run
@@ -173,15 +174,16 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
 
     o = ctx.obj
     spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
-    names = [n for s in scenarios for n in (scen.BUILTIN if s == "all" else [s])]
+    groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
+    names = [n for s in scenarios for n in groups.get(s, [s])]
     loaded = [scen.load(n) for n in names]
     for sc in loaded:
-        axes = {m.axis for m in sc.moves} - {None}
-        unknown = axes - {a.name for a in spec.axes}
-        if unknown:
-            raise ConfigError("moves.axis", sorted(unknown)[0],
-                              f"not an axis of the robot ({', '.join(a.name for a in spec.axes)})",
-                              sc.description)
+        for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
+                           ("faults.axis", {f.axis for f in sc.faults})):
+            unknown = axes - {a.name for a in spec.axes}
+            if unknown:
+                raise ConfigError(what, sorted(unknown)[0], "not an axis of the robot "
+                                  f"({', '.join(a.name for a in spec.axes)})", sc.description)
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out}: exists and is not a directory")
     work = out / "work"
@@ -190,7 +192,9 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         ff = sc.feedforward and not no_feedforward
         trace, metrics = cosim.run(sc, spec, work, feedforward=ff, encoder=encoder)
         report.write(out, sc, trace, metrics, {"feedforward": ff, "ts": spec.ts_s,
-                                              "duration_s": sc.duration_s, "encoder": encoder})
+                                              "duration_s": sc.duration_s,
+                                              "encoder": encoder or sc.encoder,
+                                              "faults": [f.describe() for f in sc.faults]})
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
 
