@@ -124,6 +124,7 @@ def _compile(t: Target, src: Path, obj: Path, include: list[Path], defines: list
              *(f"-I{i}" for i in include), *defines]
     if t.runner == "simavr":
         flags.append("-DPIL_IN_FLASH=__attribute__((__progmem__))")
+        flags.append("-DPIL_UNBUFFERED")   # 2 KiB of RAM: no line buffer
     r = _run([*flags, "-c", str(src), "-o", str(obj)], text=True)
     if r.returncode != 0:
         raise PilError(f"{t.name}: compiling {src.name} failed:\n{r.stderr}")

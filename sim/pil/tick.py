@@ -26,6 +26,7 @@ import random
 from pathlib import Path
 from typing import Any, Sequence
 
+from codegen.fault_model import FaultModel
 from codegen.model import GpiModel
 
 from .uut import Probe, Uut, plan_from_design
@@ -105,14 +106,19 @@ class TickUut(Uut):
     PIL_MARK({base + 7}U);
     pil_probe[{i}].gpi = pil_scratch.gpi;
 """)
-        checks = "".join(f"""    bad += (pil_probe[{i}].pos != ax[{i}].pos) + (pil_probe[{i}].ref_q4 != ax[{i}].ref_q4)
-        + (pil_probe[{i}].desired_q4 != ax[{i}].desired_q4)
-        + (pil_probe[{i}].cmd_q14 != ax[{i}].cmd_q14)
-        + (pil_probe[{i}].gpi.acc1 != ax[{i}].gpi.acc1)
-        + (pil_probe[{i}].gpi.acc2 != ax[{i}].gpi.acc2)
-        + (pil_probe_out[{i}].compare != pil_compare[{i}]) + (pil_probe_out[{i}].in1 != pil_in1[{i}])
-        + (pil_probe_out[{i}].in2 != pil_in2[{i}])
-        + (pil_probe_out[{i}].enable != pil_enable[{i}]);
+        # an axis in fault (latched in this tick or before) skips controller and output: the
+        # chained module probes only describe a healthy axis
+        checks = "".join(f"""    if (climbgen_fault(&pil_cg, {i}U) == 0U) {{{{
+        bad += (pil_probe[{i}].pos != ax[{i}].pos) + (pil_probe[{i}].ref_q4 != ax[{i}].ref_q4)
+            + (pil_probe[{i}].desired_q4 != ax[{i}].desired_q4)
+            + (pil_probe[{i}].cmd_q14 != ax[{i}].cmd_q14)
+            + (pil_probe[{i}].gpi.acc1 != ax[{i}].gpi.acc1)
+            + (pil_probe[{i}].gpi.acc2 != ax[{i}].gpi.acc2)
+            + (pil_probe_out[{i}].compare != pil_compare[{i}])
+            + (pil_probe_out[{i}].in1 != pil_in1[{i}])
+            + (pil_probe_out[{i}].in2 != pil_in2[{i}])
+            + (pil_probe_out[{i}].enable != pil_enable[{i}]);
+    }}}}
 """ for i in range(n))
         outs = "".join(
             f"    out[{nf * i + 0}] = pil_compare[{i}];\n"
@@ -162,6 +168,12 @@ static uint8_t pil_writes[CLIMBGEN_NUM_AXES];
 uint16_t hal_encoder_counter(uint8_t axis)
 {{
     return (axis < (uint8_t)CLIMBGEN_NUM_AXES) ? pil_counter[axis] : 0U;
+}}
+
+uint16_t hal_encoder_errors(uint8_t axis)
+{{
+    (void)axis;                 /* counter mode: a hardware counter has no transition errors */
+    return 0U;
 }}
 
 void hal_pwm_write(uint8_t axis, uint16_t compare)
@@ -256,12 +268,16 @@ void pil_uut_step(const int32_t *in, int32_t *out)
         top, lo, brake = int(self.design["pwm_top"]), int(fw["min_compare"]), fw["zero_brake"]
         cfg = {ax["name"]: ax for ax in fw["axes"]}
         plans = [plan_from_design(self.design["axes"][a]) for a in self.axes]
+        fault_cfg = self.design["faults"]["axes"]
+        braked = (top, 0, 0, 1)
         nf = len(FIELDS)
         for ci, (rec, case) in enumerate(zip(records, cases)):
             k = 0
             enc_pos = [0] * len(self.axes)
             last = [0] * len(self.axes)
             gpis = [GpiModel(p) for p in plans]
+            faults = [FaultModel(fault_cfg[i], 0, 0) for i in range(len(self.axes))]
+            cmds = [0] * len(self.axes)
             ticks = 0
             for item in case.items:
                 n = len(self.outputs) if isinstance(item, Step) else 1
@@ -272,6 +288,8 @@ void pil_uut_step(const int32_t *in, int32_t *out)
                         last = [int(c) for c in item.args]
                         enc_pos = [0] * len(self.axes)
                         gpis = [GpiModel(p) for p in plans]
+                        faults = [FaultModel(fault_cfg[i], 0, 0) for i in range(len(self.axes))]
+                        cmds = [0] * len(self.axes)
                         ticks = 0
                     elif item.kind == EV_TICKS and vals != [int32(ticks)]:
                         return f"case {ci} '{case.name}': ticks = {vals}, counted {ticks}"
@@ -284,11 +302,18 @@ void pil_uut_step(const int32_t *in, int32_t *out)
                     if cfg[a]["invert_encoder"]:
                         step = (-step) & 0xFFFF
                     enc_pos[i] = int32(enc_pos[i] + step - (0x10000 if step & 0x8000 else 0))
-                    cmd = gpis[i].step(f["ref_q4"], enc_pos[i])
+                    # a latched fault (fault.c, modelled by FaultModel) brakes the axis
+                    if faults[i].code == 0 and faults[i].update(
+                            enc_pos[i], f["desired_q4"], cmds[i], 0) == 0:
+                        cmd = gpis[i].step(f["ref_q4"], enc_pos[i])
+                        pins = l298n(cmd, top, lo, brake, cfg[a]["invert_motor"])
+                    else:
+                        cmd = 0
+                        pins = braked
+                    cmds[i] = cmd
                     want = {"pos": enc_pos[i], "cmd_q14": cmd, "acc1": gpis[i].state.acc1,
                             "acc2": gpis[i].state.acc2, "writes": 3,
-                            **dict(zip(("compare", "in1", "in2", "enable"),
-                                       l298n(cmd, top, lo, brake, cfg[a]["invert_motor"])))}
+                            **dict(zip(("compare", "in1", "in2", "enable"), pins))}
                     for key, v in want.items():
                         if f[key] != v:
                             return (f"case {ci} '{case.name}': {key}_{a} = {f[key]}, "

@@ -22,24 +22,41 @@
 
 static uint32_t pil_pos;
 static uint32_t pil_hash = UINT32_C(2166136261);
+#ifndef PIL_UNBUFFERED
 static char pil_line[10U * (PIL_NOUT + 1U) + 2U];
-static uint16_t pil_len;
+#endif
+static uint16_t pil_len;   /* characters of the current line so far */
 #ifndef PIL_QUIET
 static int32_t pil_prev[PIL_NOUT];
 static uint8_t pil_have_prev;
 static uint32_t pil_repeat;
 #endif
 
+#ifdef PIL_UNBUFFERED
+/* Small-RAM targets (the ATmega328P): every character goes straight to the port. */
+static void pil_flush(void)
+{
+    const char nl = '\n';
+    pil_port_write(&nl, 1U);
+    pil_len = 0U;
+}
+#else
 static void pil_flush(void)
 {
     pil_line[pil_len++] = '\n';
     pil_port_write(pil_line, pil_len);
     pil_len = 0U;
 }
+#endif
 
 static void pil_put_char(char c)
 {
+#ifdef PIL_UNBUFFERED
+    pil_port_write(&c, 1U);
+    pil_len++;
+#else
     pil_line[pil_len++] = c;
+#endif
 }
 
 static void pil_put_hex(uint32_t v)
