@@ -63,6 +63,38 @@ class AxisSpec:
     invert_motor: bool = False
 
 
+#: Default relative reference steps of the closed-loop experiment, rad (docs/identify.md).
+DEFAULT_STEPS_RAD: tuple[float, ...] = (1.0, -2.0, 1.5, -0.5, -1.0, 1.0, -0.8, 0.4)
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """The identification experiments of section 3.4 in the firmware (``experiment.c``).
+
+    ``[experiment]`` in robot.toml; every axis uses the same settings.
+
+    Attributes:
+        kp: P gain of the closed-loop step experiment, PWM fraction per encoder count
+            (``u = kp (ref - pos)``, saturated at +-1); pass the same ``--kp`` to identify.
+        ramp_rate: slope of the open-loop PWM ramp, PWM fraction per second.
+        ramp_max: largest |u| of the ramp, PWM fraction.
+        ramp_stop_counts: the ramp of one direction ends as soon as the wheel has moved this
+            many counts from where the ramp started (or at ``ramp_max``).
+        rest_s: rest (u = 0, bridge braked) before and after each ramp and before the first
+            step, s.
+        step_hold_s: how long each reference step is held, s.
+        steps_rad: the reference steps, relative to the previous reference, rad.
+    """
+
+    kp: float = 0.005
+    ramp_rate: float = 0.02
+    ramp_max: float = 0.2
+    ramp_stop_counts: int = 100
+    rest_s: float = 1.0
+    step_hold_s: float = 1.0
+    steps_rad: tuple[float, ...] = DEFAULT_STEPS_RAD
+
+
 @dataclass(frozen=True)
 class RobotSpec:
     """The whole robot: sample time, discretization method and the axes, in file order."""
@@ -77,6 +109,7 @@ class RobotSpec:
     feedforward: bool = True
     trajectory_order: int = 10
     queue_length: int = 8
+    experiment: ExperimentSpec = ExperimentSpec()
     source: str = field(default="built-in paper robot", compare=False)
 
     def axis(self, name: str) -> AxisSpec:
@@ -109,6 +142,21 @@ AXIS_KEYS: dict[str, tuple[str, str, str]] = {
     "invert_encoder": ("bool", "false", "count the encoder backwards"),
     "invert_motor": ("bool", "false", "swap IN1/IN2 (motor wired backwards)"),
 }
+
+#: ``[experiment]`` keys (the firmware's identification experiments, docs/identify.md).
+EXPERIMENT_KEYS: dict[str, tuple[str, str, str]] = {
+    "kp": ("PWM per count", "0.005", "0 < kp <= 1 (P gain of the step experiment)"),
+    "ramp_rate": ("PWM/s", "0.02", "0.001 <= ramp_rate <= 0.05 (open-loop ramp slope)"),
+    "ramp_max": ("PWM fraction", "0.2", "0.02 <= ramp_max <= 1 (end of the ramp)"),
+    "ramp_stop_counts": ("counts", "100", "15 <= ramp_stop_counts <= 1000000 (ramp ends once "
+                         "the wheel moved this far)"),
+    "rest_s": ("s", "1", "0.1 <= rest_s <= 60 (u = 0 before/after each ramp, before the steps)"),
+    "step_hold_s": ("s", "1", "0.1 <= step_hold_s <= 60 (hold of each reference step)"),
+    "steps_rad": ("rad", "[1, -2, 1.5, -0.5, -1, 1, -0.8, 0.4]", "2..64 relative steps, "
+                  "0 < |step| <= 100, both signs, each at least one count"),
+}
+#: Longest experiment (every phase at its full length), s; its t column must fit 32 bits in us.
+MAX_EXPERIMENT_S = 3600.0
 
 PAPER_AXES: tuple[tuple[str, float, float], ...] = (("left", 159.0, 11.0), ("right", 260.0, 13.0))
 DEFAULT_TS_S = 0.001
@@ -220,12 +268,71 @@ def _choice(raw: Any, field_name: str, choices: tuple[Any, ...], source: str) ->
     return raw
 
 
+def _bounded(table: Mapping[str, Any], key: str, default: float, lo: float, hi: float,
+             lo_open: bool, source: str) -> float:
+    raw = table.get(key, default)
+    value = _number(raw, f"experiment.{key}", source)
+    _check_range(value, f"experiment.{key}", lo, hi, lo_open, source, raw)
+    return value
+
+
+def _experiment(raw: Any, ts: float, axes: tuple[AxisSpec, ...], source: str) -> ExperimentSpec:
+    """Validate the ``[experiment]`` table against the sample time and the axes."""
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, Mapping):
+        raise ConfigError("experiment", raw, "must be a table", source)
+    for key in raw:
+        if key not in EXPERIMENT_KEYS:
+            raise ConfigError(f"experiment.{key}", raw[key],
+                              f"unknown key (known: {', '.join(EXPERIMENT_KEYS)})", source)
+    d = ExperimentSpec()
+    kp = _bounded(raw, "kp", d.kp, 0.0, 1.0, True, source)
+    rate = _bounded(raw, "ramp_rate", d.ramp_rate, 0.001, 0.05, False, source)
+    top = _bounded(raw, "ramp_max", d.ramp_max, 0.02, 1.0, False, source)
+    stop_raw = raw.get("ramp_stop_counts", d.ramp_stop_counts)
+    stop = _integer(stop_raw, "experiment.ramp_stop_counts", source)
+    _check_range(stop, "experiment.ramp_stop_counts", 15, 1_000_000, False, source, stop_raw)
+    rest = _bounded(raw, "rest_s", d.rest_s, 0.1, 60.0, False, source)
+    hold = _bounded(raw, "step_hold_s", d.step_hold_s, 0.1, 60.0, False, source)
+    steps_raw = raw.get("steps_rad", list(d.steps_rad))
+    if not isinstance(steps_raw, list) or not 2 <= len(steps_raw) <= 64:
+        raise ConfigError("experiment.steps_rad", steps_raw, "must be a list of 2 to 64 steps",
+                          source)
+    steps = tuple(_number(x, f"experiment.steps_rad[{i}]", source)
+                  for i, x in enumerate(steps_raw))
+    for i, x in enumerate(steps):
+        if x == 0 or abs(x) > 100.0:
+            raise ConfigError(f"experiment.steps_rad[{i}]", steps_raw[i],
+                              "must be nonzero and at most 100 rad", source)
+    if min(steps) > 0 or max(steps) < 0:
+        raise ConfigError("experiment.steps_rad", steps_raw, "needs steps in both directions "
+                          "(positive and negative)", source)
+    for ax in axes:
+        per_rad = ax.counts_per_rev / (2 * math.pi)
+        ref = [math.floor(sum(steps[: i + 1]) * per_rad + 0.5) for i in range(len(steps))]
+        for i, (a, b) in enumerate(zip([0, *ref], ref)):
+            if a == b:
+                raise ConfigError(f"experiment.steps_rad[{i}]", steps_raw[i], f"is less than "
+                                  f"one count of axis {ax.name} ({1 / per_rad:.3g} rad)", source)
+        if max(abs(r) for r in ref) > 1000.0 * per_rad:
+            raise ConfigError("experiment.steps_rad", steps_raw, "the reference must stay "
+                              "within 1000 rad of the start", source)
+    longest = max(3 * rest + 2 * top / rate, rest + len(steps) * hold) + 10 * ts
+    if longest > MAX_EXPERIMENT_S:
+        raise ConfigError("experiment", f"{longest:.0f} s", f"an experiment may take at most "
+                          f"{MAX_EXPERIMENT_S:g} s (shorter holds, fewer steps or a faster "
+                          "ramp)", source)
+    return ExperimentSpec(kp=kp, ramp_rate=rate, ramp_max=top, ramp_stop_counts=stop,
+                          rest_s=rest, step_hold_s=hold, steps_rad=steps)
+
+
 def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSpec:
     """Build a validated RobotSpec from parsed TOML data."""
     for key in data:
-        if key not in TOP_KEYS and key != "axes":
-            raise ConfigError(key, data[key],
-                              f"unknown key (known: {', '.join([*TOP_KEYS, 'axes'])})", source)
+        if key not in TOP_KEYS and key not in ("axes", "experiment"):
+            raise ConfigError(key, data[key], "unknown key (known: "
+                              f"{', '.join([*TOP_KEYS, 'axes', 'experiment'])})", source)
     ts = check_ts(data.get("ts", DEFAULT_TS_S), source)
     default_pole = check_pole(data.get("pole", DEFAULT_POLE), ts, "pole", source)
     disc = data.get("discretization", "tustin")
@@ -253,6 +360,7 @@ def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSp
     return RobotSpec(ts_s=ts, discretization=disc, axes=axes, pwm_top=pwm_top,
                      pwm_frequency_hz=freq, zero_command=zero, min_duty=min_duty,
                      feedforward=feedforward, trajectory_order=order, queue_length=queue,
+                     experiment=_experiment(data.get("experiment"), ts, axes, source),
                      source=source)
 
 

@@ -23,9 +23,10 @@ CMD_ONE = 1 << 14
 
 #: Core sources of every build, in link order.  ``trajectory.c`` comes from the trajectory
 #: templates; the list is the architecture's contract, not a render result.
-CORE_SOURCES = ("climbgen.c", "encoder.c", "gpi_controller.c", "l298n.c", "trajectory.c")
+CORE_SOURCES = ("climbgen.c", "encoder.c", "gpi_controller.c", "l298n.c", "trajectory.c",
+                "experiment.c")
 CORE_HEADERS = ("climbgen.h", "climbgen_config.h", "encoder.h", "gpi_controller.h", "hal.h",
-                "l298n.h", "trajectory.h")
+                "l298n.h", "trajectory.h", "experiment.h")
 
 #: The warning set every generated C file must pass, on every compiler, as errors.
 WARN_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",

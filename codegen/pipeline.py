@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from . import __version__, analysis, design, discrete, fixedpoint, trajectory_data
+from . import __version__, analysis, design, discrete, experiment_data, fixedpoint, trajectory_data
 from .firmware_data import firmware_data
 from .config import AxisSpec, RobotSpec
 
@@ -123,4 +123,5 @@ def build(spec: RobotSpec) -> dict[str, Any]:
         "axes": {ax.name: axis_data(ax, spec) for ax in spec.axes},
         "firmware": firmware_data(spec),
         "trajectory": trajectory_data.global_data(spec),
+        "experiment": experiment_data.experiment_data(spec),
     }

@@ -56,6 +56,10 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
     *(("ports/cortex-m/memory.ld.j2", path, "c") for path in MEMORY_SCRIPTS),
     ("trajectory.h.j2", "trajectory.h", "c"),
     ("trajectory.c.j2", "trajectory.c", "c"),
+    ("experiment.h.j2", "experiment.h", "c"),
+    ("experiment.c.j2", "experiment.c", "c"),
+    ("ports/avr/examples/climbgen_experiment/climbgen_experiment.ino.j2",
+     "ports/avr/examples/climbgen_experiment/climbgen_experiment.ino", "c"),
     ("REPORT.md.j2", "REPORT.md", "md"),
 )
 #: Directories that get their own copy of every top-level C source and header (the Arduino

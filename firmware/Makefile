@@ -3,7 +3,7 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: 36fe5892c7f2b23344f41e6435455c22e5dce8285ff78d469ca1083554d06384
+# climbgen-body-sha256: 53ecb6149e94b5084243cdb964b57e2738bc131b9d50df4e531fb81457c4fec2
 # Build the generated firmware.  Targets:
 #   make host        build/host/libclimbgen.so (the co-simulation loads it) + build/host/example
 #   make avr         build/avr/climbgen.elf/.hex (ATmega328P, Arduino Uno)
@@ -13,6 +13,8 @@
 #   make flash-avr   program an Uno over its bootloader: make flash-avr AVR_PORT=/dev/ttyACM0
 #   make flash-stm32 program a board with OpenOCD + ST-Link: make flash-stm32 STM32=stm32f103
 # (CI builds host, avr, cortex-m and qemu; it never flashes.)  Warnings are errors everywhere.
+# EXPERIMENT=EXP_RAMP|EXP_STEPS EXPERIMENT_AXIS=CLIMBGEN_<AXIS>_INDEX: the avr and cortex-m
+# examples run that identification experiment (experiment.h) and log it on the UART instead.
 # Run it in this directory or with make -C <dir>; BUILD=<dir> puts the output elsewhere.
 
 BUILD ?= build
@@ -28,13 +30,18 @@ AVRDUDE ?= avrdude
 OPENOCD ?= openocd
 AVR_PORT ?= /dev/ttyACM0
 STM32 ?= stm32f103
+# Identification experiment of the avr/cortex-m examples: 0 (the example moves), EXP_RAMP or
+# EXP_STEPS, on axis EXPERIMENT_AXIS (e.g. CLIMBGEN_LEFT_INDEX); use another BUILD dir per choice.
+EXPERIMENT ?= 0
+EXPERIMENT_AXIS ?= 0
 
 WARN := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wsign-conversion -Wshadow -Wdouble-promotion -Werror
-CORE_SRC := climbgen.c encoder.c gpi_controller.c l298n.c trajectory.c
-CORE_HDR := climbgen.h climbgen_config.h encoder.h gpi_controller.h hal.h l298n.h trajectory.h
+CORE_SRC := climbgen.c encoder.c gpi_controller.c l298n.c trajectory.c experiment.c
+CORE_HDR := climbgen.h climbgen_config.h encoder.h gpi_controller.h hal.h l298n.h trajectory.h experiment.h
 
 HOST_CFLAGS := -O2 -I. -Iports/host
 AVR_CFLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -ffunction-sections -fdata-sections -Iports/avr/src
+EXP_CFLAGS := -DCLIMBGEN_EXPERIMENT=$(EXPERIMENT) -DCLIMBGEN_EXPERIMENT_AXIS=$(EXPERIMENT_AXIS)
 AVR_LDFLAGS := -Wl,--gc-sections -Wl,--fatal-warnings
 AVR_SRC := $(addprefix ports/avr/src/,$(CORE_SRC) hal_avr.c) ports/avr/main.c
 ARM_CFLAGS := -mthumb -Os -ffunction-sections -fdata-sections -I. -Iports/cortex-m
@@ -66,7 +73,7 @@ avr: $(BUILD)/avr/climbgen.elf $(BUILD)/avr/climbgen.hex
 
 $(BUILD)/avr/climbgen.elf: $(AVR_SRC) $(addprefix ports/avr/src/,$(CORE_HDR) avr_port.h)
 	@mkdir -p $(@D)
-	$(AVR_CC) $(WARN) $(AVR_CFLAGS) $(AVR_LDFLAGS) -o $@ $(AVR_SRC)
+	$(AVR_CC) $(WARN) $(AVR_CFLAGS) $(EXP_CFLAGS) $(AVR_LDFLAGS) -o $@ $(AVR_SRC)
 
 $(BUILD)/avr/climbgen.hex: $(BUILD)/avr/climbgen.elf
 	$(AVR_OBJCOPY) -O ihex -R .eeprom $< $@
@@ -75,15 +82,15 @@ $(BUILD)/avr/climbgen.hex: $(BUILD)/avr/climbgen.elf
 cortex-m: $(BUILD)/cortex-m/stm32g071/climbgen.bin $(BUILD)/cortex-m/stm32f103/climbgen.bin $(BUILD)/cortex-m/stm32f411/climbgen.bin
 $(BUILD)/cortex-m/stm32g071/climbgen.elf: $(CORE_SRC) $(CORE_HDR) $(CM_SRC) ports/cortex-m/stm32.h ports/cortex-m/stm32_port.h ports/cortex-m/stm32g071.ld ports/cortex-m/sections.ld
 	@mkdir -p $(@D)
-	$(ARM_CC) $(WARN) -mcpu=cortex-m0plus -DCLIMBGEN_STM32_G0 $(ARM_CFLAGS) $(ARM_LDFLAGS) --specs=nosys.specs -Tports/cortex-m/stm32g071.ld -o $@ $(CORE_SRC) $(CM_SRC)
+	$(ARM_CC) $(WARN) -mcpu=cortex-m0plus -DCLIMBGEN_STM32_G0 $(ARM_CFLAGS) $(EXP_CFLAGS) $(ARM_LDFLAGS) --specs=nosys.specs -Tports/cortex-m/stm32g071.ld -o $@ $(CORE_SRC) $(CM_SRC)
 
 $(BUILD)/cortex-m/stm32f103/climbgen.elf: $(CORE_SRC) $(CORE_HDR) $(CM_SRC) ports/cortex-m/stm32.h ports/cortex-m/stm32_port.h ports/cortex-m/stm32f103.ld ports/cortex-m/sections.ld
 	@mkdir -p $(@D)
-	$(ARM_CC) $(WARN) -mcpu=cortex-m3 -DCLIMBGEN_STM32_F1 $(ARM_CFLAGS) $(ARM_LDFLAGS) --specs=nosys.specs -Tports/cortex-m/stm32f103.ld -o $@ $(CORE_SRC) $(CM_SRC)
+	$(ARM_CC) $(WARN) -mcpu=cortex-m3 -DCLIMBGEN_STM32_F1 $(ARM_CFLAGS) $(EXP_CFLAGS) $(ARM_LDFLAGS) --specs=nosys.specs -Tports/cortex-m/stm32f103.ld -o $@ $(CORE_SRC) $(CM_SRC)
 
 $(BUILD)/cortex-m/stm32f411/climbgen.elf: $(CORE_SRC) $(CORE_HDR) $(CM_SRC) ports/cortex-m/stm32.h ports/cortex-m/stm32_port.h ports/cortex-m/stm32f411.ld ports/cortex-m/sections.ld
 	@mkdir -p $(@D)
-	$(ARM_CC) $(WARN) -mcpu=cortex-m4 -DCLIMBGEN_STM32_F4 $(ARM_CFLAGS) $(ARM_LDFLAGS) --specs=nosys.specs -Tports/cortex-m/stm32f411.ld -o $@ $(CORE_SRC) $(CM_SRC)
+	$(ARM_CC) $(WARN) -mcpu=cortex-m4 -DCLIMBGEN_STM32_F4 $(ARM_CFLAGS) $(EXP_CFLAGS) $(ARM_LDFLAGS) --specs=nosys.specs -Tports/cortex-m/stm32f411.ld -o $@ $(CORE_SRC) $(CM_SRC)
 
 $(BUILD)/cortex-m/%/climbgen.bin: $(BUILD)/cortex-m/%/climbgen.elf
 	$(ARM_OBJCOPY) -O binary $< $@

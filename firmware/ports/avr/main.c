@@ -4,16 +4,29 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: a35b366298f18e6c82536e64201aa97e1eede21811368af1a42f13b5803cf984
+ * climbgen-body-sha256: fcd48d245350d0f6242decda41366282af590625beac8fe2c01bc743d9822cf9
  */
 /*
  * AVR example (bare avr-gcc, make avr): every axis moves one wheel revolution out and back,
  * 2 s per move and 0.5 s rest, forever.  The Arduino sketch in
  * examples/climbgen_move does the same through the Arduino IDE.
+ *
+ * Built with EXPERIMENT=EXP_RAMP or EXPERIMENT=EXP_STEPS (make avr EXPERIMENT=EXP_RAMP
+ * EXPERIMENT_AXIS=CLIMBGEN_LEFT_INDEX, i.e. -DCLIMBGEN_EXPERIMENT=..., see docs/identify.md) it
+ * instead runs that identification experiment once on the axis, 2 s after reset, and
+ * streams its CSV log on the UART (1000000 baud); a late tick aborts it.
  */
 #include <stdint.h>
 #include "avr_port.h"
 #include "climbgen.h"
+#include "experiment.h"
+
+#ifndef CLIMBGEN_EXPERIMENT
+#define CLIMBGEN_EXPERIMENT 0
+#endif
+#ifndef CLIMBGEN_EXPERIMENT_AXIS
+#define CLIMBGEN_EXPERIMENT_AXIS 0
+#endif
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "main.c does not match climbgen_config.h: regenerate both with the same climbgen"
@@ -22,6 +35,35 @@
 #define EXAMPLE_DURATION_TICKS 2000UL
 #define EXAMPLE_DWELL_TICKS 500UL
 
+#if CLIMBGEN_EXPERIMENT != 0
+int main(void)
+{
+    static climbgen_t cg;
+    static exp_t ex;
+    uint32_t start_wait = 0U;
+    uint16_t late = 0U;
+
+    avr_port_init();
+    climbgen_init(&cg);               /* bridges braked */
+    avr_port_log_init();
+    exp_init(&ex);
+    for (;;) {
+        if (avr_port_tick_due() == 0U) {
+            avr_port_log_poll();    /* send the log while waiting for the tick */
+            continue;
+        }
+        if (start_wait < EXP_START_DELAY_TICKS) {
+            start_wait++;
+            if (start_wait == EXP_START_DELAY_TICKS) {
+                late = avr_port_overruns();
+                (void)exp_start(&ex, (uint8_t)(CLIMBGEN_EXPERIMENT_AXIS), (uint8_t)(CLIMBGEN_EXPERIMENT));
+            }
+        } else if (exp_tick(&ex) != 0U && avr_port_overruns() != late) {
+            exp_stop(&ex);                /* a sample came late: the log would lie about t */
+        }
+    }
+}
+#else
 int main(void)
 {
     static climbgen_t cg;
@@ -43,3 +85,4 @@ int main(void)
         }
     }
 }
+#endif

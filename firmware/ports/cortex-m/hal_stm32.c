@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 08e195197f3da3deed89ec8c6fbbdd387c3a52788e5d50dba268da2869e4ccfa
+ * climbgen-body-sha256: 7628e3667e2d1431ab7ad8bb1e8dfb991f0ab6e388286b1e61b763f6ef522b42
  */
 /*
  * Cortex-M port (see stm32_port.h): hal.h on STM32 timers and GPIO, register level.
@@ -24,6 +24,11 @@ static volatile uint8_t stm32_ticks_pending; /* incremented by SysTick_Handler *
 static uint16_t stm32_overruns;
 static uint16_t stm32_compare[CLIMBGEN_NUM_AXES];
 static uint8_t stm32_enabled[CLIMBGEN_NUM_AXES];
+static uint8_t stm32_log_buf[STM32_LOG_BYTES];  /* log ring */
+static uint16_t stm32_log_head;
+static uint16_t stm32_log_tail;
+static uint8_t stm32_log_on;
+static uint16_t stm32_log_drops;
 
 /* ---- interrupts ---- */
 
@@ -266,6 +271,63 @@ void hal_enable(uint8_t axis, uint8_t on)
         stm32_enabled[axis] = on;
         stm32_pwm_apply(axis);
     }
+}
+
+/* ---- log UART (USART2, polled) ---- */
+
+#define STM32_LOG_MASK ((uint16_t)(STM32_LOG_BYTES - 1U))
+
+/* Move ring bytes into the UART while it can take them (never waits). */
+static void stm32_log_drain(void)
+{
+    while (stm32_log_tail != stm32_log_head && (STM32_USART_STATUS & STM32_USART_TXE) != 0UL) {
+        STM32_USART_TX = (uint32_t)stm32_log_buf[stm32_log_tail];
+        stm32_log_tail = (uint16_t)((stm32_log_tail + 1U) & STM32_LOG_MASK);
+    }
+}
+
+void hal_log_write(const char *buf, uint8_t len)
+{
+    uint16_t used = (uint16_t)((stm32_log_head - stm32_log_tail) & STM32_LOG_MASK);
+    uint8_t i;
+
+    if (stm32_log_on == 0U || (uint16_t)len > (uint16_t)(STM32_LOG_MASK - used)) {
+        if (stm32_log_drops != 0xFFFFU) {
+            stm32_log_drops = (uint16_t)(stm32_log_drops + 1U);
+        }
+        return;
+    }
+    for (i = 0U; i < len; i++) {
+        stm32_log_buf[stm32_log_head] = (uint8_t)buf[i];
+        stm32_log_head = (uint16_t)((stm32_log_head + 1U) & STM32_LOG_MASK);
+    }
+    stm32_log_drain();
+}
+
+void stm32_port_log_init(void)
+{
+    STM32_USART_ENABLE_REG |= STM32_USART2_EN;
+#if STM32_GPIO_MODER_STYLE
+    stm32_pin(STM32_GPIOA, 2U, STM32_MODE_AF, STM32_AF_USART2, 0UL);   /* PA2 = USART2 TX */
+#else
+    stm32_pin_f1(STM32_GPIOA, 2U, GPIO_F1_AF_PUSHPULL);                /* PA2 = USART2 TX */
+#endif
+    STM32_USART_CR1 = 0UL;
+    STM32_USART_BRR = STM32_LOG_BRR;
+    STM32_USART_CR1 = STM32_USART_CR1_UE | STM32_USART_CR1_TE;         /* 8N1, oversampling 16 */
+    stm32_log_head = 0U;
+    stm32_log_tail = 0U;
+    stm32_log_on = 1U;
+}
+
+void stm32_port_log_poll(void)
+{
+    stm32_log_drain();
+}
+
+uint16_t stm32_port_log_dropped(void)
+{
+    return stm32_log_drops;
 }
 
 /* ---- port API ---- */

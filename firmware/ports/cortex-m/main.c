@@ -4,15 +4,28 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 0a89a96e8be4c4267399dcae27a2785a895b2339f3dd3a95715176e92012d5cc
+ * climbgen-body-sha256: 93d56aa1ac2a6f15f2efa512fd3550743006c5b8cbb5452bcd1b7737e31ab830
  */
 /*
  * Cortex-M example (make cortex-m): every axis moves one wheel revolution out and back,
  * 2 s per move and 0.5 s rest, forever.
+ *
+ * Built with EXPERIMENT=EXP_RAMP or EXPERIMENT=EXP_STEPS (make cortex-m EXPERIMENT=EXP_RAMP
+ * EXPERIMENT_AXIS=CLIMBGEN_LEFT_INDEX, i.e. -DCLIMBGEN_EXPERIMENT=..., see docs/identify.md) it
+ * instead runs that identification experiment once on the axis, 2 s after reset, and
+ * streams its CSV log on USART2 TX = PA2 (1000000 baud); a late tick aborts it.
  */
 #include <stdint.h>
 #include "stm32_port.h"
 #include "climbgen.h"
+#include "experiment.h"
+
+#ifndef CLIMBGEN_EXPERIMENT
+#define CLIMBGEN_EXPERIMENT 0
+#endif
+#ifndef CLIMBGEN_EXPERIMENT_AXIS
+#define CLIMBGEN_EXPERIMENT_AXIS 0
+#endif
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "main.c does not match climbgen_config.h: regenerate both with the same climbgen"
@@ -21,6 +34,35 @@
 #define EXAMPLE_DURATION_TICKS 2000UL
 #define EXAMPLE_DWELL_TICKS 500UL
 
+#if CLIMBGEN_EXPERIMENT != 0
+int main(void)
+{
+    static climbgen_t cg;
+    static exp_t ex;
+    uint32_t start_wait = 0U;
+    uint16_t late = 0U;
+
+    stm32_port_init();
+    climbgen_init(&cg);               /* bridges braked */
+    stm32_port_log_init();
+    exp_init(&ex);
+    for (;;) {
+        if (stm32_port_tick_due() == 0U) {
+            stm32_port_log_poll();    /* send the log while waiting for the tick */
+            continue;
+        }
+        if (start_wait < EXP_START_DELAY_TICKS) {
+            start_wait++;
+            if (start_wait == EXP_START_DELAY_TICKS) {
+                late = stm32_port_overruns();
+                (void)exp_start(&ex, (uint8_t)(CLIMBGEN_EXPERIMENT_AXIS), (uint8_t)(CLIMBGEN_EXPERIMENT));
+            }
+        } else if (exp_tick(&ex) != 0U && stm32_port_overruns() != late) {
+            exp_stop(&ex);                /* a sample came late: the log would lie about t */
+        }
+    }
+}
+#else
 int main(void)
 {
     static climbgen_t cg;
@@ -42,3 +84,4 @@ int main(void)
         }
     }
 }
+#endif

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 499aa0e0e5a8452d7e56cb6240cd061dedb31cf53d14541656fb863bdb07375b
+ * climbgen-body-sha256: dd6e4ee87bb5b3d194ee73aaf7674aa053328a1e3ce1396d64c9e43080d0a9fa
  */
 #ifndef CLIMBGEN_STM32_H
 #define CLIMBGEN_STM32_H
@@ -92,6 +92,14 @@ typedef struct {
 #define STM32_GPIOA 0x50000000UL
 #define STM32_GPIOB 0x50000400UL
 #define STM32_GPIO_MODER_STYLE 1
+/* log UART: USART2 (RM0444), TX on PA2 = AF1, kernel clock PCLK */
+#define STM32_USART_CR1 STM32_REG(0x40004400UL)     /* UE bit 0, TE bit 3 */
+#define STM32_USART_BRR STM32_REG(0x4000440CUL)
+#define STM32_USART_STATUS STM32_REG(0x4000441CUL)  /* ISR: TXE (TXFNF) bit 7 */
+#define STM32_USART_TX STM32_REG(0x40004428UL)      /* TDR */
+#define STM32_USART_CR1_UE (1UL << 0)
+#define STM32_USART_ENABLE_REG RCC_APBENR1          /* USART2EN bit 17 */
+#define STM32_AF_USART2 1UL
 #elif defined(CLIMBGEN_STM32_F1)
 #define STM32_TIM1 ((stm32_tim_t *)(uintptr_t)0x40012C00UL)
 #define STM32_TIM2 ((stm32_tim_t *)(uintptr_t)0x40000000UL)
@@ -104,6 +112,14 @@ typedef struct {
 #define STM32_GPIOA 0x40010800UL
 #define STM32_GPIOB 0x40010C00UL
 #define STM32_GPIO_MODER_STYLE 0
+/* log UART: USART2 (RM0008), TX on PA2 (alternate push-pull, no remap), clock PCLK1 */
+#define STM32_USART_STATUS STM32_REG(0x40004400UL)  /* SR: TXE bit 7 */
+#define STM32_USART_TX STM32_REG(0x40004404UL)      /* DR */
+#define STM32_USART_BRR STM32_REG(0x40004408UL)
+#define STM32_USART_CR1 STM32_REG(0x4000440CUL)     /* UE bit 13, TE bit 3 */
+#define STM32_USART_CR1_UE (1UL << 13)
+#define STM32_USART_ENABLE_REG RCC_APB1ENR          /* USART2EN bit 17 */
+#define STM32_AF_USART2 0UL
 #elif defined(CLIMBGEN_STM32_F4)
 #define STM32_TIM1 ((stm32_tim_t *)(uintptr_t)0x40010000UL)
 #define STM32_TIM2 ((stm32_tim_t *)(uintptr_t)0x40000000UL)
@@ -119,9 +135,21 @@ typedef struct {
 #define STM32_GPIOA 0x40020000UL
 #define STM32_GPIOB 0x40020400UL
 #define STM32_GPIO_MODER_STYLE 1
+/* log UART: USART2 (RM0383), TX on PA2 = AF7, clock PCLK1 */
+#define STM32_USART_STATUS STM32_REG(0x40004400UL)  /* SR: TXE bit 7 */
+#define STM32_USART_TX STM32_REG(0x40004404UL)      /* DR */
+#define STM32_USART_BRR STM32_REG(0x40004408UL)
+#define STM32_USART_CR1 STM32_REG(0x4000440CUL)     /* UE bit 13, TE bit 3 */
+#define STM32_USART_CR1_UE (1UL << 13)
+#define STM32_USART_ENABLE_REG RCC_APB1ENR          /* USART2EN bit 17 */
+#define STM32_AF_USART2 7UL
 #else
 #error "define one of CLIMBGEN_STM32_G0, CLIMBGEN_STM32_F1, CLIMBGEN_STM32_F4"
 #endif
+
+#define STM32_USART2_EN (1UL << 17)
+#define STM32_USART_CR1_TE (1UL << 3)
+#define STM32_USART_TXE (1UL << 7)
 
 #if STM32_GPIO_MODER_STYLE
 /* G0/F4 GPIO: MODER 2 bits per pin (0 in, 1 out, 2 alternate), PUPDR (1 pull-up), AFRL/AFRH */

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 34bbd0fcce601ff6b241b0c35bd0fab63beb3b6396f6dfb3283ead5e570bfaa8
+ * climbgen-body-sha256: 2acabfd729eff516dd7f995a95e6702572060aba4806dadd5d70dec0295b6d9d
  */
 #ifndef CLIMBGEN_STM32_PORT_H
 #define CLIMBGEN_STM32_PORT_H
@@ -15,6 +15,8 @@
  *   PWM     TIM1 edge-aligned PWM mode 1, ARR = CLIMBGEN_PWM_TOP; ENA = CH1 (PA8); ENB = CH2 (PA9)
  *   bridge  IN1/IN2 = PB12/PB13, IN3/IN4 = PB14/PB15
  *   tick    SysTick at the core clock, one interrupt per Ts
+ *   log     hal_log_write(): USART2 TX on PA2, 1000000 baud 8N1, after stm32_port_log_init();
+ *           sent from a 512-byte ring by stm32_port_log_poll() (no interrupt)
  * Boards (select with -DCLIMBGEN_STM32_<family>):
  *   G0  stm32g071 cortex-m0plus, NUCLEO-G071RB: 64 MHz from HSI + PLL, PWM 20000 Hz (PSC 3)
  *   F1  stm32f103 cortex-m3, Blue Pill (STM32F103C8): 64 MHz from HSI + PLL, PWM 20000 Hz (PSC 3)
@@ -89,6 +91,24 @@ CLIMBGEN_STATIC_ASSERT(STM32_SYSTICK_RELOAD <= 0xFFFFFFUL, stm32_systick_reload_
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_ABSDIFF((STM32_SYSTICK_RELOAD + 1ULL) * 1000000ULL, STM32_SYSCLK_HZ * (unsigned long long)CLIMBGEN_TS_US) * 1000000ULL <= CLIMBGEN_TICK_TOLERANCE_PPM * STM32_SYSCLK_HZ * (unsigned long long)CLIMBGEN_TS_US, stm32_tick_period_reachable);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES <= 2, stm32_port_drives_at_most_2_axes);
 
+/* Log UART: USART2 kernel clock = SYSCLK / APB1 prescaler of stm32_clock_init(), BRR = clock /
+ * baud (oversampling 16), within the UART tolerance; ring size (a power of two). */
+#define STM32_LOG_BAUD 1000000ULL
+#define STM32_LOG_BYTES 512U
+#if defined(CLIMBGEN_STM32_G0)
+#define STM32_LOG_APB1_DIV 1ULL
+#define STM32_LOG_BRR 64UL
+#elif defined(CLIMBGEN_STM32_F1)
+#define STM32_LOG_APB1_DIV 2ULL
+#define STM32_LOG_BRR 32UL
+#elif defined(CLIMBGEN_STM32_F4)
+#define STM32_LOG_APB1_DIV 2ULL
+#define STM32_LOG_BRR 48UL
+#endif
+CLIMBGEN_STATIC_ASSERT(STM32_LOG_BRR >= 16UL && STM32_LOG_BRR <= 0xFFFFUL, stm32_log_brr_fits);
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_ABSDIFF(STM32_SYSCLK_HZ / STM32_LOG_APB1_DIV, STM32_LOG_BRR * STM32_LOG_BAUD) * 100ULL <= 2ULL * STM32_LOG_BRR * STM32_LOG_BAUD, stm32_log_baud_reachable);
+CLIMBGEN_STATIC_ASSERT((STM32_LOG_BYTES & (STM32_LOG_BYTES - 1U)) == 0U && STM32_LOG_BYTES <= 32768U, stm32_log_ring_size);
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -101,6 +121,17 @@ uint8_t stm32_port_tick_due(void);
 
 /** Ticks skipped because the loop was late, saturates at 65535. */
 uint16_t stm32_port_overruns(void);
+
+/** Enable the log UART (USART2 TX on PA2, STM32_LOG_BAUD 8N1) for hal_log_write(); until then
+ *  the log is dropped. */
+void stm32_port_log_init(void);
+
+/** Send queued log bytes while the UART takes them (never waits): call it in the main loop
+ *  while stm32_port_tick_due() returns 0. */
+void stm32_port_log_poll(void);
+
+/** Log chunks dropped because the ring was full (or the UART off), saturates at 65535. */
+uint16_t stm32_port_log_dropped(void);
 
 /** The SysTick interrupt handler (the vector table in startup.c points here). */
 void SysTick_Handler(void);

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c07aae430caa7a8d2817680e2944fa41e9b1970dc1badbb76468a8746191a13d
+ * climbgen-body-sha256: e25e6b20c378736820ad03f701de2eb58a267125156f3ce860ad6db60099eb45
  */
 /*
  * Host port (see host_port.h): hal.h on plain variables, plus the co-simulation API.
@@ -19,6 +19,11 @@
 
 host_hal_t host_hal;
 static climbgen_t host_cg;
+static exp_t host_exp;
+static char host_log_buf[HOST_LOG_BYTES];
+static uint32_t host_log_head; /* next byte written, 0 .. HOST_LOG_BYTES - 1 */
+static uint32_t host_log_tail; /* next byte read */
+static uint32_t host_log_drops;
 
 #define HOST_AXIS_OK(axis) ((axis) < (uint8_t)CLIMBGEN_NUM_AXES)
 
@@ -54,6 +59,21 @@ void hal_enable(uint8_t axis, uint8_t on)
     }
 }
 
+void hal_log_write(const char *buf, uint8_t len)
+{
+    uint32_t used = (host_log_head - host_log_tail) & (uint32_t)(HOST_LOG_BYTES - 1UL);
+    uint8_t i;
+
+    if ((uint32_t)len > (uint32_t)(HOST_LOG_BYTES - 1UL) - used) {
+        host_log_drops++;
+        return;
+    }
+    for (i = 0U; i < len; i++) {
+        host_log_buf[host_log_head] = buf[i];
+        host_log_head = (host_log_head + 1U) & (uint32_t)(HOST_LOG_BYTES - 1UL);
+    }
+}
+
 /* ---- co-simulation API ---- */
 
 void host_hal_reset(void)
@@ -68,6 +88,7 @@ void host_hal_reset(void)
         host_hal.enable[i] = 0U;
     }
     host_hal.writes = 0U;
+    host_log_reset();
 }
 
 void host_init(void)
@@ -179,6 +200,76 @@ int16_t host_command_q14(uint8_t axis)
 uint32_t host_ticks(void)
 {
     return host_cg.ticks;
+}
+
+uint8_t host_exp_start(uint8_t axis, uint8_t kind)
+{
+    return exp_start(&host_exp, axis, kind);
+}
+
+uint8_t host_exp_tick(void)
+{
+    return exp_tick(&host_exp);
+}
+
+void host_exp_stop(void)
+{
+    exp_stop(&host_exp);
+}
+
+uint8_t host_exp_running(void)
+{
+    return exp_running(&host_exp);
+}
+
+int32_t host_exp_position(void)
+{
+    return host_exp.pos;
+}
+
+int32_t host_exp_reference(void)
+{
+    return host_exp.ref;
+}
+
+int32_t host_exp_command(void)
+{
+    return host_exp.cmd;
+}
+
+uint8_t host_exp_format_row(char *line, uint8_t axis, uint32_t tick, int32_t ref, int32_t pos,
+                            int32_t cmd)
+{
+    return exp_format_row(line, axis, tick, ref, pos, cmd);
+}
+
+uint32_t host_log_read(char *dst, uint32_t max)
+{
+    uint32_t n = 0U;
+
+    while (n < max && host_log_tail != host_log_head) {
+        dst[n] = host_log_buf[host_log_tail];
+        host_log_tail = (host_log_tail + 1U) & (uint32_t)(HOST_LOG_BYTES - 1UL);
+        n++;
+    }
+    return n;
+}
+
+uint32_t host_log_pending(void)
+{
+    return (host_log_head - host_log_tail) & (uint32_t)(HOST_LOG_BYTES - 1UL);
+}
+
+uint32_t host_log_dropped(void)
+{
+    return host_log_drops;
+}
+
+void host_log_reset(void)
+{
+    host_log_head = 0U;
+    host_log_tail = 0U;
+    host_log_drops = 0U;
 }
 
 uint8_t host_num_axes(void)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 70448bb6fb965d70e7ebd315373b1039b7676f059e763c9fe1c54276401d148c
+ * climbgen-body-sha256: f6f75788170ab75a94c8c6a74d12b3d811cb91f73320b6341b8f3b72e8c64a4e
  */
 #ifndef CLIMBGEN_HOST_PORT_H
 #define CLIMBGEN_HOST_PORT_H
@@ -23,6 +23,7 @@
 #include <stdint.h>
 #include "climbgen.h"
 #include "encoder.h"
+#include "experiment.h"
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "host_port.h does not match climbgen_config.h: regenerate both with the same climbgen"
@@ -44,6 +45,17 @@ typedef struct {
 
 /** The port's HAL instance. */
 extern host_hal_t host_hal;
+
+/** Size of the log FIFO, bytes (a power of two; small where the host port is cross-built for
+ *  the ATmega328P in the tests). */
+#ifndef HOST_LOG_BYTES
+#if defined(__AVR__)
+#define HOST_LOG_BYTES 256UL
+#else
+#define HOST_LOG_BYTES 16384UL
+#endif
+#endif
+CLIMBGEN_STATIC_ASSERT(HOST_LOG_BYTES >= 2UL * EXP_LINE_BYTES && (HOST_LOG_BYTES & (HOST_LOG_BYTES - 1UL)) == 0UL, host_log_size_is_a_power_of_two);
 
 /** Zero the whole HAL: counters, decoder states, outputs, write count. */
 void host_hal_reset(void);
@@ -85,6 +97,30 @@ int32_t host_reference_q4(uint8_t axis);
 int32_t host_desired_q4(uint8_t axis);
 int16_t host_command_q14(uint8_t axis);
 uint32_t host_ticks(void);
+
+/** Identification experiments (experiment.h) on the port's own exp_t: exp_start(),
+ *  exp_tick() (call it instead of host_tick() while it returns 1), exp_stop(), exp_running(). */
+uint8_t host_exp_start(uint8_t axis, uint8_t kind);
+uint8_t host_exp_tick(void);
+void host_exp_stop(void);
+uint8_t host_exp_running(void);
+/** The last sample of the experiment: position and reference (counts since host_exp_start()),
+ *  signed compare (-pwm_top .. pwm_top). */
+int32_t host_exp_position(void);
+int32_t host_exp_reference(void);
+int32_t host_exp_command(void);
+/** exp_format_row() (the log row formatter), for tests. */
+uint8_t host_exp_format_row(char *line, uint8_t axis, uint32_t tick, int32_t ref, int32_t pos,
+                            int32_t cmd);
+
+/** The log (hal_log_write): a FIFO of HOST_LOG_BYTES - 1 bytes.  host_log_read() moves up to
+ *  max pending bytes into dst and returns how many; host_log_pending() counts them;
+ *  host_log_dropped() counts the chunks hal_log_write() dropped because the FIFO was full;
+ *  host_log_reset() empties it (host_hal_reset() does too). */
+uint32_t host_log_read(char *dst, uint32_t max);
+uint32_t host_log_pending(void);
+uint32_t host_log_dropped(void);
+void host_log_reset(void);
 
 /** Build constants, so a loader can check it has the library it expects. */
 uint8_t host_num_axes(void);

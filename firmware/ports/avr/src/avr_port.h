@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: bb92289320e7ff2aefbbfcacbdd9971cf68a0edf02c34cd0409f3279d9ebb5a4
+ * climbgen-body-sha256: b6f8825c96d495f19898ed5e69d93c68b9eb2b1cd6f8884b12d3f7e7e5f2ff83
  */
 #ifndef CLIMBGEN_AVR_PORT_H
 #define CLIMBGEN_AVR_PORT_H
@@ -17,6 +17,8 @@
  *           right: A = D4, B = D5
  *   bridge  IN1/IN2 = A0/A1, IN3/IN4 = A2/A3 (PORTC)
  *   tick    Timer2 CTC, prescaler 64, OCR2A = 249: one interrupt every 1 ms
+ *   log     hal_log_write(): USART0 TX on D1 (PD1, TXD), 1000000 baud 8N1 (UBRR0 = 0, U2X0 = 0), after
+ *           avr_port_log_init(); sent from a 256-byte ring by avr_port_log_poll() (no interrupt)
  * Use:  avr_port_init(); climbgen_init(&cg); then in the main loop
  *       if (avr_port_tick_due()) { climbgen_tick(&cg); ... }
  * The port owns its decoder states and tick counter (static in hal_avr.c).
@@ -48,6 +50,12 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_ABSDIFF(CLIMBGEN_AVR_F_CPU, CLIMBGEN_AVR_PWM_PRE
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_ABSDIFF(CLIMBGEN_AVR_TICK_PRESCALER * (CLIMBGEN_AVR_TICK_OCR + 1ULL) * 1000000ULL, CLIMBGEN_AVR_F_CPU * (unsigned long long)CLIMBGEN_TS_US) * 1000000ULL <= CLIMBGEN_TICK_TOLERANCE_PPM * CLIMBGEN_AVR_F_CPU * (unsigned long long)CLIMBGEN_TS_US, avr_tick_period_reachable);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_AVR_TICK_OCR <= 255U, avr_tick_compare_fits_timer2);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES <= 2, avr_port_drives_at_most_2_axes);
+/** Log UART: baud rate, UBRR0 at normal speed (baud = F_CPU / (16 (UBRR0 + 1))), ring size. */
+#define CLIMBGEN_AVR_LOG_BAUD 1000000ULL
+#define CLIMBGEN_AVR_LOG_UBRR 0U
+#define CLIMBGEN_AVR_LOG_BYTES 256U
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_ABSDIFF(CLIMBGEN_AVR_F_CPU, 16ULL * (CLIMBGEN_AVR_LOG_UBRR + 1ULL) * CLIMBGEN_AVR_LOG_BAUD) * 100ULL <= 2ULL * 16ULL * (CLIMBGEN_AVR_LOG_UBRR + 1ULL) * CLIMBGEN_AVR_LOG_BAUD, avr_log_baud_reachable);
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_AVR_LOG_BYTES == 256U, avr_log_ring_uses_uint8_indices);
 
 #ifdef __cplusplus
 extern "C" {
@@ -65,6 +73,17 @@ uint16_t avr_port_overruns(void);
 
 /** Invalid quadrature transitions seen on the axis (0 for an axis out of range). */
 uint16_t avr_port_encoder_errors(uint8_t axis);
+
+/** Enable the log UART (USART0 TX, CLIMBGEN_AVR_LOG_BAUD 8N1) for hal_log_write(); until then
+ *  the log is dropped.  Do not use Serial at the same time (it drives the same USART). */
+void avr_port_log_init(void);
+
+/** Send queued log bytes while the UART takes them (never waits): call it in the main loop
+ *  while avr_port_tick_due() returns 0.  A byte takes 10 bit times (8N1). */
+void avr_port_log_poll(void);
+
+/** Log chunks dropped because the ring was full (or the UART off), saturates at 65535. */
+uint16_t avr_port_log_dropped(void);
 
 #ifdef __cplusplus
 }

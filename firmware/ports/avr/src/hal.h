@@ -4,13 +4,14 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: bd8fb43d678e35089b04f7092afe8401ff3d93ab572aa31d4076b02f15185f5a
+ * climbgen-body-sha256: c3133b0627e436a03564fdec64ce7f2cdebe130596855c7266b1fd0a2d853b0c
  */
 #ifndef CLIMBGEN_HAL_H
 #define CLIMBGEN_HAL_H
 /*
  * The hardware seam.  The generated modules never touch a register: climbgen_tick() reads the
- * encoders and writes the bridge only through these four functions, which a port implements
+ * encoders and writes the bridge only through these four functions (and the experiments of
+ * experiment.h write their log through hal_log_write()), which a port implements
  * (ports/host: plain variables; ports/avr: ATmega328P; ports/cortex-m: STM32 register level).
  * All functions are called from one context (the tick), never from an interrupt.  An axis
  * index out of range (>= CLIMBGEN_NUM_AXES) must be ignored (reads return 0).
@@ -68,6 +69,12 @@ void hal_dir_write(uint8_t axis, uint8_t in1, uint8_t in2);
 
 /** 1: the PWM reaches the enable pin; 0: the enable pin is held low (coast). */
 void hal_enable(uint8_t axis, uint8_t on);
+
+/** Log output (experiment.h): queue len bytes of text (not NUL-terminated) for the log
+ *  stream, all or nothing: a port that cannot take all of them now drops the whole chunk
+ *  (and counts it) rather than block.  ports/host: a buffer read with host_log_read();
+ *  ports/avr and ports/cortex-m: the log UART (1000000 baud 8N1, see the port README). */
+void hal_log_write(const char *buf, uint8_t len);
 
 #ifdef __cplusplus
 }

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: dd0b308d37f348b6dbd68d331d76cb28a2a3ed386a12562d01394c52e2c2c785
+ * climbgen-body-sha256: fbc6d089e29be113ab6aa75366c17fb10266527ad3b02634b041d86635a80b7c
  */
 /*
  * AVR port (see avr_port.h): hal.h on an ATmega328P.  Register names from <avr/io.h>.
@@ -26,6 +26,11 @@ static volatile uint8_t avr_ticks_pending;              /* incremented by the ti
 static uint16_t avr_overruns;
 static uint16_t avr_compare[CLIMBGEN_NUM_AXES];
 static uint8_t avr_enabled[CLIMBGEN_NUM_AXES];
+static uint8_t avr_log_buf[CLIMBGEN_AVR_LOG_BYTES];      /* log ring, indices wrap at 256 */
+static uint8_t avr_log_head;
+static uint8_t avr_log_tail;
+static uint8_t avr_log_on;
+static uint16_t avr_log_drops;
 
 #define AVR_PCINT_MASK 60U /* encoder pins on PORTD */
 #define AVR_IN_MASK 15U    /* IN1..IN4 on PORTC */
@@ -125,6 +130,54 @@ void hal_enable(uint8_t axis, uint8_t on)
         avr_enabled[axis] = on;
         avr_pwm_apply(axis);
     }
+}
+
+/* Move ring bytes into the UART while it can take them (never waits). */
+static void avr_log_drain(void)
+{
+    while (avr_log_tail != avr_log_head && (UCSR0A & (1U << UDRE0)) != 0U) {
+        UDR0 = avr_log_buf[avr_log_tail];
+        avr_log_tail = (uint8_t)(avr_log_tail + 1U);
+    }
+}
+
+void hal_log_write(const char *buf, uint8_t len)
+{
+    uint8_t room = (uint8_t)(255U - (uint8_t)(avr_log_head - avr_log_tail));
+    uint8_t i;
+
+    if (avr_log_on == 0U || len > room) {
+        if (avr_log_drops != 0xFFFFU) {
+            avr_log_drops = (uint16_t)(avr_log_drops + 1U);
+        }
+        return;
+    }
+    for (i = 0U; i < len; i++) {
+        avr_log_buf[avr_log_head] = (uint8_t)buf[i];
+        avr_log_head = (uint8_t)(avr_log_head + 1U);
+    }
+    avr_log_drain();
+}
+
+void avr_port_log_init(void)
+{
+    UBRR0 = (uint16_t)CLIMBGEN_AVR_LOG_UBRR;
+    UCSR0A = 0U;                                              /* normal speed (U2X0 = 0) */
+    UCSR0C = (uint8_t)((1U << UCSZ01) | (1U << UCSZ00));    /* 8 data bits, no parity, 1 stop */
+    UCSR0B = (uint8_t)(1U << TXEN0);
+    avr_log_head = 0U;
+    avr_log_tail = 0U;
+    avr_log_on = 1U;
+}
+
+void avr_port_log_poll(void)
+{
+    avr_log_drain();
+}
+
+uint16_t avr_port_log_dropped(void)
+{
+    return avr_log_drops;
 }
 
 void avr_port_init(void)
