@@ -30,6 +30,10 @@ def _keys_help() -> str:
     rows.append("  [axes.<name>]          one table per axis, any names ([a-z][a-z0-9_]*)")
     for key, (unit, default, rng) in config.AXIS_KEYS.items():
         rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
+    rows.append("  [experiment]           the firmware's identification experiments "
+                "(docs/identify.md)")
+    for key, (unit, default, rng) in config.EXPERIMENT_KEYS.items():
+        rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
     rows.append("Without --config: the paper's robot, axes left (A=159, B=11) and right "
                 "(A=260, B=13), 1200 counts/rev.")
     return "\n".join(rows)
@@ -112,9 +116,13 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
               help="Feed the controller theta* itself instead of the flatness-shaped reference.")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
               help="Robot description (TOML), as for generation.")
+@click.option("--plant", "plant_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML) whose A and B the simulated plant has (default: "
+                   "the design's).  Design from identified values (--config) against the "
+                   "true ones here: the identification round trip.")
 @click.pass_context
 def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedforward: bool,
-            config_path: Path | None) -> None:
+            config_path: Path | None, plant_path: Path | None) -> None:
     """Generate, build and co-simulate the firmware against the nonlinear plant.
 
     The very C that will be flashed is built with its host port into a shared library and run
@@ -127,6 +135,10 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
 
     o = ctx.obj
     spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
+    plant_spec = None
+    if plant_path is not None:
+        plant_spec = config.load(plant_path)
+        cosim.check_plant(spec, plant_spec)
     names = [n for s in scenarios for n in (scen.BUILTIN if s == "all" else [s])]
     loaded = [scen.load(n) for n in names]
     for sc in loaded:
@@ -142,9 +154,11 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     for sc in loaded:
         ff = sc.feedforward and not no_feedforward
-        trace, metrics = cosim.run(sc, spec, work, feedforward=ff)
-        report.write(out, sc, trace, metrics, {"feedforward": ff, "ts": spec.ts_s,
-                                              "duration_s": sc.duration_s})
+        trace, metrics = cosim.run(sc, spec, work, feedforward=ff, plant_spec=plant_spec)
+        meta = {"feedforward": ff, "ts": spec.ts_s, "duration_s": sc.duration_s}
+        if plant_spec is not None:
+            meta["plant"] = {a.name: {"A": a.A, "B": a.B} for a in plant_spec.axes}
+        report.write(out, sc, trace, metrics, meta)
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
 

@@ -53,6 +53,15 @@ def make_plant(spec: config.RobotSpec, scenario: Scenario) -> Plant:
     return Plant(axes, robot, ts=spec.ts_s, disturbances=dist)
 
 
+def check_plant(spec: config.RobotSpec, plant_spec: config.RobotSpec) -> None:
+    """The plant robot must have the design's axes, in order, with the same encoders."""
+    want = [(a.name, a.counts_per_rev) for a in spec.axes]
+    have = [(a.name, a.counts_per_rev) for a in plant_spec.axes]
+    if want != have:
+        raise config.ConfigError("--plant", plant_spec.source, f"axes and counts_per_rev "
+                                 f"{have} differ from the design's {want}")
+
+
 def bridge(out, pwm_top: int, invert: bool) -> BridgeInput:
     """The plant's view of the pins."""
     return BridgeInput(duty=out.compare / pwm_top, in1=bool(out.in1), in2=bool(out.in2),
@@ -67,11 +76,18 @@ def applied_u(b: BridgeInput) -> float:
 
 
 def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
-        feedforward: bool | None = None) -> tuple[Trace, dict]:
-    """Run one scenario; returns the trace and the metrics."""
+        feedforward: bool | None = None,
+        plant_spec: config.RobotSpec | None = None) -> tuple[Trace, dict]:
+    """Run one scenario; returns the trace and the metrics.
+
+    ``plant_spec`` (default ``spec``): the robot whose A and B the plant has, e.g. the true
+    parameters while ``spec`` holds identified ones; same axes and counts_per_rev as ``spec``.
+    """
     ff = scenario.feedforward if feedforward is None else feedforward
     fw = HostFirmware(firmware_for(spec, ff, workdir))
-    plant = make_plant(spec, scenario)
+    if plant_spec is not None:
+        check_plant(spec, plant_spec)
+    plant = make_plant(spec if plant_spec is None else plant_spec, scenario)
     names = [ax.name for ax in spec.axes]
     kc = {ax.name: ax.counts_per_rev / (2 * math.pi) for ax in spec.axes}
     ts = spec.ts_s
