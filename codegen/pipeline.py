@@ -11,7 +11,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from . import __version__, analysis, design, discrete, fault_data, fixedpoint, trajectory_data
+from . import __version__, analysis, design, discrete, experiment_data, fault_data, \
+    fixedpoint, trajectory_data
 from .firmware_data import firmware_data
 from .config import AxisSpec, RobotSpec
 
@@ -124,4 +125,5 @@ def build(spec: RobotSpec) -> dict[str, Any]:
         "firmware": firmware_data(spec),
         "trajectory": trajectory_data.global_data(spec),
         "faults": fault_data.fault_data(spec),
+        "experiment": experiment_data.experiment_data(spec),
     }

@@ -64,6 +64,15 @@ def make_plant(spec: config.RobotSpec, scenario: Scenario,
     return Plant(axes, robot, ts=spec.ts_s, disturbances=dist, initial_counts=initial_counts)
 
 
+def check_plant(spec: config.RobotSpec, plant_spec: config.RobotSpec) -> None:
+    """The plant robot must have the design's axes, in order, with the same encoders."""
+    want = [(a.name, a.counts_per_rev) for a in spec.axes]
+    have = [(a.name, a.counts_per_rev) for a in plant_spec.axes]
+    if want != have:
+        raise config.ConfigError("--plant", plant_spec.source, f"axes and counts_per_rev "
+                                 f"{have} differ from the design's {want}")
+
+
 def bridge(out, pwm_top: int, invert: bool) -> BridgeInput:
     """The plant's view of the pins."""
     return BridgeInput(duty=out.compare / pwm_top, in1=bool(out.in1), in2=bool(out.in2),
@@ -172,12 +181,15 @@ ENCODER_MODES = ("counter", "isr")
 
 
 def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
-        feedforward: bool | None = None, encoder: str | None = None) -> tuple[Trace, dict]:
+        feedforward: bool | None = None, encoder: str | None = None,
+        plant_spec: config.RobotSpec | None = None) -> tuple[Trace, dict]:
     """Run one scenario (with its injected faults); returns the trace and the metrics.
 
     ``encoder`` (default: the scenario's) is ``"counter"`` (the plant's 16-bit hardware counter,
     timer encoder mode) or ``"isr"`` (every A/B edge through the firmware's ISR decoder, as the
-    pin-change interrupt of the AVR port does).
+    pin-change interrupt of the AVR port does).  ``plant_spec`` (default ``spec``): the robot
+    whose A and B the plant has, e.g. the true parameters while ``spec`` holds identified ones;
+    same axes and counts_per_rev as ``spec``.
     """
     if encoder is not None:
         if encoder not in ENCODER_MODES:
@@ -185,7 +197,9 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
         scenario = replace(scenario, encoder=encoder)
     ff = scenario.feedforward if feedforward is None else feedforward
     fw = HostFirmware(firmware_for(spec, ff, workdir))
-    plant = make_plant(spec, scenario)
+    if plant_spec is not None:
+        check_plant(spec, plant_spec)
+    plant = make_plant(spec if plant_spec is None else plant_spec, scenario)
     names = [ax.name for ax in spec.axes]
     unknown = {f.axis for f in scenario.faults} - set(names)
     if unknown:
