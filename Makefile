@@ -7,6 +7,7 @@
 #   make pil     processor-in-the-loop: the generated C on host, Cortex-M3/M0+ (QEMU) and
 #                ATmega328P (simavr), back to back with the bit-exact model
 #   make cost    cycles/instructions/flash/RAM on those CPUs -> build/firmware/COST.md
+#   make longrun one simulated hour of climbing plus a transit past 2^28 counts -> build/longrun
 #   make fuzz    libFuzzer (clang, UBSan+ASan) on the control tick and the encoder, FUZZ_TIME s
 #                each (-max_total_time, default 60), after 3 x 10^7 sanitized random ticks
 #                -> build/fuzz (corpora kept between runs; crashes land there too)
@@ -17,7 +18,7 @@ STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 FUZZ_TIME ?= 60
 
-.PHONY: all setup run sim test golden bench pil cost fuzz clean
+.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz clean
 
 all: run
 
@@ -63,6 +64,15 @@ pil: setup
 cost: setup
 	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
 	$(PY) -m sim.pil.cost --report $(OUT)/firmware --work $(OUT)/pil-cost
+
+# The cross toolchains and analysers (Debian; root).  --no-install-recommends keeps it ~1 GB.
+toolchains:
+	apt-get update -qq
+	apt-get install -y -qq --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi \
+	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev
+
+longrun: setup
+	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out $(OUT)/longrun
 
 fuzz: setup
 	$(PY) tests/fuzz/fzbuild.py --out $(OUT)/fuzz --time $(FUZZ_TIME)

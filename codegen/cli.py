@@ -30,6 +30,10 @@ def _keys_help() -> str:
     rows.append("  [axes.<name>]          one table per axis, any names ([a-z][a-z0-9_]*)")
     for key, (unit, default, rng) in config.AXIS_KEYS.items():
         rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
+    rows.append("  [experiment]           the firmware's identification experiments "
+                "(docs/identify.md)")
+    for key, (unit, default, rng) in config.EXPERIMENT_KEYS.items():
+        rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
     rows.append("Without --config: the paper's robot, axes left (A=159, B=11) and right "
                 "(A=260, B=13), 1200 counts/rev.")
     return "\n".join(rows)
@@ -146,21 +150,26 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
 
 @cli.command("sim")
 @click.option("--scenario", "scenarios", multiple=True, required=True,
-              help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all') or a "
-                   "scenario TOML file; repeatable.")
+              help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all'; the "
+                   "fault injections fault-stall, fault-encoder-lost, fault-encoder-jump, "
+                   "fault-encoder-reversed, fault-encoder-shorted, fault-tracking, or 'faults') "
+                   "or a scenario TOML file; repeatable.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
               help="Directory for metrics.json, the PNG plots and the CSV traces.")
 @click.option("--no-feedforward", is_flag=True,
               help="Feed the controller theta* itself instead of the flatness-shaped reference.")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
               help="Robot description (TOML), as for generation.")
-@click.option("--encoder", type=click.Choice(["counter", "edges"]), default="counter",
-              show_default=True,
+@click.option("--encoder", type=click.Choice(["counter", "isr"]), default=None,
               help="How the encoder reaches the firmware: a 16-bit hardware counter, or every "
-                   "A/B edge through the ISR decoder.")
+                   "A/B edge through the ISR decoder (default: the scenario's, else counter).")
+@click.option("--plant", "plant_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML) whose A and B the simulated plant has (default: "
+                   "the design's).  Design from identified values (--config) against the "
+                   "true ones here: the identification round trip.")
 @click.pass_context
 def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedforward: bool,
-            config_path: Path | None, encoder: str) -> None:
+            config_path: Path | None, encoder: str | None, plant_path: Path | None) -> None:
     """Generate, build and co-simulate the firmware against the nonlinear plant.
 
     The very C that will be flashed is built with its host port into a shared library and run
@@ -173,7 +182,12 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
 
     o = ctx.obj
     spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
-    names = [n for s in scenarios for n in (scen.BUILTIN if s == "all" else [s])]
+    plant_spec = None
+    if plant_path is not None:
+        plant_spec = config.load(plant_path)
+        cosim.check_plant(spec, plant_spec)
+    groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
+    names = [n for s in scenarios for n in groups.get(s, [s])]
     loaded = [scen.load(n) for n in names]
     seen: dict[str, str] = {}
     for sc in loaded:
@@ -182,17 +196,19 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
                               "its output files)")
         seen[sc.name] = sc.description
         robot_axes = ", ".join(a.name for a in spec.axes)
-        axes = {m.axis for m in sc.moves} - {None}
-        unknown = axes - {a.name for a in spec.axes}
-        if unknown:
-            raise ConfigError("moves.axis", sorted(unknown)[0],
-                              f"not an axis of the robot ({robot_axes})", sc.description)
+        for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
+                           ("faults.axis", {f.axis for f in sc.faults})):
+            unknown = axes - {a.name for a in spec.axes}
+            if unknown:
+                raise ConfigError(what, sorted(unknown)[0],
+                                  f"not an axis of the robot ({robot_axes})", sc.description)
         unknown = {a for a, _, _ in sc.plant.axis_overrides} - {a.name for a in spec.axes}
         if unknown:
             raise ConfigError(f"plant.axes.{sorted(unknown)[0]}", sorted(unknown)[0],
                               f"not an axis of the robot ({robot_axes})", sc.description)
         scen.check_limits(sc, spec)
-        cosim.make_plant(spec, sc)         # a plant override without a physical plant fails here
+        # a plant override without a physical plant fails here, before anything runs
+        cosim.make_plant(spec if plant_spec is None else plant_spec, sc)
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out}: exists and is not a directory")
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
@@ -200,9 +216,13 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     for sc in loaded:
         ff = sc.feedforward and not no_feedforward
-        trace, metrics = cosim.run(sc, spec, work, feedforward=ff, encoder=encoder)
-        report.write(out, sc, trace, metrics, {"feedforward": ff, "ts": spec.ts_s,
-                                              "duration_s": sc.duration_s, "encoder": encoder})
+        trace, metrics = cosim.run(sc, spec, work, feedforward=ff, encoder=encoder,
+                                   plant_spec=plant_spec)
+        meta = {"feedforward": ff, "ts": spec.ts_s, "duration_s": sc.duration_s,
+                "encoder": encoder or sc.encoder, "faults": [f.describe() for f in sc.faults]}
+        if plant_spec is not None:
+            meta["plant"] = {a.name: {"A": a.A, "B": a.B} for a in plant_spec.axes}
+        report.write(out, sc, trace, metrics, meta)
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
 

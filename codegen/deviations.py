@@ -6,7 +6,7 @@ compiled in (tests/static_tools.py; the commands are in docs/verification.md).  
 tools report is either fixed in the templates or listed here: rule, the files it occurs in, and
 the justification.  tests/test_static_analysis.py fails on any finding that is not listed and on
 any listed (rule, file) that no longer occurs, so this table is exactly the tools' output for
-the paper robot's tree.  ``d["static_analysis"]`` (REPORT.md section 11) renders it.
+the paper robot's tree.  ``d["static_analysis"]`` (REPORT.md section 12) renders it.
 
 Files are paths in the generated tree; the Arduino library's copies of the core files
 (``ports/avr/src/<core file>``) are byte-identical to the top-level ones and count as them.

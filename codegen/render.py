@@ -32,6 +32,8 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
     ("encoder.c.j2", "encoder.c", "c"),
     ("l298n.h.j2", "l298n.h", "c"),
     ("l298n.c.j2", "l298n.c", "c"),
+    ("fault.h.j2", "fault.h", "c"),
+    ("fault.c.j2", "fault.c", "c"),
     ("climbgen.h.j2", "climbgen.h", "c"),
     ("climbgen.c.j2", "climbgen.c", "c"),
     ("Makefile.j2", "Makefile", "hash"),
@@ -56,6 +58,10 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
     *(("ports/cortex-m/memory.ld.j2", path, "c") for path in MEMORY_SCRIPTS),
     ("trajectory.h.j2", "trajectory.h", "c"),
     ("trajectory.c.j2", "trajectory.c", "c"),
+    ("experiment.h.j2", "experiment.h", "c"),
+    ("experiment.c.j2", "experiment.c", "c"),
+    ("ports/avr/examples/climbgen_experiment/climbgen_experiment.ino.j2",
+     "ports/avr/examples/climbgen_experiment/climbgen_experiment.ino", "c"),
     ("REPORT.md.j2", "REPORT.md", "md"),
 )
 #: Directories that get their own copy of every top-level C source and header (the Arduino

@@ -134,7 +134,7 @@ def test_isr_edges_and_hardware_counter_give_the_same_run(work: Path) -> None:
     spec = config.paper_robot()
     sc = scenarios.BUILTIN["case1-bezier"]
     a, _ = cosim.run(sc, spec, work, encoder="counter")
-    b, _ = cosim.run(sc, spec, work, encoder="edges")
+    b, _ = cosim.run(sc, spec, work, encoder="isr")
     for name in a.axes:
         assert a.axes[name].counts == b.axes[name].counts
         assert a.axes[name].u == b.axes[name].u
