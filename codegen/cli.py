@@ -184,7 +184,12 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
     plant_spec = None
     if plant_path is not None:
-        plant_spec = config.load(plant_path)
+        try:
+            plant_spec = config.load(plant_path)
+        except ConfigError as exc:        # config.load names the file --config
+            if exc.field != "--config":
+                raise
+            raise ConfigError("--plant", exc.value, exc.limit, exc.source) from None
         cosim.check_plant(spec, plant_spec)
     groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
     names = [n for s in scenarios for n in groups.get(s, [s])]

@@ -37,7 +37,8 @@ class Deviation:
         return f"{self.tool} {self.rule}"
 
 
-_PORT_HEADERS = ("ports/avr/src/avr_port.h", "ports/cortex-m/stm32_port.h")
+_PORT_HEADERS = ("ports/avr/src/avr_port.h", "ports/cortex-m/stm32_port.h",
+                 "ports/host/host_port.h")
 
 DEVIATIONS: tuple[Deviation, ...] = (
     Deviation(
@@ -48,20 +49,28 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "expression (the compiler removes it); whether it occurs depends on the coefficients."),
     Deviation(
         "misra", "misra-c2012-2.3", "advisory",
-        ("climbgen_config.h", "l298n.h", "trajectory.c", *_PORT_HEADERS),
+        ("climbgen_config.h", "experiment.c", "experiment.h", "fault.c", "l298n.h",
+         "trajectory.c", *_PORT_HEADERS),
         "`CLIMBGEN_STATIC_ASSERT`: C99 has no `_Static_assert`, so a compile-time check is a typedef "
         "of an array whose size is -1 when the condition fails.  The typedef is never used by "
         "design; each one is a proven bound, a timer setting or a table limit checked by the "
         "compiler."),
     Deviation(
         "misra", "misra-c2012-2.5", "advisory",
-        ("climbgen_config.h", "hal.h", "trajectory.h", "ports/cortex-m/hal_stm32.c",
-         "ports/cortex-m/startup.c", "ports/cortex-m/stm32.h", "ports/cortex-m/stm32_port.h"),
+        ("climbgen_config.h", "experiment.h", "hal.h", "trajectory.h", "ports/avr/main.c",
+         "ports/cortex-m/hal_stm32.c", "ports/cortex-m/main.c", "ports/cortex-m/startup.c",
+         "ports/cortex-m/stm32.h", "ports/cortex-m/stm32_port.h"),
         "Unused macros: the public configuration (every design constant and proven bound as "
-        "`CLIMBGEN_<AXIS>_*`, the version string, the PWM tolerances, TRAJ_ORDER) is there for "
-        "the application, the tests and the fuzz drivers, not for the modules; the STM32 "
-        "register map and clock constants cover three families and each build uses its own "
-        "part (the addon counts macros of inactive #if branches as well)."),
+        "`CLIMBGEN_<AXIS>_*`, the version string, the PWM tolerances, TRAJ_ORDER, the "
+        "experiments' start delay) is there for the application, the tests and the fuzz "
+        "drivers, not for the modules; the STM32 register map and clock constants cover three "
+        "families, and the example mains serve both the move demo and the identification "
+        "experiment: each build uses its own part (the addon counts macros of inactive #if "
+        "branches as well)."),
+    Deviation(
+        "misra", "misra-c2012-2.4", "advisory", ("fault.h",),
+        "`climbgen_fault_bit_t` names the fault bits of the public API (a fault code is their "
+        "OR, returned as uint8_t); the modules use the enumeration constants, not the type."),
     Deviation(
         "misra", "misra-c2012-2.7", "advisory", ("ports/cortex-m/hal_stm32.c",),
         "stm32_irq_restore(primask) uses its parameter only as the input operand of the "
@@ -72,6 +81,11 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "SysTick_Handler is declared in stm32_port.h (the port defines it) and, as a weak alias "
         "of Default_Handler, in startup.c, which is also linked without the STM32 port (the QEMU "
         "runs) and therefore cannot include stm32_port.h.  Both declarations are identical."),
+    Deviation(
+        "misra", "misra-c2012-8.7", "advisory", ("experiment.c", "ports/host/hal_host.c"),
+        "exp_format_row, exp_init, exp_stop and host_log_reset are public API (experiment.h, "
+        "host_port.h: the tests, the co-simulation through ctypes and the applications call "
+        "them); in the analysed programs only their own file happens to."),
     Deviation(
         "misra", "misra-c2012-10.8", "required", ("ports/cortex-m/hal_stm32.c",),
         "(uint32_t)((STM32_PLL_P / 2UL) - 1UL) in the STM32F4 PLL register value: a constant "
@@ -106,14 +120,16 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "Keeping the field documents the register layout and keeps other clock choices right."),
     Deviation(
         "cppcheck", "unusedFunction", "style",
-        ("climbgen.c", "encoder.c", "ports/avr/examples/climbgen_move/climbgen_move.ino",
-         "ports/avr/src/hal_avr.c", "ports/cortex-m/hal_stm32.c", "ports/cortex-m/startup.c",
-         "ports/host/hal_host.c"),
-        "Public API that the example programs do not happen to call (the climbgen_*() getters, "
-        "enc_position, the ISR decoder used by ISR-mode ports, the host port's co-simulation "
-        "API called through ctypes, the ports' overrun and error counters); functions called "
-        "from outside C: interrupt vectors (ISR(PCINT2_vect), ISR(TIMER2_COMPA_vect)), newlib's "
-        "_init/_fini, and the Arduino core's setup()/loop()."),
+        ("climbgen.c", "encoder.c", "experiment.c",
+         "ports/avr/examples/climbgen_experiment/climbgen_experiment.ino",
+         "ports/avr/examples/climbgen_move/climbgen_move.ino", "ports/avr/src/hal_avr.c",
+         "ports/cortex-m/hal_stm32.c", "ports/cortex-m/startup.c", "ports/host/hal_host.c"),
+        "Public API that the example programs do not happen to call (the climbgen_*() getters "
+        "and fault functions, enc_position, the ISR decoder used by ISR-mode ports, the "
+        "experiment API, the host port's co-simulation API called through ctypes, the ports' "
+        "overrun, error and log counters); functions called from outside C: interrupt vectors "
+        "(ISR(PCINT2_vect), ISR(TIMER2_COMPA_vect), ...), newlib's _init/_fini, and the Arduino "
+        "core's setup()/loop()."),
 )
 
 

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: b6cc2d4cc749cb5e12e5f6c29cbd79e2c228a9bb86c39b0ffe5bb743bc733a93
+ * climbgen-body-sha256: 50b2976bdbb23505828e27db501286af97f4ad34da029f74663931527ec84ef1
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -19,7 +19,7 @@
 #error "fault.c does not match climbgen_config.h: regenerate both with the same climbgen"
 #endif
 
-#define FAULT_TIMER_MAX UINT16_C(0xFFFF)
+#define FAULT_TIMER_MAX 0xFFFFU
 
 CLIMBGEN_STATIC_ASSERT(GPI_CMD_ONE == 16384 && GPI_REF_FRAC_BITS == 4, fault_formats_q14_q4);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_STALL_CMD >= 1 && CLIMBGEN_LEFT_FAULT_STALL_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD >= 1 && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD <= GPI_CMD_ONE, left_fault_commands_in_range);
@@ -42,22 +42,31 @@ const fault_cfg_t fault_cfg[CLIMBGEN_NUM_AXES] = {
 static int32_t fault_wrapdiff(uint32_t a, uint32_t b)
 {
     uint32_t diff = a - b;
+    int32_t result;
 
     if (diff <= UINT32_C(0x7FFFFFFF)) {
-        return (int32_t)diff;
+        result = (int32_t)diff;
+    } else {
+        uint32_t inverted = ~diff;               /* 0 .. 2^31 - 1 */
+        result = -(int32_t)inverted - 1;
     }
-    return -(int32_t)(~diff) - 1;
+    return result;
 }
 
 /* -lim <= x <= lim */
 static uint8_t fault_within(int32_t x, uint16_t lim)
 {
-    return (uint8_t)(x <= (int32_t)lim && x >= -(int32_t)lim);
+    return ((x <= (int32_t)lim) && (x >= -(int32_t)lim)) ? 1U : 0U;
 }
 
 static uint16_t fault_inc(uint16_t timer)
 {
-    return (timer < FAULT_TIMER_MAX) ? (uint16_t)(timer + 1U) : timer;
+    uint16_t next = timer;
+
+    if (timer < FAULT_TIMER_MAX) {
+        next = (uint16_t)(timer + 1U);
+    }
+    return next;
 }
 
 void fault_init(fault_state_t *st, int32_t pos, uint16_t errors)
@@ -83,18 +92,20 @@ uint8_t fault_code(const fault_state_t *st)
 /* STALL: saturated and not moving. */
 static uint8_t fault_stall(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int32_t mag)
 {
-    if (cfg->stall_ticks == 0U) {
-        return 0U;
+    uint8_t code = 0U;
+
+    if (cfg->stall_ticks != 0U) {
+        if ((mag >= (int32_t)cfg->stall_cmd)
+            && (fault_within(fault_wrapdiff((uint32_t)pos, (uint32_t)st->stall_anchor),
+                             cfg->stall_counts) != 0U)) {
+            st->stall_timer = fault_inc(st->stall_timer);
+            code = (st->stall_timer >= cfg->stall_ticks) ? (uint8_t)CLIMBGEN_FAULT_STALL : 0U;
+        } else {
+            st->stall_timer = 0U;
+            st->stall_anchor = pos;
+        }
     }
-    if (mag >= (int32_t)cfg->stall_cmd
-        && fault_within(fault_wrapdiff((uint32_t)pos, (uint32_t)st->stall_anchor),
-                        cfg->stall_counts) != 0U) {
-        st->stall_timer = fault_inc(st->stall_timer);
-        return (st->stall_timer >= cfg->stall_ticks) ? (uint8_t)CLIMBGEN_FAULT_STALL : 0U;
-    }
-    st->stall_timer = 0U;
-    st->stall_anchor = pos;
-    return 0U;
+    return code;
 }
 
 /* ENCODER_ERRORS: leaky bucket of invalid quadrature transitions. */
@@ -106,7 +117,7 @@ static uint8_t fault_errors(const fault_cfg_t *cfg, fault_state_t *st, uint16_t 
 
     st->err_last = errors;
     st->err_bucket = (level > (uint32_t)FAULT_TIMER_MAX) ? FAULT_TIMER_MAX : (uint16_t)level;
-    if (cfg->encoder_errors != 0U && st->err_bucket >= cfg->encoder_errors) {
+    if ((cfg->encoder_errors != 0U) && (st->err_bucket >= cfg->encoder_errors)) {
         code = (uint8_t)CLIMBGEN_FAULT_ENCODER_ERRORS;
     }
     if (st->err_bucket == 0U) {
@@ -125,67 +136,70 @@ static uint8_t fault_errors(const fault_cfg_t *cfg, fault_state_t *st, uint16_t 
 static uint8_t fault_runaway(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos,
                              int32_t step, int16_t cmd_q14, int32_t mag)
 {
-    int8_t dir = 0;
-    int32_t back;
+    uint8_t code = 0U;
 
-    if (cfg->runaway_ticks == 0U) {
-        return 0U;
+    if (cfg->runaway_ticks != 0U) {
+        int8_t dir = 0;
+
+        if (mag >= (int32_t)cfg->runaway_cmd) {
+            dir = (cmd_q14 > 0) ? (int8_t)1 : (int8_t)-1;
+        }
+        /* a new (or no) large command, or a step the commanded way: not running away */
+        if ((dir == 0) || (dir != st->run_dir) || ((dir > 0) ? (step > 0) : (step < 0))) {
+            st->run_dir = dir;
+            st->run_anchor = pos;
+            st->run_timer = 0U;
+        } else {
+            /* travel against the command since the last step the commanded way */
+            int32_t back = (dir > 0) ? fault_wrapdiff((uint32_t)st->run_anchor, (uint32_t)pos)
+                                     : fault_wrapdiff((uint32_t)pos, (uint32_t)st->run_anchor);
+            st->run_timer = fault_inc(st->run_timer);
+            if ((st->run_timer >= cfg->runaway_ticks) && (back > (int32_t)cfg->runaway_counts)) {
+                code = (uint8_t)CLIMBGEN_FAULT_RUNAWAY;
+            }
+        }
     }
-    if (mag >= (int32_t)cfg->runaway_cmd) {
-        dir = (cmd_q14 > 0) ? (int8_t)1 : (int8_t)-1;
-    }
-    /* a new (or no) large command, or a step the commanded way: not running away */
-    if (dir == 0 || dir != st->run_dir || (dir > 0 ? step > 0 : step < 0)) {
-        st->run_dir = dir;
-        st->run_anchor = pos;
-        st->run_timer = 0U;
-        return 0U;
-    }
-    /* travel against the command since the last step the commanded way */
-    back = (dir > 0) ? fault_wrapdiff((uint32_t)st->run_anchor, (uint32_t)pos)
-                     : fault_wrapdiff((uint32_t)pos, (uint32_t)st->run_anchor);
-    st->run_timer = fault_inc(st->run_timer);
-    return (st->run_timer >= cfg->runaway_ticks && back > (int32_t)cfg->runaway_counts)
-        ? (uint8_t)CLIMBGEN_FAULT_RUNAWAY : 0U;
+    return code;
 }
 
 /* TRACKING: |theta* - pos| beyond the limit for too long. */
 static uint8_t fault_tracking(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos,
                               int32_t desired_q4)
 {
-    int32_t e;
+    uint8_t code = 0U;
 
-    if (cfg->tracking_ticks == 0U) {
-        return 0U;
+    if (cfg->tracking_ticks != 0U) {
+        int32_t e = fault_wrapdiff((uint32_t)desired_q4, (uint32_t)pos << GPI_REF_FRAC_BITS);
+
+        if ((e > cfg->tracking_q4) || (e < -cfg->tracking_q4)) {
+            st->track_timer = fault_inc(st->track_timer);
+            code = (st->track_timer >= cfg->tracking_ticks) ? (uint8_t)CLIMBGEN_FAULT_TRACKING
+                                                              : 0U;
+        } else {
+            st->track_timer = 0U;
+        }
     }
-    e = fault_wrapdiff((uint32_t)desired_q4, (uint32_t)pos << GPI_REF_FRAC_BITS);
-    if (e > cfg->tracking_q4 || e < -cfg->tracking_q4) {
-        st->track_timer = fault_inc(st->track_timer);
-        return (st->track_timer >= cfg->tracking_ticks) ? (uint8_t)CLIMBGEN_FAULT_TRACKING : 0U;
-    }
-    st->track_timer = 0U;
-    return 0U;
+    return code;
 }
 
 uint8_t fault_update(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int32_t desired_q4,
                      int16_t cmd_q14, uint16_t errors)
 {
     int32_t mag = (cmd_q14 < 0) ? -(int32_t)cmd_q14 : (int32_t)cmd_q14;
-    int32_t step;
-    uint8_t code = 0U;
+    uint8_t code = st->code;                     /* latched until fault_init() */
 
-    if (st->code != 0U) {
-        return st->code;                         /* latched until fault_init() */
+    if (code == 0U) {
+        int32_t step = fault_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev);
+
+        st->pos_prev = pos;
+        if ((cfg->jump_counts != 0U) && (fault_within(step, cfg->jump_counts) == 0U)) {
+            code = (uint8_t)CLIMBGEN_FAULT_ENCODER_JUMP;
+        }
+        code = (uint8_t)(code | fault_errors(cfg, st, errors));
+        code = (uint8_t)(code | fault_stall(cfg, st, pos, mag));
+        code = (uint8_t)(code | fault_runaway(cfg, st, pos, step, cmd_q14, mag));
+        code = (uint8_t)(code | fault_tracking(cfg, st, pos, desired_q4));
+        st->code = code;
     }
-    step = fault_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev);
-    st->pos_prev = pos;
-    if (cfg->jump_counts != 0U && fault_within(step, cfg->jump_counts) == 0U) {
-        code = (uint8_t)CLIMBGEN_FAULT_ENCODER_JUMP;
-    }
-    code = (uint8_t)(code | fault_errors(cfg, st, errors));
-    code = (uint8_t)(code | fault_stall(cfg, st, pos, mag));
-    code = (uint8_t)(code | fault_runaway(cfg, st, pos, step, cmd_q14, mag));
-    code = (uint8_t)(code | fault_tracking(cfg, st, pos, desired_q4));
-    st->code = code;
     return code;
 }

@@ -301,6 +301,15 @@ def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Sce
             start_s=(None if "start_s" not in m else
                      _num(m["start_s"], prefix + "start_s", source, 0.0, 3600.0))))
     faults = _faults(data.get("faults", []), source)
+    # an event after the end of the simulation would silently never happen
+    for i, f in enumerate(faults):
+        if f.at_s >= duration:
+            raise ConfigError(f"faults[{i}].at_s", f.at_s, f"must be < duration_s = {duration:g} "
+                              "(the fault would never be injected)", source)
+    for i, m in enumerate(moves):
+        if m.start_s is not None and m.start_s >= duration:
+            raise ConfigError(f"moves[{i}].start_s", m.start_s, f"must be < duration_s = "
+                              f"{duration:g} (the move would never start)", source)
     encoder = _encoder_input(data.get("encoder"), faults, source)
     return Scenario(name=name, description=str(data.get("description", source)),
                     duration_s=duration, moves=tuple(moves), feedforward=ff, plant=plant,

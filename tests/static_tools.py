@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from codegen import render
+
 CPPCHECK = ["cppcheck", "--enable=all", "--error-exitcode=1", "--suppress=missingIncludeSystem",
             "-q", "--template={file}:{line}:{severity}:{id}:{message}"]
 ANALYZER_WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion",
@@ -92,10 +94,19 @@ def configurations(data: dict[str, Any]) -> list[Config]:
                       analyzer="arm-none-eabi-gcc",
                       analyzer_flags=(f"-mcpu={cm['qemu'][0]['cpu']}", "-mthumb"),
                       platform="unix32"))
-    out.append(Config("arduino-sketch",
-                      ("ports/avr/examples/climbgen_move/climbgen_move.ino",),
-                      ("ports/avr/src",), (f"F_CPU={fw['ports']['avr']['f_cpu_hz']}UL",),
-                      analyzer=None, language="c++", platform="avr8"))
+    # the identification experiments (main.c with -DCLIMBGEN_EXPERIMENT, make EXPERIMENT=...)
+    experiment = ("CLIMBGEN_EXPERIMENT=EXP_STEPS", "CLIMBGEN_EXPERIMENT_AXIS=0")
+    avr = out[1]
+    out.append(Config("avr-experiment", avr.sources, avr.includes, avr.defines + experiment,
+                      analyzer=avr.analyzer, analyzer_flags=avr.analyzer_flags, platform="avr8"))
+    cm1 = next(c for c in out if c.defines == ("CLIMBGEN_STM32_F1",))
+    out.append(Config(f"{cm1.name}-experiment", cm1.sources, cm1.includes,
+                      cm1.defines + experiment, analyzer=cm1.analyzer,
+                      analyzer_flags=cm1.analyzer_flags, platform="unix32"))
+    for sketch in sorted(path for _, path, _ in render.TEMPLATES if path.endswith(".ino")):
+        out.append(Config(f"arduino-sketch-{Path(sketch).stem}", (sketch,),
+                          ("ports/avr/src",), (f"F_CPU={fw['ports']['avr']['f_cpu_hz']}UL",),
+                          analyzer=None, language="c++", platform="avr8"))
     return out
 
 

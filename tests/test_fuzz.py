@@ -2,9 +2,12 @@
 
 The C drivers live in tests/fuzz/ (see fz_check.h for the invariants checked on every tick);
 ``make fuzz`` runs the same programs for longer.  Here: one million random ticks of the paper's
-robot through the host port and ``climbgen_tick()``, 2 x 10^5 of a robot that takes every other
-code path (inverted encoder and motor, coast, deadband, order-5 moves, no feedforward, one axis),
-proof that the checker fails when a bound is tightened, and a short libFuzzer run of each target.
+robot through the host port and ``climbgen_tick()`` (fault detection on: faults latch, are
+checked, and are cleared), 5 x 10^5 ticks of the same robot with fault detection off (so that the
+randomized worst case runs long enough to push every state to its bound), 2 x 10^5 of a robot
+that takes every other code path (inverted encoder and motor, coast, deadband, order-5 moves, no
+feedforward, one axis), proof that the checker fails when a bound is tightened, and a short
+libFuzzer run of each target.
 """
 
 from __future__ import annotations
@@ -56,19 +59,43 @@ def test_million_ticks_under_sanitizers_stay_within_every_bound(
             assert peak <= bound, (name, sig)
 
 
-def test_random_ticks_reach_the_corners(million: dict[str, Any],
-                                        paper: tuple[Path, dict[str, Any], Path]) -> None:
-    """The run is not a gentle one: saturation, both clamps and near-worst-case states."""
+def test_random_ticks_exercise_saturation_moves_and_faults(
+        million: dict[str, Any], paper: tuple[Path, dict[str, Any], Path]) -> None:
+    """The run is not a gentle one: saturation, both clamps, moves with feedforward, and faults
+    that latch (checked: braked, frozen) and are cleared again."""
     _, data, _ = paper
     for name in data["axis_order"]:
         b = data["axes"][name]["bounds"]
         peak = {sig: million["peaks"][(name, sig)][0] for sig in b}
         assert peak["u"] == b["u"] and peak["dy"] == b["dy"] and peak["e"] == b["e"]
-        for sig in ("acc1", "acc2", "y1", "y2", "u_minus_y1"):
-            assert peak[sig] >= 0.99 * b[sig], (name, sig, peak[sig], b[sig])
         moves, with_ff = million["evaluated"][name]
         assert moves > 100_000 and with_ff > 100_000
+        latched, in_fault, bits = million["faults"][name]
+        assert latched > 100 and 0 < in_fault < 0.8 * MILLION
+        every = sum(b["bit"] for b in data["faults"]["bits"])
+        assert bits == every, f"fault bits seen {bits:#x}, not all of {every:#x}"
     assert million["traj_err_max"] < 1.0
+
+
+def test_worst_case_corners_without_fault_detection(tmp_path: Path) -> None:
+    """With the detectors off nothing interrupts the randomized worst case: every state comes
+    within 1 % of its proven bound (and the checker sees none exceeded)."""
+    need_tool("gcc")
+    off = {"fault_stall_time_s": 0, "fault_runaway_time_s": 0, "fault_tracking_time_s": 0,
+           "fault_jump_counts": 0, "fault_encoder_errors": 0}
+    data = fwbuild.robot(**off)
+    tree = tmp_path / "fw"
+    fwbuild.generate(tree, data)
+    exe = fzbuild.build_random(tree, tmp_path / "bin")
+    proc = fzbuild.run_random(exe, seed=1, ticks=500_000, bytes_runs=0, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = fzbuild.parse_random(proc.stdout)
+    for name in data["axis_order"]:
+        b = data["axes"][name]["bounds"]
+        assert res["faults"][name][0] == 0
+        for sig in ("acc1", "acc2", "y1", "y2", "u_minus_y1"):
+            peak = res["peaks"][(name, sig)][0]
+            assert 0.99 * b[sig] <= peak <= b[sig], (name, sig, peak, b[sig])
 
 
 def test_other_code_paths_under_sanitizers(tmp_path: Path) -> None:

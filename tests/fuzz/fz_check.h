@@ -20,6 +20,10 @@
  *     documented guarantee "rounded down or up"), theta_ref = theta* for moves without
  *     feedforward, both are exactly 16 P (the held target or the start) when not evaluating,
  *     and the offset from 16 P0 stays below 2^31 - 2^12;
+ *   - faults (fault.h): a latched code stays latched (only climbgen_fault_clear() ends it); an
+ *     axis in fault after the tick has command 0, the bridge braked (IN1 = IN2 = 0, enabled,
+ *     compare = pwm_top) and its controller state untouched; if it was in fault before the
+ *     tick, its trajectory state, reference and desired position are frozen as well;
  * and that the tick counter advanced by one.  A violation prints one line naming the tick,
  * axis, signal, value and bound, and calls abort() (libFuzzer and the sanitizers report it).
  *
@@ -106,6 +110,10 @@ static const long double fz_tau_poly[6] = {0, 0, 0, 10, -15, 6};
 typedef struct {
     climbgen_t cg;
     gpi_state_t gpi_before[CLIMBGEN_NUM_AXES];
+    traj_state_t traj_before[CLIMBGEN_NUM_AXES];
+    int32_t ref_before[CLIMBGEN_NUM_AXES];
+    int32_t desired_before[CLIMBGEN_NUM_AXES];
+    uint8_t fault_before[CLIMBGEN_NUM_AXES];
     int32_t pos_before[CLIMBGEN_NUM_AXES];
     uint16_t raw_before[CLIMBGEN_NUM_AXES];
     uint32_t ticks_before;
@@ -113,6 +121,9 @@ typedef struct {
     int64_t peak[CLIMBGEN_NUM_AXES][FZ_NSIG];
     uint64_t evaluated[CLIMBGEN_NUM_AXES];      /* ticks with a Bezier evaluation */
     uint64_t evaluated_ff[CLIMBGEN_NUM_AXES];   /* ... of which with feedforward */
+    uint64_t faulted_ticks[CLIMBGEN_NUM_AXES];  /* ticks that ended with the axis in fault */
+    uint64_t faults[CLIMBGEN_NUM_AXES];         /* faults that latched */
+    uint8_t fault_bits_seen[CLIMBGEN_NUM_AXES]; /* OR of every latched code */
     long double traj_err_max;                   /* largest |q - exact| seen, Q4 LSB */
     double bound_scale;                         /* 1.0; < 1 only to prove the checker bites */
 } fz_world_t;
@@ -173,16 +184,31 @@ static inline int64_t fz_see(fz_world_t *w, int axis, int sig, int64_t value)
     return value;
 }
 
-/* Snapshot what the next check compares with. */
+/* Snapshot the state the next check compares with, after a call between ticks that changed
+ * it without reading the encoders (climbgen_fault_clear, climbgen_move): the encoder
+ * reference (position and the counter value the firmware last read) stays as it was. */
 static inline void fz_snapshot(fz_world_t *w)
 {
     int i;
     for (i = 0; i < CLIMBGEN_NUM_AXES; i++) {
         w->gpi_before[i] = w->cg.axis[i].gpi;
+        w->traj_before[i] = w->cg.axis[i].traj;
+        w->ref_before[i] = w->cg.axis[i].ref_q4;
+        w->desired_before[i] = w->cg.axis[i].desired_q4;
+        w->fault_before[i] = climbgen_fault(&w->cg, (uint8_t)i);
+    }
+    w->ticks_before = w->cg.ticks;
+}
+
+/* The same after a tick or climbgen_init(), which read the encoder counters. */
+static inline void fz_snapshot_read(fz_world_t *w)
+{
+    int i;
+    fz_snapshot(w);
+    for (i = 0; i < CLIMBGEN_NUM_AXES; i++) {
         w->pos_before[i] = w->cg.axis[i].pos;
         w->raw_before[i] = host_hal.quad[i].count;
     }
-    w->ticks_before = w->cg.ticks;
 }
 
 /* host_hal zeroed, climbgen_init(), peaks kept. */
@@ -190,7 +216,7 @@ static inline void fz_init(fz_world_t *w)
 {
     host_hal_reset();
     climbgen_init(&w->cg);
-    fz_snapshot(w);
+    fz_snapshot_read(w);
 }
 
 /* Fresh world: zero peaks and counters. */
@@ -349,6 +375,33 @@ static inline void fz_check_trajectory(fz_world_t *w, int i)
     }
 }
 
+/* An axis in fault after the tick: latched, braked, controller (and trajectory) frozen. */
+static inline void fz_check_fault(fz_world_t *w, int i, uint8_t code)
+{
+    const climbgen_axis_t *ax = &w->cg.axis[i];
+    const gpi_state_t *g0 = &w->gpi_before[i];
+
+    fz_require(w, i, w->fault_before[i] == 0U || code == w->fault_before[i],
+               "latched fault code changed", code, w->fault_before[i]);
+    fz_require(w, i, ax->cmd_q14 == 0, "command while in fault", ax->cmd_q14, 0);
+    fz_require(w, i, host_hal.in1[i] == 0U && host_hal.in2[i] == 0U && host_hal.enable[i] == 1U
+               && host_hal.compare[i] == l298n_cfg[i].pwm_top, "brake in fault (compare)",
+               host_hal.compare[i], l298n_cfg[i].pwm_top);
+    fz_require(w, i, ax->gpi.acc1 == g0->acc1 && ax->gpi.acc2 == g0->acc2
+               && ax->gpi.pos_prev == g0->pos_prev, "controller stepped in fault (acc1)",
+               ax->gpi.acc1, g0->acc1);
+    if (w->fault_before[i] != 0U) {
+        fz_require(w, i, memcmp(&ax->traj, &w->traj_before[i], sizeof ax->traj) == 0
+                   && ax->ref_q4 == w->ref_before[i] && ax->desired_q4 == w->desired_before[i],
+                   "trajectory moved in fault (ref)", ax->ref_q4, w->ref_before[i]);
+    } else {
+        fz_check_trajectory(w, i);       /* it stepped in the tick that latched the fault */
+        w->faults[i]++;
+        w->fault_bits_seen[i] = (uint8_t)(w->fault_bits_seen[i] | code);
+    }
+    w->faulted_ticks[i]++;
+}
+
 /* One control period through the real tick, then every invariant. */
 static inline void fz_tick(fz_world_t *w)
 {
@@ -358,10 +411,27 @@ static inline void fz_tick(fz_world_t *w)
     fz_require(w, -1, w->cg.ticks == (uint32_t)(w->ticks_before + 1U), "tick counter",
                w->cg.ticks, (long long)w->ticks_before + 1);
     for (i = 0; i < CLIMBGEN_NUM_AXES; i++) {
+        uint8_t code = climbgen_fault(&w->cg, (uint8_t)i);
         fz_check_encoder(w, i);
-        fz_check_controller(w, i);
-        fz_check_output(w, i);
-        fz_check_trajectory(w, i);
+        if (code != 0U) {
+            fz_check_fault(w, i, code);
+        } else {
+            fz_require(w, i, w->fault_before[i] == 0U, "fault cleared by the tick",
+                       w->fault_before[i], 0);
+            fz_check_controller(w, i);
+            fz_check_output(w, i);
+            fz_check_trajectory(w, i);
+        }
+    }
+    fz_snapshot_read(w);
+}
+
+/* Clear every latched fault (climbgen_fault_clear: bumpless restart where the wheel is). */
+static inline void fz_clear_faults(fz_world_t *w)
+{
+    int i;
+    for (i = 0; i < CLIMBGEN_NUM_AXES; i++) {
+        (void)climbgen_fault_clear(&w->cg, (uint8_t)i);
     }
     fz_snapshot(w);
 }
@@ -377,6 +447,9 @@ static inline void fz_print_peaks(const fz_world_t *w, FILE *out)
         }
         fprintf(out, "evaluated %s %llu %llu\n", fz_axes[i].name,
                 (unsigned long long)w->evaluated[i], (unsigned long long)w->evaluated_ff[i]);
+        fprintf(out, "faults %s %llu %llu %u\n", fz_axes[i].name,
+                (unsigned long long)w->faults[i], (unsigned long long)w->faulted_ticks[i],
+                (unsigned)w->fault_bits_seen[i]);
     }
     fprintf(out, "traj_err_max %.9Lf\n", w->traj_err_max);
 }

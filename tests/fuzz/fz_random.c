@@ -8,12 +8,17 @@
  * (fz_tick_input, fz_encoder_input).  Segments (random lengths, random order):
  *   track     closed loop with a first-order speed plant (top speed 0.3 .. 1.5 dy_max per tick,
  *             so the dy clamp is hit too), random moves (short and long, valid and rejected);
+ *             in one segment of ten the wheel is blocked (a stall), in one of ten the encoder
+ *             counts backwards (a runaway);
  *   bangbang  the worst case of the overflow proof, randomized: the counter moves by exactly
  *             +-dy_max per tick and the reference is a step 2^20 counts away, both flipping sign
  *             at random periods, so u is saturated and every state is pushed to its l1 bound;
  *   faults    counter jumps to any value, nudges, re-inits, decoder restarts;
- *   isr       the closed loop fed through the 4x ISR decoder, edge by edge, with bad edges;
+ *   isr       the closed loop fed through the 4x ISR decoder, edge by edge, with bad edges and
+ *             now and then a burst of them (a shorted encoder);
  *   wrap      the counter runs at up to 32767 counts per tick: the 32-bit position wraps.
+ * An axis whose fault detection latches (stall, runaway, tracking, ... in most segments but the
+ * first) is cleared with climbgen_fault_clear() after a random 0 .. 10 (80 %) or 11 .. 300 ticks.
  * --scale X < 1 shrinks every bound to X times its value (only to show that the checker fails).
  * Prints the peak of every signal with its bound ("peak <axis> <signal> <peak> <bound>"), the
  * tick count and the throughput; exit status 0 only if nothing was violated.
@@ -57,6 +62,7 @@ typedef struct {
 static fz_world_t world;
 static plant_t plant[CLIMBGEN_NUM_AXES];
 static uint64_t seg_count[5];
+static uint64_t clear_at[CLIMBGEN_NUM_AXES];   /* 0: no clear scheduled */
 
 static void plant_reset(int i)
 {
@@ -72,9 +78,33 @@ static void world_init(void)
 {
     int i;
     climbgen_init(&world.cg);
-    fz_snapshot(&world);
+    fz_snapshot_read(&world);
     for (i = 0; i < CLIMBGEN_NUM_AXES; i++) {
         plant_reset(i);
+        clear_at[i] = 0;
+    }
+}
+
+/* One checked tick; then clear faults that have been latched for their random while. */
+static void tick(void)
+{
+    int i;
+    fz_tick(&world);
+    for (i = 0; i < CLIMBGEN_NUM_AXES; i++) {
+        if (climbgen_fault(&world.cg, (uint8_t)i) == 0U) {
+            continue;
+        }
+        if (clear_at[i] == 0) {
+            /* mostly at once (to keep the controller busy), sometimes after a while */
+            clear_at[i] = world.ticks_total + (uint64_t)(runi() < 0.8 ? rint_in(0, 10)
+                                                                      : rint_in(11, 300));
+        }
+        if (world.ticks_total >= clear_at[i]) {
+            (void)climbgen_fault_clear(&world.cg, (uint8_t)i);
+            fz_snapshot(&world);
+            plant[i].last_target = world.cg.axis[i].pos;   /* the trajectory restarts there */
+            clear_at[i] = 0;
+        }
     }
 }
 
@@ -134,9 +164,16 @@ static void seg_track(uint64_t len, int isr)
 {
     uint64_t k;
     int i;
+    double r = runi();
+    int blocked = r < 0.1, reversed = r >= 0.1 && r < 0.2;
     for (k = 0; k < len; k++) {
         for (i = 0; i < CLIMBGEN_NUM_AXES; i++) {
             int64_t step = plant_step(i);
+            if (blocked) {
+                step = 0;                       /* the wheel does not turn */
+            } else if (reversed) {
+                step = -step;                   /* miswired encoder */
+            }
             if (isr) {
                 /* the same motion as edges of the 4x decoder, sometimes with a bad edge */
                 int64_t n = step < 0 ? -step : step, e;
@@ -150,6 +187,16 @@ static void seg_track(uint64_t len, int isr)
                     }
                     host_feed_ab((uint8_t)i, a_of[phase[i]], b_of[phase[i]]);
                 }
+                if (runi() < 0.0002) {                            /* a burst of bad edges */
+                    static const uint8_t a_of2[4] = {0U, 1U, 1U, 0U};
+                    static const uint8_t b_of2[4] = {0U, 0U, 1U, 1U};
+                    static unsigned bad_phase[CLIMBGEN_NUM_AXES];
+                    int64_t b;
+                    for (b = 0; b < 24; b++) {
+                        bad_phase[i] = (bad_phase[i] + 2U) & 3U;
+                        host_feed_ab((uint8_t)i, a_of2[bad_phase[i]], b_of2[bad_phase[i]]);
+                    }
+                }
             } else {
                 counter_add(i, step + (runi() < 0.01 ? rint_in(-2, 2) : 0));
             }
@@ -159,7 +206,7 @@ static void seg_track(uint64_t len, int isr)
                 random_move(i);
             }
         }
-        fz_tick(&world);
+        tick();
     }
 }
 
@@ -197,7 +244,7 @@ static void seg_bangbang(uint64_t len)
                 }
             }
         }
-        fz_tick(&world);
+        tick();
     }
     for (i = 0; i < CLIMBGEN_NUM_AXES; i++) {
         plant[i].pos = 0.0;
@@ -228,7 +275,7 @@ static void seg_faults(uint64_t len)
         if (runi() < 0.0005) {
             world_init();
         }
-        fz_tick(&world);
+        tick();
     }
 }
 
@@ -247,7 +294,7 @@ static void seg_wrap(uint64_t len)
                 random_move(i);
             }
         }
-        fz_tick(&world);
+        tick();
     }
 }
 

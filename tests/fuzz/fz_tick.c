@@ -7,13 +7,15 @@
  * Operations (opcode = byte % 8; missing bytes read as 0):
  *   0 tick n          n = 1 + byte ticks, counters unchanged; also queries every getter with
  *                     an axis index that may be out of range
+ * Faults latch (stall, runaway, tracking, ...) and stay until an operation 6 clears them.
  *   1 set counter     axis, u16: the 16-bit counter jumps to any value, then one tick
  *   2 nudge           axis, i8: counter += i8, then one tick
  *   3 move            axis (may be out of range), flags, i32 target or delta, u16/u32
  *                     duration, u16 dwell: climbgen_move() (accepted or rejected)
  *   4 ISR edges       axis, n = 1 + byte % 32, n bytes of levels (bit 0 = A, bit 1 = B)
  *   5 constant speed  axis, i16 counts per tick, n = 1 + byte ticks (speeds up to 2^15 - 1)
- *   6 re-init         climbgen_init() with the current counters (positions restart at 0)
+ *   6 re-init/clear   byte bit 0: climbgen_init() with the current counters (positions restart
+ *                     at 0); else climbgen_fault_clear() of axis byte >> 1 (may be out of range)
  *   7 decoder init    axis, levels: enc_quad_init()
  * At most FZ_MAX_TICKS ticks per input, so one input runs in well under a millisecond.
  */
@@ -75,6 +77,7 @@ uint64_t fz_tick_input(const uint8_t *data, size_t size, double bound_scale)
             (void)climbgen_reference_q4(&w->cg, axis);
             (void)climbgen_desired_q4(&w->cg, axis);
             (void)climbgen_command_q14(&w->cg, axis);
+            (void)climbgen_fault(&w->cg, axis);
             break;
         case 1:
             axis = (uint8_t)(fz_u8(&r) % nax);
@@ -130,10 +133,19 @@ uint64_t fz_tick_input(const uint8_t *data, size_t size, double bound_scale)
             break;
         }
         case 6:
-            climbgen_init(&w->cg);
-            fz_snapshot(w);
-            for (k = 0; k < nax; k++) {
-                last_target[k] = 0;
+            n = fz_u8(&r);
+            if ((n & 1U) != 0U) {
+                climbgen_init(&w->cg);
+                fz_snapshot_read(w);
+                for (k = 0; k < nax; k++) {
+                    last_target[k] = 0;
+                }
+            } else {
+                axis = (uint8_t)(n >> 1);
+                if (climbgen_fault_clear(&w->cg, axis) != 0U) {
+                    last_target[axis] = w->cg.axis[axis].pos;
+                }
+                fz_snapshot(w);
             }
             break;
         default:

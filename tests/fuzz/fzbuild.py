@@ -101,7 +101,8 @@ def run_random(exe: Path, seed: int, ticks: int, bytes_runs: int = 300,
 
 
 def parse_random(stdout: str) -> dict[str, Any]:
-    """Peaks {(axis, signal): (peak, bound)}, ticks and ticks per second of a driver run."""
+    """Peaks {(axis, signal): (peak, bound)}, faults {axis: (latched, ticks in fault, bits)},
+    ticks and ticks per second of a driver run."""
     peaks = {}
     for m in re.finditer(r"^peak (\S+) (\S+) (\d+) (\d+)$", stdout, re.M):
         peaks[(m.group(1), m.group(2))] = (int(m.group(3)), int(m.group(4)))
@@ -109,7 +110,9 @@ def parse_random(stdout: str) -> dict[str, Any]:
     e = re.search(r"^traj_err_max (\S+)$", stdout, re.M)
     ev = {m.group(1): (int(m.group(2)), int(m.group(3)))
           for m in re.finditer(r"^evaluated (\S+) (\d+) (\d+)$", stdout, re.M)}
-    return {"peaks": peaks, "ticks": int(t.group(1)) if t else 0,
+    faults = {m.group(1): (int(m.group(2)), int(m.group(3)), int(m.group(4)))
+              for m in re.finditer(r"^faults (\S+) (\d+) (\d+) (\d+)$", stdout, re.M)}
+    return {"peaks": peaks, "faults": faults, "ticks": int(t.group(1)) if t else 0,
             "ticks_per_s": float(t.group(3)) if t else 0.0,
             "traj_err_max": float(e.group(1)) if e else None, "evaluated": ev}
 

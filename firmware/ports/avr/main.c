@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: fcd48d245350d0f6242decda41366282af590625beac8fe2c01bc743d9822cf9
+ * climbgen-body-sha256: 53f5196801d20f4ac2c44dc68dd14fea4b8df5d82e6d6cab3d2fa9ae6e8765a6
  */
 /*
  * AVR example (bare avr-gcc, make avr): every axis moves one wheel revolution out and back,
@@ -58,8 +58,10 @@ int main(void)
                 late = avr_port_overruns();
                 (void)exp_start(&ex, (uint8_t)(CLIMBGEN_EXPERIMENT_AXIS), (uint8_t)(CLIMBGEN_EXPERIMENT));
             }
-        } else if (exp_tick(&ex) != 0U && avr_port_overruns() != late) {
+        } else if ((exp_tick(&ex) != 0U) && (avr_port_overruns() != late)) {
             exp_stop(&ex);                /* a sample came late: the log would lie about t */
+        } else {
+            /* the experiment ran this tick in time, or it is over */
         }
     }
 }

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 072b92163568e9f8c2a3b566448aed12b8f6d8e6873fa9b7b44802f25225a691
+ * climbgen-body-sha256: f542daa53eeff2867c47fac8bfcdcd8457c47593ed0fab2511cb4f7f56aaf099
  */
 /*
  * Cortex-M port (see stm32_port.h): hal.h on STM32 timers and GPIO, register level.
@@ -312,7 +312,7 @@ void hal_enable(uint8_t axis, uint8_t on)
 /* Move ring bytes into the UART while it can take them (never waits). */
 static void stm32_log_drain(void)
 {
-    while (stm32_log_tail != stm32_log_head && (STM32_USART_STATUS & STM32_USART_TXE) != 0UL) {
+    while ((stm32_log_tail != stm32_log_head) && ((STM32_USART_STATUS & STM32_USART_TXE) != 0UL)) {
         STM32_USART_TX = (uint32_t)stm32_log_buf[stm32_log_tail];
         stm32_log_tail = (uint16_t)((stm32_log_tail + 1U) & STM32_LOG_MASK);
     }
@@ -321,19 +321,20 @@ static void stm32_log_drain(void)
 void hal_log_write(const char *buf, uint8_t len)
 {
     uint16_t used = (uint16_t)((stm32_log_head - stm32_log_tail) & STM32_LOG_MASK);
-    uint8_t i;
 
-    if (stm32_log_on == 0U || (uint16_t)len > (uint16_t)(STM32_LOG_MASK - used)) {
+    if ((stm32_log_on == 0U) || ((uint16_t)len > (uint16_t)(STM32_LOG_MASK - used))) {
         if (stm32_log_drops != 0xFFFFU) {
             stm32_log_drops = (uint16_t)(stm32_log_drops + 1U);
         }
-        return;
+    } else {
+        uint8_t i;
+
+        for (i = 0U; i < len; i++) {
+            stm32_log_buf[stm32_log_head] = (uint8_t)buf[i];
+            stm32_log_head = (uint16_t)((stm32_log_head + 1U) & STM32_LOG_MASK);
+        }
+        stm32_log_drain();
     }
-    for (i = 0U; i < len; i++) {
-        stm32_log_buf[stm32_log_head] = (uint8_t)buf[i];
-        stm32_log_head = (uint16_t)((stm32_log_head + 1U) & STM32_LOG_MASK);
-    }
-    stm32_log_drain();
 }
 
 void stm32_port_log_init(void)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 93d56aa1ac2a6f15f2efa512fd3550743006c5b8cbb5452bcd1b7737e31ab830
+ * climbgen-body-sha256: 936e17d8e266b3819030eb032dad73e87b6d315f391ef368113e9f498ec205c6
  */
 /*
  * Cortex-M example (make cortex-m): every axis moves one wheel revolution out and back,
@@ -57,8 +57,10 @@ int main(void)
                 late = stm32_port_overruns();
                 (void)exp_start(&ex, (uint8_t)(CLIMBGEN_EXPERIMENT_AXIS), (uint8_t)(CLIMBGEN_EXPERIMENT));
             }
-        } else if (exp_tick(&ex) != 0U && stm32_port_overruns() != late) {
+        } else if ((exp_tick(&ex) != 0U) && (stm32_port_overruns() != late)) {
             exp_stop(&ex);                /* a sample came late: the log would lie about t */
+        } else {
+            /* the experiment ran this tick in time, or it is over */
         }
     }
 }

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c074179e9cacef8d8f0ce3839470f37d0ed365dce2f4e2089d5b7b01613ed443
+ * climbgen-body-sha256: e1d7837dddb3869be7468157a7fdb0bba0da7353ca440a121e545dca0a65094c
  */
 /*
  * Host port (see host_port.h): hal.h on plain variables, plus the co-simulation API.
@@ -26,6 +26,7 @@ static uint32_t host_log_tail; /* next byte read */
 static uint32_t host_log_drops;
 
 #define HOST_AXIS_OK(axis) ((axis) < (uint8_t)CLIMBGEN_NUM_AXES)
+#define HOST_LOG_MASK ((uint32_t)HOST_LOG_BYTES - 1U)   /* HOST_LOG_BYTES is a power of two */
 
 /* ---- hal.h ---- */
 
@@ -66,16 +67,17 @@ void hal_enable(uint8_t axis, uint8_t on)
 
 void hal_log_write(const char *buf, uint8_t len)
 {
-    uint32_t used = (host_log_head - host_log_tail) & (uint32_t)(HOST_LOG_BYTES - 1UL);
-    uint8_t i;
+    uint32_t used = (host_log_head - host_log_tail) & HOST_LOG_MASK;
 
-    if ((uint32_t)len > (uint32_t)(HOST_LOG_BYTES - 1UL) - used) {
+    if ((uint32_t)len > (HOST_LOG_MASK - used)) {
         host_log_drops++;
-        return;
-    }
-    for (i = 0U; i < len; i++) {
-        host_log_buf[host_log_head] = buf[i];
-        host_log_head = (host_log_head + 1U) & (uint32_t)(HOST_LOG_BYTES - 1UL);
+    } else {
+        uint8_t i;
+
+        for (i = 0U; i < len; i++) {
+            host_log_buf[host_log_head] = buf[i];
+            host_log_head = (host_log_head + 1U) & HOST_LOG_MASK;
+        }
     }
 }
 
@@ -262,9 +264,9 @@ uint32_t host_log_read(char *dst, uint32_t max)
 {
     uint32_t n = 0U;
 
-    while (n < max && host_log_tail != host_log_head) {
+    while ((n < max) && (host_log_tail != host_log_head)) {
         dst[n] = host_log_buf[host_log_tail];
-        host_log_tail = (host_log_tail + 1U) & (uint32_t)(HOST_LOG_BYTES - 1UL);
+        host_log_tail = (host_log_tail + 1U) & HOST_LOG_MASK;
         n++;
     }
     return n;
@@ -272,7 +274,7 @@ uint32_t host_log_read(char *dst, uint32_t max)
 
 uint32_t host_log_pending(void)
 {
-    return (host_log_head - host_log_tail) & (uint32_t)(HOST_LOG_BYTES - 1UL);
+    return (host_log_head - host_log_tail) & HOST_LOG_MASK;
 }
 
 uint32_t host_log_dropped(void)

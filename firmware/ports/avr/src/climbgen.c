@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: aea29106468373dc4270e6cf119fe339ae507219670f712ab8af2473e39d1c29
+ * climbgen-body-sha256: e6ac66373755517a1305a21928e9686d4eccebf36142f0f4cdd4934f6e24645f
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -62,21 +62,26 @@ static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn st
                          ax->enc_errors) == 0U) {
             ax->cmd_q14 = step(&ax->gpi, ref_q4, ax->pos);
             climbgen_drive(ax, axis);
-            return;
         }
     }
-    climbgen_safe(ax, axis);
+    if (fault_code(&ax->fault) != 0U) {
+        climbgen_safe(ax, axis);
+    }
 }
 
 /* pos (counts) in Q4, modulo 2^32, as int32_t (no out-of-range conversion). */
 static int32_t climbgen_q4(int32_t pos)
 {
     uint32_t x = (uint32_t)pos << GPI_REF_FRAC_BITS;
+    int32_t result;
 
     if (x <= UINT32_C(0x7FFFFFFF)) {
-        return (int32_t)x;
+        result = (int32_t)x;
+    } else {
+        uint32_t inverted = ~x;                  /* 0 .. 2^31 - 1 */
+        result = -(int32_t)inverted - 1;
     }
-    return -(int32_t)(~x) - 1;
+    return result;
 }
 
 void climbgen_init(climbgen_t *cg)
@@ -159,22 +164,21 @@ uint8_t climbgen_fault(const climbgen_t *cg, uint8_t axis)
 
 uint8_t climbgen_fault_clear(climbgen_t *cg, uint8_t axis)
 {
-    climbgen_axis_t *ax;
-    uint8_t code;
+    uint8_t code = 0U;
 
-    if (axis >= (uint8_t)CLIMBGEN_NUM_AXES) {
-        return 0U;
-    }
-    ax = &cg->axis[axis];
-    code = fault_code(&ax->fault);
-    if (code != 0U) {
-        /* bumpless: hold where the wheel is, controller at rest there, detectors from scratch */
-        traj_init(&ax->traj, ax->pos);
-        gpi_axes[axis].reset(&ax->gpi, ax->pos, 0);
-        fault_init(&ax->fault, ax->pos, ax->enc_errors);
-        ax->cmd_q14 = 0;
-        ax->desired_q4 = climbgen_q4(ax->pos);
-        ax->ref_q4 = ax->desired_q4;
+    if (axis < (uint8_t)CLIMBGEN_NUM_AXES) {
+        climbgen_axis_t *ax = &cg->axis[axis];
+
+        code = fault_code(&ax->fault);
+        if (code != 0U) {
+            /* bumpless: hold where the wheel is, controller at rest there, detectors anew */
+            traj_init(&ax->traj, ax->pos);
+            gpi_axes[axis].reset(&ax->gpi, ax->pos, 0);
+            fault_init(&ax->fault, ax->pos, ax->enc_errors);
+            ax->cmd_q14 = 0;
+            ax->desired_q4 = climbgen_q4(ax->pos);
+            ax->ref_q4 = ax->desired_q4;
+        }
     }
     return code;
 }

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 5598276266e5897832d32da6470aa9227d49f86b0afdc863e2c007a4a07520f3
+ * climbgen-body-sha256: a95613b6ffe7d1afd4e61c943f53089bec916588d17a9789007538d0f2bc951a
  */
 /*
  * Identification experiments (see experiment.h).  Integer only, all arithmetic on positions
@@ -63,19 +63,6 @@ typedef struct {
     uint32_t rad_round; /* round(2^(32 + rad_shift) / (2 10^9)) */
     uint8_t rad_shift;  /* 1 .. 31 */
 } exp_axis_cfg_t;
-
-static const exp_axis_cfg_t exp_axis_cfg[CLIMBGEN_NUM_AXES] = {
-    { UINT32_C(2878514710), UINT32_C(275), 7U }, /* left: 1200 counts/rev */
-    { UINT32_C(2878514710), UINT32_C(275), 7U }, /* right: 1200 counts/rev */
-};
-
-/* Reference of step k (counts since exp_start()), per axis: the cumulative steps rounded. */
-static const int32_t exp_step_ref[CLIMBGEN_NUM_AXES][EXP_NUM_STEPS] = {
-    { INT32_C(191), INT32_C(-191), INT32_C(95), INT32_C(0), INT32_C(-191), INT32_C(0), INT32_C(-153), INT32_C(-76) }, /* left */
-    { INT32_C(191), INT32_C(-191), INT32_C(95), INT32_C(0), INT32_C(-191), INT32_C(0), INT32_C(-153), INT32_C(-76) }, /* right */
-};
-
-static const char exp_header[] = "t,ref,pos,u\n";
 
 /* Digit characters, indexed by the digit (no character arithmetic). */
 static const char exp_digit_char[10] = { '0', '1', '2', '3', '4', '5', '6', '7', '8', '9' };
@@ -291,6 +278,10 @@ static uint8_t exp_put_u(char *p, int32_t cmd)
 uint8_t exp_format_row(char *line, uint8_t axis, uint32_t tick, int32_t ref, int32_t pos,
                        int32_t cmd)
 {
+    static const exp_axis_cfg_t exp_axis_cfg[CLIMBGEN_NUM_AXES] = {
+        { UINT32_C(2878514710), UINT32_C(275), 7U }, /* left: 1200 counts/rev */
+        { UINT32_C(2878514710), UINT32_C(275), 7U }, /* right: 1200 counts/rev */
+    };
     uint8_t n = 0U;
 
     if (axis < (uint8_t)CLIMBGEN_NUM_AXES) {
@@ -405,6 +396,7 @@ void exp_init(exp_t *x)
 
 uint8_t exp_start(exp_t *x, uint8_t axis, uint8_t kind)
 {
+    static const char exp_header[] = "t,ref,pos,u\n";
     uint8_t ok = 0U;
 
     if ((axis < (uint8_t)CLIMBGEN_NUM_AXES) && ((kind == EXP_RAMP) || (kind == EXP_STEPS))) {
@@ -442,6 +434,12 @@ uint8_t exp_running(const exp_t *x)
 
 uint8_t exp_tick(exp_t *x)
 {
+    /* Reference of step k (counts since exp_start()), per axis: the cumulative steps rounded. */
+    static const int32_t exp_step_ref[CLIMBGEN_NUM_AXES][EXP_NUM_STEPS] = {
+        { INT32_C(191), INT32_C(-191), INT32_C(95), INT32_C(0), INT32_C(-191), INT32_C(0), INT32_C(-153), INT32_C(-76) }, /* left */
+        { INT32_C(191), INT32_C(-191), INT32_C(95), INT32_C(0), INT32_C(-191), INT32_C(0), INT32_C(-153), INT32_C(-76) }, /* right */
+    };
+
     if (x->running != 0U) {
         x->pos = enc_update(&enc_cfg[x->axis], &x->enc, hal_encoder_counter(x->axis));
         while ((x->running != 0U) && (exp_phase_over(x) != 0U)) {

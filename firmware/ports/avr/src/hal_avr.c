@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: fc0fad95df3c517d9d7efc285b8e975bd6aa05fa6ce064efc5afc3b6cdd65ad2
+ * climbgen-body-sha256: 9f0dd17e135ee7eb85b9b0cec102e986da1114faef2b7166f509480390cef09f
  */
 /*
  * AVR port (see avr_port.h): hal.h on an ATmega328P.  Register names from <avr/io.h>.
@@ -159,7 +159,7 @@ void hal_enable(uint8_t axis, uint8_t on)
 /* Move ring bytes into the UART while it can take them (never waits). */
 static void avr_log_drain(void)
 {
-    while (avr_log_tail != avr_log_head && (UCSR0A & (1U << UDRE0)) != 0U) {
+    while ((avr_log_tail != avr_log_head) && ((UCSR0A & (1U << UDRE0)) != 0U)) {
         UDR0 = avr_log_buf[avr_log_tail];
         avr_log_tail = (uint8_t)(avr_log_tail + 1U);
     }
@@ -168,19 +168,20 @@ static void avr_log_drain(void)
 void hal_log_write(const char *buf, uint8_t len)
 {
     uint8_t room = (uint8_t)(255U - (uint8_t)(avr_log_head - avr_log_tail));
-    uint8_t i;
 
-    if (avr_log_on == 0U || len > room) {
+    if ((avr_log_on == 0U) || (len > room)) {
         if (avr_log_drops != 0xFFFFU) {
             avr_log_drops = (uint16_t)(avr_log_drops + 1U);
         }
-        return;
+    } else {
+        uint8_t i;
+
+        for (i = 0U; i < len; i++) {
+            avr_log_buf[avr_log_head] = (uint8_t)buf[i];
+            avr_log_head = (uint8_t)(avr_log_head + 1U);
+        }
+        avr_log_drain();
     }
-    for (i = 0U; i < len; i++) {
-        avr_log_buf[avr_log_head] = (uint8_t)buf[i];
-        avr_log_head = (uint8_t)(avr_log_head + 1U);
-    }
-    avr_log_drain();
 }
 
 void avr_port_log_init(void)
