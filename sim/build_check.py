@@ -11,9 +11,9 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",
-          "-Wshadow", "-Wdouble-promotion", "-Werror"]
+STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 TARGETS: dict[str, tuple[list[str], str]] = {
     "host": (["gcc", "-O2"], "size"),
     "avr": (["avr-gcc", "-mmcu=atmega328p", "-Os"], "avr-size"),

@@ -16,9 +16,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from codegen import config, pipeline, render  # noqa: E402
+from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",
-          "-Wshadow", "-Wdouble-promotion", "-Werror"]
+STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 
 

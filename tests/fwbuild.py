@@ -17,10 +17,10 @@ from pathlib import Path
 from typing import Any
 
 from codegen import config, output, pipeline, render
+from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",
-        "-Wshadow", "-Wdouble-promotion", "-Werror"]
+WARN = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 
 STUB_TRAJECTORY_H = r"""
 #ifndef TRAJECTORY_H

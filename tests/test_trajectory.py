@@ -24,9 +24,9 @@ from hypothesis import strategies as st
 from codegen import config, pipeline, render
 from codegen import trajectory_data as td
 from codegen import trajectory_model as tm
+from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
-WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",
-        "-Wshadow", "-Wdouble-promotion", "-Werror"]
+WARN = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 MAXD = td.MAX_DELTA_COUNTS
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 

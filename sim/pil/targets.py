@@ -24,10 +24,10 @@ import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
 SUPPORT = Path(__file__).resolve().parent / "support"
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",
-          "-Wshadow", "-Wdouble-promotion", "-Werror"]
+STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 #: Simulated clock of the ATmega328P, Hz.
 AVR_HZ = 16_000_000
 RUN_TIMEOUT_S = 120
