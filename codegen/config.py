@@ -60,6 +60,17 @@ class FaultSpec:
         encoder_leak_s: the bucket forgets one error per this many seconds.
         tracking_rad: |theta* - position| above this angle (rad) ...
         tracking_time_s: ... for this long trips TRACKING.
+        reactions: per fault bit name (STALL, ..., PLAUSIBILITY) the reaction: ``hold``,
+            ``hold_open_loop``, ``brake`` or ``coast`` (:data:`REACTIONS`).
+        hold_duty: PWM fraction: command limit of a holding reaction (closed and open loop).
+        hold_time_s: a holding reaction ends after this long and the axis brakes (HOLD_TIMEOUT);
+            0 = no limit.
+        model_time_s: length of the plausibility window (s); 0 turns PLAUSIBILITY off.
+        model_mismatch: relative uncertainty of A and B the plausibility check tolerates.
+        model_load_duty: change of the load (gravity, friction) within one window, PWM
+            fraction, that the check tolerates.
+        model_counts: fixed tolerance (quantization, observer error), counts.
+        model_bandwidth_rad_s: bandwidth of the model observer and of the open-loop hold, rad/s.
     """
 
     stall_duty: float = 0.95
@@ -73,6 +84,18 @@ class FaultSpec:
     encoder_leak_s: float = 0.1
     tracking_rad: float = 0.3
     tracking_time_s: float = 0.5
+    reactions: tuple[tuple[str, str], ...] = ()
+    hold_duty: float = 0.9
+    hold_time_s: float = 30.0
+    model_time_s: float = 0.024
+    model_mismatch: float = 0.35
+    model_load_duty: float = 0.4
+    model_counts: float = 1.5
+    model_bandwidth_rad_s: float = 50.0
+
+    def reaction(self, bit_name: str) -> str:
+        """The reaction to the fault bit ``bit_name`` (configured, else the default)."""
+        return dict(self.reactions).get(bit_name, DEFAULT_REACTIONS[bit_name])
 
 
 @dataclass(frozen=True)
@@ -174,6 +197,27 @@ FAULT_KEYS: dict[str, tuple[str, str, str]] = {
     "fault_tracking_rad": ("rad", "0.3", "0 < x <= 100 (|theta* - position|)"),
     "fault_tracking_time_s": ("s", "0.5", "0 (off) or 1 ... 65535 ticks"),
 }
+#: Fault reactions (docs/faults.md), in precedence order: when several bits latch in one tick
+#: the later one in this tuple wins.
+REACTIONS = ("hold", "hold_open_loop", "brake", "coast")
+#: Default reaction per fault bit: closed-loop hold where the encoder is still trusted, the
+#: model-based open-loop hold where it is not.  Every default keeps the paper robot on the wall.
+DEFAULT_REACTIONS: dict[str, str] = {
+    "STALL": "hold", "ENCODER_ERRORS": "hold_open_loop", "ENCODER_JUMP": "hold_open_loop",
+    "RUNAWAY": "hold_open_loop", "TRACKING": "hold", "PLAUSIBILITY": "hold_open_loop"}
+#: Reaction and model keys (docs/faults.md), top level and per axis like FAULT_KEYS.
+FAULT_REACTION_KEYS: dict[str, tuple[str, str, str]] = {
+    **{f"fault_reaction_{b.lower()}": ("-", r, " | ".join(REACTIONS))
+       for b, r in DEFAULT_REACTIONS.items()},
+    "fault_hold_duty": ("PWM fraction", "0.9", "0 < x <= 1: command limit while holding"),
+    "fault_hold_time_s": ("s", "30", "0 (no limit) or 1 ... 65535 ticks; then brake"),
+    "fault_model_time_s": ("s", "0.024", "0 (off) or 2 ... 255 ticks (plausibility window)"),
+    "fault_model_mismatch": ("-", "0.35", "0 <= x <= 1: tolerated relative error of A, B"),
+    "fault_model_load_duty": ("PWM fraction", "0.4", "0 <= x <= 2: tolerated load change"),
+    "fault_model_counts": ("counts", "1.5", "0 < x <= 100: fixed tolerance"),
+    "fault_model_bandwidth_rad_s": ("rad/s", "50", "1 <= x <= 0.2/ts (observer, open-loop hold)"),
+}
+FAULT_KEYS.update(FAULT_REACTION_KEYS)
 #: Longest fault timer, ticks (the C keeps them in uint16_t).
 FAULT_MAX_TICKS = 65535
 
@@ -351,9 +395,56 @@ def parse_faults(table: Mapping[str, Any], base: FaultSpec, ts: float, prefix: s
         _check_range(v, key("fault_tracking_rad"), 0.0, 100.0, True, source,
                      table["fault_tracking_rad"])
         vals["tracking_rad"] = v
+    vals.update(_parse_reactions(table, base, ts, prefix, source))
     spec = replace(base, **vals)
     check_faults(spec, ts, prefix, source)
     return spec
+
+
+def _parse_reactions(table: Mapping[str, Any], base: FaultSpec, ts: float, prefix: str,
+                     source: str) -> dict[str, Any]:
+    """The reaction and plausibility-model keys of ``table`` (FAULT_REACTION_KEYS)."""
+    vals: dict[str, Any] = {}
+    reactions = dict(base.reactions)
+    for bit in DEFAULT_REACTIONS:
+        k = f"fault_reaction_{bit.lower()}"
+        if k in table:
+            reactions[bit] = _choice(table[k], prefix + k, REACTIONS, source)
+    if reactions:
+        vals["reactions"] = tuple(sorted(reactions.items()))
+    if "fault_hold_duty" in table:
+        vals["hold_duty"] = _fraction(table["fault_hold_duty"], prefix + "fault_hold_duty",
+                                      source)
+    if "fault_hold_time_s" in table:
+        vals["hold_time_s"] = _fault_time(table["fault_hold_time_s"], prefix + "fault_hold_time_s",
+                                          ts, source, True)
+    for k, attr, lo, hi, lo_open in (("fault_model_mismatch", "model_mismatch", 0.0, 1.0, False),
+                                     ("fault_model_load_duty", "model_load_duty", 0.0, 2.0, False),
+                                     ("fault_model_counts", "model_counts", 0.0, 100.0, True),
+                                     ("fault_model_bandwidth_rad_s", "model_bandwidth_rad_s",
+                                      1.0, 0.2 / ts, False)):
+        if k in table:
+            v = _number(table[k], prefix + k, source)
+            _check_range(v, prefix + k, lo, hi, lo_open, source, table[k])
+            vals[attr] = v
+    if "fault_model_time_s" in table:
+        vals["model_time_s"] = _number(table["fault_model_time_s"], prefix + "fault_model_time_s",
+                                       source)
+    return vals
+
+
+def check_model_time(value: float, field_name: str, ts: float, source: str = "") -> None:
+    """The plausibility window: 0 (off) or 2 ... MODEL_MAX_TICKS ticks of ts."""
+    if value == 0:
+        return
+    ticks = fault_ticks(value, ts) if value > 0 else -1
+    if not 2 <= ticks <= MODEL_MAX_TICKS:
+        raise ConfigError(field_name, value, f"must be 0 (off) or 2 ... {MODEL_MAX_TICKS} ticks "
+                          f"of ts = {ts:g} s", source)
+
+
+#: Longest plausibility window, ticks (uint8_t in the C).
+MODEL_MAX_TICKS = 255
 
 
 def check_faults(f: FaultSpec, ts: float, prefix: str = "", source: str = "") -> None:
@@ -363,6 +454,11 @@ def check_faults(f: FaultSpec, ts: float, prefix: str = "", source: str = "") ->
                          ("fault_tracking_time_s", "tracking_time_s", True),
                          ("fault_encoder_leak_s", "encoder_leak_s", False)):
         check_fault_time(getattr(f, attr), f"{prefix}{k}", ts, source, off)
+    check_fault_time(f.hold_time_s, f"{prefix}fault_hold_time_s", ts, source, True)
+    check_model_time(f.model_time_s, f"{prefix}fault_model_time_s", ts, source)
+    if f.model_bandwidth_rad_s * ts > 0.2:
+        raise ConfigError(f"{prefix}fault_model_bandwidth_rad_s", f.model_bandwidth_rad_s,
+                          f"must be <= 0.2/ts = {0.2 / ts:g} rad/s", source)
 
 
 def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,

@@ -17,11 +17,12 @@ The templates only print these numbers; the bit-exact Python model of the C is
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from fractions import Fraction
 from typing import Any
 
-from . import fixedpoint
-from .config import AxisSpec, RobotSpec, fault_ticks
+from . import fault_plausibility, fixedpoint
+from .config import AxisSpec, FaultSpec, RobotSpec, fault_ticks
 
 #: Q14 full scale of the command (1.0 == full PWM).
 CMD_ONE = 1 << 14
@@ -38,7 +39,14 @@ BITS: tuple[tuple[int, str, str], ...] = (
                       "reversed encoder, motor polarity)"),
     (0x10, "TRACKING", "the tracking error theta* - position beyond the limit for too long "
                        "(overload)"),
+    (0x20, "PLAUSIBILITY", "the encoder disagrees with the motion the wheel's model predicts "
+                           "from the applied command (frozen or reversed encoder, blocked wheel)"),
+    (0x40, "HOLD_TIMEOUT", "a holding reaction reached its time limit: the axis now brakes"),
 )
+#: The bits a detector sets (HOLD_TIMEOUT is set by the reaction, not a detector).
+DETECTOR_BITS = BITS[:6]
+#: Reaction codes of fault.h (climbgen_fault_reaction_t), by robot.toml name.
+REACTION_CODES = {"hold": 1, "hold_open_loop": 2, "brake": 3, "coast": 4}
 
 
 def names(code: int) -> list[str]:
@@ -83,7 +91,27 @@ def axis_faults(axis: AxisSpec, index: int, ts: float) -> dict[str, Any]:
         "tracking_rad": f.tracking_rad,
         "tracking_ticks": ticks["tracking_time"],
         "tracking_time_s": f.tracking_time_s,
+        "reactions": {name: f.reaction(name) for _, name, _ in DETECTOR_BITS},
+        "reaction_codes": [REACTION_CODES[f.reaction(name)] for _, name, _ in DETECTOR_BITS],
+        "hold_duty": f.hold_duty,
+        "hold_cmd_q14": _q14(f.hold_duty),
+        "hold_time_s": f.hold_time_s,
+        "hold_ticks": fault_ticks(f.hold_time_s, ts),
+        "model": _model(axis, ts),
     }
+
+
+def _model(axis: AxisSpec, ts: float) -> dict[str, Any]:
+    """The plausibility plan; with the check off (window 0) the observer and the predictor
+    still run, on the default window, for the open-loop hold."""
+    f = axis.faults
+    check = f.model_time_s > 0
+    if not check:
+        axis = replace(axis, faults=replace(f, model_time_s=FaultSpec().model_time_s))
+    m = fault_plausibility.plan(axis, ts, f"axes.{axis.name}.")
+    return {**m, "check": check, "model_time_s": f.model_time_s,
+            "mismatch": f.model_mismatch, "load_duty": f.model_load_duty,
+            "counts": f.model_counts, "bandwidth_rad_s": f.model_bandwidth_rad_s}
 
 
 def fault_data(spec: RobotSpec) -> dict[str, Any]:

@@ -16,8 +16,27 @@ from dataclasses import dataclass, field
 from typing import Any
 
 STALL, ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, TRACKING = 0x01, 0x02, 0x04, 0x08, 0x10
+PLAUSIBILITY, HOLD_TIMEOUT = 0x20, 0x40
+#: Reactions (fault.h climbgen_fault_reaction_t); a larger value takes precedence.
+NONE, HOLD, HOLD_OPEN_LOOP, BRAKE, COAST = 0, 1, 2, 3, 4
 M32 = 0xFFFFFFFF
 TIMER_MAX = 0xFFFF
+Q14_ONE = 1 << 14
+
+
+def asr(x: int, n: int) -> int:
+    """floor(x / 2^n)."""
+    return x >> n
+
+
+def rnd(x: int, n: int) -> int:
+    """round(x / 2^n), ties up (x + 2^(n-1) then floor); x for n = 0."""
+    return (x + (1 << (n - 1))) >> n if n > 0 else x
+
+
+def clamp(x: int, lim: int) -> int:
+    """x limited to [-lim, lim]."""
+    return -lim if x < -lim else lim if x > lim else x
 
 
 def wrapdiff(a: int, b: int) -> int:
@@ -46,6 +65,7 @@ class FaultModel:
     err_leak: int = 0
     run_dir: int = 0
     code: int = 0
+    reaction: int = 0
     peak: dict[str, int] = field(default_factory=lambda: {
         "stall_ticks": 0, "runaway_ticks": 0, "runaway_back_counts": 0, "tracking_ticks": 0,
         "jump_counts": 0, "bucket": 0})
@@ -62,6 +82,90 @@ class FaultModel:
         self.err_bucket = self.err_leak = 0
         self.run_dir = 0
         self.code = 0
+        # plausibility: observer (z = p_hat - pos, v_hat, load w), window predictor
+        self.z = self.v = self.w = 0
+        self.n = 255
+        self.u0 = self.v0 = self.wp = self.vp = self.pp = self.meas = 0
+        self.fuv = self.fu = self.fbv = self.fb = 0
+        self.resid = self.tol = 0
+        # reaction
+        self.reaction = NONE
+        self.hold_timer = 0
+        self.vh = self.ph = self.uh = self.lh = 0
+
+    # -- the reduced model (fault_plausibility) --------------------------------------------
+    def _acc(self, x: int) -> int:
+        m = self.cfg["model"]
+        return rnd(m["a_c"] * x, m["a_shift"])
+
+    def _damp(self, v: int) -> int:
+        m = self.cfg["model"]
+        return rnd(m["b_c"] * asr(v, m["v_shift"]), m["b_shift"])
+
+    def _plausibility(self, step: int, u: int) -> int:
+        """One tick of the observer and the window check; returns PLAUSIBILITY or 0."""
+        m = self.cfg["model"]
+        vlim, one = m["v_lim"], 1 << m["frac_bits"]
+        s = clamp(step, m["vmax_counts"])
+        if self.n >= m["window_ticks"]:
+            self.n = 0
+            self.vp = self.v0 = self.v
+            self.wp = rnd(self.w, m["w_bits"])
+            self.u0 = u
+            self.pp = self.meas = self.fuv = self.fu = self.fbv = self.fb = 0
+        self.vp = clamp(self.vp + self._acc(u - self.wp) - self._damp(self.vp), vlim)
+        self.pp += self.vp
+        self.meas += s
+        self.fuv += rnd(m["a_c"] * abs(u - self.u0), m["a_shift"])
+        self.fu += self.fuv
+        self.fbv += self._damp(abs(self.vp - self.v0))
+        self.fb += self.fbv
+        self.n += 1
+        self.resid = self.meas * one - self.pp
+        self.tol = (m["q_tol"] + asr(self.fu + self.fb, 8) * m["k_mismatch_q8"]
+                    + m["load_tol"] * self.n * self.n)
+        code = PLAUSIBILITY if m["check"] and abs(self.resid) > self.tol else 0
+        # observer: predict, then correct with the position error
+        zlim = 4 * vlim
+        self.z = self.z + self.v - s * one
+        self.v = self.v - self._damp(self.v) + self._acc(u - rnd(self.w, m["w_bits"]))
+        e = clamp(asr(-self.z, m["e_shift"]), 32767)
+        self.z = clamp(self.z + rnd(m["l1"] * e, m["l1_shift"]), zlim)
+        self.v = clamp(self.v + rnd(m["l2"] * e, m["l2_shift"]), vlim)
+        self.w = clamp(self.w - rnd(m["l3"] * e, m["l3_shift"]), m["w_lim"])
+        return code
+
+    def _latch(self, code: int) -> None:
+        """The reaction of a fault that latched now: the most conservative of its bits'."""
+        r = NONE
+        for i, react in enumerate(self.cfg["reaction_codes"]):
+            if code & (1 << i):
+                r = max(r, react)
+        self.reaction = r
+        self.hold_timer = 0
+        self.vh, self.ph = self.vp, 0
+        self.lh = clamp(self.wp, self.cfg["hold_cmd_q14"])
+        self.uh = self.lh
+
+    def hold(self) -> int:
+        """``fault_hold``: one tick of an axis in fault; returns the reaction in effect."""
+        c, m = self.cfg, self.cfg["model"]
+        if self.reaction in (HOLD, HOLD_OPEN_LOOP):
+            if c["hold_ticks"] and self.hold_timer >= c["hold_ticks"]:
+                self.reaction = BRAKE
+                self.code |= HOLD_TIMEOUT
+            else:
+                first = self.hold_timer == 0
+                self.hold_timer = _inc(self.hold_timer)
+                if self.reaction == HOLD_OPEN_LOOP:
+                    if not first:
+                        self.vh = clamp(self.vh + self._acc(self.uh - self.lh)
+                                        - self._damp(self.vh), m["v_lim"])
+                        self.ph = clamp(self.ph + self.vh, m["p_lim"])
+                    fb = rnd(m["kv"] * asr(self.vh, m["v_shift"])
+                             + m["kp"] * asr(self.ph, m["p_shift"]), m["k_shift"])
+                    self.uh = clamp(self.lh - fb, c["hold_cmd_q14"])
+        return self.reaction
 
     def update(self, pos: int, desired_q4: int, cmd_q14: int, errors: int) -> int:
         """``fault_update``: one tick; returns the latched code."""
@@ -125,5 +229,8 @@ class FaultModel:
                     code |= TRACKING
             else:
                 self.track_timer = 0
+        code |= self._plausibility(step, cmd_q14)
         self.code = code
+        if code:
+            self._latch(code)
         return code
