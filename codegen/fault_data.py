@@ -45,6 +45,8 @@ BITS: tuple[tuple[int, str, str], ...] = (
 )
 #: The bits a detector sets (HOLD_TIMEOUT is set by the reaction, not a detector).
 DETECTOR_BITS = BITS[:6]
+#: Number of detector bits (fault.h FAULT_DETECTORS).
+DETECTORS = len(DETECTOR_BITS)
 #: Reaction codes of fault.h (climbgen_fault_reaction_t), by robot.toml name.
 REACTION_CODES = {"hold": 1, "hold_open_loop": 2, "brake": 3, "coast": 4}
 
@@ -119,5 +121,8 @@ def fault_data(spec: RobotSpec) -> dict[str, Any]:
     return {
         "bits": [{"bit": bit, "hex": f"0x{bit:02X}", "name": name, "what": what}
                  for bit, name, what in BITS],
+        "detectors": len(DETECTOR_BITS),
+        "reactions": [{"code": c, "name": n, "c": "CLIMBGEN_REACT_" + n.upper()}
+                      for n, c in REACTION_CODES.items()],
         "axes": [axis_faults(ax, i, spec.ts_s) for i, ax in enumerate(spec.axes)],
     }

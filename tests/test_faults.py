@@ -25,8 +25,8 @@ from hypothesis import strategies as st
 
 from codegen import config, fault_data, pipeline
 from codegen.config import ConfigError
-from codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, TRACKING,
-                                 FaultModel)
+from codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, HOLD_TIMEOUT, PLAUSIBILITY,
+                                 RUNAWAY, STALL, TRACKING, FaultModel)
 from sim import cosim, scenarios
 
 import fwbuild
@@ -58,7 +58,10 @@ def test_defaults_and_their_integer_form() -> None:
     assert left["tracking_q4"] == round(0.3 * 1200 / (2 * math.pi) * 16) == 917
     assert left["tracking_ticks"] == 500
     assert [b["bit"] for b in f["bits"]] == [STALL, ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY,
-                                            TRACKING]
+                                            TRACKING, PLAUSIBILITY, HOLD_TIMEOUT]
+    assert left["reactions"] == config.DEFAULT_REACTIONS
+    assert (left["hold_cmd_q14"], left["hold_ticks"]) == (14746, 30000)   # ceil(0.9 * 2^14)
+    assert (left["model"]["window_ticks"], left["model"]["check"]) == (24, True)
     data = pipeline.build(config.paper_robot())
     assert data["faults"] == f
     assert left["jump_counts"] == data["axes"]["left"]["fixed_point"]["dy_max"]
@@ -67,7 +70,7 @@ def test_defaults_and_their_integer_form() -> None:
 def test_every_fault_key_is_documented_at_both_levels() -> None:
     for key in config.FAULT_KEYS:
         assert key in config.TOP_KEYS and key in config.AXIS_KEYS
-    assert len(config.FAULT_KEYS) == 11
+    assert len(config.FAULT_KEYS) == 11 + 6 + 7
 
 
 def test_top_level_keys_and_per_axis_overrides() -> None:
@@ -126,13 +129,28 @@ def test_ts_override_rechecks_fault_times() -> None:
 
 # ---- the C detectors against the model --------------------------------------------------------
 
+MODEL_I32 = ("v_lim", "p_lim", "w_lim", "q_tol", "load_tol")
+MODEL_I16 = ("a_c", "b_c", "l1", "l2", "l3", "kv", "kp", "vmax_counts")
+MODEL_U8 = ("a_shift", "b_shift", "v_shift", "e_shift", "l1_shift", "l2_shift", "l3_shift",
+            "p_shift", "k_shift", "w_bits", "frac_bits", "window_ticks", "check")
+
+
+class FaultModelCfg(ctypes.Structure):
+    """fault_model_t"""
+    _fields_ = [*((n, ctypes.c_int32) for n in MODEL_I32),
+                *((n, ctypes.c_int16) for n in MODEL_I16), ("k_mismatch_q8", ctypes.c_uint16),
+                *((n, ctypes.c_uint8) for n in MODEL_U8)]
+
+
 class FaultCfg(ctypes.Structure):
     """fault_cfg_t"""
-    _fields_ = [("tracking_q4", ctypes.c_int32), ("stall_cmd", ctypes.c_int16),
-                ("runaway_cmd", ctypes.c_int16),
+    _fields_ = [("model", FaultModelCfg), ("tracking_q4", ctypes.c_int32),
+                ("stall_cmd", ctypes.c_int16), ("runaway_cmd", ctypes.c_int16),
                 *((n, ctypes.c_uint16) for n in (
                     "stall_counts", "stall_ticks", "runaway_counts", "runaway_ticks",
-                    "jump_counts", "encoder_errors", "encoder_leak_ticks", "tracking_ticks"))]
+                    "jump_counts", "encoder_errors", "encoder_leak_ticks", "tracking_ticks")),
+                ("hold_cmd", ctypes.c_int16), ("hold_ticks", ctypes.c_uint16),
+                ("reaction", ctypes.c_uint8 * fault_data.DETECTORS)]
 
 
 class FaultState(ctypes.Structure):
@@ -141,11 +159,32 @@ class FaultState(ctypes.Structure):
                 ("run_anchor", ctypes.c_int32),
                 *((n, ctypes.c_uint16) for n in ("stall_timer", "run_timer", "track_timer",
                                                  "err_last", "err_bucket", "err_leak")),
-                ("run_dir", ctypes.c_int8), ("code", ctypes.c_uint8)]
+                ("run_dir", ctypes.c_int8), ("code", ctypes.c_uint8),
+                *((n, ctypes.c_int32) for n in ("z", "v", "w", "vp", "pp", "v0", "meas", "fuv",
+                                                "fu", "fbv", "fb", "resid", "tol")),
+                ("u0", ctypes.c_int16), ("wp", ctypes.c_int16), ("n", ctypes.c_uint8),
+                ("reaction", ctypes.c_uint8), ("hold_timer", ctypes.c_uint16),
+                ("vh", ctypes.c_int32), ("ph", ctypes.c_int32), ("uh", ctypes.c_int16),
+                ("lh", ctypes.c_int16)]
 
 
 STATE_FIELDS = ("stall_anchor", "run_anchor", "stall_timer", "run_timer", "track_timer",
-                "err_last", "err_bucket", "err_leak", "run_dir", "code", "pos_prev")
+                "err_last", "err_bucket", "err_leak", "run_dir", "code", "pos_prev",
+                "z", "v", "w", "vp", "pp", "v0", "meas", "fuv", "fu", "fbv", "fb", "resid", "tol",
+                "u0", "wp", "n", "reaction", "hold_timer", "vh", "ph", "uh", "lh")
+
+
+def c_cfg(cfg: dict[str, Any]) -> FaultCfg:
+    """A fault_cfg_t from one axis' design data (or a test's variant of it)."""
+    m = cfg["model"]
+    model = FaultModelCfg(*(m[n] for n in MODEL_I32), *(m[n] for n in MODEL_I16),
+                          m["k_mismatch_q8"], *(int(m[n]) for n in MODEL_U8))
+    return FaultCfg(model, cfg["tracking_q4"], cfg["stall_cmd_q14"], cfg["runaway_cmd_q14"],
+                    cfg["stall_counts"], cfg["stall_ticks"], cfg["runaway_counts"],
+                    cfg["runaway_ticks"], cfg["jump_counts"], cfg["encoder_errors"],
+                    cfg["encoder_leak_ticks"], cfg["tracking_ticks"], cfg["hold_cmd_q14"],
+                    cfg["hold_ticks"],
+                    (ctypes.c_uint8 * fault_data.DETECTORS)(*cfg["reaction_codes"]))
 
 
 def _signed32(x: int) -> int:
@@ -163,6 +202,8 @@ def lib(tmp_path_factory: pytest.TempPathFactory) -> tuple[ctypes.CDLL, dict[str
     lib.fault_update.argtypes = [ctypes.POINTER(FaultCfg), ctypes.POINTER(FaultState),
                                  ctypes.c_int32, ctypes.c_int32, ctypes.c_int16, ctypes.c_uint16]
     lib.fault_update.restype = ctypes.c_uint8
+    lib.fault_hold.argtypes = [ctypes.POINTER(FaultCfg), ctypes.POINTER(FaultState)]
+    lib.fault_hold.restype = ctypes.c_uint8
     return lib, data
 
 
@@ -170,6 +211,12 @@ def test_generated_table_is_the_design_data(lib: tuple[ctypes.CDLL, dict[str, An
     clib, data = lib
     table = fwbuild.table(clib, "fault_cfg", FaultCfg, 2)
     for row, fa in zip(table, data["faults"]["axes"]):
+        m = fa["model"]
+        assert [getattr(row.model, n) for n in (*MODEL_I32, *MODEL_I16, "k_mismatch_q8",
+                                                *MODEL_U8)] == [
+            int(m[n]) for n in (*MODEL_I32, *MODEL_I16, "k_mismatch_q8", *MODEL_U8)]
+        assert (row.hold_cmd, row.hold_ticks, list(row.reaction)) == (
+            fa["hold_cmd_q14"], fa["hold_ticks"], fa["reaction_codes"])
         assert (row.tracking_q4, row.stall_cmd, row.runaway_cmd, row.stall_counts,
                 row.stall_ticks, row.runaway_counts, row.runaway_ticks, row.jump_counts,
                 row.encoder_errors, row.encoder_leak_ticks, row.tracking_ticks) == (
@@ -184,7 +231,11 @@ cfgs = st.fixed_dictionaries({
     "stall_ticks": st.integers(0, 12), "runaway_counts": st.integers(0, 8),
     "runaway_ticks": st.integers(0, 12), "jump_counts": st.integers(0, 40),
     "encoder_errors": st.integers(0, 6), "encoder_leak_ticks": st.integers(1, 6),
-    "tracking_ticks": st.integers(0, 12)})
+    "tracking_ticks": st.integers(0, 12), "hold_cmd_q14": st.integers(1, 16384),
+    "hold_ticks": st.integers(0, 30),
+    "reaction_codes": st.lists(st.integers(1, 4), min_size=fault_data.DETECTORS,
+                               max_size=fault_data.DETECTORS),
+    "axis": st.integers(0, 1), "check": st.booleans()})
 steps = st.tuples(
     st.one_of(st.integers(-4, 4), st.integers(-60, 60), st.integers(-2**31, 2**31 - 1)),
     st.one_of(st.integers(-3000, 3000), st.integers(-2**31, 2**31 - 1)),    # theta* - pos, Q4
@@ -200,11 +251,10 @@ steps = st.tuples(
 def test_fault_update_bit_exact(lib: tuple[ctypes.CDLL, dict[str, Any]], cfg: dict[str, int],
                                 start: int, errors0: int,
                                 seq: list[tuple[int, int, int, int, bool]]) -> None:
-    clib, _ = lib
-    c = FaultCfg(cfg["tracking_q4"], cfg["stall_cmd_q14"], cfg["runaway_cmd_q14"],
-                 cfg["stall_counts"], cfg["stall_ticks"], cfg["runaway_counts"],
-                 cfg["runaway_ticks"], cfg["jump_counts"], cfg["encoder_errors"],
-                 cfg["encoder_leak_ticks"], cfg["tracking_ticks"])
+    clib, data = lib
+    model_cfg = data["faults"]["axes"][cfg["axis"]]["model"]
+    cfg = {**cfg, "model": {**model_cfg, "check": cfg["check"]}}
+    c = c_cfg(cfg)
     s = FaultState()
     clib.fault_init(ctypes.byref(s), start, errors0)
     model = FaultModel(cfg, start, errors0)
@@ -218,6 +268,8 @@ def test_fault_update_bit_exact(lib: tuple[ctypes.CDLL, dict[str, Any]], cfg: di
         desired = _signed32(pos * 16 + de)
         got = clib.fault_update(ctypes.byref(c), ctypes.byref(s), pos, desired, cmd, errors)
         assert got == model.update(pos, desired, cmd, errors)
+        if got:                                  # an axis in fault: its reaction, per tick
+            assert clib.fault_hold(ctypes.byref(c), ctypes.byref(s)) == model.hold()
         for name in STATE_FIELDS:
             want = getattr(model, name)
             assert getattr(s, name) == want, name
@@ -227,7 +279,8 @@ def test_each_detector_at_its_threshold(lib: tuple[ctypes.CDLL, dict[str, Any]])
     """The exact tick each default detector trips on the paper robot's left axis."""
     clib, data = lib
     fa = data["faults"]["axes"][0]
-    c = fwbuild.table(clib, "fault_cfg", FaultCfg, 2)[0]
+    c = FaultCfg.from_buffer_copy(fwbuild.table(clib, "fault_cfg", FaultCfg, 2)[0])
+    c.model.check = 0           # these inputs are no physical motion: the model would object
 
     def run(inputs: list[tuple[int, int, int, int]]) -> tuple[int, int]:
         s = FaultState()
@@ -274,52 +327,114 @@ def _outputs(h: ctypes.CDLL, i: int) -> tuple[int, int, int, int]:
     return (h.host_compare(i), h.host_in1(i), h.host_in2(i), h.host_enable(i))
 
 
-def test_latch_brake_reject_and_bumpless_clear(host: ctypes.CDLL) -> None:
-    h = host
+def _jump_then_hold(h: ctypes.CDLL) -> int:
+    """Axis 0 jumps 100 counts while axis 1 follows theta* ideally; returns the latched code."""
     h.host_hal_reset()
     h.host_set_counter(0, 65530)
     h.host_set_counter(1, 100)
     h.host_init()
     assert h.host_fault(0) == 0 and h.host_fault_clear(0) == 0     # nothing to clear
+    assert h.host_fault_reaction(0) == 0
     assert h.host_move(1, 600, 500, 0) == 1
-
-    def follow() -> None:                      # axis 1: an ideal wheel on theta*
-        h.host_set_counter(1, (100 + h.host_desired_q4(1) // 16) & M16)
-
     for _ in range(10):
         h.host_tick()
-        follow()
+        h.host_set_counter(1, (100 + h.host_desired_q4(1) // 16) & M16)
     h.host_set_counter(0, (65530 + 100) & M16)                     # 100 counts in one tick
     writes = h.host_writes()
     h.host_tick()
     assert h.host_writes() == writes + 6
-    assert h.host_fault(0) == ENCODER_JUMP and h.host_fault(1) == 0
-    assert _outputs(h, 0) == BRAKED and h.host_command_q14(0) == 0
+    code = h.host_fault(0)
+    assert code & ENCODER_JUMP and h.host_fault(1) == 0
     assert h.host_move(0, 0, 100, 0) == 0                          # rejected while in fault
+    return code
+
+
+def _follow(h: ctypes.CDLL) -> None:
+    h.host_set_counter(1, (100 + h.host_desired_q4(1) // 16) & M16)
+
+
+def test_latch_hold_open_loop_reject_and_bumpless_clear(host: ctypes.CDLL) -> None:
+    """Default reaction to a jump: the model's open-loop hold, whatever the encoder says."""
+    from sim.pil.tick import l298n
+    h = host
+    code = _jump_then_hold(h)
+    hold = fault_data.fault_data(config.paper_robot())["axes"][0]["hold_cmd_q14"]
+    assert h.host_fault_reaction(0) == fault_data.REACTION_CODES["hold_open_loop"]
+    cmds = []
     for k in range(300):                                           # latched, the other runs
-        h.host_set_counter(0, (65630 + 7 * k) & M16)
+        cmd = h.host_command_q14(0)
+        cmds.append(cmd)
+        assert abs(cmd) <= hold and _outputs(h, 0) == l298n(cmd, TOP, 0, 1, 0)
+        h.host_set_counter(0, (65630 + 7 * k) & M16)               # ignored by the hold
         h.host_tick()
-        follow()
-        assert h.host_fault(0) == ENCODER_JUMP and _outputs(h, 0) == BRAKED
+        _follow(h)
+        assert h.host_fault(0) == code
+    assert len(set(cmds[-100:])) == 1                              # at rest: the load duty
     assert h.host_fault(1) == 0 and h.host_desired_q4(1) > 0
     pos = h.host_position(0)
-    assert h.host_fault_clear(0) == ENCODER_JUMP
-    assert h.host_fault(0) == 0 and h.host_idle(0) == 1
+    assert h.host_fault_clear(0) == code
+    assert h.host_fault(0) == 0 and h.host_idle(0) == 1 and h.host_fault_reaction(0) == 0
     assert h.host_desired_q4(0) == h.host_reference_q4(0) == pos * 16
     assert h.host_command_q14(0) == 0
     h.host_tick()                                                  # bumpless: holds there
     assert h.host_fault(0) == 0 and h.host_command_q14(0) == 0
     assert h.host_desired_q4(0) == pos * 16
-    assert h.host_move(0, pos + 300, 300, 0) == 1
+    assert h.host_move(0, pos + 3000, 3000, 0) == 1               # slow: the wheel may rest
     desired = []
-    for _ in range(50):
+    for _ in range(250):
         h.host_tick()
         desired.append(h.host_desired_q4(0))
+    assert h.host_fault(0) == 0
     assert desired == sorted(desired) and desired[-1] > pos * 16
     assert h.host_fault_clear(0) == 0                              # no fault: a no-op ...
     h.host_tick()
     assert h.host_desired_q4(0) > desired[-1]                      # ... the move goes on
+    for _ in range(500):                                           # the wheel does not follow
+        h.host_tick()
+    assert h.host_fault(0) == PLAUSIBILITY
     assert h.host_fault(2) == 0 and h.host_fault_clear(2) == 0 and h.host_fault(255) == 0
+    assert h.host_fault_reaction(255) == 0
+
+
+@pytest.fixture(scope="module")
+def brake_host(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
+    """The host port of the paper robot with every reaction = brake and a 0.1 s hold limit
+    on the right axis (whose reactions stay the defaults)."""
+    spec = config.from_mapping({
+        **{f"fault_reaction_{b.lower()}": "brake" for b in config.DEFAULT_REACTIONS},
+        "axes": {"left": {"A": 159.0, "B": 11.0, "counts_per_rev": 1200},
+                 "right": {"A": 260.0, "B": 13.0, "counts_per_rev": 1200,
+                           "fault_hold_time_s": 0.1,
+                           **{f"fault_reaction_{b.lower()}": r
+                              for b, r in config.DEFAULT_REACTIONS.items()}}}}, "test")
+    tree, _, _ = fwbuild.cached_tree(tmp_path_factory, "brake", pipeline.build(spec))
+    return fwbuild.declare(fwbuild.shared_lib(tree, name="libbrake.so",
+                                              extra_flags=fwbuild.UBSAN))
+
+
+def test_brake_reaction_and_hold_time_limit(brake_host: ctypes.CDLL) -> None:
+    h = brake_host
+    code = _jump_then_hold(h)
+    assert h.host_fault_reaction(0) == fault_data.REACTION_CODES["brake"]
+    assert _outputs(h, 0) == BRAKED and h.host_command_q14(0) == 0
+    for k in range(100):
+        h.host_set_counter(0, (65630 + 7 * k) & M16)
+        h.host_tick()
+        _follow(h)
+        assert h.host_fault(0) == code and _outputs(h, 0) == BRAKED
+    # the right axis holds (open loop) for 0.1 s, then brakes and says so
+    h.host_set_counter(1, (h.host_position(1) + 500) & M16)
+    h.host_tick()
+    assert h.host_fault(1) & ENCODER_JUMP
+    assert h.host_fault_reaction(1) == fault_data.REACTION_CODES["hold_open_loop"]
+    ticks = 1
+    while not h.host_fault(1) & HOLD_TIMEOUT:
+        assert _outputs(h, 1) != BRAKED or h.host_command_q14(1) == 0
+        h.host_tick()
+        ticks += 1
+    assert ticks == 101 and _outputs(h, 1) == BRAKED and h.host_command_q14(1) == 0
+    assert h.host_fault_reaction(1) == fault_data.REACTION_CODES["brake"]
+    assert h.host_fault_clear(1) == h.host_fault(1) or h.host_fault(1) == 0
 
 
 def test_invalid_transitions_latch_encoder_errors(host: ctypes.CDLL) -> None:
@@ -334,7 +449,8 @@ def test_invalid_transitions_latch_encoder_errors(host: ctypes.CDLL) -> None:
     assert h.host_encoder_errors(1) == 7 and h.host_fault(1) == 0
     h.host_feed_ab(1, 0, 0)
     h.host_tick()
-    assert h.host_fault(1) == ENCODER_ERRORS and _outputs(h, 1) == BRAKED
+    assert h.host_fault(1) == ENCODER_ERRORS
+    assert h.host_fault_reaction(1) == fault_data.REACTION_CODES["hold_open_loop"]
     assert h.host_fault(0) == 0
 
 
