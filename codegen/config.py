@@ -65,6 +65,8 @@ class FaultSpec:
         hold_duty: PWM fraction: command limit of a holding reaction (closed and open loop).
         hold_time_s: a holding reaction ends after this long and the axis brakes (HOLD_TIMEOUT);
             0 = no limit.
+        hold_escape_rad: encoder travel (rad) from the position of detection that ends an
+            open-loop hold (the encoder counts, so the wheel moves: hold closed loop); 0 = never.
         model_time_s: length of the plausibility window (s); 0 turns PLAUSIBILITY off.
         model_mismatch: relative uncertainty of A and B the plausibility check tolerates.
         model_load_duty: change of the load (gravity, friction) within one window, PWM
@@ -87,6 +89,7 @@ class FaultSpec:
     reactions: tuple[tuple[str, str], ...] = ()
     hold_duty: float = 0.9
     hold_time_s: float = 30.0
+    hold_escape_rad: float = 0.05
     model_time_s: float = 0.024
     model_mismatch: float = 0.35
     model_load_duty: float = 0.4
@@ -211,6 +214,8 @@ FAULT_REACTION_KEYS: dict[str, tuple[str, str, str]] = {
        for b, r in DEFAULT_REACTIONS.items()},
     "fault_hold_duty": ("PWM fraction", "0.9", "0 < x <= 1: command limit while holding"),
     "fault_hold_time_s": ("s", "30", "0 (no limit) or 1 ... 65535 ticks; then brake"),
+    "fault_hold_escape_rad": ("rad", "0.05", "0 (never) <= x <= 10: encoder travel that ends an "
+                              "open-loop hold"),
     "fault_model_time_s": ("s", "0.024", "0 (off) or 2 ... 255 ticks (plausibility window)"),
     "fault_model_mismatch": ("-", "0.35", "0 <= x <= 1: tolerated relative error of A, B"),
     "fault_model_load_duty": ("PWM fraction", "0.4", "0 <= x <= 2: tolerated load change"),
@@ -418,7 +423,8 @@ def _parse_reactions(table: Mapping[str, Any], base: FaultSpec, ts: float, prefi
     if "fault_hold_time_s" in table:
         vals["hold_time_s"] = _fault_time(table["fault_hold_time_s"], prefix + "fault_hold_time_s",
                                           ts, source, True)
-    for k, attr, lo, hi, lo_open in (("fault_model_mismatch", "model_mismatch", 0.0, 1.0, False),
+    for k, attr, lo, hi, lo_open in (("fault_hold_escape_rad", "hold_escape_rad", 0.0, 10.0, False),
+                                     ("fault_model_mismatch", "model_mismatch", 0.0, 1.0, False),
                                      ("fault_model_load_duty", "model_load_duty", 0.0, 2.0, False),
                                      ("fault_model_counts", "model_counts", 0.0, 100.0, True),
                                      ("fault_model_bandwidth_rad_s", "model_bandwidth_rad_s",

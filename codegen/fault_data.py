@@ -99,6 +99,8 @@ def axis_faults(axis: AxisSpec, index: int, ts: float) -> dict[str, Any]:
         "hold_cmd_q14": _q14(f.hold_duty),
         "hold_time_s": f.hold_time_s,
         "hold_ticks": fault_ticks(f.hold_time_s, ts),
+        "hold_escape_rad": f.hold_escape_rad,
+        "hold_escape_counts": min(65535, int(math.floor(f.hold_escape_rad * counts_per_rad + 0.5))),
         "model": _model(axis, ts),
     }
 

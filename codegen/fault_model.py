@@ -92,6 +92,8 @@ class FaultModel:
         self.reaction = NONE
         self.hold_timer = 0
         self.vh = self.ph = self.uh = self.lh = 0
+        self.pos_hold = pos
+        self.stage = self.ol_started = self.quiet = 0
 
     # -- the reduced model (fault_plausibility) --------------------------------------------
     def _acc(self, x: int) -> int:
@@ -135,36 +137,64 @@ class FaultModel:
         self.w = clamp(self.w - rnd(m["l3"] * e, m["l3_shift"]), m["w_lim"])
         return code
 
-    def _latch(self, code: int) -> None:
+    def _open_loop(self) -> None:
+        self.reaction = HOLD_OPEN_LOOP
+        self.vh, self.ph, self.uh, self.ol_started = self.vp, 0, self.lh, 0
+
+    def _latch(self, code: int, pos: int) -> None:
         """The reaction of a fault that latched now: the most conservative of its bits'."""
         r = NONE
         for i, react in enumerate(self.cfg["reaction_codes"]):
             if code & (1 << i):
                 r = max(r, react)
-        self.reaction = r
         self.hold_timer = 0
-        self.vh, self.ph = self.vp, 0
+        self.stage = self.quiet = 0
+        self.pos_hold = pos
         self.lh = clamp(self.wp, self.cfg["hold_cmd_q14"])
-        self.uh = self.lh
+        self._open_loop()
+        self.reaction = r
+        self.n = 255
 
-    def hold(self) -> int:
-        """``fault_hold``: one tick of an axis in fault; returns the reaction in effect."""
+    def _open_loop_step(self) -> None:
         c, m = self.cfg, self.cfg["model"]
+        if self.ol_started:
+            self.vh = clamp(self.vh + self._acc(self.uh - self.lh) - self._damp(self.vh),
+                            m["v_lim"])
+            self.ph = clamp(self.ph + self.vh, m["p_lim"])
+        self.ol_started = 1
+        fb = rnd(m["kv"] * asr(self.vh, m["v_shift"]) + m["kp"] * asr(self.ph, m["p_shift"]),
+                 m["k_shift"])
+        self.uh = clamp(self.lh - fb, c["hold_cmd_q14"])
+
+    def hold(self, pos: int, cmd_q14: int) -> int:
+        """``fault_hold``: one tick of an axis in fault; returns the reaction in effect."""
+        c = self.cfg
         if self.reaction in (HOLD, HOLD_OPEN_LOOP):
             if c["hold_ticks"] and self.hold_timer >= c["hold_ticks"]:
                 self.reaction = BRAKE
                 self.code |= HOLD_TIMEOUT
             else:
-                first = self.hold_timer == 0
+                if self.hold_timer:
+                    step = wrapdiff(pos, self.pos_prev)
+                    bad = self._plausibility(step, cmd_q14)
+                    self.pos_prev = pos
+                    if self.quiet:
+                        self.quiet -= 1
+                        bad = 0
+                    if self.reaction == HOLD and bad:
+                        self.code |= bad
+                        self.stage = 1
+                        self._open_loop()
+                    elif (self.reaction == HOLD_OPEN_LOOP and self.stage == 0
+                          and c["hold_escape_counts"]
+                          and abs(wrapdiff(pos, self.pos_hold)) > c["hold_escape_counts"]):
+                        self.stage = 1
+                        self.reaction = HOLD
+                        self.n = 255
+                        self.quiet = min(255, 4 * self.cfg["model"]["window_ticks"])
                 self.hold_timer = _inc(self.hold_timer)
                 if self.reaction == HOLD_OPEN_LOOP:
-                    if not first:
-                        self.vh = clamp(self.vh + self._acc(self.uh - self.lh)
-                                        - self._damp(self.vh), m["v_lim"])
-                        self.ph = clamp(self.ph + self.vh, m["p_lim"])
-                    fb = rnd(m["kv"] * asr(self.vh, m["v_shift"])
-                             + m["kp"] * asr(self.ph, m["p_shift"]), m["k_shift"])
-                    self.uh = clamp(self.lh - fb, c["hold_cmd_q14"])
+                    self._open_loop_step()
         return self.reaction
 
     def update(self, pos: int, desired_q4: int, cmd_q14: int, errors: int) -> int:
@@ -232,5 +262,5 @@ class FaultModel:
         code |= self._plausibility(step, cmd_q14)
         self.code = code
         if code:
-            self._latch(code)
+            self._latch(code, pos)
         return code

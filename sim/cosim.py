@@ -270,6 +270,7 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
             o = outs[i]
             a.bridge.append((o.compare, o.in1, o.in2, o.enable))
             a.enc_errors.append(fw.encoder_errors(i))
+            a.reaction.append(fw.fault_reaction(i))
     m = metrics(trace, {n: 1.0 / kc[n] for n in names})
     for n in names:
         injected = [f.at_s for f in scenario.faults_for(n)]

@@ -24,6 +24,7 @@ class AxisTrace:
     fault: list[int] = field(default_factory=list)           # latched fault code after the tick
     bridge: list[tuple[int, int, int, int]] = field(default_factory=list)  # compare, in1, in2, en
     enc_errors: list[int] = field(default_factory=list)      # invalid transitions (ISR decoder)
+    reaction: list[int] = field(default_factory=list)        # fault reaction in effect (fault.h)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The signals as numpy arrays."""

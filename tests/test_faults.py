@@ -70,7 +70,7 @@ def test_defaults_and_their_integer_form() -> None:
 def test_every_fault_key_is_documented_at_both_levels() -> None:
     for key in config.FAULT_KEYS:
         assert key in config.TOP_KEYS and key in config.AXIS_KEYS
-    assert len(config.FAULT_KEYS) == 11 + 6 + 7
+    assert len(config.FAULT_KEYS) == 11 + 6 + 8
 
 
 def test_top_level_keys_and_per_axis_overrides() -> None:
@@ -150,6 +150,7 @@ class FaultCfg(ctypes.Structure):
                     "stall_counts", "stall_ticks", "runaway_counts", "runaway_ticks",
                     "jump_counts", "encoder_errors", "encoder_leak_ticks", "tracking_ticks")),
                 ("hold_cmd", ctypes.c_int16), ("hold_ticks", ctypes.c_uint16),
+                ("escape_counts", ctypes.c_uint16),
                 ("reaction", ctypes.c_uint8 * fault_data.DETECTORS)]
 
 
@@ -165,13 +166,15 @@ class FaultState(ctypes.Structure):
                 ("u0", ctypes.c_int16), ("wp", ctypes.c_int16), ("n", ctypes.c_uint8),
                 ("reaction", ctypes.c_uint8), ("hold_timer", ctypes.c_uint16),
                 ("vh", ctypes.c_int32), ("ph", ctypes.c_int32), ("uh", ctypes.c_int16),
-                ("lh", ctypes.c_int16)]
+                ("lh", ctypes.c_int16), ("pos_hold", ctypes.c_int32), ("stage", ctypes.c_uint8),
+                ("ol_started", ctypes.c_uint8), ("quiet", ctypes.c_uint8)]
 
 
 STATE_FIELDS = ("stall_anchor", "run_anchor", "stall_timer", "run_timer", "track_timer",
                 "err_last", "err_bucket", "err_leak", "run_dir", "code", "pos_prev",
                 "z", "v", "w", "vp", "pp", "v0", "meas", "fuv", "fu", "fbv", "fb", "resid", "tol",
-                "u0", "wp", "n", "reaction", "hold_timer", "vh", "ph", "uh", "lh")
+                "u0", "wp", "n", "reaction", "hold_timer", "vh", "ph", "uh", "lh", "pos_hold",
+                "stage", "ol_started", "quiet")
 
 
 def c_cfg(cfg: dict[str, Any]) -> FaultCfg:
@@ -183,7 +186,7 @@ def c_cfg(cfg: dict[str, Any]) -> FaultCfg:
                     cfg["stall_counts"], cfg["stall_ticks"], cfg["runaway_counts"],
                     cfg["runaway_ticks"], cfg["jump_counts"], cfg["encoder_errors"],
                     cfg["encoder_leak_ticks"], cfg["tracking_ticks"], cfg["hold_cmd_q14"],
-                    cfg["hold_ticks"],
+                    cfg["hold_ticks"], cfg["hold_escape_counts"],
                     (ctypes.c_uint8 * fault_data.DETECTORS)(*cfg["reaction_codes"]))
 
 
@@ -202,7 +205,8 @@ def lib(tmp_path_factory: pytest.TempPathFactory) -> tuple[ctypes.CDLL, dict[str
     lib.fault_update.argtypes = [ctypes.POINTER(FaultCfg), ctypes.POINTER(FaultState),
                                  ctypes.c_int32, ctypes.c_int32, ctypes.c_int16, ctypes.c_uint16]
     lib.fault_update.restype = ctypes.c_uint8
-    lib.fault_hold.argtypes = [ctypes.POINTER(FaultCfg), ctypes.POINTER(FaultState)]
+    lib.fault_hold.argtypes = [ctypes.POINTER(FaultCfg), ctypes.POINTER(FaultState),
+                               ctypes.c_int32, ctypes.c_int16]
     lib.fault_hold.restype = ctypes.c_uint8
     return lib, data
 
@@ -215,8 +219,8 @@ def test_generated_table_is_the_design_data(lib: tuple[ctypes.CDLL, dict[str, An
         assert [getattr(row.model, n) for n in (*MODEL_I32, *MODEL_I16, "k_mismatch_q8",
                                                 *MODEL_U8)] == [
             int(m[n]) for n in (*MODEL_I32, *MODEL_I16, "k_mismatch_q8", *MODEL_U8)]
-        assert (row.hold_cmd, row.hold_ticks, list(row.reaction)) == (
-            fa["hold_cmd_q14"], fa["hold_ticks"], fa["reaction_codes"])
+        assert (row.hold_cmd, row.hold_ticks, row.escape_counts, list(row.reaction)) == (
+            fa["hold_cmd_q14"], fa["hold_ticks"], fa["hold_escape_counts"], fa["reaction_codes"])
         assert (row.tracking_q4, row.stall_cmd, row.runaway_cmd, row.stall_counts,
                 row.stall_ticks, row.runaway_counts, row.runaway_ticks, row.jump_counts,
                 row.encoder_errors, row.encoder_leak_ticks, row.tracking_ticks) == (
@@ -232,7 +236,7 @@ cfgs = st.fixed_dictionaries({
     "runaway_ticks": st.integers(0, 12), "jump_counts": st.integers(0, 40),
     "encoder_errors": st.integers(0, 6), "encoder_leak_ticks": st.integers(1, 6),
     "tracking_ticks": st.integers(0, 12), "hold_cmd_q14": st.integers(1, 16384),
-    "hold_ticks": st.integers(0, 30),
+    "hold_ticks": st.integers(0, 30), "hold_escape_counts": st.integers(0, 12),
     "reaction_codes": st.lists(st.integers(1, 4), min_size=fault_data.DETECTORS,
                                max_size=fault_data.DETECTORS),
     "axis": st.integers(0, 1), "check": st.booleans()})
@@ -266,10 +270,15 @@ def test_fault_update_bit_exact(lib: tuple[ctypes.CDLL, dict[str, Any]], cfg: di
         pos = _signed32(pos + dpos)
         errors = (errors + derr) & M16
         desired = _signed32(pos * 16 + de)
-        got = clib.fault_update(ctypes.byref(c), ctypes.byref(s), pos, desired, cmd, errors)
-        assert got == model.update(pos, desired, cmd, errors)
-        if got:                                  # an axis in fault: its reaction, per tick
-            assert clib.fault_hold(ctypes.byref(c), ctypes.byref(s)) == model.hold()
+        if model.code:                           # an axis in fault: its reaction, per tick
+            got = clib.fault_hold(ctypes.byref(c), ctypes.byref(s), pos, cmd)
+            assert got == model.hold(pos, cmd)
+        else:
+            got = clib.fault_update(ctypes.byref(c), ctypes.byref(s), pos, desired, cmd, errors)
+            assert got == model.update(pos, desired, cmd, errors)
+            if got:                              # the latch tick's reaction
+                assert clib.fault_hold(ctypes.byref(c), ctypes.byref(s), pos,
+                                       cmd) == model.hold(pos, cmd)
         for name in STATE_FIELDS:
             want = getattr(model, name)
             assert getattr(s, name) == want, name
@@ -360,15 +369,22 @@ def test_latch_hold_open_loop_reject_and_bumpless_clear(host: ctypes.CDLL) -> No
     code = _jump_then_hold(h)
     hold = fault_data.fault_data(config.paper_robot())["axes"][0]["hold_cmd_q14"]
     assert h.host_fault_reaction(0) == fault_data.REACTION_CODES["hold_open_loop"]
-    cmds = []
+    cmds, reactions = [], []
     for k in range(300):                                           # latched, the other runs
         cmd = h.host_command_q14(0)
         cmds.append(cmd)
         assert abs(cmd) <= hold and _outputs(h, 0) == l298n(cmd, TOP, 0, 1, 0)
-        h.host_set_counter(0, (65630 + 7 * k) & M16)               # ignored by the hold
+        # an encoder that runs on: it proves alive (travel > 6 counts, closed-loop hold), then
+        # contradicts the model under that hold (PLAUSIBILITY): open loop for good
+        h.host_set_counter(0, (65630 + 7 * k) & M16)
         h.host_tick()
         _follow(h)
-        assert h.host_fault(0) == code
+        reactions.append(h.host_fault_reaction(0))
+        assert h.host_fault(0) in (code, code | PLAUSIBILITY)
+    hold_ol = fault_data.REACTION_CODES["hold_open_loop"]
+    assert fault_data.REACTION_CODES["hold"] in reactions[:3] and reactions[-1] == hold_ol
+    assert set(reactions[150:]) == {hold_ol}
+    code = h.host_fault(0)
     assert len(set(cmds[-100:])) == 1                              # at rest: the load duty
     assert h.host_fault(1) == 0 and h.host_desired_q4(1) > 0
     pos = h.host_position(0)
