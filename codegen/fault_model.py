@@ -68,7 +68,7 @@ class FaultModel:
     reaction: int = 0
     peak: dict[str, int] = field(default_factory=lambda: {
         "stall_ticks": 0, "runaway_ticks": 0, "runaway_back_counts": 0, "tracking_ticks": 0,
-        "jump_counts": 0, "bucket": 0})
+        "jump_counts": 0, "bucket": 0, "model_ratio": 0.0})
 
     def __post_init__(self) -> None:
         self.init(self.pos, self.errors)
@@ -127,6 +127,7 @@ class FaultModel:
         self.tol = (m["q_tol"] + asr(self.fu + self.fb, 8) * m["k_mismatch_q8"]
                     + m["load_tol"] * self.n * self.n)
         code = PLAUSIBILITY if m["check"] and abs(self.resid) > self.tol else 0
+        self.peak["model_ratio"] = max(self.peak["model_ratio"], abs(self.resid) / self.tol)
         # observer: predict, then correct with the position error
         zlim = 4 * vlim
         self.z = self.z + self.v - s * one

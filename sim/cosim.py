@@ -271,7 +271,9 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
             a.bridge.append((o.compare, o.in1, o.in2, o.enable))
             a.enc_errors.append(fw.encoder_errors(i))
             a.reaction.append(fw.fault_reaction(i))
-    m = metrics(trace, {n: 1.0 / kc[n] for n in names})
+    clears = {n: min((f.clear_s for f in scenario.faults_for(n) if f.clear_s is not None),
+                     default=None) for n in names}
+    m = metrics(trace, {n: 1.0 / kc[n] for n in names}, clears)
     for n in names:
         injected = [f.at_s for f in scenario.faults_for(n)]
         if injected:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from codegen.fault_data import REACTION_CODES
 from codegen.fault_data import names as fault_names
 
 from .trace import AxisTrace, Trace
@@ -44,16 +45,41 @@ def axis_metrics(a: AxisTrace, rad_per_count: float) -> dict[str, float]:
     }
 
 
-def fault_metrics(a: AxisTrace, t_s: list[float]) -> dict[str, object]:
-    """The first fault the firmware latched: its code, bit names and time (s), or 0 / None."""
-    for t, code in zip(t_s, a.fault):
+#: Reaction names by fault.h code (0: none).
+REACTION_NAMES = {0: None, **{c: n for n, c in REACTION_CODES.items()}}
+
+
+def fault_metrics(a: AxisTrace, t_s: list[float],
+                  clear_s: float | None = None) -> dict[str, object]:
+    """The first fault the firmware latched: its code, bit names and time (s), or 0 / None.
+
+    With a fault, also the reaction: ``fault_reaction`` (the reaction taken at detection),
+    ``fault_reaction_final`` (in effect at the end of the hold: the scenario's end, or the tick
+    before ``clear_s``), ``hold_drift_rad`` (true wheel travel from detection to that end, rad)
+    and ``hold_excursion_rad`` (the largest |travel| in between).
+    """
+    for k, (t, code) in enumerate(zip(t_s, a.fault)):
         if code:
+            end = len(t_s) - 1
+            if clear_s is not None and clear_s > t:
+                end = max(k, min(end, int(np.searchsorted(np.asarray(t_s), clear_s)) - 1))
+            angle = np.asarray(a.angle_rad[k:end + 1]) - a.angle_rad[k]
+            react = a.reaction if a.reaction else [0] * len(t_s)
             return {"fault_code": code, "fault_names": fault_names(code),
-                    "fault_detected_s": round(t, 9)}
+                    "fault_detected_s": round(t, 9),
+                    "fault_code_final": a.fault[end], "fault_reaction": REACTION_NAMES[react[k]],
+                    "fault_reaction_final": REACTION_NAMES[react[end]],
+                    "hold_drift_rad": round(float(abs(angle[-1])), 6),
+                    "hold_excursion_rad": round(float(np.max(np.abs(angle))), 6),
+                    "hold_until_s": round(t_s[end], 9)}
     return {"fault_code": 0, "fault_names": [], "fault_detected_s": None}
 
 
-def metrics(trace: Trace, rad_per_count: dict[str, float]) -> dict[str, dict[str, object]]:
-    """Metrics of every axis, keyed by axis name."""
-    return {n: {**axis_metrics(a, rad_per_count[n]), **fault_metrics(a, trace.t_s)}
+def metrics(trace: Trace, rad_per_count: dict[str, float],
+            clear_s: dict[str, float | None] | None = None) -> dict[str, dict[str, object]]:
+    """Metrics of every axis, keyed by axis name (``clear_s``: when each axis' fault is cleared,
+    the end of its hold)."""
+    clear_s = clear_s or {}
+    return {n: {**axis_metrics(a, rad_per_count[n]),
+                **fault_metrics(a, trace.t_s, clear_s.get(n))}
             for n, a in trace.axes.items()}

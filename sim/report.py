@@ -1,9 +1,10 @@
 """Write a co-simulation run's results: metrics.json, the plot, the CSV trace, a printed table.
 
 Per axis metrics.json holds the tracking metrics and the fault the firmware latched
-(``fault_code``, ``fault_names``, ``fault_detected_s``; with an injected fault also
-``fault_injected_s`` and ``fault_latency_s``); the scenario's ``faults`` list describes what was
-injected.
+(``fault_code``, ``fault_names``, ``fault_detected_s``, the reaction ``fault_reaction`` and
+``fault_reaction_final``, ``hold_drift_rad`` and ``hold_excursion_rad``; with an injected fault
+also ``fault_injected_s`` and ``fault_latency_s``); the scenario's ``faults`` list describes what
+was injected.
 """
 
 from __future__ import annotations
@@ -67,7 +68,8 @@ def table(name: str, metrics: dict, rad_per_count: dict[str, float]) -> str:
     lines = [f"{name}:",
              f"  {'axis':8s} {'max|e| rad':>11s} {'(counts)':>9s} {'rms e':>9s} {'final e':>9s}"
              f" {'max|u|':>7s} {'sat %':>6s} {'overshoot':>10s} {'min pos':>9s}"
-             f" {'fault':>15s} {'detected s':>10s} {'latency s':>9s}"]
+             f" {'fault':>15s} {'detected s':>10s} {'latency s':>9s} {'reaction':>14s}"
+             f" {'drift rad':>9s}"]
     for axis, m in metrics.items():
         fault = "+".join(m.get("fault_names", [])) or "-"
         det = m.get("fault_detected_s")
@@ -77,7 +79,8 @@ def table(name: str, metrics: dict, rad_per_count: dict[str, float]) -> str:
             f"{m['max_abs_error_rad'] / rad_per_count[axis]:9.2f} {m['rms_error_rad']:9.5f} "
             f"{m['final_error_rad']:9.5f} {m['max_abs_u']:7.3f} "
             f"{100 * m['saturated_fraction']:6.2f} {m['overshoot_rad']:10.5f} "
-            f"{m['min_position_rad']:9.5f} {fault:>15s} {_opt(det):>10s} {_opt(lat):>9s}")
+            f"{m['min_position_rad']:9.5f} {fault:>15s} {_opt(det):>10s} {_opt(lat):>9s}"
+            f" {m.get('fault_reaction') or '-':>14s} {_opt(m.get('hold_drift_rad')):>9s}")
     return "\n".join(lines)
 
 

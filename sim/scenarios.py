@@ -188,26 +188,31 @@ BUILTIN: dict[str, Scenario] = {
 #: The fault-injection experiments (``climbgen sim --scenario faults``): the case-2 move, or a
 #: longer climb, with one fault on one axis; the other axis must carry on undisturbed.
 _CLIMB = Move(STEP_RAD, 0.8, 0.0)
+#: Every fault scenario runs at least HOLD_S past the fault, so that the reaction's hold is seen.
+HOLD_S = 10.5
 FAULT_BUILTIN: dict[str, Scenario] = {
     "fault-stall": Scenario(
-        "fault-stall", "left wheel blocked during the case-2 move, freed and cleared at 1 s, "
-        "moved back", 2.5, (_CLIMB, Move(0.0, 0.8, 0.0, start_s=1.3)),
-        faults=(Fault("stall", "left", 0.3, until_s=1.0, clear_s=1.0),)),
+        "fault-stall", "left wheel blocked during the case-2 move, freed at 1 s, cleared at "
+        "11 s, moved back", 12.5, (_CLIMB, Move(0.0, 0.8, 0.0, start_s=11.3)),
+        faults=(Fault("stall", "left", 0.3, until_s=1.0, clear_s=11.0),)),
     "fault-encoder-lost": Scenario(
-        "fault-encoder-lost", "left encoder stops counting during the case-2 move", 1.5,
-        (_CLIMB,), faults=(Fault("encoder_lost", "left", 0.3, mode="freeze"),)),
+        "fault-encoder-lost", "left encoder stops counting during the case-2 move",
+        0.3 + HOLD_S, (_CLIMB,), faults=(Fault("encoder_lost", "left", 0.3, mode="freeze"),)),
     "fault-encoder-jump": Scenario(
-        "fault-encoder-jump", "left encoder counter jumps by 1000 counts", 1.5, (_CLIMB,),
-        faults=(Fault("encoder_lost", "left", 0.3, mode="jump", jump_counts=1000),)),
+        "fault-encoder-jump", "left encoder counter jumps by 1000 counts", 0.3 + HOLD_S,
+        (_CLIMB,), faults=(Fault("encoder_lost", "left", 0.3, mode="jump", jump_counts=1000),)),
     "fault-encoder-reversed": Scenario(
-        "fault-encoder-reversed", "right encoder A/B swapped during the case-2 move", 1.5,
-        (_CLIMB,), faults=(Fault("encoder_miswired", "right", 0.3, mode="reversed"),)),
+        "fault-encoder-reversed", "right encoder A/B swapped during the case-2 move",
+        0.3 + HOLD_S, (_CLIMB,),
+        faults=(Fault("encoder_miswired", "right", 0.3, mode="reversed"),)),
     "fault-encoder-shorted": Scenario(
-        "fault-encoder-shorted", "right encoder A and B shorted (ISR decoding)", 1.5, (_CLIMB,),
-        faults=(Fault("encoder_miswired", "right", 0.3, mode="shorted"),), encoder="isr"),
+        "fault-encoder-shorted", "right encoder A and B shorted (ISR decoding)", 0.3 + HOLD_S,
+        (_CLIMB,), faults=(Fault("encoder_miswired", "right", 0.3, mode="shorted"),),
+        encoder="isr"),
     "fault-tracking": Scenario(
-        "fault-tracking", "a 0.5 N m load on the left wheel during a 4 rad climb in 2 s", 3.0,
-        (Move(4.0, 2.0, 0.0),), faults=(Fault("tracking", "left", 0.2, torque_nm=-0.5),)),
+        "fault-tracking", "a 0.5 N m load on the left wheel during a 4 rad climb in 2 s",
+        0.2 + HOLD_S, (Move(4.0, 2.0, 0.0),),
+        faults=(Fault("tracking", "left", 0.2, torque_nm=-0.5),)),
 }
 
 

@@ -487,12 +487,19 @@ def thresholds() -> dict[str, dict[str, Any]]:
 
 def _margins(a: Any, cfg: dict[str, Any]) -> dict[str, int]:
     """Largest timer values of the detectors over a recorded run (the model on the trace)."""
-    model = FaultModel(cfg, a.counts[0], a.enc_errors[0])
-    prev = 0
+    model, prev = _replay_start(a, cfg)
     for k in range(len(a.counts)):
         model.update(a.counts[k], a.desired_q4[k], prev, a.enc_errors[k])
         prev = a.cmd_q14[k]
     return model.peak
+
+
+def _replay_start(a: Any, cfg: dict[str, Any]) -> tuple[FaultModel, int]:
+    """The model at the recorded run's t = 0, after the pre-roll: the wheel held still, so the
+    observer's load is the holding command (what the firmware's observer converged to)."""
+    model = FaultModel(cfg, a.counts[0], a.enc_errors[0])
+    model.w = a.cmd_q14[0] << cfg["model"]["w_bits"]
+    return model, a.cmd_q14[0]
 
 
 @pytest.mark.parametrize("name", list(scenarios.BUILTIN))
@@ -507,13 +514,15 @@ def test_paper_scenarios_never_trip(runs: dict, thresholds: dict, name: str) -> 
               f"{peak['runaway_ticks']}/{t['runaway_ticks']} ticks "
               f"({peak['runaway_back_counts']}/{t['runaway_counts']} counts), tracking "
               f"{peak['tracking_ticks']}/{t['tracking_ticks']} ticks, step "
-              f"{peak['jump_counts']}/{t['jump_counts']} counts")
+              f"{peak['jump_counts']}/{t['jump_counts']} counts, plausibility residual "
+              f"{peak['model_ratio']:.2f} of its tolerance")
         assert peak["stall_ticks"] <= t["stall_ticks"] // 5        # a factor 5 of margin
         assert peak["tracking_ticks"] <= t["tracking_ticks"] // 3
         assert peak["runaway_back_counts"] <= t["runaway_counts"] // 2 or \
             peak["runaway_ticks"] <= t["runaway_ticks"] // 5
         assert peak["jump_counts"] <= t["jump_counts"] // 2
         assert peak["bucket"] == 0
+        assert peak["model_ratio"] <= 0.8                            # measured <= 0.72
 
 
 def _first(cond: Any, start: int, n: int) -> int | None:
@@ -571,57 +580,87 @@ def _detectable(kind: str, a: Any, t: dict[str, Any], k0: int) -> int | None:
     raise AssertionError(kind)
 
 
+#: scenario -> (axis, fault bits, latency from the injection (s) at most, hold drift (rad) at
+#: most, largest excursion (rad) at most, the final reaction).  Measured on the paper robot
+#: (docs/faults.md): latency 4 / 4 / 0 / 2 / 7 / 29 ms, drift 0 / 0.032 / 0.028 / 0.023 /
+#: 0.028 / 0.003 rad, excursion 0.14 rad in fault-tracking (open-loop hold, then the closed
+#: loop brings the wheel back); the issue's targets: drift <= 0.05 rad, encoder faults <= 50 ms.
 INJECTED = {
-    "fault-stall": ("left", "stall", STALL),
-    "fault-encoder-lost": ("left", "freeze", STALL),
-    "fault-encoder-jump": ("left", "jump", ENCODER_JUMP),
-    "fault-encoder-reversed": ("right", "reversed", RUNAWAY),
-    "fault-encoder-shorted": ("right", "shorted", ENCODER_ERRORS),
-    "fault-tracking": ("left", "tracking", TRACKING),
+    "fault-stall": ("left", PLAUSIBILITY, 0.006, 0.005, 0.005, "hold_open_loop"),
+    "fault-encoder-lost": ("left", PLAUSIBILITY, 0.006, 0.04, 0.04, "hold_open_loop"),
+    "fault-encoder-jump": ("left", ENCODER_JUMP | PLAUSIBILITY, 0.0, 0.035, 0.035,
+                           "hold_open_loop"),
+    "fault-encoder-reversed": ("right", PLAUSIBILITY, 0.004, 0.03, 0.03, "hold_open_loop"),
+    "fault-encoder-shorted": ("right", PLAUSIBILITY, 0.009, 0.035, 0.035, "hold_open_loop"),
+    "fault-tracking": ("left", PLAUSIBILITY, 0.035, 0.01, 0.16, "hold"),
 }
 
 
+def _model_trip(a: Any, cfg: dict[str, Any]) -> int | None:
+    """The tick codegen.fault_model latches on the recorded inputs (the firmware's own
+    signals, replayed through the model: the C and the model agree in closed loop)."""
+    model, prev = _replay_start(a, cfg)
+    for k in range(len(a.counts)):
+        if model.update(a.counts[k], a.desired_q4[k], prev, a.enc_errors[k]):
+            return k
+        prev = a.cmd_q14[k]
+    return None
+
+
 @pytest.mark.parametrize("name", list(INJECTED))
-def test_injected_fault_is_detected_and_made_safe(runs: dict, thresholds: dict,
-                                                  name: str) -> None:
+def test_injected_fault_is_detected_and_held(runs: dict, thresholds: dict, name: str) -> None:
     trace, m = runs[name]
-    axis, kind, bit = INJECTED[name]
+    axis, bits, latency, drift, excursion, final = INJECTED[name]
     sc = scenarios.FAULT_BUILTIN[name]
     (fault,) = sc.faults
     ts = 1e-3
     k0 = int(round(fault.at_s / ts))
     a = trace.axes[axis]
+    t = thresholds[axis]
     det = _first(lambda k: a.fault[k] != 0, 0, len(a.fault))
-    assert det is not None and a.fault[det] == bit, (name, a.fault[det] if det else None)
-    assert det >= k0
-    when = _detectable(kind, a, thresholds[axis], k0)
-    assert when is not None and when >= k0, (name, when)
-    latency = (det - when) * ts
-    print(f"{name}: {fault_data.names(bit)[0]} detected {det * ts:.3f} s, injected "
-          f"{fault.at_s:.3f} s, detectable {when * ts:.3f} s, latency {latency * 1e3:.0f} ms")
-    assert 0.0 <= latency <= 0.100
-    assert m[axis]["fault_code"] == bit and m[axis]["fault_detected_s"] == pytest.approx(det * ts)
+    assert det is not None and a.fault[det] == bits, (name, a.fault[det] if det else None)
+    assert det >= k0 and (det - k0) * ts <= latency + 1e-9
+    assert (det - k0) * ts <= 0.050                                # the issue's target
+    # the model replays the recorded run from t = 0 with its observer approximated at the end
+    # of the pre-roll (_replay_start) and its own window phase: it latches too, within 50 ms
+    trip = _model_trip(a, t)
+    assert trip is not None and k0 <= trip <= k0 + 50, (name, trip, det)
+    if bits & ENCODER_JUMP:
+        assert _detectable("jump", a, t, k0) == det
+    print(f"{name}: {'+'.join(fault_data.names(bits))} detected {det * ts:.3f} s, "
+          f"{(det - k0) * ts * 1e3:.0f} ms after the injection; {m[axis]['fault_reaction']} -> "
+          f"{m[axis]['fault_reaction_final']}, drift {m[axis]['hold_drift_rad']:.4f} rad, "
+          f"excursion {m[axis]['hold_excursion_rad']:.4f} rad over "
+          f"{m[axis]['hold_until_s'] - det * ts:.1f} s")
+    assert m[axis]["fault_code"] == bits and m[axis]["fault_detected_s"] == pytest.approx(det * ts)
     assert m[axis]["fault_latency_s"] == pytest.approx(det * ts - fault.at_s)
+    assert m[axis]["hold_until_s"] - det * ts >= 10.0                 # >= 10 s of holding
+    assert m[axis]["hold_drift_rad"] <= min(drift, 0.05)
+    assert m[axis]["hold_excursion_rad"] <= excursion
+    assert m[axis]["fault_reaction"] == "hold_open_loop"
+    assert m[axis]["fault_reaction_final"] == final
     end = len(a.fault) if fault.clear_s is None else int(round(fault.clear_s / ts))
-    for k in range(det, end):                  # safe from the detection tick to the clear
-        assert a.fault[k] == bit and a.bridge[k] == BRAKED and a.u[k] == 0.0 and \
-            a.cmd_q14[k] == 0, (name, k)
+    for k in range(det, end):                  # held, never braked, within the hold limit
+        assert a.fault[k] & bits == bits and a.reaction[k] in (1, 2), (name, k)
+        assert abs(a.cmd_q14[k]) <= t["hold_cmd_q14"] and a.bridge[k][3] == 1, (name, k)
+    assert min(a.angle_rad[det:end]) > a.angle_rad[det] - excursion   # on the wall
     other = next(n for n in trace.axes if n != axis)
     assert not any(trace.axes[other].fault), name
     assert m[other]["max_abs_error_rad"] < 0.02            # the other wheel carries on
 
 
 def test_restart_after_clear_is_bumpless(runs: dict) -> None:
-    """fault-stall: blocked at 0.3 s, freed and cleared at 1.0 s, moved back to 0 at 1.3 s."""
+    """fault-stall: blocked at 0.3 s and held open loop, freed at 1.0 s, cleared at 11.0 s,
+    moved back to 0 at 11.3 s."""
     trace, m = runs["fault-stall"]
     a = trace.axes["left"]
-    clear = 1000
-    assert a.fault[clear - 1] == STALL and not any(a.fault[clear:])
+    clear = 11000
+    assert a.fault[clear - 1] == PLAUSIBILITY and not any(a.fault[clear:])
     held = a.counts[clear - 1]
     assert a.desired_q4[clear] == 16 * held                 # theta* held where the wheel is
-    assert all(abs(c - held) <= 3 for c in a.counts[clear:1300])   # sags at most 3 counts
+    assert all(abs(c - held) <= 3 for c in a.counts[clear:11300])  # sags at most 3 counts
     assert a.cmd_q14[clear] == 0                            # restarts from command 0 ...
-    assert max(abs(u) for u in a.u[clear:1300]) < 0.6       # ... and picks up gravity (0.3)
+    assert max(abs(u) for u in a.u[clear:11300]) < 0.6      # ... and picks up gravity (0.3)
     assert abs(m["left"]["final_error_rad"]) <= 2 * math.pi / 1200
     assert abs(a.counts[-1]) <= 1                           # the second move reached 0
 
