@@ -8,6 +8,8 @@
 #                ATmega328P (simavr), back to back with the bit-exact model
 #   make cost    cycles/instructions/flash/RAM on those CPUs -> build/firmware/COST.md
 #   make longrun one simulated hour of climbing plus a transit past 2^28 counts -> build/longrun
+#   make faultsweep  200 case3 runs with random A, B (+-30 %), friction, payload, every second
+#                with a frozen or reversed encoder: false trips, latency -> build/faultsweep
 #   make fuzz    libFuzzer (clang, UBSan+ASan) on the control tick and the encoder, FUZZ_TIME s
 #                each (-max_total_time, default 60), after 3 x 10^7 sanitized random ticks
 #                -> build/fuzz (corpora kept between runs; crashes land there too)
@@ -18,7 +20,7 @@ STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 FUZZ_TIME ?= 60
 
-.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz clean
+.PHONY: all setup run sim test golden bench pil cost longrun faultsweep toolchains fuzz clean
 
 all: run
 
@@ -73,6 +75,9 @@ toolchains:
 
 longrun: setup
 	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out $(OUT)/longrun
+
+faultsweep: setup
+	$(PY) -m sim.faultsweep --runs 200 --out $(OUT)/faultsweep
 
 fuzz: setup
 	$(PY) tests/fuzz/fzbuild.py --out $(OUT)/fuzz --time $(FUZZ_TIME)

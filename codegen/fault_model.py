@@ -73,6 +73,11 @@ class FaultModel:
     def __post_init__(self) -> None:
         self.init(self.pos, self.errors)
 
+    def start(self, pos: int, errors: int) -> None:
+        """``fault_start``: ``init``, and the check waits for the observer to settle."""
+        self.init(pos, errors)
+        self.quiet = self.cfg["model"]["settle_ticks"]
+
     def init(self, pos: int, errors: int) -> None:
         """``fault_init``: no fault, every detector restarted at ``pos``."""
         self.pos_prev = pos
@@ -126,8 +131,12 @@ class FaultModel:
         self.resid = self.meas * one - self.pp
         self.tol = (m["q_tol"] + asr(self.fu + self.fb, 8) * m["k_mismatch_q8"]
                     + m["load_tol"] * self.n * self.n)
-        code = PLAUSIBILITY if m["check"] and abs(self.resid) > self.tol else 0
-        self.peak["model_ratio"] = max(self.peak["model_ratio"], abs(self.resid) / self.tol)
+        code = 0
+        if self.quiet:
+            self.quiet -= 1
+        else:
+            code = PLAUSIBILITY if m["check"] and abs(self.resid) > self.tol else 0
+            self.peak["model_ratio"] = max(self.peak["model_ratio"], abs(self.resid) / self.tol)
         # observer: predict, then correct with the position error
         zlim = 4 * vlim
         self.z = self.z + self.v - s * one
@@ -179,9 +188,6 @@ class FaultModel:
                     step = wrapdiff(pos, self.pos_prev)
                     bad = self._plausibility(step, cmd_q14)
                     self.pos_prev = pos
-                    if self.quiet:
-                        self.quiet -= 1
-                        bad = 0
                     if self.reaction == HOLD and bad:
                         self.code |= bad
                         self.stage = 1
@@ -192,7 +198,7 @@ class FaultModel:
                         self.stage = 1
                         self.reaction = HOLD
                         self.n = 255
-                        self.quiet = min(255, 4 * self.cfg["model"]["window_ticks"])
+                        self.quiet = self.cfg["model"]["settle_ticks"]
                 self.hold_timer = _inc(self.hold_timer)
                 if self.reaction == HOLD_OPEN_LOOP:
                     self._open_loop_step()

@@ -132,7 +132,7 @@ def test_ts_override_rechecks_fault_times() -> None:
 MODEL_I32 = ("v_lim", "p_lim", "w_lim", "q_tol", "load_tol")
 MODEL_I16 = ("a_c", "b_c", "l1", "l2", "l3", "kv", "kp", "vmax_counts")
 MODEL_U8 = ("a_shift", "b_shift", "v_shift", "e_shift", "l1_shift", "l2_shift", "l3_shift",
-            "p_shift", "k_shift", "w_bits", "frac_bits", "window_ticks", "check")
+            "p_shift", "k_shift", "w_bits", "frac_bits", "window_ticks", "settle_ticks", "check")
 
 
 class FaultModelCfg(ctypes.Structure):
@@ -205,6 +205,9 @@ def lib(tmp_path_factory: pytest.TempPathFactory) -> tuple[ctypes.CDLL, dict[str
     lib.fault_update.argtypes = [ctypes.POINTER(FaultCfg), ctypes.POINTER(FaultState),
                                  ctypes.c_int32, ctypes.c_int32, ctypes.c_int16, ctypes.c_uint16]
     lib.fault_update.restype = ctypes.c_uint8
+    lib.fault_start.argtypes = [ctypes.POINTER(FaultCfg), ctypes.POINTER(FaultState),
+                                ctypes.c_int32, ctypes.c_uint16]
+    lib.fault_start.restype = None
     lib.fault_hold.argtypes = [ctypes.POINTER(FaultCfg), ctypes.POINTER(FaultState),
                                ctypes.c_int32, ctypes.c_int16]
     lib.fault_hold.restype = ctypes.c_uint8
@@ -239,7 +242,7 @@ cfgs = st.fixed_dictionaries({
     "hold_ticks": st.integers(0, 30), "hold_escape_counts": st.integers(0, 12),
     "reaction_codes": st.lists(st.integers(1, 4), min_size=fault_data.DETECTORS,
                                max_size=fault_data.DETECTORS),
-    "axis": st.integers(0, 1), "check": st.booleans()})
+    "axis": st.integers(0, 1), "check": st.booleans(), "settle": st.integers(0, 5)})
 steps = st.tuples(
     st.one_of(st.integers(-4, 4), st.integers(-60, 60), st.integers(-2**31, 2**31 - 1)),
     st.one_of(st.integers(-3000, 3000), st.integers(-2**31, 2**31 - 1)),    # theta* - pos, Q4
@@ -257,16 +260,16 @@ def test_fault_update_bit_exact(lib: tuple[ctypes.CDLL, dict[str, Any]], cfg: di
                                 seq: list[tuple[int, int, int, int, bool]]) -> None:
     clib, data = lib
     model_cfg = data["faults"]["axes"][cfg["axis"]]["model"]
-    cfg = {**cfg, "model": {**model_cfg, "check": cfg["check"]}}
+    cfg = {**cfg, "model": {**model_cfg, "check": cfg["check"], "settle_ticks": cfg["settle"]}}
     c = c_cfg(cfg)
     s = FaultState()
     clib.fault_init(ctypes.byref(s), start, errors0)
     model = FaultModel(cfg, start, errors0)
     pos, errors = start, errors0
     for dpos, de, cmd, derr, clear in seq:
-        if clear:
-            clib.fault_init(ctypes.byref(s), pos, errors)
-            model.init(pos, errors)
+        if clear:                                # a clear: fault_start, as climbgen does
+            clib.fault_start(ctypes.byref(c), ctypes.byref(s), pos, errors)
+            model.start(pos, errors)
         pos = _signed32(pos + dpos)
         errors = (errors + derr) & M16
         desired = _signed32(pos * 16 + de)
@@ -746,13 +749,16 @@ def test_cli_reports_fault_metrics(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "metrics.json").read_text())
     right = m["axes"]["right"]
-    assert right["fault_code"] == ENCODER_JUMP and right["fault_names"] == ["ENCODER_JUMP"]
+    assert right["fault_code"] == ENCODER_JUMP | PLAUSIBILITY
+    assert right["fault_names"] == ["ENCODER_JUMP", "PLAUSIBILITY"]
     assert right["fault_detected_s"] == pytest.approx(0.1) and right["fault_latency_s"] == 0
+    assert right["fault_reaction"] == right["fault_reaction_final"] == "hold_open_loop"
+    assert 0 <= right["hold_drift_rad"] <= right["hold_excursion_rad"] < 0.05
     assert m["axes"]["left"]["fault_code"] == 0 and m["axes"]["left"]["fault_detected_s"] is None
     assert m["faults"] == [{"kind": "encoder_lost", "axis": "right", "at_s": 0.1,
                             "until_s": None, "clear_s": None, "mode": "jump",
                             "jump_counts": 40}]
-    assert "ENCODER_JUMP" in r.stdout and "detected s" in r.stdout
+    assert "ENCODER_JUMP" in r.stdout and "detected s" in r.stdout and "hold_open_loop" in r.stdout
     bad = tmp_path / "bad.toml"
     bad.write_text('duration_s = 1\n[[moves]]\ntarget_rad = 1\nduration_s = 1\n[[faults]]\n'
                    'kind = "stall"\naxis = "middle"\nat_s = 0\n')
