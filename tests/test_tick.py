@@ -4,8 +4,9 @@ Per tick and axis the C must give: position = the encoder model of the counters,
 desired = what the trajectory module returns for the same pushes (a shadow instance of it, run
 beside the tick in the same library), fault code = codegen.fault_model.FaultModel of (position,
 desired, previous command), command = codegen.model.GpiModel of (reference, position) while there
-is no fault, outputs = the L298N model of the command, or the brake from the tick a fault latches
-(then the trajectory and the controller stop and moves are rejected).  The trajectory itself is
+is no fault, and from the tick a fault latches the reaction (codegen.tick_model: hold, open-loop
+hold, brake, coast; moves are rejected), outputs = the L298N model of the command or the pins of
+the reaction.  The trajectory itself is
 not modelled here, so the test holds for the real module as well as for the test stand-in.
 """
 
@@ -21,6 +22,7 @@ from hypothesis import strategies as st
 from codegen.fault_model import FaultModel
 from codegen.fixedpoint import FixedPointPlan, Term
 from codegen.model import GpiModel
+from codegen.tick_model import axis_tick
 
 import fwbuild
 from test_encoder import M16, wrap32
@@ -82,6 +84,8 @@ class Harness:
         self.pos = [0] * self.n
         self.gpi = [GpiModel(plan_of(self.data["axes"][name]), 0) for name in self.names]
         self.fault = [FaultModel(self.fault_cfg[i], 0, 0) for i in range(self.n)]
+        for f in self.fault:
+            f.start(0, 0)
         self.cmd = [0] * self.n
         self.ref = [0] * self.n
         self.desired = [0] * self.n
@@ -108,16 +112,18 @@ class Harness:
             if self.invert_enc[i]:
                 step = (-step) & M16
             self.pos[i] = wrap32(self.pos[i] + (step - 0x10000 if step & 0x8000 else step))
-            braked = (self.top, 0, 0, 1)
-            if not self.fault[i].code:
+
+            def traj_step(i: int = i) -> tuple[int, int]:
                 desired = ctypes.c_int32()
-                self.ref[i] = lib.shadow_step(i, ctypes.byref(desired))
-                self.desired[i] = desired.value
-                if self.fault[i].update(self.pos[i], self.desired[i], self.cmd[i], 0) == 0:
-                    self.cmd[i] = self.gpi[i].step(self.ref[i], self.pos[i])
-                    braked = None
-                else:
-                    self.cmd[i] = 0
+                ref = lib.shadow_step(i, ctypes.byref(desired))
+                return ref, desired.value
+
+            r = axis_tick(self.fault[i], self.gpi[i], self.pos[i], self.cmd[i], 0, traj_step,
+                          lambda p, i=i: lib.shadow_init(i, p), self.top)
+            self.cmd[i] = r.cmd
+            if r.ref_q4 is not None:
+                self.ref[i], self.desired[i] = r.ref_q4, r.desired_q4
+            braked = r.pins
             out = l298n_model(self.cmd[i], self.top, self.lo, self.brake, self.invert_motor[i])
             assert lib.host_fault(i) == self.fault[i].code
             assert lib.host_position(i) == self.pos[i]
@@ -150,7 +156,7 @@ def harness(tmp_path_factory: pytest.TempPathFactory) -> Harness:
 
 #: robot.toml keys that switch every fault detector off.
 FAULTS_OFF = {"fault_stall_time_s": 0, "fault_runaway_time_s": 0, "fault_tracking_time_s": 0,
-              "fault_jump_counts": 0, "fault_encoder_errors": 0}
+              "fault_jump_counts": 0, "fault_encoder_errors": 0, "fault_model_time_s": 0}
 
 
 @pytest.fixture(scope="module")
@@ -236,11 +242,10 @@ def test_closed_loop_bit_exact_long_run(harness: Harness, coast: Harness) -> Non
     assert abs(coast.lib.host_position(1) - 5000) < 50     # the loop settles on the target
     assert abs(coast.lib.host_command_q14(0)) == 1 << 14   # the fast one saturates
     # with the default detectors the toy wheel cannot follow 70000 counts in 1 s: axis 0
-    # latches a fault (bit-exact with the model, tick by tick) and stays braked
+    # latches a fault and holds (bit-exact with the models, tick by tick)
     _plant_run(harness, 3000, moves, [65530, 3])
-    assert harness.fault[0].code != 0 and harness.lib.host_command_q14(0) == 0
-    assert (harness.lib.host_in1(0), harness.lib.host_in2(0), harness.lib.host_enable(0)) == \
-        (0, 0, 1)
+    assert harness.fault[0].code != 0 and harness.fault[0].reaction in (1, 2)
+    assert abs(harness.lib.host_command_q14(0)) <= harness.fault_cfg[0]["hold_cmd_q14"]
 
 
 @settings(max_examples=25, deadline=None)
