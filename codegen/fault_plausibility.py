@@ -31,7 +31,7 @@ from .config import AxisSpec, ConfigError, FaultSpec, fault_ticks
 #: Q14 command, extra fraction bits of the observer's load estimate (Q22 duty).
 Q14 = 14
 W_BITS = 8
-#: The load estimate is clamped to +-W_LIM_DUTY (PWM fraction).
+#: The load estimate is clamped to +-W_LIM_DUTY (PWM fraction), less one Q14 step.
 W_LIM_DUTY = 2
 INT16_MAX = 32767
 #: The observer's position error enters its corrections as int16_t in Q11 counts (+-16 counts).
@@ -97,7 +97,7 @@ def plan(axis: AxisSpec, ts: float, where: str = "") -> dict[str, Any]:
         qc = max(1, int(math.floor(f.model_counts * one + 0.5)))
         km = int(math.floor(f.model_mismatch * 256 + 0.5))
         sdc = int(math.floor(f.model_load_duty * a_f / 2 + 0.5))
-        wlim = W_LIM_DUTY << (Q14 + W_BITS)
+        wlim = ((W_LIM_DUTY << Q14) - 1) << W_BITS    # its Q14 value fits int16_t
         # bounds (|x| <=), Q F unless named otherwise
         acc_max = (a_c * (3 << Q14) >> sa) + 1    # |a (u - w)|, |u - w| <= 3 duty
         damp_max = (b_c * INT16_MAX >> sb) + 1

@@ -322,6 +322,10 @@ def test_tick_vector_covers_the_edge_cases(tick_unit: tick.TickUut, tick_vector:
                 and it.kind == tick.EV_MOVE for v in [int(line.split()[1], 16)]]
     assert 0 in accepted and 1 in accepted                     # the queue fills up and rejects
     assert by["long_idle"][0].steps >= 2000
+    case, rec = by["plausibility_and_reactions"]               # the model-based check ...
+    faults = _field(tick_unit, rec, case, "fault_left")
+    reactions = _field(tick_unit, rec, case, "reaction_left")
+    assert faults[-1] & 0x20 and {1, 2} <= set(reactions)      # ... and both holds
 
 
 @pytest.mark.parametrize("target", ["m3", "m0plus", "avr"])

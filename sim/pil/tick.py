@@ -28,6 +28,7 @@ from typing import Any, Sequence
 
 from codegen.fault_model import FaultModel
 from codegen.model import GpiModel
+from codegen.tick_model import axis_tick
 
 from .uut import Probe, Uut, plan_from_design
 from .vectors import Case, Event, Record, Step, int32
@@ -36,7 +37,7 @@ EV_INIT = 0      # args: counter per axis (0..65535)   -> climbgen_init
 EV_MOVE = 2      # args: axis, target, duration, dwell -> climbgen_move (result printed)
 EV_TICKS = 3     # no args                             -> cg.ticks (printed)
 FIELDS = ("compare", "in1", "in2", "enable", "writes", "pos", "ref_q4", "desired_q4", "cmd_q14",
-          "acc1", "acc2")
+          "acc1", "acc2", "fault", "reaction")
 MODULES = (("enc_update", "encoder"), ("traj_step", "trajectory"), ("gpi_step", "controller"),
            ("l298n_map", "output"))
 
@@ -131,7 +132,10 @@ class TickUut(Uut):
             f"    out[{nf * i + 7}] = ax[{i}].desired_q4;\n"
             f"    out[{nf * i + 8}] = ax[{i}].cmd_q14;\n"
             f"    out[{nf * i + 9}] = ax[{i}].gpi.acc1;\n"
-            f"    out[{nf * i + 10}] = ax[{i}].gpi.acc2;\n" for i in range(n))
+            f"    out[{nf * i + 10}] = ax[{i}].gpi.acc2;\n"
+            f"    out[{nf * i + 11}] = climbgen_fault(&pil_cg, {i}U);\n"
+            f"    out[{nf * i + 12}] = climbgen_fault_reaction(&pil_cg, {i}U);\n"
+            for i in range(n))
         c = f"""/* PIL driver and PIL HAL for the control tick: written by sim/pil/tick.py (test support,
  * not generated firmware).  The HAL replays the vector's counter values and records the
  * bridge writes; probes 1.. are each module alone on a state copy, the last the whole tick. */
@@ -269,14 +273,13 @@ void pil_uut_step(const int32_t *in, int32_t *out)
         cfg = {ax["name"]: ax for ax in fw["axes"]}
         plans = [plan_from_design(self.design["axes"][a]) for a in self.axes]
         fault_cfg = self.design["faults"]["axes"]
-        braked = (top, 0, 0, 1)
         nf = len(FIELDS)
         for ci, (rec, case) in enumerate(zip(records, cases)):
             k = 0
             enc_pos = [0] * len(self.axes)
             last = [0] * len(self.axes)
             gpis = [GpiModel(p) for p in plans]
-            faults = [FaultModel(fault_cfg[i], 0, 0) for i in range(len(self.axes))]
+            faults = _start(fault_cfg, len(self.axes))
             cmds = [0] * len(self.axes)
             ticks = 0
             for item in case.items:
@@ -288,7 +291,7 @@ void pil_uut_step(const int32_t *in, int32_t *out)
                         last = [int(c) for c in item.args]
                         enc_pos = [0] * len(self.axes)
                         gpis = [GpiModel(p) for p in plans]
-                        faults = [FaultModel(fault_cfg[i], 0, 0) for i in range(len(self.axes))]
+                        faults = _start(fault_cfg, len(self.axes))
                         cmds = [0] * len(self.axes)
                         ticks = 0
                     elif item.kind == EV_TICKS and vals != [int32(ticks)]:
@@ -302,17 +305,17 @@ void pil_uut_step(const int32_t *in, int32_t *out)
                     if cfg[a]["invert_encoder"]:
                         step = (-step) & 0xFFFF
                     enc_pos[i] = int32(enc_pos[i] + step - (0x10000 if step & 0x8000 else 0))
-                    # a latched fault (fault.c, modelled by FaultModel) brakes the axis
-                    if faults[i].code == 0 and faults[i].update(
-                            enc_pos[i], f["desired_q4"], cmds[i], 0) == 0:
-                        cmd = gpis[i].step(f["ref_q4"], enc_pos[i])
-                        pins = l298n(cmd, top, lo, brake, cfg[a]["invert_motor"])
-                    else:
-                        cmd = 0
-                        pins = braked
+                    # detectors and reactions (codegen.tick_model); the trajectory's outputs
+                    # are the record's
+                    r = axis_tick(faults[i], gpis[i], enc_pos[i], cmds[i], 0,
+                                  lambda f=f: (f["ref_q4"], f["desired_q4"]), lambda p: None,
+                                  top)
+                    cmd = r.cmd
+                    pins = r.pins or l298n(cmd, top, lo, brake, cfg[a]["invert_motor"])
                     cmds[i] = cmd
                     want = {"pos": enc_pos[i], "cmd_q14": cmd, "acc1": gpis[i].state.acc1,
                             "acc2": gpis[i].state.acc2, "writes": 3,
+                            "fault": faults[i].code, "reaction": faults[i].reaction,
                             **dict(zip(("compare", "in1", "in2", "enable"), pins))}
                     for key, v in want.items():
                         if f[key] != v:
@@ -328,6 +331,14 @@ void pil_uut_step(const int32_t *in, int32_t *out)
 
     def cost_cases(self, work: Path | None = None) -> list[Case]:
         return tick_cost_cases(self, work)
+
+
+def _start(fault_cfg: list[dict[str, Any]], n: int) -> list[FaultModel]:
+    """The detectors as climbgen_init() starts them (fault_start)."""
+    faults = [FaultModel(fault_cfg[i], 0, 0) for i in range(n)]
+    for f in faults:
+        f.start(0, 0)
+    return faults
 
 
 def l298n(cmd: int, top: int, lo: int, zero_brake: int, invert: int) -> tuple[int, int, int, int]:
@@ -427,6 +438,13 @@ def tick_cases(u: TickUut, seed: int, work: Path | None) -> list[Case]:
     out.append(_counter_case("long_idle", "a move, then 2 s holding with the wheel still",
                              [30000] * n, [[1] * n] * 200 + [[0] * n] * 2000,
                              [(0, 0, (i, 200, 200, 0)) for i in range(n)]))
+    # the model-based check and the reactions: a move whose encoder stays frozen (PLAUSIBILITY,
+    # open-loop hold), then counts on (the open-loop hold escapes to the closed-loop hold, whose
+    # check finds the encoder running away from the command: open loop again)
+    frozen = [[0] * n] * 400 + [[1] * n] * 200 + [[3] * n] * 200
+    out.append(_counter_case("plausibility_and_reactions", "a move with a frozen encoder, then "
+                             "one that counts on: PLAUSIBILITY, open-loop hold, escape, hold",
+                             [100] * n, frozen, [(0, 0, (i, 600, 800, 0)) for i in range(n)]))
     rdeltas = [[rng.randint(-40, 40) for _ in range(n)] for _ in range(1000)]
     rmoves = [(k, 0, (rng.randrange(n), rng.randint(-5000, 5000), rng.randint(1, 400),
                       rng.randint(0, 100))) for k in range(0, 1000, 50)]
