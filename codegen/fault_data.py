@@ -124,6 +124,8 @@ def fault_data(spec: RobotSpec) -> dict[str, Any]:
         "bits": [{"bit": bit, "hex": f"0x{bit:02X}", "name": name, "what": what}
                  for bit, name, what in BITS],
         "detectors": len(DETECTOR_BITS),
+        "w_bits": fault_plausibility.W_BITS,
+        "w_lim": ((fault_plausibility.W_LIM_DUTY << 14) - 1) << fault_plausibility.W_BITS,
         "reactions": [{"code": c, "name": n, "c": "CLIMBGEN_REACT_" + n.upper()}
                       for n, c in REACTION_CODES.items()],
         "axes": [axis_faults(ax, i, spec.ts_s) for i, ax in enumerate(spec.axes)],

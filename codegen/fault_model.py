@@ -91,13 +91,11 @@ class FaultModel:
         self.z = self.v = self.w = 0
         self.n = 255
         self.u0 = self.v0 = self.wp = self.vp = self.pp = self.meas = 0
-        self.fuv = self.fu = self.fbv = self.fb = 0
+        self.xr = self.x = 0
         self.resid = self.tol = 0
         # reaction
         self.reaction = NONE
-        self.hold_timer = 0
-        self.vh = self.ph = self.uh = self.lh = 0
-        self.pos_hold = pos
+        self.uh = self.lh = 0
         self.stage = self.ol_started = self.quiet = 0
 
     # -- the reduced model (fault_plausibility) --------------------------------------------
@@ -119,17 +117,16 @@ class FaultModel:
             self.vp = self.v0 = self.v
             self.wp = rnd(self.w, m["w_bits"])
             self.u0 = u
-            self.pp = self.meas = self.fuv = self.fu = self.fbv = self.fb = 0
+            self.pp = self.meas = self.xr = self.x = 0
         self.vp = clamp(self.vp + self._acc(u - self.wp) - self._damp(self.vp), vlim)
         self.pp += self.vp
         self.meas += s
-        self.fuv += rnd(m["a_c"] * abs(u - self.u0), m["a_shift"])
-        self.fu += self.fuv
-        self.fbv += self._damp(abs(self.vp - self.v0))
-        self.fb += self.fbv
+        self.xr += (rnd(m["a_c"] * abs(u - self.u0), m["a_shift"])
+                    + self._damp(abs(self.vp - self.v0)))
+        self.x += self.xr
         self.n += 1
         self.resid = self.meas * one - self.pp
-        self.tol = (m["q_tol"] + asr(self.fu + self.fb, 8) * m["k_mismatch_q8"]
+        self.tol = (m["q_tol"] + asr(self.x, 8) * m["k_mismatch_q8"]
                     + m["load_tol"] * self.n * self.n)
         code = 0
         if self.quiet:
@@ -137,7 +134,13 @@ class FaultModel:
         else:
             code = PLAUSIBILITY if m["check"] and abs(self.resid) > self.tol else 0
             self.peak["model_ratio"] = max(self.peak["model_ratio"], abs(self.resid) / self.tol)
-        # observer: predict, then correct with the position error
+        self._observer(s, u)
+        return code
+
+    def _observer(self, s: int, u: int) -> None:
+        """The observer: predict with the applied command, correct with the position error."""
+        m = self.cfg["model"]
+        vlim, one = m["v_lim"], 1 << m["frac_bits"]
         zlim = 4 * vlim
         self.z = self.z + self.v - s * one
         self.v = self.v - self._damp(self.v) + self._acc(u - rnd(self.w, m["w_bits"]))
@@ -145,11 +148,22 @@ class FaultModel:
         self.z = clamp(self.z + rnd(m["l1"] * e, m["l1_shift"]), zlim)
         self.v = clamp(self.v + rnd(m["l2"] * e, m["l2_shift"]), vlim)
         self.w = clamp(self.w - rnd(m["l3"] * e, m["l3_shift"]), m["w_lim"])
-        return code
+
+    # in fault, fault.c keeps the position of detection and the hold's tick count in the
+    # (then idle) stall detector's fields
+    @property
+    def pos_hold(self) -> int:
+        """The position where the fault was detected (``stall_anchor`` in fault)."""
+        return self.stall_anchor
+
+    @property
+    def hold_timer(self) -> int:
+        """Ticks held (``stall_timer`` in fault)."""
+        return self.stall_timer
 
     def _open_loop(self) -> None:
         self.reaction = HOLD_OPEN_LOOP
-        self.vh, self.ph, self.uh, self.ol_started = self.vp, 0, self.lh, 0
+        self.pp, self.uh, self.ol_started = 0, self.lh, 0     # vp, pp: the model wheel
 
     def _latch(self, code: int, pos: int) -> None:
         """The reaction of a fault that latched now: the most conservative of its bits'."""
@@ -157,9 +171,9 @@ class FaultModel:
         for i, react in enumerate(self.cfg["reaction_codes"]):
             if code & (1 << i):
                 r = max(r, react)
-        self.hold_timer = 0
+        self.stall_timer = 0
         self.stage = self.quiet = 0
-        self.pos_hold = pos
+        self.stall_anchor = pos
         self.lh = clamp(self.wp, self.cfg["hold_cmd_q14"])
         self._open_loop()
         self.reaction = r
@@ -168,11 +182,11 @@ class FaultModel:
     def _open_loop_step(self) -> None:
         c, m = self.cfg, self.cfg["model"]
         if self.ol_started:
-            self.vh = clamp(self.vh + self._acc(self.uh - self.lh) - self._damp(self.vh),
+            self.vp = clamp(self.vp + self._acc(self.uh - self.lh) - self._damp(self.vp),
                             m["v_lim"])
-            self.ph = clamp(self.ph + self.vh, m["p_lim"])
+            self.pp = clamp(self.pp + self.vp, m["p_lim"])
         self.ol_started = 1
-        fb = rnd(m["kv"] * asr(self.vh, m["v_shift"]) + m["kp"] * asr(self.ph, m["p_shift"]),
+        fb = rnd(m["kv"] * asr(self.vp, m["v_shift"]) + m["kp"] * asr(self.pp, m["p_shift"]),
                  m["k_shift"])
         self.uh = clamp(self.lh - fb, c["hold_cmd_q14"])
 
@@ -186,8 +200,12 @@ class FaultModel:
             else:
                 if self.hold_timer:
                     step = wrapdiff(pos, self.pos_prev)
-                    bad = self._plausibility(step, cmd_q14)
                     self.pos_prev = pos
+                    bad = 0
+                    if self.reaction == HOLD:
+                        bad = self._plausibility(step, cmd_q14)
+                    else:                          # open loop: only the observer runs
+                        self._observer(clamp(step, c["model"]["vmax_counts"]), cmd_q14)
                     if self.reaction == HOLD and bad:
                         self.code |= bad
                         self.stage = 1
@@ -199,7 +217,7 @@ class FaultModel:
                         self.reaction = HOLD
                         self.n = 255
                         self.quiet = self.cfg["model"]["settle_ticks"]
-                self.hold_timer = _inc(self.hold_timer)
+                self.stall_timer = _inc(self.stall_timer)
                 if self.reaction == HOLD_OPEN_LOOP:
                     self._open_loop_step()
         return self.reaction

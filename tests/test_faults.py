@@ -129,10 +129,10 @@ def test_ts_override_rechecks_fault_times() -> None:
 
 # ---- the C detectors against the model --------------------------------------------------------
 
-MODEL_I32 = ("v_lim", "p_lim", "w_lim", "q_tol", "load_tol")
+MODEL_I32 = ("v_lim", "q_tol", "load_tol")
 MODEL_I16 = ("a_c", "b_c", "l1", "l2", "l3", "kv", "kp", "vmax_counts")
 MODEL_U8 = ("a_shift", "b_shift", "v_shift", "e_shift", "l1_shift", "l2_shift", "l3_shift",
-            "p_shift", "k_shift", "w_bits", "frac_bits", "window_ticks", "settle_ticks", "check")
+            "p_shift", "k_shift", "frac_bits", "window_ticks", "settle_ticks", "check")
 
 
 class FaultModelCfg(ctypes.Structure):
@@ -161,19 +161,18 @@ class FaultState(ctypes.Structure):
                 *((n, ctypes.c_uint16) for n in ("stall_timer", "run_timer", "track_timer",
                                                  "err_last", "err_bucket", "err_leak")),
                 ("run_dir", ctypes.c_int8), ("code", ctypes.c_uint8),
-                *((n, ctypes.c_int32) for n in ("z", "v", "w", "vp", "pp", "v0", "meas", "fuv",
-                                                "fu", "fbv", "fb", "resid", "tol")),
+                *((n, ctypes.c_int32) for n in ("z", "v", "w", "vp", "pp", "v0", "meas", "xr",
+                                                "x")),
                 ("u0", ctypes.c_int16), ("wp", ctypes.c_int16), ("n", ctypes.c_uint8),
-                ("reaction", ctypes.c_uint8), ("hold_timer", ctypes.c_uint16),
-                ("vh", ctypes.c_int32), ("ph", ctypes.c_int32), ("uh", ctypes.c_int16),
-                ("lh", ctypes.c_int16), ("pos_hold", ctypes.c_int32), ("stage", ctypes.c_uint8),
+                ("reaction", ctypes.c_uint8),
+                ("uh", ctypes.c_int16), ("lh", ctypes.c_int16), ("stage", ctypes.c_uint8),
                 ("ol_started", ctypes.c_uint8), ("quiet", ctypes.c_uint8)]
 
 
 STATE_FIELDS = ("stall_anchor", "run_anchor", "stall_timer", "run_timer", "track_timer",
                 "err_last", "err_bucket", "err_leak", "run_dir", "code", "pos_prev",
-                "z", "v", "w", "vp", "pp", "v0", "meas", "fuv", "fu", "fbv", "fb", "resid", "tol",
-                "u0", "wp", "n", "reaction", "hold_timer", "vh", "ph", "uh", "lh", "pos_hold",
+                "z", "v", "w", "vp", "pp", "v0", "meas", "xr", "x",
+                "u0", "wp", "n", "reaction", "uh", "lh",
                 "stage", "ol_started", "quiet")
 
 

@@ -89,36 +89,45 @@ class TickUut(Uut):
         steps = []
         for i, a in enumerate(self.axes):
             base = 3 + 8 * i
-            steps.append(f"""    /* axis {a}: each module alone, on a copy of its state, chained like the tick */
-    pil_scratch.enc = pil_cg.axis[{i}].enc;
-    pil_scratch.traj = pil_cg.axis[{i}].traj;
-    pil_scratch.gpi = pil_cg.axis[{i}].gpi;
-    PIL_MARK({base}U);
-    pil_probe[{i}].pos = enc_update(&enc_cfg[{i}], &pil_scratch.enc, pil_counter[{i}]);
-    PIL_MARK({base + 1}U);
-    PIL_MARK({base + 2}U);
-    pil_probe[{i}].ref_q4 = traj_step(&traj_cfg[{i}], &pil_scratch.traj, &pil_probe[{i}].desired_q4);
-    PIL_MARK({base + 3}U);
-    PIL_MARK({base + 4}U);
-    pil_probe[{i}].cmd_q14 = gpi_step_{a}(&pil_scratch.gpi, pil_probe[{i}].ref_q4, pil_probe[{i}].pos);
-    PIL_MARK({base + 5}U);
-    PIL_MARK({base + 6}U);
-    l298n_map(&l298n_cfg[{i}], pil_probe[{i}].cmd_q14, &pil_probe_out[{i}]);
-    PIL_MARK({base + 7}U);
-    pil_probe[{i}].gpi = pil_scratch.gpi;
+            steps.append(f"""    /* axis {a}: each module alone, on a copy of its state, chained like the tick; the
+     * results are kept as a digest (the ATmega328P's RAM is short) */
+    {{{{
+        int32_t pos;
+        int32_t ref_q4;
+        int32_t desired_q4;
+        int16_t cmd_q14;
+        l298n_out_t pins;
+
+        pil_scratch.enc = pil_cg.axis[{i}].enc;
+        PIL_MARK({base}U);
+        pos = enc_update(&enc_cfg[{i}], &pil_scratch.enc, pil_counter[{i}]);
+        PIL_MARK({base + 1}U);
+        pil_scratch.traj = pil_cg.axis[{i}].traj;
+        PIL_MARK({base + 2}U);
+        ref_q4 = traj_step(&traj_cfg[{i}], &pil_scratch.traj, &desired_q4);
+        PIL_MARK({base + 3}U);
+        pil_scratch.gpi = pil_cg.axis[{i}].gpi;
+        PIL_MARK({base + 4}U);
+        cmd_q14 = gpi_step_{a}(&pil_scratch.gpi, ref_q4, pos);
+        PIL_MARK({base + 5}U);
+        PIL_MARK({base + 6}U);
+        l298n_map(&l298n_cfg[{i}], cmd_q14, &pins);
+        PIL_MARK({base + 7}U);
+        pil_probe[{i}] = pil_digest(pos, ref_q4, desired_q4, cmd_q14, pil_scratch.gpi.acc1,
+                                   pil_scratch.gpi.acc2, &pins);
+    }}}}
 """)
         # an axis in fault (latched in this tick or before) skips controller and output: the
         # chained module probes only describe a healthy axis
         checks = "".join(f"""    if (climbgen_fault(&pil_cg, {i}U) == 0U) {{{{
-        bad += (pil_probe[{i}].pos != ax[{i}].pos) + (pil_probe[{i}].ref_q4 != ax[{i}].ref_q4)
-            + (pil_probe[{i}].desired_q4 != ax[{i}].desired_q4)
-            + (pil_probe[{i}].cmd_q14 != ax[{i}].cmd_q14)
-            + (pil_probe[{i}].gpi.acc1 != ax[{i}].gpi.acc1)
-            + (pil_probe[{i}].gpi.acc2 != ax[{i}].gpi.acc2)
-            + (pil_probe_out[{i}].compare != pil_compare[{i}])
-            + (pil_probe_out[{i}].in1 != pil_in1[{i}])
-            + (pil_probe_out[{i}].in2 != pil_in2[{i}])
-            + (pil_probe_out[{i}].enable != pil_enable[{i}]);
+        l298n_out_t pins;
+
+        pins.compare = pil_compare[{i}];
+        pins.in1 = pil_in1[{i}];
+        pins.in2 = pil_in2[{i}];
+        pins.enable = pil_enable[{i}];
+        bad += (pil_digest(ax[{i}].pos, ax[{i}].ref_q4, ax[{i}].desired_q4, ax[{i}].cmd_q14,
+                           ax[{i}].gpi.acc1, ax[{i}].gpi.acc2, &pins) != pil_probe[{i}]) ? 1 : 0;
     }}}}
 """ for i in range(n))
         outs = "".join(
@@ -146,21 +155,15 @@ class TickUut(Uut):
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES == {n}, pil_driver_matches_tree);
 
 static climbgen_t pil_cg;
-/* one axis's module states, copied for the module probes (a whole second climbgen_t would not
- * fit the ATmega328P's RAM beside the first) */
-static struct {{
+/* one module state at a time, copied for its probe (a whole second climbgen_t would not fit
+ * the ATmega328P's RAM beside the first) */
+static union {{
     enc_state_t enc;
     traj_state_t traj;
     gpi_state_t gpi;
 }} pil_scratch;
-static struct {{
-    int32_t pos;
-    int32_t ref_q4;
-    int32_t desired_q4;
-    int16_t cmd_q14;
-    gpi_state_t gpi;
-}} pil_probe[CLIMBGEN_NUM_AXES];
-static l298n_out_t pil_probe_out[CLIMBGEN_NUM_AXES];
+/* per axis, a digest of what the module probes computed */
+static uint32_t pil_probe[CLIMBGEN_NUM_AXES];
 static uint16_t pil_counter[CLIMBGEN_NUM_AXES];
 static uint16_t pil_compare[CLIMBGEN_NUM_AXES];
 static uint8_t pil_in1[CLIMBGEN_NUM_AXES];
@@ -203,6 +206,28 @@ void hal_enable(uint8_t axis, uint8_t on)
         pil_enable[axis] = on;
         pil_writes[axis] = (uint8_t)(pil_writes[axis] + 1U);
     }}
+}}
+
+/* FNV-1a over the words of one axis' results */
+static uint32_t pil_mix32(uint32_t h, int32_t v)
+{{
+    return (h ^ (uint32_t)v) * UINT32_C(16777619);
+}}
+
+static uint32_t pil_digest(int32_t pos, int32_t ref_q4, int32_t desired_q4, int16_t cmd_q14,
+                           int32_t acc1, int32_t acc2, const l298n_out_t *out)
+{{
+    uint32_t h = UINT32_C(2166136261);
+
+    h = pil_mix32(h, pos);
+    h = pil_mix32(h, ref_q4);
+    h = pil_mix32(h, desired_q4);
+    h = pil_mix32(h, (int32_t)cmd_q14);
+    h = pil_mix32(h, acc1);
+    h = pil_mix32(h, acc2);
+    h = pil_mix32(h, (int32_t)out->compare);
+    h = pil_mix32(h, ((int32_t)out->in1 << 16) | ((int32_t)out->in2 << 8) | (int32_t)out->enable);
+    return h;
 }}
 
 /* ---- the unit under test ---- */
