@@ -92,7 +92,7 @@ class FaultSpec:
     hold_escape_rad: float = 0.05
     model_time_s: float = 0.024
     model_mismatch: float = 0.35
-    model_load_duty: float = 0.4
+    model_load_duty: float = 0.5
     model_counts: float = 1.5
     model_bandwidth_rad_s: float = 50.0
 
@@ -218,7 +218,7 @@ FAULT_REACTION_KEYS: dict[str, tuple[str, str, str]] = {
                               "open-loop hold"),
     "fault_model_time_s": ("s", "0.024", "0 (off) or 2 ... 255 ticks (plausibility window)"),
     "fault_model_mismatch": ("-", "0.35", "0 <= x <= 1: tolerated relative error of A, B"),
-    "fault_model_load_duty": ("PWM fraction", "0.4", "0 <= x <= 2: tolerated load change"),
+    "fault_model_load_duty": ("PWM fraction", "0.5", "0 <= x <= 2: tolerated load change"),
     "fault_model_counts": ("counts", "1.5", "0 < x <= 100: fixed tolerance"),
     "fault_model_bandwidth_rad_s": ("rad/s", "50", "1 <= x <= 0.2/ts (observer, open-loop hold)"),
 }

@@ -126,7 +126,7 @@ def plan(axis: AxisSpec, ts: float, where: str = "") -> dict[str, Any]:
                 "a_c": a_c, "a_shift": sa, "b_c": b_c, "b_shift": sb, "v_shift": sv,
                 "e_shift": se, "l1": l1, "l1_shift": sl1, "l2": l2, "l2_shift": sl2, "l3": l3, "l3_shift": sl3,
                 "w_bits": W_BITS, "w_lim": wlim, "p_lim_factor": 64, "q_tol": qc, "k_mismatch_q8": km,
-                "load_tol": sdc, "settle_ticks": min(255, int(math.ceil(6 / lam))), "p_lim": plim, "p_shift": sp, "kv": kv, "kp": kp, "k_shift": sk,
+                "load_tol": sdc, "settle_ticks": min(255, int(math.ceil(12 / lam))), "p_lim": plim, "p_shift": sp, "kv": kv, "kp": kp, "k_shift": sk,
                 "a_counts_per_tick2": round(a, 9), "b_per_tick": round(b, 9),
                 "bounds": bounds,
             }

@@ -62,7 +62,7 @@ def test_million_ticks_under_sanitizers_stay_within_every_bound(
 def test_random_ticks_exercise_saturation_moves_and_faults(
         million: dict[str, Any], paper: tuple[Path, dict[str, Any], Path]) -> None:
     """The run is not a gentle one: saturation, both clamps, moves with feedforward, and faults
-    that latch (checked: braked, frozen) and are cleared again."""
+    that latch (checked: each reaction's pins and limits) and are cleared again."""
     _, data, _ = paper
     for name in data["axis_order"]:
         b = data["axes"][name]["bounds"]
@@ -72,8 +72,10 @@ def test_random_ticks_exercise_saturation_moves_and_faults(
         assert moves > 100_000 and with_ff > 100_000
         latched, in_fault, bits = million["faults"][name]
         assert latched > 100 and 0 < in_fault < 0.8 * MILLION
-        every = sum(b["bit"] for b in data["faults"]["bits"])
-        assert bits == every, f"fault bits seen {bits:#x}, not all of {every:#x}"
+        # every detector trips; HOLD_TIMEOUT needs a 30 s hold, longer than the driver keeps
+        # a fault (test_faults.py checks it)
+        every = sum(b["bit"] for b in data["faults"]["bits"] if b["name"] != "HOLD_TIMEOUT")
+        assert bits & every == every, f"fault bits seen {bits:#x}, not all of {every:#x}"
     assert million["traj_err_max"] < 1.0
 
 
@@ -82,7 +84,7 @@ def test_worst_case_corners_without_fault_detection(tmp_path: Path) -> None:
     within 1 % of its proven bound (and the checker sees none exceeded)."""
     need_tool("gcc")
     off = {"fault_stall_time_s": 0, "fault_runaway_time_s": 0, "fault_tracking_time_s": 0,
-           "fault_jump_counts": 0, "fault_encoder_errors": 0}
+           "fault_jump_counts": 0, "fault_encoder_errors": 0, "fault_model_time_s": 0}
     data = fwbuild.robot(**off)
     tree = tmp_path / "fw"
     fwbuild.generate(tree, data)

@@ -20,10 +20,11 @@
  *     documented guarantee "rounded down or up"), theta_ref = theta* for moves without
  *     feedforward, both are exactly 16 P (the held target or the start) when not evaluating,
  *     and the offset from 16 P0 stays below 2^31 - 2^12;
- *   - faults (fault.h): a latched code stays latched (only climbgen_fault_clear() ends it); an
- *     axis in fault after the tick has command 0, the bridge braked (IN1 = IN2 = 0, enabled,
- *     compare = pwm_top) and its controller state untouched; if it was in fault before the
- *     tick, its trajectory state, reference and desired position are frozen as well;
+ *   - faults (fault.h): a latched code stays latched (only climbgen_fault_clear() ends it; it
+ *     only gains PLAUSIBILITY and HOLD_TIMEOUT); an axis in fault after the tick follows its
+ *     reaction: a hold drives the mapped command within the hold limit, BRAKE command 0 and
+ *     the bridge braked, COAST the bridge off; open loop, brake and coast leave the controller
+ *     and the trajectory frozen, a closed-loop hold's trajectory holds;
  * and that the tick counter advanced by one.  A violation prints one line naming the tick,
  * axis, signal, value and bound, and calls abort() (libFuzzer and the sanitizers report it).
  *
@@ -375,30 +376,61 @@ static inline void fz_check_trajectory(fz_world_t *w, int i)
     }
 }
 
-/* An axis in fault after the tick: latched, braked, controller (and trajectory) frozen. */
+/* An axis in fault after the tick: latched (the code only gains PLAUSIBILITY, when a closed-loop
+ * hold turns open loop, and HOLD_TIMEOUT), and the reaction in effect: HOLD drives the mapped
+ * command within the hold limit (controller and trajectory restarted at the position of
+ * detection: the trajectory holds there), HOLD_OPEN_LOOP the same with the controller and the
+ * trajectory frozen, BRAKE command 0 and the bridge braked, COAST command 0 and the bridge off. */
 static inline void fz_check_fault(fz_world_t *w, int i, uint8_t code)
 {
     const climbgen_axis_t *ax = &w->cg.axis[i];
     const gpi_state_t *g0 = &w->gpi_before[i];
+    uint8_t before = w->fault_before[i];
+    uint8_t gained = (uint8_t)(code & (uint8_t)~before);
+    uint8_t reaction = climbgen_fault_reaction(&w->cg, (uint8_t)i);
+    int32_t cmd = ax->cmd_q14;
+    int32_t lim = fault_cfg[i].hold_cmd;
 
-    fz_require(w, i, w->fault_before[i] == 0U || code == w->fault_before[i],
-               "latched fault code changed", code, w->fault_before[i]);
-    fz_require(w, i, ax->cmd_q14 == 0, "command while in fault", ax->cmd_q14, 0);
-    fz_require(w, i, host_hal.in1[i] == 0U && host_hal.in2[i] == 0U && host_hal.enable[i] == 1U
-               && host_hal.compare[i] == l298n_cfg[i].pwm_top, "brake in fault (compare)",
-               host_hal.compare[i], l298n_cfg[i].pwm_top);
-    fz_require(w, i, ax->gpi.acc1 == g0->acc1 && ax->gpi.acc2 == g0->acc2
-               && ax->gpi.pos_prev == g0->pos_prev, "controller stepped in fault (acc1)",
-               ax->gpi.acc1, g0->acc1);
-    if (w->fault_before[i] != 0U) {
+    fz_require(w, i, before == 0U || ((code & before) == before && (gained
+               & (uint8_t)~(CLIMBGEN_FAULT_PLAUSIBILITY | CLIMBGEN_FAULT_HOLD_TIMEOUT)) == 0U),
+               "latched fault code changed", code, before);
+    fz_require(w, i, reaction >= (uint8_t)CLIMBGEN_REACT_HOLD
+               && reaction <= (uint8_t)CLIMBGEN_REACT_COAST, "reaction in fault", reaction, 4);
+    fz_require(w, i, ((code & CLIMBGEN_FAULT_HOLD_TIMEOUT) == 0U)
+               || (reaction == (uint8_t)CLIMBGEN_REACT_BRAKE), "reaction after HOLD_TIMEOUT",
+               reaction, CLIMBGEN_REACT_BRAKE);
+    if ((reaction == (uint8_t)CLIMBGEN_REACT_HOLD)
+        || (reaction == (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP)) {
+        fz_require(w, i, cmd >= -lim && cmd <= lim, "command beyond the hold limit", cmd, lim);
+        fz_check_output(w, i);
+    } else if (reaction == (uint8_t)CLIMBGEN_REACT_COAST) {
+        fz_require(w, i, cmd == 0 && host_hal.in1[i] == 0U && host_hal.in2[i] == 0U
+                   && host_hal.enable[i] == 0U && host_hal.compare[i] == 0U,
+                   "coast in fault (enable)", host_hal.enable[i], 0);
+    } else {
+        fz_require(w, i, cmd == 0, "command while braked", cmd, 0);
+        fz_require(w, i, host_hal.in1[i] == 0U && host_hal.in2[i] == 0U
+                   && host_hal.enable[i] == 1U && host_hal.compare[i] == l298n_cfg[i].pwm_top,
+                   "brake in fault (compare)", host_hal.compare[i], l298n_cfg[i].pwm_top);
+    }
+    if (reaction == (uint8_t)CLIMBGEN_REACT_HOLD) {
+        fz_check_trajectory(w, i);      /* restarted where the fault was detected: held */
+    } else if (before != 0U) {
+        /* open loop, brake, coast: the controller and the trajectory stay where they were
+         * (a closed-loop hold may have stepped them in an earlier tick) */
+        fz_require(w, i, ax->gpi.acc1 == g0->acc1 && ax->gpi.acc2 == g0->acc2
+                   && ax->gpi.pos_prev == g0->pos_prev, "controller stepped in fault (acc1)",
+                   ax->gpi.acc1, g0->acc1);
         fz_require(w, i, memcmp(&ax->traj, &w->traj_before[i], sizeof ax->traj) == 0
                    && ax->ref_q4 == w->ref_before[i] && ax->desired_q4 == w->desired_before[i],
                    "trajectory moved in fault (ref)", ax->ref_q4, w->ref_before[i]);
     } else {
         fz_check_trajectory(w, i);       /* it stepped in the tick that latched the fault */
-        w->faults[i]++;
-        w->fault_bits_seen[i] = (uint8_t)(w->fault_bits_seen[i] | code);
     }
+    if (before == 0U) {
+        w->faults[i]++;
+    }
+    w->fault_bits_seen[i] = (uint8_t)(w->fault_bits_seen[i] | code);
     w->faulted_ticks[i]++;
 }
 
