@@ -4,14 +4,17 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 50b2976bdbb23505828e27db501286af97f4ad34da029f74663931527ec84ef1
+ * climbgen-body-sha256: 6d3858bfb960b601cd59abe267617144f48e20b611af027aca506edba4b23fd3
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
  * difference modulo 2^32 as a signed value (exact for every input, no out-of-range
  * conversion); commands are widened to int32_t before taking |cmd|; timers and the error
  * bucket saturate.  So nothing here is undefined or implementation-defined, and host, ARM and
- * AVR compute the same bits.  Cost per tick and axis: about 15 compares and 10 adds.
+ * AVR compute the same bits.  Cost per tick and axis: about 15 compares and 10 adds for the
+ * threshold detectors, 9 int16 x int16 products for the plausibility model.  The model's
+ * right shifts go through fault_asr() (floor, no shift of a negative value); the bound of every
+ * intermediate is proven in fault_plausibility.py and asserted below.
  */
 #include "fault.h"
 
@@ -24,18 +27,33 @@
 CLIMBGEN_STATIC_ASSERT(GPI_CMD_ONE == 16384 && GPI_REF_FRAC_BITS == 4, fault_formats_q14_q4);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_STALL_CMD >= 1 && CLIMBGEN_LEFT_FAULT_STALL_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD >= 1 && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD <= GPI_CMD_ONE, left_fault_commands_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_TRACKING_Q4 >= 1 && CLIMBGEN_LEFT_FAULT_TRACKING_Q4 <= INT32_MAX && CLIMBGEN_LEFT_FAULT_JUMP_COUNTS <= 32767 && CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS >= 1, left_fault_limits_in_range);
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_HOLD_CMD >= 1 && CLIMBGEN_LEFT_FAULT_HOLD_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_MODEL_TICKS >= 2 && CLIMBGEN_LEFT_FAULT_MODEL_TICKS <= 255, left_fault_hold_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_STALL_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_STALL_CMD <= GPI_CMD_ONE && CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD <= GPI_CMD_ONE, right_fault_commands_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 >= 1 && CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 <= INT32_MAX && CLIMBGEN_RIGHT_FAULT_JUMP_COUNTS <= 32767 && CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS >= 1, right_fault_limits_in_range);
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_HOLD_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_HOLD_CMD <= GPI_CMD_ONE && CLIMBGEN_RIGHT_FAULT_MODEL_TICKS >= 2 && CLIMBGEN_RIGHT_FAULT_MODEL_TICKS <= 255, right_fault_hold_in_range);
 
+/* Per axis: the reduced model (bounds, Q F counts: left F = 16, |v| <= 917504, |travel| <= 44040192, tol <= 15965824, products <= 1591100498; right F = 16, |v| <= 1179648, |travel| <= 56623104, tol <= 35722624, products <= 1279623168). */
 const fault_cfg_t fault_cfg[CLIMBGEN_NUM_AXES] = {
-    { CLIMBGEN_LEFT_FAULT_TRACKING_Q4, (int16_t)CLIMBGEN_LEFT_FAULT_STALL_CMD, (int16_t)CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD,
+    { { INT32_C(917504), INT32_C(98304), INT32_C(498),
+        31842, 23069, 19661, 31457, 17265, 26977, 21581, 14, 90U,
+        18U, 15U, 6U, 5U, 12U, 17U, 11U, 11U, 9U,
+        16U, CLIMBGEN_LEFT_FAULT_MODEL_TICKS, 240U, 1U },
+      CLIMBGEN_LEFT_FAULT_TRACKING_Q4, (int16_t)CLIMBGEN_LEFT_FAULT_STALL_CMD, (int16_t)CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD,
       (uint16_t)CLIMBGEN_LEFT_FAULT_STALL_COUNTS, (uint16_t)CLIMBGEN_LEFT_FAULT_STALL_TICKS, (uint16_t)CLIMBGEN_LEFT_FAULT_RUNAWAY_COUNTS,
       (uint16_t)CLIMBGEN_LEFT_FAULT_RUNAWAY_TICKS, (uint16_t)CLIMBGEN_LEFT_FAULT_JUMP_COUNTS, (uint16_t)CLIMBGEN_LEFT_FAULT_ENCODER_ERRORS,
-      (uint16_t)CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS, (uint16_t)CLIMBGEN_LEFT_FAULT_TRACKING_TICKS }, /* left */
-    { CLIMBGEN_RIGHT_FAULT_TRACKING_Q4, (int16_t)CLIMBGEN_RIGHT_FAULT_STALL_CMD, (int16_t)CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD,
+      (uint16_t)CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS, (uint16_t)CLIMBGEN_LEFT_FAULT_TRACKING_TICKS,
+      (int16_t)CLIMBGEN_LEFT_FAULT_HOLD_CMD, (uint16_t)CLIMBGEN_LEFT_FAULT_HOLD_TICKS,
+      (uint16_t)CLIMBGEN_LEFT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } }, /* left: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop */
+    { { INT32_C(1179648), INT32_C(98304), INT32_C(814),
+        26034, 27263, 19661, 31457, 21117, 16497, 13198, 18, 90U,
+        17U, 14U, 7U, 5U, 12U, 17U, 12U, 12U, 8U,
+        16U, CLIMBGEN_RIGHT_FAULT_MODEL_TICKS, 240U, 1U },
+      CLIMBGEN_RIGHT_FAULT_TRACKING_Q4, (int16_t)CLIMBGEN_RIGHT_FAULT_STALL_CMD, (int16_t)CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD,
       (uint16_t)CLIMBGEN_RIGHT_FAULT_STALL_COUNTS, (uint16_t)CLIMBGEN_RIGHT_FAULT_STALL_TICKS, (uint16_t)CLIMBGEN_RIGHT_FAULT_RUNAWAY_COUNTS,
       (uint16_t)CLIMBGEN_RIGHT_FAULT_RUNAWAY_TICKS, (uint16_t)CLIMBGEN_RIGHT_FAULT_JUMP_COUNTS, (uint16_t)CLIMBGEN_RIGHT_FAULT_ENCODER_ERRORS,
-      (uint16_t)CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS, (uint16_t)CLIMBGEN_RIGHT_FAULT_TRACKING_TICKS } /* right */
+      (uint16_t)CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS, (uint16_t)CLIMBGEN_RIGHT_FAULT_TRACKING_TICKS,
+      (int16_t)CLIMBGEN_RIGHT_FAULT_HOLD_CMD, (uint16_t)CLIMBGEN_RIGHT_FAULT_HOLD_TICKS,
+      (uint16_t)CLIMBGEN_RIGHT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } } /* right: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop */
 };
 
 /* (a - b) modulo 2^32 as a signed value. */
@@ -69,6 +87,63 @@ static uint16_t fault_inc(uint16_t timer)
     return next;
 }
 
+/* floor(x / 2^n), 0 <= n <= 31, via an unsigned offset (no shift of a negative value). */
+static int32_t fault_asr(int32_t x, uint8_t n)
+{
+    int32_t result = x;
+
+    if (n != 0U) {
+        uint32_t shifted = ((uint32_t)x + UINT32_C(0x80000000)) >> n;  /* < 2^31 */
+        uint32_t bias = UINT32_C(0x80000000) >> n;
+        result = (int32_t)shifted - (int32_t)bias;
+    }
+    return result;
+}
+
+/* round(x / 2^n), ties up; |x| < 2^30 (the proven bounds) */
+static int32_t fault_rnd(int32_t x, uint8_t n)
+{
+    int32_t result = x;
+
+    if (n != 0U) {
+        result = fault_asr(x + (INT32_C(1) << (n - 1U)), n);
+    }
+    return result;
+}
+
+static int32_t fault_clamp(int32_t x, int32_t lim)
+{
+    int32_t result = x;
+
+    if (x > lim) {
+        result = lim;
+    } else if (x < -lim) {
+        result = -lim;
+    } else {
+        /* inside: unchanged */
+    }
+    return result;
+}
+
+static int32_t fault_abs(int32_t x)
+{
+    return (x < 0) ? -x : x;
+}
+
+/* a (x) in Q F counts/tick^2 for a command x (Q14, |x| <= 3 * 2^14) */
+static int32_t fault_acc(const fault_model_t *m, int32_t x)
+{
+    return fault_rnd((int32_t)m->a_c * x, m->a_shift);
+}
+
+/* b v in Q F counts/tick^2, |v| <= 2 v_lim */
+static int32_t fault_damp(const fault_model_t *m, int32_t v)
+{
+    int16_t vs = (int16_t)fault_asr(v, m->v_shift);
+
+    return fault_rnd((int32_t)m->b_c * vs, m->b_shift);
+}
+
 void fault_init(fault_state_t *st, int32_t pos, uint16_t errors)
 {
     st->pos_prev = pos;
@@ -82,6 +157,24 @@ void fault_init(fault_state_t *st, int32_t pos, uint16_t errors)
     st->err_leak = 0U;
     st->run_dir = 0;
     st->code = 0U;
+    st->z = 0;
+    st->v = 0;
+    st->w = 0;
+    st->vp = 0;
+    st->pp = 0;
+    st->v0 = 0;
+    st->meas = 0;
+    st->xr = 0;
+    st->x = 0;
+    st->u0 = 0;
+    st->wp = 0;
+    st->n = 255U;
+    st->reaction = (uint8_t)CLIMBGEN_REACT_NONE;
+    st->uh = 0;
+    st->lh = 0;
+    st->stage = 0U;
+    st->ol_started = 0U;
+    st->quiet = 0U;
 }
 
 uint8_t fault_code(const fault_state_t *st)
@@ -182,6 +275,186 @@ static uint8_t fault_tracking(const fault_cfg_t *cfg, fault_state_t *st, int32_t
     return code;
 }
 
+/* The observer: predict with the applied command, then correct with the position error. */
+static void fault_observer(const fault_model_t *m, fault_state_t *st, int32_t s, int32_t u)
+{
+    int32_t e;
+
+    st->z = st->z + st->v - (s * (INT32_C(1) << m->frac_bits));
+    st->v = st->v - fault_damp(m, st->v) + fault_acc(m, u - fault_rnd(st->w, FAULT_W_BITS));
+    e = fault_clamp(fault_asr(-st->z, m->e_shift), INT32_C(32767));
+    st->z = fault_clamp(st->z + fault_rnd((int32_t)m->l1 * e, m->l1_shift), 4 * m->v_lim);
+    st->v = fault_clamp(st->v + fault_rnd((int32_t)m->l2 * e, m->l2_shift), m->v_lim);
+    st->w = fault_clamp(st->w - fault_rnd((int32_t)m->l3 * e, m->l3_shift), FAULT_W_LIM);
+}
+
+/* PLAUSIBILITY: the window check, then the observer step (docs/faults.md). */
+static uint8_t fault_plausibility(const fault_model_t *m, fault_state_t *st, int32_t step,
+                                  int16_t cmd_q14)
+{
+    int32_t s = fault_clamp(step, (int32_t)m->vmax);
+    int32_t u = (int32_t)cmd_q14;
+    int32_t resid;
+    int32_t tol;
+    uint8_t code = 0U;
+
+    if (st->n >= m->window) {
+        st->n = 0U;
+        st->vp = st->v;
+        st->v0 = st->v;
+        st->wp = (int16_t)fault_rnd(st->w, FAULT_W_BITS);
+        st->u0 = cmd_q14;
+        st->pp = 0;
+        st->meas = 0;
+        st->xr = 0;
+        st->x = 0;
+    }
+    /* the window's prediction, open loop on the command applied during the last period */
+    st->vp = fault_clamp(st->vp + fault_acc(m, u - (int32_t)st->wp) - fault_damp(m, st->vp),
+                         m->v_lim);
+    st->pp += st->vp;
+    st->meas += s;
+    /* what a relative error of A and B can change: sums of |a (u - u0)| + |b (v - v0)| */
+    st->xr += fault_acc(m, fault_abs(u - (int32_t)st->u0)) + fault_damp(m, fault_abs(st->vp - st->v0));
+    st->x += st->xr;
+    st->n = (uint8_t)(st->n + 1U);
+    resid = (st->meas * (INT32_C(1) << m->frac_bits)) - st->pp;
+    tol = m->q_tol + (fault_asr(st->x, 8U) * (int32_t)m->k_mismatch)
+        + (m->load_tol * ((int32_t)st->n * (int32_t)st->n));
+    if (st->quiet != 0U) {
+        st->quiet = (uint8_t)(st->quiet - 1U);   /* the observer is still settling */
+    } else if ((m->check != 0U) && (fault_abs(resid) > tol)) {
+        code = (uint8_t)CLIMBGEN_FAULT_PLAUSIBILITY;
+    } else {
+        /* plausible */
+    }
+    fault_observer(m, st, s, u);
+    return code;
+}
+
+/* Start (or restart) the open-loop hold: the model wheel from the window's prediction. */
+static void fault_open_loop(fault_state_t *st)
+{
+    st->reaction = (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP;
+    st->pp = 0;                                  /* vp, pp: the model wheel from here */
+    st->uh = st->lh;
+    st->ol_started = 0U;
+}
+
+/* The tick a fault latched at pos: the reaction of its bits, the hold's start. */
+static void fault_latch(const fault_cfg_t *cfg, fault_state_t *st, uint8_t code, int32_t pos)
+{
+    uint8_t r = (uint8_t)CLIMBGEN_REACT_NONE;
+    uint8_t i;
+
+    for (i = 0U; i < FAULT_DETECTORS; i++) {
+        if ((((uint32_t)code >> i) & 1U) != 0U) {
+            r = (cfg->reaction[i] > r) ? cfg->reaction[i] : r;
+        }
+    }
+    st->stall_timer = 0U;
+    st->stage = 0U;
+    st->quiet = 0U;
+    st->stall_anchor = pos;
+    st->lh = (int16_t)fault_clamp((int32_t)st->wp, (int32_t)cfg->hold_cmd);
+    fault_open_loop(st);
+    st->reaction = r;
+    st->n = 255U;                              /* a closed-loop hold checks a fresh window */
+}
+
+/* HOLD_OPEN_LOOP: the model wheel under last period's command, then this tick's command. */
+static void fault_open_loop_step(const fault_cfg_t *cfg, fault_state_t *st)
+{
+    const fault_model_t *m = &cfg->model;
+    int32_t fb;
+
+    if (st->ol_started != 0U) {
+        st->vp = fault_clamp(st->vp + fault_acc(m, (int32_t)st->uh - (int32_t)st->lh)
+                             - fault_damp(m, st->vp), m->v_lim);
+        st->pp = fault_clamp(st->pp + st->vp, (64 * m->v_lim));
+    }
+    st->ol_started = 1U;
+    fb = fault_rnd(((int32_t)m->kv * (int16_t)fault_asr(st->vp, m->v_shift))
+                   + ((int32_t)m->kp * (int16_t)fault_asr(st->pp, m->p_shift)), m->k_shift);
+    st->uh = (int16_t)fault_clamp((int32_t)st->lh - fb, (int32_t)cfg->hold_cmd);
+}
+
+uint8_t fault_hold(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int16_t cmd_q14)
+{
+    if ((st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD)
+        || (st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP)) {
+        if ((cfg->hold_ticks != 0U) && (st->stall_timer >= cfg->hold_ticks)) {
+            st->reaction = (uint8_t)CLIMBGEN_REACT_BRAKE;
+            st->code = (uint8_t)(st->code | (uint8_t)CLIMBGEN_FAULT_HOLD_TIMEOUT);
+        } else {
+            if (st->stall_timer != 0U) {
+                /* after the latch tick: the observer follows the wheel under the hold */
+                int32_t step = fault_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev);
+                uint8_t bad = 0U;
+
+                st->pos_prev = pos;
+                if (st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD) {
+                    bad = fault_plausibility(&cfg->model, st, step, cmd_q14);
+                } else {
+                    /* open loop: vp, pp are the model wheel's; only the observer runs */
+                    fault_observer(&cfg->model, st, fault_clamp(step, (int32_t)cfg->model.vmax),
+                                   (int32_t)cmd_q14);
+                }
+                if ((st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD) && (bad != 0U)) {
+                    /* the model contradicts the encoder the closed loop relies on */
+                    st->code = (uint8_t)(st->code | bad);
+                    st->stage = 1U;
+                    fault_open_loop(st);
+                } else if ((st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP)
+                           && (st->stage == 0U) && (cfg->escape_counts != 0U)
+                           && (fault_within(fault_wrapdiff((uint32_t)pos,
+                                                           (uint32_t)st->stall_anchor),
+                                            cfg->escape_counts) == 0U)) {
+                    /* the encoder reports the wheel leaving the open-loop hold: it counts, so
+                     * trust it and hold closed loop where the fault was detected */
+                    st->stage = 1U;
+                    st->reaction = (uint8_t)CLIMBGEN_REACT_HOLD;
+                    st->n = 255U;
+                    st->quiet = cfg->model.settle;     /* the observer learns the new load */
+                } else {
+                    /* the reaction goes on */
+                }
+            }
+            st->stall_timer = fault_inc(st->stall_timer);
+            if (st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP) {
+                fault_open_loop_step(cfg, st);
+            }
+        }
+    }
+    return st->reaction;
+}
+
+uint8_t fault_reaction(const fault_state_t *st)
+{
+    return st->reaction;
+}
+
+int16_t fault_hold_cmd(const fault_state_t *st)
+{
+    return st->uh;
+}
+
+int16_t fault_hold_load(const fault_state_t *st)
+{
+    return st->lh;
+}
+
+int32_t fault_hold_position(const fault_state_t *st)
+{
+    return st->stall_anchor;
+}
+
+void fault_start(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, uint16_t errors)
+{
+    fault_init(st, pos, errors);
+    st->quiet = cfg->model.settle;               /* the observer starts without a load */
+}
+
 uint8_t fault_update(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int32_t desired_q4,
                      int16_t cmd_q14, uint16_t errors)
 {
@@ -199,7 +472,11 @@ uint8_t fault_update(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int
         code = (uint8_t)(code | fault_stall(cfg, st, pos, mag));
         code = (uint8_t)(code | fault_runaway(cfg, st, pos, step, cmd_q14, mag));
         code = (uint8_t)(code | fault_tracking(cfg, st, pos, desired_q4));
+        code = (uint8_t)(code | fault_plausibility(&cfg->model, st, step, cmd_q14));
         st->code = code;
+        if (code != 0U) {
+            fault_latch(cfg, st, code, pos);
+        }
     }
     return code;
 }

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: e1d7837dddb3869be7468157a7fdb0bba0da7353ca440a121e545dca0a65094c
+ * climbgen-body-sha256: 1a86ab6ddca4211addb61de203142094f042206b97febf57897a780b94b3d0f3
  */
 /*
  * Host port (see host_port.h): hal.h on plain variables, plus the co-simulation API.
@@ -207,6 +207,11 @@ int16_t host_command_q14(uint8_t axis)
 uint8_t host_fault(uint8_t axis)
 {
     return climbgen_fault(&host_cg, axis);
+}
+
+uint8_t host_fault_reaction(uint8_t axis)
+{
+    return climbgen_fault_reaction(&host_cg, axis);
 }
 
 uint8_t host_fault_clear(uint8_t axis)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 7e033bfd4926351c1a8fc06f28f61df62e670665b65fa1cc480fce70e4403974
+ * climbgen-body-sha256: 62eb401d69d76dc8bde737e898fa3ae46913fb78ca88b1405b36154eff3afd7a
  */
 #ifndef CLIMBGEN_HOST_PORT_H
 #define CLIMBGEN_HOST_PORT_H
@@ -100,6 +100,8 @@ uint32_t host_ticks(void);
 
 /** climbgen_fault(): latched fault code of the axis (climbgen_fault_bit_t bits), 0 = none. */
 uint8_t host_fault(uint8_t axis);
+/** climbgen_fault_reaction(): the reaction in effect (climbgen_fault_reaction_t), 0 = none. */
+uint8_t host_fault_reaction(uint8_t axis);
 /** climbgen_fault_clear(): bumpless restart of an axis in fault; returns the cleared code. */
 uint8_t host_fault_clear(uint8_t axis);
 

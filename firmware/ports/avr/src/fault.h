@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: d0d20b81bb8807293bcce72370d87f5b2e5711e231034a3da8ac7f2ff3640637
+ * climbgen-body-sha256: 25486d1c7e045a5f3d3bf2af8bcdb335b731ddb63f2c5c99fe565f45b5050efe
  */
 #ifndef CLIMBGEN_FAULT_H
 #define CLIMBGEN_FAULT_H
@@ -28,6 +28,22 @@
  *                   (moving against the command while it decelerates the wheel) ends with the
  *                   wheel turning back: runaway_ticks must exceed the longest braking time.
  *   TRACKING        |desired - pos| > tracking_q4 (Q4 counts) for tracking_ticks consecutive ticks.
+ *   PLAUSIBILITY    the wheel's reduced model, driven by the applied commands from an observer's
+ *                   state, predicts a travel over the current window (model.window ticks) that
+ *                   the encoder's travel misses by more than the tolerance: counts + mismatch x
+ *                   (what a relative error of A and B can change) + load change (frozen or
+ *                   reversed encoder, blocked wheel; docs/faults.md).
+ *
+ * REACTION: the tick a code latches, fault_update() picks the reaction of its bits (the largest
+ * climbgen_fault_reaction_t of them); fault_hold() then runs once per tick in fault: HOLD keeps
+ * the controller at the position of detection (climbgen.c, command limited to hold_cmd),
+ * HOLD_OPEN_LOOP drives the model of the wheel to rest at that position and holds it with the
+ * load the observer estimated before the fault (fault_hold_cmd()), BRAKE and COAST as the
+ * bridge does.  A closed-loop hold keeps the plausibility check running and turns into the
+ * open-loop hold if it trips; an open-loop hold whose encoder reports more than escape_counts of
+ * travel (a live encoder: the hold lost the wheel, e.g. the load changed) turns, once, into the
+ * closed-loop hold at the position of detection.  A hold lasts hold_ticks at most (0 = no limit); then the axis brakes and the
+ * code gains HOLD_TIMEOUT.
  *
  * The result is a bit mask (climbgen_fault_bit_t); once nonzero it is LATCHED: fault_update()
  * returns it unchanged and evaluates nothing until fault_init() restarts the detectors.  All
@@ -52,11 +68,62 @@ typedef enum {
     CLIMBGEN_FAULT_ENCODER_ERRORS = 0x02, /**< invalid quadrature transitions (ISR mode: both channels changed) */
     CLIMBGEN_FAULT_ENCODER_JUMP = 0x04, /**< position step per tick beyond the physically possible */
     CLIMBGEN_FAULT_RUNAWAY = 0x08, /**< position moves persistently against a large command (miswired or reversed encoder, motor polarity) */
-    CLIMBGEN_FAULT_TRACKING = 0x10 /**< the tracking error theta* - position beyond the limit for too long (overload) */
+    CLIMBGEN_FAULT_TRACKING = 0x10, /**< the tracking error theta* - position beyond the limit for too long (overload) */
+    CLIMBGEN_FAULT_PLAUSIBILITY = 0x20, /**< the encoder disagrees with the motion the wheel's model predicts from the applied command (frozen or reversed encoder, blocked wheel) */
+    CLIMBGEN_FAULT_HOLD_TIMEOUT = 0x40 /**< a holding reaction reached its time limit: the axis now brakes */
 } climbgen_fault_bit_t;
+
+/** Reaction of an axis in fault; a larger value takes precedence when several bits latch. */
+typedef enum {
+    CLIMBGEN_REACT_NONE = 0,           /**< no fault */
+    CLIMBGEN_REACT_HOLD = 1,           /**< closed-loop hold at the position of detection */
+    CLIMBGEN_REACT_HOLD_OPEN_LOOP = 2, /**< model-based open-loop hold (encoder not trusted) */
+    CLIMBGEN_REACT_BRAKE = 3,          /**< motor terminals shorted */
+    CLIMBGEN_REACT_COAST = 4           /**< bridge off */
+} climbgen_fault_reaction_t;
+
+/** The observer's load: Q(14 + FAULT_W_BITS) duty, clamped to +-FAULT_W_LIM (its Q14 value
+ *  fits int16_t). */
+#define FAULT_W_BITS 8U
+#define FAULT_W_LIM INT32_C(8388352)
+
+/** Number of detector bits (STALL ... PLAUSIBILITY), each with its reaction. */
+#define FAULT_DETECTORS 6U
+
+/** Integer reduced model of one axis for PLAUSIBILITY and the open-loop hold (ROM), Q frac_bits
+ *  counts (fault_plausibility.py: every bound below 2^30, products below 2^31). */
+typedef struct {
+    int32_t v_lim;      /**< speed clamp, Q F counts/tick (the open-loop hold's model position:
+                         *   64 v_lim) */
+    int32_t q_tol;      /**< fixed tolerance, Q F counts */
+    int32_t load_tol;   /**< load change tolerated, Q F counts/tick^2 (times n^2) */
+    int16_t a_c;        /**< a (u - w) = (a_c (u - w) + round) >> a_shift, u, w in Q14 */
+    int16_t b_c;        /**< b v = (b_c (v >> v_shift) + round) >> b_shift */
+    int16_t l1;         /**< observer gains on the position error (Q(F - e_shift)) */
+    int16_t l2;
+    int16_t l3;         /**< load gain, Q22 duty */
+    int16_t kv;         /**< open-loop hold: speed and position gains of the model's PD, Q14 */
+    int16_t kp;
+    int16_t vmax;       /**< model input step clamp, counts per tick */
+    uint16_t k_mismatch; /**< relative A, B tolerance, Q8 */
+    uint8_t a_shift;
+    uint8_t b_shift;
+    uint8_t v_shift;
+    uint8_t e_shift;
+    uint8_t l1_shift;
+    uint8_t l2_shift;
+    uint8_t l3_shift;
+    uint8_t p_shift;
+    uint8_t k_shift;
+    uint8_t frac_bits;  /**< F */
+    uint8_t window;     /**< window length, ticks, >= 2 */
+    uint8_t settle;     /**< ticks without the check while the observer settles (start, escape) */
+    uint8_t check;      /**< 1: PLAUSIBILITY armed; 0: the model only serves the hold */
+} fault_model_t;
 
 /** Const thresholds of one axis (ROM); see climbgen_config.h for units and values. */
 typedef struct {
+    fault_model_t model;         /**< reduced model, PLAUSIBILITY and open-loop hold */
     int32_t tracking_q4;         /**< |theta* - pos| limit, Q4 counts, >= 1 */
     int16_t stall_cmd;           /**< saturated: |cmd| >= this, Q14, 1 .. 16384 */
     int16_t runaway_cmd;         /**< large command: |cmd| >= this, Q14, 1 .. 16384 */
@@ -68,6 +135,10 @@ typedef struct {
     uint16_t encoder_errors;     /**< bucket level that trips; 0 = off */
     uint16_t encoder_leak_ticks; /**< ticks per forgotten error, >= 1 */
     uint16_t tracking_ticks;     /**< 0 = off */
+    int16_t hold_cmd;            /**< |command| limit of a hold, Q14, 1 .. 16384 */
+    uint16_t hold_ticks;         /**< longest hold, ticks; 0 = no limit */
+    uint16_t escape_counts;      /**< open-loop hold: encoder travel that proves it alive; 0 = off */
+    uint8_t reaction[FAULT_DETECTORS]; /**< per detector bit: climbgen_fault_reaction_t */
 } fault_cfg_t;
 
 /** All axes; index with CLIMBGEN_<AXIS>_INDEX. */
@@ -76,9 +147,10 @@ extern const fault_cfg_t fault_cfg[CLIMBGEN_NUM_AXES];
 /** Caller-owned detector state of one axis (RAM). */
 typedef struct {
     int32_t pos_prev;     /**< position at the previous update, counts */
-    int32_t stall_anchor; /**< position where the current saturation began, counts */
+    int32_t stall_anchor; /**< position where the current saturation began, counts; in fault:
+                           *   the position where the fault was detected (HOLD holds there) */
     int32_t run_anchor;   /**< position at the last step the commanded way, counts */
-    uint16_t stall_timer; /**< ticks saturated without moving */
+    uint16_t stall_timer; /**< ticks saturated without moving; in fault: ticks held */
     uint16_t run_timer;   /**< ticks without a step the commanded way */
     uint16_t track_timer; /**< ticks beyond the tracking limit */
     uint16_t err_last;    /**< error counter at the previous update */
@@ -86,10 +158,34 @@ typedef struct {
     uint16_t err_leak;    /**< ticks towards the next forgotten error */
     int8_t run_dir;       /**< direction of the current large command: -1, 0, 1 */
     uint8_t code;         /**< latched fault bits, 0 = none */
+    /* PLAUSIBILITY: observer (Q F counts, Q22 duty) and window predictor */
+    int32_t z;            /**< observer position - measured position */
+    int32_t v;            /**< observer speed, counts/tick */
+    int32_t w;            /**< observer load, Q22 duty */
+    int32_t vp;           /**< window: predicted speed (open-loop hold: the model wheel's) */
+    int32_t pp;           /**< window: predicted travel (open-loop hold: model position) */
+    int32_t v0;           /**< window: speed at its start */
+    int32_t meas;         /**< window: measured travel, counts */
+    int32_t xr;           /**< window: sum of |a (u - u0)| + |b (v - v0)| */
+    int32_t x;            /**< window: double sum of the same */
+    int16_t u0;           /**< window: command at its start, Q14 */
+    int16_t wp;           /**< window: load at its start, Q14 */
+    uint8_t n;            /**< window: ticks since its start */
+    /* reaction */
+    uint8_t reaction;     /**< climbgen_fault_reaction_t in effect */
+    int16_t uh;           /**< open-loop hold: command, Q14 */
+    int16_t lh;           /**< holding load (observer, before the fault), Q14 */
+    uint8_t stage;        /**< 0: first reaction; 1: switched once (hold <-> open loop) */
+    uint8_t ol_started;   /**< open-loop hold: the model wheel has taken its first step */
+    uint8_t quiet;        /**< ticks left without the check (observer settling) */
 } fault_state_t;
 
 /** Restart the detectors (no fault) at position pos with the error counter reading errors. */
 void fault_init(fault_state_t *st, int32_t pos, uint16_t errors);
+
+/** fault_init(), and the plausibility check waits model.settle ticks for its observer (at
+ *  power-up and after a clear the load is not known yet). */
+void fault_start(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, uint16_t errors);
 
 /** One tick (see the file comment); returns the (latched) fault code, 0 = none. */
 uint8_t fault_update(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int32_t desired_q4,
@@ -97,6 +193,25 @@ uint8_t fault_update(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int
 
 /** The latched fault code, 0 = none. */
 uint8_t fault_code(const fault_state_t *st);
+
+/** An axis in fault, once per tick, with this tick's position and the command applied during
+ *  the last period: advances the hold (time limit, observer, open-loop model) and returns the
+ *  reaction in effect (climbgen_fault_reaction_t).  A closed-loop HOLD whose encoder the model
+ *  contradicts (PLAUSIBILITY) turns into HOLD_OPEN_LOOP; an open-loop hold whose encoder
+ *  reports more than escape_counts of travel from pos_hold turns, once, into HOLD there. */
+uint8_t fault_hold(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int16_t cmd_q14);
+
+/** The reaction in effect (CLIMBGEN_REACT_NONE without a fault). */
+uint8_t fault_reaction(const fault_state_t *st);
+
+/** HOLD_OPEN_LOOP: the command of this tick, Q14 (after fault_hold()). */
+int16_t fault_hold_cmd(const fault_state_t *st);
+
+/** The holding load estimated before the fault, Q14 (HOLD restarts the controller with it). */
+int16_t fault_hold_load(const fault_state_t *st);
+
+/** The position where the fault was detected, counts (HOLD holds there). */
+int32_t fault_hold_position(const fault_state_t *st);
 
 #ifdef __cplusplus
 }
