@@ -524,7 +524,7 @@ def test_paper_scenarios_never_trip(runs: dict, thresholds: dict, name: str) -> 
             peak["runaway_ticks"] <= t["runaway_ticks"] // 5
         assert peak["jump_counts"] <= t["jump_counts"] // 2
         assert peak["bucket"] == 0
-        assert peak["model_ratio"] <= 0.8                            # measured <= 0.72
+        assert peak["model_ratio"] <= 0.8                            # measured <= 0.65
 
 
 def _first(cond: Any, start: int, n: int) -> int | None:
