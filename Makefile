@@ -35,18 +35,18 @@ setup: $(STAMP)
 run: setup
 	@if command -v avr-gcc >/dev/null && command -v arm-none-eabi-gcc >/dev/null \
 	    && command -v qemu-system-arm >/dev/null && [ -f /usr/include/simavr/sim_avr.h ]; then \
-	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force --measure; \
+	    $(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force --measure; \
 	else echo "cross toolchains not installed: REPORT.md without sizes and cycle costs"; \
-	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force; fi
-	$(PY) -m sim.build_check $(OUT)/firmware $(OUT)/objects
-	$(MAKE) -s -C $(OUT)/firmware host BUILD=$(abspath $(OUT))/host
-	$(VENV)/bin/climbgen sim --scenario all --out $(OUT)/sim
-	$(VENV)/bin/climbgen sim --scenario case2 --no-feedforward --out $(OUT)/sim-no-feedforward
-	@echo "firmware and REPORT.md (with measured sizes and cycles): $(OUT)/firmware/"
-	@echo "plots, traces and metrics: $(OUT)/sim/ and $(OUT)/sim-no-feedforward/"
+	    $(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force; fi
+	$(PY) -m sim.build_check "$(OUT)/firmware" "$(OUT)/objects"
+	$(MAKE) -s -C "$(OUT)/firmware" host BUILD=../host
+	$(VENV)/bin/climbgen sim --scenario all --out "$(OUT)/sim"
+	$(VENV)/bin/climbgen sim --scenario case2 --no-feedforward --out "$(OUT)/sim-no-feedforward"
+	@echo 'firmware and REPORT.md (with measured sizes and cycles): $(OUT)/firmware/'
+	@echo 'plots, traces and metrics: $(OUT)/sim/ and $(OUT)/sim-no-feedforward/'
 
 sim: setup
-	$(VENV)/bin/climbgen sim --scenario all --out $(OUT)/sim
+	$(VENV)/bin/climbgen sim --scenario all --out "$(OUT)/sim"
 
 test: setup
 	$(PY) -m pytest tests -q
@@ -55,15 +55,15 @@ golden: setup
 	$(VENV)/bin/climbgen --pole -50 --out firmware --force
 
 bench: setup
-	$(PY) -m sim.bench --out $(OUT)/bench.json
+	$(PY) -m sim.bench --out "$(OUT)/bench.json"
 
 pil: setup
-	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
-	$(PY) -m sim.pil --tree $(OUT)/firmware --work $(OUT)/pil
+	$(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force
+	$(PY) -m sim.pil --tree "$(OUT)/firmware" --work "$(OUT)/pil"
 
 cost: setup
-	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
-	$(PY) -m sim.pil.cost --report $(OUT)/firmware --work $(OUT)/pil-cost
+	$(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force
+	$(PY) -m sim.pil.cost --report "$(OUT)/firmware" --work "$(OUT)/pil-cost"
 
 # The cross toolchains and analysers (Debian; root).  --no-install-recommends keeps it ~1 GB.
 toolchains:
@@ -72,10 +72,10 @@ toolchains:
 	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev
 
 longrun: setup
-	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out $(OUT)/longrun
+	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out "$(OUT)/longrun"
 
 fuzz: setup
-	$(PY) tests/fuzz/fzbuild.py --out $(OUT)/fuzz --time $(FUZZ_TIME)
+	$(PY) tests/fuzz/fzbuild.py --out "$(OUT)/fuzz" --time $(FUZZ_TIME)
 
 clean:
-	rm -rf $(OUT) .pytest_cache
+	rm -rf "$(OUT)" .pytest_cache

@@ -79,15 +79,36 @@ def measure(files: dict[str, str]) -> dict[str, str]:
     return {"sizes_markdown": _demote(sizes), "cost_markdown": _demote(cycles)}
 
 
+MEASURE_MODES = ("all", "auto")
+
+
+def measure_missing() -> list[str]:
+    """The tools --measure needs that are not installed (empty: it can measure everything)."""
+    from sim.pil import cost, targets
+
+    return sorted({tool for name in cost.COST_TARGETS
+                   for tool in targets.TARGETS[name].missing()})
+
+
 def generate(spec: config.RobotSpec, out: Path, force: bool,
-             measured: bool = False) -> dict[str, Any]:
-    """Design, render (and optionally measure) and write; returns the design data."""
+             measured: bool | str = False) -> dict[str, Any]:
+    """Design, render (and optionally measure) and write; returns the design data.
+
+    ``measured``: False, "all" (True): every toolchain must be installed, or "auto": measure on
+    what is installed (REPORT.md names what was skipped).  Everything is checked and rendered
+    before the first file is written (codegen.output).
+    """
     from . import output, pipeline, render
 
     data = pipeline.build(spec)
     files = render.render(data)
     if measured:
         output.check(out, files, force)
+        missing = measure_missing() if measured in (True, "all") else []
+        if missing:
+            raise ConfigError("--measure", "all", f"needs the cross toolchains; missing: "
+                              f"{', '.join(missing)} (install them: make toolchains) or give "
+                              "--measure=auto to measure only on what is installed")
         data["measured"] = measure(files)
         files = render.render(data)
     output.write_tree(out, files, force=force)
@@ -118,16 +139,22 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
 @click.option("--config", "config_path", type=click.Path(path_type=Path, dir_okay=True),
               default=None, help="Robot description (TOML); replaces the built-in paper robot.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), default=None,
-              help="Output directory for the generated firmware (replaced atomically).")
+              help="Output directory for the generated firmware: created if missing, else "
+                   "kept (a symlink is written through); each generated file is replaced "
+                   "atomically, stale generated files are removed, your own files are never "
+                   "touched.")
 @click.option("--force", is_flag=True, help="Overwrite generated files that were edited by hand.")
-@click.option("--measure", is_flag=True,
+@click.option("--measure", type=click.Choice(MEASURE_MODES), is_flag=False, flag_value="all",
+              default=None, metavar="[=auto]",
               help="Also build the firmware with the cross compilers and run it on simavr and "
                    "QEMU; REPORT.md then shows flash/RAM per module and port and the cycles "
-                   "per tick with the CPU load (needs the toolchains; about 30 s).")
+                   "per tick with the CPU load (about 30 s).  Needs avr-gcc, "
+                   "arm-none-eabi-gcc, qemu-system-arm and libsimavr-dev, else an error; "
+                   "--measure=auto measures only on the installed ones.")
 @click.version_option(__version__, prog_name="climbgen")
 @click.pass_context
 def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
-        config_path: Path | None, out: Path | None, force: bool, measure: bool) -> None:
+        config_path: Path | None, out: Path | None, force: bool, measure: str | None) -> None:
     """Generate integer C99 GPI position controllers for DC-motor wheels.
 
     climbgen --pole -50 --out firmware/ derives the gains symbolically (the paper's Table 2,
@@ -144,8 +171,10 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
             return
         raise ConfigError("--out", None, "required: the directory to write the firmware into")
     spec = load_spec(config_path, pole, ts, discretization)
-    data = generate(spec, out, force, measured=measure)
-    _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
+    data = generate(spec, out, force, measured=measure or False)
+    from . import output
+
+    _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file() and output.is_generated(p)))
 
 
 @cli.command("sim")
@@ -174,22 +203,25 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
 
     The very C that will be flashed is built with its host port into a shared library and run
     tick by tick against a physical model of the climbing robot (sim/plant.py).  Writes
-    metrics.json, <scenario>.png (the paper's figure layout) and <scenario>.csv into --out.
+    <scenario>.png (the paper's figure layout), <scenario>.csv and then metrics.json into --out
+    after each scenario (an interrupted run's metrics.json lists only what was written; a
+    re-run adds its scenarios to an existing metrics.json) and builds the firmware in
+    --out/work/ (kept as a cache).  Give --config either before or after `sim`, not both.
     """
     import math
 
     from sim import cosim, report, scenarios as scen
 
+    from . import output
+
     o = ctx.obj
+    if config_path is not None and o["config_path"] is not None:
+        raise ConfigError("--config", str(config_path), f"given both before `sim` "
+                          f"({o['config_path']}) and after it; give it once")
     spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
     plant_spec = None
     if plant_path is not None:
-        try:
-            plant_spec = config.load(plant_path)
-        except ConfigError as exc:        # config.load names the file --config
-            if exc.field != "--config":
-                raise
-            raise ConfigError("--plant", exc.value, exc.limit, exc.source) from None
+        plant_spec = config.load(plant_path, option="--plant")
         cosim.check_plant(spec, plant_spec)
     groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
     names = [n for s in scenarios for n in groups.get(s, [s])]
@@ -214,8 +246,7 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         scen.check_limits(sc, spec)
         # a plant override without a physical plant fails here, before anything runs
         cosim.make_plant(spec if plant_spec is None else plant_spec, sc)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a directory")
+    output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
     work = out / "work"
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
@@ -251,6 +282,13 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except OutputError as exc:
         click.echo(f"climbgen: error: {exc}", err=True)
+        return EXIT_OUTPUT
+    except KeyboardInterrupt:
+        click.echo("climbgen: interrupted", err=True)
+        return 130
+    except OSError as exc:  # an output the checks could not foresee (a disk that fills up)
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"climbgen: error: {where}{exc.strerror or exc}", err=True)
         return EXIT_OUTPUT
     return 0
 

@@ -525,23 +525,30 @@ def paper_robot() -> RobotSpec:
     return spec
 
 
-def load(path: Path) -> RobotSpec:
-    """Read and validate a robot.toml file."""
+def load(path: Path, option: str = "--config") -> RobotSpec:
+    """Read and validate a robot.toml file; errors about the file itself name ``option``."""
     source = str(path)
     try:
         text = path.read_bytes()
     except FileNotFoundError:
-        raise ConfigError("--config", source, "file does not exist") from None
+        raise ConfigError(option, source, "file does not exist") from None
     except IsADirectoryError:
-        raise ConfigError("--config", source, "is a directory, not a TOML file") from None
+        raise ConfigError(option, source, "is a directory, not a TOML file") from None
     except OSError as exc:
-        raise ConfigError("--config", source, f"cannot be read ({exc.strerror})") from None
+        raise ConfigError(option, source, f"cannot be read ({exc.strerror})") from None
+    return loads(text, source, option)
+
+
+def loads(text: bytes | str, source: str, option: str = "--config") -> RobotSpec:
+    """Validate robot.toml content (bytes or text; a UTF-8 byte-order mark is accepted)."""
     try:
-        data = tomllib.loads(text.decode("utf-8"))
+        decoded = text.decode("utf-8") if isinstance(text, bytes) else text
     except UnicodeDecodeError:
-        raise ConfigError("--config", source, "is not UTF-8 text") from None
+        raise ConfigError(option, source, "is not UTF-8 text") from None
+    try:
+        data = tomllib.loads(decoded.removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("--config", source, f"malformed TOML: {exc}") from None
+        raise ConfigError(option, source, f"malformed TOML: {exc}") from None
     return from_mapping(data, source)
 
 

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from codegen import config, output, pipeline, render
+from sim.harness import build_arg
 
 SIZES_FILE = "SIZES.md"
 
@@ -120,11 +121,11 @@ def port_sizes(tree: Path, data: dict[str, Any], build: Path) -> dict[str, list[
     result: dict[str, list[int]] = {}
     avr = data["firmware"]["ports"]["avr"]
     if shutil.which("avr-gcc"):
-        _check(["make", "-s", "-C", str(tree), f"BUILD={build}", "avr"])
+        _check(["make", "-s", "-C", str(tree), build_arg(tree, build), "avr"])
         result[f"avr: {avr['mcu']} (Arduino Uno)"] = list(
             size_of("avr-size", build / "avr" / "climbgen.elf"))
     if shutil.which("arm-none-eabi-gcc"):
-        _check(["make", "-s", "-C", str(tree), f"BUILD={build}", "cortex-m"])
+        _check(["make", "-s", "-C", str(tree), build_arg(tree, build), "cortex-m"])
         for t in data["firmware"]["ports"]["cortex_m"]["targets"]:
             result[f"cortex-m: {t['name']} ({t['cpu']})"] = list(
                 size_of("arm-none-eabi-size", build / "cortex-m" / t["name"] / "climbgen.elf"))

@@ -7,6 +7,7 @@ generated C, built by the generated Makefile (``make host``), exactly as it will
 from __future__ import annotations
 
 import ctypes
+import os
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,9 +21,22 @@ class BuildError(OutputError):
     """The generated firmware did not build (or does not match); carries the compiler output."""
 
 
+def build_arg(firmware: Path, build: Path) -> str:
+    """``BUILD=<dir>`` for ``make -C firmware``: ``build`` relative to the firmware directory.
+
+    make splits target names at spaces, so a BUILD path is never absolute: relative to the tree
+    it leaves out the user's directories (which may well hold spaces or non-ASCII letters).
+    """
+    rel = os.path.relpath(build.resolve(), firmware.resolve())
+    if any(ch.isspace() for ch in rel):
+        raise OutputError(f"{build}: make cannot build into a directory whose path relative to "
+                          f"the firmware ({rel}) contains a space; use one beside the firmware")
+    return f"BUILD={rel}"
+
+
 def build_host(firmware: Path, build: Path) -> Path:
     """``make -C firmware host BUILD=build``; returns the path of the shared library."""
-    r = subprocess.run(["make", "-s", "-C", str(firmware), "host", f"BUILD={build.resolve()}"],
+    r = subprocess.run(["make", "-s", "-C", str(firmware), "host", build_arg(firmware, build)],
                        capture_output=True, text=True)
     if r.returncode != 0:
         raise BuildError(f"make host failed in {firmware}:\n{r.stdout}{r.stderr}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import BinaryIO
 
 import matplotlib
 
@@ -13,8 +14,9 @@ import numpy as np  # noqa: E402
 from .trace import Trace  # noqa: E402
 
 
-def plot(trace: Trace, title: str, path: Path) -> None:
-    """Write a PNG: columns (a) reference and position, (b) control signal, (c) error."""
+def plot(trace: Trace, title: str, path: Path | BinaryIO) -> None:
+    """Write a PNG (to a path or a binary file): columns (a) reference and position,
+    (b) control signal, (c) error."""
     t = np.asarray(trace.t_s)
     names = list(trace.axes)
     fig, axs = plt.subplots(len(names), 3, figsize=(15, 3.4 * len(names)), squeeze=False)
@@ -47,5 +49,5 @@ def plot(trace: Trace, title: str, path: Path) -> None:
         ax.set_xlabel("time (s)")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, format="png")
     plt.close(fig)

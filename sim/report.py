@@ -8,10 +8,11 @@ injected.
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
-from codegen.output import OutputError
+from codegen.output import OutputError, write_files
 
 from .plots import plot
 from .scenarios import Scenario
@@ -44,21 +45,23 @@ def read_metrics(path: Path) -> dict | None:
 
 
 def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict) -> list[Path]:
-    """Write metrics.json, <name>.png and <name>.csv into ``out``; return the paths."""
-    out.mkdir(parents=True, exist_ok=True)
+    """Write <name>.png, <name>.csv, then metrics.json into ``out``; return the paths.
+
+    Each file is replaced atomically (codegen.output); metrics.json comes last, so that an
+    interrupted run's metrics.json lists only scenarios whose plot and trace are written.
+    """
     m_path = out / "metrics.json"
     existing = read_metrics(m_path) or {"scenarios": {}}
     existing["scenarios"][scenario.name] = {**meta, "axes": metrics}
     if len(existing["scenarios"]) == 1:
         existing.update({**meta, "axes": metrics, "scenario": scenario.name})
-    tmp = m_path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(existing, indent=2, sort_keys=True) + "\n")
-    tmp.replace(m_path)
     png = out / f"{scenario.name}.png"
+    image = io.BytesIO()
     plot(trace, f"{scenario.name}: {scenario.description}"
-         + ("" if meta.get("feedforward", True) else " (no feedforward)"), png)
+         + ("" if meta.get("feedforward", True) else " (no feedforward)"), image)
     csv = out / f"{scenario.name}.csv"
-    trace.write_csv(csv)
+    write_files({png: image.getvalue(), csv: trace.csv_text()})
+    write_files({m_path: json.dumps(existing, indent=2, sort_keys=True) + "\n"})
     return [m_path, png, csv]
 
 

@@ -60,7 +60,7 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 from codegen.config import ConfigError, RobotSpec
 from codegen.trajectory_data import MAX_DELTA_COUNTS, max_ticks
@@ -310,10 +310,37 @@ def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Sce
         if m.start_s is not None and m.start_s >= duration:
             raise ConfigError(f"moves[{i}].start_s", m.start_s, f"must be < duration_s = "
                               f"{duration:g} (the move would never start)", source)
+    _check_moves_fit(moves, duration, source)
     encoder = _encoder_input(data.get("encoder"), faults, source)
     return Scenario(name=name, description=str(data.get("description", source)),
                     duration_s=duration, moves=tuple(moves), feedforward=ff, plant=plant,
                     faults=faults, encoder=encoder)
+
+
+def moves_end_s(moves: Sequence[Move], axis: str | None) -> tuple[float, int]:
+    """(time the last move of ``axis`` reaches its target, s; its index) when the moves run
+    back to back as the firmware's queue runs them (each after the previous one's dwell, or at
+    its ``start_s``, whichever is later); ``axis`` None: the moves of every axis."""
+    t, end, last = 0.0, 0.0, -1
+    for i, m in enumerate(moves):
+        if axis is not None and m.axis not in (None, axis):
+            continue
+        if m.start_s is not None:
+            t = max(t, m.start_s)
+        end, last = t + m.duration_s, i
+        t = end + m.dwell_s
+    return end, last
+
+
+def _check_moves_fit(moves: Sequence[Move], duration: float, source: str) -> None:
+    """A scenario must last until its last move has arrived (else the co-simulation would cut
+    the move and report a mid-move error as the final error)."""
+    for axis in [None, *sorted({m.axis for m in moves if m.axis is not None})]:
+        end, last = moves_end_s(moves, axis)
+        if end > duration + 1e-9:
+            who = "" if axis is None else f" of axis {axis}"
+            raise ConfigError("duration_s", duration, f"shorter than its moves: moves[{last}]"
+                              f"{who} ends at {end:g} s; make duration_s >= {end:g}", source)
 
 
 def _faults(raw: Any, source: str) -> tuple[Fault, ...]:
@@ -422,7 +449,7 @@ def load(name_or_path: str) -> Scenario:
                           f"neither a built-in scenario ({', '.join([*BUILTIN, *FAULT_BUILTIN])})"
                           " nor a file")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(path.read_text(encoding="utf-8").removeprefix("\ufeff"))
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError("--scenario", name_or_path, f"cannot be read ({exc})") from None
     except tomllib.TOMLDecodeError as exc:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,18 +38,23 @@ class Trace:
     t_s: list[float] = field(default_factory=list)
     axes: dict[str, AxisTrace] = field(default_factory=dict)
 
-    def write_csv(self, path: Path) -> None:
+    def csv_text(self) -> str:
         """One row per tick: t, then for each axis desired, reference, angle, counts, u, fault."""
         names = list(self.axes)
         cols = ["desired_rad", "reference_rad", "angle_rad", "counts", "u", "fault"]
-        with open(path, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(["t_s"] + [f"{n}_{c}" for n in names for c in cols])
-            for i, t in enumerate(self.t_s):
-                row: list[object] = [f"{t:.6f}"]
-                for n in names:
-                    a = self.axes[n]
-                    row += [f"{a.desired_rad[i]:.9g}", f"{a.reference_rad[i]:.9g}",
-                            f"{a.angle_rad[i]:.9g}", a.counts[i], f"{a.u[i]:.6g}",
-                            a.fault[i] if a.fault else 0]
-                w.writerow(row)
+        fh = io.StringIO(newline="")
+        w = csv.writer(fh)
+        w.writerow(["t_s"] + [f"{n}_{c}" for n in names for c in cols])
+        for i, t in enumerate(self.t_s):
+            row: list[object] = [f"{t:.6f}"]
+            for n in names:
+                a = self.axes[n]
+                row += [f"{a.desired_rad[i]:.9g}", f"{a.reference_rad[i]:.9g}",
+                        f"{a.angle_rad[i]:.9g}", a.counts[i], f"{a.u[i]:.6g}",
+                        a.fault[i] if a.fault else 0]
+            w.writerow(row)
+        return fh.getvalue()
+
+    def write_csv(self, path: Path) -> None:
+        """:meth:`csv_text` into ``path``."""
+        path.write_text(self.csv_text(), encoding="utf-8", newline="")

@@ -1,23 +1,21 @@
 """``climbgen identify``: the click command; the only part of identification touching files.
 
 Order of work: read and validate every log and option, analyse the ramp, fit the step logs,
-build every output in memory (the robot.toml text is validated with ``codegen.config.load``
-from a temporary file), then move each output into place with one rename.  A failure at any
-point leaves existing files untouched.
+build every output in memory (the robot.toml text is validated with ``codegen.config.loads``),
+then write them with ``codegen.output.write_files`` (staged beside their targets, then one
+rename each).  A failure at any point leaves existing files untouched.
 """
 
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
-from .. import config
+from .. import config, output
 from ..config import ConfigError
 from ..output import OutputError
 from .errors import IdentifyError
@@ -45,65 +43,39 @@ def _read(path: Path) -> str:
         raise IdentifyError(str(path), f"cannot be read ({exc.strerror})") from None
 
 
-def _write_all(outputs: list[tuple[Path, bytes]]) -> None:
-    """Write every (path, payload): all into temporary siblings first, then one rename each.
-
-    A failure while writing leaves every target as it was; only the renames remain, which do
-    not fail on a sane filesystem once the temporary files exist beside their targets.
-    """
-    staged: list[tuple[str, Path]] = []
-    try:
-        for path, payload in outputs:
-            parent = path.parent if str(path.parent) else Path(".")
-            parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
-            staged.append((tmp, path))
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(payload)
-            os.chmod(tmp, path.stat().st_mode & 0o777 if path.exists() else 0o644)
-        for tmp, path in staged:
-            os.replace(tmp, path)
-    except OSError as exc:
-        for tmp, _ in staged:
-            Path(tmp).unlink(missing_ok=True)
-        where = outputs[len(staged) - 1][0] if staged else outputs[0][0]
-        raise OutputError(f"{where}: cannot write ({exc.strerror or exc})") from None
-
-
 def _check_existing_out(out: Path) -> bool:
     """True if --out exists; it must then be a valid robot.toml (never overwritten if not)."""
-    if not out.exists():
-        return False
+    output.check_dir(out.parent if str(out.parent) else Path("."), "--out")
     if out.is_dir():
         raise OutputError(f"--out {out}: is a directory, not a robot.toml file")
-    config.load(out)
+    if not out.exists():
+        return False
+    try:
+        config.load(out, option="--out")
+    except ConfigError as exc:
+        if exc.field == "--out":  # not TOML at all: say what --out must be
+            raise ConfigError("--out", str(out), f"not a robot.toml ({exc.limit}); "
+                              "choose a new file or a valid robot.toml to update") from None
+        raise
     return True
 
 
 def _validated_toml(out: Path, axis: str, values: dict[str, float | int], note: str) -> str:
-    """The new robot.toml text, proven loadable by codegen.config.load."""
+    """The new robot.toml text, proven loadable by codegen.config.loads."""
     from . import report
 
     existing = _read(out) if _check_existing_out(out) else None
     text = report.toml_with_axis(existing, axis, values, note)
-    parent = out.parent if str(out.parent) else Path(".")
-    probe = parent if parent.exists() else Path(tempfile.gettempdir())
-    fd, tmp = tempfile.mkstemp(prefix=".climbgen-check-", suffix=".toml", dir=probe)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        try:
-            report.check_toml(text, axis, values)
-            config.load(Path(tmp))
-        except ConfigError as exc:  # name the field, not the temporary file
-            raise IdentifyError(f"--out {out}", f"the updated file would not load "
-                                f"({exc.field} = {exc.value!r}: {exc.limit})",
-                                "fix that key or write to a new file") from None
-        except ValueError as exc:
-            raise IdentifyError(f"--out {out}", f"cannot update [axes.{axis}] in place "
-                                f"({exc})", "write to a new file and merge by hand") from None
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+        report.check_toml(text, axis, values)
+        config.loads(text, str(out), "--out")
+    except ConfigError as exc:  # name the option and the key
+        raise IdentifyError(f"--out {out}", f"the updated file would not load "
+                            f"({exc.field} = {exc.value!r}: {exc.limit})",
+                            "fix that key or write to a new file") from None
+    except ValueError as exc:
+        raise IdentifyError(f"--out {out}", f"cannot update [axes.{axis}] in place "
+                            f"({exc})", "write to a new file and merge by hand") from None
     return text
 
 
@@ -130,6 +102,9 @@ def _check_options(kp: float, counts_per_rev: int, static: float | None, axis: s
     if fmt not in PLOT_FORMATS:
         raise ConfigError("--plot", str(plot_path),
                           f"must end in {', '.join('.' + f for f in PLOT_FORMATS)}")
+    if plot_path.is_dir():
+        raise OutputError(f"--plot {plot_path}: is a directory")
+    output.check_dir(plot_path.parent if str(plot_path.parent) else Path("."), "--plot")
     return fmt
 
 
@@ -184,6 +159,8 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     from . import friction, logs, report
 
     fmt = _check_options(kp, counts_per_rev, static_friction, axis, plot_path, friction_log)
+    if out is not None and plot_path is not None and out.absolute() == plot_path.absolute():
+        raise ConfigError("--plot", str(plot_path), "is the --out file too; give two files")
     if out is not None:  # fail before the fit if the file cannot take the result
         _validated_toml(out, axis, {"A": 1.0, "B": 1.0, "counts_per_rev": counts_per_rev},
                         "# climbgen identify: dry run")
@@ -232,13 +209,14 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     image = None
     if plot_path is not None and fmt is not None:
         image = report.plot(result, steps, ramp, ramp_log, ramp_counts, counts_per_rev, fmt)
-    outputs: list[tuple[Path, bytes]] = []
+    outputs: dict[Path, bytes | str] = {}
+    options: dict[Path, str] = {}
     if toml_text is not None and out is not None:
-        outputs.append((out, toml_text.encode("utf-8")))
+        outputs[out], options[out] = toml_text, "--out"
     if image is not None and plot_path is not None:
-        outputs.append((plot_path, image))
+        outputs[plot_path], options[plot_path] = image, "--plot"
     if outputs:
-        _write_all(outputs)
+        output.write_files(outputs, options)
     click.echo(report.table(result, ramp, axis=axis, kp=kp, counts_per_rev=counts_per_rev,
                             n_logs=len(steps), static_given=static_friction))
     if toml_text is not None:
