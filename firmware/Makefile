@@ -3,7 +3,7 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: 09b24deeaaf400dd144b96bcaaa0629e894376b3b6706552d9ed4f5994525e4b
+# climbgen-body-sha256: 20afa7a2e337f9eb71a29d015732337402459ed733f95d96da3a8264e670f92d
 # Build the generated firmware.  Targets:
 #   make host        build/host/libclimbgen.so (the co-simulation loads it) + build/host/example
 #   make avr         build/avr/climbgen.elf/.hex (ATmega328P, Arduino Uno)
@@ -18,6 +18,10 @@
 # Run it in this directory or with make -C <dir>; BUILD=<dir> puts the output elsewhere.
 
 BUILD ?= build
+# make splits target names at spaces: BUILD must be one word (this directory may have spaces).
+ifneq ($(words $(BUILD)),1)
+$(error BUILD = "$(BUILD)": make cannot build into a path with spaces; give a relative BUILD without spaces, e.g. BUILD=build)
+endif
 HOST_CC ?= gcc
 AVR_CC ?= avr-gcc
 AVR_OBJCOPY ?= avr-objcopy
