@@ -70,26 +70,45 @@ def is_generated(path: Path) -> bool:
     return _state(path) != "foreign"
 
 
-def check_dir(out: Path, option: str = "--out") -> None:
-    """``out`` is, or can be created as, a writable directory.  Raises OutputError."""
+def _writable(directory: Path) -> bool:
+    """Whether a file can be created in ``directory``: tried (os.access is wrong for root and
+    for read-only mounts); the probe file is removed at once."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=".climbgen-probe-", dir=directory)
+    except OSError:
+        return False
+    os.close(fd)
+    try:
+        os.unlink(name)
+    except OSError:
+        pass
+    return True
+
+
+def check_dir(out: Path, option: str = "--out", target: Path | None = None) -> None:
+    """``out`` is, or can be created as, a writable directory.  Raises OutputError.
+
+    ``target``: the file the directory is for (named in the error instead of ``out``).
+    """
+    name = f"{option} {out if target is None else target}"
     if out.is_symlink() and not out.exists():
-        raise OutputError(f"{option} {out}: is a symlink to {os.readlink(out)}, which does not "
+        raise OutputError(f"{name}: {out} is a symlink to {os.readlink(out)}, which does not "
                           "exist (climbgen writes through a symlink, never replaces it)")
     if out.exists():
         if not out.is_dir():
-            raise OutputError(f"{option} {out}: exists and is not a directory")
-        if not os.access(out, os.W_OK | os.X_OK):
-            raise OutputError(f"{option} {out}: directory is not writable")
+            raise OutputError(f"{name}: {out} exists and is not a directory")
+        if not _writable(out):
+            raise OutputError(f"{name}: directory {out} is not writable")
         return
     probe = out.parent
     while not probe.exists() and probe != probe.parent:
         if probe.is_symlink():
-            raise OutputError(f"{option} {out}: {probe} is a dangling symlink")
+            raise OutputError(f"{name}: {probe} is a dangling symlink")
         probe = probe.parent
     if not probe.is_dir():
-        raise OutputError(f"{option} {out}: {probe} is a file, not a directory")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise OutputError(f"{option} {out}: {probe} is not writable")
+        raise OutputError(f"{name}: {probe} is a file, not a directory")
+    if not _writable(probe):
+        raise OutputError(f"{name}: {probe} is not writable")
 
 
 def _umask_mode() -> int:
@@ -240,7 +259,7 @@ def write_files(files: Mapping[Path, bytes | str], option: Mapping[Path, str] | 
     for path in files:
         if path.is_dir():
             raise OutputError(f"{commit.name(path)} {path}: is a directory")
-        check_dir(path.parent if str(path.parent) else Path("."), commit.name(path))
+        check_dir(path.parent if str(path.parent) else Path("."), commit.name(path), path)
     stale = [t for p in files for t in _leftovers(p.parent, False)
              if t.name.startswith(f".{p.name}.")]
     commit.run({p: _encode(d) for p, d in files.items()}, stale)

@@ -320,7 +320,8 @@ def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Sce
 def moves_end_s(moves: Sequence[Move], axis: str | None) -> tuple[float, int]:
     """(time the last move of ``axis`` reaches its target, s; its index) when the moves run
     back to back as the firmware's queue runs them (each after the previous one's dwell, or at
-    its ``start_s``, whichever is later); ``axis`` None: the moves of every axis."""
+    its ``start_s``, whichever is later); ``axis`` None: every move, "" (no axis' name): only
+    the moves without an ``axis``, which every axis makes."""
     t, end, last = 0.0, 0.0, -1
     for i, m in enumerate(moves):
         if axis is not None and m.axis not in (None, axis):
@@ -335,10 +336,11 @@ def moves_end_s(moves: Sequence[Move], axis: str | None) -> tuple[float, int]:
 def _check_moves_fit(moves: Sequence[Move], duration: float, source: str) -> None:
     """A scenario must last until its last move has arrived (else the co-simulation would cut
     the move and report a mid-move error as the final error)."""
-    for axis in [None, *sorted({m.axis for m in moves if m.axis is not None})]:
+    # "" names no axis: the moves every axis makes
+    for axis in ["", *sorted({m.axis for m in moves if m.axis is not None})]:
         end, last = moves_end_s(moves, axis)
         if end > duration + 1e-9:
-            who = "" if axis is None else f" of axis {axis}"
+            who = f" of axis {axis}" if axis else ""
             raise ConfigError("duration_s", duration, f"shorter than its moves: moves[{last}]"
                               f"{who} ends at {end:g} s; make duration_s >= {end:g}", source)
 
@@ -450,8 +452,13 @@ def load(name_or_path: str) -> Scenario:
                           " nor a file")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8").removeprefix("\ufeff"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError("--scenario", name_or_path, f"cannot be read ({exc})") from None
+    except IsADirectoryError:
+        raise ConfigError("--scenario", name_or_path, "is a directory, not a TOML file") from None
+    except UnicodeDecodeError:
+        raise ConfigError("--scenario", name_or_path, "is not UTF-8 text") from None
+    except OSError as exc:
+        raise ConfigError("--scenario", name_or_path,
+                          f"cannot be read ({exc.strerror or exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("--scenario", name_or_path, f"malformed TOML: {exc}") from None
     return from_mapping(data, str(path), path.stem)

@@ -31,6 +31,7 @@ from pathlib import Path
 import pytest
 
 import fwbuild
+from codegen import config
 from conftest import ROOT
 
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -49,6 +50,8 @@ class Case:
     needles: tuple[str, ...]
     rc: int = 2
     files: dict[str, str | bytes] = field(default_factory=dict)
+    links: dict[str, str] = field(default_factory=dict)     # symlinks in W: name -> target
+    env: dict[str, str] = field(default_factory=dict)       # environment of the call
 
 
 def toml(text: str) -> dict[str, str | bytes]:
@@ -248,9 +251,146 @@ CASES: dict[str, Case] = {
 }
 
 
-def _snapshot(root: Path) -> dict[str, bytes]:
-    return {p.relative_to(root).as_posix(): (b"<dir>" if p.is_dir() else p.read_bytes())
-            for p in sorted(root.rglob("*"))}
+BOM = b"\xef\xbb\xbf"
+NOT_UTF8 = b"\xff\xfe\x00 = 1\n"
+LOG_CSV = "t,ref,pos,u\n0,0,0,0\n"
+SCEN = "duration_s = 1\n" + STEP
+#: A path nobody can create a file in, root included (sysfs refuses new files).
+UNWRITABLE = "/sys/climbgen-test"
+# ---- the issue's cases ----
+CASES.update({
+    "id --out unwritable": Case(("identify", "W/log.csv", "--out", UNWRITABLE + "/robot.toml"),
+                                ("--out", "robot.toml", "not writable"), rc=1,
+                                files={"log.csv": LOG_OK_HEADER}),
+    "id --out under a file": Case(("identify", "W/log.csv", "--out", "W/file/robot.toml"),
+                                  ("--out", "file/robot.toml", "not a directory"), rc=1,
+                                  files={"log.csv": LOG_OK_HEADER, "file": "mine"}),
+    "id --out not a robot.toml": Case(("identify", "W/log.csv", "--out", "W/notes.csv"),
+                                      ("--out = ", "notes.csv", "not a robot.toml"),
+                                      files={"log.csv": LOG_OK_HEADER, "notes.csv": LOG_CSV}),
+    "id --out not utf-8": Case(("identify", "W/log.csv", "--out", "W/bin.toml"),
+                               ("--out = ", "bin.toml", "not UTF-8"),
+                               files={"log.csv": LOG_OK_HEADER, "bin.toml": NOT_UTF8}),
+    "id --out is a directory": Case(("identify", "W/log.csv", "--out", "ID"),
+                                    ("--out", "is a directory"),
+                                    files={"log.csv": LOG_OK_HEADER}),
+    "id --plot unwritable": Case(("identify", "W/log.csv", "--out", "ID/robot.toml", "--plot",
+                                  UNWRITABLE + "/fit.png"), ("--plot", "fit.png", "not writable"),
+                                 rc=1, files={"log.csv": LOG_OK_HEADER}),
+    "id --plot is a directory": Case(("identify", "W/log.csv", "--plot", "W/d.png"),
+                                     ("--plot", "d.png", "is a directory"),
+                                     files={"log.csv": LOG_OK_HEADER, "d.png/x": "mine"}),
+    "id --plot is --out": Case(("identify", "W/log.csv", "--out", "W/a.png", "--plot",
+                                "W/a.png"), ("--plot", "a.png", "is the --out file too"),
+                               files={"log.csv": LOG_OK_HEADER}),
+    "gen --measure without toolchains": Case(
+        ("--measure", "--out", "GEN"), ("--measure = 'all'", "missing", "--measure=auto"),
+        env={"PATH": "/nonexistent"}),
+    "gen --measure bad mode": Case(("--measure=some", "--out", "GEN"),
+                                   ("'--measure'", "'some'", "'all', 'auto'")),
+    "sim scenario shorter than its moves": Case(
+        ("sim", "--scenario", "W/in.toml", "--out", "SIM"),
+        ("duration_s = 0.5", "shorter than its moves", "ends at 0.8 s"),
+        files=toml("duration_s = 0.5\n[[moves]]\ntarget_rad = 1\nduration_s = 0.8\n")),
+    "sim scenario shorter than one axis' moves": Case(
+        ("sim", "--scenario", "W/in.toml", "--out", "SIM"),
+        ("duration_s = 1.2", "moves[1] of axis left ends at 1.3 s"),
+        files=toml("duration_s = 1.2\n" + STEP + "dwell_s = 0.3\n[[moves]]\naxis = 'left'\n"
+                   "target_rad = 0\nduration_s = 0.5\n")),
+    "sim --config before and after": Case(
+        ("--config", "W/in.toml", "sim", "--config", "W/in.toml", "--scenario", "case2", "--out",
+         "SIM"), ("--config", "in.toml", "before `sim`", "give it once"), files=toml(ROBOT_TOML)),
+    "cfg BOM and a bad key": Case(("--config", "W/in.toml", "--out", "GEN"),
+                                  ("speed = 3", "unknown key"),
+                                  files={"in.toml": BOM + b"speed = 3\n" + AX.encode()}),
+    "sim scenario BOM and a bad key": Case(("sim", "--scenario", "W/in.toml", "--out", "SIM"),
+                                           ("speed = 3", "unknown key"),
+                                           files={"in.toml": BOM + b"speed = 3\n"
+                                                  + SCEN.encode()}),
+    # ---- output paths of every command ----
+    "gen --out unwritable": Case(("--out", UNWRITABLE + "/fw"), ("--out", "not writable"), rc=1),
+    "sim --out unwritable": Case(("sim", "--scenario", "case2", "--out", UNWRITABLE + "/res"),
+                                 ("--out", "not writable"), rc=1),
+    "gen --out dangling symlink": Case(("--out", "W/link"), ("--out", "link", "does not exist"),
+                                       rc=1, links={"link": "gone"}),
+    "sim --out dangling symlink": Case(("sim", "--scenario", "case2", "--out", "W/link"),
+                                       ("--out", "link", "does not exist"), rc=1,
+                                       links={"link": "gone"}),
+    "gen --out symlink to a file": Case(("--out", "W/link"), ("--out", "not a directory"), rc=1,
+                                        files={"file": "mine"}, links={"link": "file"}),
+    "gen file where a directory goes": Case(("--out", "W/fw"),
+                                            ("--out", "ports is a file", "directory"), rc=1,
+                                            files={"fw/ports": "mine"}),
+    "gen directory where a file goes": Case(("--out", "W/fw"),
+                                            ("--out", "Makefile is a directory"), rc=1,
+                                            files={"fw/Makefile/notes": "mine"}),
+    "gen stale hand-edited file": Case(("--pole", "-40", "--out", "GEN"),
+                                       ("old.c", "stale generated file", "--force"), rc=1),
+})
+
+#: Input-file options of every command: (case prefix, argv with FILE for the path, field named).
+FILE_OPTIONS = (
+    ("gen --config", ("--config", "FILE", "--out", "GEN"), "--config"),
+    ("sim --config", ("sim", "--config", "FILE", "--scenario", "case2", "--out", "SIM"),
+     "--config"),
+    ("sim --plant", ("sim", "--plant", "FILE", "--scenario", "case2", "--out", "SIM"), "--plant"),
+    ("sim --scenario", ("sim", "--scenario", "FILE", "--out", "SIM"), "--scenario"),
+    ("id LOG", ("identify", "FILE", "--out", "ID/robot.toml"), ""),
+    ("id --friction-log", ("identify", "W/log.csv", "--friction-log", "FILE", "--out",
+                           "ID/robot.toml"), ""),
+)
+#: Bad files: (name, path under W, files to create, needles besides the path)
+BAD_FILES = (
+    ("missing, spaces and accents", "dir with spaces/éà.txt", {}, ("file",)),
+    ("a directory", "dir.txt", {"dir.txt/x": "mine"}, ("directory",)),
+    ("not UTF-8", "bin.txt", {"bin.txt": NOT_UTF8}, ("UTF-8",)),
+)
+for _prefix, _argv, _field in FILE_OPTIONS:
+    for _what, _path, _files, _needles in BAD_FILES:
+        _files = {**_files, "log.csv": LOG_OK_HEADER}
+        CASES[f"{_prefix} {_what}"] = Case(
+            tuple("W/" + _path if a == "FILE" else a for a in _argv),
+            (_field, Path(_path).name, *_needles) if _field else (Path(_path).name, *_needles),
+            files=_files)
+
+#: Every robot.toml key, with a value of the wrong type and one far out of range, through
+#: generation, the co-simulation's --plant and identify's existing --out.
+for _table, _keys in (("", config.TOP_KEYS), ("axes.left.", config.AXIS_KEYS),
+                      ("experiment.", config.EXPERIMENT_KEYS)):
+    for _key in _keys:
+        for _value, _shown in (("'x'", "'x'"), ("1e300", "")):
+            if _table == "axes.left.":
+                _ax = "".join(line + "\n" for line in AX.splitlines()
+                              if not line.startswith(_key + " "))
+                _text = _ax + f"{_key} = {_value}\n"
+            elif _table == "experiment.":
+                _text = f"[experiment]\n{_key} = {_value}\n" + AX
+            else:
+                _text = f"{_key} = {_value}\n" + AX
+            _field = f"{_table}{_key} = {_shown}"
+            CASES[f"cfg {_table}{_key} = {_value}"] = Case(
+                ("--config", "W/in.toml", "--out", "GEN"), (_field,), files=toml(_text))
+for _key in ("pole", "A", "kp"):
+    _table = {"pole": "", "A": "axes.left.", "kp": "experiment."}[_key]
+    _text = (f"{_key} = 'x'\n" + AX if not _table else
+             AX.replace("A = 159\n", "A = 'x'\n") if _key == "A" else
+             f"[experiment]\n{_key} = 'x'\n" + AX)
+    CASES[f"sim --plant {_table}{_key}"] = Case(
+        ("sim", "--plant", "W/in.toml", "--scenario", "case2", "--out", "SIM"),
+        (f"{_table}{_key} = 'x'",), files=toml(_text))
+    CASES[f"id existing --out {_table}{_key}"] = Case(
+        ("identify", "W/log.csv", "--out", "W/in.toml"), (f"{_table}{_key} = 'x'",),
+        files={"log.csv": LOG_OK_HEADER, **toml(_text)})
+
+
+def _snapshot(root: Path) -> dict[str, tuple[int, bytes]]:
+    """Every path under ``root``: (mode, content; a directory's "<dir>", a link's target)."""
+    def entry(p: Path) -> tuple[int, bytes]:
+        st = p.lstat()
+        if p.is_symlink():
+            return st.st_mode, b"<link> " + os.readlink(p).encode()
+        return st.st_mode, (b"<dir>" if p.is_dir() else p.read_bytes())
+    return {p.relative_to(root).as_posix(): entry(p) for p in sorted(root.rglob("*"))}
 
 
 def _prepare(case_dir: Path, base: Path, name: str, case: Case) -> list[str]:
@@ -264,7 +404,12 @@ def _prepare(case_dir: Path, base: Path, name: str, case: Case) -> list[str]:
             p.write_bytes(content)
         else:
             p.write_text(content)
+    for rel, target in case.links.items():
+        (work / rel).symlink_to(target)
     gen = case_dir / "gen"
+    if name == "gen stale hand-edited file":
+        c = gen / "ports" / "old.c"
+        c.write_text((gen / "gpi_controller.c").read_text() + "/* my tweak */\n")
     if name == "gen hand-edited file":
         c = gen / "gpi_controller.c"
         c.write_text(c.read_text() + "/* my tweak */\n")
@@ -311,8 +456,10 @@ def _call(job: tuple[str, list[str]]) -> tuple[int, str, str]:
     """codegen.cli.main(argv) in case_dir: (exit status, stdout, stderr)."""
     from codegen.cli import main
 
-    case_dir, argv = job
+    case_dir, argv, env = job
     os.chdir(case_dir)
+    saved = dict(os.environ)
+    os.environ.update(env)
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
@@ -322,6 +469,9 @@ def _call(job: tuple[str, list[str]]) -> tuple[int, str, str]:
         except BaseException:  # noqa: BLE001 - what the interpreter would print
             traceback.print_exc()
             rc = 1
+        finally:
+            os.environ.clear()
+            os.environ.update(saved)
     return rc, out.getvalue(), err.getvalue()
 
 
@@ -337,7 +487,7 @@ def results(base: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, t
         case_dir = runs / f"case{idx:02d}"
         argv = _prepare(case_dir, base, name, case)
         befores[name] = _snapshot(case_dir)
-        jobs.append((str(case_dir), argv))
+        jobs.append((str(case_dir), argv, case.env))
     cwd = os.getcwd()
     try:
         with multiprocessing.get_context("fork").Pool(2, initializer=_warm) as pool:
@@ -345,14 +495,14 @@ def results(base: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, t
     finally:
         os.chdir(cwd)
     return {name: (outcome, befores[name], _snapshot(Path(case_dir)), case_dir, argv)
-            for (name, _), (case_dir, argv), outcome in zip(CASES.items(), jobs, outcomes)}
+            for (name, _), (case_dir, argv, _), outcome in zip(CASES.items(), jobs, outcomes)}
 
 
 def test_matrix_is_broad() -> None:
     kinds = {"gen": 0, "cfg": 0, "sim": 0, "id": 0}
     for name in CASES:
         kinds[name.split()[0]] += 1
-    assert sum(kinds.values()) >= 20 and min(kinds.values()) >= 5, kinds
+    assert sum(kinds.values()) >= 150 and min(kinds.values()) >= 20, kinds
 
 
 @pytest.mark.parametrize("name", list(CASES))

@@ -45,7 +45,7 @@ def _read(path: Path) -> str:
 
 def _check_existing_out(out: Path) -> bool:
     """True if --out exists; it must then be a valid robot.toml (never overwritten if not)."""
-    output.check_dir(out.parent if str(out.parent) else Path("."), "--out")
+    output.check_dir(out.parent if str(out.parent) else Path("."), "--out", out)
     if out.is_dir():
         raise OutputError(f"--out {out}: is a directory, not a robot.toml file")
     if not out.exists():
@@ -104,7 +104,8 @@ def _check_options(kp: float, counts_per_rev: int, static: float | None, axis: s
                           f"must end in {', '.join('.' + f for f in PLOT_FORMATS)}")
     if plot_path.is_dir():
         raise OutputError(f"--plot {plot_path}: is a directory")
-    output.check_dir(plot_path.parent if str(plot_path.parent) else Path("."), "--plot")
+    output.check_dir(plot_path.parent if str(plot_path.parent) else Path("."), "--plot",
+                     plot_path)
     return fmt
 
 
@@ -170,8 +171,9 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     inputs = [(p, kind) for p in log_paths]
     if friction_log is not None:
         inputs.append((friction_log, "ramp"))
-    for path, k in inputs:
-        log = logs.parse(_read(path), str(path))
+    texts = [_read(path) for path, _ in inputs]      # every file readable before any analysis
+    for (path, k), text in zip(inputs, texts):
+        log = logs.parse(text, str(path))
         pos_c = logs.counts(log, counts_per_rev)
         k = logs.detect_kind(log, counts_per_rev) if k == "auto" else k
         if k == "ramp":
