@@ -9,6 +9,7 @@ from __future__ import annotations
 import ctypes
 import math
 import subprocess
+import sys
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -335,7 +336,7 @@ def test_experiment_must_be_a_table() -> None:
 
 
 def test_help_documents_the_experiment_keys() -> None:
-    r = subprocess.run(["/work/main/.venv/bin/python", "-m", "codegen.cli", "--help"],
+    r = subprocess.run([sys.executable, "-m", "codegen.cli", "--help"],
                        capture_output=True, text=True, cwd=fwbuild.ROOT,
                        env={"PYTHONPATH": str(fwbuild.ROOT), "PATH": "/usr/bin:/bin"})
     assert r.returncode == 0

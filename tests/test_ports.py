@@ -1,7 +1,7 @@
 """Ports and the generated tree: cross builds with -Werror, QEMU runs, Arduino library, static
 asserts of impossible timer settings, determinism, golden copy, sizes.
 
-Needs the cross toolchains of /work/shared/toolchains.md (avr-gcc, arm-none-eabi-gcc,
+Needs the cross toolchains (`make toolchains`: avr-gcc, arm-none-eabi-gcc,
 qemu-system-arm); they are part of CI, so a missing one fails rather than skips.
 """
 

@@ -1,0 +1,297 @@
+"""The output-directory contract of codegen.output (README "Where the outputs go").
+
+The directory the user named is never replaced (same inode, mode, owner), symlinks are written
+through, the user's files are never touched (same inode, bytes and mode), each generated file is
+replaced atomically, stale generated files are removed, and a failure (a full disk, a read-only
+directory, a SIGKILL at any moment) leaves every file either fully old or fully new.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import random
+import shutil
+import signal
+import stat
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+from codegen import config, output, pipeline, render
+from codegen.cli import main
+
+STALE = "ports/host/README.md"       # in tree A only: stale when B is written
+
+
+@pytest.fixture(scope="module")
+def trees() -> tuple[dict[str, str], dict[str, str]]:
+    """Two generated trees: A (pole -50) and B (pole -40, without STALE)."""
+    spec = config.paper_robot()
+    a = render.render(pipeline.build(spec))
+    b = render.render(pipeline.build(config.override(spec, pole=-40.0)))
+    b.pop(STALE)
+    assert all(a[k] != b[k] for k in b if k.endswith(".c") and "gpi" in k)
+    return a, b
+
+
+def _user_files(out: Path) -> dict[str, tuple[int, int, bytes]]:
+    """Create the user's own files in ``out``; return {rel: (inode, mode, bytes)}."""
+    files = {"notes.txt": b"mine\n", "ports/host/my_board.c": b"int board;\n",
+             "data/big.bin": os.urandom(1 << 20)}
+    for rel, data in files.items():
+        p = out / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(data)
+    (out / "notes.txt").chmod(0o400)
+    return _stat(out, files)
+
+
+def _stat(out: Path, rels) -> dict[str, tuple[int, int, bytes]]:
+    return {rel: ((out / rel).stat().st_ino, (out / rel).stat().st_mode,
+                  (out / rel).read_bytes()) for rel in rels}
+
+
+def _tree_is(out: Path, files: dict[str, str]) -> None:
+    for rel, text in files.items():
+        assert (out / rel).read_text(encoding="utf-8") == text, rel
+
+
+def _leftovers(out: Path) -> list[Path]:
+    return [p for p in out.rglob("*") if p.name.endswith(output.TMP_SUFFIX)]
+
+
+def test_directory_and_user_files_kept(trees, tmp_path: Path) -> None:
+    """a/../a into a private (0700) directory holding the user's files: same inode and mode,
+    the user's files untouched (not copied: same inode), stale generated files removed."""
+    a, b = trees
+    out = tmp_path / "fw5"
+    out.mkdir(mode=0o700)
+    out.chmod(0o700)
+    user = _user_files(out)
+    ino = out.stat().st_ino
+    named = tmp_path / "fw5" / ".." / "fw5"
+    output.write_tree(named, a)
+    _tree_is(out, a)
+    stale_dir = out / "ports" / "old"
+    stale_dir.mkdir()
+    (stale_dir / "old.c").write_text(a["gpi_controller.c"])    # a generated file of an old run
+    (out / "ports" / "avr" / "README.md").chmod(0o444)         # a read-only generated file
+    output.write_tree(named, b)
+    _tree_is(out, b)
+    assert not (out / STALE).exists() and not stale_dir.exists()
+    assert (out / "ports" / "host").is_dir()                   # it still holds the user's file
+    assert stat.S_IMODE((out / "ports" / "avr" / "README.md").stat().st_mode) == 0o444
+    assert out.stat().st_ino == ino and stat.S_IMODE(out.stat().st_mode) == 0o700
+    assert _stat(out, user) == user
+    assert not _leftovers(out)
+
+
+def test_cli_dot_dot_keeps_the_directory(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "fw5"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    ino = out.stat().st_ino
+    assert main(["--out", str(tmp_path / "fw5" / ".." / "fw5")]) == 0
+    assert "wrote 58 files" in capsys.readouterr().out         # climbgen's files, not the user's
+    assert out.stat().st_ino == ino and (out / "notes.txt").read_text() == "mine"
+
+
+def test_symlink_is_written_through(trees, tmp_path: Path) -> None:
+    a, _ = trees
+    real = tmp_path / "real"
+    real.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to("real")
+    output.write_tree(link, a)
+    assert link.is_symlink() and os.readlink(link) == "real"
+    _tree_is(real, a)
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to("gone")
+    with pytest.raises(output.OutputError, match="symlink to gone, which does not exist"):
+        output.write_tree(dangling, a)
+    assert not (tmp_path / "gone").exists()
+
+
+def test_leftovers_of_a_killed_run_are_removed(trees, tmp_path: Path) -> None:
+    a, _ = trees
+    out = tmp_path / "fw"
+    output.write_tree(out, a)
+    left = out / (".Makefile.x1y2" + output.TMP_SUFFIX)
+    left.write_text("half")
+    output.write_tree(out, a)
+    assert not left.exists() and not _leftovers(out)
+
+
+def test_injected_full_disk_changes_nothing(trees, tmp_path: Path, monkeypatch) -> None:
+    """ENOSPC while staging the 30th file: every file stays old, no temporary file remains."""
+    a, b = trees
+    out = tmp_path / "fw"
+    output.write_tree(out, a)
+    user = _user_files(out)
+    real_stage = output._Commit.stage
+    count = {"n": 0}
+
+    def stage(self, target: Path, data: bytes) -> None:
+        count["n"] += 1
+        if count["n"] == 30:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real_stage(self, target, data)
+
+    monkeypatch.setattr(output._Commit, "stage", stage)
+    with pytest.raises(output.OutputError, match="No space left on device.*nothing was changed"):
+        output.write_tree(out, b)
+    _tree_is(out, a)
+    assert _stat(out, user) == user and not _leftovers(out)
+
+
+@pytest.fixture
+def tmpfs(tmp_path: Path):
+    """A 2 MB tmpfs (root with mount rights only; else the test is skipped: the injected ENOSPC
+    above covers the same path)."""
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mnt)],
+                       capture_output=True)
+    if r.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (not root or no mount rights)")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+def test_full_disk_changes_nothing(trees, tmpfs: Path, capsys) -> None:
+    """A real full disk: the rest of a 2 MB tmpfs filled by the user's file."""
+    a, _ = trees
+    out = tmpfs / "fw"
+    output.write_tree(out, a)
+    filler = out / "filler.bin"
+    fd = os.open(filler, os.O_WRONLY | os.O_CREAT, 0o644)
+    try:
+        while os.write(fd, b"\0" * 4096):
+            pass
+    except OSError as exc:
+        assert exc.errno == errno.ENOSPC
+    finally:
+        os.close(fd)
+    user = _stat(out, ["filler.bin"])
+    assert main(["--pole", "-40", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "No space left on device" in err[0] and "--out" in err[0], err
+    _tree_is(out, a)
+    assert _stat(out, ["filler.bin"]) == user and not _leftovers(out)
+
+
+def test_read_only_directory(trees, tmpfs: Path) -> None:
+    """A directory that cannot be written (a read-only mount: root ignores permission bits)."""
+    a, b = trees
+    out = tmpfs / "fw"
+    output.write_tree(out, a)
+    subprocess.run(["mount", "-o", "remount,ro", str(tmpfs)], check=True)
+    with pytest.raises(output.OutputError, match="not writable"):
+        output.write_tree(out, b)
+    _tree_is(out, a)
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root ignores permission bits (see the tmpfs test)")
+def test_read_only_directory_by_mode(trees, tmp_path: Path) -> None:
+    a, b = trees
+    out = tmp_path / "fw"
+    output.write_tree(out, a)
+    out.chmod(0o555)
+    try:
+        with pytest.raises(output.OutputError, match="not writable"):
+            output.write_tree(out, b)
+        _tree_is(out, a)
+    finally:
+        out.chmod(0o755)
+
+
+def test_write_files_keeps_mode_and_is_all_or_nothing(tmp_path: Path) -> None:
+    first = tmp_path / "robot.toml"
+    first.write_text("old")
+    first.chmod(0o600)
+    (tmp_path / "fit.png").mkdir()
+    with pytest.raises(output.OutputError, match="--plot .*fit.png: is a directory"):
+        output.write_files({first: "new", tmp_path / "fit.png": b"png"},
+                           {first: "--out", tmp_path / "fit.png": "--plot"})
+    assert first.read_text() == "old"
+    output.write_files({first: "new", tmp_path / "sub dir" / "é.png": b"png"})
+    assert first.read_text() == "new" and stat.S_IMODE(first.stat().st_mode) == 0o600
+    assert (tmp_path / "sub dir" / "é.png").read_bytes() == b"png"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fit.png", "robot.toml", "sub dir"]
+
+
+KILLS = 50
+
+
+@pytest.fixture
+def fast_dir(tmp_path: Path):
+    """A directory on a RAM file system when there is one (/dev/shm: fsync costs nothing there,
+    which keeps KILLS runs short; a kill's outcome does not depend on fsync, which guards
+    against power loss), else under tmp_path."""
+    shm = Path("/dev/shm")
+    if shm.is_dir() and os.access(shm, os.W_OK):
+        d = Path(tempfile.mkdtemp(prefix="climbgen-kill-", dir=shm))
+        try:
+            yield d
+        finally:
+            shutil.rmtree(d, ignore_errors=True)
+    else:
+        yield tmp_path
+
+
+def test_sigkill_at_random_points(trees, fast_dir: Path) -> None:
+    """SIGKILL a writing process KILLS times at random moments: after each kill every generated
+    file is entirely the old or the new version (never missing, never half-written), the user's
+    files and the directory are untouched; the next complete run leaves exactly the new tree."""
+    a, b = trees
+    out = fast_dir / "fw"
+    output.write_tree(out, a)
+    user = _user_files(out)
+    ino, mode = out.stat().st_ino, out.stat().st_mode
+    t0 = time.perf_counter()
+    output.write_tree(out, b)
+    duration = time.perf_counter() - t0
+    rng = random.Random(16)
+    interrupted = 0
+    for i in range(KILLS):
+        files = a if i % 2 else b
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child: write, as climbgen does, until killed
+            os.close(r)
+            os.write(w, b"go")
+            try:
+                output.write_tree(out, files)
+            finally:
+                os._exit(0)
+        os.close(w)
+        os.read(r, 2)
+        os.close(r)
+        time.sleep(rng.uniform(0.0, duration))
+        os.kill(pid, signal.SIGKILL)
+        _, status = os.waitpid(pid, 0)
+        killed = os.WIFSIGNALED(status)
+        mixed = False
+        for rel in a:
+            p = out / rel
+            if rel not in b:
+                assert not p.exists() or p.read_text(encoding="utf-8") == a[rel], rel
+                continue
+            assert p.is_file(), f"kill {i}: {rel} missing"
+            text = p.read_text(encoding="utf-8")
+            assert text in (a[rel], b[rel]), f"kill {i}: {rel} is neither version"
+            mixed |= text != files[rel]
+        interrupted += killed and (mixed or bool(_leftovers(out)))
+        assert _stat(out, user) == user
+        assert (out.stat().st_ino, out.stat().st_mode) == (ino, mode)
+    assert interrupted >= KILLS // 5, f"only {interrupted} kills hit a write in progress"
+    output.write_tree(out, b)
+    _tree_is(out, b)
+    assert not (out / STALE).exists() and not _leftovers(out)
+    assert _stat(out, user) == user
