@@ -271,8 +271,8 @@ def main(argv: list[str] | None = None) -> int:
         cli.main(args=argv, prog_name="climbgen", standalone_mode=False)
     except click.exceptions.Exit as exc:
         return int(exc.exit_code or 0)
-    except click.Abort:
-        click.echo("climbgen: aborted", err=True)
+    except (click.Abort, KeyboardInterrupt):  # Ctrl-C: every file written so far is complete
+        click.echo("climbgen: interrupted", err=True)
         return 130
     except click.UsageError as exc:
         click.echo(f"climbgen: error: {exc.format_message()}", err=True)
@@ -283,9 +283,6 @@ def main(argv: list[str] | None = None) -> int:
     except OutputError as exc:
         click.echo(f"climbgen: error: {exc}", err=True)
         return EXIT_OUTPUT
-    except KeyboardInterrupt:
-        click.echo("climbgen: interrupted", err=True)
-        return 130
     except OSError as exc:  # an output the checks could not foresee (a disk that fills up)
         where = f"{exc.filename}: " if exc.filename else ""
         click.echo(f"climbgen: error: {where}{exc.strerror or exc}", err=True)

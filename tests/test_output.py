@@ -295,3 +295,73 @@ def test_sigkill_at_random_points(trees, fast_dir: Path) -> None:
     _tree_is(out, b)
     assert not (out / STALE).exists() and not _leftovers(out)
     assert _stat(out, user) == user
+
+
+def _scenario(path: Path, name: str) -> str:
+    path.write_text(f'name = "{name}"\nduration_s = 0.15\n[[moves]]\ntarget_rad = 0.1\n'
+                    'duration_s = 0.1\n', encoding="utf-8")
+    return str(path)
+
+
+def _no_firmware(*args, **kwargs):
+    raise AssertionError("the synthetic run builds no firmware")
+
+
+def _fake_run(spec: config.RobotSpec):
+    """(trace, metrics) of 100 ticks standing still, the shapes cosim.run returns."""
+    from sim.metrics import metrics
+    from sim.trace import AxisTrace, Trace
+
+    trace = Trace(t_s=[k * spec.ts_s for k in range(100)],
+                  axes={a.name: AxisTrace() for a in spec.axes})
+    for ax in trace.axes.values():
+        for key in ("desired_rad", "reference_rad", "angle_rad", "u", "targets_rad"):
+            getattr(ax, key).extend([0.0] * 100)
+        for key in ("counts", "desired_q4", "cmd_q14", "fault", "enc_errors"):
+            getattr(ax, key).extend([0] * 100)
+        ax.bridge.extend([(0, 0, 0, 1)] * 100)
+    return trace, metrics(trace, {a.name: 1e-3 for a in spec.axes})
+
+
+def test_interrupted_sim_lists_only_what_it_wrote(tmp_path: Path, monkeypatch, capsys) -> None:
+    """Ctrl-C during the second scenario: metrics.json (written after each scenario's plot and
+    trace) lists the earlier run's scenario and the first one, whose files are all there."""
+    import json
+
+    from sim import cosim
+
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "metrics.json").write_text('{"scenarios": {"old": {"axes": {}}}}\n')
+    calls = {"n": 0}
+
+    def run(scenario, spec, *args, **kwargs):  # a short synthetic run: only the writing matters
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return _fake_run(spec)
+
+    monkeypatch.setattr(cosim, "run", run)
+    monkeypatch.setattr(cosim, "firmware_for", _no_firmware)
+    first, second = _scenario(tmp_path / "a.toml", "first"), _scenario(tmp_path / "b.toml",
+                                                                       "second")
+    assert main(["sim", "--scenario", first, "--scenario", second, "--out", str(out)]) == 130
+    assert capsys.readouterr().err.strip() == "climbgen: interrupted"
+    listed = json.loads((out / "metrics.json").read_text())["scenarios"]
+    assert sorted(listed) == ["first", "old"]
+    assert (out / "first.png").stat().st_size > 1000 and (out / "first.csv").is_file()
+    assert not (out / "second.png").exists() and not (out / "second.csv").exists()
+    assert not _leftovers(out)
+
+
+def test_byte_order_mark_is_accepted(tmp_path: Path) -> None:
+    """A UTF-8 BOM (as Windows editors write it) in robot.toml and a scenario file."""
+    from sim import scenarios
+
+    cfg = tmp_path / "robot.toml"
+    cfg.write_bytes(b"\xef\xbb\xbfpole = -45\n[axes.left]\nA = 159\nB = 11\n"
+                    b"counts_per_rev = 1200\n")
+    assert config.load(cfg).axes[0].pole == -45.0
+    sc = tmp_path / "s.toml"
+    sc.write_bytes(b"\xef\xbb\xbf" + Path(_scenario(tmp_path / "x.toml", "bom")).read_bytes())
+    assert scenarios.load(str(sc)).name == "bom"
