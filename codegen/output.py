@@ -33,7 +33,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .render import body_hash, json_hash, split_banner
+from .render import HASH_TAG, body_hash, json_hash, split_banner
 
 #: suffix of the temporary files staged beside their targets
 TMP_SUFFIX = ".climbgen-tmp"
@@ -47,12 +47,21 @@ def _reason(exc: OSError) -> str:
     return exc.strerror or str(exc) or type(exc).__name__
 
 
+#: a banner's hash sits in a file's first lines: a file without it there is not climbgen's
+#: (and is not read further: a user's 300 MB file costs one short read)
+HEAD_BYTES = 16384
+
+
 def _state(path: Path) -> str:
     """'generated', 'edited' or 'foreign' for an existing file."""
     try:
         if not path.is_file() or path.is_symlink():
             return "foreign"
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as fh:
+            head = fh.read(HEAD_BYTES)
+            if HASH_TAG.encode() not in head:
+                return "foreign"
+            text = (head + fh.read()).decode("utf-8")
     except (UnicodeDecodeError, OSError):
         return "foreign"
     if path.name.endswith(".json"):
@@ -252,9 +261,15 @@ def write_files(files: Mapping[Path, bytes | str], option: Mapping[Path, str] | 
     """Write each ``{path: text or bytes}`` atomically (text as UTF-8), all or nothing staged.
 
     ``option`` names the command-line option of the paths in errors (one name, or one per path).
-    An existing target keeps its permission bits; an existing directory in the way, or a file
-    where a directory has to be, is an error before anything is written.
+    An existing target keeps its permission bits, a symlink to a file is written through (the
+    link stays); an existing directory in the way, or a file where a directory has to be, is an
+    error before anything is written.
     """
+    # a symlink to a file is written through too (its target is replaced, the link stays)
+    through = {p: p.resolve() if p.is_symlink() and p.is_file() else p for p in files}
+    if not isinstance(option, str):
+        option = {through[p]: name for p, name in option.items() if p in through}
+    files = {through[p]: data for p, data in files.items()}
     commit = _Commit(option)
     for path in files:
         if path.is_dir():

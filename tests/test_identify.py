@@ -459,7 +459,8 @@ def test_output_failure_writes_nothing(tmp_path: Path,
     (tmp_path / "file").write_text("x")
     rc, _, err = run_cli([str(tmp_path / "steps.csv"), "--static-friction", "0.03", "--out",
                           str(toml), "--plot", str(tmp_path / "file" / "fit.png")], capsys)
-    _check_failure(rc, err, "cannot write", want_rc=1)
+    _check_failure(rc, err, "is not a directory", want_rc=1)   # found before the fit
+    assert err.startswith("climbgen: error: --plot ")
     assert toml.read_text() == EXISTING
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "robot.toml", "steps.csv"]
     rc, _, err = run_cli([str(tmp_path / "steps.csv"), "--out", str(tmp_path)], capsys)

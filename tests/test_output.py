@@ -224,6 +224,10 @@ def test_write_files_keeps_mode_and_is_all_or_nothing(tmp_path: Path) -> None:
     assert first.read_text() == "new" and stat.S_IMODE(first.stat().st_mode) == 0o600
     assert (tmp_path / "sub dir" / "é.png").read_bytes() == b"png"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fit.png", "robot.toml", "sub dir"]
+    link = tmp_path / "link.toml"
+    link.symlink_to("robot.toml")
+    output.write_files({link: "through"})
+    assert link.is_symlink() and first.read_text() == "through"
 
 
 KILLS = 50
