@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import ctypes
 import os
+import shutil
 import subprocess
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +27,8 @@ def build_arg(firmware: Path, build: Path) -> str:
     """``BUILD=<dir>`` for ``make -C firmware``: ``build`` relative to the firmware directory.
 
     make splits target names at spaces, so a BUILD path is never absolute: relative to the tree
-    it leaves out the user's directories (which may well hold spaces or non-ASCII letters).
+    it leaves out the directories the two share (which may well hold spaces or non-ASCII
+    letters).  OutputError if the relative path itself has a space (see :func:`build_host`).
     """
     rel = os.path.relpath(build.resolve(), firmware.resolve())
     if any(ch.isspace() for ch in rel):
@@ -35,12 +38,27 @@ def build_arg(firmware: Path, build: Path) -> str:
 
 
 def build_host(firmware: Path, build: Path) -> Path:
-    """``make -C firmware host BUILD=build``; returns the path of the shared library."""
+    """``make -C firmware host BUILD=build``; returns the path of the shared library.
+
+    A ``build`` whose path relative to the firmware has a space is built in a temporary
+    directory and copied there (make cannot name such targets).
+    """
+    build = build.resolve()
+    rel = os.path.relpath(build, firmware.resolve())
+    if not any(ch.isspace() for ch in rel):
+        _make_host(firmware, build)
+    else:
+        with tempfile.TemporaryDirectory(prefix="climbgen-build-") as tmp:
+            _make_host(firmware, Path(tmp))
+            shutil.copytree(tmp, build, dirs_exist_ok=True)
+    return build / "host" / "libclimbgen.so"
+
+
+def _make_host(firmware: Path, build: Path) -> None:
     r = subprocess.run(["make", "-s", "-C", str(firmware), "host", build_arg(firmware, build)],
                        capture_output=True, text=True)
     if r.returncode != 0:
         raise BuildError(f"make host failed in {firmware}:\n{r.stdout}{r.stderr}")
-    return build.resolve() / "host" / "libclimbgen.so"
 
 
 @dataclass(frozen=True)

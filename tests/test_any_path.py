@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from conftest import ROOT, need_tool
+from sim import harness
 
 ROBOT = "pole = -45\n[axes.left]\nA = 159\nB = 11\ncounts_per_rev = 1200\n"
 SHORT = 'name = "short"\nduration_s = 0.2\n[[moves]]\ntarget_rad = 0.2\nduration_s = 0.15\n'
@@ -60,6 +61,9 @@ def test_build_and_simulate(copy: Path, generated: Path) -> None:
     assert (generated / "REPORT.md").is_file()
     r = _run(["make", "-s", "-C", str(generated), "host", "BUILD=../b é 2"], copy)
     assert r.returncode != 0 and "make cannot build into a path with spaces" in r.stderr
+    # a build directory beside the tree whose own name has spaces: built elsewhere, copied
+    lib = harness.build_host(generated, generated.parent / "b é 3")
+    assert lib.is_file() and lib.parent.parent == (generated.parent / "b é 3").resolve()
     # the co-simulation builds its firmware with make -C "<out>/work/firmware-<hash>" host
     r = _run([sys.executable, "-m", "codegen.cli", "--config", str(copy / "cfg é" /
                                                                    "robot é.toml"),
