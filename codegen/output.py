@@ -205,6 +205,9 @@ class _Commit:
             self.rollback()
             raise OutputError(f"{self.name(current)} {current}: cannot write "
                               f"({_reason(exc)}); nothing was changed") from None
+        except BaseException:  # Ctrl-C while staging: nothing was replaced yet
+            self.rollback()
+            raise
         touched: set[Path] = set()
         for tmp, target in self.staged:
             try:
