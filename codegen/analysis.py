@@ -27,6 +27,9 @@ def _polymul(a: list[float], b: list[float]) -> list[float]:
     return out
 
 
+polymul = _polymul
+
+
 def _polyadd(a: list[float], b: list[float]) -> list[float]:
     n = max(len(a), len(b))
     a = [0.0] * (n - len(a)) + list(a)
@@ -50,21 +53,19 @@ def sort_poles(poles: list[complex]) -> list[complex]:
 
 def float_poles(plant: ZohPlant, ctrl: DiscreteController) -> list[complex]:
     """Roots of Az R + Bz S for the unquantized discrete controller."""
-    r = [1.0, -(1.0 + ctrl.zc), ctrl.zc]
-    t = [ctrl.t0, -2.0 * ctrl.t0 * ctrl.zo, ctrl.t0 * ctrl.zo * ctrl.zo]
-    s = _polyadd(t, _polymul([1.0, -1.0], [ctrl.m0, ctrl.m1]))
-    return _roots(_polyadd(_polymul(list(plant.den), r), _polymul(list(plant.num), s)))
+    r, s, _ = float_rst(ctrl)
+    return _roots(char_poly(plant, r, s))
 
 
-def quantized_char_poly(plant: ZohPlant, q: Realization) -> list[float]:
-    """Characteristic polynomial of the loop with the integer controller's exact coefficients.
+def quantized_rst(q: Realization) -> tuple[list[float], list[float], list[float]]:
+    """(R, S, T) of the integer controller's exact coefficients: ``R u = T r - S y``.
 
     The controller, written with the backward difference ``dy = (1 - 1/z) y``, is
     ``F (u - t0 e) = (F - Rq) u - z^-1 (z - 1) Hq y`` with ``F = (z - zo)^2``,
     ``F - Rq = lam (alpha (z - zo) + (1 - alpha) lam)`` and
     ``Hq = m0 F - (alpha g1 + (1 - alpha) g2)(z - zo) - (1 - alpha) lam g1``.  Multiplying out
-    by ``z`` gives ``z Rq u = z t0 F r - (z t0 F + (z - 1) Hq) y``; with the plant
-    ``Az y = Bz u`` the loop polynomial is ``z Rq Az + (z t0 F + (z - 1) Hq) Bz`` (degree 5).
+    by ``z`` gives ``z Rq u = z t0 F r - (z t0 F + (z - 1) Hq) y``: R = z Rq (degree 3),
+    S = z t0 F + (z - 1) Hq, T = z t0 F (high powers first; y, r in counts, u in PWM).
     """
     zo = 1.0 - q.lam
     f = [1.0, -2.0 * zo, zo * zo]
@@ -73,8 +74,32 @@ def quantized_char_poly(plant: ZohPlant, q: Realization) -> list[float]:
     g = q.alpha * q.gamma1 + (1.0 - q.alpha) * q.gamma2
     hq = _polyadd([q.m0 * x for x in f], [-g, g * zo - (1.0 - q.alpha) * q.lam * q.gamma1])
     zrq = _polymul([1.0, 0.0], rq)
-    sy = _polyadd(_polymul([q.t0, 0.0], f), _polymul([1.0, -1.0], hq))
-    return _polyadd(_polymul(zrq, list(plant.den)), _polymul(sy, list(plant.num)))
+    t = _polymul([q.t0, 0.0], f)
+    sy = _polyadd(t, _polymul([1.0, -1.0], hq))
+    return zrq, sy, t
+
+
+def float_rst(ctrl: DiscreteController) -> tuple[list[float], list[float], list[float]]:
+    """(R, S, T) of the unquantized discrete controller, high powers first."""
+    r = [1.0, -(1.0 + ctrl.zc), ctrl.zc]
+    t = [ctrl.t0, -2.0 * ctrl.t0 * ctrl.zo, ctrl.t0 * ctrl.zo * ctrl.zo]
+    s = _polyadd(t, _polymul([1.0, -1.0], [ctrl.m0, ctrl.m1]))
+    return r, s, t
+
+
+def char_poly(plant: ZohPlant, r: list[float], s: list[float]) -> list[float]:
+    """The loop polynomial ``R Az + S Bz``."""
+    return _polyadd(_polymul(list(plant.den), r), _polymul(list(plant.num), s))
+
+
+def quantized_char_poly(plant: ZohPlant, q: Realization) -> list[float]:
+    """Characteristic polynomial of the loop with the integer controller's exact coefficients.
+
+    With (R, S, T) of :func:`quantized_rst` and the plant ``Az y = Bz u`` the loop polynomial
+    is ``R Az + S Bz`` (degree 5).
+    """
+    r, s, _ = quantized_rst(q)
+    return _polyadd(_polymul(r, list(plant.den)), _polymul(s, list(plant.num)))
 
 
 def quantized_poles(plant: ZohPlant, q: Realization) -> list[complex]:

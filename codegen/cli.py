@@ -104,6 +104,16 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
         click.echo(f"  {name}: A={ax['A']:g} B={ax['B']:g} pole={ax['pole']:g}  "
                    f"a0={g['a0']:.6g} a1={g['a1']:.6g} a2={g['a2']:.6g} b1={g['b1']:.6g} "
                    f"b2={g['b2']:.6g} ca={g['ca']:.6g}  quantized poles [rad/s]: {poles}")
+    warn_margins(data)
+
+
+def warn_margins(data: dict[str, Any]) -> None:
+    """One stderr line per axis whose margins are poor (REPORT.md section 6 has the numbers)."""
+    for name in data["axis_order"]:
+        found = data["axes"][name]["warnings"]
+        if found:
+            click.echo("climbgen: warning: " + "; ".join(found)
+                       + " (poor robustness: see REPORT.md section 6)", err=True)
 
 
 @click.group(invoke_without_command=True, epilog=_keys_help(),

@@ -12,7 +12,7 @@ import math
 from typing import Any
 
 from . import __version__, analysis, deviations, design, discrete, experiment_data, \
-    fault_data, fixedpoint, trajectory_data
+    fault_data, fixedpoint, margins, noise, robustness, trajectory_data
 from .firmware_data import firmware_data
 from .config import AxisSpec, RobotSpec
 
@@ -48,6 +48,31 @@ def _term(t: fixedpoint.Term) -> dict[str, int]:
     return {"coef": t.coef, "k": t.k, "scale": 1 << t.k}
 
 
+def loops(plant: discrete.ZohPlant, ctrl: discrete.DiscreteController,
+          qreal: fixedpoint.Realization, ts: float) -> dict[str, margins.Loop]:
+    """The loop gains broken at the plant input: quantized and float controller."""
+    qr, qs, _ = analysis.quantized_rst(qreal)
+    fr, fs, _ = analysis.float_rst(ctrl)
+    return {"quantized": margins.Loop(tuple(qr), tuple(qs), plant.num, plant.den, ts),
+            "float": margins.Loop(tuple(fr), tuple(fs), plant.num, plant.den, ts)}
+
+
+def robustness_data(axis: AxisSpec, spec: RobotSpec, plant: discrete.ZohPlant,
+                    qloop: margins.Loop, floop: margins.Loop) -> dict[str, Any]:
+    """Margins, A/B factor ranges, quantization noise and warnings of one axis."""
+    mq, mf = margins.margins(qloop), margins.margins(floop)
+    ranges = robustness.factor_ranges(axis, spec.ts_s, list(qloop.r), list(qloop.s))
+    un = noise.command_noise(plant, list(qloop.r), list(qloop.s), spec.ts_s, axis.pole,
+                             spec.pwm_top)
+    return {
+        "margins": {**mq.to_json(SIG), "float": mf.to_json(SIG)},
+        **{k: [SIG(x, 4) for x in v] for k, v in ranges.items()},
+        "u_noise": {k: v if isinstance(v, int) else SIG(v, 4) for k, v in un.items()},
+        "warnings": robustness.warnings(axis.name, mq.phase_margin_deg, mq.modulus_margin,
+                                        ranges["robust_A_factor"]),
+    }
+
+
 def axis_data(axis: AxisSpec, spec: RobotSpec) -> dict[str, Any]:
     """Everything about one axis that the templates and the report need."""
     ts = spec.ts_s
@@ -59,7 +84,8 @@ def axis_data(axis: AxisSpec, spec: RobotSpec) -> dict[str, Any]:
     qreal = fixedpoint.quantized_realization(plan)
     fpoles = analysis.float_poles(plant, ctrl)
     qpoles = analysis.quantized_poles(plant, qreal)
-    noise = qreal.t0 + qreal.m0
+    noise_gain = qreal.t0 + qreal.m0
+    loop = loops(plant, ctrl, qreal, ts)
     return {
         "A": axis.A,
         "B": axis.B,
@@ -98,9 +124,10 @@ def axis_data(axis: AxisSpec, spec: RobotSpec) -> dict[str, Any]:
             [analysis.to_s_plane(z, ts) for z in fpoles], 6),
         "pole_error_rad_s": SIG(pole_err, 4),
         "noise_gain": {
-            "pwm_per_count": SIG(noise, 6),
-            "pwm_steps_per_count": SIG(noise * spec.pwm_top, 6),
+            "pwm_per_count": SIG(noise_gain, 6),
+            "pwm_steps_per_count": SIG(noise_gain * spec.pwm_top, 6),
         },
+        **robustness_data(axis, spec, plant, loop["quantized"], loop["float"]),
         "trajectory": trajectory_data.axis_data(axis, spec),
     }
 

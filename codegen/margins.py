@@ -1,0 +1,163 @@
+"""Stability margins of the discrete loop that runs, broken at the plant input.
+
+The loop gain is ``L(z) = S(z) Bz(z) / (R(z) Az(z))``: the RST controller (float, or the
+integer controller's exact coefficients, :func:`codegen.analysis.quantized_rst`) times the ZOH
+plant in counts per PWM.  It is evaluated on the unit circle ``z = exp(j w Ts)`` for
+``0 < w <= pi/Ts``; crossings found on a log grid are refined by Brent's method.
+
+* gain margins (dB): the factors ``k`` on the loop gain where ``k L = -1``; the nearest one
+  above 1 (upper) and below 1 (lower: the loop needs at least that much gain), ``None`` where
+  the Nyquist curve never crosses the negative real axis on that side;
+* phase margin (deg) and delay margin (s and ticks, ``pm / wc``) at the gain crossovers (the
+  smallest over all crossovers);
+* modulus margin ``1/Ms = min |1 + L|``, the distance of the Nyquist curve from -1.
+
+All numbers here are plain float arithmetic (no LAPACK), so the design data stay bit-identical.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq, minimize_scalar
+
+#: Points of the log frequency grid between W_LOW_FRACTION * pi/Ts and pi/Ts.
+GRID_POINTS = 1500
+W_LOW_FRACTION = 1e-5
+
+
+@dataclass(frozen=True)
+class Loop:
+    """Loop gain S Bz / (R Az) of one axis (polynomials in z, high powers first), Ts in s."""
+
+    r: tuple[float, ...]
+    s: tuple[float, ...]
+    num: tuple[float, ...]
+    den: tuple[float, ...]
+    ts: float
+
+    @property
+    def loop_num(self) -> np.ndarray:
+        """S Bz."""
+        return np.polymul(self.s, self.num)
+
+    @property
+    def loop_den(self) -> np.ndarray:
+        """R Az."""
+        return np.polymul(self.r, self.den)
+
+    def gain(self, w: np.ndarray | float) -> np.ndarray:
+        """L(exp(j w Ts)) for frequencies w in rad/s."""
+        z = np.exp(1j * np.asarray(w, dtype=float) * self.ts)
+        return np.polyval(self.loop_num, z) / np.polyval(self.loop_den, z)
+
+    def grid(self, points: int = GRID_POINTS) -> np.ndarray:
+        """The log frequency grid, rad/s, ending exactly at the Nyquist frequency pi/Ts."""
+        w_n = math.pi / self.ts
+        return np.geomspace(W_LOW_FRACTION * w_n, w_n, points)
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Margins of one loop (dB, deg, s, ticks, dimensionless, rad/s); None: not finite."""
+
+    gain_margin_db: tuple[float | None, float | None]     # (lower, upper)
+    phase_crossover_rad_s: tuple[float | None, float | None]
+    phase_margin_deg: float
+    crossover_rad_s: float
+    delay_margin_s: float
+    delay_margin_ticks: float
+    modulus_margin: float
+    modulus_rad_s: float
+
+    @property
+    def gain_factors(self) -> tuple[float, float]:
+        """The stable interval of a factor on the loop gain, (0 or low, inf or high)."""
+        lo, hi = self.gain_margin_db
+        return (0.0 if lo is None else 10 ** (lo / 20), math.inf if hi is None else
+                10 ** (hi / 20))
+
+    def to_json(self, sig) -> dict[str, Any]:
+        """design.json form, numbers rounded with ``sig(x, digits)``."""
+        def opt(x: float | None) -> float | None:
+            return None if x is None else sig(x, 5)
+        return {
+            "gain_margin_db": [opt(x) for x in self.gain_margin_db],
+            "phase_crossover_rad_s": [opt(x) for x in self.phase_crossover_rad_s],
+            "phase_margin_deg": sig(self.phase_margin_deg, 5),
+            "crossover_rad_s": sig(self.crossover_rad_s, 5),
+            "delay_margin_s": sig(self.delay_margin_s, 5),
+            "delay_margin_ticks": sig(self.delay_margin_ticks, 5),
+            "modulus_margin": sig(self.modulus_margin, 5),
+            "modulus_rad_s": sig(self.modulus_rad_s, 5),
+        }
+
+
+def _refine(f, a: float, b: float) -> float:
+    return float(brentq(f, a, b, xtol=1e-12, rtol=1e-13, maxiter=200))
+
+
+def _wrap_deg(x: float) -> float:
+    """Angle in (-180, 180]."""
+    y = math.fmod(x + 180.0, 360.0)
+    if y <= 0.0:
+        y += 360.0
+    return y - 180.0
+
+
+def margins(loop: Loop) -> Margins:
+    """Gain, phase, delay and modulus margins of ``loop`` (see the module docstring)."""
+    w = loop.grid()
+    lw = loop.gain(w)
+    mag = np.log(np.abs(lw))
+    im = lw.imag
+
+    # gain crossovers: |L| = 1
+    wc_list = []
+    for i in np.flatnonzero(np.sign(mag[:-1]) != np.sign(mag[1:])):
+        wc_list.append(_refine(lambda x: float(np.log(abs(loop.gain(x)))), w[i], w[i + 1]))
+    pm_best, wc_best, dm_best = math.inf, math.nan, math.inf
+    for wc in wc_list:
+        pm = _wrap_deg(math.degrees(float(np.angle(loop.gain(wc)))) + 180.0)
+        dm = math.radians(pm) / wc if pm > 0 else 0.0
+        if pm < pm_best:
+            pm_best, wc_best = pm, wc
+        dm_best = min(dm_best, dm)
+
+    # phase crossovers: Im L = 0 with Re L < 0 (the Nyquist frequency is one if L(-1) < 0)
+    crit: list[tuple[float, float]] = []
+    for i in np.flatnonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0):
+        x = _refine(lambda v: float(loop.gain(v).imag), w[i], w[i + 1])
+        re = float(loop.gain(x).real)
+        if re < 0:
+            crit.append((-1.0 / re, x))
+    re_n = float(lw[-1].real)
+    if re_n < 0:
+        crit.append((-1.0 / re_n, float(w[-1])))
+    above = [c for c in crit if c[0] > 1.0]
+    below = [c for c in crit if c[0] < 1.0]
+    hi = min(above) if above else None
+    lo = max(below) if below else None
+
+    # modulus margin: min |1 + L|
+    d = np.abs(1.0 + lw)
+    k = int(np.argmin(d))
+    a, b = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
+    res = minimize_scalar(lambda v: float(abs(1.0 + loop.gain(v))), bounds=(a, b),
+                          method="bounded", options={"xatol": 1e-9 * b})
+    mm, wm = (float(res.fun), float(res.x)) if res.fun < d[k] else (float(d[k]), float(w[k]))
+
+    return Margins(
+        gain_margin_db=(None if lo is None else 20 * math.log10(lo[0]),
+                        None if hi is None else 20 * math.log10(hi[0])),
+        phase_crossover_rad_s=(None if lo is None else lo[1], None if hi is None else hi[1]),
+        phase_margin_deg=pm_best if wc_list else math.inf,
+        crossover_rad_s=wc_best,
+        delay_margin_s=dm_best,
+        delay_margin_ticks=dm_best / loop.ts,
+        modulus_margin=mm,
+        modulus_rad_s=wm,
+    )
