@@ -3,7 +3,8 @@
 The loop gain is ``L(z) = S(z) Bz(z) / (R(z) Az(z))``: the RST controller (float, or the
 integer controller's exact coefficients, :func:`codegen.analysis.quantized_rst`) times the ZOH
 plant in counts per PWM.  It is evaluated on the unit circle ``z = exp(j w Ts)`` for
-``0 < w <= pi/Ts``; crossings found on a log grid are refined by Brent's method.
+``0 < w <= pi/Ts``; crossings found on a log grid are refined by bisection, the modulus margin by golden-section
+search (no scipy.optimize: its import alone would double the generation time).
 
 * gain margins (dB): the factors ``k`` on the loop gain where ``k L = -1``; the nearest one
   above 1 (upper) and below 1 (lower: the loop needs at least that much gain), ``None`` where
@@ -17,15 +18,16 @@ All numbers here are plain float arithmetic (no LAPACK), so the design data stay
 
 from __future__ import annotations
 
+import cmath
 import math
 from dataclasses import dataclass
-from typing import Any
+from functools import cached_property
+from typing import Any, Callable
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
 
 #: Points of the log frequency grid between W_LOW_FRACTION * pi/Ts and pi/Ts.
-GRID_POINTS = 1500
+GRID_POINTS = 800
 W_LOW_FRACTION = 1e-5
 
 
@@ -39,20 +41,30 @@ class Loop:
     den: tuple[float, ...]
     ts: float
 
-    @property
+    @cached_property
     def loop_num(self) -> np.ndarray:
         """S Bz."""
         return np.polymul(self.s, self.num)
 
-    @property
+    @cached_property
     def loop_den(self) -> np.ndarray:
         """R Az."""
         return np.polymul(self.r, self.den)
 
-    def gain(self, w: np.ndarray | float) -> np.ndarray:
+    def gain(self, w: np.ndarray) -> np.ndarray:
         """L(exp(j w Ts)) for frequencies w in rad/s."""
         z = np.exp(1j * np.asarray(w, dtype=float) * self.ts)
         return np.polyval(self.loop_num, z) / np.polyval(self.loop_den, z)
+
+    def gain_at(self, w: float) -> complex:
+        """L(exp(j w Ts)) at one frequency (plain complex arithmetic, Horner)."""
+        z = cmath.exp(1j * w * self.ts)
+        num = den = 0j
+        for c in self.loop_num:
+            num = num * z + float(c)
+        for c in self.loop_den:
+            den = den * z + float(c)
+        return num / den
 
     def grid(self, points: int = GRID_POINTS) -> np.ndarray:
         """The log frequency grid, rad/s, ending exactly at the Nyquist frequency pi/Ts."""
@@ -96,8 +108,41 @@ class Margins:
         }
 
 
-def _refine(f, a: float, b: float) -> float:
-    return float(brentq(f, a, b, xtol=1e-12, rtol=1e-13, maxiter=200))
+REFINE_STEPS = 52
+
+
+def _refine(f: Callable[[float], float], a: float, b: float) -> float:
+    """A root of ``f`` in [a, b] (signs differ at the ends), by bisection to float precision."""
+    a, b = float(a), float(b)
+    fa = f(a)
+    for _ in range(REFINE_STEPS):
+        m = 0.5 * (a + b)
+        fm = f(m)
+        if fm == 0.0:
+            return m
+        if (fm < 0.0) == (fa < 0.0):
+            a, fa = m, fm
+        else:
+            b = m
+    return 0.5 * (a + b)
+
+
+def _minimize(f: Callable[[float], float], a: float, b: float) -> float:
+    """The minimizer of a unimodal ``f`` on [a, b] (golden-section search)."""
+    a, b = float(a), float(b)
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(REFINE_STEPS):
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - g * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + g * (b - a)
+            fd = f(d)
+    return 0.5 * (a + b)
 
 
 def _wrap_deg(x: float) -> float:
@@ -118,10 +163,10 @@ def margins(loop: Loop) -> Margins:
     # gain crossovers: |L| = 1
     wc_list = []
     for i in np.flatnonzero(np.sign(mag[:-1]) != np.sign(mag[1:])):
-        wc_list.append(_refine(lambda x: float(np.log(abs(loop.gain(x)))), w[i], w[i + 1]))
+        wc_list.append(_refine(lambda x: math.log(abs(loop.gain_at(x))), w[i], w[i + 1]))
     pm_best, wc_best, dm_best = math.inf, math.nan, math.inf
     for wc in wc_list:
-        pm = _wrap_deg(math.degrees(float(np.angle(loop.gain(wc)))) + 180.0)
+        pm = _wrap_deg(math.degrees(cmath.phase(loop.gain_at(wc))) + 180.0)
         dm = math.radians(pm) / wc if pm > 0 else 0.0
         if pm < pm_best:
             pm_best, wc_best = pm, wc
@@ -130,8 +175,8 @@ def margins(loop: Loop) -> Margins:
     # phase crossovers: Im L = 0 with Re L < 0 (the Nyquist frequency is one if L(-1) < 0)
     crit: list[tuple[float, float]] = []
     for i in np.flatnonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0):
-        x = _refine(lambda v: float(loop.gain(v).imag), w[i], w[i + 1])
-        re = float(loop.gain(x).real)
+        x = _refine(lambda v: loop.gain_at(v).imag, w[i], w[i + 1])
+        re = loop.gain_at(x).real
         if re < 0:
             crit.append((-1.0 / re, x))
     re_n = float(lw[-1].real)
@@ -146,9 +191,10 @@ def margins(loop: Loop) -> Margins:
     d = np.abs(1.0 + lw)
     k = int(np.argmin(d))
     a, b = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
-    res = minimize_scalar(lambda v: float(abs(1.0 + loop.gain(v))), bounds=(a, b),
-                          method="bounded", options={"xatol": 1e-9 * b})
-    mm, wm = (float(res.fun), float(res.x)) if res.fun < d[k] else (float(d[k]), float(w[k]))
+    wm = _minimize(lambda v: abs(1.0 + loop.gain_at(v)), a, b)
+    mm = abs(1.0 + loop.gain_at(wm))
+    if mm > d[k]:
+        mm, wm = float(d[k]), float(w[k])
 
     return Margins(
         gain_margin_db=(None if lo is None else 20 * math.log10(lo[0]),

@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import lfilter
 
 from .analysis import char_poly, polymul
 from .discrete import ZohPlant
@@ -41,15 +40,23 @@ def impulse(plant: ZohPlant, r: list[float], s: list[float], ticks: int) -> np.n
     """Impulse response (PWM per count) from the position error to u, ``ticks`` samples."""
     num = [-x for x in polymul(s, list(plant.den))]
     den = char_poly(plant, r, s)
-    x = np.zeros(ticks)
-    x[0] = 1.0
-    return lfilter(num, den, x)
+    num = [0.0] * (len(den) - len(num)) + num
+    b = [x / den[0] for x in num]
+    a = [x / den[0] for x in den[1:]]
+    h = [0.0] * ticks
+    for k in range(ticks):           # h[k] = b[k] - sum a[i] h[k-1-i]  (impulse input)
+        acc = b[k] if k < len(b) else 0.0
+        for i, ai in enumerate(a):
+            if k - 1 - i >= 0:
+                acc -= ai * h[k - 1 - i]
+        h[k] = acc
+    return np.asarray(h)
 
 
 def command_noise(plant: ZohPlant, r: list[float], s: list[float], ts: float, pole: float,
                   pwm_top: int) -> dict[str, float]:
     """RMS and peak of u from +-1/2 count quantization, in PWM fraction and PWM steps."""
-    ticks = max(4000, int(80.0 / (abs(pole) * ts)))
+    ticks = max(2000, int(80.0 / (abs(pole) * ts)))
     h = impulse(plant, r, s, ticks)
     n = window(ts)
     hp = centred_residual(np.concatenate([np.zeros(n - 1), h, np.zeros(n - 1)]), n)

@@ -30,8 +30,8 @@ from .config import AxisSpec
 from .discrete import zoh_plant
 
 FACTOR_LIMITS = (0.01, 100.0)
-STEP = 1.25
-BISECTIONS = 24
+STEP = 1.5
+BISECTIONS = 17
 MIN_DAMPING = 0.5
 #: Warning limits (issue #13): phase margin, modulus margin, the A range that must be stable.
 PM_LIMIT_DEG = 30.0
@@ -64,6 +64,10 @@ def damping(z: complex, ts: float) -> float:
 def min_damping(coeffs: list[float], ts: float) -> float:
     """The smallest damping ratio over the roots of ``coeffs``."""
     return min(damping(complex(z), ts) for z in np.roots(coeffs))
+
+
+def _damped(coeffs: list[float], ts: float) -> bool:
+    return schur_stable(coeffs) and min_damping(coeffs, ts) >= MIN_DAMPING
 
 
 def _interval(ok: Callable[[float], bool]) -> list[float]:
@@ -105,9 +109,7 @@ def factor_ranges(axis: AxisSpec, ts: float, r: list[float], s: list[float]
     out = {}
     for which in ("A", "B"):
         out[f"robust_{which}_factor"] = _interval(lambda f: schur_stable(poly(which, f)))
-        out[f"damped_{which}_factor"] = _interval(
-            lambda f: schur_stable(poly(which, f))
-            and min_damping(poly(which, f), ts) >= MIN_DAMPING)
+        out[f"damped_{which}_factor"] = _interval(lambda f: _damped(poly(which, f), ts))
     return out
 
 
