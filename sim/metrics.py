@@ -9,12 +9,14 @@ from __future__ import annotations
 import numpy as np
 
 from codegen.fault_data import names as fault_names
+from codegen.noise import centred_residual, window
 
 from .trace import AxisTrace, Trace
 
 
-def axis_metrics(a: AxisTrace, rad_per_count: float) -> dict[str, float]:
-    """max/rms/final error, command use, overshoot beyond each move's target, lowest position."""
+def axis_metrics(a: AxisTrace, rad_per_count: float, ts: float) -> dict[str, float]:
+    """max/rms/final error, command use and noise, overshoot beyond each move's target, lowest
+    position."""
     s = a.arrays()
     err = s["desired_rad"] - s["angle_rad"]
     u = s["u"]
@@ -41,7 +43,24 @@ def axis_metrics(a: AxisTrace, rad_per_count: float) -> dict[str, float]:
         "overshoot_rad": max(0.0, overshoot),
         "min_position_rad": float(np.min(angle)),
         "max_abs_error_counts": float(np.max(np.abs(err)) / rad_per_count),
+        "u_noise_rms": u_noise_rms(u, s["desired_rad"], ts),
     }
+
+
+def u_noise_rms(u: np.ndarray, desired: np.ndarray, ts: float) -> float:
+    """RMS (PWM) of u minus its centred 0.02 s moving average, on the ticks where theta* moves.
+
+    The moving average carries the commanded motion; what is left is the command noise that
+    encoder quantization causes (codegen.noise predicts it as ``u_noise.rms_hp_pwm``).
+    """
+    n = window(ts)
+    res = centred_residual(u, n)
+    moving = np.zeros(len(u), dtype=bool)
+    moving[1:] = np.diff(desired) != 0.0
+    moving = moving[n // 2: len(u) - n // 2]
+    if res.size == 0 or not moving.any():
+        return 0.0
+    return float(np.sqrt(np.mean(res[moving] ** 2)))
 
 
 def fault_metrics(a: AxisTrace, t_s: list[float]) -> dict[str, object]:
@@ -55,5 +74,6 @@ def fault_metrics(a: AxisTrace, t_s: list[float]) -> dict[str, object]:
 
 def metrics(trace: Trace, rad_per_count: dict[str, float]) -> dict[str, dict[str, object]]:
     """Metrics of every axis, keyed by axis name."""
-    return {n: {**axis_metrics(a, rad_per_count[n]), **fault_metrics(a, trace.t_s)}
+    ts = trace.t_s[1] - trace.t_s[0] if len(trace.t_s) > 1 else 1.0
+    return {n: {**axis_metrics(a, rad_per_count[n], ts), **fault_metrics(a, trace.t_s)}
             for n, a in trace.axes.items()}

@@ -19,7 +19,7 @@ from .trace import Trace
 
 METRIC_KEYS = ("max_abs_error_rad", "rms_error_rad", "final_error_rad", "max_abs_u",
                "saturated_fraction", "overshoot_rad", "min_position_rad", "fault_code",
-               "fault_detected_s")
+               "fault_detected_s", "u_noise_rms")
 
 
 def read_metrics(path: Path) -> dict | None:
@@ -66,7 +66,7 @@ def table(name: str, metrics: dict, rad_per_count: dict[str, float]) -> str:
     """A short text table of one scenario's metrics (rad and counts) and its faults."""
     lines = [f"{name}:",
              f"  {'axis':8s} {'max|e| rad':>11s} {'(counts)':>9s} {'rms e':>9s} {'final e':>9s}"
-             f" {'max|u|':>7s} {'sat %':>6s} {'overshoot':>10s} {'min pos':>9s}"
+             f" {'max|u|':>7s} {'u noise':>7s} {'sat %':>6s} {'overshoot':>10s} {'min pos':>9s}"
              f" {'fault':>15s} {'detected s':>10s} {'latency s':>9s}"]
     for axis, m in metrics.items():
         fault = "+".join(m.get("fault_names", [])) or "-"
@@ -76,6 +76,7 @@ def table(name: str, metrics: dict, rad_per_count: dict[str, float]) -> str:
             f"  {axis:8s} {m['max_abs_error_rad']:11.5f} "
             f"{m['max_abs_error_rad'] / rad_per_count[axis]:9.2f} {m['rms_error_rad']:9.5f} "
             f"{m['final_error_rad']:9.5f} {m['max_abs_u']:7.3f} "
+            f"{m.get('u_noise_rms', 0.0):7.4f} "
             f"{100 * m['saturated_fraction']:6.2f} {m['overshoot_rad']:10.5f} "
             f"{m['min_position_rad']:9.5f} {fault:>15s} {_opt(det):>10s} {_opt(lat):>9s}")
     return "\n".join(lines)

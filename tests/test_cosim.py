@@ -71,6 +71,14 @@ def test_case3_returns_to_zero(results: dict, axis: str) -> None:
     assert m["max_abs_u"] < 1.0
 
 
+@pytest.mark.parametrize("axis", ["left", "right"])
+def test_case3_command_noise_matches_the_analytic_figure(results: dict, paper_data: dict,
+                                                         axis: str) -> None:
+    """u_noise_rms of the co-simulation within 10 % of codegen.noise (measured: within 1 %)."""
+    want = paper_data["axes"][axis]["u_noise"]["rms_hp_pwm"]
+    assert results["case3"][axis]["u_noise_rms"] == pytest.approx(want, rel=0.10)
+
+
 def test_case1_bezier_asks_the_left_motor_for_more_than_it_has(results: dict) -> None:
     m = results["case1-bezier"]
     # 0.3 s for pi/3 needs a peak speed of 8.6 rad/s and 90 rad/s^2: the left motor (A = 159,
