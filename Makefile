@@ -35,9 +35,9 @@ setup: $(STAMP)
 run: setup
 	@if command -v avr-gcc >/dev/null && command -v arm-none-eabi-gcc >/dev/null \
 	    && command -v qemu-system-arm >/dev/null && [ -f /usr/include/simavr/sim_avr.h ]; then \
-	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force --measure; \
+	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force --measure --plots; \
 	else echo "cross toolchains not installed: REPORT.md without sizes and cycle costs"; \
-	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force; fi
+	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force --plots; fi
 	$(PY) -m sim.build_check $(OUT)/firmware $(OUT)/objects
 	$(MAKE) -s -C $(OUT)/firmware host BUILD=$(abspath $(OUT))/host
 	$(VENV)/bin/climbgen sim --scenario all --out $(OUT)/sim

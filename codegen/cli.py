@@ -80,16 +80,23 @@ def measure(files: dict[str, str]) -> dict[str, str]:
 
 
 def generate(spec: config.RobotSpec, out: Path, force: bool,
-             measured: bool = False) -> dict[str, Any]:
-    """Design, render (and optionally measure) and write; returns the design data."""
+             measured: bool = False, plots: bool = False) -> dict[str, Any]:
+    """Design, render (and optionally measure and plot) and write; returns the design data."""
     from . import output, pipeline, render
 
     data = pipeline.build(spec)
-    files = render.render(data)
+    if plots:
+        from . import loop_plots
+
+        data["plots"] = loop_plots.plot_files()
+    files: dict[str, str | bytes] = dict(render.render(data))
     if measured:
         output.check(out, files, force)
         data["measured"] = measure(files)
-        files = render.render(data)
+        files = dict(render.render(data))
+    if plots:
+        output.check(out, {**files, **dict.fromkeys(loop_plots.plot_files(), b"")}, force)
+        files.update(loop_plots.render(data))
     output.write_tree(out, files, force=force)
     return data
 
@@ -134,10 +141,15 @@ def warn_margins(data: dict[str, Any]) -> None:
               help="Also build the firmware with the cross compilers and run it on simavr and "
                    "QEMU; REPORT.md then shows flash/RAM per module and port and the cycles "
                    "per tick with the CPU load (needs the toolchains; about 30 s).")
+@click.option("--plots", is_flag=True,
+              help="Also write plots/*.png (REPORT.md links them): Bode of the loop gain with "
+                   "the margins, Nyquist, closed-loop poles in z, step and ramp responses "
+                   "(about 3 s; byte-identical for the same design and matplotlib).")
 @click.version_option(__version__, prog_name="climbgen")
 @click.pass_context
 def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
-        config_path: Path | None, out: Path | None, force: bool, measure: bool) -> None:
+        config_path: Path | None, out: Path | None, force: bool, measure: bool,
+        plots: bool) -> None:
     """Generate integer C99 GPI position controllers for DC-motor wheels.
 
     climbgen --pole -50 --out firmware/ derives the gains symbolically (the paper's Table 2,
@@ -154,7 +166,7 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
             return
         raise ConfigError("--out", None, "required: the directory to write the firmware into")
     spec = load_spec(config_path, pole, ts, discretization)
-    data = generate(spec, out, force, measured=measure)
+    data = generate(spec, out, force, measured=measure, plots=plots)
     _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
 
 

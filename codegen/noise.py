@@ -36,21 +36,35 @@ def centred_residual(x: np.ndarray, n: int) -> np.ndarray:
     return x[n // 2: len(x) - n // 2] - np.convolve(x, np.ones(n) / n, mode="valid")
 
 
+def filter_response(num: list[float], den: list[float], x: np.ndarray) -> np.ndarray:
+    """Output of ``num(z)/den(z)`` (high powers first, causal) for the input ``x``, from rest.
+
+    Direct form in plain float arithmetic, like scipy.signal.lfilter (whose import alone costs
+    more than the design takes).
+    """
+    num = [0.0] * (len(den) - len(num)) + list(num)
+    b = [c / den[0] for c in num]
+    a = [c / den[0] for c in den[1:]]
+    xs = [float(v) for v in x]
+    y = [0.0] * len(xs)
+    for k in range(len(xs)):
+        acc = 0.0
+        for i, bi in enumerate(b):
+            if k - i >= 0:
+                acc += bi * xs[k - i]
+        for i, ai in enumerate(a):
+            if k - 1 - i >= 0:
+                acc -= ai * y[k - 1 - i]
+        y[k] = acc
+    return np.asarray(y)
+
+
 def impulse(plant: ZohPlant, r: list[float], s: list[float], ticks: int) -> np.ndarray:
     """Impulse response (PWM per count) from the position error to u, ``ticks`` samples."""
     num = [-x for x in polymul(s, list(plant.den))]
-    den = char_poly(plant, r, s)
-    num = [0.0] * (len(den) - len(num)) + num
-    b = [x / den[0] for x in num]
-    a = [x / den[0] for x in den[1:]]
-    h = [0.0] * ticks
-    for k in range(ticks):           # h[k] = b[k] - sum a[i] h[k-1-i]  (impulse input)
-        acc = b[k] if k < len(b) else 0.0
-        for i, ai in enumerate(a):
-            if k - 1 - i >= 0:
-                acc -= ai * h[k - 1 - i]
-        h[k] = acc
-    return np.asarray(h)
+    x = np.zeros(ticks)
+    x[0] = 1.0
+    return filter_response(num, char_poly(plant, r, s), x)
 
 
 def command_noise(plant: ZohPlant, r: list[float], s: list[float], ts: float, pole: float,

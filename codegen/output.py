@@ -15,6 +15,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from . import png_banner
 from .render import json_hash, split_banner, body_hash
 
 
@@ -24,6 +25,14 @@ class OutputError(RuntimeError):
 
 def _state(path: Path) -> str:
     """'generated', 'edited' or 'foreign' for an existing file."""
+    if path.name.endswith(".png"):
+        try:
+            recorded, actual = png_banner.hashes(path.read_bytes())
+        except OSError:
+            return "foreign"
+        if recorded is None:
+            return "foreign"
+        return "generated" if recorded == actual else "edited"
     try:
         text = path.read_text(encoding="utf-8")
     except (UnicodeDecodeError, OSError):
@@ -38,7 +47,7 @@ def _state(path: Path) -> str:
     return "generated" if recorded == actual else "edited"
 
 
-def check(out: Path, files: dict[str, str], force: bool) -> list[Path]:
+def check(out: Path, files: dict[str, str | bytes], force: bool) -> list[Path]:
     """Validate the target; return the user files to carry over.  Raises OutputError."""
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out}: exists and is not a directory")
@@ -75,8 +84,9 @@ def check(out: Path, files: dict[str, str], force: bool) -> list[Path]:
     return keep
 
 
-def write_tree(out: Path, files: dict[str, str], force: bool = False) -> None:
-    """Write ``files`` ({relative path: text}) as the directory ``out``, atomically."""
+def write_tree(out: Path, files: dict[str, str | bytes], force: bool = False) -> None:
+    """Write ``files`` ({relative path: text, or bytes for the PNG plots}) as the directory
+    ``out``, atomically."""
     keep = check(out, files, force)
     parent = out.parent if str(out.parent) else Path(".")
     try:
@@ -89,6 +99,9 @@ def write_tree(out: Path, files: dict[str, str], force: bool = False) -> None:
         for rel, text in files.items():
             target = tmp / rel
             target.parent.mkdir(parents=True, exist_ok=True)
+            if isinstance(text, bytes):
+                target.write_bytes(text)
+                continue
             with open(target, "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(text)
         for rel_path in keep:
