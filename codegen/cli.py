@@ -170,6 +170,27 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
     _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
 
 
+def check_scenario(sc: Any, spec: config.RobotSpec,
+                   plant_spec: config.RobotSpec | None = None) -> None:
+    """A scenario's axes, limits and plant overrides against the robot, before anything runs."""
+    from sim import cosim, scenarios as scen
+
+    robot_axes = ", ".join(a.name for a in spec.axes)
+    for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
+                       ("faults.axis", {f.axis for f in sc.faults})):
+        unknown = axes - {a.name for a in spec.axes}
+        if unknown:
+            raise ConfigError(what, sorted(unknown)[0],
+                              f"not an axis of the robot ({robot_axes})", sc.description)
+    unknown = {a for a, _, _ in sc.plant.axis_overrides} - {a.name for a in spec.axes}
+    if unknown:
+        raise ConfigError(f"plant.axes.{sorted(unknown)[0]}", sorted(unknown)[0],
+                          f"not an axis of the robot ({robot_axes})", sc.description)
+    scen.check_limits(sc, spec)
+    # a plant override without a physical plant fails here, before anything runs
+    cosim.make_plant(spec if plant_spec is None else plant_spec, sc)
+
+
 @cli.command("sim")
 @click.option("--scenario", "scenarios", multiple=True, required=True,
               help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all'; the "
@@ -222,20 +243,7 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
             raise ConfigError("--scenario", sc.name, "given twice (a scenario's name names "
                               "its output files)")
         seen[sc.name] = sc.description
-        robot_axes = ", ".join(a.name for a in spec.axes)
-        for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
-                           ("faults.axis", {f.axis for f in sc.faults})):
-            unknown = axes - {a.name for a in spec.axes}
-            if unknown:
-                raise ConfigError(what, sorted(unknown)[0],
-                                  f"not an axis of the robot ({robot_axes})", sc.description)
-        unknown = {a for a, _, _ in sc.plant.axis_overrides} - {a.name for a in spec.axes}
-        if unknown:
-            raise ConfigError(f"plant.axes.{sorted(unknown)[0]}", sorted(unknown)[0],
-                              f"not an axis of the robot ({robot_axes})", sc.description)
-        scen.check_limits(sc, spec)
-        # a plant override without a physical plant fails here, before anything runs
-        cosim.make_plant(spec if plant_spec is None else plant_spec, sc)
+        check_scenario(sc, spec, plant_spec)
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out}: exists and is not a directory")
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
@@ -252,6 +260,50 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         report.write(out, sc, trace, metrics, meta)
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
+
+@cli.command("tune")
+@click.option("--scenario", "scenario_name", required=True,
+              help="Built-in scenario (e.g. case3) or a scenario TOML file, as for sim.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML); default the paper's robot.")
+@click.option("--max-u", type=float, default=0.9, show_default=True,
+              help="Largest |u| (PWM fraction) an admissible pole may use on the scenario.")
+@click.option("--max-noise", type=float, default=0.1, show_default=True,
+              help="Largest u_noise_rms (PWM fraction) an admissible pole may cause.")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
+              help="Directory for tune.md, tune.json, robot-poles.toml and pareto.png.")
+@click.pass_context
+def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, max_u: float,
+             max_noise: float, out: Path) -> None:
+    """Find the fastest pole per axis that keeps the command and its noise within limits.
+
+    Sweeps the pole (-20 ... -130 rad/s, then bisects per axis), co-simulating the generated
+    firmware on the scenario; admissible: max |u| <= --max-u, u_noise_rms <= --max-noise and
+    margins above the warning limits (phase margin 30 deg, modulus margin 0.4, stable for
+    A x [0.7, 1.5]).  Writes a table, a Pareto plot and a robot.toml snippet.
+    """
+    import math
+
+    from sim import scenarios as scen, tune
+
+    o = ctx.obj
+    spec = load_spec(config_path or o["config_path"], None, o["ts"], o["discretization"])
+    for name, value in (("--max-u", max_u), ("--max-noise", max_noise)):
+        if not (math.isfinite(value) and 0.0 < value <= (1.0 if name == "--max-u" else 10.0)):
+            raise ConfigError(name, value, "must be > 0 and <= "
+                              + ("1 (the command's range)" if name == "--max-u" else "10"),
+                              "command line")
+    sc = scen.load(scenario_name)
+    check_scenario(sc, spec)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out}: exists and is not a directory")
+    lim = tune.Limits(max_u=max_u, max_noise=max_noise)
+    res = tune.tune(spec, sc, lim, out / "work")
+    tune.write(out, spec, sc, lim, res)
+    click.echo(tune.table(res, lim), nl=False)
+    click.echo(f"chosen poles (rad/s): {tune.fmt_chosen(res)}; {res.runs} runs; wrote "
+               f"{out}/tune.md, tune.json, robot-poles.toml, pareto.png")
+
 
 cli.add_command(identify)
 

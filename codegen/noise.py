@@ -62,9 +62,17 @@ def filter_response(num: list[float], den: list[float], x: np.ndarray) -> np.nda
 def impulse(plant: ZohPlant, r: list[float], s: list[float], ticks: int) -> np.ndarray:
     """Impulse response (PWM per count) from the position error to u, ``ticks`` samples."""
     num = [-x for x in polymul(s, list(plant.den))]
-    x = np.zeros(ticks)
-    x[0] = 1.0
-    return filter_response(num, char_poly(plant, r, s), x)
+    den = char_poly(plant, r, s)
+    num = [0.0] * (len(den) - len(num)) + num
+    b = [c / den[0] for c in num]
+    a = [c / den[0] for c in den[1:]]
+    h: list[float] = []
+    for k in range(ticks):           # h[k] = b[k] - sum_i a[i] h[k-1-i]
+        acc = b[k] if k < len(b) else 0.0
+        for ai, hi in zip(a, reversed(h[-len(a):])):
+            acc -= ai * hi
+        h.append(acc)
+    return np.asarray(h)
 
 
 def command_noise(plant: ZohPlant, r: list[float], s: list[float], ts: float, pole: float,

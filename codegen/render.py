@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import re
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -90,8 +91,13 @@ def _c_int32(x: int) -> str:
     return f"INT32_C({x})"
 
 
+@lru_cache(maxsize=1)
 def environment() -> jinja2.Environment:
-    """The Jinja2 environment: strict, whitespace-controlled, one number filter."""
+    """The Jinja2 environment: strict, whitespace-controlled, one number filter.
+
+    One per process: it caches the compiled templates (compiling them is most of a render;
+    ``climbgen tune`` and ``climbgen sim`` render many designs).  jinja2 re-checks each
+    template file's modification time, so edited templates are still picked up."""
     env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(template_dir())),
         undefined=jinja2.StrictUndefined,

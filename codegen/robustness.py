@@ -102,8 +102,15 @@ def _interval(ok: Callable[[float], bool]) -> list[float]:
 def factor_ranges(axis: AxisSpec, ts: float, r: list[float], s: list[float]
                   ) -> dict[str, list[float]]:
     """Stable and damped (zeta >= 0.5) intervals of A and B factors for controller (R, S)."""
+    # A enters the ZOH plant as a gain on Bz: R Az + f S Bz, from two fixed products
+    plant = zoh_plant(axis, ts)
+    ra = char_poly(plant, r, [0.0])
+    sb = [x - y for x, y in zip(char_poly(plant, r, s), ra)]
+
     def poly(which: str, f: float) -> list[float]:
-        scaled = replace(axis, **{which: getattr(axis, which) * f})
+        if which == "A":
+            return [x + f * y for x, y in zip(ra, sb)]
+        scaled = replace(axis, B=axis.B * f)
         return char_poly(zoh_plant(scaled, ts), r, s)
 
     out = {}

@@ -32,6 +32,39 @@ def bench_generate(runs: int = 5) -> Result:
     return {"generate_cold_s_min": min(times), "generate_cold_s_median": statistics.median(times)}
 
 
+def bench_margins(runs: int = 5) -> Result:
+    """In-process time of the margins, A/B ranges and noise of every axis of the paper robot."""
+    from codegen import config, discrete, fixedpoint, pipeline
+
+    spec = config.paper_robot()
+    prepared = []
+    for ax in spec.axes:
+        ctrl = discrete.discretize(ax, spec.ts_s, spec.discretization)
+        plant = discrete.zoh_plant(ax, spec.ts_s)
+        plan, _ = pipeline.choose_plan(ax, ctrl, plant, spec.ts_s)
+        loops = pipeline.loops(plant, ctrl, fixedpoint.quantized_realization(plan), spec.ts_s)
+        prepared.append((ax, plant, loops))
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        for ax, plant, loops in prepared:
+            pipeline.robustness_data(ax, spec, plant, loops["quantized"], loops["float"])
+        times.append(time.perf_counter() - t0)
+    return {"margins_all_axes_s_min": min(times), "margins_all_axes_s_median":
+            statistics.median(times)}
+
+
+def bench_tune() -> Result:
+    """Wall time of ``climbgen tune --scenario case3`` on the paper robot, and its run count."""
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "codegen.cli", "tune", "--scenario", "case3",
+                        "--out", str(Path(tmp) / "tune")], check=True, capture_output=True)
+        wall = time.perf_counter() - t0
+        runs = json.loads((Path(tmp) / "tune" / "tune.json").read_text())["runs"]
+    return {"tune_case3_s": wall, "tune_case3_runs": runs}
+
+
 def bench_cosim() -> Result:
     """Wall time of the four built-in scenarios (firmware already built), ticks per second."""
     from codegen import config
@@ -79,7 +112,9 @@ def bench_pil_cost() -> Result:
 
 BENCHES: list[tuple[str, Bench, str]] = [
     ("generate", bench_generate, "climbgen --pole -50 cold wall time (target < 2 s)"),
+    ("margins", bench_margins, "margins + A/B ranges + noise, both axes (target well < 0.2 s)"),
     ("cosim", bench_cosim, "the four built-in scenarios, closed loop (target < 5 s)"),
+    ("tune", bench_tune, "climbgen tune --scenario case3, paper robot (target <= 60 s)"),
     ("sizes", bench_sizes, "whole two-axis firmware image per port"),
     ("pil_cost", bench_pil_cost, "cost on the target CPUs (sim/pil/cost.py; goals printed, "
      "not asserted)"),

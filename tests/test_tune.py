@@ -1,0 +1,76 @@
+"""``climbgen tune``: the selection logic on a synthetic plant model (fast), one real co-simulated
+point, and the CLI's bad inputs.  The full sweep on case3 is measured by ``make bench``
+(``tune_case3_s``), not here."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from codegen import cli, config
+from sim import scenarios, tune
+
+
+def _fake_run(spec: config.RobotSpec, scenario, workdir: Path) -> list[tune.Point]:
+    """Noise grows with |p|, fastest admissible: left -47, right -63 (noise limit 0.1)."""
+    limit = {"left": 47.0, "right": 63.0}
+    return [tune.Point(axis=ax.name, pole=ax.pole, max_abs_error_rad=1.0 / abs(ax.pole),
+                       max_abs_u=0.5, u_noise_rms=0.1 * abs(ax.pole) / limit[ax.name],
+                       u_noise_analytic=0.0, phase_margin_deg=45.0, modulus_margin=0.7,
+                       robust_a=(0.05, 20.0), warnings=())
+            for ax in spec.axes]
+
+
+def test_tune_finds_the_fastest_admissible_pole(monkeypatch, tmp_path: Path) -> None:
+    monkeypatch.setattr(tune, "run_once", _fake_run)
+    spec = config.paper_robot()
+    lim = tune.Limits()
+    res = tune.tune(spec, scenarios.BUILTIN["case3"], lim, tmp_path, workers=2)
+    # coarse -45 ok / -60 bad; thirds -50, -55; then -46, -48 (left) ... within 2 rad/s
+    assert -47.0 <= res.chosen["left"] <= -45.0
+    assert -63.0 <= res.chosen["right"] <= -61.0
+    for pt in res.points:
+        assert pt.admissible(lim) == (pt.u_noise_rms <= 0.1)
+    assert [pt.pole for pt in res.final] == [res.chosen["left"], res.chosen["right"]]
+    assert res.runs <= 6 + 2 * 2 + 1
+    paths = tune.write(tmp_path / "out", spec, scenarios.BUILTIN["case3"], lim, res)
+    assert {p.name for p in paths} == {"tune.json", "tune.md", "robot-poles.toml", "pareto.png"}
+    snippet = (tmp_path / "out" / "robot-poles.toml").read_text()
+    assert f"[axes.left]\npole = {res.chosen['left']:.1f}" in snippet
+    data = json.loads((tmp_path / "out" / "tune.json").read_text())
+    assert data["chosen"] == res.chosen and data["runs"] == res.runs
+    assert "| left | -45 |" in (tmp_path / "out" / "tune.md").read_text()
+
+
+def test_no_admissible_pole(monkeypatch, tmp_path: Path) -> None:
+    monkeypatch.setattr(tune, "run_once", _fake_run)
+    res = tune.tune(config.paper_robot(), scenarios.BUILTIN["case3"],
+                    tune.Limits(max_noise=0.01), tmp_path, workers=1)
+    assert res.chosen == {"left": None, "right": None}
+    assert "no admissible pole" in tune.snippet(config.paper_robot(), res)
+
+
+def test_one_real_point(tmp_path: Path) -> None:
+    """run_once co-simulates: the measured noise is near the analytic one, margins are filled."""
+    pts = tune.run_once(tune.with_poles(config.paper_robot(), {"left": -50.0, "right": -50.0}),
+                        scenarios.BUILTIN["case2"], tmp_path)
+    for pt in pts:
+        assert pt.pole == -50.0 and 0 < pt.max_abs_u < 1
+        assert pt.u_noise_rms == pytest.approx(pt.u_noise_analytic, rel=0.15)
+        assert pt.phase_margin_deg > 40 and not pt.warnings
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--max-u", "0"], "--max-u = 0.0"),
+    (["--max-u", "1.5"], "--max-u = 1.5"),
+    (["--max-noise", "nan"], "--max-noise = nan"),
+    (["--scenario", "nope"], "--scenario = 'nope'"),
+])
+def test_bad_inputs(tmp_path: Path, capsys, args: list[str], needle: str) -> None:
+    base = ["tune", "--scenario", "case3", "--out", str(tmp_path / "t")]
+    code = cli.main(base + args)
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_BAD_INPUT and needle in err and err.count("\n") == 1, err
+    assert not (tmp_path / "t").exists()
