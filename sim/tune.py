@@ -213,6 +213,7 @@ def pareto_png(res: Result, lim: Limits) -> bytes:
     import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
 
     names = sorted({pt.axis for pt in res.points}, key=[pt.axis for pt in res.points].index)
     with matplotlib.rc_context():
@@ -237,6 +238,8 @@ def pareto_png(res: Result, lim: Limits) -> bytes:
                         else f"{name}: no admissible pole")
             a.set_xscale("log")
             a.set_yscale("log")
+            a.xaxis.set_minor_formatter(NullFormatter())
+            a.yaxis.set_minor_formatter(NullFormatter())
             a.set_xlabel("u noise RMS (PWM)")
             a.set_ylabel("max |error| (mrad)")
             a.legend(fontsize=8)

@@ -144,3 +144,14 @@ def test_design_json_has_the_margins(paper_data: dict) -> None:
         assert a["robust_A_factor"][0] < 1.0 < a["robust_A_factor"][1]
         assert a["damped_A_factor"][0] >= a["robust_A_factor"][0]
         assert m["phase_margin_deg"] > robustness.PM_LIMIT_DEG and a["warnings"] == []
+
+
+def test_cli_warns_in_one_line_per_poor_axis(capsys) -> None:
+    from codegen import cli
+
+    data = {"axis_order": ["left", "right"],
+            "axes": {"left": {"warnings": robustness.warnings("left", 25.0, 0.3, [0.8, 1.4])},
+                     "right": {"warnings": []}}}
+    cli.warn_margins(data)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("climbgen: warning: axis left: phase margin")
