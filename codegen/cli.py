@@ -277,8 +277,8 @@ def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, m
              max_noise: float, out: Path) -> None:
     """Find the fastest pole per axis that keeps the command and its noise within limits.
 
-    Sweeps the pole (-20 ... -130 rad/s, then bisects per axis), co-simulating the generated
-    firmware on the scenario; admissible: max |u| <= --max-u, u_noise_rms <= --max-noise and
+    Sweeps the pole (-20 ... -110 rad/s on all axes, then two refining rounds per axis, then
+    the chosen poles together), co-simulating the generated firmware on the scenario; admissible: max |u| <= --max-u, u_noise_rms <= --max-noise and
     margins above the warning limits (phase margin 30 deg, modulus margin 0.4, stable for
     A x [0.7, 1.5]).  Writes a table, a Pareto plot and a robot.toml snippet.
     """
