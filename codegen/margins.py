@@ -74,7 +74,10 @@ class Loop:
 
 @dataclass(frozen=True)
 class Margins:
-    """Margins of one loop (dB, deg, s, ticks, dimensionless, rad/s); None: not finite."""
+    """Margins of one loop (dB, deg, s, ticks, dimensionless, rad/s); None: not finite.
+
+    Without a gain crossover (not possible for this type-2 loop, whose gain is unbounded at
+    low frequency) the phase and delay margins are infinite; design.json then holds null."""
 
     gain_margin_db: tuple[float | None, float | None]     # (lower, upper)
     phase_crossover_rad_s: tuple[float | None, float | None]
@@ -95,16 +98,16 @@ class Margins:
     def to_json(self, sig) -> dict[str, Any]:
         """design.json form, numbers rounded with ``sig(x, digits)``."""
         def opt(x: float | None) -> float | None:
-            return None if x is None else sig(x, 5)
+            return None if x is None or not math.isfinite(x) else sig(x, 5)
         return {
             "gain_margin_db": [opt(x) for x in self.gain_margin_db],
             "phase_crossover_rad_s": [opt(x) for x in self.phase_crossover_rad_s],
-            "phase_margin_deg": sig(self.phase_margin_deg, 5),
-            "crossover_rad_s": sig(self.crossover_rad_s, 5),
-            "delay_margin_s": sig(self.delay_margin_s, 5),
-            "delay_margin_ticks": sig(self.delay_margin_ticks, 5),
-            "modulus_margin": sig(self.modulus_margin, 5),
-            "modulus_rad_s": sig(self.modulus_rad_s, 5),
+            "phase_margin_deg": opt(self.phase_margin_deg),
+            "crossover_rad_s": opt(self.crossover_rad_s),
+            "delay_margin_s": opt(self.delay_margin_s),
+            "delay_margin_ticks": opt(self.delay_margin_ticks),
+            "modulus_margin": opt(self.modulus_margin),
+            "modulus_rad_s": opt(self.modulus_rad_s),
         }
 
 

@@ -71,7 +71,10 @@ def _damped(coeffs: list[float], ts: float) -> bool:
 
 
 def _interval(ok: Callable[[float], bool]) -> list[float]:
-    """The interval of f around 1 where ``ok(f)`` holds (ok(1) assumed), clipped to the limits."""
+    """The interval of f around 1 where ``ok(f)`` holds, clipped to the limits; [1, 1] if even
+    f = 1 fails (the nominal loop itself is unstable or underdamped)."""
+    if not ok(1.0):
+        return [1.0, 1.0]
     ends = []
     for limit, step in ((FACTOR_LIMITS[0], 1.0 / STEP), (FACTOR_LIMITS[1], STEP)):
         good = 1.0
