@@ -1,5 +1,6 @@
 # climbgen: one command for the main job, one for the tests (both set themselves up).
-#   make run     generate the paper robot's firmware, build it, co-simulate it -> build/
+#   make run     generate the paper robot's firmware (with loop plots), build it, co-simulate
+#                it -> build/
 #   make sim     only the co-simulation of the paper's four experiments -> build/sim
 #   make test    the whole test suite
 #   make golden  refresh the committed firmware/ from the generator

@@ -11,6 +11,7 @@ import math
 import warnings
 from dataclasses import replace
 
+import control                      # python-control: a test dependency (pyproject [test])
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -18,8 +19,6 @@ from scipy.signal import lfilter
 
 from codegen import config, discrete, fixedpoint, margins, noise, pipeline, robustness
 from codegen.analysis import char_poly
-
-control = pytest.importorskip("control")
 
 
 def _loops(spec: config.RobotSpec, axis: config.AxisSpec):
