@@ -28,10 +28,15 @@ from .trace import AxisTrace, Trace
 PREROLL_S = 1.0
 
 
-def firmware_for(spec: config.RobotSpec, feedforward: bool, workdir: Path) -> Path:
-    """Generate and build the firmware; cached by the design data's hash. Returns the .so."""
+def firmware_for(spec: config.RobotSpec, feedforward: bool, workdir: Path,
+                 data: dict | None = None) -> Path:
+    """Generate and build the firmware; cached by the design data's hash. Returns the .so.
+
+    ``data``: ``pipeline.build(replace(spec, feedforward=feedforward))`` if the caller has it
+    already (climbgen tune reads the margins from it), else computed here."""
     spec = replace(spec, feedforward=feedforward)
-    data = pipeline.build(spec)
+    if data is None:
+        data = pipeline.build(spec)
     key = hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
     fw = workdir / f"firmware-{key}"
     lib = workdir / f"build-{key}" / "host" / "libclimbgen.so"
@@ -182,21 +187,23 @@ ENCODER_MODES = ("counter", "isr")
 
 def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
         feedforward: bool | None = None, encoder: str | None = None,
-        plant_spec: config.RobotSpec | None = None) -> tuple[Trace, dict]:
+        plant_spec: config.RobotSpec | None = None, data: dict | None = None
+        ) -> tuple[Trace, dict]:
     """Run one scenario (with its injected faults); returns the trace and the metrics.
 
     ``encoder`` (default: the scenario's) is ``"counter"`` (the plant's 16-bit hardware counter,
     timer encoder mode) or ``"isr"`` (every A/B edge through the firmware's ISR decoder, as the
     pin-change interrupt of the AVR port does).  ``plant_spec`` (default ``spec``): the robot
     whose A and B the plant has, e.g. the true parameters while ``spec`` holds identified ones;
-    same axes and counts_per_rev as ``spec``.
+    same axes and counts_per_rev as ``spec``.  ``data``: the design data, as for
+    :func:`firmware_for`.
     """
     if encoder is not None:
         if encoder not in ENCODER_MODES:
             raise ValueError(f"encoder must be one of {ENCODER_MODES}")
         scenario = replace(scenario, encoder=encoder)
     ff = scenario.feedforward if feedforward is None else feedforward
-    fw = HostFirmware(firmware_for(spec, ff, workdir))
+    fw = HostFirmware(firmware_for(spec, ff, workdir, data))
     if plant_spec is not None:
         check_plant(spec, plant_spec)
     plant = make_plant(spec if plant_spec is None else plant_spec, scenario)

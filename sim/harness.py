@@ -21,12 +21,14 @@ class BuildError(OutputError):
 
 
 def build_host(firmware: Path, build: Path) -> Path:
-    """``make -C firmware host BUILD=build``; returns the path of the shared library."""
-    r = subprocess.run(["make", "-s", "-C", str(firmware), "host", f"BUILD={build.resolve()}"],
+    """``make -C firmware BUILD=build <build>/host/libclimbgen.so`` (the library only, not the
+    host example); returns the path of the shared library."""
+    lib = build.resolve() / "host" / "libclimbgen.so"
+    r = subprocess.run(["make", "-s", "-C", str(firmware), str(lib), f"BUILD={build.resolve()}"],
                        capture_output=True, text=True)
     if r.returncode != 0:
         raise BuildError(f"make host failed in {firmware}:\n{r.stdout}{r.stderr}")
-    return build.resolve() / "host" / "libclimbgen.so"
+    return lib
 
 
 @dataclass(frozen=True)

@@ -85,8 +85,8 @@ def run_once(spec: config.RobotSpec, scenario: Scenario, workdir: Path) -> list[
     """Design, build and co-simulate ``spec``; one Point per axis."""
     from . import cosim
 
-    data = pipeline.build(spec)
-    _trace, metrics = cosim.run(scenario, spec, workdir)
+    data = pipeline.build(replace(spec, feedforward=scenario.feedforward))
+    _trace, metrics = cosim.run(scenario, spec, workdir, data=data)
     points = []
     for ax in spec.axes:
         a, m = data["axes"][ax.name], metrics[ax.name]
