@@ -91,8 +91,8 @@ def measure_missing() -> list[str]:
 
 
 def generate(spec: config.RobotSpec, out: Path, force: bool,
-             measured: bool | str = False) -> dict[str, Any]:
-    """Design, render (and optionally measure) and write; returns the design data.
+             measured: bool | str = False, plots: bool = False) -> dict[str, Any]:
+    """Design, render (and optionally measure and plot) and write; returns the design data.
 
     ``measured``: False, "all" (True): every toolchain must be installed, or "auto": measure on
     what is installed (REPORT.md names what was skipped).  Everything is checked and rendered
@@ -101,7 +101,11 @@ def generate(spec: config.RobotSpec, out: Path, force: bool,
     from . import output, pipeline, render
 
     data = pipeline.build(spec)
-    files = render.render(data)
+    if plots:
+        from . import loop_plots
+
+        data["plots"] = loop_plots.plot_files()
+    files: dict[str, str | bytes] = dict(render.render(data))
     if measured:
         output.check(out, files, force)
         missing = measure_missing() if measured in (True, "all") else []
@@ -110,7 +114,10 @@ def generate(spec: config.RobotSpec, out: Path, force: bool,
                               f"{', '.join(missing)} (install them: make toolchains) or give "
                               "--measure=auto to measure only on what is installed")
         data["measured"] = measure(files)
-        files = render.render(data)
+        files = dict(render.render(data))
+    if plots:
+        output.check(out, {**files, **dict.fromkeys(loop_plots.plot_files(), b"")}, force)
+        files.update(loop_plots.render(data))
     output.write_tree(out, files, force=force)
     return data
 
@@ -125,6 +132,16 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
         click.echo(f"  {name}: A={ax['A']:g} B={ax['B']:g} pole={ax['pole']:g}  "
                    f"a0={g['a0']:.6g} a1={g['a1']:.6g} a2={g['a2']:.6g} b1={g['b1']:.6g} "
                    f"b2={g['b2']:.6g} ca={g['ca']:.6g}  quantized poles [rad/s]: {poles}")
+    warn_margins(data)
+
+
+def warn_margins(data: dict[str, Any]) -> None:
+    """One stderr line per axis whose margins are poor (REPORT.md section 6 has the numbers)."""
+    for name in data["axis_order"]:
+        found = data["axes"][name]["warnings"]
+        if found:
+            click.echo("climbgen: warning: " + "; ".join(found)
+                       + " (poor robustness: see REPORT.md section 6)", err=True)
 
 
 @click.group(invoke_without_command=True, epilog=_keys_help(),
@@ -151,10 +168,15 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
                    "per tick with the CPU load (about 30 s).  Needs avr-gcc, "
                    "arm-none-eabi-gcc, qemu-system-arm and libsimavr-dev, else an error; "
                    "--measure=auto measures only on the installed ones.")
+@click.option("--plots", is_flag=True,
+              help="Also write plots/*.png (REPORT.md links them): Bode of the loop gain with "
+                   "the margins, Nyquist, closed-loop poles in z, step and ramp responses "
+                   "(about 3 s; byte-identical for the same design and matplotlib).")
 @click.version_option(__version__, prog_name="climbgen")
 @click.pass_context
 def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
-        config_path: Path | None, out: Path | None, force: bool, measure: str | None) -> None:
+        config_path: Path | None, out: Path | None, force: bool, measure: str | None,
+        plots: bool) -> None:
     """Generate integer C99 GPI position controllers for DC-motor wheels.
 
     climbgen --pole -50 --out firmware/ derives the gains symbolically (the paper's Table 2,
@@ -171,10 +193,40 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
             return
         raise ConfigError("--out", None, "required: the directory to write the firmware into")
     spec = load_spec(config_path, pole, ts, discretization)
-    data = generate(spec, out, force, measured=measure or False)
+    data = generate(spec, out, force, measured=measure or False, plots=plots)
     from . import output
 
     _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file() and output.is_generated(p)))
+
+
+def one_config(ctx: click.Context, config_path: Path | None) -> Path | None:
+    """The subcommand's --config, or the one given before it; ConfigError if both are given."""
+    before = ctx.obj["config_path"]
+    if config_path is not None and before is not None:
+        raise ConfigError("--config", str(config_path), f"given both before `{ctx.info_name}` "
+                          f"({before}) and after it; give it once")
+    return config_path or before
+
+
+def check_scenario(sc: Any, spec: config.RobotSpec,
+                   plant_spec: config.RobotSpec | None = None) -> None:
+    """A scenario's axes, limits and plant overrides against the robot, before anything runs."""
+    from sim import cosim, scenarios as scen
+
+    robot_axes = ", ".join(a.name for a in spec.axes)
+    for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
+                       ("faults.axis", {f.axis for f in sc.faults})):
+        unknown = axes - {a.name for a in spec.axes}
+        if unknown:
+            raise ConfigError(what, sorted(unknown)[0],
+                              f"not an axis of the robot ({robot_axes})", sc.description)
+    unknown = {a for a, _, _ in sc.plant.axis_overrides} - {a.name for a in spec.axes}
+    if unknown:
+        raise ConfigError(f"plant.axes.{sorted(unknown)[0]}", sorted(unknown)[0],
+                          f"not an axis of the robot ({robot_axes})", sc.description)
+    scen.check_limits(sc, spec)
+    # a plant override without a physical plant fails here, before anything runs
+    cosim.make_plant(spec if plant_spec is None else plant_spec, sc)
 
 
 @cli.command("sim")
@@ -215,10 +267,7 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     from . import output
 
     o = ctx.obj
-    if config_path is not None and o["config_path"] is not None:
-        raise ConfigError("--config", str(config_path), f"given both before `sim` "
-                          f"({o['config_path']}) and after it; give it once")
-    spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
+    spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
     plant_spec = None
     if plant_path is not None:
         plant_spec = config.load(plant_path, option="--plant")
@@ -232,20 +281,7 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
             raise ConfigError("--scenario", sc.name, "given twice (a scenario's name names "
                               "its output files)")
         seen[sc.name] = sc.description
-        robot_axes = ", ".join(a.name for a in spec.axes)
-        for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
-                           ("faults.axis", {f.axis for f in sc.faults})):
-            unknown = axes - {a.name for a in spec.axes}
-            if unknown:
-                raise ConfigError(what, sorted(unknown)[0],
-                                  f"not an axis of the robot ({robot_axes})", sc.description)
-        unknown = {a for a, _, _ in sc.plant.axis_overrides} - {a.name for a in spec.axes}
-        if unknown:
-            raise ConfigError(f"plant.axes.{sorted(unknown)[0]}", sorted(unknown)[0],
-                              f"not an axis of the robot ({robot_axes})", sc.description)
-        scen.check_limits(sc, spec)
-        # a plant override without a physical plant fails here, before anything runs
-        cosim.make_plant(spec if plant_spec is None else plant_spec, sc)
+        check_scenario(sc, spec, plant_spec)
     output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
     work = out / "work"
@@ -261,6 +297,51 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         report.write(out, sc, trace, metrics, meta)
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
+
+@cli.command("tune")
+@click.option("--scenario", "scenario_name", required=True,
+              help="Built-in scenario (e.g. case3) or a scenario TOML file, as for sim.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML); default the paper's robot.")
+@click.option("--max-u", type=float, default=0.9, show_default=True,
+              help="Largest |u| (PWM fraction) an admissible pole may use on the scenario.")
+@click.option("--max-noise", type=float, default=0.1, show_default=True,
+              help="Largest u_noise_rms (PWM fraction) an admissible pole may cause.")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
+              help="Directory for tune.md, tune.json, robot-poles.toml and pareto.png.")
+@click.pass_context
+def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, max_u: float,
+             max_noise: float, out: Path) -> None:
+    """Find the fastest pole per axis that keeps the command and its noise within limits.
+
+    Sweeps the pole (-20 ... -110 rad/s on all axes, then two refining rounds per axis, then
+    the chosen poles together), co-simulating the generated firmware on the scenario; admissible: max |u| <= --max-u, u_noise_rms <= --max-noise and
+    margins above the warning limits (phase margin 30 deg, modulus margin 0.4, stable for
+    A x [0.7, 1.5]).  Writes a table, a Pareto plot and a robot.toml snippet.
+    """
+    import math
+
+    from sim import scenarios as scen, tune
+
+    from . import output
+
+    o = ctx.obj
+    spec = load_spec(one_config(ctx, config_path), None, o["ts"], o["discretization"])
+    for name, value in (("--max-u", max_u), ("--max-noise", max_noise)):
+        if not (math.isfinite(value) and 0.0 < value <= (1.0 if name == "--max-u" else 10.0)):
+            raise ConfigError(name, value, "must be > 0 and <= "
+                              + ("1 (the command's range)" if name == "--max-u" else "10"),
+                              "command line")
+    sc = scen.load(scenario_name)
+    check_scenario(sc, spec)
+    output.check_dir(out)
+    lim = tune.Limits(max_u=max_u, max_noise=max_noise)
+    res = tune.tune(spec, sc, lim, out / "work")
+    tune.write(out, spec, sc, lim, res)
+    click.echo(tune.table(res, lim), nl=False)
+    click.echo(f"chosen poles (rad/s): {tune.fmt_chosen(res)}; {res.runs} runs; wrote "
+               f"{out}/tune.md, tune.json, robot-poles.toml, pareto.png")
+
 
 cli.add_command(identify)
 

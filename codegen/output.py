@@ -33,6 +33,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from . import png_banner
 from .render import HASH_TAG, body_hash, json_hash, split_banner
 
 #: suffix of the temporary files staged beside their targets
@@ -54,14 +55,21 @@ HEAD_BYTES = 16384
 
 def _state(path: Path) -> str:
     """'generated', 'edited' or 'foreign' for an existing file."""
+    png = path.name.endswith(".png")
     try:
         if not path.is_file() or path.is_symlink():
             return "foreign"
         with open(path, "rb") as fh:
             head = fh.read(HEAD_BYTES)
-            if HASH_TAG.encode() not in head:
+            if (png_banner.KEYWORD if png else HASH_TAG.encode()) not in head:
                 return "foreign"
-            text = (head + fh.read()).decode("utf-8")
+            data = head + fh.read()
+        if png:  # the plots carry their hash in a tEXt chunk (codegen.png_banner)
+            recorded, actual = png_banner.hashes(data)
+            if recorded is None:
+                return "foreign"
+            return "generated" if recorded == actual else "edited"
+        text = data.decode("utf-8")
     except (UnicodeDecodeError, OSError):
         return "foreign"
     if path.name.endswith(".json"):
@@ -283,7 +291,7 @@ def write_files(files: Mapping[Path, bytes | str], option: Mapping[Path, str] | 
     commit.run({p: _encode(d) for p, d in files.items()}, stale)
 
 
-def check(out: Path, files: Mapping[str, str], force: bool, option: str = "--out"
+def check(out: Path, files: Mapping[str, str | bytes], force: bool, option: str = "--out"
           ) -> list[Path]:
     """Validate a tree write; return the stale generated files to remove.  Raises OutputError.
 
@@ -330,9 +338,10 @@ def check(out: Path, files: Mapping[str, str], force: bool, option: str = "--out
     return stale
 
 
-def write_tree(out: Path, files: Mapping[str, str], force: bool = False,
+def write_tree(out: Path, files: Mapping[str, str | bytes], force: bool = False,
                option: str = "--out") -> None:
-    """Write a generated tree ``{relative path: text}`` into the directory ``out``.
+    """Write a generated tree ``{relative path: text, or bytes for the PNG plots}`` into the
+    directory ``out``.
 
     Stale generated files of an earlier run are removed; everything else in ``out`` is left
     alone (module doc).

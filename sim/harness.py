@@ -38,7 +38,8 @@ def build_arg(firmware: Path, build: Path) -> str:
 
 
 def build_host(firmware: Path, build: Path) -> Path:
-    """``make -C firmware host BUILD=build``; returns the path of the shared library.
+    """``make -C firmware BUILD=build <build>/host/libclimbgen.so`` (the library only, not the
+    host example); returns the path of the shared library.
 
     A ``build`` whose path relative to the firmware has a space is built in a temporary
     directory and copied there (make cannot name such targets).
@@ -46,16 +47,18 @@ def build_host(firmware: Path, build: Path) -> Path:
     build = build.resolve()
     rel = os.path.relpath(build, firmware.resolve())
     if not any(ch.isspace() for ch in rel):
-        _make_host(firmware, build)
+        _make_lib(firmware, build)
     else:
         with tempfile.TemporaryDirectory(prefix="climbgen-build-") as tmp:
-            _make_host(firmware, Path(tmp))
+            _make_lib(firmware, Path(tmp))
             shutil.copytree(tmp, build, dirs_exist_ok=True)
     return build / "host" / "libclimbgen.so"
 
 
-def _make_host(firmware: Path, build: Path) -> None:
-    r = subprocess.run(["make", "-s", "-C", str(firmware), "host", build_arg(firmware, build)],
+def _make_lib(firmware: Path, build: Path) -> None:
+    arg = build_arg(firmware, build)
+    target = arg.removeprefix("BUILD=") + "/host/libclimbgen.so"
+    r = subprocess.run(["make", "-s", "-C", str(firmware), target, arg],
                        capture_output=True, text=True)
     if r.returncode != 0:
         raise BuildError(f"make host failed in {firmware}:\n{r.stdout}{r.stderr}")
