@@ -88,6 +88,10 @@ class AxisSpec:
         max_speed_rad_s: largest wheel speed the controller accepts from the encoder, rad/s;
             faster readings are clamped (they can only come from a fault).  Default 2 A/B.
         faults: fault-detection thresholds (top-level ``fault_*`` keys, per-axis overrides).
+        min_duty: the bridge's smallest nonzero duty, PWM fraction (deadband compensation of
+            this wheel's static friction); None: the top-level ``min_duty``
+            (:meth:`RobotSpec.axis_min_duty`).  ``climbgen identify --out`` writes the
+            identified static friction here.
     """
 
     name: str
@@ -99,6 +103,7 @@ class AxisSpec:
     invert_encoder: bool = False
     invert_motor: bool = False
     faults: FaultSpec = field(default_factory=FaultSpec)
+    min_duty: float | None = None
 
 
 #: Default relative reference steps of the closed-loop experiment, rad (docs/identify.md).
@@ -150,6 +155,10 @@ class RobotSpec:
     experiment: ExperimentSpec = ExperimentSpec()
     source: str = field(default="built-in paper robot", compare=False)
 
+    def axis_min_duty(self, ax: AxisSpec) -> float:
+        """The deadband compensation of one axis, PWM fraction: its own or the top-level."""
+        return self.min_duty if ax.min_duty is None else ax.min_duty
+
     def axis(self, name: str) -> AxisSpec:
         """Return the axis called ``name``."""
         for ax in self.axes:
@@ -199,6 +208,8 @@ AXIS_KEYS: dict[str, tuple[str, str, str]] = {
     "max_speed_rad_s": ("rad/s", "2*A/B (or 100 if B = 0)", "> 0, at most 1000 counts per tick"),
     "invert_encoder": ("bool", "false", "count the encoder backwards"),
     "invert_motor": ("bool", "false", "swap IN1/IN2 (motor wired backwards)"),
+    "min_duty": ("PWM fraction", "top-level min_duty", "0 <= min_duty <= 0.5 (this wheel's "
+                 "deadband compensation; identify writes its static friction)"),
     **{k: (unit, "top-level " + k, rng) for k, (unit, _d, rng) in FAULT_KEYS.items()},
 }
 
@@ -396,7 +407,12 @@ def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
     if counts_per_tick > 1000:
         raise ConfigError(f"{prefix}.max_speed_rad_s", speed,
                           f"too fast: {counts_per_tick:.0f} counts per tick (limit 1000)", source)
+    duty = None
+    if "min_duty" in table:
+        duty = _number(table["min_duty"], f"{prefix}.min_duty", source)
+        _check_range(duty, f"{prefix}.min_duty", 0.0, 0.5, False, source, table["min_duty"])
     return AxisSpec(name=name, A=a, B=b, counts_per_rev=cpr, pole=pole, max_speed_rad_s=speed,
+                    min_duty=duty,
                     invert_encoder=_boolean(table.get("invert_encoder", False),
                                             f"{prefix}.invert_encoder", source),
                     invert_motor=_boolean(table.get("invert_motor", False),

@@ -200,6 +200,7 @@ def toy_wheel(a: float, b: float, counts_per_rev: int, ts: Fraction) -> dict[str
 def _axes(spec: RobotSpec, ts: Fraction) -> list[dict[str, Any]]:
     return [{"name": ax.name, "index": i, "counts_per_rev": ax.counts_per_rev,
              "invert_encoder": int(ax.invert_encoder), "invert_motor": int(ax.invert_motor),
+             "min_compare": min_compare(spec.axis_min_duty(ax), spec.pwm_top),
              "toy": toy_wheel(ax.A, ax.B, ax.counts_per_rev, ts)}
             for i, ax in enumerate(spec.axes)]
 

@@ -96,7 +96,8 @@ def test_recovers_parameters(name: str) -> None:
           f"NRMSE {res.nrmse:.2%}")
     assert abs(err_a) < 0.03 and abs(err_b) < 0.03
     assert err_f < 0.01
-    assert res.nrmse < fit.MAX_NRMSE and res.ci["A"] / res.A < fit.MAX_REL_CI
+    assert res.nrmse < fit.MAX_NRMSE and res.ci["A"] / res.A < fit.WARN_REL_CI
+    assert not res.warnings
 
 
 def test_multiple_step_logs_fit_jointly() -> None:
@@ -372,7 +373,8 @@ BAD_LOGS: dict[str, tuple[object, list[str], str]] = {
                            "never drives the wheel backward"),
     "poor fit": (lambda: _step_text(ip.Wheel(159, 11, 0.06, 0.06, load_amp=0.3), list(S8)), [],
                  "the reduced model does not reproduce the log"),
-    "too few steps": (lambda: _step_text(W, [1.0, -1.0]), [], "only 2 step responses"),
+    "A not determined": (lambda: _step_text(ip.Wheel(50, 40, 0.12, 0.12), [0.3, -0.6], 1.5),
+                         [], "the log does not determine A: A = "),
     "only the ratio A/B": (lambda: _step_text(ip.Wheel(50, 40, 0.12, 0.12),
                                               [0.3 * s for s in S8], 1.5),
                            [], "only the top speed A/B"),

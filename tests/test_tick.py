@@ -64,7 +64,7 @@ class Harness:
         self.n = len(self.names)
         fw = data["firmware"]
         self.top = data["pwm_top"]
-        self.lo = fw["min_compare"]
+        self.lo = [int(a["min_compare"]) for a in fw["axes"]]
         self.brake = bool(fw["zero_brake"])
         self.invert_motor = [bool(a["invert_motor"]) for a in fw["axes"]]
         self.invert_enc = [bool(a["invert_encoder"]) for a in fw["axes"]]
@@ -118,7 +118,7 @@ class Harness:
                     braked = None
                 else:
                     self.cmd[i] = 0
-            out = l298n_model(self.cmd[i], self.top, self.lo, self.brake, self.invert_motor[i])
+            out = l298n_model(self.cmd[i], self.top, self.lo[i], self.brake, self.invert_motor[i])
             assert lib.host_fault(i) == self.fault[i].code
             assert lib.host_position(i) == self.pos[i]
             assert lib.host_reference_q4(i) == self.ref[i]

@@ -70,6 +70,11 @@ def _write_all(outputs: list[tuple[Path, bytes]]) -> None:
         raise OutputError(f"{where}: cannot write ({exc.strerror or exc})") from None
 
 
+def _progress(line: str) -> None:
+    """Progress of a long log, on stderr."""
+    click.echo(f"climbgen identify: {line}", err=True)
+
+
 def _check_existing_out(out: Path) -> bool:
     """True if --out exists; it must then be a valid robot.toml (never overwritten if not)."""
     if not out.exists():
@@ -154,7 +159,8 @@ def _check_options(kp: float, counts_per_rev: int, static: float | None, axis: s
               help="Axis name for the [axes.<name>] table of --out.")
 @click.option("--out", "out", type=click.Path(path_type=Path, dir_okay=False), default=None,
               help="robot.toml to write, or to update in place ([axes.<name>]: A, B, "
-                   "counts_per_rev; everything else kept).")
+                   "counts_per_rev and min_duty = the static friction; every other line, "
+                   "comment included, kept).")
 @click.option("--plot", "plot_path", type=click.Path(path_type=Path, dir_okay=False),
               default=None, help="Save measured vs fitted response (.png, .pdf or .svg).")
 def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
@@ -185,8 +191,8 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
 
     fmt = _check_options(kp, counts_per_rev, static_friction, axis, plot_path, friction_log)
     if out is not None:  # fail before the fit if the file cannot take the result
-        _validated_toml(out, axis, {"A": 1.0, "B": 1.0, "counts_per_rev": counts_per_rev},
-                        "# climbgen identify: dry run")
+        _validated_toml(out, axis, {"A": 1.0, "B": 1.0, "counts_per_rev": counts_per_rev,
+                                    "min_duty": 0.0}, "# climbgen identify: dry run")
     ramps: list[tuple[logs.Log, np.ndarray]] = []
     steps: list[fitmod.StepData] = []
     per_rad = counts_per_rev / (2.0 * math.pi)
@@ -194,7 +200,7 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     if friction_log is not None:
         inputs.append((friction_log, "ramp"))
     for path, k in inputs:
-        log = logs.parse(_read(path), str(path))
+        log = logs.read(path, progress=_progress)
         pos_c = logs.counts(log, counts_per_rev)
         k = logs.detect_kind(log, counts_per_rev) if k == "auto" else k
         if k == "ramp":
@@ -222,11 +228,14 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
         known = ((ramp.f_pos, ramp.f_neg) if ramp is not None else
                  (static_friction, static_friction) if static_friction is not None else None)
         result = fitmod.fit(steps, kp, counts_per_rev, known,
-                            "ramp" if ramp is not None else "given", kinetic=kinetic)
+                            "ramp" if ramp is not None else "given", kinetic=kinetic,
+                            progress=_progress)
     toml_text = None
     if out is not None and result is not None:
         values: dict[str, float | int] = {"A": result.A, "B": result.B,
-                                          "counts_per_rev": counts_per_rev}
+                                          "counts_per_rev": counts_per_rev,
+                                          "min_duty": report.min_duty(result, ramp,
+                                                                      static_friction)}
         note = report.comment(result, ramp, static_friction, [d.log.source for d in steps])
         toml_text = _validated_toml(out, axis, values, note)
     image = None
@@ -241,6 +250,8 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
         _write_all(outputs)
     click.echo(report.table(result, ramp, axis=axis, kp=kp, counts_per_rev=counts_per_rev,
                             n_logs=len(steps), static_given=static_friction))
+    for line in result.warnings if result is not None else []:
+        click.echo(f"climbgen: warning: {line}", err=True)
     if toml_text is not None:
         click.echo(f"wrote {out} ([axes.{axis}])")
     if image is not None:

@@ -31,17 +31,21 @@ encoder phase per log (where inside its first count the wheel started).
   variation, not systematic model error (an electrical lag tau_e biases A and B by about
   ``-B tau_e``).
 
-A fit is refused (:class:`IdentifyError`, see :func:`_judge`) when there are fewer than
-``p + 2`` step responses, when the friction dead zone ``F/kp`` is narrower than
-``MIN_DEADZONE_COUNTS``, when it does not reproduce the logs (``MAX_NRMSE``), when A or B sit
-on a bound, when two starts end in different optima of nearly the same cost, or when A, B or a
-fitted static friction is not determined (``MAX_REL_CI``, ``MAX_FRICTION_CI``).
+Any log with at least two step responses (one up, one down) is fitted.  A fit is refused
+(:class:`IdentifyError`, see :func:`_judge`) only when the model is wrong for the log -- the
+friction dead zone ``F/kp`` is narrower than ``MIN_DEADZONE_COUNTS`` or the fit does not
+reproduce the logs (``MAX_NRMSE``) -- or when a parameter is not determined: A or B on a search
+bound, two starts ending in different optima of nearly the same cost, or a 95 % interval wider
+than ``REFUSE_REL_CI`` (A, B) or ``REFUSE_FRICTION_CI`` (a fitted static friction).  Intervals
+wider than ``WARN_REL_CI`` / ``WARN_FRICTION_CI`` are accepted with a warning
+(:attr:`FitResult.warnings`) that says which experiment narrows them.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 from scipy import stats
@@ -54,10 +58,18 @@ from .simulate import ReducedPlant, closed_loop
 
 #: Largest normalised RMS error, RMS(residual) / RMS(pos - mean(pos)), of an accepted fit.
 MAX_NRMSE = 0.05
-#: Largest 95 % confidence half-width of A and of B, relative to the estimate.
-MAX_REL_CI = 0.05
-#: Largest 95 % confidence half-width of a fitted static friction, PWM.
-MAX_FRICTION_CI = 0.01
+#: Fewest step responses fitted (one up and one down); fewer steps only widen the intervals
+#: (Student's t with steps - 1 degrees of freedom: 12.7 at 2 steps, 2.57 at 6, 2.36 at 8).
+MIN_STEPS = 2
+#: A parameter is not determined -- the fit is refused -- when its 95 % half-width is at least
+#: this fraction of the estimate (A, B: the interval spans a factor of three or more) ...
+REFUSE_REL_CI = 0.5
+#: ... or, for a fitted static friction, at least this many PWM (the interval is wider than
+#: the whole range of plausible friction values).
+REFUSE_FRICTION_CI = 0.05
+#: Intervals wider than these are accepted with a warning: A, B relative; friction in PWM.
+WARN_REL_CI = 0.05
+WARN_FRICTION_CI = 0.01
 #: The P loop's friction dead zone F/kp must span this many counts when F >= the next value.
 MIN_DEADZONE_COUNTS = 3.0
 DEADZONE_MIN_FRICTION = 0.02
@@ -83,6 +95,15 @@ N_STARTS = 2
 MIN_BLOCK_S = 0.1
 #: Savitzky-Golay window for the starting regression, s.
 SMOOTH_S = 0.031
+#: Largest number of samples fitted.  Longer logs are fitted on ``N_WINDOWS`` windows of whole
+#: step responses spread evenly over them (:func:`select`; each window starts at a step with
+#: the wheel at rest and gets its own encoder phase); the rest only passes the log checks.
+MAX_FIT_SAMPLES = 120_000
+N_WINDOWS = 4
+#: Fits of at least this many samples report their progress.
+PROGRESS_SAMPLES = 50_000
+#: A window starts at a step before which the wheel rested this long, s.
+WINDOW_REST_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -114,6 +135,9 @@ class FitResult:
         names: the physical parameters of the search vector (phases follow them).
         jacobian, residual: at the optimum (counts), for diagnostics.
         optima: (cost, search vector) of every optimized start.
+        warnings: wide intervals and what narrows them (one line each), set by the judgement.
+        used: (samples used, samples in the logs) when a large log was fitted on a selection.
+        fitted: the step data actually fitted (the logs, or their windows), one per sim.
     """
 
     A: float
@@ -138,6 +162,57 @@ class FitResult:
     jacobian: np.ndarray | None = None
     residual: np.ndarray | None = None
     optima: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    used: tuple[int, int] | None = None
+    fitted: list[StepData] = field(default_factory=list)
+
+
+def _rest_starts(d: StepData) -> np.ndarray:
+    """Sample indices of the reference steps before which the wheel rested WINDOW_REST_S."""
+    steps = np.flatnonzero(np.abs(np.diff(d.ref_c)) >= STEP_MIN_COUNTS) + 1
+    rest = max(1, int(round(WINDOW_REST_S / d.log.ts)))
+    moved = np.concatenate([[0], np.cumsum(np.diff(d.pos_c) != 0)])
+    ok = (steps >= rest) & (moved[steps - 1] == moved[np.maximum(steps - rest, 0)])
+    return steps[ok]
+
+
+def _window(d: StepData, a: int, b: int) -> StepData:
+    log = d.log
+    part = Log(source=log.source, t=log.t[a:b], ref=log.ref[a:b], pos=log.pos[a:b],
+               u=log.u[a:b], ts=log.ts)
+    return StepData(log=part, ref_c=d.ref_c[a:b], pos_c=d.pos_c[a:b])
+
+
+def select(data: list[StepData], max_samples: int = MAX_FIT_SAMPLES,
+           n_windows: int = N_WINDOWS) -> list[StepData]:
+    """The step logs to fit: all of them if they hold at most ``max_samples`` samples, else
+    ``n_windows`` windows per log (its share of ``max_samples``), spread evenly, each running
+    from a step with the wheel at rest to the end of a later step response."""
+    total = sum(len(d.pos_c) for d in data)
+    if total <= max_samples:
+        return data
+    out: list[StepData] = []
+    for d in data:
+        n = len(d.pos_c)
+        budget = max(1, max_samples * n // total)
+        seg = budget // n_windows
+        starts = _rest_starts(d)
+        bounds = np.flatnonzero(np.abs(np.diff(d.ref_c)) >= STEP_MIN_COUNTS) + 1
+        if n <= budget or starts.size == 0 or seg < 2:
+            out.append(_window(d, 0, min(n, budget)))
+            continue
+        last_end = 0
+        for j in range(n_windows):
+            target = (n - seg) * j // max(n_windows - 1, 1)
+            later = starts[starts >= max(target, last_end)]
+            if later.size == 0:
+                break
+            a = int(later[0])
+            inside = bounds[(bounds > a) & (bounds <= a + seg)]
+            b = n if a + seg >= n else int(inside[-1]) if inside.size else a + seg
+            out.append(_window(d, a, b))
+            last_end = b
+    return out
 
 
 def _resting_friction(data: list[StepData], kp: float) -> float:
@@ -280,7 +355,8 @@ class _Params:
 
 def fit(data: list[StepData], kp: float, counts_per_rev: int,
         friction: tuple[float, float] | None, friction_source: str,
-        kinetic: str = "fit", judge: bool = True) -> FitResult:
+        kinetic: str = "fit", judge: bool = True,
+        progress: Callable[[str], None] | None = None) -> FitResult:
     """Fit the reduced model to the step logs.
 
     Args:
@@ -293,6 +369,7 @@ def fit(data: list[StepData], kp: float, counts_per_rev: int,
         kinetic: with known static friction, 'fit' fits the moving wheel's friction per
             direction; 'static' uses the static friction in motion too (the paper's model).
         judge: refuse a poor or ill-determined fit (False only for diagnostics).
+        progress: called with one line per stage (long logs: the selection, each start).
 
     Raises:
         IdentifyError: the fit is poor, a parameter is not determined, or it hit a bound.
@@ -303,6 +380,13 @@ def fit(data: list[StepData], kp: float, counts_per_rev: int,
         mode = "kinetic"
     else:
         mode = "static"
+    total = sum(len(d.pos_c) for d in data)
+    data = select(data)
+    used = sum(len(d.pos_c) for d in data)
+    say = progress or (lambda line: None)
+    if used < total:
+        say(f"fitting {used} of {total} samples: {len(data)} windows of whole step responses "
+            f"spread over the log{'s' if len({d.log.source for d in data}) > 1 else ''}")
     par = _Params(mode, friction, len(data))
     a0, b0, f0 = _regression_start(data, counts_per_rev)
 
@@ -357,7 +441,9 @@ def fit(data: list[StepData], kp: float, counts_per_rev: int,
     order = np.argsort(costs, kind="stable")[:N_STARTS]
     res = None
     optima: list[tuple[float, np.ndarray]] = []
-    for i in order.tolist():
+    for n_start, i in enumerate(order.tolist(), start=1):
+        if used >= PROGRESS_SAMPLES:
+            say(f"fit: optimizing start {n_start} of {len(order)} ({runs[0]} simulations so far)")
         trial = least_squares(residual, grid[i], jac=lambda x: jac(x), bounds=(par.lo, par.hi),
                               x_scale=np.array(par.scale), method="trf", xtol=1e-6, ftol=1e-8,
                               max_nfev=100)
@@ -378,7 +464,7 @@ def fit(data: list[StepData], kp: float, counts_per_rev: int,
     m = len(blocks)
     j = jac(x, central=True)
     try:
-        cov = cluster_covariance(j, r, blocks) if m > p else np.full((p, p), np.inf)
+        cov = cluster_covariance(j, r, blocks) if m >= MIN_STEPS else np.full((p, p), np.inf)
     except np.linalg.LinAlgError:
         cov = np.full((p, p), np.inf)
     tq = float(stats.t.ppf(0.975, max(m - 1, 1)))
@@ -395,7 +481,8 @@ def fit(data: list[StepData], kp: float, counts_per_rev: int,
                        kinetic=mode, rms_counts=rms_counts, rms_rad=rms_counts / per_rad,
                        r2=1.0 - ssr / sst if sst > 0 else -math.inf, nrmse=nrmse, n=n, steps=m,
                        corr_ab=corr, nfev=0, sims=simulate(x), names=par.names, optima=optima,
-                       jacobian=j, residual=r)
+                       jacobian=j, residual=r,
+                       used=(used, total) if used < total else None, fitted=data)
     result.nfev = runs[0]
     if judge:
         _judge(result, data, x, par, kp, counts_per_rev)
@@ -412,18 +499,17 @@ def settling_time(a: float, b: float, kp: float, counts_per_rev: int) -> float:
 
 def _judge(res: FitResult, data: list[StepData], x: np.ndarray, par: _Params, kp: float,
            counts_per_rev: int) -> None:
-    """Raise IdentifyError unless the fit is good and well determined (in this order)."""
-    src = ", ".join(d.log.source for d in data)
+    """Raise IdentifyError if the model is wrong or a parameter is not determined (in this
+    order); record a warning in ``res.warnings`` for every interval that is merely wide."""
+    src = ", ".join(dict.fromkeys(d.log.source for d in data))
     per_rad = counts_per_rev / (2.0 * math.pi)
     settle = settling_time(res.A, res.B, kp, counts_per_rev)
     steps = (f"record more steps in both directions of about {0.5 / kp:.0f} counts "
              f"({0.5 / kp / per_rad:.2f} rad at --kp {kp:g}), each held at least "
              f"{max(settle, 0.3):.2g} s so the wheel settles")
-    n_par = len(par.steps)
-    if res.steps < n_par + 2:
-        raise IdentifyError(src, f"only {res.steps} step responses: too few to tell how well "
-                            f"{n_par} parameters ({', '.join(par.names)} and one encoder phase "
-                            f"per log) are determined (minimum {n_par + 2})", steps)
+    if res.steps < MIN_STEPS:
+        raise IdentifyError(src, f"only {res.steps} step response: at least {MIN_STEPS} (one up, "
+                            "one down) are needed to estimate the confidence intervals", steps)
     f_dead = max(res.fs_pos, res.fs_neg)
     if f_dead >= DEADZONE_MIN_FRICTION and f_dead / kp < MIN_DEADZONE_COUNTS:
         raise IdentifyError(src, f"--kp {kp:g} PWM/count is too coarse for this wheel: its "
@@ -441,8 +527,8 @@ def _judge(res: FitResult, data: list[StepData], x: np.ndarray, par: _Params, kp
     for i, name in enumerate(par.names[:2]):
         if x[i] <= par.lo[i] + 1e-9 or x[i] >= par.hi[i] - 1e-9:
             value = math.exp(x[i])
-            raise IdentifyError(src, f"the fit ran into the bound of {name} ({value:.4g})",
-                                steps)
+            raise IdentifyError(src, f"the fit ran into the bound of {name} ({value:.4g}): "
+                                f"{name} is not determined", steps)
     best = min(c for c, _ in res.optima)
     for cost, other in res.optima:
         if cost > best * (1.0 + UNIQUE_COST_RATIO):
@@ -459,24 +545,34 @@ def _judge(res: FitResult, data: list[StepData], x: np.ndarray, par: _Params, kp
     for name in ("A", "B"):
         val = res.A if name == "A" else res.B
         rel = res.ci[name] / val if val > 0 else math.inf
-        if not math.isfinite(rel) or rel > MAX_REL_CI:
-            fix = steps
-            if abs(res.corr_ab) > RATIO_ONLY_CORR:
-                f_max = max(res.fs_pos, res.fs_neg)
-                top = f" (at most F/3 = {f_max / MIN_DEADZONE_COUNTS:.3g})" if f_max > 0 else ""
-                fix = (f"only the top speed A/B = {res.A / res.B:.3g} rad/s per PWM is known: the "
-                       f"loop is too slow to show the time constant 1/B = {1 / res.B:.2g} s; "
-                       f"record with a larger --kp{top} or with larger steps that saturate u "
-                       "for a moment")
-            raise IdentifyError(src, f"the log does not determine {name} ({name} = {val:.4g} "
-                                f"+- {rel:.0%}, limit {MAX_REL_CI:.0%}; correlation of A and B "
-                                f"{res.corr_ab:.3f})", fix)
+        if math.isfinite(rel) and rel <= WARN_REL_CI:
+            continue
+        fix = steps
+        if abs(res.corr_ab) > RATIO_ONLY_CORR:
+            f_max = max(res.fs_pos, res.fs_neg)
+            top = f" (at most F/3 = {f_max / MIN_DEADZONE_COUNTS:.3g})" if f_max > 0 else ""
+            fix = (f"only the top speed A/B = {res.A / res.B:.3g} rad/s per PWM is known well: "
+                   f"the loop is too slow to show the time constant 1/B = {1 / res.B:.2g} s; "
+                   f"record with a larger --kp{top} or with larger steps that saturate u for "
+                   "a moment")
+        what = (f"{name} = {val:.4g} +- {rel:.0%} (95 %, {res.steps} step responses; "
+                f"correlation of A and B {res.corr_ab:.3f})")
+        if not math.isfinite(rel) or rel >= REFUSE_REL_CI:
+            raise IdentifyError(src, f"the log does not determine {name}: {what}; a parameter "
+                                f"whose 95 % interval is +- {REFUSE_REL_CI:.0%} or wider is "
+                                "not determined", fix)
+        res.warnings.append(f"{src}: {what} is wider than +- {WARN_REL_CI:.0%}; {fix}")
     if par.mode == "fitted":
         for name in par.names[2:]:
             half = res.ci[name]
-            if not math.isfinite(half) or half > MAX_FRICTION_CI:
-                way = "forward" if name.endswith("pos") else "backward"
-                raise IdentifyError(src, f"the log does not determine the static friction {way} "
-                                    f"(+- {half:.3g} PWM, limit {MAX_FRICTION_CI:g})",
-                                    "measure it with an open-loop ramp log (--friction-log) or "
-                                    "pass --static-friction")
+            if math.isfinite(half) and half <= WARN_FRICTION_CI:
+                continue
+            way = "forward" if name.endswith("pos") else "backward"
+            what = f"static friction {way} +- {half:.3g} PWM (95 %)"
+            fix = "measure it with an open-loop ramp log (--friction-log) or pass --static-friction"
+            if not math.isfinite(half) or half >= REFUSE_FRICTION_CI:
+                raise IdentifyError(src, f"the log does not determine the {what}; a friction "
+                                    f"whose 95 % interval is +- {REFUSE_FRICTION_CI:g} PWM or "
+                                    "wider is not determined", fix)
+            res.warnings.append(f"{src}: the {what} is wider than +- {WARN_FRICTION_CI:g} PWM; "
+                                f"{fix}")

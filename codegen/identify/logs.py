@@ -19,7 +19,10 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -81,60 +84,130 @@ class Log:
         return len(self.t)
 
 
-def parse(text: str, source: str) -> Log:
-    """Parse and check the CSV text of a log (columns, numbers, time base, length, u range)."""
-    if text.startswith("\ufeff"):
-        text = text[1:]
-    rows = csv.reader(io.StringIO(text))
-    try:
-        header = next(rows)
-    except StopIteration:
-        raise IdentifyError(source, "the log is empty",
-                            "write a header row t,ref,pos,u and one row per sample") from None
-    except csv.Error as exc:
-        raise IdentifyError(source, f"not CSV ({exc})", "write comma-separated values") from None
-    names = [h.strip() for h in header]
-    missing = [c for c in COLUMNS if c not in names]
-    if missing:
-        raise IdentifyError(source, f"missing column(s) {', '.join(missing)} (header has "
-                            f"{', '.join(repr(n) for n in names)})",
-                            "the first row must name the columns t,ref,pos,u")
-    for c in COLUMNS:
-        if names.count(c) > 1:
-            raise IdentifyError(source, f"column {c} appears twice in the header",
-                                "name each of t,ref,pos,u once")
-    idx = [names.index(c) for c in COLUMNS]
-    data: list[tuple[float, float, float, float]] = []
-    try:
-        for line_no, row in enumerate(rows, start=2):
-            if not row or all(not f.strip() for f in row):
-                continue
-            if len(row) < len(names):
-                raise IdentifyError(source, f"row {line_no} has {len(row)} fields, the header "
-                                    f"has {len(names)}", "the log is truncated or garbled; "
-                                    "record it again")
-            values = []
-            for col, i in zip(COLUMNS, idx):
-                raw = row[i].strip()
-                try:
-                    v = float(raw)
-                except ValueError:
-                    raise IdentifyError(source, f"row {line_no}, column {col}: {raw[:20]!r} is "
-                                        "not a number", "write plain decimal numbers") from None
-                if not math.isfinite(v):
-                    raise IdentifyError(source, f"row {line_no}, column {col} is {raw!r} (NaN "
-                                        "or infinite)", "the logger lost or corrupted a "
-                                        "sample; record the experiment again") from None
-                values.append(v)
-            data.append((values[0], values[1], values[2], values[3]))
-    except csv.Error as exc:
-        raise IdentifyError(source, f"not CSV ({exc})", "write comma-separated values") from None
-    n = len(data)
+#: Bytes read per chunk by :func:`read` (the file is never held in memory as text).
+CHUNK_BYTES = 4 << 20
+#: Files at least this large report their reading progress.
+PROGRESS_BYTES = 8 << 20
+
+
+class _Reader:
+    """Incremental parser: the header, then chunks of whole lines, then :meth:`finish`.
+
+    Each chunk is parsed by numpy's C reader (``np.loadtxt``) into float arrays; a chunk it
+    refuses is parsed again row by row by :meth:`_slow`, which names the first bad row
+    (or accepts what the fast reader did not, e.g. quoted numbers).  Memory: the four float64
+    columns (32 bytes per sample) plus one chunk.
+    """
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+        self.names: list[str] | None = None
+        self.idx: list[int] = []
+        self.parts: list[np.ndarray] = []
+        self.line_no = 1  # the line number of the next line fed
+
+    def header(self, line: str) -> None:
+        """Check the header row (the first line, BOM removed)."""
+        src = self.source
+        try:
+            header = next(csv.reader([line]))
+        except StopIteration:
+            header = []
+        except csv.Error as exc:
+            raise IdentifyError(src, f"not CSV ({exc})", "write comma-separated values") from None
+        names = [h.strip() for h in header]
+        if not any(names):
+            raise IdentifyError(src, "the log is empty",
+                                "write a header row t,ref,pos,u and one row per sample")
+        missing = [c for c in COLUMNS if c not in names]
+        if missing:
+            raise IdentifyError(src, f"missing column(s) {', '.join(missing)} (header has "
+                                f"{', '.join(repr(n) for n in names)})",
+                                "the first row must name the columns t,ref,pos,u")
+        for c in COLUMNS:
+            if names.count(c) > 1:
+                raise IdentifyError(src, f"column {c} appears twice in the header",
+                                    "name each of t,ref,pos,u once")
+        self.names = names
+        self.idx = [names.index(c) for c in COLUMNS]
+        self.line_no = 2
+
+    def feed(self, text: str) -> None:
+        """Parse a chunk of whole lines (the last may lack its newline)."""
+        assert self.names is not None
+        first = self.line_no
+        self.line_no += text.count("\n")
+        if not text.strip():
+            return
+        try:
+            arr = np.loadtxt(io.StringIO(text), delimiter=",", usecols=self.idx, dtype=float,
+                             comments=None, ndmin=2, encoding=None)
+            if arr.shape[1] != len(COLUMNS) or len(self.names) > max(self.idx) + 1 and \
+                    not self._complete(text):
+                raise ValueError("incomplete rows")
+        except ValueError:
+            arr = self._slow(text, first)
+        if arr.size and not np.isfinite(arr).all():
+            arr = self._slow(text, first)  # names the row of the NaN or infinity
+        self.parts.append(arr)
+
+    def _complete(self, text: str) -> bool:
+        """Every non-blank row has at least as many fields as the header (fast check)."""
+        assert self.names is not None
+        need = len(self.names) - 1
+        return all(ln.count(",") >= need for ln in text.splitlines() if ln.strip())
+
+    def _slow(self, text: str, first: int) -> np.ndarray:
+        """Row-by-row parse of one chunk with a precise message for the first bad row."""
+        assert self.names is not None
+        src, names, idx = self.source, self.names, self.idx
+        data: list[tuple[float, float, float, float]] = []
+        try:
+            for line_no, row in enumerate(csv.reader(io.StringIO(text)), start=first):
+                if not row or all(not f.strip() for f in row):
+                    continue
+                if len(row) < len(names):
+                    raise IdentifyError(src, f"row {line_no} has {len(row)} fields, the header "
+                                        f"has {len(names)}", "the log is truncated or garbled; "
+                                        "record it again")
+                values = []
+                for col, i in zip(COLUMNS, idx):
+                    raw = row[i].strip()
+                    try:
+                        v = float(raw)
+                    except ValueError:
+                        raise IdentifyError(src, f"row {line_no}, column {col}: {raw[:20]!r} "
+                                            "is not a number", "write plain decimal "
+                                            "numbers") from None
+                    if not math.isfinite(v):
+                        raise IdentifyError(src, f"row {line_no}, column {col} is {raw!r} "
+                                            "(NaN or infinite)", "the logger lost or "
+                                            "corrupted a sample; record the experiment "
+                                            "again") from None
+                    values.append(v)
+                data.append((values[0], values[1], values[2], values[3]))
+        except csv.Error as exc:
+            raise IdentifyError(src, f"not CSV ({exc})", "write comma-separated values") from None
+        return np.array(data, dtype=float).reshape(-1, len(COLUMNS))
+
+    def finish(self) -> Log:
+        """Check the whole log (length, time base, u range) and return it."""
+        src = self.source
+        if self.names is None:
+            raise IdentifyError(src, "the log is empty",
+                                "write a header row t,ref,pos,u and one row per sample")
+        arr = (np.concatenate(self.parts) if self.parts else np.empty((0, len(COLUMNS))))
+        self.parts = []
+        return _checked(arr, src)
+
+
+def _checked(arr: np.ndarray, source: str) -> Log:
+    n = len(arr)
     if n < MIN_SAMPLES:
         raise IdentifyError(source, f"only {n} samples (minimum {MIN_SAMPLES})",
                             "record a longer experiment")
-    arr = np.array(data)
-    t, ref, pos, u = arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3]
+    t, ref, pos, u = (np.ascontiguousarray(arr[:, i]) for i in range(len(COLUMNS)))
+    del arr
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0)
     if bad.size:
@@ -159,6 +232,80 @@ def parse(text: str, source: str) -> Log:
                             "log the PWM command as a fraction of full scale (duty / pwm_top), "
                             "not in timer ticks or percent")
     return Log(source=source, t=t, ref=ref, pos=pos, u=u, ts=ts)
+
+
+def _chunks(text: str, size: int) -> list[str]:
+    """``text`` cut into pieces of about ``size`` characters, each ending at a line end."""
+    out, a = [], 0
+    while a < len(text):
+        b = text.find("\n", min(a + size, len(text)) - 1)
+        b = len(text) if b < 0 else b + 1
+        out.append(text[a:b])
+        a = b
+    return out
+
+
+def parse(text: str, source: str) -> Log:
+    """Parse and check the CSV text of a log (columns, numbers, time base, length, u range)."""
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    reader = _Reader(source)
+    head, sep, rest = text.partition("\n")
+    reader.header(head.rstrip("\r"))
+    for chunk in _chunks(rest, CHUNK_BYTES):
+        reader.feed(chunk)
+    return reader.finish()
+
+
+def read(path: Path, source: str | None = None,
+         progress: Callable[[str], None] | None = None) -> Log:
+    """Read and check a log file in chunks of ``CHUNK_BYTES`` (same result as :func:`parse`
+    of its text); files of ``PROGRESS_BYTES`` or more report every 10 % to ``progress``."""
+    src = str(path) if source is None else source
+    try:
+        fh = open(path, "rb")
+    except FileNotFoundError:
+        raise IdentifyError(src, "file does not exist") from None
+    except IsADirectoryError:
+        raise IdentifyError(src, "is a directory, not a log") from None
+    except OSError as exc:
+        raise IdentifyError(src, f"cannot be read ({exc.strerror})") from None
+    reader = _Reader(src)
+    with fh:
+        try:
+            total = os.fstat(fh.fileno()).st_size
+            head = fh.readline(1 << 20)
+            done, step = len(head), 10
+            reader.header(_decode(head, src).removeprefix("\ufeff").rstrip("\r\n"))
+            tail = b""
+            while True:
+                block = fh.read(CHUNK_BYTES)
+                if not block:
+                    break
+                done += len(block)
+                block = tail + block
+                cut = block.rfind(b"\n") + 1
+                tail = block[cut:]
+                if cut:
+                    reader.feed(_decode(block[:cut], src))
+                if progress is not None and total >= PROGRESS_BYTES and \
+                        done * 100 >= step * total:
+                    progress(f"reading {src}: {done * 100 // total} % ({done / 1e6:.0f} of "
+                             f"{total / 1e6:.0f} MB)")
+                    step = done * 100 // total // 10 * 10 + 10
+            if tail:
+                reader.feed(_decode(tail, src))
+        except OSError as exc:
+            raise IdentifyError(src, f"cannot be read ({exc.strerror})") from None
+    return reader.finish()
+
+
+def _decode(raw: bytes, source: str) -> str:
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise IdentifyError(source, "is not UTF-8 text", "write the log as plain CSV "
+                            "text") from None
 
 
 def counts(log: Log, counts_per_rev: int) -> np.ndarray:

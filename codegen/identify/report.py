@@ -36,7 +36,8 @@ def table(fit: FitResult | None, ramp: RampResult | None, *, axis: str, kp: floa
         rows.append(("static friction", f"{static_given:.4f}", "(--static-friction)", "PWM"))
     head = f"climbgen identify: axis {axis}"
     if fit is not None:
-        head += (f", {n_logs} step log{'s' if n_logs != 1 else ''} ({fit.n} samples, "
+        used = f" of {fit.used[1]}" if fit.used is not None else ""
+        head += (f", {n_logs} step log{'s' if n_logs != 1 else ''} ({fit.n}{used} samples, "
                  f"{fit.steps} steps), kp {kp:g} PWM/count, {counts_per_rev} counts/rev")
         rows = [("A", f"{fit.A:.5g}", _pm(fit.ci["A"]), "rad/s^2 per PWM"),
                 ("B", f"{fit.B:.5g}", _pm(fit.ci["B"]), "1/s")] + rows
@@ -62,6 +63,18 @@ def table(fit: FitResult | None, ramp: RampResult | None, *, axis: str, kp: floa
     return "\n".join(lines)
 
 
+def min_duty(fit: FitResult, ramp: RampResult | None, static_given: float | None) -> float:
+    """The axis' ``min_duty`` written by ``--out``: the static friction, PWM fraction, mean of
+    both directions (the ramp's, the given one, or the fitted one), 4 decimals."""
+    if ramp is not None:
+        f = ramp.mean
+    elif static_given is not None:
+        f = static_given
+    else:
+        f = 0.5 * (fit.fs_pos + fit.fs_neg)
+    return round(min(max(f, 0.0), 0.5), 4)
+
+
 def comment(fit: FitResult, ramp: RampResult | None, static_given: float | None,
             sources: list[str]) -> str:
     """One TOML comment line recording where the numbers came from."""
@@ -71,13 +84,16 @@ def comment(fit: FitResult, ramp: RampResult | None, static_given: float | None,
         fr = f"static friction {static_given:.4f} PWM (given)"
     else:
         fr = f"static friction +{fit.fs_pos:.4f}/-{fit.fs_neg:.4f} PWM (fitted)"
+    wide = "; WIDE INTERVALS (see identify's warnings)" if fit.warnings else ""
     return (f"# climbgen identify: A = {fit.A:.6g} +- {fit.ci['A']:.2g}, B = {fit.B:.6g} +- "
-            f"{fit.ci['B']:.2g} (95 %), {fr}, from {', '.join(sources)}; RMS residual "
-            f"{fit.rms_counts:.3g} counts")
+            f"{fit.ci['B']:.2g} (95 %), {fr} (min_duty), from {', '.join(sources)}; RMS "
+            f"residual {fit.rms_counts:.3g} counts{wide}")
 
 
 _HEADER = re.compile(r"^\s*\[\s*([^\[\]]+?)\s*\]\s*(#.*)?$")
 _ANY_HEADER = re.compile(r"^\s*\[")
+_KEY = re.compile(r"^(\s*)([A-Za-z0-9_-]+|\"[^\"]*\"|'[^']*')(\s*=\s*)(.*)$")
+NOTE_PREFIX = "# climbgen identify:"
 
 
 def _is_axis_header(line: str, axis: str) -> bool:
@@ -88,13 +104,35 @@ def _is_axis_header(line: str, axis: str) -> bool:
     return parts == ["axes", axis]
 
 
+def _split_comment(value: str) -> tuple[str, str]:
+    """(value, trailing ``# comment`` with the spaces before it) of a TOML value text."""
+    quote = ""
+    for i, ch in enumerate(value):
+        if quote:
+            if ch == quote:
+                quote = ""
+        elif ch in "\"'":
+            quote = ch
+        elif ch == "#":
+            j = i
+            while j > 0 and value[j - 1] in " \t":
+                j -= 1
+            return value[:j], value[j:]
+    return value.rstrip(), ""
+
+
 def toml_with_axis(existing: str | None, axis: str, values: dict[str, float | int],
                    note: str) -> str:
     """``existing`` robot.toml text with ``[axes.<axis>]`` holding ``values`` (added or updated).
 
-    Other tables, keys and comments are kept; inside the axis table the given keys are
-    replaced in place (or added after the header) and a previous ``# climbgen identify:``
-    line is replaced by ``note``.  The caller validates the result.
+    A careful line-based update that keeps the user's file as it was, byte for byte, outside
+    the lines it must change: other tables, keys, comments, blank lines, key order, line
+    endings (LF or CRLF) and a UTF-8 byte-order mark.  Inside the axis table a given key keeps
+    its line, indentation and trailing comment and only its value changes; keys the table does
+    not have yet are added after its last key; a previous ``# climbgen identify:`` line is
+    replaced by ``note`` in place (else ``note`` goes right below the header).  A missing table is appended.  The caller validates the result
+    (:func:`check_toml`: a layout this cannot update, such as an inline ``axes = {...}``
+    table, fails there and the file is left alone).
     """
     def fmt(v: float | int) -> str:
         return str(v) if isinstance(v, int) else f"{v:.6g}"
@@ -102,23 +140,41 @@ def toml_with_axis(existing: str | None, axis: str, values: dict[str, float | in
     new_lines = [f"{k} = {fmt(v)}" for k, v in values.items()]
     if existing is None or not existing.strip():
         return "\n".join([f"[axes.{axis}]", note, *new_lines]) + "\n"
-    lines = existing.splitlines()
+    bom = "\ufeff" if existing.startswith("\ufeff") else ""
+    body = existing[len(bom):]
+    nl = "\r\n" if "\r\n" in body else "\n"
+    lines = body.splitlines()
     start = next((i for i, ln in enumerate(lines) if _is_axis_header(ln, axis)), None)
     if start is None:
-        body = existing.rstrip("\n")
-        return body + "\n\n" + "\n".join([f"[axes.{axis}]", note, *new_lines]) + "\n"
+        text = body.rstrip("\r\n")
+        return bom + text + nl + nl + nl.join([f"[axes.{axis}]", note, *new_lines]) + nl
     end = next((i for i in range(start + 1, len(lines)) if _ANY_HEADER.match(lines[i])),
                len(lines))
-    section = [ln for ln in lines[start + 1:end]
-               if not ln.lstrip().startswith("# climbgen identify:")]
+    section = lines[start + 1:end]
     todo = dict(zip(values, new_lines))
+    last_key = -1
+    notes = [i for i, ln in enumerate(section) if ln.lstrip().startswith(NOTE_PREFIX)]
     for i, ln in enumerate(section):
-        m = re.match(r"^\s*([A-Za-z0-9_\"']+)\s*=", ln)
-        key = m.group(1).strip("\"'") if m else None
+        m = _KEY.match(ln)
+        if not m or ln.lstrip().startswith("#"):
+            continue
+        last_key = i
+        key = m.group(2).strip("\"'")
         if key in todo:
-            section[i] = todo.pop(key)
-    section = [note, *todo.values(), *section]
-    return "\n".join(lines[:start + 1] + section + lines[end:]) + "\n"
+            _, comment = _split_comment(m.group(4))
+            section[i] = f"{m.group(1)}{key if m.group(2) == key else m.group(2)}" \
+                f"{m.group(3)}{fmt(values[key])}{comment}"
+            del todo[key]
+    section[last_key + 1:last_key + 1] = list(todo.values())
+    if notes:
+        section[notes[0]] = note
+        for i in reversed(notes[1:]):
+            del section[i]
+    else:
+        section.insert(0, note)
+    out = lines[:start + 1] + section + lines[end:]
+    tail = nl if body.endswith(("\n", "\r")) else ""
+    return bom + nl.join(out) + tail
 
 
 def check_toml(text: str, axis: str, values: dict[str, float | int]) -> None:
@@ -141,6 +197,8 @@ def plot(fit: FitResult | None, data: list[StepData], ramp: RampResult | None,
     from matplotlib.figure import Figure
 
     per_rad = counts_per_rev / (2.0 * math.pi)
+    if fit is not None and fit.fitted:
+        data = fit.fitted  # a long log: the windows that were fitted
     n_rows = (2 * len(data) if fit is not None else 0) + (1 if ramp is not None else 0)
     fig = Figure(figsize=(9.0, 2.6 * n_rows + 0.6), layout="constrained")
     axes = fig.subplots(n_rows, 1, squeeze=False)[:, 0]

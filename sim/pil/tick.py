@@ -265,7 +265,7 @@ void pil_uut_step(const int32_t *in, int32_t *out)
         """Check a reference record against the encoder, controller and L298N models (the
         trajectory's outputs are taken from the record).  Returns '' or the first problem."""
         fw = self.design["firmware"]
-        top, lo, brake = int(self.design["pwm_top"]), int(fw["min_compare"]), fw["zero_brake"]
+        top, brake = int(self.design["pwm_top"]), fw["zero_brake"]
         cfg = {ax["name"]: ax for ax in fw["axes"]}
         plans = [plan_from_design(self.design["axes"][a]) for a in self.axes]
         fault_cfg = self.design["faults"]["axes"]
@@ -306,7 +306,8 @@ void pil_uut_step(const int32_t *in, int32_t *out)
                     if faults[i].code == 0 and faults[i].update(
                             enc_pos[i], f["desired_q4"], cmds[i], 0) == 0:
                         cmd = gpis[i].step(f["ref_q4"], enc_pos[i])
-                        pins = l298n(cmd, top, lo, brake, cfg[a]["invert_motor"])
+                        pins = l298n(cmd, top, int(cfg[a]["min_compare"]), brake,
+                                     cfg[a]["invert_motor"])
                     else:
                         cmd = 0
                         pins = braked
