@@ -8,6 +8,7 @@ model the fit simulates.  Every bad log goes through the real CLI entry point.
 from __future__ import annotations
 
 import functools
+import json
 import math
 import subprocess
 import sys
@@ -271,6 +272,104 @@ def test_toml_update_rejects_inline_axes(tmp_path: Path,
     assert toml.read_bytes() == before
 
 
+PAPER_SIX = [1.0, -2.0, 1.5, -0.5, -1.0, 1.0]
+
+
+def test_paper_protocol_six_steps_fits(tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """A clean 6-step log of the paper's P experiment (kp 0.005, steps both ways) fits, with
+    no warning, and writes A, B and min_duty = the fitted static friction."""
+    w = ip.Wheel(159, 11, 0.06, 0.06)
+    log = tmp_path / "steps.csv"
+    log.write_text(ip.to_csv(ip.step_log(w, PAPER_SIX, 1.0, kp=0.005, seed=3)))
+    toml = tmp_path / "robot.toml"
+    rc, out, err = run_cli([str(log), "--out", str(toml)], capsys)
+    assert rc == 0 and err == "", err
+    assert "6 steps" in out
+    left = tomllib.loads(toml.read_text())["axes"]["left"]
+    assert abs(left["A"] / w.A - 1) < 0.03 and abs(left["B"] / w.B - 1) < 0.03
+    assert abs(left["min_duty"] - 0.06) < 0.01
+    assert config.load(toml).axis("left").min_duty == left["min_duty"]
+
+
+def test_two_steps_fit_and_wide_intervals_warn(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """Two steps (one up, one down) are enough to fit; intervals wider than WARN_REL_CI but
+    narrower than REFUSE_REL_CI are accepted with one warning line per parameter on stderr,
+    and the robot.toml note says so."""
+    log = tmp_path / "steps.csv"
+    log.write_text(_step_text(W, [1.0, -1.0]))
+    rc, out, err = run_cli([str(log)], capsys)
+    assert rc == 0, err
+    a = float(next(ln for ln in out.splitlines() if ln.split()[:1] == ["A"]).split()[1])
+    assert abs(a / W.A - 1) < 0.03
+    # A heavily damped wheel at kp 0.005: only A/B is known well.
+    log.write_text(_step_text(ip.Wheel(50, 40, 0.12, 0.12), [0.3 * s for s in S8], 1.5))
+    toml = tmp_path / "robot.toml"
+    rc, out, err = run_cli([str(log), "--out", str(toml)], capsys)
+    assert rc == 0, err
+    lines = err.splitlines()
+    assert len(lines) == 2 and all(ln.startswith("climbgen: warning: ") for ln in lines)
+    assert "A = " in lines[0] and "B = " in lines[1] and "only the top speed A/B" in lines[0]
+    rel = [float(ln.split("+- ")[1].split("%")[0]) / 100 for ln in lines]
+    assert all(fit.WARN_REL_CI < r < fit.REFUSE_REL_CI for r in rel)
+    assert "WIDE INTERVALS" in toml.read_text()
+
+
+def test_streaming_reader_equals_in_memory_parse(tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """logs.read (chunks of whole lines, here 3 kB) gives exactly parse()'s arrays, and the
+    same row numbers in its messages; the fit of a long log on windows agrees with the full
+    fit within the intervals."""
+    text = "\ufeff" + step_csv("table1-left").replace("\n", "\r\n")
+    path = tmp_path / "s.csv"
+    path.write_bytes(text.encode())
+    monkeypatch.setattr(logs, "CHUNK_BYTES", 3000)
+    a, b = logs.parse(text, "s.csv"), logs.read(path, "s.csv")
+    for col in ("t", "ref", "pos", "u"):
+        assert np.array_equal(getattr(a, col), getattr(b, col))
+    assert a.ts == b.ts
+    rows = text.split("\r\n")
+    rows[4321] = rows[4321].replace(",", ",x", 1)
+    path.write_bytes("\r\n".join(rows).encode())
+    with pytest.raises(IdentifyError) as streamed:
+        logs.read(path, "s.csv")
+    with pytest.raises(IdentifyError) as whole:
+        logs.parse("\r\n".join(rows), "s.csv")
+    assert str(streamed.value) == str(whole.value) and "row 4322, column ref" in str(whole.value)
+    # Windows: a 16-step log fitted on 2 windows of about 4000 samples each.
+    w, kp, *_ = SETS["table1-left"]
+    long = step_data(ip.to_csv(ip.step_log(w, list(S8) * 2, 1.0, kp=kp, seed=5)), kp)
+    full = fit.fit([long], kp, CPR, None, "fitted")
+    monkeypatch.setattr(fit, "MAX_FIT_SAMPLES", 8000)
+    monkeypatch.setattr(fit, "N_WINDOWS", 2)
+    part = fit.fit([long], kp, CPR, None, "fitted")
+    assert part.used is not None and part.used[1] == len(long.pos_c) and part.n <= 8000
+    assert len(part.fitted) == 2 and part.steps >= 6
+    for k in ("A", "B"):
+        assert abs(getattr(part, k) - getattr(full, k)) < part.ci[k] + full.ci[k]
+
+
+def test_toml_update_keeps_the_users_file() -> None:
+    """Only the values change: inline comments, indentation, quoted keys, key order, blank
+    lines, comments before the next table, CRLF and a BOM stay; a second run is a no-op."""
+    src = ("\ufeff# my robot\r\nts = 0.001\r\n\r\n[axes.left]   # the left wheel\r\n"
+           "  A = 1.0   # placeholder, from the datasheet\r\n\"B\" = 2.0\r\n"
+           "counts_per_rev = 1200\r\ninvert_motor = true\r\n\r\n# the right one\r\n"
+           "[axes.right]\r\nA = 260\r\nB = 13\r\ncounts_per_rev = 1200\r\n")
+    vals = {"A": 123.4, "B": 7.5, "counts_per_rev": 1200, "min_duty": 0.06}
+    new = report.toml_with_axis(src, "left", vals, "# climbgen identify: one")
+    assert new == src.replace("1.0   # placeholder", "123.4   # placeholder").replace(
+        '"B" = 2.0', '"B" = 7.5').replace(
+        "# the left wheel\r\n", "# the left wheel\r\n# climbgen identify: one\r\n").replace(
+        "invert_motor = true\r\n", "invert_motor = true\r\nmin_duty = 0.06\r\n")
+    report.check_toml(new.removeprefix("\ufeff"), "left", vals)
+    again = report.toml_with_axis(new, "left", vals, "# climbgen identify: two")
+    assert again == new.replace("identify: one", "identify: two")
+    tail = report.toml_with_axis("ts = 0.001  # keep\n", "back", vals, "# n")
+    assert tail.startswith("ts = 0.001  # keep\n\n[axes.back]\n# n\nA = 123.4\n")
+
+
 def test_toml_with_axis_roundtrip() -> None:
     vals = {"A": 123.456789, "B": 7.5, "counts_per_rev": 4800}
     new = report.toml_with_axis(EXISTING, "right", vals, "# climbgen identify: x")
@@ -375,9 +474,6 @@ BAD_LOGS: dict[str, tuple[object, list[str], str]] = {
                  "the reduced model does not reproduce the log"),
     "A not determined": (lambda: _step_text(ip.Wheel(50, 40, 0.12, 0.12), [0.3, -0.6], 1.5),
                          [], "the log does not determine A: A = "),
-    "only the ratio A/B": (lambda: _step_text(ip.Wheel(50, 40, 0.12, 0.12),
-                                              [0.3 * s for s in S8], 1.5),
-                           [], "only the top speed A/B"),
     "kp too coarse": (lambda: _step_text(W, [0.2 * s for s in S8], kp=0.03), ["--kp", "0.03"],
                       "is too coarse for this wheel"),
     "ramp jumps": (lambda: _csv([["t", "ref", "pos", "u"]] + [
@@ -479,3 +575,48 @@ def test_subprocess_error_has_no_traceback(tmp_path: Path) -> None:
     assert proc.stderr.strip().splitlines() == [
         f"climbgen: error: {log}: missing column(s) u (header has 't', 'ref', 'pos'); the first "
         "row must name the columns t,ref,pos,u"]
+
+
+# --------------------------------------------------------------------------------------------
+# The identified static friction reaches the firmware (min_duty) and pays off in case 2
+
+
+def test_identified_min_duty_improves_case2_on_a_sticky_plant(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Both wheels of a sticky robot (static friction 0.15, moving 0.12 PWM) are identified
+    from ramp + step logs; robot.toml gets min_duty = the static friction.  The case-2 move
+    (0 -> pi/3 in 0.8 s) on a level floor (friction, no gravity preload) against a plant with
+    that friction: the firmware with the identified min_duty tracks better on both axes than
+    the same robot.toml with min_duty = 0 (measured: about 1.6 / 2.3 -> 0.8 / 0.8 counts)."""
+    wheels = {"left": ip.Wheel(159, 11, 0.15, 0.15, 0.12, 0.12, vs=0.02),
+              "right": ip.Wheel(260, 13, 0.15, 0.15, 0.12, 0.12, vs=0.02)}
+    toml = tmp_path / "robot.toml"
+    for axis, w in wheels.items():
+        ramp, steps = tmp_path / f"ramp-{axis}.csv", tmp_path / f"steps-{axis}.csv"
+        ramp.write_text(ip.to_csv(ip.ramp_log(w, 0.02, 0.19, seed=2)))
+        steps.write_text(ip.to_csv(ip.step_log(w, list(S8), 1.0, seed=2)))
+        rc, _, err = run_cli([str(ramp), str(steps), "--axis", axis, "--out", str(toml)], capsys)
+        assert rc == 0, err
+    spec = config.load(toml)
+    for axis in wheels:
+        assert abs(spec.axis_min_duty(spec.axis(axis)) - 0.15) < 0.01
+    off = tmp_path / "off.toml"
+    off.write_text("min_duty = 0\n" + "".join(
+        f"[axes.{a}]\nA = {spec.axis(a).A!r}\nB = {spec.axis(a).B!r}\ncounts_per_rev = {CPR}\n"
+        for a in wheels))
+    scen = tmp_path / "case2-floor.toml"
+    scen.write_text('name = "case2-floor"\nduration_s = 1.5\n[plant]\ninclination_deg = 0\n'
+                    + "".join(f"[plant.axes.{a}]\nstatic_duty = 0.15\ncoulomb_duty = 0.12\n"
+                              for a in wheels)
+                    + "[[moves]]\ntarget_rad = 1.0471975511965976\nduration_s = 0.8\n")
+    worst = {}
+    for name, cfg in (("on", toml), ("off", off)):
+        rc = main(["--config", str(cfg), "sim", "--scenario", str(scen), "--out",
+                   str(tmp_path / name)])
+        assert rc == 0, capsys.readouterr().err
+        axes = json.loads((tmp_path / name / "metrics.json").read_text())["scenarios"][
+            "case2-floor"]["axes"]
+        worst[name] = {a: m["max_abs_error_rad"] * PER_RAD for a, m in axes.items()}
+    print(f"case2 on a level floor, max |error| counts: {worst}")
+    for axis in wheels:
+        assert worst["on"][axis] < 0.75 * worst["off"][axis], worst

@@ -183,11 +183,13 @@ def _window(d: StepData, a: int, b: int) -> StepData:
     return StepData(log=part, ref_c=d.ref_c[a:b], pos_c=d.pos_c[a:b])
 
 
-def select(data: list[StepData], max_samples: int = MAX_FIT_SAMPLES,
-           n_windows: int = N_WINDOWS) -> list[StepData]:
+def select(data: list[StepData], max_samples: int | None = None,
+           n_windows: int | None = None) -> list[StepData]:
     """The step logs to fit: all of them if they hold at most ``max_samples`` samples, else
     ``n_windows`` windows per log (its share of ``max_samples``), spread evenly, each running
     from a step with the wheel at rest to the end of a later step response."""
+    max_samples = MAX_FIT_SAMPLES if max_samples is None else max_samples
+    n_windows = N_WINDOWS if n_windows is None else n_windows
     total = sum(len(d.pos_c) for d in data)
     if total <= max_samples:
         return data
