@@ -69,7 +69,7 @@ def measure(files: dict[str, str]) -> dict[str, str]:
         tree = Path(tmp) / "firmware"
         output.write_tree(tree, files)
         try:
-            sizes = bench_sizes.markdown(bench_sizes.measure(tree))
+            sizes = bench_sizes.markdown(bench_sizes.measure(tree), standalone=False)
             cycles = cost.collect(tree, Path(tmp) / "work").markdown()
         except Exception as exc:  # noqa: BLE001 - any tool failure is one clear line
             raise OutputError(f"--measure: building or running the firmware failed "
@@ -104,6 +104,11 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
         click.echo(f"  {name}: A={ax['A']:g} B={ax['B']:g} pole={ax['pole']:g}  "
                    f"a0={g['a0']:.6g} a1={g['a1']:.6g} a2={g['a2']:.6g} b1={g['b1']:.6g} "
                    f"b2={g['b2']:.6g} ca={g['ca']:.6g}  quantized poles [rad/s]: {poles}")
+    if data["discretization"] == "tustin":
+        click.echo("  (tustin: the continuous design with four poles at p, discretized by "
+                   "Tustin, in a loop with the ZOH plant; the two maps warp the quadruple pole "
+                   "into the two pairs above, not exp(p*Ts): REPORT.md section 6; "
+                   "--discretization exact places them at exp(p*Ts))")
 
 
 @click.group(invoke_without_command=True, epilog=_keys_help(),

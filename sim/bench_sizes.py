@@ -145,14 +145,19 @@ def measure(tree: Path) -> dict[str, Any]:
                 "ports": port_sizes(tree, data, build)}
 
 
-def markdown(sizes: dict[str, Any]) -> str:
-    """SIZES.md body: one table per module toolchain, one for the linked ports."""
+def markdown(sizes: dict[str, Any], standalone: bool = True) -> str:
+    """SIZES.md body: one table per module toolchain, one for the linked ports.
+
+    ``standalone=False``: the same tables for REPORT.md (``climbgen --measure``), without
+    SIZES.md's note that regenerating the tree removes it (REPORT.md says how it was made)."""
     data = sizes["data"]
+    how = ("Measured by `python -m sim.bench_sizes --tree <dir> --write`; regenerating the "
+           "tree removes this file." if standalone else
+           "Measured by `climbgen --measure` while generating these files.")
     lines = ["# Flash and RAM", "",
              f"climbgen {data['climbgen_version']}, axes: {', '.join(data['axis_order'])}.  "
              "flash = text + data, RAM = data + bss (static; the stack is not counted), bytes.",
-             "Measured by `python -m sim.bench_sizes --tree <dir> --write`; regenerating the "
-             "tree removes this file.", "", "## Per module (object files, -Os)", ""]
+             how, "", "## Per module (object files, -Os)", ""]
     labels = list(sizes["modules"])
     if labels:
         lines.append("| module | " + " | ".join(labels) + " |")
