@@ -27,7 +27,8 @@ def _keys_help() -> str:
     rows = ["\b", "robot.toml keys (unit; default; range):"]
     for key, (unit, default, rng) in config.TOP_KEYS.items():
         rows.append(f"  {key:<22} {unit}; default {default}; {rng}")
-    rows.append("  [axes.<name>]          one table per axis, any names ([a-z][a-z0-9_]*)")
+    rows.append("  [axes.<name>]          one table per axis (1 to 8), names "
+                f"{config.AXIS_NAME_PATTERN}")
     for key, (unit, default, rng) in config.AXIS_KEYS.items():
         rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
     rows.append("  [experiment]           the firmware's identification experiments "
@@ -116,7 +117,8 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
 @click.option("--pole", type=float, default=None,
               help="Quadruple closed-loop pole p for every axis, rad/s (negative; default -50, "
                    "or the per-axis pole of --config).")
-@click.option("--ts", type=float, default=None, help="Sample time, s (default 0.001).")
+@click.option("--ts", type=float, default=None,
+              help="Sample time, s (default 0.001; 1e-5 <= ts <= 0.1).")
 @click.option("--discretization", type=click.Choice(config.DISCRETIZATIONS), default=None,
               help="tustin: emulate the paper's continuous controller (default); exact: pole "
                    "placement in z for the ZOH plant, poles exactly at exp(p*Ts).")

@@ -25,7 +25,9 @@ MAX_POLE_TS = 0.2
 #: Slowest allowed pole (rad/s).  Slower poles give gains too small to represent in 16 bits.
 MIN_POLE_ABS = 1.0
 DISCRETIZATIONS = ("tustin", "exact")
-AXIS_NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,15}$")
+#: Axis names: a lowercase letter, then up to 15 lowercase letters, digits or underscores.
+AXIS_NAME_PATTERN = "[a-z][a-z0-9_]{0,15}"
+AXIS_NAME_RE = re.compile(f"^{AXIS_NAME_PATTERN}$")
 
 
 class ConfigError(ValueError):
@@ -188,7 +190,7 @@ FAULT_MAX_TICKS = 65535
 
 #: The documented keys: (key, unit, default, range) for the README and ``--help``.
 TOP_KEYS: dict[str, tuple[str, str, str]] = {
-    "ts": ("s", "0.001", "0 < ts <= 0.1"),
+    "ts": ("s", "0.001", "1e-5 <= ts <= 0.1"),
     "pole": ("rad/s", "-50", f"-{MAX_POLE_TS}/ts <= pole <= -{MIN_POLE_ABS}"),
     "discretization": ("-", "tustin", "tustin | exact"),
     "pwm_top": ("timer ticks", "799", "15 <= pwm_top <= 65535"),
@@ -380,7 +382,7 @@ def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
           source: str, faults: FaultSpec | None = None) -> AxisSpec:
     prefix = f"axes.{name}"
     if not AXIS_NAME_RE.match(name):
-        raise ConfigError(prefix, name, "axis names must match [a-z][a-z0-9_]{0,15}", source)
+        raise ConfigError(prefix, name, f"axis names must match {AXIS_NAME_PATTERN}", source)
     if not isinstance(table, Mapping):
         raise ConfigError(prefix, table, "must be a table", source)
     for key in table:

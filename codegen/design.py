@@ -4,7 +4,7 @@ Plant (eq. 13): G(s) = A / (s (s + B)).  Controller (14)-(16):
 ``n1 = a2 s^2 + a1 s + a0``, ``n2 = b2 s^2 + b1 s + b0``, ``d = s (s + c_a)`` and
 ``u = (n1 (theta* - theta) - n2 theta) / d``.  Conditions: (18) the characteristic polynomial
 ``d g_d + g_n (n1 + n2)`` equals ``(s - p)^4``; (20) ``n1 = a2 (s - p)^2``; and ``b0 = 0`` (zero
-static error).  Solving gives the corrected Table 2 (see the paper's ERRATA).
+static error).  Solving gives the corrected Table 2 (docs/errata.md).
 """
 
 from __future__ import annotations

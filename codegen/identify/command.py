@@ -128,7 +128,7 @@ def _check_options(kp: float, counts_per_rev: int, static: float | None, axis: s
             raise ConfigError("--static-friction", static,
                               "give either --friction-log or --static-friction, not both")
     if not config.AXIS_NAME_RE.match(axis):
-        raise ConfigError("--axis", axis, "axis names must match [a-z][a-z0-9_]{0,15}")
+        raise ConfigError("--axis", axis, f"axis names must match {config.AXIS_NAME_PATTERN}")
     if plot_path is None:
         return None
     fmt = plot_path.suffix.lower().lstrip(".")
@@ -171,7 +171,11 @@ def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     LOG files are CSV with the header t,ref,pos,u (s, rad, rad, PWM fraction in [-1, 1]), one
     row per controller sample.  A ramp log (open-loop PWM ramp in both directions) gives the
     static friction; step logs (reference steps under u = kp*(ref - pos) in counts) give A and
-    B of G(s) = A/(s(s+B)), fitted by simulating the same closed loop.  See docs/identify.md.
+    B of G(s) = A/(s(s+B)), fitted by simulating the same closed loop.  Any log with at least
+    two steps (one up, one down) is fitted; the fit is refused only when the model does not
+    reproduce the log or a parameter is not determined (its 95 % interval is +-50 % or wider,
+    +-0.05 PWM for a fitted friction); wider than +-5 % (0.01 PWM) warns.  Experiments, log
+    format and accuracy: docs/identify.md in the climbgen sources.
     """
     import numpy as np
 
