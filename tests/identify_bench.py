@@ -37,9 +37,10 @@ def make_log(path: Path, megabytes: float) -> None:
         while fh.tell() < megabytes * 1e6:
             if k == 0:
                 fh.write(block)
-            else:  # the same experiment again, later: shift t (the wheel rests at the seam)
+            else:  # the same experiment again, later and from where the last one ended
+                dr = dp = k * rows[-1][2]  # whole counts: the wheel rests at the seam
                 for t_s, r, p, u in rows:
-                    fh.write(f"{t_s + k * t_block:.6f},{r:.9g},{p:.12g},{u:.9g}\n")
+                    fh.write(f"{t_s + k * t_block:.6f},{r + dr:.9g},{p + dp:.12g},{u:.9g}\n")
             k += 1
     print(f"wrote {path}: {path.stat().st_size / 1e6:.0f} MB, {k * n} samples")
 
