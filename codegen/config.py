@@ -82,7 +82,7 @@ class AxisSpec:
     """One wheel axis of the reduced model G(s) = A / (s (s + B)).
 
     Attributes:
-        name: C identifier-friendly axis name (``[a-z][a-z0-9_]*``).
+        name: C identifier-friendly axis name (:data:`AXIS_NAME_PATTERN`).
         A: plant gain, rad/s^2 per unit PWM duty (Table 1 lists it as N/(V kg m)).
         B: plant pole, 1/s (viscous friction plus back-EMF over inertia).
         counts_per_rev: encoder counts per wheel revolution (4x decoding, after the gearbox).

@@ -33,16 +33,21 @@ def make_log(path: Path, megabytes: float) -> None:
     n, t_block = len(rows), len(rows) * 0.001
     with open(path, "w", encoding="utf-8") as fh:
         fh.write("t,ref,pos,u\n")
-        k = 0
+        fh.write(block)
+        k, written = 1, n
         while fh.tell() < megabytes * 1e6:
-            if k == 0:
-                fh.write(block)
-            else:  # the same experiment again, later and from where the last one ended
-                dr = dp = k * rows[-1][2]  # whole counts: the wheel rests at the seam
-                for t_s, r, p, u in rows:
-                    fh.write(f"{t_s + k * t_block:.6f},{r + dr:.9g},{p + dp:.12g},{u:.9g}\n")
+            # the same experiment again, later and from where the last one ended (in whole
+            # counts; the wheel rests at the seam), until the file has its size
+            dp = k * rows[-1][2]
+            for j, (t_s, r, p, u) in enumerate(rows):
+                fh.write(f"{t_s + k * t_block:.6f},{r + dp:.9g},{p + dp:.12g},{u:.9g}\n")
+                if j % 8000 == 7999 and fh.tell() >= megabytes * 1e6:
+                    written += j + 1
+                    break
+            else:
+                written += n
             k += 1
-    print(f"wrote {path}: {path.stat().st_size / 1e6:.0f} MB, {k * n} samples")
+    print(f"wrote {path}: {path.stat().st_size / 1e6:.0f} MB, {written} samples")
 
 
 def main() -> None:

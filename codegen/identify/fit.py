@@ -98,10 +98,10 @@ SMOOTH_S = 0.031
 #: Largest number of samples fitted.  Longer logs are fitted on ``N_WINDOWS`` windows of whole
 #: step responses spread evenly over them (:func:`select`; each window starts at a step with
 #: the wheel at rest and gets its own encoder phase); the rest only passes the log checks.
-MAX_FIT_SAMPLES = 120_000
+MAX_FIT_SAMPLES = 40_000
 N_WINDOWS = 4
 #: Fits of at least this many samples report their progress.
-PROGRESS_SAMPLES = 50_000
+PROGRESS_SAMPLES = 20_000
 #: A window starts at a step before which the wheel rested this long, s.
 WINDOW_REST_S = 0.05
 

@@ -95,8 +95,8 @@ class _Reader:
 
     Each chunk is parsed by numpy's C reader (``np.loadtxt``) into float arrays; a chunk it
     refuses is parsed again row by row by :meth:`_slow`, which names the first bad row
-    (or accepts what the fast reader did not, e.g. quoted numbers).  Memory: the four float64
-    columns (32 bytes per sample) plus one chunk.
+    (or accepts what the fast reader did not, e.g. quoted numbers).  Memory: twice the four
+    float64 columns (32 bytes per sample) at the end, plus one chunk.
     """
 
     def __init__(self, source: str) -> None:
@@ -196,18 +196,19 @@ class _Reader:
         if self.names is None:
             raise IdentifyError(src, "the log is empty",
                                 "write a header row t,ref,pos,u and one row per sample")
-        arr = (np.concatenate(self.parts) if self.parts else np.empty((0, len(COLUMNS))))
+        parts = self.parts or [np.empty((0, len(COLUMNS)))]
         self.parts = []
-        return _checked(arr, src)
+        cols = [np.concatenate([p[:, i] for p in parts]) for i in range(len(COLUMNS))]
+        del parts
+        return _checked(cols, src)
 
 
-def _checked(arr: np.ndarray, source: str) -> Log:
-    n = len(arr)
+def _checked(cols: list[np.ndarray], source: str) -> Log:
+    t, ref, pos, u = cols
+    n = len(t)
     if n < MIN_SAMPLES:
         raise IdentifyError(source, f"only {n} samples (minimum {MIN_SAMPLES})",
                             "record a longer experiment")
-    t, ref, pos, u = (np.ascontiguousarray(arr[:, i]) for i in range(len(COLUMNS)))
-    del arr
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0)
     if bad.size:
