@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c963fb84b40ad25e23f5d8e0642aa30d48c0418d3e891fc17c31f8407b92b818
+ * climbgen-body-sha256: 99abfd8ec350b4ff2ce179e632d37838e06c5ae4e06308002580cd793a3a8924
  */
 #ifndef CLIMBGEN_L298N_H
 #define CLIMBGEN_L298N_H
@@ -30,7 +30,8 @@
 
 /** Command 0 brakes (1) or coasts (0): zero_command = brake. */
 #define CLIMBGEN_L298N_ZERO_BRAKE 1U
-/** Smallest compare value of a nonzero command, timer ticks (min_duty * pwm_top; 0 = off). */
+/** Smallest compare value of a nonzero command, timer ticks (top-level min_duty * pwm_top;
+ *  0 = off); an axis' own min_duty gives its l298n_cfg entry its own value. */
 #define CLIMBGEN_L298N_MIN_COMPARE 0U
 
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_PWM_TOP >= 1UL && CLIMBGEN_PWM_TOP <= 65535UL, l298n_pwm_top_fits_uint16);
