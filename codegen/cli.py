@@ -162,7 +162,9 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
                    "fault-encoder-reversed, fault-encoder-shorted, fault-tracking, or 'faults') "
                    "or a scenario TOML file; repeatable.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
-              help="Directory for metrics.json, the PNG plots and the CSV traces.")
+              help="Directory for metrics.json, the PNG plots and the CSV traces, and work/ "
+                   "(the generated firmware and its host build per design, reused by later "
+                   "runs).  A re-run merges its scenarios into an existing metrics.json.")
 @click.option("--no-feedforward", is_flag=True,
               help="Feed the controller theta* itself instead of the flatness-shaped reference.")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
