@@ -304,7 +304,7 @@ def test_two_steps_fit_and_wide_intervals_warn(tmp_path: Path,
     a = float(next(ln for ln in out.splitlines() if ln.split()[:1] == ["A"]).split()[1])
     assert abs(a / W.A - 1) < 0.03
     # A heavily damped wheel at kp 0.005: only A/B is known well.
-    log.write_text(_step_text(ip.Wheel(50, 40, 0.12, 0.12), [0.3 * s for s in S8], 1.5))
+    log.write_text(_step_text(ip.Wheel(50, 40, 0.12, 0.12), [0.3, -0.6, 0.45], 1.5))
     toml = tmp_path / "robot.toml"
     rc, out, err = run_cli([str(log), "--out", str(toml)], capsys)
     assert rc == 0, err
