@@ -136,6 +136,27 @@ def problems(doc: str, text: str, repo: set[str], tree_targets: set[str],
     return out
 
 
+HELP_PATH = re.compile(r"\b((?:codegen/)?docs/[\w.-]+\.md)")
+HELP_OPTION = re.compile(r"(?<![\w-])(--[a-z][a-z-]+)")
+
+
+def help_problems(doc: str, text: str) -> list[str]:
+    """--help has no backticks: every docs path and every --option it names must exist."""
+    all_opts = _options(cli).union(*(_options(c) for c in cli.commands.values()))
+    out = [f"{doc}: {m.group(1)}: no file" for m in HELP_PATH.finditer(text)
+           if not (ROOT / m.group(1).removeprefix("codegen/")).is_file()]
+    out += [f"{doc}: {m.group(1)}: no such option" for m in HELP_OPTION.finditer(text)
+            if m.group(1) not in all_opts]
+    return out
+
+
+def test_help_names_real_options_and_docs() -> None:
+    found = [p for doc, text in _help_texts().items() for p in help_problems(doc, text)]
+    assert not found, "\n".join(found)
+    assert help_problems("x", "see docs/nothing.md and --no-such-flag") == [
+        "x: docs/nothing.md: no file", "x: --no-such-flag: no such option"]
+
+
 def test_named_things_exist(generated: dict[str, str]) -> None:
     repo = _targets((ROOT / "Makefile").read_text(encoding="utf-8"))
     tree_targets = _targets(generated["Makefile"])

@@ -17,6 +17,8 @@ def test_non_editable_install_runs_elsewhere(tmp_path: Path) -> None:
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert list(target.glob("codegen/templates/*.j2")), "templates missing from the install"
+    for doc in ("identify.md", "errata.md"):  # --help and README point to them
+        assert (target / "codegen" / "docs" / doc).is_file(), f"docs/{doc} missing"
     work = tmp_path / "elsewhere"
     work.mkdir()
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}

@@ -175,7 +175,7 @@ def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     two steps (one up, one down) is fitted; the fit is refused only when the model does not
     reproduce the log or a parameter is not determined (its 95 % interval is +-50 % or wider,
     +-0.05 PWM for a fitted friction); wider than +-5 % (0.01 PWM) warns.  Experiments, log
-    format and accuracy: docs/identify.md in the climbgen sources.
+    format and accuracy: docs/identify.md (installed with climbgen as codegen/docs/identify.md).
     """
     import numpy as np
 
