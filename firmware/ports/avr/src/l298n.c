@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: e12eb0603e58b0edf39b15422488f3b08021cc3c2cd4cea899c8c200fc8e78fd
+ * climbgen-body-sha256: 6b7e071954cf6e050633d64306adb718aacfc78a2119a86132ab7b2fb47ba742
  */
 /*
  * L298N bridge output (see l298n.h): integer only, no division, no signed overflow.
@@ -16,8 +16,8 @@
 #endif
 
 const l298n_cfg_t l298n_cfg[CLIMBGEN_NUM_AXES] = {
-    { (uint16_t)CLIMBGEN_PWM_TOP, 0U, (uint8_t)CLIMBGEN_L298N_ZERO_BRAKE, 0U }, /* left */
-    { (uint16_t)CLIMBGEN_PWM_TOP, 0U, (uint8_t)CLIMBGEN_L298N_ZERO_BRAKE, 0U }, /* right */
+    { (uint16_t)CLIMBGEN_PWM_TOP, (uint16_t)0U, (uint8_t)CLIMBGEN_L298N_ZERO_BRAKE, 0U }, /* left */
+    { (uint16_t)CLIMBGEN_PWM_TOP, (uint16_t)0U, (uint8_t)CLIMBGEN_L298N_ZERO_BRAKE, 0U }, /* right */
 };
 
 void l298n_brake(const l298n_cfg_t *cfg, l298n_out_t *out)
