@@ -15,7 +15,8 @@ from codegen import config, pipeline, render
 from codegen.cli import cli
 
 ROOT = Path(__file__).resolve().parent.parent
-#: Files written on demand into a generated tree by explicit steps (docs say which).
+#: Files written on demand into a generated tree by explicit steps (docs say which); other
+#: bare *.md names must exist or be an output named by some command's --help.
 ON_DEMAND = {"COST.md", "SIZES.md"}
 #: Top-level entries of the repository a doc path may start with.
 REPO_DIRS = ("docs/", "tests/", "sim/", "codegen/", "templates/", "firmware/", ".ci/")
@@ -96,6 +97,9 @@ def check_path(token: str, tree: set[str]) -> str:
     base = path.rstrip("/")
     if (ROOT / base).exists() or base in tree or base in ON_DEMAND:
         return ""
+    if "/" not in base and any(re.search(rf"(?<![\w.-]){re.escape(base)}\b", h)
+                               for h in _help_texts().values()):
+        return ""  # an output a command's --help names (e.g. tune's tune.md)
     if base.startswith("firmware/") and base[len("firmware/"):] in tree:
         return ""
     if any(t.startswith(base + "/") for t in tree):
