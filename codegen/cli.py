@@ -217,7 +217,9 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out}: exists and is not a directory")
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
-    work = out / "work"
+    from sim import buildcache
+
+    work = buildcache.default_dir()           # each distinct design is built once
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     for sc in loaded:
         ff = sc.feedforward and not no_feedforward

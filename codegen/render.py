@@ -40,6 +40,8 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
     ("ports/host/README.md.j2", "ports/host/README.md", "md"),
     ("ports/host/host_port.h.j2", "ports/host/host_port.h", "c"),
     ("ports/host/hal_host.c.j2", "ports/host/hal_host.c", "c"),
+    ("ports/host/host_batch.h.j2", "ports/host/host_batch.h", "c"),
+    ("ports/host/host_batch.c.j2", "ports/host/host_batch.c", "c"),
     ("ports/host/main.c.j2", "ports/host/main.c", "c"),
     ("ports/avr/README.md.j2", "ports/avr/README.md", "md"),
     ("ports/avr/library.properties.j2", "ports/avr/library.properties", "hash"),

@@ -1,7 +1,8 @@
 """Co-simulation: the generated firmware (host port) against the nonlinear plant, tick by tick.
 
 ``run(scenario, spec, workdir)`` generates the firmware for ``spec`` (feedforward as the
-scenario asks), builds it with its own Makefile, loads it and runs it against
+scenario asks), builds it with its own Makefile (once per design: ``workdir`` is the build
+cache, default the user's, :mod:`sim.buildcache`), loads it and runs it against
 :class:`sim.plant.Plant`, injecting the scenario's faults (a blocked wheel, a lost, jumping,
 reversed or shorted encoder, a heavy load; see :class:`EncoderFeed` and docs/faults.md).
 Before t = 0 the robot holds its position for ``PREROLL_S`` so that the integrator has taken
@@ -10,16 +11,15 @@ up gravity, as on a robot that was standing on the wall; only t >= 0 is recorded
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 from dataclasses import replace
 from pathlib import Path
 
-from codegen import config, output, pipeline, render
+from codegen import config, pipeline, render
 
+from . import buildcache
 from . import params as plant_params
-from .harness import HostFirmware, build_host
+from .harness import HostFirmware
 from .metrics import metrics
 from .plant import GRAY, BridgeInput, Disturbances, Plant
 from .scenarios import Fault, Scenario
@@ -28,17 +28,13 @@ from .trace import AxisTrace, Trace
 PREROLL_S = 1.0
 
 
-def firmware_for(spec: config.RobotSpec, feedforward: bool, workdir: Path) -> Path:
-    """Generate and build the firmware; cached by the design data's hash. Returns the .so."""
+def firmware_for(spec: config.RobotSpec, feedforward: bool, cache_dir: Path | None = None) -> Path:
+    """Generate and build the firmware (feedforward as given); returns the .so.
+
+    Built once per distinct generated tree, in the build cache ``cache_dir`` (default: the
+    user's, see :mod:`sim.buildcache`)."""
     spec = replace(spec, feedforward=feedforward)
-    data = pipeline.build(spec)
-    key = hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
-    fw = workdir / f"firmware-{key}"
-    lib = workdir / f"build-{key}" / "host" / "libclimbgen.so"
-    if not lib.exists():
-        output.write_tree(fw, render.render(data), force=True)
-        build_host(fw, workdir / f"build-{key}")
-    return lib
+    return buildcache.host_library(render.render(pipeline.build(spec)), cache_dir)
 
 
 def make_plant(spec: config.RobotSpec, scenario: Scenario,
@@ -180,7 +176,7 @@ def _apply(action: str, f: Fault, plant: Plant, feeds: dict[str, EncoderFeed],
 ENCODER_MODES = ("counter", "isr")
 
 
-def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
+def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path | None = None,
         feedforward: bool | None = None, encoder: str | None = None,
         plant_spec: config.RobotSpec | None = None) -> tuple[Trace, dict]:
     """Run one scenario (with its injected faults); returns the trace and the metrics.

@@ -20,6 +20,21 @@ from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
 STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+_OWN_CACHE: list[str] = []
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """One firmware build cache for the session (and the CLIs it starts), not the user's."""
+    if "CLIMBGEN_CACHE_DIR" not in os.environ:
+        import tempfile
+
+        _OWN_CACHE.append(tempfile.mkdtemp(prefix="climbgen-test-cache-"))
+        os.environ["CLIMBGEN_CACHE_DIR"] = _OWN_CACHE[0]
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    for d in _OWN_CACHE:
+        shutil.rmtree(d, ignore_errors=True)
 
 
 def need_tool(name: str) -> str:
