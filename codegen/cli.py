@@ -233,6 +233,104 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
 
+
+@cli.command("robust")
+@click.option("--scenario", "scenario_name", required=True,
+              help="Built-in scenario (e.g. case3) or a scenario TOML file: the moves every "
+                   "robot runs and its nominal plant.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML) of the design, as for generation.")
+@click.option("--samples", type=click.IntRange(1, 1_000_000), required=True,
+              help="Number of robots drawn.")
+@click.option("--spread", default=None,
+              help="Parameter spread, comma-separated: A=P%, B=P%, friction=P% (uniform in "
+                   "nominal x [1-P/100, 1+P/100], per axis), payload=LO..HIkg, "
+                   "inclination=LO..HI (degrees, uniform).  Default: "
+                   "A=20%,B=30%,friction=50%,payload=0..1kg.")
+@click.option("--faults", "faults_path", type=click.Path(path_type=Path), default=None,
+              help="TOML file of [[faults]] tables (as in scenario files) injected into every "
+                   "robot.")
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True,
+              help="Campaign seed: robot i draws from numpy default_rng([seed, i]).")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
+              help="Directory for robust.json, robots.csv, hist_*.png and worst/*.toml.")
+@click.option("--scheduler", default=None,
+              help="Address of a running dask.distributed scheduler (e.g. tcp://host:8786): "
+                   "run the chunks there instead of on the local cores.")
+@click.option("--workers", type=click.IntRange(1, 1024), default=None,
+              help="Local processes (default: the number of CPUs).")
+@click.option("--chunk", type=click.IntRange(1, 100_000), default=250, show_default=True,
+              help="Robots per task (one batch co-simulation each).")
+@click.pass_context
+def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, samples: int,
+               spread: str | None, faults_path: Path | None, seed: int, out: Path,
+               scheduler: str | None, workers: int | None, chunk: int) -> None:
+    """Monte Carlo campaign: the fixed design against SAMPLES drawn robots (batch co-simulation).
+
+    Every robot runs the generated C against its own nonlinear plant with parameters drawn
+    from --spread; robust.json gets per axis the p50/p95/p99/max of max_abs_error_rad,
+    |final_error_rad|, max_abs_u and saturated_fraction, the fault trips and the worst robots,
+    each replayable with climbgen sim --scenario OUT/worst/<robot>.toml.  Same seed, same
+    results, locally or on a Dask cluster.
+    """
+    import os
+    import time
+
+    from sim import robust, robust_report, scenarios as scen
+
+    o = ctx.obj
+    cfg = config_path or o["config_path"]
+    spec = load_spec(cfg, o["pole"], o["ts"], o["discretization"])
+    sp = robust.parse_spread(robust.DEFAULT_SPREAD if spread is None else spread)
+    sc = scen.load(scenario_name)
+    if faults_path is not None:
+        sc = robust.load_faults(faults_path, sc)
+    elif sc.encoder == "isr":
+        raise ConfigError("--scenario", scenario_name, "needs ISR decoding, which the batch "
+                          "co-simulation does not feed; use climbgen sim")
+    names = [a.name for a in spec.axes]
+    for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
+                       ("faults.axis", {f.axis for f in sc.faults})):
+        unknown = axes - set(names)
+        if unknown:
+            raise ConfigError(what, sorted(unknown)[0],
+                              f"not an axis of the robot ({', '.join(names)})", sc.description)
+    scen.check_limits(sc, spec)
+    robust.check_spread(sp, spec, sc)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out}: exists and is not a directory")
+    kw = dict(spread=sp, spec=spec, plant_spec=None, scenario=sc, seed=seed,
+              feedforward=sc.feedforward)
+    tasks = robust.chunks(samples, chunk, **kw)
+    if scheduler is None:                    # build once here, the workers find it cached
+        from sim import cosim
+        cosim.firmware_for(spec, sc.feedforward)
+    t0 = time.perf_counter()
+    m = robust.execute(tasks, workers or os.cpu_count() or 1, scheduler,
+                       robust.Progress(samples))
+    wall = time.perf_counter() - t0
+    stats = robust.statistics(m, names)
+    worst_ids = sorted({i for ax in stats.values() for i in ax["worst"]})
+    worst = {i: robust.draw(sp, spec, sc, seed, i) for i in worst_ids}
+    cfg_flag = f" --config {cfg}" if cfg is not None else ""
+    replay = f"climbgen{cfg_flag} sim --scenario {out}/{{file}} --out {out}/replay"
+    meta = {"scenario": sc.name, "samples": samples, "seed": seed, "spread": sp.describe(),
+            "faults": [f.describe() for f in sc.faults], "feedforward": sc.feedforward,
+            "design": {"source": spec.source,
+                       "axes": {a.name: {"A": a.A, "B": a.B, "pole": a.pole}
+                                for a in spec.axes}},
+            "nominal_plant": robust.nominal(spec, sc),
+            "final_error_rad": "statistics of its magnitude |final error|"}
+    doc = robust_report.document(meta, stats, m, worst, names, replay)
+    params = [robust.draw(sp, spec, sc, seed, i).params for i in range(samples)]
+    robust_report.write(out, doc, m, params, worst, names,
+                        f"{sc.name}: {samples} robots, " + ", ".join(
+                            f"{k} {v}" for k, v in sp.describe().items()))
+    click.echo(robust_report.table(doc))
+    ticks = samples * int(round((sc.duration_s + 1.0) / spec.ts_s))
+    click.echo(f"wrote {out}/robust.json, robots.csv, hist_*.png and worst/ "
+               f"({samples} robots in {wall:.1f} s, {ticks / wall:.3g} robot-ticks/s)")
+
 cli.add_command(identify)
 
 

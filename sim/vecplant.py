@@ -58,6 +58,9 @@ class VecPlant:
         self.stuck = np.array([ax.stuck for ax in axes])
         self.locked = np.array([ax.locked for ax in axes])
         self.extJ = np.array([ax.extJ for ax in axes], dtype=float)
+        self._ext_any = bool(self.extJ.any())
+        self._locked_any = bool(self.locked.any())
+        self._all_fric = bool(self.has_fric.all())
         self.slow_elements = 0          # wheels that took the substepped path, all steps
 
     # ------------------------------------------------------------------ readout
@@ -75,12 +78,14 @@ class VecPlant:
         self.locked[mask] = bool(locked)
         self.omega[mask] = 0.0
         self.stuck[mask] = False
+        self._locked_any = bool(self.locked.any())
 
     def set_external_torque(self, mask: np.ndarray, torque_nm: float) -> None:
         """:meth:`Plant.set_external_torque` (N m at the wheel) for the axes in ``mask``."""
         if not math.isfinite(torque_nm):
             raise ValueError("torque_nm must be finite")
         self.extJ[mask] = float(torque_nm) / self.jw[mask]
+        self._ext_any = bool(self.extJ.any())
 
     # ------------------------------------------------------------------ dynamics
     @staticmethod
@@ -95,78 +100,126 @@ class VecPlant:
     def step(self, u: np.ndarray, on: np.ndarray) -> None:
         """Advance one period ``ts`` with signed duty ``u`` and bridge-on flags ``on`` held."""
         theta, w = self.theta, self.omega
-        free = ~self.locked
-        fd = self.cuJ * u - self.gJ + self.extJ
-        prop = np.where(on, self.prop_on, self.prop_off)
-        m01, m02, m11, m12 = prop
-        statJ = self.statJ
-        within = (-statJ <= fd) & (fd <= statJ)
-        fric = self.has_fric & free
-        # stuck and staying stuck: nothing moves
-        stuck = self.stuck & fric
-        release = stuck & ~within
-        # in the Karnopp band: sticks, or starts slipping
-        veps = self.stick_velocity
-        band = fric & ~self.stuck & (-veps <= w) & (w <= veps)
-        catch = band & within
-        # slipping: constant Coulomb over the period if it stays beyond the Stribeck cut
-        slip = fric & ~self.stuck & ~band
+        fd = self.cuJ * u
+        fd -= self.gJ
+        if self._ext_any:
+            fd += self.extJ
+        if on.all():
+            m01, m02, m11, m12 = self.prop_on
+        else:
+            m01, m02, m11, m12 = np.where(on, self.prop_on, self.prop_off)
+        within = np.abs(fd) <= self.statJ            # -statJ <= fd <= statJ
+        stuck = self.stuck
+        band = np.abs(w) <= self.stick_velocity
+        band &= ~stuck                               # Karnopp band: sticks or starts slipping
+        held = stuck | band
         s = np.where(w > 0.0, 1.0, -1.0)
         fs = fd - s * self.kinJ
         w1 = m11 * w + m12 * fs
-        lin_f = slip & (s * w >= self.cut) & (s * w1 >= self.cut)
-        # no friction at all: linear unless the speed reverses inside the period
-        nofric = ~self.has_fric & free
-        w1n = m11 * w + m12 * fd
-        lin_n = nofric & (w * w1n >= 0.0)
-        slow = (release | (band & ~within) | (slip & ~lin_f) | (nofric & ~lin_n))
-        # starting direction of the substepped path
-        s_slow = np.where(release, np.where(fd > 0.0, 1.0, -1.0),
-                          np.where(band & (w == 0.0), np.where(fd > 0.0, 1.0, -1.0), s))
-        w_slow = np.where(release, 0.0, w)
-        th_lin = np.where(lin_f, theta + m01 * w + m02 * fs, theta + m01 * w + m02 * fd)
-        lin = lin_f | lin_n
-        self.theta = np.where(lin, th_lin, theta)
-        self.omega = np.where(lin_f, w1, np.where(lin_n, w1n, np.where(
-            catch | self.locked, 0.0, w)))
-        self.stuck = np.where(release, False, self.stuck | catch)
+        sw = s * w
+        # slipping: constant Coulomb over the period if it stays beyond the Stribeck cut
+        lin = (sw >= self.cut) & (s * w1 >= self.cut)
+        lin &= ~held
+        slow = ~within & held
+        slow |= ~held & ~lin
+        catch = band & within
+        free = None
+        if self._locked_any or not self._all_fric:
+            free = ~self.locked
+            fric = self.has_fric & free
+            lin &= fric
+            slow &= fric
+            catch &= fric
+            # no friction at all: linear unless the speed reverses inside the period
+            nofric = ~self.has_fric & free
+            w1n = m11 * w + m12 * fd
+            lin_n = nofric & (w * w1n >= 0.0)
+            slow |= nofric & ~lin_n
+            w1 = np.where(lin_n, w1n, w1)
+            fs = np.where(lin_n, fd, fs)
+            lin |= lin_n
         idx = np.flatnonzero(slow)
         if idx.size:
             self.slow_elements += int(idx.size)
-            self._slow(idx, w_slow[idx], s_slow[idx], fd[idx],
-                       np.where(on[idx], self.b_on[idx], self.b_off[idx]))
+            fd_s, w_s = fd[idx], w[idx]
+            release = stuck[idx]
+            restart = release | (w_s == 0.0)         # starts in the direction of the drive
+            s_s = np.where(restart, np.where(fd_s > 0.0, 1.0, -1.0), s[idx])
+            w_s = np.where(release, 0.0, w_s)
+            b = self.b_on[idx] if free is None and on.all() else \
+                np.where(on[idx], self.b_on[idx], self.b_off[idx])
+        self.theta = np.where(lin, theta + m01 * w + m02 * fs, theta)
+        omega = np.where(lin, w1, w)
+        omega[catch] = 0.0
+        if free is not None:
+            omega[self.locked] = 0.0
+        self.omega = omega
+        self.stuck = (stuck & within) | catch
+        if idx.size:
+            self.stuck[idx] = False
+            self._slow(idx, w_s, s_s, fd_s, b)
 
     def _slow(self, idx: np.ndarray, w: np.ndarray, s: np.ndarray, fd: np.ndarray,
               b: np.ndarray) -> None:
-        """:meth:`Plant._slow` for the axes ``idx``: RK4 substeps, zero crossings, sticking."""
+        """:meth:`Plant._slow` for the axes ``idx``: RK4 substeps, zero crossings, sticking.
+
+        The Stribeck factor exp(-max(s w, 0) / vs) is computed as exp(min(w * c, 0)) with
+        c = -s / vs: the same number (s = +-1 and the negation are exact)."""
         h = self._h
         hh = 0.5 * h
         h6 = h / 6.0
-        exp = np.exp
+        exp, minimum = np.exp, np.minimum
         theta = self.theta[idx]
         statJ, kinJ, dSJ, ivs = self.statJ[idx], self.kinJ[idx], self.dSJ[idx], self.ivs[idx]
         veps = self.stick_velocity
-        sticks = (-statJ <= fd) & (fd <= statJ)
+        sticks = np.abs(fd) <= statJ
+        any_sticks = bool(sticks.any())
         fs = fd - s * kinJ
         sd = s * dSJ
+        c = s * -ivs
+
+        def accel(wx: np.ndarray) -> np.ndarray:
+            e = wx * c
+            minimum(e, 0.0, out=e)
+            exp(e, out=e)
+            e *= sd
+            k = b * wx
+            np.subtract(fs, k, out=k)
+            k -= e
+            return k
+
         for _ in range(self.substeps):
-            x = s * w
-            k1 = fs - b * w - sd * exp(-np.maximum(x, 0.0) * ivs)
-            w2 = w + hh * k1
-            x = s * w2
-            k2 = fs - b * w2 - sd * exp(-np.maximum(x, 0.0) * ivs)
-            w3 = w + hh * k2
-            x = s * w3
-            k3 = fs - b * w3 - sd * exp(-np.maximum(x, 0.0) * ivs)
-            w4 = w + h * k3
-            x = s * w4
-            k4 = fs - b * w4 - sd * exp(-np.maximum(x, 0.0) * ivs)
-            wn = w + h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            k1 = accel(w)
+            w2 = hh * k1
+            w2 += w
+            k2 = accel(w2)
+            w3 = hh * k2
+            w3 += w
+            k3 = accel(w3)
+            w4 = h * k3
+            w4 += w
+            k4 = accel(w4)
+            k2 *= 2.0
+            k2 += k1
+            k3 *= 2.0
+            k2 += k3
+            k2 += k4
+            k2 *= h6
+            wn = w + k2                               # w + h6 * (k1 + 2 k2 + 2 k3 + k4)
             x = s * wn
             cross = x <= 0.0
-            th_new = theta + h6 * (w + 2.0 * w2 + 2.0 * w3 + w4)
-            done = ~cross & (x < veps) & sticks            # Karnopp band: sticks
+            w2 *= 2.0
+            w2 += w
+            w3 *= 2.0
+            w2 += w3
+            w2 += w4
+            w2 *= h6
+            th_new = theta + w2                       # theta + h6 * (w + 2 w2 + 2 w3 + w4)
+            done = (x < veps) & sticks if any_sticks else None   # Karnopp band: sticks
             if cross.any():
+                if done is None:
+                    done = np.zeros(idx.size, dtype=bool)
+                done &= ~cross
                 for j in np.flatnonzero(cross):
                     tau, th_c = Plant._crossing(float(theta[j]), float(w[j]), float(wn[j]), h,
                                                 float(fs[j]), float(b[j]), float(sd[j]),
@@ -176,7 +229,7 @@ class VecPlant:
                         done[j] = True
                         continue
                     sj = 1.0 if fd[j] > 0.0 else -1.0
-                    s[j], fs[j], sd[j] = sj, fd[j] - sj * kinJ[j], sj * dSJ[j]
+                    s[j], fs[j], sd[j], c[j] = sj, fd[j] - sj * kinJ[j], sj * dSJ[j], sj * -ivs[j]
                     rest = h - tau
                     wj = 0.0
                     if rest > 0.0:
@@ -186,7 +239,7 @@ class VecPlant:
                             wj = 0.0
                     wn[j] = wj
             theta, w = th_new, wn
-            if done.any():
+            if done is not None and done.any():
                 fin = idx[done]
                 self.theta[fin] = theta[done]
                 self.omega[fin] = 0.0
@@ -194,7 +247,8 @@ class VecPlant:
                 keep = ~done
                 idx, theta, w, s, fd, b = idx[keep], theta[keep], w[keep], s[keep], fd[keep], b[keep]
                 statJ, kinJ, dSJ, ivs = statJ[keep], kinJ[keep], dSJ[keep], ivs[keep]
-                sticks, fs, sd = sticks[keep], fs[keep], sd[keep]
+                sticks, fs, sd, c = sticks[keep], fs[keep], sd[keep], c[keep]
+                any_sticks = bool(sticks.any())
                 if not idx.size:
                     return
         self.theta[idx] = theta
