@@ -299,12 +299,12 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
     robust.check_spread(sp, spec, sc)
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out}: exists and is not a directory")
-    kw = dict(spread=sp, spec=spec, plant_spec=None, scenario=sc, seed=seed,
-              feedforward=sc.feedforward)
-    tasks = robust.chunks(samples, chunk, **kw)
-    if scheduler is None:                    # build once here, the workers find it cached
+    library = None
+    if scheduler is None:                    # build once here for every local worker
         from sim import cosim
-        cosim.firmware_for(spec, sc.feedforward)
+        library = str(cosim.firmware_for(spec, sc.feedforward))
+    tasks = robust.chunks(samples, chunk, spread=sp, spec=spec, plant_spec=None, scenario=sc,
+                          seed=seed, feedforward=sc.feedforward, library=library)
     t0 = time.perf_counter()
     m = robust.execute(tasks, workers or os.cpu_count() or 1, scheduler,
                        robust.Progress(samples))

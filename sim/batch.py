@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -32,6 +33,12 @@ from .vecplant import VecPlant
 METRICS = ("max_abs_error_rad", "rms_error_rad", "final_error_rad", "max_abs_u",
            "saturated_fraction", "overshoot_rad", "min_position_rad", "max_abs_error_counts",
            "fault_code", "fault_detected_s")
+
+
+#: The batch swaps each robot's HAL into the port's one global ``host_hal``, and a library file
+#: is loaded once per process: batch runs of one process (e.g. threads of a Dask worker) take
+#: turns.
+_PROCESS_LOCK = threading.Lock()
 
 
 class _IO(ctypes.Structure):
@@ -157,13 +164,23 @@ class _Counters:
 def run(scenarios: Sequence[Scenario], spec: config.RobotSpec, cache_dir: Path | None = None,
         feedforward: bool | None = None, plant_spec: config.RobotSpec | None = None,
         record: bool = False, progress: Callable[[int, int], None] | None = None,
-        ) -> tuple[dict[str, np.ndarray], BatchTrace | None]:
+        library: Path | None = None) -> tuple[dict[str, np.ndarray], BatchTrace | None]:
     """Run one robot per scenario (same moves, duration, faults; plants may differ).
 
     Returns the metrics as arrays of shape (robots, axes) keyed by :data:`METRICS` (fault code
     0 and detected time NaN where nothing latched), and with ``record`` the per-tick trace.
-    ``progress(done_ticks, total_ticks)`` is called every 100 ticks.
+    ``progress(done_ticks, total_ticks)`` is called every 100 ticks.  ``library``: the built
+    host library of this design and feedforward (default: from the build cache).
     """
+    with _PROCESS_LOCK:
+        return _run(scenarios, spec, cache_dir, feedforward, plant_spec, record, progress,
+                    library)
+
+
+def _run(scenarios: Sequence[Scenario], spec: config.RobotSpec, cache_dir: Path | None,
+         feedforward: bool | None, plant_spec: config.RobotSpec | None, record: bool,
+         progress: Callable[[int, int], None] | None, library: Path | None,
+         ) -> tuple[dict[str, np.ndarray], BatchTrace | None]:
     if not scenarios:
         raise ValueError("batch.run needs at least one robot")
     sc0 = scenarios[0]
@@ -183,7 +200,9 @@ def run(scenarios: Sequence[Scenario], spec: config.RobotSpec, cache_dir: Path |
                                  sc0.description)
     ff = sc0.feedforward if feedforward is None else feedforward
     n = len(scenarios)
-    fw = BatchFirmware(firmware_for(spec, ff, cache_dir), n)
+    if library is None or not library.exists():
+        library = firmware_for(spec, ff, cache_dir)
+    fw = BatchFirmware(library, n)
     plant = VecPlant([make_plant(spec if plant_spec is None else plant_spec, sc)
                       for sc in scenarios])
     na = len(names)

@@ -93,7 +93,7 @@ def parse_spread(text: str) -> Spread:
         else:
             unit, lo_lim, hi_lim = RANGES[key]
             m = re.fullmatch(r"(-?[0-9]+(?:\.[0-9]*)?)\s*\.\.\s*(-?[0-9]+(?:\.[0-9]*)?)\s*"
-                             + unit + "?", value)
+                             + f"(?:{unit})?", value)
             if m is None:
                 raise ConfigError("--spread", item, f"{key} takes a range LO..HI in {unit} "
                                   f"(e.g. {key}={'0..1kg' if unit == 'kg' else '60..90'})")
@@ -222,6 +222,7 @@ class Chunk:
     scenario: Scenario
     seed: int
     feedforward: bool
+    library: str | None = None       # the built firmware, if this machine has it already
 
 
 def run_chunk(chunk: Chunk) -> tuple[int, dict[str, np.ndarray]]:
@@ -229,7 +230,8 @@ def run_chunk(chunk: Chunk) -> tuple[int, dict[str, np.ndarray]]:
     robots = [draw(chunk.spread, chunk.spec, chunk.scenario, chunk.seed, i)
               for i in range(chunk.start, chunk.stop)]
     m, _ = batch.run([r.scenario for r in robots], chunk.spec, None,
-                     feedforward=chunk.feedforward, plant_spec=chunk.plant_spec)
+                     feedforward=chunk.feedforward, plant_spec=chunk.plant_spec,
+                     library=None if chunk.library is None else Path(chunk.library))
     return chunk.start, m
 
 
@@ -274,7 +276,7 @@ def _dask(tasks: Sequence[Chunk], scheduler: str) -> Iterable[tuple[int, dict]]:
         raise ConfigError("--scheduler", scheduler, f"no Dask scheduler there ({exc})") from None
     try:
         futures = client.map(run_chunk, list(tasks), pure=False)
-        for fut in dask_completed(futures):
+        for fut in dask_completed(futures, loop=client.loop):
             yield fut.result()
     finally:
         client.close()
