@@ -123,10 +123,12 @@ DEVIATIONS: tuple[Deviation, ...] = (
         ("climbgen.c", "encoder.c", "experiment.c",
          "ports/avr/examples/climbgen_experiment/climbgen_experiment.ino",
          "ports/avr/examples/climbgen_move/climbgen_move.ino", "ports/avr/src/hal_avr.c",
-         "ports/cortex-m/hal_stm32.c", "ports/cortex-m/startup.c", "ports/host/hal_host.c"),
+         "ports/cortex-m/hal_stm32.c", "ports/cortex-m/startup.c", "ports/host/hal_host.c",
+         "ports/host/host_batch.c"),
         "Public API that the example programs do not happen to call (the climbgen_*() getters "
         "and fault functions, enc_position, the ISR decoder used by ISR-mode ports, the "
-        "experiment API, the host port's co-simulation API called through ctypes, the ports' "
+        "experiment API, the host port's co-simulation and batch APIs called through ctypes, "
+        "the ports' "
         "overrun, error and log counters); functions called from outside C: interrupt vectors "
         "(ISR(PCINT2_vect), ISR(TIMER2_COMPA_vect), ...), newlib's _init/_fini, and the Arduino "
         "core's setup()/loop()."),

@@ -50,6 +50,35 @@ def bench_cosim() -> Result:
     return {"cosim_four_scenarios_s": wall, "cosim_ticks_per_s": ticks / wall}
 
 
+def bench_batch(n: int = 1000) -> Result:
+    """case3 for ``n`` identical robots in one batch (sim/batch.py) against the single-robot
+    loop (sim/cosim.py), same firmware, same run; and ``n`` drawn robots (the default spread
+    of climbgen robust, one process), whose plants leave lock step."""
+    from codegen import config
+    from sim import batch, cosim, robust, scenarios
+
+    spec = config.paper_robot()
+    sc = scenarios.BUILTIN["case3"]
+    ticks = int(round((sc.duration_s + cosim.PREROLL_S) / spec.ts_s))
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = Path(tmp)
+        lib = cosim.firmware_for(spec, sc.feedforward, cache)          # build once
+        t0 = time.perf_counter()
+        cosim.run(sc, spec, cache)
+        single = ticks / (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        batch.run([sc] * n, spec, cache, library=lib)
+        rate = n * ticks / (time.perf_counter() - t0)
+        spread = robust.parse_spread(robust.DEFAULT_SPREAD)
+        drawn = [robust.draw(spread, spec, sc, 0, i).scenario for i in range(n)]
+        t0 = time.perf_counter()
+        batch.run(drawn, spec, cache, library=lib)
+        drawn_rate = n * ticks / (time.perf_counter() - t0)
+    return {"batch_robots": n, "batch_robot_ticks_per_s": rate,
+            "batch_single_robot_ticks_per_s": single, "batch_speedup": rate / single,
+            "batch_drawn_robot_ticks_per_s": drawn_rate}
+
+
 def bench_sizes() -> Result:
     """Flash and RAM (bytes) of the whole two-axis firmware image per port (needs toolchains)."""
     from codegen import config, output, pipeline, render
@@ -80,6 +109,8 @@ def bench_pil_cost() -> Result:
 BENCHES: list[tuple[str, Bench, str]] = [
     ("generate", bench_generate, "climbgen --pole -50 cold wall time (target < 2 s)"),
     ("cosim", bench_cosim, "the four built-in scenarios, closed loop (target < 5 s)"),
+    ("batch", bench_batch, "case3, 1000 robots per batch vs the single-robot loop (targets "
+     ">= 1e6 robot-ticks/s, speedup >= 50); 1000 drawn robots"),
     ("sizes", bench_sizes, "whole two-axis firmware image per port"),
     ("pil_cost", bench_pil_cost, "cost on the target CPUs (sim/pil/cost.py; goals printed, "
      "not asserted)"),

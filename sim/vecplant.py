@@ -245,7 +245,8 @@ class VecPlant:
                 self.omega[fin] = 0.0
                 self.stuck[fin] = True
                 keep = ~done
-                idx, theta, w, s, fd, b = idx[keep], theta[keep], w[keep], s[keep], fd[keep], b[keep]
+                idx, theta, w, s = idx[keep], theta[keep], w[keep], s[keep]
+                fd, b = fd[keep], b[keep]
                 statJ, kinJ, dSJ, ivs = statJ[keep], kinJ[keep], dSJ[keep], ivs[keep]
                 sticks, fs, sd, c = sticks[keep], fs[keep], sd[keep], c[keep]
                 any_sticks = bool(sticks.any())

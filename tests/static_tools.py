@@ -68,7 +68,8 @@ def configurations(data: dict[str, Any]) -> list[Config]:
     fw = data["firmware"]
     core = tuple(fw["core_sources"])
     cm = fw["ports"]["cortex_m"]
-    out = [Config("host", core + ("ports/host/hal_host.c", "ports/host/main.c"),
+    out = [Config("host", core + ("ports/host/hal_host.c", "ports/host/host_batch.c",
+                                  "ports/host/main.c"),
                   (".", "ports/host"))]
     out.append(Config("avr", tuple(MIRROR + s for s in core) + (MIRROR + "hal_avr.c",
                                                                 "ports/avr/main.c"),
