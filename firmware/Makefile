@@ -3,9 +3,10 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: 09b24deeaaf400dd144b96bcaaa0629e894376b3b6706552d9ed4f5994525e4b
+# climbgen-body-sha256: 246930f0cbdb7be1469dd5f6ab664d222ba3e5cc16db5dffd883a6f3a9775e74
 # Build the generated firmware.  Targets:
-#   make host        build/host/libclimbgen.so (the co-simulation loads it) + build/host/example
+#   make host        build/host/libclimbgen.so (the co-simulation loads it; with the batch API of
+#                    ports/host/host_batch.h) + build/host/example
 #   make avr         build/avr/climbgen.elf/.hex (ATmega328P, Arduino Uno)
 #   make cortex-m    build/cortex-m/<board>/climbgen.elf/.bin (stm32g071 cortex-m0plus, stm32f103 cortex-m3, stm32f411 cortex-m4)
 #   make qemu        run the host example on cortex-m0plus, cortex-m3, cortex-m4 under QEMU; output must equal the host's
@@ -57,9 +58,9 @@ all: host avr cortex-m
 # ---- host ----
 host: $(BUILD)/host/libclimbgen.so $(BUILD)/host/example
 
-$(BUILD)/host/libclimbgen.so: $(CORE_SRC) $(CORE_HDR) ports/host/hal_host.c ports/host/host_port.h
+$(BUILD)/host/libclimbgen.so: $(CORE_SRC) $(CORE_HDR) ports/host/hal_host.c ports/host/host_port.h ports/host/host_batch.c ports/host/host_batch.h
 	@mkdir -p $(@D)
-	$(HOST_CC) $(WARN) $(HOST_CFLAGS) -fPIC -shared -o $@ $(CORE_SRC) ports/host/hal_host.c
+	$(HOST_CC) $(WARN) $(HOST_CFLAGS) -fPIC -shared -o $@ $(CORE_SRC) ports/host/hal_host.c ports/host/host_batch.c
 
 $(BUILD)/host/example: $(CORE_SRC) $(CORE_HDR) ports/host/hal_host.c ports/host/host_port.h ports/host/main.c
 	@mkdir -p $(@D)
