@@ -286,7 +286,7 @@ class Progress:
     """A one-line progress bar on stderr, only if stderr is a terminal."""
 
     def __init__(self, total: int, stream: Any = None) -> None:
-        self.total, self.stream = total, stream or sys.stderr
+        self.total, self.stream = total, sys.stderr if stream is None else stream
         self.on = bool(getattr(self.stream, "isatty", lambda: False)())
         self.t0 = time.perf_counter()
 

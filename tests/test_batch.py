@@ -224,3 +224,40 @@ def test_same_robots_on_a_dask_cluster(tmp_path: Path) -> None:
         remote = robust.execute(tasks, 1, cluster.scheduler_address)
     for key in local:
         assert np.array_equal(local[key], remote[key], equal_nan=True), key
+
+
+def test_robust_counts_fault_trips_of_injected_faults(tmp_path: Path) -> None:
+    faults = tmp_path / "faults.toml"
+    faults.write_text('[[faults]]\nkind = "stall"\naxis = "left"\nat_s = 0.1\n')
+    args = _robust_args(tmp_path, "f", "--workers", "1", "--faults", str(faults))
+    args[args.index("--samples") + 1] = "3"
+    assert main(args) == 0
+    doc = json.loads((tmp_path / "f" / "robust.json").read_text())
+    assert doc["axes"]["left"]["fault_trips"] == 3
+    assert doc["axes"]["left"]["fault_trips_by_kind"] == {"STALL": 3}
+    assert doc["axes"]["right"]["fault_trips"] == 0
+    assert doc["faults"][0]["kind"] == "stall"
+    worst = doc["axes"]["left"]["worst"][0]
+    assert 'kind = "stall"' in (tmp_path / "f" / worst["scenario_file"]).read_text()
+
+
+def test_progress_bar_only_on_a_terminal() -> None:
+    class Tty(list):
+        def isatty(self) -> bool:
+            return True
+
+        def write(self, s: str) -> None:
+            self.append(s)
+
+        def flush(self) -> None:
+            pass
+
+    tty = Tty()
+    bar = robust.Progress(10, tty)
+    bar(5)
+    bar(10)
+    assert "5/10 robots" in tty[0] and tty[-1] == "\n"
+    quiet = Tty()
+    quiet.isatty = lambda: False          # type: ignore[method-assign]
+    robust.Progress(10, quiet)(10)
+    assert quiet == []
