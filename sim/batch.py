@@ -55,7 +55,8 @@ _OUT_DTYPES = {"compare": np.uint16, "in1": np.uint8, "in2": np.uint8, "enable":
 class BatchFirmware:
     """``n`` robots of one generated design in caller-owned (numpy) memory."""
 
-    def __init__(self, lib_path: Path, n: int) -> None:
+    def __init__(self, lib_path: Path, n: int, internals: bool = True) -> None:
+        """``internals``: also read the reference and the command every tick (traces)."""
         lib = ctypes.CDLL(str(lib_path))
         vp, u8, u32 = ctypes.c_void_p, ctypes.c_uint8, ctypes.c_uint32
         for name, res, args in (
@@ -80,8 +81,9 @@ class BatchFirmware:
         self.robots = self._robots.ctypes.data
         self.counter = np.zeros(size, dtype=np.uint16)
         self.out = {k: np.zeros(size, dtype=t) for k, t in _OUT_DTYPES.items()}
+        skip = () if internals else ("reference_q4", "command_q14")
         self._io = _IO(counter=self.counter.ctypes.data,
-                       **{k: v.ctypes.data for k, v in self.out.items()})
+                       **{k: None if k in skip else v.ctypes.data for k, v in self.out.items()})
         self._io_ref = ctypes.byref(self._io)
         self._vec_n = np.zeros(self.n, dtype=np.uint8)
         self._targets = np.zeros(self.n, dtype=np.int32)
@@ -202,7 +204,7 @@ def _run(scenarios: Sequence[Scenario], spec: config.RobotSpec, cache_dir: Path 
     n = len(scenarios)
     if library is None or not library.exists():
         library = firmware_for(spec, ff, cache_dir)
-    fw = BatchFirmware(library, n)
+    fw = BatchFirmware(library, n, internals=record)
     plant = VecPlant([make_plant(spec if plant_spec is None else plant_spec, sc)
                       for sc in scenarios])
     na = len(names)
