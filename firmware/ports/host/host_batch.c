@@ -4,11 +4,12 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: d92d2efc78836b162164ac22db910a0efe3b08f956f19641c0a7093cb479c47e
+ * climbgen-body-sha256: ad642276d365e71427e74ad48c229d0437037a4c8c4763b26f848d4770f7dc15
  */
 /*
  * Host port, batch co-simulation (see host_batch.h): N robots, one call per tick.
  */
+#include <stddef.h>
 #include "host_batch.h"
 
 #if CLIMBGEN_FORMAT_VERSION != 1
@@ -60,10 +61,14 @@ void host_batch_tick(host_robot_t *robots, uint32_t n, const host_batch_io_t *io
             io->in2[k] = rb->hal.in2[a];
             io->enable[k] = rb->hal.enable[a];
             io->position[k] = climbgen_position(&rb->cg, a);
-            io->reference_q4[k] = climbgen_reference_q4(&rb->cg, a);
             io->desired_q4[k] = climbgen_desired_q4(&rb->cg, a);
-            io->command_q14[k] = climbgen_command_q14(&rb->cg, a);
             io->fault[k] = climbgen_fault(&rb->cg, a);
+            if (io->reference_q4 != NULL) {
+                io->reference_q4[k] = climbgen_reference_q4(&rb->cg, a);
+            }
+            if (io->command_q14 != NULL) {
+                io->command_q14[k] = climbgen_command_q14(&rb->cg, a);
+            }
         }
     }
 }

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: d2440ceed29740ee59099f08a276c3ec81aa3ec0479f47fcd515d164fb7dbac8
+ * climbgen-body-sha256: 9b8a0d6405f3ddccca5d3669951a460b7cf4cf42ac6276dc01dbdc76b58ab162
  */
 #ifndef CLIMBGEN_HOST_BATCH_H
 #define CLIMBGEN_HOST_BATCH_H
@@ -44,9 +44,9 @@ typedef struct {
     uint8_t *in2;              /**< out: IN2 level */
     uint8_t *enable;           /**< out: enable pin */
     int32_t *position;         /**< out: climbgen_position(), counts */
-    int32_t *reference_q4;     /**< out: climbgen_reference_q4(), Q4 counts */
+    int32_t *reference_q4;     /**< out: climbgen_reference_q4(), Q4 counts (NULL: not read) */
     int32_t *desired_q4;       /**< out: climbgen_desired_q4(), Q4 counts */
-    int16_t *command_q14;      /**< out: climbgen_command_q14(), Q14 */
+    int16_t *command_q14;      /**< out: climbgen_command_q14(), Q14 (NULL: not read) */
     uint8_t *fault;            /**< out: climbgen_fault(), fault bits */
 } host_batch_io_t;
 
