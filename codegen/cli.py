@@ -274,6 +274,7 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
     results, locally or on a Dask cluster.
     """
     import os
+    import shlex
     import time
 
     from sim import robust, robust_report, scenarios as scen
@@ -312,8 +313,11 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
     stats = robust.statistics(m, names)
     worst_ids = sorted({i for ax in stats.values() for i in ax["worst"]})
     worst = {i: robust.draw(sp, spec, sc, seed, i) for i in worst_ids}
-    cfg_flag = f" --config {cfg}" if cfg is not None else ""
-    replay = f"climbgen{cfg_flag} sim --scenario {out}/{{file}} --out {out}/replay"
+    cfg_flag = f" --config {shlex.quote(str(cfg))}" if cfg is not None else ""
+
+    def replay(file: str) -> str:
+        return (f"climbgen{cfg_flag} sim --scenario {shlex.quote(str(out / file))} "
+                f"--out {shlex.quote(str(out / 'replay'))}")
     meta = {"scenario": sc.name, "samples": samples, "seed": seed, "spread": sp.describe(),
             "faults": [f.describe() for f in sc.faults], "feedforward": sc.feedforward,
             "design": {"source": spec.source,

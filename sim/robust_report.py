@@ -16,7 +16,7 @@ import math
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import matplotlib
 
@@ -81,15 +81,16 @@ def _robot_metrics(m: dict[str, np.ndarray], i: int, a: int) -> dict[str, Any]:
 
 
 def document(meta: dict[str, Any], stats: dict[str, Any], m: dict[str, np.ndarray],
-             robots: dict[int, Robot], names: Sequence[str], replay: str) -> dict[str, Any]:
-    """The robust.json content."""
+             robots: dict[int, Robot], names: Sequence[str],
+             replay: Callable[[str], str]) -> dict[str, Any]:
+    """The robust.json content; ``replay(file)`` is the command that replays a worst robot."""
     axes: dict[str, Any] = {}
     for a, name in enumerate(names):
         st = dict(stats[name])
         st["worst"] = [{"robot": i, "seed": list(robots[i].seed), "params": robots[i].params,
                         "metrics": _robot_metrics(m, i, a),
                         "scenario_file": f"worst/{robots[i].scenario.name}.toml",
-                        "replay": replay.format(file=f"worst/{robots[i].scenario.name}.toml")}
+                        "replay": replay(f"worst/{robots[i].scenario.name}.toml")}
                        for i in st["worst"]]
         axes[name] = st
     return {"format_version": FORMAT_VERSION, **meta, "percentiles": list(PERCENTILES),
