@@ -1,5 +1,6 @@
 # climbgen: one command for the main job, one for the tests (both set themselves up).
-#   make run     generate the paper robot's firmware, build it, co-simulate it -> build/
+#   make run     generate the paper robot's firmware (with loop plots), build it, co-simulate
+#                it -> build/
 #   make sim     only the co-simulation of the paper's four experiments -> build/sim
 #   make test    the whole test suite
 #   make golden  refresh the committed firmware/ from the generator
@@ -35,9 +36,9 @@ setup: $(STAMP)
 run: setup
 	@if command -v avr-gcc >/dev/null && command -v arm-none-eabi-gcc >/dev/null \
 	    && command -v qemu-system-arm >/dev/null && [ -f /usr/include/simavr/sim_avr.h ]; then \
-	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force --measure; \
+	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force --measure --plots; \
 	else echo "cross toolchains not installed: REPORT.md without sizes and cycle costs"; \
-	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force; fi
+	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force --plots; fi
 	$(PY) -m sim.build_check $(OUT)/firmware $(OUT)/objects
 	$(MAKE) -s -C $(OUT)/firmware host BUILD=$(abspath $(OUT))/host
 	$(VENV)/bin/climbgen sim --scenario all --out $(OUT)/sim

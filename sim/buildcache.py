@@ -60,9 +60,10 @@ def key(files: dict[str, str]) -> str:
 
 def _build(files: dict[str, str], tmp: Path) -> None:
     output.write_tree(tmp / "firmware", files, force=True)
-    # BUILD relative to the tree: the Makefile then never sees the (maybe spaced) cache path
-    r = subprocess.run(["make", "-s", "-C", str(tmp / "firmware"), "host", "BUILD=../build"],
-                       capture_output=True, text=True)
+    # BUILD relative to the tree: the Makefile then never sees the (maybe spaced) cache path;
+    # the library only, not the host example
+    r = subprocess.run(["make", "-s", "-C", str(tmp / "firmware"), "../build/host/libclimbgen.so",
+                        "BUILD=../build"], capture_output=True, text=True)
     if r.returncode != 0:
         raise BuildError(f"make host failed for the generated firmware:\n{r.stdout}{r.stderr}")
 
