@@ -29,7 +29,8 @@ from .harness import FORMAT_VERSION, BuildError
 from .scenarios import Scenario
 from .vecplant import VecPlant
 
-#: per-axis metrics of a batch run (arrays of shape (robots, axes)), as in sim.metrics
+#: per-axis metrics of a batch run (arrays of shape (robots, axes)), as in sim.metrics (all
+#: but u_noise_rms, which needs the whole command trace)
 METRICS = ("max_abs_error_rad", "rms_error_rad", "final_error_rad", "max_abs_u",
            "saturated_fraction", "overshoot_rad", "min_position_rad", "max_abs_error_counts",
            "fault_code", "fault_detected_s")

@@ -103,7 +103,8 @@ def test_identical_robots_give_identical_traces_equal_to_climbgen_sim(case3: tup
     for r in range(n):
         got = batch.metrics_of(bm, r, list(trace.axes))
         for name in trace.axes:
-            for key, want in m[name].items():
+            for key in got[name]:                  # every metric the batch accumulates
+                want = m[name][key]
                 if isinstance(want, float):
                     assert got[name][key] == pytest.approx(want, rel=1e-12, abs=1e-15), key
                 else:
