@@ -287,8 +287,8 @@ def _run(scenarios: Sequence[Scenario], spec: config.RobotSpec, cache_dir: Path 
         np.maximum(max_u, au, out=max_u)
         sat += au >= 1.0 - 1e-9
         np.minimum(min_pos, angle, out=min_pos)
-        np.maximum(overshoot, np.where(direction != 0, direction * (angle - target_now), 0.0),
-                   out=overshoot)
+        # direction 0 (a move to where the axis already is) contributes 0
+        np.maximum(overshoot, direction * (angle - target_now), out=overshoot)
         f = out["fault"]
         new = (fault_tick < 0) & (f != 0)
         if new.any():
