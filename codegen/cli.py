@@ -27,7 +27,8 @@ def _keys_help() -> str:
     rows = ["\b", "robot.toml keys (unit; default; range):"]
     for key, (unit, default, rng) in config.TOP_KEYS.items():
         rows.append(f"  {key:<22} {unit}; default {default}; {rng}")
-    rows.append("  [axes.<name>]          one table per axis, any names ([a-z][a-z0-9_]*)")
+    rows.append("  [axes.<name>]          one table per axis (1 to 8), names "
+                f"{config.AXIS_NAME_PATTERN}")
     for key, (unit, default, rng) in config.AXIS_KEYS.items():
         rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
     rows.append("  [experiment]           the firmware's identification experiments "
@@ -69,7 +70,7 @@ def measure(files: dict[str, str]) -> dict[str, str]:
         tree = Path(tmp) / "firmware"
         output.write_tree(tree, files)
         try:
-            sizes = bench_sizes.markdown(bench_sizes.measure(tree))
+            sizes = bench_sizes.markdown(bench_sizes.measure(tree), standalone=False)
             cycles = cost.collect(tree, Path(tmp) / "work").markdown()
         except Exception as exc:  # noqa: BLE001 - any tool failure is one clear line
             raise OutputError(f"--measure: building or running the firmware failed "
@@ -111,6 +112,11 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
         click.echo(f"  {name}: A={ax['A']:g} B={ax['B']:g} pole={ax['pole']:g}  "
                    f"a0={g['a0']:.6g} a1={g['a1']:.6g} a2={g['a2']:.6g} b1={g['b1']:.6g} "
                    f"b2={g['b2']:.6g} ca={g['ca']:.6g}  quantized poles [rad/s]: {poles}")
+    if data["discretization"] == "tustin":
+        click.echo("  (tustin: the continuous design with four poles at p, discretized by "
+                   "Tustin, in a loop with the ZOH plant; the two maps warp the quadruple pole "
+                   "into the two pairs above, not exp(p*Ts): REPORT.md section 6; "
+                   "--discretization exact places them at exp(p*Ts))")
     warn_margins(data)
 
 
@@ -128,7 +134,8 @@ def warn_margins(data: dict[str, Any]) -> None:
 @click.option("--pole", type=float, default=None,
               help="Quadruple closed-loop pole p for every axis, rad/s (negative; default -50, "
                    "or the per-axis pole of --config).")
-@click.option("--ts", type=float, default=None, help="Sample time, s (default 0.001).")
+@click.option("--ts", type=float, default=None,
+              help="Sample time, s (default 0.001; 1e-5 <= ts <= 0.1).")
 @click.option("--discretization", type=click.Choice(config.DISCRETIZATIONS), default=None,
               help="tustin: emulate the paper's continuous controller (default); exact: pole "
                    "placement in z for the ZOH plant, poles exactly at exp(p*Ts).")
@@ -198,7 +205,9 @@ def check_scenario(sc: Any, spec: config.RobotSpec,
                    "fault-encoder-reversed, fault-encoder-shorted, fault-tracking, or 'faults') "
                    "or a scenario TOML file; repeatable.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
-              help="Directory for metrics.json, the PNG plots and the CSV traces.")
+              help="Directory for metrics.json, the PNG plots and the CSV traces, and work/ "
+                   "(the generated firmware and its host build per design, reused by later "
+                   "runs).  A re-run merges its scenarios into an existing metrics.json.")
 @click.option("--no-feedforward", is_flag=True,
               help="Feed the controller theta* itself instead of the flatness-shaped reference.")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
