@@ -293,7 +293,9 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         check_scenario(sc, spec, plant_spec)
     output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
-    work = out / "work"
+    from sim import buildcache
+
+    work = buildcache.default_dir()           # each distinct design is built once
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     for sc in loaded:
         ff = sc.feedforward and not no_feedforward
@@ -306,6 +308,103 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         report.write(out, sc, trace, metrics, meta)
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
+
+
+@cli.command("robust")
+@click.option("--scenario", "scenario_name", required=True,
+              help="Built-in scenario (e.g. case3) or a scenario TOML file: the moves every "
+                   "robot runs and its nominal plant.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML) of the design, as for generation.")
+@click.option("--samples", type=click.IntRange(1, 1_000_000), required=True,
+              help="Number of robots drawn.")
+@click.option("--spread", default=None,
+              help="Parameter spread, comma-separated: A=P%, B=P%, friction=P% (uniform in "
+                   "nominal x [1-P/100, 1+P/100], per axis), payload=LO..HIkg, "
+                   "inclination=LO..HI (degrees, uniform).  Default: "
+                   "A=20%,B=30%,friction=50%,payload=0..1kg.")
+@click.option("--faults", "faults_path", type=click.Path(path_type=Path), default=None,
+              help="TOML file of [[faults]] tables (as in scenario files) injected into every "
+                   "robot.")
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True,
+              help="Campaign seed: robot i draws from numpy default_rng([seed, i]).")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
+              help="Directory for robust.json, robots.csv, hist_*.png and worst/*.toml.")
+@click.option("--scheduler", default=None,
+              help="Address of a running dask.distributed scheduler (e.g. tcp://host:8786): "
+                   "run the chunks there instead of on the local cores.")
+@click.option("--workers", type=click.IntRange(1, 1024), default=None,
+              help="Local processes (default: the number of CPUs).")
+@click.option("--chunk", type=click.IntRange(1, 100_000), default=250, show_default=True,
+              help="Robots per task (one batch co-simulation each).")
+@click.pass_context
+def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, samples: int,
+               spread: str | None, faults_path: Path | None, seed: int, out: Path,
+               scheduler: str | None, workers: int | None, chunk: int) -> None:
+    """Monte Carlo campaign: the fixed design against SAMPLES drawn robots (batch co-simulation).
+
+    Every robot runs the generated C against its own nonlinear plant with parameters drawn
+    from --spread; robust.json gets per axis the p50/p95/p99/max of max_abs_error_rad,
+    |final_error_rad|, max_abs_u and saturated_fraction, the fault trips and the worst robots,
+    each replayable with climbgen sim --scenario OUT/worst/<robot>.toml.  Same seed, same
+    results, locally or on a Dask cluster.
+    """
+    import os
+    import shlex
+    import time
+
+    from sim import robust, robust_report, scenarios as scen
+
+    o = ctx.obj
+    cfg = config_path or o["config_path"]
+    spec = load_spec(cfg, o["pole"], o["ts"], o["discretization"])
+    sp = robust.parse_spread(robust.DEFAULT_SPREAD if spread is None else spread)
+    sc = scen.load(scenario_name)
+    if faults_path is not None:
+        sc = robust.load_faults(faults_path, sc)
+    elif sc.encoder == "isr":
+        raise ConfigError("--scenario", scenario_name, "needs ISR decoding, which the batch "
+                          "co-simulation does not feed; use climbgen sim")
+    names = [a.name for a in spec.axes]
+    check_scenario(sc, spec)
+    robust.check_spread(sp, spec, sc)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out}: exists and is not a directory")
+    library = None
+    if scheduler is None:                    # build once here for every local worker
+        from sim import cosim
+        library = str(cosim.firmware_for(spec, sc.feedforward))
+    tasks = robust.chunks(samples, chunk, spread=sp, spec=spec, plant_spec=None, scenario=sc,
+                          seed=seed, feedforward=sc.feedforward, library=library)
+    t0 = time.perf_counter()
+    m = robust.execute(tasks, workers or os.cpu_count() or 1, scheduler,
+                       robust.Progress(samples))
+    wall = time.perf_counter() - t0
+    stats = robust.statistics(m, names)
+    worst_ids = sorted({i for ax in stats.values() for i in ax["worst"]})
+    worst = {i: robust.draw(sp, spec, sc, seed, i) for i in worst_ids}
+    cfg_flag = f" --config {shlex.quote(str(cfg))}" if cfg is not None else ""
+
+    def replay(file: str) -> str:
+        return (f"climbgen{cfg_flag} sim --scenario {shlex.quote(str(out / file))} "
+                f"--out {shlex.quote(str(out / 'replay'))}")
+    meta = {"scenario": sc.name, "samples": samples, "seed": seed, "spread": sp.describe(),
+            "faults": [f.describe() for f in sc.faults], "feedforward": sc.feedforward,
+            "design": {"source": spec.source,
+                       "axes": {a.name: {"A": a.A, "B": a.B, "pole": a.pole}
+                                for a in spec.axes}},
+            "nominal_plant": robust.nominal(spec, sc),
+            "final_error_rad": "statistics of its magnitude |final error|"}
+    doc = robust_report.document(meta, stats, m, worst, names, replay)
+    params = [robust.draw(sp, spec, sc, seed, i).params for i in range(samples)]
+    robust_report.write(out, doc, m, params, worst, names,
+                        f"{sc.name}: {samples} robots, " + ", ".join(
+                            f"{k} {v}" for k, v in sp.describe().items()))
+    click.echo(robust_report.table(doc))
+    ticks = samples * int(round((sc.duration_s + 1.0) / spec.ts_s))
+    click.echo(f"wrote {out}/robust.json, robots.csv, hist_*.png and worst/ "
+               f"({samples} robots in {wall:.1f} s, {ticks / wall:.3g} robot-ticks/s)")
+
 
 @cli.command("tune")
 @click.option("--scenario", "scenario_name", required=True,
@@ -350,7 +449,6 @@ def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, m
     click.echo(tune.table(res, lim), nl=False)
     click.echo(f"chosen poles (rad/s): {tune.fmt_chosen(res)}; {res.runs} runs; wrote "
                f"{out}/tune.md, tune.json, robot-poles.toml, pareto.png")
-
 
 cli.add_command(identify)
 

@@ -30,18 +30,22 @@ DEFAULT_KP = 0.005
 PLOT_FORMATS = ("png", "pdf", "svg")
 
 
+def _unreadable(path: Path, exc: OSError | UnicodeDecodeError) -> IdentifyError:
+    """The one-line error for a file that cannot be read as UTF-8 text."""
+    if isinstance(exc, FileNotFoundError):
+        return IdentifyError(str(path), "file does not exist")
+    if isinstance(exc, IsADirectoryError):
+        return IdentifyError(str(path), "is a directory, not a log")
+    if isinstance(exc, UnicodeDecodeError):
+        return IdentifyError(str(path), "is not UTF-8 text", "write the log as plain CSV text")
+    return IdentifyError(str(path), f"cannot be read ({exc.strerror})")
+
+
 def _read(path: Path) -> str:
     try:
         return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise IdentifyError(str(path), "file does not exist") from None
-    except IsADirectoryError:
-        raise IdentifyError(str(path), "is a directory, not a log") from None
-    except UnicodeDecodeError:
-        raise IdentifyError(str(path), "is not UTF-8 text", "write the log as plain CSV "
-                            "text") from None
-    except OSError as exc:
-        raise IdentifyError(str(path), f"cannot be read ({exc.strerror})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise _unreadable(path, exc) from None
 
 
 def _readable(path: Path) -> None:
@@ -50,15 +54,8 @@ def _readable(path: Path) -> None:
     try:
         with open(path, "rb") as fh:
             codecs.getincrementaldecoder("utf-8")().decode(fh.read(1 << 16))
-    except FileNotFoundError:
-        raise IdentifyError(str(path), "file does not exist") from None
-    except IsADirectoryError:
-        raise IdentifyError(str(path), "is a directory, not a log") from None
-    except UnicodeDecodeError:
-        raise IdentifyError(str(path), "is not UTF-8 text", "write the log as plain CSV "
-                            "text") from None
-    except OSError as exc:
-        raise IdentifyError(str(path), f"cannot be read ({exc.strerror})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise _unreadable(path, exc) from None
 
 
 def _progress(line: str) -> None:
