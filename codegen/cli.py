@@ -355,8 +355,10 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
 
     from sim import robust, robust_report, scenarios as scen
 
+    from . import output
+
     o = ctx.obj
-    cfg = config_path or o["config_path"]
+    cfg = one_config(ctx, config_path)
     spec = load_spec(cfg, o["pole"], o["ts"], o["discretization"])
     sp = robust.parse_spread(robust.DEFAULT_SPREAD if spread is None else spread)
     sc = scen.load(scenario_name)
@@ -368,8 +370,7 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
     names = [a.name for a in spec.axes]
     check_scenario(sc, spec)
     robust.check_spread(sp, spec, sc)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a directory")
+    output.check_dir(out)
     library = None
     if scheduler is None:                    # build once here for every local worker
         from sim import cosim

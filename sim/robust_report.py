@@ -13,7 +13,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import shutil
 import tempfile
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -24,7 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from codegen.output import OutputError  # noqa: E402
+from codegen import output  # noqa: E402
 
 from .robust import PERCENTILES, STAT_METRICS, Robot  # noqa: E402
 from .scenarios import Scenario  # noqa: E402
@@ -137,15 +136,14 @@ def write_csv(m: dict[str, np.ndarray], robots: Sequence[dict[str, float]],
 def write(out: Path, doc: dict[str, Any], m: dict[str, np.ndarray],
           params: Sequence[dict[str, float]], worst: dict[int, Robot],
           names: Sequence[str], title: str) -> list[Path]:
-    """Write everything into ``out`` (created); return the paths written."""
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".robust-", dir=out))
-    except OSError as exc:
-        raise OutputError(f"--out {out}: cannot be written ({exc.strerror or exc})") from None
-    try:
+    """Write everything into ``out`` (created); return the paths written.
+
+    Rendered into a private temporary directory, then written with codegen.output.write_files
+    (each file staged beside its target and renamed; a failure changes nothing in ``out``).
+    """
+    output.check_dir(out)
+    with tempfile.TemporaryDirectory(prefix="climbgen-robust-") as name:
+        tmp = Path(name)
         (tmp / "worst").mkdir()
         (tmp / "robust.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n",
                                          encoding="utf-8")
@@ -154,18 +152,10 @@ def write(out: Path, doc: dict[str, Any], m: dict[str, np.ndarray],
             (tmp / "worst" / f"{r.scenario.name}.toml").write_text(scenario_toml(r.scenario),
                                                                    encoding="utf-8")
         histograms(m, names, title, tmp)
-        written = []
-        (out / "worst").mkdir(exist_ok=True)
-        for p in sorted(tmp.rglob("*")):
-            if p.is_file():
-                dest = out / p.relative_to(tmp)
-                p.replace(dest)
-                written.append(dest)
-        return written
-    except OSError as exc:
-        raise OutputError(f"--out {out}: cannot be written ({exc.strerror or exc})") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        files = {out / p.relative_to(tmp): p.read_bytes()
+                 for p in sorted(tmp.rglob("*")) if p.is_file()}
+    output.write_files(files)
+    return list(files)
 
 
 def table(doc: dict[str, Any]) -> str:
