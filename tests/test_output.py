@@ -90,13 +90,14 @@ def test_directory_and_user_files_kept(trees, tmp_path: Path) -> None:
     assert not _leftovers(out)
 
 
-def test_cli_dot_dot_keeps_the_directory(tmp_path: Path, capsys) -> None:
+def test_cli_dot_dot_keeps_the_directory(trees, tmp_path: Path, capsys) -> None:
     out = tmp_path / "fw5"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
     ino = out.stat().st_ino
     assert main(["--out", str(tmp_path / "fw5" / ".." / "fw5")]) == 0
-    assert "wrote 58 files" in capsys.readouterr().out         # climbgen's files, not the user's
+    # climbgen's files are counted, not the user's
+    assert f"wrote {len(trees[0])} files" in capsys.readouterr().out
     assert out.stat().st_ino == ino and (out / "notes.txt").read_text() == "mine"
 
 
