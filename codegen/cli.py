@@ -27,7 +27,8 @@ def _keys_help() -> str:
     rows = ["\b", "robot.toml keys (unit; default; range):"]
     for key, (unit, default, rng) in config.TOP_KEYS.items():
         rows.append(f"  {key:<22} {unit}; default {default}; {rng}")
-    rows.append("  [axes.<name>]          one table per axis, any names ([a-z][a-z0-9_]*)")
+    rows.append("  [axes.<name>]          one table per axis (1 to 8), names "
+                f"{config.AXIS_NAME_PATTERN}")
     for key, (unit, default, rng) in config.AXIS_KEYS.items():
         rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
     rows.append("  [experiment]           the firmware's identification experiments "
@@ -69,7 +70,7 @@ def measure(files: dict[str, str]) -> dict[str, str]:
         tree = Path(tmp) / "firmware"
         output.write_tree(tree, files)
         try:
-            sizes = bench_sizes.markdown(bench_sizes.measure(tree))
+            sizes = bench_sizes.markdown(bench_sizes.measure(tree), standalone=False)
             cycles = cost.collect(tree, Path(tmp) / "work").markdown()
         except Exception as exc:  # noqa: BLE001 - any tool failure is one clear line
             raise OutputError(f"--measure: building or running the firmware failed "
@@ -79,17 +80,45 @@ def measure(files: dict[str, str]) -> dict[str, str]:
     return {"sizes_markdown": _demote(sizes), "cost_markdown": _demote(cycles)}
 
 
+MEASURE_MODES = ("all", "auto")
+
+
+def measure_missing() -> list[str]:
+    """The tools --measure needs that are not installed (empty: it can measure everything)."""
+    from sim.pil import cost, targets
+
+    return sorted({tool for name in cost.COST_TARGETS
+                   for tool in targets.TARGETS[name].missing()})
+
+
 def generate(spec: config.RobotSpec, out: Path, force: bool,
-             measured: bool = False) -> dict[str, Any]:
-    """Design, render (and optionally measure) and write; returns the design data."""
+             measured: bool | str = False, plots: bool = False) -> dict[str, Any]:
+    """Design, render (and optionally measure and plot) and write; returns the design data.
+
+    ``measured``: False, "all" (True): every toolchain must be installed, or "auto": measure on
+    what is installed (REPORT.md names what was skipped).  Everything is checked and rendered
+    before the first file is written (codegen.output).
+    """
     from . import output, pipeline, render
 
     data = pipeline.build(spec)
-    files = render.render(data)
+    if plots:
+        from . import loop_plots
+
+        data["plots"] = loop_plots.plot_files()
+    files: dict[str, str | bytes] = dict(render.render(data))
     if measured:
         output.check(out, files, force)
+        missing = measure_missing() if measured in (True, "all") else []
+        if missing:
+            raise ConfigError("--measure", "all", f"needs the cross toolchains; missing: "
+                              f"{', '.join(missing)} (install them: make toolchains) or give "
+                              "--measure=auto to measure only on what is installed")
         data["measured"] = measure(files)
-        files = render.render(data)
+        files = dict(render.render(data))
+    if plots:
+        output.check(out, {**files, **dict.fromkeys(loop_plots.plot_files(), b"")}, force)
+        files.update(loop_plots.render(data))
     output.write_tree(out, files, force=force)
     return data
 
@@ -104,6 +133,21 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
         click.echo(f"  {name}: A={ax['A']:g} B={ax['B']:g} pole={ax['pole']:g}  "
                    f"a0={g['a0']:.6g} a1={g['a1']:.6g} a2={g['a2']:.6g} b1={g['b1']:.6g} "
                    f"b2={g['b2']:.6g} ca={g['ca']:.6g}  quantized poles [rad/s]: {poles}")
+    if data["discretization"] == "tustin":
+        click.echo("  (tustin: the continuous design with four poles at p, discretized by "
+                   "Tustin, in a loop with the ZOH plant; the two maps warp the quadruple pole "
+                   "into the two pairs above, not exp(p*Ts): REPORT.md section 6; "
+                   "--discretization exact places them at exp(p*Ts))")
+    warn_margins(data)
+
+
+def warn_margins(data: dict[str, Any]) -> None:
+    """One stderr line per axis whose margins are poor (REPORT.md section 6 has the numbers)."""
+    for name in data["axis_order"]:
+        found = data["axes"][name]["warnings"]
+        if found:
+            click.echo("climbgen: warning: " + "; ".join(found)
+                       + " (poor robustness: see REPORT.md section 6)", err=True)
 
 
 @click.group(invoke_without_command=True, epilog=_keys_help(),
@@ -111,23 +155,35 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
 @click.option("--pole", type=float, default=None,
               help="Quadruple closed-loop pole p for every axis, rad/s (negative; default -50, "
                    "or the per-axis pole of --config).")
-@click.option("--ts", type=float, default=None, help="Sample time, s (default 0.001).")
+@click.option("--ts", type=float, default=None,
+              help="Sample time, s (default 0.001; 1e-5 <= ts <= 0.1).")
 @click.option("--discretization", type=click.Choice(config.DISCRETIZATIONS), default=None,
               help="tustin: emulate the paper's continuous controller (default); exact: pole "
                    "placement in z for the ZOH plant, poles exactly at exp(p*Ts).")
 @click.option("--config", "config_path", type=click.Path(path_type=Path, dir_okay=True),
               default=None, help="Robot description (TOML); replaces the built-in paper robot.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), default=None,
-              help="Output directory for the generated firmware (replaced atomically).")
+              help="Output directory for the generated firmware: created if missing, else "
+                   "kept (a symlink is written through); each generated file is replaced "
+                   "atomically, stale generated files are removed, your own files are never "
+                   "touched.")
 @click.option("--force", is_flag=True, help="Overwrite generated files that were edited by hand.")
-@click.option("--measure", is_flag=True,
+@click.option("--measure", type=click.Choice(MEASURE_MODES), is_flag=False, flag_value="all",
+              default=None, metavar="[=auto]",
               help="Also build the firmware with the cross compilers and run it on simavr and "
                    "QEMU; REPORT.md then shows flash/RAM per module and port and the cycles "
-                   "per tick with the CPU load (needs the toolchains; about 30 s).")
+                   "per tick with the CPU load (about 30 s).  Needs avr-gcc, "
+                   "arm-none-eabi-gcc, qemu-system-arm and libsimavr-dev, else an error; "
+                   "--measure=auto measures only on the installed ones.")
+@click.option("--plots", is_flag=True,
+              help="Also write plots/*.png (REPORT.md links them): Bode of the loop gain with "
+                   "the margins, Nyquist, closed-loop poles in z, step and ramp responses "
+                   "(about 3 s; byte-identical for the same design and matplotlib).")
 @click.version_option(__version__, prog_name="climbgen")
 @click.pass_context
 def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
-        config_path: Path | None, out: Path | None, force: bool, measure: bool) -> None:
+        config_path: Path | None, out: Path | None, force: bool, measure: str | None,
+        plots: bool) -> None:
     """Generate integer C99 GPI position controllers for DC-motor wheels.
 
     climbgen --pole -50 --out firmware/ derives the gains symbolically (the paper's Table 2,
@@ -144,8 +200,40 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
             return
         raise ConfigError("--out", None, "required: the directory to write the firmware into")
     spec = load_spec(config_path, pole, ts, discretization)
-    data = generate(spec, out, force, measured=measure)
-    _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
+    data = generate(spec, out, force, measured=measure or False, plots=plots)
+    from . import output
+
+    _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file() and output.is_generated(p)))
+
+
+def one_config(ctx: click.Context, config_path: Path | None) -> Path | None:
+    """The subcommand's --config, or the one given before it; ConfigError if both are given."""
+    before = ctx.obj["config_path"]
+    if config_path is not None and before is not None:
+        raise ConfigError("--config", str(config_path), f"given both before `{ctx.info_name}` "
+                          f"({before}) and after it; give it once")
+    return config_path or before
+
+
+def check_scenario(sc: Any, spec: config.RobotSpec,
+                   plant_spec: config.RobotSpec | None = None) -> None:
+    """A scenario's axes, limits and plant overrides against the robot, before anything runs."""
+    from sim import cosim, scenarios as scen
+
+    robot_axes = ", ".join(a.name for a in spec.axes)
+    for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
+                       ("faults.axis", {f.axis for f in sc.faults})):
+        unknown = axes - {a.name for a in spec.axes}
+        if unknown:
+            raise ConfigError(what, sorted(unknown)[0],
+                              f"not an axis of the robot ({robot_axes})", sc.description)
+    unknown = {a for a, _, _ in sc.plant.axis_overrides} - {a.name for a in spec.axes}
+    if unknown:
+        raise ConfigError(f"plant.axes.{sorted(unknown)[0]}", sorted(unknown)[0],
+                          f"not an axis of the robot ({robot_axes})", sc.description)
+    scen.check_limits(sc, spec)
+    # a plant override without a physical plant fails here, before anything runs
+    cosim.make_plant(spec if plant_spec is None else plant_spec, sc)
 
 
 @cli.command("sim")
@@ -155,7 +243,9 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
                    "fault-encoder-reversed, fault-encoder-shorted, fault-tracking, or 'faults') "
                    "or a scenario TOML file; repeatable.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
-              help="Directory for metrics.json, the PNG plots and the CSV traces.")
+              help="Directory for metrics.json, the PNG plots and the CSV traces, and work/ "
+                   "(the generated firmware and its host build per design, reused by later "
+                   "runs).  A re-run merges its scenarios into an existing metrics.json.")
 @click.option("--no-feedforward", is_flag=True,
               help="Feed the controller theta* itself instead of the flatness-shaped reference.")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
@@ -174,22 +264,22 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
 
     The very C that will be flashed is built with its host port into a shared library and run
     tick by tick against a physical model of the climbing robot (sim/plant.py).  Writes
-    metrics.json, <scenario>.png (the paper's figure layout) and <scenario>.csv into --out.
+    <scenario>.png (the paper's figure layout), <scenario>.csv and then metrics.json into --out
+    after each scenario (an interrupted run's metrics.json lists only what was written; a
+    re-run adds its scenarios to an existing metrics.json) and builds the firmware in
+    --out/work/ (kept as a cache).  Give --config either before or after `sim`, not both.
     """
     import math
 
     from sim import cosim, report, scenarios as scen
 
+    from . import output
+
     o = ctx.obj
-    spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
+    spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
     plant_spec = None
     if plant_path is not None:
-        try:
-            plant_spec = config.load(plant_path)
-        except ConfigError as exc:        # config.load names the file --config
-            if exc.field != "--config":
-                raise
-            raise ConfigError("--plant", exc.value, exc.limit, exc.source) from None
+        plant_spec = config.load(plant_path, option="--plant")
         cosim.check_plant(spec, plant_spec)
     groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
     names = [n for s in scenarios for n in groups.get(s, [s])]
@@ -200,24 +290,12 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
             raise ConfigError("--scenario", sc.name, "given twice (a scenario's name names "
                               "its output files)")
         seen[sc.name] = sc.description
-        robot_axes = ", ".join(a.name for a in spec.axes)
-        for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
-                           ("faults.axis", {f.axis for f in sc.faults})):
-            unknown = axes - {a.name for a in spec.axes}
-            if unknown:
-                raise ConfigError(what, sorted(unknown)[0],
-                                  f"not an axis of the robot ({robot_axes})", sc.description)
-        unknown = {a for a, _, _ in sc.plant.axis_overrides} - {a.name for a in spec.axes}
-        if unknown:
-            raise ConfigError(f"plant.axes.{sorted(unknown)[0]}", sorted(unknown)[0],
-                              f"not an axis of the robot ({robot_axes})", sc.description)
-        scen.check_limits(sc, spec)
-        # a plant override without a physical plant fails here, before anything runs
-        cosim.make_plant(spec if plant_spec is None else plant_spec, sc)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a directory")
+        check_scenario(sc, spec, plant_spec)
+    output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
-    work = out / "work"
+    from sim import buildcache
+
+    work = buildcache.default_dir()           # each distinct design is built once
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     for sc in loaded:
         ff = sc.feedforward and not no_feedforward
@@ -231,6 +309,148 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
 
+
+@cli.command("robust")
+@click.option("--scenario", "scenario_name", required=True,
+              help="Built-in scenario (e.g. case3) or a scenario TOML file: the moves every "
+                   "robot runs and its nominal plant.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML) of the design, as for generation.")
+@click.option("--samples", type=click.IntRange(1, 1_000_000), required=True,
+              help="Number of robots drawn.")
+@click.option("--spread", default=None,
+              help="Parameter spread, comma-separated: A=P%, B=P%, friction=P% (uniform in "
+                   "nominal x [1-P/100, 1+P/100], per axis), payload=LO..HIkg, "
+                   "inclination=LO..HI (degrees, uniform).  Default: "
+                   "A=20%,B=30%,friction=50%,payload=0..1kg.")
+@click.option("--faults", "faults_path", type=click.Path(path_type=Path), default=None,
+              help="TOML file of [[faults]] tables (as in scenario files) injected into every "
+                   "robot.")
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True,
+              help="Campaign seed: robot i draws from numpy default_rng([seed, i]).")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
+              help="Directory for robust.json, robots.csv, hist_*.png and worst/*.toml.")
+@click.option("--scheduler", default=None,
+              help="Address of a running dask.distributed scheduler (e.g. tcp://host:8786): "
+                   "run the chunks there instead of on the local cores.")
+@click.option("--workers", type=click.IntRange(1, 1024), default=None,
+              help="Local processes (default: the number of CPUs).")
+@click.option("--chunk", type=click.IntRange(1, 100_000), default=250, show_default=True,
+              help="Robots per task (one batch co-simulation each).")
+@click.pass_context
+def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, samples: int,
+               spread: str | None, faults_path: Path | None, seed: int, out: Path,
+               scheduler: str | None, workers: int | None, chunk: int) -> None:
+    """Monte Carlo campaign: the fixed design against SAMPLES drawn robots (batch co-simulation).
+
+    Every robot runs the generated C against its own nonlinear plant with parameters drawn
+    from --spread; robust.json gets per axis the p50/p95/p99/max of max_abs_error_rad,
+    |final_error_rad|, max_abs_u and saturated_fraction, the fault trips and the worst robots,
+    each replayable with climbgen sim --scenario OUT/worst/<robot>.toml.  Same seed, same
+    results, locally or on a Dask cluster.
+    """
+    import os
+    import shlex
+    import time
+
+    from sim import robust, robust_report, scenarios as scen
+
+    from . import output
+
+    o = ctx.obj
+    cfg = one_config(ctx, config_path)
+    spec = load_spec(cfg, o["pole"], o["ts"], o["discretization"])
+    sp = robust.parse_spread(robust.DEFAULT_SPREAD if spread is None else spread)
+    sc = scen.load(scenario_name)
+    if faults_path is not None:
+        sc = robust.load_faults(faults_path, sc)
+    elif sc.encoder == "isr":
+        raise ConfigError("--scenario", scenario_name, "needs ISR decoding, which the batch "
+                          "co-simulation does not feed; use climbgen sim")
+    names = [a.name for a in spec.axes]
+    check_scenario(sc, spec)
+    robust.check_spread(sp, spec, sc)
+    output.check_dir(out)
+    library = None
+    if scheduler is None:                    # build once here for every local worker
+        from sim import cosim
+        library = str(cosim.firmware_for(spec, sc.feedforward))
+    tasks = robust.chunks(samples, chunk, spread=sp, spec=spec, plant_spec=None, scenario=sc,
+                          seed=seed, feedforward=sc.feedforward, library=library)
+    t0 = time.perf_counter()
+    m = robust.execute(tasks, workers or os.cpu_count() or 1, scheduler,
+                       robust.Progress(samples))
+    wall = time.perf_counter() - t0
+    stats = robust.statistics(m, names)
+    worst_ids = sorted({i for ax in stats.values() for i in ax["worst"]})
+    worst = {i: robust.draw(sp, spec, sc, seed, i) for i in worst_ids}
+    cfg_flag = f" --config {shlex.quote(str(cfg))}" if cfg is not None else ""
+
+    def replay(file: str) -> str:
+        return (f"climbgen{cfg_flag} sim --scenario {shlex.quote(str(out / file))} "
+                f"--out {shlex.quote(str(out / 'replay'))}")
+    meta = {"scenario": sc.name, "samples": samples, "seed": seed, "spread": sp.describe(),
+            "faults": [f.describe() for f in sc.faults], "feedforward": sc.feedforward,
+            "design": {"source": spec.source,
+                       "axes": {a.name: {"A": a.A, "B": a.B, "pole": a.pole}
+                                for a in spec.axes}},
+            "nominal_plant": robust.nominal(spec, sc),
+            "final_error_rad": "statistics of its magnitude |final error|"}
+    doc = robust_report.document(meta, stats, m, worst, names, replay)
+    params = [robust.draw(sp, spec, sc, seed, i).params for i in range(samples)]
+    robust_report.write(out, doc, m, params, worst, names,
+                        f"{sc.name}: {samples} robots, " + ", ".join(
+                            f"{k} {v}" for k, v in sp.describe().items()))
+    click.echo(robust_report.table(doc))
+    ticks = samples * int(round((sc.duration_s + 1.0) / spec.ts_s))
+    click.echo(f"wrote {out}/robust.json, robots.csv, hist_*.png and worst/ "
+               f"({samples} robots in {wall:.1f} s, {ticks / wall:.3g} robot-ticks/s)")
+
+
+@cli.command("tune")
+@click.option("--scenario", "scenario_name", required=True,
+              help="Built-in scenario (e.g. case3) or a scenario TOML file, as for sim.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML); default the paper's robot.")
+@click.option("--max-u", type=float, default=0.9, show_default=True,
+              help="Largest |u| (PWM fraction) an admissible pole may use on the scenario.")
+@click.option("--max-noise", type=float, default=0.1, show_default=True,
+              help="Largest u_noise_rms (PWM fraction) an admissible pole may cause.")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
+              help="Directory for tune.md, tune.json, robot-poles.toml and pareto.png.")
+@click.pass_context
+def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, max_u: float,
+             max_noise: float, out: Path) -> None:
+    """Find the fastest pole per axis that keeps the command and its noise within limits.
+
+    Sweeps the pole (-20 ... -110 rad/s on all axes, then two refining rounds per axis, then
+    the chosen poles together), co-simulating the generated firmware on the scenario; admissible: max |u| <= --max-u, u_noise_rms <= --max-noise and
+    margins above the warning limits (phase margin 30 deg, modulus margin 0.4, stable for
+    A x [0.7, 1.5]).  Writes a table, a Pareto plot and a robot.toml snippet.
+    """
+    import math
+
+    from sim import scenarios as scen, tune
+
+    from . import output
+
+    o = ctx.obj
+    spec = load_spec(one_config(ctx, config_path), None, o["ts"], o["discretization"])
+    for name, value in (("--max-u", max_u), ("--max-noise", max_noise)):
+        if not (math.isfinite(value) and 0.0 < value <= (1.0 if name == "--max-u" else 10.0)):
+            raise ConfigError(name, value, "must be > 0 and <= "
+                              + ("1 (the command's range)" if name == "--max-u" else "10"),
+                              "command line")
+    sc = scen.load(scenario_name)
+    check_scenario(sc, spec)
+    output.check_dir(out)
+    lim = tune.Limits(max_u=max_u, max_noise=max_noise)
+    res = tune.tune(spec, sc, lim, out / "work")
+    tune.write(out, spec, sc, lim, res)
+    click.echo(tune.table(res, lim), nl=False)
+    click.echo(f"chosen poles (rad/s): {tune.fmt_chosen(res)}; {res.runs} runs; wrote "
+               f"{out}/tune.md, tune.json, robot-poles.toml, pareto.png")
+
 cli.add_command(identify)
 
 
@@ -240,8 +460,8 @@ def main(argv: list[str] | None = None) -> int:
         cli.main(args=argv, prog_name="climbgen", standalone_mode=False)
     except click.exceptions.Exit as exc:
         return int(exc.exit_code or 0)
-    except click.Abort:
-        click.echo("climbgen: aborted", err=True)
+    except (click.Abort, KeyboardInterrupt):  # Ctrl-C: every file written so far is complete
+        click.echo("climbgen: interrupted", err=True)
         return 130
     except click.UsageError as exc:
         click.echo(f"climbgen: error: {exc.format_message()}", err=True)
@@ -251,6 +471,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except OutputError as exc:
         click.echo(f"climbgen: error: {exc}", err=True)
+        return EXIT_OUTPUT
+    except OSError as exc:  # an output the checks could not foresee (a disk that fills up)
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"climbgen: error: {where}{exc.strerror or exc}", err=True)
         return EXIT_OUTPUT
     return 0
 

@@ -3,9 +3,10 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: 09b24deeaaf400dd144b96bcaaa0629e894376b3b6706552d9ed4f5994525e4b
+# climbgen-body-sha256: eaef267947f4821d3d235d25e8be6d4cdc52b431d28327b2e6948c7859b5d6da
 # Build the generated firmware.  Targets:
-#   make host        build/host/libclimbgen.so (the co-simulation loads it) + build/host/example
+#   make host        build/host/libclimbgen.so (the co-simulation loads it; with the batch API of
+#                    ports/host/host_batch.h) + build/host/example
 #   make avr         build/avr/climbgen.elf/.hex (ATmega328P, Arduino Uno)
 #   make cortex-m    build/cortex-m/<board>/climbgen.elf/.bin (stm32g071 cortex-m0plus, stm32f103 cortex-m3, stm32f411 cortex-m4)
 #   make qemu        run the host example on cortex-m0plus, cortex-m3, cortex-m4 under QEMU; output must equal the host's
@@ -18,6 +19,10 @@
 # Run it in this directory or with make -C <dir>; BUILD=<dir> puts the output elsewhere.
 
 BUILD ?= build
+# make splits target names at spaces: BUILD must be one word (this directory may have spaces).
+ifneq ($(words $(BUILD)),1)
+$(error BUILD = "$(BUILD)": make cannot build into a path with spaces; give a relative BUILD without spaces, e.g. BUILD=build)
+endif
 HOST_CC ?= gcc
 AVR_CC ?= avr-gcc
 AVR_OBJCOPY ?= avr-objcopy
@@ -57,9 +62,9 @@ all: host avr cortex-m
 # ---- host ----
 host: $(BUILD)/host/libclimbgen.so $(BUILD)/host/example
 
-$(BUILD)/host/libclimbgen.so: $(CORE_SRC) $(CORE_HDR) ports/host/hal_host.c ports/host/host_port.h
+$(BUILD)/host/libclimbgen.so: $(CORE_SRC) $(CORE_HDR) ports/host/hal_host.c ports/host/host_port.h ports/host/host_batch.c ports/host/host_batch.h
 	@mkdir -p $(@D)
-	$(HOST_CC) $(WARN) $(HOST_CFLAGS) -fPIC -shared -o $@ $(CORE_SRC) ports/host/hal_host.c
+	$(HOST_CC) $(WARN) $(HOST_CFLAGS) -fPIC -shared -o $@ $(CORE_SRC) ports/host/hal_host.c ports/host/host_batch.c
 
 $(BUILD)/host/example: $(CORE_SRC) $(CORE_HDR) ports/host/hal_host.c ports/host/host_port.h ports/host/main.c
 	@mkdir -p $(@D)

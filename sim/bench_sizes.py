@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from codegen import config, output, pipeline, render
+from sim.harness import build_arg
 
 SIZES_FILE = "SIZES.md"
 
@@ -120,11 +121,11 @@ def port_sizes(tree: Path, data: dict[str, Any], build: Path) -> dict[str, list[
     result: dict[str, list[int]] = {}
     avr = data["firmware"]["ports"]["avr"]
     if shutil.which("avr-gcc"):
-        _check(["make", "-s", "-C", str(tree), f"BUILD={build}", "avr"])
+        _check(["make", "-s", "-C", str(tree), build_arg(tree, build), "avr"])
         result[f"avr: {avr['mcu']} (Arduino Uno)"] = list(
             size_of("avr-size", build / "avr" / "climbgen.elf"))
     if shutil.which("arm-none-eabi-gcc"):
-        _check(["make", "-s", "-C", str(tree), f"BUILD={build}", "cortex-m"])
+        _check(["make", "-s", "-C", str(tree), build_arg(tree, build), "cortex-m"])
         for t in data["firmware"]["ports"]["cortex_m"]["targets"]:
             result[f"cortex-m: {t['name']} ({t['cpu']})"] = list(
                 size_of("arm-none-eabi-size", build / "cortex-m" / t["name"] / "climbgen.elf"))
@@ -145,14 +146,19 @@ def measure(tree: Path) -> dict[str, Any]:
                 "ports": port_sizes(tree, data, build)}
 
 
-def markdown(sizes: dict[str, Any]) -> str:
-    """SIZES.md body: one table per module toolchain, one for the linked ports."""
+def markdown(sizes: dict[str, Any], standalone: bool = True) -> str:
+    """SIZES.md body: one table per module toolchain, one for the linked ports.
+
+    ``standalone=False``: the same tables for REPORT.md (``climbgen --measure``), without
+    SIZES.md's note that regenerating the tree removes it (REPORT.md says how it was made)."""
     data = sizes["data"]
+    how = ("Measured by `python -m sim.bench_sizes --tree <dir> --write`; regenerating the "
+           "tree removes this file." if standalone else
+           "Measured by `climbgen --measure` while generating these files.")
     lines = ["# Flash and RAM", "",
              f"climbgen {data['climbgen_version']}, axes: {', '.join(data['axis_order'])}.  "
              "flash = text + data, RAM = data + bss (static; the stack is not counted), bytes.",
-             "Measured by `python -m sim.bench_sizes --tree <dir> --write`; regenerating the "
-             "tree removes this file.", "", "## Per module (object files, -Os)", ""]
+             how, "", "## Per module (object files, -Os)", ""]
     labels = list(sizes["modules"])
     if labels:
         lines.append("| module | " + " | ".join(labels) + " |")

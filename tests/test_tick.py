@@ -66,7 +66,7 @@ class Harness:
         self.n = len(self.names)
         fw = data["firmware"]
         self.top = data["pwm_top"]
-        self.lo = fw["min_compare"]
+        self.lo = [int(a["min_compare"]) for a in fw["axes"]]
         self.brake = bool(fw["zero_brake"])
         self.invert_motor = [bool(a["invert_motor"]) for a in fw["axes"]]
         self.invert_enc = [bool(a["invert_encoder"]) for a in fw["axes"]]
@@ -124,7 +124,7 @@ class Harness:
             if r.ref_q4 is not None:
                 self.ref[i], self.desired[i] = r.ref_q4, r.desired_q4
             braked = r.pins
-            out = l298n_model(self.cmd[i], self.top, self.lo, self.brake, self.invert_motor[i])
+            out = l298n_model(self.cmd[i], self.top, self.lo[i], self.brake, self.invert_motor[i])
             assert lib.host_fault(i) == self.fault[i].code
             assert lib.host_position(i) == self.pos[i]
             assert lib.host_reference_q4(i) == self.ref[i]

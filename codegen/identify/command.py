@@ -1,23 +1,22 @@
 """``climbgen identify``: the click command; the only part of identification touching files.
 
 Order of work: read and validate every log and option, analyse the ramp, fit the step logs,
-build every output in memory (the robot.toml text is validated with ``codegen.config.load``
-from a temporary file), then move each output into place with one rename.  A failure at any
-point leaves existing files untouched.
+build every output in memory (the robot.toml text is validated with ``codegen.config.loads``),
+then write them with ``codegen.output.write_files`` (staged beside their targets, then one
+rename each).  A failure at any point leaves existing files untouched.
 """
 
 from __future__ import annotations
 
+import codecs
 import math
-import os
-import tempfile
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
-from .. import config
+from .. import config, output
 from ..config import ConfigError
 from ..output import OutputError
 from .errors import IdentifyError
@@ -31,79 +30,72 @@ DEFAULT_KP = 0.005
 PLOT_FORMATS = ("png", "pdf", "svg")
 
 
+def _unreadable(path: Path, exc: OSError | UnicodeDecodeError) -> IdentifyError:
+    """The one-line error for a file that cannot be read as UTF-8 text."""
+    if isinstance(exc, FileNotFoundError):
+        return IdentifyError(str(path), "file does not exist")
+    if isinstance(exc, IsADirectoryError):
+        return IdentifyError(str(path), "is a directory, not a log")
+    if isinstance(exc, UnicodeDecodeError):
+        return IdentifyError(str(path), "is not UTF-8 text", "write the log as plain CSV text")
+    return IdentifyError(str(path), f"cannot be read ({exc.strerror})")
+
+
 def _read(path: Path) -> str:
     try:
         return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise IdentifyError(str(path), "file does not exist") from None
-    except IsADirectoryError:
-        raise IdentifyError(str(path), "is a directory, not a log") from None
-    except UnicodeDecodeError:
-        raise IdentifyError(str(path), "is not UTF-8 text", "write the log as plain CSV "
-                            "text") from None
-    except OSError as exc:
-        raise IdentifyError(str(path), f"cannot be read ({exc.strerror})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise _unreadable(path, exc) from None
 
 
-def _write_all(outputs: list[tuple[Path, bytes]]) -> None:
-    """Write every (path, payload): all into temporary siblings first, then one rename each.
-
-    A failure while writing leaves every target as it was; only the renames remain, which do
-    not fail on a sane filesystem once the temporary files exist beside their targets.
-    """
-    staged: list[tuple[str, Path]] = []
+def _readable(path: Path) -> None:
+    """IdentifyError unless ``path`` can be opened and starts as UTF-8 text (checked for every
+    log before any is analysed: a bad last file fails at once, not after a long fit)."""
     try:
-        for path, payload in outputs:
-            parent = path.parent if str(path.parent) else Path(".")
-            parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
-            staged.append((tmp, path))
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(payload)
-            os.chmod(tmp, path.stat().st_mode & 0o777 if path.exists() else 0o644)
-        for tmp, path in staged:
-            os.replace(tmp, path)
-    except OSError as exc:
-        for tmp, _ in staged:
-            Path(tmp).unlink(missing_ok=True)
-        where = outputs[len(staged) - 1][0] if staged else outputs[0][0]
-        raise OutputError(f"{where}: cannot write ({exc.strerror or exc})") from None
+        with open(path, "rb") as fh:
+            codecs.getincrementaldecoder("utf-8")().decode(fh.read(1 << 16))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise _unreadable(path, exc) from None
+
+
+def _progress(line: str) -> None:
+    """Progress of a long log, on stderr."""
+    click.echo(f"climbgen identify: {line}", err=True)
 
 
 def _check_existing_out(out: Path) -> bool:
     """True if --out exists; it must then be a valid robot.toml (never overwritten if not)."""
-    if not out.exists():
-        return False
+    output.check_dir(out.parent if str(out.parent) else Path("."), "--out", out)
     if out.is_dir():
         raise OutputError(f"--out {out}: is a directory, not a robot.toml file")
-    config.load(out)
+    if not out.exists():
+        return False
+    try:
+        config.load(out, option="--out")
+    except ConfigError as exc:
+        if exc.field == "--out":  # not TOML at all: say what --out must be
+            raise ConfigError("--out", str(out), f"not a robot.toml ({exc.limit}); "
+                              "choose a new file or a valid robot.toml to update") from None
+        raise
     return True
 
 
 def _validated_toml(out: Path, axis: str, values: dict[str, float | int], note: str) -> str:
-    """The new robot.toml text, proven loadable by codegen.config.load."""
+    """The new robot.toml text, proven loadable by codegen.config.loads."""
     from . import report
 
     existing = _read(out) if _check_existing_out(out) else None
     text = report.toml_with_axis(existing, axis, values, note)
-    parent = out.parent if str(out.parent) else Path(".")
-    probe = parent if parent.exists() else Path(tempfile.gettempdir())
-    fd, tmp = tempfile.mkstemp(prefix=".climbgen-check-", suffix=".toml", dir=probe)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        try:
-            report.check_toml(text, axis, values)
-            config.load(Path(tmp))
-        except ConfigError as exc:  # name the field, not the temporary file
-            raise IdentifyError(f"--out {out}", f"the updated file would not load "
-                                f"({exc.field} = {exc.value!r}: {exc.limit})",
-                                "fix that key or write to a new file") from None
-        except ValueError as exc:
-            raise IdentifyError(f"--out {out}", f"cannot update [axes.{axis}] in place "
-                                f"({exc})", "write to a new file and merge by hand") from None
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+        report.check_toml(text, axis, values)
+        config.loads(text, str(out), "--out")
+    except ConfigError as exc:  # name the option and the key
+        raise IdentifyError(f"--out {out}", f"the updated file would not load "
+                            f"({exc.field} = {exc.value!r}: {exc.limit})",
+                            "fix that key or write to a new file") from None
+    except ValueError as exc:
+        raise IdentifyError(f"--out {out}", f"cannot update [axes.{axis}] in place "
+                            f"({exc})", "write to a new file and merge by hand") from None
     return text
 
 
@@ -123,13 +115,17 @@ def _check_options(kp: float, counts_per_rev: int, static: float | None, axis: s
             raise ConfigError("--static-friction", static,
                               "give either --friction-log or --static-friction, not both")
     if not config.AXIS_NAME_RE.match(axis):
-        raise ConfigError("--axis", axis, "axis names must match [a-z][a-z0-9_]{0,15}")
+        raise ConfigError("--axis", axis, f"axis names must match {config.AXIS_NAME_PATTERN}")
     if plot_path is None:
         return None
     fmt = plot_path.suffix.lower().lstrip(".")
     if fmt not in PLOT_FORMATS:
         raise ConfigError("--plot", str(plot_path),
                           f"must end in {', '.join('.' + f for f in PLOT_FORMATS)}")
+    if plot_path.is_dir():
+        raise OutputError(f"--plot {plot_path}: is a directory")
+    output.check_dir(plot_path.parent if str(plot_path.parent) else Path("."), "--plot",
+                     plot_path)
     return fmt
 
 
@@ -154,7 +150,8 @@ def _check_options(kp: float, counts_per_rev: int, static: float | None, axis: s
               help="Axis name for the [axes.<name>] table of --out.")
 @click.option("--out", "out", type=click.Path(path_type=Path, dir_okay=False), default=None,
               help="robot.toml to write, or to update in place ([axes.<name>]: A, B, "
-                   "counts_per_rev; everything else kept).")
+                   "counts_per_rev and min_duty = the static friction; every other line, "
+                   "comment included, kept).")
 @click.option("--plot", "plot_path", type=click.Path(path_type=Path, dir_okay=False),
               default=None, help="Save measured vs fitted response (.png, .pdf or .svg).")
 def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
@@ -165,7 +162,11 @@ def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     LOG files are CSV with the header t,ref,pos,u (s, rad, rad, PWM fraction in [-1, 1]), one
     row per controller sample.  A ramp log (open-loop PWM ramp in both directions) gives the
     static friction; step logs (reference steps under u = kp*(ref - pos) in counts) give A and
-    B of G(s) = A/(s(s+B)), fitted by simulating the same closed loop.  See docs/identify.md.
+    B of G(s) = A/(s(s+B)), fitted by simulating the same closed loop.  Any log with at least
+    two steps (one up, one down) is fitted; the fit is refused only when the model does not
+    reproduce the log or a parameter is not determined (its 95 % interval is +-50 % or wider,
+    +-0.05 PWM for a fitted friction); wider than +-5 % (0.01 PWM) warns.  Experiments, log
+    format and accuracy: docs/identify.md (installed with climbgen as codegen/docs/identify.md).
     """
     import numpy as np
 
@@ -184,17 +185,21 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     from . import friction, logs, report
 
     fmt = _check_options(kp, counts_per_rev, static_friction, axis, plot_path, friction_log)
+    if out is not None and plot_path is not None and out.absolute() == plot_path.absolute():
+        raise ConfigError("--plot", str(plot_path), "is the --out file too; give two files")
     if out is not None:  # fail before the fit if the file cannot take the result
-        _validated_toml(out, axis, {"A": 1.0, "B": 1.0, "counts_per_rev": counts_per_rev},
-                        "# climbgen identify: dry run")
+        _validated_toml(out, axis, {"A": 1.0, "B": 1.0, "counts_per_rev": counts_per_rev,
+                                    "min_duty": 0.0}, "# climbgen identify: dry run")
     ramps: list[tuple[logs.Log, np.ndarray]] = []
     steps: list[fitmod.StepData] = []
     per_rad = counts_per_rev / (2.0 * math.pi)
     inputs = [(p, kind) for p in log_paths]
     if friction_log is not None:
         inputs.append((friction_log, "ramp"))
+    for path, _ in inputs:       # every file readable before any analysis
+        _readable(path)
     for path, k in inputs:
-        log = logs.parse(_read(path), str(path))
+        log = logs.read(path, progress=_progress)
         pos_c = logs.counts(log, counts_per_rev)
         k = logs.detect_kind(log, counts_per_rev) if k == "auto" else k
         if k == "ramp":
@@ -222,25 +227,31 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
         known = ((ramp.f_pos, ramp.f_neg) if ramp is not None else
                  (static_friction, static_friction) if static_friction is not None else None)
         result = fitmod.fit(steps, kp, counts_per_rev, known,
-                            "ramp" if ramp is not None else "given", kinetic=kinetic)
+                            "ramp" if ramp is not None else "given", kinetic=kinetic,
+                            progress=_progress)
     toml_text = None
     if out is not None and result is not None:
         values: dict[str, float | int] = {"A": result.A, "B": result.B,
-                                          "counts_per_rev": counts_per_rev}
+                                          "counts_per_rev": counts_per_rev,
+                                          "min_duty": report.min_duty(result, ramp,
+                                                                      static_friction)}
         note = report.comment(result, ramp, static_friction, [d.log.source for d in steps])
         toml_text = _validated_toml(out, axis, values, note)
     image = None
     if plot_path is not None and fmt is not None:
         image = report.plot(result, steps, ramp, ramp_log, ramp_counts, counts_per_rev, fmt)
-    outputs: list[tuple[Path, bytes]] = []
+    outputs: dict[Path, bytes | str] = {}
+    options: dict[Path, str] = {}
     if toml_text is not None and out is not None:
-        outputs.append((out, toml_text.encode("utf-8")))
+        outputs[out], options[out] = toml_text, "--out"
     if image is not None and plot_path is not None:
-        outputs.append((plot_path, image))
+        outputs[plot_path], options[plot_path] = image, "--plot"
     if outputs:
-        _write_all(outputs)
+        output.write_files(outputs, options)
     click.echo(report.table(result, ramp, axis=axis, kp=kp, counts_per_rev=counts_per_rev,
                             n_logs=len(steps), static_given=static_friction))
+    for line in result.warnings if result is not None else []:
+        click.echo(f"climbgen: warning: {line}", err=True)
     if toml_text is not None:
         click.echo(f"wrote {out} ([axes.{axis}])")
     if image is not None:

@@ -294,7 +294,7 @@ void pil_uut_step(const int32_t *in, int32_t *out)
         """Check a reference record against the encoder, controller and L298N models (the
         trajectory's outputs are taken from the record).  Returns '' or the first problem."""
         fw = self.design["firmware"]
-        top, lo, brake = int(self.design["pwm_top"]), int(fw["min_compare"]), fw["zero_brake"]
+        top, brake = int(self.design["pwm_top"]), fw["zero_brake"]
         cfg = {ax["name"]: ax for ax in fw["axes"]}
         plans = [plan_from_design(self.design["axes"][a]) for a in self.axes]
         fault_cfg = self.design["faults"]["axes"]
@@ -336,7 +336,8 @@ void pil_uut_step(const int32_t *in, int32_t *out)
                                   lambda f=f: (f["ref_q4"], f["desired_q4"]), lambda p: None,
                                   top)
                     cmd = r.cmd
-                    pins = r.pins or l298n(cmd, top, lo, brake, cfg[a]["invert_motor"])
+                    pins = r.pins or l298n(cmd, top, int(cfg[a]["min_compare"]), brake,
+                                           cfg[a]["invert_motor"])
                     cmds[i] = cmd
                     want = {"pos": enc_pos[i], "cmd_q14": cmd, "acc1": gpis[i].state.acc1,
                             "acc2": gpis[i].state.acc2, "writes": 3,
