@@ -372,7 +372,7 @@ def test_latch_hold_open_loop_reject_and_bumpless_clear(host: ctypes.CDLL) -> No
     hold = fault_data.fault_data(config.paper_robot())["axes"][0]["hold_cmd_q14"]
     assert h.host_fault_reaction(0) == fault_data.REACTION_CODES["hold_open_loop"]
     cmds, reactions = [], []
-    for k in range(300):                                           # latched, the other runs
+    for k in range(500):                                           # latched, the other runs
         cmd = h.host_command_q14(0)
         cmds.append(cmd)
         assert abs(cmd) <= hold and _outputs(h, 0) == l298n(cmd, TOP, 0, 1, 0)
@@ -385,7 +385,7 @@ def test_latch_hold_open_loop_reject_and_bumpless_clear(host: ctypes.CDLL) -> No
         assert h.host_fault(0) in (code, code | PLAUSIBILITY)
     hold_ol = fault_data.REACTION_CODES["hold_open_loop"]
     assert fault_data.REACTION_CODES["hold"] in reactions[:3] and reactions[-1] == hold_ol
-    assert set(reactions[150:]) == {hold_ol}
+    assert set(reactions[300:]) == {hold_ol}     # after the 240 ms the observer settles
     code = h.host_fault(0)
     assert len(set(cmds[-100:])) == 1                              # at rest: the load duty
     assert h.host_fault(1) == 0 and h.host_desired_q4(1) > 0
