@@ -28,15 +28,24 @@ from .trace import AxisTrace, Trace
 PREROLL_S = 1.0
 
 
-def firmware_for(spec: config.RobotSpec, feedforward: bool, workdir: Path) -> Path:
-    """Generate and build the firmware; cached by the design data's hash. Returns the .so."""
+def tree_for(spec: config.RobotSpec, feedforward: bool, workdir: Path) -> tuple[Path, str]:
+    """Generate the firmware tree (once per design: cached by the design data's hash).
+
+    Returns the tree's directory and the hash."""
     spec = replace(spec, feedforward=feedforward)
     data = pipeline.build(spec)
     key = hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
     fw = workdir / f"firmware-{key}"
+    if not (fw / "Makefile").is_file():
+        output.write_tree(fw, render.render(data), force=True)
+    return fw, key
+
+
+def firmware_for(spec: config.RobotSpec, feedforward: bool, workdir: Path) -> Path:
+    """Generate and build the firmware; cached by the design data's hash. Returns the .so."""
+    fw, key = tree_for(spec, feedforward, workdir)
     lib = workdir / f"build-{key}" / "host" / "libclimbgen.so"
     if not lib.exists():
-        output.write_tree(fw, render.render(data), force=True)
         build_host(fw, workdir / f"build-{key}")
     return lib
 

@@ -310,6 +310,18 @@ class Plant:
         ax = self._by_name[axis]
         return ax.extJ * ax.jw
 
+    def integrator_constants(self, axis: str) -> dict[str, float]:
+        """What the integrator uses for one axis, for a second implementation of the same plant
+        (the whole-image emulation's C plant, sim/emulate): accelerations at the wheel
+        (rad/s^2 per unit duty ``cu``, gravity ``g``, kinetic ``kin``, static - Coulomb ``dS``,
+        break-away ``stat``), 1/Stribeck velocity ``ivs`` (s/rad), fast-path speed ``cut``
+        (rad/s), damping ``b_on`` (bridge driving or braking) and ``b_off`` (coast) (1/s),
+        counts per radian ``cnt_k`` and the encoder offset ``cnt_off`` (counts)."""
+        ax = self._by_name[axis]
+        return {"cu": ax.cuJ, "g": ax.gJ, "kin": ax.kinJ, "dS": ax.dSJ, "stat": ax.statJ,
+                "ivs": ax.ivs, "cut": ax.cut, "b_on": ax.b_on, "b_off": ax.b_off,
+                "cnt_k": ax.cnt_k, "cnt_off": float(ax.cnt_off)}
+
     # ------------------------------------------------------------------ dynamics
     def step(self, drive: Mapping[str, BridgeInput]) -> None:
         """Advance exactly one period ``ts`` with the bridge inputs held constant."""

@@ -186,12 +186,12 @@ def _one_insn_per_block() -> list[str]:
 def simavr_runner(work: Path) -> Path:
     """Build (once per work dir) the libsimavr runner."""
     exe = work / "pil_simavr"
-    src = SUPPORT / "simavr_runner.c"
-    if exe.is_file() and exe.stat().st_mtime >= src.stat().st_mtime:
+    srcs = [SUPPORT / "simavr_runner.c", SUPPORT / "simavr_board.c", SUPPORT / "simavr_board.h"]
+    if exe.is_file() and all(exe.stat().st_mtime >= s.stat().st_mtime for s in srcs):
         return exe
     work.mkdir(parents=True, exist_ok=True)
-    r = _run(["gcc", "-O2", "-Wall", "-Wextra", "-Werror", "-I/usr/include/simavr", str(src),
-              "-lsimavr", "-o", str(exe)], text=True)
+    r = _run(["gcc", "-O2", "-Wall", "-Wextra", "-Werror", "-I/usr/include/simavr",
+              *(str(s) for s in srcs[:2]), "-lsimavr", "-o", str(exe)], text=True)
     if r.returncode != 0:
         raise PilError(f"building the simavr runner failed:\n{r.stderr}")
     return exe

@@ -18,29 +18,24 @@
  * run out, 125 when the core crashed, 126 on a usage or load error.
  *
  * -v logs everything simavr says to stderr.
- * Build: gcc -I/usr/include/simavr simavr_runner.c -lsimavr
+ * Build: gcc -I/usr/include/simavr simavr_runner.c simavr_board.c -lsimavr
  */
 #include <inttypes.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
 
-#include <avr_uart.h>
-#include <sim_avr.h>
-#include <sim_elf.h>
 #include <sim_io.h>
 
+#include "simavr_board.h"
+
 #define GPIOR0_DATA_ADDR 0x3E
-#define SPL_DATA_ADDR 0x5D
-#define SPH_DATA_ADDR 0x5E
 #define MAX_PROBES 32
 #define FLASH_WORDS 16384   /* ATmega328P: 32 KB */
 
 static FILE *uart_out;
 static FILE *marks_out;
-static int log_level = LOG_WARNING;
 static int open_probe = -1;
 static uint64_t (*prof_cycles)[FLASH_WORDS];
 static uint32_t (*prof_count)[FLASH_WORDS];
@@ -83,18 +78,6 @@ static void close_call(int probe)
     n_touched = 0U;
 }
 
-static unsigned stack_pointer(const struct avr_t *avr)
-{
-    return (unsigned)avr->data[SPL_DATA_ADDR] | ((unsigned)avr->data[SPH_DATA_ADDR] << 8);
-}
-
-static void uart_byte(struct avr_irq_t *irq, uint32_t value, void *param)
-{
-    (void)irq;
-    (void)param;
-    fputc((int)(value & 0xFFU), uart_out);
-}
-
 static void gpior0_write(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
 {
     (void)param;
@@ -104,20 +87,12 @@ static void gpior0_write(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void 
     }
     if (v != 0U && (v & 1U) != 0U && (v - 1U) / 2U < MAX_PROBES) {
         open_probe = (int)((v - 1U) / 2U);
-        open_sp = stack_pointer(avr);
+        open_sp = board_sp(avr);
     } else {
         open_probe = -1;
     }
     if (marks_out != NULL) {
         fprintf(marks_out, "%u %" PRIu64 "\n", (unsigned)v, (uint64_t)avr->cycle);
-    }
-}
-
-static void quiet_logger(struct avr_t *avr, const int level, const char *format, va_list ap)
-{
-    (void)avr;
-    if (level <= log_level) {
-        vfprintf(stderr, format, ap);
     }
 }
 
@@ -130,8 +105,6 @@ int main(int argc, char **argv)
     uint32_t hz = 16000000U;
     elf_firmware_t fw;
     avr_t *avr;
-    avr_irq_t *irq;
-    uint32_t flags = 0;
     int opt;
     int state;
     int status;
@@ -143,7 +116,7 @@ int main(int argc, char **argv)
         case 'p': profile_path = optarg; break;
         case 'c': max_cycles = strtoull(optarg, NULL, 0); break;
         case 'f': hz = (uint32_t)strtoul(optarg, NULL, 0); break;
-        case 'v': log_level = LOG_TRACE; break;
+        case 'v': board_verbose(); break;
         default:
             fprintf(stderr, "usage: %s [-u UART_OUT] [-m MARKS_OUT] [-p PROFILE_OUT] [-c MAX_CYCLES] "
                     "[-f HZ] [-v] ELF\n",
@@ -155,32 +128,17 @@ int main(int argc, char **argv)
         fprintf(stderr, "%s: need exactly one firmware ELF\n", argv[0]);
         return 126;
     }
-    avr_global_logger_set(quiet_logger);
     uart_out = uart_path ? fopen(uart_path, "wb") : stdout;
     marks_out = marks_path ? fopen(marks_path, "w") : NULL;
     if (uart_out == NULL || (marks_path != NULL && marks_out == NULL)) {
         perror("pil_simavr: open output");
         return 126;
     }
-    memset(&fw, 0, sizeof fw);
-    if (elf_read_firmware(argv[optind], &fw) != 0) {
-        fprintf(stderr, "pil_simavr: cannot read %s\n", argv[optind]);
-        return 126;
-    }
-    avr = avr_make_mcu_by_name("atmega328p");
+    avr = board_open("pil_simavr", argv[optind], hz, &fw);
     if (avr == NULL) {
-        fprintf(stderr, "pil_simavr: no atmega328p core in this libsimavr\n");
         return 126;
     }
-    avr_init(avr);
-    avr_load_firmware(avr, &fw);
-    avr->frequency = hz;
-
-    avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
-    flags &= ~(uint32_t)AVR_UART_FLAG_STDIO;
-    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-    irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT);
-    avr_irq_register_notify(irq, uart_byte, NULL);
+    board_uart_to(avr, uart_out);
     avr_register_io_write(avr, GPIOR0_DATA_ADDR, gpior0_write, NULL);
 
     if (profile_path != NULL) {
@@ -205,7 +163,7 @@ int main(int argc, char **argv)
             cur_cycles[pc / 2U] += c;
         }
         if (open_probe >= 0) {
-            unsigned sp = stack_pointer(avr);
+            unsigned sp = board_sp(avr);
             if (sp < open_sp && open_sp - sp > stack_depth[open_probe]) {
                 stack_depth[open_probe] = open_sp - sp;
             }

@@ -1,0 +1,124 @@
+"""Build what the emulation runs: the scenario table, the AVR image and the runner.
+
+* :func:`scenario_header`: ``climbgen_scenario.h``, the scenario's moves per axis in counts and
+  ticks, rounded exactly as :func:`sim.cosim.run` rounds them;
+* :func:`build_image`: ``make avr SCENARIO=<dir>`` in the generated tree (the generated Makefile,
+  the flags of the image a user flashes);
+* :func:`build_runner`: ``emulate_runner.c`` + the shared simavr support, against the tree's
+  headers (the layout of ``climbgen_t`` comes from there).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+from pathlib import Path
+
+from codegen import config
+from codegen.output import OutputError
+
+from ..scenarios import Scenario
+
+HERE = Path(__file__).resolve().parent
+SUPPORT = HERE.parent / "pil" / "support"
+RUNNER_SOURCES = (HERE / "emulate_runner.c", SUPPORT / "simavr_board.c")
+RUNNER_HEADERS = (SUPPORT / "simavr_board.h",)
+SIMAVR_INCLUDE = Path("/usr/include/simavr")
+#: one byte per axis counts the moves in the table
+MAX_MOVES_PER_AXIS = 255
+
+
+class EmulateError(OutputError):
+    """A tool is missing, a build failed or the runner failed; carries the tool's output."""
+
+
+def missing_tools() -> list[str]:
+    """The tools the emulation needs that this machine lacks (empty: all there)."""
+    need = [t for t in ("avr-gcc", "avr-objcopy", "gcc", "make") if shutil.which(t) is None]
+    if not (SIMAVR_INCLUDE / "sim_avr.h").is_file():
+        need.append("libsimavr-dev")
+    return need
+
+
+def moves_table(scenario: Scenario, spec: config.RobotSpec) -> list[list[tuple[int, int, int,
+                                                                                 int]]]:
+    """Per axis (firmware order): (start tick, target counts from the origin, duration ticks,
+    dwell ticks) of each move, as the co-simulation rounds them."""
+    ts = spec.ts_s
+    out = []
+    for ax in spec.axes:
+        kc = ax.counts_per_rev / (2 * math.pi)
+        rows = []
+        for m in scenario.moves_for(ax.name):
+            start = 0 if m.start_s is None else int(round(m.start_s / ts))
+            rows.append((start, int(round(m.target_rad * kc)),
+                         max(1, int(round(m.duration_s / ts))), int(round(m.dwell_s / ts))))
+        if len(rows) > MAX_MOVES_PER_AXIS:
+            raise config.ConfigError("moves", len(rows), f"at most {MAX_MOVES_PER_AXIS} moves "
+                                     f"per axis on the emulated board (axis {ax.name})",
+                                     scenario.description)
+        out.append(rows)
+    return out
+
+
+def scenario_header(scenario: Scenario, spec: config.RobotSpec, preroll_ticks: int) -> str:
+    """The text of ``climbgen_scenario.h`` (main.c built with SCENARIO= includes it)."""
+    table = moves_table(scenario, spec)
+    first, entries = [], []
+    for rows in table:
+        first.append(len(entries))
+        entries += rows
+    lines = [f"/* climbgen_scenario.h: the moves of scenario {scenario.name}, written by",
+             " * climbgen emulate (sim/emulate/build.py) for ports/avr/main.c built with",
+             " * make avr SCENARIO=<this directory>.  Do not edit. */",
+             "#ifndef CLIMBGEN_SCENARIO_H", "#define CLIMBGEN_SCENARIO_H",
+             "#include <stdint.h>", "#include <avr/pgmspace.h>", "",
+             f"#define CLIMBGEN_SCENARIO_PREROLL_TICKS {preroll_ticks}UL", "",
+             "typedef struct {",
+             "    uint32_t start_tick;     /* not queued before this tick (after the preroll) */",
+             "    int32_t delta_counts;    /* target, counts from the position at the origin */",
+             "    uint32_t duration_ticks;",
+             "    uint32_t dwell_ticks;",
+             "} climbgen_scenario_move_t;", "",
+             "static const climbgen_scenario_move_t climbgen_scenario_moves[] PROGMEM = {"]
+    for start, delta, dur, dwell in entries or [(0, 0, 1, 0)]:
+        lines.append(f"    {{ {start}UL, {delta}L, {dur}UL, {dwell}UL }},")
+    lines += ["};",
+              "static const uint8_t climbgen_scenario_first[] = { "
+              + ", ".join(f"{f}U" for f in first) + " };",
+              "static const uint8_t climbgen_scenario_count[] = { "
+              + ", ".join(f"{len(r)}U" for r in table) + " };", "",
+              "#endif", ""]
+    return "\n".join(lines)
+
+
+def _run(cmd: list[str], what: str) -> None:
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise EmulateError(f"{what} failed:\n{r.stdout}{r.stderr}")
+
+
+def build_image(tree: Path, scenario_dir: Path | None, build: Path) -> Path:
+    """``make -C tree avr BUILD=build [SCENARIO=scenario_dir]``; returns the ELF.
+
+    The ELF is rebuilt every time (the Makefile cannot see the scenario header change)."""
+    elf = build / "avr" / "climbgen.elf"
+    elf.unlink(missing_ok=True)
+    cmd = ["make", "-s", "-C", str(tree), "avr", f"BUILD={build.resolve()}"]
+    if scenario_dir is not None:
+        cmd.append(f"SCENARIO={scenario_dir.resolve()}")
+    _run(cmd, f"make avr in {tree}")
+    return elf
+
+
+def build_runner(tree: Path, exe: Path) -> Path:
+    """Compile the runner against the tree's headers (once per tree)."""
+    srcs = [*RUNNER_SOURCES, *RUNNER_HEADERS, tree / "climbgen.h"]
+    if exe.is_file() and all(exe.stat().st_mtime >= s.stat().st_mtime for s in srcs):
+        return exe
+    exe.parent.mkdir(parents=True, exist_ok=True)
+    _run(["gcc", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{SIMAVR_INCLUDE}", f"-I{tree}",
+          f"-I{SUPPORT}", *(str(s) for s in RUNNER_SOURCES), "-lsimavr", "-lm", "-o", str(exe)],
+         "building the emulation runner")
+    return exe

@@ -1,0 +1,32 @@
+/*
+ * An ATmega328P on libsimavr, shared by the PIL runner (simavr_runner.c) and the whole-image
+ * emulation (sim/emulate/emulate_runner.c): load an ELF, quiet logging, USART0 capture.
+ * Test support.
+ */
+#ifndef SIMAVR_BOARD_H
+#define SIMAVR_BOARD_H
+
+#include <stdint.h>
+#include <stdio.h>
+
+#include <sim_avr.h>
+#include <sim_elf.h>
+
+/* Log everything simavr says (LOG_TRACE) instead of warnings only. */
+void board_verbose(void);
+
+/* Read the ELF into *fw, make an ATmega328P at hz, load the firmware.  NULL (after one line on
+ * stderr prefixed with prog) when the file or the core is missing. */
+avr_t *board_open(const char *prog, const char *elf_path, uint32_t hz, elf_firmware_t *fw);
+
+/* Every byte the firmware sends on USART0 goes to out (simavr's own stdio echo is off). */
+void board_uart_to(avr_t *avr, FILE *out);
+
+/* The address of an ELF symbol (flash: byte address; data: SRAM address without the
+ * 0x800000 offset), or -1 when the ELF has no such symbol. */
+long board_symbol(const elf_firmware_t *fw, const char *name);
+
+/* The stack pointer SPH:SPL. */
+unsigned board_sp(const avr_t *avr);
+
+#endif
