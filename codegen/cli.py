@@ -148,6 +148,38 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
     _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
 
 
+def load_scenarios(names: tuple[str, ...], spec: config.RobotSpec,
+                   plant_spec: config.RobotSpec | None = None) -> list:
+    """The scenarios named (built-in names, the groups 'all' and 'faults', or TOML files), each
+    checked against the robot before anything runs (``climbgen sim`` and ``climbgen emulate``)."""
+    from sim import cosim, scenarios as scen
+
+    groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
+    expanded = [n for s in names for n in groups.get(s, [s])]
+    loaded = [scen.load(n) for n in expanded]
+    seen: dict[str, str] = {}
+    for sc in loaded:
+        if sc.name in seen:
+            raise ConfigError("--scenario", sc.name, "given twice (a scenario's name names "
+                              "its output files)")
+        seen[sc.name] = sc.description
+        robot_axes = ", ".join(a.name for a in spec.axes)
+        for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
+                           ("faults.axis", {f.axis for f in sc.faults})):
+            unknown = axes - {a.name for a in spec.axes}
+            if unknown:
+                raise ConfigError(what, sorted(unknown)[0],
+                                  f"not an axis of the robot ({robot_axes})", sc.description)
+        unknown = {a for a, _, _ in sc.plant.axis_overrides} - {a.name for a in spec.axes}
+        if unknown:
+            raise ConfigError(f"plant.axes.{sorted(unknown)[0]}", sorted(unknown)[0],
+                              f"not an axis of the robot ({robot_axes})", sc.description)
+        scen.check_limits(sc, spec)
+        # a plant override without a physical plant fails here, before anything runs
+        cosim.make_plant(spec if plant_spec is None else plant_spec, sc)
+    return loaded
+
+
 @cli.command("sim")
 @click.option("--scenario", "scenarios", multiple=True, required=True,
               help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all'; the "
@@ -191,29 +223,7 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
                 raise
             raise ConfigError("--plant", exc.value, exc.limit, exc.source) from None
         cosim.check_plant(spec, plant_spec)
-    groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
-    names = [n for s in scenarios for n in groups.get(s, [s])]
-    loaded = [scen.load(n) for n in names]
-    seen: dict[str, str] = {}
-    for sc in loaded:
-        if sc.name in seen:
-            raise ConfigError("--scenario", sc.name, "given twice (a scenario's name names "
-                              "its output files)")
-        seen[sc.name] = sc.description
-        robot_axes = ", ".join(a.name for a in spec.axes)
-        for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
-                           ("faults.axis", {f.axis for f in sc.faults})):
-            unknown = axes - {a.name for a in spec.axes}
-            if unknown:
-                raise ConfigError(what, sorted(unknown)[0],
-                                  f"not an axis of the robot ({robot_axes})", sc.description)
-        unknown = {a for a, _, _ in sc.plant.axis_overrides} - {a.name for a in spec.axes}
-        if unknown:
-            raise ConfigError(f"plant.axes.{sorted(unknown)[0]}", sorted(unknown)[0],
-                              f"not an axis of the robot ({robot_axes})", sc.description)
-        scen.check_limits(sc, spec)
-        # a plant override without a physical plant fails here, before anything runs
-        cosim.make_plant(spec if plant_spec is None else plant_spec, sc)
+    loaded = load_scenarios(scenarios, spec, plant_spec)
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out}: exists and is not a directory")
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
@@ -230,6 +240,37 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         report.write(out, sc, trace, metrics, meta)
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
+
+@cli.command("emulate")
+@click.option("--scenario", "scenarios", multiple=True, required=True,
+              help="Scenario as for climbgen sim (case2, case3, 'all', or a scenario TOML file; "
+                   "no fault injection); repeatable.")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
+              help="Directory for metrics.json, the PNG plots, the CSV traces and the UART "
+                   "output.")
+@click.option("--no-feedforward", is_flag=True,
+              help="Feed the controller theta* itself instead of the flatness-shaped reference.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML), as for generation.")
+@click.pass_context
+def emulate_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedforward: bool,
+                config_path: Path | None) -> None:
+    """Run the AVR image that is flashed on an emulated ATmega328P against the plant.
+
+    The ELF that `make avr` builds (with the scenario's moves compiled in) runs on libsimavr at
+    16 MHz with its real timers, interrupts and pins against the co-simulation's wheel model
+    (docs/emulate.md).  Writes metrics.json (the co-simulation's metrics plus the real-time
+    evidence: ticks, tick_overruns, tick_cycles_max/mean, encoder_edges_lost), <scenario>.png,
+    <scenario>.csv and <scenario>.uart into --out.
+    """
+    from sim.emulate import main as emulate_main
+
+    o = ctx.obj
+    spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
+    loaded = load_scenarios(scenarios, spec)
+    for line in emulate_main.emulate(loaded, spec, out, no_feedforward):
+        click.echo(line)
+
 
 cli.add_command(identify)
 

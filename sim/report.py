@@ -43,7 +43,8 @@ def read_metrics(path: Path) -> dict | None:
     return data
 
 
-def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict) -> list[Path]:
+def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict,
+          title_suffix: str = "") -> list[Path]:
     """Write metrics.json, <name>.png and <name>.csv into ``out``; return the paths."""
     out.mkdir(parents=True, exist_ok=True)
     m_path = out / "metrics.json"
@@ -56,7 +57,7 @@ def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict
     tmp.replace(m_path)
     png = out / f"{scenario.name}.png"
     plot(trace, f"{scenario.name}: {scenario.description}"
-         + ("" if meta.get("feedforward", True) else " (no feedforward)"), png)
+         + ("" if meta.get("feedforward", True) else " (no feedforward)") + title_suffix, png)
     csv = out / f"{scenario.name}.csv"
     trace.write_csv(csv)
     return [m_path, png, csv]

@@ -649,9 +649,10 @@ int main(int argc, char **argv)
                         (unsigned)c->enc_errors, u);
             }
             fprintf(tf, "\n");
-            if (rows_wanted != 0 && runs >= rows_wanted) {
-                break;
-            }
+        }
+        /* done once the period of the last row has ended (its closing tick ISR entry) */
+        if (rows_wanted != 0 && runs >= rows_wanted && ticks > tick_isr_index) {
+            break;
         }
     } while (state != cpu_Done && state != cpu_Crashed && avr->cycle < max_cycles);
 

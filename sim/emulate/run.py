@@ -90,16 +90,24 @@ def _report(path: Path) -> dict[str, float]:
     return out
 
 
+def check(scenario: Scenario, spec: config.RobotSpec) -> None:
+    """ConfigError for what the emulated board cannot run."""
+    if len(spec.axes) > 2:
+        raise config.ConfigError("axes", len(spec.axes), "the AVR port drives at most 2 axes")
+    if scenario.faults:
+        raise config.ConfigError("faults", scenario.faults[0].kind, "fault injection is not "
+                                 "emulated (docs/emulate.md): use climbgen sim",
+                                 scenario.description)
+    build.moves_table(scenario, spec)
+
+
 def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
         feedforward: bool | None = None, burst: Burst | None = None,
         duration_s: float | None = None) -> Result:
     """Emulate ``scenario`` (its first ``duration_s`` s if given) on the design ``spec``."""
     from codegen import pipeline
 
-    if scenario.faults:
-        raise config.ConfigError("faults", scenario.faults[0].kind, "fault injection is not "
-                                 "emulated (docs/emulate.md): use climbgen sim",
-                                 scenario.description)
+    check(scenario, spec)
     ff = scenario.feedforward if feedforward is None else feedforward
     tree, key = cosim.tree_for(spec, ff, workdir)
     data = pipeline.build(replace(spec, feedforward=ff))
