@@ -8,6 +8,8 @@
 #                ATmega328P (simavr), back to back with the bit-exact model
 #   make cost    cycles/instructions/flash/RAM on those CPUs -> build/firmware/COST.md
 #   make longrun one simulated hour of climbing plus a transit past 2^28 counts -> build/longrun
+#   make emulate the AVR image of make avr on an emulated ATmega328P (simavr) against the plant:
+#                case2 and case3 (and EMULATE_SCENARIO=FILE) -> build/emulate (docs/emulate.md)
 #   make fuzz    libFuzzer (clang, UBSan+ASan) on the control tick and the encoder, FUZZ_TIME s
 #                each (-max_total_time, default 60), after 3 x 10^7 sanitized random ticks
 #                -> build/fuzz (corpora kept between runs; crashes land there too)
@@ -17,8 +19,9 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 FUZZ_TIME ?= 60
+EMULATE_SCENARIO ?=
 
-.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz clean
+.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz emulate clean
 
 all: run
 
@@ -73,6 +76,10 @@ toolchains:
 
 longrun: setup
 	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out $(OUT)/longrun
+
+emulate: setup
+	$(VENV)/bin/climbgen emulate --scenario case2 --scenario case3 \
+	    $(if $(EMULATE_SCENARIO),--scenario "$(EMULATE_SCENARIO)") --out $(OUT)/emulate
 
 fuzz: setup
 	$(PY) tests/fuzz/fzbuild.py --out $(OUT)/fuzz --time $(FUZZ_TIME)

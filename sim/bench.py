@@ -77,12 +77,27 @@ def bench_pil_cost() -> Result:
     return dict(cost.bench())
 
 
+def bench_emulate() -> Result:
+    """Emulated MHz of the whole AVR image against the plant (case3, sim/emulate; needs
+    avr-gcc and libsimavr): emulated cycles per wall second, and the wall time."""
+    from codegen import config
+    from sim import scenarios
+    from sim.emulate import run
+
+    with tempfile.TemporaryDirectory() as tmp:
+        res = run.run(scenarios.BUILTIN["case3"], config.paper_robot(), Path(tmp))
+    ev = res.evidence
+    return {"emulate_mhz": float(ev["emulate_mhz"]), "emulate_case3_wall_s": float(ev["wall_s"]),
+            "emulate_case3_tick_overruns": float(ev["tick_overruns"])}
+
+
 BENCHES: list[tuple[str, Bench, str]] = [
     ("generate", bench_generate, "climbgen --pole -50 cold wall time (target < 2 s)"),
     ("cosim", bench_cosim, "the four built-in scenarios, closed loop (target < 5 s)"),
     ("sizes", bench_sizes, "whole two-axis firmware image per port"),
     ("pil_cost", bench_pil_cost, "cost on the target CPUs (sim/pil/cost.py; goals printed, "
      "not asserted)"),
+    ("emulate", bench_emulate, "case3 on the emulated ATmega328P (target: <= 60 s wall)"),
 ]
 
 

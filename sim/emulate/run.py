@@ -11,6 +11,7 @@ k and the wheel angle at the end of that tick's period (the next tick interrupt)
 from __future__ import annotations
 
 import math
+import resource
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -103,8 +104,11 @@ def check(scenario: Scenario, spec: config.RobotSpec) -> None:
 
 def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
         feedforward: bool | None = None, burst: Burst | None = None,
-        duration_s: float | None = None) -> Result:
-    """Emulate ``scenario`` (its first ``duration_s`` s if given) on the design ``spec``."""
+        duration_s: float | None = None, preroll_s: float = cosim.PREROLL_S) -> Result:
+    """Emulate ``scenario`` (its first ``duration_s`` s if given) on the design ``spec``.
+
+    ``preroll_s``: the hold before t = 0 (default the co-simulation's; only a test of the
+    real-time evidence alone shortens it)."""
     from codegen import pipeline
 
     check(scenario, spec)
@@ -112,12 +116,16 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
     tree, key = cosim.tree_for(spec, ff, workdir)
     data = pipeline.build(replace(spec, feedforward=ff))
     ts = spec.ts_s
-    preroll = int(round(cosim.PREROLL_S / ts))
+    preroll = max(1, int(round(preroll_s / ts)))
     n_ticks = int(round((scenario.duration_s if duration_s is None else duration_s) / ts))
     run_dir = workdir / f"emulate-{key}-{scenario.name}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "climbgen_scenario.h").write_text(build.scenario_header(scenario, spec, preroll))
-    elf = build.build_image(tree, run_dir, run_dir / "build")
+    header = run_dir / "climbgen_scenario.h"
+    text = build.scenario_header(scenario, spec, preroll)
+    elf = run_dir / "build" / "avr" / "climbgen.elf"
+    if not (elf.is_file() and header.is_file() and header.read_text() == text):
+        header.write_text(text)
+        elf = build.build_image(tree, run_dir, run_dir / "build")
     exe = build.build_runner(tree, workdir / f"build-{key}" / "climbgen_emulate")
     hz, _, tick = _avr(data)
     rows = preroll + n_ticks
@@ -129,9 +137,10 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
            str(report)]
     if burst is not None:
         cmd += ["-b", f"{burst.axis}:{int(burst.at_s * hz)}:{burst.n}:{burst.spacing_cycles}"]
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime
     r = build.subprocess.run([*cmd, str(elf)], capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    cpu = resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime - cpu0
     if r.returncode != 0:
         raise build.EmulateError(f"the emulation of {scenario.name} failed "
                                  f"(status {r.returncode}):\n{r.stderr}")
@@ -139,12 +148,12 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
     trace = _trace(scenario, spec, trace_path, preroll, n_ticks)
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     m = tracking_metrics(trace, rpc)
-    evidence = _evidence(ev, spec, hz, wall, len(trace.t_s) == n_ticks)
+    evidence = _evidence(ev, spec, hz, wall, cpu, len(trace.t_s) == n_ticks)
     return Result(trace, m, evidence, uart.read_bytes() if uart.is_file() else b"",
                   {"elf": elf, "hex": elf.with_suffix(".hex"), "trace": trace_path})
 
 
-def _evidence(ev: dict[str, float], spec: config.RobotSpec, hz: int, wall: float,
+def _evidence(ev: dict[str, float], spec: config.RobotSpec, hz: int, wall: float, cpu: float,
               complete: bool) -> dict[str, float | int | bool]:
     """The issue's real-time keys (ticks, overruns, tick cycles, lost edges) and details."""
     n = len(spec.axes)
@@ -163,6 +172,7 @@ def _evidence(ev: dict[str, float], spec: config.RobotSpec, hz: int, wall: float
         "emulated_s": round(ev["cycles"] / hz, 6),
         "wall_s": round(wall, 3),
         "emulate_mhz": round(ev["cycles"] / wall / 1e6, 2) if wall > 0 else 0.0,
+        "runner_cpu_s": round(cpu, 3),
         "complete": complete,
     }
     if "firmware_overruns" in ev:

@@ -1,0 +1,104 @@
+"""The whole AVR image on the emulated board (sim/emulate, docs/emulate.md).
+
+The image is the one ``make avr`` builds (with the scenario table compiled in), run on libsimavr
+against the C port of the co-simulation's plant.  Short slices here; the full case2 and case3
+runs are ``make emulate``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from conftest import IN_CI
+from codegen import config
+from sim import cosim, scenarios
+from sim.emulate import build, run
+from sim.scenarios import Move, Scenario
+
+#: held still (the preroll), then a move to where it is
+HOLD = Scenario("hold", "hold still, then a null move", 0.3, (Move(0.0, 0.3, 0.0),))
+HALF_COUNT_RAD = 0.5 * 2 * math.pi / 1200
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    missing = build.missing_tools()
+    if missing:
+        if IN_CI:
+            pytest.fail(f"{', '.join(missing)} required in CI")
+        pytest.skip(f"{', '.join(missing)} not installed")
+    return tmp_path_factory.mktemp("emulate")
+
+
+def test_moves_table_rounds_like_the_cosimulation(paper_spec: config.RobotSpec) -> None:
+    table = build.moves_table(scenarios.BUILTIN["case3"], paper_spec)
+    # pi/3 rad = 200 counts at 1200 counts/rev, 0.8 s = 800 ticks, dwell 0.4 s = 400 ticks
+    assert [r[1] for r in table[0]] == [200, 400, 600, 400, 200, 0]
+    assert all(r[0] == 0 and r[2] == 800 and r[3] == 400 for r in table[0] + table[1])
+    moved = Scenario("s", "", 2.0, (Move(1.0, 0.5, 0.0, axis="right", start_s=0.25),))
+    assert build.moves_table(moved, paper_spec) == [[], [(250, 191, 500, 0)]]
+    text = build.scenario_header(moved, paper_spec, 1000)
+    assert "CLIMBGEN_SCENARIO_PREROLL_TICKS 1000UL" in text
+    assert "climbgen_scenario_count[] = { 0U, 1U }" in text
+
+
+def test_hold_agrees_with_the_cosimulation(work: Path, paper_spec: config.RobotSpec) -> None:
+    """Holding against gravity: the emulated image's metrics within half a count of the host's,
+    every sample present, the trace's counts those of the wheel angle."""
+    res = run.run(HOLD, paper_spec, work)
+    _, host = cosim.run(HOLD, paper_spec, work)
+    assert res.evidence["complete"] and len(res.trace.t_s) == 300
+    assert res.evidence["ticks"] >= 1300 and res.evidence["ticks_run"] >= 1300
+    for name, m in host.items():
+        e = res.metrics[name]
+        assert abs(e["max_abs_error_rad"] - m["max_abs_error_rad"]) <= HALF_COUNT_RAD, name
+        assert abs(e["final_error_rad"] - m["final_error_rad"]) <= HALF_COUNT_RAD, name
+        # holding against gravity takes about the same command on the board and on the host
+        assert abs(e["max_abs_u"] - m["max_abs_u"]) < 0.02, name
+        a = res.trace.axes[name]
+        start = a.angle_rad[0]
+        assert abs(a.angle_rad[-1] - start) < 4 * HALF_COUNT_RAD
+
+
+@pytest.mark.xfail(strict=True, reason="#10: on today's firmware a moving tick costs ~22k and a "
+                   "move start ~250k of the 16k cycles of a 1 ms tick on the ATmega328P, so the "
+                   "emulated image overruns; remove this mark when #10 is merged")
+@pytest.mark.parametrize("name, slice_s", [("case2", 1.0), ("case3", 1.3)])
+def test_paper_cases_in_real_time_and_agree(work: Path, paper_spec: config.RobotSpec, name: str,
+                                            slice_s: float) -> None:
+    sc = replace(scenarios.BUILTIN[name], duration_s=slice_s)
+    res = run.run(sc, paper_spec, work)
+    _, host = cosim.run(sc, paper_spec, work)
+    assert res.evidence["tick_overruns"] == 0
+    assert res.evidence["encoder_edges_lost"] == 0
+    assert res.evidence["complete"]
+    for axis, m in host.items():
+        e = res.metrics[axis]
+        assert abs(e["max_abs_error_rad"] - m["max_abs_error_rad"]) <= HALF_COUNT_RAD, axis
+
+
+def test_overrun_detected(work: Path, paper_spec: config.RobotSpec) -> None:
+    """A design with ts = 0.1 ms: 1600 cycles per tick are far too few; the runner counts the
+    late ticks, and the firmware's own counter agrees that ticks were skipped."""
+    fast = config.override(paper_spec, ts=1e-4)
+    res = run.run(HOLD, fast, work, duration_s=0.01, preroll_s=0.01)
+    ev = res.evidence
+    assert ev["tick_overruns"] > ev["ticks"] // 2
+    assert ev["firmware_overruns"] > 0
+    assert ev["tick_cycles_mean"] > 1600
+    assert ev["ticks_run"] < ev["ticks"]
+
+
+def test_too_fast_edges_counted(work: Path, paper_spec: config.RobotSpec) -> None:
+    """40 extra counts on the left encoder: 250 us apart the PCINT ISR follows every one, 20
+    cycles apart (faster than the ISR runs) most are lost, and the runner says so."""
+    slow = run.run(HOLD, paper_spec, work, duration_s=0.02, preroll_s=0.05,
+                   burst=run.Burst(axis=0, at_s=0.02, n=40, spacing_cycles=4000))
+    fast = run.run(HOLD, paper_spec, work, duration_s=0.02, preroll_s=0.05,
+                   burst=run.Burst(axis=0, at_s=0.02, n=40, spacing_cycles=20))
+    assert slow.evidence["encoder_edges"] >= 40 and slow.evidence["encoder_edges_lost"] == 0
+    assert fast.evidence["encoder_edges_lost"] >= 20
