@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 53f5196801d20f4ac2c44dc68dd14fea4b8df5d82e6d6cab3d2fa9ae6e8765a6
+ * climbgen-body-sha256: 03df0714a5e8934c29c90c92756cf3c7991ef0e67ffb1a441417478162532c47
  */
 /*
  * AVR example (bare avr-gcc, make avr): every axis moves one wheel revolution out and back,
@@ -15,6 +15,12 @@
  * EXPERIMENT_AXIS=CLIMBGEN_LEFT_INDEX, i.e. -DCLIMBGEN_EXPERIMENT=..., see docs/identify.md) it
  * instead runs that identification experiment once on the axis, 2 s after reset, and
  * streams its CSV log on the UART (1000000 baud); a late tick aborts it.
+ *
+ * Built with SCENARIO=<dir> (make avr SCENARIO=<dir>, i.e. -DCLIMBGEN_SCENARIO -I<dir>) it
+ * instead runs the moves of <dir>/climbgen_scenario.h, the table `climbgen emulate` writes for a
+ * co-simulation scenario (docs/emulate.md): it holds still for CLIMBGEN_SCENARIO_PREROLL_TICKS
+ * ticks, takes the positions there as the origin, then queues each axis' moves in order, every
+ * one not before its start tick, exactly as `climbgen sim` queues them on the host.
  */
 #include <stdint.h>
 #include "avr_port.h"
@@ -62,6 +68,47 @@ int main(void)
             exp_stop(&ex);                /* a sample came late: the log would lie about t */
         } else {
             /* the experiment ran this tick in time, or it is over */
+        }
+    }
+}
+#elif defined(CLIMBGEN_SCENARIO)
+#include <avr/pgmspace.h>
+#include "climbgen_scenario.h"
+
+int main(void)
+{
+    static climbgen_t cg;
+    static int32_t origin[CLIMBGEN_NUM_AXES];
+    static uint8_t next[CLIMBGEN_NUM_AXES];
+    uint8_t i;
+
+    avr_port_init();
+    climbgen_init(&cg);
+    for (;;) {
+        if (avr_port_tick_due() == 0U) {
+            continue;
+        }
+        climbgen_tick(&cg);
+        if (cg.ticks < CLIMBGEN_SCENARIO_PREROLL_TICKS) {
+            continue;
+        }
+        for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
+            uint32_t now = cg.ticks - CLIMBGEN_SCENARIO_PREROLL_TICKS; /* next tick's index */
+
+            if (now == 0U) {
+                origin[i] = climbgen_position(&cg, i);
+            }
+            while (next[i] < climbgen_scenario_count[i]) {
+                climbgen_scenario_move_t m;
+
+                memcpy_P(&m, &climbgen_scenario_moves[climbgen_scenario_first[i] + next[i]], sizeof m);
+                if ((m.start_tick > now) ||
+                    (climbgen_move(&cg, i, (int32_t)((uint32_t)origin[i] + (uint32_t)m.delta_counts),
+                                   m.duration_ticks, m.dwell_ticks) == 0U)) {
+                    break;
+                }
+                next[i]++;
+            }
         }
     }
 }
