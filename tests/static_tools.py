@@ -28,6 +28,8 @@ ANALYZER_WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion",
                  "-Wsign-conversion", "-Wshadow", "-Wdouble-promotion"]
 AVR_LIBC_INCLUDE = Path("/usr/lib/avr/include")
 MIRROR = "ports/avr/src/"
+#: where analyse() writes a scenario table (case3) for the avr-scenario configuration
+SCENARIO_DIR = "emulate-scenario"
 CPPCHECK_CFG = Path(__file__).resolve().parent / "cppcheck"
 
 
@@ -99,6 +101,11 @@ def configurations(data: dict[str, Any]) -> list[Config]:
     avr = out[1]
     out.append(Config("avr-experiment", avr.sources, avr.includes, avr.defines + experiment,
                       analyzer=avr.analyzer, analyzer_flags=avr.analyzer_flags, platform="avr8"))
+    # the emulated board's image (main.c with a scenario table, make avr SCENARIO=...; the
+    # header climbgen emulate writes is put into the tree by analyse(): SCENARIO_DIR)
+    out.append(Config("avr-scenario", avr.sources, avr.includes + (SCENARIO_DIR,),
+                      avr.defines + ("CLIMBGEN_SCENARIO",), analyzer=avr.analyzer,
+                      analyzer_flags=avr.analyzer_flags, platform="avr8"))
     cm1 = next(c for c in out if c.defines == ("CLIMBGEN_STM32_F1",))
     out.append(Config(f"{cm1.name}-experiment", cm1.sources, cm1.includes,
                       cm1.defines + experiment, analyzer=cm1.analyzer,
@@ -108,6 +115,18 @@ def configurations(data: dict[str, Any]) -> list[Config]:
                           ("ports/avr/src",), (f"F_CPU={fw['ports']['avr']['f_cpu_hz']}UL",),
                           analyzer=None, language="c++", platform="avr8"))
     return out
+
+
+def _write_scenario(tree: Path) -> None:
+    """The scenario table of case3 for the avr-scenario configuration (sim/emulate/build.py)."""
+    from codegen import config
+    from sim import scenarios
+    from sim.emulate import build
+
+    header = tree / SCENARIO_DIR / "climbgen_scenario.h"
+    header.parent.mkdir(exist_ok=True)
+    header.write_text(build.scenario_header(scenarios.BUILTIN["case3"], config.paper_robot(),
+                                            1000))
 
 
 def _avr_device(mcu: str) -> str:
@@ -179,6 +198,7 @@ def analyse(tree: Path, data: dict[str, Any], tools: set[str] | None = None,
             jobs: int = 2) -> tuple[list[Finding], list[str]]:
     """All findings of every configuration (sorted, unique), and the list of what ran."""
     tools = tools or {"cppcheck", "gcc-analyzer"}
+    _write_scenario(tree)
     tasks = []
     for cfg in configurations(data):
         if "cppcheck" in tools:

@@ -43,7 +43,7 @@ def test_moves_table_rounds_like_the_cosimulation(paper_spec: config.RobotSpec) 
     assert build.moves_table(moved, paper_spec) == [[], [(250, 191, 500, 0)]]
     text = build.scenario_header(moved, paper_spec, 1000)
     assert "CLIMBGEN_SCENARIO_PREROLL_TICKS 1000UL" in text
-    assert "climbgen_scenario_count[] = { 0U, 1U }" in text
+    assert "CLIMBGEN_SCENARIO_COUNT { 0U, 1U }" in text
 
 
 def test_hold_agrees_with_the_cosimulation(work: Path, paper_spec: config.RobotSpec) -> None:

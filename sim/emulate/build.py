@@ -73,22 +73,22 @@ def scenario_header(scenario: Scenario, spec: config.RobotSpec, preroll_ticks: i
              " * climbgen emulate (sim/emulate/build.py) for ports/avr/main.c built with",
              " * make avr SCENARIO=<this directory>.  Do not edit. */",
              "#ifndef CLIMBGEN_SCENARIO_H", "#define CLIMBGEN_SCENARIO_H",
-             "#include <stdint.h>", "#include <avr/pgmspace.h>", "",
-             f"#define CLIMBGEN_SCENARIO_PREROLL_TICKS {preroll_ticks}UL", "",
+             "#include <stdint.h>", "",
+             f"#define CLIMBGEN_SCENARIO_PREROLL_TICKS UINT32_C({preroll_ticks})", "",
              "typedef struct {",
              "    uint32_t start_tick;     /* not queued before this tick (after the preroll) */",
              "    int32_t delta_counts;    /* target, counts from the position at the origin */",
              "    uint32_t duration_ticks;",
              "    uint32_t dwell_ticks;",
              "} climbgen_scenario_move_t;", "",
-             "static const climbgen_scenario_move_t climbgen_scenario_moves[] PROGMEM = {"]
+             "/* the moves of every axis in turn: axis i has COUNT[i] from index FIRST[i] */",
+             "#define CLIMBGEN_SCENARIO_MOVES { \\"]
     for start, delta, dur, dwell in entries or [(0, 0, 1, 0)]:
-        lines.append(f"    {{ {start}UL, {delta}L, {dur}UL, {dwell}UL }},")
-    lines += ["};",
-              "static const uint8_t climbgen_scenario_first[] = { "
-              + ", ".join(f"{f}U" for f in first) + " };",
-              "static const uint8_t climbgen_scenario_count[] = { "
-              + ", ".join(f"{len(r)}U" for r in table) + " };", "",
+        lines.append(f"    {{ {start}UL, {delta}L, {dur}UL, {dwell}UL }}, \\")
+    lines += ["}",
+              "#define CLIMBGEN_SCENARIO_FIRST { " + ", ".join(f"{f}U" for f in first) + " }",
+              "#define CLIMBGEN_SCENARIO_COUNT { "
+              + ", ".join(f"{len(r)}U" for r in table) + " }", "",
               "#endif", ""]
     return "\n".join(lines)
 
