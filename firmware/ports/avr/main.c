@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 03df0714a5e8934c29c90c92756cf3c7991ef0e67ffb1a441417478162532c47
+ * climbgen-body-sha256: 11dd5afd9bf25b633036332896811aa5abc97cc387c490bd5716c6cf8ef0c821
  */
 /*
  * AVR example (bare avr-gcc, make avr): every axis moves one wheel revolution out and back,
@@ -77,6 +77,9 @@ int main(void)
 
 int main(void)
 {
+    static const climbgen_scenario_move_t moves[] PROGMEM = CLIMBGEN_SCENARIO_MOVES;
+    static const uint8_t first[CLIMBGEN_NUM_AXES] = CLIMBGEN_SCENARIO_FIRST;
+    static const uint8_t count[CLIMBGEN_NUM_AXES] = CLIMBGEN_SCENARIO_COUNT;
     static climbgen_t cg;
     static int32_t origin[CLIMBGEN_NUM_AXES];
     static uint8_t next[CLIMBGEN_NUM_AXES];
@@ -98,13 +101,16 @@ int main(void)
             if (now == 0U) {
                 origin[i] = climbgen_position(&cg, i);
             }
-            while (next[i] < climbgen_scenario_count[i]) {
+            while (next[i] < count[i]) {
                 climbgen_scenario_move_t m;
+                uint32_t sum;
+                int32_t target;
 
-                memcpy_P(&m, &climbgen_scenario_moves[climbgen_scenario_first[i] + next[i]], sizeof m);
+                (void)memcpy_P(&m, &moves[first[i] + next[i]], sizeof m);
+                sum = (uint32_t)origin[i] + (uint32_t)m.delta_counts; /* positions wrap (climbgen.h) */
+                target = (int32_t)sum;
                 if ((m.start_tick > now) ||
-                    (climbgen_move(&cg, i, (int32_t)((uint32_t)origin[i] + (uint32_t)m.delta_counts),
-                                   m.duration_ticks, m.dwell_ticks) == 0U)) {
+                    (climbgen_move(&cg, i, target, m.duration_ticks, m.dwell_ticks) == 0U)) {
                     break;
                 }
                 next[i]++;
