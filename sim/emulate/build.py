@@ -119,6 +119,7 @@ def build_runner(tree: Path, exe: Path) -> Path:
         return exe
     exe.parent.mkdir(parents=True, exist_ok=True)
     _run(["gcc", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{SIMAVR_INCLUDE}", f"-I{tree}",
-          f"-I{SUPPORT}", *(str(s) for s in RUNNER_SOURCES), "-lsimavr", "-lm", "-o", str(exe)],
+          f"-I{SUPPORT}", *(str(s) for s in RUNNER_SOURCES), "-lsimavr", "-lsimavrparts", "-lutil",
+          "-lpthread", "-lm", "-o", str(exe)],
          "building the emulation runner")
     return exe

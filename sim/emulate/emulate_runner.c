@@ -2,7 +2,8 @@
  * The whole AVR image in the loop: the climbgen.elf that `make avr` builds runs on an emulated
  * ATmega328P (libsimavr, 16 MHz) against a plant model of each wheel, through its own pins.
  *
- *   climbgen_emulate -p PARAMS -o TRACE [-u UART_OUT] [-r REPORT] [-b AXIS:CYCLE:N:SPACING] [-v] ELF
+ *   climbgen_emulate -p PARAMS -o TRACE [-u UART_OUT] [-r REPORT] [-b AXIS:CYCLE:N:SPACING]
+ *                    [-B BOOTLOADER.hex -P PTY_FILE] [-v] ELF
  *
  * Built against the generated tree (its climbgen.h gives the layout of climbgen_t, read from
  * the emulated SRAM under #pragma pack(1), which is avr-gcc's layout: everything is aligned to
@@ -29,6 +30,12 @@
  *                  previous read, n - 1 edges were lost (the decoder sees an invalid transition
  *                  or a wrong direction).  A pair that cancels (one count and back, a reversal
  *                  at a count boundary) before the read leaves the count right: not lost.
+ * -b: N extra encoder counts up on AXIS, SPACING cycles apart from CYCLE on (the lost-edge test).
+ * -B: start like an Uno from its bootloader instead: the flash holds only BOOTLOADER.hex (the
+ * application area erased), the reset vector is the boot section (BOOTRST), MCUSR says
+ * "external reset", and USART0 is bridged to a pseudo-terminal whose path is written to
+ * PTY_FILE; the CPU starts when the first byte arrives there (avrdude -c arduino -P <pty>).
+ * The ELF then only gives the symbols; REPORT says whether the flash ended up equal to it.
  * TRACE gets one line per climbgen_tick() return (see emulate_trace_header below); REPORT the
  * counters as "key value" lines.  Exit status 0, 2 on bad PARAMS, 125 when the core crashed,
  * 126 on a usage or load error.
@@ -42,6 +49,7 @@
 
 #include <avr_ioport.h>
 #include <sim_io.h>
+#include <parts/uart_pty.h>
 
 #include "simavr_board.h"
 
@@ -54,6 +62,9 @@
 #define EDGE_QUEUE 4096U
 /* ATmega328P data addresses (<avr/iom328p.h> + 0x20) */
 #define ADDR_PORTC 0x28
+#define ADDR_MCUSR 0x54
+#define MCUSR_EXTRF 0x02U
+#define BOOT_START 0x7E00U      /* optiboot: the 512-byte boot section (BOOTSZ = 11) */
 #define ADDR_TCCR1A 0x80
 #define ADDR_ICR1L 0x86
 #define ADDR_OCR1AL 0x88
@@ -374,10 +385,99 @@ static unsigned flash_word(const avr_t *a, unsigned byte_addr)
     return (unsigned)a->flash[byte_addr] | ((unsigned)a->flash[byte_addr + 1U] << 8);
 }
 
+/* -B: the flash holds only the bootloader, the CPU starts there after an "external reset",
+ * USART0 is bridged to a pty (path into pty_path); returns once the first byte came in. */
+/* Intel HEX into the flash: data (00), end (01), segment (02) and linear (04) base records;
+ * start addresses (03, 05) do not matter here.  -1 on a malformed line or outside the flash. */
+static int load_ihex(const char *path)
+{
+    FILE *f = fopen(path, "r");
+    char line[600];
+    unsigned long base = 0;
+    int ok = 0;
+
+    if (f == NULL) {
+        return -1;
+    }
+    while (fgets(line, sizeof line, f) != NULL) {
+        unsigned n, addr, type, k, b, sum;
+        if (line[0] != ':' || sscanf(line + 1, "%2x%4x%2x", &n, &addr, &type) != 3 ||
+            strlen(line) < 11U + 2U * n) {
+            break;
+        }
+        sum = n + (addr >> 8) + (addr & 0xFFU) + type;
+        for (k = 0; k <= n; ++k) {
+            if (sscanf(line + 9 + 2 * k, "%2x", &b) != 1) {
+                fclose(f);
+                return -1;
+            }
+            sum += b;
+            if (k < n && type == 0U) {
+                if (base + addr + k > avr->flashend) {
+                    fclose(f);
+                    return -1;
+                }
+                avr->flash[base + addr + k] = (uint8_t)b;
+            } else if (k < n && (type == 2U || type == 4U)) {
+                base = (k == 0U) ? 0UL : base;
+                base = (base << 8) | b;
+            }
+        }
+        if ((sum & 0xFFU) != 0U) {
+            break;                                      /* checksum */
+        }
+        if (type == 2U) {
+            base <<= 4;
+        } else if (type == 4U) {
+            base <<= 16;
+        } else if (type == 1U) {
+            ok = 1;
+            break;
+        }
+    }
+    fclose(f);
+    return ok ? 0 : -1;
+}
+
+static int start_from_bootloader(const char *boot_path, const char *pty_path, uart_pty_t *pty)
+{
+    FILE *f;
+    char tmp[4096];
+    unsigned waited = 0;
+
+    memset(avr->flash, 0xFF, avr->flashend + 1U);      /* an erased chip */
+    if (load_ihex(boot_path) != 0) {
+        fprintf(stderr, PROG ": cannot load the bootloader %s (Intel HEX within the flash)\n",
+                boot_path);
+        return -1;
+    }
+    avr->reset_pc = BOOT_START;
+    avr->pc = BOOT_START;
+    avr->data[ADDR_MCUSR] = MCUSR_EXTRF;
+    uart_pty_init(avr, pty);
+    uart_pty_connect(pty, '0');
+    snprintf(tmp, sizeof tmp, "%s.tmp", pty_path);
+    f = fopen(tmp, "w");
+    if (f == NULL || fprintf(f, "%s\n", pty->pty.slavename) < 0 || fclose(f) != 0 ||
+        rename(tmp, pty_path) != 0) {
+        perror(PROG ": write the pty file");
+        return -1;
+    }
+    while (pty->pty.out.read == pty->pty.out.write) {   /* nothing came from the pty yet */
+        usleep(10000);
+        if (++waited > 12000U) {
+            fprintf(stderr, PROG ": nothing arrived on %s in 120 s\n", pty->pty.slavename);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     const char *params_path = NULL, *trace_path = NULL, *uart_path = NULL, *report_path = NULL;
-    const char *burst = NULL;
+    const char *burst = NULL, *boot_path = NULL, *pty_path = NULL;
+    static uart_pty_t pty;
     FILE *pf, *tf, *uf = NULL, *rf;
     elf_firmware_t fw;
     char key[64];
@@ -397,22 +497,25 @@ int main(int argc, char **argv)
     double *theta_at_isr[MAX_AXES] = { NULL, NULL };
     size_t isr_cap = 0;
 
-    while ((opt = getopt(argc, argv, "p:o:u:r:b:v")) != -1) {
+    while ((opt = getopt(argc, argv, "p:o:u:r:b:B:P:v")) != -1) {
         switch (opt) {
         case 'p': params_path = optarg; break;
         case 'o': trace_path = optarg; break;
         case 'u': uart_path = optarg; break;
         case 'r': report_path = optarg; break;
         case 'b': burst = optarg; break;
+        case 'B': boot_path = optarg; break;
+        case 'P': pty_path = optarg; break;
         case 'v': board_verbose(); break;
         default:
             fprintf(stderr, "usage: " PROG " -p PARAMS -o TRACE [-u UART_OUT] [-r REPORT] "
-                    "[-b AXIS:CYCLE:N:SPACING] [-v] ELF\n");
+                    "[-b AXIS:CYCLE:N:SPACING] [-B BOOTLOADER.hex -P PTY_FILE] [-v] ELF\n");
             return 126;
         }
     }
-    if (optind != argc - 1 || params_path == NULL || trace_path == NULL) {
-        fprintf(stderr, PROG ": need -p PARAMS, -o TRACE and exactly one firmware ELF\n");
+    if (optind != argc - 1 || params_path == NULL || trace_path == NULL ||
+        (boot_path == NULL) != (pty_path == NULL)) {
+        fprintf(stderr, PROG ": need -p PARAMS, -o TRACE, exactly one firmware ELF, and -B with -P\n");
         return 126;
     }
     if (burst != NULL) {
@@ -515,6 +618,9 @@ int main(int argc, char **argv)
     }
     if (pind_pc < 0) {
         fprintf(stderr, PROG ": PCINT2_vect does not read PIND with `in`: cannot tell read edges\n");
+        return 126;
+    }
+    if (boot_path != NULL && start_from_bootloader(boot_path, pty_path, &pty) != 0) {
         return 126;
     }
     for (i = 0; i < 8; ++i) {
@@ -697,6 +803,12 @@ int main(int argc, char **argv)
     for (i = 0; i < n_axes; ++i) {
         fprintf(rf, "edges%d %" PRIu64 "\nedges_lost%d %" PRIu64 "\n", i, ax[i].edges, i,
                 ax[i].edges_lost);
+    }
+    if (boot_path != NULL) {
+        /* what the bootloader wrote, against the image the ELF holds */
+        fprintf(rf, "flash_matches_elf %d\n", fw.flashsize > 0U &&
+                memcmp(avr->flash + fw.flashbase, fw.flash, fw.flashsize) == 0);
+        fprintf(rf, "app_started %d\n", runs > 0U);
     }
     if (a_overruns >= 0) {
         fprintf(rf, "firmware_overruns %u\n", reg16((unsigned)a_overruns));

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 11dd5afd9bf25b633036332896811aa5abc97cc387c490bd5716c6cf8ef0c821
+ * climbgen-body-sha256: f38e27ec72255d36f32f3cde209b74a452adb26be497df46112646668ae3a25d
  */
 /*
  * AVR example (bare avr-gcc, make avr): every axis moves one wheel revolution out and back,
@@ -26,6 +26,10 @@
 #include "avr_port.h"
 #include "climbgen.h"
 #include "experiment.h"
+#ifdef CLIMBGEN_SCENARIO
+#include <avr/pgmspace.h>
+#include "climbgen_scenario.h"
+#endif
 
 #ifndef CLIMBGEN_EXPERIMENT
 #define CLIMBGEN_EXPERIMENT 0
@@ -72,9 +76,6 @@ int main(void)
     }
 }
 #elif defined(CLIMBGEN_SCENARIO)
-#include <avr/pgmspace.h>
-#include "climbgen_scenario.h"
-
 int main(void)
 {
     static const climbgen_scenario_move_t moves[] PROGMEM = CLIMBGEN_SCENARIO_MOVES;
