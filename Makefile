@@ -10,6 +10,8 @@
 #   make longrun one simulated hour of climbing plus a transit past 2^28 counts -> build/longrun
 #   make emulate the AVR image of make avr on an emulated ATmega328P (simavr) against the plant:
 #                case2 and case3 (and EMULATE_SCENARIO=FILE) -> build/emulate (docs/emulate.md)
+#   make emulate-flash  the same board started from the Uno bootloader, programmed by the
+#                generated make flash-avr (avrdude -c arduino) over a pty, then case2 runs
 #   make fuzz    libFuzzer (clang, UBSan+ASan) on the control tick and the encoder, FUZZ_TIME s
 #                each (-max_total_time, default 60), after 3 x 10^7 sanitized random ticks
 #                -> build/fuzz (corpora kept between runs; crashes land there too)
@@ -21,7 +23,7 @@ OUT    ?= build
 FUZZ_TIME ?= 60
 EMULATE_SCENARIO ?=
 
-.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz emulate clean
+.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz emulate emulate-flash clean
 
 all: run
 
@@ -72,7 +74,8 @@ cost: setup
 toolchains:
 	apt-get update -qq
 	apt-get install -y -qq --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi \
-	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev
+	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev \
+	    avrdude arduino-core-avr
 
 longrun: setup
 	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out $(OUT)/longrun
@@ -80,6 +83,9 @@ longrun: setup
 emulate: setup
 	$(VENV)/bin/climbgen emulate --scenario case2 --scenario case3 \
 	    $(if $(EMULATE_SCENARIO),--scenario "$(EMULATE_SCENARIO)") --out $(OUT)/emulate
+
+emulate-flash: setup
+	$(VENV)/bin/climbgen emulate --bootloader --scenario case2 --out $(OUT)/emulate-flash
 
 fuzz: setup
 	$(PY) tests/fuzz/fzbuild.py --out $(OUT)/fuzz --time $(FUZZ_TIME)

@@ -252,23 +252,28 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
               help="Feed the controller theta* itself instead of the flatness-shaped reference.")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
               help="Robot description (TOML), as for generation.")
+@click.option("--bootloader", is_flag=True,
+              help="Start the board from the Uno's optiboot bootloader with its UART on a "
+                   "pseudo-terminal and program the image with `make flash-avr AVR_PORT=<pty>` "
+                   "(avrdude -c arduino) before it runs; needs avrdude and arduino-core-avr.")
 @click.pass_context
 def emulate_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedforward: bool,
-                config_path: Path | None) -> None:
+                config_path: Path | None, bootloader: bool) -> None:
     """Run the AVR image that is flashed on an emulated ATmega328P against the plant.
 
     The ELF that `make avr` builds (with the scenario's moves compiled in) runs on libsimavr at
     16 MHz with its real timers, interrupts and pins against the co-simulation's wheel model
     (docs/emulate.md).  Writes metrics.json (the co-simulation's metrics plus the real-time
     evidence: ticks, tick_overruns, tick_cycles_max/mean, encoder_edges_lost), <scenario>.png,
-    <scenario>.csv and <scenario>.uart into --out.
+    <scenario>.csv and <scenario>.uart into --out.  With --bootloader the board is programmed
+    the way a user programs an Uno first.
     """
     from sim.emulate import main as emulate_main
 
     o = ctx.obj
     spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
     loaded = load_scenarios(scenarios, spec)
-    for line in emulate_main.emulate(loaded, spec, out, no_feedforward):
+    for line in emulate_main.emulate(loaded, spec, out, no_feedforward, bootloader):
         click.echo(line)
 
 

@@ -29,15 +29,16 @@ PREROLL_S = 1.0
 
 
 def tree_for(spec: config.RobotSpec, feedforward: bool, workdir: Path) -> tuple[Path, str]:
-    """Generate the firmware tree (once per design: cached by the design data's hash).
+    """Generate the firmware tree (once per generated text: cached by the hash of the rendered
+    files, so a new climbgen with the same design data does not reuse an old tree).
 
     Returns the tree's directory and the hash."""
     spec = replace(spec, feedforward=feedforward)
-    data = pipeline.build(spec)
-    key = hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
+    files = render.render(pipeline.build(spec))
+    key = hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:12]
     fw = workdir / f"firmware-{key}"
     if not (fw / "Makefile").is_file():
-        output.write_tree(fw, render.render(data), force=True)
+        output.write_tree(fw, files, force=True)
     return fw, key
 
 

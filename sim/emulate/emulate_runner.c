@@ -491,6 +491,8 @@ int main(int argc, char **argv)
     /* counters */
     uint64_t ticks = 0, late = 0, lost = 0, runs = 0, cyc_sum = 0, cyc_max = 0, last_isr = 0;
     uint64_t next_period = 0, tick_start = 0, enc_isr = 0, max_latency = 0;
+    uint64_t app_base = 0;                       /* UINT64_MAX: still in the bootloader */
+    uint64_t boot_max_cycles = 0;
     unsigned tick_sp = 0, tick_ret = 0, cg_addr = 0;
     int in_tick = 0;
     uint64_t tick_isr_index = 0;
@@ -620,8 +622,12 @@ int main(int argc, char **argv)
         fprintf(stderr, PROG ": PCINT2_vect does not read PIND with `in`: cannot tell read edges\n");
         return 126;
     }
-    if (boot_path != NULL && start_from_bootloader(boot_path, pty_path, &pty) != 0) {
-        return 126;
+    if (boot_path != NULL) {
+        if (start_from_bootloader(boot_path, pty_path, &pty) != 0) {
+            return 126;
+        }
+        app_base = UINT64_MAX;
+        boot_max_cycles = (uint64_t)hz * 600U;  /* 10 emulated minutes to be programmed */
     }
     for (i = 0; i < 8; ++i) {
         pin_irq[i] = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('D'), i);
@@ -760,7 +766,13 @@ int main(int argc, char **argv)
         if (rows_wanted != 0 && runs >= rows_wanted && ticks > tick_isr_index) {
             break;
         }
-    } while (state != cpu_Done && state != cpu_Crashed && avr->cycle < max_cycles);
+        /* from the bootloader: the budget starts when the application does (reset vector) */
+        if (boot_path != NULL && app_base == UINT64_MAX && avr->pc == 0U) {
+            app_base = avr->cycle;
+        }
+    } while (state != cpu_Done && state != cpu_Crashed &&
+             (app_base == UINT64_MAX ? avr->cycle < boot_max_cycles
+                                     : avr->cycle - app_base < max_cycles));
 
     fclose(tf);
     if (uf != NULL) {

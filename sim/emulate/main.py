@@ -13,7 +13,7 @@ from codegen.output import OutputError
 
 from .. import report
 from ..scenarios import Scenario
-from . import build, run
+from . import build, flash, run
 
 #: the real-time evidence printed after each scenario's metrics table
 SHOWN = ("ticks", "tick_overruns", "tick_cycles_max", "tick_cycles_mean", "encoder_edges_lost",
@@ -21,9 +21,11 @@ SHOWN = ("ticks", "tick_overruns", "tick_cycles_max", "tick_cycles_mean", "encod
 
 
 def emulate(scenarios: list[Scenario], spec: config.RobotSpec, out: Path,
-            no_feedforward: bool = False) -> Iterator[str]:
-    """Emulate each scenario into ``out``; yields the lines to print."""
-    missing = build.missing_tools()
+            no_feedforward: bool = False, bootloader: bool = False) -> Iterator[str]:
+    """Emulate each scenario into ``out``; yields the lines to print.  ``bootloader``: program
+    each image through the Uno's bootloader first (sim/emulate/flash.py); OutputError unless
+    the flash then equals the image and the application started."""
+    missing = build.missing_tools() + (flash.missing_tools() if bootloader else [])
     if missing:
         raise OutputError("emulate: missing tools: " + ", ".join(missing)
                           + " (make toolchains installs them)")
@@ -33,9 +35,16 @@ def emulate(scenarios: list[Scenario], spec: config.RobotSpec, out: Path,
         raise OutputError(f"--out {out}: exists and is not a directory")
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
+    boot = flash.optiboot(out / "work" / "optiboot") if bootloader else None
     for sc in scenarios:
         ff = sc.feedforward and not no_feedforward
-        res = run.run(sc, spec, out / "work", feedforward=ff)
+        res = run.run(sc, spec, out / "work", feedforward=ff, bootloader=boot)
+        if boot is not None and not (res.evidence["flash_matches_elf"]
+                                     and res.evidence["app_started"]):
+            raise OutputError(f"emulate --bootloader: {sc.name}: after make flash-avr the flash "
+                              f"{'equals' if res.evidence['flash_matches_elf'] else 'differs from'}"
+                              f" the image and the application "
+                              f"{'started' if res.evidence['app_started'] else 'never ran'}")
         meta = {"feedforward": ff, "ts": spec.ts_s, "duration_s": sc.duration_s,
                 "target": "atmega328p@16MHz (simavr), climbgen.elf of make avr", **res.evidence}
         report.write(out, sc, res.trace, res.metrics, meta, title_suffix=" (emulated ATmega328P)")
@@ -43,6 +52,10 @@ def emulate(scenarios: list[Scenario], spec: config.RobotSpec, out: Path,
         yield report.table(sc.name + " (emulated)" + ("" if ff else " (no feedforward)"),
                            res.metrics, rpc)
         yield "  " + "  ".join(f"{k} {res.evidence[k]}" for k in SHOWN)
+        if boot is not None:
+            yield (f"  programmed through optiboot ({boot.name}) by make flash-avr on a "
+                   "pseudo-terminal: avrdude verified the flash, the flash equals the ELF, the "
+                   "application started")
         if not res.evidence["complete"]:
             yield (f"  the firmware ran {res.evidence['ticks_run']} ticks of the "
                    f"{int(round(sc.duration_s / spec.ts_s))} + preroll asked for in the time "

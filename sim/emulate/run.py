@@ -24,7 +24,7 @@ from .. import cosim
 from ..metrics import metrics as tracking_metrics
 from ..scenarios import Scenario
 from ..trace import AxisTrace, Trace
-from . import build
+from . import build, flash
 
 #: the wheel model is integrated at least this many steps per ms (and per PWM period >= 1)
 MIN_STEPS_PER_MS = 20
@@ -50,7 +50,7 @@ class Result:
 
     trace: Trace
     metrics: dict[str, dict]
-    evidence: dict[str, float | int | bool]
+    evidence: dict[str, float | int | bool | str]
     uart: bytes = b""
     files: dict[str, Path] = field(default_factory=dict)
 
@@ -104,11 +104,15 @@ def check(scenario: Scenario, spec: config.RobotSpec) -> None:
 
 def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
         feedforward: bool | None = None, burst: Burst | None = None,
-        duration_s: float | None = None, preroll_s: float = cosim.PREROLL_S) -> Result:
+        duration_s: float | None = None, preroll_s: float = cosim.PREROLL_S,
+        bootloader: Path | None = None) -> Result:
     """Emulate ``scenario`` (its first ``duration_s`` s if given) on the design ``spec``.
 
     ``preroll_s``: the hold before t = 0 (default the co-simulation's; only a test of the
-    real-time evidence alone shortens it)."""
+    real-time evidence alone shortens it).  ``bootloader``: start the board from this
+    bootloader (Intel HEX) with an erased application area and USART0 on a pseudo-terminal,
+    program the image with the generated Makefile's ``make flash-avr AVR_PORT=<pty>`` (avrdude
+    -c arduino), then run what was flashed (sim/emulate/flash.py)."""
     from codegen import pipeline
 
     check(scenario, spec)
@@ -137,27 +141,43 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
            str(report)]
     if burst is not None:
         cmd += ["-b", f"{burst.axis}:{int(burst.at_s * hz)}:{burst.n}:{burst.spacing_cycles}"]
+    flashed = ""
+    if bootloader is not None:
+        pty_file = run_dir / "pty.txt"
+        pty_file.unlink(missing_ok=True)
+        cmd += ["-B", str(bootloader), "-P", str(pty_file)]
     t0, cpu0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime
-    r = build.subprocess.run([*cmd, str(elf)], capture_output=True, text=True)
+    log = run_dir / "runner.log"
+    with open(log, "w", encoding="utf-8") as fh, \
+            build.subprocess.Popen([*cmd, str(elf)], stdout=fh, stderr=fh) as proc:
+        if bootloader is not None:
+            flashed = flash.program(tree, run_dir, pty_file, proc)
+        proc.wait()
+    err = log.read_text(errors="replace")[-3000:]
     wall = time.perf_counter() - t0
     cpu = resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime - cpu0
-    if r.returncode != 0:
+    if proc.returncode != 0:
         raise build.EmulateError(f"the emulation of {scenario.name} failed "
-                                 f"(status {r.returncode}):\n{r.stderr}")
+                                 f"(status {proc.returncode}):\n{err}")
     ev = _report(report)
     trace = _trace(scenario, spec, trace_path, preroll, n_ticks)
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     m = tracking_metrics(trace, rpc)
     evidence = _evidence(ev, spec, hz, wall, cpu, len(trace.t_s) == n_ticks)
+    if bootloader is not None:
+        evidence.update(flashed_by="make flash-avr (avrdude -c arduino) through the bootloader",
+                        flash_matches_elf=bool(ev["flash_matches_elf"]),
+                        app_started=bool(ev["app_started"]),
+                        avrdude_verified="bytes of flash verified" in flashed)
     return Result(trace, m, evidence, uart.read_bytes() if uart.is_file() else b"",
                   {"elf": elf, "hex": elf.with_suffix(".hex"), "trace": trace_path})
 
 
 def _evidence(ev: dict[str, float], spec: config.RobotSpec, hz: int, wall: float, cpu: float,
-              complete: bool) -> dict[str, float | int | bool]:
+              complete: bool) -> dict[str, float | int | bool | str]:
     """The issue's real-time keys (ticks, overruns, tick cycles, lost edges) and details."""
     n = len(spec.axes)
-    out: dict[str, float | int | bool] = {
+    out: dict[str, float | int | bool | str] = {
         "ticks": int(ev["ticks"]),
         "tick_overruns": int(ev["ticks_late"] + ev["ticks_lost"]),
         "ticks_late": int(ev["ticks_late"]),
