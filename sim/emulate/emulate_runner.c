@@ -45,6 +45,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <avr_ioport.h>
@@ -492,7 +493,8 @@ int main(int argc, char **argv)
     uint64_t ticks = 0, late = 0, lost = 0, runs = 0, cyc_sum = 0, cyc_max = 0, last_isr = 0;
     uint64_t next_period = 0, tick_start = 0, enc_isr = 0, max_latency = 0;
     uint64_t app_base = 0;                       /* UINT64_MAX: still in the bootloader */
-    uint64_t boot_max_cycles = 0;
+    uint64_t boot_max_cycles = 0, next_pace = 0;
+    double wall0 = 0.0;
     unsigned tick_sp = 0, tick_ret = 0, cg_addr = 0;
     int in_tick = 0;
     uint64_t tick_isr_index = 0;
@@ -628,6 +630,11 @@ int main(int argc, char **argv)
         }
         app_base = UINT64_MAX;
         boot_max_cycles = (uint64_t)hz * 600U;  /* 10 emulated minutes to be programmed */
+        {
+            struct timespec ts;
+            clock_gettime(CLOCK_MONOTONIC, &ts);
+            wall0 = (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec - (double)avr->cycle / hz;
+        }
     }
     for (i = 0; i < 8; ++i) {
         pin_irq[i] = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('D'), i);
@@ -765,6 +772,18 @@ int main(int argc, char **argv)
         /* done once the period of the last row has ended (its closing tick ISR entry) */
         if (rows_wanted != 0 && runs >= rows_wanted && ticks > tick_isr_index) {
             break;
+        }
+        /* in the bootloader, never faster than the real chip: avrdude's pauses and optiboot's
+         * 1 s watchdog then relate as on a real Uno */
+        if (app_base == UINT64_MAX && avr->cycle >= next_pace) {
+            struct timespec ts;
+            double ahead;
+            clock_gettime(CLOCK_MONOTONIC, &ts);
+            ahead = (double)avr->cycle / hz - ((double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec - wall0);
+            if (ahead > 0.0) {
+                usleep((useconds_t)(ahead * 1e6));
+            }
+            next_pace += hz / 1000U;
         }
         /* from the bootloader: the budget starts when the application does (reset vector) */
         if (boot_path != NULL && app_base == UINT64_MAX && avr->pc == 0U) {
