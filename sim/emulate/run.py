@@ -117,8 +117,8 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
 
     check(scenario, spec)
     ff = scenario.feedforward if feedforward is None else feedforward
-    tree, key = cosim.tree_for(spec, ff, workdir)
     data = pipeline.build(replace(spec, feedforward=ff))
+    tree, key = cosim.tree_for(spec, ff, workdir, data)
     ts = spec.ts_s
     preroll = max(1, int(round(preroll_s / ts)))
     n_ticks = int(round((scenario.duration_s if duration_s is None else duration_s) / ts))
