@@ -42,7 +42,7 @@ def test_moves_table_rounds_like_the_cosimulation(paper_spec: config.RobotSpec) 
     moved = Scenario("s", "", 2.0, (Move(1.0, 0.5, 0.0, axis="right", start_s=0.25),))
     assert build.moves_table(moved, paper_spec) == [[], [(250, 191, 500, 0)]]
     text = build.scenario_header(moved, paper_spec, 1000)
-    assert "CLIMBGEN_SCENARIO_PREROLL_TICKS 1000UL" in text
+    assert "CLIMBGEN_SCENARIO_PREROLL_TICKS UINT32_C(1000)" in text
     assert "CLIMBGEN_SCENARIO_COUNT { 0U, 1U }" in text
 
 
