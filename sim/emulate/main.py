@@ -39,12 +39,13 @@ def emulate(scenarios: list[Scenario], spec: config.RobotSpec, out: Path,
     for sc in scenarios:
         ff = sc.feedforward and not no_feedforward
         res = run.run(sc, spec, out / "work", feedforward=ff, bootloader=boot)
-        if boot is not None and not (res.evidence["flash_matches_elf"]
-                                     and res.evidence["app_started"]):
-            raise OutputError(f"emulate --bootloader: {sc.name}: after make flash-avr the flash "
-                              f"{'equals' if res.evidence['flash_matches_elf'] else 'differs from'}"
-                              f" the image and the application "
-                              f"{'started' if res.evidence['app_started'] else 'never ran'}")
+        ev = res.evidence
+        if boot is not None and not (ev["flash_matches_elf"] and ev["app_started"]
+                                     and ev["avrdude_verified"]):
+            raise OutputError(f"emulate --bootloader: {sc.name}: after make flash-avr "
+                              f"avrdude_verified = {ev['avrdude_verified']}, flash_matches_elf = "
+                              f"{ev['flash_matches_elf']}, app_started = {ev['app_started']}: "
+                              "all must be true")
         meta = {"feedforward": ff, "ts": spec.ts_s, "duration_s": sc.duration_s,
                 "target": "atmega328p@16MHz (simavr), climbgen.elf of make avr", **res.evidence}
         report.write(out, sc, res.trace, res.metrics, meta, title_suffix=" (emulated ATmega328P)")
