@@ -112,7 +112,8 @@ def bench_pil_cost() -> Result:
 
 def bench_emulate() -> Result:
     """Emulated MHz of the whole AVR image against the plant (case3, sim/emulate; needs
-    avr-gcc and libsimavr): emulated cycles per wall second, and the wall time."""
+    avr-gcc and libsimavr): emulated cycles per wall second (``emulate_mhz``) and per CPU
+    second of the runner (``emulate_mhz_cpu``), and the wall time."""
     from codegen import config
     from sim import scenarios
     from sim.emulate import run
@@ -121,6 +122,9 @@ def bench_emulate() -> Result:
         res = run.run(scenarios.BUILTIN["case3"], config.paper_robot(), Path(tmp))
     ev = res.evidence
     return {"emulate_mhz": float(ev["emulate_mhz"]), "emulate_case3_wall_s": float(ev["wall_s"]),
+            # the runner's own CPU time: the figure without the other load of the machine
+            "emulate_mhz_cpu": round(float(ev["emulated_cycles"]) / float(ev["runner_cpu_s"])
+                                     / 1e6, 2),
             "emulate_case3_tick_overruns": float(ev["tick_overruns"])}
 
 
