@@ -102,3 +102,15 @@ def test_too_fast_edges_counted(work: Path, paper_spec: config.RobotSpec) -> Non
                    burst=run.Burst(axis=0, at_s=0.02, n=40, spacing_cycles=20))
     assert slow.evidence["encoder_edges"] >= 40 and slow.evidence["encoder_edges_lost"] == 0
     assert fast.evidence["encoder_edges_lost"] >= 20
+
+
+def test_the_scenario_table_drives_the_image(work: Path, paper_spec: config.RobotSpec) -> None:
+    """The moves compiled into the image run: theta* reaches the right wheel's target (38
+    counts) while the left wheel, with no move, holds."""
+    nudge = Scenario("nudge", "0.2 rad on the right wheel in 0.05 s", 0.15,
+                     (Move(0.2, 0.05, 0.0, axis="right"),))
+    res = run.run(nudge, paper_spec, work, preroll_s=0.05)
+    right, left = res.trace.axes["right"], res.trace.axes["left"]
+    assert right.desired_q4[-1] == 16 * 38
+    assert abs(right.angle_rad[-1] - 0.2) < 0.05
+    assert left.desired_q4[-1] == left.desired_q4[0] and abs(left.angle_rad[-1]) < 0.02
