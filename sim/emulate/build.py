@@ -11,13 +11,15 @@
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import subprocess
 from pathlib import Path
 
-from codegen import config
+from codegen import config, output, render
 from codegen.output import OutputError
 
+from .. import buildcache
 from ..scenarios import Scenario
 
 HERE = Path(__file__).resolve().parent
@@ -93,6 +95,27 @@ def scenario_header(scenario: Scenario, spec: config.RobotSpec, preroll_ticks: i
     return "\n".join(lines)
 
 
+def tree_for(data: dict, workdir: Path) -> tuple[Path, str]:
+    """The generated tree of the design data in ``workdir`` (written once per generated text:
+    named by the build cache's key of the rendered files, sim/buildcache.py).  Returns the
+    tree's directory and the key."""
+    files = render.render(data)
+    key = buildcache.key(files)
+    fw = workdir / f"firmware-{key}"
+    if not (fw / "Makefile").is_file():
+        output.write_tree(fw, files, force=True)
+    return fw, key
+
+
+def make_args(tree: Path, build: Path, scenario_dir: Path | None) -> list[str]:
+    """BUILD= and SCENARIO= for ``make -C tree``, relative to the tree: the Makefile never sees
+    the (maybe spaced) directory above them."""
+    args = [f"BUILD={os.path.relpath(build, tree)}"]
+    if scenario_dir is not None:
+        args.append(f"SCENARIO={os.path.relpath(scenario_dir, tree)}")
+    return args
+
+
 def _run(cmd: list[str], what: str) -> None:
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
@@ -105,10 +128,8 @@ def build_image(tree: Path, scenario_dir: Path | None, build: Path) -> Path:
     The ELF is rebuilt every time (the Makefile cannot see the scenario header change)."""
     elf = build / "avr" / "climbgen.elf"
     elf.unlink(missing_ok=True)
-    cmd = ["make", "-s", "-C", str(tree), "avr", f"BUILD={build.resolve()}"]
-    if scenario_dir is not None:
-        cmd.append(f"SCENARIO={scenario_dir.resolve()}")
-    _run(cmd, f"make avr in {tree}")
+    _run(["make", "-s", "-C", str(tree), "avr", *make_args(tree, build, scenario_dir)],
+         f"make avr in {tree}")
     return elf
 
 

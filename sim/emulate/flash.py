@@ -85,8 +85,9 @@ def program(tree: Path, run_dir: Path, pty_file: Path, runner: subprocess.Popen)
             raise build.EmulateError("the emulated board did not open its pseudo-terminal")
         time.sleep(0.05)
     pty = pty_file.read_text().strip()
-    cmd = ["make", "-s", "-C", str(tree), "flash-avr", f"BUILD={(run_dir / 'build').resolve()}",
-           f"SCENARIO={run_dir.resolve()}", f"AVR_PORT={pty}"]
+    cmd = ["make", "-s", "-C", str(tree), "flash-avr", *build.make_args(tree, run_dir / "build",
+                                                                         run_dir),
+           f"AVR_PORT={pty}"]
     log_path = run_dir / "avrdude.log"
     with open(log_path, "w", encoding="utf-8") as fh, \
             subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT,
