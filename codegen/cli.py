@@ -80,9 +80,25 @@ def measure(files: dict[str, str]) -> dict[str, str]:
     return {"sizes_markdown": _demote(sizes), "cost_markdown": _demote(cycles)}
 
 
+MEASURE_MODES = ("all", "auto")
+
+
+def measure_missing() -> list[str]:
+    """The tools --measure needs that are not installed (empty: it can measure everything)."""
+    from sim.pil import cost, targets
+
+    return sorted({tool for name in cost.COST_TARGETS
+                   for tool in targets.TARGETS[name].missing()})
+
+
 def generate(spec: config.RobotSpec, out: Path, force: bool,
-             measured: bool = False, plots: bool = False) -> dict[str, Any]:
-    """Design, render (and optionally measure and plot) and write; returns the design data."""
+             measured: bool | str = False, plots: bool = False) -> dict[str, Any]:
+    """Design, render (and optionally measure and plot) and write; returns the design data.
+
+    ``measured``: False, "all" (True): every toolchain must be installed, or "auto": measure on
+    what is installed (REPORT.md names what was skipped).  Everything is checked and rendered
+    before the first file is written (codegen.output).
+    """
     from . import output, pipeline, render
 
     data = pipeline.build(spec)
@@ -93,6 +109,11 @@ def generate(spec: config.RobotSpec, out: Path, force: bool,
     files: dict[str, str | bytes] = dict(render.render(data))
     if measured:
         output.check(out, files, force)
+        missing = measure_missing() if measured in (True, "all") else []
+        if missing:
+            raise ConfigError("--measure", "all", f"needs the cross toolchains; missing: "
+                              f"{', '.join(missing)} (install them: make toolchains) or give "
+                              "--measure=auto to measure only on what is installed")
         data["measured"] = measure(files)
         files = dict(render.render(data))
     if plots:
@@ -142,12 +163,18 @@ def warn_margins(data: dict[str, Any]) -> None:
 @click.option("--config", "config_path", type=click.Path(path_type=Path, dir_okay=True),
               default=None, help="Robot description (TOML); replaces the built-in paper robot.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), default=None,
-              help="Output directory for the generated firmware (replaced atomically).")
+              help="Output directory for the generated firmware: created if missing, else "
+                   "kept (a symlink is written through); each generated file is replaced "
+                   "atomically, stale generated files are removed, your own files are never "
+                   "touched.")
 @click.option("--force", is_flag=True, help="Overwrite generated files that were edited by hand.")
-@click.option("--measure", is_flag=True,
+@click.option("--measure", type=click.Choice(MEASURE_MODES), is_flag=False, flag_value="all",
+              default=None, metavar="[=auto]",
               help="Also build the firmware with the cross compilers and run it on simavr and "
                    "QEMU; REPORT.md then shows flash/RAM per module and port and the cycles "
-                   "per tick with the CPU load (needs the toolchains; about 30 s).")
+                   "per tick with the CPU load (about 30 s).  Needs avr-gcc, "
+                   "arm-none-eabi-gcc, qemu-system-arm and libsimavr-dev, else an error; "
+                   "--measure=auto measures only on the installed ones.")
 @click.option("--plots", is_flag=True,
               help="Also write plots/*.png (REPORT.md links them): Bode of the loop gain with "
                    "the margins, Nyquist, closed-loop poles in z, step and ramp responses "
@@ -155,7 +182,7 @@ def warn_margins(data: dict[str, Any]) -> None:
 @click.version_option(__version__, prog_name="climbgen")
 @click.pass_context
 def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
-        config_path: Path | None, out: Path | None, force: bool, measure: bool,
+        config_path: Path | None, out: Path | None, force: bool, measure: str | None,
         plots: bool) -> None:
     """Generate integer C99 GPI position controllers for DC-motor wheels.
 
@@ -173,8 +200,19 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
             return
         raise ConfigError("--out", None, "required: the directory to write the firmware into")
     spec = load_spec(config_path, pole, ts, discretization)
-    data = generate(spec, out, force, measured=measure, plots=plots)
-    _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
+    data = generate(spec, out, force, measured=measure or False, plots=plots)
+    from . import output
+
+    _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file() and output.is_generated(p)))
+
+
+def one_config(ctx: click.Context, config_path: Path | None) -> Path | None:
+    """The subcommand's --config, or the one given before it; ConfigError if both are given."""
+    before = ctx.obj["config_path"]
+    if config_path is not None and before is not None:
+        raise ConfigError("--config", str(config_path), f"given both before `{ctx.info_name}` "
+                          f"({before}) and after it; give it once")
+    return config_path or before
 
 
 def check_scenario(sc: Any, spec: config.RobotSpec,
@@ -245,26 +283,25 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
 
     The very C that will be flashed is built with its host port into a shared library and run
     tick by tick against a physical model of the climbing robot (sim/plant.py).  Writes
-    metrics.json, <scenario>.png (the paper's figure layout) and <scenario>.csv into --out.
+    <scenario>.png (the paper's figure layout), <scenario>.csv and then metrics.json into --out
+    after each scenario (an interrupted run's metrics.json lists only what was written; a
+    re-run adds its scenarios to an existing metrics.json) and builds the firmware in
+    --out/work/ (kept as a cache).  Give --config either before or after `sim`, not both.
     """
     import math
 
     from sim import cosim, report, scenarios as scen
 
+    from . import output
+
     o = ctx.obj
-    spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
+    spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
     plant_spec = None
     if plant_path is not None:
-        try:
-            plant_spec = config.load(plant_path)
-        except ConfigError as exc:        # config.load names the file --config
-            if exc.field != "--config":
-                raise
-            raise ConfigError("--plant", exc.value, exc.limit, exc.source) from None
+        plant_spec = config.load(plant_path, option="--plant")
         cosim.check_plant(spec, plant_spec)
     loaded = load_scenarios(scenarios, spec, plant_spec)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a directory")
+    output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
     from sim import buildcache
 
@@ -313,7 +350,7 @@ def emulate_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_fe
     from sim.emulate import main as emulate_main
 
     o = ctx.obj
-    spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
+    spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
     loaded = load_scenarios(scenarios, spec)
     for line in emulate_main.emulate(loaded, spec, out, no_feedforward, bootloader):
         click.echo(line)
@@ -364,8 +401,10 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
 
     from sim import robust, robust_report, scenarios as scen
 
+    from . import output
+
     o = ctx.obj
-    cfg = config_path or o["config_path"]
+    cfg = one_config(ctx, config_path)
     spec = load_spec(cfg, o["pole"], o["ts"], o["discretization"])
     sp = robust.parse_spread(robust.DEFAULT_SPREAD if spread is None else spread)
     sc = scen.load(scenario_name)
@@ -377,8 +416,7 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
     names = [a.name for a in spec.axes]
     check_scenario(sc, spec)
     robust.check_spread(sp, spec, sc)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a directory")
+    output.check_dir(out)
     library = None
     if scheduler is None:                    # build once here for every local worker
         from sim import cosim
@@ -440,8 +478,10 @@ def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, m
 
     from sim import scenarios as scen, tune
 
+    from . import output
+
     o = ctx.obj
-    spec = load_spec(config_path or o["config_path"], None, o["ts"], o["discretization"])
+    spec = load_spec(one_config(ctx, config_path), None, o["ts"], o["discretization"])
     for name, value in (("--max-u", max_u), ("--max-noise", max_noise)):
         if not (math.isfinite(value) and 0.0 < value <= (1.0 if name == "--max-u" else 10.0)):
             raise ConfigError(name, value, "must be > 0 and <= "
@@ -449,8 +489,7 @@ def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, m
                               "command line")
     sc = scen.load(scenario_name)
     check_scenario(sc, spec)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a directory")
+    output.check_dir(out)
     lim = tune.Limits(max_u=max_u, max_noise=max_noise)
     res = tune.tune(spec, sc, lim, out / "work")
     tune.write(out, spec, sc, lim, res)
@@ -467,8 +506,8 @@ def main(argv: list[str] | None = None) -> int:
         cli.main(args=argv, prog_name="climbgen", standalone_mode=False)
     except click.exceptions.Exit as exc:
         return int(exc.exit_code or 0)
-    except click.Abort:
-        click.echo("climbgen: aborted", err=True)
+    except (click.Abort, KeyboardInterrupt):  # Ctrl-C: every file written so far is complete
+        click.echo("climbgen: interrupted", err=True)
         return 130
     except click.UsageError as exc:
         click.echo(f"climbgen: error: {exc.format_message()}", err=True)
@@ -478,6 +517,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except OutputError as exc:
         click.echo(f"climbgen: error: {exc}", err=True)
+        return EXIT_OUTPUT
+    except OSError as exc:  # an output the checks could not foresee (a disk that fills up)
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"climbgen: error: {where}{exc.strerror or exc}", err=True)
         return EXIT_OUTPUT
     return 0
 

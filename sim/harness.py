@@ -7,7 +7,10 @@ generated C, built by the generated Makefile (``make host``), exactly as it will
 from __future__ import annotations
 
 import ctypes
+import os
+import shutil
 import subprocess
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,15 +23,45 @@ class BuildError(OutputError):
     """The generated firmware did not build (or does not match); carries the compiler output."""
 
 
+def build_arg(firmware: Path, build: Path) -> str:
+    """``BUILD=<dir>`` for ``make -C firmware``: ``build`` relative to the firmware directory.
+
+    make splits target names at spaces, so a BUILD path is never absolute: relative to the tree
+    it leaves out the directories the two share (which may well hold spaces or non-ASCII
+    letters).  OutputError if the relative path itself has a space (see :func:`build_host`).
+    """
+    rel = os.path.relpath(build.resolve(), firmware.resolve())
+    if any(ch.isspace() for ch in rel):
+        raise OutputError(f"{build}: make cannot build into a directory whose path relative to "
+                          f"the firmware ({rel}) contains a space; use one beside the firmware")
+    return f"BUILD={rel}"
+
+
 def build_host(firmware: Path, build: Path) -> Path:
     """``make -C firmware BUILD=build <build>/host/libclimbgen.so`` (the library only, not the
-    host example); returns the path of the shared library."""
-    lib = build.resolve() / "host" / "libclimbgen.so"
-    r = subprocess.run(["make", "-s", "-C", str(firmware), str(lib), f"BUILD={build.resolve()}"],
+    host example); returns the path of the shared library.
+
+    A ``build`` whose path relative to the firmware has a space is built in a temporary
+    directory and copied there (make cannot name such targets).
+    """
+    build = build.resolve()
+    rel = os.path.relpath(build, firmware.resolve())
+    if not any(ch.isspace() for ch in rel):
+        _make_lib(firmware, build)
+    else:
+        with tempfile.TemporaryDirectory(prefix="climbgen-build-") as tmp:
+            _make_lib(firmware, Path(tmp))
+            shutil.copytree(tmp, build, dirs_exist_ok=True)
+    return build / "host" / "libclimbgen.so"
+
+
+def _make_lib(firmware: Path, build: Path) -> None:
+    arg = build_arg(firmware, build)
+    target = arg.removeprefix("BUILD=") + "/host/libclimbgen.so"
+    r = subprocess.run(["make", "-s", "-C", str(firmware), target, arg],
                        capture_output=True, text=True)
     if r.returncode != 0:
         raise BuildError(f"make host failed in {firmware}:\n{r.stdout}{r.stderr}")
-    return lib
 
 
 @dataclass(frozen=True)

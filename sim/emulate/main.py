@@ -8,7 +8,7 @@ import math
 from collections.abc import Iterator
 from pathlib import Path
 
-from codegen import config
+from codegen import config, output
 from codegen.output import OutputError
 
 from .. import report
@@ -31,8 +31,7 @@ def emulate(scenarios: list[Scenario], spec: config.RobotSpec, out: Path,
                           + " (make toolchains installs them)")
     for sc in scenarios:
         run.check(sc, spec)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a directory")
+    output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     boot = flash.optiboot(out / "work" / "optiboot") if bootloader else None
@@ -48,8 +47,8 @@ def emulate(scenarios: list[Scenario], spec: config.RobotSpec, out: Path,
                               "all must be true")
         meta = {"feedforward": ff, "ts": spec.ts_s, "duration_s": sc.duration_s,
                 "target": "atmega328p@16MHz (simavr), climbgen.elf of make avr", **res.evidence}
+        output.write_files({out / f"{sc.name}.uart": res.uart})
         report.write(out, sc, res.trace, res.metrics, meta, title_suffix=" (emulated ATmega328P)")
-        (out / f"{sc.name}.uart").write_bytes(res.uart)
         yield report.table(sc.name + " (emulated)" + ("" if ff else " (no feedforward)"),
                            res.metrics, rpc)
         yield "  " + "  ".join(f"{k} {res.evidence[k]}" for k in SHOWN)
