@@ -3,7 +3,7 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: eaef267947f4821d3d235d25e8be6d4cdc52b431d28327b2e6948c7859b5d6da
+# climbgen-body-sha256: aa564b93ad4193eeb192a01f0399487b57e125cde59bc183fcd2d3aba681f95f
 # Build the generated firmware.  Targets:
 #   make host        build/host/libclimbgen.so (the co-simulation loads it; with the batch API of
 #                    ports/host/host_batch.h) + build/host/example
@@ -39,6 +39,9 @@ STM32 ?= stm32f103
 # EXP_STEPS, on axis EXPERIMENT_AXIS (e.g. CLIMBGEN_LEFT_INDEX); use another BUILD dir per choice.
 EXPERIMENT ?= 0
 EXPERIMENT_AXIS ?= 0
+# SCENARIO=<dir>: the avr example runs the moves of <dir>/climbgen_scenario.h instead (written by
+# climbgen emulate, docs/emulate.md); use another BUILD dir per scenario.
+SCENARIO ?=
 
 WARN := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wsign-conversion -Wshadow -Wdouble-promotion -Werror
 CORE_SRC := climbgen.c encoder.c fault.c gpi_controller.c l298n.c trajectory.c experiment.c
@@ -47,6 +50,7 @@ CORE_HDR := climbgen.h climbgen_config.h encoder.h fault.h gpi_controller.h hal.
 HOST_CFLAGS := -O2 -I. -Iports/host
 AVR_CFLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -ffunction-sections -fdata-sections -Iports/avr/src
 EXP_CFLAGS := -DCLIMBGEN_EXPERIMENT=$(EXPERIMENT) -DCLIMBGEN_EXPERIMENT_AXIS=$(EXPERIMENT_AXIS)
+SCENARIO_CFLAGS := $(if $(SCENARIO),-DCLIMBGEN_SCENARIO -I"$(SCENARIO)")
 AVR_LDFLAGS := -Wl,--gc-sections -Wl,--fatal-warnings
 AVR_SRC := $(addprefix ports/avr/src/,$(CORE_SRC) hal_avr.c) ports/avr/main.c
 ARM_CFLAGS := -mthumb -Os -ffunction-sections -fdata-sections -I. -Iports/cortex-m
@@ -78,7 +82,7 @@ avr: $(BUILD)/avr/climbgen.elf $(BUILD)/avr/climbgen.hex
 
 $(BUILD)/avr/climbgen.elf: $(AVR_SRC) $(addprefix ports/avr/src/,$(CORE_HDR) avr_port.h)
 	@mkdir -p $(@D)
-	$(AVR_CC) $(WARN) $(AVR_CFLAGS) $(EXP_CFLAGS) $(AVR_LDFLAGS) -o $@ $(AVR_SRC)
+	$(AVR_CC) $(WARN) $(AVR_CFLAGS) $(EXP_CFLAGS) $(SCENARIO_CFLAGS) $(AVR_LDFLAGS) -o $@ $(AVR_SRC)
 
 $(BUILD)/avr/climbgen.hex: $(BUILD)/avr/climbgen.elf
 	$(AVR_OBJCOPY) -O ihex -R .eeprom $< $@
