@@ -236,6 +236,25 @@ def check_scenario(sc: Any, spec: config.RobotSpec,
     cosim.make_plant(spec if plant_spec is None else plant_spec, sc)
 
 
+def load_scenarios(names: tuple[str, ...], spec: config.RobotSpec,
+                   plant_spec: config.RobotSpec | None = None) -> list:
+    """The scenarios named (built-in names, the groups 'all' and 'faults', or TOML files), each
+    checked against the robot before anything runs (``climbgen sim`` and ``climbgen emulate``)."""
+    from sim import scenarios as scen
+
+    groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
+    expanded = [n for s in names for n in groups.get(s, [s])]
+    loaded = [scen.load(n) for n in expanded]
+    seen: dict[str, str] = {}
+    for sc in loaded:
+        if sc.name in seen:
+            raise ConfigError("--scenario", sc.name, "given twice (a scenario's name names "
+                              "its output files)")
+        seen[sc.name] = sc.description
+        check_scenario(sc, spec, plant_spec)
+    return loaded
+
+
 @cli.command("sim")
 @click.option("--scenario", "scenarios", multiple=True, required=True,
               help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all'; the "
@@ -281,16 +300,7 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     if plant_path is not None:
         plant_spec = config.load(plant_path, option="--plant")
         cosim.check_plant(spec, plant_spec)
-    groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
-    names = [n for s in scenarios for n in groups.get(s, [s])]
-    loaded = [scen.load(n) for n in names]
-    seen: dict[str, str] = {}
-    for sc in loaded:
-        if sc.name in seen:
-            raise ConfigError("--scenario", sc.name, "given twice (a scenario's name names "
-                              "its output files)")
-        seen[sc.name] = sc.description
-        check_scenario(sc, spec, plant_spec)
+    loaded = load_scenarios(scenarios, spec, plant_spec)
     output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
     from sim import buildcache
@@ -308,6 +318,42 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         report.write(out, sc, trace, metrics, meta)
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
+
+
+@cli.command("emulate")
+@click.option("--scenario", "scenarios", multiple=True, required=True,
+              help="Scenario as for climbgen sim (case2, case3, 'all', or a scenario TOML file; "
+                   "no fault injection); repeatable.")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
+              help="Directory for metrics.json, the PNG plots, the CSV traces and the UART "
+                   "output.")
+@click.option("--no-feedforward", is_flag=True,
+              help="Feed the controller theta* itself instead of the flatness-shaped reference.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML), as for generation.")
+@click.option("--bootloader", is_flag=True,
+              help="Start the board from the Uno's optiboot bootloader with its UART on a "
+                   "pseudo-terminal and program the image with `make flash-avr AVR_PORT=<pty>` "
+                   "(avrdude -c arduino) before it runs; needs avrdude and arduino-core-avr.")
+@click.pass_context
+def emulate_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedforward: bool,
+                config_path: Path | None, bootloader: bool) -> None:
+    """Run the AVR image that is flashed on an emulated ATmega328P against the plant.
+
+    The ELF that `make avr` builds (with the scenario's moves compiled in) runs on libsimavr at
+    16 MHz with its real timers, interrupts and pins against the co-simulation's wheel model
+    (docs/emulate.md).  Writes metrics.json (the co-simulation's metrics plus the real-time
+    evidence: ticks, tick_overruns, tick_cycles_max/mean, encoder_edges_lost), <scenario>.png,
+    <scenario>.csv and <scenario>.uart into --out.  With --bootloader the board is programmed
+    the way a user programs an Uno first.
+    """
+    from sim.emulate import main as emulate_main
+
+    o = ctx.obj
+    spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
+    loaded = load_scenarios(scenarios, spec)
+    for line in emulate_main.emulate(loaded, spec, out, no_feedforward, bootloader):
+        click.echo(line)
 
 
 @cli.command("robust")

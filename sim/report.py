@@ -45,7 +45,8 @@ def read_metrics(path: Path) -> dict | None:
     return data
 
 
-def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict) -> list[Path]:
+def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict,
+          title_suffix: str = "") -> list[Path]:
     """Write <name>.png, <name>.csv, then metrics.json into ``out``; return the paths.
 
     Each file is replaced atomically (codegen.output); metrics.json comes last, so that an
@@ -59,7 +60,7 @@ def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict
     png = out / f"{scenario.name}.png"
     image = io.BytesIO()
     plot(trace, f"{scenario.name}: {scenario.description}"
-         + ("" if meta.get("feedforward", True) else " (no feedforward)"), image)
+         + ("" if meta.get("feedforward", True) else " (no feedforward)") + title_suffix, image)
     csv = out / f"{scenario.name}.csv"
     write_files({png: image.getvalue(), csv: trace.csv_text()})
     write_files({m_path: json.dumps(existing, indent=2, sort_keys=True) + "\n"})
