@@ -66,7 +66,7 @@ class FaultSpec:
             ``hold_open_loop``, ``brake`` or ``coast`` (:data:`REACTIONS`).
         hold_duty: PWM fraction: command limit of a holding reaction (closed and open loop).
         hold_time_s: a holding reaction ends after this long and the axis brakes (HOLD_TIMEOUT);
-            0 = no limit.
+            0 = no limit; None = DEFAULT_HOLD_TIME_S, at most FAULT_MAX_TICKS ticks.
         hold_escape_rad: encoder travel (rad) from the position of detection that ends an
             open-loop hold (the encoder counts, so the wheel moves: hold closed loop); 0 = never.
         model_time_s: length of the plausibility window (s); 0 turns PLAUSIBILITY off.
@@ -90,7 +90,7 @@ class FaultSpec:
     tracking_time_s: float = 0.5
     reactions: tuple[tuple[str, str], ...] = ()
     hold_duty: float = 0.9
-    hold_time_s: float = 30.0
+    hold_time_s: float | None = None
     hold_escape_rad: float = 0.05
     model_time_s: float = 0.024
     model_mismatch: float = 0.35
@@ -224,7 +224,8 @@ FAULT_REACTION_KEYS: dict[str, tuple[str, str, str]] = {
     **{f"fault_reaction_{b.lower()}": ("-", r, " | ".join(REACTIONS))
        for b, r in DEFAULT_REACTIONS.items()},
     "fault_hold_duty": ("PWM fraction", "0.9", "0 < x <= 1: command limit while holding"),
-    "fault_hold_time_s": ("s", "30", "0 (no limit) or 1 ... 65535 ticks; then brake"),
+    "fault_hold_time_s": ("s", "30 (at most 65535 ticks)", "0 (no limit) or 1 ... 65535 ticks; "
+                          "then brake"),
     "fault_hold_escape_rad": ("rad", "0.05", "0 (never) <= x <= 10: encoder travel that ends an "
                               "open-loop hold"),
     "fault_model_time_s": ("s", "0.024", "0 (off) or 2 ... 255 ticks (plausibility window)"),
@@ -234,6 +235,8 @@ FAULT_REACTION_KEYS: dict[str, tuple[str, str, str]] = {
     "fault_model_bandwidth_rad_s": ("rad/s", "50", "1 <= x <= 0.2/ts (observer, open-loop hold)"),
 }
 FAULT_KEYS.update(FAULT_REACTION_KEYS)
+#: Default longest hold (s); fault_data limits it to FAULT_MAX_TICKS ticks of ts.
+DEFAULT_HOLD_TIME_S = 30.0
 #: Longest fault timer, ticks (the C keeps them in uint16_t).
 FAULT_MAX_TICKS = 65535
 
@@ -473,7 +476,8 @@ def check_faults(f: FaultSpec, ts: float, prefix: str = "", source: str = "") ->
                          ("fault_tracking_time_s", "tracking_time_s", True),
                          ("fault_encoder_leak_s", "encoder_leak_s", False)):
         check_fault_time(getattr(f, attr), f"{prefix}{k}", ts, source, off)
-    check_fault_time(f.hold_time_s, f"{prefix}fault_hold_time_s", ts, source, True)
+    if f.hold_time_s is not None:
+        check_fault_time(f.hold_time_s, f"{prefix}fault_hold_time_s", ts, source, True)
     check_model_time(f.model_time_s, f"{prefix}fault_model_time_s", ts, source)
     if f.model_bandwidth_rad_s * ts > 0.2:
         raise ConfigError(f"{prefix}fault_model_bandwidth_rad_s", f.model_bandwidth_rad_s,

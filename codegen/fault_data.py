@@ -22,7 +22,8 @@ from fractions import Fraction
 from typing import Any
 
 from . import fault_plausibility, fixedpoint
-from .config import AxisSpec, FaultSpec, RobotSpec, fault_ticks
+from .config import (DEFAULT_HOLD_TIME_S, FAULT_MAX_TICKS, AxisSpec, FaultSpec, RobotSpec,
+                     fault_ticks)
 
 #: Q14 full scale of the command (1.0 == full PWM).
 CMD_ONE = 1 << 14
@@ -69,6 +70,8 @@ def axis_faults(axis: AxisSpec, index: int, ts: float) -> dict[str, Any]:
     track_q4 = max(1, int(math.floor(f.tracking_rad * counts_per_rad * Q4 + 0.5)))
     ticks = {k: fault_ticks(getattr(f, k + "_s"), ts)
              for k in ("stall_time", "runaway_time", "tracking_time", "encoder_leak")}
+    hold_ticks = (min(FAULT_MAX_TICKS, fault_ticks(DEFAULT_HOLD_TIME_S, ts))
+                  if f.hold_time_s is None else fault_ticks(f.hold_time_s, ts))
     return {
         "name": axis.name,
         "index": index,
@@ -97,8 +100,8 @@ def axis_faults(axis: AxisSpec, index: int, ts: float) -> dict[str, Any]:
         "reaction_codes": [REACTION_CODES[f.reaction(name)] for _, name, _ in DETECTOR_BITS],
         "hold_duty": f.hold_duty,
         "hold_cmd_q14": _q14(f.hold_duty),
-        "hold_time_s": f.hold_time_s,
-        "hold_ticks": fault_ticks(f.hold_time_s, ts),
+        "hold_time_s": round(hold_ticks * ts, 9) if f.hold_time_s is None else f.hold_time_s,
+        "hold_ticks": hold_ticks,
         "hold_escape_rad": f.hold_escape_rad,
         "hold_escape_counts": min(65535, int(math.floor(f.hold_escape_rad * counts_per_rad + 0.5))),
         "model": _model(axis, ts),

@@ -82,8 +82,9 @@ def fault_metrics(a: AxisTrace, t_s: list[float],
             end = len(t_s) - 1
             if clear_s is not None and clear_s > t:
                 end = max(k, min(end, int(np.searchsorted(np.asarray(t_s), clear_s)) - 1))
-            angle = np.asarray(a.angle_rad[k:end + 1]) - a.angle_rad[k]
-            react = a.reaction if a.reaction else [0] * len(t_s)
+            angle = np.asarray(a.angle_rad[k:end + 1], dtype=float)
+            angle = angle - angle[0] if angle.size else np.zeros(1)   # no angle: no drift
+            react = a.reaction if len(a.reaction) == len(t_s) else [0] * len(t_s)
             return {"fault_code": code, "fault_names": fault_names(code),
                     "fault_detected_s": round(t, 9),
                     "fault_code_final": a.fault[end], "fault_reaction": REACTION_NAMES[react[k]],
