@@ -132,6 +132,12 @@ def mantissa63(x: Fraction) -> tuple[int, int]:
             return m, q
 
 
+def prep_slices(degree: int) -> int:
+    """``traj_prepare`` calls that prepare a move of >= 2 ticks: one start slice, one per X_j
+    (j = 0 .. degree + 2) and one per theta_ref coefficient (a 1-tick move takes one call)."""
+    return 1 + (degree + 3) + (degree + 1)
+
+
 def max_ticks(ts: float) -> int:
     """Longest accepted move, ticks: 60 s, but at most 65535 ticks."""
     return min(MAX_TICKS_LIMIT, int(round(MAX_DURATION_S / ts)))
@@ -260,6 +266,8 @@ def global_data(spec: RobotSpec) -> dict[str, Any]:
         "rho_bits": RHO_BITS,
         "time_bits": TIME_BITS,
         "queue_length": spec.queue_length,
+        "prep_slices": prep_slices(len(eps) - 1),
+        "prep_slices_short": 1,
         "max_ticks": n_max,
         "max_duration_s": n_max * spec.ts_s,
         "max_delta_counts": MAX_DELTA_COUNTS,

@@ -159,13 +159,20 @@ def evaluate(mc: MoveCoefficients, k: int) -> tuple[int, int]:
 @dataclass
 class _Move:
     target: int
+    delta: int
     duration: int
     dwell: int
 
 
 @dataclass
 class TrajModel:
-    """One axis: the queue and the current move (mirrors ``traj_state_t`` and its functions)."""
+    """One axis: the queue and the current move (mirrors ``traj_state_t`` and its functions).
+
+    The producer side (``push``, ``prepare``) and the consumer side (``step``) share only what
+    the C publishes: the queue and the ``ready`` flag of the spare coefficient buffer.
+    ``prepare`` is one slice of ``traj_prepare``; the coefficients of a move become visible to
+    ``step`` after :func:`codegen.trajectory_data.prep_slices` slices (1 for a 1-tick move).
+    """
 
     cfg: TrajConfig
     queue: list[_Move] = field(default_factory=list)
@@ -179,6 +186,9 @@ class TrajModel:
     dwell_left: int = 0
     coeffs: MoveCoefficients | None = None
     d: int = 0
+    ready: MoveCoefficients | None = None      # the published spare buffer (None: not ready)
+    ready_flag: bool = False
+    slices_done: int = 0
 
     def init(self, pos: int) -> None:
         """traj_init: hold at pos (counts)."""
@@ -187,6 +197,7 @@ class TrajModel:
         self.start = self.target = self.last = pos
         self.mode, self.k, self.n, self.dwell, self.dwell_left = MODE_IDLE, 0, 0, 0, 0
         self.coeffs = None
+        self.ready, self.ready_flag, self.slices_done = None, False, 0
 
     def push(self, target: int, duration: int, dwell: int) -> bool:
         """traj_push: queue a move; False when rejected."""
@@ -195,19 +206,42 @@ class TrajModel:
             return False
         if duration == 0 or duration > self.cfg.max_ticks:
             return False
-        if abs(wrap32(target - self.last)) > self.cfg.max_delta:
+        delta = wrap32(target - self.last)
+        if abs(delta) > self.cfg.max_delta:
             return False
-        self.queue.append(_Move(target, duration, dwell))
+        self.queue.append(_Move(target, delta, duration, dwell))
         self.last = target
         return True
 
+    def slices_needed(self, duration: int) -> int:
+        """traj_prepare calls that prepare a move of ``duration`` ticks."""
+        return 1 if duration < 2 else td.prep_slices(self.cfg.degree)
+
+    def prepare(self) -> bool:
+        """One slice of traj_prepare; True when it did some work."""
+        if self.ready_flag or not self.queue:
+            return False
+        mv = self.queue[0]
+        self.slices_done += 1
+        if self.slices_done >= self.slices_needed(mv.duration):
+            self.ready = setup(self.cfg, mv.delta, mv.duration) if mv.duration >= 2 else None
+            self.ready_flag, self.slices_done = True, 0
+        return True
+
+    def prepare_all(self) -> int:
+        """traj_prepare until it has nothing to do; returns the number of slices."""
+        n = 0
+        while self.prepare():
+            n += 1
+        return n
+
     def _start_next(self) -> None:
         mv = self.queue.pop(0)
-        self.d = wrap32(mv.target - self.target)
+        self.d = mv.delta
         self.start, self.target = self.target, mv.target
         self.n, self.k, self.dwell, self.dwell_left = mv.duration, 0, mv.dwell, 0
         self.mode = MODE_MOVE
-        self.coeffs = setup(self.cfg, self.d, self.n) if self.n >= 2 else None
+        self.coeffs, self.ready, self.ready_flag = self.ready, None, False
 
     def step(self) -> tuple[int, int]:
         """traj_step: (returned theta_ref, *desired_q4 = theta*), both Q4, wrapped to int32."""
@@ -224,7 +258,7 @@ class TrajModel:
         elif self.mode == MODE_DWELL and self.dwell_left > 0:
             self.dwell_left -= 1
         if self.mode != MODE_MOVE and self.dwell_left == 0:
-            if self.queue:
+            if self.ready_flag:
                 self._start_next()
             else:
                 self.mode = MODE_IDLE

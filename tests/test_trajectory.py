@@ -46,9 +46,34 @@ void shim_run(int axis, traj_state_t *st, uint32_t n, int32_t *ref, int32_t *des
     for (i = 0U; i < n; i++) {
         ref[i] = traj_step(&traj_cfg[axis], st, &des[i]);
         idle[i] = traj_idle(st);
+        while (traj_prepare(&traj_cfg[axis], st) != 0U) {
+        }
     }
 }
+/* the main loop of these tests: queue, then prepare everything before the next tick */
+uint8_t shim_push(int axis, traj_state_t *st, int32_t target, uint32_t duration, uint32_t dwell)
+{
+    uint8_t queued = traj_push(st, target, duration, dwell);
+    while (traj_prepare(&traj_cfg[axis], st) != 0U) {
+    }
+    return queued;
+}
 """
+
+
+class MainLoopModel(tm.TrajModel):
+    """The model driven like the tests' C main loop: every push and every tick is followed by
+    traj_prepare until nothing is left (so moves start exactly on time)."""
+
+    def push(self, target: int, duration: int, dwell: int) -> bool:
+        queued = super().push(target, duration, dwell)
+        self.prepare_all()
+        return queued
+
+    def step(self) -> tuple[int, int]:
+        out = super().step()
+        self.prepare_all()
+        return out
 
 VARIANTS = {
     "paper": {},
@@ -88,7 +113,7 @@ class CTraj:
         self.lib.traj_init(self.buf, ctypes.c_int32(tm.wrap32(pos)))
 
     def push(self, target: int, duration: int, dwell: int) -> bool:
-        return bool(self.lib.traj_push(self.buf, ctypes.c_int32(tm.wrap32(target)),
+        return bool(self.lib.shim_push(self.axis, self.buf, ctypes.c_int32(tm.wrap32(target)),
                                        ctypes.c_uint32(duration & 0xFFFFFFFF),
                                        ctypes.c_uint32(dwell & 0xFFFFFFFF)))
 
@@ -119,18 +144,19 @@ def libs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, ctypes.CDLL]:
         lib = ctypes.CDLL(str(so))
         lib.shim_size.restype = ctypes.c_size_t
         lib.traj_push.restype = ctypes.c_uint8
+        lib.shim_push.restype = ctypes.c_uint8
         lib.traj_idle.restype = ctypes.c_uint8
         out[variant] = lib
     return out
 
 
-def pair(libs: dict[str, ctypes.CDLL], variant: str, axis: str = "left") -> tuple[CTraj, tm.TrajModel]:
+def pair(libs: dict[str, ctypes.CDLL], variant: str, axis: str = "left") -> tuple[CTraj, MainLoopModel]:
     d = design(variant)
     c = CTraj(libs[variant], d["axis_order"].index(axis))
-    return c, tm.TrajModel(tm.TrajConfig.from_design(d, axis))
+    return c, MainLoopModel(tm.TrajConfig.from_design(d, axis))
 
 
-def run_both(c: CTraj, m: tm.TrajModel, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def run_both(c: CTraj, m: MainLoopModel, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ref, des, idle = c.run(n)
     for i in range(n):
         mr, md = m.step()
@@ -360,7 +386,7 @@ def test_case3_returns_exactly_to_zero(libs) -> None:
         assert abs(int(des[1600 + k]) - (16 * 400 + x_des)) < 1
         assert abs(int(ref[1600 + k]) - (16 * 400 + x_ref)) < 1
     # bit-exact with the model on the whole sequence
-    m2 = tm.TrajModel(m.cfg)
+    m2 = MainLoopModel(m.cfg)
     m2.init(0)
     for target in steps:
         m2.push(target, 800, 0)
@@ -447,7 +473,7 @@ def scenario_hash(variant: str) -> int:
 
     d = design(variant)
     for axis in d["axis_order"]:
-        m = tm.TrajModel(tm.TrajConfig.from_design(d, axis))
+        m = MainLoopModel(tm.TrajConfig.from_design(d, axis))
         last = 2147483000
         m.init(last)
         for delta, duration, dwell in CROSS_MOVES:

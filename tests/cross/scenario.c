@@ -42,6 +42,8 @@ uint32_t cross_run(void)
             last = (int32_t)((uint32_t)last + (uint32_t)cross_moves[i][0]);
             cross_mix((int32_t)traj_push(&st, last, (uint32_t)cross_moves[i][1],
                                          (uint32_t)cross_moves[i][2]));
+            while (traj_prepare(&traj_cfg[ax], &st) != 0U) {
+            }
         }
         for (t = 0U; t < 1600U; t++) {
             cross_mix(traj_step(&traj_cfg[ax], &st, &des));
@@ -49,6 +51,8 @@ uint32_t cross_run(void)
             cross_mix((int32_t)traj_idle(&st));
             if (t == 700U) {
                 cross_mix((int32_t)traj_push(&st, last + 1000, 20U, 0U));
+            }
+            while (traj_prepare(&traj_cfg[ax], &st) != 0U) {
             }
         }
     }
