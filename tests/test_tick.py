@@ -31,11 +31,24 @@ SHADOW = r"""
 /* A second trajectory instance per axis, fed the same pushes as the tick's (test only). */
 static traj_state_t shadow[CLIMBGEN_NUM_AXES];
 void shadow_init(uint8_t i, int32_t pos) { traj_init(&shadow[i], pos); }
+/* like the host port's main loop: every pending preparation completes after a push or a tick */
+static void shadow_prepare(uint8_t i)
+{
+    while (traj_prepare(&traj_cfg[i], &shadow[i]) != 0U) {
+    }
+}
 uint8_t shadow_push(uint8_t i, int32_t target, uint32_t duration, uint32_t dwell)
 {
-    return traj_push(&shadow[i], target, duration, dwell);
+    uint8_t queued = traj_push(&shadow[i], target, duration, dwell);
+    shadow_prepare(i);
+    return queued;
 }
-int32_t shadow_step(uint8_t i, int32_t *desired) { return traj_step(&traj_cfg[i], &shadow[i], desired); }
+int32_t shadow_step(uint8_t i, int32_t *desired)
+{
+    int32_t ref = traj_step(&traj_cfg[i], &shadow[i], desired);
+    shadow_prepare(i);
+    return ref;
+}
 uint8_t shadow_idle(uint8_t i) { return traj_idle(&shadow[i]); }
 """
 

@@ -73,7 +73,7 @@ class TickUut(Uut):
             for fn, module in MODULES:
                 name = f"gpi_step_{a}" if fn == "gpi_step" else f"{fn}[{a}]"
                 out.append(Probe(name, module, a))
-        return out + [Probe("climbgen_tick", "tick")]
+        return out + [Probe("climbgen_tick", "tick"), Probe("climbgen_service", "service")]
 
     @property
     def max_args(self) -> int:  # type: ignore[override]
@@ -228,7 +228,11 @@ int32_t pil_uut_event(uint8_t kind, uint8_t nargs, const int32_t *a, uint8_t *ok
         return 0;
     }}
     if (kind == {EV_MOVE}U && nargs == 4U && a[0] >= 0 && a[0] <= 255) {{
-        return climbgen_move(&pil_cg, (uint8_t)a[0], a[1], (uint32_t)a[2], (uint32_t)a[3]);
+        int32_t queued = climbgen_move(&pil_cg, (uint8_t)a[0], a[1], (uint32_t)a[2], (uint32_t)a[3]);
+        while (climbgen_service(&pil_cg) != 0U) {{
+            /* a move queued between ticks is prepared before the next one */
+        }}
+        return queued;
     }}
     if (kind == {EV_TICKS}U && nargs == 0U) {{
         return pil_u32_as_int32(pil_cg.ticks);
@@ -252,6 +256,10 @@ void pil_uut_step(const int32_t *in, int32_t *out)
 {"".join(steps)}    PIL_MARK({3 + 8 * n}U);
     climbgen_tick(&pil_cg);
     PIL_MARK({4 + 8 * n}U);
+    /* the main loop between two ticks: one slice per axis of the next moves' preparation */
+    PIL_MARK({5 + 8 * n}U);
+    (void)climbgen_service(&pil_cg);
+    PIL_MARK({6 + 8 * n}U);
 {checks}{outs}    out[{nf * n}] = bad;
 }}
 """

@@ -406,6 +406,9 @@ static inline void fz_check_fault(fz_world_t *w, int i, uint8_t code)
 static inline void fz_tick(fz_world_t *w)
 {
     int i;
+    while (climbgen_service(&w->cg) != 0U) {
+        /* the main loop before the tick: prepare the queued moves (axes in fault are skipped) */
+    }
     climbgen_tick(&w->cg);
     w->ticks_total++;
     fz_require(w, -1, w->cg.ticks == (uint32_t)(w->ticks_before + 1U), "tick counter",
