@@ -551,3 +551,132 @@ def test_cppcheck_clean(tmp_path: Path) -> None:
                            "-q", "-I", str(d), str(d / "trajectory.c")],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+
+
+# ---- the queue is single-producer/single-consumer: a tick may interrupt any producer store ----
+
+HOOK_H = "void shim_hook(unsigned point);\n"
+HOOK_C = r"""
+#include <stddef.h>
+#include "trajectory.h"
+/* TRAJ_PRODUCER_HOOK(point) = shim_hook(point): the armed call runs a tick right there, on the
+ * same state, as a timer interrupt between two producer stores would. */
+static traj_state_t *hook_st;
+static int hook_axis;
+static long hook_at = -1;
+static long hook_calls;
+static int hook_fired;
+static int32_t hook_ref;
+static int32_t hook_des;
+void shim_hook(unsigned point)
+{
+    (void)point;
+    if (hook_calls++ == hook_at) {
+        hook_ref = traj_step(&traj_cfg[hook_axis], hook_st, &hook_des);
+        hook_fired = 1;
+    }
+}
+void shim_arm(int axis, traj_state_t *st, long at)
+{
+    hook_st = st; hook_axis = axis; hook_at = at; hook_calls = 0; hook_fired = 0;
+}
+int shim_fired(int32_t *ref, int32_t *des) { *ref = hook_ref; *des = hook_des; return hook_fired; }
+"""
+
+
+@pytest.fixture(scope="module")
+def hooked(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
+    d = write_tree("queue3", tmp_path_factory.mktemp("hooked"))
+    (d / "shim.c").write_text(SHIM + HOOK_C)
+    (d / "hook.h").write_text(HOOK_H)
+    so = d / "libhooked.so"
+    subprocess.run(["gcc", *WARN, "-O1", "-shared", "-fPIC", "-fsanitize=undefined",
+                    "-fno-sanitize-recover=all", "-include", str(d / "hook.h"),
+                    "-DTRAJ_PRODUCER_HOOK(p)=shim_hook(p)", "-I", str(d),
+                    str(d / "trajectory.c"), str(d / "shim.c"), "-o", str(so)],
+                   check=True, capture_output=True)
+    lib = ctypes.CDLL(str(so))
+    lib.shim_size.restype = ctypes.c_size_t
+    lib.shim_push.restype = ctypes.c_uint8
+    lib.traj_push.restype = ctypes.c_uint8
+    lib.traj_prepare.restype = ctypes.c_uint8
+    lib.shim_fired.restype = ctypes.c_int
+    return lib
+
+
+#: moves run to completion before the interleaved push: they wrap head/tail (ring of 2 x 3)
+PRE_MOVES = [(300, 12, 0), (-40, 2, 1), (5000, 30, 0), (4990, 1, 0), (0, 25, 2), (17, 3, 0),
+             (-900, 40, 0)]
+
+
+def _interleaved_c(lib: ctypes.CDLL, axis: int, move: tuple[int, int, int], pending: int,
+                   at: int, after: int) -> list[tuple[int, int]] | None:
+    """Outputs of the tick interrupting the producer at its ``at``-th store, then ``after``
+    ticks; None when the producer has fewer stores."""
+    c = CTraj(lib, axis)
+    c.init(0)
+    for target, n, dwell in PRE_MOVES:
+        assert c.push(target, n, dwell)
+        c.run(n + dwell + 1)
+    if pending:                         # the tick that will interrupt ends a running move
+        assert c.push(-100, pending, 0)
+        c.run(pending)
+    lib.shim_arm(axis, c.buf, ctypes.c_long(at))
+    assert c.push(*move)                # traj_push, then traj_prepare until done
+    ref, des = ctypes.c_int32(), ctypes.c_int32()
+    if not lib.shim_fired(ctypes.byref(ref), ctypes.byref(des)):
+        return None
+    r, dd, _ = c.run(after)
+    return [(ref.value, des.value)] + list(zip(r.tolist(), dd.tolist()))
+
+
+def _linearizations(cfg: tm.TrajConfig, move: tuple[int, int, int], pending: int,
+                    after: int) -> list[list[tuple[int, int]]]:
+    """Model outputs with the interrupting tick after each atomic producer operation."""
+    out = []
+    m0 = MainLoopModel(cfg)
+    m0.init(0)
+    for target, n, dwell in PRE_MOVES:
+        assert m0.push(target, n, dwell)
+        for _ in range(n + dwell + 1):
+            m0.step()
+    if pending:
+        assert m0.push(-100, pending, 0)
+        for _ in range(pending):
+            m0.step()
+    slices = 1 + m0.slices_needed(move[1])
+    for j in range(slices + 1):
+        m = dataclasses.replace(m0, queue=list(m0.queue))
+        ops = [lambda: tm.TrajModel.push(m, *move)] + [m.prepare] * (slices - 1)
+        for op in ops[:j]:
+            op()
+        seq = [tm.TrajModel.step(m)]
+        for op in ops[j:]:
+            op()
+        seq += [m.step() for _ in range(after)]
+        out.append([(r, d) for r, d in seq])
+    return out
+
+
+@pytest.mark.parametrize("move,pending", [((700, 40, 3), 0), ((700, 40, 3), 5), ((-20, 1, 0), 0),
+                                          ((650, 2, 0), 4)])
+def test_tick_interrupting_the_producer_never_sees_a_torn_move(hooked, move, pending) -> None:
+    """A tick at every store of traj_push and of every traj_prepare slice (through the test
+    hook) gives exactly the outputs of the model with that tick before or after one whole
+    producer operation: the move is seen not queued, queued but not prepared, or complete."""
+    d = design("queue3")
+    axis = d["axis_order"].index("right")
+    cfg = tm.TrajConfig.from_design(d, "right")
+    after = move[1] + move[2] + 6
+    allowed = _linearizations(cfg, move, pending, after)
+    points = 0
+    seen = set()
+    while True:
+        got = _interleaved_c(hooked, axis, move, pending, points, after)
+        if got is None:
+            break
+        assert got in allowed, f"tick at producer store {points}: no linearization matches"
+        seen.add(allowed.index(got))
+        points += 1
+    assert points >= 5 + (1 if move[1] < 2 else td.prep_slices(cfg.degree))
+    assert len(seen) >= 2               # both "before" and "after" were hit
