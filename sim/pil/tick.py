@@ -90,14 +90,15 @@ class TickUut(Uut):
             base = 3 + 8 * i
             steps.append(f"""    /* axis {a}: each module alone, on a copy of its state, chained like the tick */
     pil_scratch.enc = pil_cg.axis[{i}].enc;
-    pil_scratch.traj = pil_cg.axis[{i}].traj;
+    pil_traj_keep(&pil_cg.axis[{i}].traj);
     pil_scratch.gpi = pil_cg.axis[{i}].gpi;
     PIL_MARK({base}U);
     pil_probe[{i}].pos = enc_update(&enc_cfg[{i}], &pil_scratch.enc, pil_counter[{i}]);
     PIL_MARK({base + 1}U);
     PIL_MARK({base + 2}U);
-    pil_probe[{i}].ref_q4 = traj_step(&traj_cfg[{i}], &pil_scratch.traj, &pil_probe[{i}].desired_q4);
+    pil_probe[{i}].ref_q4 = traj_step(&traj_cfg[{i}], &pil_cg.axis[{i}].traj, &pil_probe[{i}].desired_q4);
     PIL_MARK({base + 3}U);
+    pil_traj_restore(&pil_cg.axis[{i}].traj);
     PIL_MARK({base + 4}U);
     pil_probe[{i}].cmd_q14 = gpi_step_{a}(&pil_scratch.gpi, pil_probe[{i}].ref_q4, pil_probe[{i}].pos);
     PIL_MARK({base + 5}U);
@@ -143,12 +144,53 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES == {n}, pil_driver_matches_tree);
 
 static climbgen_t pil_cg;
 /* one axis's module states, copied for the module probes (a whole second climbgen_t would not
- * fit the ATmega328P's RAM beside the first) */
+ * fit the ATmega328P's RAM beside the first); the trajectory probe runs on the real state and
+ * the fields traj_step writes (the consumer side: it never writes the queue, the coefficient
+ * buffers or the preparation) are restored afterwards */
 static struct {{
     enc_state_t enc;
-    traj_state_t traj;
     gpi_state_t gpi;
 }} pil_scratch;
+static struct {{
+    int32_t start, target, v, v_step;
+    uint32_t dwell, dwell_left;
+    uint16_t k, n;
+    uint8_t head, ready, cur, mode, ff;
+}} pil_traj_saved;
+
+static void pil_traj_keep(const traj_state_t *t)
+{{
+    pil_traj_saved.start = t->start;
+    pil_traj_saved.target = t->target;
+    pil_traj_saved.v = t->v;
+    pil_traj_saved.v_step = t->v_step;
+    pil_traj_saved.dwell = t->dwell;
+    pil_traj_saved.dwell_left = t->dwell_left;
+    pil_traj_saved.k = t->k;
+    pil_traj_saved.n = t->n;
+    pil_traj_saved.head = t->head;
+    pil_traj_saved.ready = t->ready;
+    pil_traj_saved.cur = t->cur;
+    pil_traj_saved.mode = t->mode;
+    pil_traj_saved.ff = t->ff;
+}}
+
+static void pil_traj_restore(traj_state_t *t)
+{{
+    t->start = pil_traj_saved.start;
+    t->target = pil_traj_saved.target;
+    t->v = pil_traj_saved.v;
+    t->v_step = pil_traj_saved.v_step;
+    t->dwell = pil_traj_saved.dwell;
+    t->dwell_left = pil_traj_saved.dwell_left;
+    t->k = pil_traj_saved.k;
+    t->n = pil_traj_saved.n;
+    t->head = pil_traj_saved.head;
+    t->ready = pil_traj_saved.ready;
+    t->cur = pil_traj_saved.cur;
+    t->mode = pil_traj_saved.mode;
+    t->ff = pil_traj_saved.ff;
+}}
 static struct {{
     int32_t pos;
     int32_t ref_q4;
