@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: e6ac66373755517a1305a21928e9686d4eccebf36142f0f4cdd4934f6e24645f
+ * climbgen-body-sha256: fe80920edc3a45936b7ff936b8d987b98ae3ffc612df1e2da2f27734c6ad4a0f
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -130,6 +130,19 @@ uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
         queued = traj_push(&cg->axis[axis].traj, target_counts, duration_ticks, dwell_ticks);
     }
     return queued;
+}
+
+uint8_t climbgen_service(climbgen_t *cg)
+{
+    uint8_t i;
+    uint8_t worked = 0U;
+
+    for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
+        if (fault_code(&cg->axis[i].fault) == 0U) {     /* an axis in fault stays frozen */
+            worked |= traj_prepare(&traj_cfg[i], &cg->axis[i].traj);
+        }
+    }
+    return worked;
 }
 
 uint8_t climbgen_idle(const climbgen_t *cg, uint8_t axis)

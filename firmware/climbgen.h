@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: d5d15d15f0e26ee9ad5493d0ceaff67740e705aa4f5a28c90406fdf0103aef8c
+ * climbgen-body-sha256: b5f8778a01dfa05e0c816a68a2b85b8aad9cdb3af72e15d1288b4a30567d1aaf
  */
 #ifndef CLIMBGEN_H
 #define CLIMBGEN_H
@@ -16,6 +16,7 @@
  *   climbgen_init(&cg);                once: positions start at 0, hold, bridges braked
  *   every Ts = 1 ms:   climbgen_tick(&cg);
  *   climbgen_move(&cg, CLIMBGEN_<AXIS>_INDEX, target_counts, duration_ticks, dwell_ticks);
+ *   in the main loop, while waiting for the next tick:   climbgen_service(&cg);
  *   if (climbgen_fault(&cg, axis) != 0U) { ...find and remove the cause... climbgen_fault_clear(&cg, axis); }
  *
  * Faults (fault.h, docs/faults.md): a detector that trips LATCHES the axis: from that tick on the
@@ -25,9 +26,22 @@
  *
  * Units: positions and targets in encoder counts (1200/1200 per wheel revolution), int32_t, wrapping
  * modulo 2^32 (only differences are used); references in Q4 counts (1/16 count); commands in
- * Q14 (GPI_CMD_ONE = full PWM forward); durations in ticks of Ts.  Call climbgen_tick() and
- * climbgen_move() from the same context (a main loop that waits for the tick interrupt), not
- * one from an interrupt and the other from the main loop.
+ * Q14 (GPI_CMD_ONE = full PWM forward); durations in ticks of Ts.
+ *
+ * Contexts.  climbgen_tick() is the consumer: it may run in the timer interrupt, or in the main
+ * loop when a tick is due.  climbgen_move(), climbgen_service(), climbgen_idle(),
+ * climbgen_fault_clear() and the getters are the producer side: call them from the main loop
+ * (one context).  The motion queue is single-producer/single-consumer: a tick that interrupts
+ * climbgen_move() or climbgen_service() sees the move either not yet queued or complete, never
+ * torn, without masking interrupts.  climbgen_init() runs before the tick starts.
+ *
+ * Real time.  The tick never computes a move's coefficients (the expensive part of a move).
+ * climbgen_move() only queues the move; climbgen_service() prepares the oldest queued move in
+ * slices of bounded cost (25 calls per move per axis, each slice at most two 64x64->128
+ * products), so the main loop stays responsive when the tick runs in it.  Call it whenever
+ * the main loop waits for the tick; a move is prepared in time if the slices of its axis run
+ * before the previous move (its duration + dwell) ends, otherwise it starts late (the target
+ * is held meanwhile) - it is never torn and the tick's cost does not change.
  */
 #include <stdint.h>
 #include "climbgen_config.h"
@@ -73,9 +87,14 @@ void climbgen_tick(climbgen_t *cg);
 
 /** Queue a move of axis to target (counts) in duration_ticks, then rest dwell_ticks.
  *  Returns 1 if queued, 0 if rejected (queue full, invalid move, axis in fault, or axis out of
- *  range). */
+ *  range).  Producer side (main loop): it only queues; climbgen_service() prepares the move. */
 uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
                       uint32_t duration_ticks, uint32_t dwell_ticks);
+
+/** Main loop: one slice of the preparation of the next queued move of every axis (the tick
+ *  never does this work; axes in fault are skipped).  Returns 1 if some axis did work (call again), 0 if nothing is left
+ *  to prepare.  Cost per call: at most one slice per axis (docs/pil.md, `make bench`). */
+uint8_t climbgen_service(climbgen_t *cg);
 
 /** 1 if the axis has no move in progress or queued (0 for an axis out of range).  An axis in
  *  fault keeps the state its trajectory had when the fault latched: check climbgen_fault() too. */

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 99b7fe09019027ae757fb468043fb3738f7f9341950665660547f65236ca17a6
+ * climbgen-body-sha256: f2cfb2f120eedcf1cf8a9955e9773128362e1a7aa4f4c9dd375c6905df2742d0
  */
 /*
  * Integer GPI controllers.  Realization (see REPORT.md):
@@ -24,14 +24,26 @@
 /* 2^31 as an unsigned 32-bit constant. */
 #define GPI_OFFSET ((uint32_t)0x80000000UL)
 
-/* floor(x / 2^n) for 0 <= n <= 31, via an unsigned offset (no shift of a negative value). */
+/* floor(x / 2^n) for 0 <= n <= 31, via an unsigned offset (no shift of a negative value).
+ * Whole bytes first: an 8-bit CPU moves bytes for >> 8/16/24 and loops one bit at a time
+ * only over the remainder (n mod 8), on the narrowed value. */
 static int32_t gpi_asr(int32_t x, uint8_t n)
 {
     int32_t result = x;
     if (n != 0U) {
-        uint32_t shifted = ((uint32_t)x + GPI_OFFSET) >> n;   /* < 2^31: fits int32_t */
-        uint32_t bias = GPI_OFFSET >> n;
-        result = (int32_t)shifted - (int32_t)bias;
+        uint32_t ux = (uint32_t)x + GPI_OFFSET;
+        uint32_t shifted;
+        if (n >= 24U) {
+            shifted = (uint32_t)((uint8_t)(ux >> 24) >> (uint8_t)(n - 24U));
+        } else if (n >= 16U) {
+            shifted = (uint32_t)((uint16_t)(ux >> 16) >> (uint8_t)(n - 16U));
+        } else if (n >= 8U) {
+            shifted = (ux >> 8) >> (uint8_t)(n - 8U);
+        } else {
+            shifted = ux >> n;
+        }
+        /* shifted = floor(ux / 2^n) < 2^31: fits int32_t */
+        result = (int32_t)shifted - (int32_t)(GPI_OFFSET >> n);
     }
     return result;
 }

@@ -4,12 +4,14 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 50b7ce239bcebc33c36e1d5e35eb38c78266b9a62f24888f4182a2a0dee14c9f
+ * climbgen-body-sha256: 0dad7ffcd7f355d8a972c7fe378ca8bd0efde064c5f1c2133edb48162504daa7
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
- * Formats: Horner values and coefficients in 2^-6 Q4 LSB ("ulp") in int64, |value| < 2^47;
- * setup values X_j in Q14 ulp, |X_j| < 2^55; rho^j as a 63-bit mantissa and an exponent.
+ * Formats: Horner values and coefficients in 2^-6 Q4 LSB ("ulp") as 48-bit hi 2^16 + lo
+ * (int32_t, uint16_t), |value| < 2^47; setup values X_j in Q14 ulp, |X_j| < 2^55 (int64, main
+ * loop only); rho^j as a 63-bit mantissa and an exponent.  The tick (traj_step) uses no 64-bit
+ * arithmetic; the preparation (traj_prepare, main loop) does.
  * Every range below is proven for every accepted input in trajectory_data.py (design.json:
  * trajectory.bound_*, axes.<axis>.trajectory.ff_*); signed right shifts go through traj_round_asr64
  * (unsigned offset), conversions to signed types through traj_wrap32/64, so nothing here is
@@ -29,6 +31,16 @@
 #define TRAJ_X_FRAC_BITS 14U
 #define TRAJ_RHO_BITS 62U
 #define TRAJ_M32 UINT64_C(0xFFFFFFFF)
+#define TRAJ_RING (2U * TRAJ_QUEUE_LENGTH)   /* head and tail run modulo this */
+#define TRAJ_PHASE_START 0U
+#define TRAJ_PHASE_X 1U
+#define TRAJ_PHASE_REF 2U
+
+/* A test build may define TRAJ_PRODUCER_HOOK(point) to run a tick between two producer stores
+ * (tests/test_trajectory.py interleaves one at every point); it is empty otherwise. */
+#ifndef TRAJ_PRODUCER_HOOK
+#define TRAJ_PRODUCER_HOOK(point) ((void)0)
+#endif
 #define TRAJ_SIGN64 UINT64_C(0x8000000000000000)
 
 CLIMBGEN_STATIC_ASSERT(TRAJ_QUEUE_LENGTH >= 1U && TRAJ_QUEUE_LENGTH <= 64U, traj_queue_length);
@@ -121,36 +133,54 @@ static int64_t traj_round14(int64_t x)
 }
 
 /*
- * sgn(v) floor(b |v| / 2^16) for |b| < 2^47, |v| < 2^16 (|result| < 2^47).
- * b = hi 2^32 + mid 2^16 + lo with hi in [-2^15, 2^15) and mid, lo in [0, 2^16), so the product
- * is three 16x16->32 multiplies: hi m 2^16 + mid m + floor(lo m / 2^16), m = |v|.
+ * b = sgn(v) floor(b m / 2^16) + c (m = |v|, neg = v < 0) for |b| < 2^47, m < 2^16, all as
+ * 48-bit hi 2^16 + lo (returns the new hi, updates *lo).
+ * With hi = hh 2^16 + hl and m = |v|: floor(b m / 2^16) = hh m 2^16 + hl m + floor(lo m / 2^16),
+ * three 16x16->32 multiplies; t = hl m + floor(lo m / 2^16) < 2^32 (hl, lo, m <= 2^16 - 1).
+ * Bit-identical to the int64 traj_mulv (trajectory_model.mulv); |result| < 2^47 is proven.
  */
-static int64_t traj_mulv(int64_t b, int32_t v)
+static int32_t traj_mulv_add(int32_t hi, uint16_t *lo, uint16_t m, uint8_t neg, int32_t c_hi,
+                             uint16_t c_lo)
 {
-    uint64_t ub = (uint64_t)b;
-    uint16_t m = (uint16_t)((v < 0) ? -v : v);
-    uint16_t lo = (uint16_t)(ub & 0xFFFFU);
-    uint16_t mid = (uint16_t)((ub >> 16) & 0xFFFFU);
-    uint16_t hiu = (uint16_t)((ub >> 32) & 0xFFFFU);
-    uint32_t hi_sign = (uint32_t)hiu & 0x8000U;
-    int16_t hi = (int16_t)((int32_t)hiu - ((int32_t)hi_sign * 2));
-    int32_t ph = (int32_t)hi * (int32_t)m;
-    uint32_t pm = (uint32_t)mid * (uint32_t)m;
-    uint32_t pl = (uint32_t)lo * (uint32_t)m;
-    int64_t p = traj_wrap64(((uint64_t)(int64_t)ph << 16) + (uint64_t)pm + (uint64_t)(pl >> 16));
-    return (v < 0) ? -p : p;
+    uint32_t uh = (uint32_t)hi;
+    uint16_t hl = (uint16_t)(uh & 0xFFFFU);
+    uint16_t hhu = (uint16_t)(uh >> 16);
+    int16_t hh = (int16_t)((int32_t)hhu - (int32_t)(((uint32_t)hhu & 0x8000U) * 2U));
+    uint32_t t = ((uint32_t)hl * m) + (((uint32_t)*lo * m) >> 16);
+    uint32_t p_hi = (uint32_t)((int32_t)hh * (int32_t)m) + (t >> 16);
+    uint16_t p_lo = (uint16_t)(t & 0xFFFFU);
+    uint32_t sum;
+
+    if (neg != 0U) {                          /* -(p_hi 2^16 + p_lo) */
+        if (p_lo != 0U) {
+            p_lo = (uint16_t)(0U - p_lo);     /* 2^16 - p_lo */
+            p_hi = ~p_hi;
+        } else {
+            p_hi = 0U - p_hi;
+        }
+    }
+    sum = (uint32_t)c_lo + p_lo;              /* < 2^17 */
+    *lo = (uint16_t)(sum & 0xFFFFU);
+    return traj_wrap32((uint32_t)c_hi + p_hi + (sum >> 16));
 }
 
 /* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven). */
-static int32_t traj_horner(const int64_t *c, int32_t v)
+static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
 {
-    int64_t b = c[TRAJ_DEGREE];
+    int32_t hi = c_hi[TRAJ_DEGREE];
+    uint16_t lo = c_lo[TRAJ_DEGREE];
+    uint16_t m = (uint16_t)((v < 0) ? -v : v);
+    uint8_t neg = (uint8_t)((v < 0) ? 1U : 0U);
     uint8_t j = (uint8_t)TRAJ_DEGREE;
+    uint32_t r;
+
     while (j > 0U) {
         j--;
-        b = c[j] + traj_mulv(b, v);
+        hi = traj_mulv_add(hi, &lo, m, neg, c_hi[j], c_lo[j]);
     }
-    return (int32_t)traj_round_asr64(b, (uint8_t)TRAJ_GUARD_BITS);
+    /* floor((b + 2^5) / 2^6) = hi 2^10 + floor((lo + 2^5) / 2^6), modulo 2^32 (fits int32) */
+    r = ((uint32_t)lo + ((uint32_t)1 << (TRAJ_GUARD_BITS - 1U))) >> TRAJ_GUARD_BITS;
+    return traj_wrap32(((uint32_t)hi << (16U - TRAJ_GUARD_BITS)) + r);
 }
 
 /* 16 p + offset, modulo 2^32. */
@@ -159,28 +189,48 @@ static int32_t traj_q4(int32_t p, int32_t offset)
     return traj_wrap32(((uint32_t)p << 4) + (uint32_t)offset);
 }
 
-/*
- * Per-move coefficients for d counts (|d| <= 2^20) in n ticks (2 <= n <= 65535):
- * sigma = ceil(log2 n), rho = 2^sigma / n, X_j = d eps_j rho^j (Q14 ulp),
- * c_des[j] = round(X_j), c_ref[j] = round(X_j + (4A/2^sigma)(j+1)X_{j+1}
- *                                    + (4A^2/2^2sigma)(j+1)(j+2)X_{j+2}).
- */
-static void traj_setup(const traj_cfg_t *cfg, traj_state_t *st, int32_t d)
+/* Store the 48-bit value x (|x| < 2^47) as hi 2^16 + lo (producer, volatile stores). */
+static void traj_put48(volatile int32_t *hi, volatile uint16_t *lo, int64_t x)
 {
-    /* eps_j = 2^10 * (coefficient of y^j in s((1 + y) / 2)), |eps_j| <= 1680. */
-    static const int16_t traj_eps[TRAJ_DEGREE + 1] = { 638, 1260, -630, -1680, 1260, 1512, -1260, -720, 630, 140, -126 };
-    int64_t x[TRAJ_DEGREE + 3];
-    uint32_t n = st->n;
+    uint64_t ux = (uint64_t)x;
+    *lo = (uint16_t)(ux & 0xFFFFU);
+    *hi = traj_wrap32((uint32_t)((ux >> 16) & TRAJ_M32));
+}
+
+/* free-running ring index -> queue slot */
+static uint8_t traj_slot(uint8_t idx)
+{
+    return (idx >= TRAJ_QUEUE_LENGTH) ? (uint8_t)(idx - TRAJ_QUEUE_LENGTH) : idx;
+}
+
+/* ring index + 1, modulo TRAJ_RING */
+static uint8_t traj_next(uint8_t idx)
+{
+    uint8_t n = (uint8_t)(idx + 1U);
+    return (n >= TRAJ_RING) ? 0U : n;
+}
+
+/* queued moves: (tail - head) modulo TRAJ_RING */
+static uint8_t traj_count(const traj_state_t *st)
+{
+    uint8_t h = st->head;
+    uint8_t t = st->tail;
+    return (t >= h) ? (uint8_t)(t - h) : (uint8_t)((t + TRAJ_RING) - h);
+}
+
+/*
+ * Slice 1 of a move's preparation: time variable, rho = floor(2^(62 + sigma) / n) by 16-bit
+ * long division, feedforward flag.  For n = 1 the move needs no coefficients: published here.
+ */
+static void traj_prep_start(const traj_cfg_t *cfg, traj_state_t *st, volatile traj_poly_t *poly)
+{
+    const volatile traj_move_t *mv = &st->queue[traj_slot(st->head)];
+    traj_prep_t *pr = &st->prep;
+    uint32_t n = mv->duration;
     uint32_t rem;
-    uint32_t half_span;
-    uint32_t v_step;
     uint64_t q = 0U;
-    uint64_t rho;
-    uint64_t mant = (uint64_t)1 << TRAJ_RHO_BITS;
-    uint8_t expo = 0U;
     uint8_t sigma = 0U;
     uint8_t i;
-    uint8_t j;
 
     while (((uint32_t)1 << sigma) < n) {
         sigma++;
@@ -192,45 +242,98 @@ static void traj_setup(const traj_cfg_t *cfg, traj_state_t *st, int32_t d)
         q = (q << 16) | (uint64_t)digit;
         rem %= n;
     }
-    rho = ((uint64_t)1 << TRAJ_RHO_BITS) + (q >> 2);   /* floor(2^(62 + sigma) / n), < 2^63 */
-    for (j = 0U; j <= (uint8_t)TRAJ_DEGREE; j++) {
-        /* |d eps_j| < 2^31; rho^j = mant 2^(expo - 62), expo <= 10 */
-        int32_t d_eps = d * (int32_t)traj_eps[j];
-        x[j] = traj_smulshr((int64_t)d_eps, mant, (uint8_t)(48U - expo));
-        if (j < (uint8_t)TRAJ_DEGREE) {
-            uint64_t p = traj_mulshr(mant, rho, (uint8_t)TRAJ_RHO_BITS);   /* in [2^62, 2^64) */
-            if (p >= TRAJ_SIGN64) {
-                p >>= 1;
-                expo++;
-            }
-            mant = p;
-        }
+    pr->rho = ((uint64_t)1 << TRAJ_RHO_BITS) + (q >> 2);   /* floor(2^(62 + sigma) / n), < 2^63 */
+    pr->mant = (uint64_t)1 << TRAJ_RHO_BITS;
+    pr->expo = 0U;
+    pr->sigma = sigma;
+    pr->j = 0U;
+    pr->d = mv->delta;
+    pr->x[0] = 0;
+    pr->x[1] = 0;
+    pr->x[2] = 0;
+    poly->v0 = -(int32_t)(n << (uint8_t)(16U - sigma));      /* N 2^(16 - sigma) <= 2^16 */
+    poly->v_step = (int32_t)((uint32_t)1 << (uint8_t)(17U - sigma));
+    poly->ff = (n >= cfg->ff_min_ticks) ? 1U : 0U;
+    TRAJ_PRODUCER_HOOK(10U);
+    if (n >= 2U) {
+        pr->phase = TRAJ_PHASE_X;
+    } else {
+        st->ready = 1U;                                       /* publish */
+        TRAJ_PRODUCER_HOOK(11U);
     }
-    x[TRAJ_DEGREE + 1] = 0;
-    x[TRAJ_DEGREE + 2] = 0;
-    for (j = 0U; j <= (uint8_t)TRAJ_DEGREE; j++) {
-        st->c_des[j] = traj_round14(x[j]);
-        if (st->ff != 0U) {
-            int64_t j1 = (int64_t)j + 1;
-            int64_t t1 = traj_smulshr(x[j + 1U] * j1, cfg->a1, (uint8_t)(cfg->a1_shift + sigma));
-            int64_t t2 = traj_smulshr(x[j + 2U] * (j1 * (j1 + 1)), cfg->a2,
-                                      (uint8_t)(cfg->a2_shift + (2U * sigma)));
-            st->c_ref[j] = traj_round14(x[j] + t1 + t2);
-        } else {
-            st->c_ref[j] = st->c_des[j];
-        }
-    }
-    half_span = n << (uint8_t)(16U - sigma);            /* N 2^(16 - sigma) <= 2^16 */
-    st->v = -(int32_t)half_span;
-    v_step = (uint32_t)1 << (uint8_t)(17U - sigma);
-    st->v_step = (int32_t)v_step;
 }
 
-/* Take the oldest queued move and make it current (k = 0). */
-static void traj_start_next(const traj_cfg_t *cfg, traj_state_t *st)
+/*
+ * One X slice: X_j = d eps_j rho^j (Q14 ulp; 0 beyond the degree), theta* coefficient j, and
+ * rho^(j+1).  Per-move coefficients for d counts (|d| <= 2^20) in n ticks (2 <= n <= 65535):
+ * sigma = ceil(log2 n), rho = 2^sigma / n, X_j = d eps_j rho^j (Q14 ulp),
+ * c_des[j] = round(X_j), c_ref[j] = round(X_j + (4A/2^sigma)(j+1)X_{j+1}
+ *                                    + (4A^2/2^2sigma)(j+1)(j+2)X_{j+2}).
+ */
+static void traj_prep_x(traj_state_t *st, volatile traj_poly_t *poly)
 {
-    const traj_move_t *mv = &st->queue[st->head];
-    int32_t d = traj_wrap32((uint32_t)mv->target - (uint32_t)st->target);   /* |d| <= 2^20 */
+    /* eps_j = 2^10 * (coefficient of y^j in s((1 + y) / 2)), |eps_j| <= 1680. */
+    static const int16_t traj_eps[TRAJ_DEGREE + 1] = { 638, 1260, -630, -1680, 1260, 1512, -1260, -720, 630, 140, -126 };
+    traj_prep_t *pr = &st->prep;
+    uint8_t j = pr->j;
+    int64_t xj = 0;
+
+    if (j <= (uint8_t)TRAJ_DEGREE) {
+        /* |d eps_j| < 2^31; rho^j = mant 2^(expo - 62), expo <= 10 */
+        int32_t d_eps = pr->d * (int32_t)traj_eps[j];
+        xj = traj_smulshr((int64_t)d_eps, pr->mant, (uint8_t)(48U - pr->expo));
+        traj_put48(&poly->hi[0][j], &poly->lo[0][j], traj_round14(xj));
+        if (j < (uint8_t)TRAJ_DEGREE) {
+            uint64_t p = traj_mulshr(pr->mant, pr->rho, (uint8_t)TRAJ_RHO_BITS);   /* in [2^62, 2^64) */
+            if (p >= TRAJ_SIGN64) {
+                p >>= 1;
+                pr->expo++;
+            }
+            pr->mant = p;
+        }
+    }
+    pr->x[0] = pr->x[1];
+    pr->x[1] = pr->x[2];
+    pr->x[2] = xj;
+    TRAJ_PRODUCER_HOOK(20U + j);
+    pr->phase = (j >= 2U) ? TRAJ_PHASE_REF : TRAJ_PHASE_X;
+    if (j < 2U) {
+        pr->j = (uint8_t)(j + 1U);
+    }
+}
+
+/* One theta_ref slice: coefficient i = j - 2 from X_i, X_{i+1}, X_{i+2}; the last publishes. */
+static void traj_prep_ref(const traj_cfg_t *cfg, traj_state_t *st, volatile traj_poly_t *poly)
+{
+    traj_prep_t *pr = &st->prep;
+    uint8_t i = (uint8_t)(pr->j - 2U);
+
+    if (poly->ff != 0U) {
+        int64_t j1 = (int64_t)i + 1;
+        int64_t t1 = traj_smulshr(pr->x[1] * j1, cfg->a1, (uint8_t)(cfg->a1_shift + pr->sigma));
+        int64_t t2 = traj_smulshr(pr->x[2] * (j1 * (j1 + 1)), cfg->a2,
+                                  (uint8_t)(cfg->a2_shift + (2U * pr->sigma)));
+        traj_put48(&poly->hi[1][i], &poly->lo[1][i], traj_round14(pr->x[0] + t1 + t2));
+    } else {
+        poly->hi[1][i] = poly->hi[0][i];
+        poly->lo[1][i] = poly->lo[0][i];
+    }
+    TRAJ_PRODUCER_HOOK(40U + i);
+    if (i >= (uint8_t)TRAJ_DEGREE) {
+        pr->phase = TRAJ_PHASE_START;
+        st->ready = 1U;                                       /* publish the complete buffer */
+        TRAJ_PRODUCER_HOOK(60U);
+    } else {
+        pr->j = (uint8_t)(pr->j + 1U);
+        pr->phase = TRAJ_PHASE_X;
+    }
+}
+
+/* Take the oldest queued move, prepared in poly[cur ^ 1], and make it current (k = 0). */
+static void traj_start_next(traj_state_t *st)
+{
+    const traj_move_t *mv = &st->queue[traj_slot(st->head)];
+    const traj_poly_t *poly;
 
     st->start = st->target;
     st->target = mv->target;
@@ -239,30 +342,47 @@ static void traj_start_next(const traj_cfg_t *cfg, traj_state_t *st)
     st->dwell_left = 0U;
     st->k = 0U;
     st->mode = TRAJ_MODE_MOVE;
-    st->ff = ((uint32_t)st->n >= cfg->ff_min_ticks) ? 1U : 0U;
-    st->head = (uint8_t)(st->head + 1U);
-    if (st->head >= TRAJ_QUEUE_LENGTH) {
-        st->head = 0U;
-    }
-    st->count--;
-    if (st->n >= 2U) {
-        traj_setup(cfg, st, d);
-    }
+    st->cur = (uint8_t)(st->cur ^ 1U);
+    poly = &st->poly[st->cur];
+    st->ff = poly->ff;
+    st->v = poly->v0;
+    st->v_step = poly->v_step;
+    st->head = traj_next(st->head);                 /* the slot is free for the producer */
+    st->ready = 0U;                                 /* poly[cur ^ 1] is the producer's again */
 }
 
 void traj_init(traj_state_t *st, int32_t pos_counts)
 {
     uint8_t j;
+    uint8_t b;
 
-    for (j = 0U; j <= (uint8_t)TRAJ_DEGREE; j++) {
-        st->c_des[j] = 0;
-        st->c_ref[j] = 0;
+    for (b = 0U; b < 2U; b++) {
+        for (j = 0U; j <= (uint8_t)TRAJ_DEGREE; j++) {
+            st->poly[b].hi[0][j] = 0;
+            st->poly[b].hi[1][j] = 0;
+            st->poly[b].lo[0][j] = 0U;
+            st->poly[b].lo[1][j] = 0U;
+        }
+        st->poly[b].v0 = 0;
+        st->poly[b].v_step = 0;
+        st->poly[b].ff = 0U;
     }
     for (j = 0U; j < TRAJ_QUEUE_LENGTH; j++) {
         st->queue[j].target = pos_counts;
+        st->queue[j].delta = 0;
         st->queue[j].dwell = 0U;
         st->queue[j].duration = 0U;
     }
+    st->prep.x[0] = 0;
+    st->prep.x[1] = 0;
+    st->prep.x[2] = 0;
+    st->prep.rho = 0U;
+    st->prep.mant = 0U;
+    st->prep.d = 0;
+    st->prep.expo = 0U;
+    st->prep.sigma = 0U;
+    st->prep.j = 0U;
+    st->prep.phase = TRAJ_PHASE_START;
     st->start = pos_counts;
     st->target = pos_counts;
     st->last = pos_counts;
@@ -273,7 +393,9 @@ void traj_init(traj_state_t *st, int32_t pos_counts)
     st->k = 0U;
     st->n = 0U;
     st->head = 0U;
-    st->count = 0U;
+    st->tail = 0U;
+    st->ready = 0U;
+    st->cur = 0U;
     st->mode = TRAJ_MODE_IDLE;
     st->ff = 0U;
 }
@@ -284,21 +406,45 @@ uint8_t traj_push(traj_state_t *st, int32_t target_counts, uint32_t duration_tic
     int32_t diff = traj_wrap32((uint32_t)target_counts - (uint32_t)st->last);
     uint8_t queued = 0U;
 
-    if ((st->count < TRAJ_QUEUE_LENGTH) && (duration_ticks != 0U)
+    if ((traj_count(st) < TRAJ_QUEUE_LENGTH) && (duration_ticks != 0U)
         && (duration_ticks <= TRAJ_MAX_TICKS) && (diff <= TRAJ_MAX_DELTA)
         && (diff >= -TRAJ_MAX_DELTA)) {
-        uint8_t idx = (uint8_t)(st->head + st->count);
-        if (idx >= TRAJ_QUEUE_LENGTH) {
-            idx = (uint8_t)(idx - TRAJ_QUEUE_LENGTH);
-        }
-        st->queue[idx].target = target_counts;
-        st->queue[idx].duration = (uint16_t)duration_ticks;
-        st->queue[idx].dwell = dwell_ticks;
-        st->count++;
+        uint8_t tail = st->tail;
+        volatile traj_move_t *mv = &st->queue[traj_slot(tail)];
+        mv->target = target_counts;
+        TRAJ_PRODUCER_HOOK(1U);
+        mv->delta = diff;
+        TRAJ_PRODUCER_HOOK(2U);
+        mv->duration = (uint16_t)duration_ticks;
+        TRAJ_PRODUCER_HOOK(3U);
+        mv->dwell = dwell_ticks;
+        TRAJ_PRODUCER_HOOK(4U);
         st->last = target_counts;
+        TRAJ_PRODUCER_HOOK(5U);
+        st->tail = traj_next(tail);                 /* publish: the slot is complete */
+        TRAJ_PRODUCER_HOOK(6U);
         queued = 1U;
     }
     return queued;
+}
+
+uint8_t traj_prepare(const traj_cfg_t *cfg, traj_state_t *st)
+{
+    uint8_t worked = 0U;
+
+    if ((st->ready == 0U) && (traj_count(st) > 0U)) {
+        /* the consumer starts no move while ready == 0: head and cur stay put */
+        volatile traj_poly_t *poly = &st->poly[st->cur ^ 1U];
+        if (st->prep.phase == TRAJ_PHASE_START) {
+            traj_prep_start(cfg, st, poly);
+        } else if (st->prep.phase == TRAJ_PHASE_X) {
+            traj_prep_x(st, poly);
+        } else {
+            traj_prep_ref(cfg, st, poly);
+        }
+        worked = 1U;
+    }
+    return worked;
 }
 
 int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
@@ -307,15 +453,18 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
     int32_t ref = 0;
     uint8_t evaluated = 0U;
 
+    (void)cfg;
     if (st->mode == TRAJ_MODE_MOVE) {
         st->k++;
         if (st->k >= st->n) {
             st->mode = TRAJ_MODE_DWELL;            /* k = n: exactly on the target */
             st->dwell_left = st->dwell;
         } else {
+            const traj_poly_t *poly = &st->poly[st->cur];
             st->v += st->v_step;                   /* |v| < 2^16 for 0 < k < n */
-            des = traj_q4(st->start, traj_horner(st->c_des, st->v));
-            ref = (st->ff != 0U) ? traj_q4(st->start, traj_horner(st->c_ref, st->v)) : des;
+            des = traj_q4(st->start, traj_horner(poly->hi[0], poly->lo[0], st->v));
+            ref = (st->ff != 0U) ? traj_q4(st->start, traj_horner(poly->hi[1], poly->lo[1], st->v))
+                                 : des;
             evaluated = 1U;
         }
     } else if ((st->mode == TRAJ_MODE_DWELL) && (st->dwell_left > 0U)) {
@@ -324,10 +473,10 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
         /* idle, or the dwell is over */
     }
     if ((st->mode != TRAJ_MODE_MOVE) && (st->dwell_left == 0U)) {
-        if (st->count > 0U) {
-            traj_start_next(cfg, st);               /* k = 0: the start value, exactly */
+        if (st->ready != 0U) {
+            traj_start_next(st);                    /* k = 0: the start value, exactly */
         } else {
-            st->mode = TRAJ_MODE_IDLE;
+            st->mode = TRAJ_MODE_IDLE;              /* nothing queued, or not yet prepared */
         }
     }
     if (evaluated == 0U) {
@@ -342,5 +491,5 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
 
 uint8_t traj_idle(const traj_state_t *st)
 {
-    return ((st->mode == TRAJ_MODE_IDLE) && (st->count == 0U)) ? 1U : 0U;
+    return ((st->mode == TRAJ_MODE_IDLE) && (traj_count(st) == 0U)) ? 1U : 0U;
 }

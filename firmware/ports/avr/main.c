@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 53f5196801d20f4ac2c44dc68dd14fea4b8df5d82e6d6cab3d2fa9ae6e8765a6
+ * climbgen-body-sha256: 38329b7298dae33b4c606d4c1e02822d82ffdace6667cb9f74fee03b13e1551b
  */
 /*
  * AVR example (bare avr-gcc, make avr): every axis moves one wheel revolution out and back,
@@ -75,6 +75,7 @@ int main(void)
     climbgen_init(&cg);
     for (;;) {
         if (avr_port_tick_due() == 0U) {
+            (void)climbgen_service(&cg);   /* prepare queued moves while waiting for the tick */
             continue;
         }
         climbgen_tick(&cg);

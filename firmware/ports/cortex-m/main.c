@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 936e17d8e266b3819030eb032dad73e87b6d315f391ef368113e9f498ec205c6
+ * climbgen-body-sha256: 8e8478ec107f9e030426ea7bf5ff9e14ed82de6b7e97a569402f43c9578606ec
  */
 /*
  * Cortex-M example (make cortex-m): every axis moves one wheel revolution out and back,
@@ -74,6 +74,7 @@ int main(void)
     climbgen_init(&cg);
     for (;;) {
         if (stm32_port_tick_due() == 0U) {
+            (void)climbgen_service(&cg);   /* prepare queued moves while waiting for the tick */
             continue;
         }
         climbgen_tick(&cg);

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: e1d7837dddb3869be7468157a7fdb0bba0da7353ca440a121e545dca0a65094c
+ * climbgen-body-sha256: 0e72319364192bd57b3ae6ab542569661a79c1b489061295011d0505fdff2983
  */
 /*
  * Host port (see host_port.h): hal.h on plain variables, plus the co-simulation API.
@@ -103,9 +103,19 @@ void host_init(void)
     climbgen_init(&host_cg);
 }
 
+/* The host main loop has time to spare: after a tick (or a move), every pending preparation
+ * completes at once, so queued moves start exactly on time. */
+static void host_service(void)
+{
+    while (climbgen_service(&host_cg) != 0U) {
+        /* one slice per axis and call */
+    }
+}
+
 void host_tick(void)
 {
     climbgen_tick(&host_cg);
+    host_service();
 }
 
 void host_run(uint32_t n)
@@ -114,13 +124,16 @@ void host_run(uint32_t n)
 
     for (k = 0U; k < n; k++) {
         climbgen_tick(&host_cg);
+        host_service();
     }
 }
 
 uint8_t host_move(uint8_t axis, int32_t target_counts, uint32_t duration_ticks,
                   uint32_t dwell_ticks)
 {
-    return climbgen_move(&host_cg, axis, target_counts, duration_ticks, dwell_ticks);
+    uint8_t queued = climbgen_move(&host_cg, axis, target_counts, duration_ticks, dwell_ticks);
+    host_service();
+    return queued;
 }
 
 uint8_t host_idle(uint8_t axis)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 90465fa13dfeb44d56e29b61d83c34611acf61e9cefc8b28b64b33a840519c6e
+ * climbgen-body-sha256: 1497061ad29410a96a168585588276c7db5ab47cf992fca94ce484e164801eb3
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -35,32 +35,47 @@
  *     constant each tick: no division, no rounding of tau, no error growth with N;
  *   - the polynomial is taken in y = 2 tau - 1 (well conditioned: Horner intermediates stay near
  *     the output, against 1800x in powers of tau) with per-move coefficients that absorb
- *     D, N and alpha; they are computed once, in the tick that starts the move (whose output is
- *     the exact start value and needs no evaluation);
+ *     D, N and alpha; they are computed OUTSIDE the tick, by traj_prepare() in the main loop
+ *     (see "Contexts" below), never by traj_step();
  *   - per tick: one Horner pass of 10 steps for theta* and, with feedforward, one for theta_ref,
- *     on int64 values below 2^47; each step is three 16x16->32 multiplies (no 32x32->64, no
- *     64-bit multiply, no division) plus 64-bit adds.
+ *     on 48-bit values (int32 high part + uint16 low part, |value| < 2^47); each step is three
+ *     16x16->32 multiplies and 32-bit adds: no 64-bit arithmetic, so no 64-bit libgcc helper
+ *     on 8-bit AVR.  The result is bit-identical to the int64 Horner it replaced (same floor
+ *     products, same rounding), so the error proof is unchanged.
  * Exact forward differencing was rejected: a 10th-order difference table run over 60000 ticks
  * needs about 170-bit words (or per-level shifts) to stay within 1/16 count.  Horner in a
  * rounded 32-bit tau was rejected: for N = 10 ticks and D = 2^20 counts the shaped reference
  * reaches 2^29.6 Q4 and needs about 36-bit precision in tau and in the result.
- * Costs (counted, not measured): per tick 3*10 (theta*) + 3*10 (theta_ref) 16x16->32 multiplies and
- * about 6*10 64-bit adds/shifts; the tick that starts a move (no evaluation) instead runs the
- * setup: 4 32/16 divisions and about 15*10 32x32->64 multiplies (6*10 without feedforward),
- * with 128-bit shifts.  On an 8-bit AVR both are far from free (the 64-bit glue goes through
- * libgcc); on Cortex-M3 (single-cycle mul, umull) they should be some hundreds and some
- * thousands of cycles (estimates).
+ * Costs: measured per target by `make bench` / `python -m sim.pil.cost` (docs/pil.md).  The
+ * preparation of a move (4 32/16 divisions, about 15*10 32x32->64 multiplies, 128-bit shifts)
+ * runs in 25 slices (traj_prepare calls), each at most two 64x64->128 products.
  *
  * Use (per axis, ax = CLIMBGEN_<AXIS>_INDEX; traj_init before any other call):
  *     traj_init(&st, pos);                          hold at pos (counts)
  *     traj_push(&st, target, duration, dwell);      queue; 1 = queued, 0 = rejected
+ *     while (traj_prepare(&traj_cfg[ax], &st)) {}   main loop: prepare the next move, in slices
  *     ref_q4 = traj_step(&traj_cfg[ax], &st, &des_q4);   once per tick -> gpi_step_<axis>()
- * Timing: a move pushed while idle starts at the next traj_step (which returns its k = 0
- * sample, the held position); the call k = N returns the target exactly; then the target is held
- * for dwell further calls; the next queued move's k = 0 coincides with the last of those calls
- * (with dwell 0: with the k = N call), so targets are reached exactly N + dwell ticks apart.
- * The state is caller-owned; traj_push and traj_step must not run concurrently (mask the tick
- * interrupt around traj_push if traj_step runs in it).
+ * Timing: a move pushed while idle and prepared before the next traj_step starts there (which
+ * returns its k = 0 sample, the held position); the call k = N returns the target exactly; then
+ * the target is held for dwell further calls; the next queued move's k = 0 coincides with the
+ * last of those calls (with dwell 0: with the k = N call), so targets are reached exactly
+ * N + dwell ticks apart, provided each move was prepared in time: traj_prepare() prepares one
+ * move at a time (the oldest queued one), from the tick that started the previous move on.  A
+ * move that is due but not yet prepared waits (the target is held) and starts at the first
+ * traj_step after its preparation completed: late, never torn, and the tick never pays for it.
+ *
+ * Contexts (single producer, single consumer; no locks, no interrupt masking needed):
+ *   consumer, the tick (may be an interrupt):  traj_step()
+ *   producer, the main loop (one context):     traj_push(), traj_prepare(), traj_idle()
+ *   neither running (before the tick starts, or while the tick does not step this axis):
+ *                                              traj_init()
+ * traj_step may interrupt traj_push/traj_prepare at any point and sees either the queue before
+ * or after the push, never a torn move: a producer writes a queue slot or the spare coefficient
+ * buffer completely (through volatile stores, so the compiler keeps their order) before it
+ * publishes it with one uint8_t store (tail, ready: atomic on every target, including AVR).
+ * The consumer owns head, cur and the current move; the producer owns tail, last, prep and
+ * the spare buffer poly[cur ^ 1] while ready == 0.  traj_push and traj_prepare must not
+ * interrupt each other (one producer); traj_step must not be re-entered.
  */
 #include <stdint.h>
 #include "climbgen_config.h"
@@ -75,29 +90,53 @@
 #define TRAJ_MAX_TICKS 60000UL        /* longest move: 60 s */
 #define TRAJ_MAX_DELTA 1048576L      /* largest |target - previous target|, counts */
 
-/** One queued move. */
+/** One queued move (written by traj_push before it is published). */
 typedef struct {
     int32_t target;     /**< counts */
+    int32_t delta;      /**< target - previous target, counts, |delta| <= TRAJ_MAX_DELTA */
     uint32_t dwell;     /**< ticks to hold the target after reaching it */
     uint16_t duration;  /**< ticks, 1 .. TRAJ_MAX_TICKS */
 } traj_move_t;
 
-/** Caller-owned state of one axis: the queue and the current move. */
+/** Coefficients of one move: value = hi 2^16 + lo (48 bits), 2^-6 Q4 LSB ("ulp"). */
 typedef struct {
-    int64_t c_des[TRAJ_DEGREE + 1]; /**< theta* coefficients of the current move, 2^-6 Q4 LSB */
-    int64_t c_ref[TRAJ_DEGREE + 1]; /**< theta_ref coefficients, 2^-6 Q4 LSB */
-    traj_move_t queue[TRAJ_QUEUE_LENGTH];
-    int32_t start;      /**< P0 of the current move, counts */
-    int32_t target;     /**< target of the current move, or the held position, counts */
-    int32_t last;       /**< target of the last queued move (what traj_push compares with) */
-    int32_t v;          /**< time variable (2k - N) 2^(16 - sigma) */
+    int32_t hi[2][TRAJ_DEGREE + 1];  /**< [0] theta*, [1] theta_ref: high parts (signed) */
+    uint16_t lo[2][TRAJ_DEGREE + 1]; /**< low 16 bits */
+    int32_t v0;         /**< time variable at k = 0: -N 2^(16 - sigma) */
     int32_t v_step;     /**< 2^(17 - sigma) */
+    uint8_t ff;         /**< 1 when the move has feedforward (hi[1]/lo[1] differ from [0]) */
+} traj_poly_t;
+
+/** Preparation of the next move in slices (producer-owned). */
+typedef struct {
+    int64_t x[3];       /**< X_{j-2}, X_{j-1}, X_j, Q14 ulp */
+    uint64_t rho;       /**< floor(2^(62 + sigma) / N) */
+    uint64_t mant;      /**< rho^j = mant 2^(expo - 62) */
+    int32_t d;          /**< delta of the move being prepared, counts */
+    uint8_t expo;
+    uint8_t sigma;      /**< ceil(log2 N) */
+    uint8_t j;          /**< next X_j to compute (0 .. TRAJ_DEGREE + 2) */
+    uint8_t phase;      /**< 0 nothing started, 1 next slice computes X_j, 2 next slice a theta_ref coefficient */
+} traj_prep_t;
+
+/** Caller-owned state of one axis: the queue, the current and the next move. */
+typedef struct {
+    traj_poly_t poly[2];    /**< poly[cur]: current move (consumer); poly[cur ^ 1]: next (producer until ready) */
+    traj_move_t queue[TRAJ_QUEUE_LENGTH];
+    traj_prep_t prep;       /**< producer */
+    int32_t start;      /**< P0 of the current move, counts (consumer) */
+    int32_t target;     /**< target of the current move, or the held position, counts (consumer) */
+    int32_t last;       /**< target of the last queued move (producer: what traj_push compares with) */
+    int32_t v;          /**< time variable (2k - N) 2^(16 - sigma) (consumer) */
+    int32_t v_step;     /**< 2^(17 - sigma) (consumer) */
     uint32_t dwell;     /**< dwell of the current move, ticks */
     uint32_t dwell_left;/**< ticks of dwell still to hold */
     uint16_t k;         /**< tick within the current move, 0 .. n */
     uint16_t n;         /**< duration of the current move, ticks */
-    uint8_t head;       /**< index of the oldest queued move */
-    uint8_t count;      /**< queued moves */
+    volatile uint8_t head;  /**< consumer: oldest queued move, free-running modulo 2 TRAJ_QUEUE_LENGTH */
+    volatile uint8_t tail;  /**< producer: next free slot, free-running modulo 2 TRAJ_QUEUE_LENGTH */
+    volatile uint8_t ready; /**< 1: poly[cur ^ 1] holds the oldest queued move (set by the producer, cleared by the consumer) */
+    uint8_t cur;        /**< consumer: buffer of the current move */
     uint8_t mode;       /**< 0 idle, 1 moving, 2 dwelling */
     uint8_t ff;         /**< 1 when the current move has feedforward */
 } traj_state_t;
@@ -114,24 +153,33 @@ typedef struct {
 /** Per axis, index CLIMBGEN_<AXIS>_INDEX. */
 extern const traj_cfg_t traj_cfg[CLIMBGEN_NUM_AXES];
 
-/** Empty the queue and hold at pos_counts. */
+/** Empty the queue and hold at pos_counts (neither traj_step nor a producer may run). */
 void traj_init(traj_state_t *st, int32_t pos_counts);
 
 /**
  * Queue a move to target_counts in duration_ticks, then hold it for dwell_ticks.
  * Returns 1 when queued, 0 when rejected (state unchanged): queue full, duration 0 or
  * > TRAJ_MAX_TICKS, or |target - previous target| > TRAJ_MAX_DELTA (wrap-safe difference).
+ * Producer (main loop); cheap: it only copies the move into the queue.
  */
 uint8_t traj_push(traj_state_t *st, int32_t target_counts, uint32_t duration_ticks,
                   uint32_t dwell_ticks);
 
 /**
- * Advance one tick.  Returns the controller reference theta_ref (Q4 counts); stores theta*
+ * One slice of the preparation of the oldest queued move (its coefficients, into the spare
+ * buffer); the last slice publishes it.  Returns 1 when it did some work (call again), 0 when
+ * there is nothing to prepare (queue empty, or the next move is prepared and not yet started).
+ * Producer (main loop); a move takes 25 calls (1 for a 1-tick move).
+ */
+uint8_t traj_prepare(const traj_cfg_t *cfg, traj_state_t *st);
+
+/**
+ * Advance one tick (consumer: the tick, possibly an interrupt).  Never prepares a move.  Returns the controller reference theta_ref (Q4 counts); stores theta*
  * (Q4 counts) in *desired_q4 unless desired_q4 is NULL.  cfg must be &traj_cfg[axis].
  */
 int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4);
 
-/** 1 when the queue is empty and the last move and its dwell have finished. */
+/** 1 when the queue is empty and the last move and its dwell have finished (producer side). */
 uint8_t traj_idle(const traj_state_t *st);
 
 #endif /* TRAJECTORY_H */

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c96e93847f75bd3c8a801cd97014e8528aa297f14fe22409e121dc5b860707ed
+ * climbgen-body-sha256: 2347a4395515466cf9a249b34c3b866acfaffe8e0d5c153575e887ce95466685
  */
 /*
  * climbgen Arduino example: every axis moves one wheel revolution out and back,
@@ -31,6 +31,7 @@ void loop()
     uint8_t i;
 
     if (avr_port_tick_due() == 0U) {
+        (void)climbgen_service(&cg);       /* prepare queued moves while waiting for the tick */
         return;
     }
     climbgen_tick(&cg);
