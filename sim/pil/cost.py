@@ -28,7 +28,10 @@ import tempfile
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Iterable, Sequence
+
+if TYPE_CHECKING:
+    from codegen.config import RobotSpec
 
 from . import targets, vectors
 from .cost_report import (CLOCK_HZ, CLOCK_NOTE, COST_TARGETS, GOALS, CostReport, ModuleSize,
@@ -259,16 +262,33 @@ def write_report(tree: Path, work: Path) -> Path:
     return path
 
 
+#: the second robot of the bench (no target: regressions show): ts = 2 ms, 4096 counts/rev
+SECOND_ROBOT_PREFIX = "ts2ms_cpr4096_"
+
+
+def second_robot() -> "RobotSpec":
+    """The paper's two axes at ts = 2 ms with 4096-count encoders."""
+    from codegen import config
+
+    axes = {"left": {"A": 159.0, "B": 11.0, "counts_per_rev": 4096},
+            "right": {"A": 260.0, "B": 13.0, "counts_per_rev": 4096}}
+    return config.from_mapping({"ts": 0.002, "axes": axes})
+
+
 def bench() -> dict[str, float]:
-    """``make bench`` hook: cost of the paper robot's generated code (--pole -50)."""
+    """``make bench`` hook: cost of the paper robot's generated code (--pole -50), and the same
+    keys with :data:`SECOND_ROBOT_PREFIX` for :func:`second_robot`."""
     from codegen import config, output, pipeline, render
 
-    with tempfile.TemporaryDirectory(prefix="pil-cost-") as tmp:
-        tree = Path(tmp) / "fw"
-        output.write_tree(tree, render.render(pipeline.build(config.paper_robot())))
-        rep = collect(tree, Path(tmp) / "work")
-    print(rep.table())
-    return rep.keys()
+    out: dict[str, float] = {}
+    for prefix, spec in (("", config.paper_robot()), (SECOND_ROBOT_PREFIX, second_robot())):
+        with tempfile.TemporaryDirectory(prefix="pil-cost-") as tmp:
+            tree = Path(tmp) / "fw"
+            output.write_tree(tree, render.render(pipeline.build(spec)))
+            rep = collect(tree, Path(tmp) / "work")
+        print(rep.table())
+        out.update({prefix + k: v for k, v in rep.keys().items()})
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
