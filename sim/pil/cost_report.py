@@ -223,6 +223,8 @@ class CostReport:
             v = pc.mean if how == "mean" else pc.values[at]
             if pc.probe.module == "tick":
                 tick = v
+            elif pc.probe.module == "service":
+                continue            # the main loop's preparation slice: not part of the tick
             else:
                 mods[pc.probe.module] = mods.get(pc.probe.module, 0.0) + v
         if tick is None:
