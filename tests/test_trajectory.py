@@ -80,7 +80,10 @@ VARIANTS = {
     "order5": {"trajectory_order": 5},
     "noff": {"feedforward": False},
     "queue3": {"queue_length": 3},
+    "paper48": {},          # the paper's design with the 48-bit Horner (AVR, M0+) on the host
 }
+#: extra compiler flags of a variant's shared library
+VARIANT_FLAGS = {"paper48": ["-DTRAJ_HORNER64=0"]}
 
 
 @functools.lru_cache(maxsize=None)
@@ -138,7 +141,8 @@ def libs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, ctypes.CDLL]:
         d = write_tree(variant, tmp_path_factory.mktemp(variant))
         (d / "shim.c").write_text(SHIM)
         so = d / "libtraj.so"
-        subprocess.run(["gcc", *WARN, "-O1", "-shared", "-fPIC", "-fsanitize=undefined",
+        subprocess.run(["gcc", *WARN, *VARIANT_FLAGS.get(variant, []), "-O1", "-shared",
+                        "-fPIC", "-fsanitize=undefined",
                         "-fno-sanitize-recover=all", "-I", str(d), str(d / "trajectory.c"),
                         str(d / "shim.c"), "-o", str(so)], check=True, capture_output=True)
         lib = ctypes.CDLL(str(so))
@@ -283,10 +287,12 @@ def test_c_bit_exact_with_model(libs, variant, axis, pos, moves) -> None:
         run_both(c, m, ticks)
 
 
+@pytest.mark.parametrize("variant", ["paper", "paper48"])
 @pytest.mark.parametrize("n,d", [(10, MAXD), (10, -MAXD), (7, MAXD), (60000, MAXD),
                                  (32769, -MAXD), (60000, -12345), (1, MAXD), (2, -MAXD)])
-def test_long_and_extreme_moves_bit_exact_and_exact_at_the_end(libs, n: int, d: int) -> None:
-    c, m = pair(libs, "paper")
+def test_long_and_extreme_moves_bit_exact_and_exact_at_the_end(libs, variant: str, n: int,
+                                                                d: int) -> None:
+    c, m = pair(libs, variant)
     start = 2**31 - 100   # the move wraps the int32 position range
     c.init(start)
     m.init(start)

@@ -204,6 +204,7 @@ def collect(tree: Path, work: Path, target_names: Sequence[str] = COST_TARGETS,
     skipped: dict[str, str] = {}
     tools: dict[str, str] = {}
     vecs: dict[str, CostVector] = {}
+    extra: dict[str, float] = {}
     for name in target_names:
         t = targets.TARGETS[name]
         missing = t.missing()
@@ -219,6 +220,7 @@ def collect(tree: Path, work: Path, target_names: Sequence[str] = COST_TARGETS,
                 vecs[u.name] = cost_vector(u, tree, work)
             got, prog, sb = measure(u, t, tree, work, vecs[u.name])
             probes += got
+            extra.update(case_keys(got, vecs[u.name].cases))
             state[(u.name, name)] = sb
             mods = [s.stem for s in u.sources(tree) if s.stem not in seen_modules]
             seen_modules.update(mods)
@@ -237,7 +239,48 @@ def collect(tree: Path, work: Path, target_names: Sequence[str] = COST_TARGETS,
         notes.append("trajectory.c in this tree is a TEST STAND-IN (tests/fwbuild.py, int64 "
                      "arithmetic), not the generated module: the tick and trajectory figures "
                      "show the PIL works, not what the real tick costs.")
-    return CostReport(design, probes, sizes, state, helpers, tools, skipped, notes)
+    return CostReport(design, probes, sizes, state, helpers, tools, skipped, notes, extra)
+
+
+#: cases of the tick's cost vector with their own keys ``<t>_tick_<measure>_<case>_{max,mean}``
+CASE_KEYS = ("idle", "full_queue_start", "case3")
+
+
+def case_keys(got: Sequence[ProbeCost], cases: Sequence[vectors.Case]) -> dict[str, float]:
+    """Worst and mean tick of the cases named in :data:`CASE_KEYS`; ``<t>_tick_<measure>_idle``
+    is the worst tick of the idle case (no move queued)."""
+    out: dict[str, float] = {}
+    for pc in got:
+        if pc.probe.module != "tick":
+            continue
+        at = 0
+        for case in cases:
+            vals = pc.values[at:at + case.steps]
+            at += case.steps
+            if case.name in CASE_KEYS and vals:
+                base = f"{pc.target}_tick_{pc.measure}_{case.name}"
+                out[f"{base}_max"] = max(vals)
+                out[f"{base}_mean"] = round(sum(vals) / len(vals), 2)
+        idle = f"{pc.target}_tick_{pc.measure}_idle_max"
+        if idle in out:
+            out[f"{pc.target}_tick_{pc.measure}_idle"] = out[idle]
+    return out
+
+
+def case3_keys(tree: Path, work: Path) -> dict[str, float]:
+    """ATmega328P cycles of the tick during the paper's case 3 (closed loop, 7.8 s):
+    ``avr_tick_cycles_case3_{max,mean}``; empty without simavr."""
+    from .tick import TickUut, case3_cost_case
+
+    t = targets.TARGETS["avr"]
+    if t.missing():
+        return {}
+    design = load_design(tree)
+    u = next(x for x in units(design, tree) if isinstance(x, TickUut))
+    cases = [case3_cost_case(u, work / "case3-cosim")]
+    vec = CostVector(cases, reference(u, cases, tree, work / "case3-reference"))
+    got, _, _ = measure(u, t, tree, work / "case3", vec)
+    return case_keys(got, cases)
 
 
 def _pkg_version(pkg: str) -> str:
@@ -286,8 +329,17 @@ def bench() -> dict[str, float]:
             tree = Path(tmp) / "fw"
             output.write_tree(tree, render.render(pipeline.build(spec)))
             rep = collect(tree, Path(tmp) / "work")
+            keys = rep.keys()
+            keys.update(case3_keys(tree, Path(tmp) / "work"))
+        if "avr_tick_cycles_case3_mean" in keys:
+            # the issue's avr_tick_cycles_mean is the mean during case 3; the cost vector's
+            # mean stays available under its own name
+            keys["avr_tick_cycles_mean_cost_vector"] = keys["avr_tick_cycles_mean"]
+            keys["avr_tick_cycles_mean"] = keys["avr_tick_cycles_case3_mean"]
+            keys["avr_tick_cycles_max"] = max(keys["avr_tick_cycles_max"],
+                                              keys["avr_tick_cycles_case3_max"])
         print(rep.table())
-        out.update({prefix + k: v for k, v in rep.keys().items()})
+        out.update({prefix + k: v for k, v in keys.items()})
     return out
 
 

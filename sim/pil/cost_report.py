@@ -80,6 +80,8 @@ class CostReport:
     tools: dict[str, str]
     skipped: dict[str, str]
     notes: list[str] = field(default_factory=list)
+    #: further measured keys (per-case figures of the tick: ``<t>_tick_<measure>_idle`` ...)
+    extra: dict[str, float] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ numbers
     def keys(self) -> dict[str, float]:
@@ -104,6 +106,7 @@ class CostReport:
                 out[f"stack_bytes_{pc.target}_{unit}{name}"] = pc.stack
         for (t, _, measure), v in worst.items():
             out[f"{t}_controller_{measure}_per_axis"] = v
+        out.update(self.extra)
         ts = float(self.design["ts"])
         for t in COST_TARGETS:
             total = self.tick_cost(t)

@@ -22,6 +22,7 @@ host's bytes exactly.
 from __future__ import annotations
 
 import json
+import math
 import random
 from pathlib import Path
 from typing import Any, Sequence
@@ -499,4 +500,41 @@ def tick_cost_cases(u: TickUut, work: Path | None) -> list[Case]:
                                  [(0, 0, m) for m in moves]))
     out.append(_counter_case("random", "random counter steps", [0] * n,
                              [[rng.randint(-40, 40) for _ in range(n)] for _ in range(50)]))
+    out.append(_counter_case("idle", "no move queued, the wheels still", [0] * n, [[0] * n] * 40))
+    out.append(full_queue_case(u))
     return out
+
+
+#: ticks per move of :func:`full_queue_case`
+FULL_QUEUE_MOVE_TICKS = 30
+
+
+def full_queue_case(u: TickUut) -> Case:
+    """Every axis gets a full queue in the same tick, and all axes start each move in the same
+    tick (the worst case of the tick); the counters follow the targets (6 counts per move, one
+    count every 5 ticks), so no detector trips."""
+    n = len(u.axes)
+    qlen = int(u.design["trajectory"]["queue_length"])
+    moves = [(0, 0, (i, 6 * (j + 1), FULL_QUEUE_MOVE_TICKS, 0)) for j in range(qlen)
+             for i in range(n)]
+    steps = qlen * FULL_QUEUE_MOVE_TICKS + 10
+    deltas = [[1 if (k % 5 == 4 and k < qlen * FULL_QUEUE_MOVE_TICKS) else 0] * n
+              for k in range(steps)]
+    return _counter_case("full_queue_start", "full queue on every axis, every move starting in "
+                         "the same tick on all axes", [0] * n, deltas, moves)
+
+
+def case3_cost_case(u: TickUut, work: Path) -> Case:
+    """The paper's case 3 (three moves of pi/3 up, three down, 0.8 s each, 0.4 s rest), closed
+    loop against the plant: the mean tick during it (`make bench`, AVR only: a whole case-3
+    instruction trace of QEMU would take gigabytes)."""
+    from sim import scenarios
+
+    n = len(u.axes)
+    cpr = [int(u.design["axes"][a]["counts_per_rev"]) for a in u.axes]
+    ts = float(u.design["ts"])
+    sc = scenarios.BUILTIN["case3"]
+    moves = [(i, int(round(m.target_rad * cpr[i] / (2 * math.pi))),
+              int(round(m.duration_s / ts)), int(round(m.dwell_s / ts)))
+             for m in sc.moves for i in range(n)]
+    return cosim_tick_case(u, work, "case3", moves, int(round(sc.duration_s / ts)), [0] * n)
