@@ -12,7 +12,7 @@ from typing import Any
 
 import click
 
-from . import __version__, config
+from . import __version__, config, cost_model
 from .config import ConfigError
 from .fixedpoint import FixedPointError
 from .identify import IdentifyError
@@ -146,6 +146,9 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
     spec = load_spec(config_path, pole, ts, discretization)
     data = generate(spec, out, force, measured=measure)
     _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
+    warning = cost_model.warning(data)
+    if warning:
+        click.echo(warning, err=True)       # non-fatal: the firmware was written
 
 
 @cli.command("sim")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from . import __version__, analysis, deviations, design, discrete, experiment_data, \
+from . import __version__, analysis, cost_model, deviations, design, discrete, experiment_data, \
     fault_data, fixedpoint, trajectory_data
 from .firmware_data import firmware_data
 from .config import AxisSpec, RobotSpec
@@ -108,7 +108,7 @@ def axis_data(axis: AxisSpec, spec: RobotSpec) -> dict[str, Any]:
 def build(spec: RobotSpec) -> dict[str, Any]:
     """The complete render input for one robot, JSON-ready and deterministic."""
     sym = design.solve()
-    return {
+    data = {
         "climbgen_version": __version__,
         "format_version": FORMAT_VERSION,
         "ts": spec.ts_s,
@@ -128,3 +128,5 @@ def build(spec: RobotSpec) -> dict[str, Any]:
         "experiment": experiment_data.experiment_data(spec),
         "static_analysis": deviations.report_data(),
     }
+    data["cost_estimate"] = cost_model.estimate(data)
+    return data

@@ -1,0 +1,79 @@
+"""Estimated cost of the generated control tick per port, without a toolchain.
+
+Plain generation stays fast and toolchain-free, so the CPU load that REPORT.md states and the
+generator's overload warning come from this linear model, calibrated by the exact measurements of
+``python -m sim.pil.cost`` (simavr cycles, QEMU instructions; docs/pil.md) on the paper's robot:
+
+    tick = axes * (idle_axis + moving_axis_extra)      (worst: every axis moving)
+    moving_axis_extra = output_extra + horner_step * degree * (2 with feedforward, 1 without)
+
+``idle_axis`` is the measured idle tick (no move queued) per axis: encoder, controller, output,
+fault checks, HAL calls and the trajectory's hold path; ``horner_step`` the measured cost of one
+Horner step of ``traj_step``.  The mean is the load of the paper's case 3 (moving 0.8 s of every
+1.2 s).  Units: cycles on the ATmega328P, instructions on Cortex-M (one per cycle, a lower bound).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+#: fraction of time the axes move in the paper's case 3 (0.8 s move, 0.4 s rest)
+MOVING_FRACTION = 0.8 / 1.2
+#: the generator warns when the estimated worst tick exceeds this fraction of Ts
+WARN_LOAD = 0.70
+
+
+@dataclass(frozen=True)
+class PortCost:
+    """Calibration of one port (measured on the paper's two-axis design, order 10)."""
+
+    name: str
+    clock_hz: float
+    measure: str
+    idle_axis: float
+    output_extra: float
+    horner_step: float
+
+
+#: calibrated by sim/pil/cost.py on `climbgen --pole -50` (docs/pil.md, "Measured")
+PORTS: tuple[PortCost, ...] = (
+    PortCost("ATmega328P (16 MHz)", 16e6, "cycles", idle_axis=2271.0, output_extra=225.0,
+             horner_step=215.0),
+    PortCost("Cortex-M3 (72 MHz)", 72e6, "instructions", idle_axis=317.5, output_extra=18.0,
+             horner_step=22.1),
+    PortCost("Cortex-M0+ (48 MHz)", 48e6, "instructions", idle_axis=430.0, output_extra=23.0,
+             horner_step=40.0),
+)
+
+
+def estimate(d: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per port: estimated worst and mean tick (cycles or instructions) and load (fraction of
+    Ts) of the design data ``d`` (``pipeline.build``)."""
+    axes = len(d["axis_order"])
+    degree = int(d["trajectory"]["degree"])
+    ff_axes = sum(1 for a in d["axis_order"] if d["axes"][a]["trajectory"]["ff_enabled"])
+    ts = float(d["ts"])
+    out = []
+    for p in PORTS:
+        idle = axes * p.idle_axis
+        moving = (axes * p.output_extra
+                  + p.horner_step * degree * (axes + ff_axes))
+        worst = idle + moving
+        mean = idle + MOVING_FRACTION * moving
+        budget = p.clock_hz * ts
+        out.append({"port": p.name, "measure": p.measure, "worst": round(worst),
+                    "mean": round(mean), "worst_load": round(worst / budget, 4),
+                    "mean_load": round(mean / budget, 4)})
+    return out
+
+
+def warning(d: dict[str, Any]) -> str | None:
+    """One line naming every port whose estimated worst tick exceeds WARN_LOAD of Ts, or None."""
+    over = [e for e in d.get("cost_estimate") or estimate(d) if e["worst_load"] > WARN_LOAD]
+    if not over:
+        return None
+    ports = ", ".join(f"{e['port']} {e['worst']} {e['measure']} = "
+                      f"{100 * e['worst_load']:.0f} %" for e in over)
+    return (f"climbgen: warning: estimated worst tick above {100 * WARN_LOAD:.0f} % of "
+            f"ts = {float(d['ts']) * 1e3:g} ms on {ports} (REPORT.md section 11)")
