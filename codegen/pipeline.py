@@ -18,6 +18,9 @@ from .config import AxisSpec, RobotSpec
 
 FORMAT_VERSION = 1
 SIG = analysis.sig
+#: a byte-aligned plan is preferred when its closed-loop poles are this close (relative to
+#: |pole|) to the design's: 0.1 %, e.g. 0.05 rad/s for pole = -50 rad/s
+BYTE_ALIGNED_POLE_TOL = 1e-3
 
 
 def _pole_error(plan: fixedpoint.FixedPointPlan, plant: discrete.ZohPlant,
@@ -33,15 +36,24 @@ def _pole_error(plan: fixedpoint.FixedPointPlan, plant: discrete.ZohPlant,
 
 def choose_plan(axis: AxisSpec, ctrl: discrete.DiscreteController, plant: discrete.ZohPlant,
                 ts: float) -> tuple[fixedpoint.FixedPointPlan, float]:
-    """Among the feasible integer formats, the one whose loop poles are closest to the design."""
+    """Among the feasible integer formats, the one whose loop poles are closest to the design;
+    but a byte-aligned S (cheap shifts on 8-bit CPUs) when its poles are within
+    BYTE_ALIGNED_POLE_TOL * |pole| of the design (or as close as the best)."""
     reference = analysis.float_poles(plant, ctrl)
+    scored = [(cand, _pole_error(cand, plant, reference, ts))
+              for cand in fixedpoint.candidates(axis, ctrl, ts)]
     best = None
-    for cand in fixedpoint.candidates(axis, ctrl, ts):
-        err = _pole_error(cand, plant, reference, ts)
+    for cand, err in scored:
         if best is None or err < best[1] - 1e-9:
             best = (cand, err)
     assert best is not None
-    return best
+    tol = max(best[1], BYTE_ALIGNED_POLE_TOL * abs(axis.pole)) + 1e-9
+    aligned = None
+    for cand, err in scored:
+        if cand.s in fixedpoint.BYTE_ALIGNED_S and err <= tol and (
+                aligned is None or err < aligned[1] - 1e-9):
+            aligned = (cand, err)
+    return aligned or best
 
 
 def _term(t: fixedpoint.Term) -> dict[str, int]:
