@@ -686,3 +686,41 @@ def test_tick_interrupting_the_producer_never_sees_a_torn_move(hooked, move, pen
         points += 1
     assert points >= 5 + (1 if move[1] < 2 else td.prep_slices(cfg.degree))
     assert len(seen) >= 2               # both "before" and "after" were hit
+
+
+def _calls_reachable(objdump: str, root: str) -> set[str]:
+    """Every function reachable from ``root`` in ``objdump -dr`` output of an object built with
+    -ffunction-sections (calls are R_AVR_CALL / R_ARM_THM_CALL relocations)."""
+    calls: dict[str, set[str]] = {}
+    current = None
+    for line in objdump.splitlines():
+        head = line.strip()
+        if head.endswith(">:") and "<" in head:
+            current = head.split("<", 1)[1][:-2]
+            calls.setdefault(current, set())
+        elif current is not None and ("R_AVR_CALL" in head or "R_ARM_THM_CALL" in head):
+            calls[current].add(head.split()[-1].split("+")[0])
+    seen, todo = set(), [root]
+    while todo:
+        for callee in calls.get(todo.pop(), ()):
+            if callee not in seen:
+                seen.add(callee)
+                todo.append(callee)
+    return seen
+
+
+def test_avr_tick_path_has_no_64bit_helpers(tmp_path: Path) -> None:
+    """traj_step (the tick's part of the trajectory) reaches only 16x16->32 multiply helpers
+    on the ATmega328P; the 64-bit libgcc helpers stay in traj_prepare (main loop)."""
+    if shutil.which("avr-gcc") is None:
+        missing("avr-gcc")
+    d = write_tree("paper", tmp_path)
+    obj = tmp_path / "trajectory.o"
+    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", *WARN, "-ffunction-sections",
+                    "-I", str(d), "-c", str(d / "trajectory.c"), "-o", str(obj)], check=True)
+    dump = subprocess.run(["avr-objdump", "-dr", str(obj)], capture_output=True, text=True,
+                          check=True).stdout
+    tick = _calls_reachable(dump, "traj_step")
+    helpers = {c for c in tick if c.startswith("__")}
+    assert helpers and not {c for c in helpers if c.endswith(("di3", "di2", "di3_s8"))}, helpers
+    assert {c for c in _calls_reachable(dump, "traj_prepare") if c.endswith("di3")}  # control
