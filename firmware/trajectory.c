@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 0dad7ffcd7f355d8a972c7fe378ca8bd0efde064c5f1c2133edb48162504daa7
+ * climbgen-body-sha256: f6071b7ffde5a4c4a5ab746917ec74a30377136d1b29cfa949153e10243fbc21
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -38,6 +38,18 @@
 
 /* A test build may define TRAJ_PRODUCER_HOOK(point) to run a tick between two producer stores
  * (tests/test_trajectory.py interleaves one at every point); it is empty otherwise. */
+/* Horner on int64 where the CPU multiplies 32x32->64 in one instruction (Cortex-M3/M4/M7, 64-bit
+ * hosts), on 48-bit int32 + uint16 values elsewhere (AVR, Cortex-M0/M0+: no 64-bit arithmetic);
+ * both compute the same bits (PIL: host = M3 = M0+ = AVR).  A build may set it explicitly. */
+#ifndef TRAJ_HORNER64
+#if defined(__ARM_ARCH_7M__) || defined(__ARM_ARCH_7EM__) || defined(__x86_64__) \
+    || defined(__aarch64__)
+#define TRAJ_HORNER64 1
+#else
+#define TRAJ_HORNER64 0
+#endif
+#endif
+
 #ifndef TRAJ_PRODUCER_HOOK
 #define TRAJ_PRODUCER_HOOK(point) ((void)0)
 #endif
@@ -132,56 +144,73 @@ static int64_t traj_round14(int64_t x)
     return traj_round_asr64(x, (uint8_t)TRAJ_X_FRAC_BITS);
 }
 
-/*
- * b = sgn(v) floor(b m / 2^16) + c (m = |v|, neg = v < 0) for |b| < 2^47, m < 2^16, all as
- * 48-bit hi 2^16 + lo (returns the new hi, updates *lo).
- * With hi = hh 2^16 + hl and m = |v|: floor(b m / 2^16) = hh m 2^16 + hl m + floor(lo m / 2^16),
- * three 16x16->32 multiplies; t = hl m + floor(lo m / 2^16) < 2^32 (hl, lo, m <= 2^16 - 1).
- * Bit-identical to the int64 traj_mulv (trajectory_model.mulv); |result| < 2^47 is proven.
- */
-static int32_t traj_mulv_add(int32_t hi, uint16_t *lo, uint16_t m, uint8_t neg, int32_t c_hi,
-                             uint16_t c_lo)
-{
-    uint32_t uh = (uint32_t)hi;
-    uint16_t hl = (uint16_t)(uh & 0xFFFFU);
-    uint16_t hhu = (uint16_t)(uh >> 16);
-    int16_t hh = (int16_t)((int32_t)hhu - (int32_t)(((uint32_t)hhu & 0x8000U) * 2U));
-    uint32_t t = ((uint32_t)hl * m) + (((uint32_t)*lo * m) >> 16);
-    uint32_t p_hi = (uint32_t)((int32_t)hh * (int32_t)m) + (t >> 16);
-    uint16_t p_lo = (uint16_t)(t & 0xFFFFU);
-    uint32_t sum;
-
-    if (neg != 0U) {                          /* -(p_hi 2^16 + p_lo) */
-        if (p_lo != 0U) {
-            p_lo = (uint16_t)(0U - p_lo);     /* 2^16 - p_lo */
-            p_hi = ~p_hi;
-        } else {
-            p_hi = 0U - p_hi;
-        }
-    }
-    sum = (uint32_t)c_lo + p_lo;              /* < 2^17 */
-    *lo = (uint16_t)(sum & 0xFFFFU);
-    return traj_wrap32((uint32_t)c_hi + p_hi + (sum >> 16));
-}
-
-/* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven). */
+#if TRAJ_HORNER64
+/* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven).
+ * CPUs with a 32x32->64 multiply instruction: the same floor products on int64 (|b| < 2^47,
+ * |v| < 2^16, so |b v| < 2^63), bit-identical to the 48-bit variant below:
+ * sgn(v) floor(b |v| / 2^16) = floor((b v + bias) / 2^16), bias = 2^16 - 1 for v < 0
+ * (-floor(x) = ceil(-x)); the floor through an unsigned offset 2^63. */
 static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
 {
-    int32_t hi = c_hi[TRAJ_DEGREE];
-    uint16_t lo = c_lo[TRAJ_DEGREE];
+    int64_t b = ((int64_t)c_hi[TRAJ_DEGREE] * 65536) + (int64_t)c_lo[TRAJ_DEGREE];
+    uint64_t bias = TRAJ_SIGN64 + ((v < 0) ? UINT64_C(0xFFFF) : 0U);
+    uint8_t j = (uint8_t)TRAJ_DEGREE;
+
+    while (j > 0U) {
+        uint64_t shifted;
+        j--;
+        shifted = ((uint64_t)(b * (int64_t)v) + bias) >> 16;
+        b = ((int64_t)c_hi[j] * 65536) + (int64_t)c_lo[j]
+            + traj_wrap64(shifted - (TRAJ_SIGN64 >> 16));
+    }
+    return (int32_t)traj_round_asr64(b, (uint8_t)TRAJ_GUARD_BITS);
+}
+#else
+/* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven).
+ * The Horner value b (|b| < 2^47) is kept as three 16-bit limbs a2 2^32 + a1 2^16 + a0 (a2 two's
+ * complement), so that every product is a 16x16->32 multiply: with m = |v|,
+ * floor(b m / 2^16) = hh m 2^16 + a1 m + floor(a0 m / 2^16) (hh = a2 as int16), and
+ * t = a1 m + floor(a0 m / 2^16) < 2^32 (a1, a0, m <= 2^16 - 1).  Then sgn(v) times it plus c_j.
+ * Bit-identical to the int64 traj_mulv of the model (trajectory_model.mulv). */
+static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
+{
+    uint32_t top = (uint32_t)c_hi[TRAJ_DEGREE];
+    uint16_t a0 = c_lo[TRAJ_DEGREE];
+    uint16_t a1 = (uint16_t)(top & 0xFFFFU);
+    uint16_t a2 = (uint16_t)(top >> 16);
     uint16_t m = (uint16_t)((v < 0) ? -v : v);
     uint8_t neg = (uint8_t)((v < 0) ? 1U : 0U);
     uint8_t j = (uint8_t)TRAJ_DEGREE;
     uint32_t r;
 
     while (j > 0U) {
+        int16_t hh = (int16_t)((int32_t)a2 - (int32_t)(((uint32_t)a2 & 0x8000U) * 2U));
+        uint32_t t = ((uint32_t)a1 * m) + (((uint32_t)a0 * m) >> 16);
+        uint32_t p_hi = (uint32_t)((int32_t)hh * (int32_t)m) + (t >> 16);
+        uint16_t p_lo = (uint16_t)(t & 0xFFFFU);
+        uint32_t sum;
+        uint32_t hi;
+
         j--;
-        hi = traj_mulv_add(hi, &lo, m, neg, c_hi[j], c_lo[j]);
+        if (neg != 0U) {                      /* -(p_hi 2^16 + p_lo) */
+            if (p_lo != 0U) {
+                p_lo = (uint16_t)(0U - p_lo);     /* 2^16 - p_lo */
+                p_hi = ~p_hi;
+            } else {
+                p_hi = 0U - p_hi;
+            }
+        }
+        sum = (uint32_t)c_lo[j] + p_lo;           /* < 2^17 */
+        hi = (uint32_t)c_hi[j] + p_hi + (sum >> 16);
+        a0 = (uint16_t)(sum & 0xFFFFU);
+        a1 = (uint16_t)(hi & 0xFFFFU);
+        a2 = (uint16_t)(hi >> 16);
     }
-    /* floor((b + 2^5) / 2^6) = hi 2^10 + floor((lo + 2^5) / 2^6), modulo 2^32 (fits int32) */
-    r = ((uint32_t)lo + ((uint32_t)1 << (TRAJ_GUARD_BITS - 1U))) >> TRAJ_GUARD_BITS;
-    return traj_wrap32(((uint32_t)hi << (16U - TRAJ_GUARD_BITS)) + r);
+    /* floor((b + 2^5) / 2^6) = (a2 2^16 + a1) 2^10 + floor((a0 + 2^5) / 2^6), modulo 2^32 */
+    r = ((uint32_t)a0 + ((uint32_t)1 << (TRAJ_GUARD_BITS - 1U))) >> TRAJ_GUARD_BITS;
+    return traj_wrap32(((((uint32_t)a2 << 16) | a1) << (16U - TRAJ_GUARD_BITS)) + r);
 }
+#endif /* TRAJ_HORNER64 */
 
 /* 16 p + offset, modulo 2^32. */
 static int32_t traj_q4(int32_t p, int32_t offset)
