@@ -699,7 +699,8 @@ def _calls_reachable(objdump: str, root: str) -> set[str]:
             current = head.split("<", 1)[1][:-2]
             calls.setdefault(current, set())
         elif current is not None and ("R_AVR_CALL" in head or "R_ARM_THM_CALL" in head):
-            calls[current].add(head.split()[-1].split("+")[0])
+            # a static callee is named by its section (.text.<name>, -ffunction-sections)
+            calls[current].add(head.split()[-1].split("+")[0].removeprefix(".text."))
     seen, todo = set(), [root]
     while todo:
         for callee in calls.get(todo.pop(), ()):
