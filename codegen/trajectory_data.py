@@ -134,8 +134,9 @@ def mantissa63(x: Fraction) -> tuple[int, int]:
 
 def prep_slices(degree: int) -> int:
     """``traj_prepare`` calls that prepare a move of >= 2 ticks: one start slice, one per X_j
-    (j = 0 .. degree + 2) and one per theta_ref coefficient (a 1-tick move takes one call)."""
-    return 1 + (degree + 3) + (degree + 1)
+    (j = 0 .. degree + 2), one per power rho^(j+1) (j < degree) and two per theta_ref
+    coefficient (a 1-tick move takes one call)."""
+    return 1 + (degree + 3) + degree + 2 * (degree + 1)
 
 
 def max_ticks(ts: float) -> int:

@@ -18,10 +18,13 @@ CLOCK_NOTE = {"avr": "16 MHz, exact cycles", "m3": "72 MHz (STM32F103 class), 1 
               "m0plus": "48 MHz (STM32G0 / SAMD21 class), 1 instruction/cycle"}
 COST_TARGETS = ("avr", "m3", "m0plus")
 #: (bench key, limit, what): compared and printed, never asserted.
+#: the real-time targets of issue #10 (2 axes, the paper's robot, Ts = 1 ms)
 GOALS: tuple[tuple[str, float, str], ...] = (
-    ("avr_controller_cycles_per_axis", 1000, "controller step alone, per axis, ATmega328P cycles"),
-    ("avr_tick_cycles", 4000, "whole two-axis tick, ATmega328P cycles"),
-    ("m3_tick_instructions", 400, "whole two-axis tick, Cortex-M3 executed instructions"),
+    ("avr_controller_cycles_per_axis", 800, "controller step alone, per axis, ATmega328P cycles"),
+    ("avr_tick_cycles", 8000, "worst two-axis tick, ATmega328P cycles (50 % of Ts at 16 MHz)"),
+    ("m3_tick_instructions", 1500, "worst two-axis tick, Cortex-M3 executed instructions"),
+    ("m3_tick_instructions_idle", 350, "idle two-axis tick, Cortex-M3 executed instructions"),
+    ("m0plus_tick_instructions", 3000, "worst two-axis tick, Cortex-M0+ executed instructions"),
 )
 TOP = 8
 
