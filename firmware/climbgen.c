@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: fe80920edc3a45936b7ff936b8d987b98ae3ffc612df1e2da2f27734c6ad4a0f
+ * climbgen-body-sha256: 1b33cea31fd3c6fe9ce5c71143b64a91f54c8355091e8e84f5eb9eb2ac916379
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -137,9 +137,10 @@ uint8_t climbgen_service(climbgen_t *cg)
     uint8_t i;
     uint8_t worked = 0U;
 
-    for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
+    /* one slice of one axis per call (the first with work), so that a call stays short */
+    for (i = 0U; (i < (uint8_t)CLIMBGEN_NUM_AXES) && (worked == 0U); i++) {
         if (fault_code(&cg->axis[i].fault) == 0U) {     /* an axis in fault stays frozen */
-            worked |= traj_prepare(&traj_cfg[i], &cg->axis[i].traj);
+            worked = traj_prepare(&traj_cfg[i], &cg->axis[i].traj);
         }
     }
     return worked;

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: b5f8778a01dfa05e0c816a68a2b85b8aad9cdb3af72e15d1288b4a30567d1aaf
+ * climbgen-body-sha256: f9ebbadada3c0755d3af2e14f22b6e1faeff3ea12048835d093b5b2adddc10db
  */
 #ifndef CLIMBGEN_H
 #define CLIMBGEN_H
@@ -37,8 +37,8 @@
  *
  * Real time.  The tick never computes a move's coefficients (the expensive part of a move).
  * climbgen_move() only queues the move; climbgen_service() prepares the oldest queued move in
- * slices of bounded cost (25 calls per move per axis, each slice at most two 64x64->128
- * products), so the main loop stays responsive when the tick runs in it.  Call it whenever
+ * slices of bounded cost (46 calls per move, one slice of one axis per call, each at
+ * most one 64x64->128 product), so the main loop stays responsive when the tick runs in it.  Call it whenever
  * the main loop waits for the tick; a move is prepared in time if the slices of its axis run
  * before the previous move (its duration + dwell) ends, otherwise it starts late (the target
  * is held meanwhile) - it is never torn and the tick's cost does not change.
@@ -91,9 +91,10 @@ void climbgen_tick(climbgen_t *cg);
 uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
                       uint32_t duration_ticks, uint32_t dwell_ticks);
 
-/** Main loop: one slice of the preparation of the next queued move of every axis (the tick
+/** Main loop: one slice of the preparation of the next queued move of the first axis that has
+ *  one (the tick
  *  never does this work; axes in fault are skipped).  Returns 1 if some axis did work (call again), 0 if nothing is left
- *  to prepare.  Cost per call: at most one slice per axis (docs/pil.md, `make bench`). */
+ *  to prepare.  Cost per call: at most one slice (docs/pil.md, `make bench`). */
 uint8_t climbgen_service(climbgen_t *cg);
 
 /** 1 if the axis has no move in progress or queued (0 for an axis out of range).  An axis in

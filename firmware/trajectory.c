@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f6071b7ffde5a4c4a5ab746917ec74a30377136d1b29cfa949153e10243fbc21
+ * climbgen-body-sha256: 742c479246de1b974c63ebd3d70726e6267fa3fff47f363ee8ed85d8467328d2
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -34,7 +34,9 @@
 #define TRAJ_RING (2U * TRAJ_QUEUE_LENGTH)   /* head and tail run modulo this */
 #define TRAJ_PHASE_START 0U
 #define TRAJ_PHASE_X 1U
-#define TRAJ_PHASE_REF 2U
+#define TRAJ_PHASE_RHO 2U
+#define TRAJ_PHASE_T1 3U
+#define TRAJ_PHASE_T2 4U
 
 /* A test build may define TRAJ_PRODUCER_HOOK(point) to run a tick between two producer stores
  * (tests/test_trajectory.py interleaves one at every point); it is empty otherwise. */
@@ -292,12 +294,25 @@ static void traj_prep_start(const traj_cfg_t *cfg, traj_state_t *st, volatile tr
     }
 }
 
+/* After X_j (j at the degree or beyond) or rho^(j+1): theta_ref coefficient j - 2, or X_(j+1). */
+static void traj_prep_advance(traj_prep_t *pr)
+{
+    if (pr->j >= 2U) {
+        pr->phase = TRAJ_PHASE_T1;
+    } else {
+        pr->j = (uint8_t)(pr->j + 1U);
+        pr->phase = TRAJ_PHASE_X;
+    }
+}
+
 /*
- * One X slice: X_j = d eps_j rho^j (Q14 ulp; 0 beyond the degree), theta* coefficient j, and
- * rho^(j+1).  Per-move coefficients for d counts (|d| <= 2^20) in n ticks (2 <= n <= 65535):
+ * One X slice: X_j = d eps_j rho^j (Q14 ulp; 0 beyond the degree) and theta* coefficient j.
+ * Per-move coefficients for d counts (|d| <= 2^20) in n ticks (2 <= n <= 65535):
  * sigma = ceil(log2 n), rho = 2^sigma / n, X_j = d eps_j rho^j (Q14 ulp),
  * c_des[j] = round(X_j), c_ref[j] = round(X_j + (4A/2^sigma)(j+1)X_{j+1}
  *                                    + (4A^2/2^2sigma)(j+1)(j+2)X_{j+2}).
+ * Slices per move: X_j for j = 0 .. deg + 2, rho^(j+1) for j < deg, and two per theta_ref
+ * coefficient (T1, T2): each slice is at most one 64x64->128 product (traj_mulshr).
  */
 static void traj_prep_x(traj_state_t *st, volatile traj_poly_t *poly)
 {
@@ -312,37 +327,53 @@ static void traj_prep_x(traj_state_t *st, volatile traj_poly_t *poly)
         int32_t d_eps = pr->d * (int32_t)traj_eps[j];
         xj = traj_smulshr((int64_t)d_eps, pr->mant, (uint8_t)(48U - pr->expo));
         traj_put48(&poly->hi[0][j], &poly->lo[0][j], traj_round14(xj));
-        if (j < (uint8_t)TRAJ_DEGREE) {
-            uint64_t p = traj_mulshr(pr->mant, pr->rho, (uint8_t)TRAJ_RHO_BITS);   /* in [2^62, 2^64) */
-            if (p >= TRAJ_SIGN64) {
-                p >>= 1;
-                pr->expo++;
-            }
-            pr->mant = p;
-        }
     }
     pr->x[0] = pr->x[1];
     pr->x[1] = pr->x[2];
     pr->x[2] = xj;
     TRAJ_PRODUCER_HOOK(20U + j);
-    pr->phase = (j >= 2U) ? TRAJ_PHASE_REF : TRAJ_PHASE_X;
-    if (j < 2U) {
-        pr->j = (uint8_t)(j + 1U);
+    if (j < (uint8_t)TRAJ_DEGREE) {
+        pr->phase = TRAJ_PHASE_RHO;
+    } else {
+        traj_prep_advance(pr);
     }
 }
 
-/* One theta_ref slice: coefficient i = j - 2 from X_i, X_{i+1}, X_{i+2}; the last publishes. */
-static void traj_prep_ref(const traj_cfg_t *cfg, traj_state_t *st, volatile traj_poly_t *poly)
+/* One rho slice: rho^(j+1) = rho^j rho as a 63-bit mantissa and an exponent. */
+static void traj_prep_rho(traj_prep_t *pr)
+{
+    uint64_t p = traj_mulshr(pr->mant, pr->rho, (uint8_t)TRAJ_RHO_BITS);   /* in [2^62, 2^64) */
+    if (p >= TRAJ_SIGN64) {
+        p >>= 1;
+        pr->expo++;
+    }
+    pr->mant = p;
+    TRAJ_PRODUCER_HOOK(70U);
+    traj_prep_advance(pr);
+}
+
+/* T1 slice of theta_ref coefficient i = j - 2: (4A / 2^sigma)(i+1) X_{i+1}. */
+static void traj_prep_t1(const traj_cfg_t *cfg, traj_prep_t *pr, uint8_t ff)
+{
+    int64_t j1 = (int64_t)pr->j - 1;       /* i + 1 */
+    pr->t1 = (ff != 0U) ? traj_smulshr(pr->x[1] * j1, cfg->a1, (uint8_t)(cfg->a1_shift + pr->sigma))
+                        : 0;
+    TRAJ_PRODUCER_HOOK(80U);
+    pr->phase = TRAJ_PHASE_T2;
+}
+
+/* T2 slice: theta_ref coefficient i from X_i, T1 and (4A^2/2^2sigma)(i+1)(i+2) X_{i+2}; the
+ * last one publishes the buffer. */
+static void traj_prep_t2(const traj_cfg_t *cfg, traj_state_t *st, volatile traj_poly_t *poly)
 {
     traj_prep_t *pr = &st->prep;
     uint8_t i = (uint8_t)(pr->j - 2U);
 
     if (poly->ff != 0U) {
         int64_t j1 = (int64_t)i + 1;
-        int64_t t1 = traj_smulshr(pr->x[1] * j1, cfg->a1, (uint8_t)(cfg->a1_shift + pr->sigma));
         int64_t t2 = traj_smulshr(pr->x[2] * (j1 * (j1 + 1)), cfg->a2,
                                   (uint8_t)(cfg->a2_shift + (2U * pr->sigma)));
-        traj_put48(&poly->hi[1][i], &poly->lo[1][i], traj_round14(pr->x[0] + t1 + t2));
+        traj_put48(&poly->hi[1][i], &poly->lo[1][i], traj_round14(pr->x[0] + pr->t1 + t2));
     } else {
         poly->hi[1][i] = poly->hi[0][i];
         poly->lo[1][i] = poly->lo[0][i];
@@ -405,6 +436,7 @@ void traj_init(traj_state_t *st, int32_t pos_counts)
     st->prep.x[0] = 0;
     st->prep.x[1] = 0;
     st->prep.x[2] = 0;
+    st->prep.t1 = 0;
     st->prep.rho = 0U;
     st->prep.mant = 0U;
     st->prep.d = 0;
@@ -464,12 +496,17 @@ uint8_t traj_prepare(const traj_cfg_t *cfg, traj_state_t *st)
     if ((st->ready == 0U) && (traj_count(st) > 0U)) {
         /* the consumer starts no move while ready == 0: head and cur stay put */
         volatile traj_poly_t *poly = &st->poly[st->cur ^ 1U];
-        if (st->prep.phase == TRAJ_PHASE_START) {
+        uint8_t phase = st->prep.phase;
+        if (phase == TRAJ_PHASE_START) {
             traj_prep_start(cfg, st, poly);
-        } else if (st->prep.phase == TRAJ_PHASE_X) {
+        } else if (phase == TRAJ_PHASE_X) {
             traj_prep_x(st, poly);
+        } else if (phase == TRAJ_PHASE_RHO) {
+            traj_prep_rho(&st->prep);
+        } else if (phase == TRAJ_PHASE_T1) {
+            traj_prep_t1(cfg, &st->prep, poly->ff);
         } else {
-            traj_prep_ref(cfg, st, poly);
+            traj_prep_t2(cfg, st, poly);
         }
         worked = 1U;
     }

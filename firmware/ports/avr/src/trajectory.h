@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 1497061ad29410a96a168585588276c7db5ab47cf992fca94ce484e164801eb3
+ * climbgen-body-sha256: cad1f8eed7c52c44ec27e3be881ffcff056f8423a7187ef5dbe29322645a089f
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -48,7 +48,7 @@
  * reaches 2^29.6 Q4 and needs about 36-bit precision in tau and in the result.
  * Costs: measured per target by `make bench` / `python -m sim.pil.cost` (docs/pil.md).  The
  * preparation of a move (4 32/16 divisions, about 15*10 32x32->64 multiplies, 128-bit shifts)
- * runs in 25 slices (traj_prepare calls), each at most two 64x64->128 products.
+ * runs in 46 slices (traj_prepare calls), each at most one 64x64->128 product.
  *
  * Use (per axis, ax = CLIMBGEN_<AXIS>_INDEX; traj_init before any other call):
  *     traj_init(&st, pos);                          hold at pos (counts)
@@ -110,13 +110,14 @@ typedef struct {
 /** Preparation of the next move in slices (producer-owned). */
 typedef struct {
     int64_t x[3];       /**< X_{j-2}, X_{j-1}, X_j, Q14 ulp */
+    int64_t t1;         /**< first feedforward term of theta_ref coefficient j - 2, Q14 ulp */
     uint64_t rho;       /**< floor(2^(62 + sigma) / N) */
     uint64_t mant;      /**< rho^j = mant 2^(expo - 62) */
     int32_t d;          /**< delta of the move being prepared, counts */
     uint8_t expo;
     uint8_t sigma;      /**< ceil(log2 N) */
     uint8_t j;          /**< next X_j to compute (0 .. TRAJ_DEGREE + 2) */
-    uint8_t phase;      /**< 0 nothing started, 1 next slice computes X_j, 2 next slice a theta_ref coefficient */
+    uint8_t phase;      /**< next slice: 0 start, 1 X_j, 2 rho^(j+1), 3 and 4 theta_ref coefficient j - 2 */
 } traj_prep_t;
 
 /** Caller-owned state of one axis: the queue, the current and the next move. */
@@ -169,7 +170,7 @@ uint8_t traj_push(traj_state_t *st, int32_t target_counts, uint32_t duration_tic
  * One slice of the preparation of the oldest queued move (its coefficients, into the spare
  * buffer); the last slice publishes it.  Returns 1 when it did some work (call again), 0 when
  * there is nothing to prepare (queue empty, or the next move is prepared and not yet started).
- * Producer (main loop); a move takes 25 calls (1 for a 1-tick move).
+ * Producer (main loop); a move takes 46 calls (1 for a 1-tick move).
  */
 uint8_t traj_prepare(const traj_cfg_t *cfg, traj_state_t *st);
 
