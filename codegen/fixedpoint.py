@@ -171,8 +171,7 @@ def dy_limit(axis: AxisSpec, ts: float) -> int:
 
 def candidates(axis: AxisSpec, ctrl: DiscreteController, ts: float,
                min_q_w: int = 9) -> list[FixedPointPlan]:
-    """Every feasible plan: per command format q_w the finest lambda scaling s, and the finest
-    byte-aligned s (:data:`BYTE_ALIGNED_S`) below it when that fits too."""
+    """Every feasible plan, one per command format q_w (with the finest lambda scaling s)."""
     real = realize(ctrl)
     dy_max = dy_limit(axis, ts)
     found: list[FixedPointPlan] = []
@@ -188,7 +187,6 @@ def candidates(axis: AxisSpec, ctrl: DiscreteController, ts: float,
                 break
             try:
                 found.append(_plan_with(axis, real, q_w, s, lam, dy_max))
-                found += _byte_aligned(axis, real, q_w, s, dy_max)
                 break
             except _DoesNotFit as exc:
                 last_error = str(exc)
@@ -206,20 +204,27 @@ class _DoesNotFit(Exception):
 BYTE_ALIGNED_S = (24, 16, 8)
 
 
-def _byte_aligned(axis: AxisSpec, real: Realization, q_w: int, finest: int,
-                  dy_max: int) -> list[FixedPointPlan]:
-    """The plan with the finest byte-aligned S below ``finest`` for format q_w (if any fits)."""
-    if finest in BYTE_ALIGNED_S:
-        return []
-    for s in BYTE_ALIGNED_S:
-        lam = int(round(real.lam * 2**s))
-        if s > finest or lam > INT16_MAX or lam < MIN_LAMBDA_MANTISSA:
+def byte_aligned(axis: AxisSpec, ctrl: DiscreteController, ts: float,
+                 finest: list[FixedPointPlan]) -> list[FixedPointPlan]:
+    """For each plan of ``finest`` (from :func:`candidates`) whose S is not byte-aligned, the
+    plan of the same q_w with the finest byte-aligned S below it (:data:`BYTE_ALIGNED_S`), if
+    one fits."""
+    real = realize(ctrl)
+    dy_max = dy_limit(axis, ts)
+    out = []
+    for plan in finest:
+        if plan.s in BYTE_ALIGNED_S:
             continue
-        try:
-            return [_plan_with(axis, real, q_w, s, lam, dy_max)]
-        except _DoesNotFit:
-            continue
-    return []
+        for s in BYTE_ALIGNED_S:
+            lam = int(round(real.lam * 2**s))
+            if s > plan.s or lam > INT16_MAX or lam < MIN_LAMBDA_MANTISSA:
+                continue
+            try:
+                out.append(_plan_with(axis, real, plan.q_w, s, lam, dy_max))
+                break
+            except _DoesNotFit:
+                continue
+    return out
 
 
 def _fit(name: str, bound: int, limit: int) -> int:

@@ -40,20 +40,21 @@ def choose_plan(axis: AxisSpec, ctrl: discrete.DiscreteController, plant: discre
     but a byte-aligned S (cheap shifts on 8-bit CPUs) when its poles are within
     BYTE_ALIGNED_POLE_TOL * |pole| of the design (or as close as the best)."""
     reference = analysis.float_poles(plant, ctrl)
-    scored = [(cand, _pole_error(cand, plant, reference, ts))
-              for cand in fixedpoint.candidates(axis, ctrl, ts)]
+    finest = fixedpoint.candidates(axis, ctrl, ts)
     best = None
-    for cand, err in scored:
+    for cand in finest:
+        err = _pole_error(cand, plant, reference, ts)
         if best is None or err < best[1] - 1e-9:
             best = (cand, err)
     assert best is not None
+    if best[0].s in fixedpoint.BYTE_ALIGNED_S:
+        return best
     tol = max(best[1], BYTE_ALIGNED_POLE_TOL * abs(axis.pole)) + 1e-9
-    aligned = None
-    for cand, err in scored:
-        if cand.s in fixedpoint.BYTE_ALIGNED_S and err <= tol and (
-                aligned is None or err < aligned[1] - 1e-9):
-            aligned = (cand, err)
-    return aligned or best
+    for cand in fixedpoint.byte_aligned(axis, ctrl, ts, finest):
+        err = _pole_error(cand, plant, reference, ts)
+        if err <= tol:
+            return cand, err
+    return best
 
 
 def _term(t: fixedpoint.Term) -> dict[str, int]:
