@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 742c479246de1b974c63ebd3d70726e6267fa3fff47f363ee8ed85d8467328d2
+ * climbgen-body-sha256: f3444b68caa113a0a19b03eeae9bdeaddf56f2647d1396b3cd07178cb5dfd7bc
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -40,18 +40,6 @@
 
 /* A test build may define TRAJ_PRODUCER_HOOK(point) to run a tick between two producer stores
  * (tests/test_trajectory.py interleaves one at every point); it is empty otherwise. */
-/* Horner on int64 where the CPU multiplies 32x32->64 in one instruction (Cortex-M3/M4/M7, 64-bit
- * hosts), on 48-bit int32 + uint16 values elsewhere (AVR, Cortex-M0/M0+: no 64-bit arithmetic);
- * both compute the same bits (PIL: host = M3 = M0+ = AVR).  A build may set it explicitly. */
-#ifndef TRAJ_HORNER64
-#if defined(__ARM_ARCH_7M__) || defined(__ARM_ARCH_7EM__) || defined(__x86_64__) \
-    || defined(__aarch64__)
-#define TRAJ_HORNER64 1
-#else
-#define TRAJ_HORNER64 0
-#endif
-#endif
-
 #ifndef TRAJ_PRODUCER_HOOK
 #define TRAJ_PRODUCER_HOOK(point) ((void)0)
 #endif
@@ -152,18 +140,19 @@ static int64_t traj_round14(int64_t x)
  * |v| < 2^16, so |b v| < 2^63), bit-identical to the 48-bit variant below:
  * sgn(v) floor(b |v| / 2^16) = floor((b v + bias) / 2^16), bias = 2^16 - 1 for v < 0
  * (-floor(x) = ceil(-x)); the floor through an unsigned offset 2^63. */
-static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
+static int32_t traj_horner(const int64_t *c, int32_t v)
 {
-    int64_t b = ((int64_t)c_hi[TRAJ_DEGREE] * 65536) + (int64_t)c_lo[TRAJ_DEGREE];
+    int64_t b = c[TRAJ_DEGREE];
     uint64_t bias = TRAJ_SIGN64 + ((v < 0) ? UINT64_C(0xFFFF) : 0U);
     uint8_t j = (uint8_t)TRAJ_DEGREE;
 
     while (j > 0U) {
         uint64_t shifted;
+        int64_t bv;
         j--;
-        shifted = ((uint64_t)(b * (int64_t)v) + bias) >> 16;
-        b = ((int64_t)c_hi[j] * 65536) + (int64_t)c_lo[j]
-            + traj_wrap64(shifted - (TRAJ_SIGN64 >> 16));
+        bv = b * (int64_t)v;
+        shifted = ((uint64_t)bv + bias) >> 16;
+        b = c[j] + traj_wrap64(shifted - (TRAJ_SIGN64 >> 16));
     }
     return (int32_t)traj_round_asr64(b, (uint8_t)TRAJ_GUARD_BITS);
 }
@@ -186,9 +175,11 @@ static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
     uint32_t r;
 
     while (j > 0U) {
-        int16_t hh = (int16_t)((int32_t)a2 - (int32_t)(((uint32_t)a2 & 0x8000U) * 2U));
+        uint32_t sign = ((uint32_t)a2 & 0x8000U) * 2U;
+        int16_t hh = (int16_t)((int32_t)a2 - (int32_t)sign);
         uint32_t t = ((uint32_t)a1 * m) + (((uint32_t)a0 * m) >> 16);
-        uint32_t p_hi = (uint32_t)((int32_t)hh * (int32_t)m) + (t >> 16);
+        int32_t ph = (int32_t)hh * (int32_t)m;
+        uint32_t p_hi = (uint32_t)ph + (t >> 16);
         uint16_t p_lo = (uint16_t)(t & 0xFFFFU);
         uint32_t sum;
         uint32_t hi;
@@ -220,12 +211,38 @@ static int32_t traj_q4(int32_t p, int32_t offset)
     return traj_wrap32(((uint32_t)p << 4) + (uint32_t)offset);
 }
 
-/* Store the 48-bit value x (|x| < 2^47) as hi 2^16 + lo (producer, volatile stores). */
-static void traj_put48(volatile int32_t *hi, volatile uint16_t *lo, int64_t x)
+/* Store coefficient j of polynomial which (0 theta*, 1 theta_ref), |x| < 2^47 (producer,
+ * volatile stores). */
+static void traj_put(volatile traj_poly_t *poly, uint8_t which, uint8_t j, int64_t x)
 {
+#if TRAJ_HORNER64
+    poly->c[which][j] = x;
+#else
     uint64_t ux = (uint64_t)x;
-    *lo = (uint16_t)(ux & 0xFFFFU);
-    *hi = traj_wrap32((uint32_t)((ux >> 16) & TRAJ_M32));
+    poly->lo[which][j] = (uint16_t)(ux & 0xFFFFU);
+    poly->hi[which][j] = traj_wrap32((uint32_t)((ux >> 16) & TRAJ_M32));
+#endif
+}
+
+/* theta_ref coefficient j = theta* coefficient j (a move without feedforward). */
+static void traj_copy_des(volatile traj_poly_t *poly, uint8_t j)
+{
+#if TRAJ_HORNER64
+    poly->c[1][j] = poly->c[0][j];
+#else
+    poly->hi[1][j] = poly->hi[0][j];
+    poly->lo[1][j] = poly->lo[0][j];
+#endif
+}
+
+/* Offset of polynomial which of the current move at time v (see traj_horner). */
+static int32_t traj_eval(const traj_poly_t *poly, uint8_t which, int32_t v)
+{
+#if TRAJ_HORNER64
+    return traj_horner(poly->c[which], v);
+#else
+    return traj_horner(poly->hi[which], poly->lo[which], v);
+#endif
 }
 
 /* free-running ring index -> queue slot */
@@ -259,6 +276,8 @@ static void traj_prep_start(const traj_cfg_t *cfg, traj_state_t *st, volatile tr
     traj_prep_t *pr = &st->prep;
     uint32_t n = mv->duration;
     uint32_t rem;
+    uint32_t half_span;
+    uint32_t v_step;
     uint64_t q = 0U;
     uint8_t sigma = 0U;
     uint8_t i;
@@ -282,8 +301,10 @@ static void traj_prep_start(const traj_cfg_t *cfg, traj_state_t *st, volatile tr
     pr->x[0] = 0;
     pr->x[1] = 0;
     pr->x[2] = 0;
-    poly->v0 = -(int32_t)(n << (uint8_t)(16U - sigma));      /* N 2^(16 - sigma) <= 2^16 */
-    poly->v_step = (int32_t)((uint32_t)1 << (uint8_t)(17U - sigma));
+    half_span = n << (uint8_t)(16U - sigma);            /* N 2^(16 - sigma) <= 2^16 */
+    v_step = (uint32_t)1 << (uint8_t)(17U - sigma);
+    poly->v0 = -(int32_t)half_span;
+    poly->v_step = (int32_t)v_step;
     poly->ff = (n >= cfg->ff_min_ticks) ? 1U : 0U;
     TRAJ_PRODUCER_HOOK(10U);
     if (n >= 2U) {
@@ -326,7 +347,7 @@ static void traj_prep_x(traj_state_t *st, volatile traj_poly_t *poly)
         /* |d eps_j| < 2^31; rho^j = mant 2^(expo - 62), expo <= 10 */
         int32_t d_eps = pr->d * (int32_t)traj_eps[j];
         xj = traj_smulshr((int64_t)d_eps, pr->mant, (uint8_t)(48U - pr->expo));
-        traj_put48(&poly->hi[0][j], &poly->lo[0][j], traj_round14(xj));
+        traj_put(poly, 0U, j, traj_round14(xj));
     }
     pr->x[0] = pr->x[1];
     pr->x[1] = pr->x[2];
@@ -373,10 +394,9 @@ static void traj_prep_t2(const traj_cfg_t *cfg, traj_state_t *st, volatile traj_
         int64_t j1 = (int64_t)i + 1;
         int64_t t2 = traj_smulshr(pr->x[2] * (j1 * (j1 + 1)), cfg->a2,
                                   (uint8_t)(cfg->a2_shift + (2U * pr->sigma)));
-        traj_put48(&poly->hi[1][i], &poly->lo[1][i], traj_round14(pr->x[0] + pr->t1 + t2));
+        traj_put(poly, 1U, i, traj_round14(pr->x[0] + pr->t1 + t2));
     } else {
-        poly->hi[1][i] = poly->hi[0][i];
-        poly->lo[1][i] = poly->lo[0][i];
+        traj_copy_des(poly, i);
     }
     TRAJ_PRODUCER_HOOK(40U + i);
     if (i >= (uint8_t)TRAJ_DEGREE) {
@@ -418,10 +438,8 @@ void traj_init(traj_state_t *st, int32_t pos_counts)
 
     for (b = 0U; b < 2U; b++) {
         for (j = 0U; j <= (uint8_t)TRAJ_DEGREE; j++) {
-            st->poly[b].hi[0][j] = 0;
-            st->poly[b].hi[1][j] = 0;
-            st->poly[b].lo[0][j] = 0U;
-            st->poly[b].lo[1][j] = 0U;
+            traj_put(&st->poly[b], 0U, j, 0);
+            traj_put(&st->poly[b], 1U, j, 0);
         }
         st->poly[b].v0 = 0;
         st->poly[b].v_step = 0;
@@ -528,9 +546,8 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
         } else {
             const traj_poly_t *poly = &st->poly[st->cur];
             st->v += st->v_step;                   /* |v| < 2^16 for 0 < k < n */
-            des = traj_q4(st->start, traj_horner(poly->hi[0], poly->lo[0], st->v));
-            ref = (st->ff != 0U) ? traj_q4(st->start, traj_horner(poly->hi[1], poly->lo[1], st->v))
-                                 : des;
+            des = traj_q4(st->start, traj_eval(poly, 0U, st->v));
+            ref = (st->ff != 0U) ? traj_q4(st->start, traj_eval(poly, 1U, st->v)) : des;
             evaluated = 1U;
         }
     } else if ((st->mode == TRAJ_MODE_DWELL) && (st->dwell_left > 0U)) {

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f2cfb2f120eedcf1cf8a9955e9773128362e1a7aa4f4c9dd375c6905df2742d0
+ * climbgen-body-sha256: d531acfdf745b369c072e5d60b364b46f53f968e79c74ea15ba9fc8a3dd4744e
  */
 /*
  * Integer GPI controllers.  Realization (see REPORT.md):
@@ -33,17 +33,22 @@ static int32_t gpi_asr(int32_t x, uint8_t n)
     if (n != 0U) {
         uint32_t ux = (uint32_t)x + GPI_OFFSET;
         uint32_t shifted;
+        uint32_t bias = GPI_OFFSET >> n;
         if (n >= 24U) {
-            shifted = (uint32_t)((uint8_t)(ux >> 24) >> (uint8_t)(n - 24U));
+            uint8_t top = (uint8_t)(ux >> 24);
+            uint8_t rest = (uint8_t)(top >> (uint8_t)(n - 24U));
+            shifted = (uint32_t)rest;
         } else if (n >= 16U) {
-            shifted = (uint32_t)((uint16_t)(ux >> 16) >> (uint8_t)(n - 16U));
+            uint16_t top = (uint16_t)(ux >> 16);
+            uint16_t rest = (uint16_t)(top >> (uint8_t)(n - 16U));
+            shifted = (uint32_t)rest;
         } else if (n >= 8U) {
             shifted = (ux >> 8) >> (uint8_t)(n - 8U);
         } else {
             shifted = ux >> n;
         }
         /* shifted = floor(ux / 2^n) < 2^31: fits int32_t */
-        result = (int32_t)shifted - (int32_t)(GPI_OFFSET >> n);
+        result = (int32_t)shifted - (int32_t)bias;
     }
     return result;
 }

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: cad1f8eed7c52c44ec27e3be881ffcff056f8423a7187ef5dbe29322645a089f
+ * climbgen-body-sha256: 3a01465331ea1d92521db77b4370d4f6995b74695541c33f99ef4abff23cba33
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -98,10 +98,27 @@ typedef struct {
     uint16_t duration;  /**< ticks, 1 .. TRAJ_MAX_TICKS */
 } traj_move_t;
 
-/** Coefficients of one move: value = hi 2^16 + lo (48 bits), 2^-6 Q4 LSB ("ulp"). */
+/* Horner on int64 where the CPU multiplies 32x32->64 in one instruction (Cortex-M3/M4/M7, 64-bit
+ * hosts), on 48-bit int32 + uint16 values elsewhere (AVR, Cortex-M0/M0+: no 64-bit arithmetic);
+ * both compute the same bits (PIL: host = M3 = M0+ = AVR).  A build may set it explicitly. */
+#ifndef TRAJ_HORNER64
+#if defined(__ARM_ARCH_7M__) || defined(__ARM_ARCH_7EM__) || defined(__x86_64__) \
+    || defined(__aarch64__)
+#define TRAJ_HORNER64 1
+#else
+#define TRAJ_HORNER64 0
+#endif
+#endif
+
+/** Coefficients of one move, 2^-6 Q4 LSB ("ulp"), |value| < 2^47: int64 with TRAJ_HORNER64, else
+ *  hi 2^16 + lo (48 bits). */
 typedef struct {
+#if TRAJ_HORNER64
+    int64_t c[2][TRAJ_DEGREE + 1];   /**< [0] theta*, [1] theta_ref */
+#else
     int32_t hi[2][TRAJ_DEGREE + 1];  /**< [0] theta*, [1] theta_ref: high parts (signed) */
     uint16_t lo[2][TRAJ_DEGREE + 1]; /**< low 16 bits */
+#endif
     int32_t v0;         /**< time variable at k = 0: -N 2^(16 - sigma) */
     int32_t v_step;     /**< 2^(17 - sigma) */
     uint8_t ff;         /**< 1 when the move has feedforward (hi[1]/lo[1] differ from [0]) */
