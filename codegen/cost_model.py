@@ -37,13 +37,13 @@ class PortCost:
 
 
 #: calibrated by sim/pil/cost.py on `climbgen --pole -50` (docs/pil.md, "Measured"): idle tick
-#: 4481 / 634 / 821, worst tick (both axes moving with feedforward) 13527 / 1552 / 2509, halved
+#: 4481 / 634 / 821, worst tick (both axes moving with feedforward) 13527 / 1444 / 2509, halved
 #: per axis; the output's extra cost while moving from the l298n_map probe
 PORTS: tuple[PortCost, ...] = (
     PortCost("ATmega328P (16 MHz)", 16e6, "cycles", idle_axis=2240.5, output_extra=225.0,
              horner_step=214.9),
     PortCost("Cortex-M3 (72 MHz)", 72e6, "instructions", idle_axis=317.0, output_extra=18.0,
-             horner_step=22.05),
+             horner_step=19.35),
     PortCost("Cortex-M0+ (48 MHz)", 48e6, "instructions", idle_axis=410.5, output_extra=23.0,
              horner_step=41.05),
 )
