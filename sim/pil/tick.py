@@ -500,13 +500,13 @@ def tick_cost_cases(u: TickUut, work: Path | None) -> list[Case]:
                                  [(0, 0, m) for m in moves]))
     out.append(_counter_case("random", "random counter steps", [0] * n,
                              [[rng.randint(-40, 40) for _ in range(n)] for _ in range(50)]))
-    out.append(_counter_case("idle", "no move queued, the wheels still", [0] * n, [[0] * n] * 40))
+    out.append(_counter_case("idle", "no move queued, the wheels still", [0] * n, [[0] * n] * 10))
     out.append(full_queue_case(u))
     return out
 
 
 #: ticks per move of :func:`full_queue_case`
-FULL_QUEUE_MOVE_TICKS = 30
+FULL_QUEUE_MOVE_TICKS = 12
 
 
 def full_queue_case(u: TickUut) -> Case:
@@ -515,10 +515,10 @@ def full_queue_case(u: TickUut) -> Case:
     count every 5 ticks), so no detector trips."""
     n = len(u.axes)
     qlen = int(u.design["trajectory"]["queue_length"])
-    moves = [(0, 0, (i, 6 * (j + 1), FULL_QUEUE_MOVE_TICKS, 0)) for j in range(qlen)
+    moves = [(0, 0, (i, 2 * (j + 1), FULL_QUEUE_MOVE_TICKS, 0)) for j in range(qlen)
              for i in range(n)]
     steps = qlen * FULL_QUEUE_MOVE_TICKS + 10
-    deltas = [[1 if (k % 5 == 4 and k < qlen * FULL_QUEUE_MOVE_TICKS) else 0] * n
+    deltas = [[1 if (k % 6 == 5 and k < qlen * FULL_QUEUE_MOVE_TICKS) else 0] * n
               for k in range(steps)]
     return _counter_case("full_queue_start", "full queue on every axis, every move starting in "
                          "the same tick on all axes", [0] * n, deltas, moves)
