@@ -25,7 +25,9 @@ MAX_POLE_TS = 0.2
 #: Slowest allowed pole (rad/s).  Slower poles give gains too small to represent in 16 bits.
 MIN_POLE_ABS = 1.0
 DISCRETIZATIONS = ("tustin", "exact")
-AXIS_NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,15}$")
+#: Axis names: a lowercase letter, then up to 15 lowercase letters, digits or underscores.
+AXIS_NAME_PATTERN = "[a-z][a-z0-9_]{0,15}"
+AXIS_NAME_RE = re.compile(f"^{AXIS_NAME_PATTERN}$")
 
 
 class ConfigError(ValueError):
@@ -80,7 +82,7 @@ class AxisSpec:
     """One wheel axis of the reduced model G(s) = A / (s (s + B)).
 
     Attributes:
-        name: C identifier-friendly axis name (``[a-z][a-z0-9_]*``).
+        name: C identifier-friendly axis name (:data:`AXIS_NAME_PATTERN`).
         A: plant gain, rad/s^2 per unit PWM duty (Table 1 lists it as N/(V kg m)).
         B: plant pole, 1/s (viscous friction plus back-EMF over inertia).
         counts_per_rev: encoder counts per wheel revolution (4x decoding, after the gearbox).
@@ -88,6 +90,10 @@ class AxisSpec:
         max_speed_rad_s: largest wheel speed the controller accepts from the encoder, rad/s;
             faster readings are clamped (they can only come from a fault).  Default 2 A/B.
         faults: fault-detection thresholds (top-level ``fault_*`` keys, per-axis overrides).
+        min_duty: the bridge's smallest nonzero duty, PWM fraction (deadband compensation of
+            this wheel's static friction); None: the top-level ``min_duty``
+            (:meth:`RobotSpec.axis_min_duty`).  ``climbgen identify --out`` writes the
+            identified static friction here.
     """
 
     name: str
@@ -99,6 +105,7 @@ class AxisSpec:
     invert_encoder: bool = False
     invert_motor: bool = False
     faults: FaultSpec = field(default_factory=FaultSpec)
+    min_duty: float | None = None
 
 
 #: Default relative reference steps of the closed-loop experiment, rad (docs/identify.md).
@@ -150,6 +157,10 @@ class RobotSpec:
     experiment: ExperimentSpec = ExperimentSpec()
     source: str = field(default="built-in paper robot", compare=False)
 
+    def axis_min_duty(self, ax: AxisSpec) -> float:
+        """The deadband compensation of one axis, PWM fraction: its own or the top-level."""
+        return self.min_duty if ax.min_duty is None else ax.min_duty
+
     def axis(self, name: str) -> AxisSpec:
         """Return the axis called ``name``."""
         for ax in self.axes:
@@ -179,7 +190,7 @@ FAULT_MAX_TICKS = 65535
 
 #: The documented keys: (key, unit, default, range) for the README and ``--help``.
 TOP_KEYS: dict[str, tuple[str, str, str]] = {
-    "ts": ("s", "0.001", "0 < ts <= 0.1"),
+    "ts": ("s", "0.001", "1e-5 <= ts <= 0.1"),
     "pole": ("rad/s", "-50", f"-{MAX_POLE_TS}/ts <= pole <= -{MIN_POLE_ABS}"),
     "discretization": ("-", "tustin", "tustin | exact"),
     "pwm_top": ("timer ticks", "799", "15 <= pwm_top <= 65535"),
@@ -199,6 +210,8 @@ AXIS_KEYS: dict[str, tuple[str, str, str]] = {
     "max_speed_rad_s": ("rad/s", "2*A/B (or 100 if B = 0)", "> 0, at most 1000 counts per tick"),
     "invert_encoder": ("bool", "false", "count the encoder backwards"),
     "invert_motor": ("bool", "false", "swap IN1/IN2 (motor wired backwards)"),
+    "min_duty": ("PWM fraction", "top-level min_duty", "0 <= min_duty <= 0.5 (this wheel's "
+                 "deadband compensation; identify writes its static friction)"),
     **{k: (unit, "top-level " + k, rng) for k, (unit, _d, rng) in FAULT_KEYS.items()},
 }
 
@@ -369,7 +382,7 @@ def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
           source: str, faults: FaultSpec | None = None) -> AxisSpec:
     prefix = f"axes.{name}"
     if not AXIS_NAME_RE.match(name):
-        raise ConfigError(prefix, name, "axis names must match [a-z][a-z0-9_]{0,15}", source)
+        raise ConfigError(prefix, name, f"axis names must match {AXIS_NAME_PATTERN}", source)
     if not isinstance(table, Mapping):
         raise ConfigError(prefix, table, "must be a table", source)
     for key in table:
@@ -396,7 +409,12 @@ def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
     if counts_per_tick > 1000:
         raise ConfigError(f"{prefix}.max_speed_rad_s", speed,
                           f"too fast: {counts_per_tick:.0f} counts per tick (limit 1000)", source)
+    duty = None
+    if "min_duty" in table:
+        duty = _number(table["min_duty"], f"{prefix}.min_duty", source)
+        _check_range(duty, f"{prefix}.min_duty", 0.0, 0.5, False, source, table["min_duty"])
     return AxisSpec(name=name, A=a, B=b, counts_per_rev=cpr, pole=pole, max_speed_rad_s=speed,
+                    min_duty=duty,
                     invert_encoder=_boolean(table.get("invert_encoder", False),
                                             f"{prefix}.invert_encoder", source),
                     invert_motor=_boolean(table.get("invert_motor", False),
