@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: ad642276d365e71427e74ad48c229d0437037a4c8c4763b26f848d4770f7dc15
+ * climbgen-body-sha256: 523065d33ea1cb8c2a98d014635f3029edd4ae872b7cb3e6b416622b284aee05
  */
 /*
  * Host port, batch co-simulation (see host_batch.h): N robots, one call per tick.
@@ -52,6 +52,9 @@ void host_batch_tick(host_robot_t *robots, uint32_t n, const host_batch_io_t *io
             host_hal.quad[a].count = io->counter[base + a];
         }
         climbgen_tick(&rb->cg);
+        while (climbgen_service(&rb->cg) != 0U) {
+            /* like host_tick(): every pending move preparation completes between ticks */
+        }
         rb->hal = host_hal;
         for (a = 0U; a < (uint8_t)CLIMBGEN_NUM_AXES; a++) {
             uint32_t k = base + a;
@@ -83,6 +86,9 @@ void host_batch_move(host_robot_t *robots, uint32_t n, uint8_t axis, const int32
             host_hal = robots[r].hal;     /* the API may touch the HAL: the robot's own */
             ok[r] = climbgen_move(&robots[r].cg, axis, target_counts[r], duration_ticks,
                                   dwell_ticks);
+            while (climbgen_service(&robots[r].cg) != 0U) {
+                /* like host_move(): the move is prepared before the next tick */
+            }
             robots[r].hal = host_hal;
         }
     }
