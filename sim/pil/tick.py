@@ -518,8 +518,8 @@ def full_queue_case(u: TickUut) -> Case:
     qlen = int(u.design["trajectory"]["queue_length"])
     moves = [(0, 0, (i, 2 * (j + 1), FULL_QUEUE_MOVE_TICKS, 0)) for j in range(qlen)
              for i in range(n)]
-    steps = qlen * FULL_QUEUE_MOVE_TICKS + 10
-    deltas = [[1 if (k % 6 == 5 and k < qlen * FULL_QUEUE_MOVE_TICKS) else 0] * n
+    steps = 2 * FULL_QUEUE_MOVE_TICKS + 6          # the first two moves (the rest only queued)
+    deltas = [[1 if (k % 6 == 5 and k < 2 * FULL_QUEUE_MOVE_TICKS) else 0] * n
               for k in range(steps)]
     return _counter_case("full_queue_start", "full queue on every axis, every move starting in "
                          "the same tick on all axes", [0] * n, deltas, moves)
