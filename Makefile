@@ -9,6 +9,10 @@
 #                ATmega328P (simavr), back to back with the bit-exact model
 #   make cost    cycles/instructions/flash/RAM on those CPUs -> build/firmware/COST.md
 #   make longrun one simulated hour of climbing plus a transit past 2^28 counts -> build/longrun
+#   make emulate the AVR image of make avr on an emulated ATmega328P (simavr) against the plant:
+#                case2 and case3 (and EMULATE_SCENARIO=FILE) -> build/emulate (docs/emulate.md)
+#   make emulate-flash  the same board started from the Uno bootloader, programmed by the
+#                generated make flash-avr (avrdude -c arduino) over a pty, then case2 runs
 #   make fuzz    libFuzzer (clang, UBSan+ASan) on the control tick and the encoder, FUZZ_TIME s
 #                each (-max_total_time, default 60), after 3 x 10^7 sanitized random ticks
 #                -> build/fuzz (corpora kept between runs; crashes land there too)
@@ -18,8 +22,9 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 FUZZ_TIME ?= 60
+EMULATE_SCENARIO ?=
 
-.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz clean
+.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz emulate emulate-flash clean
 
 all: run
 
@@ -36,18 +41,18 @@ setup: $(STAMP)
 run: setup
 	@if command -v avr-gcc >/dev/null && command -v arm-none-eabi-gcc >/dev/null \
 	    && command -v qemu-system-arm >/dev/null && [ -f /usr/include/simavr/sim_avr.h ]; then \
-	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force --measure --plots; \
+	    $(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force --measure --plots; \
 	else echo "cross toolchains not installed: REPORT.md without sizes and cycle costs"; \
-	    $(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force --plots; fi
-	$(PY) -m sim.build_check $(OUT)/firmware $(OUT)/objects
-	$(MAKE) -s -C $(OUT)/firmware host BUILD=$(abspath $(OUT))/host
-	$(VENV)/bin/climbgen sim --scenario all --out $(OUT)/sim
-	$(VENV)/bin/climbgen sim --scenario case2 --no-feedforward --out $(OUT)/sim-no-feedforward
-	@echo "firmware and REPORT.md (with measured sizes and cycles): $(OUT)/firmware/"
-	@echo "plots, traces and metrics: $(OUT)/sim/ and $(OUT)/sim-no-feedforward/"
+	    $(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force --plots; fi
+	$(PY) -m sim.build_check "$(OUT)/firmware" "$(OUT)/objects"
+	$(MAKE) -s -C "$(OUT)/firmware" host BUILD=../host
+	$(VENV)/bin/climbgen sim --scenario all --out "$(OUT)/sim"
+	$(VENV)/bin/climbgen sim --scenario case2 --no-feedforward --out "$(OUT)/sim-no-feedforward"
+	@echo 'firmware and REPORT.md (with measured sizes and cycles): $(OUT)/firmware/'
+	@echo 'plots, traces and metrics: $(OUT)/sim/ and $(OUT)/sim-no-feedforward/'
 
 sim: setup
-	$(VENV)/bin/climbgen sim --scenario all --out $(OUT)/sim
+	$(VENV)/bin/climbgen sim --scenario all --out "$(OUT)/sim"
 
 test: setup
 	$(PY) -m pytest tests -q
@@ -56,27 +61,35 @@ golden: setup
 	$(VENV)/bin/climbgen --pole -50 --out firmware --force
 
 bench: setup
-	$(PY) -m sim.bench --out $(OUT)/bench.json
+	$(PY) -m sim.bench --out "$(OUT)/bench.json"
 
 pil: setup
-	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
-	$(PY) -m sim.pil --tree $(OUT)/firmware --work $(OUT)/pil
+	$(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force
+	$(PY) -m sim.pil --tree "$(OUT)/firmware" --work "$(OUT)/pil"
 
 cost: setup
-	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
-	$(PY) -m sim.pil.cost --report $(OUT)/firmware --work $(OUT)/pil-cost
+	$(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force
+	$(PY) -m sim.pil.cost --report "$(OUT)/firmware" --work "$(OUT)/pil-cost"
 
 # The cross toolchains and analysers (Debian; root).  --no-install-recommends keeps it ~1 GB.
 toolchains:
 	apt-get update -qq
 	apt-get install -y -qq --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi \
-	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev
+	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev \
+	    avrdude arduino-core-avr
 
 longrun: setup
-	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out $(OUT)/longrun
+	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out "$(OUT)/longrun"
+
+emulate: setup
+	$(VENV)/bin/climbgen emulate --scenario case2 --scenario case3 \
+	    $(if $(EMULATE_SCENARIO),--scenario "$(EMULATE_SCENARIO)") --out $(OUT)/emulate
+
+emulate-flash: setup
+	$(VENV)/bin/climbgen emulate --bootloader --scenario case2 --out $(OUT)/emulate-flash
 
 fuzz: setup
-	$(PY) tests/fuzz/fzbuild.py --out $(OUT)/fuzz --time $(FUZZ_TIME)
+	$(PY) tests/fuzz/fzbuild.py --out "$(OUT)/fuzz" --time $(FUZZ_TIME)
 
 clean:
-	rm -rf $(OUT) .pytest_cache
+	rm -rf "$(OUT)" .pytest_cache
