@@ -139,7 +139,10 @@ def build_runner(tree: Path, exe: Path) -> Path:
     if exe.is_file() and all(exe.stat().st_mtime >= s.stat().st_mtime for s in srcs):
         return exe
     exe.parent.mkdir(parents=True, exist_ok=True)
-    _run(["gcc", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{SIMAVR_INCLUDE}", f"-I{tree}",
+    # TRAJ_HORNER64=0: climbgen_t as the ATmega328P has it (48-bit trajectory coefficients;
+    # the host would pick int64 ones)
+    _run(["gcc", "-O2", "-Wall", "-Wextra", "-Werror", "-DTRAJ_HORNER64=0", f"-I{SIMAVR_INCLUDE}",
+          f"-I{tree}",
           f"-I{SUPPORT}", *(str(s) for s in RUNNER_SOURCES), "-lsimavr", "-lsimavrparts", "-lutil",
           "-lpthread", "-lm", "-o", str(exe)],
          "building the emulation runner")
