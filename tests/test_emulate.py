@@ -72,7 +72,7 @@ BEFORE_10 = ("#10: on today's firmware a moving tick costs ~22k and a move start
 
 
 @pytest.mark.parametrize("name, slice_s", [
-    pytest.param("case2", 1.0, marks=pytest.mark.xfail(strict=True, reason=BEFORE_10)),
+    pytest.param("case2", 1.0),         # passes since #10 (no per-move setup in the tick)
     # measured on a trial merge of the #10 branch (10:00 UTC): 19 ticks start late in this slice:
     # a climbgen_service() slice running when the tick interrupt comes delays the tick by up
     # to 3.6k cycles, and 3.6k + the 13.9k-cycle worst tick > 16k
