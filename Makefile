@@ -8,6 +8,8 @@
 #                ATmega328P (simavr), back to back with the bit-exact model
 #   make cost    cycles/instructions/flash/RAM on those CPUs -> build/firmware/COST.md
 #   make longrun one simulated hour of climbing plus a transit past 2^28 counts -> build/longrun
+#   make arduino every Arduino example sketch built by arduino-builder (board arduino:avr:uno),
+#                with the IDE's flash/RAM report -> build/arduino
 #   make fuzz    libFuzzer (clang, UBSan+ASan) on the control tick and the encoder, FUZZ_TIME s
 #                each (-max_total_time, default 60), after 3 x 10^7 sanitized random ticks
 #                -> build/fuzz (corpora kept between runs; crashes land there too)
@@ -18,7 +20,7 @@ STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 FUZZ_TIME ?= 60
 
-.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz clean
+.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz arduino clean
 
 all: run
 
@@ -69,10 +71,15 @@ cost: setup
 toolchains:
 	apt-get update -qq
 	apt-get install -y -qq --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi \
-	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev
+	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev \
+	    arduino-builder arduino-core-avr avrdude
 
 longrun: setup
 	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out $(OUT)/longrun
+
+arduino: setup
+	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
+	$(PY) -m sim.arduino $(OUT)/firmware --work $(OUT)/arduino
 
 fuzz: setup
 	$(PY) tests/fuzz/fzbuild.py --out $(OUT)/fuzz --time $(FUZZ_TIME)

@@ -62,6 +62,8 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
     ("experiment.c.j2", "experiment.c", "c"),
     ("ports/avr/examples/climbgen_experiment/climbgen_experiment.ino.j2",
      "ports/avr/examples/climbgen_experiment/climbgen_experiment.ino", "c"),
+    ("ports/avr/examples/climbgen_controller/climbgen_controller.ino.j2",
+     "ports/avr/examples/climbgen_controller/climbgen_controller.ino", "c"),
     ("REPORT.md.j2", "REPORT.md", "md"),
 )
 #: Directories that get their own copy of every top-level C source and header (the Arduino
