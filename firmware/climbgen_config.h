@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 3440de76d4f82fc5e02d58a5c25c4156a0123b2a7895e648471b580db37eb7ad
+ * climbgen-body-sha256: ef13e7f706a2c0b6b45f49174d9d7704a5cc1dbbcf74294448c816af78ff9ac3
  */
 #ifndef CLIMBGEN_CONFIG_H
 #define CLIMBGEN_CONFIG_H
@@ -18,6 +18,10 @@
  *   <AXIS>_BOUND_* proven worst-case magnitude of each signal, in its own format
  */
 #include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
 
 #define CLIMBGEN_FORMAT_VERSION 1
 #define CLIMBGEN_VERSION_STRING "0.1.0"
@@ -152,5 +156,9 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_S >= 1 && CLIMBGEN_RIGHT_V_SHIFT >= 1, rig
 #define CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS 100U        /* ticks (0.1 s) per forgotten error */
 #define CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 INT32_C(917)        /* Q4 counts: |theta* - position| limit (57.3125 counts, 0.3 rad) ... */
 #define CLIMBGEN_RIGHT_FAULT_TRACKING_TICKS 500U        /* ... exceeded for ticks (0.5 s) -> TRACKING */
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* CLIMBGEN_CONFIG_H */

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c54cb03d691607d5a2401002dbac527bd8a55d7990f060f31aaf9d137ec20612
+ * climbgen-body-sha256: de04e7e24e296c1011ffab440a638608714416389c8bd61c6ddfefe12afe6a58
  */
 #ifndef GPI_CONTROLLER_H
 #define GPI_CONTROLLER_H
@@ -26,6 +26,10 @@
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "gpi_controller.h does not match climbgen_config.h: regenerate both with the same climbgen"
+#endif
+
+#ifdef __cplusplus
+extern "C" {
 #endif
 
 /** Caller-owned controller state of one axis. */
@@ -62,5 +66,9 @@ void gpi_reset_left(gpi_state_t *st, int32_t pos, int16_t cmd);
 int16_t gpi_step_right(gpi_state_t *st, int32_t ref_q4, int32_t pos);
 /** Axis right: bumpless reset to position pos (counts) holding command cmd (Q14, clamped). */
 void gpi_reset_right(gpi_state_t *st, int32_t pos, int16_t cmd);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* GPI_CONTROLLER_H */

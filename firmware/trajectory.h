@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 90465fa13dfeb44d56e29b61d83c34611acf61e9cefc8b28b64b33a840519c6e
+ * climbgen-body-sha256: 8da0de8774a9acc4b3145371a5901972edbcd7e3572c7bc3d997fa8b94275bfa
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -67,6 +67,10 @@
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "trajectory.h does not match climbgen_config.h: regenerate both with the same climbgen"
+#endif
+
+#ifdef __cplusplus
+extern "C" {
 #endif
 
 #define TRAJ_ORDER 10
@@ -133,5 +137,9 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4);
 
 /** 1 when the queue is empty and the last move and its dwell have finished. */
 uint8_t traj_idle(const traj_state_t *st);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* TRAJECTORY_H */

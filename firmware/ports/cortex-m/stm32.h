@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: dd6e4ee87bb5b3d194ee73aaf7674aa053328a1e3ce1396d64c9e43080d0a9fa
+ * climbgen-body-sha256: 423e395d1a6a19e2cfd4b1cf78d169b5e3aadddb0d5e3866492500034b6e1ec9
  */
 #ifndef CLIMBGEN_STM32_H
 #define CLIMBGEN_STM32_H
@@ -24,6 +24,10 @@
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "stm32.h does not match climbgen_config.h: regenerate both with the same climbgen"
+#endif
+
+#ifdef __cplusplus
+extern "C" {
 #endif
 
 #define STM32_REG(addr) (*(volatile uint32_t *)(uintptr_t)(addr))
@@ -167,6 +171,10 @@ typedef struct {
 #define GPIO_F1_INPUT_PULL 0x8UL    /* CNF = 10, MODE = 00 */
 #define GPIO_F1_AF_PUSHPULL 0xBUL   /* CNF = 10, MODE = 11 (50 MHz) */
 #define GPIO_F1_OUT_PUSHPULL 0x2UL  /* CNF = 00, MODE = 10 (2 MHz) */
+#endif
+
+#ifdef __cplusplus
+}
 #endif
 
 #endif /* CLIMBGEN_STM32_H */
