@@ -32,6 +32,12 @@ CORE_HEADERS = ("climbgen.h", "climbgen_config.h", "encoder.h", "fault.h", "gpi_
 WARN_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",
               "-Wshadow", "-Wdouble-promotion", "-Werror")
 
+#: Library build flags of the PlatformIO manifests: the warning set without -std (the
+#: framework chooses the dialect; the sources are C99) and without -Werror (a user's compiler).
+PIO_FLAGS = tuple(f for f in WARN_FLAGS if f not in ("-std=c99", "-Werror"))
+#: The Arduino library's example sketches (ports/avr/examples/<name>/<name>.ino).
+ARDUINO_EXAMPLES = ("climbgen_controller", "climbgen_experiment", "climbgen_move")
+
 #: Largest allowed deviation of a port's real PWM frequency from ``pwm_frequency_hz``.
 PWM_TOLERANCE_PERCENT = 1
 #: Largest allowed deviation of a port's real tick period from ``ts`` (the design assumes Ts).
@@ -304,5 +310,7 @@ def firmware_data(spec: RobotSpec) -> dict[str, Any]:
         "core_sources": list(CORE_SOURCES),
         "core_headers": list(CORE_HEADERS),
         "warn_flags": list(WARN_FLAGS),
+        "pio_flags": list(PIO_FLAGS),
+        "arduino_examples": list(ARDUINO_EXAMPLES),
         "ports": {"avr": _avr(spec, ts, freq_hz), "cortex_m": _cortex(spec, ts, freq_hz)},
     }

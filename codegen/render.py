@@ -64,6 +64,8 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
      "ports/avr/examples/climbgen_experiment/climbgen_experiment.ino", "c"),
     ("ports/avr/examples/climbgen_controller/climbgen_controller.ino.j2",
      "ports/avr/examples/climbgen_controller/climbgen_controller.ino", "c"),
+    ("ports/avr/library.json.j2", "ports/avr/library.json", "json"),
+    ("library.json.j2", "library.json", "json"),
     ("REPORT.md.j2", "REPORT.md", "md"),
 )
 #: Directories that get their own copy of every top-level C source and header (the Arduino
@@ -162,16 +164,22 @@ def split_banner(text: str) -> tuple[str | None, str]:
     return None, text
 
 
-def design_json(data: dict[str, Any]) -> str:
-    """design.json: the render input, sorted, with a ``_generated`` banner entry first."""
-    body = json.dumps(data, sort_keys=True, indent=2) + "\n"
+def json_with_banner(obj: dict[str, Any], data: dict[str, Any]) -> str:
+    """A JSON object, sorted, with a ``_generated`` banner entry first (JSON has no comments;
+    tools that read the file, e.g. PlatformIO's manifest parser, ignore the unknown key)."""
+    body = json.dumps(obj, sort_keys=True, indent=2) + "\n"
     banner = {"_generated": {
         "by": f"climbgen {data['climbgen_version']}",
         "note": "DO NOT EDIT: regenerate it instead",
         "inputs": inputs_summary(data),
         HASH_TAG: body_hash(body),
     }}
-    return json.dumps({**banner, **data}, sort_keys=True, indent=2) + "\n"
+    return json.dumps({**banner, **obj}, sort_keys=True, indent=2) + "\n"
+
+
+def design_json(data: dict[str, Any]) -> str:
+    """design.json: the render input, sorted, with a ``_generated`` banner entry first."""
+    return json_with_banner(data, data)
 
 
 def json_hash(text: str) -> tuple[str | None, str]:
@@ -191,6 +199,9 @@ def render(data: dict[str, Any],
     out: dict[str, str] = {}
     for template, path, style in (*TEMPLATES, *extra):
         body = env.get_template(template).render(d=data, path=path)
+        if style == "json":
+            out[path] = json_with_banner(json.loads(body), data)
+            continue
         out[path] = with_banner(path, style, body, data)
         if "/" not in path and path.endswith((".c", ".h")):
             for mirror in MIRROR_DIRS:
