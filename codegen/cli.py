@@ -184,12 +184,7 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
     plant_spec = None
     if plant_path is not None:
-        try:
-            plant_spec = config.load(plant_path)
-        except ConfigError as exc:        # config.load names the file --config
-            if exc.field != "--config":
-                raise
-            raise ConfigError("--plant", exc.value, exc.limit, exc.source) from None
+        plant_spec = _load_plant(plant_path)
         cosim.check_plant(spec, plant_spec)
     groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
     names = [n for s in scenarios for n in groups.get(s, [s])]
@@ -230,6 +225,49 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
         report.write(out, sc, trace, metrics, meta)
         click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
+
+
+def _load_plant(plant_path: Path) -> config.RobotSpec:
+    """--plant: a robot description; its errors name --plant, not --config."""
+    try:
+        return config.load(plant_path)
+    except ConfigError as exc:        # config.load names the file --config
+        if exc.field != "--config":
+            raise
+        raise ConfigError("--plant", exc.value, exc.limit, exc.source) from None
+
+
+@cli.command("experiment")
+@click.option("--kind", type=click.Choice(["ramp", "steps"]), required=True,
+              help="ramp: open-loop PWM ramp in both directions (static friction); steps: "
+                   "reference steps under the P controller (A and B).")
+@click.option("--axis", default=None,
+              help="Axis to run it on (default: the robot's first axis).")
+@click.option("--out", type=click.Path(path_type=Path, dir_okay=False), required=True,
+              help="CSV log to write (t,ref,pos,u), byte for byte as the log UART sends it.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML) of the firmware, as for generation.")
+@click.option("--plant", "plant_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML) whose A and B the simulated wheel really has "
+                   "(default: the design's); the axis needs the design's counts_per_rev.")
+@click.pass_context
+def experiment_cmd(ctx: click.Context, kind: str, axis: str | None, out: Path,
+                   config_path: Path | None, plant_path: Path | None) -> None:
+    """Run the firmware's identification experiment in co-simulation; write its log.
+
+    The generated firmware (host port) runs its own experiment.c on one wheel of the
+    nonlinear plant, free on the bench (friction, no gravity, no adhesion).  The log is what a
+    robot would stream on its log UART: feed it to climbgen identify (docs/identify.md).
+    """
+    from sim import experiment_cli
+
+    o = ctx.obj
+    spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
+    plant_spec = _load_plant(plant_path) if plant_path is not None else None
+    name = axis if axis is not None else spec.axes[0].name
+    rows, seconds = experiment_cli.run(spec, kind, name, out, plant_spec)
+    click.echo(f"wrote {out}: {kind} experiment on axis {name}, {rows} rows ({seconds:g} s)")
+
 
 cli.add_command(identify)
 
