@@ -85,6 +85,8 @@ def generate(spec: config.RobotSpec, out: Path, force: bool,
     from . import output, pipeline, render
 
     data = pipeline.build(spec)
+    for left_out in data["firmware"]["left_out"]:
+        click.echo(f"climbgen: warning: {left_out['message']}", err=True)
     files = render.render(data)
     if measured:
         output.check(out, files, force)

@@ -47,8 +47,8 @@ TICK_TOLERANCE_PPM = 100
 EXAMPLE_MOVE_S = 2.0
 EXAMPLE_DWELL_S = 0.5
 EXAMPLE_PRINT_EVERY = 100
-#: Ports drive at most this many axes (two encoder timers / two L298N channels).
-PORT_MAX_AXES = 2
+#: The AVR port drives at most this many axes (Timer1 has two PWM outputs, OC1A/OC1B).
+AVR_MAX_AXES = 2
 
 AVR_F_CPU_HZ = 16_000_000
 AVR_TIMER1_PRESCALERS = {1: 1, 8: 2, 64: 3, 256: 4, 1024: 5}          # N -> CS12:0
@@ -79,21 +79,25 @@ class CortexTarget:
     flash: tuple[int, int]
     ram: tuple[int, int]
     openocd_target: str
+    max_axes: int      # encoder-capable timers besides TIM1 (TIM1 CH1..4 is the PWM)
 
 
 CORTEX_TARGETS = (
     # HSI16 / M 1 * N 8 = 128 MHz VCO, / R 2 = 64 MHz; 2 wait states (range 1, <= 64 MHz)
     CortexTarget("stm32g071", "cortex-m0plus", "G0", "NUCLEO-G071RB", 16_000_000,
                  (("m", 1), ("n", 8), ("r", 2)), 64_000_000, 64_000_000, 2, 2, 2, 1,
-                 (0x08000000, 128 * 1024), (0x20000000, 36 * 1024), "target/stm32g0x.cfg"),
+                 (0x08000000, 128 * 1024), (0x20000000, 36 * 1024), "target/stm32g0x.cfg",
+                 2),                                      # TIM2, TIM3 (TIM15/16/17: no encoder mode)
     # HSI 8 MHz / 2 * PLLMUL 16 = 64 MHz (the most without a crystal); 2 wait states; APB1 / 2
     CortexTarget("stm32f103", "cortex-m3", "F1", "Blue Pill (STM32F103C8)", 8_000_000,
                  (("mul", 16),), 64_000_000, 64_000_000, 2, 0, 0, 0,
-                 (0x08000000, 64 * 1024), (0x20000000, 20 * 1024), "target/stm32f1x.cfg"),
+                 (0x08000000, 64 * 1024), (0x20000000, 20 * 1024), "target/stm32f1x.cfg",
+                 3),                                      # TIM2, TIM3, TIM4
     # HSI16 / M 8 * N 96 = 192 MHz VCO, / P 2 = 96 MHz, / Q 4 = 48 MHz; 3 wait states; APB1 / 2
     CortexTarget("stm32f411", "cortex-m4", "F4", "Black Pill (STM32F411CE)", 16_000_000,
                  (("m", 8), ("n", 96), ("p", 2), ("q", 4)), 96_000_000, 96_000_000, 3, 1, 1, 2,
-                 (0x08000000, 512 * 1024), (0x20000000, 128 * 1024), "target/stm32f4x.cfg"),
+                 (0x08000000, 512 * 1024), (0x20000000, 128 * 1024), "target/stm32f4x.cfg",
+                 4),                                      # TIM2, TIM3, TIM4, TIM5
 )
 
 
@@ -220,7 +224,7 @@ def _avr(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
     # Pins: encoder A/B on PD2/PD3 (D2/D3) and PD4/PD5 (D4/D5), all on PCINT2; PWM on OC1A
     # (PB1, D9) and OC1B (PB2, D10); IN1..IN4 on PC0..PC3 (A0..A3).
     pins = []
-    for i, ax in enumerate(spec.axes[:PORT_MAX_AXES]):
+    for i, ax in enumerate(spec.axes[:AVR_MAX_AXES]):
         pins.append({
             "axis": ax.name, "index": i,
             "enc_a_bit": 2 + 2 * i, "enc_b_bit": 3 + 2 * i,
@@ -233,6 +237,7 @@ def _avr(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
             "in1_name": f"IN{2 * i + 1}", "in2_name": f"IN{2 * i + 2}",
         })
     return {"f_cpu_hz": AVR_F_CPU_HZ, "pwm": pwm, "tick": tick, "pins": pins,
+            "fits": len(spec.axes) <= AVR_MAX_AXES, "max_axes": AVR_MAX_AXES,
             "pcint_mask": sum((1 << p["enc_a_bit"]) | (1 << p["enc_b_bit"]) for p in pins),
             "in_mask": sum((1 << p["in1_bit"]) | (1 << p["in2_bit"]) for p in pins),
             "pwm_mask": sum(1 << p["pwm_bit"] for p in pins),
@@ -240,11 +245,59 @@ def _avr(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
             "avrdude_baud": 115200}
 
 
+#: Encoder timer and pins (timer, (port, pin) of channel 1, of channel 2) per axis and family.
+#: TIM5 exists on F4 only and only on PA0/PA1, so there axis 0 takes TIM5 and the fourth axis
+#: TIM2 on its other pins (PA15/PB3): axes 0 and 1 keep the same pins on every board.
+CORTEX_ENCODERS: dict[str, tuple[tuple[str, tuple[str, int], tuple[str, int]], ...]] = {
+    "G0": (("TIM2", ("A", 0), ("A", 1)), ("TIM3", ("A", 6), ("A", 7))),
+    "F1": (("TIM2", ("A", 0), ("A", 1)), ("TIM3", ("A", 6), ("A", 7)),
+           ("TIM4", ("B", 6), ("B", 7))),
+    "F4": (("TIM5", ("A", 0), ("A", 1)), ("TIM3", ("A", 6), ("A", 7)),
+           ("TIM4", ("B", 6), ("B", 7)), ("TIM2", ("A", 15), ("B", 3))),
+}
+#: GPIO alternate function of each timer per family (F1: fixed mapping, no AF number).
+CORTEX_TIMER_AF = {"G0": {"TIM1": 2, "TIM2": 2, "TIM3": 1},
+                   "F1": {"TIM1": 0, "TIM2": 0, "TIM3": 0, "TIM4": 0},
+                   "F4": {"TIM1": 1, "TIM2": 1, "TIM3": 2, "TIM4": 2, "TIM5": 2}}
+#: L298N direction pins (GPIOB bit of IN1, IN2) per axis: PB12..PB15, then PB0/PB1, PB8/PB9.
+CORTEX_DIR_BITS = ((12, 13), (14, 15), (0, 1), (8, 9))
+
+
+def _cortex_pins(family: str, n_axes: int) -> list[dict[str, Any]]:
+    """Encoder timer, pins and alternate functions of the first n_axes axes on ``family``."""
+    out = []
+    for i, (tim, a, b) in enumerate(CORTEX_ENCODERS[family][:n_axes]):
+        out.append({"index": i, "timer": tim, "a_port": a[0], "a_pin": a[1], "b_port": b[0],
+                    "b_pin": b[1], "af": CORTEX_TIMER_AF[family][tim],
+                    "pins": f"P{a[0]}{a[1]}/P{b[0]}{b[1]}"})
+    return out
+
+
+def port_capacity(spec: RobotSpec) -> list[dict[str, Any]]:
+    """Ports (and STM32 targets) that cannot drive the robot's axes: they are left out of the
+    generated tree, each with one warning line (``message``)."""
+    n = len(spec.axes)
+    out = []
+    if n > AVR_MAX_AXES:
+        out.append({"port": "avr", "max_axes": AVR_MAX_AXES, "axes": n, "message":
+                    f"port avr (ATmega328P) drives at most {AVR_MAX_AXES} axes, the robot has "
+                    f"{n}: left out of the tree (ports/avr)"})
+    for t in CORTEX_TARGETS:
+        if n > t.max_axes:
+            out.append({"port": t.name, "max_axes": t.max_axes, "axes": n, "message":
+                        f"port cortex-m target {t.name} ({t.board}) drives at most "
+                        f"{t.max_axes} axes, the robot has {n}: left out of the tree"})
+    return out
+
+
 def _cortex(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
-    """STM32 targets: TIM2/TIM3 encoder mode, TIM1 PWM (CH1/CH2), SysTick tick."""
+    """STM32 targets that can drive the axes: encoder-mode timers, TIM1 PWM, SysTick tick."""
     targets = []
     memory: dict[str, dict[str, int]] = {}
+    n = len(spec.axes)
     for t in CORTEX_TARGETS:
+        if n > t.max_axes:
+            continue
         _check_clock(t)
         pwm = pwm_timer(t.pwm_timer_hz, spec.pwm_top, freq_hz, range(1, 65537))
         pwm["psc"] = pwm["prescaler"] - 1
@@ -254,7 +307,8 @@ def _cortex(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
                         "sysclk_hz": t.sysclk_hz, "pwm_timer_hz": t.pwm_timer_hz, "pwm": pwm,
                         "systick": tick, "openocd_target": t.openocd_target,
                         "ld": f"{t.name}.ld", "hsi_hz": t.hsi_hz, "pll": dict(t.pll),
-                        "flash_latency": t.flash_latency,
+                        "flash_latency": t.flash_latency, "max_axes": t.max_axes,
+                        "encoders": _cortex_pins(t.family, n),
                         "af": {"tim1": t.af_tim1, "tim2": t.af_tim2, "tim3": t.af_tim3}})
         memory[f"ports/cortex-m/{t.name}.ld"] = {
             "flash_origin": t.flash[0], "flash_length": t.flash[1],
@@ -264,19 +318,27 @@ def _cortex(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
         memory[f"ports/cortex-m/{name}"] = {
             "flash_origin": flash[0], "flash_length": flash[1],
             "ram_origin": ram[0], "ram_length": ram[1], "what": f"QEMU {machines}"}
-    # Pins (identical on the three boards): TIM2 CH1/CH2 = PA0/PA1 (axis 0 encoder), TIM3
-    # CH1/CH2 = PA6/PA7 (axis 1), TIM1 CH1/CH2 = PA8/PA9 (ENA/ENB), IN1..IN4 = PB12..PB15.
-    pins = [{"axis": ax.name, "index": i, "enc_timer": ("TIM2", "TIM3")[i],
-             "enc_af": ("tim2", "tim3")[i], "enc_a_num": (0, 6)[i], "enc_b_num": (1, 7)[i],
-             "enc_pins": ("PA0/PA1", "PA6/PA7")[i], "pwm_channel": i + 1,
-             "pwm_num": (8, 9)[i], "pwm_pin": ("PA8", "PA9")[i],
-             "enable_name": ("ENA", "ENB")[i],
-             "in1_bit": 12 + 2 * i, "in2_bit": 13 + 2 * i,
-             "in1_pin": f"PB{12 + 2 * i}", "in2_pin": f"PB{13 + 2 * i}",
-             "in1_name": f"IN{2 * i + 1}", "in2_name": f"IN{2 * i + 2}"}
-            for i, ax in enumerate(spec.axes[:PORT_MAX_AXES])]
+    # Pins: encoders per family (CORTEX_ENCODERS); TIM1 CH1..CH4 = PA8..PA11 (ENA, ENB, ...);
+    # direction pins on GPIOB (CORTEX_DIR_BITS).
+    pins = []
+    for i, ax in enumerate(spec.axes[:max((t["max_axes"] for t in targets), default=0)]):
+        per_family = {f: CORTEX_ENCODERS[f][i] for f in CORTEX_ENCODERS
+                      if i < len(CORTEX_ENCODERS[f])}
+        common = CORTEX_ENCODERS["G0" if i < 2 else "F1" if i < 3 else "F4"][i]
+        others = sorted({f"{f}: {e[0]}" for f, e in per_family.items() if e[0] != common[0]})
+        in1, in2 = CORTEX_DIR_BITS[i]
+        pins.append({"axis": ax.name, "index": i,
+                     "enc_timer": common[0] + (f" ({', '.join(others)})" if others else ""),
+                     "enc_pins": f"P{common[1][0]}{common[1][1]}/P{common[2][0]}{common[2][1]}",
+                     "pwm_channel": i + 1, "pwm_num": 8 + i, "pwm_pin": f"PA{8 + i}",
+                     "enable_name": f"EN{'ABCD'[i]}",
+                     "in1_bit": in1, "in2_bit": in2, "in1_pin": f"PB{in1}", "in2_pin": f"PB{in2}",
+                     "in1_name": f"IN{2 * i + 1}", "in2_name": f"IN{2 * i + 2}"})
+    names = [t["name"] for t in targets]
+    default = CORTEX_TARGETS[1].name if CORTEX_TARGETS[1].name in names else \
+        (names[0] if names else "")
     return {"targets": targets, "memory": memory, "qemu": list(QEMU_TARGETS), "pins": pins,
-            "encoder_filter": ENCODER_FILTER, "flash_default": CORTEX_TARGETS[1].name}
+            "encoder_filter": ENCODER_FILTER, "flash_default": default}
 
 
 def firmware_data(spec: RobotSpec) -> dict[str, Any]:
@@ -301,7 +363,7 @@ def firmware_data(spec: RobotSpec) -> dict[str, Any]:
         "min_compare": lo,
         "cmd_one": CMD_ONE,
         "axes": _axes(spec, ts),
-        "port_max_axes": PORT_MAX_AXES,
+        "left_out": port_capacity(spec),
         "example": {"duration_ticks": n_ticks,
                     "dwell_ticks": n_dwell,
                     "duration_s": EXAMPLE_MOVE_S, "dwell_s": EXAMPLE_DWELL_S,

@@ -73,6 +73,25 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
 MIRROR_DIRS: tuple[str, ...] = ("ports/avr/src",)
 
 
+#: Outputs of the STM32 targets themselves; ports/cortex-m keeps startup.c and sections.ld for
+#: the QEMU runs of the host example even when no STM32 target can drive the robot.
+_STM32_ONLY = ("ports/cortex-m/README.md", "ports/cortex-m/stm32.h", "ports/cortex-m/stm32_port.h",
+               "ports/cortex-m/hal_stm32.c", "ports/cortex-m/main.c", "library.json")
+
+
+def emitted(path: str, data: dict[str, Any]) -> bool:
+    """Is ``path`` part of the tree?  A port that cannot drive the robot's axes is left out
+    (``d["firmware"]["left_out"]``, one warning line each at generation)."""
+    ports = data["firmware"]["ports"]
+    if path.startswith("ports/avr/"):
+        return bool(ports["avr"]["fits"])
+    if path in _STM32_ONLY:
+        return bool(ports["cortex_m"]["targets"])
+    if path.endswith(".ld") and path in MEMORY_SCRIPTS:
+        return path in ports["cortex_m"]["memory"]
+    return True
+
+
 def template_dir() -> Path:
     """The installed templates (package data), or the source tree's ``templates/``."""
     try:
@@ -198,6 +217,8 @@ def render(data: dict[str, Any],
     env = environment()
     out: dict[str, str] = {}
     for template, path, style in (*TEMPLATES, *extra):
+        if not emitted(path, data):
+            continue
         body = env.get_template(template).render(d=data, path=path)
         if style == "json":
             out[path] = json_with_banner(json.loads(body), data)
@@ -206,6 +227,8 @@ def render(data: dict[str, Any],
         if "/" not in path and path.endswith((".c", ".h")):
             for mirror in MIRROR_DIRS:
                 copy = f"{mirror}/{path}"
+                if not emitted(copy, data):
+                    continue
                 out[copy] = with_banner(copy, style, body, data)
     out["design.json"] = design_json(data)
     return dict(sorted(out.items()))

@@ -282,8 +282,6 @@ STM32_FLAGS = [("-mcpu=cortex-m0plus", "-DCLIMBGEN_STM32_G0"), ("-mcpu=cortex-m3
      "stm32_pwm_frequency_reachable"),
     ({"pwm_top": 1000}, "avr_pwm_frequency_reachable", "stm32_pwm_frequency_reachable"),
     ({"ts": 0.05, "pole": -2.0}, "avr_tick_period_reachable", None),
-    ({"axes": {n: {"A": 159.0, "B": 11.0, "counts_per_rev": 1200} for n in ("a", "b", "c")}},
-     "avr_port_drives_at_most_2_axes", "stm32_port_drives_at_most_2_axes"),
 ])
 def test_ports_refuse_impossible_settings(tmp_path: Path, robot: dict[str, Any], avr_tag: str,
                                           stm32_tag: str | None) -> None:
@@ -373,3 +371,55 @@ def test_bench_sizes_measures_and_writes(built: tuple[Path, Path, dict[str, Any]
     output.write_tree(tree, render.render(data))
     assert not path.exists()
     assert (tree / "trajectory.c").exists() or not (tree / "ports").exists()
+
+
+def _axes(n: int) -> dict[str, Any]:
+    return {f"w{i}": {"A": (159.0, 260.0)[i % 2], "B": (11.0, 13.0)[i % 2],
+                      "counts_per_rev": 1200} for i in range(n)}
+
+
+@pytest.mark.parametrize("n,targets", [(3, ["stm32f103", "stm32f411"]), (4, ["stm32f411"]),
+                                       (5, [])])
+def test_ports_that_cannot_drive_the_axes_are_left_out(tmp_path: Path, n: int,
+                                                       targets: list[str]) -> None:
+    """Port capacity at generation: AVR 2 axes, STM32G0 2, STM32F1 3, STM32F4 4.  A port or
+    target that cannot drive the robot is named in one warning line and not generated; what
+    is generated builds (make all, -Werror) and its static assert holds."""
+    data = fwbuild.robot(axes=_axes(n))
+    fw = data["firmware"]
+    assert [t["name"] for t in fw["ports"]["cortex_m"]["targets"]] == targets
+    left = [o["port"] for o in fw["left_out"]]
+    assert left == ["avr", *(t for t in ("stm32g071", "stm32f103", "stm32f411")
+                             if t not in targets)]
+    assert all(f"the robot has {n}" in o["message"] and "\n" not in o["message"]
+               for o in fw["left_out"])
+    files = render.render(data)
+    assert not any(p.startswith("ports/avr/") for p in files)
+    assert ("ports/cortex-m/hal_stm32.c" in files) == bool(targets)
+    assert "ports/cortex-m/startup.c" in files                  # QEMU runs keep it
+    fwbuild.generate(tmp_path / "fw", data)
+    build = tmp_path / "build"
+    fwbuild.run(["make", "-s", "-j2", "-C", str(tmp_path / "fw"), f"BUILD={build}", "all"])
+    for t in targets:
+        assert (build / "cortex-m" / t / "climbgen.bin").stat().st_size > 0
+    with pytest.raises(AssertionError, match="no avr port in this tree"):
+        fwbuild.run(["make", "-s", "-C", str(tmp_path / "fw"), f"BUILD={build}", "avr"])
+    report = files["REPORT.md"]
+    assert "Left out of this tree" in report and "port avr (ATmega328P)" in report
+
+
+def test_generate_warns_once_per_left_out_port(tmp_path: Path) -> None:
+    import contextlib
+    import io
+
+    from codegen import cli
+
+    robot = tmp_path / "four.toml"
+    robot.write_text("".join(f"[axes.w{i}]\nA = 159.0\nB = 11.0\ncounts_per_rev = 1200\n"
+                             for i in range(4)))
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        assert cli.main(["--config", str(robot), "--out", str(tmp_path / "fw")]) == 0
+    lines = err.getvalue().splitlines()
+    assert len(lines) == 3 and all(line.startswith("climbgen: warning: port ") for line in lines)
+    assert "avr" in lines[0] and "stm32g071" in lines[1] and "stm32f103" in lines[2]
