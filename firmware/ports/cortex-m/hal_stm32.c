@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f542daa53eeff2867c47fac8bfcdcd8457c47593ed0fab2511cb4f7f56aaf099
+ * climbgen-body-sha256: 1f8287ff7ac3c7159b17f4218ff6c1d3b090d498711be9e65133af0d2c3832cf
  */
 /*
  * Cortex-M port (see stm32_port.h): hal.h on STM32 timers and GPIO, register level.
@@ -131,34 +131,37 @@ static void stm32_gpio_init(void)
     RCC_APBENR2 |= 1UL << 11;                          /* TIM1 */
 #elif defined(CLIMBGEN_STM32_F1)
     RCC_APB2ENR |= (1UL << 2) | (1UL << 3) | (1UL << 11); /* GPIOA, GPIOB, TIM1 */
-    RCC_APB1ENR |= 3UL;                                /* TIM2, TIM3 */
+    RCC_APB1ENR |= 7UL;                                /* TIM2, TIM3, TIM4 */
 #else
     RCC_AHB1ENR |= 3UL;                                /* GPIOA, GPIOB */
-    RCC_APB1ENR |= 3UL;                                /* TIM2, TIM3 */
+    RCC_APB1ENR |= 0xFUL;                              /* TIM2 .. TIM5 */
     RCC_APB2ENR |= 1UL;                                /* TIM1 */
 #endif
     /* direction pins low before they become outputs */
     GPIO_BSRR(STM32_GPIOB) = (1UL << (12U + 16U)) | (1UL << (13U + 16U)) | (1UL << (14U + 16U)) | (1UL << (15U + 16U));
 #if STM32_GPIO_MODER_STYLE
-    stm32_pin(STM32_GPIOA, 0U, STM32_MODE_AF, STM32_AF_TIM2, 1UL); /* left encoder A, TIM2 CH1 */
-    stm32_pin(STM32_GPIOA, 1U, STM32_MODE_AF, STM32_AF_TIM2, 1UL); /* left encoder B, TIM2 CH2 */
+    stm32_pin(STM32_ENC0_A_PORT, STM32_ENC0_A_PIN, STM32_MODE_AF, STM32_ENC0_AF, 1UL); /* left encoder A, CH1 */
+    stm32_pin(STM32_ENC0_B_PORT, STM32_ENC0_B_PIN, STM32_MODE_AF, STM32_ENC0_AF, 1UL); /* left encoder B, CH2 */
     stm32_pin(STM32_GPIOA, 8U, STM32_MODE_AF, STM32_AF_TIM1, 0UL);   /* ENA, TIM1 CH1 */
     stm32_pin(STM32_GPIOB, 12U, STM32_MODE_OUT, 0UL, 0UL);           /* IN1 */
     stm32_pin(STM32_GPIOB, 13U, STM32_MODE_OUT, 0UL, 0UL);           /* IN2 */
-    stm32_pin(STM32_GPIOA, 6U, STM32_MODE_AF, STM32_AF_TIM3, 1UL); /* right encoder A, TIM3 CH1 */
-    stm32_pin(STM32_GPIOA, 7U, STM32_MODE_AF, STM32_AF_TIM3, 1UL); /* right encoder B, TIM3 CH2 */
+    stm32_pin(STM32_ENC1_A_PORT, STM32_ENC1_A_PIN, STM32_MODE_AF, STM32_ENC1_AF, 1UL); /* right encoder A, CH1 */
+    stm32_pin(STM32_ENC1_B_PORT, STM32_ENC1_B_PIN, STM32_MODE_AF, STM32_ENC1_AF, 1UL); /* right encoder B, CH2 */
     stm32_pin(STM32_GPIOA, 9U, STM32_MODE_AF, STM32_AF_TIM1, 0UL);   /* ENB, TIM1 CH2 */
     stm32_pin(STM32_GPIOB, 14U, STM32_MODE_OUT, 0UL, 0UL);           /* IN3 */
     stm32_pin(STM32_GPIOB, 15U, STM32_MODE_OUT, 0UL, 0UL);           /* IN4 */
 #else
-    GPIO_ODR(STM32_GPIOA) |= (1UL << 0U) | (1UL << 1U) | (1UL << 6U) | (1UL << 7U); /* pull-ups */
-    stm32_pin_f1(STM32_GPIOA, 0U, GPIO_F1_INPUT_PULL);   /* left encoder A, TIM2 CH1 */
-    stm32_pin_f1(STM32_GPIOA, 1U, GPIO_F1_INPUT_PULL);   /* left encoder B, TIM2 CH2 */
+    GPIO_ODR(STM32_ENC0_A_PORT) |= 1UL << STM32_ENC0_A_PIN;     /* pull-ups */
+    GPIO_ODR(STM32_ENC0_B_PORT) |= 1UL << STM32_ENC0_B_PIN;
+    stm32_pin_f1(STM32_ENC0_A_PORT, STM32_ENC0_A_PIN, GPIO_F1_INPUT_PULL); /* left encoder A, CH1 */
+    stm32_pin_f1(STM32_ENC0_B_PORT, STM32_ENC0_B_PIN, GPIO_F1_INPUT_PULL); /* left encoder B, CH2 */
     stm32_pin_f1(STM32_GPIOA, 8U, GPIO_F1_AF_PUSHPULL);   /* ENA, TIM1 CH1 */
     stm32_pin_f1(STM32_GPIOB, 12U, GPIO_F1_OUT_PUSHPULL); /* IN1 */
     stm32_pin_f1(STM32_GPIOB, 13U, GPIO_F1_OUT_PUSHPULL); /* IN2 */
-    stm32_pin_f1(STM32_GPIOA, 6U, GPIO_F1_INPUT_PULL);   /* right encoder A, TIM3 CH1 */
-    stm32_pin_f1(STM32_GPIOA, 7U, GPIO_F1_INPUT_PULL);   /* right encoder B, TIM3 CH2 */
+    GPIO_ODR(STM32_ENC1_A_PORT) |= 1UL << STM32_ENC1_A_PIN;     /* pull-ups */
+    GPIO_ODR(STM32_ENC1_B_PORT) |= 1UL << STM32_ENC1_B_PIN;
+    stm32_pin_f1(STM32_ENC1_A_PORT, STM32_ENC1_A_PIN, GPIO_F1_INPUT_PULL); /* right encoder A, CH1 */
+    stm32_pin_f1(STM32_ENC1_B_PORT, STM32_ENC1_B_PIN, GPIO_F1_INPUT_PULL); /* right encoder B, CH2 */
     stm32_pin_f1(STM32_GPIOA, 9U, GPIO_F1_AF_PUSHPULL);   /* ENB, TIM1 CH2 */
     stm32_pin_f1(STM32_GPIOB, 14U, GPIO_F1_OUT_PUSHPULL); /* IN3 */
     stm32_pin_f1(STM32_GPIOB, 15U, GPIO_F1_OUT_PUSHPULL); /* IN4 */
@@ -190,6 +193,8 @@ static void stm32_pwm_init(void)
     tim->ARR = (uint32_t)CLIMBGEN_PWM_TOP;
     tim->CCR1 = 0UL;
     tim->CCR2 = 0UL;
+    tim->CCR3 = 0UL;
+    tim->CCR4 = 0UL;
     tim->CCMR1 = (TIM_OCM_FORCE_LOW << TIM_CCMR1_OC1M_SHIFT) | TIM_CCMR1_OC1PE
         | (TIM_OCM_FORCE_LOW << TIM_CCMR1_OC2M_SHIFT) | TIM_CCMR1_OC2PE;
     tim->CCER = TIM_CCER_CC1E | TIM_CCER_CC2E;
@@ -205,6 +210,7 @@ static void stm32_pwm_apply(uint8_t axis)
     uint32_t mode = (uint32_t)TIM_OCM_PWM1;
     uint32_t shift = 0UL;
     uint8_t valid = 1U;
+    volatile uint32_t *ccmr = &STM32_TIM1->CCMR1;     /* channels 1, 2; CCMR2: 3, 4 */
 
     if ((stm32_enabled[axis] == 0U) || (c == 0UL)) {
         mode = (uint32_t)TIM_OCM_FORCE_LOW;
@@ -227,7 +233,7 @@ static void stm32_pwm_apply(uint8_t axis)
         break;
     }
     if (valid != 0U) {
-        STM32_TIM1->CCMR1 = (STM32_TIM1->CCMR1 & ~(TIM_OCM_MASK << shift)) | (mode << shift);
+        *ccmr = (*ccmr & ~(TIM_OCM_MASK << shift)) | (mode << shift);
     }
 }
 
@@ -239,10 +245,10 @@ uint16_t hal_encoder_counter(uint8_t axis)
 
     switch (axis) {
     case 0U:
-        count = (uint16_t)STM32_TIM2->CNT;
+        count = (uint16_t)STM32_ENC0_TIM->CNT;  /* 16 bits (ARR 0xFFFF) on every timer */
         break;
     case 1U:
-        count = (uint16_t)STM32_TIM3->CNT;
+        count = (uint16_t)STM32_ENC1_TIM->CNT;  /* 16 bits (ARR 0xFFFF) on every timer */
         break;
     default:
         break;
@@ -372,8 +378,8 @@ void stm32_port_init(void)
     (void)stm32_irq_save();
     stm32_clock_init();
     stm32_gpio_init();
-    stm32_encoder_init(STM32_TIM2);
-    stm32_encoder_init(STM32_TIM3);
+    stm32_encoder_init(STM32_ENC0_TIM);
+    stm32_encoder_init(STM32_ENC1_TIM);
     for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
         stm32_compare[i] = 0U;
         stm32_enabled[i] = 0U;

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 423e395d1a6a19e2cfd4b1cf78d169b5e3aadddb0d5e3866492500034b6e1ec9
+ * climbgen-body-sha256: 69ba1c3780c32b0959d15bed9cb913314b987de2709258db2eacb81885be6f47
  */
 #ifndef CLIMBGEN_STM32_H
 #define CLIMBGEN_STM32_H
@@ -72,6 +72,12 @@ typedef struct {
 #define TIM_OCM_PWM1 6UL                /* OCxM = 110: active while CNT < CCRx */
 #define TIM_CCER_CC1E (1UL << 0)
 #define TIM_CCER_CC2E (1UL << 4)
+#define TIM_CCER_CC3E (1UL << 8)
+#define TIM_CCER_CC4E (1UL << 12)
+#define TIM_CCMR2_OC3PE (1UL << 3)       /* channels 3, 4: same layout in CCMR2 */
+#define TIM_CCMR2_OC3M_SHIFT 4U
+#define TIM_CCMR2_OC4PE (1UL << 11)
+#define TIM_CCMR2_OC4M_SHIFT 12U
 #define TIM_BDTR_MOE (1UL << 15)
 
 /** SysTick (ARMv6-M / ARMv7-M system timer), 24-bit down counter. */
@@ -108,10 +114,11 @@ typedef struct {
 #define STM32_TIM1 ((stm32_tim_t *)(uintptr_t)0x40012C00UL)
 #define STM32_TIM2 ((stm32_tim_t *)(uintptr_t)0x40000000UL)
 #define STM32_TIM3 ((stm32_tim_t *)(uintptr_t)0x40000400UL)
+#define STM32_TIM4 ((stm32_tim_t *)(uintptr_t)0x40000800UL)
 #define RCC_CR STM32_REG(0x40021000UL)         /* HSION bit 0, PLLON bit 24, PLLRDY bit 25 */
 #define RCC_CFGR STM32_REG(0x40021004UL)       /* SW 1:0, SWS 3:2, PPRE1 10:8, PLLMUL 21:18 */
 #define RCC_APB2ENR STM32_REG(0x40021018UL)    /* IOPAEN bit 2, IOPBEN bit 3, TIM1EN bit 11 */
-#define RCC_APB1ENR STM32_REG(0x4002101CUL)    /* TIM2EN bit 0, TIM3EN bit 1 */
+#define RCC_APB1ENR STM32_REG(0x4002101CUL)    /* TIM2EN bit 0, TIM3EN bit 1, TIM4EN bit 2 */
 #define FLASH_ACR STM32_REG(0x40022000UL)      /* LATENCY bits 2:0, PRFTBE bit 4 */
 #define STM32_GPIOA 0x40010800UL
 #define STM32_GPIOB 0x40010C00UL
@@ -128,11 +135,13 @@ typedef struct {
 #define STM32_TIM1 ((stm32_tim_t *)(uintptr_t)0x40010000UL)
 #define STM32_TIM2 ((stm32_tim_t *)(uintptr_t)0x40000000UL)
 #define STM32_TIM3 ((stm32_tim_t *)(uintptr_t)0x40000400UL)
+#define STM32_TIM4 ((stm32_tim_t *)(uintptr_t)0x40000800UL)
+#define STM32_TIM5 ((stm32_tim_t *)(uintptr_t)0x40000C00UL)
 #define RCC_CR STM32_REG(0x40023800UL)         /* HSION bit 0, PLLON bit 24, PLLRDY bit 25 */
 #define RCC_PLLCFGR STM32_REG(0x40023804UL)    /* PLLM 5:0, PLLN 14:6, PLLP 17:16, PLLQ 27:24 */
 #define RCC_CFGR STM32_REG(0x40023808UL)       /* SW 1:0, SWS 3:2, PPRE1 12:10, PPRE2 15:13 */
 #define RCC_AHB1ENR STM32_REG(0x40023830UL)    /* GPIOAEN bit 0, GPIOBEN bit 1 */
-#define RCC_APB1ENR STM32_REG(0x40023840UL)    /* TIM2EN bit 0, TIM3EN bit 1, PWREN bit 28 */
+#define RCC_APB1ENR STM32_REG(0x40023840UL)    /* TIM2EN .. TIM5EN bits 0..3, PWREN bit 28 */
 #define RCC_APB2ENR STM32_REG(0x40023844UL)    /* TIM1EN bit 0 */
 #define FLASH_ACR STM32_REG(0x40023C00UL)      /* LATENCY 3:0, PRFTEN 8, ICEN 9, DCEN 10 */
 #define PWR_CR STM32_REG(0x40007000UL)         /* VOS bits 15:14 */

@@ -4,13 +4,13 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 2acabfd729eff516dd7f995a95e6702572060aba4806dadd5d70dec0295b6d9d
+ * climbgen-body-sha256: ec534ef5f42bb5d0ccb9729145d29631a5518ef2d53400321952ea30d7464ede
  */
 #ifndef CLIMBGEN_STM32_PORT_H
 #define CLIMBGEN_STM32_PORT_H
 /*
  * Cortex-M port: STM32 at register level (no vendor library), implements hal.h.
- *   encoder counter mode: left on TIM2 CH1/CH2 (PA0/PA1), right on TIM3 CH1/CH2 (PA6/PA7);
+ *   encoder counter mode: left on TIM2 (F4: TIM5) CH1/CH2 (PA0/PA1), right on TIM3 CH1/CH2 (PA6/PA7);
  *           encoder mode 3 (both edges of both channels, 4x), 16-bit counter
  *   PWM     TIM1 edge-aligned PWM mode 1, ARR = CLIMBGEN_PWM_TOP; ENA = CH1 (PA8); ENB = CH2 (PA9)
  *   bridge  IN1/IN2 = PB12/PB13, IN3/IN4 = PB14/PB15
@@ -45,6 +45,19 @@
 #define STM32_AF_TIM3 1UL
 #define STM32_PWM_PSC 3UL
 #define STM32_SYSTICK_RELOAD 63999UL
+#define STM32_MAX_AXES 2
+#define STM32_ENC0_TIM STM32_TIM2        /* left: PA0/PA1 */
+#define STM32_ENC0_A_PORT STM32_GPIOA
+#define STM32_ENC0_A_PIN 0U
+#define STM32_ENC0_B_PORT STM32_GPIOA
+#define STM32_ENC0_B_PIN 1U
+#define STM32_ENC0_AF 2UL
+#define STM32_ENC1_TIM STM32_TIM3        /* right: PA6/PA7 */
+#define STM32_ENC1_A_PORT STM32_GPIOA
+#define STM32_ENC1_A_PIN 6U
+#define STM32_ENC1_B_PORT STM32_GPIOA
+#define STM32_ENC1_B_PIN 7U
+#define STM32_ENC1_AF 1UL
 #elif defined(CLIMBGEN_STM32_F1) /* stm32f103 */
 #define STM32_HSI_HZ 8000000ULL
 #define STM32_PLL_MUL 16UL
@@ -56,6 +69,19 @@
 #define STM32_AF_TIM3 0UL
 #define STM32_PWM_PSC 3UL
 #define STM32_SYSTICK_RELOAD 63999UL
+#define STM32_MAX_AXES 3
+#define STM32_ENC0_TIM STM32_TIM2        /* left: PA0/PA1 */
+#define STM32_ENC0_A_PORT STM32_GPIOA
+#define STM32_ENC0_A_PIN 0U
+#define STM32_ENC0_B_PORT STM32_GPIOA
+#define STM32_ENC0_B_PIN 1U
+#define STM32_ENC0_AF 0UL
+#define STM32_ENC1_TIM STM32_TIM3        /* right: PA6/PA7 */
+#define STM32_ENC1_A_PORT STM32_GPIOA
+#define STM32_ENC1_A_PIN 6U
+#define STM32_ENC1_B_PORT STM32_GPIOA
+#define STM32_ENC1_B_PIN 7U
+#define STM32_ENC1_AF 0UL
 #elif defined(CLIMBGEN_STM32_F4) /* stm32f411 */
 #define STM32_HSI_HZ 16000000ULL
 #define STM32_PLL_M 8UL
@@ -70,6 +96,19 @@
 #define STM32_AF_TIM3 2UL
 #define STM32_PWM_PSC 5UL
 #define STM32_SYSTICK_RELOAD 95999UL
+#define STM32_MAX_AXES 4
+#define STM32_ENC0_TIM STM32_TIM5        /* left: PA0/PA1 */
+#define STM32_ENC0_A_PORT STM32_GPIOA
+#define STM32_ENC0_A_PIN 0U
+#define STM32_ENC0_B_PORT STM32_GPIOA
+#define STM32_ENC0_B_PIN 1U
+#define STM32_ENC0_AF 2UL
+#define STM32_ENC1_TIM STM32_TIM3        /* right: PA6/PA7 */
+#define STM32_ENC1_A_PORT STM32_GPIOA
+#define STM32_ENC1_A_PIN 6U
+#define STM32_ENC1_B_PORT STM32_GPIOA
+#define STM32_ENC1_B_PIN 7U
+#define STM32_ENC1_AF 2UL
 #else
 #error "define one of CLIMBGEN_STM32_G0 CLIMBGEN_STM32_F1 CLIMBGEN_STM32_F4"
 #endif
@@ -89,7 +128,7 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_ABSDIFF(STM32_PWM_TIMER_HZ, (STM32_PWM_PSC + 1UL
 /* SysTick period (RELOAD + 1) / f_cpu within CLIMBGEN_TICK_TOLERANCE_PPM of Ts, 24 bits */
 CLIMBGEN_STATIC_ASSERT(STM32_SYSTICK_RELOAD <= 0xFFFFFFUL, stm32_systick_reload_fits);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_ABSDIFF((STM32_SYSTICK_RELOAD + 1ULL) * 1000000ULL, STM32_SYSCLK_HZ * (unsigned long long)CLIMBGEN_TS_US) * 1000000ULL <= CLIMBGEN_TICK_TOLERANCE_PPM * STM32_SYSCLK_HZ * (unsigned long long)CLIMBGEN_TS_US, stm32_tick_period_reachable);
-CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES <= 2, stm32_port_drives_at_most_2_axes);
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES <= STM32_MAX_AXES, stm32_target_drives_the_axes);
 
 /* Log UART: USART2 kernel clock = SYSCLK / APB1 prescaler of stm32_clock_init(), BRR = clock /
  * baud (oversampling 16), within the UART tolerance; ring size (a power of two). */
