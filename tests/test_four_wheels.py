@@ -1,0 +1,38 @@
+"""The shipped four-wheel robot (codegen/samples/four_wheels.toml): generated with the ports
+that can drive it, and co-simulated on the paper's case 2 with every wheel on its track."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+from codegen import cli
+
+ROBOT = Path(__file__).resolve().parent.parent / "codegen" / "samples" / "four_wheels.toml"
+WHEELS = ["front_left", "front_right", "rear_left", "rear_right"]
+
+
+def climbgen(*args: str) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = cli.main(list(args))
+    return status, out.getvalue(), err.getvalue()
+
+
+def test_four_wheel_robot_generates_and_cosimulates(tmp_path: Path) -> None:
+    status, _, err = climbgen("--config", str(ROBOT), "--out", str(tmp_path / "fw"))
+    assert status == 0, err
+    assert err.count("climbgen: warning: port ") == 3            # avr, stm32g071, stm32f103
+    design = json.loads((tmp_path / "fw" / "design.json").read_text())
+    assert design["axis_order"] == WHEELS
+    assert [t["name"] for t in design["firmware"]["ports"]["cortex_m"]["targets"]] == \
+        ["stm32f411"]
+    status, out, err = climbgen("sim", "--config", str(ROBOT), "--scenario", "case2", "--out",
+                                str(tmp_path / "sim"))
+    assert status == 0, err
+    metrics = json.loads((tmp_path / "sim" / "metrics.json").read_text())
+    assert sorted(metrics["axes"]) == WHEELS
+    for name, m in metrics["axes"].items():
+        assert m["max_abs_error_counts"] < 1.0 and m["fault_code"] == 0, (name, m)
