@@ -121,6 +121,7 @@ DEVIATIONS: tuple[Deviation, ...] = (
     Deviation(
         "cppcheck", "unusedFunction", "style",
         ("climbgen.c", "encoder.c", "experiment.c",
+         "ports/avr/examples/climbgen_controller/climbgen_controller.ino",
          "ports/avr/examples/climbgen_experiment/climbgen_experiment.ino",
          "ports/avr/examples/climbgen_move/climbgen_move.ino", "ports/avr/src/hal_avr.c",
          "ports/cortex-m/hal_stm32.c", "ports/cortex-m/startup.c", "ports/host/hal_host.c"),

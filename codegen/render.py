@@ -66,6 +66,8 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
      "ports/avr/examples/climbgen_controller/climbgen_controller.ino", "c"),
     ("ports/avr/library.json.j2", "ports/avr/library.json", "json"),
     ("library.json.j2", "library.json", "json"),
+    ("CMakeLists.txt.j2", "CMakeLists.txt", "hash"),
+    ("ports/cortex-m/arm-none-eabi.cmake.j2", "ports/cortex-m/arm-none-eabi.cmake", "hash"),
     ("REPORT.md.j2", "REPORT.md", "md"),
 )
 #: Directories that get their own copy of every top-level C source and header (the Arduino
@@ -76,7 +78,8 @@ MIRROR_DIRS: tuple[str, ...] = ("ports/avr/src",)
 #: Outputs of the STM32 targets themselves; ports/cortex-m keeps startup.c and sections.ld for
 #: the QEMU runs of the host example even when no STM32 target can drive the robot.
 _STM32_ONLY = ("ports/cortex-m/README.md", "ports/cortex-m/stm32.h", "ports/cortex-m/stm32_port.h",
-               "ports/cortex-m/hal_stm32.c", "ports/cortex-m/main.c", "library.json")
+               "ports/cortex-m/hal_stm32.c", "ports/cortex-m/main.c", "library.json",
+               "CMakeLists.txt", "ports/cortex-m/arm-none-eabi.cmake")
 
 
 def emitted(path: str, data: dict[str, Any]) -> bool:
