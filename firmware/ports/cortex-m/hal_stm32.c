@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 1f8287ff7ac3c7159b17f4218ff6c1d3b090d498711be9e65133af0d2c3832cf
+ * climbgen-body-sha256: 3565fe99753b09540d43a448212257fadc473b2acf96d619de0a63d429e6c292
  */
 /*
  * Cortex-M port (see stm32_port.h): hal.h on STM32 timers and GPIO, register level.
@@ -20,7 +20,7 @@
 #error "hal_stm32.c does not match climbgen_config.h: regenerate both with the same climbgen"
 #endif
 
-static volatile uint8_t stm32_ticks_pending; /* incremented by SysTick_Handler */
+static volatile uint8_t stm32_ticks_pending; /* incremented by stm32_port_tick_isr() */
 static uint16_t stm32_overruns;
 static uint16_t stm32_compare[CLIMBGEN_NUM_AXES];
 static uint8_t stm32_enabled[CLIMBGEN_NUM_AXES];
@@ -45,11 +45,17 @@ static void stm32_irq_restore(uint32_t primask)
     __asm__ __volatile__("msr primask, %0" : : "r"(primask) : "memory");
 }
 
-void SysTick_Handler(void)
+void stm32_port_tick_isr(void)
 {
     if (stm32_ticks_pending != 0xFFU) {
         stm32_ticks_pending = (uint8_t)(stm32_ticks_pending + 1U);
     }
+}
+
+#if !defined(CLIMBGEN_STM32_IN_CUBE)
+void SysTick_Handler(void)
+{
+    stm32_port_tick_isr();
 }
 
 /* ---- clock: HSI + PLL (no crystal), flash wait states first ---- */
@@ -95,6 +101,7 @@ static void stm32_clock_init(void)
     }
 #endif
 }
+#endif /* !CLIMBGEN_STM32_IN_CUBE: in a Cube/HAL project the project owns clock and SysTick */
 
 /* ---- GPIO ---- */
 
@@ -371,12 +378,20 @@ uint16_t stm32_port_log_dropped(void)
 
 /* ---- port API ---- */
 
+/* Standalone: set up the clock (HSI + PLL).  In a Cube/HAL project SystemClock_Config() did. */
+static void stm32_clock_init_if_owned(void)
+{
+#if !defined(CLIMBGEN_STM32_IN_CUBE)
+    stm32_clock_init();
+#endif
+}
+
 void stm32_port_init(void)
 {
     uint8_t i;
+    uint32_t primask = stm32_irq_save();
 
-    (void)stm32_irq_save();
-    stm32_clock_init();
+    stm32_clock_init_if_owned();
     stm32_gpio_init();
     stm32_encoder_init(STM32_ENC0_TIM);
     stm32_encoder_init(STM32_ENC1_TIM);
@@ -387,10 +402,15 @@ void stm32_port_init(void)
     stm32_pwm_init();
     stm32_ticks_pending = 0U;
     stm32_overruns = 0U;
+#if !defined(CLIMBGEN_STM32_IN_CUBE)
+    (void)primask;
     SYST_RVR = STM32_SYSTICK_RELOAD;
     SYST_CVR = 0UL;
     SYST_CSR = SYST_CSR_CLKSOURCE_CPU | SYST_CSR_TICKINT | SYST_CSR_ENABLE;
-    stm32_irq_restore(0UL);
+    stm32_irq_restore(0UL);                            /* interrupts on */
+#else
+    stm32_irq_restore(primask);                        /* as the project had them */
+#endif
 }
 
 uint8_t stm32_port_tick_due(void)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: ec534ef5f42bb5d0ccb9729145d29631a5518ef2d53400321952ea30d7464ede
+ * climbgen-body-sha256: 77179a44496c60d2739982e01f7deb6da8d94261e5a212c58153fba24617c24e
  */
 #ifndef CLIMBGEN_STM32_PORT_H
 #define CLIMBGEN_STM32_PORT_H
@@ -23,6 +23,10 @@
  *   F4  stm32f411 cortex-m4, Black Pill (STM32F411CE): 96 MHz from HSI + PLL, PWM 20000 Hz (PSC 5)
  * Use:  stm32_port_init(); climbgen_init(&cg); then in the main loop
  *       if (stm32_port_tick_due()) { climbgen_tick(&cg); ... }
+ * In a Cube/HAL project define CLIMBGEN_STM32_IN_CUBE: then this port sets up no clock, no
+ * SysTick and no SysTick_Handler (build it without startup.c), and the project calls
+ * stm32_port_tick_isr() every Ts; its SystemClock_Config() must give the clocks below
+ * (SYSCLK = STM32_SYSCLK_HZ, TIM1 at SYSCLK, APB1 = SYSCLK / STM32_LOG_APB1_DIV).
  */
 #include <stdint.h>
 #include "climbgen_config.h"
@@ -172,8 +176,15 @@ void stm32_port_log_poll(void);
 /** Log chunks dropped because the ring was full (or the UART off), saturates at 65535. */
 uint16_t stm32_port_log_dropped(void);
 
+/** Count one elapsed tick.  Standalone, SysTick_Handler() calls it; in a Cube/HAL project
+ *  (-DCLIMBGEN_STM32_IN_CUBE) call it yourself from an interrupt that fires every Ts
+ *  (e.g. HAL_SYSTICK_Callback() or HAL_IncTick()'s SysTick at 1 kHz when Ts = 1 ms). */
+void stm32_port_tick_isr(void);
+
+#if !defined(CLIMBGEN_STM32_IN_CUBE)
 /** The SysTick interrupt handler (the vector table in startup.c points here). */
 void SysTick_Handler(void);
+#endif
 
 #ifdef __cplusplus
 }
