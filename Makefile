@@ -72,7 +72,7 @@ toolchains:
 	apt-get update -qq
 	apt-get install -y -qq --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi \
 	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev \
-	    arduino-builder arduino-core-avr avrdude
+	    arduino-builder arduino-core-avr avrdude cmake ninja-build
 
 longrun: setup
 	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out $(OUT)/longrun
