@@ -6,6 +6,8 @@ Only this module touches the filesystem.  Every bad input ends in one line on st
 
 from __future__ import annotations
 
+import contextlib
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -21,6 +23,48 @@ from .output import OutputError
 
 EXIT_BAD_INPUT = 2
 EXIT_OUTPUT = 1
+
+
+def _complete_scenario(ctx: click.Context, param: click.Parameter,
+                       incomplete: str) -> list[Any]:
+    """Shell completion of --scenario: the built-in names and groups, then TOML files."""
+    from click.shell_completion import CompletionItem
+
+    from sim import scenarios as scen
+
+    names = ["all", "faults", *scen.BUILTIN, *scen.FAULT_BUILTIN]
+    items: list[Any] = [CompletionItem(n) for n in names if n.startswith(incomplete)]
+    return items or [CompletionItem(incomplete, type="file")]
+
+
+def output_options(fn: Any) -> Any:
+    """--json, -q/--quiet and -v/--verbose: on the group (generation) and on subcommands."""
+    fn = click.option("--json", "as_json", is_flag=True,
+                      help="Print the summary as one JSON object instead of text.")(fn)
+    fn = click.option("-q", "--quiet", is_flag=True,
+                      help="Print nothing but errors and warnings.")(fn)
+    fn = click.option("-v", "--verbose", count=True,
+                      help="Print more (repeatable): the files written.")(fn)
+    return fn
+
+
+def _style(ctx: click.Context, as_json: bool, quiet: bool, verbose: int) -> dict[str, Any]:
+    """The output style of this command, with the group's flags (given before it) merged."""
+    o = ctx.find_root().obj or {}
+    return {"json": as_json or o.get("json", False), "quiet": quiet or o.get("quiet", False),
+            "verbose": max(verbose, o.get("verbose", 0))}
+
+
+def bar_shown(items: list[Any], quiet: bool) -> bool:
+    """Progress bars: on stderr, only when it is a terminal, not --quiet, two items or more."""
+    return not quiet and len(items) >= 2 and sys.stderr.isatty()
+
+
+def progress(items: list[Any], label: str, quiet: bool) -> Any:
+    """A progress bar over ``items`` (see :func:`bar_shown`), else the plain items."""
+    if not bar_shown(items, quiet):
+        return contextlib.nullcontext(items)
+    return click.progressbar(items, label=label, file=sys.stderr)
 
 
 def _keys_help() -> str:
@@ -80,7 +124,7 @@ def measure(files: dict[str, str]) -> dict[str, str]:
 
 
 def generate(spec: config.RobotSpec, out: Path, force: bool,
-             measured: bool = False) -> dict[str, Any]:
+             measured: bool = False, quiet: bool = True) -> dict[str, Any]:
     """Design, render (and optionally measure) and write; returns the design data."""
     from . import output, pipeline, render
 
@@ -90,10 +134,30 @@ def generate(spec: config.RobotSpec, out: Path, force: bool,
     files = render.render(data)
     if measured:
         output.check(out, files, force)
+        if not quiet and sys.stderr.isatty():
+            click.echo("--measure: building the firmware, running it on simavr and QEMU "
+                       "(about 30 s) ...", err=True)
         data["measured"] = measure(files)
         files = render.render(data)
     output.write_tree(out, files, force=force)
     return data
+
+
+def summary_json(data: dict[str, Any], out: Path, files: list[str]) -> dict[str, Any]:
+    """The generation summary as JSON-ready data (gains, quantized poles, ports)."""
+    fw = data["firmware"]
+    return {
+        "climbgen_version": data["climbgen_version"], "out": str(out), "files": files,
+        "ts": data["ts"], "discretization": data["discretization"],
+        "axes": {name: {"A": data["axes"][name]["A"], "B": data["axes"][name]["B"],
+                        "pole": data["axes"][name]["pole"],
+                        "gains": data["axes"][name]["gains"],
+                        "closed_loop_poles_s": data["axes"][name]["closed_loop_poles_s"]}
+                 for name in data["axis_order"]},
+        "ports": {"host": True, "avr": bool(fw["ports"]["avr"]["fits"]),
+                  "cortex_m": [t["name"] for t in fw["ports"]["cortex_m"]["targets"]]},
+        "left_out": [o["message"] for o in fw["left_out"]],
+    }
 
 
 def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
@@ -126,10 +190,12 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
               help="Also build the firmware with the cross compilers and run it on simavr and "
                    "QEMU; REPORT.md then shows flash/RAM per module and port and the cycles "
                    "per tick with the CPU load (needs the toolchains; about 30 s).")
+@output_options
 @click.version_option(__version__, prog_name="climbgen")
 @click.pass_context
 def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
-        config_path: Path | None, out: Path | None, force: bool, measure: bool) -> None:
+        config_path: Path | None, out: Path | None, force: bool, measure: bool,
+        as_json: bool, quiet: bool, verbose: int) -> None:
     """Generate integer C99 GPI position controllers for DC-motor wheels.
 
     climbgen --pole -50 --out firmware/ derives the gains symbolically (the paper's Table 2,
@@ -137,7 +203,8 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
     writes the C sources, headers, design.json and REPORT.md into the output directory.
     """
     ctx.ensure_object(dict)
-    ctx.obj.update(pole=pole, ts=ts, discretization=discretization, config_path=config_path)
+    ctx.obj.update(pole=pole, ts=ts, discretization=discretization, config_path=config_path,
+                   json=as_json, quiet=quiet, verbose=verbose)
     if ctx.invoked_subcommand is not None:
         return
     if out is None:
@@ -146,12 +213,20 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
             return
         raise ConfigError("--out", None, "required: the directory to write the firmware into")
     spec = load_spec(config_path, pole, ts, discretization)
-    data = generate(spec, out, force, measured=measure)
-    _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file()))
+    data = generate(spec, out, force, measured=measure, quiet=quiet or as_json)
+    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    if as_json:
+        click.echo(json.dumps(summary_json(data, out, files), sort_keys=True))
+    elif not quiet:
+        _summary(data, out, len(files))
+        if verbose:
+            for f in files:
+                click.echo(f"  {out / f}")
 
 
 @cli.command("sim")
 @click.option("--scenario", "scenarios", multiple=True, required=True,
+              shell_complete=_complete_scenario,
               help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all'; the "
                    "fault injections fault-stall, fault-encoder-lost, fault-encoder-jump, "
                    "fault-encoder-reversed, fault-encoder-shorted, fault-tracking, or 'faults') "
@@ -169,9 +244,11 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
               help="Robot description (TOML) whose A and B the simulated plant has (default: "
                    "the design's).  Design from identified values (--config) against the "
                    "true ones here: the identification round trip.")
+@output_options
 @click.pass_context
 def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedforward: bool,
-            config_path: Path | None, encoder: str | None, plant_path: Path | None) -> None:
+            config_path: Path | None, encoder: str | None, plant_path: Path | None,
+            as_json: bool, quiet: bool, verbose: int) -> None:
     """Generate, build and co-simulate the firmware against the nonlinear plant.
 
     The very C that will be flashed is built with its host port into a shared library and run
@@ -216,17 +293,43 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
     work = out / "work"
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
-    for sc in loaded:
-        ff = sc.feedforward and not no_feedforward
-        trace, metrics = cosim.run(sc, spec, work, feedforward=ff, encoder=encoder,
-                                   plant_spec=plant_spec)
-        meta = {"feedforward": ff, "ts": spec.ts_s, "duration_s": sc.duration_s,
-                "encoder": encoder or sc.encoder, "faults": [f.describe() for f in sc.faults]}
-        if plant_spec is not None:
-            meta["plant"] = {a.name: {"A": a.A, "B": a.B} for a in plant_spec.axes}
-        report.write(out, sc, trace, metrics, meta)
-        click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
+    style = _style(ctx, as_json, quiet, verbose)
+    tables: list[str] = []
+    results: dict[str, Any] = {}
+    silent = style["quiet"] or style["json"]
+    live = not silent and not bar_shown(loaded, silent)   # tables as they come, without a bar
+    with progress(loaded, "co-simulating", silent) as bar:
+        for sc in bar:
+            tables.append(_sim_one(sc, spec, work, out, no_feedforward, encoder, plant_spec,
+                                   rpc, results))
+            if live:
+                click.echo(tables[-1])
+    if style["json"]:
+        click.echo(json.dumps({"out": str(out), "scenarios": results}, sort_keys=True))
+        return
+    if style["quiet"]:
+        return
+    for table in ([] if live else tables):
+        click.echo(table)
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
+
+
+def _sim_one(sc: Any, spec: config.RobotSpec, work: Path, out: Path, no_feedforward: bool,
+             encoder: str | None, plant_spec: config.RobotSpec | None,
+             rpc: dict[str, float], results: dict[str, Any]) -> str:
+    """Co-simulate one scenario, write its outputs; returns its text table."""
+    from sim import cosim, report
+
+    ff = sc.feedforward and not no_feedforward
+    trace, metrics = cosim.run(sc, spec, work, feedforward=ff, encoder=encoder,
+                               plant_spec=plant_spec)
+    meta = {"feedforward": ff, "ts": spec.ts_s, "duration_s": sc.duration_s,
+            "encoder": encoder or sc.encoder, "faults": [f.describe() for f in sc.faults]}
+    if plant_spec is not None:
+        meta["plant"] = {a.name: {"A": a.A, "B": a.B} for a in plant_spec.axes}
+    report.write(out, sc, trace, metrics, meta)
+    results[sc.name] = {"metrics": metrics, **meta}
+    return report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc)
 
 
 def _load_plant(plant_path: Path) -> config.RobotSpec:

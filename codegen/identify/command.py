@@ -8,6 +8,7 @@ point leaves existing files untouched.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import tempfile
@@ -157,9 +158,11 @@ def _check_options(kp: float, counts_per_rev: int, static: float | None, axis: s
                    "counts_per_rev; everything else kept).")
 @click.option("--plot", "plot_path", type=click.Path(path_type=Path, dir_okay=False),
               default=None, help="Save measured vs fitted response (.png, .pdf or .svg).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print the estimates as one JSON object instead of the table.")
 def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
              static_friction: float | None, kinetic: str, kp: float, counts_per_rev: int,
-             axis: str, out: Path | None, plot_path: Path | None) -> None:
+             axis: str, out: Path | None, plot_path: Path | None, as_json: bool = False) -> None:
     """Identify A, B and the static friction of one wheel from experiment logs.
 
     LOG files are CSV with the header t,ref,pos,u (s, rad, rad, PWM fraction in [-1, 1]), one
@@ -173,12 +176,13 @@ def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         _identify(log_paths, kind, friction_log, static_friction, kinetic, kp, counts_per_rev,
-                  axis, out, plot_path)
+                  axis, out, plot_path, as_json)
 
 
 def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
               static_friction: float | None, kinetic: str, kp: float, counts_per_rev: int,
-              axis: str, out: Path | None, plot_path: Path | None) -> None:
+              axis: str, out: Path | None, plot_path: Path | None,
+              as_json: bool = False) -> None:
     """The body of :func:`identify` (see there)."""
     from . import fit as fitmod
     from . import friction, logs, report
@@ -239,6 +243,12 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
         outputs.append((plot_path, image))
     if outputs:
         _write_all(outputs)
+    if as_json:
+        click.echo(json.dumps(report.as_json(result, ramp, axis=axis, kp=kp,
+                                             counts_per_rev=counts_per_rev,
+                                             written=[str(p) for p, _ in outputs]),
+                              sort_keys=True))
+        return
     click.echo(report.table(result, ramp, axis=axis, kp=kp, counts_per_rev=counts_per_rev,
                             n_logs=len(steps), static_given=static_friction))
     if toml_text is not None:

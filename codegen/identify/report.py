@@ -9,6 +9,7 @@ import io
 import math
 import re
 import tomllib
+from typing import Any
 
 import numpy as np
 
@@ -60,6 +61,26 @@ def table(fit: FitResult | None, ramp: RampResult | None, *, axis: str, kp: floa
         lines.append(f"  fit: RMS residual {fit.rms_counts:.3g} counts ({fit.rms_rad * 1e3:.3g} "
                      f"mrad), R^2 {fit.r2:.6f}, NRMSE {fit.nrmse:.2%}, {fit.nfev} log simulations")
     return "\n".join(lines)
+
+
+def as_json(fit: FitResult | None, ramp: RampResult | None, *, axis: str, kp: float,
+            counts_per_rev: int, written: list[str]) -> dict[str, Any]:
+    """The estimates of ``climbgen identify --json``: A (rad/s^2 per PWM), B (1/s), friction
+    (PWM fraction), their 95 % half-widths (``ci``) and the fit quality."""
+    out: dict[str, Any] = {"axis": axis, "kp": kp, "counts_per_rev": counts_per_rev,
+                           "written": written}
+    if ramp is not None:
+        out["ramp"] = {"source": ramp.source, "static_friction_fwd": ramp.f_pos,
+                       "static_friction_back": ramp.f_neg, "first_count_fwd": ramp.raw_pos,
+                       "first_count_back": ramp.raw_neg}
+    if fit is not None:
+        finite = {k: (v if math.isfinite(v) else None) for k, v in fit.ci.items()}
+        out["fit"] = {"A": fit.A, "B": fit.B, "ci": finite, "fs_pos": fit.fs_pos,
+                      "fs_neg": fit.fs_neg, "fc_pos": fit.fc_pos, "fc_neg": fit.fc_neg,
+                      "friction_source": fit.friction_source, "kinetic": fit.kinetic,
+                      "rms_counts": fit.rms_counts, "r2": fit.r2, "nrmse": fit.nrmse,
+                      "samples": fit.n, "steps": fit.steps}
+    return out
 
 
 def comment(fit: FitResult, ramp: RampResult | None, static_given: float | None,

@@ -1,0 +1,70 @@
+"""Output ergonomics: --json summaries (generate, sim, identify), -q/--quiet, -v, shell
+completion of scenario names (_CLIMBGEN_COMPLETE), no progress bar when stderr is no terminal."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from codegen import cli
+
+SAMPLES = Path(__file__).resolve().parent.parent / "codegen" / "samples"
+
+
+def climbgen(*args: str) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = cli.main(list(args))
+    return status, out.getvalue(), err.getvalue()
+
+
+def test_generate_json_quiet_verbose(tmp_path: Path) -> None:
+    status, out, _ = climbgen("--json", "--out", str(tmp_path / "fw"))
+    assert status == 0
+    summary = json.loads(out)
+    assert sorted(summary["axes"]) == ["left", "right"] and summary["ports"]["avr"] is True
+    assert "gpi_controller.c" in summary["files"] and summary["left_out"] == []
+    assert climbgen("-q", "--out", str(tmp_path / "fw"))[1] == ""
+    status, out, _ = climbgen("-v", "--out", str(tmp_path / "fw"))
+    assert status == 0 and str(tmp_path / "fw" / "gpi_controller.c") in out
+
+
+def test_sim_json_and_quiet(tmp_path: Path) -> None:
+    status, out, err = climbgen("sim", "--scenario", "case1-bezier", "--out", str(tmp_path),
+                                "--json")
+    assert status == 0, err
+    assert err == ""                                    # no progress bar: not a terminal
+    result = json.loads(out)["scenarios"]["case1-bezier"]
+    assert sorted(result["metrics"]) == ["left", "right"] and result["feedforward"] is True
+    assert 0 < result["metrics"]["left"]["max_abs_error_counts"] < 100
+    assert climbgen("-q", "sim", "--scenario", "case1-bezier", "--out", str(tmp_path))[1] == ""
+
+
+def test_identify_json(tmp_path: Path) -> None:
+    status, out, err = climbgen("identify", str(SAMPLES / "ramp.csv"), str(SAMPLES / "steps.csv"),
+                                "--axis", "left", "--json")
+    assert status == 0, err
+    fit = json.loads(out)["fit"]
+    assert fit["A"] == pytest.approx(190.0, rel=0.01) and fit["ci"]["A"] > 0
+
+
+def test_shell_completion_offers_scenario_names() -> None:
+    exe = shutil.which("climbgen")
+    if exe is None:
+        pytest.skip("climbgen is not installed on PATH (make setup)")
+    env = {**os.environ, "_CLIMBGEN_COMPLETE": "bash_complete",
+           "COMP_WORDS": "climbgen sim --scenario fault-enc", "COMP_CWORD": "3"}
+    out = subprocess.run([exe], env=env, capture_output=True, text=True, timeout=60).stdout
+    names = [line.split(",", 1)[1] for line in out.splitlines()]
+    assert names == ["fault-encoder-lost", "fault-encoder-jump", "fault-encoder-reversed",
+                     "fault-encoder-shorted"]
+    env["COMP_WORDS"] = "climbgen sim --scenario my_scen"
+    out = subprocess.run([exe], env=env, capture_output=True, text=True, timeout=60).stdout
+    assert out.splitlines() == ["file,my_scen"]         # not a built-in: complete a file name
