@@ -119,7 +119,7 @@ def port_sizes(tree: Path, data: dict[str, Any], build: Path) -> dict[str, list[
     """{image: [flash, RAM]} of the linked example of every port whose toolchain is present."""
     result: dict[str, list[int]] = {}
     avr = data["firmware"]["ports"]["avr"]
-    if shutil.which("avr-gcc"):
+    if avr.get("fits", True) and shutil.which("avr-gcc"):    # not generated beyond 2 axes
         _check(["make", "-s", "-C", str(tree), f"BUILD={build}", "avr"])
         result[f"avr: {avr['mcu']} (Arduino Uno)"] = list(
             size_of("avr-size", build / "avr" / "climbgen.elf"))

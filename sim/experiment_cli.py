@@ -61,14 +61,14 @@ def run(spec: config.RobotSpec, kind: str, axis: str, out: Path,
         raise ConfigError("--axis", axis, f"not an axis of the robot ({', '.join(names)})")
     if out.is_dir():
         raise OutputError(f"--out {out}: is a directory (give the CSV file to write)")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputError(f"--out {out}: directory {parent} does not exist")
     true = plant_axis(spec, plant_spec, axis)
     with tempfile.TemporaryDirectory(prefix="climbgen-experiment-") as tmp:
         fw = HostFirmware(firmware_for(spec, spec.feedforward, Path(tmp)))
         text = experiment.run(fw, bench_plant(spec, true), axis, names.index(axis), kind,
                               experiment.BenchNoise(phase=0.5))
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise OutputError(f"--out {out}: directory {parent} does not exist")
     fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", dir=parent)
     try:
         with os.fdopen(fd, "w", encoding="ascii", newline="") as f:

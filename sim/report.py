@@ -64,8 +64,9 @@ def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict
 
 def table(name: str, metrics: dict, rad_per_count: dict[str, float]) -> str:
     """A short text table of one scenario's metrics (rad and counts) and its faults."""
+    w = max([8, *(len(a) for a in metrics)])
     lines = [f"{name}:",
-             f"  {'axis':8s} {'max|e| rad':>11s} {'(counts)':>9s} {'rms e':>9s} {'final e':>9s}"
+             f"  {'axis':{w}s} {'max|e| rad':>11s} {'(counts)':>9s} {'rms e':>9s} {'final e':>9s}"
              f" {'max|u|':>7s} {'sat %':>6s} {'overshoot':>10s} {'min pos':>9s}"
              f" {'fault':>15s} {'detected s':>10s} {'latency s':>9s}"]
     for axis, m in metrics.items():
@@ -73,7 +74,7 @@ def table(name: str, metrics: dict, rad_per_count: dict[str, float]) -> str:
         det = m.get("fault_detected_s")
         lat = m.get("fault_latency_s")
         lines.append(
-            f"  {axis:8s} {m['max_abs_error_rad']:11.5f} "
+            f"  {axis:{w}s} {m['max_abs_error_rad']:11.5f} "
             f"{m['max_abs_error_rad'] / rad_per_count[axis]:9.2f} {m['rms_error_rad']:9.5f} "
             f"{m['final_error_rad']:9.5f} {m['max_abs_u']:7.3f} "
             f"{100 * m['saturated_fraction']:6.2f} {m['overshoot_rad']:10.5f} "

@@ -94,3 +94,9 @@ def test_existing_log_survives_a_failed_run(tmp_path: Path) -> None:
     out.write_text("keep me\n")
     status, _, _ = climbgen("experiment", "--kind", "ramp", "--axis", "nope", "--out", str(out))
     assert status == 2 and out.read_text() == "keep me\n"
+
+
+def test_missing_output_directory_fails_before_the_run(tmp_path: Path) -> None:
+    status, _, err = climbgen("experiment", "--kind", "ramp", "--out",
+                              str(tmp_path / "nowhere" / "log.csv"))
+    assert status == 1 and "does not exist" in err and err.count("\n") == 1
