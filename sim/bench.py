@@ -70,6 +70,23 @@ def bench_sizes() -> Result:
     return {"flash_bytes": flash, "ram_bytes": ram}
 
 
+def bench_arduino() -> Result:
+    """Flash and RAM (bytes) of every Arduino example as arduino-builder reports them for
+    arduino:avr:uno (the IDE's numbers); empty without arduino-builder / arduino-core-avr."""
+    from codegen import config, output, pipeline, render
+    from sim import arduino
+
+    exe = arduino.builder()
+    if exe is None:
+        return {}
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "fw"
+        output.write_tree(tree, render.render(pipeline.build(config.paper_robot())))
+        sizes = arduino.build_library(tree, Path(tmp) / "work", exe=exe)
+    return {"arduino_flash_bytes": {s.sketch: s.flash for s in sizes},
+            "arduino_ram_bytes": {s.sketch: s.ram for s in sizes}}
+
+
 def bench_pil_cost() -> Result:
     """Cycles (ATmega328P), instructions (Cortex-M3/M0+), flash and RAM of the generated code."""
     from sim.pil import cost
@@ -81,6 +98,7 @@ BENCHES: list[tuple[str, Bench, str]] = [
     ("generate", bench_generate, "climbgen --pole -50 cold wall time (target < 2 s)"),
     ("cosim", bench_cosim, "the four built-in scenarios, closed loop (target < 5 s)"),
     ("sizes", bench_sizes, "whole two-axis firmware image per port"),
+    ("arduino", bench_arduino, "Arduino examples, arduino-builder arduino:avr:uno (IDE sizes)"),
     ("pil_cost", bench_pil_cost, "cost on the target CPUs (sim/pil/cost.py; goals printed, "
      "not asserted)"),
 ]
