@@ -123,12 +123,28 @@ def measure(files: dict[str, str]) -> dict[str, str]:
     return {"sizes_markdown": _demote(sizes), "cost_markdown": _demote(cycles)}
 
 
+def check_required_ports(data: dict[str, Any], required: tuple[str, ...]) -> None:
+    """--port: every named port (or STM32 board) must be able to drive the robot."""
+    fw = data["firmware"]
+    left = {o["port"]: o for o in fw["left_out"]}
+    for port in required:
+        if port == "cortex-m" and not fw["ports"]["cortex_m"]["targets"]:
+            most = max(o["max_axes"] for o in fw["left_out"] if o["port"] != "avr")
+            raise ConfigError("--port", port, f"no STM32 board drives more than {most} axes, "
+                              f"the robot has {len(data['axis_order'])}")
+        if port in left:
+            raise ConfigError("--port", port, f"drives at most {left[port]['max_axes']} axes, "
+                              f"the robot has {left[port]['axes']}")
+
+
 def generate(spec: config.RobotSpec, out: Path, force: bool,
-             measured: bool = False, quiet: bool = True) -> dict[str, Any]:
+             measured: bool = False, quiet: bool = True,
+             required_ports: tuple[str, ...] = ()) -> dict[str, Any]:
     """Design, render (and optionally measure) and write; returns the design data."""
     from . import output, pipeline, render
 
     data = pipeline.build(spec)
+    check_required_ports(data, required_ports)
     for left_out in data["firmware"]["left_out"]:
         click.echo(f"climbgen: warning: {left_out['message']}", err=True)
     files = render.render(data)
@@ -190,12 +206,17 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
               help="Also build the firmware with the cross compilers and run it on simavr and "
                    "QEMU; REPORT.md then shows flash/RAM per module and port and the cycles "
                    "per tick with the CPU load (needs the toolchains; about 30 s).")
+@click.option("--port", "ports", multiple=True,
+              type=click.Choice(["avr", "cortex-m", "stm32g071", "stm32f103", "stm32f411"]),
+              help="A port (or STM32 board) the robot needs: generation fails, writing nothing, "
+                   "if it cannot drive the robot's axes (default: such ports are left out with "
+                   "a warning).  Repeatable.")
 @output_options
 @click.version_option(__version__, prog_name="climbgen")
 @click.pass_context
 def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
         config_path: Path | None, out: Path | None, force: bool, measure: bool,
-        as_json: bool, quiet: bool, verbose: int) -> None:
+        ports: tuple[str, ...], as_json: bool, quiet: bool, verbose: int) -> None:
     """Generate integer C99 GPI position controllers for DC-motor wheels.
 
     climbgen --pole -50 --out firmware/ derives the gains symbolically (the paper's Table 2,
@@ -213,7 +234,8 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
             return
         raise ConfigError("--out", None, "required: the directory to write the firmware into")
     spec = load_spec(config_path, pole, ts, discretization)
-    data = generate(spec, out, force, measured=measure, quiet=quiet or as_json)
+    data = generate(spec, out, force, measured=measure, quiet=quiet or as_json,
+                    required_ports=ports)
     files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
     if as_json:
         click.echo(json.dumps(summary_json(data, out, files), sort_keys=True))

@@ -68,3 +68,18 @@ def test_shell_completion_offers_scenario_names() -> None:
     env["COMP_WORDS"] = "climbgen sim --scenario my_scen"
     out = subprocess.run([exe], env=env, capture_output=True, text=True, timeout=60).stdout
     assert out.splitlines() == ["file,my_scen"]         # not a built-in: complete a file name
+
+
+@pytest.mark.parametrize("port,needle", [("avr", "--port = 'avr': drives at most 2 axes"),
+                                         ("stm32f103", "--port = 'stm32f103': drives at most 3"),
+                                         ("cortex-m", None), ("stm32f411", None)])
+def test_port_option_refuses_a_port_that_cannot_drive_the_robot(tmp_path: Path, port: str,
+                                                                needle: str | None) -> None:
+    out = tmp_path / "fw"
+    status, _, err = climbgen("--config", str(SAMPLES / "four_wheels.toml"), "--port", port,
+                              "--out", str(out))
+    if needle is None:
+        assert status == 0 and (out / "ports" / "cortex-m" / "hal_stm32.c").is_file(), err
+    else:
+        assert status == 2 and needle in err and "the robot has 4" in err, err
+        assert not out.exists()
