@@ -71,7 +71,8 @@ def _keys_help() -> str:
     rows = ["\b", "robot.toml keys (unit; default; range):"]
     for key, (unit, default, rng) in config.TOP_KEYS.items():
         rows.append(f"  {key:<22} {unit}; default {default}; {rng}")
-    rows.append("  [axes.<name>]          one table per axis, any names ([a-z][a-z0-9_]*)")
+    rows.append("  [axes.<name>]          one table per axis (1 to 8), names "
+                f"{config.AXIS_NAME_PATTERN}")
     for key, (unit, default, rng) in config.AXIS_KEYS.items():
         rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
     rows.append("  [experiment]           the firmware's identification experiments "
@@ -113,7 +114,7 @@ def measure(files: dict[str, str]) -> dict[str, str]:
         tree = Path(tmp) / "firmware"
         output.write_tree(tree, files)
         try:
-            sizes = bench_sizes.markdown(bench_sizes.measure(tree))
+            sizes = bench_sizes.markdown(bench_sizes.measure(tree), standalone=False)
             cycles = cost.collect(tree, Path(tmp) / "work").markdown()
         except Exception as exc:  # noqa: BLE001 - any tool failure is one clear line
             raise OutputError(f"--measure: building or running the firmware failed "
@@ -193,6 +194,11 @@ def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
         click.echo(f"  {name}: A={ax['A']:g} B={ax['B']:g} pole={ax['pole']:g}  "
                    f"a0={g['a0']:.6g} a1={g['a1']:.6g} a2={g['a2']:.6g} b1={g['b1']:.6g} "
                    f"b2={g['b2']:.6g} ca={g['ca']:.6g}  quantized poles [rad/s]: {poles}")
+    if data["discretization"] == "tustin":
+        click.echo("  (tustin: the continuous design with four poles at p, discretized by "
+                   "Tustin, in a loop with the ZOH plant; the two maps warp the quadruple pole "
+                   "into the two pairs above, not exp(p*Ts): REPORT.md section 6; "
+                   "--discretization exact places them at exp(p*Ts))")
     warn_margins(data)
 
 
@@ -210,7 +216,8 @@ def warn_margins(data: dict[str, Any]) -> None:
 @click.option("--pole", type=float, default=None,
               help="Quadruple closed-loop pole p for every axis, rad/s (negative; default -50, "
                    "or the per-axis pole of --config).")
-@click.option("--ts", type=float, default=None, help="Sample time, s (default 0.001).")
+@click.option("--ts", type=float, default=None,
+              help="Sample time, s (default 0.001; 1e-5 <= ts <= 0.1).")
 @click.option("--discretization", type=click.Choice(config.DISCRETIZATIONS), default=None,
               help="tustin: emulate the paper's continuous controller (default); exact: pole "
                    "placement in z for the ZOH plant, poles exactly at exp(p*Ts).")
@@ -299,7 +306,9 @@ def check_scenario(sc: Any, spec: config.RobotSpec,
                    "fault-encoder-reversed, fault-encoder-shorted, fault-tracking, or 'faults') "
                    "or a scenario TOML file; repeatable.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
-              help="Directory for metrics.json, the PNG plots and the CSV traces.")
+              help="Directory for metrics.json, the PNG plots and the CSV traces, and work/ "
+                   "(the generated firmware and its host build per design, reused by later "
+                   "runs).  A re-run merges its scenarios into an existing metrics.json.")
 @click.option("--no-feedforward", is_flag=True,
               help="Feed the controller theta* itself instead of the flatness-shaped reference.")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
@@ -345,7 +354,9 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out}: exists and is not a directory")
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
-    work = out / "work"
+    from sim import buildcache
+
+    work = buildcache.default_dir()           # each distinct design is built once
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     style = _style(ctx, as_json, quiet, verbose)
     tables: list[str] = []
@@ -428,6 +439,102 @@ def experiment_cmd(ctx: click.Context, kind: str, axis: str | None, out: Path,
     click.echo(f"wrote {out}: {kind} experiment on axis {name}, {rows} rows ({seconds:g} s)")
 
 
+@cli.command("robust")
+@click.option("--scenario", "scenario_name", required=True,
+              help="Built-in scenario (e.g. case3) or a scenario TOML file: the moves every "
+                   "robot runs and its nominal plant.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML) of the design, as for generation.")
+@click.option("--samples", type=click.IntRange(1, 1_000_000), required=True,
+              help="Number of robots drawn.")
+@click.option("--spread", default=None,
+              help="Parameter spread, comma-separated: A=P%, B=P%, friction=P% (uniform in "
+                   "nominal x [1-P/100, 1+P/100], per axis), payload=LO..HIkg, "
+                   "inclination=LO..HI (degrees, uniform).  Default: "
+                   "A=20%,B=30%,friction=50%,payload=0..1kg.")
+@click.option("--faults", "faults_path", type=click.Path(path_type=Path), default=None,
+              help="TOML file of [[faults]] tables (as in scenario files) injected into every "
+                   "robot.")
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True,
+              help="Campaign seed: robot i draws from numpy default_rng([seed, i]).")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
+              help="Directory for robust.json, robots.csv, hist_*.png and worst/*.toml.")
+@click.option("--scheduler", default=None,
+              help="Address of a running dask.distributed scheduler (e.g. tcp://host:8786): "
+                   "run the chunks there instead of on the local cores.")
+@click.option("--workers", type=click.IntRange(1, 1024), default=None,
+              help="Local processes (default: the number of CPUs).")
+@click.option("--chunk", type=click.IntRange(1, 100_000), default=250, show_default=True,
+              help="Robots per task (one batch co-simulation each).")
+@click.pass_context
+def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, samples: int,
+               spread: str | None, faults_path: Path | None, seed: int, out: Path,
+               scheduler: str | None, workers: int | None, chunk: int) -> None:
+    """Monte Carlo campaign: the fixed design against SAMPLES drawn robots (batch co-simulation).
+
+    Every robot runs the generated C against its own nonlinear plant with parameters drawn
+    from --spread; robust.json gets per axis the p50/p95/p99/max of max_abs_error_rad,
+    |final_error_rad|, max_abs_u and saturated_fraction, the fault trips and the worst robots,
+    each replayable with climbgen sim --scenario OUT/worst/<robot>.toml.  Same seed, same
+    results, locally or on a Dask cluster.
+    """
+    import os
+    import shlex
+    import time
+
+    from sim import robust, robust_report, scenarios as scen
+
+    o = ctx.obj
+    cfg = config_path or o["config_path"]
+    spec = load_spec(cfg, o["pole"], o["ts"], o["discretization"])
+    sp = robust.parse_spread(robust.DEFAULT_SPREAD if spread is None else spread)
+    sc = scen.load(scenario_name)
+    if faults_path is not None:
+        sc = robust.load_faults(faults_path, sc)
+    elif sc.encoder == "isr":
+        raise ConfigError("--scenario", scenario_name, "needs ISR decoding, which the batch "
+                          "co-simulation does not feed; use climbgen sim")
+    names = [a.name for a in spec.axes]
+    check_scenario(sc, spec)
+    robust.check_spread(sp, spec, sc)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out}: exists and is not a directory")
+    library = None
+    if scheduler is None:                    # build once here for every local worker
+        from sim import cosim
+        library = str(cosim.firmware_for(spec, sc.feedforward))
+    tasks = robust.chunks(samples, chunk, spread=sp, spec=spec, plant_spec=None, scenario=sc,
+                          seed=seed, feedforward=sc.feedforward, library=library)
+    t0 = time.perf_counter()
+    m = robust.execute(tasks, workers or os.cpu_count() or 1, scheduler,
+                       robust.Progress(samples))
+    wall = time.perf_counter() - t0
+    stats = robust.statistics(m, names)
+    worst_ids = sorted({i for ax in stats.values() for i in ax["worst"]})
+    worst = {i: robust.draw(sp, spec, sc, seed, i) for i in worst_ids}
+    cfg_flag = f" --config {shlex.quote(str(cfg))}" if cfg is not None else ""
+
+    def replay(file: str) -> str:
+        return (f"climbgen{cfg_flag} sim --scenario {shlex.quote(str(out / file))} "
+                f"--out {shlex.quote(str(out / 'replay'))}")
+    meta = {"scenario": sc.name, "samples": samples, "seed": seed, "spread": sp.describe(),
+            "faults": [f.describe() for f in sc.faults], "feedforward": sc.feedforward,
+            "design": {"source": spec.source,
+                       "axes": {a.name: {"A": a.A, "B": a.B, "pole": a.pole}
+                                for a in spec.axes}},
+            "nominal_plant": robust.nominal(spec, sc),
+            "final_error_rad": "statistics of its magnitude |final error|"}
+    doc = robust_report.document(meta, stats, m, worst, names, replay)
+    params = [robust.draw(sp, spec, sc, seed, i).params for i in range(samples)]
+    robust_report.write(out, doc, m, params, worst, names,
+                        f"{sc.name}: {samples} robots, " + ", ".join(
+                            f"{k} {v}" for k, v in sp.describe().items()))
+    click.echo(robust_report.table(doc))
+    ticks = samples * int(round((sc.duration_s + 1.0) / spec.ts_s))
+    click.echo(f"wrote {out}/robust.json, robots.csv, hist_*.png and worst/ "
+               f"({samples} robots in {wall:.1f} s, {ticks / wall:.3g} robot-ticks/s)")
+
+
 @cli.command("tune")
 @click.option("--scenario", "scenario_name", required=True,
               help="Built-in scenario (e.g. case3) or a scenario TOML file, as for sim.")
@@ -470,7 +577,6 @@ def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, m
     click.echo(tune.table(res, lim), nl=False)
     click.echo(f"chosen poles (rad/s): {tune.fmt_chosen(res)}; {res.runs} runs; wrote "
                f"{out}/tune.md, tune.json, robot-poles.toml, pareto.png")
-
 
 cli.add_command(identify)
 

@@ -65,10 +65,9 @@ def run(spec: config.RobotSpec, kind: str, axis: str, out: Path,
     if not parent.is_dir():
         raise OutputError(f"--out {out}: directory {parent} does not exist")
     true = plant_axis(spec, plant_spec, axis)
-    with tempfile.TemporaryDirectory(prefix="climbgen-experiment-") as tmp:
-        fw = HostFirmware(firmware_for(spec, spec.feedforward, Path(tmp)))
-        text = experiment.run(fw, bench_plant(spec, true), axis, names.index(axis), kind,
-                              experiment.BenchNoise(phase=0.5))
+    fw = HostFirmware(firmware_for(spec, spec.feedforward))     # built once, in the cache
+    text = experiment.run(fw, bench_plant(spec, true), axis, names.index(axis), kind,
+                          experiment.BenchNoise(phase=0.5))
     fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", dir=parent)
     try:
         with os.fdopen(fd, "w", encoding="ascii", newline="") as f:
