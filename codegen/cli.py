@@ -124,6 +124,17 @@ def measure(files: dict[str, str]) -> dict[str, str]:
     return {"sizes_markdown": _demote(sizes), "cost_markdown": _demote(cycles)}
 
 
+MEASURE_MODES = ("all", "auto")
+
+
+def measure_missing() -> list[str]:
+    """The tools --measure needs that are not installed (empty: it can measure everything)."""
+    from sim.pil import cost, targets
+
+    return sorted({tool for name in cost.COST_TARGETS
+                   for tool in targets.TARGETS[name].missing()})
+
+
 def check_required_ports(data: dict[str, Any], required: tuple[str, ...]) -> None:
     """--port: every named port (or STM32 board) must be able to drive the robot."""
     fw = data["firmware"]
@@ -139,9 +150,14 @@ def check_required_ports(data: dict[str, Any], required: tuple[str, ...]) -> Non
 
 
 def generate(spec: config.RobotSpec, out: Path, force: bool,
-             measured: bool = False, plots: bool = False, quiet: bool = True,
+             measured: bool | str = False, plots: bool = False, quiet: bool = True,
              required_ports: tuple[str, ...] = ()) -> dict[str, Any]:
-    """Design, render (and optionally measure and plot) and write; returns the design data."""
+    """Design, render (and optionally measure and plot) and write; returns the design data.
+
+    ``measured``: False, "all" (True): every toolchain must be installed, or "auto": measure on
+    what is installed (REPORT.md names what was skipped).  Everything is checked and rendered
+    before the first file is written (codegen.output).
+    """
     from . import output, pipeline, render
 
     data = pipeline.build(spec)
@@ -155,6 +171,11 @@ def generate(spec: config.RobotSpec, out: Path, force: bool,
     files: dict[str, str | bytes] = dict(render.render(data))
     if measured:
         output.check(out, files, force)
+        missing = measure_missing() if measured in (True, "all") else []
+        if missing:
+            raise ConfigError("--measure", "all", f"needs the cross toolchains; missing: "
+                              f"{', '.join(missing)} (install them: make toolchains) or give "
+                              "--measure=auto to measure only on what is installed")
         if not quiet and sys.stderr.isatty():
             click.echo("--measure: building the firmware, running it on simavr and QEMU "
                        "(about 30 s) ...", err=True)
@@ -224,12 +245,18 @@ def warn_margins(data: dict[str, Any]) -> None:
 @click.option("--config", "config_path", type=click.Path(path_type=Path, dir_okay=True),
               default=None, help="Robot description (TOML); replaces the built-in paper robot.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), default=None,
-              help="Output directory for the generated firmware (replaced atomically).")
+              help="Output directory for the generated firmware: created if missing, else "
+                   "kept (a symlink is written through); each generated file is replaced "
+                   "atomically, stale generated files are removed, your own files are never "
+                   "touched.")
 @click.option("--force", is_flag=True, help="Overwrite generated files that were edited by hand.")
-@click.option("--measure", is_flag=True,
+@click.option("--measure", type=click.Choice(MEASURE_MODES), is_flag=False, flag_value="all",
+              default=None, metavar="[=auto]",
               help="Also build the firmware with the cross compilers and run it on simavr and "
                    "QEMU; REPORT.md then shows flash/RAM per module and port and the cycles "
-                   "per tick with the CPU load (needs the toolchains; about 30 s).")
+                   "per tick with the CPU load (about 30 s).  Needs avr-gcc, "
+                   "arm-none-eabi-gcc, qemu-system-arm and libsimavr-dev, else an error; "
+                   "--measure=auto measures only on the installed ones.")
 @click.option("--plots", is_flag=True,
               help="Also write plots/*.png (REPORT.md links them): Bode of the loop gain with "
                    "the margins, Nyquist, closed-loop poles in z, step and ramp responses "
@@ -243,7 +270,7 @@ def warn_margins(data: dict[str, Any]) -> None:
 @click.version_option(__version__, prog_name="climbgen")
 @click.pass_context
 def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
-        config_path: Path | None, out: Path | None, force: bool, measure: bool,
+        config_path: Path | None, out: Path | None, force: bool, measure: str | None,
         plots: bool, ports: tuple[str, ...], as_json: bool, quiet: bool, verbose: int) -> None:
     """Generate integer C99 GPI position controllers for DC-motor wheels.
 
@@ -262,9 +289,12 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
             return
         raise ConfigError("--out", None, "required: the directory to write the firmware into")
     spec = load_spec(config_path, pole, ts, discretization)
-    data = generate(spec, out, force, measured=measure, plots=plots, quiet=quiet or as_json,
-                    required_ports=ports)
-    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    data = generate(spec, out, force, measured=measure or False, plots=plots,
+                    quiet=quiet or as_json, required_ports=ports)
+    from . import output
+
+    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
+                   if p.is_file() and output.is_generated(p))
     if as_json:
         click.echo(json.dumps(summary_json(data, out, files), sort_keys=True))
         warn_margins(data)
@@ -275,6 +305,15 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
         if verbose:
             for f in files:
                 click.echo(f"  {out / f}")
+
+
+def one_config(ctx: click.Context, config_path: Path | None) -> Path | None:
+    """The subcommand's --config, or the one given before it; ConfigError if both are given."""
+    before = ctx.obj["config_path"]
+    if config_path is not None and before is not None:
+        raise ConfigError("--config", str(config_path), f"given both before `{ctx.info_name}` "
+                          f"({before}) and after it; give it once")
+    return config_path or before
 
 
 def check_scenario(sc: Any, spec: config.RobotSpec,
@@ -329,17 +368,22 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
 
     The very C that will be flashed is built with its host port into a shared library and run
     tick by tick against a physical model of the climbing robot (sim/plant.py).  Writes
-    metrics.json, <scenario>.png (the paper's figure layout) and <scenario>.csv into --out.
+    <scenario>.png (the paper's figure layout), <scenario>.csv and then metrics.json into --out
+    after each scenario (an interrupted run's metrics.json lists only what was written; a
+    re-run adds its scenarios to an existing metrics.json) and builds the firmware in
+    --out/work/ (kept as a cache).  Give --config either before or after `sim`, not both.
     """
     import math
 
     from sim import cosim, report, scenarios as scen
 
+    from . import output
+
     o = ctx.obj
-    spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
+    spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
     plant_spec = None
     if plant_path is not None:
-        plant_spec = _load_plant(plant_path)
+        plant_spec = config.load(plant_path, option="--plant")
         cosim.check_plant(spec, plant_spec)
     groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
     names = [n for s in scenarios for n in groups.get(s, [s])]
@@ -351,8 +395,7 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
                               "its output files)")
         seen[sc.name] = sc.description
         check_scenario(sc, spec, plant_spec)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a directory")
+    output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
     from sim import buildcache
 
@@ -397,16 +440,6 @@ def _sim_one(sc: Any, spec: config.RobotSpec, work: Path, out: Path, no_feedforw
     return report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc)
 
 
-def _load_plant(plant_path: Path) -> config.RobotSpec:
-    """--plant: a robot description; its errors name --plant, not --config."""
-    try:
-        return config.load(plant_path)
-    except ConfigError as exc:        # config.load names the file --config
-        if exc.field != "--config":
-            raise
-        raise ConfigError("--plant", exc.value, exc.limit, exc.source) from None
-
-
 @cli.command("experiment")
 @click.option("--kind", type=click.Choice(["ramp", "steps"]), required=True,
               help="ramp: open-loop PWM ramp in both directions (static friction); steps: "
@@ -432,11 +465,13 @@ def experiment_cmd(ctx: click.Context, kind: str, axis: str | None, out: Path,
     from sim import experiment_cli
 
     o = ctx.obj
-    spec = load_spec(config_path or o["config_path"], o["pole"], o["ts"], o["discretization"])
-    plant_spec = _load_plant(plant_path) if plant_path is not None else None
+    spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
+    plant_spec = config.load(plant_path, option="--plant") if plant_path is not None else None
     name = axis if axis is not None else spec.axes[0].name
     rows, seconds = experiment_cli.run(spec, kind, name, out, plant_spec)
     click.echo(f"wrote {out}: {kind} experiment on axis {name}, {rows} rows ({seconds:g} s)")
+
+
 
 
 @cli.command("robust")
@@ -484,8 +519,10 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
 
     from sim import robust, robust_report, scenarios as scen
 
+    from . import output
+
     o = ctx.obj
-    cfg = config_path or o["config_path"]
+    cfg = one_config(ctx, config_path)
     spec = load_spec(cfg, o["pole"], o["ts"], o["discretization"])
     sp = robust.parse_spread(robust.DEFAULT_SPREAD if spread is None else spread)
     sc = scen.load(scenario_name)
@@ -497,8 +534,7 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
     names = [a.name for a in spec.axes]
     check_scenario(sc, spec)
     robust.check_spread(sp, spec, sc)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a directory")
+    output.check_dir(out)
     library = None
     if scheduler is None:                    # build once here for every local worker
         from sim import cosim
@@ -560,8 +596,10 @@ def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, m
 
     from sim import scenarios as scen, tune
 
+    from . import output
+
     o = ctx.obj
-    spec = load_spec(config_path or o["config_path"], None, o["ts"], o["discretization"])
+    spec = load_spec(one_config(ctx, config_path), None, o["ts"], o["discretization"])
     for name, value in (("--max-u", max_u), ("--max-noise", max_noise)):
         if not (math.isfinite(value) and 0.0 < value <= (1.0 if name == "--max-u" else 10.0)):
             raise ConfigError(name, value, "must be > 0 and <= "
@@ -569,8 +607,7 @@ def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, m
                               "command line")
     sc = scen.load(scenario_name)
     check_scenario(sc, spec)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a directory")
+    output.check_dir(out)
     lim = tune.Limits(max_u=max_u, max_noise=max_noise)
     res = tune.tune(spec, sc, lim, out / "work")
     tune.write(out, spec, sc, lim, res)
@@ -587,8 +624,8 @@ def main(argv: list[str] | None = None) -> int:
         cli.main(args=argv, prog_name="climbgen", standalone_mode=False)
     except click.exceptions.Exit as exc:
         return int(exc.exit_code or 0)
-    except click.Abort:
-        click.echo("climbgen: aborted", err=True)
+    except (click.Abort, KeyboardInterrupt):  # Ctrl-C: every file written so far is complete
+        click.echo("climbgen: interrupted", err=True)
         return 130
     except click.UsageError as exc:
         click.echo(f"climbgen: error: {exc.format_message()}", err=True)
@@ -598,6 +635,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except OutputError as exc:
         click.echo(f"climbgen: error: {exc}", err=True)
+        return EXIT_OUTPUT
+    except OSError as exc:  # an output the checks could not foresee (a disk that fills up)
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"climbgen: error: {where}{exc.strerror or exc}", err=True)
         return EXIT_OUTPUT
     return 0
 

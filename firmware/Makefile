@@ -3,7 +3,7 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: 246930f0cbdb7be1469dd5f6ab664d222ba3e5cc16db5dffd883a6f3a9775e74
+# climbgen-body-sha256: eaef267947f4821d3d235d25e8be6d4cdc52b431d28327b2e6948c7859b5d6da
 # Build the generated firmware.  Targets:
 #   make host        build/host/libclimbgen.so (the co-simulation loads it; with the batch API of
 #                    ports/host/host_batch.h) + build/host/example
@@ -19,6 +19,10 @@
 # Run it in this directory or with make -C <dir>; BUILD=<dir> puts the output elsewhere.
 
 BUILD ?= build
+# make splits target names at spaces: BUILD must be one word (this directory may have spaces).
+ifneq ($(words $(BUILD)),1)
+$(error BUILD = "$(BUILD)": make cannot build into a path with spaces; give a relative BUILD without spaces, e.g. BUILD=build)
+endif
 HOST_CC ?= gcc
 AVR_CC ?= avr-gcc
 AVR_OBJCOPY ?= avr-objcopy

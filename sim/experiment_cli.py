@@ -10,12 +10,10 @@ saved byte for byte: exactly what the robot sends on its log UART, ready for
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-from codegen import config
+from codegen import config, output
 from codegen.config import ConfigError
 from codegen.output import OutputError
 
@@ -68,16 +66,6 @@ def run(spec: config.RobotSpec, kind: str, axis: str, out: Path,
     fw = HostFirmware(firmware_for(spec, spec.feedforward))     # built once, in the cache
     text = experiment.run(fw, bench_plant(spec, true), axis, names.index(axis), kind,
                           experiment.BenchNoise(phase=0.5))
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", dir=parent)
-    try:
-        with os.fdopen(fd, "w", encoding="ascii", newline="") as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp_name, 0o666 & ~umask)            # mkstemp creates 0600
-        os.replace(tmp_name, out)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
+    output.write_files({out: text}, "--out")          # staged beside it, then renamed
     rows = [r for r in text.splitlines()[1:] if r.strip()]
     return len(rows), len(rows) * spec.ts_s
