@@ -9,6 +9,8 @@
 #                ATmega328P (simavr), back to back with the bit-exact model
 #   make cost    cycles/instructions/flash/RAM on those CPUs -> build/firmware/COST.md
 #   make longrun one simulated hour of climbing plus a transit past 2^28 counts -> build/longrun
+#   make arduino every Arduino example sketch built by arduino-builder (board arduino:avr:uno),
+#                with the IDE's flash/RAM report -> build/arduino
 #   make emulate the AVR image of make avr on an emulated ATmega328P (simavr) against the plant:
 #                case2 and case3 (and EMULATE_SCENARIO=FILE) -> build/emulate (docs/emulate.md)
 #   make emulate-flash  the same board started from the Uno bootloader, programmed by the
@@ -24,7 +26,7 @@ OUT    ?= build
 FUZZ_TIME ?= 60
 EMULATE_SCENARIO ?=
 
-.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz emulate emulate-flash clean
+.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz emulate emulate-flash arduino clean
 
 all: run
 
@@ -76,11 +78,14 @@ toolchains:
 	apt-get update -qq
 	apt-get install -y -qq --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi \
 	    qemu-system-arm gcc-avr avr-libc simavr libsimavr-dev cppcheck clang libclang-rt-14-dev \
-	    avrdude arduino-core-avr
+	    avrdude arduino-core-avr arduino-builder cmake ninja-build
 
 longrun: setup
 	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out "$(OUT)/longrun"
 
+arduino: setup
+	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
+	$(PY) -m sim.arduino $(OUT)/firmware --work $(OUT)/arduino
 emulate: setup
 	$(VENV)/bin/climbgen emulate --scenario case2 --scenario case3 \
 	    $(if $(EMULATE_SCENARIO),--scenario "$(EMULATE_SCENARIO)") --out $(OUT)/emulate

@@ -6,6 +6,8 @@ Only this module touches the filesystem.  Every bad input ends in one line on st
 
 from __future__ import annotations
 
+import contextlib
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -21,6 +23,48 @@ from .output import OutputError
 
 EXIT_BAD_INPUT = 2
 EXIT_OUTPUT = 1
+
+
+def _complete_scenario(ctx: click.Context, param: click.Parameter,
+                       incomplete: str) -> list[Any]:
+    """Shell completion of --scenario: the built-in names and groups, then TOML files."""
+    from click.shell_completion import CompletionItem
+
+    from sim import scenarios as scen
+
+    names = ["all", "faults", *scen.BUILTIN, *scen.FAULT_BUILTIN]
+    items: list[Any] = [CompletionItem(n) for n in names if n.startswith(incomplete)]
+    return items or [CompletionItem(incomplete, type="file")]
+
+
+def output_options(fn: Any) -> Any:
+    """--json, -q/--quiet and -v/--verbose: on the group (generation) and on subcommands."""
+    fn = click.option("--json", "as_json", is_flag=True,
+                      help="Print the summary as one JSON object instead of text.")(fn)
+    fn = click.option("-q", "--quiet", is_flag=True,
+                      help="Print nothing but errors and warnings.")(fn)
+    fn = click.option("-v", "--verbose", count=True,
+                      help="Print more (repeatable): the files written.")(fn)
+    return fn
+
+
+def _style(ctx: click.Context, as_json: bool, quiet: bool, verbose: int) -> dict[str, Any]:
+    """The output style of this command, with the group's flags (given before it) merged."""
+    o = ctx.find_root().obj or {}
+    return {"json": as_json or o.get("json", False), "quiet": quiet or o.get("quiet", False),
+            "verbose": max(verbose, o.get("verbose", 0))}
+
+
+def bar_shown(items: list[Any], quiet: bool) -> bool:
+    """Progress bars: on stderr, only when it is a terminal, not --quiet, two items or more."""
+    return not quiet and len(items) >= 2 and sys.stderr.isatty()
+
+
+def progress(items: list[Any], label: str, quiet: bool) -> Any:
+    """A progress bar over ``items`` (see :func:`bar_shown`), else the plain items."""
+    if not bar_shown(items, quiet):
+        return contextlib.nullcontext(items)
+    return click.progressbar(items, label=label, file=sys.stderr)
 
 
 def _keys_help() -> str:
@@ -91,8 +135,23 @@ def measure_missing() -> list[str]:
                    for tool in targets.TARGETS[name].missing()})
 
 
+def check_required_ports(data: dict[str, Any], required: tuple[str, ...]) -> None:
+    """--port: every named port (or STM32 board) must be able to drive the robot."""
+    fw = data["firmware"]
+    left = {o["port"]: o for o in fw["left_out"]}
+    for port in required:
+        if port == "cortex-m" and not fw["ports"]["cortex_m"]["targets"]:
+            most = max(o["max_axes"] for o in fw["left_out"] if o["port"] != "avr")
+            raise ConfigError("--port", port, f"no STM32 board drives more than {most} axes, "
+                              f"the robot has {len(data['axis_order'])}")
+        if port in left:
+            raise ConfigError("--port", port, f"drives at most {left[port]['max_axes']} axes, "
+                              f"the robot has {left[port]['axes']}")
+
+
 def generate(spec: config.RobotSpec, out: Path, force: bool,
-             measured: bool | str = False, plots: bool = False) -> dict[str, Any]:
+             measured: bool | str = False, plots: bool = False, quiet: bool = True,
+             required_ports: tuple[str, ...] = ()) -> dict[str, Any]:
     """Design, render (and optionally measure and plot) and write; returns the design data.
 
     ``measured``: False, "all" (True): every toolchain must be installed, or "auto": measure on
@@ -102,6 +161,9 @@ def generate(spec: config.RobotSpec, out: Path, force: bool,
     from . import output, pipeline, render
 
     data = pipeline.build(spec)
+    check_required_ports(data, required_ports)
+    for left_out in data["firmware"]["left_out"]:
+        click.echo(f"climbgen: warning: {left_out['message']}", err=True)
     if plots:
         from . import loop_plots
 
@@ -114,6 +176,9 @@ def generate(spec: config.RobotSpec, out: Path, force: bool,
             raise ConfigError("--measure", "all", f"needs the cross toolchains; missing: "
                               f"{', '.join(missing)} (install them: make toolchains) or give "
                               "--measure=auto to measure only on what is installed")
+        if not quiet and sys.stderr.isatty():
+            click.echo("--measure: building the firmware, running it on simavr and QEMU "
+                       "(about 30 s) ...", err=True)
         data["measured"] = measure(files)
         files = dict(render.render(data))
     if plots:
@@ -121,6 +186,23 @@ def generate(spec: config.RobotSpec, out: Path, force: bool,
         files.update(loop_plots.render(data))
     output.write_tree(out, files, force=force)
     return data
+
+
+def summary_json(data: dict[str, Any], out: Path, files: list[str]) -> dict[str, Any]:
+    """The generation summary as JSON-ready data (gains, quantized poles, ports)."""
+    fw = data["firmware"]
+    return {
+        "climbgen_version": data["climbgen_version"], "out": str(out), "files": files,
+        "ts": data["ts"], "discretization": data["discretization"],
+        "axes": {name: {"A": data["axes"][name]["A"], "B": data["axes"][name]["B"],
+                        "pole": data["axes"][name]["pole"],
+                        "gains": data["axes"][name]["gains"],
+                        "closed_loop_poles_s": data["axes"][name]["closed_loop_poles_s"]}
+                 for name in data["axis_order"]},
+        "ports": {"host": True, "avr": bool(fw["ports"]["avr"]["fits"]),
+                  "cortex_m": [t["name"] for t in fw["ports"]["cortex_m"]["targets"]]},
+        "left_out": [o["message"] for o in fw["left_out"]],
+    }
 
 
 def _summary(data: dict[str, Any], out: Path, nfiles: int) -> None:
@@ -179,11 +261,17 @@ def warn_margins(data: dict[str, Any]) -> None:
               help="Also write plots/*.png (REPORT.md links them): Bode of the loop gain with "
                    "the margins, Nyquist, closed-loop poles in z, step and ramp responses "
                    "(about 3 s; byte-identical for the same design and matplotlib).")
+@click.option("--port", "ports", multiple=True,
+              type=click.Choice(["avr", "cortex-m", "stm32g071", "stm32f103", "stm32f411"]),
+              help="A port (or STM32 board) the robot needs: generation fails, writing nothing, "
+                   "if it cannot drive the robot's axes (default: such ports are left out with "
+                   "a warning).  Repeatable.")
+@output_options
 @click.version_option(__version__, prog_name="climbgen")
 @click.pass_context
 def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
         config_path: Path | None, out: Path | None, force: bool, measure: str | None,
-        plots: bool) -> None:
+        plots: bool, ports: tuple[str, ...], as_json: bool, quiet: bool, verbose: int) -> None:
     """Generate integer C99 GPI position controllers for DC-motor wheels.
 
     climbgen --pole -50 --out firmware/ derives the gains symbolically (the paper's Table 2,
@@ -191,7 +279,8 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
     writes the C sources, headers, design.json and REPORT.md into the output directory.
     """
     ctx.ensure_object(dict)
-    ctx.obj.update(pole=pole, ts=ts, discretization=discretization, config_path=config_path)
+    ctx.obj.update(pole=pole, ts=ts, discretization=discretization, config_path=config_path,
+                   json=as_json, quiet=quiet, verbose=verbose)
     if ctx.invoked_subcommand is not None:
         return
     if out is None:
@@ -200,10 +289,22 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
             return
         raise ConfigError("--out", None, "required: the directory to write the firmware into")
     spec = load_spec(config_path, pole, ts, discretization)
-    data = generate(spec, out, force, measured=measure or False, plots=plots)
+    data = generate(spec, out, force, measured=measure or False, plots=plots,
+                    quiet=quiet or as_json, required_ports=ports)
     from . import output
 
-    _summary(data, out, sum(1 for p in out.rglob("*") if p.is_file() and output.is_generated(p)))
+    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
+                   if p.is_file() and output.is_generated(p))
+    if as_json:
+        click.echo(json.dumps(summary_json(data, out, files), sort_keys=True))
+        warn_margins(data)
+    elif quiet:
+        warn_margins(data)
+    else:
+        _summary(data, out, len(files))
+        if verbose:
+            for f in files:
+                click.echo(f"  {out / f}")
     warning = cost_model.warning(data)
     if warning:
         click.echo(warning, err=True)       # non-fatal: the firmware was written
@@ -260,6 +361,7 @@ def load_scenarios(names: tuple[str, ...], spec: config.RobotSpec,
 
 @cli.command("sim")
 @click.option("--scenario", "scenarios", multiple=True, required=True,
+              shell_complete=_complete_scenario,
               help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all'; the "
                    "fault injections fault-stall, fault-encoder-lost, fault-encoder-jump, "
                    "fault-encoder-reversed, fault-encoder-shorted, fault-tracking, or 'faults') "
@@ -279,9 +381,11 @@ def load_scenarios(names: tuple[str, ...], spec: config.RobotSpec,
               help="Robot description (TOML) whose A and B the simulated plant has (default: "
                    "the design's).  Design from identified values (--config) against the "
                    "true ones here: the identification round trip.")
+@output_options
 @click.pass_context
 def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedforward: bool,
-            config_path: Path | None, encoder: str | None, plant_path: Path | None) -> None:
+            config_path: Path | None, encoder: str | None, plant_path: Path | None,
+            as_json: bool, quiet: bool, verbose: int) -> None:
     """Generate, build and co-simulate the firmware against the nonlinear plant.
 
     The very C that will be flashed is built with its host port into a shared library and run
@@ -310,17 +414,77 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
 
     work = buildcache.default_dir()           # each distinct design is built once
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
-    for sc in loaded:
-        ff = sc.feedforward and not no_feedforward
-        trace, metrics = cosim.run(sc, spec, work, feedforward=ff, encoder=encoder,
-                                   plant_spec=plant_spec)
-        meta = {"feedforward": ff, "ts": spec.ts_s, "duration_s": sc.duration_s,
-                "encoder": encoder or sc.encoder, "faults": [f.describe() for f in sc.faults]}
-        if plant_spec is not None:
-            meta["plant"] = {a.name: {"A": a.A, "B": a.B} for a in plant_spec.axes}
-        report.write(out, sc, trace, metrics, meta)
-        click.echo(report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc))
+    style = _style(ctx, as_json, quiet, verbose)
+    tables: list[str] = []
+    results: dict[str, Any] = {}
+    silent = style["quiet"] or style["json"]
+    live = not silent and not bar_shown(loaded, silent)   # tables as they come, without a bar
+    with progress(loaded, "co-simulating", silent) as bar:
+        for sc in bar:
+            tables.append(_sim_one(sc, spec, work, out, no_feedforward, encoder, plant_spec,
+                                   rpc, results))
+            if live:
+                click.echo(tables[-1])
+    if style["json"]:
+        click.echo(json.dumps({"out": str(out), "scenarios": results}, sort_keys=True))
+        return
+    if style["quiet"]:
+        return
+    for table in ([] if live else tables):
+        click.echo(table)
     click.echo(f"wrote {out}/metrics.json and the plots and traces of {len(loaded)} scenario(s)")
+
+
+def _sim_one(sc: Any, spec: config.RobotSpec, work: Path, out: Path, no_feedforward: bool,
+             encoder: str | None, plant_spec: config.RobotSpec | None,
+             rpc: dict[str, float], results: dict[str, Any]) -> str:
+    """Co-simulate one scenario, write its outputs; returns its text table."""
+    from sim import cosim, report
+
+    ff = sc.feedforward and not no_feedforward
+    trace, metrics = cosim.run(sc, spec, work, feedforward=ff, encoder=encoder,
+                               plant_spec=plant_spec)
+    meta = {"feedforward": ff, "ts": spec.ts_s, "duration_s": sc.duration_s,
+            "encoder": encoder or sc.encoder, "faults": [f.describe() for f in sc.faults]}
+    if plant_spec is not None:
+        meta["plant"] = {a.name: {"A": a.A, "B": a.B} for a in plant_spec.axes}
+    report.write(out, sc, trace, metrics, meta)
+    results[sc.name] = {"metrics": metrics, **meta}
+    return report.table(sc.name + ("" if ff else " (no feedforward)"), metrics, rpc)
+
+
+@cli.command("experiment")
+@click.option("--kind", type=click.Choice(["ramp", "steps"]), required=True,
+              help="ramp: open-loop PWM ramp in both directions (static friction); steps: "
+                   "reference steps under the P controller (A and B).")
+@click.option("--axis", default=None,
+              help="Axis to run it on (default: the robot's first axis).")
+@click.option("--out", type=click.Path(path_type=Path, dir_okay=False), required=True,
+              help="CSV log to write (t,ref,pos,u), byte for byte as the log UART sends it.")
+@click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML) of the firmware, as for generation.")
+@click.option("--plant", "plant_path", type=click.Path(path_type=Path), default=None,
+              help="Robot description (TOML) whose A and B the simulated wheel really has "
+                   "(default: the design's); the axis needs the design's counts_per_rev.")
+@click.pass_context
+def experiment_cmd(ctx: click.Context, kind: str, axis: str | None, out: Path,
+                   config_path: Path | None, plant_path: Path | None) -> None:
+    """Run the firmware's identification experiment in co-simulation; write its log.
+
+    The generated firmware (host port) runs its own experiment.c on one wheel of the
+    nonlinear plant, free on the bench (friction, no gravity, no adhesion).  The log is what a
+    robot would stream on its log UART: feed it to climbgen identify (docs/identify.md).
+    """
+    from sim import experiment_cli
+
+    o = ctx.obj
+    spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
+    plant_spec = config.load(plant_path, option="--plant") if plant_path is not None else None
+    name = axis if axis is not None else spec.axes[0].name
+    rows, seconds = experiment_cli.run(spec, kind, name, out, plant_spec)
+    click.echo(f"wrote {out}: {kind} experiment on axis {name}, {rows} rows ({seconds:g} s)")
+
+
 
 
 @cli.command("emulate")

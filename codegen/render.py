@@ -65,11 +65,37 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
     ("experiment.c.j2", "experiment.c", "c"),
     ("ports/avr/examples/climbgen_experiment/climbgen_experiment.ino.j2",
      "ports/avr/examples/climbgen_experiment/climbgen_experiment.ino", "c"),
+    ("ports/avr/examples/climbgen_controller/climbgen_controller.ino.j2",
+     "ports/avr/examples/climbgen_controller/climbgen_controller.ino", "c"),
+    ("ports/avr/library.json.j2", "ports/avr/library.json", "json"),
+    ("library.json.j2", "library.json", "json"),
+    ("CMakeLists.txt.j2", "CMakeLists.txt", "hash"),
+    ("ports/cortex-m/arm-none-eabi.cmake.j2", "ports/cortex-m/arm-none-eabi.cmake", "hash"),
     ("REPORT.md.j2", "REPORT.md", "md"),
 )
 #: Directories that get their own copy of every top-level C source and header (the Arduino
 #: library in ports/avr must be self-contained: the IDE compiles only what is under src/).
 MIRROR_DIRS: tuple[str, ...] = ("ports/avr/src",)
+
+
+#: Outputs of the STM32 targets themselves; ports/cortex-m keeps startup.c and sections.ld for
+#: the QEMU runs of the host example even when no STM32 target can drive the robot.
+_STM32_ONLY = ("ports/cortex-m/README.md", "ports/cortex-m/stm32.h", "ports/cortex-m/stm32_port.h",
+               "ports/cortex-m/hal_stm32.c", "ports/cortex-m/main.c", "library.json",
+               "CMakeLists.txt", "ports/cortex-m/arm-none-eabi.cmake")
+
+
+def emitted(path: str, data: dict[str, Any]) -> bool:
+    """Is ``path`` part of the tree?  A port that cannot drive the robot's axes is left out
+    (``d["firmware"]["left_out"]``, one warning line each at generation)."""
+    ports = data["firmware"]["ports"]
+    if path.startswith("ports/avr/"):
+        return bool(ports["avr"]["fits"])
+    if path in _STM32_ONLY:
+        return bool(ports["cortex_m"]["targets"])
+    if path.endswith(".ld") and path in MEMORY_SCRIPTS:
+        return path in ports["cortex_m"]["memory"]
+    return True
 
 
 def template_dir() -> Path:
@@ -168,16 +194,22 @@ def split_banner(text: str) -> tuple[str | None, str]:
     return None, text
 
 
-def design_json(data: dict[str, Any]) -> str:
-    """design.json: the render input, sorted, with a ``_generated`` banner entry first."""
-    body = json.dumps(data, sort_keys=True, indent=2) + "\n"
+def json_with_banner(obj: dict[str, Any], data: dict[str, Any]) -> str:
+    """A JSON object, sorted, with a ``_generated`` banner entry first (JSON has no comments;
+    tools that read the file, e.g. PlatformIO's manifest parser, ignore the unknown key)."""
+    body = json.dumps(obj, sort_keys=True, indent=2) + "\n"
     banner = {"_generated": {
         "by": f"climbgen {data['climbgen_version']}",
         "note": "DO NOT EDIT: regenerate it instead",
         "inputs": inputs_summary(data),
         HASH_TAG: body_hash(body),
     }}
-    return json.dumps({**banner, **data}, sort_keys=True, indent=2) + "\n"
+    return json.dumps({**banner, **obj}, sort_keys=True, indent=2) + "\n"
+
+
+def design_json(data: dict[str, Any]) -> str:
+    """design.json: the render input, sorted, with a ``_generated`` banner entry first."""
+    return json_with_banner(data, data)
 
 
 def json_hash(text: str) -> tuple[str | None, str]:
@@ -196,11 +228,18 @@ def render(data: dict[str, Any],
     env = environment()
     out: dict[str, str] = {}
     for template, path, style in (*TEMPLATES, *extra):
+        if not emitted(path, data):
+            continue
         body = env.get_template(template).render(d=data, path=path)
+        if style == "json":
+            out[path] = json_with_banner(json.loads(body), data)
+            continue
         out[path] = with_banner(path, style, body, data)
         if "/" not in path and path.endswith((".c", ".h")):
             for mirror in MIRROR_DIRS:
                 copy = f"{mirror}/{path}"
+                if not emitted(copy, data):
+                    continue
                 out[copy] = with_banner(copy, style, body, data)
     out["design.json"] = design_json(data)
     return dict(sorted(out.items()))

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 5359b21421dd5d30a71663fb1805193be19e91267de5d770c3132894df9c533b
+ * climbgen-body-sha256: 162b61dae7d5cb3ad45f2bf5f724fe4abd9e0b255c79b6da8443e91d53330c30
  */
 #ifndef CLIMBGEN_CONFIG_H
 #define CLIMBGEN_CONFIG_H
@@ -18,6 +18,10 @@
  *   <AXIS>_BOUND_* proven worst-case magnitude of each signal, in its own format
  */
 #include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
 
 #define CLIMBGEN_FORMAT_VERSION 1
 #define CLIMBGEN_VERSION_STRING "0.1.0"
@@ -152,5 +156,9 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_S >= 1 && CLIMBGEN_RIGHT_V_SHIFT >= 1, rig
 #define CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS 100U        /* ticks (0.1 s) per forgotten error */
 #define CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 INT32_C(917)        /* Q4 counts: |theta* - position| limit (57.3125 counts, 0.3 rad) ... */
 #define CLIMBGEN_RIGHT_FAULT_TRACKING_TICKS 500U        /* ... exceeded for ticks (0.5 s) -> TRACKING */
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* CLIMBGEN_CONFIG_H */

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 3a01465331ea1d92521db77b4370d4f6995b74695541c33f99ef4abff23cba33
+ * climbgen-body-sha256: 8c3d3afb5d536f0ececbb6d6a2cf274027bac31159eb11c01594415a62d28302
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -82,6 +82,10 @@
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "trajectory.h does not match climbgen_config.h: regenerate both with the same climbgen"
+#endif
+
+#ifdef __cplusplus
+extern "C" {
 #endif
 
 #define TRAJ_ORDER 10
@@ -199,5 +203,9 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4);
 
 /** 1 when the queue is empty and the last move and its dwell have finished (producer side). */
 uint8_t traj_idle(const traj_state_t *st);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* TRAJECTORY_H */
