@@ -200,6 +200,33 @@ class _DoesNotFit(Exception):
     pass
 
 
+#: scalings S that an 8-bit CPU shifts by moving bytes (no one-bit shift loop)
+BYTE_ALIGNED_S = (24, 16, 8)
+
+
+def byte_aligned(axis: AxisSpec, ctrl: DiscreteController, ts: float,
+                 finest: list[FixedPointPlan]) -> list[FixedPointPlan]:
+    """For each plan of ``finest`` (from :func:`candidates`) whose S is not byte-aligned, the
+    plan of the same q_w with the finest byte-aligned S below it (:data:`BYTE_ALIGNED_S`), if
+    one fits."""
+    real = realize(ctrl)
+    dy_max = dy_limit(axis, ts)
+    out = []
+    for plan in finest:
+        if plan.s in BYTE_ALIGNED_S:
+            continue
+        for s in BYTE_ALIGNED_S:
+            lam = int(round(real.lam * 2**s))
+            if s > plan.s or lam > INT16_MAX or lam < MIN_LAMBDA_MANTISSA:
+                continue
+            try:
+                out.append(_plan_with(axis, real, plan.q_w, s, lam, dy_max))
+                break
+            except _DoesNotFit:
+                continue
+    return out
+
+
 def _fit(name: str, bound: int, limit: int) -> int:
     if bound > limit:
         raise _DoesNotFit(f"{name} bound {bound} > {limit}")

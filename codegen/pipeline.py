@@ -11,13 +11,16 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from . import __version__, analysis, deviations, design, discrete, experiment_data, \
+from . import __version__, analysis, cost_model, deviations, design, discrete, experiment_data, \
     fault_data, fixedpoint, margins, noise, robustness, trajectory_data
 from .firmware_data import firmware_data
 from .config import AxisSpec, RobotSpec
 
 FORMAT_VERSION = 1
 SIG = analysis.sig
+#: a byte-aligned plan is preferred when its closed-loop poles are this close (relative to
+#: |pole|) to the design's: 0.1 %, e.g. 0.05 rad/s for pole = -50 rad/s
+BYTE_ALIGNED_POLE_TOL = 1e-3
 
 
 def _pole_error(plan: fixedpoint.FixedPointPlan, plant: discrete.ZohPlant,
@@ -33,14 +36,24 @@ def _pole_error(plan: fixedpoint.FixedPointPlan, plant: discrete.ZohPlant,
 
 def choose_plan(axis: AxisSpec, ctrl: discrete.DiscreteController, plant: discrete.ZohPlant,
                 ts: float) -> tuple[fixedpoint.FixedPointPlan, float]:
-    """Among the feasible integer formats, the one whose loop poles are closest to the design."""
+    """Among the feasible integer formats, the one whose loop poles are closest to the design;
+    but a byte-aligned S (cheap shifts on 8-bit CPUs) when its poles are within
+    BYTE_ALIGNED_POLE_TOL * |pole| of the design (or as close as the best)."""
     reference = analysis.float_poles(plant, ctrl)
+    finest = fixedpoint.candidates(axis, ctrl, ts)
     best = None
-    for cand in fixedpoint.candidates(axis, ctrl, ts):
+    for cand in finest:
         err = _pole_error(cand, plant, reference, ts)
         if best is None or err < best[1] - 1e-9:
             best = (cand, err)
     assert best is not None
+    if best[0].s in fixedpoint.BYTE_ALIGNED_S:
+        return best
+    tol = max(best[1], BYTE_ALIGNED_POLE_TOL * abs(axis.pole)) + 1e-9
+    for cand in fixedpoint.byte_aligned(axis, ctrl, ts, finest):
+        err = _pole_error(cand, plant, reference, ts)
+        if err <= tol:
+            return cand, err
     return best
 
 
@@ -135,7 +148,7 @@ def axis_data(axis: AxisSpec, spec: RobotSpec) -> dict[str, Any]:
 def build(spec: RobotSpec) -> dict[str, Any]:
     """The complete render input for one robot, JSON-ready and deterministic."""
     sym = design.solve()
-    return {
+    data = {
         "climbgen_version": __version__,
         "format_version": FORMAT_VERSION,
         "ts": spec.ts_s,
@@ -155,3 +168,5 @@ def build(spec: RobotSpec) -> dict[str, Any]:
         "experiment": experiment_data.experiment_data(spec),
         "static_analysis": deviations.report_data(),
     }
+    data["cost_estimate"] = cost_model.estimate(data)
+    return data

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 7caeee1a313b395d3b0d1f37ae6ea7786f9a7f433c17b02d08d3607b45d55722
+ * climbgen-body-sha256: f9ebbadada3c0755d3af2e14f22b6e1faeff3ea12048835d093b5b2adddc10db
  */
 #ifndef CLIMBGEN_H
 #define CLIMBGEN_H
@@ -16,21 +16,32 @@
  *   climbgen_init(&cg);                once: positions start at 0, hold, bridges braked
  *   every Ts = 1 ms:   climbgen_tick(&cg);
  *   climbgen_move(&cg, CLIMBGEN_<AXIS>_INDEX, target_counts, duration_ticks, dwell_ticks);
+ *   in the main loop, while waiting for the next tick:   climbgen_service(&cg);
  *   if (climbgen_fault(&cg, axis) != 0U) { ...find and remove the cause... climbgen_fault_clear(&cg, axis); }
  *
  * Faults (fault.h, docs/faults.md): a detector that trips LATCHES the axis: from that tick on the
- * axis reacts as configured for its fault bits (climbgen_fault_reaction()): HOLD keeps the
- * controller at the position of detection with a command limit, HOLD_OPEN_LOOP stops and holds
- * the wheel open loop through its model with the load estimated before the fault, BRAKE shorts
- * the motor terminals (IN1 = IN2 = 0, enable on, compare = pwm_top), COAST turns the bridge off.
- * A hold ends after its time limit: then the axis brakes and the code gains HOLD_TIMEOUT.  Moves
- * are rejected until climbgen_fault_clear().  Other axes keep running.
+ * axis is braked (IN1 = IN2 = 0, enable on, compare = pwm_top: both low-side switches on, the
+ * motor terminals shorted), its command is 0, its trajectory and controller stop, and moves are
+ * rejected, until climbgen_fault_clear().  Other axes keep running.
  *
  * Units: positions and targets in encoder counts (1200/1200 per wheel revolution), int32_t, wrapping
  * modulo 2^32 (only differences are used); references in Q4 counts (1/16 count); commands in
- * Q14 (GPI_CMD_ONE = full PWM forward); durations in ticks of Ts.  Call climbgen_tick() and
- * climbgen_move() from the same context (a main loop that waits for the tick interrupt), not
- * one from an interrupt and the other from the main loop.
+ * Q14 (GPI_CMD_ONE = full PWM forward); durations in ticks of Ts.
+ *
+ * Contexts.  climbgen_tick() is the consumer: it may run in the timer interrupt, or in the main
+ * loop when a tick is due.  climbgen_move(), climbgen_service(), climbgen_idle(),
+ * climbgen_fault_clear() and the getters are the producer side: call them from the main loop
+ * (one context).  The motion queue is single-producer/single-consumer: a tick that interrupts
+ * climbgen_move() or climbgen_service() sees the move either not yet queued or complete, never
+ * torn, without masking interrupts.  climbgen_init() runs before the tick starts.
+ *
+ * Real time.  The tick never computes a move's coefficients (the expensive part of a move).
+ * climbgen_move() only queues the move; climbgen_service() prepares the oldest queued move in
+ * slices of bounded cost (46 calls per move, one slice of one axis per call, each at
+ * most one 64x64->128 product), so the main loop stays responsive when the tick runs in it.  Call it whenever
+ * the main loop waits for the tick; a move is prepared in time if the slices of its axis run
+ * before the previous move (its duration + dwell) ends, otherwise it starts late (the target
+ * is held meanwhile) - it is never torn and the tick's cost does not change.
  */
 #include <stdint.h>
 #include "climbgen_config.h"
@@ -76,9 +87,15 @@ void climbgen_tick(climbgen_t *cg);
 
 /** Queue a move of axis to target (counts) in duration_ticks, then rest dwell_ticks.
  *  Returns 1 if queued, 0 if rejected (queue full, invalid move, axis in fault, or axis out of
- *  range). */
+ *  range).  Producer side (main loop): it only queues; climbgen_service() prepares the move. */
 uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
                       uint32_t duration_ticks, uint32_t dwell_ticks);
+
+/** Main loop: one slice of the preparation of the next queued move of the first axis that has
+ *  one (the tick
+ *  never does this work; axes in fault are skipped).  Returns 1 if some axis did work (call again), 0 if nothing is left
+ *  to prepare.  Cost per call: at most one slice (docs/pil.md, `make bench`). */
+uint8_t climbgen_service(climbgen_t *cg);
 
 /** 1 if the axis has no move in progress or queued (0 for an axis out of range).  An axis in
  *  fault keeps the state its trajectory had when the fault latched: check climbgen_fault() too. */
@@ -98,10 +115,6 @@ int16_t climbgen_command_q14(const climbgen_t *cg, uint8_t axis);
 
 /** Latched fault code of the axis: OR of climbgen_fault_bit_t, 0 = none (0 out of range). */
 uint8_t climbgen_fault(const climbgen_t *cg, uint8_t axis);
-
-/** The reaction in effect on the axis: climbgen_fault_reaction_t, CLIMBGEN_REACT_NONE (0)
- *  without a fault or out of range. */
-uint8_t climbgen_fault_reaction(const climbgen_t *cg, uint8_t axis);
 
 /** Clear the axis' fault with a bumpless restart: the move queue is emptied and the trajectory
  *  holds the current position, the controller restarts there with command 0, the detectors

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 3451ba5edb7be72d323df0f77fe621b6f38c81a99420db9a0f006e48e1da705d
+ * climbgen-body-sha256: 162b61dae7d5cb3ad45f2bf5f724fe4abd9e0b255c79b6da8443e91d53330c30
  */
 #ifndef CLIMBGEN_CONFIG_H
 #define CLIMBGEN_CONFIG_H
@@ -18,6 +18,10 @@
  *   <AXIS>_BOUND_* proven worst-case magnitude of each signal, in its own format
  */
 #include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
 
 #define CLIMBGEN_FORMAT_VERSION 1
 #define CLIMBGEN_VERSION_STRING "0.1.0"
@@ -91,54 +95,50 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_S >= 1 && CLIMBGEN_LEFT_V_SHIFT >= 1, left_
 #define CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS 100U        /* ticks (0.1 s) per forgotten error */
 #define CLIMBGEN_LEFT_FAULT_TRACKING_Q4 INT32_C(917)        /* Q4 counts: |theta* - position| limit (57.3125 counts, 0.3 rad) ... */
 #define CLIMBGEN_LEFT_FAULT_TRACKING_TICKS 500U        /* ... exceeded for ticks (0.5 s) -> TRACKING */
-#define CLIMBGEN_LEFT_FAULT_MODEL_TICKS 24U        /* ticks (0.024 s): plausibility window; tolerance 1.5 counts + 0.35 A, B + 0.5 duty of load */
-#define CLIMBGEN_LEFT_FAULT_HOLD_CMD 14746        /* Q14: |command| limit while holding (0.9 of full PWM) */
-#define CLIMBGEN_LEFT_FAULT_HOLD_ESCAPE_COUNTS 10U        /* counts (0.05 rad) of encoder travel that end an open-loop hold (0 = never) */
-#define CLIMBGEN_LEFT_FAULT_HOLD_TICKS 30000U        /* ticks (30 s) a hold lasts at most, then brake (0 = no limit) */
 
 /* ---- axis right: A = 260 rad/s^2/PWM, B = 13 1/s, pole = -50 rad/s, tustin ---- */
 #define CLIMBGEN_RIGHT_INDEX 1
 #define CLIMBGEN_RIGHT_COUNTS_PER_REV 1200L
-#define CLIMBGEN_RIGHT_Q_W 9
-#define CLIMBGEN_RIGHT_S 19
+#define CLIMBGEN_RIGHT_Q_W 11
+#define CLIMBGEN_RIGHT_S 16
 #define CLIMBGEN_RIGHT_Q_V 24
-#define CLIMBGEN_RIGHT_E_MAX 9347        /* |e| clamp, Q4 counts (clamp is transparent) */
+#define CLIMBGEN_RIGHT_E_MAX 9342        /* |e| clamp, Q4 counts (clamp is transparent) */
 #define CLIMBGEN_RIGHT_DY_MAX 8        /* |dy| clamp, counts per tick (40 rad/s) */
-#define CLIMBGEN_RIGHT_LAM (25575)        /* lambda = 1 - zo = 0.0487804413, Q19 */
-#define CLIMBGEN_RIGHT_G1 (18580)        /* gamma1 = 0.0354385376 PWM/count, x 2^9 in Q28 */
-#define CLIMBGEN_RIGHT_G1_SCALE INT32_C(512)
+#define CLIMBGEN_RIGHT_LAM (3197)        /* lambda = 1 - zo = 0.0487823486, Q16 */
+#define CLIMBGEN_RIGHT_G1 (18580)        /* gamma1 = 0.0354385376 PWM/count, x 2^8 in Q27 */
+#define CLIMBGEN_RIGHT_G1_SCALE INT32_C(256)
 #define CLIMBGEN_RIGHT_G2 (-25248)        /* gamma2 = -0.0481567383 PWM/count */
-#define CLIMBGEN_RIGHT_G2_SCALE INT32_C(512)
-#define CLIMBGEN_RIGHT_ALPHA (-24670)        /* alpha = -1.5057373, Q15 x 2^1 */
-#define CLIMBGEN_RIGHT_ALPHA_SCALE INT32_C(2)
+#define CLIMBGEN_RIGHT_G2_SCALE INT32_C(256)
+#define CLIMBGEN_RIGHT_ALPHA (-12335)        /* alpha = -1.5057373, Q13 x 2^0 */
+#define CLIMBGEN_RIGHT_ALPHA_SCALE INT32_C(1)
 #define CLIMBGEN_RIGHT_M0 (-24607)        /* -m0 = -0.187736511 PWM per count/tick, Q24 x 2^7 */
 #define CLIMBGEN_RIGHT_M0_SCALE INT32_C(128)
 #define CLIMBGEN_RIGHT_T0 (25361)        /* t0 = 0.0483722687 PWM/count, per Q4 LSB in Q24 x 2^1 */
 #define CLIMBGEN_RIGHT_T0_SCALE INT32_C(2)
-#define CLIMBGEN_RIGHT_Y_ROUND INT32_C(262144)
-#define CLIMBGEN_RIGHT_ACC_ONE INT32_C(524288)        /* 2^S */
-#define CLIMBGEN_RIGHT_Y2_SCALE INT32_C(32768)
+#define CLIMBGEN_RIGHT_Y_ROUND INT32_C(32768)
+#define CLIMBGEN_RIGHT_ACC_ONE INT32_C(65536)        /* 2^S */
+#define CLIMBGEN_RIGHT_Y2_SCALE INT32_C(8192)
 #define CLIMBGEN_RIGHT_V_SHIFT 10
 #define CLIMBGEN_RIGHT_V_ROUND INT32_C(512)
-#define CLIMBGEN_RIGHT_UW_SHIFT 5
-#define CLIMBGEN_RIGHT_BOUND_ACC1 INT32_C(1829348818)
-#define CLIMBGEN_RIGHT_BOUND_ACC1_UPDATE INT32_C(2007803648)
-#define CLIMBGEN_RIGHT_BOUND_ACC2 INT32_C(1658797628)
-#define CLIMBGEN_RIGHT_BOUND_ACC2_UPDATE INT32_C(1932415061)
+#define CLIMBGEN_RIGHT_UW_SHIFT 3
+#define CLIMBGEN_RIGHT_BOUND_ACC1 INT32_C(914348998)
+#define CLIMBGEN_RIGHT_BOUND_ACC1_UPDATE INT32_C(1003556035)
+#define CLIMBGEN_RIGHT_BOUND_ACC2 INT32_C(829003132)
+#define CLIMBGEN_RIGHT_BOUND_ACC2_UPDATE INT32_C(965764024)
 #define CLIMBGEN_RIGHT_BOUND_DY INT32_C(8)
-#define CLIMBGEN_RIGHT_BOUND_E INT32_C(9347)
-#define CLIMBGEN_RIGHT_BOUND_TERM_ALPHA INT32_C(328357700)
+#define CLIMBGEN_RIGHT_BOUND_E INT32_C(9342)
+#define CLIMBGEN_RIGHT_BOUND_TERM_ALPHA INT32_C(328160340)
 #define CLIMBGEN_RIGHT_BOUND_TERM_M0 INT32_C(25197568)
-#define CLIMBGEN_RIGHT_BOUND_TERM_T0 INT32_C(474098534)
-#define CLIMBGEN_RIGHT_BOUND_TERM_Y2 INT32_C(103710720)
+#define CLIMBGEN_RIGHT_BOUND_TERM_T0 INT32_C(473844924)
+#define CLIMBGEN_RIGHT_BOUND_TERM_Y2 INT32_C(103636992)
 #define CLIMBGEN_RIGHT_BOUND_U INT32_C(16384)
-#define CLIMBGEN_RIGHT_BOUND_U_MINUS_Y1 INT32_C(4002)
-#define CLIMBGEN_RIGHT_BOUND_U_W INT32_C(512)
-#define CLIMBGEN_RIGHT_BOUND_V INT32_C(931364522)
-#define CLIMBGEN_RIGHT_BOUND_W INT32_C(457265988)
-#define CLIMBGEN_RIGHT_BOUND_Y1 INT32_C(3490)
-#define CLIMBGEN_RIGHT_BOUND_Y1_MINUS_Y2 INT32_C(6655)
-#define CLIMBGEN_RIGHT_BOUND_Y2 INT32_C(3165)
+#define CLIMBGEN_RIGHT_BOUND_U_MINUS_Y1 INT32_C(16001)
+#define CLIMBGEN_RIGHT_BOUND_U_W INT32_C(2048)
+#define CLIMBGEN_RIGHT_BOUND_V INT32_C(930839824)
+#define CLIMBGEN_RIGHT_BOUND_W INT32_C(456994900)
+#define CLIMBGEN_RIGHT_BOUND_Y1 INT32_C(13953)
+#define CLIMBGEN_RIGHT_BOUND_Y1_MINUS_Y2 INT32_C(26604)
+#define CLIMBGEN_RIGHT_BOUND_Y2 INT32_C(12651)
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_E_MAX <= 32767 && CLIMBGEN_RIGHT_DY_MAX <= 32767, right_inputs_fit_int16);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_BOUND_Y1_MINUS_Y2 <= 32767 && CLIMBGEN_RIGHT_BOUND_U_MINUS_Y1 <= 32767, right_differences_fit_int16);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_BOUND_ACC1_UPDATE <= INT32_MAX && CLIMBGEN_RIGHT_BOUND_ACC2_UPDATE <= INT32_MAX, right_accumulators_fit_int32);
@@ -156,9 +156,9 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_S >= 1 && CLIMBGEN_RIGHT_V_SHIFT >= 1, rig
 #define CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS 100U        /* ticks (0.1 s) per forgotten error */
 #define CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 INT32_C(917)        /* Q4 counts: |theta* - position| limit (57.3125 counts, 0.3 rad) ... */
 #define CLIMBGEN_RIGHT_FAULT_TRACKING_TICKS 500U        /* ... exceeded for ticks (0.5 s) -> TRACKING */
-#define CLIMBGEN_RIGHT_FAULT_MODEL_TICKS 24U        /* ticks (0.024 s): plausibility window; tolerance 1.5 counts + 0.35 A, B + 0.5 duty of load */
-#define CLIMBGEN_RIGHT_FAULT_HOLD_CMD 14746        /* Q14: |command| limit while holding (0.9 of full PWM) */
-#define CLIMBGEN_RIGHT_FAULT_HOLD_ESCAPE_COUNTS 10U        /* counts (0.05 rad) of encoder travel that end an open-loop hold (0 = never) */
-#define CLIMBGEN_RIGHT_FAULT_HOLD_TICKS 30000U        /* ticks (30 s) a hold lasts at most, then brake (0 = no limit) */
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* CLIMBGEN_CONFIG_H */

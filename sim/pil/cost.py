@@ -28,7 +28,10 @@ import tempfile
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Iterable, Sequence
+
+if TYPE_CHECKING:
+    from codegen.config import RobotSpec
 
 from . import targets, vectors
 from .cost_report import (CLOCK_HZ, CLOCK_NOTE, COST_TARGETS, GOALS, CostReport, ModuleSize,
@@ -201,6 +204,7 @@ def collect(tree: Path, work: Path, target_names: Sequence[str] = COST_TARGETS,
     skipped: dict[str, str] = {}
     tools: dict[str, str] = {}
     vecs: dict[str, CostVector] = {}
+    extra: dict[str, float] = {}
     for name in target_names:
         t = targets.TARGETS[name]
         missing = t.missing()
@@ -216,6 +220,7 @@ def collect(tree: Path, work: Path, target_names: Sequence[str] = COST_TARGETS,
                 vecs[u.name] = cost_vector(u, tree, work)
             got, prog, sb = measure(u, t, tree, work, vecs[u.name])
             probes += got
+            extra.update(case_keys(got, vecs[u.name].cases))
             state[(u.name, name)] = sb
             mods = [s.stem for s in u.sources(tree) if s.stem not in seen_modules]
             seen_modules.update(mods)
@@ -234,7 +239,48 @@ def collect(tree: Path, work: Path, target_names: Sequence[str] = COST_TARGETS,
         notes.append("trajectory.c in this tree is a TEST STAND-IN (tests/fwbuild.py, int64 "
                      "arithmetic), not the generated module: the tick and trajectory figures "
                      "show the PIL works, not what the real tick costs.")
-    return CostReport(design, probes, sizes, state, helpers, tools, skipped, notes)
+    return CostReport(design, probes, sizes, state, helpers, tools, skipped, notes, extra)
+
+
+#: cases of the tick's cost vector with their own keys ``<t>_tick_<measure>_<case>_{max,mean}``
+CASE_KEYS = ("idle", "full_queue_start", "case3")
+
+
+def case_keys(got: Sequence[ProbeCost], cases: Sequence[vectors.Case]) -> dict[str, float]:
+    """Worst and mean tick of the cases named in :data:`CASE_KEYS`; ``<t>_tick_<measure>_idle``
+    is the worst tick of the idle case (no move queued)."""
+    out: dict[str, float] = {}
+    for pc in got:
+        if pc.probe.module != "tick":
+            continue
+        at = 0
+        for case in cases:
+            vals = pc.values[at:at + case.steps]
+            at += case.steps
+            if case.name in CASE_KEYS and vals:
+                base = f"{pc.target}_tick_{pc.measure}_{case.name}"
+                out[f"{base}_max"] = max(vals)
+                out[f"{base}_mean"] = round(sum(vals) / len(vals), 2)
+        idle = f"{pc.target}_tick_{pc.measure}_idle_max"
+        if idle in out:
+            out[f"{pc.target}_tick_{pc.measure}_idle"] = out[idle]
+    return out
+
+
+def case3_keys(tree: Path, work: Path) -> dict[str, float]:
+    """ATmega328P cycles of the tick during the paper's case 3 (closed loop, 7.8 s):
+    ``avr_tick_cycles_case3_{max,mean}``; empty without simavr."""
+    from .tick import TickUut, case3_cost_case
+
+    t = targets.TARGETS["avr"]
+    if t.missing():
+        return {}
+    design = load_design(tree)
+    u = next(x for x in units(design, tree) if isinstance(x, TickUut))
+    cases = [case3_cost_case(u, work / "case3-cosim")]
+    vec = CostVector(cases, reference(u, cases, tree, work / "case3-reference"))
+    got, _, _ = measure(u, t, tree, work / "case3", vec)
+    return case_keys(got, cases)
 
 
 def _pkg_version(pkg: str) -> str:
@@ -259,16 +305,42 @@ def write_report(tree: Path, work: Path) -> Path:
     return path
 
 
+#: the second robot of the bench (no target: regressions show): ts = 2 ms, 4096 counts/rev
+SECOND_ROBOT_PREFIX = "ts2ms_cpr4096_"
+
+
+def second_robot() -> "RobotSpec":
+    """The paper's two axes at ts = 2 ms with 4096-count encoders."""
+    from codegen import config
+
+    axes = {"left": {"A": 159.0, "B": 11.0, "counts_per_rev": 4096},
+            "right": {"A": 260.0, "B": 13.0, "counts_per_rev": 4096}}
+    return config.from_mapping({"ts": 0.002, "axes": axes})
+
+
 def bench() -> dict[str, float]:
-    """``make bench`` hook: cost of the paper robot's generated code (--pole -50)."""
+    """``make bench`` hook: cost of the paper robot's generated code (--pole -50), and the same
+    keys with :data:`SECOND_ROBOT_PREFIX` for :func:`second_robot`."""
     from codegen import config, output, pipeline, render
 
-    with tempfile.TemporaryDirectory(prefix="pil-cost-") as tmp:
-        tree = Path(tmp) / "fw"
-        output.write_tree(tree, render.render(pipeline.build(config.paper_robot())))
-        rep = collect(tree, Path(tmp) / "work")
-    print(rep.table())
-    return rep.keys()
+    out: dict[str, float] = {}
+    for prefix, spec in (("", config.paper_robot()), (SECOND_ROBOT_PREFIX, second_robot())):
+        with tempfile.TemporaryDirectory(prefix="pil-cost-") as tmp:
+            tree = Path(tmp) / "fw"
+            output.write_tree(tree, render.render(pipeline.build(spec)))
+            rep = collect(tree, Path(tmp) / "work")
+            keys = rep.keys()
+            keys.update(case3_keys(tree, Path(tmp) / "work"))
+        if "avr_tick_cycles_case3_mean" in keys:
+            # the issue's avr_tick_cycles_mean is the mean during case 3; the cost vector's
+            # mean stays available under its own name
+            keys["avr_tick_cycles_mean_cost_vector"] = keys["avr_tick_cycles_mean"]
+            keys["avr_tick_cycles_mean"] = keys["avr_tick_cycles_case3_mean"]
+            keys["avr_tick_cycles_max"] = max(keys["avr_tick_cycles_max"],
+                                              keys["avr_tick_cycles_case3_max"])
+        print(rep.table())
+        out.update({prefix + k: v for k, v in keys.items()})
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,6 +22,7 @@ host's bytes exactly.
 from __future__ import annotations
 
 import json
+import math
 import random
 from pathlib import Path
 from typing import Any, Sequence
@@ -74,7 +75,7 @@ class TickUut(Uut):
             for fn, module in MODULES:
                 name = f"gpi_step_{a}" if fn == "gpi_step" else f"{fn}[{a}]"
                 out.append(Probe(name, module, a))
-        return out + [Probe("climbgen_tick", "tick")]
+        return out + [Probe("climbgen_tick", "tick"), Probe("climbgen_service", "service")]
 
     @property
     def max_args(self) -> int:  # type: ignore[override]
@@ -102,10 +103,11 @@ class TickUut(Uut):
         PIL_MARK({base}U);
         pos = enc_update(&enc_cfg[{i}], &pil_scratch.enc, pil_counter[{i}]);
         PIL_MARK({base + 1}U);
-        pil_scratch.traj = pil_cg.axis[{i}].traj;
+        pil_traj_keep(&pil_cg.axis[{i}].traj);
         PIL_MARK({base + 2}U);
-        ref_q4 = traj_step(&traj_cfg[{i}], &pil_scratch.traj, &desired_q4);
+        ref_q4 = traj_step(&traj_cfg[{i}], &pil_cg.axis[{i}].traj, &desired_q4);
         PIL_MARK({base + 3}U);
+        pil_traj_restore(&pil_cg.axis[{i}].traj);
         pil_scratch.gpi = pil_cg.axis[{i}].gpi;
         PIL_MARK({base + 4}U);
         cmd_q14 = gpi_step_{a}(&pil_scratch.gpi, ref_q4, pos);
@@ -156,12 +158,53 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES == {n}, pil_driver_matches_tree);
 
 static climbgen_t pil_cg;
 /* one module state at a time, copied for its probe (a whole second climbgen_t would not fit
- * the ATmega328P's RAM beside the first) */
+ * the ATmega328P's RAM beside the first); the trajectory probe runs on the real state and
+ * the fields traj_step writes (the consumer side: it never writes the queue, the coefficient
+ * buffers or the preparation) are restored afterwards */
 static union {{
     enc_state_t enc;
-    traj_state_t traj;
     gpi_state_t gpi;
 }} pil_scratch;
+static struct {{
+    int32_t start, target, v, v_step;
+    uint32_t dwell, dwell_left;
+    uint16_t k, n;
+    uint8_t head, ready, cur, mode, ff;
+}} pil_traj_saved;
+
+static void pil_traj_keep(const traj_state_t *t)
+{{
+    pil_traj_saved.start = t->start;
+    pil_traj_saved.target = t->target;
+    pil_traj_saved.v = t->v;
+    pil_traj_saved.v_step = t->v_step;
+    pil_traj_saved.dwell = t->dwell;
+    pil_traj_saved.dwell_left = t->dwell_left;
+    pil_traj_saved.k = t->k;
+    pil_traj_saved.n = t->n;
+    pil_traj_saved.head = t->head;
+    pil_traj_saved.ready = t->ready;
+    pil_traj_saved.cur = t->cur;
+    pil_traj_saved.mode = t->mode;
+    pil_traj_saved.ff = t->ff;
+}}
+
+static void pil_traj_restore(traj_state_t *t)
+{{
+    t->start = pil_traj_saved.start;
+    t->target = pil_traj_saved.target;
+    t->v = pil_traj_saved.v;
+    t->v_step = pil_traj_saved.v_step;
+    t->dwell = pil_traj_saved.dwell;
+    t->dwell_left = pil_traj_saved.dwell_left;
+    t->k = pil_traj_saved.k;
+    t->n = pil_traj_saved.n;
+    t->head = pil_traj_saved.head;
+    t->ready = pil_traj_saved.ready;
+    t->cur = pil_traj_saved.cur;
+    t->mode = pil_traj_saved.mode;
+    t->ff = pil_traj_saved.ff;
+}}
 /* per axis, a digest of what the module probes computed */
 static uint32_t pil_probe[CLIMBGEN_NUM_AXES];
 static uint16_t pil_counter[CLIMBGEN_NUM_AXES];
@@ -257,7 +300,11 @@ int32_t pil_uut_event(uint8_t kind, uint8_t nargs, const int32_t *a, uint8_t *ok
         return 0;
     }}
     if (kind == {EV_MOVE}U && nargs == 4U && a[0] >= 0 && a[0] <= 255) {{
-        return climbgen_move(&pil_cg, (uint8_t)a[0], a[1], (uint32_t)a[2], (uint32_t)a[3]);
+        int32_t queued = climbgen_move(&pil_cg, (uint8_t)a[0], a[1], (uint32_t)a[2], (uint32_t)a[3]);
+        while (climbgen_service(&pil_cg) != 0U) {{
+            /* a move queued between ticks is prepared before the next one */
+        }}
+        return queued;
     }}
     if (kind == {EV_TICKS}U && nargs == 0U) {{
         return pil_u32_as_int32(pil_cg.ticks);
@@ -281,6 +328,10 @@ void pil_uut_step(const int32_t *in, int32_t *out)
 {"".join(steps)}    PIL_MARK({3 + 8 * n}U);
     climbgen_tick(&pil_cg);
     PIL_MARK({4 + 8 * n}U);
+    /* the main loop between two ticks: one slice per axis of the next moves' preparation */
+    PIL_MARK({5 + 8 * n}U);
+    (void)climbgen_service(&pil_cg);
+    PIL_MARK({6 + 8 * n}U);
 {checks}{outs}    out[{nf * n}] = bad;
 }}
 """
@@ -493,4 +544,41 @@ def tick_cost_cases(u: TickUut, work: Path | None) -> list[Case]:
                                  [(0, 0, m) for m in moves]))
     out.append(_counter_case("random", "random counter steps", [0] * n,
                              [[rng.randint(-40, 40) for _ in range(n)] for _ in range(50)]))
+    out.append(_counter_case("idle", "no move queued, the wheels still", [0] * n, [[0] * n] * 10))
+    out.append(full_queue_case(u))
     return out
+
+
+#: ticks per move of :func:`full_queue_case`
+FULL_QUEUE_MOVE_TICKS = 12
+
+
+def full_queue_case(u: TickUut) -> Case:
+    """Every axis gets a full queue in the same tick, and all axes start each move in the same
+    tick (the worst case of the tick); the counters follow the targets (2 counts per move, one
+    count every 6 ticks), so no detector trips."""
+    n = len(u.axes)
+    qlen = int(u.design["trajectory"]["queue_length"])
+    moves = [(0, 0, (i, 2 * (j + 1), FULL_QUEUE_MOVE_TICKS, 0)) for j in range(qlen)
+             for i in range(n)]
+    steps = 2 * FULL_QUEUE_MOVE_TICKS + 6          # the first two moves (the rest only queued)
+    deltas = [[1 if (k % 6 == 5 and k < 2 * FULL_QUEUE_MOVE_TICKS) else 0] * n
+              for k in range(steps)]
+    return _counter_case("full_queue_start", "full queue on every axis, every move starting in "
+                         "the same tick on all axes", [0] * n, deltas, moves)
+
+
+def case3_cost_case(u: TickUut, work: Path) -> Case:
+    """The paper's case 3 (three moves of pi/3 up, three down, 0.8 s each, 0.4 s rest), closed
+    loop against the plant: the mean tick during it (`make bench`, AVR only: a whole case-3
+    instruction trace of QEMU would take gigabytes)."""
+    from sim import scenarios
+
+    n = len(u.axes)
+    cpr = [int(u.design["axes"][a]["counts_per_rev"]) for a in u.axes]
+    ts = float(u.design["ts"])
+    sc = scenarios.BUILTIN["case3"]
+    moves = [(i, int(round(m.target_rad * cpr[i] / (2 * math.pi))),
+              int(round(m.duration_s / ts)), int(round(m.dwell_s / ts)))
+             for m in sc.moves for i in range(n)]
+    return cosim_tick_case(u, work, "case3", moves, int(round(sc.duration_s / ts)), [0] * n)

@@ -4,13 +4,13 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 2acabfd729eff516dd7f995a95e6702572060aba4806dadd5d70dec0295b6d9d
+ * climbgen-body-sha256: 77179a44496c60d2739982e01f7deb6da8d94261e5a212c58153fba24617c24e
  */
 #ifndef CLIMBGEN_STM32_PORT_H
 #define CLIMBGEN_STM32_PORT_H
 /*
  * Cortex-M port: STM32 at register level (no vendor library), implements hal.h.
- *   encoder counter mode: left on TIM2 CH1/CH2 (PA0/PA1), right on TIM3 CH1/CH2 (PA6/PA7);
+ *   encoder counter mode: left on TIM2 (F4: TIM5) CH1/CH2 (PA0/PA1), right on TIM3 CH1/CH2 (PA6/PA7);
  *           encoder mode 3 (both edges of both channels, 4x), 16-bit counter
  *   PWM     TIM1 edge-aligned PWM mode 1, ARR = CLIMBGEN_PWM_TOP; ENA = CH1 (PA8); ENB = CH2 (PA9)
  *   bridge  IN1/IN2 = PB12/PB13, IN3/IN4 = PB14/PB15
@@ -23,6 +23,10 @@
  *   F4  stm32f411 cortex-m4, Black Pill (STM32F411CE): 96 MHz from HSI + PLL, PWM 20000 Hz (PSC 5)
  * Use:  stm32_port_init(); climbgen_init(&cg); then in the main loop
  *       if (stm32_port_tick_due()) { climbgen_tick(&cg); ... }
+ * In a Cube/HAL project define CLIMBGEN_STM32_IN_CUBE: then this port sets up no clock, no
+ * SysTick and no SysTick_Handler (build it without startup.c), and the project calls
+ * stm32_port_tick_isr() every Ts; its SystemClock_Config() must give the clocks below
+ * (SYSCLK = STM32_SYSCLK_HZ, TIM1 at SYSCLK, APB1 = SYSCLK / STM32_LOG_APB1_DIV).
  */
 #include <stdint.h>
 #include "climbgen_config.h"
@@ -45,6 +49,19 @@
 #define STM32_AF_TIM3 1UL
 #define STM32_PWM_PSC 3UL
 #define STM32_SYSTICK_RELOAD 63999UL
+#define STM32_MAX_AXES 2
+#define STM32_ENC0_TIM STM32_TIM2        /* left: PA0/PA1 */
+#define STM32_ENC0_A_PORT STM32_GPIOA
+#define STM32_ENC0_A_PIN 0U
+#define STM32_ENC0_B_PORT STM32_GPIOA
+#define STM32_ENC0_B_PIN 1U
+#define STM32_ENC0_AF 2UL
+#define STM32_ENC1_TIM STM32_TIM3        /* right: PA6/PA7 */
+#define STM32_ENC1_A_PORT STM32_GPIOA
+#define STM32_ENC1_A_PIN 6U
+#define STM32_ENC1_B_PORT STM32_GPIOA
+#define STM32_ENC1_B_PIN 7U
+#define STM32_ENC1_AF 1UL
 #elif defined(CLIMBGEN_STM32_F1) /* stm32f103 */
 #define STM32_HSI_HZ 8000000ULL
 #define STM32_PLL_MUL 16UL
@@ -56,6 +73,19 @@
 #define STM32_AF_TIM3 0UL
 #define STM32_PWM_PSC 3UL
 #define STM32_SYSTICK_RELOAD 63999UL
+#define STM32_MAX_AXES 3
+#define STM32_ENC0_TIM STM32_TIM2        /* left: PA0/PA1 */
+#define STM32_ENC0_A_PORT STM32_GPIOA
+#define STM32_ENC0_A_PIN 0U
+#define STM32_ENC0_B_PORT STM32_GPIOA
+#define STM32_ENC0_B_PIN 1U
+#define STM32_ENC0_AF 0UL
+#define STM32_ENC1_TIM STM32_TIM3        /* right: PA6/PA7 */
+#define STM32_ENC1_A_PORT STM32_GPIOA
+#define STM32_ENC1_A_PIN 6U
+#define STM32_ENC1_B_PORT STM32_GPIOA
+#define STM32_ENC1_B_PIN 7U
+#define STM32_ENC1_AF 0UL
 #elif defined(CLIMBGEN_STM32_F4) /* stm32f411 */
 #define STM32_HSI_HZ 16000000ULL
 #define STM32_PLL_M 8UL
@@ -70,6 +100,19 @@
 #define STM32_AF_TIM3 2UL
 #define STM32_PWM_PSC 5UL
 #define STM32_SYSTICK_RELOAD 95999UL
+#define STM32_MAX_AXES 4
+#define STM32_ENC0_TIM STM32_TIM5        /* left: PA0/PA1 */
+#define STM32_ENC0_A_PORT STM32_GPIOA
+#define STM32_ENC0_A_PIN 0U
+#define STM32_ENC0_B_PORT STM32_GPIOA
+#define STM32_ENC0_B_PIN 1U
+#define STM32_ENC0_AF 2UL
+#define STM32_ENC1_TIM STM32_TIM3        /* right: PA6/PA7 */
+#define STM32_ENC1_A_PORT STM32_GPIOA
+#define STM32_ENC1_A_PIN 6U
+#define STM32_ENC1_B_PORT STM32_GPIOA
+#define STM32_ENC1_B_PIN 7U
+#define STM32_ENC1_AF 2UL
 #else
 #error "define one of CLIMBGEN_STM32_G0 CLIMBGEN_STM32_F1 CLIMBGEN_STM32_F4"
 #endif
@@ -89,7 +132,7 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_ABSDIFF(STM32_PWM_TIMER_HZ, (STM32_PWM_PSC + 1UL
 /* SysTick period (RELOAD + 1) / f_cpu within CLIMBGEN_TICK_TOLERANCE_PPM of Ts, 24 bits */
 CLIMBGEN_STATIC_ASSERT(STM32_SYSTICK_RELOAD <= 0xFFFFFFUL, stm32_systick_reload_fits);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_ABSDIFF((STM32_SYSTICK_RELOAD + 1ULL) * 1000000ULL, STM32_SYSCLK_HZ * (unsigned long long)CLIMBGEN_TS_US) * 1000000ULL <= CLIMBGEN_TICK_TOLERANCE_PPM * STM32_SYSCLK_HZ * (unsigned long long)CLIMBGEN_TS_US, stm32_tick_period_reachable);
-CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES <= 2, stm32_port_drives_at_most_2_axes);
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES <= STM32_MAX_AXES, stm32_target_drives_the_axes);
 
 /* Log UART: USART2 kernel clock = SYSCLK / APB1 prescaler of stm32_clock_init(), BRR = clock /
  * baud (oversampling 16), within the UART tolerance; ring size (a power of two). */
@@ -133,8 +176,15 @@ void stm32_port_log_poll(void);
 /** Log chunks dropped because the ring was full (or the UART off), saturates at 65535. */
 uint16_t stm32_port_log_dropped(void);
 
+/** Count one elapsed tick.  Standalone, SysTick_Handler() calls it; in a Cube/HAL project
+ *  (-DCLIMBGEN_STM32_IN_CUBE) call it yourself from an interrupt that fires every Ts
+ *  (e.g. HAL_SYSTICK_Callback() or HAL_IncTick()'s SysTick at 1 kHz when Ts = 1 ms). */
+void stm32_port_tick_isr(void);
+
+#if !defined(CLIMBGEN_STM32_IN_CUBE)
 /** The SysTick interrupt handler (the vector table in startup.c points here). */
 void SysTick_Handler(void);
+#endif
 
 #ifdef __cplusplus
 }
