@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 0e72319364192bd57b3ae6ab542569661a79c1b489061295011d0505fdff2983
+ * climbgen-body-sha256: 2c43113e557f9e9c4a92f1785d5cd8a54fb8bb3c5c0e07c4679d0acf4e9d74d2
  */
 /*
  * Host port (see host_port.h): hal.h on plain variables, plus the co-simulation API.
@@ -220,6 +220,11 @@ int16_t host_command_q14(uint8_t axis)
 uint8_t host_fault(uint8_t axis)
 {
     return climbgen_fault(&host_cg, axis);
+}
+
+uint8_t host_fault_reaction(uint8_t axis)
+{
+    return climbgen_fault_reaction(&host_cg, axis);
 }
 
 uint8_t host_fault_clear(uint8_t axis)
