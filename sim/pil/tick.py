@@ -163,47 +163,47 @@ static climbgen_t pil_cg;
  * buffers or the preparation) are restored afterwards */
 static union {{
     enc_state_t enc;
+    struct {{
+        int32_t start, target, v, v_step;
+        uint32_t dwell, dwell_left;
+        uint16_t k, n;
+        uint8_t head, ready, cur, mode, ff;
+    }} traj;                    /* what traj_step writes, kept while it runs */
     gpi_state_t gpi;
 }} pil_scratch;
-static struct {{
-    int32_t start, target, v, v_step;
-    uint32_t dwell, dwell_left;
-    uint16_t k, n;
-    uint8_t head, ready, cur, mode, ff;
-}} pil_traj_saved;
 
 static void pil_traj_keep(const traj_state_t *t)
 {{
-    pil_traj_saved.start = t->start;
-    pil_traj_saved.target = t->target;
-    pil_traj_saved.v = t->v;
-    pil_traj_saved.v_step = t->v_step;
-    pil_traj_saved.dwell = t->dwell;
-    pil_traj_saved.dwell_left = t->dwell_left;
-    pil_traj_saved.k = t->k;
-    pil_traj_saved.n = t->n;
-    pil_traj_saved.head = t->head;
-    pil_traj_saved.ready = t->ready;
-    pil_traj_saved.cur = t->cur;
-    pil_traj_saved.mode = t->mode;
-    pil_traj_saved.ff = t->ff;
+    pil_scratch.traj.start = t->start;
+    pil_scratch.traj.target = t->target;
+    pil_scratch.traj.v = t->v;
+    pil_scratch.traj.v_step = t->v_step;
+    pil_scratch.traj.dwell = t->dwell;
+    pil_scratch.traj.dwell_left = t->dwell_left;
+    pil_scratch.traj.k = t->k;
+    pil_scratch.traj.n = t->n;
+    pil_scratch.traj.head = t->head;
+    pil_scratch.traj.ready = t->ready;
+    pil_scratch.traj.cur = t->cur;
+    pil_scratch.traj.mode = t->mode;
+    pil_scratch.traj.ff = t->ff;
 }}
 
 static void pil_traj_restore(traj_state_t *t)
 {{
-    t->start = pil_traj_saved.start;
-    t->target = pil_traj_saved.target;
-    t->v = pil_traj_saved.v;
-    t->v_step = pil_traj_saved.v_step;
-    t->dwell = pil_traj_saved.dwell;
-    t->dwell_left = pil_traj_saved.dwell_left;
-    t->k = pil_traj_saved.k;
-    t->n = pil_traj_saved.n;
-    t->head = pil_traj_saved.head;
-    t->ready = pil_traj_saved.ready;
-    t->cur = pil_traj_saved.cur;
-    t->mode = pil_traj_saved.mode;
-    t->ff = pil_traj_saved.ff;
+    t->start = pil_scratch.traj.start;
+    t->target = pil_scratch.traj.target;
+    t->v = pil_scratch.traj.v;
+    t->v_step = pil_scratch.traj.v_step;
+    t->dwell = pil_scratch.traj.dwell;
+    t->dwell_left = pil_scratch.traj.dwell_left;
+    t->k = pil_scratch.traj.k;
+    t->n = pil_scratch.traj.n;
+    t->head = pil_scratch.traj.head;
+    t->ready = pil_scratch.traj.ready;
+    t->cur = pil_scratch.traj.cur;
+    t->mode = pil_scratch.traj.mode;
+    t->ff = pil_scratch.traj.ff;
 }}
 /* per axis, a digest of what the module probes computed */
 static uint32_t pil_probe[CLIMBGEN_NUM_AXES];

@@ -10,6 +10,9 @@
  *                                 equals the same field of the previous line, if that line was
  *                                 a step line too
  *   R <n>                         the previous step line n more times (idle costs one line)
+ *                                 With PIL_UNBUFFERED (the ATmega328P: no RAM for the previous
+ *                                 line's PIL_NOUT words) there is neither "." nor "R": every
+ *                                 step line is printed in full.
  *   E <value>                     after every event
  *   H <fnv1a32>                   last: FNV-1a over every output and event value (LSB first)
  *   ! <byte offset>               bad vector (then exit status PIL_EXIT_BAD_VECTOR/_EVENT)
@@ -26,7 +29,8 @@ static uint32_t pil_hash = UINT32_C(2166136261);
 static char pil_line[10U * (PIL_NOUT + 1U) + 2U];
 #endif
 static uint16_t pil_len;   /* characters of the current line so far */
-#ifndef PIL_QUIET
+#if !defined PIL_QUIET && !defined PIL_UNBUFFERED
+#define PIL_KEEP_PREV 1     /* the previous step line is kept for "." and "R n" */
 static int32_t pil_prev[PIL_NOUT];
 static uint8_t pil_have_prev;
 static uint32_t pil_repeat;
@@ -59,20 +63,25 @@ static void pil_put_char(char c)
 #endif
 }
 
+/* one lower-case hex digit (no table: it would take RAM on the ATmega328P) */
+static char pil_digit(uint32_t d)
+{
+    return (char)(d < 10U ? (uint32_t)'0' + d : (uint32_t)'a' + (d - 10U));
+}
+
 static void pil_put_hex(uint32_t v)
 {
-    static const char digits[] = "0123456789abcdef";
     uint8_t shift = 32U;
     if (pil_len != 0U) {
         pil_put_char(' ');
     }
     do {
         shift = (uint8_t)(shift - 4U);
-        pil_put_char(digits[(v >> shift) & 0xFU]);
+        pil_put_char(pil_digit((v >> shift) & 0xFU));
     } while (shift != 0U);
 }
 
-#ifndef PIL_QUIET
+#ifdef PIL_KEEP_PREV
 /* Emit the pending "R n" line of repeated step lines, if any. */
 static void pil_end_run(void)
 {
@@ -90,7 +99,6 @@ static void pil_end_run(void)
  * INT32_MIN is fine), after a separating space. */
 static void pil_put_num(int32_t value)
 {
-    static const char digits[] = "0123456789abcdef";
     char buf[8];
     uint8_t n = 0U;
     uint32_t mag = (uint32_t)value;
@@ -102,7 +110,7 @@ static void pil_put_num(int32_t value)
         mag = 0U - mag;
     }
     do {
-        buf[n++] = digits[mag & 0xFU];
+        buf[n++] = pil_digit(mag & 0xFU);
         mag >>= 4;
     } while (mag != 0U);
     while (n != 0U) {
@@ -114,7 +122,7 @@ static void pil_put_num(int32_t value)
 /* A one-field line "<tag> <hex>"; ends a run of repeated step lines first. */
 static void pil_tag_line(char tag, uint32_t v)
 {
-#ifndef PIL_QUIET
+#ifdef PIL_KEEP_PREV
     pil_end_run();
     pil_have_prev = 0U;
 #endif
@@ -179,7 +187,15 @@ static int32_t pil_int32(uint32_t v)
 
 static void pil_report(const int32_t *out)
 {
-#ifndef PIL_QUIET
+#if defined PIL_QUIET
+    (void)out;
+#elif !defined PIL_KEEP_PREV
+    uint8_t k;
+    for (k = 0U; k < PIL_NOUT; ++k) {
+        pil_put_num(out[k]);
+    }
+    pil_flush();
+#else
     uint8_t k;
     uint8_t same = pil_have_prev;
     for (k = 0U; k < PIL_NOUT && same != 0U; ++k) {
@@ -203,8 +219,6 @@ static void pil_report(const int32_t *out)
     }
     pil_flush();
     pil_have_prev = 1U;
-#else
-    (void)out;
 #endif
 }
 
