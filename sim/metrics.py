@@ -15,10 +15,22 @@ from codegen.noise import centred_residual, window
 from .trace import AxisTrace, Trace
 
 
+#: The keys of :func:`axis_metrics`.
+AXIS_METRIC_KEYS = ("max_abs_error_rad", "rms_error_rad", "final_error_rad", "max_abs_u",
+                    "saturated_fraction", "overshoot_rad", "min_position_rad",
+                    "max_abs_error_counts", "u_noise_rms")
+
+
 def axis_metrics(a: AxisTrace, rad_per_count: float, ts: float) -> dict[str, float]:
     """max/rms/final error, command use and noise, overshoot beyond each move's target, lowest
-    position."""
+    position.
+
+    An empty trace (no tick recorded, e.g. an emulated design that overran before the first
+    recorded tick) has nothing to measure: every value is NaN, never a number that looks measured.
+    """
     s = a.arrays()
+    if s["angle_rad"].size == 0:
+        return dict.fromkeys(AXIS_METRIC_KEYS, float("nan"))
     err = s["desired_rad"] - s["angle_rad"]
     u = s["u"]
     angle = s["angle_rad"]
