@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 6d3858bfb960b601cd59abe267617144f48e20b611af027aca506edba4b23fd3
+ * climbgen-body-sha256: fb288baae433eec34242ca3ef2a4df7b7e69f1155069987f8f01c07c60cb04ec
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -87,15 +87,33 @@ static uint16_t fault_inc(uint16_t timer)
     return next;
 }
 
-/* floor(x / 2^n), 0 <= n <= 31, via an unsigned offset (no shift of a negative value). */
+/* floor(x / 2^n), 0 <= n <= 31, with one unsigned shift (no shift of a negative value; the
+ * ATmega328P shifts by a variable count one bit per loop): -x - 1 >= 0 for x < 0, and
+ * floor(x / 2^n) = -floor((-x - 1) / 2^n) - 1 there (n < 32: fault_shr). */
+static uint32_t fault_shr(uint32_t u, uint8_t n)
+{
+    uint32_t r = u;
+    uint8_t k = n;
+
+    if (k >= 16U) {                  /* whole bytes first: byte moves on the ATmega328P */
+        r >>= 16;
+        k = (uint8_t)(k - 16U);
+    }
+    if (k >= 8U) {
+        r >>= 8;
+        k = (uint8_t)(k - 8U);
+    }
+    return r >> k;
+}
+
 static int32_t fault_asr(int32_t x, uint8_t n)
 {
-    int32_t result = x;
+    int32_t result;
 
-    if (n != 0U) {
-        uint32_t shifted = ((uint32_t)x + UINT32_C(0x80000000)) >> n;  /* < 2^31 */
-        uint32_t bias = UINT32_C(0x80000000) >> n;
-        result = (int32_t)shifted - (int32_t)bias;
+    if (x >= 0) {
+        result = (int32_t)fault_shr((uint32_t)x, n);
+    } else {
+        result = -(int32_t)fault_shr((uint32_t)(-(x + 1)), n) - 1;
     }
     return result;
 }
@@ -106,7 +124,8 @@ static int32_t fault_rnd(int32_t x, uint8_t n)
     int32_t result = x;
 
     if (n != 0U) {
-        result = fault_asr(x + (INT32_C(1) << (n - 1U)), n);
+        /* floor((x + 2^(n-1)) / 2^n) = floor((floor(x / 2^(n-1)) + 1) / 2): one long shift */
+        result = fault_asr(fault_asr(x, (uint8_t)(n - 1U)) + 1, 1U);
     }
     return result;
 }
