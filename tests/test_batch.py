@@ -235,7 +235,9 @@ def test_robust_counts_fault_trips_of_injected_faults(tmp_path: Path) -> None:
     assert main(args) == 0
     doc = json.loads((tmp_path / "f" / "robust.json").read_text())
     assert doc["axes"]["left"]["fault_trips"] == 3
-    assert doc["axes"]["left"]["fault_trips_by_kind"] == {"STALL": 3}
+    # the model-based check sees a locked wheel within a few ticks, before the 0.2 s STALL
+    # window (docs/faults.md, fault-stall: PLAUSIBILITY)
+    assert doc["axes"]["left"]["fault_trips_by_kind"] == {"PLAUSIBILITY": 3}
     assert doc["axes"]["right"]["fault_trips"] == 0
     assert doc["faults"][0]["kind"] == "stall"
     worst = doc["axes"]["left"]["worst"][0]
