@@ -82,10 +82,12 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "of Default_Handler, in startup.c, which is also linked without the STM32 port (the QEMU "
         "runs) and therefore cannot include stm32_port.h.  Both declarations are identical."),
     Deviation(
-        "misra", "misra-c2012-8.7", "advisory", ("experiment.c", "ports/cortex-m/hal_stm32.c",
+        "misra", "misra-c2012-8.7", "advisory", ("experiment.c", "fault.c",
+                                                  "ports/cortex-m/hal_stm32.c",
                                                   "ports/host/hal_host.c"),
-        "exp_format_row, exp_init, exp_stop, host_log_reset and stm32_port_tick_isr are public "
-        "API (experiment.h, host_port.h, stm32_port.h: the tests, the co-simulation through "
+        "exp_format_row, exp_init, exp_stop, fault_init, host_log_reset and stm32_port_tick_isr "
+        "are public API (experiment.h, fault.h, host_port.h, stm32_port.h: the tests, the "
+        "co-simulation through "
         "ctypes, the applications and a Cube/HAL project's tick interrupt call them); in the "
         "analysed programs only their own file happens to."),
     Deviation(
