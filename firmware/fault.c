@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: fb288baae433eec34242ca3ef2a4df7b7e69f1155069987f8f01c07c60cb04ec
+ * climbgen-body-sha256: 75f86075f356de8d7e2135f28be24e838bd61723ac3a323a88560bd7a9654942
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -90,6 +90,14 @@ static uint16_t fault_inc(uint16_t timer)
 /* floor(x / 2^n), 0 <= n <= 31, with one unsigned shift (no shift of a negative value; the
  * ATmega328P shifts by a variable count one bit per loop): -x - 1 >= 0 for x < 0, and
  * floor(x / 2^n) = -floor((-x - 1) / 2^n) - 1 there (n < 32: fault_shr). */
+/* 2^n as int32_t, 0 <= n <= 16 (frac_bits, fault_plausibility.py); the shift is on an unsigned. */
+static int32_t fault_pow2(uint8_t n)
+{
+    uint32_t p = UINT32_C(1) << n;
+
+    return (int32_t)p;
+}
+
 static uint32_t fault_shr(uint32_t u, uint8_t n)
 {
     uint32_t r = u;
@@ -299,7 +307,7 @@ static void fault_observer(const fault_model_t *m, fault_state_t *st, int32_t s,
 {
     int32_t e;
 
-    st->z = st->z + st->v - (s * (INT32_C(1) << m->frac_bits));
+    st->z = st->z + st->v - (s * fault_pow2(m->frac_bits));
     st->v = st->v - fault_damp(m, st->v) + fault_acc(m, u - fault_rnd(st->w, FAULT_W_BITS));
     e = fault_clamp(fault_asr(-st->z, m->e_shift), INT32_C(32767));
     st->z = fault_clamp(st->z + fault_rnd((int32_t)m->l1 * e, m->l1_shift), 4 * m->v_lim);
@@ -337,7 +345,7 @@ static uint8_t fault_plausibility(const fault_model_t *m, fault_state_t *st, int
     st->xr += fault_acc(m, fault_abs(u - (int32_t)st->u0)) + fault_damp(m, fault_abs(st->vp - st->v0));
     st->x += st->xr;
     st->n = (uint8_t)(st->n + 1U);
-    resid = (st->meas * (INT32_C(1) << m->frac_bits)) - st->pp;
+    resid = (st->meas * fault_pow2(m->frac_bits)) - st->pp;
     tol = m->q_tol + (fault_asr(st->x, 8U) * (int32_t)m->k_mismatch)
         + (m->load_tol * ((int32_t)st->n * (int32_t)st->n));
     if (st->quiet != 0U) {
