@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 75f86075f356de8d7e2135f28be24e838bd61723ac3a323a88560bd7a9654942
+ * climbgen-body-sha256: 42da2089036c159ada6ee405b54e1d1697e7873ab0cf60d0771641c97dd0b279
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -93,8 +93,9 @@ static uint16_t fault_inc(uint16_t timer)
 /* 2^n as int32_t, 0 <= n <= 16 (frac_bits, fault_plausibility.py); the shift is on an unsigned. */
 static int32_t fault_pow2(uint8_t n)
 {
-    uint32_t p = UINT32_C(1) << n;
+    uint32_t p = 1U;
 
+    p <<= n;
     return (int32_t)p;
 }
 
