@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import cmath
 import math
+from functools import lru_cache
 
 import mpmath
 
@@ -42,8 +43,15 @@ def _roots(coeffs: list[float]) -> list[complex]:
         coeffs = coeffs[1:]
     if len(coeffs) < 2:
         return []
+    return list(_sorted_roots(tuple(coeffs)))
+
+
+@lru_cache(maxsize=256)
+def _sorted_roots(coeffs: tuple[float, ...]) -> tuple[complex, ...]:
+    """Memoized: a generation asks for the same loop's poles several times (the plan search,
+    then the report; both wheels of the paper's robot are the same loop)."""
     roots = mpmath.polyroots([mpmath.mpf(c) for c in coeffs], maxsteps=400, extraprec=400)
-    return sort_poles([complex(r) for r in roots])
+    return tuple(sort_poles([complex(r) for r in roots]))
 
 
 def sort_poles(poles: list[complex]) -> list[complex]:

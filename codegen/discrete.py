@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import sympy as sp
 
 from .config import AxisSpec
 from . import design
@@ -123,6 +122,8 @@ def _split_n2(n2: np.ndarray) -> tuple[float, float]:
 @lru_cache(maxsize=1)
 def _z_design() -> tuple:
     """Solve the z-domain pole placement symbolically, once: returns (exprs, lambdified)."""
+    import sympy as sp  # only the "exact" discretization needs it (0.5 s to import)
+
     z, rho, s0, s1, s2, a, n1, n0, zp = sp.symbols("z rho s0 s1 s2 a n1 n0 zp")
     lhs = (z - 1) * (z - a) * (z - 1) * (z - rho) + (n1 * z + n0) * (s0 * z**2 + s1 * z + s2)
     eqs = sp.Poly(sp.expand(lhs - (z - zp) ** 4), z).all_coeffs()

@@ -134,19 +134,13 @@ def axis_data(axis: AxisSpec, spec: RobotSpec) -> dict[str, Any]:
 
 def build(spec: RobotSpec) -> dict[str, Any]:
     """The complete render input for one robot, JSON-ready and deterministic."""
-    sym = design.solve()
     return {
         "climbgen_version": __version__,
         "format_version": FORMAT_VERSION,
         "ts": spec.ts_s,
         "discretization": spec.discretization,
         "pwm_top": spec.pwm_top,
-        "derivation": {
-            "gains": design.text_gains(),
-            "latex": design.latex_gains(),
-            "characteristic_polynomial": str(sym.char_poly),
-            "closed_loop": str(sym.closed_loop),
-        },
+        "derivation": design.derivation(),
         "axis_order": [ax.name for ax in spec.axes],
         "axes": {ax.name: axis_data(ax, spec) for ax in spec.axes},
         "firmware": firmware_data(spec),

@@ -19,6 +19,7 @@ from typing import Any
 import jinja2
 
 from .firmware_data import MEMORY_SCRIPTS
+from .jinja_cache import bytecode_cache
 
 HASH_TAG = "climbgen-body-sha256"
 HASH_RE = re.compile(HASH_TAG + r": ([0-9a-f]{64})")
@@ -97,14 +98,15 @@ def environment() -> jinja2.Environment:
 
     One per process: it caches the compiled templates (compiling them is most of a render;
     ``climbgen tune`` and ``climbgen sim`` render many designs).  jinja2 re-checks each
-    template file's modification time, so edited templates are still picked up."""
+    template file's modification time, so edited templates are still picked up.  Compiled
+    templates are also kept on disk between processes (:mod:`jinja_cache`)."""
+    options: dict[str, Any] = {"trim_blocks": True, "lstrip_blocks": True,
+                               "keep_trailing_newline": True, "autoescape": False}
     env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(template_dir())),
         undefined=jinja2.StrictUndefined,
-        trim_blocks=True,
-        lstrip_blocks=True,
-        keep_trailing_newline=True,
-        autoescape=False,
+        bytecode_cache=bytecode_cache({**options, "undefined": "StrictUndefined"}),
+        **options,
     )
     env.filters["num"] = _fmt
     env.filters["i32"] = _c_int32

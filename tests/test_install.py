@@ -1,4 +1,5 @@
-"""A non-editable install works from another directory: the templates ship with the package."""
+"""A non-editable install works from another directory: the templates ship with the package,
+and installing prints no warning (setuptools warns about package data it would not ship)."""
 
 from __future__ import annotations
 
@@ -10,13 +11,24 @@ from pathlib import Path
 from conftest import ROOT
 
 
+def _warnings(output: str) -> list[str]:
+    """The lines of pip's output that warn, except pip's notes on this machine's index
+    configuration (a configured index location that does not exist), which are not the project's."""
+    return [line for line in output.splitlines()
+            if "warn" in line.lower() and not ("Location '" in line and "is ignored" in line)]
+
+
 def test_non_editable_install_runs_elsewhere(tmp_path: Path) -> None:
     target = tmp_path / "site"
     r = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
                         "--no-build-isolation", "--target", str(target), str(ROOT)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
+    assert not _warnings(r.stdout + r.stderr), r.stdout + r.stderr
     assert list(target.glob("codegen/templates/*.j2")), "templates missing from the install"
+    for port in ("host", "cortex-m", "avr/src", "avr/examples/climbgen_move"):
+        assert list(target.glob(f"codegen/templates/ports/{port}/*.j2")), f"ports/{port} missing"
+    assert list(target.glob("sim/pil/support/*.c")), "PIL support files missing"
     for doc in ("identify.md", "errata.md"):  # --help and README point to them
         assert (target / "codegen" / "docs" / doc).is_file(), f"docs/{doc} missing"
     work = tmp_path / "elsewhere"
