@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -20,16 +22,52 @@ Result = dict[str, float | dict[str, int]]
 Bench = Callable[[], Result]
 
 
+def _cli_run(args: list[str], cache: Path | None = None) -> tuple[float, float]:
+    """(wall, CPU) seconds of one ``climbgen ARGS`` in a new process (CPU: user + system of it
+    and its children, the honest number on a loaded machine); ``cache`` is its
+    ``CLIMBGEN_CACHE_DIR`` (compiled templates, derivation results), default the user's."""
+    env = dict(os.environ)
+    if cache is not None:
+        env["CLIMBGEN_CACHE_DIR"] = str(cache)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "codegen.cli", *args], check=True, capture_output=True,
+                   env=env)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def _cli_wall(args: list[str], cache: Path | None = None) -> float:
+    return _cli_run(args, cache)[0]
+
+
 def bench_generate(runs: int = 5) -> Result:
-    """Cold wall time of ``climbgen --pole -50 --out DIR`` (a new process each run)."""
-    times = []
-    for _ in range(runs):
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "codegen.cli", "--pole", "-50", "--out",
-                            str(Path(tmp) / "fw")], check=True, capture_output=True)
-            times.append(time.perf_counter() - t0)
-    return {"generate_cold_s_min": min(times), "generate_cold_s_median": statistics.median(times)}
+    """Wall time of ``climbgen --pole -50 --out DIR`` in a new process: ``generate_cold_s`` (the
+    median of ``runs``) with the per-user cache as any earlier run left it, and
+    ``generate_uncached_s`` with an empty cache (the first run after installing)."""
+    measured = []
+    with tempfile.TemporaryDirectory() as tmp:
+        uncached = _cli_wall(["--pole", "-50", "--out", str(Path(tmp) / "first")],
+                             cache=Path(tmp) / "cache")
+        for i in range(runs):
+            measured.append(_cli_run(["--pole", "-50", "--out", str(Path(tmp) / f"fw{i}")]))
+    walls = [w for w, _ in measured]
+    return {"generate_cold_s": statistics.median(walls), "generate_cold_s_min": min(walls),
+            "generate_cold_cpu_s": statistics.median(c for _, c in measured),
+            "generate_uncached_s": uncached}
+
+
+def bench_sim_case2() -> Result:
+    """Wall time of ``climbgen sim --scenario case2 --out DIR`` end to end in a new process:
+    ``sim_case2_cold_s`` with empty caches and a new DIR, ``sim_case2_warm_s`` when the
+    same command ran before (whatever the CLI then reuses)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        args = ["sim", "--scenario", "case2", "--out", str(Path(tmp) / "sim")]
+        cold = _cli_run(args, cache=Path(tmp) / "cache")
+        warm = _cli_run(args, cache=Path(tmp) / "cache")
+    return {"sim_case2_cold_s": cold[0], "sim_case2_warm_s": warm[0],
+            "sim_case2_cold_cpu_s": cold[1], "sim_case2_warm_cpu_s": warm[1]}
 
 
 def bench_margins(runs: int = 5) -> Result:
@@ -57,10 +95,7 @@ def bench_margins(runs: int = 5) -> Result:
 def bench_tune() -> Result:
     """Wall time of ``climbgen tune --scenario case3`` on the paper robot, and its run count."""
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "codegen.cli", "tune", "--scenario", "case3",
-                        "--out", str(Path(tmp) / "tune")], check=True, capture_output=True)
-        wall = time.perf_counter() - t0
+        wall = _cli_wall(["tune", "--scenario", "case3", "--out", str(Path(tmp) / "tune")])
         runs = json.loads((Path(tmp) / "tune" / "tune.json").read_text())["runs"]
     return {"tune_case3_s": wall, "tune_case3_runs": runs}
 
@@ -111,7 +146,9 @@ def bench_pil_cost() -> Result:
 
 
 BENCHES: list[tuple[str, Bench, str]] = [
-    ("generate", bench_generate, "climbgen --pole -50 cold wall time (target < 2 s)"),
+    ("generate", bench_generate, "climbgen --pole -50 cold wall time (target <= 1.2 s)"),
+    ("sim_case2", bench_sim_case2, "climbgen sim --scenario case2 end to end (targets: cold "
+     "<= 3 s, warm <= 1.5 s)"),
     ("margins", bench_margins, "margins + A/B ranges + noise, both axes (target well < 0.2 s)"),
     ("cosim", bench_cosim, "the four built-in scenarios, closed loop (target < 5 s)"),
     ("tune", bench_tune, "climbgen tune --scenario case3, paper robot (target <= 60 s)"),
