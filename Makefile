@@ -3,6 +3,7 @@
 #                it -> build/
 #   make sim     only the co-simulation of the paper's four experiments -> build/sim
 #   make test    the whole test suite
+#   make test-fast  the inner loop: the suite without tests marked slow or toolchain (<= 60 s)
 #   make golden  refresh the committed firmware/ from the generator
 #   make bench   measured numbers (timings, sizes, cycles) -> build/bench.json
 #   make pil     processor-in-the-loop: the generated C on host, Cortex-M3/M0+ (QEMU) and
@@ -19,7 +20,7 @@ STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 FUZZ_TIME ?= 60
 
-.PHONY: all setup run sim test golden bench pil cost longrun toolchains fuzz clean
+.PHONY: all setup run sim test test-fast golden bench pil cost longrun toolchains fuzz clean
 
 all: run
 
@@ -51,6 +52,9 @@ sim: setup
 
 test: setup
 	$(PY) -m pytest tests -q
+
+test-fast: setup
+	$(PY) -m pytest tests -q -m "not slow and not toolchain"
 
 golden: setup
 	$(VENV)/bin/climbgen --pole -50 --out firmware --force

@@ -33,8 +33,6 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-import numpy as np
-
 from .config import AxisSpec
 from .discrete import DiscreteController, counts_per_rad
 
@@ -276,37 +274,3 @@ def quantized_realization(p: FixedPointPlan) -> Realization:
         gamma1=p.gamma1.coef * 2.0**p.gamma1.k / 2**acc_q,
         gamma2=p.gamma2.coef * 2.0**p.gamma2.k / 2**acc_q,
     )
-
-
-def closed_loop_matrix(real: Realization, plant_num: tuple[float, ...],
-                       plant_den: tuple[float, ...]) -> np.ndarray:
-    """State matrix of the linear loop: ZOH plant (counts), x1, x2 (PWM), previous position.
-
-    Saturation, rounding and encoder quantization are left out: this is the loop whose
-    eigenvalues are the closed-loop poles of the quantized controller.
-    """
-    # Plant in controllable canonical form: y = c x, x' = A x + b u.
-    den = np.asarray(plant_den) / plant_den[0]
-    num = np.zeros(3)
-    num[3 - len(plant_num):] = plant_num
-    num = num / plant_den[0]
-    a_p = np.array([[-den[1], -den[2]], [1.0, 0.0]])
-    b_p = np.array([1.0, 0.0])
-    c_p = num[1:] - num[0] * den[1:]        # strictly proper (num[0] == 0 for a ZOH plant)
-    lam, al, g1, g2 = real.lam, real.alpha, real.gamma1, real.gamma2
-    # state z = [xp1, xp2, x1, x2, yprev]; y = c_p xp; dy = y - yprev
-    # u = -t0 y + x2 + al (x1 - x2) - m0 (y - yprev)     (reference = 0)
-    k_y = -real.t0 - real.m0
-    u_row = np.array([k_y * c_p[0], k_y * c_p[1], al, 1.0 - al, real.m0])
-    y_row = np.array([c_p[0], c_p[1], 0.0, 0.0, 0.0])
-    dy_row = y_row - np.array([0, 0, 0, 0, 1.0])
-    m = np.zeros((5, 5))
-    m[0:2, 0:2] = a_p
-    m[0:2, :] += np.outer(b_p, u_row)
-    m[2, :] = lam * u_row + g1 * dy_row
-    m[2, 2] += 1.0 - lam
-    m[3, :] = g2 * dy_row
-    m[3, 2] += lam
-    m[3, 3] += 1.0 - lam
-    m[4, :] = y_row
-    return m

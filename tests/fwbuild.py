@@ -1,9 +1,5 @@
 """Shared helpers of the firmware tests: generate a tree into a scratch directory and build it.
 
-Until the trajectory module is merged (templates/trajectory.{h,c}.j2, from another branch), the
-tree has no trajectory.c: :func:`generate` then writes :data:`STUB_TRAJECTORY_H` /
-:data:`STUB_TRAJECTORY_C`, a minimal private implementation of the agreed API (a linear ramp with a
-crude lead, so that the reference differs from the desired position), into the scratch tree only.  Once the real module is generated, it is used.
 Everything is written below the directory the caller passes (a pytest tmp_path).
 """
 
@@ -22,87 +18,6 @@ from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 WARN = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 
-STUB_TRAJECTORY_H = r"""
-#ifndef TRAJECTORY_H
-#define TRAJECTORY_H
-/* TEST STAND-IN for the trajectory module (linear ramp, 4-entry queue, crude lead). */
-#include <stdint.h>
-#include "climbgen_config.h"
-typedef struct { int32_t target; uint32_t duration; uint32_t dwell; } traj_move_t;
-typedef struct {
-    traj_move_t q[4];
-    uint8_t head;
-    uint8_t n;
-    uint8_t active;
-    int32_t from;
-    int32_t hold;
-    int32_t last_q4;
-    uint32_t t;
-} traj_state_t;
-typedef struct { uint8_t unused; } traj_cfg_t;
-extern const traj_cfg_t traj_cfg[CLIMBGEN_NUM_AXES];
-void traj_init(traj_state_t *st, int32_t pos_counts);
-uint8_t traj_push(traj_state_t *st, int32_t target_counts, uint32_t duration_ticks,
-                  uint32_t dwell_ticks);
-int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4);
-uint8_t traj_idle(const traj_state_t *st);
-#endif
-"""
-
-STUB_TRAJECTORY_C = r"""
-/* TEST STAND-IN for the trajectory module: desired = from + (target - from) t / duration,
- * reference = desired + 20 (desired - previous desired), so that reference != desired. */
-#include "trajectory.h"
-const traj_cfg_t traj_cfg[CLIMBGEN_NUM_AXES] = { { 0U } };
-void traj_init(traj_state_t *st, int32_t pos_counts)
-{
-    st->head = 0U; st->n = 0U; st->active = 0U; st->from = pos_counts; st->hold = pos_counts;
-    st->t = 0U; st->last_q4 = pos_counts * 16;
-}
-uint8_t traj_push(traj_state_t *st, int32_t target_counts, uint32_t duration_ticks,
-                  uint32_t dwell_ticks)
-{
-    traj_move_t *m;
-    if (st->n >= 4U || duration_ticks == 0U || duration_ticks > 1000000UL) {
-        return 0U;
-    }
-    m = &st->q[((unsigned)st->head + (unsigned)st->n) & 3U];
-    m->target = target_counts; m->duration = duration_ticks; m->dwell = dwell_ticks;
-    st->n++;
-    return 1U;
-}
-int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
-{
-    int64_t pos = st->hold;
-    (void)cfg;
-    if (st->active == 0U && st->n > 0U) {
-        st->active = 1U; st->t = 0U; st->from = st->hold;
-    }
-    if (st->active != 0U) {
-        const traj_move_t *m = &st->q[st->head];
-        st->t++;
-        if (st->t >= m->duration + m->dwell) {
-            st->hold = m->target; pos = m->target; st->active = 0U;
-            st->head = (uint8_t)(((unsigned)st->head + 1U) & 3U); st->n--;
-        } else if (st->t >= m->duration) {
-            pos = m->target;
-        } else {
-            pos = (int64_t)st->from + ((int64_t)m->target - st->from) * (int64_t)st->t
-                / (int64_t)m->duration;
-        }
-    }
-    *desired_q4 = (int32_t)(pos * 16);
-    pos = (int64_t)*desired_q4 + 20 * ((int64_t)*desired_q4 - st->last_q4);
-    st->last_q4 = *desired_q4;
-    return (int32_t)pos;
-}
-uint8_t traj_idle(const traj_state_t *st)
-{
-    return (uint8_t)(st->active == 0U && st->n == 0U);
-}
-"""
-
-
 def design(spec: config.RobotSpec | None = None) -> dict[str, Any]:
     """The render input of ``spec`` (default: the paper's robot, pole -50)."""
     return pipeline.build(spec or config.paper_robot())
@@ -117,17 +32,11 @@ def robot(left: dict[str, Any] | None = None, right: dict[str, Any] | None = Non
     return pipeline.build(config.from_mapping({**top, "axes": axes}))
 
 
-def generate(out: Path, data: dict[str, Any] | None = None) -> tuple[dict[str, Any], bool]:
-    """Render ``data`` into ``out``; returns (data, stub_used)."""
+def generate(out: Path, data: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Render ``data`` (default: the paper's design) into ``out``; returns the data."""
     data = data if data is not None else design()
-    files = render.render(data)
-    output.write_tree(out, files)
-    stub = "trajectory.c" not in files
-    if stub:
-        for where in (out, out / "ports" / "avr" / "src"):
-            (where / "trajectory.h").write_text(STUB_TRAJECTORY_H)
-            (where / "trajectory.c").write_text(STUB_TRAJECTORY_C)
-    return data, stub
+    output.write_tree(out, render.render(data))
+    return data
 
 
 def run(cmd: list[str], cwd: Path | None = None, timeout: float = 120) -> str:
@@ -160,16 +69,15 @@ def have(tool: str) -> bool:
 
 
 UBSAN = ("-fsanitize=undefined", "-fno-sanitize-recover=all")
-_TREES: dict[str, tuple[Path, dict[str, Any], bool]] = {}
+_TREES: dict[str, tuple[Path, dict[str, Any]]] = {}
 
 
 def cached_tree(factory: Any, key: str = "default",
-                data: dict[str, Any] | None = None) -> tuple[Path, dict[str, Any], bool]:
+                data: dict[str, Any] | None = None) -> tuple[Path, dict[str, Any]]:
     """A generated tree per ``key``, once per test session (``factory``: tmp_path_factory)."""
     if key not in _TREES:
         tree = factory.mktemp(f"fw-{key}") / "firmware"
-        data, stub = generate(tree, data)
-        _TREES[key] = (tree, data, stub)
+        _TREES[key] = (tree, generate(tree, data))
     return _TREES[key]
 
 

@@ -33,6 +33,8 @@ import pytest
 import fwbuild
 from conftest import ROOT
 
+pytestmark = pytest.mark.slow  # real subprocesses of every subcommand
+
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 AX = "[axes.left]\nA = 159\nB = 11\ncounts_per_rev = 1200\n"
 STEP = "[[moves]]\ntarget_rad = 1\nduration_s = 0.5\n"

@@ -3,21 +3,16 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from conftest import ROOT
-
-ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
-
+from conftest import ROOT, run_cli
 
 def climbgen(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "codegen.cli", *args], capture_output=True,
-                          text=True, cwd=cwd, env=ENV, timeout=120)
+    """In-process (conftest.run_cli); test_bad_inputs and test_install run real subprocesses."""
+    return run_cli(*args, cwd=cwd)
 
 
 def snapshot(d: Path) -> dict[str, bytes]:
@@ -202,6 +197,8 @@ def test_help_documents_every_key() -> None:
     assert "--pole" in r.stdout and "--discretization" in r.stdout
 
 
+@pytest.mark.toolchain
+@pytest.mark.slow
 def test_measure_puts_sizes_and_cycles_into_the_report(tmp_path: Path) -> None:
     from conftest import need_tool
     for tool in ("avr-gcc", "arm-none-eabi-gcc", "qemu-system-arm"):

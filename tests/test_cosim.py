@@ -20,6 +20,8 @@ from sim import cosim, scenarios
 
 from conftest import ROOT
 
+pytestmark = pytest.mark.slow  # closed-loop co-simulations
+
 COUNT = 2 * math.pi / 1200
 
 

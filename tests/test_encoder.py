@@ -54,7 +54,7 @@ def counter_model(pos0: int, raw0: int, raws: list[int], invert: bool) -> list[i
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
-    tree, _, _ = fwbuild.cached_tree(tmp_path_factory)
+    tree, _ = fwbuild.cached_tree(tmp_path_factory)
     return fwbuild.declare(fwbuild.shared_lib(tree, name="libenc.so",
                                               extra_flags=fwbuild.UBSAN))
 
@@ -199,7 +199,7 @@ def test_half_range_jump_reads_as_negative(lib: ctypes.CDLL) -> None:
 
 
 def test_generated_config_table(tmp_path_factory: pytest.TempPathFactory) -> None:
-    tree, data, _ = fwbuild.cached_tree(
+    tree, data = fwbuild.cached_tree(
         tmp_path_factory, "inv-enc",
         fwbuild.robot(right={"counts_per_rev": 4096, "invert_encoder": True}))
     lib = fwbuild.declare(fwbuild.shared_lib(tree, name="libinv.so", extra_flags=fwbuild.UBSAN))

@@ -22,6 +22,7 @@ from codegen.identify import logs
 
 import experiment_model as em
 import fwbuild
+from conftest import run_cli
 from conftest import need_tool
 
 #: A short experiment (phases of 0.1 s, a 1 s ramp) on two different axes: the right one has
@@ -59,7 +60,7 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
 @pytest.fixture(scope="module")
 def short(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], ctypes.CDLL]:
     data = pipeline.build(config.from_mapping({"axes": AXES, "experiment": SHORT}))
-    tree, data, _ = fwbuild.cached_tree(tmp_path_factory, "experiment-short", data)
+    tree, data = fwbuild.cached_tree(tmp_path_factory, "experiment-short", data)
     lib = _declare(fwbuild.shared_lib(tree, name="libexp.so", extra_flags=fwbuild.UBSAN))
     return tree, data, lib
 
@@ -335,15 +336,14 @@ def test_experiment_must_be_a_table() -> None:
 
 
 def test_help_documents_the_experiment_keys() -> None:
-    r = subprocess.run(["/work/main/.venv/bin/python", "-m", "codegen.cli", "--help"],
-                       capture_output=True, text=True, cwd=fwbuild.ROOT,
-                       env={"PYTHONPATH": str(fwbuild.ROOT), "PATH": "/usr/bin:/bin"})
+    r = run_cli("--help")
     assert r.returncode == 0
     assert "[experiment]" in r.stdout
     for key in config.EXPERIMENT_KEYS:
         assert key in r.stdout, key
 
 
+@pytest.mark.toolchain
 def test_cppcheck_clean(short) -> None:
     need_tool("cppcheck")
     tree, _, _ = short
@@ -354,6 +354,7 @@ def test_cppcheck_clean(short) -> None:
 
 # ---- cross builds and the AVR on simavr ------------------------------------------------------
 
+@pytest.mark.toolchain
 @pytest.mark.parametrize("kind", ["EXP_RAMP", "EXP_STEPS"])
 def test_experiment_examples_build_everywhere(short, tmp_path: Path, kind: str) -> None:
     need_tool("avr-gcc")
@@ -366,6 +367,7 @@ def test_experiment_examples_build_everywhere(short, tmp_path: Path, kind: str) 
     assert " exp_tick" in out and " hal_log_write" in out and "climbgen_tick" not in out
 
 
+@pytest.mark.toolchain
 def test_arduino_experiment_sketch_builds(short, tmp_path: Path) -> None:
     need_tool("avr-g++")
     tree, _, _ = short
@@ -433,6 +435,7 @@ int main(int argc, char **argv)
 """
 
 
+@pytest.mark.toolchain
 @pytest.mark.parametrize("kind", ["ramp", "steps"])
 def test_avr_streams_the_hosts_log_on_its_uart(short, tmp_path: Path, kind: str) -> None:
     """The EXPERIMENT build of ports/avr/main.c on simavr (16 MHz, real Timer2 tick, the UART

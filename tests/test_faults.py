@@ -155,7 +155,7 @@ def _signed32(x: int) -> int:
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory: pytest.TempPathFactory) -> tuple[ctypes.CDLL, dict[str, Any]]:
-    tree, data, _ = fwbuild.cached_tree(tmp_path_factory)
+    tree, data = fwbuild.cached_tree(tmp_path_factory)
     lib = fwbuild.declare(fwbuild.shared_lib(tree, name="libfault.so",
                                              extra_flags=fwbuild.UBSAN))
     lib.fault_init.argtypes = [ctypes.POINTER(FaultState), ctypes.c_int32, ctypes.c_uint16]

@@ -26,13 +26,15 @@ from conftest import IN_CI, need_tool
 sys.path.insert(0, str(Path(__file__).resolve().parent / "fuzz"))
 import fzbuild  # noqa: E402
 
+pytestmark = [pytest.mark.toolchain, pytest.mark.slow]  # clang sanitizers and libFuzzer
+
 MILLION = 1_000_000
 
 
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], Path]:
     need_tool("gcc")
-    tree, data, _ = fwbuild.cached_tree(tmp_path_factory)
+    tree, data = fwbuild.cached_tree(tmp_path_factory)
     exe = fzbuild.build_random(tree, tmp_path_factory.mktemp("fz-paper"))
     return tree, data, exe
 
@@ -137,7 +139,7 @@ def test_checker_knows_every_bounded_signal(paper_data: dict) -> None:
 def test_libfuzzer_target_runs_clean(harness: str, tmp_path: Path,
                                      tmp_path_factory: pytest.TempPathFactory) -> None:
     need_tool("clang")
-    tree, _, _ = fwbuild.cached_tree(tmp_path_factory)
+    tree, _ = fwbuild.cached_tree(tmp_path_factory)
     try:
         exe = fzbuild.build_fuzzer(tree, tmp_path / "bin", harness)
     except RuntimeError as exc:          # clang without libclang-rt (libFuzzer runtime)

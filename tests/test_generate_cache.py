@@ -8,9 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from conftest import ROOT
 
 from codegen import symbolic_cache
+
+pytestmark = pytest.mark.slow  # new interpreters
 
 RUN = ("import sys; from codegen import cli; code = cli.main(['--pole', '-50', '--out', sys.argv[1]]);"
        " print('sympy' in sys.modules); sys.exit(code)")

@@ -36,6 +36,8 @@ from sim import experiment, params
 from sim.harness import HostFirmware, build_host
 from sim.plant import Disturbances, Plant
 
+pytestmark = pytest.mark.slow  # co-simulated experiments
+
 COUNTS_PER_REV = 1200
 NOISE = {"torque_noise": 0.002, "glitch_prob": 0.001}
 #: name: (A rad/s^2 per PWM, B 1/s, static friction PWM, Coulomb friction PWM, noise seed)

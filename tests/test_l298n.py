@@ -50,7 +50,7 @@ def model(cmd: int, top: int, lo: int, zero_brake: bool, invert: bool) -> tuple[
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
-    tree, _, _ = fwbuild.cached_tree(tmp_path_factory)
+    tree, _ = fwbuild.cached_tree(tmp_path_factory)
     lib = fwbuild.declare(fwbuild.shared_lib(tree, SHIM, name="libl298n.so",
                                              extra_flags=fwbuild.UBSAN))
     lib.l298n_map_range.restype = None
@@ -116,7 +116,7 @@ def test_brake(lib: ctypes.CDLL) -> None:
 def test_generated_table_follows_config(tmp_path_factory: pytest.TempPathFactory) -> None:
     data = fwbuild.robot(right={"invert_motor": True}, pwm_top=1000, zero_command="coast",
                          min_duty=0.06)
-    tree, data, _ = fwbuild.cached_tree(tmp_path_factory, "coast-deadband", data)
+    tree, data = fwbuild.cached_tree(tmp_path_factory, "coast-deadband", data)
     lib = fwbuild.declare(fwbuild.shared_lib(tree, name="libcfg.so", extra_flags=fwbuild.UBSAN))
     cfg = fwbuild.table(lib, "l298n_cfg", L298nCfg, 2)
     assert [(c.pwm_top, c.min_compare, c.zero_brake, c.invert) for c in cfg] == [

@@ -14,6 +14,8 @@ import pytest
 from codegen import config
 from sim import longrun
 
+pytestmark = pytest.mark.slow  # a long simulated run
+
 GOAL = 2**24 + 2**20
 
 

@@ -19,6 +19,8 @@ from codegen.model import wrapdiff32
 from sim.pil import compare, cost, run, targets, tick, uut, vectors
 from sim.pil.vectors import Case, Event, Step
 
+pytestmark = [pytest.mark.toolchain, pytest.mark.slow]  # QEMU and simavr
+
 SEED = run.DEFAULT_SEED
 I32 = st.integers(-(2**31), 2**31 - 1)
 

@@ -19,6 +19,8 @@ from sim import bench_sizes
 
 import fwbuild
 
+pytestmark = [pytest.mark.toolchain, pytest.mark.slow]  # cross compilers, QEMU, simavr, Arduino
+
 ROOT = fwbuild.ROOT
 GOLDEN = ROOT / "firmware"
 
@@ -26,7 +28,7 @@ GOLDEN = ROOT / "firmware"
 @pytest.fixture(scope="module")
 def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict[str, Any]]:
     """The default tree, built by its own Makefile: every port and the QEMU runs."""
-    tree, data, _ = fwbuild.cached_tree(tmp_path_factory)
+    tree, data = fwbuild.cached_tree(tmp_path_factory)
     build = tmp_path_factory.mktemp("build")
     fwbuild.run(["make", "-s", "-j2", "-C", str(tree), f"BUILD={build}", "host", "avr",
                  "cortex-m"])

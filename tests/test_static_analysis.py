@@ -19,11 +19,13 @@ import static_tools as st
 from codegen import deviations
 from conftest import IN_CI, need_tool
 
+pytestmark = pytest.mark.toolchain  # cppcheck, clang
+
 
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
     out = tmp_path_factory.mktemp("sa") / "firmware"
-    data, _ = fwbuild.generate(out)
+    data = fwbuild.generate(out)
     return out, data
 
 

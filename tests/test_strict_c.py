@@ -9,6 +9,8 @@ import pytest
 
 from conftest import STRICT, need_tool
 
+pytestmark = pytest.mark.toolchain  # cross compilers
+
 EXTRA = ["-Wsign-conversion", "-Wdouble-promotion"]
 TARGETS = {
     "gcc": ["gcc", "-O2"],

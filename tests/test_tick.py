@@ -144,7 +144,7 @@ def _lib(tree: Any, name: str) -> ctypes.CDLL:
 
 @pytest.fixture(scope="module")
 def harness(tmp_path_factory: pytest.TempPathFactory) -> Harness:
-    tree, data, _ = fwbuild.cached_tree(tmp_path_factory)
+    tree, data = fwbuild.cached_tree(tmp_path_factory)
     return Harness(_lib(tree, "libtick.so"), data)
 
 
@@ -159,7 +159,7 @@ def coast(tmp_path_factory: pytest.TempPathFactory) -> Harness:
     detection (so arbitrary inputs reach the controller's clamps)."""
     data = fwbuild.robot(right={"invert_motor": True, "invert_encoder": True},
                          zero_command="coast", min_duty=0.06, **FAULTS_OFF)
-    tree, data, _ = fwbuild.cached_tree(tmp_path_factory, "tick-coast", data)
+    tree, data = fwbuild.cached_tree(tmp_path_factory, "tick-coast", data)
     return Harness(_lib(tree, "libtickc.so"), data)
 
 

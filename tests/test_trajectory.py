@@ -412,6 +412,7 @@ CROSS = {
 }
 
 
+@pytest.mark.toolchain
 @pytest.mark.parametrize("target", sorted(CROSS))
 @pytest.mark.parametrize("variant", ["paper", "order5", "noff"])
 def test_cross_compiles_with_all_warnings(tmp_path: Path, target: str, variant: str) -> None:
@@ -504,6 +505,7 @@ RUNNERS = {"host": ((), _run_host), "cortex-m3": (("arm-none-eabi-gcc", "qemu-sy
            "atmega328p": (("avr-gcc", "simavr"), _run_atmega328p)}
 
 
+@pytest.mark.toolchain
 @pytest.mark.parametrize("machine", sorted(RUNNERS))
 @pytest.mark.parametrize("variant", ["paper", "order5"])
 def test_same_bits_on_host_arm_and_avr(tmp_path: Path, variant: str, machine: str) -> None:
@@ -516,6 +518,7 @@ def test_same_bits_on_host_arm_and_avr(tmp_path: Path, variant: str, machine: st
     assert _hash_of(runner(d, srcs, tmp_path)) == scenario_hash(variant)
 
 
+@pytest.mark.toolchain
 def test_cppcheck_clean(tmp_path: Path) -> None:
     if shutil.which("cppcheck") is None:
         missing("cppcheck")

@@ -12,6 +12,8 @@ import pytest
 from codegen import cli, config
 from sim import scenarios, tune
 
+pytestmark = pytest.mark.slow  # co-simulated sweeps
+
 
 def _fake_run(spec: config.RobotSpec, scenario, workdir: Path) -> list[tune.Point]:
     """Noise grows with |p|, fastest admissible: left -47, right -63 (noise limit 0.1)."""
