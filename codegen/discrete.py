@@ -156,15 +156,3 @@ def discretize(axis: AxisSpec, ts: float, method: str) -> DiscreteController:
     if method == "exact":
         return exact(axis, ts)
     raise ValueError(f"unknown discretization {method!r}")
-
-
-def closed_loop_poles(plant: ZohPlant, ctrl: DiscreteController) -> np.ndarray:
-    """Roots of Az R + Bz S for the float controller, sorted by angle then magnitude."""
-    char = np.polyadd(np.polymul(plant.den, ctrl.R), np.polymul(plant.num, ctrl.S))
-    return sort_poles(np.roots(char))
-
-
-def sort_poles(poles: np.ndarray) -> np.ndarray:
-    """Deterministic order: by real part, then imaginary part."""
-    poles = np.asarray(poles, dtype=complex)
-    return np.array(sorted(poles, key=lambda z: (round(z.real, 12), round(z.imag, 12))))

@@ -17,11 +17,6 @@ from .plots import plot
 from .scenarios import Scenario
 from .trace import Trace
 
-METRIC_KEYS = ("max_abs_error_rad", "rms_error_rad", "final_error_rad", "max_abs_u",
-               "saturated_fraction", "overshoot_rad", "min_position_rad", "fault_code",
-               "fault_detected_s", "u_noise_rms")
-
-
 def read_metrics(path: Path) -> dict | None:
     """An existing metrics.json (None if there is none); OutputError if it is not ours.
 

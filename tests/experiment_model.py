@@ -8,7 +8,6 @@ log is meant to print, to compare the integer arithmetic against.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
@@ -60,10 +59,6 @@ def format_row(d: dict[str, Any], axis: int, tick: int, ref: int, pos: int, cmd:
     t = fmt_fixed((tick * x["t"]["step"]) & M32, x["t"]["decimals"])
     return (f"{t},{fmt_rad(ax, ref, x['pos_decimals'])},{fmt_rad(ax, pos, x['pos_decimals'])},"
             f"{fmt_u(x, cmd, d['pwm_top'])}\n")
-
-
-def exact_rad(counts: int, counts_per_rev: int) -> float:
-    return counts * 2.0 * math.pi / counts_per_rev
 
 
 @dataclass

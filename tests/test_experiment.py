@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import subprocess
 from fractions import Fraction
 from pathlib import Path
 from typing import Any

@@ -17,7 +17,6 @@ module; the link drops what is unused.  Emulators always run under ``timeout``.
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 import subprocess
@@ -249,8 +248,3 @@ def which_targets(names: list[str] | None = None) -> list[Target]:
     if unknown:
         raise KeyError(f"unknown PIL targets {unknown}; known: {list(TARGETS)}")
     return [TARGETS[n] for n in names]
-
-
-def env_ci() -> bool:
-    """True under CI (CI=true/1/yes): missing toolchains are errors, not skips."""
-    return os.environ.get("CI", "").lower() in ("1", "true", "yes")
