@@ -4,8 +4,8 @@ Compiling the ~40 templates is about a third of a cold generation.  jinja2 keys 
 template name and a checksum of its source, so an edited template is recompiled; the directory
 name also carries everything else that changes the compiled code (jinja2 and Python versions,
 the environment's options).  Only speed depends on it: if the directory cannot be created or
-written, templates are compiled in memory as before.  ``CLIMBGEN_CACHE_DIR`` moves it (default
-``$XDG_CACHE_HOME/climbgen`` or ``~/.cache/climbgen``); ``CLIMBGEN_CACHE_DIR=`` (empty) turns it off.
+written, templates are compiled in memory as before.  The directory is the one the firmware build
+cache uses too: ``$CLIMBGEN_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/climbgen`` (``~/.cache/climbgen``).
 """
 
 from __future__ import annotations
@@ -19,11 +19,11 @@ from pathlib import Path
 import jinja2
 
 
-def cache_root() -> Path | None:
-    """The climbgen cache directory, or None when the user turned caching off."""
+def cache_root() -> Path:
+    """The climbgen cache directory: $CLIMBGEN_CACHE_DIR, else $XDG_CACHE_HOME/climbgen."""
     explicit = os.environ.get("CLIMBGEN_CACHE_DIR")
-    if explicit is not None:
-        return Path(explicit) if explicit else None
+    if explicit:
+        return Path(explicit)
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "climbgen"
 
@@ -31,8 +31,6 @@ def cache_root() -> Path | None:
 def bytecode_cache(options: dict[str, object]) -> jinja2.BytecodeCache | None:
     """A file bytecode cache for an environment built with ``options``, or None if unusable."""
     root = cache_root()
-    if root is None:
-        return None
     key = repr((jinja2.__version__, sys.version, sorted(options.items())))
     directory = root / ("jinja-" + hashlib.sha256(key.encode()).hexdigest()[:16])
     try:

@@ -5,7 +5,7 @@ Entries are exact: floats are stored as ``float.hex`` and read back bit for bit,
 run renders the same bytes as one that derives.  The file name carries a hash of the
 derivation's source (``design.py``) and the sympy version, so a change to either starts a new
 file.  Only speed depends on it: an unreadable or unwritable cache is a miss, never an error.
-The directory is :func:`jinja_cache.cache_root` (``CLIMBGEN_CACHE_DIR``; empty turns it off).
+The directory is :func:`jinja_cache.cache_root` (``$CLIMBGEN_CACHE_DIR``, else ``~/.cache/climbgen``).
 """
 
 from __future__ import annotations
@@ -40,8 +40,6 @@ def number_key(*values: object) -> str | None:
 @lru_cache(maxsize=1)
 def _path() -> Path | None:
     root = cache_root()
-    if root is None:
-        return None
     try:
         version = metadata.version("sympy")
         source = _DERIVATION_SOURCE.read_bytes()
