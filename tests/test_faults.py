@@ -363,6 +363,7 @@ def _margins(a: Any, cfg: dict[str, Any]) -> dict[str, int]:
     return model.peak
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(scenarios.BUILTIN))
 def test_paper_scenarios_never_trip(runs: dict, thresholds: dict, name: str) -> None:
     trace, m = runs[name]
@@ -564,6 +565,7 @@ def test_bad_fault_entries(extra: str, field: str) -> None:
     assert info.value.field == field, str(info.value)
 
 
+@pytest.mark.slow
 def test_cli_reports_fault_metrics(tmp_path: Path) -> None:
     f = tmp_path / "jam.toml"
     f.write_text('name = "jam"\nduration_s = 0.6\n[[moves]]\ntarget_rad = 1.0\n'

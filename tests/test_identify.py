@@ -206,6 +206,7 @@ def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, s
     return rc, out, err
 
 
+@pytest.mark.slow
 def test_cli_updates_robot_toml_and_plots(tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "steps.csv").write_text(step_csv("table1-right-stribeck"))
@@ -316,6 +317,7 @@ def test_two_steps_fit_and_wide_intervals_warn(tmp_path: Path,
     assert "WIDE INTERVALS" in toml.read_text()
 
 
+@pytest.mark.slow
 def test_streaming_reader_equals_in_memory_parse(tmp_path: Path,
                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     """logs.read (chunks of whole lines, here 3 kB) gives exactly parse()'s arrays, and the
@@ -581,6 +583,7 @@ def test_subprocess_error_has_no_traceback(tmp_path: Path) -> None:
 # The identified static friction reaches the firmware (min_duty) and pays off in case 2
 
 
+@pytest.mark.slow
 def test_identified_min_duty_improves_case2_on_a_sticky_plant(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """Both wheels of a sticky robot (static friction 0.15, moving 0.12 PWM) are identified

@@ -9,6 +9,8 @@ import pytest
 
 from codegen import cli, loop_plots, png_banner
 
+pytestmark = pytest.mark.slow  # renders every plot with matplotlib
+
 
 @pytest.fixture(scope="module")
 def two_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, bytes]]:
