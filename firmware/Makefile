@@ -3,9 +3,10 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: 09b24deeaaf400dd144b96bcaaa0629e894376b3b6706552d9ed4f5994525e4b
+# climbgen-body-sha256: aa564b93ad4193eeb192a01f0399487b57e125cde59bc183fcd2d3aba681f95f
 # Build the generated firmware.  Targets:
-#   make host        build/host/libclimbgen.so (the co-simulation loads it) + build/host/example
+#   make host        build/host/libclimbgen.so (the co-simulation loads it; with the batch API of
+#                    ports/host/host_batch.h) + build/host/example
 #   make avr         build/avr/climbgen.elf/.hex (ATmega328P, Arduino Uno)
 #   make cortex-m    build/cortex-m/<board>/climbgen.elf/.bin (stm32g071 cortex-m0plus, stm32f103 cortex-m3, stm32f411 cortex-m4)
 #   make qemu        run the host example on cortex-m0plus, cortex-m3, cortex-m4 under QEMU; output must equal the host's
@@ -18,6 +19,10 @@
 # Run it in this directory or with make -C <dir>; BUILD=<dir> puts the output elsewhere.
 
 BUILD ?= build
+# make splits target names at spaces: BUILD must be one word (this directory may have spaces).
+ifneq ($(words $(BUILD)),1)
+$(error BUILD = "$(BUILD)": make cannot build into a path with spaces; give a relative BUILD without spaces, e.g. BUILD=build)
+endif
 HOST_CC ?= gcc
 AVR_CC ?= avr-gcc
 AVR_OBJCOPY ?= avr-objcopy
@@ -34,6 +39,9 @@ STM32 ?= stm32f103
 # EXP_STEPS, on axis EXPERIMENT_AXIS (e.g. CLIMBGEN_LEFT_INDEX); use another BUILD dir per choice.
 EXPERIMENT ?= 0
 EXPERIMENT_AXIS ?= 0
+# SCENARIO=<dir>: the avr example runs the moves of <dir>/climbgen_scenario.h instead (written by
+# climbgen emulate, docs/emulate.md); use another BUILD dir per scenario.
+SCENARIO ?=
 
 WARN := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wsign-conversion -Wshadow -Wdouble-promotion -Werror
 CORE_SRC := climbgen.c encoder.c fault.c gpi_controller.c l298n.c trajectory.c experiment.c
@@ -42,6 +50,7 @@ CORE_HDR := climbgen.h climbgen_config.h encoder.h fault.h gpi_controller.h hal.
 HOST_CFLAGS := -O2 -I. -Iports/host
 AVR_CFLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -ffunction-sections -fdata-sections -Iports/avr/src
 EXP_CFLAGS := -DCLIMBGEN_EXPERIMENT=$(EXPERIMENT) -DCLIMBGEN_EXPERIMENT_AXIS=$(EXPERIMENT_AXIS)
+SCENARIO_CFLAGS := $(if $(SCENARIO),-DCLIMBGEN_SCENARIO -I"$(SCENARIO)")
 AVR_LDFLAGS := -Wl,--gc-sections -Wl,--fatal-warnings
 AVR_SRC := $(addprefix ports/avr/src/,$(CORE_SRC) hal_avr.c) ports/avr/main.c
 ARM_CFLAGS := -mthumb -Os -ffunction-sections -fdata-sections -I. -Iports/cortex-m
@@ -57,9 +66,9 @@ all: host avr cortex-m
 # ---- host ----
 host: $(BUILD)/host/libclimbgen.so $(BUILD)/host/example
 
-$(BUILD)/host/libclimbgen.so: $(CORE_SRC) $(CORE_HDR) ports/host/hal_host.c ports/host/host_port.h
+$(BUILD)/host/libclimbgen.so: $(CORE_SRC) $(CORE_HDR) ports/host/hal_host.c ports/host/host_port.h ports/host/host_batch.c ports/host/host_batch.h
 	@mkdir -p $(@D)
-	$(HOST_CC) $(WARN) $(HOST_CFLAGS) -fPIC -shared -o $@ $(CORE_SRC) ports/host/hal_host.c
+	$(HOST_CC) $(WARN) $(HOST_CFLAGS) -fPIC -shared -o $@ $(CORE_SRC) ports/host/hal_host.c ports/host/host_batch.c
 
 $(BUILD)/host/example: $(CORE_SRC) $(CORE_HDR) ports/host/hal_host.c ports/host/host_port.h ports/host/main.c
 	@mkdir -p $(@D)
@@ -73,7 +82,7 @@ avr: $(BUILD)/avr/climbgen.elf $(BUILD)/avr/climbgen.hex
 
 $(BUILD)/avr/climbgen.elf: $(AVR_SRC) $(addprefix ports/avr/src/,$(CORE_HDR) avr_port.h)
 	@mkdir -p $(@D)
-	$(AVR_CC) $(WARN) $(AVR_CFLAGS) $(EXP_CFLAGS) $(AVR_LDFLAGS) -o $@ $(AVR_SRC)
+	$(AVR_CC) $(WARN) $(AVR_CFLAGS) $(EXP_CFLAGS) $(SCENARIO_CFLAGS) $(AVR_LDFLAGS) -o $@ $(AVR_SRC)
 
 $(BUILD)/avr/climbgen.hex: $(BUILD)/avr/climbgen.elf
 	$(AVR_OBJCOPY) -O ihex -R .eeprom $< $@

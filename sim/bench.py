@@ -118,6 +118,35 @@ def bench_cosim() -> Result:
     return {"cosim_four_scenarios_s": wall, "cosim_ticks_per_s": ticks / wall}
 
 
+def bench_batch(n: int = 1000) -> Result:
+    """case3 for ``n`` identical robots in one batch (sim/batch.py) against the single-robot
+    loop (sim/cosim.py), same firmware, same run; and ``n`` drawn robots (the default spread
+    of climbgen robust, one process), whose plants leave lock step."""
+    from codegen import config
+    from sim import batch, cosim, robust, scenarios
+
+    spec = config.paper_robot()
+    sc = scenarios.BUILTIN["case3"]
+    ticks = int(round((sc.duration_s + cosim.PREROLL_S) / spec.ts_s))
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = Path(tmp)
+        lib = cosim.firmware_for(spec, sc.feedforward, cache)          # build once
+        t0 = time.perf_counter()
+        cosim.run(sc, spec, cache)
+        single = ticks / (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        batch.run([sc] * n, spec, cache, library=lib)
+        rate = n * ticks / (time.perf_counter() - t0)
+        spread = robust.parse_spread(robust.DEFAULT_SPREAD)
+        drawn = [robust.draw(spread, spec, sc, 0, i).scenario for i in range(n)]
+        t0 = time.perf_counter()
+        batch.run(drawn, spec, cache, library=lib)
+        drawn_rate = n * ticks / (time.perf_counter() - t0)
+    return {"batch_robots": n, "batch_robot_ticks_per_s": rate,
+            "batch_single_robot_ticks_per_s": single, "batch_speedup": rate / single,
+            "batch_drawn_robot_ticks_per_s": drawn_rate}
+
+
 def bench_sizes() -> Result:
     """Flash and RAM (bytes) of the whole two-axis firmware image per port (needs toolchains)."""
     from codegen import config, output, pipeline, render
@@ -138,11 +167,46 @@ def bench_sizes() -> Result:
     return {"flash_bytes": flash, "ram_bytes": ram}
 
 
+def bench_arduino() -> Result:
+    """Flash and RAM (bytes) of every Arduino example as arduino-builder reports them for
+    arduino:avr:uno (the IDE's numbers); empty without arduino-builder / arduino-core-avr."""
+    from codegen import config, output, pipeline, render
+    from sim import arduino
+
+    exe = arduino.builder()
+    if exe is None:
+        return {}
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "fw"
+        output.write_tree(tree, render.render(pipeline.build(config.paper_robot())))
+        sizes = arduino.build_library(tree, Path(tmp) / "work", exe=exe)
+    return {"arduino_flash_bytes": {s.sketch: s.flash for s in sizes},
+            "arduino_ram_bytes": {s.sketch: s.ram for s in sizes}}
+
+
 def bench_pil_cost() -> Result:
     """Cycles (ATmega328P), instructions (Cortex-M3/M0+), flash and RAM of the generated code."""
     from sim.pil import cost
 
     return dict(cost.bench())
+
+
+def bench_emulate() -> Result:
+    """Emulated MHz of the whole AVR image against the plant (case3, sim/emulate; needs
+    avr-gcc and libsimavr): emulated cycles per wall second (``emulate_mhz``) and per CPU
+    second of the runner (``emulate_mhz_cpu``), and the wall time."""
+    from codegen import config
+    from sim import scenarios
+    from sim.emulate import run
+
+    with tempfile.TemporaryDirectory() as tmp:
+        res = run.run(scenarios.BUILTIN["case3"], config.paper_robot(), Path(tmp))
+    ev = res.evidence
+    return {"emulate_mhz": float(ev["emulate_mhz"]), "emulate_case3_wall_s": float(ev["wall_s"]),
+            # the runner's own CPU time: the figure without the other load of the machine
+            "emulate_mhz_cpu": round(float(ev["emulated_cycles"]) / float(ev["runner_cpu_s"])
+                                     / 1e6, 2),
+            "emulate_case3_tick_overruns": float(ev["tick_overruns"])}
 
 
 BENCHES: list[tuple[str, Bench, str]] = [
@@ -151,10 +215,14 @@ BENCHES: list[tuple[str, Bench, str]] = [
      "<= 3 s, warm <= 1.5 s)"),
     ("margins", bench_margins, "margins + A/B ranges + noise, both axes (target well < 0.2 s)"),
     ("cosim", bench_cosim, "the four built-in scenarios, closed loop (target < 5 s)"),
+    ("batch", bench_batch, "case3, 1000 robots per batch vs the single-robot loop (targets "
+     ">= 1e6 robot-ticks/s, speedup >= 50); 1000 drawn robots"),
     ("tune", bench_tune, "climbgen tune --scenario case3, paper robot (target <= 60 s)"),
     ("sizes", bench_sizes, "whole two-axis firmware image per port"),
+    ("arduino", bench_arduino, "Arduino examples, arduino-builder arduino:avr:uno (IDE sizes)"),
     ("pil_cost", bench_pil_cost, "cost on the target CPUs (sim/pil/cost.py; goals printed, "
      "not asserted)"),
+    ("emulate", bench_emulate, "case3 on the emulated ATmega328P (target: <= 60 s wall)"),
 ]
 
 

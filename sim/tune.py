@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from codegen import config, pipeline, robustness
+from codegen import config, output, pipeline, robustness
 
 from .scenarios import Scenario
 
@@ -277,9 +277,8 @@ def write(out: Path, spec: config.RobotSpec, scenario: Scenario, lim: Limits, re
           ) -> list[Path]:
     """tune.json, tune.md (table and snippet), robot-poles.toml and pareto.png into ``out``.
 
-    Each file is written to a temporary name and renamed, so a failure leaves the previous one.
+    Written with codegen.output.write_files: a failure leaves the previous files.
     """
-    out.mkdir(parents=True, exist_ok=True)
     snip = snippet(spec, res)
     final = "\n".join(f"- {p.axis}: pole {p.pole:g}: max abs e {p.max_abs_error_rad * 1e3:.3f} "
                       f"mrad, max abs u {p.max_abs_u:.3f}, u noise {p.u_noise_rms:.4f}, phase "
@@ -298,15 +297,8 @@ def write(out: Path, spec: config.RobotSpec, scenario: Scenario, lim: Limits, re
         "tune.json": json.dumps(result_json(spec, scenario, lim, res), indent=2,
                                 sort_keys=True) + "\n",
         "tune.md": md, "robot-poles.toml": snip, "pareto.png": pareto_png(res, lim)}
-    paths = []
-    for name, body in files.items():
-        tmp = out / f".{name}.tmp"
-        if isinstance(body, bytes):
-            tmp.write_bytes(body)
-        else:
-            tmp.write_text(body, encoding="utf-8")
-        tmp.replace(out / name)
-        paths.append(out / name)
+    paths = [out / name for name in files]
+    output.write_files(dict(zip(paths, files.values())))
     return paths
 
 

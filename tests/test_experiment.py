@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import ctypes
 import math
+import subprocess
+import sys
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -21,7 +23,6 @@ from codegen.identify import logs
 
 import experiment_model as em
 import fwbuild
-from conftest import run_cli
 from conftest import need_tool
 
 #: A short experiment (phases of 0.1 s, a 1 s ramp) on two different axes: the right one has
@@ -335,7 +336,9 @@ def test_experiment_must_be_a_table() -> None:
 
 
 def test_help_documents_the_experiment_keys() -> None:
-    r = run_cli("--help")
+    r = subprocess.run([sys.executable, "-m", "codegen.cli", "--help"],
+                       capture_output=True, text=True, cwd=fwbuild.ROOT,
+                       env={"PYTHONPATH": str(fwbuild.ROOT), "PATH": "/usr/bin:/bin"})
     assert r.returncode == 0
     assert "[experiment]" in r.stdout
     for key in config.EXPERIMENT_KEYS:

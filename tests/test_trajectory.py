@@ -46,16 +46,44 @@ void shim_run(int axis, traj_state_t *st, uint32_t n, int32_t *ref, int32_t *des
     for (i = 0U; i < n; i++) {
         ref[i] = traj_step(&traj_cfg[axis], st, &des[i]);
         idle[i] = traj_idle(st);
+        while (traj_prepare(&traj_cfg[axis], st) != 0U) {
+        }
     }
 }
+/* the main loop of these tests: queue, then prepare everything before the next tick */
+uint8_t shim_push(int axis, traj_state_t *st, int32_t target, uint32_t duration, uint32_t dwell)
+{
+    uint8_t queued = traj_push(st, target, duration, dwell);
+    while (traj_prepare(&traj_cfg[axis], st) != 0U) {
+    }
+    return queued;
+}
 """
+
+
+class MainLoopModel(tm.TrajModel):
+    """The model driven like the tests' C main loop: every push and every tick is followed by
+    traj_prepare until nothing is left (so moves start exactly on time)."""
+
+    def push(self, target: int, duration: int, dwell: int) -> bool:
+        queued = super().push(target, duration, dwell)
+        self.prepare_all()
+        return queued
+
+    def step(self) -> tuple[int, int]:
+        out = super().step()
+        self.prepare_all()
+        return out
 
 VARIANTS = {
     "paper": {},
     "order5": {"trajectory_order": 5},
     "noff": {"feedforward": False},
     "queue3": {"queue_length": 3},
+    "paper48": {},          # the paper's design with the 48-bit Horner (AVR, M0+) on the host
 }
+#: extra compiler flags of a variant's shared library
+VARIANT_FLAGS = {"paper48": ["-DTRAJ_HORNER64=0"]}
 
 
 @functools.lru_cache(maxsize=None)
@@ -88,7 +116,7 @@ class CTraj:
         self.lib.traj_init(self.buf, ctypes.c_int32(tm.wrap32(pos)))
 
     def push(self, target: int, duration: int, dwell: int) -> bool:
-        return bool(self.lib.traj_push(self.buf, ctypes.c_int32(tm.wrap32(target)),
+        return bool(self.lib.shim_push(self.axis, self.buf, ctypes.c_int32(tm.wrap32(target)),
                                        ctypes.c_uint32(duration & 0xFFFFFFFF),
                                        ctypes.c_uint32(dwell & 0xFFFFFFFF)))
 
@@ -113,24 +141,26 @@ def libs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, ctypes.CDLL]:
         d = write_tree(variant, tmp_path_factory.mktemp(variant))
         (d / "shim.c").write_text(SHIM)
         so = d / "libtraj.so"
-        subprocess.run(["gcc", *WARN, "-O1", "-shared", "-fPIC", "-fsanitize=undefined",
+        subprocess.run(["gcc", *WARN, *VARIANT_FLAGS.get(variant, []), "-O1", "-shared",
+                        "-fPIC", "-fsanitize=undefined",
                         "-fno-sanitize-recover=all", "-I", str(d), str(d / "trajectory.c"),
                         str(d / "shim.c"), "-o", str(so)], check=True, capture_output=True)
         lib = ctypes.CDLL(str(so))
         lib.shim_size.restype = ctypes.c_size_t
         lib.traj_push.restype = ctypes.c_uint8
+        lib.shim_push.restype = ctypes.c_uint8
         lib.traj_idle.restype = ctypes.c_uint8
         out[variant] = lib
     return out
 
 
-def pair(libs: dict[str, ctypes.CDLL], variant: str, axis: str = "left") -> tuple[CTraj, tm.TrajModel]:
+def pair(libs: dict[str, ctypes.CDLL], variant: str, axis: str = "left") -> tuple[CTraj, MainLoopModel]:
     d = design(variant)
     c = CTraj(libs[variant], d["axis_order"].index(axis))
-    return c, tm.TrajModel(tm.TrajConfig.from_design(d, axis))
+    return c, MainLoopModel(tm.TrajConfig.from_design(d, axis))
 
 
-def run_both(c: CTraj, m: tm.TrajModel, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def run_both(c: CTraj, m: MainLoopModel, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ref, des, idle = c.run(n)
     for i in range(n):
         mr, md = m.step()
@@ -257,10 +287,12 @@ def test_c_bit_exact_with_model(libs, variant, axis, pos, moves) -> None:
         run_both(c, m, ticks)
 
 
+@pytest.mark.parametrize("variant", ["paper", "paper48"])
 @pytest.mark.parametrize("n,d", [(10, MAXD), (10, -MAXD), (7, MAXD), (60000, MAXD),
                                  (32769, -MAXD), (60000, -12345), (1, MAXD), (2, -MAXD)])
-def test_long_and_extreme_moves_bit_exact_and_exact_at_the_end(libs, n: int, d: int) -> None:
-    c, m = pair(libs, "paper")
+def test_long_and_extreme_moves_bit_exact_and_exact_at_the_end(libs, variant: str, n: int,
+                                                                d: int) -> None:
+    c, m = pair(libs, variant)
     start = 2**31 - 100   # the move wraps the int32 position range
     c.init(start)
     m.init(start)
@@ -360,7 +392,7 @@ def test_case3_returns_exactly_to_zero(libs) -> None:
         assert abs(int(des[1600 + k]) - (16 * 400 + x_des)) < 1
         assert abs(int(ref[1600 + k]) - (16 * 400 + x_ref)) < 1
     # bit-exact with the model on the whole sequence
-    m2 = tm.TrajModel(m.cfg)
+    m2 = MainLoopModel(m.cfg)
     m2.init(0)
     for target in steps:
         m2.push(target, 800, 0)
@@ -448,7 +480,7 @@ def scenario_hash(variant: str) -> int:
 
     d = design(variant)
     for axis in d["axis_order"]:
-        m = tm.TrajModel(tm.TrajConfig.from_design(d, axis))
+        m = MainLoopModel(tm.TrajConfig.from_design(d, axis))
         last = 2147483000
         m.init(last)
         for delta, duration, dwell in CROSS_MOVES:
@@ -528,3 +560,171 @@ def test_cppcheck_clean(tmp_path: Path) -> None:
                            "-q", "-I", str(d), str(d / "trajectory.c")],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+
+
+# ---- the queue is single-producer/single-consumer: a tick may interrupt any producer store ----
+
+HOOK_H = "void shim_hook(unsigned point);\n"
+HOOK_C = r"""
+#include <stddef.h>
+#include "trajectory.h"
+/* TRAJ_PRODUCER_HOOK(point) = shim_hook(point): the armed call runs a tick right there, on the
+ * same state, as a timer interrupt between two producer stores would. */
+static traj_state_t *hook_st;
+static int hook_axis;
+static long hook_at = -1;
+static long hook_calls;
+static int hook_fired;
+static int32_t hook_ref;
+static int32_t hook_des;
+void shim_hook(unsigned point)
+{
+    (void)point;
+    if (hook_calls++ == hook_at) {
+        hook_ref = traj_step(&traj_cfg[hook_axis], hook_st, &hook_des);
+        hook_fired = 1;
+    }
+}
+void shim_arm(int axis, traj_state_t *st, long at)
+{
+    hook_st = st; hook_axis = axis; hook_at = at; hook_calls = 0; hook_fired = 0;
+}
+int shim_fired(int32_t *ref, int32_t *des) { *ref = hook_ref; *des = hook_des; return hook_fired; }
+"""
+
+
+@pytest.fixture(scope="module")
+def hooked(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
+    d = write_tree("queue3", tmp_path_factory.mktemp("hooked"))
+    (d / "shim.c").write_text(SHIM + HOOK_C)
+    (d / "hook.h").write_text(HOOK_H)
+    so = d / "libhooked.so"
+    subprocess.run(["gcc", *WARN, "-O1", "-shared", "-fPIC", "-fsanitize=undefined",
+                    "-fno-sanitize-recover=all", "-include", str(d / "hook.h"),
+                    "-DTRAJ_PRODUCER_HOOK(p)=shim_hook(p)", "-I", str(d),
+                    str(d / "trajectory.c"), str(d / "shim.c"), "-o", str(so)],
+                   check=True, capture_output=True)
+    lib = ctypes.CDLL(str(so))
+    lib.shim_size.restype = ctypes.c_size_t
+    lib.shim_push.restype = ctypes.c_uint8
+    lib.traj_push.restype = ctypes.c_uint8
+    lib.traj_prepare.restype = ctypes.c_uint8
+    lib.shim_fired.restype = ctypes.c_int
+    return lib
+
+
+#: moves run to completion before the interleaved push: they wrap head/tail (ring of 2 x 3)
+PRE_MOVES = [(300, 12, 0), (-40, 2, 1), (5000, 30, 0), (4990, 1, 0), (0, 25, 2), (17, 3, 0),
+             (-900, 40, 0)]
+
+
+def _interleaved_c(lib: ctypes.CDLL, axis: int, move: tuple[int, int, int], pending: int,
+                   at: int, after: int) -> list[tuple[int, int]] | None:
+    """Outputs of the tick interrupting the producer at its ``at``-th store, then ``after``
+    ticks; None when the producer has fewer stores."""
+    c = CTraj(lib, axis)
+    c.init(0)
+    for target, n, dwell in PRE_MOVES:
+        assert c.push(target, n, dwell)
+        c.run(n + dwell + 1)
+    if pending:                         # the tick that will interrupt ends a running move
+        assert c.push(-100, pending, 0)
+        c.run(pending)
+    lib.shim_arm(axis, c.buf, ctypes.c_long(at))
+    assert c.push(*move)                # traj_push, then traj_prepare until done
+    ref, des = ctypes.c_int32(), ctypes.c_int32()
+    if not lib.shim_fired(ctypes.byref(ref), ctypes.byref(des)):
+        return None
+    r, dd, _ = c.run(after)
+    return [(ref.value, des.value)] + list(zip(r.tolist(), dd.tolist()))
+
+
+def _linearizations(cfg: tm.TrajConfig, move: tuple[int, int, int], pending: int,
+                    after: int) -> list[list[tuple[int, int]]]:
+    """Model outputs with the interrupting tick after each atomic producer operation."""
+    out = []
+    m0 = MainLoopModel(cfg)
+    m0.init(0)
+    for target, n, dwell in PRE_MOVES:
+        assert m0.push(target, n, dwell)
+        for _ in range(n + dwell + 1):
+            m0.step()
+    if pending:
+        assert m0.push(-100, pending, 0)
+        for _ in range(pending):
+            m0.step()
+    slices = 1 + m0.slices_needed(move[1])
+    for j in range(slices + 1):
+        m = dataclasses.replace(m0, queue=list(m0.queue))
+        ops = [lambda: tm.TrajModel.push(m, *move)] + [m.prepare] * (slices - 1)
+        for op in ops[:j]:
+            op()
+        seq = [tm.TrajModel.step(m)]
+        for op in ops[j:]:
+            op()
+        seq += [m.step() for _ in range(after)]
+        out.append([(r, d) for r, d in seq])
+    return out
+
+
+@pytest.mark.parametrize("move,pending", [((700, 40, 3), 0), ((700, 40, 3), 5), ((-20, 1, 0), 0),
+                                          ((650, 2, 0), 4)])
+def test_tick_interrupting_the_producer_never_sees_a_torn_move(hooked, move, pending) -> None:
+    """A tick at every store of traj_push and of every traj_prepare slice (through the test
+    hook) gives exactly the outputs of the model with that tick before or after one whole
+    producer operation: the move is seen not queued, queued but not prepared, or complete."""
+    d = design("queue3")
+    axis = d["axis_order"].index("right")
+    cfg = tm.TrajConfig.from_design(d, "right")
+    after = move[1] + move[2] + 6
+    allowed = _linearizations(cfg, move, pending, after)
+    points = 0
+    seen = set()
+    while True:
+        got = _interleaved_c(hooked, axis, move, pending, points, after)
+        if got is None:
+            break
+        assert got in allowed, f"tick at producer store {points}: no linearization matches"
+        seen.add(allowed.index(got))
+        points += 1
+    assert points >= 5 + (1 if move[1] < 2 else td.prep_slices(cfg.degree))
+    assert len(seen) >= 2               # both "before" and "after" were hit
+
+
+def _calls_reachable(objdump: str, root: str) -> set[str]:
+    """Every function reachable from ``root`` in ``objdump -dr`` output of an object built with
+    -ffunction-sections (calls are R_AVR_CALL / R_ARM_THM_CALL relocations)."""
+    calls: dict[str, set[str]] = {}
+    current = None
+    for line in objdump.splitlines():
+        head = line.strip()
+        if head.endswith(">:") and "<" in head:
+            current = head.split("<", 1)[1][:-2]
+            calls.setdefault(current, set())
+        elif current is not None and ("R_AVR_CALL" in head or "R_ARM_THM_CALL" in head):
+            # a static callee is named by its section (.text.<name>, -ffunction-sections)
+            calls[current].add(head.split()[-1].split("+")[0].removeprefix(".text."))
+    seen, todo = set(), [root]
+    while todo:
+        for callee in calls.get(todo.pop(), ()):
+            if callee not in seen:
+                seen.add(callee)
+                todo.append(callee)
+    return seen
+
+
+def test_avr_tick_path_has_no_64bit_helpers(tmp_path: Path) -> None:
+    """traj_step (the tick's part of the trajectory) reaches only 16x16->32 multiply helpers
+    on the ATmega328P; the 64-bit libgcc helpers stay in traj_prepare (main loop)."""
+    if shutil.which("avr-gcc") is None:
+        missing("avr-gcc")
+    d = write_tree("paper", tmp_path)
+    obj = tmp_path / "trajectory.o"
+    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", *WARN, "-ffunction-sections",
+                    "-I", str(d), "-c", str(d / "trajectory.c"), "-o", str(obj)], check=True)
+    dump = subprocess.run(["avr-objdump", "-dr", str(obj)], capture_output=True, text=True,
+                          check=True).stdout
+    tick = _calls_reachable(dump, "traj_step")
+    helpers = {c for c in tick if c.startswith("__")}
+    assert helpers and not {c for c in helpers if c.endswith(("di3", "di2", "di3_s8"))}, helpers
+    assert {c for c in _calls_reachable(dump, "traj_prepare") if c.endswith("di3")}  # control
