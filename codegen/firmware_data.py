@@ -215,6 +215,13 @@ def _axes(spec: RobotSpec, ts: Fraction) -> list[dict[str, Any]]:
             for i, ax in enumerate(spec.axes)]
 
 
+#: Cycle budget of one climbgen_service() slice on the ATmega328P: the main loop starts a slice
+#: only while at least this many cycles remain before the next tick compare, so preparing a move
+#: never delays a tick.  Measured worst slice 4,091 cycles (PIL probe "service", `make cost`),
+#: plus 12.5 % margin; tests/test_emulate.py holds it (zero late ticks in case3 on the image).
+AVR_SERVICE_SLICE_CYCLES = 4608
+
+
 def _avr(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
     """ATmega328P (Arduino Uno): Timer1 fast PWM (mode 14, TOP = ICR1), Timer2 CTC tick."""
     pwm = pwm_timer(AVR_F_CPU_HZ, spec.pwm_top, freq_hz, sorted(AVR_TIMER1_PRESCALERS))
@@ -222,6 +229,8 @@ def _avr(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
     tick = tick_timer(AVR_F_CPU_HZ, ts, sorted(AVR_TIMER2_PRESCALERS), 256)
     tick["cs_bits"] = AVR_TIMER2_PRESCALERS[tick["prescaler"]]
     tick["ocr"] = tick["counts"] - 1
+    tick["service_slice_cycles"] = AVR_SERVICE_SLICE_CYCLES
+    tick["service_window_counts"] = -(-AVR_SERVICE_SLICE_CYCLES // tick["prescaler"])  # ceil
     # Pins: encoder A/B on PD2/PD3 (D2/D3) and PD4/PD5 (D4/D5), all on PCINT2; PWM on OC1A
     # (PB1, D9) and OC1B (PB2, D10); IN1..IN4 on PC0..PC3 (A0..A3).
     pins = []

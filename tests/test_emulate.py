@@ -64,21 +64,12 @@ def test_hold_agrees_with_the_cosimulation(work: Path, paper_spec: config.RobotS
         assert abs(a.angle_rad[-1] - start) < 4 * HALF_COUNT_RAD
 
 
-#: today's firmware: a moving tick costs ~22k cycles and a move start ~250k of the 16k of a
-#: 1 ms tick on the ATmega328P, so the emulated image overruns (issue #10 fixes the cost)
-BEFORE_10 = ("#10: on today's firmware a moving tick costs ~22k and a move start ~250k of the 16k "
-             "cycles of a 1 ms tick, so the emulated image overruns; remove this mark when #10 "
-             "is merged")
-
-
 @pytest.mark.parametrize("name, slice_s", [
-    pytest.param("case2", 1.0),         # passes since #10 (no per-move setup in the tick)
-    # measured on a trial merge of the #10 branch (10:00 UTC): 19 ticks start late in this slice:
-    # a climbgen_service() slice running when the tick interrupt comes delays the tick by up
-    # to 3.6k cycles, and 3.6k + the 13.9k-cycle worst tick > 16k
-    pytest.param("case3", 1.3, marks=pytest.mark.xfail(strict=True, reason=BEFORE_10 + "; on "
-                 "the #10 branch still 19 late ticks: a service slice (up to 3.6k cycles) "
-                 "delays a 13.9k-cycle tick past the next tick interrupt")),
+    pytest.param("case2", 1.0),         # real time since #10 (no per-move setup in the tick)
+    # case3 starts a move while the other axis moves: the worst tick (13.6k cycles) leaves no
+    # room for a climbgen_service() slice (up to 4.1k) in that period; the main loop starts a
+    # slice only inside avr_port_service_window(), so no tick starts late
+    pytest.param("case3", 1.3),
 ])
 def test_paper_cases_in_real_time_and_agree(work: Path, paper_spec: config.RobotSpec, name: str,
                                             slice_s: float) -> None:

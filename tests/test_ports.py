@@ -131,8 +131,10 @@ def test_avr_prints_the_hosts_bits(built: tuple[Path, Path, dict[str, Any]],
     shim = tmp_path / "shim.c"
     shim.write_text(AVR_STDIO_SHIM)
     elf = tmp_path / "example.elf"
-    fwbuild.run(["avr-gcc", *fwbuild.WARN, "-mmcu=atmega328p", "-Os", f"-I{tree}",
-                 f"-I{tree / 'ports/host'}", "-o", str(elf),
+    # the host port's log ring is not used by the example: a small one leaves the 2 KB of
+    # SRAM to climbgen_t (two coefficient buffers per axis since moves are prepared ahead)
+    fwbuild.run(["avr-gcc", *fwbuild.WARN, "-mmcu=atmega328p", "-Os", "-DHOST_LOG_BYTES=128UL",
+                 f"-I{tree}", f"-I{tree / 'ports/host'}", "-o", str(elf),
                  *(str(tree / s) for s in data["firmware"]["core_sources"]),
                  str(tree / "ports/host/hal_host.c"), str(tree / "ports/host/main.c"),
                  str(shim)])

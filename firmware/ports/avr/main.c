@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 5486269ce23e3f3e3bb27f3b784f631268c9859f11ca3c591fd202bb5c1cb7d8
+ * climbgen-body-sha256: 149a4e70ad20ff08c74157522e5cdd68dbcead03e6e05106c60d628699511618
  */
 /*
  * AVR example (bare avr-gcc, make avr): every axis moves one wheel revolution out and back,
@@ -90,7 +90,9 @@ int main(void)
     climbgen_init(&cg);
     for (;;) {
         if (avr_port_tick_due() == 0U) {
-            (void)climbgen_service(&cg);   /* prepare queued moves while waiting for the tick */
+            if (avr_port_service_window() != 0U) {
+                (void)climbgen_service(&cg);   /* prepare queued moves; never into the next tick */
+            }
             continue;
         }
         climbgen_tick(&cg);
@@ -130,7 +132,9 @@ int main(void)
     climbgen_init(&cg);
     for (;;) {
         if (avr_port_tick_due() == 0U) {
-            (void)climbgen_service(&cg);   /* prepare queued moves while waiting for the tick */
+            if (avr_port_service_window() != 0U) {
+                (void)climbgen_service(&cg);   /* prepare queued moves; never into the next tick */
+            }
             continue;
         }
         climbgen_tick(&cg);

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: b6f8825c96d495f19898ed5e69d93c68b9eb2b1cd6f8884b12d3f7e7e5f2ff83
+ * climbgen-body-sha256: 34672b9b6d30db35b052de8709c9d25fbc75f9090f1266172143d69ecc60298b
  */
 #ifndef CLIMBGEN_AVR_PORT_H
 #define CLIMBGEN_AVR_PORT_H
@@ -43,6 +43,9 @@
 #define CLIMBGEN_AVR_TICK_PRESCALER 64ULL
 #define CLIMBGEN_AVR_TICK_CS 4U
 #define CLIMBGEN_AVR_TICK_OCR 249U
+/** Timer2 counts a climbgen_service() slice may take (4608 cycles, the measured
+ *  worst slice plus margin): avr_port_service_window() opens only this far before the tick. */
+#define CLIMBGEN_AVR_SERVICE_WINDOW_COUNTS 72U
 
 /* PWM frequency F_CPU / (N (TOP + 1)) within CLIMBGEN_PWM_TOLERANCE_PERCENT of the setting */
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_ABSDIFF(CLIMBGEN_AVR_F_CPU, CLIMBGEN_AVR_PWM_PRESCALER * (CLIMBGEN_PWM_TOP + 1ULL) * CLIMBGEN_PWM_FREQUENCY_HZ) * 100ULL <= CLIMBGEN_PWM_TOLERANCE_PERCENT * CLIMBGEN_AVR_PWM_PRESCALER * (CLIMBGEN_PWM_TOP + 1ULL) * CLIMBGEN_PWM_FREQUENCY_HZ, avr_pwm_frequency_reachable);
@@ -67,6 +70,10 @@ void avr_port_init(void);
 /** 1 once per elapsed tick (poll it from the main loop).  Ticks that elapsed while the loop was
  *  busy are not run late: they are counted in avr_port_overruns(). */
 uint8_t avr_port_tick_due(void);
+
+/** 1 when no tick is pending and a climbgen_service() slice ends before the next tick compare:
+ *  the main loop calls climbgen_service() only then, so preparing a move never delays a tick. */
+uint8_t avr_port_service_window(void);
 
 /** Ticks skipped because the loop was late, saturates at 65535. */
 uint16_t avr_port_overruns(void);

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 9f0dd17e135ee7eb85b9b0cec102e986da1114faef2b7166f509480390cef09f
+ * climbgen-body-sha256: c33ef563ce305814ad83ca50c2c33a6d33a70147989d73b06d8d5bd0a70fb6c4
  */
 /*
  * AVR port (see avr_port.h): hal.h on an ATmega328P.  Register names from <avr/io.h>.
@@ -270,6 +270,23 @@ uint8_t avr_port_tick_due(void)
         due = 1U;
     }
     return due;
+}
+
+uint8_t avr_port_service_window(void)
+{
+    /* TCNT2 first: a compare after this read either ran the ISR (pending != 0 below) or, with
+     * interrupts off, left OCF2A set; read the other way round, a compare in between would
+     * show a fresh period (TCNT2 near 0) with nothing pending and open the window too late */
+    uint16_t now = TCNT2;
+    uint8_t pending = avr_ticks_pending;
+    uint8_t flagged = (uint8_t)(TIFR2 & (uint8_t)(1U << OCF2A));
+    uint8_t open = 0U;
+
+    if ((pending == 0U) && (flagged == 0U) &&
+        ((now + (uint16_t)CLIMBGEN_AVR_SERVICE_WINDOW_COUNTS) <= (uint16_t)CLIMBGEN_AVR_TICK_OCR)) {
+        open = 1U;
+    }
+    return open;
 }
 
 uint16_t avr_port_overruns(void)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 2347a4395515466cf9a249b34c3b866acfaffe8e0d5c153575e887ce95466685
+ * climbgen-body-sha256: 6f47f45f7b90a8b57662f780eebaaa2d81c11f29b9bdf13a4bc08137e676f023
  */
 /*
  * climbgen Arduino example: every axis moves one wheel revolution out and back,
@@ -31,7 +31,9 @@ void loop()
     uint8_t i;
 
     if (avr_port_tick_due() == 0U) {
-        (void)climbgen_service(&cg);       /* prepare queued moves while waiting for the tick */
+        if (avr_port_service_window() != 0U) {
+            (void)climbgen_service(&cg);   /* prepare queued moves; never into the next tick */
+        }
         return;
     }
     climbgen_tick(&cg);
