@@ -29,6 +29,7 @@ class PortCost:
     """Calibration of one port (measured on the paper's two-axis design, order 10)."""
 
     name: str
+    tree_port: str          # the generated tree's port (ports/<tree_port>), for left-out ports
     clock_hz: float
     measure: str
     idle_axis: float
@@ -40,11 +41,11 @@ class PortCost:
 #: 4481 / 634 / 821, worst tick (both axes moving with feedforward) 13527 / 1444 / 2509, halved
 #: per axis; the output's extra cost while moving from the l298n_map probe
 PORTS: tuple[PortCost, ...] = (
-    PortCost("ATmega328P (16 MHz)", 16e6, "cycles", idle_axis=2240.5, output_extra=225.0,
+    PortCost("ATmega328P (16 MHz)", "avr", 16e6, "cycles", idle_axis=2240.5, output_extra=225.0,
              horner_step=214.9),
-    PortCost("Cortex-M3 (72 MHz)", 72e6, "instructions", idle_axis=317.0, output_extra=18.0,
+    PortCost("Cortex-M3 (72 MHz)", "cortex-m", 72e6, "instructions", idle_axis=317.0, output_extra=18.0,
              horner_step=19.35),
-    PortCost("Cortex-M0+ (48 MHz)", 48e6, "instructions", idle_axis=410.5, output_extra=23.0,
+    PortCost("Cortex-M0+ (48 MHz)", "cortex-m", 48e6, "instructions", idle_axis=410.5, output_extra=23.0,
              horner_step=41.05),
 )
 
@@ -72,7 +73,10 @@ def estimate(d: dict[str, Any]) -> list[dict[str, Any]]:
 
 def warning(d: dict[str, Any]) -> str | None:
     """One line naming every port whose estimated worst tick exceeds WARN_LOAD of Ts, or None."""
-    over = [e for e in d.get("cost_estimate") or estimate(d) if e["worst_load"] > WARN_LOAD]
+    left_out = {o["port"] for o in d.get("firmware", {}).get("left_out", [])}
+    names = {p.name for p in PORTS if p.tree_port in left_out}   # not in the tree: no warning
+    over = [e for e in d.get("cost_estimate") or estimate(d)
+            if e["worst_load"] > WARN_LOAD and e["port"] not in names]
     if not over:
         return None
     ports = ", ".join(f"{e['port']} {e['worst']} {e['measure']} = "
