@@ -9,11 +9,13 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from codegen import cli
+from conftest import IN_CI
 
 SAMPLES = Path(__file__).resolve().parent.parent / "codegen" / "samples"
 
@@ -56,8 +58,12 @@ def test_identify_json(tmp_path: Path) -> None:
 
 
 def test_shell_completion_offers_scenario_names() -> None:
-    exe = shutil.which("climbgen")
+    # the console script installed beside this interpreter (make setup), else one on PATH
+    beside = Path(sys.executable).parent / "climbgen"
+    exe = str(beside) if beside.is_file() else shutil.which("climbgen")
     if exe is None:
+        if IN_CI:
+            pytest.fail("climbgen is not installed beside the interpreter nor on PATH")
         pytest.skip("climbgen is not installed on PATH (make setup)")
     env = {**os.environ, "_CLIMBGEN_COMPLETE": "bash_complete",
            "COMP_WORDS": "climbgen sim --scenario fault-enc", "COMP_CWORD": "3"}
