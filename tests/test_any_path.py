@@ -17,6 +17,8 @@ import pytest
 from conftest import ROOT, need_tool
 from sim import harness
 
+pytestmark = pytest.mark.slow  # a copy of the repository, co-simulated
+
 ROBOT = "pole = -45\n[axes.left]\nA = 159\nB = 11\ncounts_per_rev = 1200\n"
 SHORT = 'name = "short"\nduration_s = 0.2\n[[moves]]\ntarget_rad = 0.2\nduration_s = 0.15\n'
 

@@ -20,6 +20,8 @@ from sim import arduino
 import fwbuild
 from conftest import IN_CI, need_tool
 
+pytestmark = [pytest.mark.toolchain, pytest.mark.slow]  # the Arduino builder
+
 #: Arduino library specification, 1.5 format rev. 2.2 (arduino-cli docs, "library.properties").
 REQUIRED = ("name", "version", "author", "maintainer", "sentence", "paragraph", "category", "url",
             "architectures")
@@ -90,7 +92,7 @@ def spec_violations(lib: Path) -> list[str]:
 
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
-    path, data, _ = fwbuild.cached_tree(tmp_path_factory)
+    path, data = fwbuild.cached_tree(tmp_path_factory)
     return path, data
 
 

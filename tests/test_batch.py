@@ -22,6 +22,8 @@ from sim.vecplant import VecPlant
 
 from conftest import IN_CI, ROOT
 
+pytestmark = pytest.mark.slow  # batch co-simulations and campaigns
+
 
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:

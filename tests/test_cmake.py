@@ -15,6 +15,8 @@ import pytest
 import fwbuild
 from conftest import need_tool
 
+pytestmark = pytest.mark.toolchain  # cmake and the cross compilers
+
 USER_CMAKE = """cmake_minimum_required(VERSION 3.16)
 project(user_robot C)
 set(CMAKE_C_FLAGS "${CMAKE_C_FLAGS} -mcpu=cortex-m4 -mthumb")
@@ -63,7 +65,7 @@ def _cmake(*args: str, cwd: Path) -> str:
 def tree(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
     need_tool("cmake")
     need_tool("arm-none-eabi-gcc")
-    path, data, _ = fwbuild.cached_tree(tmp_path_factory)
+    path, data = fwbuild.cached_tree(tmp_path_factory)
     return path, data
 
 

@@ -60,7 +60,7 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
 @pytest.fixture(scope="module")
 def short(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], ctypes.CDLL]:
     data = pipeline.build(config.from_mapping({"axes": AXES, "experiment": SHORT}))
-    tree, data, _ = fwbuild.cached_tree(tmp_path_factory, "experiment-short", data)
+    tree, data = fwbuild.cached_tree(tmp_path_factory, "experiment-short", data)
     lib = _declare(fwbuild.shared_lib(tree, name="libexp.so", extra_flags=fwbuild.UBSAN))
     return tree, data, lib
 
@@ -345,6 +345,7 @@ def test_help_documents_the_experiment_keys() -> None:
         assert key in r.stdout, key
 
 
+@pytest.mark.toolchain
 def test_cppcheck_clean(short) -> None:
     need_tool("cppcheck")
     tree, _, _ = short
@@ -355,6 +356,7 @@ def test_cppcheck_clean(short) -> None:
 
 # ---- cross builds and the AVR on simavr ------------------------------------------------------
 
+@pytest.mark.toolchain
 @pytest.mark.parametrize("kind", ["EXP_RAMP", "EXP_STEPS"])
 def test_experiment_examples_build_everywhere(short, tmp_path: Path, kind: str) -> None:
     need_tool("avr-gcc")
@@ -367,6 +369,7 @@ def test_experiment_examples_build_everywhere(short, tmp_path: Path, kind: str) 
     assert " exp_tick" in out and " hal_log_write" in out and "climbgen_tick" not in out
 
 
+@pytest.mark.toolchain
 def test_arduino_experiment_sketch_builds(short, tmp_path: Path) -> None:
     need_tool("avr-g++")
     tree, _, _ = short
@@ -434,6 +437,7 @@ int main(int argc, char **argv)
 """
 
 
+@pytest.mark.toolchain
 @pytest.mark.parametrize("kind", ["ramp", "steps"])
 def test_avr_streams_the_hosts_log_on_its_uart(short, tmp_path: Path, kind: str) -> None:
     """The EXPERIMENT build of ports/avr/main.c on simavr (16 MHz, real Timer2 tick, the UART

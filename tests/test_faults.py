@@ -196,7 +196,7 @@ def _signed32(x: int) -> int:
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory: pytest.TempPathFactory) -> tuple[ctypes.CDLL, dict[str, Any]]:
-    tree, data, _ = fwbuild.cached_tree(tmp_path_factory)
+    tree, data = fwbuild.cached_tree(tmp_path_factory)
     lib = fwbuild.declare(fwbuild.shared_lib(tree, name="libfault.so",
                                              extra_flags=fwbuild.UBSAN))
     lib.fault_init.argtypes = [ctypes.POINTER(FaultState), ctypes.c_int32, ctypes.c_uint16]
@@ -504,6 +504,7 @@ def _replay_start(a: Any, cfg: dict[str, Any]) -> tuple[FaultModel, int]:
     return model, a.cmd_q14[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(scenarios.BUILTIN))
 def test_paper_scenarios_never_trip(runs: dict, thresholds: dict, name: str) -> None:
     trace, m = runs[name]
@@ -737,6 +738,7 @@ def test_bad_fault_entries(extra: str, field: str) -> None:
     assert info.value.field == field, str(info.value)
 
 
+@pytest.mark.slow
 def test_cli_reports_fault_metrics(tmp_path: Path) -> None:
     f = tmp_path / "jam.toml"
     f.write_text('name = "jam"\nduration_s = 0.6\n[[moves]]\ntarget_rad = 1.0\n'

@@ -26,6 +26,8 @@ from codegen import render
 import fwbuild
 from conftest import IN_CI, need_tool
 
+pytestmark = pytest.mark.toolchain  # PlatformIO
+
 NAME_RE = re.compile(r"^[^:;/,@<>]+$")
 KEYWORD_RE = re.compile(r"^[a-z\d\-_+. ]+$")
 FRAMEWORK_RE = re.compile(r"^([a-z\d\-_]+|\*)$")
@@ -111,7 +113,7 @@ def include_dirs(lib: Path, build: dict[str, Any]) -> list[Path]:
 
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
-    path, data, _ = fwbuild.cached_tree(tmp_path_factory)
+    path, data = fwbuild.cached_tree(tmp_path_factory)
     return path, data
 
 
