@@ -425,7 +425,7 @@ def brake_host(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
                            "fault_hold_time_s": 0.1,
                            **{f"fault_reaction_{b.lower()}": r
                               for b, r in config.DEFAULT_REACTIONS.items()}}}}, "test")
-    tree, _, _ = fwbuild.cached_tree(tmp_path_factory, "brake", pipeline.build(spec))
+    tree, _ = fwbuild.cached_tree(tmp_path_factory, "brake", pipeline.build(spec))
     return fwbuild.declare(fwbuild.shared_lib(tree, name="libbrake.so",
                                               extra_flags=fwbuild.UBSAN))
 
