@@ -52,6 +52,15 @@ static double runi(void)
     return (double)(rnd() >> 11) / 9007199254740992.0;
 }
 
+/* moves in an axis' queue: (tail - head) modulo 2 TRAJ_QUEUE_LENGTH (trajectory.h) */
+static uint8_t queued_moves(const traj_state_t *t)
+{
+    uint8_t ring = (uint8_t)(2U * TRAJ_QUEUE_LENGTH);
+    uint8_t h = t->head;
+    uint8_t tl = t->tail;
+    return (tl >= h) ? (uint8_t)(tl - h) : (uint8_t)((tl + ring) - h);
+}
+
 /* First-order speed plant of one axis: counts, counts per tick. */
 typedef struct {
     double pos, vel, vmax, tau;
@@ -229,7 +238,7 @@ static void seg_bangbang(uint64_t len)
                 dir_u[i] = -dir_u[i];
             }
             counter_add(i, dir_y[i] * (fz_axes[i].dy_max + (runi() < 0.05 ? rint_in(0, 50) : 0)));
-            if (world.cg.axis[i].traj.count < 2U) {
+            if (queued_moves(&world.cg.axis[i].traj) < 2U) {
                 /* a step 2^20 counts away from where the wheel is: e is clamped, u saturated */
                 int32_t target = (int32_t)(uint32_t)((uint64_t)(int64_t)world.cg.axis[i].pos
                                                      + (uint64_t)(dir_u[i] * (INT64_C(1) << 20)));
