@@ -44,21 +44,44 @@ def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict
     """Write <name>.png, <name>.csv, then metrics.json into ``out``; return the paths.
 
     Each file is replaced atomically (codegen.output); metrics.json comes last, so that an
-    interrupted run's metrics.json lists only scenarios whose plot and trace are written.
+    interrupted run's metrics.json lists only scenarios whose plot and trace are written (its
+    "writing" list names the scenario before them, so that a re-run knows them as its own).
+    A <name>.png/.csv that metrics.json does not list is a user's file: OutputError, untouched.
     """
     m_path = out / "metrics.json"
     existing = read_metrics(m_path) or {"scenarios": {}}
+    png = out / f"{scenario.name}.png"
+    csv = out / f"{scenario.name}.csv"
+    listed = existing.get("writing")
+    writing = [n for n in listed if isinstance(n, str)] if isinstance(listed, list) else []
+    ours = scenario.name in existing["scenarios"] or scenario.name in writing
+    for p in (png, csv):
+        if (p.exists() or p.is_symlink()) and not ours:
+            raise OutputError(f"--out {out}: {p.name} exists and is not climbgen's (metrics.json "
+                              f"does not list scenario {scenario.name!r}); move it away or "
+                              "choose another --out")
+    if scenario.name not in writing:
+        # announced before the plot and trace: an interrupted run's files stay recognisable
+        write_files({m_path: _metrics_text({**existing, "writing": sorted({*writing,
+                                                                          scenario.name})})})
+    writing = [n for n in writing if n != scenario.name]
+    existing.pop("writing", None)
+    if writing:
+        existing["writing"] = writing
     existing["scenarios"][scenario.name] = {**meta, "axes": metrics}
     if len(existing["scenarios"]) == 1:
         existing.update({**meta, "axes": metrics, "scenario": scenario.name})
-    png = out / f"{scenario.name}.png"
     image = io.BytesIO()
     plot(trace, f"{scenario.name}: {scenario.description}"
          + ("" if meta.get("feedforward", True) else " (no feedforward)") + title_suffix, image)
-    csv = out / f"{scenario.name}.csv"
     write_files({png: image.getvalue(), csv: trace.csv_text()})
-    write_files({m_path: json.dumps(existing, indent=2, sort_keys=True) + "\n"})
+    write_files({m_path: _metrics_text(existing)})
     return [m_path, png, csv]
+
+
+def _metrics_text(data: dict) -> str:
+    """metrics.json as written: sorted keys, two-space indent, final newline."""
+    return json.dumps(data, indent=2, sort_keys=True) + "\n"
 
 
 def table(name: str, metrics: dict, rad_per_count: dict[str, float]) -> str:

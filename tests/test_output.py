@@ -370,3 +370,32 @@ def test_byte_order_mark_is_accepted(tmp_path: Path) -> None:
     sc = tmp_path / "s.toml"
     sc.write_bytes(b"\xef\xbb\xbf" + Path(_scenario(tmp_path / "x.toml", "bom")).read_bytes())
     assert scenarios.load(str(sc)).name == "bom"
+
+
+def test_sim_never_overwrites_a_users_file_with_an_output_name(tmp_path: Path, monkeypatch,
+                                                                capsys) -> None:
+    """A first.csv of the user's (no metrics.json lists it): exit 1 naming it, bytes kept; a
+    run interrupted between announcing and finishing a scenario is recognised on a re-run."""
+    import json
+
+    from sim import cosim
+
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "first.csv").write_text("my own data\n")
+    monkeypatch.setattr(cosim, "run", lambda scenario, spec, *a, **k: _fake_run(spec))
+    monkeypatch.setattr(cosim, "firmware_for", _no_firmware)
+    first = _scenario(tmp_path / "a.toml", "first")
+    assert main(["sim", "--scenario", first, "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "first.csv exists and is not climbgen's" in err and err.count("\n") == 1
+    assert (out / "first.csv").read_text() == "my own data\n"
+    assert not (out / "first.png").exists() and not (out / "metrics.json").exists()
+
+    (out / "first.csv").unlink()
+    (out / "first.png").write_bytes(b"half-written by a killed run")   # announced, not listed
+    (out / "metrics.json").write_text('{"scenarios": {}, "writing": ["first"]}\n')
+    assert main(["sim", "--scenario", first, "--out", str(out)]) == 0
+    data = json.loads((out / "metrics.json").read_text())
+    assert sorted(data["scenarios"]) == ["first"] and "writing" not in data
+    assert (out / "first.png").stat().st_size > 1000
