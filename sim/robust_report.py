@@ -154,8 +154,38 @@ def write(out: Path, doc: dict[str, Any], m: dict[str, np.ndarray],
         histograms(m, names, title, tmp)
         files = {out / p.relative_to(tmp): p.read_bytes()
                  for p in sorted(tmp.rglob("*")) if p.is_file()}
+    stale = _listed_replays(out / "robust.json") - set(files)
     output.write_files(files)
+    for path in sorted(stale):            # an earlier campaign's worst robots, not this one's
+        if path.is_file() and not path.is_symlink():
+            path.unlink()
     return list(files)
+
+
+def _listed_replays(path: Path) -> set[Path]:
+    """The worst/*.toml files an earlier robust.json in the same directory lists (its own
+    outputs: every "scenario_file" value under worst/), or none when there is no such file."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return set()
+    found: set[Path] = set()
+
+    def walk(node: Any) -> None:
+        if isinstance(node, dict):
+            for key, value in node.items():
+                if (key == "scenario_file" and isinstance(value, str)
+                        and value.startswith("worst/") and value.endswith(".toml")
+                        and "/" not in value[len("worst/"):]):
+                    found.add(path.parent / value)
+                else:
+                    walk(value)
+        elif isinstance(node, list):
+            for item in node:
+                walk(item)
+
+    walk(doc)
+    return found
 
 
 def table(doc: dict[str, Any]) -> str:

@@ -193,6 +193,20 @@ def test_robust_campaign_is_deterministic_and_replayable(tmp_path: Path) -> None
     assert m["max_abs_u"] == w["metrics"]["max_abs_u"]
 
 
+def test_robust_rerun_removes_the_earlier_worst_robots(tmp_path: Path) -> None:
+    """A second, smaller campaign into the same --out: worst/ holds exactly the replay
+    files its robust.json lists; a file of the user's there is kept."""
+    assert main(_robust_args(tmp_path, "c", "--workers", "1")) == 0
+    (tmp_path / "c" / "worst" / "notes.toml").write_text("# mine\n")
+    args = _robust_args(tmp_path, "c", "--workers", "1")
+    args[args.index("--samples") + 1] = "2"          # robots 0 and 1 only: fewer worst files
+    assert main(args) == 0
+    doc = json.loads((tmp_path / "c" / "robust.json").read_text())
+    listed = {w["scenario_file"] for ax in doc["axes"].values() for w in ax["worst"]}
+    present = {f"worst/{p.name}" for p in (tmp_path / "c" / "worst").iterdir()}
+    assert present == listed | {"worst/notes.toml"}
+
+
 @pytest.mark.parametrize("spread,needle", [
     ("A=20", "relative spread"), ("A=120%", "P < 100"), ("payload=2..1kg", "LO <= HI"),
     ("mass=3%", "KEY one of"), ("inclination=50..100", "<= 90"), ("A=10%,A=20%", "twice"),
