@@ -8,7 +8,6 @@ qemu-system-arm); they are part of CI, so a missing one fails rather than skips.
 from __future__ import annotations
 
 import ctypes
-import time
 from pathlib import Path
 from typing import Any
 
@@ -329,14 +328,16 @@ def test_timer_settings_in_the_design_data() -> None:
     assert not bad["ok"] and bad["error_ppm"] > 10_000
 
 
-def test_generation_is_deterministic_and_fast(tmp_path: Path) -> None:
-    start = time.perf_counter()
+def test_generation_is_deterministic(tmp_path: Path) -> None:
+    """Same inputs, same bytes, also through the writer (generation time is measured by
+    `make bench`: generate_cold_s, not asserted here)."""
     files = render.render(pipeline.build(config.paper_robot()))
     output.write_tree(tmp_path / "a", files)
-    elapsed = time.perf_counter() - start
     again = render.render(pipeline.build(config.paper_robot()))
     assert files == again
-    assert elapsed < 2.0, f"generation took {elapsed:.2f} s"
+    for rel, text in files.items():
+        data = (tmp_path / "a" / rel).read_bytes()
+        assert data == (text if isinstance(text, bytes) else text.encode("utf-8")), rel
 
 
 def test_golden_firmware_is_current() -> None:
