@@ -24,7 +24,8 @@ import numpy as np
 from codegen import config
 from codegen.fault_data import names as fault_names
 
-from .cosim import PREROLL_S, _events, _targets, firmware_for, make_plant
+from .cosim import (PREROLL_S, _events, _targets, check_fault_axes, firmware_for,
+                    make_plant)
 from .harness import FORMAT_VERSION, BuildError
 from .scenarios import Scenario
 from .vecplant import VecPlant
@@ -196,11 +197,7 @@ def _run(scenarios: Sequence[Scenario], spec: config.RobotSpec, cache_dir: Path 
                                  "counters only (a shorted encoder needs climbgen sim)",
                                  sc0.description)
     names = [ax.name for ax in spec.axes]
-    unknown = {f.axis for f in sc0.faults} - set(names)
-    if unknown:
-        raise config.ConfigError("faults.axis", sorted(unknown)[0],
-                                 f"not an axis of the robot ({', '.join(names)})",
-                                 sc0.description)
+    check_fault_axes(spec, sc0)
     ff = sc0.feedforward if feedforward is None else feedforward
     n = len(scenarios)
     if library is None or not library.exists():

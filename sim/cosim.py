@@ -181,6 +181,16 @@ def _apply(action: str, f: Fault, plant: Plant, feeds: dict[str, EncoderFeed],
 ENCODER_MODES = ("counter", "isr")
 
 
+def check_fault_axes(spec: config.RobotSpec, scenario: Scenario) -> None:
+    """ConfigError when a [[faults]] entry of ``scenario`` names an axis the robot lacks."""
+    names = [ax.name for ax in spec.axes]
+    unknown = {f.axis for f in scenario.faults} - set(names)
+    if unknown:
+        raise config.ConfigError("faults.axis", sorted(unknown)[0],
+                                 f"not an axis of the robot ({', '.join(names)})",
+                                 scenario.description)
+
+
 def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path | None = None,
         feedforward: bool | None = None, encoder: str | None = None,
         plant_spec: config.RobotSpec | None = None, data: dict | None = None
@@ -204,11 +214,7 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path | None = None,
         check_plant(spec, plant_spec)
     plant = make_plant(spec if plant_spec is None else plant_spec, scenario)
     names = [ax.name for ax in spec.axes]
-    unknown = {f.axis for f in scenario.faults} - set(names)
-    if unknown:
-        raise config.ConfigError("faults.axis", sorted(unknown)[0],
-                                 f"not an axis of the robot ({', '.join(names)})",
-                                 scenario.description)
+    check_fault_axes(spec, scenario)
     kc = {ax.name: ax.counts_per_rev / (2 * math.pi) for ax in spec.axes}
     ts = spec.ts_s
     isr = scenario.encoder == "isr"
