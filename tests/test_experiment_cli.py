@@ -37,7 +37,9 @@ def readme_example() -> list[list[str]]:
     text = (ROOT / "README.md").read_text()
     block = text.split("<!-- identification-example", 1)[1].split("```sh\n", 1)[1]
     block = block.split("```", 1)[0]
-    cmds = [shlex.split(line.replace("codegen/samples/", f"{SAMPLES}/"))
+    # split first, then point the sample paths at the checkout (which may contain spaces)
+    cmds = [[str(SAMPLES / w.removeprefix("codegen/samples/"))
+             if w.startswith("codegen/samples/") else w for w in shlex.split(line)]
             for line in block.splitlines() if line.strip()]
     assert all(c[0] == "climbgen" for c in cmds)
     return [c[1:] for c in cmds]
