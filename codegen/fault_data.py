@@ -104,18 +104,18 @@ def axis_faults(axis: AxisSpec, index: int, ts: float) -> dict[str, Any]:
         "hold_ticks": hold_ticks,
         "hold_escape_rad": f.hold_escape_rad,
         "hold_escape_counts": min(65535, int(math.floor(f.hold_escape_rad * counts_per_rad + 0.5))),
-        "model": _model(axis, ts),
+        "model": _model(axis, index, ts),
     }
 
 
-def _model(axis: AxisSpec, ts: float) -> dict[str, Any]:
+def _model(axis: AxisSpec, index: int, ts: float) -> dict[str, Any]:
     """The plausibility plan; with the check off (window 0) the observer and the predictor
     still run, on the default window, for the open-loop hold."""
     f = axis.faults
     check = f.model_time_s > 0
     if not check:
         axis = replace(axis, faults=replace(f, model_time_s=FaultSpec().model_time_s))
-    m = fault_plausibility.plan(axis, ts, f"axes.{axis.name}.")
+    m = fault_plausibility.plan(axis, ts, index, f"axes.{axis.name}.")
     return {**m, "check": check, "model_time_s": f.model_time_s,
             "mismatch": f.model_mismatch, "load_duty": f.model_load_duty,
             "counts": f.model_counts, "bandwidth_rad_s": f.model_bandwidth_rad_s}
@@ -128,6 +128,7 @@ def fault_data(spec: RobotSpec) -> dict[str, Any]:
                  for bit, name, what in BITS],
         "detectors": len(DETECTOR_BITS),
         "w_bits": fault_plausibility.W_BITS,
+        "check_every": fault_plausibility.CHECK_EVERY,
         "w_lim": ((fault_plausibility.W_LIM_DUTY << 14) - 1) << fault_plausibility.W_BITS,
         "reactions": [{"code": c, "name": n, "c": "CLIMBGEN_REACT_" + n.upper()}
                       for n, c in REACTION_CODES.items()],

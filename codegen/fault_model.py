@@ -24,6 +24,16 @@ TIMER_MAX = 0xFFFF
 Q14_ONE = 1 << 14
 
 
+def mulq(x: int, c: int) -> int:
+    """round(x c / 2^16), ties up."""
+    return (x * c + (1 << 15)) >> 16
+
+
+def gain(x: int, c: int, k: int) -> int:
+    """The gain (c, k): mulq(x, c) 256^k; k = -1: floor(mulq(x, c) / 256)."""
+    return mulq(x, c) * 256**k if k >= 0 else mulq(x, c) >> 8
+
+
 def asr(x: int, n: int) -> int:
     """floor(x / 2^n)."""
     return x >> n
@@ -74,9 +84,11 @@ class FaultModel:
         self.init(self.pos, self.errors)
 
     def start(self, pos: int, errors: int) -> None:
-        """``fault_start``: ``init``, and the check waits for the observer to settle."""
+        """``fault_start``: ``init``, the check waits for the observer to settle, and the first
+        window is shortened to the axis' phase."""
         self.init(pos, errors)
         self.quiet = self.cfg["model"]["settle_ticks"]
+        self.len = self.cfg["model"]["first_ticks"]
 
     def init(self, pos: int, errors: int) -> None:
         """``fault_init``: no fault, every detector restarted at ``pos``."""
@@ -87,11 +99,12 @@ class FaultModel:
         self.err_bucket = self.err_leak = 0
         self.run_dir = 0
         self.code = 0
-        # plausibility: observer (z = p_hat - pos, v_hat, load w), window predictor
-        self.z = self.v = self.w = 0
-        self.n = 255
-        self.u0 = self.v0 = self.wp = self.vp = self.pp = self.meas = 0
-        self.xr = self.x = 0
+        # plausibility: window observer (v0, w), the window's sums
+        self.v0 = self.w = 0
+        self.hv = self.hp = 0
+        self.u0 = self.wq = 0
+        self.len = 0
+        self._zero()
         self.resid = self.tol = 0
         # reaction
         self.reaction = NONE
@@ -99,55 +112,81 @@ class FaultModel:
         self.stage = self.ol_started = self.quiet = 0
 
     # -- the reduced model (fault_plausibility) --------------------------------------------
-    def _acc(self, x: int) -> int:
-        m = self.cfg["model"]
-        return rnd(m["a_c"] * x, m["a_shift"])
+    def _zero(self) -> None:
+        self.su = self.ssu = self.sx = self.ssx = self.pp = self.p = self.n = 0
 
-    def _damp(self, v: int) -> int:
-        m = self.cfg["model"]
-        return rnd(m["b_c"] * asr(v, m["v_shift"]), m["b_shift"])
+    def _up(self, x: int) -> int:
+        return x << self.cfg["model"]["frac_bits"]
 
-    def _plausibility(self, step: int, u: int) -> int:
-        """One tick of the observer and the window check; returns PLAUSIBILITY or 0."""
+    def _speed(self) -> int:
+        """``fault_speed``: the model's speed now, from the window's start."""
         m = self.cfg["model"]
-        vlim, one = m["v_lim"], 1 << m["frac_bits"]
-        s = clamp(step, m["vmax_counts"])
-        if self.n >= m["window_ticks"]:
-            self.n = 0
-            self.vp = self.v0 = self.v
-            self.wp = rnd(self.w, m["w_bits"])
-            self.u0 = u
-            self.pp = self.meas = self.xr = self.x = 0
-        self.vp = clamp(self.vp + self._acc(u - self.wp) - self._damp(self.vp), vlim)
-        self.pp += self.vp
-        self.meas += s
-        self.xr += (rnd(m["a_c"] * abs(u - self.u0), m["a_shift"])
-                    + self._damp(abs(self.vp - self.v0)))
-        self.x += self.xr
-        self.n += 1
-        self.resid = self.meas * one - self.pp
-        self.tol = (m["q_tol"] + asr(self.x, 8) * m["k_mismatch_q8"]
-                    + m["load_tol"] * self.n * self.n)
+        nv = self.n * self.v0
+        v = self.v0 - mulq(nv, m["c_b"]) + gain(self.su - self.n * self.wq, m["c_a"], m["k_a"])
+        return clamp(v, m["v_lim"])
+
+    def _restart(self) -> None:
+        """``fault_restart``: a fresh window that ends where the current one would."""
+        self.v0 = self._speed()
+        self.len -= self.n
+        self._zero()
+
+    def _close(self, r: int) -> None:
+        """``fault_close``: the window's residual corrects v0 and w."""
+        m = self.cfg["model"]
+        ve = (self.v0 - mulq(self._up(self.p), m["c_b"])
+              + gain(self.su - self.n * self.wq, m["c_a"], m["k_a"]))
+        self.v0 = clamp(ve + gain(r, m["c_lv"], m["k_lv"]), m["v_lim"])
+        self.w = clamp(self.w - gain(r, m["c_lw"], m["k_lw"]), m["w_lim"])
+        self.len = m["window_ticks"]
+        self._zero()
+
+    def _residual(self, check: bool) -> int:
+        """``fault_residual``: measured - predicted travel after n ticks of the window."""
+        m = self.cfg["model"]
+        n = self.n
+        nv = n * self.v0
+        pq = self._up(self.pp)
+        pred = (nv - mulq(pq + (nv >> 1), m["c_b"])
+                + gain(self.ssu - ((self.su + self.wq * n * n) >> 1), m["c_a"], m["k_a"]))
+        r = self._up(self.p) - pred
         code = 0
-        if self.quiet:
-            self.quiet -= 1
-        else:
-            code = PLAUSIBILITY if m["check"] and abs(self.resid) > self.tol else 0
-            self.peak["model_ratio"] = max(self.peak["model_ratio"], abs(self.resid) / self.tol)
-        self._observer(s, u)
+        if check:
+            d = pq - (n * (n - 1) // 2) * self.v0
+            var = gain(self.ssx, m["c_a"], m["k_a"]) + mulq(abs(d), m["c_b"])
+            self.resid = r
+            self.tol = m["q_tol"] + gain(var, m["c_k"], m["k_k"]) + m["load_tol"] * n * n
+            code = PLAUSIBILITY if abs(r) > self.tol else 0
+            self.peak["model_ratio"] = max(self.peak["model_ratio"], abs(r) / self.tol)
+        if n == self.len:
+            self._close(r)
         return code
 
-    def _observer(self, s: int, u: int) -> None:
-        """The observer: predict with the applied command, correct with the position error."""
+    def _plausibility(self, step: int, u: int, armed: bool = True) -> int:
+        """One tick of the window (sums; the residual every CHECK_EVERY ticks counted back
+        from the window's end); returns PLAUSIBILITY or 0."""
         m = self.cfg["model"]
-        vlim, one = m["v_lim"], 1 << m["frac_bits"]
-        zlim = 4 * vlim
-        self.z = self.z + self.v - s * one
-        self.v = self.v - self._damp(self.v) + self._acc(u - rnd(self.w, m["w_bits"]))
-        e = clamp(asr(-self.z, m["e_shift"]), 32767)
-        self.z = clamp(self.z + rnd(m["l1"] * e, m["l1_shift"]), zlim)
-        self.v = clamp(self.v + rnd(m["l2"] * e, m["l2_shift"]), vlim)
-        self.w = clamp(self.w - rnd(m["l3"] * e, m["l3_shift"]), m["w_lim"])
+        s = clamp(step, m["vmax_counts"])
+        u = clamp(u, Q14_ONE)
+        check = armed and bool(m["check"])
+        if self.len == 0:
+            self.len = m["window_ticks"]
+        if self.n == 0:
+            self.u0 = u
+            self.wq = clamp(rnd(self.w, m["w_bits"]), Q14_ONE)
+        self.su += u
+        self.ssu += self.su
+        self.sx += abs(u - self.u0)
+        self.ssx += self.sx
+        self.pp += self.p
+        self.p += s
+        self.n += 1
+        if armed and self.quiet:
+            self.quiet -= 1
+            check = False
+        if (self.len - self.n) % m["check_every"] == 0:
+            return self._residual(check)
+        return 0
 
     # in fault, fault.c keeps the position of detection and the hold's tick count in the
     # (then idle) stall detector's fields
@@ -163,7 +202,7 @@ class FaultModel:
 
     def _open_loop(self) -> None:
         self.reaction = HOLD_OPEN_LOOP
-        self.pp, self.uh, self.ol_started = 0, self.lh, 0     # vp, pp: the model wheel
+        self.hv, self.hp, self.uh, self.ol_started = self._speed(), 0, self.lh, 0
 
     def _latch(self, code: int, pos: int) -> None:
         """The reaction of a fault that latched now: the most conservative of its bits'."""
@@ -174,19 +213,19 @@ class FaultModel:
         self.stall_timer = 0
         self.stage = self.quiet = 0
         self.stall_anchor = pos
-        self.lh = clamp(self.wp, self.cfg["hold_cmd_q14"])
+        self.lh = clamp(self.wq, self.cfg["hold_cmd_q14"])
         self._open_loop()
         self.reaction = r
-        self.n = 255
+        self._restart()
 
     def _open_loop_step(self) -> None:
         c, m = self.cfg, self.cfg["model"]
         if self.ol_started:
-            self.vp = clamp(self.vp + self._acc(self.uh - self.lh) - self._damp(self.vp),
-                            m["v_lim"])
-            self.pp = clamp(self.pp + self.vp, m["p_lim"])
+            self.hv = clamp(self.hv + gain(self.uh - self.lh, m["c_a"], m["k_a"])
+                            - mulq(self.hv, m["c_b"]), m["v_lim"])
+            self.hp = clamp(self.hp + self.hv, m["p_lim"])
         self.ol_started = 1
-        fb = rnd(m["kv"] * asr(self.vp, m["v_shift"]) + m["kp"] * asr(self.pp, m["p_shift"]),
+        fb = rnd(m["kv"] * rnd(self.hv, m["v_shift"]) + m["kp"] * rnd(self.hp, m["p_shift"]),
                  m["k_shift"])
         self.uh = clamp(self.lh - fb, c["hold_cmd_q14"])
 
@@ -201,11 +240,8 @@ class FaultModel:
                 if self.hold_timer:
                     step = wrapdiff(pos, self.pos_prev)
                     self.pos_prev = pos
-                    bad = 0
-                    if self.reaction == HOLD:
-                        bad = self._plausibility(step, cmd_q14)
-                    else:                          # open loop: only the observer runs
-                        self._observer(clamp(step, c["model"]["vmax_counts"]), cmd_q14)
+                    # closed loop: the check runs; open loop: only the observer follows
+                    bad = self._plausibility(step, cmd_q14, self.reaction == HOLD)
                     if self.reaction == HOLD and bad:
                         self.code |= bad
                         self.stage = 1
@@ -215,7 +251,7 @@ class FaultModel:
                           and abs(wrapdiff(pos, self.pos_hold)) > c["hold_escape_counts"]):
                         self.stage = 1
                         self.reaction = HOLD
-                        self.n = 255
+                        self._restart()
                         self.quiet = self.cfg["model"]["settle_ticks"]
                 self.stall_timer = _inc(self.stall_timer)
                 if self.reaction == HOLD_OPEN_LOOP:

@@ -130,15 +130,18 @@ def test_ts_override_rechecks_fault_times() -> None:
 # ---- the C detectors against the model --------------------------------------------------------
 
 MODEL_I32 = ("v_lim", "q_tol", "load_tol")
-MODEL_I16 = ("a_c", "b_c", "l1", "l2", "l3", "kv", "kp", "vmax_counts")
-MODEL_U8 = ("a_shift", "b_shift", "v_shift", "e_shift", "l1_shift", "l2_shift", "l3_shift",
-            "p_shift", "k_shift", "frac_bits", "window_ticks", "settle_ticks", "check")
+MODEL_I16 = ("c_a", "c_b", "c_k", "c_lv", "c_lw", "kv", "kp", "vmax_counts")
+MODEL_I8 = ("k_a", "k_k", "k_lv", "k_lw")
+MODEL_U8 = ("f_bytes", "v_shift", "p_shift", "k_shift", "window_ticks", "first_ticks",
+            "settle_ticks", "check")
+MODEL_FIELDS = (*MODEL_I32, *MODEL_I16, *MODEL_I8, *MODEL_U8)
 
 
 class FaultModelCfg(ctypes.Structure):
     """fault_model_t"""
     _fields_ = [*((n, ctypes.c_int32) for n in MODEL_I32),
-                *((n, ctypes.c_int16) for n in MODEL_I16), ("k_mismatch_q8", ctypes.c_uint16),
+                *((n, ctypes.c_int16) for n in MODEL_I16),
+                *((n, ctypes.c_int8) for n in MODEL_I8),
                 *((n, ctypes.c_uint8) for n in MODEL_U8)]
 
 
@@ -161,9 +164,10 @@ class FaultState(ctypes.Structure):
                 *((n, ctypes.c_uint16) for n in ("stall_timer", "run_timer", "track_timer",
                                                  "err_last", "err_bucket", "err_leak")),
                 ("run_dir", ctypes.c_int8), ("code", ctypes.c_uint8),
-                *((n, ctypes.c_int32) for n in ("z", "v", "w", "vp", "pp", "v0", "meas", "xr",
-                                                "x")),
-                ("u0", ctypes.c_int16), ("wp", ctypes.c_int16), ("n", ctypes.c_uint8),
+                *((n, ctypes.c_int32) for n in ("v0", "w", "su", "ssu", "sx", "ssx", "pp",
+                                                "hv", "hp")),
+                *((n, ctypes.c_int16) for n in ("p", "u0", "wq")),
+                ("n", ctypes.c_uint8), ("len", ctypes.c_uint8),
                 ("reaction", ctypes.c_uint8),
                 ("uh", ctypes.c_int16), ("lh", ctypes.c_int16), ("stage", ctypes.c_uint8),
                 ("ol_started", ctypes.c_uint8), ("quiet", ctypes.c_uint8)]
@@ -171,16 +175,15 @@ class FaultState(ctypes.Structure):
 
 STATE_FIELDS = ("stall_anchor", "run_anchor", "stall_timer", "run_timer", "track_timer",
                 "err_last", "err_bucket", "err_leak", "run_dir", "code", "pos_prev",
-                "z", "v", "w", "vp", "pp", "v0", "meas", "xr", "x",
-                "u0", "wp", "n", "reaction", "uh", "lh",
+                "v0", "w", "su", "ssu", "sx", "ssx", "pp", "hv", "hp",
+                "p", "u0", "wq", "n", "len", "reaction", "uh", "lh",
                 "stage", "ol_started", "quiet")
 
 
 def c_cfg(cfg: dict[str, Any]) -> FaultCfg:
     """A fault_cfg_t from one axis' design data (or a test's variant of it)."""
     m = cfg["model"]
-    model = FaultModelCfg(*(m[n] for n in MODEL_I32), *(m[n] for n in MODEL_I16),
-                          m["k_mismatch_q8"], *(int(m[n]) for n in MODEL_U8))
+    model = FaultModelCfg(*(int(m[n]) for n in MODEL_FIELDS))
     return FaultCfg(model, cfg["tracking_q4"], cfg["stall_cmd_q14"], cfg["runaway_cmd_q14"],
                     cfg["stall_counts"], cfg["stall_ticks"], cfg["runaway_counts"],
                     cfg["runaway_ticks"], cfg["jump_counts"], cfg["encoder_errors"],
@@ -218,9 +221,7 @@ def test_generated_table_is_the_design_data(lib: tuple[ctypes.CDLL, dict[str, An
     table = fwbuild.table(clib, "fault_cfg", FaultCfg, 2)
     for row, fa in zip(table, data["faults"]["axes"]):
         m = fa["model"]
-        assert [getattr(row.model, n) for n in (*MODEL_I32, *MODEL_I16, "k_mismatch_q8",
-                                                *MODEL_U8)] == [
-            int(m[n]) for n in (*MODEL_I32, *MODEL_I16, "k_mismatch_q8", *MODEL_U8)]
+        assert [getattr(row.model, n) for n in MODEL_FIELDS] == [int(m[n]) for n in MODEL_FIELDS]
         assert (row.hold_cmd, row.hold_ticks, row.escape_counts, list(row.reaction)) == (
             fa["hold_cmd_q14"], fa["hold_ticks"], fa["hold_escape_counts"], fa["reaction_codes"])
         assert (row.tracking_q4, row.stall_cmd, row.runaway_cmd, row.stall_counts,
@@ -372,7 +373,9 @@ def test_latch_hold_open_loop_reject_and_bumpless_clear(host: ctypes.CDLL) -> No
     hold = fault_data.fault_data(config.paper_robot())["axes"][0]["hold_cmd_q14"]
     assert h.host_fault_reaction(0) == fault_data.REACTION_CODES["hold_open_loop"]
     cmds, reactions = [], []
-    for k in range(500):                                           # latched, the other runs
+    # the open-loop model wheel starts at the window observer's speed of an encoder that ran
+    # at 7 counts/tick (2.5 times what the wheel can): it takes about 0.6 s to stop it
+    for k in range(1000):                                          # latched, the other runs
         cmd = h.host_command_q14(0)
         cmds.append(cmd)
         assert abs(cmd) <= hold and _outputs(h, 0) == l298n(cmd, TOP, 0, 1, 0)
@@ -387,7 +390,10 @@ def test_latch_hold_open_loop_reject_and_bumpless_clear(host: ctypes.CDLL) -> No
     assert fault_data.REACTION_CODES["hold"] in reactions[:3] and reactions[-1] == hold_ol
     assert set(reactions[300:]) == {hold_ol}     # after the 240 ms the observer settles
     code = h.host_fault(0)
-    assert len(set(cmds[-100:])) == 1                              # at rest: the load duty
+    # at rest on the load duty, up to the quantization of the model PD's position term
+    m = fault_data.fault_data(config.paper_robot())["axes"][0]["model"]
+    lsb = -(-m["kp"] // (1 << m["k_shift"]))
+    assert max(cmds[-100:]) - min(cmds[-100:]) <= 2 * lsb
     assert h.host_fault(1) == 0 and h.host_desired_q4(1) > 0
     pos = h.host_position(0)
     assert h.host_fault_clear(0) == code
