@@ -151,7 +151,7 @@ class FaultModel:
                 + gain(self.ssu - ((self.su + self.wq * n * n) >> 1), m["c_a"], m["k_a"]))
         r = self._up(self.p) - pred
         code = 0
-        if check:
+        if check:                        # the C computes tol only for |r| > q_tol <= tol
             d = pq - (n * (n - 1) // 2) * self.v0
             var = gain(self.ssx, m["c_a"], m["k_a"]) + mulq(abs(d), m["c_b"])
             self.resid = r

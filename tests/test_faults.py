@@ -164,13 +164,13 @@ class FaultState(ctypes.Structure):
                 *((n, ctypes.c_uint16) for n in ("stall_timer", "run_timer", "track_timer",
                                                  "err_last", "err_bucket", "err_leak")),
                 ("run_dir", ctypes.c_int8), ("code", ctypes.c_uint8),
-                *((n, ctypes.c_int32) for n in ("v0", "w", "su", "ssu", "sx", "ssx", "pp",
-                                                "hv", "hp")),
+                *((n, ctypes.c_int32) for n in ("v0", "w", "su", "ssu", "sx", "ssx", "pp")),
                 *((n, ctypes.c_int16) for n in ("p", "u0", "wq")),
-                ("n", ctypes.c_uint8), ("len", ctypes.c_uint8),
+                ("n", ctypes.c_uint8), ("len", ctypes.c_uint8), ("quiet", ctypes.c_uint8),
                 ("reaction", ctypes.c_uint8),
                 ("uh", ctypes.c_int16), ("lh", ctypes.c_int16), ("stage", ctypes.c_uint8),
-                ("ol_started", ctypes.c_uint8), ("quiet", ctypes.c_uint8)]
+                ("ol_started", ctypes.c_uint8),
+                ("hv", ctypes.c_int32), ("hp", ctypes.c_int32)]
 
 
 STATE_FIELDS = ("stall_anchor", "run_anchor", "stall_timer", "run_timer", "track_timer",
