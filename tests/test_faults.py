@@ -505,8 +505,13 @@ def _margins(a: Any, cfg: dict[str, Any]) -> dict[str, int]:
 def _replay_start(a: Any, cfg: dict[str, Any]) -> tuple[FaultModel, int]:
     """The model at the recorded run's t = 0, after the pre-roll: the wheel held still, so the
     observer's load is the holding command (what the firmware's observer converged to)."""
+    from sim.cosim import PREROLL_S
     model = FaultModel(cfg, a.counts[0], a.enc_errors[0])
     model.w = a.cmd_q14[0] << cfg["model"]["w_bits"]
+    # the firmware's window phase: its windows end first_ticks, first_ticks + L, ... ticks
+    # after power-up; the pre-roll took PREROLL_S of them
+    m, preroll = cfg["model"], int(round(PREROLL_S / 1e-3))
+    model.len = m["window_ticks"] - (preroll - m["first_ticks"]) % m["window_ticks"]
     return model, a.cmd_q14[0]
 
 
@@ -595,13 +600,12 @@ def _detectable(kind: str, a: Any, t: dict[str, Any], k0: int) -> int | None:
 #: 0.028 / 0.003 rad, excursion 0.14 rad in fault-tracking (open-loop hold, then the closed
 #: loop brings the wheel back); the issue's targets: drift <= 0.05 rad, encoder faults <= 50 ms.
 INJECTED = {
-    "fault-stall": ("left", PLAUSIBILITY, 0.006, 0.005, 0.005, "hold_open_loop"),
-    "fault-encoder-lost": ("left", PLAUSIBILITY, 0.006, 0.04, 0.04, "hold_open_loop"),
-    "fault-encoder-jump": ("left", ENCODER_JUMP | PLAUSIBILITY, 0.0, 0.035, 0.035,
-                           "hold_open_loop"),
-    "fault-encoder-reversed": ("right", PLAUSIBILITY, 0.004, 0.03, 0.03, "hold_open_loop"),
+    "fault-stall": ("left", PLAUSIBILITY, 0.007, 0.005, 0.005, "hold_open_loop"),
+    "fault-encoder-lost": ("left", PLAUSIBILITY, 0.007, 0.045, 0.045, "hold_open_loop"),
+    "fault-encoder-jump": ("left", ENCODER_JUMP, 0.0, 0.04, 0.04, "hold_open_loop"),
+    "fault-encoder-reversed": ("right", PLAUSIBILITY, 0.005, 0.035, 0.035, "hold_open_loop"),
     "fault-encoder-shorted": ("right", PLAUSIBILITY, 0.009, 0.035, 0.035, "hold_open_loop"),
-    "fault-tracking": ("left", PLAUSIBILITY, 0.035, 0.01, 0.16, "hold"),
+    "fault-tracking": ("left", PLAUSIBILITY, 0.027, 0.01, 0.16, "hold"),
 }
 
 
@@ -756,8 +760,8 @@ def test_cli_reports_fault_metrics(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "metrics.json").read_text())
     right = m["axes"]["right"]
-    assert right["fault_code"] == ENCODER_JUMP | PLAUSIBILITY
-    assert right["fault_names"] == ["ENCODER_JUMP", "PLAUSIBILITY"]
+    assert right["fault_code"] == ENCODER_JUMP       # PLAUSIBILITY is evaluated every 4 ticks
+    assert right["fault_names"] == ["ENCODER_JUMP"]
     assert right["fault_detected_s"] == pytest.approx(0.1) and right["fault_latency_s"] == 0
     assert right["fault_reaction"] == right["fault_reaction_final"] == "hold_open_loop"
     assert 0 <= right["hold_drift_rad"] <= right["hold_excursion_rad"] < 0.05

@@ -74,11 +74,31 @@ def test_random_ticks_exercise_saturation_moves_and_faults(
         assert moves > 100_000 and with_ff > 100_000
         latched, in_fault, bits = million["faults"][name]
         assert latched > 100 and 0 < in_fault < 0.8 * MILLION
-        # every detector trips; HOLD_TIMEOUT needs a 30 s hold, longer than the driver keeps
-        # a fault (test_faults.py checks it)
-        every = sum(b["bit"] for b in data["faults"]["bits"] if b["name"] != "HOLD_TIMEOUT")
+        # every detector trips but RUNAWAY: a reversed encoder contradicts the model
+        # (PLAUSIBILITY) within a few ticks, long before the 0.2 s of RUNAWAY (see the test
+        # below); HOLD_TIMEOUT needs a 30 s hold, longer than the driver keeps a fault
+        # (test_faults.py checks it)
+        every = sum(b["bit"] for b in data["faults"]["bits"]
+                    if b["name"] not in ("HOLD_TIMEOUT", "RUNAWAY"))
         assert bits & every == every, f"fault bits seen {bits:#x}, not all of {every:#x}"
     assert million["traj_err_max"] < 1.0
+
+
+def test_runaway_is_reached_without_the_plausibility_check(tmp_path: Path) -> None:
+    """RUNAWAY is still reachable (and its reaction checked) where PLAUSIBILITY is off."""
+    need_tool("gcc")
+    data = fwbuild.robot(fault_model_time_s=0)
+    tree = tmp_path / "fw"
+    fwbuild.generate(tree, data)
+    exe = fzbuild.build_random(tree, tmp_path / "bin")
+    proc = fzbuild.run_random(exe, seed=1, ticks=200_000, bytes_runs=0, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = fzbuild.parse_random(proc.stdout)
+    runaway = next(b["bit"] for b in data["faults"]["bits"] if b["name"] == "RUNAWAY")
+    plausibility = next(b["bit"] for b in data["faults"]["bits"] if b["name"] == "PLAUSIBILITY")
+    for name in data["axis_order"]:
+        _, _, bits = res["faults"][name]
+        assert bits & runaway and not bits & plausibility, (name, f"{bits:#x}")
 
 
 def test_worst_case_corners_without_fault_detection(tmp_path: Path) -> None:
