@@ -102,7 +102,7 @@ class FaultModel:
         # plausibility: window observer (v0, w), the window's sums
         self.v0 = self.w = 0
         self.hv = self.hp = 0
-        self.u0 = self.wq = 0
+        self.u0 = self.wq = self.wh = 0
         self.len = 0
         self._zero()
         self.resid = self.tol = 0
@@ -141,26 +141,22 @@ class FaultModel:
         self.len = m["window_ticks"]
         self._zero()
 
-    def _residual(self, check: bool) -> int:
+    def _residual(self) -> int:
         """``fault_residual``: measured - predicted travel after n ticks of the window."""
         m = self.cfg["model"]
         n = self.n
         nv = n * self.v0
-        pq = self._up(self.pp)
-        pred = (nv - mulq(pq + (nv >> 1), m["c_b"])
+        pred = (nv - mulq(self._up(self.pp) + (nv >> 1), m["c_b"])
                 + gain(self.ssu - ((self.su + self.wq * n * n) >> 1), m["c_a"], m["k_a"]))
-        r = self._up(self.p) - pred
-        code = 0
-        if check:                        # the C computes tol only for |r| > q_tol <= tol
-            d = pq - (n * (n - 1) // 2) * self.v0
-            var = gain(self.ssx, m["c_a"], m["k_a"]) + mulq(abs(d), m["c_b"])
-            self.resid = r
-            self.tol = m["q_tol"] + gain(var, m["c_k"], m["k_k"]) + m["load_tol"] * n * n
-            code = PLAUSIBILITY if abs(r) > self.tol else 0
-            self.peak["model_ratio"] = max(self.peak["model_ratio"], abs(r) / self.tol)
-        if n == self.len:
-            self._close(r)
-        return code
+        return self._up(self.p) - pred
+
+    def _tolerance(self) -> int:
+        """``fault_tolerance``."""
+        m = self.cfg["model"]
+        n = self.n
+        d = self._up(self.pp) - (n * (n - 1) // 2) * self.v0
+        var = gain(self.ssx, m["c_a"], m["k_a"]) + mulq(abs(d), m["c_b"])
+        return m["q_tol"] + gain(var, m["c_k"], m["k_k"]) + m["load_tol"] * n * n
 
     def _plausibility(self, step: int, u: int, armed: bool = True) -> int:
         """One tick of the window (sums; the residual every CHECK_EVERY ticks counted back
@@ -171,9 +167,12 @@ class FaultModel:
         check = armed and bool(m["check"])
         if self.len == 0:
             self.len = m["window_ticks"]
+        elif self.n >= self.len:             # the tick after a window's end
+            self._close(self._residual())
         if self.n == 0:
             self.u0 = u
             self.wq = clamp(rnd(self.w, m["w_bits"]), Q14_ONE)
+            self.wh += (self.wq - self.wh) >> 2
         self.su += u
         self.ssu += self.su
         self.sx += abs(u - self.u0)
@@ -184,9 +183,13 @@ class FaultModel:
         if armed and self.quiet:
             self.quiet -= 1
             check = False
-        if (self.len - self.n) % m["check_every"] == 0:
-            return self._residual(check)
-        return 0
+        code = 0
+        if check and (self.len - self.n) % m["check_every"] == 0:
+            r = abs(self._residual())
+            self.resid, self.tol = r, self._tolerance()   # the C skips tol for r <= q_tol
+            code = PLAUSIBILITY if r > m["q_tol"] and r > self.tol else 0
+            self.peak["model_ratio"] = max(self.peak["model_ratio"], r / self.tol)
+        return code
 
     # in fault, fault.c keeps the position of detection and the hold's tick count in the
     # (then idle) stall detector's fields
@@ -213,7 +216,7 @@ class FaultModel:
         self.stall_timer = 0
         self.stage = self.quiet = 0
         self.stall_anchor = pos
-        self.lh = clamp(self.wq, self.cfg["hold_cmd_q14"])
+        self.lh = clamp(self.wh, self.cfg["hold_cmd_q14"])
         self._open_loop()
         self.reaction = r
         self._restart()

@@ -48,7 +48,7 @@ INT16_MAX = 32767
 #: The window observer's double pole is exp(-bandwidth L ts / OBSERVER_SLOWDOWN): its load
 #: estimate averages over about as long as the old per-tick observer's (three poles at
 #: -bandwidth), so one window's quantization does not move it much.
-OBSERVER_SLOWDOWN = 3.0
+OBSERVER_SLOWDOWN = 1.0
 #: Ticks between two evaluations of the residual; the window is a multiple of it.
 CHECK_EVERY = 4
 #: Every sum must stay below 2^30 (a factor 2 of headroom to int32), every single product

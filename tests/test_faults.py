@@ -165,7 +165,7 @@ class FaultState(ctypes.Structure):
                                                  "err_last", "err_bucket", "err_leak")),
                 ("run_dir", ctypes.c_int8), ("code", ctypes.c_uint8),
                 *((n, ctypes.c_int32) for n in ("v0", "w", "su", "ssu", "sx", "ssx", "pp")),
-                *((n, ctypes.c_int16) for n in ("p", "u0", "wq")),
+                *((n, ctypes.c_int16) for n in ("p", "u0", "wq", "wh")),
                 ("n", ctypes.c_uint8), ("len", ctypes.c_uint8), ("quiet", ctypes.c_uint8),
                 ("reaction", ctypes.c_uint8),
                 ("uh", ctypes.c_int16), ("lh", ctypes.c_int16), ("stage", ctypes.c_uint8),
@@ -176,7 +176,7 @@ class FaultState(ctypes.Structure):
 STATE_FIELDS = ("stall_anchor", "run_anchor", "stall_timer", "run_timer", "track_timer",
                 "err_last", "err_bucket", "err_leak", "run_dir", "code", "pos_prev",
                 "v0", "w", "su", "ssu", "sx", "ssx", "pp", "hv", "hp",
-                "p", "u0", "wq", "n", "len", "reaction", "uh", "lh",
+                "p", "u0", "wq", "wh", "n", "len", "reaction", "uh", "lh",
                 "stage", "ol_started", "quiet")
 
 
