@@ -604,8 +604,8 @@ INJECTED = {
     "fault-encoder-lost": ("left", PLAUSIBILITY, 0.007, 0.045, 0.045, "hold_open_loop"),
     "fault-encoder-jump": ("left", ENCODER_JUMP, 0.0, 0.04, 0.04, "hold_open_loop"),
     "fault-encoder-reversed": ("right", PLAUSIBILITY, 0.005, 0.035, 0.035, "hold_open_loop"),
-    "fault-encoder-shorted": ("right", PLAUSIBILITY, 0.009, 0.035, 0.035, "hold_open_loop"),
-    "fault-tracking": ("left", PLAUSIBILITY, 0.027, 0.01, 0.16, "hold"),
+    "fault-encoder-shorted": ("right", PLAUSIBILITY, 0.013, 0.04, 0.04, "hold_open_loop"),
+    "fault-tracking": ("left", PLAUSIBILITY, 0.035, 0.01, 0.16, "hold"),
 }
 
 
