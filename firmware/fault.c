@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 42da2089036c159ada6ee405b54e1d1697e7873ab0cf60d0771641c97dd0b279
+ * climbgen-body-sha256: 31d5bf868138a0e6321e879e09d0f0b2651893c9fe6c61faa30c76771973be3b
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -12,9 +12,10 @@
  * conversion); commands are widened to int32_t before taking |cmd|; timers and the error
  * bucket saturate.  So nothing here is undefined or implementation-defined, and host, ARM and
  * AVR compute the same bits.  Cost per tick and axis: about 15 compares and 10 adds for the
- * threshold detectors, 9 int16 x int16 products for the plausibility model.  The model's
- * right shifts go through fault_asr() (floor, no shift of a negative value); the bound of every
- * intermediate is proven in fault_plausibility.py and asserted below.
+ * threshold detectors, 6 adds (no product) for the plausibility check; every FAULT_CHECK_EVERY
+ * ticks its residual (10 int16 x int16 products), once per window the observer's correction.
+ * Right shifts go through fault_asr() (floor, no shift of a negative value), scales are whole
+ * bytes; the bound of every intermediate is proven in fault_plausibility.py.
  */
 #include "fault.h"
 
@@ -24,20 +25,29 @@
 
 #define FAULT_TIMER_MAX 0xFFFFU
 
+/* The residual runs every FAULT_CHECK_EVERY ticks: kept out of line, so the tick's own path
+ * (a few adds) does not pay its register saves (GCC, Clang; elsewhere the compiler decides). */
+#if defined(__GNUC__)
+#define FAULT_OUT_OF_LINE __attribute__((noinline))
+#else
+#define FAULT_OUT_OF_LINE
+#endif
+
 CLIMBGEN_STATIC_ASSERT(GPI_CMD_ONE == 16384 && GPI_REF_FRAC_BITS == 4, fault_formats_q14_q4);
+CLIMBGEN_STATIC_ASSERT(FAULT_CHECK_EVERY == 4U, fault_check_every_is_a_mask);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_STALL_CMD >= 1 && CLIMBGEN_LEFT_FAULT_STALL_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD >= 1 && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD <= GPI_CMD_ONE, left_fault_commands_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_TRACKING_Q4 >= 1 && CLIMBGEN_LEFT_FAULT_TRACKING_Q4 <= INT32_MAX && CLIMBGEN_LEFT_FAULT_JUMP_COUNTS <= 32767 && CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS >= 1, left_fault_limits_in_range);
-CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_HOLD_CMD >= 1 && CLIMBGEN_LEFT_FAULT_HOLD_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_MODEL_TICKS >= 2 && CLIMBGEN_LEFT_FAULT_MODEL_TICKS <= 255, left_fault_hold_in_range);
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_HOLD_CMD >= 1 && CLIMBGEN_LEFT_FAULT_HOLD_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_MODEL_TICKS >= FAULT_CHECK_EVERY && CLIMBGEN_LEFT_FAULT_MODEL_TICKS <= 252 && (CLIMBGEN_LEFT_FAULT_MODEL_TICKS % FAULT_CHECK_EVERY) == 0U, left_fault_hold_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_STALL_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_STALL_CMD <= GPI_CMD_ONE && CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD <= GPI_CMD_ONE, right_fault_commands_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 >= 1 && CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 <= INT32_MAX && CLIMBGEN_RIGHT_FAULT_JUMP_COUNTS <= 32767 && CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS >= 1, right_fault_limits_in_range);
-CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_HOLD_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_HOLD_CMD <= GPI_CMD_ONE && CLIMBGEN_RIGHT_FAULT_MODEL_TICKS >= 2 && CLIMBGEN_RIGHT_FAULT_MODEL_TICKS <= 255, right_fault_hold_in_range);
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_HOLD_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_HOLD_CMD <= GPI_CMD_ONE && CLIMBGEN_RIGHT_FAULT_MODEL_TICKS >= FAULT_CHECK_EVERY && CLIMBGEN_RIGHT_FAULT_MODEL_TICKS <= 252 && (CLIMBGEN_RIGHT_FAULT_MODEL_TICKS % FAULT_CHECK_EVERY) == 0U, right_fault_hold_in_range);
 
-/* Per axis: the reduced model (bounds, Q F counts: left F = 16, |v| <= 917504, |travel| <= 44040192, tol <= 15965824, products <= 1591100498; right F = 16, |v| <= 1179648, |travel| <= 56623104, tol <= 35722624, products <= 1279623168). */
+/* Per axis: the reduced model (bounds, Q F counts: left F = 16, |v| <= 917504, |residual| <= 48383522, tol <= 2922837, hold products <= 1591100498; right F = 16, |v| <= 1179648, |residual| <= 63360488, tol <= 4471190, hold products <= 973016321). */
 const fault_cfg_t fault_cfg[CLIMBGEN_NUM_AXES] = {
     { { INT32_C(917504), INT32_C(98304), INT32_C(498),
-        31842, 23069, 19661, 31457, 17265, 26977, 21581, 14, 90U,
-        18U, 15U, 6U, 5U, 12U, 17U, 11U, 11U, 9U,
-        16U, CLIMBGEN_LEFT_FAULT_MODEL_TICKS, 240U, 1U },
+        7960, 721, 22938, 3163, 460, 26977, 21581, 14,
+        0, 0, 0, 1, 2U, 6U, 11U, 9U,
+        CLIMBGEN_LEFT_FAULT_MODEL_TICKS, 24U, 240U, 1U },
       CLIMBGEN_LEFT_FAULT_TRACKING_Q4, (int16_t)CLIMBGEN_LEFT_FAULT_STALL_CMD, (int16_t)CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD,
       (uint16_t)CLIMBGEN_LEFT_FAULT_STALL_COUNTS, (uint16_t)CLIMBGEN_LEFT_FAULT_STALL_TICKS, (uint16_t)CLIMBGEN_LEFT_FAULT_RUNAWAY_COUNTS,
       (uint16_t)CLIMBGEN_LEFT_FAULT_RUNAWAY_TICKS, (uint16_t)CLIMBGEN_LEFT_FAULT_JUMP_COUNTS, (uint16_t)CLIMBGEN_LEFT_FAULT_ENCODER_ERRORS,
@@ -45,9 +55,9 @@ const fault_cfg_t fault_cfg[CLIMBGEN_NUM_AXES] = {
       (int16_t)CLIMBGEN_LEFT_FAULT_HOLD_CMD, (uint16_t)CLIMBGEN_LEFT_FAULT_HOLD_TICKS,
       (uint16_t)CLIMBGEN_LEFT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } }, /* left: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop */
     { { INT32_C(1179648), INT32_C(98304), INT32_C(814),
-        26034, 27263, 19661, 31457, 21117, 16497, 13198, 18, 90U,
-        17U, 14U, 7U, 5U, 12U, 17U, 12U, 12U, 8U,
-        16U, CLIMBGEN_RIGHT_FAULT_MODEL_TICKS, 240U, 1U },
+        13017, 852, 22938, 3166, 282, 16497, 13198, 18,
+        0, 0, 0, 1, 2U, 7U, 12U, 8U,
+        CLIMBGEN_RIGHT_FAULT_MODEL_TICKS, 22U, 240U, 1U },
       CLIMBGEN_RIGHT_FAULT_TRACKING_Q4, (int16_t)CLIMBGEN_RIGHT_FAULT_STALL_CMD, (int16_t)CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD,
       (uint16_t)CLIMBGEN_RIGHT_FAULT_STALL_COUNTS, (uint16_t)CLIMBGEN_RIGHT_FAULT_STALL_TICKS, (uint16_t)CLIMBGEN_RIGHT_FAULT_RUNAWAY_COUNTS,
       (uint16_t)CLIMBGEN_RIGHT_FAULT_RUNAWAY_TICKS, (uint16_t)CLIMBGEN_RIGHT_FAULT_JUMP_COUNTS, (uint16_t)CLIMBGEN_RIGHT_FAULT_ENCODER_ERRORS,
@@ -90,15 +100,6 @@ static uint16_t fault_inc(uint16_t timer)
 /* floor(x / 2^n), 0 <= n <= 31, with one unsigned shift (no shift of a negative value; the
  * ATmega328P shifts by a variable count one bit per loop): -x - 1 >= 0 for x < 0, and
  * floor(x / 2^n) = -floor((-x - 1) / 2^n) - 1 there (n < 32: fault_shr). */
-/* 2^n as int32_t, 0 <= n <= 16 (frac_bits, fault_plausibility.py); the shift is on an unsigned. */
-static int32_t fault_pow2(uint8_t n)
-{
-    uint32_t p = 1U;
-
-    p <<= n;
-    return (int32_t)p;
-}
-
 static uint32_t fault_shr(uint32_t u, uint8_t n)
 {
     uint32_t r = u;
@@ -158,18 +159,66 @@ static int32_t fault_abs(int32_t x)
     return (x < 0) ? -x : x;
 }
 
-/* a (x) in Q F counts/tick^2 for a command x (Q14, |x| <= 3 * 2^14) */
-static int32_t fault_acc(const fault_model_t *m, int32_t x)
+/* round(x c / 2^16) (ties up), 0 <= c <= 32767, exact for every x: x = hi 2^16 + lo with
+ * 0 <= lo < 2^16, so (x c + 2^15) / 2^16 = hi c + (lo c + 2^15) / 2^16; two 16 x 16 -> 32 bit
+ * products, lo c + 2^15 < 2^31. */
+static int32_t fault_mulq(int32_t x, int16_t c)
 {
-    return fault_rnd((int32_t)m->a_c * x, m->a_shift);
+    uint32_t ux = (uint32_t)x;
+    uint16_t hu = (uint16_t)(ux >> 16);          /* the high half, two's complement */
+    int16_t hi = (int16_t)(((hu & 0x8000U) != 0U) ? ((int32_t)hu - INT32_C(65536)) : (int32_t)hu);
+    uint16_t lo = (uint16_t)(ux & 0xFFFFU);
+    uint32_t low = ((uint32_t)lo * (uint32_t)(uint16_t)c) + UINT32_C(0x8000);
+
+    return ((int32_t)hi * (int32_t)c) + (int32_t)(low >> 16);
 }
 
-/* b v in Q F counts/tick^2, |v| <= 2 v_lim */
-static int32_t fault_damp(const fault_model_t *m, int32_t v)
+/* the gain (c, k): mulq(x, c) 256^k, k = -1: floor(mulq(x, c) / 256) (bounded: the plan) */
+static int32_t fault_gain(int32_t x, int16_t c, int8_t k)
 {
-    int16_t vs = (int16_t)fault_asr(v, m->v_shift);
+    int32_t r = fault_mulq(x, c);
+    int8_t i;
 
-    return fault_rnd((int32_t)m->b_c * vs, m->b_shift);
+    if (k < 0) {
+        r = fault_asr(r, 8U);
+    }
+    for (i = 0; i < k; i++) {
+        r *= 256;
+    }
+    return r;
+}
+
+/* x 2^F in Q F, F = 8 f_bytes: whole bytes (bounded: the plan) */
+static int32_t fault_up(int32_t x, uint8_t f_bytes)
+{
+    int32_t r = x;
+    uint8_t i;
+
+    for (i = 0U; i < f_bytes; i++) {
+        r *= 256;
+    }
+    return r;
+}
+
+/* The model's speed now, from the window's start: v0 - b n v0 + a (sum u - n wq), Q F. */
+static int32_t fault_speed(const fault_model_t *m, const fault_state_t *st)
+{
+    int32_t nv = (int32_t)st->n * st->v0;
+    int32_t v = st->v0 - fault_mulq(nv, m->c_b)
+                + fault_gain(st->su - ((int32_t)st->n * (int32_t)st->wq), m->c_a, m->k_a);
+
+    return fault_clamp(v, m->v_lim);
+}
+
+static void fault_zero(fault_state_t *st)
+{
+    st->su = 0;
+    st->ssu = 0;
+    st->sx = 0;
+    st->ssx = 0;
+    st->pp = 0;
+    st->p = 0;
+    st->n = 0U;
 }
 
 void fault_init(fault_state_t *st, int32_t pos, uint16_t errors)
@@ -185,18 +234,15 @@ void fault_init(fault_state_t *st, int32_t pos, uint16_t errors)
     st->err_leak = 0U;
     st->run_dir = 0;
     st->code = 0U;
-    st->z = 0;
-    st->v = 0;
-    st->w = 0;
-    st->vp = 0;
-    st->pp = 0;
     st->v0 = 0;
-    st->meas = 0;
-    st->xr = 0;
-    st->x = 0;
+    st->w = 0;
+    st->hv = 0;
+    st->hp = 0;
     st->u0 = 0;
-    st->wp = 0;
-    st->n = 255U;
+    st->wq = 0;
+    st->wh = 0;
+    st->len = 0U;                                /* the first tick starts a window */
+    fault_zero(st);
     st->reaction = (uint8_t)CLIMBGEN_REACT_NONE;
     st->uh = 0;
     st->lh = 0;
@@ -303,68 +349,103 @@ static uint8_t fault_tracking(const fault_cfg_t *cfg, fault_state_t *st, int32_t
     return code;
 }
 
-/* The observer: predict with the applied command, then correct with the position error. */
-static void fault_observer(const fault_model_t *m, fault_state_t *st, int32_t s, int32_t u)
+/* Restart the window here, keeping its end (the schedule's phase); v0 = the model's speed. */
+static void fault_restart(const fault_model_t *m, fault_state_t *st)
 {
-    int32_t e;
-
-    st->z = st->z + st->v - (s * fault_pow2(m->frac_bits));
-    st->v = st->v - fault_damp(m, st->v) + fault_acc(m, u - fault_rnd(st->w, FAULT_W_BITS));
-    e = fault_clamp(fault_asr(-st->z, m->e_shift), INT32_C(32767));
-    st->z = fault_clamp(st->z + fault_rnd((int32_t)m->l1 * e, m->l1_shift), 4 * m->v_lim);
-    st->v = fault_clamp(st->v + fault_rnd((int32_t)m->l2 * e, m->l2_shift), m->v_lim);
-    st->w = fault_clamp(st->w - fault_rnd((int32_t)m->l3 * e, m->l3_shift), FAULT_W_LIM);
+    st->v0 = fault_speed(m, st);
+    st->len = (uint8_t)(st->len - st->n);
+    fault_zero(st);
 }
 
-/* PLAUSIBILITY: the window check, then the observer step (docs/faults.md). */
-static uint8_t fault_plausibility(const fault_model_t *m, fault_state_t *st, int32_t step,
-                                  int16_t cmd_q14)
+/* The end of a window (on the tick after it): its residual r corrects v0 (the model's speed
+ * at the end) and w, and the next window begins. */
+FAULT_OUT_OF_LINE static void fault_close(const fault_model_t *m, fault_state_t *st, int32_t r)
 {
-    int32_t s = fault_clamp(step, (int32_t)m->vmax);
-    int32_t u = (int32_t)cmd_q14;
-    int32_t resid;
-    int32_t tol;
+    int32_t ve = st->v0 - fault_mulq(fault_up((int32_t)st->p, m->f_bytes), m->c_b)
+                 + fault_gain(st->su - ((int32_t)st->n * (int32_t)st->wq), m->c_a, m->k_a);
+
+    st->v0 = fault_clamp(ve + fault_gain(r, m->c_lv, m->k_lv), m->v_lim);
+    st->w = fault_clamp(st->w - fault_gain(r, m->c_lw, m->k_lw), FAULT_W_LIM);
+    st->len = m->window;
+    fault_zero(st);
+}
+
+/* The residual after n ticks of the window: measured - predicted travel (each tick's travel
+ * the mean of its start and end speed), Q F counts. */
+FAULT_OUT_OF_LINE static int32_t fault_residual(const fault_model_t *m, const fault_state_t *st)
+{
+    uint16_t nn = (uint16_t)((uint16_t)st->n * (uint16_t)st->n);
+    int32_t nv = (int32_t)st->n * st->v0;
+    int32_t pred = nv - fault_mulq(fault_up(st->pp, m->f_bytes) + fault_asr(nv, 1U), m->c_b)
+                   + fault_gain(st->ssu - fault_asr(st->su + ((int32_t)st->wq * (int32_t)nn), 1U),
+                                m->c_a, m->k_a);
+
+    return fault_up((int32_t)st->p, m->f_bytes) - pred;
+}
+
+/* The tolerance after n ticks: q_tol + mismatch (a SSX + b |PP - n(n-1)/2 v0|) + load n^2. */
+FAULT_OUT_OF_LINE static int32_t fault_tolerance(const fault_model_t *m, const fault_state_t *st)
+{
+    uint16_t nn = (uint16_t)((uint16_t)st->n * (uint16_t)st->n);
+    uint16_t t = (uint16_t)((uint16_t)(nn - st->n) >> 1);
+    int32_t d = fault_up(st->pp, m->f_bytes) - ((int32_t)t * st->v0);
+    int32_t var = fault_gain(st->ssx, m->c_a, m->k_a) + fault_mulq(fault_abs(d), m->c_b);
+
+    return m->q_tol + fault_gain(var, m->c_k, m->k_k) + (m->load_tol * (int32_t)nn);
+}
+
+/* PLAUSIBILITY (docs/faults.md): every tick only adds; every FAULT_CHECK_EVERY ticks, counted
+ * back from the window's end, the residual is checked; on the tick after the end it corrects
+ * the observer (never both in one tick).  armed = 0: the observer only follows. */
+static uint8_t fault_plausibility(const fault_model_t *m, fault_state_t *st, int32_t step,
+                                  int16_t cmd_q14, uint8_t armed)
+{
+    int16_t s = (int16_t)fault_clamp(step, (int32_t)m->vmax);
+    int16_t u = (int16_t)fault_clamp((int32_t)cmd_q14, (int32_t)GPI_CMD_ONE);
+    uint8_t check = ((armed != 0U) && (m->check != 0U)) ? 1U : 0U;
     uint8_t code = 0U;
 
-    if (st->n >= m->window) {
-        st->n = 0U;
-        st->vp = st->v;
-        st->v0 = st->v;
-        st->wp = (int16_t)fault_rnd(st->w, FAULT_W_BITS);
-        st->u0 = cmd_q14;
-        st->pp = 0;
-        st->meas = 0;
-        st->xr = 0;
-        st->x = 0;
-    }
-    /* the window's prediction, open loop on the command applied during the last period */
-    st->vp = fault_clamp(st->vp + fault_acc(m, u - (int32_t)st->wp) - fault_damp(m, st->vp),
-                         m->v_lim);
-    st->pp += st->vp;
-    st->meas += s;
-    /* what a relative error of A and B can change: sums of |a (u - u0)| + |b (v - v0)| */
-    st->xr += fault_acc(m, fault_abs(u - (int32_t)st->u0)) + fault_damp(m, fault_abs(st->vp - st->v0));
-    st->x += st->xr;
-    st->n = (uint8_t)(st->n + 1U);
-    resid = (st->meas * fault_pow2(m->frac_bits)) - st->pp;
-    tol = m->q_tol + (fault_asr(st->x, 8U) * (int32_t)m->k_mismatch)
-        + (m->load_tol * ((int32_t)st->n * (int32_t)st->n));
-    if (st->quiet != 0U) {
-        st->quiet = (uint8_t)(st->quiet - 1U);   /* the observer is still settling */
-    } else if ((m->check != 0U) && (fault_abs(resid) > tol)) {
-        code = (uint8_t)CLIMBGEN_FAULT_PLAUSIBILITY;
+    if (st->len == 0U) {
+        st->len = m->window;                     /* a restart at a window's end */
+    } else if (st->n >= st->len) {
+        /* the tick after a window's end: its residual corrects the observer */
+        fault_close(m, st, fault_residual(m, st));
     } else {
-        /* plausible */
+        /* inside the window */
     }
-    fault_observer(m, st, s, u);
+    if (st->n == 0U) {
+        st->u0 = u;
+        st->wq = (int16_t)fault_clamp(fault_rnd(st->w, FAULT_W_BITS), (int32_t)GPI_CMD_ONE);
+        st->wh = (int16_t)(st->wh + fault_asr((int32_t)st->wq - (int32_t)st->wh, 2U));
+    }
+    st->su += u;
+    st->ssu += st->su;
+    st->sx += fault_abs((int32_t)u - (int32_t)st->u0);
+    st->ssx += st->sx;
+    st->pp += st->p;
+    st->p = (int16_t)(st->p + s);
+    st->n = (uint8_t)(st->n + 1U);
+    if ((armed != 0U) && (st->quiet != 0U)) {
+        st->quiet = (uint8_t)(st->quiet - 1U);   /* the observer is still settling */
+        check = 0U;
+    }
+    if ((check != 0U)
+        && (((uint8_t)(st->len - st->n) & (uint8_t)(FAULT_CHECK_EVERY - 1U)) == 0U)) {
+        int32_t r = fault_abs(fault_residual(m, st));
+
+        if ((r > m->q_tol) && (r > fault_tolerance(m, st))) {   /* tol >= q_tol */
+            code = (uint8_t)CLIMBGEN_FAULT_PLAUSIBILITY;
+        }
+    }
     return code;
 }
 
-/* Start (or restart) the open-loop hold: the model wheel from the window's prediction. */
-static void fault_open_loop(fault_state_t *st)
+/* Start (or restart) the open-loop hold: the model wheel from the model's speed now. */
+static void fault_open_loop(const fault_model_t *m, fault_state_t *st)
 {
     st->reaction = (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP;
-    st->pp = 0;                                  /* vp, pp: the model wheel from here */
+    st->hv = fault_speed(m, st);
+    st->hp = 0;
     st->uh = st->lh;
     st->ol_started = 0U;
 }
@@ -384,10 +465,10 @@ static void fault_latch(const fault_cfg_t *cfg, fault_state_t *st, uint8_t code,
     st->stage = 0U;
     st->quiet = 0U;
     st->stall_anchor = pos;
-    st->lh = (int16_t)fault_clamp((int32_t)st->wp, (int32_t)cfg->hold_cmd);
-    fault_open_loop(st);
+    st->lh = (int16_t)fault_clamp((int32_t)st->wh, (int32_t)cfg->hold_cmd);
+    fault_open_loop(&cfg->model, st);
     st->reaction = r;
-    st->n = 255U;                              /* a closed-loop hold checks a fresh window */
+    fault_restart(&cfg->model, st);            /* a closed-loop hold checks a fresh window */
 }
 
 /* HOLD_OPEN_LOOP: the model wheel under last period's command, then this tick's command. */
@@ -397,13 +478,13 @@ static void fault_open_loop_step(const fault_cfg_t *cfg, fault_state_t *st)
     int32_t fb;
 
     if (st->ol_started != 0U) {
-        st->vp = fault_clamp(st->vp + fault_acc(m, (int32_t)st->uh - (int32_t)st->lh)
-                             - fault_damp(m, st->vp), m->v_lim);
-        st->pp = fault_clamp(st->pp + st->vp, (64 * m->v_lim));
+        st->hv = fault_clamp(st->hv + fault_gain((int32_t)st->uh - (int32_t)st->lh, m->c_a, m->k_a)
+                             - fault_mulq(st->hv, m->c_b), m->v_lim);
+        st->hp = fault_clamp(st->hp + st->hv, (64 * m->v_lim));
     }
     st->ol_started = 1U;
-    fb = fault_rnd(((int32_t)m->kv * (int16_t)fault_asr(st->vp, m->v_shift))
-                   + ((int32_t)m->kp * (int16_t)fault_asr(st->pp, m->p_shift)), m->k_shift);
+    fb = fault_rnd(((int32_t)m->kv * (int16_t)fault_rnd(st->hv, m->v_shift))
+                   + ((int32_t)m->kp * (int16_t)fault_rnd(st->hp, m->p_shift)), m->k_shift);
     st->uh = (int16_t)fault_clamp((int32_t)st->lh - fb, (int32_t)cfg->hold_cmd);
 }
 
@@ -418,21 +499,17 @@ uint8_t fault_hold(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int16
             if (st->stall_timer != 0U) {
                 /* after the latch tick: the observer follows the wheel under the hold */
                 int32_t step = fault_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev);
-                uint8_t bad = 0U;
+                uint8_t bad;
 
                 st->pos_prev = pos;
-                if (st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD) {
-                    bad = fault_plausibility(&cfg->model, st, step, cmd_q14);
-                } else {
-                    /* open loop: vp, pp are the model wheel's; only the observer runs */
-                    fault_observer(&cfg->model, st, fault_clamp(step, (int32_t)cfg->model.vmax),
-                                   (int32_t)cmd_q14);
-                }
+                /* closed loop: the check runs; open loop: only the observer follows */
+                bad = fault_plausibility(&cfg->model, st, step, cmd_q14,
+                                         (st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD) ? 1U : 0U);
                 if ((st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD) && (bad != 0U)) {
                     /* the model contradicts the encoder the closed loop relies on */
                     st->code = (uint8_t)(st->code | bad);
                     st->stage = 1U;
-                    fault_open_loop(st);
+                    fault_open_loop(&cfg->model, st);
                 } else if ((st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP)
                            && (st->stage == 0U) && (cfg->escape_counts != 0U)
                            && (fault_within(fault_wrapdiff((uint32_t)pos,
@@ -442,7 +519,7 @@ uint8_t fault_hold(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int16
                      * trust it and hold closed loop where the fault was detected */
                     st->stage = 1U;
                     st->reaction = (uint8_t)CLIMBGEN_REACT_HOLD;
-                    st->n = 255U;
+                    fault_restart(&cfg->model, st);
                     st->quiet = cfg->model.settle;     /* the observer learns the new load */
                 } else {
                     /* the reaction goes on */
@@ -481,6 +558,7 @@ void fault_start(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, uint16_
 {
     fault_init(st, pos, errors);
     st->quiet = cfg->model.settle;               /* the observer starts without a load */
+    st->len = cfg->model.first;                  /* the axis' phase of the schedule */
 }
 
 uint8_t fault_update(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int32_t desired_q4,
@@ -500,7 +578,7 @@ uint8_t fault_update(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int
         code = (uint8_t)(code | fault_stall(cfg, st, pos, mag));
         code = (uint8_t)(code | fault_runaway(cfg, st, pos, step, cmd_q14, mag));
         code = (uint8_t)(code | fault_tracking(cfg, st, pos, desired_q4));
-        code = (uint8_t)(code | fault_plausibility(&cfg->model, st, step, cmd_q14));
+        code = (uint8_t)(code | fault_plausibility(&cfg->model, st, step, cmd_q14, 1U));
         st->code = code;
         if (code != 0U) {
             fault_latch(cfg, st, code, pos);

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 25486d1c7e045a5f3d3bf2af8bcdb335b731ddb63f2c5c99fe565f45b5050efe
+ * climbgen-body-sha256: 1dd010e7a42d6b8645f8ae710b8b4963d102b9f3ac95922f7499aec5f390e372
  */
 #ifndef CLIMBGEN_FAULT_H
 #define CLIMBGEN_FAULT_H
@@ -90,36 +90,38 @@ typedef enum {
 /** Number of detector bits (STALL ... PLAUSIBILITY), each with its reaction. */
 #define FAULT_DETECTORS 6U
 
-/** Integer reduced model of one axis for PLAUSIBILITY and the open-loop hold (ROM), Q frac_bits
- *  counts (fault_plausibility.py: every bound below 2^30, products below 2^31). */
+/** Integer reduced model of one axis for PLAUSIBILITY and the open-loop hold (ROM), Q F counts
+ *  (F = 8 f_bytes); a gain (c, k) is mulq(x, c) 256^k, mulq(x, c) = round(x c / 2^16), k = -1:
+ *  one more byte down (fault_plausibility.py). */
 typedef struct {
     int32_t v_lim;      /**< speed clamp, Q F counts/tick (the open-loop hold's model position:
                          *   64 v_lim) */
     int32_t q_tol;      /**< fixed tolerance, Q F counts */
-    int32_t load_tol;   /**< load change tolerated, Q F counts/tick^2 (times n^2) */
-    int16_t a_c;        /**< a (u - w) = (a_c (u - w) + round) >> a_shift, u, w in Q14 */
-    int16_t b_c;        /**< b v = (b_c (v >> v_shift) + round) >> b_shift */
-    int16_t l1;         /**< observer gains on the position error (Q(F - e_shift)) */
-    int16_t l2;
-    int16_t l3;         /**< load gain, Q22 duty */
+    int32_t load_tol;   /**< load change tolerated, Q F counts (times n^2) */
+    int16_t c_a;        /**< a: Q F counts/tick of speed per Q14 duty and tick, gain (c_a, k_a) */
+    int16_t c_b;        /**< b v = mulq(v, c_b) */
+    int16_t c_k;        /**< relative A, B tolerance, gain (c_k, k_k) */
+    int16_t c_lv;       /**< window observer: speed per residual, gain (c_lv, k_lv) */
+    int16_t c_lw;       /**< window observer: Q22 load per residual, gain (c_lw, k_lw) */
     int16_t kv;         /**< open-loop hold: speed and position gains of the model's PD, Q14 */
     int16_t kp;
     int16_t vmax;       /**< model input step clamp, counts per tick */
-    uint16_t k_mismatch; /**< relative A, B tolerance, Q8 */
-    uint8_t a_shift;
-    uint8_t b_shift;
-    uint8_t v_shift;
-    uint8_t e_shift;
-    uint8_t l1_shift;
-    uint8_t l2_shift;
-    uint8_t l3_shift;
+    int8_t k_a;
+    int8_t k_k;
+    int8_t k_lv;
+    int8_t k_lw;
+    uint8_t f_bytes;    /**< F / 8 */
+    uint8_t v_shift;    /**< open-loop hold: speed and position into int16_t */
     uint8_t p_shift;
     uint8_t k_shift;
-    uint8_t frac_bits;  /**< F */
-    uint8_t window;     /**< window length, ticks, >= 2 */
+    uint8_t window;     /**< window length L, ticks, a multiple of FAULT_CHECK_EVERY */
+    uint8_t first;      /**< the first window after fault_start(): L - phase of the axis */
     uint8_t settle;     /**< ticks without the check while the observer settles (start, escape) */
     uint8_t check;      /**< 1: PLAUSIBILITY armed; 0: the model only serves the hold */
 } fault_model_t;
+
+/** The residual is evaluated every FAULT_CHECK_EVERY ticks, counted back from the window's end. */
+#define FAULT_CHECK_EVERY 4U
 
 /** Const thresholds of one axis (ROM); see climbgen_config.h for units and values. */
 typedef struct {
@@ -159,25 +161,29 @@ typedef struct {
     int8_t run_dir;       /**< direction of the current large command: -1, 0, 1 */
     uint8_t code;         /**< latched fault bits, 0 = none */
     /* PLAUSIBILITY: observer (Q F counts, Q22 duty) and window predictor */
-    int32_t z;            /**< observer position - measured position */
-    int32_t v;            /**< observer speed, counts/tick */
-    int32_t w;            /**< observer load, Q22 duty */
-    int32_t vp;           /**< window: predicted speed (open-loop hold: the model wheel's) */
-    int32_t pp;           /**< window: predicted travel (open-loop hold: model position) */
-    int32_t v0;           /**< window: speed at its start */
-    int32_t meas;         /**< window: measured travel, counts */
-    int32_t xr;           /**< window: sum of |a (u - u0)| + |b (v - v0)| */
-    int32_t x;            /**< window: double sum of the same */
+    int32_t v0;           /**< window observer: speed at the window's start, Q F counts/tick */
+    int32_t w;            /**< window observer: load, Q22 duty */
+    int32_t su;           /**< window: sum of the command, Q14 */
+    int32_t ssu;          /**< window: double sum of the command */
+    int32_t sx;           /**< window: sum of |u - u0| */
+    int32_t ssx;          /**< window: double sum of |u - u0| */
+    int32_t pp;           /**< window: double sum of the measured travel, counts */
+    int16_t p;            /**< window: measured travel, counts */
     int16_t u0;           /**< window: command at its start, Q14 */
-    int16_t wp;           /**< window: load at its start, Q14 */
+    int16_t wq;           /**< window: load at its start, Q14 */
+    int16_t wh;           /**< the load a hold would carry: wq averaged over windows, Q14 */
     uint8_t n;            /**< window: ticks since its start */
+    uint8_t len;          /**< window: its length (0: the next tick starts a full window) */
+    uint8_t quiet;        /**< ticks left without the check (observer settling) */
     /* reaction */
     uint8_t reaction;     /**< climbgen_fault_reaction_t in effect */
     int16_t uh;           /**< open-loop hold: command, Q14 */
     int16_t lh;           /**< holding load (observer, before the fault), Q14 */
     uint8_t stage;        /**< 0: first reaction; 1: switched once (hold <-> open loop) */
     uint8_t ol_started;   /**< open-loop hold: the model wheel has taken its first step */
-    uint8_t quiet;        /**< ticks left without the check (observer settling) */
+    /* last: the hot fields above stay within the AVR's 63-byte displacement */
+    int32_t hv;           /**< open-loop hold: the model wheel's speed, Q F counts/tick */
+    int32_t hp;           /**< open-loop hold: the model wheel's position, Q F counts */
 } fault_state_t;
 
 /** Restart the detectors (no fault) at position pos with the error counter reading errors. */
