@@ -10,8 +10,10 @@
 #                ATmega328P (simavr), back to back with the bit-exact model
 #   make cost    cycles/instructions/flash/RAM on those CPUs -> build/firmware/COST.md
 #   make longrun one simulated hour of climbing plus a transit past 2^28 counts -> build/longrun
-#   make arduino every Arduino example sketch built by arduino-builder (board arduino:avr:uno),
-#                with the IDE's flash/RAM report -> build/arduino
+#   make arduino the Arduino library (climbgen --arduino) -> build/arduino/climbgen and
+#                build/arduino/climbgen.zip; then every example sketch of it built by
+#                arduino-builder (board arduino:avr:uno), with the IDE's flash/RAM report
+#                (scratch: build/arduino-build)
 #   make emulate the AVR image of make avr on an emulated ATmega328P (simavr) against the plant:
 #                case2 and case3 (and EMULATE_SCENARIO=FILE) -> build/emulate (docs/emulate.md)
 #   make emulate-flash  the same board started from the Uno bootloader, programmed by the
@@ -27,7 +29,7 @@ OUT    ?= build
 FUZZ_TIME ?= 60
 EMULATE_SCENARIO ?=
 
-.PHONY: all setup run sim test test-fast golden bench pil cost longrun toolchains fuzz emulate emulate-flash clean
+.PHONY: all setup run sim test test-fast golden bench pil cost longrun arduino toolchains fuzz emulate emulate-flash clean
 
 all: run
 
@@ -88,8 +90,9 @@ longrun: setup
 	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out "$(OUT)/longrun"
 
 arduino: setup
-	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
-	$(PY) -m sim.arduino $(OUT)/firmware --work $(OUT)/arduino
+	$(VENV)/bin/climbgen --pole -50 --arduino "$(OUT)/arduino/climbgen" \
+	    --arduino-zip "$(OUT)/arduino/climbgen.zip" --force
+	$(PY) -m sim.arduino "$(OUT)/arduino/climbgen" --work "$(OUT)/arduino-build"
 emulate: setup
 	$(VENV)/bin/climbgen emulate --scenario case2 --scenario case3 \
 	    $(if $(EMULATE_SCENARIO),--scenario "$(EMULATE_SCENARIO)") --out $(OUT)/emulate

@@ -149,19 +149,44 @@ def check_required_ports(data: dict[str, Any], required: tuple[str, ...]) -> Non
                               f"the robot has {left[port]['axes']}")
 
 
-def generate(spec: config.RobotSpec, out: Path, force: bool,
+def check_arduino_paths(data: dict[str, Any], out: Path | None, arduino: Path | None,
+                        arduino_zip: Path | None) -> None:
+    """--arduino / --arduino-zip: the robot has an AVR port, and the library's directory is
+    neither --out nor inside it (nor --out inside it): each directory holds one tree."""
+    if arduino is None and arduino_zip is None:
+        return
+    option, value = ("--arduino", arduino) if arduino is not None else ("--arduino-zip",
+                                                                        arduino_zip)
+    left = {o["port"]: o for o in data["firmware"]["left_out"]}
+    if "avr" in left:
+        raise ConfigError(option, str(value), "the Arduino library is the ATmega328P port, "
+                          f"which drives at most {left['avr']['max_axes']} axes; the robot has "
+                          f"{left['avr']['axes']}")
+    if arduino is None or out is None:
+        return
+    a, o = arduino.resolve(), out.resolve()
+    if a == o or o in a.parents or a in o.parents:
+        raise ConfigError("--arduino", str(arduino), f"overlaps --out {out}: give a directory "
+                          "outside it (each output directory holds one tree)")
+
+
+def generate(spec: config.RobotSpec, out: Path | None, force: bool,
              measured: bool | str = False, plots: bool = False, quiet: bool = True,
-             required_ports: tuple[str, ...] = ()) -> dict[str, Any]:
+             required_ports: tuple[str, ...] = (), arduino: Path | None = None,
+             arduino_zip: Path | None = None) -> dict[str, Any]:
     """Design, render (and optionally measure and plot) and write; returns the design data.
 
     ``measured``: False, "all" (True): every toolchain must be installed, or "auto": measure on
-    what is installed (REPORT.md names what was skipped).  Everything is checked and rendered
-    before the first file is written (codegen.output).
+    what is installed (REPORT.md names what was skipped).  ``arduino`` / ``arduino_zip``: also
+    write the Arduino library (codegen.arduino_library) as a directory / a zip; ``out`` None:
+    only those.  Everything is checked and rendered before the first file is written
+    (codegen.output).
     """
-    from . import output, pipeline, render
+    from . import arduino_library, output, pipeline, render
 
     data = pipeline.build(spec)
     check_required_ports(data, required_ports)
+    check_arduino_paths(data, out, arduino, arduino_zip)
     for left_out in data["firmware"]["left_out"]:
         click.echo(f"climbgen: warning: {left_out['message']}", err=True)
     if plots:
@@ -184,7 +209,14 @@ def generate(spec: config.RobotSpec, out: Path, force: bool,
     if plots:
         output.check(out, {**files, **dict.fromkeys(loop_plots.plot_files(), b"")}, force)
         files.update(loop_plots.render(data))
-    output.write_tree(out, files, force=force)
+    library = arduino_library.layout(files) if arduino or arduino_zip else {}
+    if out is not None:
+        output.check(out, files, force)
+    zipped = arduino_library.check_outputs(library, arduino, arduino_zip, force,
+                                           data["climbgen_version"])
+    if out is not None:
+        output.write_tree(out, files, force=force)
+    arduino_library.write(library, arduino, arduino_zip, force, zipped)
     return data
 
 
@@ -249,6 +281,17 @@ def warn_margins(data: dict[str, Any]) -> None:
                    "kept (a symlink is written through); each generated file is replaced "
                    "atomically, stale generated files are removed, your own files are never "
                    "touched.")
+@click.option("--arduino", type=click.Path(path_type=Path, file_okay=True), default=None,
+              help="Also write the Arduino library (AVR port) into this directory, e.g. "
+                   "~/Arduino/libraries/climbgen: library.properties, library.json "
+                   "(PlatformIO), README.md, src/ (every generated source and the AVR port's, "
+                   "copied from the tree) and examples/.  Same contract as --out; without "
+                   "--out only the library is written.")
+@click.option("--arduino-zip", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help="Also write the Arduino library as a zip (top folder climbgen/) for the "
+                   "IDE's Sketch > Include Library > Add .ZIP Library; the same bytes for the "
+                   "same design.  A file there that climbgen did not write is kept unless "
+                   "--force.")
 @click.option("--force", is_flag=True, help="Overwrite generated files that were edited by hand.")
 @click.option("--measure", type=click.Choice(MEASURE_MODES), is_flag=False, flag_value="all",
               default=None, metavar="[=auto]",
@@ -270,7 +313,8 @@ def warn_margins(data: dict[str, Any]) -> None:
 @click.version_option(__version__, prog_name="climbgen")
 @click.pass_context
 def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization: str | None,
-        config_path: Path | None, out: Path | None, force: bool, measure: str | None,
+        config_path: Path | None, out: Path | None, arduino: Path | None,
+        arduino_zip: Path | None, force: bool, measure: str | None,
         plots: bool, ports: tuple[str, ...], as_json: bool, quiet: bool, verbose: int) -> None:
     """Generate integer C99 GPI position controllers for DC-motor wheels.
 
@@ -284,27 +328,50 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
     if ctx.invoked_subcommand is not None:
         return
     if out is None:
-        if pole is None and ts is None and discretization is None and config_path is None:
+        if pole is None and ts is None and discretization is None and config_path is None \
+                and arduino is None and arduino_zip is None:
             click.echo(ctx.get_help())
             return
-        raise ConfigError("--out", None, "required: the directory to write the firmware into")
+        if arduino is None and arduino_zip is None:
+            raise ConfigError("--out", None, "required: the directory to write the firmware "
+                              "into (or --arduino DIR / --arduino-zip FILE for the library)")
+        for flag, given in (("--measure", measure), ("--plots", plots)):
+            if given:
+                raise ConfigError(flag, None, "needs --out (it adds to REPORT.md and plots/ "
+                                  "of the firmware tree, which the library does not hold)")
     spec = load_spec(config_path, pole, ts, discretization)
     data = generate(spec, out, force, measured=measure or False, plots=plots,
-                    quiet=quiet or as_json, required_ports=ports)
+                    quiet=quiet or as_json, required_ports=ports, arduino=arduino,
+                    arduino_zip=arduino_zip)
     from . import output
 
-    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
-                   if p.is_file() and output.is_generated(p))
+    def written(directory: Path | None) -> list[str]:
+        if directory is None:
+            return []
+        return sorted(p.relative_to(directory).as_posix() for p in directory.rglob("*")
+                      if p.is_file() and output.is_generated(p))
+
+    files, library = written(out), written(arduino)
     if as_json:
-        click.echo(json.dumps(summary_json(data, out, files), sort_keys=True))
+        summary = summary_json(data, out, files)
+        summary.update({"arduino": None if arduino is None else str(arduino),
+                        "arduino_files": library,
+                        "arduino_zip": None if arduino_zip is None else str(arduino_zip)})
+        click.echo(json.dumps(summary, sort_keys=True))
         warn_margins(data)
     elif quiet:
         warn_margins(data)
     else:
-        _summary(data, out, len(files))
+        if out is not None:
+            _summary(data, out, len(files))
+        for where, what in ((arduino, f"{len(library)} files"), (arduino_zip, "zip")):
+            if where is not None:
+                click.echo(f"climbgen {data['climbgen_version']}: wrote the Arduino library "
+                           f"({what}) to {where}")
         if verbose:
-            for f in files:
-                click.echo(f"  {out / f}")
+            for base, names in ((out, files), (arduino, library)):
+                for f in names:
+                    click.echo(f"  {base / f}")
     warning = cost_model.warning(data)
     if warning:
         click.echo(warning, err=True)       # non-fatal: the firmware was written

@@ -8,8 +8,8 @@ the justification.  tests/test_static_analysis.py fails on any finding that is n
 any listed (rule, file) that no longer occurs, so this table is exactly the tools' output for
 the paper robot's tree.  ``d["static_analysis"]`` (REPORT.md section 12) renders it.
 
-Files are paths in the generated tree; the Arduino library's copies of the core files
-(``ports/avr/src/<core file>``) are byte-identical to the top-level ones and count as them.
+Files are paths in the generated tree (every source exists there once; the Arduino library of
+``climbgen --arduino`` copies them into its ``src/``, codegen/arduino_library.py).
 MISRA categories are those of MISRA C:2012 (the addon ships no rule texts, only numbers).
 """
 
@@ -37,7 +37,7 @@ class Deviation:
         return f"{self.tool} {self.rule}"
 
 
-_PORT_HEADERS = ("ports/avr/src/avr_port.h", "ports/cortex-m/stm32_port.h",
+_PORT_HEADERS = ("ports/avr/avr_port.h", "ports/cortex-m/stm32_port.h",
                  "ports/host/host_port.h")
 
 DEVIATIONS: tuple[Deviation, ...] = (
@@ -125,7 +125,7 @@ DEVIATIONS: tuple[Deviation, ...] = (
         ("climbgen.c", "encoder.c", "experiment.c",
          "ports/avr/examples/climbgen_controller/climbgen_controller.ino",
          "ports/avr/examples/climbgen_experiment/climbgen_experiment.ino",
-         "ports/avr/examples/climbgen_move/climbgen_move.ino", "ports/avr/src/hal_avr.c",
+         "ports/avr/examples/climbgen_move/climbgen_move.ino", "ports/avr/hal_avr.c",
          "ports/cortex-m/hal_stm32.c", "ports/cortex-m/startup.c", "ports/host/hal_host.c",
          "ports/host/host_batch.c"),
         "Public API that the example programs do not happen to call (the climbgen_*() getters "
@@ -147,7 +147,7 @@ def report_data() -> dict[str, Any]:
             "gcc -fanalyzer (host), arm-none-eabi-gcc -fanalyzer (Cortex-M0+, M3, M4)",
         ],
         "configurations": [
-            "core + host port", "Arduino library (ports/avr/src) + AVR main",
+            "core + host port", "core + AVR port (the Arduino library's src/) + AVR main",
             "core + Cortex-M port, once per STM32 family", "QEMU semihosting build",
             "Arduino sketch (C++, cppcheck only)",
         ],

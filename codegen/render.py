@@ -48,8 +48,8 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
     ("ports/avr/README.md.j2", "ports/avr/README.md", "md"),
     ("ports/avr/library.properties.j2", "ports/avr/library.properties", "hash"),
     ("ports/avr/main.c.j2", "ports/avr/main.c", "c"),
-    ("ports/avr/src/avr_port.h.j2", "ports/avr/src/avr_port.h", "c"),
-    ("ports/avr/src/hal_avr.c.j2", "ports/avr/src/hal_avr.c", "c"),
+    ("ports/avr/avr_port.h.j2", "ports/avr/avr_port.h", "c"),
+    ("ports/avr/hal_avr.c.j2", "ports/avr/hal_avr.c", "c"),
     ("ports/avr/examples/climbgen_move/climbgen_move.ino.j2",
      "ports/avr/examples/climbgen_move/climbgen_move.ino", "c"),
     ("ports/cortex-m/README.md.j2", "ports/cortex-m/README.md", "md"),
@@ -74,9 +74,6 @@ TEMPLATES: tuple[tuple[str, str, str], ...] = (
     ("ports/cortex-m/arm-none-eabi.cmake.j2", "ports/cortex-m/arm-none-eabi.cmake", "hash"),
     ("REPORT.md.j2", "REPORT.md", "md"),
 )
-#: Directories that get their own copy of every top-level C source and header (the Arduino
-#: library in ports/avr must be self-contained: the IDE compiles only what is under src/).
-MIRROR_DIRS: tuple[str, ...] = ("ports/avr/src",)
 
 
 #: Outputs of the STM32 targets themselves; ports/cortex-m keeps startup.c and sections.ld for
@@ -237,11 +234,5 @@ def render(data: dict[str, Any],
             out[path] = json_with_banner(json.loads(body), data)
             continue
         out[path] = with_banner(path, style, body, data)
-        if "/" not in path and path.endswith((".c", ".h")):
-            for mirror in MIRROR_DIRS:
-                copy = f"{mirror}/{path}"
-                if not emitted(copy, data):
-                    continue
-                out[copy] = with_banner(copy, style, body, data)
     out["design.json"] = design_json(data)
     return dict(sorted(out.items()))

@@ -1,9 +1,11 @@
 """Build the generated Arduino library's examples with the real Arduino build tool.
 
-Usage: ``python -m sim.arduino FIRMWARE_DIR [--work DIR] [--fqbn arduino:avr:uno]``.
+Usage: ``python -m sim.arduino LIBRARY_DIR [--work DIR] [--fqbn arduino:avr:uno]``.
 
-The library (FIRMWARE_DIR/ports/avr) is copied into a scratch ``libraries/climbgen`` folder and
-every ``examples/<name>/<name>.ino`` is compiled by ``arduino-builder`` (Debian packages
+LIBRARY_DIR is the Arduino library ``climbgen --arduino LIBRARY_DIR`` wrote (``make arduino``:
+build/arduino/climbgen), or a generated firmware tree, whose library layout
+(codegen.arduino_library) is then written first.  It is copied into a scratch
+``libraries/climbgen`` folder and every ``examples/<name>/<name>.ino`` is compiled by ``arduino-builder`` (Debian packages
 arduino-builder and arduino-core-avr) exactly as the Arduino IDE 1.8 would: same core, same
 recipes, same size report.  Debian's core 1.8.7 with avr-gcc 5.4 needs ``-DDECIMAL_DIG=17`` for
 its WString.cpp; it is passed as ``compiler.cpp.extra_flags`` (the core is not patched).
@@ -22,13 +24,15 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from codegen import arduino_library, output
+
 #: Where Debian installs the AVR core (hardware/arduino/avr) and the builder's own platform.txt.
 HARDWARE_DIRS: tuple[str, ...] = ("/usr/share/arduino/hardware", "/usr/share/arduino-builder")
 TOOLS_DIRS: tuple[str, ...] = ("/usr/share/arduino-builder",)
 #: avr-gcc 5.4 does not define DECIMAL_DIG in C++ mode; Debian's core 1.8.7 uses it.
 CPP_EXTRA_FLAGS = "-DDECIMAL_DIG=17"
 DEFAULT_FQBN = "arduino:avr:uno"
-LIBRARY_NAME = "climbgen"
+LIBRARY_NAME = arduino_library.LIBRARY_NAME
 
 _FLASH_RE = re.compile(r"Sketch uses (\d+) bytes \((\d+)%\) of program storage space\. "
                        r"Maximum is (\d+) bytes\.")
@@ -80,20 +84,31 @@ def _own_warnings(output: str, roots: tuple[Path, ...]) -> list[str]:
             if ("warning:" in line or "error:" in line) and line.startswith(marks)]
 
 
-def build_library(tree: Path, work: Path, fqbn: str = DEFAULT_FQBN,
-                  exe: str = "arduino-builder") -> list[SketchSize]:
-    """Compile every example of tree/ports/avr with arduino-builder; the size of each.
-
-    ``work`` is a scratch directory (libraries/, one build directory per sketch, a core cache).
-    """
-    src = tree / "ports" / "avr"
-    if not (src / "library.properties").is_file():
-        raise ArduinoBuildError(f"{src}: no library.properties (not a generated tree?)")
-    libs = work / "libraries"
-    lib = libs / LIBRARY_NAME
+def stage_library(source: Path, lib: Path) -> None:
+    """Copy the library ``source`` (or the layout of a generated tree ``source``) to ``lib``,
+    a scratch folder that is replaced."""
     if lib.exists():
         shutil.rmtree(lib)
-    shutil.copytree(src, lib)
+    if (source / "library.properties").is_file():
+        shutil.copytree(source, lib)
+    elif (source / arduino_library.PORT_DIR / "library.properties").is_file():
+        output.write_tree(lib, arduino_library.from_tree(source))
+    else:
+        raise ArduinoBuildError(f"{source}: no library.properties (not an Arduino library "
+                                "written by climbgen --arduino, nor a generated tree)")
+
+
+def build_library(source: Path, work: Path, fqbn: str = DEFAULT_FQBN,
+                  exe: str = "arduino-builder") -> list[SketchSize]:
+    """Compile every example of the library ``source`` with arduino-builder; the size of each.
+
+    ``source``: a library written by ``climbgen --arduino`` or a generated tree (see the module
+    doc).  ``work`` is a scratch directory (libraries/, one build directory per sketch, a core
+    cache).
+    """
+    libs = work / "libraries"
+    lib = libs / LIBRARY_NAME
+    stage_library(source, lib)
     cache = work / "core-cache"
     cache.mkdir(parents=True, exist_ok=True)
     sizes = []
@@ -120,18 +135,20 @@ def build_library(tree: Path, work: Path, fqbn: str = DEFAULT_FQBN,
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sim.arduino", description=__doc__.split("\n")[0])
-    ap.add_argument("tree", type=Path, help="a generated firmware directory")
+    ap.add_argument("library", type=Path,
+                    help="the Arduino library (climbgen --arduino DIR), or a generated tree")
     ap.add_argument("--work", type=Path, default=None,
-                    help="scratch directory (default: TREE/../arduino)")
+                    help="scratch directory (default: LIBRARY/../arduino-build)")
     ap.add_argument("--fqbn", default=DEFAULT_FQBN, help=f"board (default {DEFAULT_FQBN})")
     args = ap.parse_args(argv)
     exe = builder()
     if exe is None:
         print("arduino-builder / arduino-core-avr not installed (make toolchains)", file=sys.stderr)
         return 1
-    work = args.work if args.work is not None else args.tree.resolve().parent / "arduino"
+    work = args.work if args.work is not None else \
+        args.library.resolve().parent / "arduino-build"
     try:
-        sizes = build_library(args.tree, work, args.fqbn, exe)
+        sizes = build_library(args.library, work, args.fqbn, exe)
     except ArduinoBuildError as err:
         print(err, file=sys.stderr)
         return 1

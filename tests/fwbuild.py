@@ -12,7 +12,7 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
-from codegen import config, output, pipeline, render
+from codegen import arduino_library, config, output, pipeline, render
 from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -79,6 +79,20 @@ def cached_tree(factory: Any, key: str = "default",
         tree = factory.mktemp(f"fw-{key}") / "firmware"
         _TREES[key] = (tree, generate(tree, data))
     return _TREES[key]
+
+
+_LIBRARIES: dict[str, Path] = {}
+
+
+def cached_library(factory: Any, key: str = "default") -> Path:
+    """The Arduino library (``climbgen --arduino``'s layout) of :func:`cached_tree` ``key``,
+    written once per test session into ``<scratch>/climbgen``."""
+    if key not in _LIBRARIES:
+        tree, _ = cached_tree(factory, key)
+        lib = factory.mktemp(f"arduino-{key}") / arduino_library.LIBRARY_NAME
+        output.write_tree(lib, arduino_library.from_tree(tree))
+        _LIBRARIES[key] = lib
+    return _LIBRARIES[key]
 
 
 # ---- ctypes mirrors of the generated structs (host ABI) ----

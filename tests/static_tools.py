@@ -1,12 +1,11 @@
 """Run cppcheck (with its MISRA C:2012 addon) and gcc -fanalyzer over a generated tree.
 
 Every generated C file is analysed in the build configurations it is really compiled in
-(:func:`configurations`): the core modules with each port, the AVR port as the Arduino library
-(``ports/avr/src``, whose core files are byte-identical copies of the top-level ones), each
-Cortex-M family, and the QEMU semihosting build.  A finding is normalised to
-``(tool, rule, file)`` with ``tool`` one of ``cppcheck`` / ``misra`` / ``gcc-analyzer`` and
-``file`` relative to the tree (``ports/avr/src/<core file>`` folds onto ``<core file>``), so
-it can be compared with :data:`codegen.deviations.DEVIATIONS`.
+(:func:`configurations`): the core modules with each port (the AVR port is also what the
+Arduino library's ``src/`` holds, as copies of the same files), each Cortex-M family, and the
+QEMU semihosting build.  A finding is normalised to ``(tool, rule, file)`` with ``tool`` one of
+``cppcheck`` / ``misra`` / ``gcc-analyzer`` and ``file`` relative to the tree, so it can be
+compared with :data:`codegen.deviations.DEVIATIONS`.
 """
 
 from __future__ import annotations
@@ -27,7 +26,6 @@ CPPCHECK = ["cppcheck", "--enable=all", "--error-exitcode=1", "--suppress=missin
 ANALYZER_WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion",
                  "-Wsign-conversion", "-Wshadow", "-Wdouble-promotion"]
 AVR_LIBC_INCLUDE = Path("/usr/lib/avr/include")
-MIRROR = "ports/avr/src/"
 #: where analyse() writes a scenario table (case3) for the avr-scenario configuration
 SCENARIO_DIR = "emulate-scenario"
 CPPCHECK_CFG = Path(__file__).resolve().parent / "cppcheck"
@@ -73,9 +71,8 @@ def configurations(data: dict[str, Any]) -> list[Config]:
     out = [Config("host", core + ("ports/host/hal_host.c", "ports/host/host_batch.c",
                                   "ports/host/main.c"),
                   (".", "ports/host"))]
-    out.append(Config("avr", tuple(MIRROR + s for s in core) + (MIRROR + "hal_avr.c",
-                                                                "ports/avr/main.c"),
-                      ("ports/avr/src",),
+    out.append(Config("avr", core + ("ports/avr/hal_avr.c", "ports/avr/main.c"),
+                      (".", "ports/avr"),
                       (f"F_CPU={fw['ports']['avr']['f_cpu_hz']}UL",
                        f"__AVR_{_avr_device(fw['ports']['avr']['mcu'])}__"),
                       analyzer="gcc" if AVR_LIBC_INCLUDE.is_dir() else None,
@@ -113,7 +110,7 @@ def configurations(data: dict[str, Any]) -> list[Config]:
                       analyzer_flags=cm1.analyzer_flags, platform="unix32"))
     for sketch in sorted(path for _, path, _ in render.TEMPLATES if path.endswith(".ino")):
         out.append(Config(f"arduino-sketch-{Path(sketch).stem}", (sketch,),
-                          ("ports/avr/src",), (f"F_CPU={fw['ports']['avr']['f_cpu_hz']}UL",),
+                          (".", "ports/avr"), (f"F_CPU={fw['ports']['avr']['f_cpu_hz']}UL",),
                           analyzer=None, language="c++", platform="avr8"))
     return out
 
@@ -136,13 +133,9 @@ def _avr_device(mcu: str) -> str:
 
 
 def normalise(path: str, tree: Path) -> str:
-    """A reported path relative to the tree, with the Arduino mirror folded onto the core."""
+    """A reported path relative to the tree."""
     p = Path(path)
-    rel = (p.resolve().relative_to(tree.resolve()) if p.is_absolute()
-           else p).as_posix()
-    if rel.startswith(MIRROR) and (tree / rel[len(MIRROR):]).is_file():
-        rel = rel[len(MIRROR):]
-    return rel
+    return (p.resolve().relative_to(tree.resolve()) if p.is_absolute() else p).as_posix()
 
 
 _CPPCHECK_LINE = re.compile(r"^(?P<file>[^:\n]+):(?P<line>\d+):(?P<sev>\w+):(?P<id>[\w.\-]+):"

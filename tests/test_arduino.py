@@ -1,6 +1,7 @@
-"""The Arduino library (ports/avr): C++ linkage of every header, the 1.5 library specification
-(library.properties fields and values, folder layout), and the real Arduino build of every
-example sketch with Debian's arduino-builder + arduino-core-avr (board arduino:avr:uno).
+"""The Arduino library (``climbgen --arduino``'s layout of the AVR port): C++ linkage of every
+header, the 1.5 library specification (library.properties fields and values, folder layout),
+and the real Arduino build of every example sketch with Debian's arduino-builder +
+arduino-core-avr (board arduino:avr:uno), all on the generated layout.
 
 arduino-builder is part of CI (.ci/run); locally its tests skip without it.
 """
@@ -96,9 +97,16 @@ def tree(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]
     return path, data
 
 
-def test_library_properties_follow_the_specification(tree: tuple[Path, dict[str, Any]]) -> None:
-    path, data = tree
-    lib = path / "ports" / "avr"
+@pytest.fixture(scope="module")
+def library(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The Arduino library written from the tree (as climbgen --arduino writes it)."""
+    return fwbuild.cached_library(tmp_path_factory)
+
+
+def test_library_properties_follow_the_specification(tree: tuple[Path, dict[str, Any]],
+                                                     library: Path) -> None:
+    _, data = tree
+    lib = library
     assert spec_violations(lib) == []
     props = properties((lib / "library.properties").read_text())
     assert props["version"] == data["climbgen_version"] and props["architectures"] == "avr"
@@ -106,11 +114,10 @@ def test_library_properties_follow_the_specification(tree: tuple[Path, dict[str,
     assert names == ["climbgen_controller", "climbgen_experiment", "climbgen_move"]
 
 
-def test_the_specification_check_can_fail(tree: tuple[Path, dict[str, Any]],
-                                          tmp_path: Path) -> None:
+def test_the_specification_check_can_fail(library: Path, tmp_path: Path) -> None:
     """Each rule of spec_violations() catches a broken copy."""
     lib = tmp_path / "lib"
-    shutil.copytree(tree[0] / "ports" / "avr", lib)
+    shutil.copytree(library, lib)
     text = (lib / "library.properties").read_text()
     for old, new, needle in (("version=0.1.0", "version=r5", "semver"),
                              ("category=Device Control", "category=Motors", "category"),
@@ -180,14 +187,14 @@ def test_every_generated_header_has_cpp_guards() -> None:
 
 
 @pytest.fixture(scope="module")
-def arduino_sizes(tree: tuple[Path, dict[str, Any]],
+def arduino_sizes(library: Path,
                   tmp_path_factory: pytest.TempPathFactory) -> list[arduino.SketchSize]:
     need_tool("arduino-builder")
     if arduino.builder() is None:
         if IN_CI:
             pytest.fail("arduino-core-avr is required in CI but not installed")
         pytest.skip("arduino-core-avr not installed")
-    return arduino.build_library(tree[0], tmp_path_factory.mktemp("arduino work"))
+    return arduino.build_library(library, tmp_path_factory.mktemp("arduino work"))
 
 
 def test_arduino_builder_builds_every_example(arduino_sizes: list[arduino.SketchSize]) -> None:
@@ -200,15 +207,14 @@ def test_arduino_builder_builds_every_example(arduino_sizes: list[arduino.Sketch
 
 
 def test_arduino_builder_fails_on_a_warning_in_a_sketch(
-        tree: tuple[Path, dict[str, Any]], arduino_sizes: list[arduino.SketchSize],
-        tmp_path: Path) -> None:
+        library: Path, arduino_sizes: list[arduino.SketchSize], tmp_path: Path) -> None:
     """The build is strict about climbgen's code: an unused variable in a sketch fails it."""
-    broken = tmp_path / "fw"
-    shutil.copytree(tree[0] / "ports", broken / "ports")
-    for d in (broken / "ports/avr/examples").iterdir():
+    broken = tmp_path / "climbgen"
+    shutil.copytree(library, broken)
+    for d in (broken / "examples").iterdir():
         if d.name != "climbgen_move":
             shutil.rmtree(d)
-    ino = broken / "ports/avr/examples/climbgen_move/climbgen_move.ino"
+    ino = broken / "examples/climbgen_move/climbgen_move.ino"
     ino.write_text(ino.read_text().replace("void setup()\n{\n",
                                            "void setup()\n{\n    int unused_here;\n"))
     with pytest.raises(arduino.ArduinoBuildError, match="unused_here"):

@@ -29,7 +29,7 @@ def test_non_editable_install_runs_elsewhere(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     assert not _warnings(r.stdout + r.stderr), r.stdout + r.stderr
     assert list(target.glob("codegen/templates/*.j2")), "templates missing from the install"
-    for port in ("host", "cortex-m", "avr/src", "avr/examples/climbgen_move"):
+    for port in ("host", "cortex-m", "avr", "avr/examples/climbgen_move"):
         assert list(target.glob(f"codegen/templates/ports/{port}/*.j2")), f"ports/{port} missing"
     assert list(target.glob("sim/pil/support/*.c")), "PIL support files missing"
     for doc in ("identify.md", "errata.md"):  # --help and README point to them

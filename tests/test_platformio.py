@@ -1,5 +1,6 @@
-"""PlatformIO manifests: ports/avr/library.json (framework arduino, beside library.properties)
-and library.json at the tree root (the register-level Cortex-M port, no framework).
+"""PlatformIO manifests: library.json of the Arduino library that ``climbgen --arduino`` writes
+(framework arduino, beside library.properties; ports/avr/library.json in the tree) and
+library.json at the tree root (the register-level Cortex-M port, no framework).
 
 Checked against the rules of PlatformIO's manifest schema and build options (name, version,
 keywords, frameworks/platforms, examples, headers, build.srcDir/includeDir/srcFilter/flags),
@@ -35,8 +36,8 @@ SEMVER_RE = re.compile(r"^\d+\.\d+\.\d+([-+][0-9A-Za-z.-]+)?$")
 BUILD_KEYS = {"flags", "unflags", "includeDir", "srcDir", "srcFilter", "extraScript",
               "libArchive", "libLDFMode", "libCompatMode", "builder"}
 FILTER_RE = re.compile(r"(\+|-)<([^>]+)>")
-MANIFESTS = {"ports/avr/library.json": ("arduino", "atmelavr"),
-             "library.json": (None, "ststm32")}
+#: library (the Arduino library's root, the tree's root) -> (framework, platform)
+MANIFESTS = {"arduino": ("arduino", "atmelavr"), "tree": (None, "ststm32")}
 
 
 def manifest(lib: Path) -> dict[str, Any]:
@@ -117,20 +118,27 @@ def tree(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]
     return path, data
 
 
+@pytest.fixture(scope="module")
+def libraries(tree: tuple[Path, dict[str, Any]],
+              tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Each manifest's library directory (see MANIFESTS)."""
+    return {"arduino": fwbuild.cached_library(tmp_path_factory), "tree": tree[0]}
+
+
 @pytest.mark.parametrize("where", sorted(MANIFESTS))
 def test_manifest_follows_the_schema_rules(tree: tuple[Path, dict[str, Any]],
-                                           where: str) -> None:
-    path, data = tree
-    lib = (path / where).parent
+                                           libraries: dict[str, Path], where: str) -> None:
+    _, data = tree
+    lib = libraries[where]
     framework, platform = MANIFESTS[where]
     assert violations(lib, framework, platform) == []
     assert manifest(lib)["version"] == data["climbgen_version"]
 
 
-def test_manifest_check_can_fail(tree: tuple[Path, dict[str, Any]], tmp_path: Path) -> None:
+def test_manifest_check_can_fail(libraries: dict[str, Path], tmp_path: Path) -> None:
     lib = tmp_path / "lib"
     lib.mkdir()
-    src = tree[0] / "ports" / "avr"
+    src = libraries["arduino"]
     for name in ("src", "examples"):
         (lib / name).symlink_to(src / name)
     good = json.loads((src / "library.json").read_text())
@@ -145,8 +153,7 @@ def test_manifest_check_can_fail(tree: tuple[Path, dict[str, Any]], tmp_path: Pa
         assert any(needle in v for v in violations(lib, "arduino", "atmelavr")), change
 
 
-def _compile(tree: Path, where: str, cc: list[str], tmp_path: Path) -> list[str]:
-    lib = (tree / where).parent
+def _compile(lib: Path, cc: list[str], tmp_path: Path) -> list[str]:
     build = manifest(lib)["build"]
     srcs = src_files(lib, build)
     flags = [f for f in _as_list(build["flags"]) if not f.startswith("-I")]
@@ -159,10 +166,10 @@ def _compile(tree: Path, where: str, cc: list[str], tmp_path: Path) -> list[str]
 
 
 def test_avr_manifest_builds_the_library(tree: tuple[Path, dict[str, Any]],
-                                         tmp_path: Path) -> None:
-    path, data = tree
+                                         libraries: dict[str, Path], tmp_path: Path) -> None:
+    _, data = tree
     need_tool("avr-gcc")
-    srcs = _compile(path, "ports/avr/library.json",
+    srcs = _compile(libraries["arduino"],
                     ["avr-gcc", "-mmcu=atmega328p", "-DF_CPU=16000000L", "-Os"], tmp_path)
     assert set(srcs) == {*data["firmware"]["core_sources"], "hal_avr.c"}
 
@@ -171,7 +178,7 @@ def test_cortex_manifest_builds_the_port(tree: tuple[Path, dict[str, Any]],
                                          tmp_path: Path) -> None:
     path, data = tree
     need_tool("arm-none-eabi-gcc")
-    srcs = _compile(path, "library.json", ["arm-none-eabi-gcc", "-mcpu=cortex-m4", "-mthumb",
+    srcs = _compile(path, ["arm-none-eabi-gcc", "-mcpu=cortex-m4", "-mthumb",
                                            "-DCLIMBGEN_STM32_F4", "-Os"], tmp_path)
     assert set(srcs) == {*data["firmware"]["core_sources"], "ports/cortex-m/hal_stm32.c",
                          "ports/cortex-m/startup.c"}
@@ -188,14 +195,14 @@ def _platformio() -> Any:
 
 
 @pytest.mark.parametrize("where", sorted(MANIFESTS))
-def test_platformio_parses_and_packs_offline(tree: tuple[Path, dict[str, Any]], tmp_path: Path,
+def test_platformio_parses_and_packs_offline(libraries: dict[str, Path], tmp_path: Path,
                                              where: str) -> None:
     """PlatformIO's own parser, schema and packer (no network: no license field to look up)."""
     pack = _platformio()
     from platformio.package.manifest.parser import ManifestParserFactory  # noqa: PLC0415
     from platformio.package.manifest.schema import ManifestSchema  # noqa: PLC0415
 
-    lib = (tree[0] / where).parent
+    lib = libraries[where]
     parsed = ManifestParserFactory.new_from_dir(str(lib)).as_dict()
     loaded = ManifestSchema().load_manifest(parsed)
     assert loaded["name"] == manifest(lib)["name"]

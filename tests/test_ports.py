@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from codegen import config, output, pipeline, render
+from codegen import arduino_library, config, output, pipeline, render
 from sim import bench_sizes
 
 import fwbuild
@@ -180,7 +180,7 @@ def test_makefile_library_drives_the_host_port(built: tuple[Path, Path, dict[str
 def _compilers(data: dict[str, Any]) -> list[tuple[str, list[str], list[str]]]:
     """(compiler, flags, port headers it must also compile) for every target."""
     out = [("gcc", [], ["ports/host/host_port.h"]),
-           ("avr-gcc", ["-mmcu=atmega328p", "-DF_CPU=16000000UL"], ["ports/avr/src/avr_port.h"])]
+           ("avr-gcc", ["-mmcu=atmega328p", "-DF_CPU=16000000UL"], ["ports/avr/avr_port.h"])]
     for t in data["firmware"]["ports"]["cortex_m"]["targets"]:
         out.append(("arm-none-eabi-gcc", [f"-mcpu={t['cpu']}", "-mthumb",
                                           f"-DCLIMBGEN_STM32_{t['family']}"],
@@ -200,7 +200,7 @@ def test_every_header_compiles_on_its_own(built: tuple[Path, Path, dict[str, Any
             units.append(str(unit))
         fwbuild.run([cc, *fwbuild.WARN, *flags, "-fsyntax-only", f"-I{tree}",
                      f"-I{tree / 'ports' / 'host'}", f"-I{tree / 'ports' / 'cortex-m'}",
-                     f"-I{tree / 'ports' / 'avr' / 'src'}", *units])
+                     f"-I{tree / 'ports' / 'avr'}", *units])
 
 
 def test_public_headers_compile_as_cpp(built: tuple[Path, Path, dict[str, Any]],
@@ -214,7 +214,7 @@ def test_public_headers_compile_as_cpp(built: tuple[Path, Path, dict[str, Any]],
         unit.write_text("".join(f'#include "{h}"\n' for h in inc))
         fwbuild.run([cc, "-std=c++11", "-Wall", "-Wextra", "-Wpedantic", "-Werror", *flags,
                      "-fsyntax-only", f"-I{tree}", f"-I{tree / 'ports' / 'host'}",
-                     f"-I{tree / 'ports' / 'avr' / 'src'}", str(unit)])
+                     f"-I{tree / 'ports' / 'avr'}", str(unit)])
 
 
 def test_gcc_analyzer_finds_nothing(built: tuple[Path, Path, dict[str, Any]],
@@ -230,7 +230,8 @@ def test_arduino_library_builds(built: tuple[Path, Path, dict[str, Any]], tmp_pa
     """library.properties + src/ + examples/<name>/<name>.ino, compiled as the IDE would
     (C sources with avr-gcc, the sketch as C++ with avr-g++, a stand-in for the core's main)."""
     tree, _, data = built
-    lib = tree / "ports" / "avr"
+    lib = tmp_path / "climbgen"
+    output.write_tree(lib, arduino_library.from_tree(tree))
     props = dict(line.split("=", 1) for line in (lib / "library.properties").read_text()
                  .splitlines() if "=" in line and not line.startswith("#"))
     assert props["name"] == "climbgen" and props["architectures"] == "avr"
@@ -253,21 +254,11 @@ def test_arduino_library_builds(built: tuple[Path, Path, dict[str, Any]], tmp_pa
                  str(tmp_path / "sketch.elf")])
 
 
-def test_arduino_src_mirrors_the_core(built: tuple[Path, Path, dict[str, Any]]) -> None:
-    tree, _, _ = built
-    files = render.render(fwbuild.design())
-    mirrored = [p for p in files if "/" not in p and p.endswith((".c", ".h"))]
-    assert len(mirrored) >= 10
-    for p in mirrored:
-        assert render.split_banner(files[f"ports/avr/src/{p}"])[1] == \
-            render.split_banner(files[p])[1], p
-
-
 def _compile_port(tree: Path, which: str, extra: tuple[str, ...] = ()) -> None:
     if which == "avr":
         fwbuild.run(["avr-gcc", *fwbuild.WARN, "-mmcu=atmega328p", "-DF_CPU=16000000UL",
-                     *extra, "-fsyntax-only", f"-I{tree / 'ports/avr/src'}",
-                     str(tree / "ports/avr/src/hal_avr.c")])
+                     *extra, "-fsyntax-only", f"-I{tree}", f"-I{tree / 'ports/avr'}",
+                     str(tree / "ports/avr/hal_avr.c")])
     elif which == "host":
         fwbuild.run(["gcc", *fwbuild.WARN, "-fsyntax-only", f"-I{tree}",
                      f"-I{tree / 'ports/host'}", str(tree / "ports/host/hal_host.c")])
@@ -310,8 +301,8 @@ def test_avr_port_refuses_another_clock(built: tuple[Path, Path, dict[str, Any]]
     tree, _, _ = built
     with pytest.raises(AssertionError) as err:
         fwbuild.run(["avr-gcc", *fwbuild.WARN, "-mmcu=atmega328p", "-DF_CPU=8000000UL",
-                     "-fsyntax-only", f"-I{tree / 'ports/avr/src'}",
-                     str(tree / "ports/avr/src/hal_avr.c")])
+                     "-fsyntax-only", f"-I{tree}", f"-I{tree / 'ports/avr'}",
+                     str(tree / "ports/avr/hal_avr.c")])
     assert "F_CPU differs" in str(err.value)
 
 
