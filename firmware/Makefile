@@ -3,7 +3,7 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: aa564b93ad4193eeb192a01f0399487b57e125cde59bc183fcd2d3aba681f95f
+# climbgen-body-sha256: 6d6911b40169e02d2d7ff179962692a9a5c2cacf8b9ef9713feb8072ac9e0196
 # Build the generated firmware.  Targets:
 #   make host        build/host/libclimbgen.so (the co-simulation loads it; with the batch API of
 #                    ports/host/host_batch.h) + build/host/example
@@ -48,11 +48,11 @@ CORE_SRC := climbgen.c encoder.c fault.c gpi_controller.c l298n.c trajectory.c e
 CORE_HDR := climbgen.h climbgen_config.h encoder.h fault.h gpi_controller.h hal.h l298n.h trajectory.h experiment.h
 
 HOST_CFLAGS := -O2 -I. -Iports/host
-AVR_CFLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -ffunction-sections -fdata-sections -Iports/avr/src
+AVR_CFLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -ffunction-sections -fdata-sections -I. -Iports/avr
 EXP_CFLAGS := -DCLIMBGEN_EXPERIMENT=$(EXPERIMENT) -DCLIMBGEN_EXPERIMENT_AXIS=$(EXPERIMENT_AXIS)
 SCENARIO_CFLAGS := $(if $(SCENARIO),-DCLIMBGEN_SCENARIO -I"$(SCENARIO)")
 AVR_LDFLAGS := -Wl,--gc-sections -Wl,--fatal-warnings
-AVR_SRC := $(addprefix ports/avr/src/,$(CORE_SRC) hal_avr.c) ports/avr/main.c
+AVR_SRC := $(CORE_SRC) ports/avr/hal_avr.c ports/avr/main.c
 ARM_CFLAGS := -mthumb -Os -ffunction-sections -fdata-sections -I. -Iports/cortex-m
 ARM_LDFLAGS := -nostartfiles --specs=nano.specs -Lports/cortex-m -Wl,--gc-sections -Wl,--fatal-warnings
 CM_SRC := ports/cortex-m/hal_stm32.c ports/cortex-m/startup.c ports/cortex-m/main.c
@@ -80,7 +80,7 @@ $(BUILD)/host/example.out: $(BUILD)/host/example
 # ---- avr ----
 avr: $(BUILD)/avr/climbgen.elf $(BUILD)/avr/climbgen.hex
 
-$(BUILD)/avr/climbgen.elf: $(AVR_SRC) $(addprefix ports/avr/src/,$(CORE_HDR) avr_port.h)
+$(BUILD)/avr/climbgen.elf: $(AVR_SRC) $(CORE_HDR) ports/avr/avr_port.h
 	@mkdir -p $(@D)
 	$(AVR_CC) $(WARN) $(AVR_CFLAGS) $(EXP_CFLAGS) $(SCENARIO_CFLAGS) $(AVR_LDFLAGS) -o $@ $(AVR_SRC)
 
