@@ -178,7 +178,7 @@ def test_cpp_program_links_the_c_modules(tree: tuple[Path, dict[str, Any]],
 def test_every_generated_header_has_cpp_guards() -> None:
     files = render.render(fwbuild.design())
     headers = [p for p in files if p.endswith(".h")]
-    assert len(headers) >= 15
+    assert len(headers) >= 14            # each header once (no Arduino mirror in the tree)
     for p in headers:
         body = render.split_banner(files[p])[1]
         assert '#ifdef __cplusplus\nextern "C" {\n#endif' in body, p
