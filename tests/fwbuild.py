@@ -5,14 +5,16 @@ Everything is written below the directory the caller passes (a pytest tmp_path).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import io
 import json
 import shutil
 import subprocess
 from pathlib import Path
 from typing import Any
 
-from codegen import arduino_library, config, output, pipeline, render
+from codegen import arduino_library, cli, config, output, pipeline, render
 from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -37,6 +39,14 @@ def generate(out: Path, data: dict[str, Any] | None = None) -> dict[str, Any]:
     data = data if data is not None else design()
     output.write_tree(out, render.render(data))
     return data
+
+
+def climbgen(*args: str) -> tuple[int, str, str]:
+    """``climbgen ARGS`` in this process: (exit status, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = cli.main(list(args))
+    return status, out.getvalue(), err.getvalue()
 
 
 def run(cmd: list[str], cwd: Path | None = None, timeout: float = 120) -> str:

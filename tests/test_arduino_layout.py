@@ -9,28 +9,20 @@ the library are in test_arduino.py and test_platformio.py.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import zipfile
 from pathlib import Path
 
 import pytest
 
-from codegen import arduino_library, cli, render
+from codegen import arduino_library, render
 from sim import arduino
 
 import fwbuild
+from fwbuild import climbgen
 
 ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = ROOT / "firmware"
 SAMPLES = ROOT / "codegen" / "samples"
-
-
-def climbgen(*args: str) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        status = cli.main(list(args))
-    return status, out.getvalue(), err.getvalue()
 
 
 def snapshot(directory: Path) -> dict[str, bytes]:
