@@ -106,6 +106,7 @@ def build_library(source: Path, work: Path, fqbn: str = DEFAULT_FQBN,
     doc).  ``work`` is a scratch directory (libraries/, one build directory per sketch, a core
     cache).
     """
+    work = work.resolve()             # arduino-builder fails on a relative -build-path
     libs = work / "libraries"
     lib = libs / LIBRARY_NAME
     stage_library(source, lib)
