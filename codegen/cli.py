@@ -320,7 +320,8 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
 
     climbgen --pole -50 --out firmware/ derives the gains symbolically (the paper's Table 2,
     corrected), discretizes them at Ts, plans the fixed-point arithmetic with proven bounds, and
-    writes the C sources, headers, design.json and REPORT.md into the output directory.
+    writes the C sources, headers, design.json and REPORT.md into the output directory;
+    --arduino DIR (with --out or without) writes the same design as an Arduino library.
     """
     ctx.ensure_object(dict)
     ctx.obj.update(pole=pole, ts=ts, discretization=discretization, config_path=config_path,

@@ -75,7 +75,7 @@
 #define IN_OPCODE_MASK 0xFE0FU
 #define IN_PIND_OPCODE 0xB009U  /* in rd, 0x09 (PIND) */
 
-/* the AVR port's wiring (ports/avr/src/avr_port.h), from PARAMS "pins" */
+/* the AVR port's wiring (ports/avr/avr_port.h), from PARAMS "pins" */
 static int enc_pin_a[MAX_AXES];   /* PORTD bits */
 static int enc_pin_b[MAX_AXES];
 static int in1_bit[MAX_AXES];     /* PORTC bits */
