@@ -220,11 +220,12 @@ def generate(spec: config.RobotSpec, out: Path | None, force: bool,
     return data
 
 
-def summary_json(data: dict[str, Any], out: Path, files: list[str]) -> dict[str, Any]:
+def summary_json(data: dict[str, Any], out: Path | None, files: list[str]) -> dict[str, Any]:
     """The generation summary as JSON-ready data (gains, quantized poles, ports)."""
     fw = data["firmware"]
     return {
-        "climbgen_version": data["climbgen_version"], "out": str(out), "files": files,
+        "climbgen_version": data["climbgen_version"], "out": None if out is None else str(out),
+        "files": files,
         "ts": data["ts"], "discretization": data["discretization"],
         "axes": {name: {"A": data["axes"][name]["A"], "B": data["axes"][name]["B"],
                         "pole": data["axes"][name]["pole"],

@@ -9,6 +9,7 @@ the library are in test_arduino.py and test_platformio.py.
 
 from __future__ import annotations
 
+import json
 import zipfile
 from pathlib import Path
 
@@ -71,9 +72,13 @@ def test_library_is_the_tree_files_copied(written: Path) -> None:
 
 def test_layout_and_zip_are_byte_identical_twice(written: Path, tmp_path: Path) -> None:
     """A second run elsewhere writes the same bytes (the zip too: fixed dates, modes, order)."""
-    status, _, err = climbgen("--arduino", str(tmp_path / "climbgen"), "--arduino-zip",
-                              str(tmp_path / "climbgen.zip"))
+    status, out, err = climbgen("--json", "--arduino", str(tmp_path / "climbgen"),
+                                "--arduino-zip", str(tmp_path / "climbgen.zip"))
     assert status == 0, err
+    summary = json.loads(out)
+    assert summary["out"] is None and summary["files"] == []
+    assert summary["arduino_files"] == sorted(snapshot(tmp_path / "climbgen"))
+    assert summary["arduino_zip"] == str(tmp_path / "climbgen.zip")
     assert snapshot(tmp_path / "climbgen") == snapshot(written / "lib" / "climbgen")
     assert (tmp_path / "climbgen.zip").read_bytes() == (written / "climbgen.zip").read_bytes()
     assert not (tmp_path / "fw").exists()                 # without --out: only the library
