@@ -19,7 +19,9 @@ library                             generated tree
 ``ports/avr/main.c`` (the bare-metal example with its own ``main()``) is not part of the
 library: the Arduino core has the ``main()``.  :func:`layout` is pure (a mapping in, a mapping
 out); :func:`zip_bytes` makes the zip the IDE's *Add .ZIP Library* takes, the same bytes for the
-same tree (fixed timestamps, modes and order).
+same tree (fixed timestamps, modes and order).  :func:`check_outputs` and :func:`write` write
+both through :mod:`codegen.output` (the contract of ``--out``); :func:`zip_state` recognises a
+zip climbgen wrote by the hash in its archive comment.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TypeVar
 
+from . import output
 from .render import HASH_TAG
 
 #: the library's folder name (library.properties ``name``), also the zip's top folder
@@ -132,14 +135,14 @@ def zip_state(path: Path) -> str:
     if not path.exists() and not path.is_symlink():
         return "absent"
     try:
-        with zipfile.ZipFile(path) as zf:
+        with zipfile.ZipFile(path) as zf:     # reads only the end of a file that is no zip
             comment = zf.comment.decode("utf-8", "replace")
+            recorded = next((line.split(": ", 1)[1] for line in comment.splitlines()
+                             if line.startswith(f"{HASH_TAG}: ")), None)
+            if recorded is None:              # a user's zip: its entries are not read
+                return "foreign"
             entries = {i.filename: zf.read(i) for i in zf.infolist() if not i.is_dir()}
     except (OSError, zipfile.BadZipFile, ValueError):
-        return "foreign"
-    recorded = next((line.split(": ", 1)[1] for line in comment.splitlines()
-                     if line.startswith(f"{HASH_TAG}: ")), None)
-    if recorded is None:
         return "foreign"
     return "generated" if recorded == entries_hash(entries) else "edited"
 
@@ -149,10 +152,9 @@ def check_outputs(library: Mapping[str, str | bytes], directory: Path | None,
     """Validate ``--arduino DIR`` and ``--arduino-zip FILE`` before anything is written (the
     contract of :mod:`codegen.output`); returns the zip's bytes (None without a zip).
 
-    ``version``: the climbgen version named in the zip's banner.  Raises OutputError (exit 1): a hand-edited or foreign file in DIR, a file at FILE that is
-    not a climbgen zip (or one whose entries changed) without ``force``, a directory at FILE."""
-    from . import output
-
+    ``version``: the climbgen version named in the zip's banner.  Raises OutputError (exit 1):
+    a hand-edited or foreign file in DIR, a file at FILE that is not a climbgen zip (or one
+    whose entries changed) without ``force``, a directory at FILE."""
     if directory is not None:
         output.check(directory, library, force, option="--arduino")
     if zip_file is None:
@@ -174,8 +176,6 @@ def check_outputs(library: Mapping[str, str | bytes], directory: Path | None,
 def write(library: Mapping[str, str | bytes], directory: Path | None, zip_file: Path | None,
           force: bool, zipped: bytes | None) -> None:
     """Write what :func:`check_outputs` validated, each through :mod:`codegen.output`."""
-    from . import output
-
     if directory is not None:
         output.write_tree(directory, library, force=force, option="--arduino")
     if zip_file is not None and zipped is not None:
