@@ -25,6 +25,7 @@ from codegen import config, pipeline, render
 from codegen import trajectory_data as td
 from codegen import trajectory_model as tm
 from codegen.firmware_data import WARN_FLAGS  # noqa: E402
+from sim.pil import targets
 
 WARN = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 MAXD = td.MAX_DELTA_COUNTS
@@ -503,51 +504,24 @@ def _hash_of(output: str) -> int:
     raise AssertionError(f"no hash in {output!r}")
 
 
-def _run_host(d: Path, srcs: list[str], tmp: Path) -> str:
-    exe = tmp / "host"
-    subprocess.run(["gcc", *WARN, "-O2", "-fsanitize=undefined", "-fno-sanitize-recover=all",
-                    "-I", str(d), *srcs, str(CROSS_DIR / "host_main.c"), "-o", str(exe)],
-                   check=True, capture_output=True)
-    return subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
-
-
-def _run_cortex_m3(d: Path, srcs: list[str], tmp: Path) -> str:
-    elf = tmp / "arm.elf"
-    subprocess.run(["arm-none-eabi-gcc", "-mcpu=cortex-m3", "-mthumb", "-O2", "-std=c99",
-                    "--specs=nano.specs", "--specs=rdimon.specs", "-nostartfiles",
-                    "-T", str(CROSS_DIR / "arm.ld"), "-I", str(d), *srcs,
-                    str(CROSS_DIR / "arm_main.c"), "-o", str(elf)], check=True, capture_output=True)
-    proc = subprocess.run(["timeout", "60", "qemu-system-arm", "-M", "mps2-an385", "-nographic",
-                           "-semihosting", "-kernel", str(elf)], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    return proc.stdout
-
-
-def _run_atmega328p(d: Path, srcs: list[str], tmp: Path) -> str:
-    elf = tmp / "avr.elf"
-    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=c99", "-I", str(d), *srcs,
-                    str(CROSS_DIR / "avr_main.c"), "-o", str(elf)], check=True, capture_output=True)
-    proc = subprocess.run(["timeout", "120", "simavr", "-m", "atmega328p", "-f", "16000000",
-                           str(elf)], capture_output=True, text=True)
-    return proc.stderr + proc.stdout       # simavr prints UART0 on stderr (and always exits 0)
-
-
-RUNNERS = {"host": ((), _run_host), "cortex-m3": (("arm-none-eabi-gcc", "qemu-system-arm"),
-                                                  _run_cortex_m3),
-           "atmega328p": (("avr-gcc", "simavr"), _run_atmega328p)}
+#: test id -> harness target (sim/pil/targets.py), optimisation, extra compiler/linker flags
+RUNNERS = {"host": ("host", "-O2", ("-fsanitize=undefined", "-fno-sanitize-recover=all")),
+           "cortex-m3": ("m3", "-O2", ()),
+           "atmega328p": ("avr", "-Os", ())}
 
 
 @pytest.mark.toolchain
 @pytest.mark.parametrize("machine", sorted(RUNNERS))
 @pytest.mark.parametrize("variant", ["paper", "order5"])
 def test_same_bits_on_host_arm_and_avr(tmp_path: Path, variant: str, machine: str) -> None:
-    tools, runner = RUNNERS[machine]
-    for tool in tools:
-        if shutil.which(tool) is None:
-            missing(tool)
+    name, opt, extra = RUNNERS[machine]
+    t = targets.TARGETS[name]
+    for tool in t.missing():
+        missing(tool)
     d = write_tree(variant, tmp_path / "fw")
-    srcs = [str(d / "trajectory.c"), str(CROSS_DIR / "scenario.c")]
-    assert _hash_of(runner(d, srcs, tmp_path)) == scenario_hash(variant)
+    srcs = [d / "trajectory.c", CROSS_DIR / "scenario.c", CROSS_DIR / "main.c"]
+    out = targets.run_c(t, srcs, tmp_path / "build", include=[d], opt=opt, extra=extra)
+    assert _hash_of(out) == scenario_hash(variant)
 
 
 @pytest.mark.toolchain

@@ -5,7 +5,8 @@
 * :func:`build_image`: ``make avr SCENARIO=<dir>`` in the generated tree (the generated Makefile,
   the flags of the image a user flashes);
 * :func:`build_runner`: ``emulate_runner.c`` + the shared simavr support, against the tree's
-  headers (the layout of ``climbgen_t`` comes from there).
+  headers (the layout of ``climbgen_t`` comes from there), built by the harness
+  (:func:`sim.pil.targets.simavr_tool`).
 """
 
 from __future__ import annotations
@@ -20,13 +21,11 @@ from codegen import config, output, render
 from codegen.output import OutputError
 
 from .. import buildcache
+from ..pil import targets
 from ..scenarios import Scenario
 
 HERE = Path(__file__).resolve().parent
-SUPPORT = HERE.parent / "pil" / "support"
-RUNNER_SOURCES = (HERE / "emulate_runner.c", SUPPORT / "simavr_board.c")
-RUNNER_HEADERS = (SUPPORT / "simavr_board.h",)
-SIMAVR_INCLUDE = Path("/usr/include/simavr")
+RUNNER_SOURCES = (HERE / "emulate_runner.c", targets.SUPPORT / "simavr_board.c")
 #: one byte per axis counts the moves in the table
 MAX_MOVES_PER_AXIS = 255
 
@@ -38,7 +37,7 @@ class EmulateError(OutputError):
 def missing_tools() -> list[str]:
     """The tools the emulation needs that this machine lacks (empty: all there)."""
     need = [t for t in ("avr-gcc", "avr-objcopy", "gcc", "make") if shutil.which(t) is None]
-    if not (SIMAVR_INCLUDE / "sim_avr.h").is_file():
+    if not (targets.SIMAVR_INCLUDE / "sim_avr.h").is_file():
         need.append("libsimavr-dev")
     return need
 
@@ -119,7 +118,8 @@ def make_args(tree: Path, build: Path, scenario_dir: Path | None) -> list[str]:
 def _run(cmd: list[str], what: str) -> None:
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
-        raise EmulateError(f"{what} failed:\n{r.stdout}{r.stderr}")
+        raise EmulateError(f"{what} failed (exit {r.returncode}):\n"
+                           f"{targets.first_errors(r.stdout + r.stderr)}")
 
 
 def build_image(tree: Path, scenario_dir: Path | None, build: Path) -> Path:
@@ -135,15 +135,12 @@ def build_image(tree: Path, scenario_dir: Path | None, build: Path) -> Path:
 
 def build_runner(tree: Path, exe: Path) -> Path:
     """Compile the runner against the tree's headers (once per tree)."""
-    srcs = [*RUNNER_SOURCES, *RUNNER_HEADERS, tree / "climbgen.h"]
-    if exe.is_file() and all(exe.stat().st_mtime >= s.stat().st_mtime for s in srcs):
-        return exe
-    exe.parent.mkdir(parents=True, exist_ok=True)
     # TRAJ_HORNER64=0: climbgen_t as the ATmega328P has it (48-bit trajectory coefficients;
-    # the host would pick int64 ones)
-    _run(["gcc", "-O2", "-Wall", "-Wextra", "-Werror", "-DTRAJ_HORNER64=0", f"-I{SIMAVR_INCLUDE}",
-          f"-I{tree}",
-          f"-I{SUPPORT}", *(str(s) for s in RUNNER_SOURCES), "-lsimavr", "-lsimavrparts", "-lutil",
-          "-lpthread", "-lm", "-o", str(exe)],
-         "building the emulation runner")
-    return exe
+    # the host would pick int64 ones); the tree's climbgen.h is a dependency like the sources
+    try:
+        return targets.simavr_tool(exe, RUNNER_SOURCES, include=[tree],
+                                   defines=["-DTRAJ_HORNER64=0"],
+                                   libs=["-lsimavr", "-lsimavrparts", "-lutil", "-lpthread",
+                                         "-lm"], depends=[tree / "climbgen.h"])
+    except targets.PilError as exc:
+        raise EmulateError(f"building the emulation runner: {exc}") from None

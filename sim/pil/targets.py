@@ -1,4 +1,11 @@
-"""The PIL targets: how to compile, link and run one program per CPU.
+"""The cross-run harness: how to compile, link and run a C program on each CPU.
+
+Everything in the project that runs C on a target goes through here: PIL (:mod:`sim.pil.run`),
+the cost measurement (:mod:`sim.pil.cost`), the whole-image emulation's runner
+(:mod:`sim.emulate.build`) and the tests.  :func:`build_elf` + :func:`run_elf` (or
+:func:`run_c`, both at once) build and run any sources; :func:`build` is the PIL program
+(generated sources + driver + vector + runner) built with them; :func:`simavr_tool` builds the
+host-side libsimavr programs (support/simavr_runner.c, sim/emulate/emulate_runner.c).
 
 ======== ============================================ =========================================
 target   compiler, flags                              runs on
@@ -12,7 +19,11 @@ avr      avr-gcc -mmcu=atmega328p -Os                 libsimavr (support/simavr_
 Every source (generated and support) is compiled with the project's strict warning set into its
 own object (``-g -ffunction-sections -fdata-sections -fstack-usage``; ``-g`` adds line tables for
 the cost split and does not change the code), so that sizes and stack depth can be read per
-module; the link drops what is unused.  Emulators always run under ``timeout``.
+module; the link drops what is unused.  Emulators always run under ``timeout``.  A plain
+program (:func:`build_elf` with ``stdio``) gets the target's C runtime from support/: on
+Cortex-M ``arm_startup.c`` (vector table, reset, semihosting stdout, exit status), on the
+ATmega328P ``avr_stdio.c`` (stdout on USART0, ``exit()`` stops simavr with its status).  A failed
+build raises :class:`BuildError`: one line naming the step, then the compiler's first errors.
 """
 
 from __future__ import annotations
@@ -23,6 +34,8 @@ import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Mapping, Sequence
+
 from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
 SUPPORT = Path(__file__).resolve().parent / "support"
@@ -30,10 +43,20 @@ STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 #: Simulated clock of the ATmega328P, Hz.
 AVR_HZ = 16_000_000
 RUN_TIMEOUT_S = 120
+BUILD_TIMEOUT_S = 300
+#: Per-object flags of every target build (line tables, per-function sections, stack usage).
+OBJECT_FLAGS = ("-g", "-ffunction-sections", "-fdata-sections", "-fstack-usage")
+SIMAVR_INCLUDE = Path("/usr/include/simavr")
+#: Lines of compiler output a BuildError keeps (from the first error on).
+ERROR_LINES = 12
 
 
 class PilError(RuntimeError):
-    """A PIL program could not be built or did not run to completion."""
+    """A program could not be built or did not run to completion."""
+
+
+class BuildError(PilError):
+    """A compiler or linker failed; the message is one line plus its first errors."""
 
 
 class DoesNotFit(PilError):
@@ -67,7 +90,7 @@ class Target:
     def missing(self) -> list[str]:
         """The needed tools that are not installed (the simavr headers count as a tool)."""
         out = [t for t in self.tools if shutil.which(t) is None]
-        if self.runner == "simavr" and not Path("/usr/include/simavr/sim_avr.h").is_file():
+        if self.runner == "simavr" and not (SIMAVR_INCLUDE / "sim_avr.h").is_file():
             out.append("libsimavr-dev (/usr/include/simavr/sim_avr.h)")
         return out
 
@@ -111,6 +134,8 @@ class RunResult:
     marks: list[tuple[int, int]] = field(default_factory=list)
     seconds: float = 0.0
     stderr: str = ""
+    #: (AVR) simulated cycles when the run stopped
+    cycles: int = 0
 
 
 def _run(cmd: list[str], timeout: float = RUN_TIMEOUT_S, **kw: object) -> subprocess.CompletedProcess:
@@ -118,20 +143,101 @@ def _run(cmd: list[str], timeout: float = RUN_TIMEOUT_S, **kw: object) -> subpro
                           capture_output=True, **kw)  # type: ignore[call-overload]
 
 
-def _compile(t: Target, src: Path, obj: Path, include: list[Path], defines: list[str]) -> None:
-    flags = [*t.cc, *STRICT, t.opt, "-g", "-ffunction-sections", "-fdata-sections", "-fstack-usage",
-             *(f"-I{i}" for i in include), *defines]
-    if t.runner == "simavr":
-        flags.append("-DPIL_IN_FLASH=__attribute__((__progmem__))")
-        flags.append("-DPIL_UNBUFFERED")   # 2 KiB of RAM: no line buffer
-    r = _run([*flags, "-c", str(src), "-o", str(obj)], text=True)
+def first_errors(output: str, n: int = ERROR_LINES) -> str:
+    """The compiler's output from its first error (or its start) on, at most ``n`` lines."""
+    lines = [ln for ln in output.splitlines() if ln.strip()]
+    first = next((i for i, ln in enumerate(lines)
+                  if re.search(r"\berror\b|undefined reference|Error ", ln)), 0)
+    # keep the "In function ..." line that names where the first error is
+    first = max(0, first - 1) if first and "In function" in lines[first - 1] else first
+    shown = lines[first:first + n]
+    more = len(lines) - first - len(shown)
+    return "\n".join(shown) + (f"\n... ({more} more lines)" if more > 0 else "")
+
+
+def _tool(cmd: list[str], what: str, timeout: float = BUILD_TIMEOUT_S) -> None:
+    r = _run(cmd, timeout, text=True)
     if r.returncode != 0:
-        raise PilError(f"{t.name}: compiling {src.name} failed:\n{r.stderr}")
+        why = "timed out" if r.returncode in (124, 137) else f"failed (exit {r.returncode})"
+        raise BuildError(f"{what} {why}:\n{first_errors(r.stdout + r.stderr)}")
+
+
+def compile_c(t: Target, src: Path, obj: Path, include: Sequence[Path] = (),
+              defines: Sequence[str] = (), warn: Sequence[str] = STRICT,
+              extra: Sequence[str] = (), opt: str | None = None) -> Path:
+    """Compile one source into ``obj`` with the target's compiler, ``warn`` (default: the
+    project's strict set), ``opt`` (default: the target's) and :data:`OBJECT_FLAGS`."""
+    _tool([*t.cc, *warn, opt or t.opt, *OBJECT_FLAGS, *extra, *(f"-I{i}" for i in include),
+           *defines, "-c", str(src), "-o", str(obj)], f"{t.name}: compiling {src.name}")
+    return obj
+
+
+def link(t: Target, objects: Sequence[Path], elf: Path, extra: Sequence[str] = (),
+         opt: str | None = None) -> Path:
+    """Link ``objects`` into ``elf`` (unused sections dropped; Cortex-M: the target's linker
+    script and semihosting C library)."""
+    _tool([*t.cc, opt or t.opt, *extra, "-Wl,--gc-sections", *t.link, *map(str, objects),
+           "-o", str(elf)], f"{t.name}: linking {elf.name}")
+    return elf
+
+
+def runtime(t: Target) -> dict[str, Path]:
+    """The support sources a plain C program needs on ``t`` around ``main()`` (see the module
+    docstring): module name -> source."""
+    return {"host": {}, "qemu": {"arm_startup": SUPPORT / "arm_startup.c"},
+            "simavr": {"avr_stdio": SUPPORT / "avr_stdio.c"}}[t.runner]
+
+
+def _modules(sources: Mapping[str, Path] | Sequence[Path]) -> dict[str, Path]:
+    if isinstance(sources, Mapping):
+        return dict(sources)
+    out: dict[str, Path] = {}
+    for src in sources:
+        name = Path(src).stem
+        while name in out:
+            name += "_"
+        out[name] = Path(src)
+    return out
+
+
+def build_elf(t: Target, sources: Mapping[str, Path] | Sequence[Path], work: Path,
+              include: Sequence[Path] = (), defines: Sequence[str] = (),
+              warn: Sequence[str] = STRICT, extra: Sequence[str] = (), opt: str | None = None,
+              stdio: bool = True, name: str = "program.elf") -> Program:
+    """Compile every source into its own object under ``work`` and link ``work/name``.
+
+    sources: paths, or module name -> path (the object's name, e.g. for the cost split).
+    stdio: add the target's :func:`runtime` (a plain program; PIL programs bring their port).
+    extra: flags for the compiler and the linker (e.g. sanitizers).
+    """
+    missing = t.missing()
+    if missing:
+        raise PilError(f"{t.name}: missing {', '.join(missing)}")
+    work.mkdir(parents=True, exist_ok=True)
+    mods = _modules(sources)
+    if stdio:
+        mods.update(runtime(t))
+    include = [*include, *([] if SUPPORT in include else [SUPPORT])]
+    objects = {mod: compile_c(t, src, work / f"{mod}.o", include, defines, warn, extra, opt)
+               for mod, src in mods.items()}
+    elf = link(t, list(objects.values()), work / name, extra, opt)
+    return Program(t, elf, objects)
+
+
+def _check_fits(t: Target, elf: Path) -> None:
+    out = _run([t.size_tool, str(elf)], text=True).stdout.splitlines()
+    text, data, bss = (int(x) for x in out[1].split()[:3])
+    if data + bss > t.ram_limit - t.stack_reserve:
+        raise PilError(f"{t.name}: program needs {data + bss} B of static RAM (of "
+                       f"{t.ram_limit}, {t.stack_reserve} kept for the stack)")
+    if text + data > t.flash_limit:
+        raise DoesNotFit(f"{t.name}: program needs {text + data} B flash (of "
+                         f"{t.flash_limit})")
 
 
 def build(t: Target, generated: list[Path], tree: Path, driver: dict[str, str],
           vector_c: str, work: Path, quiet: bool = False) -> Program:
-    """Compile the generated sources, the driver, the vector and the support code; link.
+    """The PIL program: the generated sources, the driver, the vector and the support code.
 
     quiet: build the runner with PIL_QUIET (cost runs: no per-step text, only the hash).
     """
@@ -142,35 +248,22 @@ def build(t: Target, generated: list[Path], tree: Path, driver: dict[str, str],
     for name, text in driver.items():
         (work / name).write_text(text)
     (work / "pil_vector.c").write_text(vector_c)
-    include = [work, SUPPORT, tree]
     defines = ["-DPIL_QUIET"] if quiet else []
+    if t.runner == "simavr":
+        defines.append("-DPIL_IN_FLASH=__attribute__((__progmem__))")
+        defines.append("-DPIL_UNBUFFERED")   # 2 KiB of RAM: no line buffer
     port = {"host": "pil_port_host.c", "qemu": "pil_port_arm.c", "simavr": "pil_port_avr.c"}
     sources: dict[str, Path] = {src.stem: src for src in generated}
     sources.update({"pil_uut": work / "pil_uut.c", "pil_vector": work / "pil_vector.c",
                     "pil_runner": SUPPORT / "pil_runner.c",
                     "pil_port": SUPPORT / port[t.runner]})
     if t.runner == "qemu":
-        sources["arm_startup"] = SUPPORT / "arm_startup.c"
-    objects: dict[str, Path] = {}
-    for mod, src in sources.items():
-        obj = work / f"{mod}.o"
-        _compile(t, src, obj, include, defines)
-        objects[mod] = obj
-    elf = work / "pil.elf"
-    r = _run([*t.cc, t.opt, "-Wl,--gc-sections", *t.link, *map(str, objects.values()),
-              "-o", str(elf)], text=True)
-    if r.returncode != 0:
-        raise PilError(f"{t.name}: link failed:\n{r.stderr}")
+        sources.update(runtime(t))
+    prog = build_elf(t, sources, work, [work, SUPPORT, tree], defines, stdio=False,
+                     name="pil.elf")
     if t.flash_limit:
-        out = _run([t.size_tool, str(elf)], text=True).stdout.splitlines()
-        text, data, bss = (int(x) for x in out[1].split()[:3])
-        if data + bss > t.ram_limit - t.stack_reserve:
-            raise PilError(f"{t.name}: program needs {data + bss} B of static RAM (of "
-                           f"{t.ram_limit}, {t.stack_reserve} kept for the stack)")
-        if text + data > t.flash_limit:
-            raise DoesNotFit(f"{t.name}: program needs {text + data} B flash (of "
-                             f"{t.flash_limit})")
-    return Program(t, elf, objects)
+        _check_fits(t, prog.elf)
+    return prog
 
 
 def _one_insn_per_block() -> list[str]:
@@ -182,42 +275,59 @@ def _one_insn_per_block() -> list[str]:
     return ["-singlestep"]
 
 
-def simavr_runner(work: Path) -> Path:
-    """Build (once per work dir) the libsimavr runner."""
-    exe = work / "pil_simavr"
-    srcs = [SUPPORT / "simavr_runner.c", SUPPORT / "simavr_board.c", SUPPORT / "simavr_board.h"]
-    if exe.is_file() and all(exe.stat().st_mtime >= s.stat().st_mtime for s in srcs):
+def simavr_tool(exe: Path, sources: Sequence[Path], include: Sequence[Path] = (),
+                defines: Sequence[str] = (), libs: Sequence[str] = ("-lsimavr",),
+                depends: Sequence[Path] = ()) -> Path:
+    """Build a host program on libsimavr (gcc -O2, warnings as errors) unless ``exe`` is newer
+    than every source, every file of ``depends`` and support/simavr_board.h."""
+    deps = [*sources, *depends, SUPPORT / "simavr_board.h"]
+    if exe.is_file() and all(exe.stat().st_mtime >= s.stat().st_mtime for s in deps):
         return exe
-    work.mkdir(parents=True, exist_ok=True)
-    r = _run(["gcc", "-O2", "-Wall", "-Wextra", "-Werror", "-I/usr/include/simavr",
-              *(str(s) for s in srcs[:2]), "-lsimavr", "-o", str(exe)], text=True)
-    if r.returncode != 0:
-        raise PilError(f"building the simavr runner failed:\n{r.stderr}")
+    exe.parent.mkdir(parents=True, exist_ok=True)
+    _tool(["gcc", "-O2", "-Wall", "-Wextra", "-Werror", *defines, f"-I{SIMAVR_INCLUDE}",
+           *(f"-I{i}" for i in (*include, SUPPORT)), *map(str, sources), *libs, "-o", str(exe)],
+          f"building {exe.name} (libsimavr)")
     return exe
+
+
+def simavr_runner(work: Path) -> Path:
+    """The libsimavr runner of every AVR program (support/simavr_runner.c), built once per
+    work dir."""
+    return simavr_tool(work / "pil_simavr",
+                       [SUPPORT / "simavr_runner.c", SUPPORT / "simavr_board.c"])
 
 
 def run(prog: Program, work: Path, marks: bool = False, trace: Path | None = None,
         profile: Path | None = None) -> RunResult:
-    """Run a program to completion and collect its output.
+    """Run a program to completion and collect its output (see :func:`run_elf`)."""
+    return run_elf(prog.target, prog.elf, work, marks=marks, trace=trace, profile=profile)
+
+
+def run_elf(t: Target, elf: Path, work: Path, marks: bool = False, trace: Path | None = None,
+            profile: Path | None = None, max_cycles: int | None = None,
+            until_blank_line: bool = False, timeout: float = RUN_TIMEOUT_S) -> RunResult:
+    """Run ``elf`` on ``t`` (host, QEMU or libsimavr) and collect what it printed.
 
     marks: (AVR) record the GPIOR0 writes with their cycle numbers.
     profile: (AVR) write the per-address cycle profile of the open probes to this file.
     trace: (QEMU) write the one-instruction-per-line execution trace to this file.
+    max_cycles: (AVR) stop after this many cycles (then status 124, not an exception).
+    until_blank_line: (AVR) stop, status 0, after the first empty line on USART0.
+    Raises :class:`PilError` on a timeout, else returns whatever status the program had.
     """
-    t = prog.target
     t0 = time.perf_counter()
+    cycles = 0
+    got: list[tuple[int, int]] = []
     if t.runner == "host":
-        r = _run([str(prog.elf)])
+        r = _run([str(elf)], timeout)
         text, err = r.stdout.decode("ascii", "replace"), r.stderr.decode(errors="replace")
-        got: list[tuple[int, int]] = []
     elif t.runner == "qemu":
         cmd = ["qemu-system-arm", "-M", t.machine, "-nographic", "-monitor", "none",
-               "-serial", "none", "-semihosting", "-kernel", str(prog.elf)]
+               "-serial", "none", "-semihosting", "-kernel", str(elf)]
         if trace is not None:
             cmd[1:1] = [*_one_insn_per_block(), "-d", "exec,nochain", "-D", str(trace)]
-        r = _run(cmd)
+        r = _run(cmd, timeout)
         text, err = r.stdout.decode("ascii", "replace"), r.stderr.decode(errors="replace")
-        got = []
     else:
         exe = simavr_runner(work)
         out, mk = work / "uart.txt", work / "marks.txt"
@@ -226,18 +336,38 @@ def run(prog: Program, work: Path, marks: bool = False, trace: Path | None = Non
             cmd += ["-m", str(mk)]
         if profile is not None:
             cmd += ["-p", str(profile)]
-        r = _run([*cmd, str(prog.elf)])
+        if max_cycles is not None:
+            cmd += ["-c", str(max_cycles)]
+        if until_blank_line:
+            cmd.append("-e")
+        r = _run([*cmd, str(elf)], timeout)
         text = out.read_bytes().decode("ascii", "replace") if out.is_file() else ""
         err = r.stderr.decode(errors="replace")
-        got = []
+        m = re.search(r"pil_simavr: (\d+) cycles", err)
+        cycles = int(m.group(1)) if m else 0
         if marks and mk.is_file():
             for line in mk.read_text().splitlines():
                 a, b = line.split()
                 got.append((int(a), int(b)))
-    res = RunResult(t.name, r.returncode, text, got, time.perf_counter() - t0, err)
-    if r.returncode in (124, 137):
+    res = RunResult(t.name, r.returncode, text, got, time.perf_counter() - t0, err, cycles)
+    # 124: out of time (or, on AVR, of cycles: returned as the status when max_cycles is set)
+    if r.returncode in (124, 137) and not (t.runner == "simavr" and max_cycles is not None):
         raise PilError(f"{t.name}: timed out ({err.strip()[-300:]})")
     return res
+
+
+def run_c(t: Target, sources: Sequence[Path], work: Path, include: Sequence[Path] = (),
+          defines: Sequence[str] = (), warn: Sequence[str] = STRICT, extra: Sequence[str] = (),
+          opt: str | None = None, timeout: float = RUN_TIMEOUT_S) -> str:
+    """Build ``sources`` as a plain program (:func:`build_elf`), run it, return what it printed
+    (stdout; QEMU: semihosting stdout; AVR: USART0).  Raises :class:`PilError` unless it exits
+    with status 0."""
+    prog = build_elf(t, sources, work, include, defines, warn, extra, opt)
+    res = run_elf(t, prog.elf, work, timeout=timeout)
+    if res.status != 0:
+        raise PilError(f"{t.name}: {prog.elf.name} exited with status {res.status}"
+                       f"{': ' + res.stderr.strip()[-300:] if res.stderr.strip() else ''}")
+    return res.text
 
 
 def which_targets(names: list[str] | None = None) -> list[Target]:

@@ -1,13 +1,13 @@
 /*
- * Minimal Cortex-M startup for the PIL programs under QEMU (test support, not product code):
- * vector table in .vectors (placed at address 0 by the linker script), reset handler that copies
- * .data, zeroes .bss, opens the semihosting handles and calls exit(main()); every fault or
- * unexpected interrupt exits with PIL_EXIT_FAULT, so a crash is a distinct failure, not a hang.
+ * Minimal Cortex-M startup for every program the harness (sim/pil/targets.py) runs under QEMU,
+ * PIL programs and test programs alike (test support, not product code): vector table in
+ * .vectors (placed at address 0 by the linker script), reset handler that copies .data, zeroes
+ * .bss, opens the semihosting handles and calls exit(main()); every fault or unexpected interrupt exits with PIL_EXIT_FAULT, so a crash is a distinct failure, not a hang.
  */
 #include <stdint.h>
 #include <stdlib.h>
 
-#include "pil.h"
+#include "pil_exit.h"
 
 extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _estack;
 extern void initialise_monitor_handles(void);

@@ -27,11 +27,8 @@
 #define PIL_OP_REPEAT 3U
 #define PIL_OP_EVENT 4U
 
-/* ---- exit statuses ---- */
-#define PIL_EXIT_OK 0
-#define PIL_EXIT_BAD_VECTOR 2
-#define PIL_EXIT_BAD_EVENT 3
-#define PIL_EXIT_FAULT 86
+/* ---- exit statuses (pil_exit.h: shared with the Cortex-M startup of every program) ---- */
+#include "pil_exit.h"
 
 /* ---- the vector (pil_vector.c, written by sim/pil/vectors.py) ----
  * PIL_IN_FLASH is empty except on AVR, where it places the array in program memory. */

@@ -1,7 +1,7 @@
 /*
  * Host-side runner for the AVR PIL programs, on libsimavr (test support).
  *
- *   pil_simavr [-u UART_OUT] [-m MARKS_OUT] [-p PROFILE_OUT] [-c MAX_CYCLES] [-f HZ] [-v] ELF
+ *   pil_simavr [-u UART_OUT] [-m MARKS_OUT] [-p PROFILE_OUT] [-c MAX_CYCLES] [-f HZ] [-e] [-v] ELF
  *
  * Simulates an ATmega328P (16 MHz unless -f), writes every byte the firmware sends on USART0 to
  * UART_OUT (default stdout) and, for every write to GPIOR0 (data address 0x3E), one line
@@ -17,6 +17,8 @@
  * is the firmware's exit() status (r24 when it stops in `cli; sleep`), 124 when MAX_CYCLES
  * run out, 125 when the core crashed, 126 on a usage or load error.
  *
+ * -e stops (status 0) after the first empty line on USART0 ("\n\n": the end of a log stream
+ * from firmware that never exits).  The last stderr line is "pil_simavr: <cycles> cycles".
  * -v logs everything simavr says to stderr.
  * Build: gcc -I/usr/include/simavr simavr_runner.c simavr_board.c -lsimavr
  */
@@ -26,6 +28,7 @@
 #include <string.h>
 #include <unistd.h>
 
+#include <avr_uart.h>
 #include <sim_io.h>
 
 #include "simavr_board.h"
@@ -35,6 +38,9 @@
 #define FLASH_WORDS 16384   /* ATmega328P: 32 KB */
 
 static FILE *uart_out;
+/* -e: the last byte on USART0, and whether an empty line ("\n\n") has been sent */
+static uint32_t uart_last;
+static int uart_blank_line;
 static FILE *marks_out;
 static int open_probe = -1;
 static uint64_t (*prof_cycles)[FLASH_WORDS];
@@ -96,6 +102,16 @@ static void gpior0_write(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void 
     }
 }
 
+static void uart_watch(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    (void)param;
+    if ((value & 0xFFU) == '\n' && uart_last == '\n') {
+        uart_blank_line = 1;
+    }
+    uart_last = value & 0xFFU;
+}
+
 int main(int argc, char **argv)
 {
     const char *uart_path = NULL;
@@ -108,18 +124,20 @@ int main(int argc, char **argv)
     int opt;
     int state;
     int status;
+    int stop_at_blank_line = 0;
 
-    while ((opt = getopt(argc, argv, "u:m:p:c:f:v")) != -1) {
+    while ((opt = getopt(argc, argv, "u:m:p:c:f:ev")) != -1) {
         switch (opt) {
         case 'u': uart_path = optarg; break;
         case 'm': marks_path = optarg; break;
         case 'p': profile_path = optarg; break;
         case 'c': max_cycles = strtoull(optarg, NULL, 0); break;
         case 'f': hz = (uint32_t)strtoul(optarg, NULL, 0); break;
+        case 'e': stop_at_blank_line = 1; break;
         case 'v': board_verbose(); break;
         default:
             fprintf(stderr, "usage: %s [-u UART_OUT] [-m MARKS_OUT] [-p PROFILE_OUT] [-c MAX_CYCLES] "
-                    "[-f HZ] [-v] ELF\n",
+                    "[-f HZ] [-e] [-v] ELF\n",
                     argv[0]);
             return 126;
         }
@@ -139,6 +157,10 @@ int main(int argc, char **argv)
         return 126;
     }
     board_uart_to(avr, uart_out);
+    if (stop_at_blank_line) {
+        avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
+                                uart_watch, NULL);
+    }
     avr_register_io_write(avr, GPIOR0_DATA_ADDR, gpior0_write, NULL);
 
     if (profile_path != NULL) {
@@ -168,9 +190,12 @@ int main(int argc, char **argv)
                 stack_depth[open_probe] = open_sp - sp;
             }
         }
-    } while (state != cpu_Done && state != cpu_Crashed && avr->cycle < max_cycles);
+    } while (state != cpu_Done && state != cpu_Crashed && avr->cycle < max_cycles
+             && !uart_blank_line);
 
-    if (state == cpu_Done) {
+    if (uart_blank_line) {
+        status = 0;
+    } else if (state == cpu_Done) {
         status = avr->data[24];
     } else if (state == cpu_Crashed) {
         fprintf(stderr, "pil_simavr: core crashed at cycle %" PRIu64 "\n", (uint64_t)avr->cycle);

@@ -1,4 +1,5 @@
-/* Host: print the scenario hash on stdout. */
+/* Every target: print the scenario hash on stdout (host: stdout; Cortex-M: semihosting;
+ * ATmega328P: USART0), through the harness's C runtime (sim/pil/targets.py). */
 #include <stdio.h>
 #include <stdint.h>
 uint32_t cross_run(void);

@@ -1,0 +1,35 @@
+/*
+ * A plain C program on the ATmega328P under simavr (test support, linked by the harness,
+ * sim/pil/targets.py, around programs that are not PIL programs): stdout goes to USART0 at
+ * 2 Mbit/s (U2X, UBRR = 0 at 16 MHz) from before main(), and exit() ends in .fini0 with
+ * `cli; sleep`, which stops simavr with the exit status still in r24 (as pil_port_avr.c).
+ */
+#include <stdio.h>
+
+#include <avr/io.h>
+
+static int avr_stdio_putc(char c, FILE *f)
+{
+    (void)f;
+    while ((UCSR0A & (1U << UDRE0)) == 0U) {
+    }
+    UDR0 = (uint8_t)c;
+    return 0;
+}
+
+static FILE avr_stdio_uart = FDEV_SETUP_STREAM(avr_stdio_putc, NULL, _FDEV_SETUP_WRITE);
+
+/* A constructor: run by the C runtime (.init6) before main(). */
+void avr_stdio_init(void) __attribute__((constructor));
+void avr_stdio_init(void)
+{
+    UCSR0A = (uint8_t)(1U << U2X0);  /* before UBRR: simavr derives the baud rate on that write */
+    UBRR0H = 0U;
+    UBRR0L = 0U;
+    UCSR0B = (uint8_t)(1U << TXEN0);
+    UCSR0C = (uint8_t)((1U << UCSZ01) | (1U << UCSZ00));
+    stdout = &avr_stdio_uart;
+}
+
+/* exit(status) runs the .fini sections down to .fini0 with the status in r24: stop there. */
+__asm__(".section .fini0,\"ax\",@progbits\n\tcli\n\tsleep\n\t.text\n");
