@@ -20,6 +20,7 @@ from hypothesis import given, settings, strategies as st
 
 from codegen import config, pipeline
 from codegen.identify import logs
+from sim.pil import targets
 
 import experiment_model as em
 import fwbuild
@@ -389,54 +390,6 @@ def test_arduino_experiment_sketch_builds(short, tmp_path: Path) -> None:
                  str(tmp_path / "sketch.elf")])
 
 
-SIMAVR_UART_RUNNER = r"""
-/* Test-only libsimavr runner: run an ATmega328P ELF, UART0 bytes to a file, until the log's
- * empty end line ("\n\n") or a cycle limit; prints the cycle count at the end line. */
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include "sim_avr.h"
-#include "sim_elf.h"
-#include "avr_uart.h"
-static FILE *out;
-static int last = 0, done = 0;
-static void uart_out(struct avr_irq_t *irq, uint32_t value, void *param)
-{
-    (void)irq; (void)param;
-    fputc((int)value, out);
-    if (value == '\n' && last == '\n') done = 1;
-    last = (int)value;
-}
-int main(int argc, char **argv)
-{
-    elf_firmware_t f;
-    avr_t *avr;
-    uint32_t flags = 0;
-    int state = cpu_Running;
-    unsigned long long limit;
-    if (argc != 4 || (out = fopen(argv[2], "wb")) == NULL) return 2;
-    limit = strtoull(argv[3], NULL, 10);
-    memset(&f, 0, sizeof f);
-    if (elf_read_firmware(argv[1], &f) != 0) return 3;
-    avr = avr_make_mcu_by_name("atmega328p");
-    if (avr == NULL) return 4;
-    avr_init(avr);
-    f.frequency = 16000000;
-    avr_load_firmware(avr, &f);
-    avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
-    flags &= ~AVR_UART_FLAG_STDIO;
-    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
-                            uart_out, NULL);
-    while (!done && avr->cycle < limit && state != cpu_Done && state != cpu_Crashed)
-        state = avr_run(avr);
-    fclose(out);
-    printf("%llu\n", (unsigned long long)avr->cycle);
-    return state == cpu_Crashed ? 5 : (done ? 0 : 6);
-}
-"""
-
-
 @pytest.mark.toolchain
 @pytest.mark.parametrize("kind", ["ramp", "steps"])
 def test_avr_streams_the_hosts_log_on_its_uart(short, tmp_path: Path, kind: str) -> None:
@@ -446,19 +399,15 @@ def test_avr_streams_the_hosts_log_on_its_uart(short, tmp_path: Path, kind: str)
     need_tool("avr-gcc")
     tree, data, lib = short
     x = data["experiment"]
-    runner_c = tmp_path / "runner.c"
-    runner_c.write_text(SIMAVR_UART_RUNNER)
-    runner = tmp_path / "runner"
-    fwbuild.run(["gcc", "-O2", "-I/usr/include/simavr", "-o", str(runner), str(runner_c),
-                 "-lsimavr"])
     exp = "EXP_RAMP" if kind == "ramp" else "EXP_STEPS"
     fwbuild.run(["make", "-s", "-C", str(tree), f"BUILD={tmp_path}", "avr", f"EXPERIMENT={exp}"],
                 timeout=240)
     ticks = x["ramp_total_ticks"] if kind == "ramp" else x["steps_total_ticks"]
     total = x["start_delay_ticks"] + ticks + 10
-    uart = tmp_path / "uart.csv"
-    cycles = int(fwbuild.run([str(runner), str(tmp_path / "avr" / "climbgen.elf"), str(uart),
-                              str(16_000 * (total + 100))], timeout=120).split()[-1])
+    res = targets.run_elf(targets.TARGETS["avr"], tmp_path / "avr" / "climbgen.elf", tmp_path,
+                          max_cycles=16_000 * (total + 100), until_blank_line=True)
+    assert res.status == 0, res.stderr          # the end line came before the cycle limit
+    cycles = res.cycles
     lib.host_hal_reset()
     lib.host_init()
     lib.host_exp_start(0, x["kinds"][kind])
@@ -466,6 +415,6 @@ def test_avr_streams_the_hosts_log_on_its_uart(short, tmp_path: Path, kind: str)
     while lib.host_exp_tick():
         parts.append(_read(lib))
     host = ("".join(parts) + _read(lib)).encode()
-    assert uart.read_bytes() == host
+    assert res.text.encode("ascii") == host
     # the end line left within two ticks of the last sample: the UART kept up in real time
     assert cycles < 16_000 * (total + 2)

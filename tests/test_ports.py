@@ -15,6 +15,7 @@ import pytest
 
 from codegen import arduino_library, config, output, pipeline, render
 from sim import bench_sizes
+from sim.pil import targets
 
 import fwbuild
 
@@ -59,89 +60,17 @@ def test_qemu_prints_the_hosts_bits(built: tuple[Path, Path, dict[str, Any]]) ->
         assert (build / "qemu" / f"{q['name']}.out").read_bytes() == host, q["machine"]
 
 
-SIMAVR_RUNNER = r"""
-/* Test-only libsimavr runner: run an ATmega328P ELF until cli+sleep, UART0 bytes to a file. */
-#include <stdio.h>
-#include <string.h>
-#include "sim_avr.h"
-#include "sim_elf.h"
-#include "avr_uart.h"
-static FILE *out;
-static void uart_out(struct avr_irq_t *irq, uint32_t value, void *param)
-{
-    (void)irq; (void)param; fputc((int)value, out);
-}
-int main(int argc, char **argv)
-{
-    elf_firmware_t f;
-    avr_t *avr;
-    uint32_t flags = 0;
-    int state = cpu_Running;
-    if (argc != 3 || (out = fopen(argv[2], "wb")) == NULL) return 2;
-    memset(&f, 0, sizeof f);
-    if (elf_read_firmware(argv[1], &f) != 0) return 3;
-    avr = avr_make_mcu_by_name("atmega328p");
-    if (avr == NULL) return 4;
-    avr_init(avr);
-    f.frequency = 16000000;
-    avr_load_firmware(avr, &f);
-    avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
-    flags &= ~AVR_UART_FLAG_STDIO;
-    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
-                            uart_out, NULL);
-    while (state != cpu_Done && state != cpu_Crashed) state = avr_run(avr);
-    fclose(out);
-    return state == cpu_Crashed ? 5 : avr->data[24];
-}
-"""
-
-AVR_STDIO_SHIM = r"""
-/* Test-only: printf to UART0 at 1 Mbaud before main, cli+sleep after exit (simavr stops). */
-#include <stdio.h>
-#include <avr/io.h>
-static int shim_putc(char c, FILE *f)
-{
-    (void)f;
-    while ((UCSR0A & (1 << UDRE0)) == 0) {
-    }
-    UDR0 = (uint8_t)c;
-    return 0;
-}
-static FILE shim_uart = FDEV_SETUP_STREAM(shim_putc, NULL, _FDEV_SETUP_WRITE);
-void shim_init(void) __attribute__((used, naked, section(".init8")));
-void shim_init(void)
-{
-    UBRR0 = 0; UCSR0A = (1 << U2X0); UCSR0B = (1 << TXEN0); UCSR0C = (3 << UCSZ00);
-    stdout = &shim_uart;
-}
-void shim_exit(void) __attribute__((used, naked, section(".fini0")));
-void shim_exit(void) { __asm__ __volatile__("cli\n\tsleep"); }
-"""
-
-
 def test_avr_prints_the_hosts_bits(built: tuple[Path, Path, dict[str, Any]],
                                    tmp_path: Path) -> None:
     """The host example built for the ATmega328P (16-bit int) and run on simavr."""
     tree, build, data = built
-    runner_c = tmp_path / "runner.c"
-    runner_c.write_text(SIMAVR_RUNNER)
-    runner = tmp_path / "runner"
-    fwbuild.run(["gcc", "-O2", "-I/usr/include/simavr", "-o", str(runner), str(runner_c),
-                 "-lsimavr"])
-    shim = tmp_path / "shim.c"
-    shim.write_text(AVR_STDIO_SHIM)
-    elf = tmp_path / "example.elf"
     # the host port's log ring is not used by the example: a small one leaves the 2 KB of
     # SRAM to climbgen_t (two coefficient buffers per axis since moves are prepared ahead)
-    fwbuild.run(["avr-gcc", *fwbuild.WARN, "-mmcu=atmega328p", "-Os", "-DHOST_LOG_BYTES=128UL",
-                 f"-I{tree}", f"-I{tree / 'ports/host'}", "-o", str(elf),
-                 *(str(tree / s) for s in data["firmware"]["core_sources"]),
-                 str(tree / "ports/host/hal_host.c"), str(tree / "ports/host/main.c"),
-                 str(shim)])
-    out = tmp_path / "avr.out"
-    fwbuild.run([str(runner), str(elf), str(out)], timeout=120)
-    assert out.read_bytes() == (build / "host" / "example.out").read_bytes()
+    srcs = [*(tree / s for s in data["firmware"]["core_sources"]),
+            tree / "ports/host/hal_host.c", tree / "ports/host/main.c"]
+    out = targets.run_c(targets.TARGETS["avr"], srcs, tmp_path, include=[tree, tree / "ports/host"],
+                        defines=["-DHOST_LOG_BYTES=128UL"])
+    assert out.encode("ascii") == (build / "host" / "example.out").read_bytes()
 
 
 def _example_rows(text: str) -> list[list[int]]:
