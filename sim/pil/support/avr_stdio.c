@@ -6,14 +6,12 @@
  */
 #include <stdio.h>
 
-#include <avr/io.h>
+#include "avr_usart0.h"
 
 static int avr_stdio_putc(char c, FILE *f)
 {
     (void)f;
-    while ((UCSR0A & (1U << UDRE0)) == 0U) {
-    }
-    UDR0 = (uint8_t)c;
+    avr_usart0_put((uint8_t)c);
     return 0;
 }
 
@@ -23,11 +21,7 @@ static FILE avr_stdio_uart = FDEV_SETUP_STREAM(avr_stdio_putc, NULL, _FDEV_SETUP
 void avr_stdio_init(void) __attribute__((constructor));
 void avr_stdio_init(void)
 {
-    UCSR0A = (uint8_t)(1U << U2X0);  /* before UBRR: simavr derives the baud rate on that write */
-    UBRR0H = 0U;
-    UBRR0L = 0U;
-    UCSR0B = (uint8_t)(1U << TXEN0);
-    UCSR0C = (uint8_t)((1U << UCSZ01) | (1U << UCSZ00));
+    avr_usart0_init();
     stdout = &avr_stdio_uart;
 }
 

@@ -5,17 +5,14 @@
  * in .fini0 with `cli; sleep`, which stops simavr with the status still in r24.  Test support.
  */
 #include "pil.h"
+#include "avr_usart0.h"
 
 #include <avr/io.h>
 #include <avr/pgmspace.h>
 
 void pil_port_init(void)
 {
-    UCSR0A = (uint8_t)(1U << U2X0);  /* before UBRR: simavr derives the baud rate on that write */
-    UBRR0H = 0U;
-    UBRR0L = 0U;
-    UCSR0B = (uint8_t)(1U << TXEN0);
-    UCSR0C = (uint8_t)((1U << UCSZ01) | (1U << UCSZ00));
+    avr_usart0_init();
 }
 
 void pil_port_write(const char *s, uint16_t n)
