@@ -49,6 +49,22 @@ def need_tool(name: str) -> str:
     return path
 
 
+def need_target(name: str):  # -> sim.pil.targets.Target
+    """A target of the cross-run harness, if its toolchain is installed: skip without it
+    locally, fail in CI."""
+    from sim.pil import targets
+
+    t = targets.TARGETS[name]
+    for tool in t.tools:
+        need_tool(tool)
+    missing = t.missing()
+    if missing:
+        if IN_CI:
+            pytest.fail(f"{name}: {missing} required in CI")
+        pytest.skip(f"{name}: missing {missing}")
+    return t
+
+
 def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """``climbgen ARGS`` in this process (``codegen.cli.main``, the console script's function):
     the exit status and what it printed, as a subprocess would report them, without paying

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import fwbuild
-from conftest import IN_CI, ROOT, need_tool, write_tree
+from conftest import ROOT, need_target, need_tool, write_tree
 from codegen import output, render
 from codegen.model import wrapdiff32
 from sim.pil import compare, cost, run, targets, tick, uut, vectors
@@ -23,19 +23,6 @@ pytestmark = [pytest.mark.toolchain, pytest.mark.slow]  # QEMU and simavr
 
 SEED = run.DEFAULT_SEED
 I32 = st.integers(-(2**31), 2**31 - 1)
-
-
-def need_target(name: str) -> targets.Target:
-    """The target, if its toolchain is installed: skip without it locally, fail in CI."""
-    t = targets.TARGETS[name]
-    for tool in t.tools:
-        need_tool(tool)
-    missing = t.missing()
-    if missing:
-        if IN_CI:
-            pytest.fail(f"{name}: {missing} required in CI")
-        pytest.skip(f"{name}: missing {missing}")
-    return t
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import IN_CI
+from conftest import need_target as need
 from sim.pil import targets
 
 HELLO = r"""
@@ -32,17 +32,6 @@ int main(void)
     }
 }
 """
-
-
-def need(name: str) -> targets.Target:
-    """The target if its tools are installed: skip without them locally, fail in CI."""
-    t = targets.TARGETS[name]
-    missing = t.missing()
-    if missing:
-        if IN_CI:
-            pytest.fail(f"{name}: {missing} required in CI")
-        pytest.skip(f"{name}: missing {missing}")
-    return t
 
 
 def source(tmp_path: Path, name: str, text: str) -> Path:
