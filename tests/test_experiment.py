@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from codegen import config, pipeline
+from codegen import arduino_library, config, output, pipeline
 from codegen.identify import logs
 from sim.pil import targets
 
@@ -374,7 +374,8 @@ def test_experiment_examples_build_everywhere(short, tmp_path: Path, kind: str) 
 def test_arduino_experiment_sketch_builds(short, tmp_path: Path) -> None:
     need_tool("avr-g++")
     tree, _, _ = short
-    lib = tree / "ports" / "avr"
+    lib = tmp_path / arduino_library.LIBRARY_NAME       # climbgen --arduino's layout of this tree
+    output.write_tree(lib, arduino_library.from_tree(tree))
     objs = []
     for c in sorted((lib / "src").glob("*.c")):
         obj = tmp_path / (c.stem + ".o")
