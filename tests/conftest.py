@@ -10,6 +10,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any, Callable
 
 import pytest
 
@@ -78,6 +79,26 @@ def paper_spec() -> config.RobotSpec:
 @pytest.fixture(scope="session")
 def paper_data(paper_spec: config.RobotSpec) -> dict:
     return pipeline.build(paper_spec)
+
+
+@pytest.fixture(scope="session")
+def paper_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., tuple[Any, dict]]:
+    """``paper_run(name, feedforward=None)``: (trace, metrics) of ``sim.cosim.run`` of the
+    built-in scenario ``name`` (``scenarios.BUILTIN`` or ``FAULT_BUILTIN``) on the paper robot,
+    run once per session whichever test asks first (the runs are deterministic)."""
+    from sim import cosim, scenarios
+
+    work = tmp_path_factory.mktemp("paper_runs")
+    spec = config.paper_robot()
+    done: dict[tuple[str, bool | None], tuple[Any, dict]] = {}
+
+    def run(name: str, feedforward: bool | None = None) -> tuple[Any, dict]:
+        if (name, feedforward) not in done:
+            sc = {**scenarios.BUILTIN, **scenarios.FAULT_BUILTIN}[name]
+            done[name, feedforward] = cosim.run(sc, spec, work, feedforward=feedforward)
+        return done[name, feedforward]
+
+    return run
 
 
 def write_tree(files: dict[str, str], out: Path) -> Path:

@@ -31,14 +31,9 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def results(work: Path) -> dict[str, dict]:
-    spec = config.paper_robot()
-    out = {}
-    for name in scenarios.BUILTIN:
-        _trace, m = cosim.run(scenarios.BUILTIN[name], spec, work)
-        out[name] = m
-    _trace, out["case2-noff"] = cosim.run(scenarios.BUILTIN["case2"], spec, work,
-                                          feedforward=False)
+def results(paper_run) -> dict[str, dict]:
+    out = {name: paper_run(name)[1] for name in scenarios.BUILTIN}
+    out["case2-noff"] = paper_run("case2", feedforward=False)[1]
     return out
 
 

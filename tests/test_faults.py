@@ -341,11 +341,8 @@ def test_invalid_transitions_latch_encoder_errors(host: ctypes.CDLL) -> None:
 # ---- fault-injection co-simulation ------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Any, dict]]:
-    work = tmp_path_factory.mktemp("faultsim")
-    spec = config.paper_robot()
-    return {name: cosim.run(sc, spec, work)
-            for name, sc in {**scenarios.BUILTIN, **scenarios.FAULT_BUILTIN}.items()}
+def runs(paper_run) -> dict[str, tuple[Any, dict]]:
+    return {name: paper_run(name) for name in {**scenarios.BUILTIN, **scenarios.FAULT_BUILTIN}}
 
 
 @pytest.fixture(scope="module")
