@@ -1,8 +1,11 @@
 """Co-simulation of the generated firmware against the nonlinear plant: the paper's experiments.
 
-The thresholds are the issue's: case2 within 2 counts with feedforward; the step saturates but
-never goes below -1 count nor overshoots by more than 2 counts; case3 ends within 1 count of 0;
-|u| < 1 in case2 and case3.
+The limits sit 20-30 % above what the paper robot's design measures (the co-simulation is
+deterministic; the measured values are in the comments and in README.md, whose table
+tests/test_claims.py checks to the stated digits), so a change that makes the controller
+measurably worse fails here: e.g. b2 = 4p^2 instead of 5p^2 in the derivation raises case2 from
+0.68 to 1.83 counts.  Behavioural claims are exact: the step never goes below its start nor
+overshoots, the no-feedforward lag is 2*alpha*speed within the speed's range on the curve.
 """
 
 from __future__ import annotations
@@ -37,53 +40,71 @@ def results(paper_run) -> dict[str, dict]:
     return out
 
 
+#: Limits per axis (left, right), about 1.25 x the measured value in the comment.
+CASE2_ERROR_COUNTS = {"left": 0.85, "right": 0.9}        # measured 0.678 / 0.728
+CASE2_U = {"left": 0.95, "right": 0.75}                  # 0.788 / 0.623
+CASE3_FINAL_COUNTS = 0.45                                # |final| 0.328 / 0.359
+CASE3_U = {"left": 0.95, "right": 0.75}                  # 0.796 / 0.627
+STEP_SATURATED = {"left": (0.12, 0.17), "right": (0.08, 0.12)}   # 0.145 / 0.101
+BEZIER_LEFT_ERROR_COUNTS = (26.0, 38.0)                  # 31.95: saturated 13 %, falls behind
+BEZIER_RIGHT_ERROR_COUNTS = 2.1                          # 1.71 (the paper's 0.1 rad is 19)
+BEZIER_LEFT_SATURATED = (0.10, 0.16)                     # 0.130
+BEZIER_FINAL_COUNTS = 0.45                               # 0.341 / 0.264
+
+
 @pytest.mark.parametrize("axis", ["left", "right"])
-def test_case2_tracks_within_two_counts(results: dict, axis: str) -> None:
+def test_case2_tracks_within_a_count(results: dict, axis: str) -> None:
     m = results["case2"][axis]
-    assert m["max_abs_error_rad"] <= 2 * COUNT, m
-    assert m["max_abs_u"] < 1.0, m
+    assert m["max_abs_error_rad"] <= CASE2_ERROR_COUNTS[axis] * COUNT, m
+    assert m["max_abs_u"] < CASE2_U[axis] and m["saturated_fraction"] == 0, m
 
 
 @pytest.mark.parametrize("axis", ["left", "right"])
 def test_case2_without_feedforward_lags_by_two_alpha_speed(results: dict, axis: str) -> None:
-    alpha = 0.02
-    peak_speed = 2.4609375 * (math.pi / 3) / 0.8      # max of s'(tau) for the 10th-order curve
+    """The lag 2*alpha*theta*' lies between its value at mid-move (2.4609 D/T) and at the
+    speed peak (2.6018 D/T at tau = 4/9), 3 % either way (measured: 1.2 % above mid-move)."""
+    alpha, speed = 0.02, (math.pi / 3) / 0.8
     m = results["case2-noff"][axis]
-    assert 0.6 * 2 * alpha * peak_speed < m["max_abs_error_rad"] < 1.4 * 2 * alpha * peak_speed
-    assert m["max_abs_error_rad"] > 5 * results["case2"][axis]["max_abs_error_rad"]
+    lag = m["max_abs_error_rad"]
+    assert 0.97 * 2 * alpha * 2.4609375 * speed < lag < 1.03 * 2 * alpha * 2.6018 * speed, lag
+    assert lag > 30 * results["case2"][axis]["max_abs_error_rad"]     # 36 x (left), 34 x
 
 
 @pytest.mark.parametrize("axis", ["left", "right"])
 def test_case1_step_saturates_without_backlash(results: dict, axis: str) -> None:
     m = results["case1-step"][axis]
-    assert m["max_abs_u"] == pytest.approx(1.0) and m["saturated_fraction"] > 0
-    assert m["min_position_rad"] >= -1 * COUNT
-    assert m["overshoot_rad"] <= 2 * COUNT
+    lo, hi = STEP_SATURATED[axis]
+    assert m["max_abs_u"] == pytest.approx(1.0) and lo < m["saturated_fraction"] < hi, m
+    assert m["min_position_rad"] >= 0.0                 # never below its start
+    assert m["overshoot_rad"] == 0.0                    # and no overshoot at all
 
 
 @pytest.mark.parametrize("axis", ["left", "right"])
 def test_case3_returns_to_zero(results: dict, axis: str) -> None:
     m = results["case3"][axis]
-    assert abs(m["final_error_rad"]) <= 1 * COUNT
-    assert m["max_abs_u"] < 1.0
+    assert abs(m["final_error_rad"]) <= CASE3_FINAL_COUNTS * COUNT, m
+    assert m["max_abs_u"] < CASE3_U[axis], m
 
 
 @pytest.mark.parametrize("axis", ["left", "right"])
 def test_case3_command_noise_matches_the_analytic_figure(results: dict, paper_data: dict,
                                                          axis: str) -> None:
-    """u_noise_rms of the co-simulation within 10 % of codegen.noise (measured: within 1 %)."""
+    """u_noise_rms of the co-simulation within 2 % of codegen.noise (measured: 0.7 %, 0.4 %)."""
     want = paper_data["axes"][axis]["u_noise"]["rms_hp_pwm"]
-    assert results["case3"][axis]["u_noise_rms"] == pytest.approx(want, rel=0.10)
+    assert results["case3"][axis]["u_noise_rms"] == pytest.approx(want, rel=0.02)
 
 
 def test_case1_bezier_asks_the_left_motor_for_more_than_it_has(results: dict) -> None:
     m = results["case1-bezier"]
     # 0.3 s for pi/3 needs a peak speed of 8.6 rad/s and 90 rad/s^2: the left motor (A = 159,
     # B = 11) saturates part of the time and falls behind; the stronger right one keeps up.
-    assert 0.0 < m["left"]["saturated_fraction"] < 0.5
-    assert m["left"]["max_abs_error_rad"] > m["right"]["max_abs_error_rad"]
-    assert m["right"]["max_abs_error_rad"] < 0.1        # the paper's "lower than 0.1 rad"
-    assert abs(m["left"]["final_error_rad"]) <= COUNT
+    lo, hi = BEZIER_LEFT_SATURATED
+    assert lo < m["left"]["saturated_fraction"] < hi
+    lo, hi = BEZIER_LEFT_ERROR_COUNTS
+    assert lo * COUNT < m["left"]["max_abs_error_rad"] < hi * COUNT
+    assert m["right"]["max_abs_error_rad"] < BEZIER_RIGHT_ERROR_COUNTS * COUNT
+    for axis in ("left", "right"):
+        assert abs(m[axis]["final_error_rad"]) <= BEZIER_FINAL_COUNTS * COUNT
 
 
 def test_scenario_file_and_cli(tmp_path: Path) -> None:
@@ -156,4 +177,4 @@ def test_plant_overrides_are_applied(work: Path) -> None:
     _, m1 = cosim.run(heavy, spec, work)
     assert m1["right"] == m0["right"]                   # untouched axis, identical run
     assert m1["left"]["max_abs_u"] > m0["left"]["max_abs_u"]
-    assert m1["left"]["max_abs_error_rad"] <= 3 * COUNT  # robust to a 25 % weaker motor
+    assert m1["left"]["max_abs_error_rad"] <= 2.1 * COUNT  # 1.71: robust to a 25 % weaker motor

@@ -2,8 +2,8 @@
 and the bumpless clear through the host port, and fault-injection co-simulation.
 
 The co-simulation part checks, for every fault kind, that the firmware latches the right bit
-within 100 ms of the moment the fault becomes detectable as docs/faults.md specifies (computed
-here from the recorded signals, independently of the C), that from that tick on the bridge is
+in the very tick the fault becomes detectable as docs/faults.md specifies (computed here from
+the recorded signals, independently of the C; the requirement is 100 ms, measured is 0), that from that tick on the bridge is
 braked (IN1 = IN2 = 0, enable on, compare = pwm_top, nothing driven) and the other axis carries
 on; and that the paper's four scenarios never trip anything, with their distance to every
 threshold printed.
@@ -465,7 +465,7 @@ def test_injected_fault_is_detected_and_made_safe(runs: dict, thresholds: dict,
     latency = (det - when) * ts
     print(f"{name}: {fault_data.names(bit)[0]} detected {det * ts:.3f} s, injected "
           f"{fault.at_s:.3f} s, detectable {when * ts:.3f} s, latency {latency * 1e3:.0f} ms")
-    assert 0.0 <= latency <= 0.100
+    assert latency == 0.0                      # the requirement is <= 100 ms; measured: 0
     assert m[axis]["fault_code"] == bit and m[axis]["fault_detected_s"] == pytest.approx(det * ts)
     assert m[axis]["fault_latency_s"] == pytest.approx(det * ts - fault.at_s)
     end = len(a.fault) if fault.clear_s is None else int(round(fault.clear_s / ts))
@@ -474,7 +474,7 @@ def test_injected_fault_is_detected_and_made_safe(runs: dict, thresholds: dict,
             a.cmd_q14[k] == 0, (name, k)
     other = next(n for n in trace.axes if n != axis)
     assert not any(trace.axes[other].fault), name
-    assert m[other]["max_abs_error_rad"] < 0.02            # the other wheel carries on
+    assert m[other]["max_abs_error_rad"] < 0.0125          # the other wheel carries on (0.0102)
 
 
 def test_restart_after_clear_is_bumpless(runs: dict) -> None:
@@ -485,10 +485,10 @@ def test_restart_after_clear_is_bumpless(runs: dict) -> None:
     assert a.fault[clear - 1] == STALL and not any(a.fault[clear:])
     held = a.counts[clear - 1]
     assert a.desired_q4[clear] == 16 * held                 # theta* held where the wheel is
-    assert all(abs(c - held) <= 3 for c in a.counts[clear:1300])   # sags at most 3 counts
+    assert all(abs(c - held) <= 2 for c in a.counts[clear:1300])   # sags at most 2 counts
     assert a.cmd_q14[clear] == 0                            # restarts from command 0 ...
-    assert max(abs(u) for u in a.u[clear:1300]) < 0.6       # ... and picks up gravity (0.3)
-    assert abs(m["left"]["final_error_rad"]) <= 2 * math.pi / 1200
+    assert max(abs(u) for u in a.u[clear:1300]) < 0.6       # ... picks up gravity (0.51)
+    assert abs(m["left"]["final_error_rad"]) <= 0.45 * 2 * math.pi / 1200   # 0.35 count
     assert abs(a.counts[-1]) <= 1                           # the second move reached 0
 
 
