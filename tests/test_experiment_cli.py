@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import os
 import re
 import shlex
@@ -19,6 +20,8 @@ from pathlib import Path
 import pytest
 
 from codegen import cli
+
+from claims import check, find, text
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "codegen" / "samples"
@@ -50,10 +53,12 @@ def test_readme_identification_example_runs(tmp_path: Path) -> None:
     assert len(cmds) == 5
     cwd = os.getcwd()
     os.chdir(tmp_path)
+    printed = {}
     try:
         for args in cmds:
             status, out, err = climbgen(*args)
             assert status == 0, f"climbgen {' '.join(args)}: {err}"
+            printed[args[0]] = out
     finally:
         os.chdir(cwd)
     ramp = (tmp_path / "ramp.csv").read_bytes()
@@ -62,7 +67,17 @@ def test_readme_identification_example_runs(tmp_path: Path) -> None:
     assert robot["A"] == pytest.approx(TRUE["A"], rel=0.01)
     assert robot["B"] == pytest.approx(TRUE["B"], rel=0.01)
     assert (tmp_path / "fw" / "gpi_controller.c").is_file()
-    assert (tmp_path / "sim" / "metrics.json").is_file()
+    # what the README says this run found, to the digits it states
+    fit = {name: re.search(rf"^\s*{name}\s+([0-9.]+)\s+\+- ([0-9.]+)", printed["identify"],
+                           re.M).groups() for name in ("A", "B")}
+    case2 = json.loads((tmp_path / "sim" / "metrics.json").read_text())["scenarios"]["case2"]
+    worst = max(m["max_abs_error_counts"] for m in case2["axes"].values())
+    stated = find(text("README.md"), r"identify found A = ([0-9.]+) ± ([0-9.]+), B = ([0-9.]+) "
+                                     r"± ([0-9.]+) \(true 190 and 14\) and the design tracked "
+                                     r"case 2 within ([0-9.]+) count")
+    bad = check("README", "identification example", stated,
+                [float(x) for x in (*fit["A"], *fit["B"])] + [worst])
+    assert not bad, "\n".join(bad)
 
 
 def test_shipped_sample_logs_identify_the_sample_wheel(tmp_path: Path) -> None:

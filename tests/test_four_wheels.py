@@ -10,6 +10,8 @@ from pathlib import Path
 
 from codegen import cli
 
+from claims import check, find, text
+
 ROBOT = Path(__file__).resolve().parent.parent / "codegen" / "samples" / "four_wheels.toml"
 WHEELS = ["front_left", "front_right", "rear_left", "rear_right"]
 
@@ -36,3 +38,6 @@ def test_four_wheel_robot_generates_and_cosimulates(tmp_path: Path) -> None:
     assert sorted(metrics["axes"]) == WHEELS
     for name, m in metrics["axes"].items():
         assert m["max_abs_error_counts"] < 1.0 and m["fault_code"] == 0, (name, m)
+    worst = max(m["max_abs_error_counts"] for m in metrics["axes"].values())
+    stated = find(text("README.md"), r"\(case 2: every wheel within ([0-9.]+) count of its track")
+    assert not check("README", "four wheels, case 2", stated, [worst]), worst
