@@ -13,7 +13,8 @@ import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-NUMBER = re.compile(r"[-−+]?\d[\d ]*(?:\.\d+)?")     # 13 908, −0.33, +1.46 (U+2212, thin space)
+NUMBER = re.compile(r"[-−+]?(?:\d{1,3}(?:[ \u2009\u202f]\d{3})+(?!\d)|\d+)(?:\.\d+)?")
+#: 13 908 (thousands grouped by a space), −0.33 (U+2212), +1.46
 
 
 def text(rel: str) -> str:
@@ -22,9 +23,10 @@ def text(rel: str) -> str:
 
 
 def numbers(s: str) -> list[str]:
-    """The numbers in ``s`` as written (digits kept, so their precision is known)."""
-    return [m.group(0).replace("−", "-").replace(" ", "").replace(" ", "")
-            for m in NUMBER.finditer(s)]
+    """The numbers in ``s`` as written (digits kept, so their precision is known); the
+    half-width of "+-0.14" is 0.14."""
+    return [re.sub(r"[ \u2009\u202f]", "", m.group(0).replace("−", "-"))
+            for m in NUMBER.finditer(s.replace("+-", "± "))]
 
 
 def value(word: str) -> float:
@@ -56,13 +58,15 @@ def find(doc_text: str, pattern: str) -> list[str]:
     return [g.replace("−", "-") for g in groups]
 
 
-def table_rows(rel: str, first_cell: str) -> list[list[str]]:
+def table_rows(rel: str, first_cell: str, columns: int | None = None) -> list[list[str]]:
     """The cells of every markdown table row of ``rel`` whose first cell starts with
-    ``first_cell`` (the cells stripped, the first one included)."""
+    ``first_cell`` (the cells stripped, the first one included), of tables with ``columns``
+    columns if given (to tell two tables with the same row names apart)."""
     rows = []
     for line in (ROOT / rel).read_text(encoding="utf-8").splitlines():
         cells = [c.strip() for c in re.split(r"(?<!\\)\|", line.strip().strip("|"))]
-        if line.startswith("|") and cells[0].startswith(first_cell):
+        if line.startswith("|") and cells[0].startswith(first_cell) and \
+                columns in (None, len(cells)):
             rows.append(cells)
     assert rows, f"{rel}: no table row starting with {first_cell!r}: the claim moved"
     return rows

@@ -206,3 +206,15 @@ def test_distance_to_the_thresholds(paper_run: Run, paper_data: dict) -> None:
     bad += check("docs/faults.md", "case1-step leaves the stall window (ms)", window,
                  [peaks["case1-step", a]["stall_ticks"] for a in AXES])
     assert not bad, "\n".join(bad)
+
+
+def test_identify_doc_quotes_the_paper_case2(paper_run: Run) -> None:
+    """docs/identify.md quotes the paper design's case 2 (the true values, min_duty 0) twice."""
+    m = paper_run("case2")[1]
+    measured = [m[a]["max_abs_error_rad"] / COUNT for a in AXES]
+    doc = text("docs/identify.md")
+    (row,) = table_rows("docs/identify.md", "vertical wall (case 2 as in the paper)")
+    bad = check("docs/identify.md", "case 2 without min_duty", numbers(row[1]), measured)
+    bad += check("docs/identify.md", "case 2 with the true values",
+                 find(doc, r"counts \(([0-9.]+) / ([0-9.]+) with the true values\)"), measured)
+    assert not bad, "\n".join(bad)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from claims import check, find, numbers, table_rows, text
 from conftest import IN_CI
 from codegen import config
 from sim import cosim, scenarios
@@ -74,7 +75,7 @@ def test_hold_agrees_with_the_cosimulation(work: Path, paper_spec: config.RobotS
     pytest.param("case3", 1.3),
 ])
 def test_paper_cases_in_real_time_and_agree(work: Path, paper_spec: config.RobotSpec, name: str,
-                                            slice_s: float) -> None:
+                                            slice_s: float, paper_run) -> None:
     sc = replace(scenarios.BUILTIN[name], duration_s=slice_s)
     res = run.run(sc, paper_spec, work)
     _, host = cosim.run(sc, paper_spec, work)
@@ -84,6 +85,21 @@ def test_paper_cases_in_real_time_and_agree(work: Path, paper_spec: config.Robot
     for axis, m in host.items():
         e = res.metrics[axis]
         assert abs(e["max_abs_error_rad"] - m["max_abs_error_rad"]) <= HALF_COUNT_RAD, axis
+    if name == "case2":                 # the slice holds the whole move: README's numbers
+        full = paper_run("case2")[1]
+        assert all(host[a]["max_abs_error_rad"] == full[a]["max_abs_error_rad"] for a in host)
+        stated = find(text("README.md"), r"Measured \(`make emulate`\): case2 max \|error\| "
+                                         r"([0-9.]+) / ([0-9.]+) counts")
+        bad = check("README", "emulated case2 max |error| (counts)", stated,
+                    [res.metrics[a]["max_abs_error_rad"] / (2 * HALF_COUNT_RAD)
+                     for a in ("left", "right")])
+        (row,) = table_rows("docs/emulate.md", "case2")
+        bad += check("docs/emulate.md", "case2 max |e| emulated, co-simulated (counts)",
+                     numbers(row[1]) + numbers(row[2]),
+                     [m[a]["max_abs_error_rad"] / (2 * HALF_COUNT_RAD)
+                      for m in (res.metrics, full) for a in ("left", "right")])
+        print("case2 worst tick", res.evidence["tick_cycles_max"], "cycles")
+        assert not bad, "\n".join(bad)
 
 
 def test_overrun_detected(work: Path, paper_spec: config.RobotSpec) -> None:

@@ -3,9 +3,9 @@ and the bumpless clear through the host port, and fault-injection co-simulation.
 
 The co-simulation part checks, for every fault kind, that the firmware latches the right bit
 in the very tick the fault becomes detectable as docs/faults.md specifies (computed here from
-the recorded signals, independently of the C; the requirement is 100 ms, measured is 0), that from that tick on the bridge is
-braked (IN1 = IN2 = 0, enable on, compare = pwm_top, nothing driven) and the other axis carries
-on; and that the paper's four scenarios never trip anything, with their distance to every
+the recorded signals, independently of the C; the requirement is 100 ms, measured is 0),
+that from that tick on the bridge is braked (IN1 = IN2 = 0, enable on, compare = pwm_top,
+nothing driven) and the other axis carries on; and that the paper's four scenarios never trip anything, with their distance to every
 threshold printed.
 """
 

@@ -23,6 +23,7 @@ from scipy.signal import lfilter
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import identify_plant as ip  # noqa: E402
+from claims import check, numbers, table_rows  # noqa: E402
 
 from codegen import config, discrete  # noqa: E402
 from codegen.cli import main  # noqa: E402
@@ -77,7 +78,8 @@ def step_data(text: str, kp: float, source: str = "steps.csv") -> fit.StepData:
 
 @pytest.mark.parametrize("name", list(SETS))
 def test_recovers_parameters(name: str) -> None:
-    """A and B within 3 %, static friction within 0.01 PWM, on every parameter set."""
+    """A and B within 1 %, static friction within 0.002 PWM, on every parameter set
+    (measured: at most 0.83 % and 0.0016 PWM, stribeck-lag-asym and heavy-damped)."""
     w, kp, _, _, source = SETS[name]
     known = None
     if source == "ramp":
@@ -95,8 +97,14 @@ def test_recovers_parameters(name: str) -> None:
     print(f"{name}: A {err_a:+.2%} (+- {res.ci['A'] / res.A:.2%}), B {err_b:+.2%} "
           f"(+- {res.ci['B'] / res.B:.2%}), static friction {err_f:.4f} PWM, "
           f"NRMSE {res.nrmse:.2%}")
-    assert abs(err_a) < 0.03 and abs(err_b) < 0.03
-    assert err_f < 0.01
+    assert abs(err_a) < 0.01 and abs(err_b) < 0.01
+    assert err_f < 0.002
+    (row,) = table_rows("docs/identify.md", name, columns=6)   # its row of the measured table
+    stated = numbers(row[3]) + numbers(row[4]) + numbers(row[5])
+    measured = [100 * err_a, 100 * res.ci["A"] / res.A, 100 * err_b, 100 * res.ci["B"] / res.B]
+    bad = check("docs/identify.md", f"{name} A, B errors, 95 % CI (%), friction error (PWM)",
+                stated, measured + ([err_f] if len(stated) == 5 else []))
+    assert not bad, "\n".join(bad)
     assert res.nrmse < fit.MAX_NRMSE and res.ci["A"] / res.A < fit.WARN_REL_CI
     assert not res.warnings
 
@@ -591,7 +599,8 @@ def test_identified_min_duty_improves_case2_on_a_sticky_plant(
     from ramp + step logs; robot.toml gets min_duty = the static friction.  The case-2 move
     (0 -> pi/3 in 0.8 s) on a level floor (friction, no gravity preload) against a plant with
     that friction: the firmware with the identified min_duty tracks better on both axes than
-    the same robot.toml with min_duty = 0 (measured: about 1.6 / 2.3 -> 0.8 / 0.8 counts)."""
+    the same robot.toml with min_duty = 0 (measured: 1.62 / 2.33 -> 0.78 / 0.82 counts, the
+    first row of docs/identify.md's min_duty table, checked here)."""
     wheels = {"left": ip.Wheel(159, 11, 0.15, 0.15, 0.12, 0.12, vs=0.02),
               "right": ip.Wheel(260, 13, 0.15, 0.15, 0.12, 0.12, vs=0.02)}
     toml = tmp_path / "robot.toml"
@@ -624,3 +633,7 @@ def test_identified_min_duty_improves_case2_on_a_sticky_plant(
     print(f"case2 on a level floor, max |error| counts: {worst}")
     for axis in wheels:
         assert worst["on"][axis] < 0.75 * worst["off"][axis], worst
+    (row,) = table_rows("docs/identify.md", "level floor, static / moving friction 0.15")
+    bad = check("docs/identify.md", "min_duty table (the test)", numbers(row[1]) + numbers(row[2]),
+                [worst[k][a] for k in ("off", "on") for a in ("left", "right")])
+    assert not bad, "\n".join(bad)

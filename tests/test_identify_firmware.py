@@ -11,11 +11,13 @@ the first count; the PWM is quantized to 1/799 and the encoder to 1200 counts/re
 firmware and the plant themselves.
 
 The CSV the firmware wrote through hal_log_write() goes through ``climbgen identify`` (the CLI
-entry point, in process), which must recover A and B within 3 % and the static friction within
-0.01 PWM.  Then the round trip: the identified robot.toml is generated (``climbgen --config``)
+entry point, in process), which must recover A and B within 1 % and the static friction within
+0.006 PWM (README.md's claim; measured: 0.88 % and 0.0048 PWM at most).  Then the round trip:
+the identified robot.toml is generated (``climbgen --config``)
 and co-simulated in the paper's case 2 against the plant with the *true* parameters
 (``climbgen sim --plant``); it must track as well as the design from the true parameters
-(max |error| <= 2 counts, and within 0.25 count of it).
+(max |error| <= 0.9 count, and within 0.07 count of it; measured 0.74 and 0.055).
+docs/identify.md's tables of both must state what this measures.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from typing import Any
 
 import pytest
 
+from claims import check, find, numbers, table_rows, text
 from codegen import cli
 from sim import experiment, params
 from sim.harness import HostFirmware, build_host
@@ -51,10 +54,10 @@ SETS: dict[str, tuple[float, float, float, float, int]] = {
 #: Robots of the round trip: (left set, right set).
 ROBOTS = {"table1-and-fast": ("table1-left", "fast"),
           "slow-and-light": ("slow-sticky", "light-oscillatory")}
-A_B_TOL = 0.03
-FRICTION_TOL = 0.01
-ROUND_TRIP_COUNTS = 2.0
-ROUND_TRIP_VS_TRUE_COUNTS = 0.25
+A_B_TOL = 0.01
+FRICTION_TOL = 0.006
+ROUND_TRIP_COUNTS = 0.9
+ROUND_TRIP_VS_TRUE_COUNTS = 0.07
 
 
 def climbgen(*args: str) -> str:
@@ -133,6 +136,14 @@ def test_firmware_experiments_recover_the_plant(firmware, work: Path, name: str)
     assert abs(err_b) <= A_B_TOL, f"B = {r['B']} vs {b}"
     for d in ("fs_fwd", "fs_back"):
         assert abs(r[d] - fs) <= FRICTION_TOL, f"{d} = {r[d]} vs {fs}"
+    claim = find(text("README.md"), r"the logs gave A and B within ([0-9.]+) % and the static "
+                                    r"friction within ([0-9.]+) PWM")
+    assert [float(c) for c in claim] == [100 * A_B_TOL, FRICTION_TOL], claim
+    (row,) = table_rows("docs/identify.md", name, columns=5)   # its row of the measured table
+    bad = check("docs/identify.md", f"{name} A, B errors (%), static friction fwd / back",
+                numbers(row[2]) + numbers(row[3]) + numbers(row[4]),
+                [100 * err_a, 100 * err_b, r["fs_fwd"], r["fs_back"]])
+    assert not bad, "\n".join(bad)
 
 
 def _max_error_counts(metrics: Path) -> dict[str, float]:
@@ -165,6 +176,12 @@ def test_round_trip_identify_generate_simulate(firmware, work: Path, tmp_path: P
     for n in ("left", "right"):
         assert got[n] <= ROUND_TRIP_COUNTS and ref[n] <= ROUND_TRIP_COUNTS
         assert got[n] <= ref[n] + ROUND_TRIP_VS_TRUE_COUNTS, (n, got[n], ref[n])
+    (within,) = find(text("README.md"), r"as well as the true one \(within ([0-9.]+) count\)")
+    assert max(got[n] - ref[n] for n in got) <= float(within) + 0.005, (within, got, ref)
+    (row,) = table_rows("docs/identify.md", f"{left} + {right}", columns=3)
+    bad = check("docs/identify.md", f"round trip {robot}", numbers(row[1]) + numbers(row[2]),
+                [got["left"], got["right"], ref["left"], ref["right"]])
+    assert not bad, "\n".join(bad)
 
 
 def test_sim_refuses_a_plant_with_other_axes(tmp_path: Path) -> None:

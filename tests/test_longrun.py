@@ -14,6 +14,8 @@ import pytest
 from codegen import config
 from sim import longrun
 
+from claims import check, numbers, table_rows
+
 pytestmark = pytest.mark.slow  # a long simulated run
 
 GOAL = 2**24 + 2**20
@@ -52,3 +54,20 @@ def test_same_error_trace_far_away(result: longrun.LongRun) -> None:
     print("max |error far - error at 0| (counts):", diff)
     assert all(d <= 1.0 for d in diff.values()), diff
 
+
+
+def test_docs_state_this_run(result: longrun.LongRun) -> None:
+    """docs/faults.md's row of this test: position, wraps, errors and differences (counts),
+    to the digits it states (the run is deterministic)."""
+    (row,) = table_rows("docs/faults.md", "tests/test_longrun.py")
+    _, _, position, wraps, errors, differences, faults, _ = row
+    s = result.summary()
+    at0, far = s["max_abs_error_counts_at_0"], s["max_abs_error_counts_far"]
+    diff = s["max_difference_counts"]
+    log2 = numbers(position)[-1]
+    bad = check("docs/faults.md", "long-run slice: log2 position, wraps, errors, differences",
+                [log2] + numbers(wraps) + numbers(errors) + numbers(differences),
+                [max(s["final_log2_counts"].values()), max(s["counter16_wraps"].values()),
+                 at0["left"], far["left"], at0["right"], far["right"], diff["left"],
+                 diff["right"]])
+    assert faults == "none" and not bad, "\n".join(bad)
