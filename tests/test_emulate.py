@@ -98,7 +98,8 @@ def test_paper_cases_in_real_time_and_agree(work: Path, paper_spec: config.Robot
                      numbers(row[1]) + numbers(row[2]),
                      [m[a]["max_abs_error_rad"] / (2 * HALF_COUNT_RAD)
                       for m in (res.metrics, full) for a in ("left", "right")])
-        print("case2 worst tick", res.evidence["tick_cycles_max"], "cycles")
+        bad += check("docs/emulate.md", "case2 worst tick (cycles)", numbers(row[4])[:1],
+                     [res.evidence["tick_cycles_max"]])
         assert not bad, "\n".join(bad)
 
 

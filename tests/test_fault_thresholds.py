@@ -70,41 +70,41 @@ def cfg_dict(c: FaultCfg) -> dict[str, int]:
             "tracking_ticks": c.tracking_ticks}
 
 
-AXES = [0, 1]
+Axis = tuple[ctypes.CDLL, FaultCfg, dict[str, Any]]
 
 
-@pytest.mark.parametrize("axis", AXES)
-def test_the_table_holds_the_documented_defaults(detector: tuple[ctypes.CDLL, list[Any]],
-                                                 axis: int) -> None:
+@pytest.fixture(params=["left", "right"])
+def axis(request: pytest.FixtureRequest, detector: tuple[ctypes.CDLL, list[Any]]) -> Axis:
+    """(the library, one axis' fault_cfg_t row, its design data), for each axis."""
+    lib, rows = detector
+    row, fa = rows[["left", "right"].index(request.param)]
+    return lib, row, fa
+
+
+def test_the_table_holds_the_documented_defaults(axis: Axis) -> None:
     """The numbers docs/faults.md states, in the generated table (so the tests below test
     the documented thresholds)."""
-    c, fa = detector[1][axis]
+    _, c, fa = axis
     assert (c.stall_cmd, c.stall_counts, c.stall_ticks) == (15565, 3, 200)
     assert (c.runaway_cmd, c.runaway_counts, c.runaway_ticks) == (8192, 20, 200)
-    assert c.jump_counts == (6, 8)[axis] == fa["jump_counts"]
+    assert c.jump_counts == {"left": 6, "right": 8}[fa["name"]] == fa["jump_counts"]
     assert (c.encoder_errors, c.encoder_leak_ticks) == (8, 100)
     assert (c.tracking_q4, c.tracking_ticks) == (917, 500)
 
 
-@pytest.mark.parametrize("axis", AXES)
 @pytest.mark.parametrize("sign", [1, -1])
-def test_stall_command_threshold(detector: tuple[ctypes.CDLL, list[Any]], axis: int,
-                                 sign: int) -> None:
-    lib, rows = detector
-    c = rows[axis][0]
+def test_stall_command_threshold(axis: Axis, sign: int) -> None:
+    lib, c, _ = axis
     n = c.stall_ticks
     assert trips(lib, c, [(0, 0, sign * c.stall_cmd, 0)] * (n + 50)) == (n, STALL)
     assert trips(lib, c, [(0, 0, sign * (c.stall_cmd - 1), 0)] * (n + 50)) == (0, 0)
 
 
-@pytest.mark.parametrize("axis", AXES)
 @pytest.mark.parametrize("sign", [1, -1])
-def test_stall_window_threshold(detector: tuple[ctypes.CDLL, list[Any]], axis: int,
-                                sign: int) -> None:
+def test_stall_window_threshold(axis: Axis, sign: int) -> None:
     """A wheel that shakes by exactly +-stall_counts around the anchor is stalled; one count
     more restarts the window every tick."""
-    lib, rows = detector
-    c = rows[axis][0]
+    lib, c, _ = axis
     n = c.stall_ticks
     at = [(sign * c.stall_counts * (k % 2), 0, FULL, 0) for k in range(1, n + 50)]
     assert trips(lib, c, at) == (n, STALL)
@@ -112,23 +112,19 @@ def test_stall_window_threshold(detector: tuple[ctypes.CDLL, list[Any]], axis: i
     assert trips(lib, c, beyond) == (0, 0)
 
 
-@pytest.mark.parametrize("axis", AXES)
-def test_stall_time_threshold(detector: tuple[ctypes.CDLL, list[Any]], axis: int) -> None:
+def test_stall_time_threshold(axis: Axis) -> None:
     """stall_ticks - 1 saturated ticks, one free tick (the anchor moves on), again: no trip;
     stall_ticks in a row: trips on exactly that tick."""
-    lib, rows = detector
-    c = rows[axis][0]
+    lib, c, _ = axis
     n = c.stall_ticks
     short = [(0, 0, FULL, 0)] * (n - 1) + [(0, 0, 0, 0)]
     assert trips(lib, c, short * 3) == (0, 0)
     assert trips(lib, c, [(0, 0, 0, 0)] + [(0, 0, FULL, 0)] * n) == (n + 1, STALL)
 
 
-@pytest.mark.parametrize("axis", AXES)
 @pytest.mark.parametrize("sign", [1, -1])
-def test_jump_threshold(detector: tuple[ctypes.CDLL, list[Any]], axis: int, sign: int) -> None:
-    lib, rows = detector
-    c = rows[axis][0]
+def test_jump_threshold(axis: Axis, sign: int) -> None:
+    lib, c, _ = axis
     j = c.jump_counts
     walk = [(sign * j * k, 0, 0, 0) for k in range(1, 40)]      # j counts every tick
     assert trips(lib, c, walk) == (0, 0)
@@ -136,24 +132,18 @@ def test_jump_threshold(detector: tuple[ctypes.CDLL, list[Any]], axis: int, sign
         == (3, ENCODER_JUMP)
 
 
-@pytest.mark.parametrize("axis", AXES)
-def test_encoder_error_count_threshold(detector: tuple[ctypes.CDLL, list[Any]],
-                                       axis: int) -> None:
-    lib, rows = detector
-    c = rows[axis][0]
+def test_encoder_error_count_threshold(axis: Axis) -> None:
+    lib, c, _ = axis
     lim = c.encoder_errors
     assert trips(lib, c, [(0, 0, 0, lim - 1)] * 1000) == (0, 0)
     assert trips(lib, c, [(0, 0, 0, 0)] * 5 + [(0, 0, 0, lim)]) == (6, ENCODER_ERRORS)
 
 
-@pytest.mark.parametrize("axis", AXES)
-def test_encoder_error_leak_threshold(detector: tuple[ctypes.CDLL, list[Any]],
-                                      axis: int) -> None:
+def test_encoder_error_leak_threshold(axis: Axis) -> None:
     """lim - 1 errors at tick 1: the bucket forgets one at tick 1 + leak_ticks - 1, after the
     compare of that tick.  One more error up to that tick trips; from the next tick on it
     takes two."""
-    lib, rows = detector
-    c = rows[axis][0]
+    lib, c, _ = axis
     lim, leak = c.encoder_errors, c.encoder_leak_ticks
 
     def burst(at: int, extra: int) -> list[Tick]:
@@ -170,36 +160,28 @@ def _away(dir_: int, cmd: int, back: int, n: int) -> list[Tick]:
     return [(-dir_ * min(k - 1, back), 0, dir_ * cmd, 0) for k in range(1, n + 1)]
 
 
-@pytest.mark.parametrize("axis", AXES)
 @pytest.mark.parametrize("dir_", [1, -1])
-def test_runaway_command_threshold(detector: tuple[ctypes.CDLL, list[Any]], axis: int,
-                                   dir_: int) -> None:
-    lib, rows = detector
-    c = rows[axis][0]
+def test_runaway_command_threshold(axis: Axis, dir_: int) -> None:
+    lib, c, _ = axis
     r, far = c.runaway_ticks, c.runaway_counts + 30
     assert trips(lib, c, _away(dir_, c.runaway_cmd, far, r + 50)) == (r + 1, RUNAWAY)
     assert trips(lib, c, _away(dir_, c.runaway_cmd - 1, far, r + 50)) == (0, 0)
 
 
-@pytest.mark.parametrize("axis", AXES)
 @pytest.mark.parametrize("dir_", [1, -1])
-def test_runaway_distance_threshold(detector: tuple[ctypes.CDLL, list[Any]], axis: int,
-                                    dir_: int) -> None:
+def test_runaway_distance_threshold(axis: Axis, dir_: int) -> None:
     """Exactly runaway_counts against the command is allowed (a braking wheel), one more
     trips as soon as the time has run; standing still is not a count the commanded way."""
-    lib, rows = detector
-    c = rows[axis][0]
+    lib, c, _ = axis
     r, lim = c.runaway_ticks, c.runaway_counts
     assert trips(lib, c, _away(dir_, c.runaway_cmd, lim, 3 * r)) == (0, 0)
     assert trips(lib, c, _away(dir_, c.runaway_cmd, lim + 1, 3 * r)) == (r + 1, RUNAWAY)
 
 
-@pytest.mark.parametrize("axis", AXES)
-def test_runaway_time_threshold(detector: tuple[ctypes.CDLL, list[Any]], axis: int) -> None:
+def test_runaway_time_threshold(axis: Axis) -> None:
     """Running away from tick 1 trips at tick runaway_ticks + 1 (tick 1 only notes the
     command); one count the commanded way at tick runaway_ticks restarts the time there."""
-    lib, rows = detector
-    c = rows[axis][0]
+    lib, c, _ = axis
     r = c.runaway_ticks
     pos, ticks = 0, []
     for k in range(1, 3 * r):
@@ -209,12 +191,9 @@ def test_runaway_time_threshold(detector: tuple[ctypes.CDLL, list[Any]], axis: i
     assert trips(lib, c, ticks[:r - 1] + [(-r, 0, c.runaway_cmd, 0)] * 2) == (r + 1, RUNAWAY)
 
 
-@pytest.mark.parametrize("axis", AXES)
 @pytest.mark.parametrize("sign", [1, -1])
-def test_tracking_threshold(detector: tuple[ctypes.CDLL, list[Any]], axis: int,
-                            sign: int) -> None:
-    lib, rows = detector
-    c = rows[axis][0]
+def test_tracking_threshold(axis: Axis, sign: int) -> None:
+    lib, c, _ = axis
     t, q = c.tracking_ticks, c.tracking_q4
     assert trips(lib, c, [(0, sign * q, 0, 0)] * (t + 50)) == (0, 0)
     assert trips(lib, c, [(0, sign * (q + 1), 0, 0)] * (t + 50)) == (t, TRACKING)
