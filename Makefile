@@ -12,8 +12,10 @@
 #   make longrun one simulated hour of climbing plus a transit past 2^28 counts -> build/longrun
 #   make faultsweep  200 case3 runs with random A, B (+-30 %), friction, payload, every second
 #                with a frozen or reversed encoder: false trips, latency -> build/faultsweep
-#   make arduino every Arduino example sketch built by arduino-builder (board arduino:avr:uno),
-#                with the IDE's flash/RAM report -> build/arduino
+#   make arduino the Arduino library (climbgen --arduino) -> build/arduino/climbgen and
+#                build/arduino/climbgen.zip; then every example sketch of it built by
+#                arduino-builder (board arduino:avr:uno), with the IDE's flash/RAM report
+#                (scratch: build/arduino-build)
 #   make emulate the AVR image of make avr on an emulated ATmega328P (simavr) against the plant:
 #                case2 and case3 (and EMULATE_SCENARIO=FILE) -> build/emulate (docs/emulate.md)
 #   make emulate-flash  the same board started from the Uno bootloader, programmed by the
@@ -29,7 +31,7 @@ OUT    ?= build
 FUZZ_TIME ?= 60
 EMULATE_SCENARIO ?=
 
-.PHONY: all setup run sim test test-fast golden bench pil cost longrun faultsweep toolchains fuzz emulate emulate-flash arduino clean
+.PHONY: all setup run sim test test-fast golden bench pil cost longrun faultsweep arduino toolchains fuzz emulate emulate-flash clean
 
 all: run
 
@@ -93,8 +95,9 @@ faultsweep: setup
 	$(PY) -m sim.faultsweep --runs 200 --out "$(OUT)/faultsweep"
 
 arduino: setup
-	$(VENV)/bin/climbgen --pole -50 --out $(OUT)/firmware --force
-	$(PY) -m sim.arduino $(OUT)/firmware --work $(OUT)/arduino
+	$(VENV)/bin/climbgen --pole -50 --arduino "$(OUT)/arduino/climbgen" \
+	    --arduino-zip "$(OUT)/arduino/climbgen.zip" --force
+	$(PY) -m sim.arduino "$(OUT)/arduino/climbgen" --work "$(OUT)/arduino-build"
 emulate: setup
 	$(VENV)/bin/climbgen emulate --scenario case2 --scenario case3 \
 	    $(if $(EMULATE_SCENARIO),--scenario "$(EMULATE_SCENARIO)") --out $(OUT)/emulate

@@ -2,10 +2,10 @@
 and the bumpless clear through the host port, and fault-injection co-simulation.
 
 The co-simulation part checks, for every fault kind, that the firmware latches the right bit
-within 100 ms of the moment the fault becomes detectable as docs/faults.md specifies (computed
-here from the recorded signals, independently of the C), that from that tick on the bridge is
-braked (IN1 = IN2 = 0, enable on, compare = pwm_top, nothing driven) and the other axis carries
-on; and that the paper's four scenarios never trip anything, with their distance to every
+in the very tick the fault becomes detectable as docs/faults.md specifies (computed here from
+the recorded signals, independently of the C; the requirement is 100 ms, measured is 0),
+that from that tick on the bridge is braked (IN1 = IN2 = 0, enable on, compare = pwm_top,
+nothing driven) and the other axis carries on; and that the paper's four scenarios never trip anything, with their distance to every
 threshold printed.
 """
 
@@ -481,11 +481,8 @@ def test_invalid_transitions_latch_encoder_errors(host: ctypes.CDLL) -> None:
 # ---- fault-injection co-simulation ------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Any, dict]]:
-    work = tmp_path_factory.mktemp("faultsim")
-    spec = config.paper_robot()
-    return {name: cosim.run(sc, spec, work)
-            for name, sc in {**scenarios.BUILTIN, **scenarios.FAULT_BUILTIN}.items()}
+def runs(paper_run) -> dict[str, tuple[Any, dict]]:
+    return {name: paper_run(name) for name in {**scenarios.BUILTIN, **scenarios.FAULT_BUILTIN}}
 
 
 @pytest.fixture(scope="module")
@@ -659,7 +656,7 @@ def test_injected_fault_is_detected_and_held(runs: dict, thresholds: dict, name:
     assert min(a.angle_rad[det:end]) > a.angle_rad[det] - excursion   # on the wall
     other = next(n for n in trace.axes if n != axis)
     assert not any(trace.axes[other].fault), name
-    assert m[other]["max_abs_error_rad"] < 0.02            # the other wheel carries on
+    assert m[other]["max_abs_error_rad"] < 0.0125          # the other wheel carries on (0.0102)
 
 
 def test_restart_after_clear_is_bumpless(runs: dict) -> None:

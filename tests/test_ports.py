@@ -13,8 +13,9 @@ from typing import Any
 
 import pytest
 
-from codegen import config, output, pipeline, render
+from codegen import arduino_library, config, output, pipeline, render
 from sim import bench_sizes
+from sim.pil import targets
 
 import fwbuild
 
@@ -59,89 +60,17 @@ def test_qemu_prints_the_hosts_bits(built: tuple[Path, Path, dict[str, Any]]) ->
         assert (build / "qemu" / f"{q['name']}.out").read_bytes() == host, q["machine"]
 
 
-SIMAVR_RUNNER = r"""
-/* Test-only libsimavr runner: run an ATmega328P ELF until cli+sleep, UART0 bytes to a file. */
-#include <stdio.h>
-#include <string.h>
-#include "sim_avr.h"
-#include "sim_elf.h"
-#include "avr_uart.h"
-static FILE *out;
-static void uart_out(struct avr_irq_t *irq, uint32_t value, void *param)
-{
-    (void)irq; (void)param; fputc((int)value, out);
-}
-int main(int argc, char **argv)
-{
-    elf_firmware_t f;
-    avr_t *avr;
-    uint32_t flags = 0;
-    int state = cpu_Running;
-    if (argc != 3 || (out = fopen(argv[2], "wb")) == NULL) return 2;
-    memset(&f, 0, sizeof f);
-    if (elf_read_firmware(argv[1], &f) != 0) return 3;
-    avr = avr_make_mcu_by_name("atmega328p");
-    if (avr == NULL) return 4;
-    avr_init(avr);
-    f.frequency = 16000000;
-    avr_load_firmware(avr, &f);
-    avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
-    flags &= ~AVR_UART_FLAG_STDIO;
-    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
-                            uart_out, NULL);
-    while (state != cpu_Done && state != cpu_Crashed) state = avr_run(avr);
-    fclose(out);
-    return state == cpu_Crashed ? 5 : avr->data[24];
-}
-"""
-
-AVR_STDIO_SHIM = r"""
-/* Test-only: printf to UART0 at 1 Mbaud before main, cli+sleep after exit (simavr stops). */
-#include <stdio.h>
-#include <avr/io.h>
-static int shim_putc(char c, FILE *f)
-{
-    (void)f;
-    while ((UCSR0A & (1 << UDRE0)) == 0) {
-    }
-    UDR0 = (uint8_t)c;
-    return 0;
-}
-static FILE shim_uart = FDEV_SETUP_STREAM(shim_putc, NULL, _FDEV_SETUP_WRITE);
-void shim_init(void) __attribute__((used, naked, section(".init8")));
-void shim_init(void)
-{
-    UBRR0 = 0; UCSR0A = (1 << U2X0); UCSR0B = (1 << TXEN0); UCSR0C = (3 << UCSZ00);
-    stdout = &shim_uart;
-}
-void shim_exit(void) __attribute__((used, naked, section(".fini0")));
-void shim_exit(void) { __asm__ __volatile__("cli\n\tsleep"); }
-"""
-
-
 def test_avr_prints_the_hosts_bits(built: tuple[Path, Path, dict[str, Any]],
                                    tmp_path: Path) -> None:
     """The host example built for the ATmega328P (16-bit int) and run on simavr."""
     tree, build, data = built
-    runner_c = tmp_path / "runner.c"
-    runner_c.write_text(SIMAVR_RUNNER)
-    runner = tmp_path / "runner"
-    fwbuild.run(["gcc", "-O2", "-I/usr/include/simavr", "-o", str(runner), str(runner_c),
-                 "-lsimavr"])
-    shim = tmp_path / "shim.c"
-    shim.write_text(AVR_STDIO_SHIM)
-    elf = tmp_path / "example.elf"
     # the host port's log ring is not used by the example: a small one leaves the 2 KB of
     # SRAM to climbgen_t (two coefficient buffers per axis since moves are prepared ahead)
-    fwbuild.run(["avr-gcc", *fwbuild.WARN, "-mmcu=atmega328p", "-Os", "-DHOST_LOG_BYTES=128UL",
-                 f"-I{tree}", f"-I{tree / 'ports/host'}", "-o", str(elf),
-                 *(str(tree / s) for s in data["firmware"]["core_sources"]),
-                 str(tree / "ports/host/hal_host.c"), str(tree / "ports/host/main.c"),
-                 str(shim)])
-    out = tmp_path / "avr.out"
-    fwbuild.run([str(runner), str(elf), str(out)], timeout=120)
-    assert out.read_bytes() == (build / "host" / "example.out").read_bytes()
+    srcs = [*(tree / s for s in data["firmware"]["core_sources"]),
+            tree / "ports/host/hal_host.c", tree / "ports/host/main.c"]
+    out = targets.run_c(targets.TARGETS["avr"], srcs, tmp_path, include=[tree, tree / "ports/host"],
+                        defines=["-DHOST_LOG_BYTES=128UL"])
+    assert out.encode("ascii") == (build / "host" / "example.out").read_bytes()
 
 
 def _example_rows(text: str) -> list[list[int]]:
@@ -180,7 +109,7 @@ def test_makefile_library_drives_the_host_port(built: tuple[Path, Path, dict[str
 def _compilers(data: dict[str, Any]) -> list[tuple[str, list[str], list[str]]]:
     """(compiler, flags, port headers it must also compile) for every target."""
     out = [("gcc", [], ["ports/host/host_port.h"]),
-           ("avr-gcc", ["-mmcu=atmega328p", "-DF_CPU=16000000UL"], ["ports/avr/src/avr_port.h"])]
+           ("avr-gcc", ["-mmcu=atmega328p", "-DF_CPU=16000000UL"], ["ports/avr/avr_port.h"])]
     for t in data["firmware"]["ports"]["cortex_m"]["targets"]:
         out.append(("arm-none-eabi-gcc", [f"-mcpu={t['cpu']}", "-mthumb",
                                           f"-DCLIMBGEN_STM32_{t['family']}"],
@@ -200,7 +129,7 @@ def test_every_header_compiles_on_its_own(built: tuple[Path, Path, dict[str, Any
             units.append(str(unit))
         fwbuild.run([cc, *fwbuild.WARN, *flags, "-fsyntax-only", f"-I{tree}",
                      f"-I{tree / 'ports' / 'host'}", f"-I{tree / 'ports' / 'cortex-m'}",
-                     f"-I{tree / 'ports' / 'avr' / 'src'}", *units])
+                     f"-I{tree / 'ports' / 'avr'}", *units])
 
 
 def test_public_headers_compile_as_cpp(built: tuple[Path, Path, dict[str, Any]],
@@ -214,7 +143,7 @@ def test_public_headers_compile_as_cpp(built: tuple[Path, Path, dict[str, Any]],
         unit.write_text("".join(f'#include "{h}"\n' for h in inc))
         fwbuild.run([cc, "-std=c++11", "-Wall", "-Wextra", "-Wpedantic", "-Werror", *flags,
                      "-fsyntax-only", f"-I{tree}", f"-I{tree / 'ports' / 'host'}",
-                     f"-I{tree / 'ports' / 'avr' / 'src'}", str(unit)])
+                     f"-I{tree / 'ports' / 'avr'}", str(unit)])
 
 
 def test_gcc_analyzer_finds_nothing(built: tuple[Path, Path, dict[str, Any]],
@@ -230,7 +159,8 @@ def test_arduino_library_builds(built: tuple[Path, Path, dict[str, Any]], tmp_pa
     """library.properties + src/ + examples/<name>/<name>.ino, compiled as the IDE would
     (C sources with avr-gcc, the sketch as C++ with avr-g++, a stand-in for the core's main)."""
     tree, _, data = built
-    lib = tree / "ports" / "avr"
+    lib = tmp_path / "climbgen"
+    output.write_tree(lib, arduino_library.from_tree(tree))
     props = dict(line.split("=", 1) for line in (lib / "library.properties").read_text()
                  .splitlines() if "=" in line and not line.startswith("#"))
     assert props["name"] == "climbgen" and props["architectures"] == "avr"
@@ -253,21 +183,11 @@ def test_arduino_library_builds(built: tuple[Path, Path, dict[str, Any]], tmp_pa
                  str(tmp_path / "sketch.elf")])
 
 
-def test_arduino_src_mirrors_the_core(built: tuple[Path, Path, dict[str, Any]]) -> None:
-    tree, _, _ = built
-    files = render.render(fwbuild.design())
-    mirrored = [p for p in files if "/" not in p and p.endswith((".c", ".h"))]
-    assert len(mirrored) >= 10
-    for p in mirrored:
-        assert render.split_banner(files[f"ports/avr/src/{p}"])[1] == \
-            render.split_banner(files[p])[1], p
-
-
 def _compile_port(tree: Path, which: str, extra: tuple[str, ...] = ()) -> None:
     if which == "avr":
         fwbuild.run(["avr-gcc", *fwbuild.WARN, "-mmcu=atmega328p", "-DF_CPU=16000000UL",
-                     *extra, "-fsyntax-only", f"-I{tree / 'ports/avr/src'}",
-                     str(tree / "ports/avr/src/hal_avr.c")])
+                     *extra, "-fsyntax-only", f"-I{tree}", f"-I{tree / 'ports/avr'}",
+                     str(tree / "ports/avr/hal_avr.c")])
     elif which == "host":
         fwbuild.run(["gcc", *fwbuild.WARN, "-fsyntax-only", f"-I{tree}",
                      f"-I{tree / 'ports/host'}", str(tree / "ports/host/hal_host.c")])
@@ -310,8 +230,8 @@ def test_avr_port_refuses_another_clock(built: tuple[Path, Path, dict[str, Any]]
     tree, _, _ = built
     with pytest.raises(AssertionError) as err:
         fwbuild.run(["avr-gcc", *fwbuild.WARN, "-mmcu=atmega328p", "-DF_CPU=8000000UL",
-                     "-fsyntax-only", f"-I{tree / 'ports/avr/src'}",
-                     str(tree / "ports/avr/src/hal_avr.c")])
+                     "-fsyntax-only", f"-I{tree}", f"-I{tree / 'ports/avr'}",
+                     str(tree / "ports/avr/hal_avr.c")])
     assert "F_CPU differs" in str(err.value)
 
 
