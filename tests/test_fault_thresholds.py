@@ -12,6 +12,8 @@ Thresholds (defaults, docs/faults.md): STALL |cmd| >= stall_cmd with the positio
 ENCODER_ERRORS bucket >= encoder_errors, one forgotten per encoder_leak_ticks; RUNAWAY
 |cmd| >= runaway_cmd, no count the commanded way for runaway_ticks and more than
 runaway_counts against it; TRACKING |theta* - pos| > tracking_q4 for tracking_ticks ticks.
+PLAUSIBILITY is switched off in the rows under test (these inputs are no physical motion, the
+model would object first); tests/test_faults.py covers it.
 """
 
 from __future__ import annotations
@@ -21,11 +23,12 @@ from typing import Any
 
 import pytest
 
+from codegen import config
 from codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, TRACKING,
                                  FaultModel)
 
 import fwbuild
-from test_faults import FaultCfg, FaultState
+from test_faults import MODEL_FIELDS, FaultCfg, FaultState
 
 FULL = 16384                            # Q14 full command
 Tick = tuple[int, int, int, int]        # position (counts), theta* (Q4), command (Q14), errors
@@ -60,9 +63,16 @@ def trips(lib: ctypes.CDLL, cfg: FaultCfg, ticks: list[Tick], start: int = 0) ->
     return 0, 0
 
 
-def cfg_dict(c: FaultCfg) -> dict[str, int]:
+def cfg_dict(c: FaultCfg) -> dict[str, Any]:
     """The design-data form of a fault_cfg_t row (what FaultModel takes)."""
-    return {"tracking_q4": c.tracking_q4, "stall_cmd_q14": c.stall_cmd,
+    from codegen import fault_data, fault_plausibility
+    model: dict[str, Any] = {n: getattr(c.model, n) for n in MODEL_FIELDS}
+    model.update(frac_bits=8 * c.model.f_bytes, w_bits=fault_plausibility.W_BITS,
+                 w_lim=fault_data.fault_data(config.paper_robot())["w_lim"],
+                 check_every=fault_plausibility.CHECK_EVERY, p_lim=64 * c.model.v_lim)
+    return {"model": model, "reaction_codes": list(c.reaction), "hold_cmd_q14": c.hold_cmd,
+            "hold_ticks": c.hold_ticks, "hold_escape_counts": c.escape_counts,
+            "tracking_q4": c.tracking_q4, "stall_cmd_q14": c.stall_cmd,
             "runaway_cmd_q14": c.runaway_cmd, "stall_counts": c.stall_counts,
             "stall_ticks": c.stall_ticks, "runaway_counts": c.runaway_counts,
             "runaway_ticks": c.runaway_ticks, "jump_counts": c.jump_counts,
@@ -78,6 +88,8 @@ def axis(request: pytest.FixtureRequest, detector: tuple[ctypes.CDLL, list[Any]]
     """(the library, one axis' fault_cfg_t row, its design data), for each axis."""
     lib, rows = detector
     row, fa = rows[["left", "right"].index(request.param)]
+    row = FaultCfg.from_buffer_copy(row)
+    row.model.check = 0         # these inputs are no physical motion: the model would object
     return lib, row, fa
 
 
