@@ -225,6 +225,25 @@ def byte_aligned(axis: AxisSpec, ctrl: DiscreteController, ts: float,
     return out
 
 
+#: the command shift V_SHIFT = q_v - Q_U that an 8-bit CPU does by moving one byte
+BYTE_ALIGNED_V_SHIFT = 8
+
+
+def byte_aligned_v(axis: AxisSpec, ctrl: DiscreteController, ts: float,
+                   plan: FixedPointPlan) -> FixedPointPlan | None:
+    """``plan`` with q_v lowered to Q_U + :data:`BYTE_ALIGNED_V_SHIFT` (the command shift moves
+    one byte instead of looping bit by bit), proven like every plan; None if ``plan`` already has
+    that q_v, has a coarser one, or the coarser v does not fit (t0 rounding to zero)."""
+    q_v = Q_U + BYTE_ALIGNED_V_SHIFT
+    if plan.q_v <= q_v:
+        return None
+    try:
+        return _plan_with(axis, realize(ctrl), plan.q_w, plan.s, plan.lam, dy_limit(axis, ts),
+                          q_v_max=q_v)
+    except _DoesNotFit:
+        return None
+
+
 def _fit(name: str, bound: int, limit: int) -> int:
     if bound > limit:
         raise _DoesNotFit(f"{name} bound {bound} > {limit}")
@@ -232,7 +251,7 @@ def _fit(name: str, bound: int, limit: int) -> int:
 
 
 def _plan_with(axis: AxisSpec, real: Realization, q_w: int, s: int, lam_i: int,
-               dy_max: int) -> FixedPointPlan:
+               dy_max: int, q_v_max: int = 30) -> FixedPointPlan:
     acc_q = q_w + s
     g1 = _term(real.gamma1, acc_q)
     g2 = _term(real.gamma2, acc_q)
@@ -259,9 +278,10 @@ def _plan_with(axis: AxisSpec, real: Realization, q_w: int, s: int, lam_i: int,
                             + abs(g1.coef) * dy_max * 2**g1.k, INT32_MAX)
     b["acc2_update"] = _fit("acc2_update", b["acc2"] + lam_i * b["y1_minus_y2"]
                             + abs(g2.coef) * dy_max * 2**g2.k, INT32_MAX)
-    # v accumulator: pick the finest q_v that leaves room for 1 + |w| twice (e term included).
+    # v accumulator: pick the finest q_v <= q_v_max that leaves room for 1 + |w| twice (e term
+    # included).
     w_real = (x2b + abs(real.alpha) * (x1b + x2b + 1.0)) / u_w_max + abs(real.m0) * dy_max
-    q_v = 30
+    q_v = q_v_max
     while q_v > Q_U and (2.0 * (1.0 + w_real) + 0.01) * 2**q_v >= INT32_MAX / 2:
         q_v -= 1
     if q_v < Q_U + 4:

@@ -34,31 +34,45 @@ def _pole_error(plan: fixedpoint.FixedPointPlan, plant: discrete.ZohPlant,
     return max(abs(a - b) for a, b in zip(qs, rs))
 
 
+def _byte_aligned_shifts(plan: fixedpoint.FixedPointPlan) -> int:
+    """How many of the plan's two per-tick shifts (S, V_SHIFT) an 8-bit CPU does by moving
+    bytes (0, 1 or 2)."""
+    return (int(plan.s in fixedpoint.BYTE_ALIGNED_S)
+            + int(plan.q_v - fixedpoint.Q_U == fixedpoint.BYTE_ALIGNED_V_SHIFT))
+
+
 def choose_plan(axis: AxisSpec, ctrl: discrete.DiscreteController, plant: discrete.ZohPlant,
                 ts: float) -> tuple[fixedpoint.FixedPointPlan, float]:
     """Among the feasible integer formats, the one whose loop poles are closest to the design;
-    but a byte-aligned S (cheap shifts on 8-bit CPUs) when its poles are within
-    BYTE_ALIGNED_POLE_TOL * |pole| of the design (or as close as the best)."""
+    but byte-aligned shifts (a byte-aligned S, V_SHIFT = 8: cheap on 8-bit CPUs) when the
+    poles stay within BYTE_ALIGNED_POLE_TOL * |pole| of the design (or as close as the best):
+    the most byte-aligned shifts first, then the smallest pole error."""
     reference = analysis.float_poles(plant, ctrl)
     finest = fixedpoint.candidates(axis, ctrl, ts)
+    pool = finest + fixedpoint.byte_aligned(axis, ctrl, ts, finest)
+    pool += [p for p in (fixedpoint.byte_aligned_v(axis, ctrl, ts, c) for c in pool) if p]
+    scored = [(cand, _pole_error(cand, plant, reference, ts)) for cand in pool]
+    best_err = min(err for _, err in scored[:len(finest)])
+    tol = max(best_err, BYTE_ALIGNED_POLE_TOL * abs(axis.pole)) + 1e-9
     best = None
-    for cand in finest:
-        err = _pole_error(cand, plant, reference, ts)
-        if best is None or err < best[1] - 1e-9:
-            best = (cand, err)
+    for cand, err in scored:        # pool order breaks ties: deterministic
+        if err > tol:
+            continue
+        key = (_byte_aligned_shifts(cand), -err)
+        if best is None or key > best[0]:
+            best = (key, cand, err)
     assert best is not None
-    if best[0].s in fixedpoint.BYTE_ALIGNED_S:
-        return best
-    tol = max(best[1], BYTE_ALIGNED_POLE_TOL * abs(axis.pole)) + 1e-9
-    for cand in fixedpoint.byte_aligned(axis, ctrl, ts, finest):
-        err = _pole_error(cand, plant, reference, ts)
-        if err <= tol:
-            return cand, err
-    return best
+    return best[1], best[2]
 
 
-def _term(t: fixedpoint.Term) -> dict[str, int]:
-    return {"coef": t.coef, "k": t.k, "scale": 1 << t.k}
+def _term(t: fixedpoint.Term, signal_bound: int) -> dict[str, int]:
+    """A product ``coef * signal * 2^k`` for the templates; ``pre`` (8-bit CPUs) is the part of
+    k (the bits below a byte) applied to the int16 signal before the 16 x 16 product, when
+    |signal| 2^pre is proven to fit int16 (else 0)."""
+    pre = t.k % 8
+    if (signal_bound << pre) > fixedpoint.INT16_MAX:
+        pre = 0
+    return {"coef": t.coef, "k": t.k, "scale": 1 << t.k, "pre": pre}
 
 
 def loops(plant: discrete.ZohPlant, ctrl: discrete.DiscreteController,
@@ -122,9 +136,12 @@ def axis_data(axis: AxisSpec, spec: RobotSpec) -> dict[str, Any]:
             "q_v": plan.q_v, "e_frac_bits": fixedpoint.E_FRAC_BITS,
             "e_max": plan.e_max, "dy_max": plan.dy_max,
             "e_clamp_transparent": plan.e_clamp_transparent,
-            "lam": plan.lam, "gamma1": _term(plan.gamma1), "gamma2": _term(plan.gamma2),
-            "alpha": _term(plan.alpha), "m0": _term(plan.m0), "t0": _term(plan.t0),
-            "y_round": 1 << (plan.s - 1), "acc_one": 1 << plan.s, "y2_scale": 1 << (plan.q_v - plan.q_w),
+            "lam": plan.lam, "gamma1": _term(plan.gamma1, plan.dy_max),
+            "gamma2": _term(plan.gamma2, plan.dy_max),
+            "alpha": _term(plan.alpha, plan.bounds["y1_minus_y2"]),
+            "m0": _term(plan.m0, plan.dy_max), "t0": _term(plan.t0, plan.e_max),
+            "y_round": 1 << (plan.s - 1), "acc_one": 1 << plan.s,
+            "y2_shift": plan.q_v - plan.q_w, "y2_scale": 1 << (plan.q_v - plan.q_w),
             "v_shift": plan.q_v - fixedpoint.Q_U, "v_round": 1 << (plan.q_v - fixedpoint.Q_U - 1),
             "uw_shift": fixedpoint.Q_U - plan.q_w,
         },
