@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f9ebbadada3c0755d3af2e14f22b6e1faeff3ea12048835d093b5b2adddc10db
+ * climbgen-body-sha256: fdf5e5e5605be192c340a7785e807599a7dbc307f9074d500af11d18bf90bf81
  */
 #ifndef CLIMBGEN_H
 #define CLIMBGEN_H
@@ -70,6 +70,8 @@ typedef struct {
     int32_t desired_q4; /**< last desired position theta*, Q4 counts */
     int16_t cmd_q14;    /**< last command, Q14 (0 while in fault) */
     uint16_t enc_errors; /**< last invalid-transition count, hal_encoder_errors() */
+    int32_t rest_ref_q4; /**< reference of the last controller step, Q4 counts */
+    uint8_t rest;       /**< 1: that step left the controller state unchanged (at rest) */
 } climbgen_axis_t;
 
 /** The whole controller, caller-owned. */

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 1b33cea31fd3c6fe9ce5c71143b64a91f54c8355091e8e84f5eb9eb2ac916379
+ * climbgen-body-sha256: 21316e8a7b3bcf4a8944872162cdf9c618c65d5eeea76b8beb579e67f931f419
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -51,6 +51,28 @@ static void climbgen_safe(climbgen_axis_t *ax, uint8_t axis)
     climbgen_output(axis, &out);
 }
 
+/* The controller step, skipped at rest: when the last step left the controller state unchanged
+ * (a fixed point) and this tick's inputs are the same as that step's, the step would return the
+ * same command and leave the same state, so the last command stands (bit for bit the same).
+ * While the reference moves, the step runs without that bookkeeping. */
+static void climbgen_control(climbgen_axis_t *ax, int32_t ref_q4, gpi_step_fn step)
+{
+    if (ref_q4 != ax->rest_ref_q4) {
+        ax->cmd_q14 = step(&ax->gpi, ref_q4, ax->pos);
+        ax->rest = 0U;
+        ax->rest_ref_q4 = ref_q4;
+    } else if ((ax->rest == 0U) || (ax->pos != ax->gpi.pos_prev)) {
+        int32_t acc1 = ax->gpi.acc1;
+        int32_t acc2 = ax->gpi.acc2;
+        uint8_t still = (ax->pos == ax->gpi.pos_prev) ? 1U : 0U;     /* dy = 0 */
+
+        ax->cmd_q14 = step(&ax->gpi, ref_q4, ax->pos);
+        ax->rest = ((still != 0U) && (acc1 == ax->gpi.acc1) && (acc2 == ax->gpi.acc2)) ? 1U : 0U;
+    } else {
+        /* at rest: same inputs, same state -> same command */
+    }
+}
+
 /* One axis of the tick: trajectory, fault check, then controller and bridge, or the brake. */
 static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
 {
@@ -60,7 +82,7 @@ static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn st
         /* ax->cmd_q14 is still the command applied during the period that just ended */
         if (fault_update(&fault_cfg[axis], &ax->fault, ax->pos, ax->desired_q4, ax->cmd_q14,
                          ax->enc_errors) == 0U) {
-            ax->cmd_q14 = step(&ax->gpi, ref_q4, ax->pos);
+            climbgen_control(ax, ref_q4, step);
             climbgen_drive(ax, axis);
         }
     }
@@ -97,6 +119,9 @@ void climbgen_init(climbgen_t *cg)
         ax->pos = 0;
         traj_init(&ax->traj, 0);
         gpi_init(&ax->gpi, 0);
+        /* the zero state is a fixed point for zero inputs (command 0): at rest at reference 0 */
+        ax->rest = 1U;
+        ax->rest_ref_q4 = 0;
         ax->enc_errors = hal_encoder_errors(i);
         fault_init(&ax->fault, 0, ax->enc_errors);
         ax->ref_q4 = 0;
@@ -188,6 +213,7 @@ uint8_t climbgen_fault_clear(climbgen_t *cg, uint8_t axis)
             /* bumpless: hold where the wheel is, controller at rest there, detectors anew */
             traj_init(&ax->traj, ax->pos);
             gpi_axes[axis].reset(&ax->gpi, ax->pos, 0);
+            ax->rest = 0U;      /* the next step decides (its reference comes from the queue) */
             fault_init(&ax->fault, ax->pos, ax->enc_errors);
             ax->cmd_q14 = 0;
             ax->desired_q4 = climbgen_q4(ax->pos);

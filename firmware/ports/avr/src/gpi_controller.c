@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: d531acfdf745b369c072e5d60b364b46f53f968e79c74ea15ba9fc8a3dd4744e
+ * climbgen-body-sha256: 36a3d29d1e737a9d0f80724afedbcd83a025f55d3dd808813609e282d4edacdd
  */
 /*
  * Integer GPI controllers.  Realization (see REPORT.md):
@@ -82,6 +82,52 @@ static int32_t gpi_clamp(int32_t x, int32_t lim)
     return result;
 }
 
+#if defined(__AVR__)
+/* avr-gcc -Os folds a power-of-two scale into the constant, so a 16 x 16 product becomes a
+ * 16 x 32 or 32 x 32 one, and it shifts a 32-bit value one bit per loop pass.  On AVR every
+ * scaled term is therefore computed as: the int16 signal times 2^PRE on 16 bits (proven to fit,
+ * climbgen_config.h), one 16 x 16 -> 32 product, then the rest of the scale as an unsigned
+ * shift, whole bytes as byte moves.  The value is the same (proven to fit int32_t); elsewhere
+ * the compiler's own code for c x 2^k is already one multiply. */
+
+/* x modulo 2^32 as a signed value, without an out-of-range conversion. */
+static int32_t gpi_to_int32(uint32_t x)
+{
+    int32_t result;
+    if (x <= (uint32_t)0x7FFFFFFFUL) {
+        result = (int32_t)x;
+    } else {
+        uint32_t inverted = ~x;                  /* 0 .. 2^31 - 1 */
+        result = -(int32_t)inverted - 1;
+    }
+    return result;
+}
+
+/* x 2^n (0 <= n <= 31, a constant), proven to fit int32_t: the bits below a byte first, then
+ * whole bytes (the conversion between them keeps the compiler from merging both into one bit
+ * loop).  A macro: avr-gcc -Os does not inline a function used this often. */
+#define GPI_SHL(x, n) (((n) >= 8U) \
+    ? gpi_to_int32((uint32_t)gpi_to_int32((uint32_t)(x) << ((n) & 7U)) << ((n) & 0x18U)) \
+    : gpi_to_int32((uint32_t)(x) << (n)))
+
+/* floor(x / 2^n) for 0 <= n <= 15 on 16 bits, via an unsigned offset. */
+static int16_t gpi_asr16(int16_t x, uint8_t n)
+{
+    uint16_t ux = (uint16_t)((uint16_t)x + 0x8000U);
+    uint16_t bias = (uint16_t)(0x8000U >> n);
+    return (int16_t)((int16_t)(ux >> n) - (int16_t)bias);
+}
+
+/* c x 2^k: (x 2^pre) on 16 bits, 16 x 16 -> 32, then 2^(k - pre) */
+#define GPI_TERM(c, x, k, pre) GPI_SHL((int32_t)(c) * (int16_t)((x) * (1 << (pre))), (k) - (pre))
+#define GPI_SCALED(x, k) GPI_SHL((int32_t)(x), (k))
+#define GPI_ASR16(x, n) gpi_asr16((x), (n))
+#else
+#define GPI_TERM(c, x, k, pre) (((int32_t)(c) * (x)) * (INT32_C(1) << (k)))
+#define GPI_SCALED(x, k) ((int32_t)(x) * (INT32_C(1) << (k)))
+#define GPI_ASR16(x, n) ((int16_t)gpi_asr((x), (n)))
+#endif
+
 void gpi_init(gpi_state_t *st, int32_t pos)
 {
     st->acc1 = 0;
@@ -107,15 +153,15 @@ int16_t gpi_step_left(gpi_state_t *st, int32_t ref_q4, int32_t pos)
     y1 = (int16_t)gpi_asr(st->acc1 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
     y2 = (int16_t)gpi_asr(st->acc2 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
     d12 = (int16_t)(y1 - y2);
-    v = ((int32_t)y2 * CLIMBGEN_LEFT_Y2_SCALE)
-        + (((int32_t)CLIMBGEN_LEFT_ALPHA * d12) * CLIMBGEN_LEFT_ALPHA_SCALE)
-        + (((int32_t)CLIMBGEN_LEFT_M0 * dy) * CLIMBGEN_LEFT_M0_SCALE);
-    v += ((int32_t)CLIMBGEN_LEFT_T0 * e) * CLIMBGEN_LEFT_T0_SCALE;
+    v = GPI_SCALED(y2, CLIMBGEN_LEFT_Y2_SHIFT)
+        + GPI_TERM(CLIMBGEN_LEFT_ALPHA, d12, CLIMBGEN_LEFT_ALPHA_K, CLIMBGEN_LEFT_ALPHA_PRE)
+        + GPI_TERM(CLIMBGEN_LEFT_M0, dy, CLIMBGEN_LEFT_M0_K, CLIMBGEN_LEFT_M0_PRE);
+    v += GPI_TERM(CLIMBGEN_LEFT_T0, e, CLIMBGEN_LEFT_T0_K, CLIMBGEN_LEFT_T0_PRE);
     u = (int16_t)gpi_clamp(gpi_asr(v + CLIMBGEN_LEFT_V_ROUND, CLIMBGEN_LEFT_V_SHIFT), GPI_CMD_ONE);
-    u_w = (int16_t)gpi_asr(u, CLIMBGEN_LEFT_UW_SHIFT);
+    u_w = GPI_ASR16(u, CLIMBGEN_LEFT_UW_SHIFT);
     st->acc1 += ((int32_t)CLIMBGEN_LEFT_LAM * (int16_t)(u_w - y1))
-        + (((int32_t)CLIMBGEN_LEFT_G1 * dy) * CLIMBGEN_LEFT_G1_SCALE);
-    st->acc2 += ((int32_t)CLIMBGEN_LEFT_LAM * d12) + (((int32_t)CLIMBGEN_LEFT_G2 * dy) * CLIMBGEN_LEFT_G2_SCALE);
+        + GPI_TERM(CLIMBGEN_LEFT_G1, dy, CLIMBGEN_LEFT_G1_K, CLIMBGEN_LEFT_G1_PRE);
+    st->acc2 += ((int32_t)CLIMBGEN_LEFT_LAM * d12) + GPI_TERM(CLIMBGEN_LEFT_G2, dy, CLIMBGEN_LEFT_G2_K, CLIMBGEN_LEFT_G2_PRE);
     return u;
 }
 
@@ -146,15 +192,15 @@ int16_t gpi_step_right(gpi_state_t *st, int32_t ref_q4, int32_t pos)
     y1 = (int16_t)gpi_asr(st->acc1 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
     y2 = (int16_t)gpi_asr(st->acc2 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
     d12 = (int16_t)(y1 - y2);
-    v = ((int32_t)y2 * CLIMBGEN_RIGHT_Y2_SCALE)
-        + (((int32_t)CLIMBGEN_RIGHT_ALPHA * d12) * CLIMBGEN_RIGHT_ALPHA_SCALE)
-        + (((int32_t)CLIMBGEN_RIGHT_M0 * dy) * CLIMBGEN_RIGHT_M0_SCALE);
-    v += ((int32_t)CLIMBGEN_RIGHT_T0 * e) * CLIMBGEN_RIGHT_T0_SCALE;
+    v = GPI_SCALED(y2, CLIMBGEN_RIGHT_Y2_SHIFT)
+        + GPI_TERM(CLIMBGEN_RIGHT_ALPHA, d12, CLIMBGEN_RIGHT_ALPHA_K, CLIMBGEN_RIGHT_ALPHA_PRE)
+        + GPI_TERM(CLIMBGEN_RIGHT_M0, dy, CLIMBGEN_RIGHT_M0_K, CLIMBGEN_RIGHT_M0_PRE);
+    v += GPI_TERM(CLIMBGEN_RIGHT_T0, e, CLIMBGEN_RIGHT_T0_K, CLIMBGEN_RIGHT_T0_PRE);
     u = (int16_t)gpi_clamp(gpi_asr(v + CLIMBGEN_RIGHT_V_ROUND, CLIMBGEN_RIGHT_V_SHIFT), GPI_CMD_ONE);
-    u_w = (int16_t)gpi_asr(u, CLIMBGEN_RIGHT_UW_SHIFT);
+    u_w = GPI_ASR16(u, CLIMBGEN_RIGHT_UW_SHIFT);
     st->acc1 += ((int32_t)CLIMBGEN_RIGHT_LAM * (int16_t)(u_w - y1))
-        + (((int32_t)CLIMBGEN_RIGHT_G1 * dy) * CLIMBGEN_RIGHT_G1_SCALE);
-    st->acc2 += ((int32_t)CLIMBGEN_RIGHT_LAM * d12) + (((int32_t)CLIMBGEN_RIGHT_G2 * dy) * CLIMBGEN_RIGHT_G2_SCALE);
+        + GPI_TERM(CLIMBGEN_RIGHT_G1, dy, CLIMBGEN_RIGHT_G1_K, CLIMBGEN_RIGHT_G1_PRE);
+    st->acc2 += ((int32_t)CLIMBGEN_RIGHT_LAM * d12) + GPI_TERM(CLIMBGEN_RIGHT_G2, dy, CLIMBGEN_RIGHT_G2_K, CLIMBGEN_RIGHT_G2_PRE);
     return u;
 }
 
