@@ -22,10 +22,14 @@ class CState(ctypes.Structure):
     _fields_ = [("acc1", ctypes.c_int32), ("acc2", ctypes.c_int32), ("pos_prev", ctypes.c_int32)]
 
 
-@pytest.fixture(scope="module")
-def lib(paper_tree: Path, tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
+@pytest.fixture(scope="module", params=[0, 1], ids=["GPI_BYTE_SHIFTS=0", "GPI_BYTE_SHIFTS=1"])
+def lib(request: pytest.FixtureRequest, paper_tree: Path,
+        tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
+    """The controller built for the host both ways: the compiler's c x 2^k (Cortex-M, hosts) and
+    the AVR form (16-bit pre-shift, 16 x 16 product, byte-first unsigned shift)."""
     so = tmp_path_factory.mktemp("gpi") / "libgpi.so"
-    lib = build_shared([paper_tree / "gpi_controller.c"], so, [paper_tree])
+    lib = build_shared([paper_tree / "gpi_controller.c"], so, [paper_tree],
+                       [f"-DGPI_BYTE_SHIFTS={request.param}"])
     for name in ("left", "right"):
         fn = getattr(lib, f"gpi_step_{name}")
         fn.restype = ctypes.c_int16
@@ -145,3 +149,39 @@ def test_plans_exist_across_the_pole_range(pole: float, method: str) -> None:
     data = pipeline.build(spec)
     for ax in data["axes"].values():
         assert max(abs(complex(*z)) for z in ax["closed_loop_poles"]) < 1.0
+
+
+def test_plan_search_prefers_byte_aligned_shifts_within_the_pole_tolerance() -> None:
+    """The paper's axes run S = 16 and V_SHIFT = 8 (byte moves on 8-bit CPUs), and the chosen
+    plan's closed-loop poles stay within BYTE_ALIGNED_POLE_TOL |pole| of the design (or as close
+    as the most precise plan)."""
+    from codegen import analysis, discrete
+
+    spec = config.paper_robot()
+    for ax in spec.axes:
+        ctrl = discrete.discretize(ax, spec.ts_s, spec.discretization)
+        plant = discrete.zoh_plant(ax, spec.ts_s)
+        plan, err = pipeline.choose_plan(ax, ctrl, plant, spec.ts_s)
+        ref = analysis.float_poles(plant, ctrl)
+        finest = min(pipeline._pole_error(p, plant, ref, spec.ts_s)
+                     for p in fixedpoint.candidates(ax, ctrl, spec.ts_s))
+        assert plan.s in fixedpoint.BYTE_ALIGNED_S, ax.name
+        assert plan.q_v - fixedpoint.Q_U == fixedpoint.BYTE_ALIGNED_V_SHIFT, ax.name
+        assert err <= max(finest, pipeline.BYTE_ALIGNED_POLE_TOL * abs(ax.pole)) + 1e-9
+
+
+@pytest.mark.parametrize("pole", [-5.0, -50.0, -200.0])
+@pytest.mark.parametrize("cpr", [1200, 4096])
+def test_pre_shifted_signals_fit_int16(pole: float, cpr: int) -> None:
+    """The AVR form of a term c x 2^k shifts its int16 signal by pre <= k first: that must fit."""
+    axes = {"left": {"A": 159.0, "B": 11.0, "counts_per_rev": cpr},
+            "right": {"A": 260.0, "B": 13.0, "counts_per_rev": cpr}}
+    spec = config.override(config.from_mapping({"axes": axes}), pole=pole)
+    for ax in pipeline.build(spec)["axes"].values():
+        f, b = ax["fixed_point"], ax["bounds"]
+        signal = {"gamma1": b["dy"], "gamma2": b["dy"], "m0": b["dy"], "t0": b["e"],
+                  "alpha": b["y1_minus_y2"]}
+        for key, bound in signal.items():
+            t = f[key]
+            assert 0 <= t["pre"] <= min(t["k"], 7)
+            assert bound << t["pre"] <= 32767, (key, t)
