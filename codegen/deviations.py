@@ -44,9 +44,11 @@ DEVIATIONS: tuple[Deviation, ...] = (
     Deviation(
         "misra", "misra-c2012-2.2", "required", ("gpi_controller.c",),
         "The controller template multiplies every integer product by its exact scale 2^k "
-        "(`CLIMBGEN_<AXIS>_<COEF>_SCALE`); for this design alpha's k is 0, so one product is "
-        "multiplied by 1.  The operation is kept so that every design compiles the same "
-        "expression (the compiler removes it); whether it occurs depends on the coefficients."),
+        "(`CLIMBGEN_<AXIS>_<COEF>_SCALE`; on AVR, `GPI_BYTE_SHIFTS`, it shifts it by the bits "
+        "below a byte and by whole bytes); for this design alpha's k is 0, so one product is "
+        "multiplied by 1 (shifted by 0).  The operation is kept so that every design compiles "
+        "the same expression (the compiler removes it); whether it occurs depends on the "
+        "coefficients."),
     Deviation(
         "misra", "misra-c2012-2.3", "advisory",
         ("climbgen_config.h", "experiment.c", "experiment.h", "fault.c", "l298n.h",
