@@ -42,14 +42,6 @@ _PORT_HEADERS = ("ports/avr/src/avr_port.h", "ports/cortex-m/stm32_port.h",
 
 DEVIATIONS: tuple[Deviation, ...] = (
     Deviation(
-        "misra", "misra-c2012-2.2", "required", ("gpi_controller.c",),
-        "The controller template multiplies every integer product by its exact scale 2^k "
-        "(`CLIMBGEN_<AXIS>_<COEF>_SCALE`; on AVR, `GPI_BYTE_SHIFTS`, it shifts it by the bits "
-        "below a byte and by whole bytes); for this design alpha's k is 0, so one product is "
-        "multiplied by 1 (shifted by 0).  The operation is kept so that every design compiles "
-        "the same expression (the compiler removes it); whether it occurs depends on the "
-        "coefficients."),
-    Deviation(
         "misra", "misra-c2012-2.3", "advisory",
         ("climbgen_config.h", "experiment.c", "experiment.h", "fault.c", "l298n.h",
          "trajectory.c", *_PORT_HEADERS),
