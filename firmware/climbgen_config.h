@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 43a97dd039c64b8bccfc27d130126d0179b979531ee60ae4207a6463c0006ada
+ * climbgen-body-sha256: 58ca150e38cc6dfca96c2a76d478336aa21d4a7fbe120d7ce9468bb8556b4ae4
  */
 #ifndef CLIMBGEN_CONFIG_H
 #define CLIMBGEN_CONFIG_H
@@ -46,28 +46,33 @@ extern "C" {
 #define CLIMBGEN_LEFT_LAM (3197)        /* lambda = 1 - zo = 0.0487823486, Q16 */
 #define CLIMBGEN_LEFT_G1 (32025)        /* gamma1 = 0.06108284 PWM/count, x 2^8 in Q27 */
 #define CLIMBGEN_LEFT_G1_SCALE INT32_C(256)
-#define CLIMBGEN_LEFT_G1_K 8        /* the scale 2^K; AVR: 2^PRE of it on the int16 signal */
-#define CLIMBGEN_LEFT_G1_PRE 0
+#define CLIMBGEN_LEFT_G1_K 8U        /* the scale 2^K */
+#define CLIMBGEN_LEFT_G1_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_LEFT_G1_POST 8U        /* ... then a shift by k - pre */
 #define CLIMBGEN_LEFT_G2 (-20621)        /* gamma2 = -0.0786628723 PWM/count */
 #define CLIMBGEN_LEFT_G2_SCALE INT32_C(512)
-#define CLIMBGEN_LEFT_G2_K 9        /* the scale 2^K; AVR: 2^PRE of it on the int16 signal */
-#define CLIMBGEN_LEFT_G2_PRE 1
+#define CLIMBGEN_LEFT_G2_K 9U        /* the scale 2^K */
+#define CLIMBGEN_LEFT_G2_PRE_SCALE 2        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_LEFT_G2_POST 8U        /* ... then a shift by k - pre */
 #define CLIMBGEN_LEFT_ALPHA (-3154)        /* alpha = -1.54003906, Q11 x 2^0 */
 #define CLIMBGEN_LEFT_ALPHA_SCALE INT32_C(1)
-#define CLIMBGEN_LEFT_ALPHA_K 0        /* the scale 2^K; AVR: 2^PRE of it on the int16 signal */
-#define CLIMBGEN_LEFT_ALPHA_PRE 0
+#define CLIMBGEN_LEFT_ALPHA_K 0U        /* the scale 2^K */
+#define CLIMBGEN_LEFT_ALPHA_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_LEFT_ALPHA_POST 0U        /* ... then a shift by k - pre */
 #define CLIMBGEN_LEFT_M0 (-20795)        /* -m0 = -0.317306519 PWM per count/tick, Q22 x 2^6 */
 #define CLIMBGEN_LEFT_M0_SCALE INT32_C(64)
-#define CLIMBGEN_LEFT_M0_K 6        /* the scale 2^K; AVR: 2^PRE of it on the int16 signal */
-#define CLIMBGEN_LEFT_M0_PRE 6
+#define CLIMBGEN_LEFT_M0_K 6U        /* the scale 2^K */
+#define CLIMBGEN_LEFT_M0_PRE_SCALE 64        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_LEFT_M0_POST 0U        /* ... then a shift by k - pre */
 #define CLIMBGEN_LEFT_T0 (20716)        /* t0 = 0.0790252686 PWM/count, per Q4 LSB in Q22 x 2^0 */
 #define CLIMBGEN_LEFT_T0_SCALE INT32_C(1)
-#define CLIMBGEN_LEFT_T0_K 0        /* the scale 2^K; AVR: 2^PRE of it on the int16 signal */
-#define CLIMBGEN_LEFT_T0_PRE 0
+#define CLIMBGEN_LEFT_T0_K 0U        /* the scale 2^K */
+#define CLIMBGEN_LEFT_T0_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_LEFT_T0_POST 0U        /* ... then a shift by k - pre */
 #define CLIMBGEN_LEFT_Y_ROUND INT32_C(32768)
 #define CLIMBGEN_LEFT_ACC_ONE INT32_C(65536)        /* 2^S */
 #define CLIMBGEN_LEFT_Y2_SCALE INT32_C(2048)
-#define CLIMBGEN_LEFT_Y2_SHIFT 11        /* Y2_SCALE = 2^Y2_SHIFT */
+#define CLIMBGEN_LEFT_Y2_SHIFT 11U        /* Y2_SCALE = 2^Y2_SHIFT */
 #define CLIMBGEN_LEFT_V_SHIFT 8
 #define CLIMBGEN_LEFT_V_ROUND INT32_C(128)
 #define CLIMBGEN_LEFT_UW_SHIFT 3
@@ -94,11 +99,11 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_BOUND_Y1_MINUS_Y2 <= 32767 && CLIMBGEN_LEFT
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_BOUND_ACC1_UPDATE <= INT32_MAX && CLIMBGEN_LEFT_BOUND_ACC2_UPDATE <= INT32_MAX, left_accumulators_fit_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_BOUND_V <= INT32_MAX - CLIMBGEN_LEFT_V_ROUND, left_v_fits_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_S >= 1 && CLIMBGEN_LEFT_V_SHIFT >= 1, left_shifts_positive);
-CLIMBGEN_STATIC_ASSERT((CLIMBGEN_LEFT_DY_MAX * (INT32_C(1) << CLIMBGEN_LEFT_M0_PRE)) <= 32767
-                       && (CLIMBGEN_LEFT_DY_MAX * (INT32_C(1) << CLIMBGEN_LEFT_G1_PRE)) <= 32767
-                       && (CLIMBGEN_LEFT_DY_MAX * (INT32_C(1) << CLIMBGEN_LEFT_G2_PRE)) <= 32767
-                       && (CLIMBGEN_LEFT_E_MAX * (INT32_C(1) << CLIMBGEN_LEFT_T0_PRE)) <= 32767
-                       && (CLIMBGEN_LEFT_BOUND_Y1_MINUS_Y2 * (INT32_C(1) << CLIMBGEN_LEFT_ALPHA_PRE)) <= 32767,
+CLIMBGEN_STATIC_ASSERT((CLIMBGEN_LEFT_DY_MAX * CLIMBGEN_LEFT_M0_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_LEFT_DY_MAX * CLIMBGEN_LEFT_G1_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_LEFT_DY_MAX * CLIMBGEN_LEFT_G2_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_LEFT_E_MAX * CLIMBGEN_LEFT_T0_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_LEFT_BOUND_Y1_MINUS_Y2 * CLIMBGEN_LEFT_ALPHA_PRE_SCALE) <= 32767,
                        left_pre_shifted_signals_fit_int16);
 /* fault detection of axis left (fault.h); a time or limit of 0 turns that detector off */
 #define CLIMBGEN_LEFT_FAULT_STALL_CMD 15565        /* Q14: saturated = |command| >= 0.95 of full PWM */
@@ -124,28 +129,33 @@ CLIMBGEN_STATIC_ASSERT((CLIMBGEN_LEFT_DY_MAX * (INT32_C(1) << CLIMBGEN_LEFT_M0_P
 #define CLIMBGEN_RIGHT_LAM (3197)        /* lambda = 1 - zo = 0.0487823486, Q16 */
 #define CLIMBGEN_RIGHT_G1 (18580)        /* gamma1 = 0.0354385376 PWM/count, x 2^8 in Q27 */
 #define CLIMBGEN_RIGHT_G1_SCALE INT32_C(256)
-#define CLIMBGEN_RIGHT_G1_K 8        /* the scale 2^K; AVR: 2^PRE of it on the int16 signal */
-#define CLIMBGEN_RIGHT_G1_PRE 0
+#define CLIMBGEN_RIGHT_G1_K 8U        /* the scale 2^K */
+#define CLIMBGEN_RIGHT_G1_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_RIGHT_G1_POST 8U        /* ... then a shift by k - pre */
 #define CLIMBGEN_RIGHT_G2 (-25248)        /* gamma2 = -0.0481567383 PWM/count */
 #define CLIMBGEN_RIGHT_G2_SCALE INT32_C(256)
-#define CLIMBGEN_RIGHT_G2_K 8        /* the scale 2^K; AVR: 2^PRE of it on the int16 signal */
-#define CLIMBGEN_RIGHT_G2_PRE 0
+#define CLIMBGEN_RIGHT_G2_K 8U        /* the scale 2^K */
+#define CLIMBGEN_RIGHT_G2_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_RIGHT_G2_POST 8U        /* ... then a shift by k - pre */
 #define CLIMBGEN_RIGHT_ALPHA (-3084)        /* alpha = -1.50585938, Q11 x 2^0 */
 #define CLIMBGEN_RIGHT_ALPHA_SCALE INT32_C(1)
-#define CLIMBGEN_RIGHT_ALPHA_K 0        /* the scale 2^K; AVR: 2^PRE of it on the int16 signal */
-#define CLIMBGEN_RIGHT_ALPHA_PRE 0
+#define CLIMBGEN_RIGHT_ALPHA_K 0U        /* the scale 2^K */
+#define CLIMBGEN_RIGHT_ALPHA_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_RIGHT_ALPHA_POST 0U        /* ... then a shift by k - pre */
 #define CLIMBGEN_RIGHT_M0 (-24607)        /* -m0 = -0.187736511 PWM per count/tick, Q22 x 2^5 */
 #define CLIMBGEN_RIGHT_M0_SCALE INT32_C(32)
-#define CLIMBGEN_RIGHT_M0_K 5        /* the scale 2^K; AVR: 2^PRE of it on the int16 signal */
-#define CLIMBGEN_RIGHT_M0_PRE 5
+#define CLIMBGEN_RIGHT_M0_K 5U        /* the scale 2^K */
+#define CLIMBGEN_RIGHT_M0_PRE_SCALE 32        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_RIGHT_M0_POST 0U        /* ... then a shift by k - pre */
 #define CLIMBGEN_RIGHT_T0 (12680)        /* t0 = 0.0483703613 PWM/count, per Q4 LSB in Q22 x 2^0 */
 #define CLIMBGEN_RIGHT_T0_SCALE INT32_C(1)
-#define CLIMBGEN_RIGHT_T0_K 0        /* the scale 2^K; AVR: 2^PRE of it on the int16 signal */
-#define CLIMBGEN_RIGHT_T0_PRE 0
+#define CLIMBGEN_RIGHT_T0_K 0U        /* the scale 2^K */
+#define CLIMBGEN_RIGHT_T0_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_RIGHT_T0_POST 0U        /* ... then a shift by k - pre */
 #define CLIMBGEN_RIGHT_Y_ROUND INT32_C(32768)
 #define CLIMBGEN_RIGHT_ACC_ONE INT32_C(65536)        /* 2^S */
 #define CLIMBGEN_RIGHT_Y2_SCALE INT32_C(2048)
-#define CLIMBGEN_RIGHT_Y2_SHIFT 11        /* Y2_SCALE = 2^Y2_SHIFT */
+#define CLIMBGEN_RIGHT_Y2_SHIFT 11U        /* Y2_SCALE = 2^Y2_SHIFT */
 #define CLIMBGEN_RIGHT_V_SHIFT 8
 #define CLIMBGEN_RIGHT_V_ROUND INT32_C(128)
 #define CLIMBGEN_RIGHT_UW_SHIFT 3
@@ -172,11 +182,11 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_BOUND_Y1_MINUS_Y2 <= 32767 && CLIMBGEN_RIG
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_BOUND_ACC1_UPDATE <= INT32_MAX && CLIMBGEN_RIGHT_BOUND_ACC2_UPDATE <= INT32_MAX, right_accumulators_fit_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_BOUND_V <= INT32_MAX - CLIMBGEN_RIGHT_V_ROUND, right_v_fits_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_S >= 1 && CLIMBGEN_RIGHT_V_SHIFT >= 1, right_shifts_positive);
-CLIMBGEN_STATIC_ASSERT((CLIMBGEN_RIGHT_DY_MAX * (INT32_C(1) << CLIMBGEN_RIGHT_M0_PRE)) <= 32767
-                       && (CLIMBGEN_RIGHT_DY_MAX * (INT32_C(1) << CLIMBGEN_RIGHT_G1_PRE)) <= 32767
-                       && (CLIMBGEN_RIGHT_DY_MAX * (INT32_C(1) << CLIMBGEN_RIGHT_G2_PRE)) <= 32767
-                       && (CLIMBGEN_RIGHT_E_MAX * (INT32_C(1) << CLIMBGEN_RIGHT_T0_PRE)) <= 32767
-                       && (CLIMBGEN_RIGHT_BOUND_Y1_MINUS_Y2 * (INT32_C(1) << CLIMBGEN_RIGHT_ALPHA_PRE)) <= 32767,
+CLIMBGEN_STATIC_ASSERT((CLIMBGEN_RIGHT_DY_MAX * CLIMBGEN_RIGHT_M0_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_RIGHT_DY_MAX * CLIMBGEN_RIGHT_G1_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_RIGHT_DY_MAX * CLIMBGEN_RIGHT_G2_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_RIGHT_E_MAX * CLIMBGEN_RIGHT_T0_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_RIGHT_BOUND_Y1_MINUS_Y2 * CLIMBGEN_RIGHT_ALPHA_PRE_SCALE) <= 32767,
                        right_pre_shifted_signals_fit_int16);
 /* fault detection of axis right (fault.h); a time or limit of 0 turns that detector off */
 #define CLIMBGEN_RIGHT_FAULT_STALL_CMD 15565        /* Q14: saturated = |command| >= 0.95 of full PWM */

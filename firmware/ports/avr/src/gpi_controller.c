@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 36a3d29d1e737a9d0f80724afedbcd83a025f55d3dd808813609e282d4edacdd
+ * climbgen-body-sha256: 779fdab9273e950e6773c5cff9831fce5ad112ab86477533354dee732a0c4d87
  */
 /*
  * Integer GPI controllers.  Realization (see REPORT.md):
@@ -82,10 +82,20 @@ static int32_t gpi_clamp(int32_t x, int32_t lim)
     return result;
 }
 
+/* GPI_BYTE_SHIFTS: how the scaled terms are written (the same values either way; a build may
+ * set it explicitly, the tests run the host both ways).  Default: 1 on AVR, 0 elsewhere. */
+#ifndef GPI_BYTE_SHIFTS
 #if defined(__AVR__)
+#define GPI_BYTE_SHIFTS 1
+#else
+#define GPI_BYTE_SHIFTS 0
+#endif
+#endif
+
+#if GPI_BYTE_SHIFTS
 /* avr-gcc -Os folds a power-of-two scale into the constant, so a 16 x 16 product becomes a
  * 16 x 32 or 32 x 32 one, and it shifts a 32-bit value one bit per loop pass.  On AVR every
- * scaled term is therefore computed as: the int16 signal times 2^PRE on 16 bits (proven to fit,
+ * scaled term is therefore computed as: the int16 signal times 2^pre on 16 bits (proven to fit,
  * climbgen_config.h), one 16 x 16 -> 32 product, then the rest of the scale as an unsigned
  * shift, whole bytes as byte moves.  The value is the same (proven to fit int32_t); elsewhere
  * the compiler's own code for c x 2^k is already one multiply. */
@@ -103,28 +113,38 @@ static int32_t gpi_to_int32(uint32_t x)
     return result;
 }
 
-/* x 2^n (0 <= n <= 31, a constant), proven to fit int32_t: the bits below a byte first, then
- * whole bytes (the conversion between them keeps the compiler from merging both into one bit
- * loop).  A macro: avr-gcc -Os does not inline a function used this often. */
-#define GPI_SHL(x, n) (((n) >= 8U) \
-    ? gpi_to_int32((uint32_t)gpi_to_int32((uint32_t)(x) << ((n) & 7U)) << ((n) & 0x18U)) \
-    : gpi_to_int32((uint32_t)(x) << (n)))
-
-/* floor(x / 2^n) for 0 <= n <= 15 on 16 bits, via an unsigned offset. */
-static int16_t gpi_asr16(int16_t x, uint8_t n)
+/* The two's-complement bits of x (a product, as the unsigned operand of GPI_SCALED). */
+static uint32_t gpi_bits(int32_t x)
 {
-    uint16_t ux = (uint16_t)((uint16_t)x + 0x8000U);
-    uint16_t bias = (uint16_t)(0x8000U >> n);
-    return (int16_t)((int16_t)(ux >> n) - (int16_t)bias);
+    return (uint32_t)x;
 }
 
-/* c x 2^k: (x 2^pre) on 16 bits, 16 x 16 -> 32, then 2^(k - pre) */
-#define GPI_TERM(c, x, k, pre) GPI_SHL((int32_t)(c) * (int16_t)((x) * (1 << (pre))), (k) - (pre))
-#define GPI_SCALED(x, k) GPI_SHL((int32_t)(x), (k))
+/* floor(x / 2^n) for 0 <= n <= 15 on 16 bits, via an unsigned offset (like gpi_asr). */
+static int16_t gpi_asr16(int16_t x, uint8_t n)
+{
+    int16_t result = x;
+    if (n != 0U) {
+        uint16_t ux = (uint16_t)((uint16_t)x + 0x8000U);
+        uint16_t shifted = (uint16_t)(ux >> n);         /* < 2^15 */
+        uint16_t bias = (uint16_t)(0x8000U >> n);
+        result = (int16_t)((int16_t)shifted - (int16_t)bias);
+    }
+    return result;
+}
+
+/* x 2^n (n an unsigned constant), proven to fit int32_t: the bits below a byte first, then whole
+ * bytes (the conversion between the two shifts keeps the compiler from merging them into one
+ * bit loop; a shift by 0 costs nothing).  Macros: avr-gcc -Os does not inline functions used
+ * this often. */
+#define GPI_SCALED(x, scale, n) \
+    gpi_to_int32((uint32_t)gpi_to_int32(gpi_bits(x) << ((n) & 7U)) << ((n) & 0x18U))
+/* c x 2^k: (x 2^pre) on 16 bits (proven to fit), 16 x 16 -> 32, then 2^post, post = k - pre */
+#define GPI_TERM(c, x, scale, pre_scale, post) \
+    GPI_SCALED((int32_t)(c) * (int16_t)((x) * (pre_scale)), 0, post)
 #define GPI_ASR16(x, n) gpi_asr16((x), (n))
 #else
-#define GPI_TERM(c, x, k, pre) (((int32_t)(c) * (x)) * (INT32_C(1) << (k)))
-#define GPI_SCALED(x, k) ((int32_t)(x) * (INT32_C(1) << (k)))
+#define GPI_SCALED(x, scale, n) ((int32_t)(x) * (scale))
+#define GPI_TERM(c, x, scale, pre_scale, post) (((int32_t)(c) * (x)) * (scale))
 #define GPI_ASR16(x, n) ((int16_t)gpi_asr((x), (n)))
 #endif
 
@@ -153,15 +173,15 @@ int16_t gpi_step_left(gpi_state_t *st, int32_t ref_q4, int32_t pos)
     y1 = (int16_t)gpi_asr(st->acc1 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
     y2 = (int16_t)gpi_asr(st->acc2 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
     d12 = (int16_t)(y1 - y2);
-    v = GPI_SCALED(y2, CLIMBGEN_LEFT_Y2_SHIFT)
-        + GPI_TERM(CLIMBGEN_LEFT_ALPHA, d12, CLIMBGEN_LEFT_ALPHA_K, CLIMBGEN_LEFT_ALPHA_PRE)
-        + GPI_TERM(CLIMBGEN_LEFT_M0, dy, CLIMBGEN_LEFT_M0_K, CLIMBGEN_LEFT_M0_PRE);
-    v += GPI_TERM(CLIMBGEN_LEFT_T0, e, CLIMBGEN_LEFT_T0_K, CLIMBGEN_LEFT_T0_PRE);
+    v = GPI_SCALED(y2, CLIMBGEN_LEFT_Y2_SCALE, CLIMBGEN_LEFT_Y2_SHIFT)
+        + GPI_TERM(CLIMBGEN_LEFT_ALPHA, d12, CLIMBGEN_LEFT_ALPHA_SCALE, CLIMBGEN_LEFT_ALPHA_PRE_SCALE, CLIMBGEN_LEFT_ALPHA_POST)
+        + GPI_TERM(CLIMBGEN_LEFT_M0, dy, CLIMBGEN_LEFT_M0_SCALE, CLIMBGEN_LEFT_M0_PRE_SCALE, CLIMBGEN_LEFT_M0_POST);
+    v += GPI_TERM(CLIMBGEN_LEFT_T0, e, CLIMBGEN_LEFT_T0_SCALE, CLIMBGEN_LEFT_T0_PRE_SCALE, CLIMBGEN_LEFT_T0_POST);
     u = (int16_t)gpi_clamp(gpi_asr(v + CLIMBGEN_LEFT_V_ROUND, CLIMBGEN_LEFT_V_SHIFT), GPI_CMD_ONE);
     u_w = GPI_ASR16(u, CLIMBGEN_LEFT_UW_SHIFT);
     st->acc1 += ((int32_t)CLIMBGEN_LEFT_LAM * (int16_t)(u_w - y1))
-        + GPI_TERM(CLIMBGEN_LEFT_G1, dy, CLIMBGEN_LEFT_G1_K, CLIMBGEN_LEFT_G1_PRE);
-    st->acc2 += ((int32_t)CLIMBGEN_LEFT_LAM * d12) + GPI_TERM(CLIMBGEN_LEFT_G2, dy, CLIMBGEN_LEFT_G2_K, CLIMBGEN_LEFT_G2_PRE);
+        + GPI_TERM(CLIMBGEN_LEFT_G1, dy, CLIMBGEN_LEFT_G1_SCALE, CLIMBGEN_LEFT_G1_PRE_SCALE, CLIMBGEN_LEFT_G1_POST);
+    st->acc2 += ((int32_t)CLIMBGEN_LEFT_LAM * d12) + GPI_TERM(CLIMBGEN_LEFT_G2, dy, CLIMBGEN_LEFT_G2_SCALE, CLIMBGEN_LEFT_G2_PRE_SCALE, CLIMBGEN_LEFT_G2_POST);
     return u;
 }
 
@@ -192,15 +212,15 @@ int16_t gpi_step_right(gpi_state_t *st, int32_t ref_q4, int32_t pos)
     y1 = (int16_t)gpi_asr(st->acc1 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
     y2 = (int16_t)gpi_asr(st->acc2 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
     d12 = (int16_t)(y1 - y2);
-    v = GPI_SCALED(y2, CLIMBGEN_RIGHT_Y2_SHIFT)
-        + GPI_TERM(CLIMBGEN_RIGHT_ALPHA, d12, CLIMBGEN_RIGHT_ALPHA_K, CLIMBGEN_RIGHT_ALPHA_PRE)
-        + GPI_TERM(CLIMBGEN_RIGHT_M0, dy, CLIMBGEN_RIGHT_M0_K, CLIMBGEN_RIGHT_M0_PRE);
-    v += GPI_TERM(CLIMBGEN_RIGHT_T0, e, CLIMBGEN_RIGHT_T0_K, CLIMBGEN_RIGHT_T0_PRE);
+    v = GPI_SCALED(y2, CLIMBGEN_RIGHT_Y2_SCALE, CLIMBGEN_RIGHT_Y2_SHIFT)
+        + GPI_TERM(CLIMBGEN_RIGHT_ALPHA, d12, CLIMBGEN_RIGHT_ALPHA_SCALE, CLIMBGEN_RIGHT_ALPHA_PRE_SCALE, CLIMBGEN_RIGHT_ALPHA_POST)
+        + GPI_TERM(CLIMBGEN_RIGHT_M0, dy, CLIMBGEN_RIGHT_M0_SCALE, CLIMBGEN_RIGHT_M0_PRE_SCALE, CLIMBGEN_RIGHT_M0_POST);
+    v += GPI_TERM(CLIMBGEN_RIGHT_T0, e, CLIMBGEN_RIGHT_T0_SCALE, CLIMBGEN_RIGHT_T0_PRE_SCALE, CLIMBGEN_RIGHT_T0_POST);
     u = (int16_t)gpi_clamp(gpi_asr(v + CLIMBGEN_RIGHT_V_ROUND, CLIMBGEN_RIGHT_V_SHIFT), GPI_CMD_ONE);
     u_w = GPI_ASR16(u, CLIMBGEN_RIGHT_UW_SHIFT);
     st->acc1 += ((int32_t)CLIMBGEN_RIGHT_LAM * (int16_t)(u_w - y1))
-        + GPI_TERM(CLIMBGEN_RIGHT_G1, dy, CLIMBGEN_RIGHT_G1_K, CLIMBGEN_RIGHT_G1_PRE);
-    st->acc2 += ((int32_t)CLIMBGEN_RIGHT_LAM * d12) + GPI_TERM(CLIMBGEN_RIGHT_G2, dy, CLIMBGEN_RIGHT_G2_K, CLIMBGEN_RIGHT_G2_PRE);
+        + GPI_TERM(CLIMBGEN_RIGHT_G1, dy, CLIMBGEN_RIGHT_G1_SCALE, CLIMBGEN_RIGHT_G1_PRE_SCALE, CLIMBGEN_RIGHT_G1_POST);
+    st->acc2 += ((int32_t)CLIMBGEN_RIGHT_LAM * d12) + GPI_TERM(CLIMBGEN_RIGHT_G2, dy, CLIMBGEN_RIGHT_G2_SCALE, CLIMBGEN_RIGHT_G2_PRE_SCALE, CLIMBGEN_RIGHT_G2_POST);
     return u;
 }
 
