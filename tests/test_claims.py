@@ -51,8 +51,8 @@ def test_readme_cosimulation_table(paper_run: Run) -> None:
             bad += check("README", "case3 ends (counts)", numbers(notes)[:2],
                          [m[a]["final_error_rad"] / COUNT for a in AXES])
         if name == "case1-step":
-            assert notes == "never below 0 counts, no overshoot", notes
-            assert all(m[a]["min_position_rad"] >= 0 and m[a]["overshoot_rad"] == 0
+            assert notes == "never below 0 counts, overshoot < 0.01 count", notes
+            assert all(m[a]["min_position_rad"] >= 0 and m[a]["overshoot_rad"] < 0.01 * COUNT
                        for a in AXES), m
     m = paper_run("case1-bezier")[1]["left"]
     bad += check("README", "case1-bezier left falls behind (rad)",

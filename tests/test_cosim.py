@@ -76,7 +76,9 @@ def test_case1_step_saturates_without_backlash(results: dict, axis: str) -> None
     lo, hi = STEP_SATURATED[axis]
     assert m["max_abs_u"] == pytest.approx(1.0) and lo < m["saturated_fraction"] < hi, m
     assert m["min_position_rad"] >= 0.0                 # never below its start
-    assert m["overshoot_rad"] == 0.0                    # and no overshoot at all
+    # and no overshoot an encoder could see: below 0.01 count (the right axis' V_SHIFT = 8 plan
+    # of issue #10 overshoots the continuous angle by 0.009 count; the earlier plan by 0)
+    assert m["overshoot_rad"] < 0.01 * COUNT
 
 
 @pytest.mark.parametrize("axis", ["left", "right"])
