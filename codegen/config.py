@@ -155,6 +155,9 @@ class RobotSpec:
     trajectory_order: int = 10
     queue_length: int = 8
     experiment: ExperimentSpec = ExperimentSpec()
+    #: ``[stm32]``: the Cortex-M port's timers and pins per STM32 family
+    #: (:class:`codegen.stm32_map.FamilyMap`); () = the defaults, filled in by from_mapping.
+    stm32: tuple[Any, ...] = ()
     source: str = field(default="built-in paper robot", compare=False)
 
     def axis_min_duty(self, ax: AxisSpec) -> float:
@@ -497,9 +500,10 @@ def _experiment(raw: Any, ts: float, axes: tuple[AxisSpec, ...], source: str) ->
 def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSpec:
     """Build a validated RobotSpec from parsed TOML data."""
     for key in data:
-        if key not in TOP_KEYS and key not in ("axes", "experiment"):
+        if key not in TOP_KEYS and key not in ("axes", "experiment", "stm32"):
             raise ConfigError(key, data[key], "unknown key (known: "
-                              f"{', '.join([*TOP_KEYS, 'axes', 'experiment'])})", source)
+                              f"{', '.join([*TOP_KEYS, 'axes', 'experiment', 'stm32'])})",
+                              source)
     ts = check_ts(data.get("ts", DEFAULT_TS_S), source)
     default_pole = check_pole(data.get("pole", DEFAULT_POLE), ts, "pole", source)
     disc = data.get("discretization", "tustin")
@@ -532,7 +536,12 @@ def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSp
                      pwm_frequency_hz=freq, zero_command=zero, min_duty=min_duty,
                      feedforward=feedforward, trajectory_order=order, queue_length=queue,
                      experiment=_experiment(data.get("experiment"), ts, axes, source),
+                     stm32=stm32_map.parse(data.get("stm32"), tuple(a.name for a in axes),
+                                           source),
                      source=source)
+
+
+from . import stm32_map  # noqa: E402  (it raises this module's ConfigError)
 
 
 def paper_robot() -> RobotSpec:

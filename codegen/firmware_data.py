@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any
 
+from . import stm32_map
 from .config import RobotSpec
 
 #: Q14 command scale of the controller (1.0 == full PWM), see :mod:`codegen.fixedpoint`.
@@ -71,31 +72,28 @@ class CortexTarget:
     hsi_hz: int
     pll: tuple[tuple[str, int], ...]
     sysclk_hz: int     # core clock after clock_init
-    pwm_timer_hz: int  # TIM1 kernel clock (= sysclk: APB2 not divided)
+    pwm_timer_hz: int  # timer kernel clock: sysclk (APB2 undivided; APB1 timers at 2 x PCLK1)
     flash_latency: int
-    af_tim1: int       # GPIO alternate function numbers (0 on F1: fixed mapping)
-    af_tim2: int
-    af_tim3: int
     flash: tuple[int, int]
     ram: tuple[int, int]
     openocd_target: str
-    max_axes: int      # encoder-capable timers besides TIM1 (TIM1 CH1..4 is the PWM)
+    max_axes: int      # encoder-mode timers besides the PWM timer (stm32_map.MAX_AXES)
 
 
 CORTEX_TARGETS = (
     # HSI16 / M 1 * N 8 = 128 MHz VCO, / R 2 = 64 MHz; 2 wait states (range 1, <= 64 MHz)
     CortexTarget("stm32g071", "cortex-m0plus", "G0", "NUCLEO-G071RB", 16_000_000,
-                 (("m", 1), ("n", 8), ("r", 2)), 64_000_000, 64_000_000, 2, 2, 2, 1,
+                 (("m", 1), ("n", 8), ("r", 2)), 64_000_000, 64_000_000, 2,
                  (0x08000000, 128 * 1024), (0x20000000, 36 * 1024), "target/stm32g0x.cfg",
                  2),                                      # TIM2, TIM3 (TIM15/16/17: no encoder mode)
     # HSI 8 MHz / 2 * PLLMUL 16 = 64 MHz (the most without a crystal); 2 wait states; APB1 / 2
     CortexTarget("stm32f103", "cortex-m3", "F1", "Blue Pill (STM32F103C8)", 8_000_000,
-                 (("mul", 16),), 64_000_000, 64_000_000, 2, 0, 0, 0,
+                 (("mul", 16),), 64_000_000, 64_000_000, 2,
                  (0x08000000, 64 * 1024), (0x20000000, 20 * 1024), "target/stm32f1x.cfg",
                  3),                                      # TIM2, TIM3, TIM4
     # HSI16 / M 8 * N 96 = 192 MHz VCO, / P 2 = 96 MHz, / Q 4 = 48 MHz; 3 wait states; APB1 / 2
     CortexTarget("stm32f411", "cortex-m4", "F4", "Black Pill (STM32F411CE)", 16_000_000,
-                 (("m", 8), ("n", 96), ("p", 2), ("q", 4)), 96_000_000, 96_000_000, 3, 1, 1, 2,
+                 (("m", 8), ("n", 96), ("p", 2), ("q", 4)), 96_000_000, 96_000_000, 3,
                  (0x08000000, 512 * 1024), (0x20000000, 128 * 1024), "target/stm32f4x.cfg",
                  4),                                      # TIM2, TIM3, TIM4, TIM5
 )
@@ -255,32 +253,15 @@ def _avr(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
             "avrdude_baud": 115200}
 
 
-#: Encoder timer and pins (timer, (port, pin) of channel 1, of channel 2) per axis and family.
-#: TIM5 exists on F4 only and only on PA0/PA1, so there axis 0 takes TIM5 and the fourth axis
-#: TIM2 on its other pins (PA15/PB3): axes 0 and 1 keep the same pins on every board.
-CORTEX_ENCODERS: dict[str, tuple[tuple[str, tuple[str, int], tuple[str, int]], ...]] = {
-    "G0": (("TIM2", ("A", 0), ("A", 1)), ("TIM3", ("A", 6), ("A", 7))),
-    "F1": (("TIM2", ("A", 0), ("A", 1)), ("TIM3", ("A", 6), ("A", 7)),
-           ("TIM4", ("B", 6), ("B", 7))),
-    "F4": (("TIM5", ("A", 0), ("A", 1)), ("TIM3", ("A", 6), ("A", 7)),
-           ("TIM4", ("B", 6), ("B", 7)), ("TIM2", ("A", 15), ("B", 3))),
-}
-#: GPIO alternate function of each timer per family (F1: fixed mapping, no AF number).
-CORTEX_TIMER_AF = {"G0": {"TIM1": 2, "TIM2": 2, "TIM3": 1},
-                   "F1": {"TIM1": 0, "TIM2": 0, "TIM3": 0, "TIM4": 0},
-                   "F4": {"TIM1": 1, "TIM2": 1, "TIM3": 2, "TIM4": 2, "TIM5": 2}}
-#: L298N direction pins (GPIOB bit of IN1, IN2) per axis: PB12..PB15, then PB0/PB1, PB8/PB9.
-CORTEX_DIR_BITS = ((12, 13), (14, 15), (0, 1), (8, 9))
-
-
-def _cortex_pins(family: str, n_axes: int) -> list[dict[str, Any]]:
-    """Encoder timer, pins and alternate functions of the first n_axes axes on ``family``."""
-    out = []
-    for i, (tim, a, b) in enumerate(CORTEX_ENCODERS[family][:n_axes]):
-        out.append({"index": i, "timer": tim, "a_port": a[0], "a_pin": a[1], "b_port": b[0],
-                    "b_pin": b[1], "af": CORTEX_TIMER_AF[family][tim],
-                    "pins": f"P{a[0]}{a[1]}/P{b[0]}{b[1]}"})
-    return out
+def _summary(maps: dict[str, dict[str, Any]], i: int, key: str) -> str:
+    """One wiring value of axis i over the families: "PA8" or "F4: PA0, G0/F1: PA5"."""
+    by_value: dict[str, list[str]] = {}
+    for family, m in maps.items():
+        if i < len(m["axes"]):
+            by_value.setdefault(str(m["axes"][i][key]), []).append(family)
+    if len(by_value) == 1:
+        return next(iter(by_value))
+    return "; ".join(f"{'/'.join(fs)}: {v}" for v, fs in by_value.items())
 
 
 def port_capacity(spec: RobotSpec) -> list[dict[str, Any]]:
@@ -305,10 +286,13 @@ def _cortex(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
     targets = []
     memory: dict[str, dict[str, int]] = {}
     n = len(spec.axes)
+    maps = {m.family: m for m in (spec.stm32 or stm32_map.default_maps(tuple(a.name for a in spec.axes)))}
     for t in CORTEX_TARGETS:
         if n > t.max_axes:
             continue
         _check_clock(t)
+        assert t.max_axes == stm32_map.MAX_AXES[t.family], t.name
+        pins = stm32_map.render_data(maps[t.family])
         pwm = pwm_timer(t.pwm_timer_hz, spec.pwm_top, freq_hz, range(1, 65537))
         pwm["psc"] = pwm["prescaler"] - 1
         tick = tick_timer(t.sysclk_hz, ts, [1], 1 << 24)
@@ -318,8 +302,7 @@ def _cortex(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
                         "systick": tick, "openocd_target": t.openocd_target,
                         "ld": f"{t.name}.ld", "hsi_hz": t.hsi_hz, "pll": dict(t.pll),
                         "flash_latency": t.flash_latency, "max_axes": t.max_axes,
-                        "encoders": _cortex_pins(t.family, n),
-                        "af": {"tim1": t.af_tim1, "tim2": t.af_tim2, "tim3": t.af_tim3}})
+                        "map": pins})
         memory[f"ports/cortex-m/{t.name}.ld"] = {
             "flash_origin": t.flash[0], "flash_length": t.flash[1],
             "ram_origin": t.ram[0], "ram_length": t.ram[1], "what": f"{t.name} ({t.board})"}
@@ -328,21 +311,19 @@ def _cortex(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
         memory[f"ports/cortex-m/{name}"] = {
             "flash_origin": flash[0], "flash_length": flash[1],
             "ram_origin": ram[0], "ram_length": ram[1], "what": f"QEMU {machines}"}
-    # Pins: encoders per family (CORTEX_ENCODERS); TIM1 CH1..CH4 = PA8..PA11 (ENA, ENB, ...);
-    # direction pins on GPIOB (CORTEX_DIR_BITS).
+    # Pins: per family from robot.toml [stm32.<family>] (codegen.stm32_map); the summary
+    # rows list a value once when every family uses it.
+    maps = {t["family"]: t["map"] for t in targets}
     pins = []
     for i, ax in enumerate(spec.axes[:max((t["max_axes"] for t in targets), default=0)]):
-        per_family = {f: CORTEX_ENCODERS[f][i] for f in CORTEX_ENCODERS
-                      if i < len(CORTEX_ENCODERS[f])}
-        common = CORTEX_ENCODERS["G0" if i < 2 else "F1" if i < 3 else "F4"][i]
-        others = sorted({f"{f}: {e[0]}" for f, e in per_family.items() if e[0] != common[0]})
-        in1, in2 = CORTEX_DIR_BITS[i]
         pins.append({"axis": ax.name, "index": i,
-                     "enc_timer": common[0] + (f" ({', '.join(others)})" if others else ""),
-                     "enc_pins": f"P{common[1][0]}{common[1][1]}/P{common[2][0]}{common[2][1]}",
-                     "pwm_channel": i + 1, "pwm_num": 8 + i, "pwm_pin": f"PA{8 + i}",
+                     "enc_timer": _summary(maps, i, "enc_timer"),
+                     "enc_pins": _summary(maps, i, "enc_pins"),
+                     "pwm": _summary(maps, i, "pwm_peripheral"),
+                     "pwm_pin": _summary(maps, i, "pwm_pin"),
                      "enable_name": f"EN{'ABCD'[i]}",
-                     "in1_bit": in1, "in2_bit": in2, "in1_pin": f"PB{in1}", "in2_pin": f"PB{in2}",
+                     "in1_pin": _summary(maps, i, "in1_pin"),
+                     "in2_pin": _summary(maps, i, "in2_pin"),
                      "in1_name": f"IN{2 * i + 1}", "in2_name": f"IN{2 * i + 2}"})
     names = [t["name"] for t in targets]
     default = CORTEX_TARGETS[1].name if CORTEX_TARGETS[1].name in names else \
