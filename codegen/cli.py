@@ -14,7 +14,7 @@ from typing import Any
 
 import click
 
-from . import __version__, config, cost_model
+from . import __version__, config, cost_model, stm32_map
 from .config import ConfigError
 from .fixedpoint import FixedPointError
 from .identify import IdentifyError
@@ -78,6 +78,13 @@ def _keys_help() -> str:
     rows.append("  [experiment]           the firmware's identification experiments "
                 "(docs/identify.md)")
     for key, (unit, default, rng) in config.EXPERIMENT_KEYS.items():
+        rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
+    rows.append("  [stm32.<family>]       the Cortex-M port's timers and pins, family G0 | F1 | F4 "
+                "(ports/cortex-m/README.md)")
+    for key, (unit, default, rng) in stm32_map.FAMILY_KEYS.items():
+        rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
+    rows.append("  [stm32.<family>.axes.<name>]")
+    for key, (unit, default, rng) in stm32_map.AXIS_KEYS.items():
         rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
     rows.append("Without --config: the paper's robot, axes left (A=159, B=11) and right "
                 "(A=260, B=13), 1200 counts/rev.")

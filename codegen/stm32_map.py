@@ -20,8 +20,9 @@ from .config import ConfigError
 
 #: timer -> channel -> {pin: GPIO alternate function number} (F1: 0, fixed mapping).
 TIMER_PINS: dict[str, dict[str, dict[int, dict[str, int]]]] = {
-    "G0": {   # STM32G071RB (DS12232 table 14/15): TIM1 AF2, TIM2 AF2, TIM3 AF1
-        "TIM1": {1: {"PA8": 2}, 2: {"PA9": 2}, 3: {"PA10": 2}, 4: {"PA11": 2}},
+    "G0": {   # STM32G071RB (DS12232 AF tables): TIM1 AF2 (PB3/PB6 AF1), TIM2 AF2, TIM3 AF1
+        "TIM1": {1: {"PA8": 2}, 2: {"PA9": 2, "PB3": 1}, 3: {"PA10": 2, "PB6": 1},
+                 4: {"PA11": 2}},
         "TIM2": {1: {"PA0": 2, "PA5": 2, "PA15": 2}, 2: {"PA1": 2, "PB3": 2},
                  3: {"PA2": 2, "PB10": 2}, 4: {"PA3": 2, "PB11": 2}},
         "TIM3": {1: {"PA6": 1, "PB4": 1}, 2: {"PA7": 1, "PB5": 1}, 3: {"PB0": 1},
