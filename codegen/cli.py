@@ -104,7 +104,7 @@ def _demote(markdown: str) -> str:
                      for line in markdown.splitlines()) + "\n"
 
 
-def measure(files: dict[str, str]) -> dict[str, str]:
+def measure(files: dict[str, str], quiet: bool = True) -> dict[str, str]:
     """Build the rendered tree with the cross toolchains and measure it (sizes, cycles).
 
     Returns markdown sections for REPORT.md: flash and RAM per module and per port
@@ -116,14 +116,21 @@ def measure(files: dict[str, str]) -> dict[str, str]:
     from sim.pil import cost
 
     from . import output
+    from .progress import Progress
 
+    bar = Progress(2, "--measure", "steps (about 30 s)", quiet=quiet)
     with tempfile.TemporaryDirectory(prefix="climbgen-measure-") as tmp:
         tree = Path(tmp) / "firmware"
         output.write_tree(tree, files)
         try:
+            bar.note("building every module and port (flash, RAM) ...")
             sizes = bench_sizes.markdown(bench_sizes.measure(tree), standalone=False)
+            bar(1)
+            bar.note("cycles per call on simavr and QEMU ...")
             cycles = cost.collect(tree, Path(tmp) / "work").markdown()
+            bar(2)
         except Exception as exc:  # noqa: BLE001 - any tool failure is one clear line
+            bar.close()
             raise OutputError(f"--measure: building or running the firmware failed "
                               f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
                               "); it needs avr-gcc, arm-none-eabi-gcc, qemu-system-arm and "
@@ -183,10 +190,7 @@ def generate(spec: config.RobotSpec, out: Path, force: bool,
             raise ConfigError("--measure", "all", f"needs the cross toolchains; missing: "
                               f"{', '.join(missing)} (install them: make toolchains) or give "
                               "--measure=auto to measure only on what is installed")
-        if not quiet and sys.stderr.isatty():
-            click.echo("--measure: building the firmware, running it on simavr and QEMU "
-                       "(about 30 s) ...", err=True)
-        data["measured"] = measure(files)
+        data["measured"] = measure(files, quiet)
         files = dict(render.render(data))
     if plots:
         output.check(out, {**files, **dict.fromkeys(loop_plots.plot_files(), b"")}, force)
@@ -315,6 +319,13 @@ def cli(ctx: click.Context, pole: float | None, ts: float | None, discretization
     warning = cost_model.warning(data)
     if warning:
         click.echo(warning, err=True)       # non-fatal: the firmware was written
+
+
+def _list_files(out: Path) -> None:
+    """-v: every file a command wrote into ``out`` (below work/ excepted: the build cache)."""
+    for p in sorted(out.rglob("*")):
+        if p.is_file() and "work" not in p.relative_to(out).parts[:1]:
+            click.echo(f"  {p}")
 
 
 def one_config(ctx: click.Context, config_path: Path | None) -> Path | None:
@@ -473,9 +484,11 @@ def _sim_one(sc: Any, spec: config.RobotSpec, work: Path, out: Path, no_feedforw
 @click.option("--plant", "plant_path", type=click.Path(path_type=Path), default=None,
               help="Robot description (TOML) whose A and B the simulated wheel really has "
                    "(default: the design's); the axis needs the design's counts_per_rev.")
+@output_options
 @click.pass_context
 def experiment_cmd(ctx: click.Context, kind: str, axis: str | None, out: Path,
-                   config_path: Path | None, plant_path: Path | None) -> None:
+                   config_path: Path | None, plant_path: Path | None, as_json: bool,
+                   quiet: bool, verbose: int) -> None:
     """Run the firmware's identification experiment in co-simulation; write its log.
 
     The generated firmware (host port) runs its own experiment.c on one wheel of the
@@ -489,13 +502,19 @@ def experiment_cmd(ctx: click.Context, kind: str, axis: str | None, out: Path,
     plant_spec = config.load(plant_path, option="--plant") if plant_path is not None else None
     name = axis if axis is not None else spec.axes[0].name
     rows, seconds = experiment_cli.run(spec, kind, name, out, plant_spec)
-    click.echo(f"wrote {out}: {kind} experiment on axis {name}, {rows} rows ({seconds:g} s)")
+    style = _style(ctx, as_json, quiet, verbose)
+    if style["json"]:
+        click.echo(json.dumps({"out": str(out), "kind": kind, "axis": name, "rows": rows,
+                               "duration_s": seconds}, sort_keys=True))
+    elif not style["quiet"]:
+        click.echo(f"wrote {out}: {kind} experiment on axis {name}, {rows} rows ({seconds:g} s)")
 
 
 
 
 @cli.command("emulate")
 @click.option("--scenario", "scenarios", multiple=True, required=True,
+              shell_complete=_complete_scenario,
               help="Scenario as for climbgen sim (case2, case3, 'all', or a scenario TOML file; "
                    "no fault injection); repeatable.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
@@ -509,9 +528,11 @@ def experiment_cmd(ctx: click.Context, kind: str, axis: str | None, out: Path,
               help="Start the board from the Uno's optiboot bootloader with its UART on a "
                    "pseudo-terminal and program the image with `make flash-avr AVR_PORT=<pty>` "
                    "(avrdude -c arduino) before it runs; needs avrdude and arduino-core-avr.")
+@output_options
 @click.pass_context
 def emulate_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedforward: bool,
-                config_path: Path | None, bootloader: bool) -> None:
+                config_path: Path | None, bootloader: bool, as_json: bool, quiet: bool,
+                verbose: int) -> None:
     """Run the AVR image that is flashed on an emulated ATmega328P against the plant.
 
     The ELF that `make avr` builds (with the scenario's moves compiled in) runs on libsimavr at
@@ -526,12 +547,20 @@ def emulate_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_fe
     o = ctx.obj
     spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
     loaded = load_scenarios(scenarios, spec)
+    style = _style(ctx, as_json, quiet, verbose)
     for line in emulate_main.emulate(loaded, spec, out, no_feedforward, bootloader):
-        click.echo(line)
+        if not (style["json"] or style["quiet"]):
+            click.echo(line)
+    if style["json"]:
+        from sim import report
+
+        metrics = report.read_metrics(out / "metrics.json")
+        click.echo(json.dumps({"out": str(out), "scenarios": {
+            sc.name: metrics[sc.name] for sc in loaded if sc.name in metrics}}, sort_keys=True))
 
 
 @cli.command("robust")
-@click.option("--scenario", "scenario_name", required=True,
+@click.option("--scenario", "scenario_name", required=True, shell_complete=_complete_scenario,
               help="Built-in scenario (e.g. case3) or a scenario TOML file: the moves every "
                    "robot runs and its nominal plant.")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
@@ -557,10 +586,12 @@ def emulate_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_fe
               help="Local processes (default: the number of CPUs).")
 @click.option("--chunk", type=click.IntRange(1, 100_000), default=250, show_default=True,
               help="Robots per task (one batch co-simulation each).")
+@output_options
 @click.pass_context
 def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, samples: int,
                spread: str | None, faults_path: Path | None, seed: int, out: Path,
-               scheduler: str | None, workers: int | None, chunk: int) -> None:
+               scheduler: str | None, workers: int | None, chunk: int, as_json: bool,
+               quiet: bool, verbose: int) -> None:
     """Monte Carlo campaign: the fixed design against SAMPLES drawn robots (batch co-simulation).
 
     Every robot runs the generated C against its own nonlinear plant with parameters drawn
@@ -597,9 +628,10 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
         library = str(cosim.firmware_for(spec, sc.feedforward))
     tasks = robust.chunks(samples, chunk, spread=sp, spec=spec, plant_spec=None, scenario=sc,
                           seed=seed, feedforward=sc.feedforward, library=library)
+    style = _style(ctx, as_json, quiet, verbose)
     t0 = time.perf_counter()
     m = robust.execute(tasks, workers or os.cpu_count() or 1, scheduler,
-                       robust.Progress(samples))
+                       robust.Progress(samples, quiet=style["quiet"] or style["json"]))
     wall = time.perf_counter() - t0
     stats = robust.statistics(m, names)
     worst_ids = sorted({i for ax in stats.values() for i in ax["worst"]})
@@ -621,14 +653,21 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
     robust_report.write(out, doc, m, params, worst, names,
                         f"{sc.name}: {samples} robots, " + ", ".join(
                             f"{k} {v}" for k, v in sp.describe().items()))
-    click.echo(robust_report.table(doc))
     ticks = samples * int(round((sc.duration_s + 1.0) / spec.ts_s))
+    if style["json"]:
+        click.echo(json.dumps({"out": str(out), "wall_s": wall, **doc}, sort_keys=True))
+        return
+    if style["quiet"]:
+        return
+    click.echo(robust_report.table(doc))
     click.echo(f"wrote {out}/robust.json, robots.csv, hist_*.png and worst/ "
                f"({samples} robots in {wall:.1f} s, {ticks / wall:.3g} robot-ticks/s)")
+    if style["verbose"]:
+        _list_files(out)
 
 
 @cli.command("tune")
-@click.option("--scenario", "scenario_name", required=True,
+@click.option("--scenario", "scenario_name", required=True, shell_complete=_complete_scenario,
               help="Built-in scenario (e.g. case3) or a scenario TOML file, as for sim.")
 @click.option("--config", "config_path", type=click.Path(path_type=Path), default=None,
               help="Robot description (TOML); default the paper's robot.")
@@ -638,9 +677,10 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
               help="Largest u_noise_rms (PWM fraction) an admissible pole may cause.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
               help="Directory for tune.md, tune.json, robot-poles.toml and pareto.png.")
+@output_options
 @click.pass_context
 def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, max_u: float,
-             max_noise: float, out: Path) -> None:
+             max_noise: float, out: Path, as_json: bool, quiet: bool, verbose: int) -> None:
     """Find the fastest pole per axis that keeps the command and its noise within limits.
 
     Sweeps the pole (-20 ... -110 rad/s on all axes, then two refining rounds per axis, then
@@ -665,11 +705,25 @@ def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, m
     check_scenario(sc, spec)
     output.check_dir(out)
     lim = tune.Limits(max_u=max_u, max_noise=max_noise)
-    res = tune.tune(spec, sc, lim, out / "work")
+    style = _style(ctx, as_json, quiet, verbose)
+    from .progress import Progress
+
+    bar = Progress(tune.max_runs(spec.ts_s), "tune", "runs (at most)",
+                   quiet=style["quiet"] or style["json"])
+    res = tune.tune(spec, sc, lim, out / "work", progress=bar)
+    bar.close()
     tune.write(out, spec, sc, lim, res)
+    if style["json"]:
+        click.echo(json.dumps({"out": str(out), **tune.result_json(spec, sc, lim, res)},
+                              sort_keys=True))
+        return
+    if style["quiet"]:
+        return
     click.echo(tune.table(res, lim), nl=False)
     click.echo(f"chosen poles (rad/s): {tune.fmt_chosen(res)}; {res.runs} runs; wrote "
                f"{out}/tune.md, tune.json, robot-poles.toml, pareto.png")
+    if style["verbose"]:
+        _list_files(out)
 
 cli.add_command(identify)
 

@@ -18,8 +18,6 @@ cluster (``--scheduler``); the results are gathered in robot order, so they are 
 from __future__ import annotations
 
 import re
-import sys
-import time
 import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
@@ -31,6 +29,7 @@ import numpy as np
 from codegen import config
 from codegen.config import ConfigError
 from codegen.fault_data import names as fault_names
+from codegen.progress import Progress as _Progress
 
 from . import batch
 from . import params as plant_params
@@ -282,24 +281,11 @@ def _dask(tasks: Sequence[Chunk], scheduler: str) -> Iterable[tuple[int, dict]]:
         client.close()
 
 
-class Progress:
-    """A one-line progress bar on stderr, only if stderr is a terminal."""
+class Progress(_Progress):
+    """The campaign's bar: ``robust: [###  ] done/total robots  elapsed s`` on a terminal."""
 
-    def __init__(self, total: int, stream: Any = None) -> None:
-        self.total, self.stream = total, sys.stderr if stream is None else stream
-        self.on = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.t0 = time.perf_counter()
-
-    def __call__(self, done: int) -> None:
-        if not self.on:
-            return
-        frac = done / self.total if self.total else 1.0
-        bar = "#" * int(30 * frac)
-        el = time.perf_counter() - self.t0
-        self.stream.write(f"\rrobust: [{bar:<30s}] {done}/{self.total} robots  {el:6.1f} s")
-        if done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
+    def __init__(self, total: int, stream: Any = None, quiet: bool = False) -> None:
+        super().__init__(total, "robust", "robots", stream, quiet)
 
 
 def statistics(m: dict[str, np.ndarray], names: Sequence[str]) -> dict[str, Any]:

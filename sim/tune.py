@@ -22,7 +22,7 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from codegen import config, output, pipeline, robustness
 
@@ -119,11 +119,23 @@ def coarse_poles(ts: float) -> list[float]:
     return [p for p in COARSE_POLES if abs(p) * ts <= config.MAX_POLE_TS + 1e-12]
 
 
+def _workers(workers: int | None) -> int:
+    return max(1, min(MAX_WORKERS, workers or os.cpu_count() or 1))
+
+
+def max_runs(ts: float, workers: int | None = None) -> int:
+    """Most co-simulation runs :func:`tune` makes: the coarse sweep, ``workers`` per refining
+    round, the final run (a progress bar's total; refining often stops earlier)."""
+    return len(coarse_poles(ts)) + REFINE_ROUNDS * _workers(workers) + 1
+
+
 def tune(spec: config.RobotSpec, scenario: Scenario, lim: Limits, workdir: Path,
-         workers: int | None = None) -> Result:
-    """Sweep, refine and verify (see the module docstring)."""
+         workers: int | None = None,
+         progress: Callable[[int], None] | None = None) -> Result:
+    """Sweep, refine and verify (see the module docstring); ``progress(runs done)`` after
+    each run."""
     names = [ax.name for ax in spec.axes]
-    workers = max(1, min(MAX_WORKERS, workers or os.cpu_count() or 1))
+    workers = _workers(workers)
     coarse = coarse_poles(spec.ts_s)
     done: list[tuple[dict[str, float], list[Point]]] = []
     points: list[Point] = []
@@ -133,6 +145,8 @@ def tune(spec: config.RobotSpec, scenario: Scenario, lim: Limits, workdir: Path,
         with ProcessPoolExecutor(max_workers=min(workers, len(args))) as pool:
             for poles, run in zip(batch, pool.map(_pool_run, args)):
                 done.append((poles, run))
+                if progress is not None:
+                    progress(len(done))
                 seen = {(pt.axis, pt.pole) for pt in points}
                 points.extend(pt for pt in run if (pt.axis, pt.pole) not in seen)
 

@@ -20,6 +20,7 @@ import click
 from .. import config, output
 from ..config import ConfigError
 from ..output import OutputError
+from ..progress import Progress
 from .errors import IdentifyError
 
 if TYPE_CHECKING:  # the numerical modules load scipy: imported when the command runs
@@ -59,9 +60,9 @@ def _readable(path: Path) -> None:
         raise _unreadable(path, exc) from None
 
 
-def _progress(line: str) -> None:
-    """Progress of a long log, on stderr."""
-    click.echo(f"climbgen identify: {line}", err=True)
+def _bar(quiet: bool) -> Progress:
+    """Progress of a long log (reading, fitting) on a terminal's stderr; else silent."""
+    return Progress(None, "climbgen identify", quiet=quiet)
 
 
 def _check_existing_out(out: Path) -> bool:
@@ -157,9 +158,13 @@ def _check_options(kp: float, counts_per_rev: int, static: float | None, axis: s
               default=None, help="Save measured vs fitted response (.png, .pdf or .svg).")
 @click.option("--json", "as_json", is_flag=True,
               help="Print the estimates as one JSON object instead of the table.")
-def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
-             static_friction: float | None, kinetic: str, kp: float, counts_per_rev: int,
-             axis: str, out: Path | None, plot_path: Path | None, as_json: bool = False) -> None:
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors and warnings.")
+@click.option("-v", "--verbose", count=True, help="Print more (repeatable): the files written.")
+@click.pass_context
+def identify(ctx: click.Context, log_paths: tuple[Path, ...], kind: str,
+             friction_log: Path | None, static_friction: float | None, kinetic: str, kp: float,
+             counts_per_rev: int, axis: str, out: Path | None, plot_path: Path | None,
+             as_json: bool = False, quiet: bool = False, verbose: int = 0) -> None:
     """Identify A, B and the static friction of one wheel from experiment logs.
 
     LOG files are CSV with the header t,ref,pos,u (s, rad, rad, PWM fraction in [-1, 1]), one
@@ -176,14 +181,16 @@ def identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     # Absurd logs (1e308 positions, ...) must end in one line, not in numpy's warnings.
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore")
+        root = ctx.find_root().obj or {}      # -q/--json given before `identify`
         _identify(log_paths, kind, friction_log, static_friction, kinetic, kp, counts_per_rev,
-                  axis, out, plot_path, as_json)
+                  axis, out, plot_path, as_json or root.get("json", False),
+                  quiet or root.get("quiet", False))
 
 
 def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
               static_friction: float | None, kinetic: str, kp: float, counts_per_rev: int,
               axis: str, out: Path | None, plot_path: Path | None,
-              as_json: bool = False) -> None:
+              as_json: bool = False, quiet: bool = False) -> None:
     """The body of :func:`identify` (see there)."""
     from . import fit as fitmod
     from . import friction, logs, report
@@ -202,8 +209,9 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
         inputs.append((friction_log, "ramp"))
     for path, _ in inputs:       # every file readable before any analysis
         _readable(path)
+    bar = _bar(quiet or as_json)
     for path, k in inputs:
-        log = logs.read(path, progress=_progress)
+        log = logs.read(path, progress=bar.note)
         pos_c = logs.counts(log, counts_per_rev)
         k = logs.detect_kind(log, counts_per_rev) if k == "auto" else k
         if k == "ramp":
@@ -232,7 +240,8 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
                  (static_friction, static_friction) if static_friction is not None else None)
         result = fitmod.fit(steps, kp, counts_per_rev, known,
                             "ramp" if ramp is not None else "given", kinetic=kinetic,
-                            progress=_progress)
+                            progress=bar.note)
+    bar.close()
     toml_text = None
     if out is not None and result is not None:
         values: dict[str, float | int] = {"A": result.A, "B": result.B,
@@ -258,10 +267,13 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
                                              written=[str(p) for p, _ in outputs]),
                               sort_keys=True))
         return
-    click.echo(report.table(result, ramp, axis=axis, kp=kp, counts_per_rev=counts_per_rev,
-                            n_logs=len(steps), static_given=static_friction))
+    if not quiet:
+        click.echo(report.table(result, ramp, axis=axis, kp=kp, counts_per_rev=counts_per_rev,
+                                n_logs=len(steps), static_given=static_friction))
     for line in result.warnings if result is not None else []:
         click.echo(f"climbgen: warning: {line}", err=True)
+    if quiet:
+        return
     if toml_text is not None:
         click.echo(f"wrote {out} ([axes.{axis}])")
     if image is not None:
