@@ -4,11 +4,12 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 3565fe99753b09540d43a448212257fadc473b2acf96d619de0a63d429e6c292
+ * climbgen-body-sha256: fcb336a5af13c8cac3b390ce625f833081b0d16fdb4b2a3c88ec7729a55156f7
  */
 /*
  * Cortex-M port (see stm32_port.h): hal.h on STM32 timers and GPIO, register level.
- * Duty: TIM1 PWM mode 1 drives ENx high while CNT < CCRx in a period of ARR + 1 = TOP + 1
+ * Timers and pins: the STM32_PWMn_/ENCn_/DIRn_ macros of stm32_port.h ([stm32] in robot.toml).
+ * Duty: PWM mode 1 drives ENx high while CNT < CCRx in a period of ARR + 1 = TOP + 1
  * ticks, so compare c gives c / (TOP + 1); compare 0 and a disabled channel force the output
  * low, compare >= TOP forces it high.  Between the ends the duty is within one timer tick of
  * c / TOP.
@@ -130,48 +131,66 @@ static void stm32_pin_f1(uint32_t port, uint32_t pin, uint32_t cfg)
 }
 #endif
 
+/* Drive direction pins: BSRR sets a pin with bit n, resets it with bit n + 16 (one write when
+ * both pins are on the same port). */
+static void stm32_dir_set(uint32_t port1, uint32_t pin1, uint8_t on1, uint32_t port2, uint32_t pin2,
+                          uint8_t on2)
+{
+    uint32_t set1 = (on1 != 0U) ? (1UL << pin1) : ((1UL << 16U) << pin1);
+    uint32_t set2 = (on2 != 0U) ? (1UL << pin2) : ((1UL << 16U) << pin2);
+
+    if (port1 == port2) {
+        GPIO_BSRR(port1) = set1 | set2;
+    } else {
+        GPIO_BSRR(port1) = set1;
+        GPIO_BSRR(port2) = set2;
+    }
+}
+
 static void stm32_gpio_init(void)
 {
+    /* clocks of the GPIO ports and timers the mapping uses (stm32_port.h) */
 #if defined(CLIMBGEN_STM32_G0)
-    RCC_IOPENR |= 3UL;                                 /* GPIOA, GPIOB */
-    RCC_APBENR1 |= 3UL;                                /* TIM2, TIM3 */
-    RCC_APBENR2 |= 1UL << 11;                          /* TIM1 */
+    RCC_IOPENR |= STM32_RCC_GPIO_EN;
+    RCC_APBENR1 |= STM32_RCC_APB1_EN;
+    RCC_APBENR2 |= STM32_RCC_APB2_EN;
 #elif defined(CLIMBGEN_STM32_F1)
-    RCC_APB2ENR |= (1UL << 2) | (1UL << 3) | (1UL << 11); /* GPIOA, GPIOB, TIM1 */
-    RCC_APB1ENR |= 7UL;                                /* TIM2, TIM3, TIM4 */
+    RCC_APB2ENR |= STM32_RCC_GPIO_EN | STM32_RCC_APB2_EN;
+    RCC_APB1ENR |= STM32_RCC_APB1_EN;
 #else
-    RCC_AHB1ENR |= 3UL;                                /* GPIOA, GPIOB */
-    RCC_APB1ENR |= 0xFUL;                              /* TIM2 .. TIM5 */
-    RCC_APB2ENR |= 1UL;                                /* TIM1 */
+    RCC_AHB1ENR |= STM32_RCC_GPIO_EN;
+    RCC_APB1ENR |= STM32_RCC_APB1_EN;
+    RCC_APB2ENR |= STM32_RCC_APB2_EN;
 #endif
     /* direction pins low before they become outputs */
-    GPIO_BSRR(STM32_GPIOB) = (1UL << (12U + 16U)) | (1UL << (13U + 16U)) | (1UL << (14U + 16U)) | (1UL << (15U + 16U));
+    stm32_dir_set(STM32_DIR0_IN1_PORT, STM32_DIR0_IN1_PIN, 0U, STM32_DIR0_IN2_PORT, STM32_DIR0_IN2_PIN, 0U);
+    stm32_dir_set(STM32_DIR1_IN1_PORT, STM32_DIR1_IN1_PIN, 0U, STM32_DIR1_IN2_PORT, STM32_DIR1_IN2_PIN, 0U);
 #if STM32_GPIO_MODER_STYLE
-    stm32_pin(STM32_ENC0_A_PORT, STM32_ENC0_A_PIN, STM32_MODE_AF, STM32_ENC0_AF, 1UL); /* left encoder A, CH1 */
-    stm32_pin(STM32_ENC0_B_PORT, STM32_ENC0_B_PIN, STM32_MODE_AF, STM32_ENC0_AF, 1UL); /* left encoder B, CH2 */
-    stm32_pin(STM32_GPIOA, 8U, STM32_MODE_AF, STM32_AF_TIM1, 0UL);   /* ENA, TIM1 CH1 */
-    stm32_pin(STM32_GPIOB, 12U, STM32_MODE_OUT, 0UL, 0UL);           /* IN1 */
-    stm32_pin(STM32_GPIOB, 13U, STM32_MODE_OUT, 0UL, 0UL);           /* IN2 */
-    stm32_pin(STM32_ENC1_A_PORT, STM32_ENC1_A_PIN, STM32_MODE_AF, STM32_ENC1_AF, 1UL); /* right encoder A, CH1 */
-    stm32_pin(STM32_ENC1_B_PORT, STM32_ENC1_B_PIN, STM32_MODE_AF, STM32_ENC1_AF, 1UL); /* right encoder B, CH2 */
-    stm32_pin(STM32_GPIOA, 9U, STM32_MODE_AF, STM32_AF_TIM1, 0UL);   /* ENB, TIM1 CH2 */
-    stm32_pin(STM32_GPIOB, 14U, STM32_MODE_OUT, 0UL, 0UL);           /* IN3 */
-    stm32_pin(STM32_GPIOB, 15U, STM32_MODE_OUT, 0UL, 0UL);           /* IN4 */
+    stm32_pin(STM32_ENC0_A_PORT, STM32_ENC0_A_PIN, STM32_MODE_AF, STM32_ENC0_A_AF, 1UL); /* left encoder A, CH1 */
+    stm32_pin(STM32_ENC0_B_PORT, STM32_ENC0_B_PIN, STM32_MODE_AF, STM32_ENC0_B_AF, 1UL); /* left encoder B, CH2 */
+    stm32_pin(STM32_PWM0_PORT, STM32_PWM0_PIN, STM32_MODE_AF, STM32_PWM0_AF, 0UL);     /* left ENA (PWM) */
+    stm32_pin(STM32_DIR0_IN1_PORT, STM32_DIR0_IN1_PIN, STM32_MODE_OUT, 0UL, 0UL);           /* left IN1 */
+    stm32_pin(STM32_DIR0_IN2_PORT, STM32_DIR0_IN2_PIN, STM32_MODE_OUT, 0UL, 0UL);           /* left IN2 */
+    stm32_pin(STM32_ENC1_A_PORT, STM32_ENC1_A_PIN, STM32_MODE_AF, STM32_ENC1_A_AF, 1UL); /* right encoder A, CH1 */
+    stm32_pin(STM32_ENC1_B_PORT, STM32_ENC1_B_PIN, STM32_MODE_AF, STM32_ENC1_B_AF, 1UL); /* right encoder B, CH2 */
+    stm32_pin(STM32_PWM1_PORT, STM32_PWM1_PIN, STM32_MODE_AF, STM32_PWM1_AF, 0UL);     /* right ENB (PWM) */
+    stm32_pin(STM32_DIR1_IN1_PORT, STM32_DIR1_IN1_PIN, STM32_MODE_OUT, 0UL, 0UL);           /* right IN3 */
+    stm32_pin(STM32_DIR1_IN2_PORT, STM32_DIR1_IN2_PIN, STM32_MODE_OUT, 0UL, 0UL);           /* right IN4 */
 #else
     GPIO_ODR(STM32_ENC0_A_PORT) |= 1UL << STM32_ENC0_A_PIN;     /* pull-ups */
     GPIO_ODR(STM32_ENC0_B_PORT) |= 1UL << STM32_ENC0_B_PIN;
-    stm32_pin_f1(STM32_ENC0_A_PORT, STM32_ENC0_A_PIN, GPIO_F1_INPUT_PULL); /* left encoder A, CH1 */
-    stm32_pin_f1(STM32_ENC0_B_PORT, STM32_ENC0_B_PIN, GPIO_F1_INPUT_PULL); /* left encoder B, CH2 */
-    stm32_pin_f1(STM32_GPIOA, 8U, GPIO_F1_AF_PUSHPULL);   /* ENA, TIM1 CH1 */
-    stm32_pin_f1(STM32_GPIOB, 12U, GPIO_F1_OUT_PUSHPULL); /* IN1 */
-    stm32_pin_f1(STM32_GPIOB, 13U, GPIO_F1_OUT_PUSHPULL); /* IN2 */
+    stm32_pin_f1(STM32_ENC0_A_PORT, STM32_ENC0_A_PIN, GPIO_F1_INPUT_PULL);  /* left encoder A, CH1 */
+    stm32_pin_f1(STM32_ENC0_B_PORT, STM32_ENC0_B_PIN, GPIO_F1_INPUT_PULL);  /* left encoder B, CH2 */
+    stm32_pin_f1(STM32_PWM0_PORT, STM32_PWM0_PIN, GPIO_F1_AF_PUSHPULL);     /* left ENA (PWM) */
+    stm32_pin_f1(STM32_DIR0_IN1_PORT, STM32_DIR0_IN1_PIN, GPIO_F1_OUT_PUSHPULL); /* left IN1 */
+    stm32_pin_f1(STM32_DIR0_IN2_PORT, STM32_DIR0_IN2_PIN, GPIO_F1_OUT_PUSHPULL); /* left IN2 */
     GPIO_ODR(STM32_ENC1_A_PORT) |= 1UL << STM32_ENC1_A_PIN;     /* pull-ups */
     GPIO_ODR(STM32_ENC1_B_PORT) |= 1UL << STM32_ENC1_B_PIN;
-    stm32_pin_f1(STM32_ENC1_A_PORT, STM32_ENC1_A_PIN, GPIO_F1_INPUT_PULL); /* right encoder A, CH1 */
-    stm32_pin_f1(STM32_ENC1_B_PORT, STM32_ENC1_B_PIN, GPIO_F1_INPUT_PULL); /* right encoder B, CH2 */
-    stm32_pin_f1(STM32_GPIOA, 9U, GPIO_F1_AF_PUSHPULL);   /* ENB, TIM1 CH2 */
-    stm32_pin_f1(STM32_GPIOB, 14U, GPIO_F1_OUT_PUSHPULL); /* IN3 */
-    stm32_pin_f1(STM32_GPIOB, 15U, GPIO_F1_OUT_PUSHPULL); /* IN4 */
+    stm32_pin_f1(STM32_ENC1_A_PORT, STM32_ENC1_A_PIN, GPIO_F1_INPUT_PULL);  /* right encoder A, CH1 */
+    stm32_pin_f1(STM32_ENC1_B_PORT, STM32_ENC1_B_PIN, GPIO_F1_INPUT_PULL);  /* right encoder B, CH2 */
+    stm32_pin_f1(STM32_PWM1_PORT, STM32_PWM1_PIN, GPIO_F1_AF_PUSHPULL);     /* right ENB (PWM) */
+    stm32_pin_f1(STM32_DIR1_IN1_PORT, STM32_DIR1_IN1_PIN, GPIO_F1_OUT_PUSHPULL); /* right IN3 */
+    stm32_pin_f1(STM32_DIR1_IN2_PORT, STM32_DIR1_IN2_PIN, GPIO_F1_OUT_PUSHPULL); /* right IN4 */
 #endif
 }
 
@@ -193,7 +212,7 @@ static void stm32_encoder_init(stm32_tim_t *tim)
 
 static void stm32_pwm_init(void)
 {
-    stm32_tim_t *tim = STM32_TIM1;
+    stm32_tim_t *tim = STM32_PWM_TIM;
 
     tim->CR1 = 0UL;
     tim->PSC = STM32_PWM_PSC;
@@ -202,22 +221,24 @@ static void stm32_pwm_init(void)
     tim->CCR2 = 0UL;
     tim->CCR3 = 0UL;
     tim->CCR4 = 0UL;
-    tim->CCMR1 = (TIM_OCM_FORCE_LOW << TIM_CCMR1_OC1M_SHIFT) | TIM_CCMR1_OC1PE
-        | (TIM_OCM_FORCE_LOW << TIM_CCMR1_OC2M_SHIFT) | TIM_CCMR1_OC2PE;
-    tim->CCER = TIM_CCER_CC1E | TIM_CCER_CC2E;
-    tim->BDTR = TIM_BDTR_MOE;
+    tim->CCMR1 = STM32_PWM_CCMR1_INIT;
+    tim->CCMR2 = STM32_PWM_CCMR2_INIT;
+    tim->CCER = STM32_PWM_CCER;
+#if STM32_PWM_ADVANCED
+    tim->BDTR = TIM_BDTR_MOE;                          /* advanced timer: main output enable */
+#endif
     tim->EGR = TIM_EGR_UG;
     tim->CR1 = TIM_CR1_ARPE | TIM_CR1_CEN;
 }
 
-/* Drive the axis' TIM1 channel from its compare value and enable flag. */
+/* Drive the axis' PWM channel from its compare value and enable flag. */
 static void stm32_pwm_apply(uint8_t axis)
 {
     uint32_t c = stm32_compare[axis];
     uint32_t mode = (uint32_t)TIM_OCM_PWM1;
     uint32_t shift = 0UL;
     uint8_t valid = 1U;
-    volatile uint32_t *ccmr = &STM32_TIM1->CCMR1;     /* channels 1, 2; CCMR2: 3, 4 */
+    volatile uint32_t *ccmr = &STM32_PWM_TIM->CCMR1;   /* channels 1, 2; CCMR2: 3, 4 */
 
     if ((stm32_enabled[axis] == 0U) || (c == 0UL)) {
         mode = (uint32_t)TIM_OCM_FORCE_LOW;
@@ -228,12 +249,14 @@ static void stm32_pwm_apply(uint8_t axis)
     }
     switch (axis) {
     case 0U:
-        STM32_TIM1->CCR1 = c;
-        shift = TIM_CCMR1_OC1M_SHIFT;
+        STM32_PWM_TIM->STM32_PWM0_CCR = c;
+        shift = STM32_PWM0_OCM_SHIFT;
+        ccmr = &STM32_PWM_TIM->STM32_PWM0_CCMR;
         break;
     case 1U:
-        STM32_TIM1->CCR2 = c;
-        shift = TIM_CCMR1_OC2M_SHIFT;
+        STM32_PWM_TIM->STM32_PWM1_CCR = c;
+        shift = STM32_PWM1_OCM_SHIFT;
+        ccmr = &STM32_PWM_TIM->STM32_PWM1_CCMR;
         break;
     default:
         valid = 0U;
@@ -279,31 +302,12 @@ void hal_pwm_write(uint8_t axis, uint16_t compare)
 
 void hal_dir_write(uint8_t axis, uint8_t in1, uint8_t in2)
 {
-    uint32_t set1;
-    uint32_t set2;
-
     switch (axis) {
     case 0U:
-        set1 = (1UL << 16U) << 12U;      /* BSRR: reset IN1 ... */
-        set2 = (1UL << 16U) << 13U;
-        if (in1 != 0U) {
-            set1 = 1UL << 12U;             /* ... or set it */
-        }
-        if (in2 != 0U) {
-            set2 = 1UL << 13U;
-        }
-        GPIO_BSRR(STM32_GPIOB) = set1 | set2;
+        stm32_dir_set(STM32_DIR0_IN1_PORT, STM32_DIR0_IN1_PIN, in1, STM32_DIR0_IN2_PORT, STM32_DIR0_IN2_PIN, in2);
         break;
     case 1U:
-        set1 = (1UL << 16U) << 14U;      /* BSRR: reset IN3 ... */
-        set2 = (1UL << 16U) << 15U;
-        if (in1 != 0U) {
-            set1 = 1UL << 14U;             /* ... or set it */
-        }
-        if (in2 != 0U) {
-            set2 = 1UL << 15U;
-        }
-        GPIO_BSRR(STM32_GPIOB) = set1 | set2;
+        stm32_dir_set(STM32_DIR1_IN1_PORT, STM32_DIR1_IN1_PIN, in1, STM32_DIR1_IN2_PORT, STM32_DIR1_IN2_PIN, in2);
         break;
     default:
         break;

@@ -4,16 +4,19 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 77179a44496c60d2739982e01f7deb6da8d94261e5a212c58153fba24617c24e
+ * climbgen-body-sha256: ee2e816ccbf41e76fbf98ac357445bbd3c0f4682f1d599dd6b996472f011482e
  */
 #ifndef CLIMBGEN_STM32_PORT_H
 #define CLIMBGEN_STM32_PORT_H
 /*
  * Cortex-M port: STM32 at register level (no vendor library), implements hal.h.
- *   encoder counter mode: left on TIM2 (F4: TIM5) CH1/CH2 (PA0/PA1), right on TIM3 CH1/CH2 (PA6/PA7);
- *           encoder mode 3 (both edges of both channels, 4x), 16-bit counter
- *   PWM     TIM1 edge-aligned PWM mode 1, ARR = CLIMBGEN_PWM_TOP; ENA = CH1 (PA8); ENB = CH2 (PA9)
- *   bridge  IN1/IN2 = PB12/PB13, IN3/IN4 = PB14/PB15
+ *   encoder counter mode, one timer per axis: encoder mode 3 (both edges of both channels,
+ *           4x), 16-bit counter; PWM: edge-aligned PWM mode 1, ARR = CLIMBGEN_PWM_TOP;
+ *   bridge  direction pins IN1/IN2 per axis as GPIO outputs.  Timers and pins per family
+ *           ([stm32.<family>] in robot.toml, defaults in ports/cortex-m/README.md):
+ *     G0: PWM TIM1; left: TIM1 CH1 PA8, TIM2 PA0/PA1, PB12/PB13; right: TIM1 CH2 PA9, TIM3 PA6/PA7, PB14/PB15
+ *     F1: PWM TIM1; left: TIM1 CH1 PA8, TIM2 PA0/PA1, PB12/PB13; right: TIM1 CH2 PA9, TIM3 PA6/PA7, PB14/PB15
+ *     F4: PWM TIM1; left: TIM1 CH1 PA8, TIM5 PA0/PA1, PB12/PB13; right: TIM1 CH2 PA9, TIM3 PA6/PA7, PB14/PB15
  *   tick    SysTick at the core clock, one interrupt per Ts
  *   log     hal_log_write(): USART2 TX on PA2, 1000000 baud 8N1, after stm32_port_log_init();
  *           sent from a 512-byte ring by stm32_port_log_poll() (no interrupt)
@@ -26,7 +29,7 @@
  * In a Cube/HAL project define CLIMBGEN_STM32_IN_CUBE: then this port sets up no clock, no
  * SysTick and no SysTick_Handler (build it without startup.c), and the project calls
  * stm32_port_tick_isr() every Ts; its SystemClock_Config() must give the clocks below
- * (SYSCLK = STM32_SYSCLK_HZ, TIM1 at SYSCLK, APB1 = SYSCLK / STM32_LOG_APB1_DIV).
+ * (SYSCLK = STM32_SYSCLK_HZ, timers at SYSCLK, APB1 = SYSCLK / STM32_LOG_APB1_DIV).
  */
 #include <stdint.h>
 #include "climbgen_config.h"
@@ -44,48 +47,106 @@
 #define STM32_SYSCLK_HZ 64000000ULL
 #define STM32_PWM_TIMER_HZ 64000000ULL
 #define STM32_FLASH_LATENCY 2UL
-#define STM32_AF_TIM1 2UL
-#define STM32_AF_TIM2 2UL
-#define STM32_AF_TIM3 1UL
+#define STM32_RCC_GPIO_EN 0x03UL     /* GPIO ports used (RCC enable bits) */
+#define STM32_RCC_APB1_EN 0x03UL     /* timers used on APB1 */
+#define STM32_RCC_APB2_EN 0x0800UL   /* timers used on APB2 */
+#define STM32_PWM_TIM STM32_TIM1
+#define STM32_PWM_ADVANCED 1                 /* 1: BDTR.MOE gates the outputs */
+#define STM32_PWM_CCMR1_INIT 0x4848UL  /* used channels forced low, preload on */
+#define STM32_PWM_CCMR2_INIT 0x0000UL
+#define STM32_PWM_CCER 0x0011UL        /* CCxE of the used channels */
 #define STM32_PWM_PSC 3UL
 #define STM32_SYSTICK_RELOAD 63999UL
 #define STM32_MAX_AXES 2
-#define STM32_ENC0_TIM STM32_TIM2        /* left: PA0/PA1 */
+/* left: PWM TIM1 CH1 on PA8, encoder TIM2 on PA0/PA1, IN1/IN2 PB12/PB13 */
+#define STM32_PWM0_CCR CCR1
+#define STM32_PWM0_CCMR CCMR1
+#define STM32_PWM0_OCM_SHIFT 4U
+#define STM32_PWM0_PORT STM32_GPIOA
+#define STM32_PWM0_PIN 8U
+#define STM32_PWM0_AF 2UL
+#define STM32_ENC0_TIM STM32_TIM2
 #define STM32_ENC0_A_PORT STM32_GPIOA
 #define STM32_ENC0_A_PIN 0U
+#define STM32_ENC0_A_AF 2UL
 #define STM32_ENC0_B_PORT STM32_GPIOA
 #define STM32_ENC0_B_PIN 1U
-#define STM32_ENC0_AF 2UL
-#define STM32_ENC1_TIM STM32_TIM3        /* right: PA6/PA7 */
+#define STM32_ENC0_B_AF 2UL
+#define STM32_DIR0_IN1_PORT STM32_GPIOB
+#define STM32_DIR0_IN1_PIN 12U
+#define STM32_DIR0_IN2_PORT STM32_GPIOB
+#define STM32_DIR0_IN2_PIN 13U
+/* right: PWM TIM1 CH2 on PA9, encoder TIM3 on PA6/PA7, IN1/IN2 PB14/PB15 */
+#define STM32_PWM1_CCR CCR2
+#define STM32_PWM1_CCMR CCMR1
+#define STM32_PWM1_OCM_SHIFT 12U
+#define STM32_PWM1_PORT STM32_GPIOA
+#define STM32_PWM1_PIN 9U
+#define STM32_PWM1_AF 2UL
+#define STM32_ENC1_TIM STM32_TIM3
 #define STM32_ENC1_A_PORT STM32_GPIOA
 #define STM32_ENC1_A_PIN 6U
+#define STM32_ENC1_A_AF 1UL
 #define STM32_ENC1_B_PORT STM32_GPIOA
 #define STM32_ENC1_B_PIN 7U
-#define STM32_ENC1_AF 1UL
+#define STM32_ENC1_B_AF 1UL
+#define STM32_DIR1_IN1_PORT STM32_GPIOB
+#define STM32_DIR1_IN1_PIN 14U
+#define STM32_DIR1_IN2_PORT STM32_GPIOB
+#define STM32_DIR1_IN2_PIN 15U
 #elif defined(CLIMBGEN_STM32_F1) /* stm32f103 */
 #define STM32_HSI_HZ 8000000ULL
 #define STM32_PLL_MUL 16UL
 #define STM32_SYSCLK_HZ 64000000ULL
 #define STM32_PWM_TIMER_HZ 64000000ULL
 #define STM32_FLASH_LATENCY 2UL
-#define STM32_AF_TIM1 0UL
-#define STM32_AF_TIM2 0UL
-#define STM32_AF_TIM3 0UL
+#define STM32_RCC_GPIO_EN 0x0CUL     /* GPIO ports used (RCC enable bits) */
+#define STM32_RCC_APB1_EN 0x03UL     /* timers used on APB1 */
+#define STM32_RCC_APB2_EN 0x0800UL   /* timers used on APB2 */
+#define STM32_PWM_TIM STM32_TIM1
+#define STM32_PWM_ADVANCED 1                 /* 1: BDTR.MOE gates the outputs */
+#define STM32_PWM_CCMR1_INIT 0x4848UL  /* used channels forced low, preload on */
+#define STM32_PWM_CCMR2_INIT 0x0000UL
+#define STM32_PWM_CCER 0x0011UL        /* CCxE of the used channels */
 #define STM32_PWM_PSC 3UL
 #define STM32_SYSTICK_RELOAD 63999UL
 #define STM32_MAX_AXES 3
-#define STM32_ENC0_TIM STM32_TIM2        /* left: PA0/PA1 */
+/* left: PWM TIM1 CH1 on PA8, encoder TIM2 on PA0/PA1, IN1/IN2 PB12/PB13 */
+#define STM32_PWM0_CCR CCR1
+#define STM32_PWM0_CCMR CCMR1
+#define STM32_PWM0_OCM_SHIFT 4U
+#define STM32_PWM0_PORT STM32_GPIOA
+#define STM32_PWM0_PIN 8U
+#define STM32_PWM0_AF 0UL
+#define STM32_ENC0_TIM STM32_TIM2
 #define STM32_ENC0_A_PORT STM32_GPIOA
 #define STM32_ENC0_A_PIN 0U
+#define STM32_ENC0_A_AF 0UL
 #define STM32_ENC0_B_PORT STM32_GPIOA
 #define STM32_ENC0_B_PIN 1U
-#define STM32_ENC0_AF 0UL
-#define STM32_ENC1_TIM STM32_TIM3        /* right: PA6/PA7 */
+#define STM32_ENC0_B_AF 0UL
+#define STM32_DIR0_IN1_PORT STM32_GPIOB
+#define STM32_DIR0_IN1_PIN 12U
+#define STM32_DIR0_IN2_PORT STM32_GPIOB
+#define STM32_DIR0_IN2_PIN 13U
+/* right: PWM TIM1 CH2 on PA9, encoder TIM3 on PA6/PA7, IN1/IN2 PB14/PB15 */
+#define STM32_PWM1_CCR CCR2
+#define STM32_PWM1_CCMR CCMR1
+#define STM32_PWM1_OCM_SHIFT 12U
+#define STM32_PWM1_PORT STM32_GPIOA
+#define STM32_PWM1_PIN 9U
+#define STM32_PWM1_AF 0UL
+#define STM32_ENC1_TIM STM32_TIM3
 #define STM32_ENC1_A_PORT STM32_GPIOA
 #define STM32_ENC1_A_PIN 6U
+#define STM32_ENC1_A_AF 0UL
 #define STM32_ENC1_B_PORT STM32_GPIOA
 #define STM32_ENC1_B_PIN 7U
-#define STM32_ENC1_AF 0UL
+#define STM32_ENC1_B_AF 0UL
+#define STM32_DIR1_IN1_PORT STM32_GPIOB
+#define STM32_DIR1_IN1_PIN 14U
+#define STM32_DIR1_IN2_PORT STM32_GPIOB
+#define STM32_DIR1_IN2_PIN 15U
 #elif defined(CLIMBGEN_STM32_F4) /* stm32f411 */
 #define STM32_HSI_HZ 16000000ULL
 #define STM32_PLL_M 8UL
@@ -95,24 +156,53 @@
 #define STM32_SYSCLK_HZ 96000000ULL
 #define STM32_PWM_TIMER_HZ 96000000ULL
 #define STM32_FLASH_LATENCY 3UL
-#define STM32_AF_TIM1 1UL
-#define STM32_AF_TIM2 1UL
-#define STM32_AF_TIM3 2UL
+#define STM32_RCC_GPIO_EN 0x03UL     /* GPIO ports used (RCC enable bits) */
+#define STM32_RCC_APB1_EN 0x0AUL     /* timers used on APB1 */
+#define STM32_RCC_APB2_EN 0x0001UL   /* timers used on APB2 */
+#define STM32_PWM_TIM STM32_TIM1
+#define STM32_PWM_ADVANCED 1                 /* 1: BDTR.MOE gates the outputs */
+#define STM32_PWM_CCMR1_INIT 0x4848UL  /* used channels forced low, preload on */
+#define STM32_PWM_CCMR2_INIT 0x0000UL
+#define STM32_PWM_CCER 0x0011UL        /* CCxE of the used channels */
 #define STM32_PWM_PSC 5UL
 #define STM32_SYSTICK_RELOAD 95999UL
 #define STM32_MAX_AXES 4
-#define STM32_ENC0_TIM STM32_TIM5        /* left: PA0/PA1 */
+/* left: PWM TIM1 CH1 on PA8, encoder TIM5 on PA0/PA1, IN1/IN2 PB12/PB13 */
+#define STM32_PWM0_CCR CCR1
+#define STM32_PWM0_CCMR CCMR1
+#define STM32_PWM0_OCM_SHIFT 4U
+#define STM32_PWM0_PORT STM32_GPIOA
+#define STM32_PWM0_PIN 8U
+#define STM32_PWM0_AF 1UL
+#define STM32_ENC0_TIM STM32_TIM5
 #define STM32_ENC0_A_PORT STM32_GPIOA
 #define STM32_ENC0_A_PIN 0U
+#define STM32_ENC0_A_AF 2UL
 #define STM32_ENC0_B_PORT STM32_GPIOA
 #define STM32_ENC0_B_PIN 1U
-#define STM32_ENC0_AF 2UL
-#define STM32_ENC1_TIM STM32_TIM3        /* right: PA6/PA7 */
+#define STM32_ENC0_B_AF 2UL
+#define STM32_DIR0_IN1_PORT STM32_GPIOB
+#define STM32_DIR0_IN1_PIN 12U
+#define STM32_DIR0_IN2_PORT STM32_GPIOB
+#define STM32_DIR0_IN2_PIN 13U
+/* right: PWM TIM1 CH2 on PA9, encoder TIM3 on PA6/PA7, IN1/IN2 PB14/PB15 */
+#define STM32_PWM1_CCR CCR2
+#define STM32_PWM1_CCMR CCMR1
+#define STM32_PWM1_OCM_SHIFT 12U
+#define STM32_PWM1_PORT STM32_GPIOA
+#define STM32_PWM1_PIN 9U
+#define STM32_PWM1_AF 1UL
+#define STM32_ENC1_TIM STM32_TIM3
 #define STM32_ENC1_A_PORT STM32_GPIOA
 #define STM32_ENC1_A_PIN 6U
+#define STM32_ENC1_A_AF 2UL
 #define STM32_ENC1_B_PORT STM32_GPIOA
 #define STM32_ENC1_B_PIN 7U
-#define STM32_ENC1_AF 2UL
+#define STM32_ENC1_B_AF 2UL
+#define STM32_DIR1_IN1_PORT STM32_GPIOB
+#define STM32_DIR1_IN1_PIN 14U
+#define STM32_DIR1_IN2_PORT STM32_GPIOB
+#define STM32_DIR1_IN2_PIN 15U
 #else
 #error "define one of CLIMBGEN_STM32_G0 CLIMBGEN_STM32_F1 CLIMBGEN_STM32_F4"
 #endif
@@ -156,7 +246,7 @@ CLIMBGEN_STATIC_ASSERT((STM32_LOG_BYTES & (STM32_LOG_BYTES - 1U)) == 0U && STM32
 extern "C" {
 #endif
 
-/** Clock (HSI + PLL), GPIO, encoder timers, TIM1 PWM (outputs low), SysTick; enables IRQs. */
+/** Clock (HSI + PLL), GPIO, encoder timers, PWM timer (outputs low), SysTick; enables IRQs. */
 void stm32_port_init(void);
 
 /** 1 once per elapsed tick (poll it from the main loop); late ticks are counted, not run. */
