@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: fcb336a5af13c8cac3b390ce625f833081b0d16fdb4b2a3c88ec7729a55156f7
+ * climbgen-body-sha256: ea206487a0f25df07c2acbf8358424ca65f94324ce423e9aa1290c6bf7bddeca
  */
 /*
  * Cortex-M port (see stm32_port.h): hal.h on STM32 timers and GPIO, register level.
@@ -136,9 +136,15 @@ static void stm32_pin_f1(uint32_t port, uint32_t pin, uint32_t cfg)
 static void stm32_dir_set(uint32_t port1, uint32_t pin1, uint8_t on1, uint32_t port2, uint32_t pin2,
                           uint8_t on2)
 {
-    uint32_t set1 = (on1 != 0U) ? (1UL << pin1) : ((1UL << 16U) << pin1);
-    uint32_t set2 = (on2 != 0U) ? (1UL << pin2) : ((1UL << 16U) << pin2);
+    uint32_t set1 = (1UL << 16U) << pin1;             /* reset pin1 ... */
+    uint32_t set2 = (1UL << 16U) << pin2;
 
+    if (on1 != 0U) {
+        set1 = 1UL << pin1;                            /* ... or set it */
+    }
+    if (on2 != 0U) {
+        set2 = 1UL << pin2;
+    }
     if (port1 == port2) {
         GPIO_BSRR(port1) = set1 | set2;
     } else {
