@@ -286,7 +286,9 @@ def _cortex(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
     targets = []
     memory: dict[str, dict[str, int]] = {}
     n = len(spec.axes)
-    maps = {m.family: m for m in (spec.stm32 or stm32_map.default_maps(tuple(a.name for a in spec.axes)))}
+    # robot.toml's mapping; the defaults for a spec built without one (or for other axes)
+    maps = {m.family: m for m in stm32_map.default_maps(tuple(a.name for a in spec.axes))}
+    maps.update((m.family, m) for m in spec.stm32 if len(m.axes) == n)
     for t in CORTEX_TARGETS:
         if n > t.max_axes:
             continue
