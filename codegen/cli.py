@@ -623,7 +623,7 @@ def emulate_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_fe
     if style["json"]:
         from sim import report
 
-        metrics = report.read_metrics(out / "metrics.json")
+        metrics = (report.read_metrics(out / "metrics.json") or {}).get("scenarios", {})
         click.echo(json.dumps({"out": str(out), "scenarios": {
             sc.name: metrics[sc.name] for sc in loaded if sc.name in metrics}}, sort_keys=True))
 

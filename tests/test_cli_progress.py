@@ -138,6 +138,24 @@ def test_tune_bar_json_quiet_verbose(tmp_path: Path, monkeypatch: pytest.MonkeyP
     assert (0, "", "") == climbgen("-q", *args, "--out", str(tmp_path / "c"), tty=True)
 
 
+def test_emulate_json_quiet(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The summary of emulate (its metrics.json) without the emulation itself (test_emulate)."""
+    from sim.emulate import main as emulate_main
+
+    def fake(scenarios: Any, spec: Any, out: Path, no_ff: bool, boot: bool) -> Any:
+        out.mkdir(parents=True, exist_ok=True)
+        doc = {"scenarios": {sc.name: {"metrics": {"left": {"ticks": 7}}} for sc in scenarios}}
+        (out / "metrics.json").write_text(json.dumps(doc))
+        yield "a table"
+
+    monkeypatch.setattr(emulate_main, "emulate", fake)
+    status, out, err = climbgen("emulate", "--scenario", "case2", "--out", str(tmp_path), "--json")
+    assert status == 0, err
+    assert json.loads(out)["scenarios"] == {"case2": {"metrics": {"left": {"ticks": 7}}}}
+    assert climbgen("-q", "emulate", "--scenario", "case2", "--out", str(tmp_path)) == (0, "", "")
+    assert climbgen("emulate", "--scenario", "case2", "--out", str(tmp_path))[1] == "a table\n"
+
+
 RAMP = str(SAMPLES / "ramp.csv")      # a ramp log alone: static friction, no fit (fast)
 
 
