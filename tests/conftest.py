@@ -10,6 +10,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any, Callable
 
 import pytest
 
@@ -49,6 +50,22 @@ def need_tool(name: str) -> str:
     return path
 
 
+def need_target(name: str):  # -> sim.pil.targets.Target
+    """A target of the cross-run harness, if its toolchain is installed: skip without it
+    locally, fail in CI."""
+    from sim.pil import targets
+
+    t = targets.TARGETS[name]
+    for tool in t.tools:
+        need_tool(tool)
+    missing = t.missing()
+    if missing:
+        if IN_CI:
+            pytest.fail(f"{name}: {missing} required in CI")
+        pytest.skip(f"{name}: missing {missing}")
+    return t
+
+
 def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """``climbgen ARGS`` in this process (``codegen.cli.main``, the console script's function):
     the exit status and what it printed, as a subprocess would report them, without paying
@@ -78,6 +95,26 @@ def paper_spec() -> config.RobotSpec:
 @pytest.fixture(scope="session")
 def paper_data(paper_spec: config.RobotSpec) -> dict:
     return pipeline.build(paper_spec)
+
+
+@pytest.fixture(scope="session")
+def paper_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., tuple[Any, dict]]:
+    """``paper_run(name, feedforward=None)``: (trace, metrics) of ``sim.cosim.run`` of the
+    built-in scenario ``name`` (``scenarios.BUILTIN`` or ``FAULT_BUILTIN``) on the paper robot,
+    run once per session whichever test asks first (the runs are deterministic)."""
+    from sim import cosim, scenarios
+
+    work = tmp_path_factory.mktemp("paper_runs")
+    spec = config.paper_robot()
+    done: dict[tuple[str, bool | None], tuple[Any, dict]] = {}
+
+    def run(name: str, feedforward: bool | None = None) -> tuple[Any, dict]:
+        if (name, feedforward) not in done:
+            sc = {**scenarios.BUILTIN, **scenarios.FAULT_BUILTIN}[name]
+            done[name, feedforward] = cosim.run(sc, spec, work, feedforward=feedforward)
+        return done[name, feedforward]
+
+    return run
 
 
 def write_tree(files: dict[str, str], out: Path) -> Path:
