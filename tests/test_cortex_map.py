@@ -22,6 +22,7 @@ import pytest
 import fwbuild
 from conftest import need_tool, run_cli
 from codegen import config, stm32_map
+from sim.pil import targets
 
 CROSS = Path(__file__).resolve().parent / "cross"
 BASE = """
@@ -223,15 +224,12 @@ def _run_on_qemu(tree: Path, family: str, tmp_path: Path) -> tuple[dict[str, dic
     _stand_in_stm32_h(tree, stand_in)
     port = tree / "ports" / "cortex-m"
     shutil.copy(port / "hal_stm32.c", stand_in)      # its #include "stm32.h": the stand-in
-    elf = tmp_path / f"regs-{family}.elf"
-    fwbuild.run(["arm-none-eabi-gcc", "-mcpu=cortex-m4", "-mthumb", "-O1", *fwbuild.WARN,
-                 "-Wno-error=unused-function", f"-DCLIMBGEN_STM32_{family}",
-                 "-DCLIMBGEN_STM32_IN_CUBE", "--specs=nano.specs", "--specs=rdimon.specs",
-                 "-nostartfiles", "-T", str(CROSS / "arm.ld"), f"-I{stand_in}", f"-I{port}",
-                 f"-I{tree}", str(stand_in / "hal_stm32.c"), str(CROSS / "stm32_regs_main.c"),
-                 str(CROSS / "arm_main.c"), "-o", str(elf)])
-    out = fwbuild.run(["timeout", "60", "qemu-system-arm", "-M", "mps2-an386", "-nographic",
-                       "-semihosting", "-kernel", str(elf)], timeout=90)
+    t = targets.TARGETS["m3"]                         # QEMU mps2-an385, semihosting
+    out = targets.run_c(t, [stand_in / "hal_stm32.c", CROSS / "stm32_regs_main.c",
+                            CROSS / "main.c"], tmp_path / f"build {family}",
+                        include=[stand_in, port, tree],
+                        defines=[f"-DCLIMBGEN_STM32_{family}", "-DCLIMBGEN_STM32_IN_CUBE"],
+                        opt="-O1")
     assert "UNMAPPED" not in out and "HASH 00000000" in out, out
     regs: dict[str, dict[int, int]] = {}
     counts = {}

@@ -1,7 +1,7 @@
 /*
  * The Cortex-M port's register setup, observed: hal_stm32.c built against a stand-in stm32.h
  * whose registers live in RAM (stm32_mock_reg, same addresses as the real parts), run on QEMU
- * (mps2, semihosting) through arm_main.c's cross_run().  Prints every register the port wrote
+ * (mps2, semihosting) through main.c's cross_run().  Prints every register the port wrote
  * ("REG <phase> <address> <value>") after stm32_port_init() and after each axis' hal_ calls;
  * tests/test_cortex_map.py checks them against the robot.toml mapping.
  */
