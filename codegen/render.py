@@ -14,7 +14,7 @@ import re
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import jinja2
 
@@ -224,13 +224,14 @@ def json_hash(text: str) -> tuple[str | None, str]:
     return recorded, body_hash(json.dumps(obj, sort_keys=True, indent=2) + "\n")
 
 
-def render(data: dict[str, Any],
-           extra: tuple[tuple[str, str, str], ...] = ()) -> dict[str, str]:
-    """All output files as {relative path: text}."""
+def render(data: dict[str, Any], extra: tuple[tuple[str, str, str], ...] = (),
+           only: Callable[[str], bool] | None = None) -> dict[str, str]:
+    """All output files as {relative path: text}; ``only``: just the paths it accepts (the
+    build cache renders the host library's files, not the whole tree)."""
     env = environment()
     out: dict[str, str] = {}
     for template, path, style in (*TEMPLATES, *extra):
-        if not emitted(path, data):
+        if not emitted(path, data) or (only is not None and not only(path)):
             continue
         body = env.get_template(template).render(d=data, path=path)
         if style == "json":
@@ -244,4 +245,4 @@ def render(data: dict[str, Any],
                     continue
                 out[copy] = with_banner(copy, style, body, data)
     out["design.json"] = design_json(data)
-    return dict(sorted(out.items()))
+    return {p: t for p, t in sorted(out.items()) if only is None or only(p)}

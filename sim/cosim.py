@@ -32,14 +32,20 @@ def firmware_for(spec: config.RobotSpec, feedforward: bool, cache_dir: Path | No
                  data: dict | None = None) -> Path:
     """Generate and build the firmware (feedforward as given); returns the .so.
 
-    Built once per distinct generated tree, in the build cache ``cache_dir`` (default: the
-    user's, see :mod:`sim.buildcache`).  ``data``: ``pipeline.build(replace(spec,
+    Built once per distinct generated host library, in the build cache ``cache_dir`` (default:
+    the user's, see :mod:`sim.buildcache`); a design built before is not even derived again.  ``data``: ``pipeline.build(replace(spec,
     feedforward=feedforward))`` if the caller has it already (climbgen tune reads the margins
     from it), else computed here."""
     spec = replace(spec, feedforward=feedforward)
-    if data is None:
-        data = pipeline.build(spec)
-    return buildcache.host_library(render.render(data), cache_dir)
+    if data is not None:          # the caller's data: not recorded as the design's
+        return buildcache.host_library(render.render(data, only=buildcache.is_host_file),
+                                       cache_dir)
+    lib = buildcache.design_library(spec, cache_dir)       # built before: nothing derived
+    if lib is None:
+        lib = buildcache.host_library(render.render(pipeline.build(spec),
+                                                    only=buildcache.is_host_file),
+                                      cache_dir, design=spec)
+    return lib
 
 
 def make_plant(spec: config.RobotSpec, scenario: Scenario,

@@ -5,13 +5,17 @@ from __future__ import annotations
 from pathlib import Path
 from typing import BinaryIO
 
-import matplotlib
+import numpy as np
+# the figure and its Agg canvas only: pyplot (its backend machinery and figure manager) is
+# not needed for a file and costs a third of the import
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .trace import Trace
 
-from .trace import Trace  # noqa: E402
+#: Fixed margins, inches (left, right, bottom, top, gap between columns, gap between rows):
+#: what tight_layout chose for these labels, without its extra layout pass (a third of a plot).
+MARGINS_IN = (0.85, 0.15, 0.55, 0.75, 0.95, 0.45)
 
 
 def plot(trace: Trace, title: str, path: Path | BinaryIO) -> None:
@@ -19,7 +23,15 @@ def plot(trace: Trace, title: str, path: Path | BinaryIO) -> None:
     (b) control signal, (c) error."""
     t = np.asarray(trace.t_s)
     names = list(trace.axes)
-    fig, axs = plt.subplots(len(names), 3, figsize=(15, 3.4 * len(names)), squeeze=False)
+    width, height = 15.0, 3.4 * len(names)
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    left, right, bottom, top, wgap, hgap = MARGINS_IN
+    cell_w = (width - left - right - 2 * wgap) / 3
+    cell_h = (height - bottom - top - (len(names) - 1) * hgap) / len(names)
+    axs = fig.subplots(len(names), 3, squeeze=False, gridspec_kw={
+        "left": left / width, "right": 1 - right / width, "bottom": bottom / height,
+        "top": 1 - top / height, "wspace": wgap / cell_w, "hspace": hgap / cell_h})
     for row, name in enumerate(names):
         s = trace.axes[name].arrays()
         a, b, c = axs[row]
@@ -37,6 +49,9 @@ def plot(trace: Trace, title: str, path: Path | BinaryIO) -> None:
         c.set_ylabel("error θ* − θ (rad)")
         for ax in (a, b, c):
             ax.grid(True, lw=0.3)
+            # fewer ticks than matplotlib's default: a fifth of the time of a plot is ticks
+            ax.locator_params(axis="x", nbins=6)
+            ax.locator_params(axis="y", nbins=5)
         faulted = [i for i, code in enumerate(trace.axes[name].fault) if code]
         if faulted:
             for ax in (a, b, c):
@@ -48,6 +63,4 @@ def plot(trace: Trace, title: str, path: Path | BinaryIO) -> None:
     for ax in axs[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(title)
-    fig.tight_layout()
     fig.savefig(path, dpi=90, format="png")
-    plt.close(fig)
