@@ -392,8 +392,9 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     tick by tick against a physical model of the climbing robot (sim/plant.py).  Writes
     <scenario>.png (the paper's figure layout), <scenario>.csv and then metrics.json into --out
     after each scenario (an interrupted run's metrics.json lists only what was written; a
-    re-run adds its scenarios to an existing metrics.json) and builds the firmware in
-    --out/work/ (kept as a cache).  Give --config either before or after `sim`, not both.
+    re-run adds its scenarios to an existing metrics.json).  The host library is built once
+    per design into the build cache ($CLIMBGEN_CACHE_DIR, else ~/.cache/climbgen; README
+    "Caches").  Give --config either before or after `sim`, not both.
     """
     import math
 
@@ -410,6 +411,7 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     loaded = load_scenarios(scenarios, spec, plant_spec)
     output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
+    report.preload_plots()                        # matplotlib while the firmware builds
     from sim import buildcache
 
     work = buildcache.default_dir()           # each distinct design is built once

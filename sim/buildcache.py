@@ -41,10 +41,9 @@ from importlib import metadata
 from pathlib import Path
 
 import codegen
-from codegen import output
+from codegen import output, render
 from codegen.config import RobotSpec
 from codegen.jinja_cache import cache_root
-from codegen.render import template_dir
 
 from .harness import BuildError
 
@@ -96,7 +95,7 @@ def generator_digest() -> str:
             h.update(f"\0{lib} {metadata.version(lib)}".encode())
         except metadata.PackageNotFoundError:
             h.update(f"\0{lib} -".encode())
-    for base, pattern in ((Path(codegen.__file__).parent, "*.py"), (template_dir(), "*.j2")):
+    for base, pattern in ((Path(codegen.__file__).parent, "*.py"), (render.template_dir(), "*.j2")):
         for path in sorted(base.rglob(pattern)):
             h.update(b"\0" + path.relative_to(base).as_posix().encode() + b"\0"
                      + path.read_bytes())

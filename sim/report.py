@@ -8,15 +8,26 @@ injected.
 
 from __future__ import annotations
 
+import importlib
 import io
 import json
+import threading
 from pathlib import Path
 
 from codegen.output import OutputError, write_files
 
-from .plots import plot
 from .scenarios import Scenario
 from .trace import Trace
+
+
+def preload_plots() -> None:
+    """Import :mod:`sim.plots` (matplotlib, about half a second) in a background thread.
+
+    Matplotlib is imported only when a plot is written; a command that will write one calls this
+    first, so that the import runs while the main thread waits for the compiler (a second core)
+    instead of after the simulation.  The later import waits for this one (the import lock)."""
+    threading.Thread(target=importlib.import_module, args=("sim.plots",), daemon=True,
+                     name="climbgen-preload-plots").start()
 
 def read_metrics(path: Path) -> dict | None:
     """An existing metrics.json (None if there is none); OutputError if it is not ours.
@@ -71,6 +82,8 @@ def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict
     existing["scenarios"][scenario.name] = {**meta, "axes": metrics}
     if len(existing["scenarios"]) == 1:
         existing.update({**meta, "axes": metrics, "scenario": scenario.name})
+    from .plots import plot          # matplotlib only when plotting (see preload_plots)
+
     image = io.BytesIO()
     plot(trace, f"{scenario.name}: {scenario.description}"
          + ("" if meta.get("feedforward", True) else " (no feedforward)") + title_suffix, image)
