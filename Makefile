@@ -5,7 +5,8 @@
 #   make test    the whole test suite
 #   make test-fast  the inner loop: the suite without tests marked slow or toolchain (<= 60 s)
 #   make golden  refresh the committed firmware/ from the generator
-#   make bench   measured numbers (timings, sizes, cycles) -> build/bench.json
+#   make bench   measured numbers (timings, sizes, cycles) -> build/bench.json; BENCH=generate,sim_case2
+#                runs only those (their keys updated in an existing bench.json)
 #   make pil     processor-in-the-loop: the generated C on host, Cortex-M3/M0+ (QEMU) and
 #                ATmega328P (simavr), back to back with the bit-exact model
 #   make cost    cycles/instructions/flash/RAM on those CPUs -> build/firmware/COST.md
@@ -26,6 +27,7 @@ STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 OUT    ?= build
 FUZZ_TIME ?= 60
 EMULATE_SCENARIO ?=
+BENCH ?=
 
 .PHONY: all setup run sim test test-fast golden bench pil cost longrun toolchains fuzz emulate emulate-flash clean
 
@@ -67,7 +69,7 @@ golden: setup
 	$(VENV)/bin/climbgen --pole -50 --out firmware --force
 
 bench: setup
-	$(PY) -m sim.bench --out "$(OUT)/bench.json"
+	$(PY) -m sim.bench --out "$(OUT)/bench.json" $(if $(BENCH),--only "$(BENCH)")
 
 pil: setup
 	$(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force

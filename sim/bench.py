@@ -43,15 +43,17 @@ def _cli_wall(args: list[str], cache: Path | None = None) -> float:
 
 
 def bench_generate(runs: int = 5) -> Result:
-    """Wall time of ``climbgen --pole -50 --out DIR`` in a new process: ``generate_cold_s`` (the
-    median of ``runs``) with the per-user cache as any earlier run left it, and
-    ``generate_uncached_s`` with an empty cache (the first run after installing)."""
+    """Wall time of ``climbgen --pole -50 --out DIR`` in a new process (a cold interpreter):
+    ``generate_uncached_s`` with an empty cache (the first run after installing), then
+    ``generate_cold_s`` (the median of ``runs``) with the cache that first run left (compiled
+    templates, derivation results).  The cache is the bench's own, never the user's."""
     measured = []
     with tempfile.TemporaryDirectory() as tmp:
-        uncached = _cli_wall(["--pole", "-50", "--out", str(Path(tmp) / "first")],
-                             cache=Path(tmp) / "cache")
+        cache = Path(tmp) / "cache"
+        uncached = _cli_wall(["--pole", "-50", "--out", str(Path(tmp) / "first")], cache=cache)
         for i in range(runs):
-            measured.append(_cli_run(["--pole", "-50", "--out", str(Path(tmp) / f"fw{i}")]))
+            measured.append(_cli_run(["--pole", "-50", "--out", str(Path(tmp) / f"fw{i}")],
+                                     cache=cache))
     walls = [w for w, _ in measured]
     return {"generate_cold_s": statistics.median(walls), "generate_cold_s_min": min(walls),
             "generate_cold_cpu_s": statistics.median(c for _, c in measured),
@@ -60,8 +62,11 @@ def bench_generate(runs: int = 5) -> Result:
 
 def bench_sim_case2() -> Result:
     """Wall time of ``climbgen sim --scenario case2 --out DIR`` end to end in a new process:
-    ``sim_case2_cold_s`` with empty caches and a new DIR, ``sim_case2_warm_s`` when the
-    same command ran before (whatever the CLI then reuses)."""
+    ``sim_case2_cold_s`` with an empty cache directory (nothing compiled, derived or built
+    before) and a new DIR, ``sim_case2_warm_s`` when the same command ran before (the design's
+    host library is in the build cache: nothing derived, rendered or compiled).  ``*_cpu_s``:
+    user + system time of the process and its children (the compiler), the figure that does
+    not depend on the other load of the machine."""
     with tempfile.TemporaryDirectory() as tmp:
         args = ["sim", "--scenario", "case2", "--out", str(Path(tmp) / "sim")]
         cold = _cli_run(args, cache=Path(tmp) / "cache")
@@ -229,9 +234,18 @@ BENCHES: list[tuple[str, Bench, str]] = [
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("build/bench.json"))
+    names = [name for name, _, _ in BENCHES]
+    parser.add_argument("--only", default=None, metavar="NAME[,NAME]",
+                        help="run only these benchmarks (" + ", ".join(names) + ")")
     args = parser.parse_args(argv)
+    only = names if args.only is None else args.only.split(",")
+    unknown = sorted(set(only) - set(names))
+    if unknown:
+        parser.error(f"--only: unknown benchmark {unknown[0]!r} (one of {', '.join(names)})")
     results: Result = {}
     for name, fn, what in BENCHES:
+        if name not in only:
+            continue
         got = fn()
         results.update(got)
         print(f"== {name}: {what}")
@@ -241,6 +255,9 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"   {key + '[' + sub + ']':40s} {v:12.4g}")
             else:
                 print(f"   {key:40s} {value:12.4g}")
+    if args.only is not None and args.out.is_file():
+        # a partial run updates its keys in the earlier results, the others stay
+        results = {**json.loads(args.out.read_text()), **results}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
     print(f"wrote {args.out}")
