@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import contextlib
+import copy
 import ctypes
+import functools
 import io
 import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any, Callable
 
 import pytest
 
@@ -26,12 +29,32 @@ _OWN_CACHE: list[str] = []
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """One firmware build cache for the session (and the CLIs it starts), not the user's."""
+    """One firmware build cache for the session (and the CLIs it starts), not the user's, and
+    one derivation per distinct design."""
     if "CLIMBGEN_CACHE_DIR" not in os.environ:
         import tempfile
 
         _OWN_CACHE.append(tempfile.mkdtemp(prefix="climbgen-test-cache-"))
         os.environ["CLIMBGEN_CACHE_DIR"] = _OWN_CACHE[0]
+    _derive_once()
+
+
+def _derive_once() -> None:
+    """``pipeline.build`` once per distinct design (RobotSpec values) for the whole session,
+    for the tests and the in-process CLI calls alike; every call gets its own deep copy (the
+    CLI adds keys).  Deterministic derivation is still checked across processes: the golden
+    firmware/ against a fresh generation, the CLI subprocess tests."""
+    real = pipeline.build
+    if getattr(real, "__wrapped__", None) is not None:
+        return
+    derived: dict[config.RobotSpec, dict[str, Any]] = {}
+
+    @functools.wraps(real)
+    def build(spec: config.RobotSpec) -> dict[str, Any]:
+        if spec not in derived:
+            derived[spec] = real(spec)
+        return copy.deepcopy(derived[spec])
+    pipeline.build = build  # type: ignore[assignment]
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
@@ -73,6 +96,41 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="session")
 def paper_spec() -> config.RobotSpec:
     return config.paper_robot()
+
+
+@pytest.fixture(scope="session")
+def build_cache() -> Path:
+    """The session's firmware build cache ($CLIMBGEN_CACHE_DIR, see pytest_configure): every
+    design is derived, rendered and built once for the whole suite."""
+    from sim import buildcache
+
+    return buildcache.default_dir()
+
+
+CosimRun = Callable[..., tuple[Any, dict]]
+
+
+@pytest.fixture(scope="session")
+def cosim_run(build_cache: Path) -> CosimRun:
+    """``cosim.run`` of the paper robot, once per (scenario, feedforward, encoder) per session:
+    tests that check different numbers of the same run share it.  The trace and metrics are
+    shared, so tests only read them."""
+    from dataclasses import replace
+
+    from sim import cosim
+
+    spec = config.paper_robot()
+    runs: dict[tuple[str, bool], tuple[Any, dict]] = {}
+
+    def run(scenario: Any, feedforward: bool | None = None,
+            encoder: str | None = None) -> tuple[Any, dict]:
+        sc = scenario if encoder is None else replace(scenario, encoder=encoder)
+        ff = sc.feedforward if feedforward is None else feedforward
+        key = (repr(sc), ff)
+        if key not in runs:
+            runs[key] = cosim.run(sc, spec, build_cache, feedforward=ff)
+        return runs[key]
+    return run
 
 
 @pytest.fixture(scope="session")

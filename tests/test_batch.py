@@ -20,19 +20,19 @@ from sim import batch, buildcache, cosim, params, robust, scenarios
 from sim.plant import BridgeInput, Plant
 from sim.vecplant import VecPlant
 
-from conftest import IN_CI, ROOT
+from conftest import IN_CI, ROOT, CosimRun
 
 pytestmark = pytest.mark.slow  # batch co-simulations and campaigns
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("cache")
+def cache(build_cache: Path) -> Path:
+    return build_cache
 
 
 @pytest.fixture(scope="module")
-def case3(cache: Path) -> tuple:
-    return cosim.run(scenarios.BUILTIN["case3"], config.paper_robot(), cache)
+def case3(cosim_run: CosimRun) -> tuple:
+    return cosim_run(scenarios.BUILTIN["case3"])
 
 
 def _plant(A: tuple[float, float], B: tuple[float, float], friction: float, payload: float,
@@ -114,9 +114,10 @@ def test_identical_robots_give_identical_traces_equal_to_climbgen_sim(case3: tup
 
 
 @pytest.mark.parametrize("name", ["fault-stall", "fault-encoder-reversed"])
-def test_batch_fault_injection_equals_climbgen_sim(name: str, cache: Path) -> None:
+def test_batch_fault_injection_equals_climbgen_sim(name: str, cache: Path,
+                                                   cosim_run: CosimRun) -> None:
     sc = scenarios.FAULT_BUILTIN[name]
-    _, m = cosim.run(sc, config.paper_robot(), cache)
+    _, m = cosim_run(sc)
     bm, _ = batch.run([sc] * 3, config.paper_robot(), cache)
     for r in range(3):
         got = batch.metrics_of(bm, r, ["left", "right"])

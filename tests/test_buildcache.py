@@ -13,21 +13,6 @@ from codegen import config, output, pipeline, render
 from sim import buildcache, cosim
 
 
-_DERIVED: dict[config.RobotSpec, dict] = {}
-_BUILD = pipeline.build
-
-
-@pytest.fixture(autouse=True)
-def _derive_once(monkeypatch: pytest.MonkeyPatch) -> None:
-    """pipeline.build once per design in this module (the cache's decisions are tested here,
-    not the derivation)."""
-    def build(spec: config.RobotSpec) -> dict:
-        if spec not in _DERIVED:
-            _DERIVED[spec] = _BUILD(spec)
-        return _DERIVED[spec]
-    monkeypatch.setattr(pipeline, "build", build)
-
-
 def _counting(monkeypatch: pytest.MonkeyPatch, make: bool) -> list[dict[str, str]]:
     """The file sets the cache built (one per build); ``make``: really build, else write the
     tree and an empty library (what is cached and when is the question, not the compiler)."""

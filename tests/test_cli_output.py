@@ -49,6 +49,7 @@ def test_sim_json_and_quiet(tmp_path: Path) -> None:
     assert climbgen("-q", "sim", "--scenario", "case1-bezier", "--out", str(tmp_path))[1] == ""
 
 
+@pytest.mark.slow  # a fit (make test runs it; make test-fast does not)
 def test_identify_json(tmp_path: Path) -> None:
     status, out, err = climbgen("identify", str(SAMPLES / "ramp.csv"), str(SAMPLES / "steps.csv"),
                                 "--axis", "left", "--json")

@@ -18,7 +18,7 @@ import pytest
 from codegen import config
 from sim import cosim, scenarios
 
-from conftest import ROOT
+from conftest import ROOT, CosimRun
 
 pytestmark = pytest.mark.slow  # closed-loop co-simulations
 
@@ -26,19 +26,17 @@ COUNT = 2 * math.pi / 1200
 
 
 @pytest.fixture(scope="module")
-def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("cosim")
+def work(build_cache: Path) -> Path:
+    return build_cache
 
 
 @pytest.fixture(scope="module")
-def results(work: Path) -> dict[str, dict]:
-    spec = config.paper_robot()
+def results(cosim_run: CosimRun) -> dict[str, dict]:
     out = {}
     for name in scenarios.BUILTIN:
-        _trace, m = cosim.run(scenarios.BUILTIN[name], spec, work)
+        _trace, m = cosim_run(scenarios.BUILTIN[name])
         out[name] = m
-    _trace, out["case2-noff"] = cosim.run(scenarios.BUILTIN["case2"], spec, work,
-                                          feedforward=False)
+    _trace, out["case2-noff"] = cosim_run(scenarios.BUILTIN["case2"], feedforward=False)
     return out
 
 
@@ -140,24 +138,23 @@ def test_unknown_scenario_name(tmp_path: Path) -> None:
     assert r.returncode == 2 and "case9" in r.stderr and "built-in" in r.stderr
 
 
-def test_isr_edges_and_hardware_counter_give_the_same_run(work: Path) -> None:
-    spec = config.paper_robot()
+def test_isr_edges_and_hardware_counter_give_the_same_run(cosim_run: CosimRun) -> None:
     sc = scenarios.BUILTIN["case1-bezier"]
-    a, _ = cosim.run(sc, spec, work, encoder="counter")
-    b, _ = cosim.run(sc, spec, work, encoder="isr")
+    a, _ = cosim_run(sc, encoder="counter")
+    b, _ = cosim_run(sc, encoder="isr")
     for name in a.axes:
         assert a.axes[name].counts == b.axes[name].counts
         assert a.axes[name].u == b.axes[name].u
 
 
-def test_plant_overrides_are_applied(work: Path) -> None:
+def test_plant_overrides_are_applied(work: Path, cosim_run: CosimRun) -> None:
     spec = config.paper_robot()
     base = scenarios.BUILTIN["case2"]
     heavy = scenarios.from_mapping(
         {"duration_s": 1.5, "plant": {"axes": {"left": {"A": 120.0, "B": 9.0,
                                                         "static_duty": 0.1}}},
          "moves": [{"target_rad": math.pi / 3, "duration_s": 0.8}]}, "test", "mismatch")
-    _, m0 = cosim.run(base, spec, work)
+    _, m0 = cosim_run(base)
     _, m1 = cosim.run(heavy, spec, work)
     assert m1["right"] == m0["right"]                   # untouched axis, identical run
     assert m1["left"]["max_abs_u"] > m0["left"]["max_abs_u"]

@@ -45,6 +45,7 @@ def readme_example() -> list[list[str]]:
     return [c[1:] for c in cmds]
 
 
+@pytest.mark.slow  # experiment co-simulations and a fit (make test runs it; make test-fast does not)
 def test_readme_identification_example_runs(tmp_path: Path) -> None:
     cmds = readme_example()
     assert len(cmds) == 5
@@ -65,6 +66,7 @@ def test_readme_identification_example_runs(tmp_path: Path) -> None:
     assert (tmp_path / "sim" / "metrics.json").is_file()
 
 
+@pytest.mark.slow  # a fit (make test runs it; make test-fast does not)
 def test_shipped_sample_logs_identify_the_sample_wheel(tmp_path: Path) -> None:
     status, out, err = climbgen("identify", str(SAMPLES / "ramp.csv"), str(SAMPLES / "steps.csv"),
                                 "--axis", "left", "--out", str(tmp_path / "robot.toml"))

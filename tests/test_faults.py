@@ -30,7 +30,7 @@ from codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, T
 from sim import cosim, scenarios
 
 import fwbuild
-from conftest import ROOT
+from conftest import ROOT, CosimRun
 
 M16 = 0xFFFF
 TOP = 799
@@ -341,10 +341,8 @@ def test_invalid_transitions_latch_encoder_errors(host: ctypes.CDLL) -> None:
 # ---- fault-injection co-simulation ------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Any, dict]]:
-    work = tmp_path_factory.mktemp("faultsim")
-    spec = config.paper_robot()
-    return {name: cosim.run(sc, spec, work)
+def runs(cosim_run: CosimRun) -> dict[str, tuple[Any, dict]]:
+    return {name: cosim_run(sc)
             for name, sc in {**scenarios.BUILTIN, **scenarios.FAULT_BUILTIN}.items()}
 
 
@@ -495,14 +493,11 @@ def test_restart_after_clear_is_bumpless(runs: dict) -> None:
     assert abs(a.counts[-1]) <= 1                           # the second move reached 0
 
 
-def test_isr_input_reproduces_the_counter_input(tmp_path: Path) -> None:
+def test_isr_input_reproduces_the_counter_input(cosim_run: CosimRun) -> None:
     """The A/B edges through the firmware's 4x decoder give the counter's bits exactly."""
-    from dataclasses import replace
-
-    spec = config.paper_robot()
     sc = scenarios.BUILTIN["case2"]
-    t1, _ = cosim.run(sc, spec, tmp_path)
-    t2, _ = cosim.run(replace(sc, encoder="isr"), spec, tmp_path)
+    t1, _ = cosim_run(sc)
+    t2, _ = cosim_run(sc, encoder="isr")
     for n in t1.axes:
         assert t1.axes[n].counts == t2.axes[n].counts
         assert t1.axes[n].cmd_q14 == t2.axes[n].cmd_q14

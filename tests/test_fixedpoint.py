@@ -138,6 +138,7 @@ def test_bounds_fit_their_types(paper_data: dict) -> None:
         assert ax["fixed_point"]["e_clamp_transparent"]
 
 
+@pytest.mark.slow  # a sweep of ten designs (make test runs it; make test-fast does not)
 @pytest.mark.parametrize("pole", [-1.0, -5.0, -20.0, -100.0, -200.0])
 @pytest.mark.parametrize("method", config.DISCRETIZATIONS)
 def test_plans_exist_across_the_pole_range(pole: float, method: str) -> None:

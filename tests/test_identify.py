@@ -75,6 +75,7 @@ def step_data(text: str, kp: float, source: str = "steps.csv") -> fit.StepData:
 # Recovery of the true parameters
 
 
+@pytest.mark.slow  # fits of six synthetic robots (make test runs it; make test-fast does not)
 @pytest.mark.parametrize("name", list(SETS))
 def test_recovers_parameters(name: str) -> None:
     """A and B within 3 %, static friction within 0.01 PWM, on every parameter set."""
@@ -101,6 +102,7 @@ def test_recovers_parameters(name: str) -> None:
     assert not res.warnings
 
 
+@pytest.mark.slow  # a joint fit (make test runs it; make test-fast does not)
 def test_multiple_step_logs_fit_jointly() -> None:
     """Two logs of the same wheel (different seeds, hence encoder phases) fit together."""
     w, kp, *_ = SETS["table1-left"]
@@ -153,6 +155,7 @@ def test_closed_loop_rests_inside_the_dead_zone() -> None:
 # Log parsing never fails with anything but IdentifyError
 
 
+@pytest.mark.slow  # 150 hypothesis examples (make test runs it; make test-fast does not)
 @settings(max_examples=150, deadline=None, database=None)
 @given(st.text(max_size=300))
 def test_parse_garbage_only_raises_identify_error(text: str) -> None:
@@ -234,6 +237,7 @@ def test_cli_updates_robot_toml_and_plots(tmp_path: Path,
     assert rc == 0 and toml.read_text() == text
 
 
+@pytest.mark.slow  # a fit and a generation (make test runs it; make test-fast does not)
 def test_cli_new_file_ramp_autodetect_and_generate(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     """Ramp and step logs as positional LOGs; the new robot.toml drives the generator."""
@@ -250,6 +254,7 @@ def test_cli_new_file_ramp_autodetect_and_generate(tmp_path: Path,
     assert rc == 0 and (tmp_path / "fw" / "design.json").exists()
 
 
+@pytest.mark.slow  # a ramp fit (make test runs it; make test-fast does not)
 def test_cli_ramp_only_prints_friction(tmp_path: Path,
                                        capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "ramp.csv").write_text(ramp_csv("stribeck-lag-asym"))
@@ -276,6 +281,7 @@ def test_toml_update_rejects_inline_axes(tmp_path: Path,
 PAPER_SIX = [1.0, -2.0, 1.5, -0.5, -1.0, 1.0]
 
 
+@pytest.mark.slow  # a fit (make test runs it; make test-fast does not)
 def test_paper_protocol_six_steps_fits(tmp_path: Path,
                                        capsys: pytest.CaptureFixture[str]) -> None:
     """A clean 6-step log of the paper's P experiment (kp 0.005, steps both ways) fits, with
@@ -293,6 +299,7 @@ def test_paper_protocol_six_steps_fits(tmp_path: Path,
     assert config.load(toml).axis("left").min_duty == left["min_duty"]
 
 
+@pytest.mark.slow  # a fit (make test runs it; make test-fast does not)
 def test_two_steps_fit_and_wide_intervals_warn(tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     """Two steps (one up, one down) are enough to fit; intervals wider than WARN_REL_CI but
@@ -567,6 +574,7 @@ def test_output_failure_writes_nothing(tmp_path: Path,
     _check_failure(rc, err, "is a directory")  # click refuses it as a usage error
 
 
+@pytest.mark.slow  # a subprocess (make test runs it; make test-fast does not)
 def test_subprocess_error_has_no_traceback(tmp_path: Path) -> None:
     """The installed entry point path: a real process prints one line and exits 2."""
     log = tmp_path / "log.csv"

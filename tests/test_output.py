@@ -250,6 +250,7 @@ def fast_dir(tmp_path: Path):
         yield tmp_path
 
 
+@pytest.mark.slow  # subprocesses killed at random points (make test runs it; make test-fast does not)
 def test_sigkill_at_random_points(trees, fast_dir: Path) -> None:
     """SIGKILL a writing process KILLS times at random moments: after each kill every generated
     file is entirely the old or the new version (never missing, never half-written), the user's

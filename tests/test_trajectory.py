@@ -287,6 +287,7 @@ def test_c_bit_exact_with_model(libs, variant, axis, pos, moves) -> None:
         run_both(c, m, ticks)
 
 
+@pytest.mark.slow  # 16 moves of up to 60000 ticks in C and the model (make test runs it; make test-fast does not)
 @pytest.mark.parametrize("variant", ["paper", "paper48"])
 @pytest.mark.parametrize("n,d", [(10, MAXD), (10, -MAXD), (7, MAXD), (60000, MAXD),
                                  (32769, -MAXD), (60000, -12345), (1, MAXD), (2, -MAXD)])
