@@ -16,7 +16,7 @@ import pytest
 
 from codegen import config, pipeline, render
 from codegen.cli import main
-from sim import batch, buildcache, cosim, params, robust, scenarios
+from sim import batch, buildcache, params, robust, scenarios
 from sim.plant import BridgeInput, Plant
 from sim.vecplant import VecPlant
 

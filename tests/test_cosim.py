@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -18,7 +16,7 @@ import pytest
 from codegen import config
 from sim import cosim, scenarios
 
-from conftest import ROOT, CosimRun
+from conftest import ROOT, CosimRun, run_cli
 
 pytestmark = pytest.mark.slow  # closed-loop co-simulations
 
@@ -95,8 +93,7 @@ def test_scenario_file_and_cli(tmp_path: Path) -> None:
                  '[[moves]]\ntarget_rad = 0.5\nduration_s = 0.6\ndwell_s = 0.1\n'
                  '[[moves]]\naxis = "left"\ntarget_rad = 0.0\nduration_s = 0.4\n')
     out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "sim", "--scenario", str(f),
-                        "--out", str(out)], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    r = run_cli("sim", "--scenario", str(f), "--out", str(out), cwd=ROOT)
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert set(m["axes"]) == {"left", "right"}
@@ -125,16 +122,13 @@ BAD_SCENARIOS = [
 def test_bad_scenarios(tmp_path: Path, text: str, needle: str) -> None:
     f = tmp_path / "bad.toml"
     f.write_text(text)
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "sim", "--scenario", str(f),
-                        "--out", str(tmp_path / "out")], capture_output=True, text=True,
-                       cwd=ROOT, timeout=120)
+    r = run_cli("sim", "--scenario", str(f), "--out", str(tmp_path / "out"), cwd=ROOT)
     assert r.returncode != 0 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "out").exists()
 
 
 def test_unknown_scenario_name(tmp_path: Path) -> None:
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "sim", "--scenario", "case9",
-                        "--out", str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT)
+    r = run_cli("sim", "--scenario", "case9", "--out", str(tmp_path / "o"), cwd=ROOT)
     assert r.returncode == 2 and "case9" in r.stderr and "built-in" in r.stderr
 
 

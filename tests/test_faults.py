@@ -14,8 +14,6 @@ from __future__ import annotations
 import ctypes
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -27,10 +25,10 @@ from codegen import config, fault_data, pipeline
 from codegen.config import ConfigError
 from codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, TRACKING,
                                  FaultModel)
-from sim import cosim, scenarios
+from sim import scenarios
 
 import fwbuild
-from conftest import ROOT, CosimRun
+from conftest import ROOT, CosimRun, run_cli
 
 M16 = 0xFFFF
 TOP = 799
@@ -567,8 +565,7 @@ def test_cli_reports_fault_metrics(tmp_path: Path) -> None:
                  'duration_s = 0.5\n[[faults]]\nkind = "encoder_lost"\naxis = "right"\n'
                  'at_s = 0.1\nmode = "jump"\njump_counts = 40\n')
     out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "sim", "--scenario", str(f),
-                        "--out", str(out)], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    r = run_cli("sim", "--scenario", str(f), "--out", str(out), cwd=ROOT)
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "metrics.json").read_text())
     right = m["axes"]["right"]
@@ -582,9 +579,7 @@ def test_cli_reports_fault_metrics(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text('duration_s = 1\n[[moves]]\ntarget_rad = 1\nduration_s = 1\n[[faults]]\n'
                    'kind = "stall"\naxis = "middle"\nat_s = 0\n')
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "sim", "--scenario", str(bad),
-                        "--out", str(tmp_path / "o2")], capture_output=True, text=True, cwd=ROOT,
-                       timeout=120)
+    r = run_cli("sim", "--scenario", str(bad), "--out", str(tmp_path / "o2"), cwd=ROOT)
     assert r.returncode == 2 and "faults.axis" in r.stderr and "Traceback" not in r.stderr
 
 
