@@ -148,8 +148,8 @@ def host_library(files: dict[str, str], cache_dir: Path | None = None,
                  design: RobotSpec | None = None) -> Path:
     """The built ``libclimbgen.so`` of the rendered files ``files`` (built now if not cached):
     a whole tree, or only the files :func:`is_host_file` accepts (``render(data,
-    only=is_host_file)``, what climbgen renders for it); the key covers the files given.  ``design``: the spec that
-    rendered ``files``, recorded for :func:`design_library`."""
+    only=is_host_file)``, what climbgen renders for it); the key covers the files given.
+    ``design``: the spec that rendered ``files``, recorded for :func:`design_library`."""
     root = default_dir() if cache_dir is None else cache_dir
     k = key(files)
     entry = root / k

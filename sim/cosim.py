@@ -33,9 +33,9 @@ def firmware_for(spec: config.RobotSpec, feedforward: bool, cache_dir: Path | No
     """Generate and build the firmware (feedforward as given); returns the .so.
 
     Built once per distinct generated host library, in the build cache ``cache_dir`` (default:
-    the user's, see :mod:`sim.buildcache`); a design built before is not even derived again.  ``data``: ``pipeline.build(replace(spec,
-    feedforward=feedforward))`` if the caller has it already (climbgen tune reads the margins
-    from it), else computed here."""
+    the user's, see :mod:`sim.buildcache`); a design built before is not even derived again.
+    ``data``: ``pipeline.build(replace(spec, feedforward=feedforward))`` if the caller has it
+    already (climbgen tune reads the margins from it), else computed here."""
     spec = replace(spec, feedforward=feedforward)
     if data is not None:          # the caller's data: not recorded as the design's
         return buildcache.host_library(render.render(data, only=buildcache.is_host_file),
