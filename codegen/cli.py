@@ -480,7 +480,6 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     loaded = load_scenarios(scenarios, spec, plant_spec)
     output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
-    report.preload_plots()                        # matplotlib while the firmware builds
     from sim import buildcache
 
     work = buildcache.default_dir()           # each distinct design is built once
@@ -514,7 +513,8 @@ def _sim_one(sc: Any, spec: config.RobotSpec, work: Path, out: Path, no_feedforw
 
     ff = sc.feedforward and not no_feedforward
     trace, metrics = cosim.run(sc, spec, work, feedforward=ff, encoder=encoder,
-                               plant_spec=plant_spec)
+                               plant_spec=plant_spec,
+                               before_build=report.preload_plots)  # matplotlib while gcc runs
     meta = {"feedforward": ff, "ts": spec.ts_s, "duration_s": sc.duration_s,
             "encoder": encoder or sc.encoder, "faults": [f.describe() for f in sc.faults]}
     if plant_spec is not None:

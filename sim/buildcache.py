@@ -39,6 +39,7 @@ import tempfile
 from dataclasses import replace
 from importlib import metadata
 from pathlib import Path
+from typing import Callable
 
 import codegen
 from codegen import output, render
@@ -95,7 +96,8 @@ def generator_digest() -> str:
             h.update(f"\0{lib} {metadata.version(lib)}".encode())
         except metadata.PackageNotFoundError:
             h.update(f"\0{lib} -".encode())
-    for base, pattern in ((Path(codegen.__file__).parent, "*.py"), (render.template_dir(), "*.j2")):
+    sources = ((Path(codegen.__file__).parent, "*.py"), (render.template_dir(), "*.j2"))
+    for base, pattern in sources:
         for path in sorted(base.rglob(pattern)):
             h.update(b"\0" + path.relative_to(base).as_posix().encode() + b"\0"
                      + path.read_bytes())
@@ -145,23 +147,26 @@ def _build(files: dict[str, str], tmp: Path) -> None:
 
 
 def host_library(files: dict[str, str], cache_dir: Path | None = None,
-                 design: RobotSpec | None = None) -> Path:
+                 design: RobotSpec | None = None,
+                 before_build: Callable[[], None] | None = None) -> Path:
     """The built ``libclimbgen.so`` of the rendered files ``files`` (built now if not cached):
     a whole tree, or only the files :func:`is_host_file` accepts (``render(data,
     only=is_host_file)``, what climbgen renders for it); the key covers the files given.
-    ``design``: the spec that rendered ``files``, recorded for :func:`design_library`."""
+    ``design``: the spec that rendered ``files``, recorded for :func:`design_library`;
+    ``before_build``: called just before the compiler starts (not at all on a hit)."""
     root = default_dir() if cache_dir is None else cache_dir
     k = key(files)
     entry = root / k
     lib = entry / LIB
     if not lib.exists():
-        _build_entry(root, k, files)
+        _build_entry(root, k, files, before_build)
     if design is not None:
         _remember(root, design, k)
     return lib
 
 
-def _build_entry(root: Path, k: str, files: dict[str, str]) -> None:
+def _build_entry(root: Path, k: str, files: dict[str, str],
+                 before_build: Callable[[], None] | None) -> None:
     """Build entry ``k`` of ``root`` from ``files`` unless another process did (flock)."""
     entry = root / k
     lib = entry / LIB
@@ -173,6 +178,8 @@ def _build_entry(root: Path, k: str, files: dict[str, str]) -> None:
                 return
             tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{k}-", dir=root))
             try:
+                if before_build is not None:
+                    before_build()
                 _build(files, tmp)
                 if entry.exists():             # a stale, incomplete entry (no library)
                     shutil.rmtree(entry)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Callable
 
 from codegen import config, pipeline, render
 
@@ -29,22 +30,24 @@ PREROLL_S = 1.0
 
 
 def firmware_for(spec: config.RobotSpec, feedforward: bool, cache_dir: Path | None = None,
-                 data: dict | None = None) -> Path:
+                 data: dict | None = None,
+                 before_build: Callable[[], None] | None = None) -> Path:
     """Generate and build the firmware (feedforward as given); returns the .so.
 
     Built once per distinct generated host library, in the build cache ``cache_dir`` (default:
     the user's, see :mod:`sim.buildcache`); a design built before is not even derived again.
     ``data``: ``pipeline.build(replace(spec, feedforward=feedforward))`` if the caller has it
-    already (climbgen tune reads the margins from it), else computed here."""
+    already (climbgen tune reads the margins from it), else computed here.  ``before_build``:
+    called just before the compiler starts, if it does (:func:`buildcache.host_library`)."""
     spec = replace(spec, feedforward=feedforward)
     if data is not None:          # the caller's data: not recorded as the design's
         return buildcache.host_library(render.render(data, only=buildcache.is_host_file),
-                                       cache_dir)
+                                       cache_dir, before_build=before_build)
     lib = buildcache.design_library(spec, cache_dir)       # built before: nothing derived
     if lib is None:
         lib = buildcache.host_library(render.render(pipeline.build(spec),
                                                     only=buildcache.is_host_file),
-                                      cache_dir, design=spec)
+                                      cache_dir, design=spec, before_build=before_build)
     return lib
 
 
@@ -199,15 +202,15 @@ def check_fault_axes(spec: config.RobotSpec, scenario: Scenario) -> None:
 
 def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path | None = None,
         feedforward: bool | None = None, encoder: str | None = None,
-        plant_spec: config.RobotSpec | None = None, data: dict | None = None
-        ) -> tuple[Trace, dict]:
+        plant_spec: config.RobotSpec | None = None, data: dict | None = None,
+        before_build: Callable[[], None] | None = None) -> tuple[Trace, dict]:
     """Run one scenario (with its injected faults); returns the trace and the metrics.
 
     ``encoder`` (default: the scenario's) is ``"counter"`` (the plant's 16-bit hardware counter,
     timer encoder mode) or ``"isr"`` (every A/B edge through the firmware's ISR decoder, as the
     pin-change interrupt of the AVR port does).  ``plant_spec`` (default ``spec``): the robot
     whose A and B the plant has, e.g. the true parameters while ``spec`` holds identified ones;
-    same axes and counts_per_rev as ``spec``.  ``data``: the design data, as for
+    same axes and counts_per_rev as ``spec``.  ``data``, ``before_build``: as for
     :func:`firmware_for`.
     """
     if encoder is not None:
@@ -215,7 +218,7 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path | None = None,
             raise ValueError(f"encoder must be one of {ENCODER_MODES}")
         scenario = replace(scenario, encoder=encoder)
     ff = scenario.feedforward if feedforward is None else feedforward
-    fw = HostFirmware(firmware_for(spec, ff, workdir, data))
+    fw = HostFirmware(firmware_for(spec, ff, workdir, data, before_build))
     if plant_spec is not None:
         check_plant(spec, plant_spec)
     plant = make_plant(spec if plant_spec is None else plant_spec, scenario)

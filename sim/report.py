@@ -23,11 +23,13 @@ from .trace import Trace
 def preload_plots() -> None:
     """Import :mod:`sim.plots` (matplotlib, about half a second) in a background thread.
 
-    Matplotlib is imported only when a plot is written; a command that will write one calls this
-    first, so that the import runs while the main thread waits for the compiler (a second core)
-    instead of after the simulation.  The later import waits for this one (the import lock)."""
+    Matplotlib is imported only when a plot is written.  A command that will write one passes
+    this as the build cache's ``before_build``: the import then runs on the second core while the
+    main thread only waits for the compiler (it imports nothing meanwhile, so the two cannot
+    contend for a module), and the later ``from .plots import plot`` waits for it to finish."""
     threading.Thread(target=importlib.import_module, args=("sim.plots",), daemon=True,
                      name="climbgen-preload-plots").start()
+
 
 def read_metrics(path: Path) -> dict | None:
     """An existing metrics.json (None if there is none); OutputError if it is not ours.

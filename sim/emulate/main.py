@@ -33,7 +33,6 @@ def emulate(scenarios: list[Scenario], spec: config.RobotSpec, out: Path,
         run.check(sc, spec)
     output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
-    report.preload_plots()                        # matplotlib while the firmware builds
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
     boot = flash.optiboot(out / "work" / "optiboot") if bootloader else None
     for sc in scenarios:
