@@ -3,11 +3,15 @@ derived nor built again; a changed design, template or compiler builds anew."""
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
 
 from codegen import config, output, pipeline, render
 from sim import buildcache, cosim
@@ -110,3 +114,37 @@ def test_a_removed_entry_is_rebuilt(tmp_path: Path, builds: list[dict[str, str]]
     shutil.rmtree(lib.parents[2])
     assert cosim.firmware_for(spec, True, tmp_path) == lib and lib.is_file()
     assert len(builds) == 2
+
+
+def test_before_build_runs_only_when_the_compiler_does(tmp_path: Path,
+                                                       builds: list[dict[str, str]]) -> None:
+    calls: list[int] = []
+    spec = config.paper_robot()
+    cosim.firmware_for(spec, True, tmp_path, before_build=lambda: calls.append(len(builds)))
+    assert calls == [0] and len(builds) == 1               # once, before the build
+    cosim.firmware_for(spec, True, tmp_path, before_build=lambda: calls.append(-1))
+    assert calls == [0]
+
+
+WARM_SIM = """
+import sys
+from codegen import cli, pipeline
+
+def derive(spec):
+    raise SystemExit("derived again")
+
+pipeline.build = derive
+sys.exit(cli.main(["sim", "--scenario", "case2", "--out", sys.argv[1]]))
+"""
+
+
+@pytest.mark.slow  # a new interpreter
+def test_warm_sim_in_a_new_process_derives_nothing(tmp_path: Path, build_cache: Path) -> None:
+    """The design key is the same in another process: a design built before is simulated there
+    without being derived (pipeline.build would exit)."""
+    cosim.firmware_for(config.paper_robot(), True, build_cache)
+    env = {**os.environ, "CLIMBGEN_CACHE_DIR": str(build_cache), "PYTHONPATH": str(ROOT)}
+    r = subprocess.run([sys.executable, "-c", WARM_SIM, str(tmp_path / "sim")], env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "sim" / "case2.png").stat().st_size > 10000
