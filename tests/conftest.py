@@ -72,6 +72,22 @@ def need_tool(name: str) -> str:
     return path
 
 
+def need_target(name: str):  # -> sim.pil.targets.Target
+    """A target of the cross-run harness, if its toolchain is installed: skip without it
+    locally, fail in CI."""
+    from sim.pil import targets
+
+    t = targets.TARGETS[name]
+    for tool in t.tools:
+        need_tool(tool)
+    missing = t.missing()
+    if missing:
+        if IN_CI:
+            pytest.fail(f"{name}: {missing} required in CI")
+        pytest.skip(f"{name}: missing {missing}")
+    return t
+
+
 def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """``climbgen ARGS`` in this process (``codegen.cli.main``, the console script's function):
     the exit status and what it printed, as a subprocess would report them, without paying
@@ -136,6 +152,20 @@ def cosim_run(build_cache: Path) -> CosimRun:
 @pytest.fixture(scope="session")
 def paper_data(paper_spec: config.RobotSpec) -> dict:
     return pipeline.build(paper_spec)
+
+
+@pytest.fixture(scope="session")
+def paper_run(cosim_run: CosimRun) -> Callable[..., tuple[Any, dict]]:
+    """``paper_run(name, feedforward=None)``: (trace, metrics) of ``sim.cosim.run`` of the
+    built-in scenario ``name`` (``scenarios.BUILTIN`` or ``FAULT_BUILTIN``) on the paper robot,
+    run once per session whichever test asks first (the runs are deterministic): the
+    :func:`cosim_run` of that scenario, so both share every run."""
+    from sim import scenarios
+
+    def run(name: str, feedforward: bool | None = None) -> tuple[Any, dict]:
+        return cosim_run({**scenarios.BUILTIN, **scenarios.FAULT_BUILTIN}[name], feedforward)
+
+    return run
 
 
 def write_tree(files: dict[str, str], out: Path) -> Path:
