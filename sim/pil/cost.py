@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
 from . import targets, vectors
 from .cost_report import (CLOCK_HZ, CLOCK_NOTE, COST_TARGETS, GOALS, CostReport, ModuleSize,
-                          ProbeCost)
+                          ProbeCost, period_keys)
 from .profile import split, symbols, tool
 from .run import load_design, reference
 from .targets import PilError, Program, Target
@@ -248,8 +248,14 @@ CASE_KEYS = ("idle", "full_queue_start", "case3")
 
 def case_keys(got: Sequence[ProbeCost], cases: Sequence[vectors.Case]) -> dict[str, float]:
     """Worst and mean tick of the cases named in :data:`CASE_KEYS`; ``<t>_tick_<measure>_idle``
-    is the worst tick of the idle case (no move queued)."""
+    is the worst tick of the idle case (no move queued); ``<t>_period_<measure>_<case>_*`` the
+    same for the tick plus the main loop's service calls after it."""
     out: dict[str, float] = {}
+    at = 0
+    for case in cases:
+        if case.name in CASE_KEYS:
+            out.update(period_keys(list(got), f"_{case.name}", slice(at, at + case.steps)))
+        at += case.steps
     for pc in got:
         if pc.probe.module != "tick":
             continue

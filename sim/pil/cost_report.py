@@ -60,6 +60,48 @@ class ProbeCost:
         return sum(self.values) / len(self.values)
 
 
+#: what one control period costs besides the tick: (key part, main-loop probes added to it).
+#: "period": the tick plus the look-ahead after it (the reference evaluations that
+#: climbgen_lookahead() moves out of the tick: moved, not removed; the work every period needs
+#: while the axes move); "period_prep": plus the one preparation slice the PIL main loop runs
+PERIODS: tuple[tuple[str, tuple[str, ...]], ...] = (("period", ("lookahead",)),
+                                                    ("period_prep", ("lookahead", "service")))
+
+
+def period_work(probes: list[ProbeCost], target: str, modules: tuple[str, ...] = ("lookahead",)
+                ) -> tuple[str, list[int]] | None:
+    """(measure, per step of the cost vector: the tick plus the main-loop probes ``modules``
+    after it) on ``target``, or None when they were not measured."""
+    mine = [pc for pc in probes if pc.target == target and pc.unit == "tick"]
+    tick = next((pc for pc in mine if pc.probe.module == "tick"), None)
+    extra = [pc for pc in mine if pc.probe.module in modules]
+    if tick is None or len(extra) != len(modules) or any(len(pc.values) != len(tick.values)
+                                                         for pc in extra):
+        return None
+    return tick.measure, [v + sum(pc.values[i] for pc in extra) for i, v in enumerate(tick.values)]
+
+
+def period_keys(probes: list[ProbeCost], suffix: str = "", steps: slice = slice(None)
+                ) -> dict[str, float]:
+    """``<t>_<period>_<measure>{suffix}_{max,mean}`` for every entry of :data:`PERIODS`:
+    :func:`period_work` over ``steps``."""
+    out: dict[str, float] = {}
+    for t in COST_TARGETS:
+        for name, modules in PERIODS:
+            got = period_work(probes, t, modules)
+            if got is None or not got[1][steps]:
+                continue
+            measure, vals = got[0], got[1][steps]
+            out[f"{t}_{name}_{measure}{suffix}_max"] = max(vals)
+            out[f"{t}_{name}_{measure}{suffix}_mean"] = round(sum(vals) / len(vals), 2)
+    return out
+
+
+#: the rows of the load tables beside the tick: (what, main-loop probes added to the tick)
+PERIOD_TEXT = (("tick + look-ahead (main loop)", ("lookahead",)),
+               ("tick + look-ahead + one preparation slice", ("lookahead", "service")))
+
+
 @dataclass
 class ModuleSize:
     """Flash and static RAM of one generated module (object file) on one target, bytes."""
@@ -109,6 +151,7 @@ class CostReport:
                 out[f"stack_bytes_{pc.target}_{unit}{name}"] = pc.stack
         for (t, _, measure), v in worst.items():
             out[f"{t}_controller_{measure}_per_axis"] = v
+        out.update(period_keys(self.probes))
         out.update(self.extra)
         ts = float(self.design["ts"])
         for t in COST_TARGETS:
@@ -164,6 +207,12 @@ class CostReport:
                 f = CLOCK_HZ[t] * ts / 100.0
                 lines.append(f"{t:8s} one period: worst {worst:g} ({worst / f:.2f} % of Ts), mean "
                              f"{mean:g} ({mean / f:.2f} %), Ts = {ts * 1e3:g} ms at {CLOCK_NOTE[t]}")
+                for what, modules in PERIOD_TEXT:
+                    got = period_work(self.probes, t, modules)
+                    if got is not None:
+                        pw, pm = max(got[1]), sum(got[1]) / len(got[1])
+                        lines.append(f"{t:8s} {what}: worst {pw:g} ({pw / f:.2f} % of Ts), mean "
+                                     f"{pm:.1f} ({pm / f:.2f} %)")
             for how in ("mean", "worst"):
                 split = self.module_split(t, how)
                 if split:
@@ -229,8 +278,8 @@ class CostReport:
             v = pc.mean if how == "mean" else pc.values[at]
             if pc.probe.module == "tick":
                 tick = v
-            elif pc.probe.module == "service":
-                continue            # the main loop's preparation slice: not part of the tick
+            elif pc.probe.module in ("service", "lookahead"):
+                continue            # the main loop's look-ahead and preparation: not the tick
             else:
                 mods[pc.probe.module] = mods.get(pc.probe.module, 0.0) + v
         if tick is None:
@@ -275,6 +324,12 @@ class CostReport:
             f = CLOCK_HZ[t] * ts / 100.0
             md.append(f"| {t} | {CLOCK_NOTE[t]} | {what} | {worst:g} {unit} | {worst / f:.2f} % | "
                       f"{mean:g} | {mean / f:.2f} % |")
+            for what, modules in PERIOD_TEXT:
+                got = period_work(self.probes, t, modules)
+                if got is not None:
+                    pw, pm = max(got[1]), sum(got[1]) / len(got[1])
+                    md.append(f"| {t} | {CLOCK_NOTE[t]} | {what} | {pw:g} {unit} | "
+                              f"{pw / f:.2f} % | {pm:.1f} | {pm / f:.2f} % |")
         split_targets = [t for t in COST_TARGETS if self.module_split(t)]
         if split_targets:
             names = [m for m, _ in self.module_split(split_targets[0])]

@@ -38,6 +38,9 @@ EV_MOVE = 2      # args: axis, target, duration, dwell -> climbgen_move (result 
 EV_TICKS = 3     # no args                             -> cg.ticks (printed)
 FIELDS = ("compare", "in1", "in2", "enable", "writes", "pos", "ref_q4", "desired_q4", "cmd_q14",
           "acc1", "acc2")
+#: climbgen_lookahead() calls per axis the PIL main loop makes at most between two ticks (then
+#: one climbgen_service() slice): the look-ahead of one sample with feedforward takes two
+LOOKAHEAD_CALLS_PER_AXIS = 2
 MODULES = (("enc_update", "encoder"), ("traj_step", "trajectory"), ("gpi_step", "controller"),
            ("l298n_map", "output"))
 
@@ -74,7 +77,8 @@ class TickUut(Uut):
             for fn, module in MODULES:
                 name = f"gpi_step_{a}" if fn == "gpi_step" else f"{fn}[{a}]"
                 out.append(Probe(name, module, a))
-        return out + [Probe("climbgen_tick", "tick"), Probe("climbgen_service", "service")]
+        return out + [Probe("climbgen_tick", "tick"), Probe("climbgen_lookahead", "lookahead"),
+                      Probe("climbgen_service", "service")]
 
     @property
     def max_args(self) -> int:  # type: ignore[override]
@@ -147,7 +151,8 @@ static climbgen_t pil_cg;
 /* one axis's module states, copied for the module probes (a whole second climbgen_t would not
  * fit the ATmega328P's RAM beside the first); the trajectory probe runs on the real state and
  * the fields traj_step writes (the consumer side: it never writes the queue, the coefficient
- * buffers or the preparation) are restored afterwards */
+ * buffers or the preparation; of the look-ahead ring only la_head and la_seen) are restored
+ * afterwards */
 static struct {{
     enc_state_t enc;
     gpi_state_t gpi;
@@ -156,7 +161,7 @@ static struct {{
     int32_t start, target, v, v_step;
     uint32_t dwell, dwell_left;
     uint16_t k, n;
-    uint8_t head, ready, cur, mode, ff;
+    uint8_t head, ready, cur, mode, ff, la_head[2], la_seen[2];
 }} pil_traj_saved;
 
 static void pil_traj_keep(const traj_state_t *t)
@@ -174,6 +179,10 @@ static void pil_traj_keep(const traj_state_t *t)
     pil_traj_saved.cur = t->cur;
     pil_traj_saved.mode = t->mode;
     pil_traj_saved.ff = t->ff;
+    pil_traj_saved.la_head[0] = t->poly[0].la_head;
+    pil_traj_saved.la_head[1] = t->poly[1].la_head;
+    pil_traj_saved.la_seen[0] = t->poly[0].la_seen;
+    pil_traj_saved.la_seen[1] = t->poly[1].la_seen;
 }}
 
 static void pil_traj_restore(traj_state_t *t)
@@ -191,6 +200,10 @@ static void pil_traj_restore(traj_state_t *t)
     t->cur = pil_traj_saved.cur;
     t->mode = pil_traj_saved.mode;
     t->ff = pil_traj_saved.ff;
+    t->poly[0].la_head = pil_traj_saved.la_head[0];
+    t->poly[1].la_head = pil_traj_saved.la_head[1];
+    t->poly[0].la_seen = pil_traj_saved.la_seen[0];
+    t->poly[1].la_seen = pil_traj_saved.la_seen[1];
 }}
 static struct {{
     int32_t pos;
@@ -299,10 +312,16 @@ void pil_uut_step(const int32_t *in, int32_t *out)
 {"".join(steps)}    PIL_MARK({3 + 8 * n}U);
     climbgen_tick(&pil_cg);
     PIL_MARK({4 + 8 * n}U);
-    /* the main loop between two ticks: one slice per axis of the next moves' preparation */
+    /* the main loop between two ticks: the look-ahead of every moving axis (at most
+     * {LOOKAHEAD_CALLS_PER_AXIS} calls per axis: theta* and theta_ref of the sample this tick took; the probe is
+     * their sum), then one climbgen_service() slice (the next moves' preparation) */
     PIL_MARK({5 + 8 * n}U);
-    (void)climbgen_service(&pil_cg);
+    for (i = 0U; (i < {LOOKAHEAD_CALLS_PER_AXIS * n}U) && (climbgen_lookahead(&pil_cg) != 0U); ++i) {{
+    }}
     PIL_MARK({6 + 8 * n}U);
+    PIL_MARK({7 + 8 * n}U);
+    (void)climbgen_service(&pil_cg);
+    PIL_MARK({8 + 8 * n}U);
 {checks}{outs}    out[{nf * n}] = bad;
 }}
 """
