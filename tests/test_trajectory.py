@@ -50,6 +50,33 @@ void shim_run(int axis, traj_state_t *st, uint32_t n, int32_t *ref, int32_t *des
         }
     }
 }
+/* one tick after la[i] traj_lookahead calls; had[i] = 1 when the current move's look-ahead
+ * ring then holds the sample of the tick about to be evaluated (the tick takes it) */
+void shim_run_la(int axis, traj_state_t *st, uint32_t n, const uint8_t *la, int32_t *ref,
+                 int32_t *des, uint8_t *idle, uint8_t *had)
+{
+    uint32_t i;
+    for (i = 0U; i < n; i++) {
+        const traj_poly_t *p;
+        uint8_t h;
+        uint8_t c;
+        for (c = 0U; c < la[i]; c++) {
+            (void)traj_lookahead(&traj_cfg[axis], st);
+        }
+        p = &st->poly[st->cur];
+        had[i] = 0U;
+        if (st->mode == 1U && (uint32_t)st->k + 1U < st->n) {
+            for (h = p->la_head; h != p->la_tail; h++) {
+                had[i] = (uint8_t)(had[i] | (p->la_k[h % TRAJ_LOOKAHEAD] == st->k + 1U));
+            }
+        }
+        ref[i] = traj_step(&traj_cfg[axis], st, &des[i]);
+        idle[i] = traj_idle(st);
+        while (traj_prepare(&traj_cfg[axis], st) != 0U) {
+        }
+    }
+}
+uint8_t shim_lookahead(int axis, traj_state_t *st) { return traj_lookahead(&traj_cfg[axis], st); }
 /* the main loop of these tests: queue, then prepare everything before the next tick */
 uint8_t shim_push(int axis, traj_state_t *st, int32_t target, uint32_t duration, uint32_t dwell)
 {
@@ -132,6 +159,21 @@ class CTraj:
                           des.ctypes.data_as(i32p),
                           idle.ctypes.data_as(ctypes.POINTER(ctypes.c_uint8)))
         return ref, des, idle
+
+    def run_la(self, la: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Ticks, each after ``la[i]`` traj_lookahead calls: (ref, des, idle, had), had[i] = 1
+        when tick i found its sample in the look-ahead ring."""
+        n = len(la)
+        calls = np.array(la, dtype=np.uint8)
+        ref = np.zeros(n, dtype=np.int32)
+        des = np.zeros(n, dtype=np.int32)
+        idle = np.zeros(n, dtype=np.uint8)
+        had = np.zeros(n, dtype=np.uint8)
+        i32p, u8p = ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_uint8)
+        self.lib.shim_run_la(self.axis, self.buf, ctypes.c_uint32(n), calls.ctypes.data_as(u8p),
+                             ref.ctypes.data_as(i32p), des.ctypes.data_as(i32p),
+                             idle.ctypes.data_as(u8p), had.ctypes.data_as(u8p))
+        return ref, des, idle, had
 
 
 @pytest.fixture(scope="module")
@@ -285,6 +327,51 @@ def test_c_bit_exact_with_model(libs, variant, axis, pos, moves) -> None:
         target = m.last + delta
         assert c.push(target, duration, dwell) == m.push(target, duration, dwell)
         run_both(c, m, ticks)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(variant=st.sampled_from(["paper", "paper48", "noff"]), axis=st.sampled_from(["left", "right"]),
+       moves=st.lists(st.tuples(st.integers(-MAXD, MAXD), st.integers(1, 40), st.integers(0, 3),
+                                st.lists(st.integers(0, 5), min_size=1, max_size=60)),
+                      max_size=6))
+def test_outputs_do_not_depend_on_the_lookahead(libs, variant, axis, moves) -> None:
+    """Whatever the main loop's traj_lookahead calls between ticks (none, some, many, in any
+    pattern), every tick's outputs are the model's, bit for bit."""
+    c, m = pair(libs, variant, axis)
+    c.init(7)
+    m.init(7)
+    for delta, duration, dwell, la in moves:
+        target = m.last + delta
+        assert c.push(target, duration, dwell) == m.push(target, duration, dwell)
+        ref, des, idle, _ = c.run_la(la)
+        for i in range(len(la)):
+            mr, md = m.step()
+            assert (int(ref[i]), int(des[i]), bool(idle[i])) == (mr, md, m.idle()), f"tick {i}"
+
+
+@pytest.mark.parametrize("variant,calls", [("paper", 2), ("paper48", 2), ("noff", 1)])
+def test_lookahead_keeps_the_evaluation_out_of_the_tick(libs, variant: str, calls: int) -> None:
+    """With ``calls`` traj_lookahead calls before every tick (two polynomials per sample with
+    feedforward, one without) every evaluating tick finds its sample, the first tick of a move
+    included; after ticks without look-ahead (the tick evaluated itself) the ring catches up
+    within two ticks."""
+    c, m = pair(libs, variant, "right")
+    c.init(0)
+    m.init(0)
+    n = 50
+    assert c.push(3000, n, 0) and m.push(3000, n, 0)
+    assert c.push(-500, n, 2) and m.push(-500, n, 2)
+    la = [calls] * (n + 10) + [0] * 7 + [calls] * (n - 7 + 5)
+    ref, des, _, had = c.run_la(la)
+    for i in range(len(la)):
+        assert (int(ref[i]), int(des[i])) == m.step(), f"tick {i}"
+    # tick 0 starts move 1 (k = 0, no evaluation); ticks 1 .. n-1 evaluate; tick n starts move 2
+    assert had[1:n].all()
+    second = range(n + 1, 2 * n)                   # k = 1 .. n-1 of move 2
+    starved = [i for i in second if la[i] == 0]
+    assert starved and not had[starved].any()      # the tick evaluated itself: the fallback
+    resumed = [i for i in second if i > max(starved) + 2]
+    assert resumed and had[resumed].all()
 
 
 @pytest.mark.parametrize("variant", ["paper", "paper48"])
@@ -609,6 +696,7 @@ def hooked(tmp_path_factory: pytest.TempPathFactory) -> ctypes.CDLL:
     lib.shim_push.restype = ctypes.c_uint8
     lib.traj_push.restype = ctypes.c_uint8
     lib.traj_prepare.restype = ctypes.c_uint8
+    lib.shim_lookahead.restype = ctypes.c_uint8
     lib.shim_fired.restype = ctypes.c_int
     return lib
 
@@ -689,6 +777,39 @@ def test_tick_interrupting_the_producer_never_sees_a_torn_move(hooked, move, pen
         points += 1
     assert points >= 5 + (1 if move[1] < 2 else td.prep_slices(cfg.degree))
     assert len(seen) >= 2               # both "before" and "after" were hit
+
+
+@pytest.mark.parametrize("before,la_before", [(1, 2), (5, 2), (5, 0), (37, 1), (38, 2), (39, 2)])
+def test_tick_interrupting_the_lookahead_gives_the_model_outputs(hooked, before: int,
+                                                                 la_before: int) -> None:
+    """A tick at every store of traj_lookahead (through the test hook; the ring full, filling,
+    empty after ticks without look-ahead, or at the move's last ticks) and the ticks after it
+    give exactly the model's outputs: a sample is taken only when complete and of its tick."""
+    d = design("queue3")
+    axis = d["axis_order"].index("right")
+    cfg = tm.TrajConfig.from_design(d, "right")
+    move, after = (700, 40, 3), 12
+    m = MainLoopModel(cfg)
+    m.init(0)
+    assert m.push(*move)
+    expected = [m.step() for _ in range(before + 1 + after)][before:]
+    points = 0
+    while True:
+        c = CTraj(hooked, axis)
+        c.init(0)
+        assert c.push(*move)
+        c.run_la([la_before] * before)
+        hooked.shim_arm(axis, c.buf, ctypes.c_long(points))
+        while hooked.shim_lookahead(axis, c.buf):  # the main loop: look ahead until done
+            pass
+        ref, des = ctypes.c_int32(), ctypes.c_int32()
+        if not hooked.shim_fired(ctypes.byref(ref), ctypes.byref(des)):
+            break
+        r, dd, _, _ = c.run_la([2] * after)
+        got = [(ref.value, des.value)] + list(zip(r.tolist(), dd.tolist()))
+        assert got == expected, f"tick at look-ahead store {points}"
+        points += 1
+    assert points >= (2 if before < 39 else 0)
 
 
 def _calls_reachable(objdump: str, root: str) -> set[str]:
