@@ -9,7 +9,11 @@ generator's overload warning come from this linear model, calibrated by the exac
 
 ``idle_axis`` is the measured idle tick (no move queued) per axis: encoder, controller, output,
 fault checks, HAL calls and the trajectory's hold path; ``horner_step`` the measured cost of one
-Horner step of ``traj_step``.  The mean is the load of the paper's case 3 (moving 0.8 s of every
+Horner step of ``traj_step``.  The estimate is the total work of a period: since the look-ahead
+(``climbgen_lookahead()``) the Horner steps of a moving axis run in the main loop just before the
+tick that takes their result (or in the tick when the sample is not ready), so the tick alone is
+about ``idle_axis`` per axis; the load and the warning count both parts (measured: the
+``<t>_period_*`` keys of ``make bench``).  The mean is the load of the paper's case 3 (moving 0.8 s of every
 1.2 s).  Units: cycles on the ATmega328P, instructions on Cortex-M (one per cycle, a lower bound).
 """
 
@@ -72,7 +76,8 @@ def estimate(d: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def warning(d: dict[str, Any]) -> str | None:
-    """One line naming every port whose estimated worst tick exceeds WARN_LOAD of Ts, or None."""
+    """One line naming every port whose estimated worst period (the tick and its look-ahead)
+    exceeds WARN_LOAD of Ts, or None."""
     left_out = {o["port"] for o in d.get("firmware", {}).get("left_out", [])}
     names = {p.name for p in PORTS if p.tree_port in left_out}   # not in the tree: no warning
     over = [e for e in d.get("cost_estimate") or estimate(d)
@@ -81,5 +86,6 @@ def warning(d: dict[str, Any]) -> str | None:
         return None
     ports = ", ".join(f"{e['port']} {e['worst']} {e['measure']} = "
                       f"{100 * e['worst_load']:.0f} %" for e in over)
-    return (f"climbgen: warning: estimated worst tick above {100 * WARN_LOAD:.0f} % of "
-            f"ts = {float(d['ts']) * 1e3:g} ms on {ports} (REPORT.md section 11)")
+    return (f"climbgen: warning: estimated worst period (tick + look-ahead) above "
+            f"{100 * WARN_LOAD:.0f} % of ts = {float(d['ts']) * 1e3:g} ms on {ports} "
+            f"(REPORT.md section 11)")
