@@ -349,12 +349,11 @@ def test_outputs_do_not_depend_on_the_lookahead(libs, variant, axis, moves) -> N
             assert (int(ref[i]), int(des[i]), bool(idle[i])) == (mr, md, m.idle()), f"tick {i}"
 
 
-@pytest.mark.parametrize("variant,calls", [("paper", 2), ("paper48", 2), ("noff", 1)])
+@pytest.mark.parametrize("variant,calls", [("paper", 1), ("paper48", 1), ("noff", 1), ("paper", 3)])
 def test_lookahead_keeps_the_evaluation_out_of_the_tick(libs, variant: str, calls: int) -> None:
-    """With ``calls`` traj_lookahead calls before every tick (two polynomials per sample with
-    feedforward, one without) every evaluating tick finds its sample, the first tick of a move
-    included; after ticks without look-ahead (the tick evaluated itself) the ring catches up
-    within two ticks."""
+    """With ``calls`` traj_lookahead calls before every tick (one sample each) every evaluating
+    tick finds its sample, the first tick of a move included; after ticks without look-ahead
+    (the tick evaluated itself) the ring catches up within two ticks."""
     c, m = pair(libs, variant, "right")
     c.init(0)
     m.init(0)
@@ -369,7 +368,8 @@ def test_lookahead_keeps_the_evaluation_out_of_the_tick(libs, variant: str, call
     assert had[1:n].all()
     second = range(n + 1, 2 * n)                   # k = 1 .. n-1 of move 2
     starved = [i for i in second if la[i] == 0]
-    assert starved and not had[starved].any()      # the tick evaluated itself: the fallback
+    # once the ring's samples (at most TRAJ_LOOKAHEAD = 2) are used up, the tick evaluates itself
+    assert starved and not had[starved[2:]].any()
     resumed = [i for i in second if i > max(starved) + 2]
     assert resumed and had[resumed].all()
 

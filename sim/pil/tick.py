@@ -39,8 +39,9 @@ EV_TICKS = 3     # no args                             -> cg.ticks (printed)
 FIELDS = ("compare", "in1", "in2", "enable", "writes", "pos", "ref_q4", "desired_q4", "cmd_q14",
           "acc1", "acc2")
 #: climbgen_lookahead() calls per axis the PIL main loop makes at most between two ticks (then
-#: one climbgen_service() slice): the look-ahead of one sample with feedforward takes two
-LOOKAHEAD_CALLS_PER_AXIS = 2
+#: one climbgen_service() slice, which also looks ahead first while a ring is not full): one
+#: sample per axis, the one the tick took
+LOOKAHEAD_CALLS_PER_AXIS = 1
 MODULES = (("enc_update", "encoder"), ("traj_step", "trajectory"), ("gpi_step", "controller"),
            ("l298n_map", "output"))
 
@@ -313,8 +314,8 @@ void pil_uut_step(const int32_t *in, int32_t *out)
     climbgen_tick(&pil_cg);
     PIL_MARK({4 + 8 * n}U);
     /* the main loop between two ticks: the look-ahead of every moving axis (at most
-     * {LOOKAHEAD_CALLS_PER_AXIS} calls per axis: theta* and theta_ref of the sample this tick took; the probe is
-     * their sum), then one climbgen_service() slice (the next moves' preparation) */
+     * {LOOKAHEAD_CALLS_PER_AXIS} calls per axis, one sample (theta* and theta_ref) per call; the probe is their
+     * sum), then one climbgen_service() slice (the next moves' preparation) */
     PIL_MARK({5 + 8 * n}U);
     for (i = 0U; (i < {LOOKAHEAD_CALLS_PER_AXIS * n}U) && (climbgen_lookahead(&pil_cg) != 0U); ++i) {{
     }}
