@@ -9,7 +9,7 @@ generator's overload warning come from this linear model, calibrated by the exac
 
 ``idle_axis`` is the measured idle tick (no move queued) per axis: encoder, controller, output,
 fault checks, HAL calls and the trajectory's hold path; ``horner_step`` the measured cost of one
-Horner step of ``traj_step``.  The estimate is the total work of a period: since the look-ahead
+Horner step with its share of the look-ahead's bookkeeping.  The estimate is the total work of a period: since the look-ahead
 (``climbgen_lookahead()``) the Horner steps of a moving axis run in the main loop just before the
 tick that takes their result (or in the tick when the sample is not ready), so the tick alone is
 about ``idle_axis`` per axis; the load and the warning count both parts (measured: the
@@ -42,15 +42,16 @@ class PortCost:
 
 
 #: calibrated by sim/pil/cost.py on `climbgen --pole -50` (docs/pil.md, "Measured"): idle tick
-#: 4481 / 634 / 821, worst tick (both axes moving with feedforward) 13527 / 1444 / 2509, halved
-#: per axis; the output's extra cost while moving from the l298n_map probe
+#: 4497 / 634 / 819 halved per axis; the worst period (tick + look-ahead, both axes moving with
+#: feedforward: keys <t>_period_*_max) 14586 / 1666 / 2853, its Horner steps with the look-ahead's
+#: bookkeeping; the output's extra cost while moving from the l298n_map probe
 PORTS: tuple[PortCost, ...] = (
-    PortCost("ATmega328P (16 MHz)", "avr", 16e6, "cycles", idle_axis=2240.5, output_extra=225.0,
-             horner_step=214.9),
+    PortCost("ATmega328P (16 MHz)", "avr", 16e6, "cycles", idle_axis=2248.5, output_extra=225.0,
+             horner_step=241.0),
     PortCost("Cortex-M3 (72 MHz)", "cortex-m", 72e6, "instructions", idle_axis=317.0, output_extra=18.0,
-             horner_step=19.35),
-    PortCost("Cortex-M0+ (48 MHz)", "cortex-m", 48e6, "instructions", idle_axis=410.5, output_extra=23.0,
-             horner_step=41.05),
+             horner_step=24.9),
+    PortCost("Cortex-M0+ (48 MHz)", "cortex-m", 48e6, "instructions", idle_axis=409.5, output_extra=23.0,
+             horner_step=49.7),
 )
 
 
