@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 1b33cea31fd3c6fe9ce5c71143b64a91f54c8355091e8e84f5eb9eb2ac916379
+ * climbgen-body-sha256: c64ef23663963a3a5772be537f2675a5943b71b854c74a6f5439f233c72ddcfc
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -90,6 +90,7 @@ void climbgen_init(climbgen_t *cg)
     l298n_out_t out;
 
     cg->ticks = 0U;
+    cg->lookahead_axis = 0U;
     for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
         climbgen_axis_t *ax = &cg->axis[i];
 
@@ -132,14 +133,38 @@ uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
     return queued;
 }
 
+uint8_t climbgen_lookahead(climbgen_t *cg)
+{
+    uint8_t n;
+    uint8_t worked = 0U;
+    uint8_t i = (cg->lookahead_axis < (uint8_t)CLIMBGEN_NUM_AXES) ? cg->lookahead_axis : 0U;
+
+    /* the axes in turn, from the one after the last that worked: every moving axis gets its
+     * next sample before any gets the one after */
+    for (n = 0U; (n < (uint8_t)CLIMBGEN_NUM_AXES) && (worked == 0U); n++) {
+        if (fault_code(&cg->axis[i].fault) == 0U) {     /* an axis in fault stays frozen */
+            worked = traj_lookahead(&traj_cfg[i], &cg->axis[i].traj);
+        }
+        i = (uint8_t)(i + 1U);
+        if (i >= (uint8_t)CLIMBGEN_NUM_AXES) {
+            i = 0U;
+        }
+    }
+    cg->lookahead_axis = i;
+    return worked;
+}
+
 uint8_t climbgen_service(climbgen_t *cg)
 {
     uint8_t i;
     uint8_t worked = 0U;
 
-    /* one slice of one axis per call (the first with work), so that a call stays short */
+    /* one slice of one axis per call (the first with work), so that a call stays short: first
+     * the look-ahead of the running moves (the next ticks' reference, one sample per call),
+     * then the preparation of the next moves */
+    worked = climbgen_lookahead(cg);
     for (i = 0U; (i < (uint8_t)CLIMBGEN_NUM_AXES) && (worked == 0U); i++) {
-        if (fault_code(&cg->axis[i].fault) == 0U) {     /* an axis in fault stays frozen */
+        if (fault_code(&cg->axis[i].fault) == 0U) {
             worked = traj_prepare(&traj_cfg[i], &cg->axis[i].traj);
         }
     }

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f3444b68caa113a0a19b03eeae9bdeaddf56f2647d1396b3cd07178cb5dfd7bc
+ * climbgen-body-sha256: 2e6273064f14f3374aeddd28ccfcb2a846e4d983a86e39f78fda92bd674a5eb4
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -47,6 +47,8 @@
 
 CLIMBGEN_STATIC_ASSERT(TRAJ_QUEUE_LENGTH >= 1U && TRAJ_QUEUE_LENGTH <= 64U, traj_queue_length);
 CLIMBGEN_STATIC_ASSERT(TRAJ_MAX_TICKS <= 65535UL, traj_ticks_fit_time_variable);
+CLIMBGEN_STATIC_ASSERT((TRAJ_LOOKAHEAD == 1U || TRAJ_LOOKAHEAD == 2U || TRAJ_LOOKAHEAD == 4U
+                        || TRAJ_LOOKAHEAD == 8U), traj_lookahead_divides_256);
 
 const traj_cfg_t traj_cfg[CLIMBGEN_NUM_AXES] = {
     /* left: alpha = 20 ticks, feedforward from 7 ticks, theta_ref error before rounding < 0.251 LSB */
@@ -306,6 +308,12 @@ static void traj_prep_start(const traj_cfg_t *cfg, traj_state_t *st, volatile tr
     poly->v0 = -(int32_t)half_span;
     poly->v_step = (int32_t)v_step;
     poly->ff = (n >= cfg->ff_min_ticks) ? 1U : 0U;
+    poly->n = (uint16_t)n;                             /* the look-ahead ring starts empty */
+    poly->p0 = traj_wrap32((uint32_t)mv->target - (uint32_t)mv->delta);  /* = the previous target */
+    poly->la_next = 1U;
+    poly->la_head = 0U;
+    poly->la_tail = 0U;
+    poly->la_seen = 0U;
     TRAJ_PRODUCER_HOOK(10U);
     if (n >= 2U) {
         pr->phase = TRAJ_PHASE_X;
@@ -443,6 +451,17 @@ void traj_init(traj_state_t *st, int32_t pos_counts)
         }
         st->poly[b].v0 = 0;
         st->poly[b].v_step = 0;
+        for (j = 0U; j < TRAJ_LOOKAHEAD; j++) {
+            st->poly[b].la_des[j] = 0;
+            st->poly[b].la_ref[j] = 0;
+            st->poly[b].la_k[j] = 0U;
+        }
+        st->poly[b].n = 0U;                         /* nothing to look ahead for */
+        st->poly[b].p0 = pos_counts;
+        st->poly[b].la_next = 1U;
+        st->poly[b].la_head = 0U;
+        st->poly[b].la_tail = 0U;
+        st->poly[b].la_seen = 0U;
         st->poly[b].ff = 0U;
     }
     for (j = 0U; j < TRAJ_QUEUE_LENGTH; j++) {
@@ -531,6 +550,84 @@ uint8_t traj_prepare(const traj_cfg_t *cfg, traj_state_t *st)
     return worked;
 }
 
+/*
+ * Look-ahead (single producer traj_lookahead, single consumer traj_step, per buffer): the
+ * producer evaluates theta* and theta_ref of tick la_next of the current move (traj_eval, then
+ * traj_q4 with the move's start p0), stores them and the tick in slot la_tail (volatile
+ * stores), then publishes them with one uint8_t store of la_tail.  The consumer takes the
+ * sample at la_head only if its tick is the one it steps (older ones are dropped), else it
+ * evaluates it itself: the same functions of the same coefficients, start (p0 = target - delta
+ * of the move = the previous target = st->start) and v = v0 + k v_step (exact), so the tick's
+ * outputs are the same bits whatever the main loop did.  When the ring is empty the producer skips to the tick after
+ * la_seen (the consumer fell back meanwhile); a stale or missing sample only costs the tick
+ * the evaluation.  The producer writes the ring of poly[cur] while it is current (cur is one
+ * uint8_t); a sample written just after the consumer switched buffers lands in the spare
+ * buffer, which the next traj_prep_start resets before that buffer is published again.
+ */
+
+/* The sample of tick k from the current move's ring, if it holds it (consumer). */
+static uint8_t traj_la_take(traj_poly_t *poly, uint16_t k, int32_t *des, int32_t *ref)
+{
+    uint8_t head = poly->la_head;
+    uint8_t tail = poly->la_tail;
+    uint8_t found = 0U;
+
+    while ((head != tail) && (poly->la_k[head % TRAJ_LOOKAHEAD] < k)) {
+        head++;                                     /* a sample of a tick already stepped */
+    }
+    if ((head != tail) && (poly->la_k[head % TRAJ_LOOKAHEAD] == k)) {
+        *des = poly->la_des[head % TRAJ_LOOKAHEAD];
+        *ref = poly->la_ref[head % TRAJ_LOOKAHEAD];
+        head++;
+        found = 1U;
+    }
+    poly->la_head = head;
+    poly->la_seen = (uint8_t)(k & 0xFFU);
+    return found;
+}
+
+/* Publish the sample in slot tail (producer). */
+static void traj_la_publish(volatile traj_poly_t *poly, uint8_t tail)
+{
+    poly->la_k[tail % TRAJ_LOOKAHEAD] = poly->la_next;
+    TRAJ_PRODUCER_HOOK(92U);
+    poly->la_tail = (uint8_t)(tail + 1U);           /* publish */
+    TRAJ_PRODUCER_HOOK(93U);
+    poly->la_next = (uint16_t)(poly->la_next + 1U);
+}
+
+uint8_t traj_lookahead(const traj_cfg_t *cfg, traj_state_t *st)
+{
+    traj_poly_t *poly = &st->poly[st->cur];         /* reads: coefficients, stable while current */
+    uint8_t tail = poly->la_tail;
+    uint8_t worked = 0U;
+
+    (void)cfg;
+    if ((uint8_t)(tail - poly->la_head) < TRAJ_LOOKAHEAD) {
+        volatile traj_poly_t *out = poly;           /* stores, in program order */
+        if (tail == poly->la_head) {
+            /* empty: the consumer may have stepped past la_next without the ring */
+            uint8_t gap = (uint8_t)((uint8_t)(poly->la_seen + 1U) - (uint8_t)(poly->la_next & 0xFFU));
+            if ((gap < 128U) && (((uint32_t)poly->la_next + gap) <= poly->n)) {
+                out->la_next = (uint16_t)(poly->la_next + gap);
+            }
+        }
+        if (poly->la_next < poly->n) {
+            uint8_t slot = tail % TRAJ_LOOKAHEAD;
+            /* v = v0 + k v_step exactly: k < n <= 2^sigma, v_step = 2^(17 - sigma), |v| < 2^16 */
+            int32_t v = poly->v0 + ((int32_t)poly->la_next * poly->v_step);
+            int32_t des = traj_q4(poly->p0, traj_eval(poly, 0U, v));
+            out->la_des[slot] = des;
+            TRAJ_PRODUCER_HOOK(90U);
+            out->la_ref[slot] = (poly->ff != 0U) ? traj_q4(poly->p0, traj_eval(poly, 1U, v)) : des;
+            TRAJ_PRODUCER_HOOK(91U);
+            traj_la_publish(out, tail);
+            worked = 1U;
+        }
+    }
+    return worked;
+}
+
 int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
 {
     int32_t des = 0;
@@ -544,10 +641,13 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
             st->mode = TRAJ_MODE_DWELL;            /* k = n: exactly on the target */
             st->dwell_left = st->dwell;
         } else {
-            const traj_poly_t *poly = &st->poly[st->cur];
-            st->v += st->v_step;                   /* |v| < 2^16 for 0 < k < n */
-            des = traj_q4(st->start, traj_eval(poly, 0U, st->v));
-            ref = (st->ff != 0U) ? traj_q4(st->start, traj_eval(poly, 1U, st->v)) : des;
+            traj_poly_t *poly = &st->poly[st->cur];
+            if (traj_la_take(poly, st->k, &des, &ref) == 0U) {
+                /* not looked ahead: v = v0 + k v_step exactly, |v| < 2^16 for 0 < k < n */
+                int32_t v = st->v + ((int32_t)st->k * st->v_step);
+                des = traj_q4(st->start, traj_eval(poly, 0U, v));
+                ref = (st->ff != 0U) ? traj_q4(st->start, traj_eval(poly, 1U, v)) : des;
+            }
             evaluated = 1U;
         }
     } else if ((st->mode == TRAJ_MODE_DWELL) && (st->dwell_left > 0U)) {

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 8c3d3afb5d536f0ececbb6d6a2cf274027bac31159eb11c01594415a62d28302
+ * climbgen-body-sha256: e9b695b8fefef6828f3627f6429e85b37526a126c7324535065e5ae9cf09a934
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -31,8 +31,11 @@
  * modulo 2^32 like positions do (gpi_step compares them with wrap-safe differences).
  *
  * Evaluation scheme, and why (cost per tick matters, the whole two-axis tick is budgeted):
- *   - time is the exact integer v = (2k - N) 2^(16 - ceil(log2 N)), |v| < 2^16, advanced by a
- *     constant each tick: no division, no rounding of tau, no error growth with N;
+ *   - time is the exact integer v = v0 + k v_step = (2k - N) 2^(16 - ceil(log2 N)), |v| < 2^16
+ *     (v_step a power of two): no division, no rounding of tau, no error growth with N;
+ *   - look-ahead: traj_lookahead() (main loop) evaluates the next TRAJ_LOOKAHEAD ticks' theta*
+ *     and theta_ref ahead with the same functions; traj_step takes such a sample when it has
+ *     the one of its tick, else evaluates it itself (same bits either way, see trajectory.c);
  *   - the polynomial is taken in y = 2 tau - 1 (well conditioned: Horner intermediates stay near
  *     the output, against 1800x in powers of tau) with per-move coefficients that absorb
  *     D, N and alpha; they are computed OUTSIDE the tick, by traj_prepare() in the main loop
@@ -54,6 +57,7 @@
  *     traj_init(&st, pos);                          hold at pos (counts)
  *     traj_push(&st, target, duration, dwell);      queue; 1 = queued, 0 = rejected
  *     while (traj_prepare(&traj_cfg[ax], &st)) {}   main loop: prepare the next move, in slices
+ *     while (traj_lookahead(&traj_cfg[ax], &st)) {} main loop (optional): the next ticks' samples
  *     ref_q4 = traj_step(&traj_cfg[ax], &st, &des_q4);   once per tick -> gpi_step_<axis>()
  * Timing: a move pushed while idle and prepared before the next traj_step starts there (which
  * returns its k = 0 sample, the held position); the call k = N returns the target exactly; then
@@ -66,7 +70,8 @@
  *
  * Contexts (single producer, single consumer; no locks, no interrupt masking needed):
  *   consumer, the tick (may be an interrupt):  traj_step()
- *   producer, the main loop (one context):     traj_push(), traj_prepare(), traj_idle()
+ *   producer, the main loop (one context):     traj_push(), traj_prepare(), traj_lookahead(),
+ *                                              traj_idle()
  *   neither running (before the tick starts, or while the tick does not step this axis):
  *                                              traj_init()
  * traj_step may interrupt traj_push/traj_prepare at any point and sees either the queue before
@@ -74,7 +79,9 @@
  * buffer completely (through volatile stores, so the compiler keeps their order) before it
  * publishes it with one uint8_t store (tail, ready: atomic on every target, including AVR).
  * The consumer owns head, cur and the current move; the producer owns tail, last, prep and
- * the spare buffer poly[cur ^ 1] while ready == 0.  traj_push and traj_prepare must not
+ * the spare buffer poly[cur ^ 1] while ready == 0.  The look-ahead ring of poly[cur] is a second
+ * single-producer/single-consumer queue (la_tail producer, la_head and la_seen consumer, samples
+ * tagged with their tick; see trajectory.c).  traj_push and traj_prepare must not
  * interrupt each other (one producer); traj_step must not be re-entered.
  */
 #include <stdint.h>
@@ -92,6 +99,7 @@ extern "C" {
 #define TRAJ_DEGREE 10
 #define TRAJ_QUEUE_LENGTH 8U
 #define TRAJ_MAX_TICKS 60000UL        /* longest move: 60 s */
+#define TRAJ_LOOKAHEAD 2U   /* samples per coefficient buffer that traj_lookahead() evaluates ahead */
 #define TRAJ_MAX_DELTA 1048576L      /* largest |target - previous target|, counts */
 
 /** One queued move (written by traj_push before it is published). */
@@ -125,6 +133,17 @@ typedef struct {
 #endif
     int32_t v0;         /**< time variable at k = 0: -N 2^(16 - sigma) */
     int32_t v_step;     /**< 2^(17 - sigma) */
+    /* look-ahead ring of this buffer's move: references traj_step will need, evaluated ahead by
+     * traj_lookahead() (main loop) with the same traj_horner; slot = index mod TRAJ_LOOKAHEAD */
+    int32_t la_des[TRAJ_LOOKAHEAD];  /**< theta* at tick la_k[], Q4 counts (what traj_step returns) */
+    int32_t la_ref[TRAJ_LOOKAHEAD];  /**< theta_ref at tick la_k[], Q4 counts */
+    int32_t p0;         /**< start of the move (the previous target), counts (producer) */
+    uint16_t la_k[TRAJ_LOOKAHEAD];   /**< tick k of the sample */
+    uint16_t n;         /**< duration of the move, ticks (producer, while preparing) */
+    uint16_t la_next;   /**< producer: tick of the next sample to evaluate */
+    volatile uint8_t la_head;  /**< consumer: next sample to take, free-running modulo 256 */
+    volatile uint8_t la_tail;  /**< producer: next free slot, free-running modulo 256 */
+    volatile uint8_t la_seen;  /**< consumer: low byte of the last tick it stepped in this move */
     uint8_t ff;         /**< 1 when the move has feedforward (hi[1]/lo[1] differ from [0]) */
 } traj_poly_t;
 
@@ -149,7 +168,7 @@ typedef struct {
     int32_t start;      /**< P0 of the current move, counts (consumer) */
     int32_t target;     /**< target of the current move, or the held position, counts (consumer) */
     int32_t last;       /**< target of the last queued move (producer: what traj_push compares with) */
-    int32_t v;          /**< time variable (2k - N) 2^(16 - sigma) (consumer) */
+    int32_t v;          /**< time variable at k = 0, -N 2^(16 - sigma); at k: v + k v_step (consumer) */
     int32_t v_step;     /**< 2^(17 - sigma) (consumer) */
     uint32_t dwell;     /**< dwell of the current move, ticks */
     uint32_t dwell_left;/**< ticks of dwell still to hold */
@@ -194,6 +213,16 @@ uint8_t traj_push(traj_state_t *st, int32_t target_counts, uint32_t duration_tic
  * Producer (main loop); a move takes 46 calls (1 for a 1-tick move).
  */
 uint8_t traj_prepare(const traj_cfg_t *cfg, traj_state_t *st);
+
+/**
+ * One sample of the running move ahead of the tick (theta* and, with feedforward, theta_ref of
+ * the next tick, into the current buffer's look-ahead ring of TRAJ_LOOKAHEAD samples).  Returns 1
+ * when it did some work (call again), 0 when the ring is full or the move has no tick left.
+ * Producer (main loop).  Optional: traj_step evaluates a sample itself when the ring has none for
+ * its tick, with the same function, so the outputs never depend on it; it only moves the
+ * evaluation out of the tick.
+ */
+uint8_t traj_lookahead(const traj_cfg_t *cfg, traj_state_t *st);
 
 /**
  * Advance one tick (consumer: the tick, possibly an interrupt).  Never prepares a move.  Returns the controller reference theta_ref (Q4 counts); stores theta*

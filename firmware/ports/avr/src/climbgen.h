@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f9ebbadada3c0755d3af2e14f22b6e1faeff3ea12048835d093b5b2adddc10db
+ * climbgen-body-sha256: 313458b808d214d3b04ef287aee00db91d4134b279e36f6a016c1e72854cc597
  */
 #ifndef CLIMBGEN_H
 #define CLIMBGEN_H
@@ -42,6 +42,12 @@
  * the main loop waits for the tick; a move is prepared in time if the slices of its axis run
  * before the previous move (its duration + dwell) ends, otherwise it starts late (the target
  * is held meanwhile) - it is never torn and the tick's cost does not change.
+ * Look-ahead.  While an axis moves, climbgen_service() first evaluates its reference for the
+ * next TRAJ_LOOKAHEAD ticks (theta* and the feedforward, one tick per call, with the
+ * tick's own function) so that the tick only takes the sample; a tick that finds no sample
+ * evaluates it itself, so the outputs are the same bits whatever the main loop did, and only
+ * the tick's cost depends on how often the main loop calls climbgen_service().  The work per
+ * Ts (tick + service) is what the CPU load in REPORT.md and the generator's warning count.
  */
 #include <stdint.h>
 #include "climbgen_config.h"
@@ -76,6 +82,7 @@ typedef struct {
 typedef struct {
     climbgen_axis_t axis[CLIMBGEN_NUM_AXES]; /**< index with CLIMBGEN_<AXIS>_INDEX */
     uint32_t ticks;                           /**< ticks since climbgen_init(), wraps */
+    uint8_t lookahead_axis;                   /**< main loop: the axis climbgen_lookahead() tries first */
 } climbgen_t;
 
 /** Read the encoders (positions start at 0), hold every axis there, brake every bridge. */
@@ -91,11 +98,17 @@ void climbgen_tick(climbgen_t *cg);
 uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
                       uint32_t duration_ticks, uint32_t dwell_ticks);
 
-/** Main loop: one slice of the preparation of the next queued move of the first axis that has
- *  one (the tick
- *  never does this work; axes in fault are skipped).  Returns 1 if some axis did work (call again), 0 if nothing is left
- *  to prepare.  Cost per call: at most one slice (docs/pil.md, `make bench`). */
+/** Main loop: one slice of work of the first axis that has some (axes in fault are skipped):
+ *  a look-ahead evaluation of a moving axis' reference (traj_lookahead), else a slice of the
+ *  preparation of its next queued move (traj_prepare; the tick never prepares a move).  Returns
+ *  1 if some axis did work (call again), 0 if nothing is left to do.  Cost per call: at most one
+ *  slice (docs/pil.md, `make bench`). */
 uint8_t climbgen_service(climbgen_t *cg);
+
+/** Main loop: only the look-ahead part of climbgen_service(): one look-ahead sample (theta* and
+ *  theta_ref) of a moving axis for a coming tick, the axes taken in turn.  Returns 1 if some axis
+ *  did work, 0 when every moving axis has its next TRAJ_LOOKAHEAD samples. */
+uint8_t climbgen_lookahead(climbgen_t *cg);
 
 /** 1 if the axis has no move in progress or queued (0 for an axis out of range).  An axis in
  *  fault keeps the state its trajectory had when the fault latched: check climbgen_fault() too. */
