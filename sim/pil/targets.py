@@ -88,7 +88,10 @@ TARGETS: dict[str, Target] = {
                    "microbit", "arm_microbit.ld"),
     "avr": Target("avr", "ATmega328P (simavr, 16 MHz)", ("avr-gcc", "-mmcu=atmega328p"), "-Os",
                   "avr-size", "simavr", extra_tools=("gcc",), flash_limit=32768, ram_limit=2048,
-                  stack_reserve=512),
+                  # the deepest measured call is climbgen_service, 164 B with its libgcc helpers
+                  # (stack_bytes_avr_tick_climbgen_service), plus the runner's frames: 400 B
+                  # keeps more than twice that free (the look-ahead ring took 128 B of static RAM)
+                  stack_reserve=400),
 }
 
 
