@@ -69,9 +69,10 @@ def test_hold_agrees_with_the_cosimulation(work: Path, paper_spec: config.RobotS
 
 @pytest.mark.parametrize("name, slice_s", [
     pytest.param("case2", 1.0),         # real time since #10 (no per-move setup in the tick)
-    # case3 starts a move while the other axis moves: the worst tick (13.6k cycles) leaves no
-    # room for a climbgen_service() slice (up to 4.1k) in that period; the main loop starts a
-    # slice only inside avr_port_service_window(), so no tick starts late
+    # case3 starts a move while the other axis moves: the tick and the look-ahead of both axes
+    # (about 5.4k + 2 x 4.7k cycles) leave no room for a preparation slice (up to 4.7k) in that
+    # period; the main loop starts a slice only inside avr_port_service_window(), so no tick
+    # starts late
     pytest.param("case3", 1.3),
 ])
 def test_paper_cases_in_real_time_and_agree(work: Path, paper_spec: config.RobotSpec, name: str,
