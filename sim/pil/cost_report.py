@@ -186,6 +186,15 @@ class CostReport:
             return None
         return sum(p.max for p in ctrl) if how == "max" else round(sum(p.mean for p in ctrl), 1)
 
+    def period_rows(self, target: str) -> list[tuple[str, int, float]]:
+        """(what, worst, mean) of each :data:`PERIOD_TEXT` row measured on ``target``."""
+        out = []
+        for what, modules in PERIOD_TEXT:
+            got = period_work(self.probes, target, modules)
+            if got is not None:
+                out.append((what, max(got[1]), sum(got[1]) / len(got[1])))
+        return out
+
     def goals(self) -> list[tuple[str, float, str, float | None]]:
         """(key, limit, what, measured or None) for every goal."""
         k = self.keys()
@@ -207,12 +216,9 @@ class CostReport:
                 f = CLOCK_HZ[t] * ts / 100.0
                 lines.append(f"{t:8s} one period: worst {worst:g} ({worst / f:.2f} % of Ts), mean "
                              f"{mean:g} ({mean / f:.2f} %), Ts = {ts * 1e3:g} ms at {CLOCK_NOTE[t]}")
-                for what, modules in PERIOD_TEXT:
-                    got = period_work(self.probes, t, modules)
-                    if got is not None:
-                        pw, pm = max(got[1]), sum(got[1]) / len(got[1])
-                        lines.append(f"{t:8s} {what}: worst {pw:g} ({pw / f:.2f} % of Ts), mean "
-                                     f"{pm:.1f} ({pm / f:.2f} %)")
+                for what, pw, pm in self.period_rows(t):
+                    lines.append(f"{t:8s} {what}: worst {pw:g} ({pw / f:.2f} % of Ts), mean "
+                                 f"{pm:.1f} ({pm / f:.2f} %)")
             for how in ("mean", "worst"):
                 split = self.module_split(t, how)
                 if split:
@@ -324,12 +330,9 @@ class CostReport:
             f = CLOCK_HZ[t] * ts / 100.0
             md.append(f"| {t} | {CLOCK_NOTE[t]} | {what} | {worst:g} {unit} | {worst / f:.2f} % | "
                       f"{mean:g} | {mean / f:.2f} % |")
-            for what, modules in PERIOD_TEXT:
-                got = period_work(self.probes, t, modules)
-                if got is not None:
-                    pw, pm = max(got[1]), sum(got[1]) / len(got[1])
-                    md.append(f"| {t} | {CLOCK_NOTE[t]} | {what} | {pw:g} {unit} | "
-                              f"{pw / f:.2f} % | {pm:.1f} | {pm / f:.2f} % |")
+            for what, pw, pm in self.period_rows(t):
+                md.append(f"| {t} | {CLOCK_NOTE[t]} | {what} | {pw:g} {unit} | "
+                          f"{pw / f:.2f} % | {pm:.1f} | {pm / f:.2f} % |")
         split_targets = [t for t in COST_TARGETS if self.module_split(t)]
         if split_targets:
             names = [m for m, _ in self.module_split(split_targets[0])]
