@@ -337,6 +337,13 @@ def test_tick_cost_is_split_by_module(tick_unit: tick.TickUut, tmp_path: Path) -
     assert set(split) == {"encoder", "trajectory", "controller", "output", "tick glue + HAL"}
     assert split["tick glue + HAL"] > 0                        # the tick is more than its parts
     assert rep.tick_cost("avr") == keys["avr_tick_cycles"]
+    # the period: the tick plus the main loop's look-ahead after it (and one service slice)
+    for t, m in (("avr", "cycles"), ("m3", "instructions"), ("m0plus", "instructions")):
+        tick_vals = next(p.values for p in rep.probes if p.target == t and p.probe.module == "tick")
+        look = next(p.values for p in rep.probes if p.target == t and p.probe.module == "lookahead")
+        assert keys[f"{t}_period_{m}_max"] == max(a + b for a, b in zip(tick_vals, look))
+        assert keys[f"{t}_period_prep_{m}_max"] >= keys[f"{t}_period_{m}_max"]
+        assert keys[f"{t}_tick_lookahead_{m}_max"] > 0    # the moves were looked ahead
     if "STAND-IN" in (tick_unit.tree / "trajectory.c").read_text():
         assert "TEST STAND-IN" in rep.markdown()
 
