@@ -83,11 +83,12 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "runs) and therefore cannot include stm32_port.h.  Both declarations are identical."),
     Deviation(
         "misra", "misra-c2012-8.7", "advisory", ("experiment.c", "ports/cortex-m/hal_stm32.c",
-                                                  "ports/host/hal_host.c"),
-        "exp_format_row, exp_init, exp_stop, host_log_reset and stm32_port_tick_isr are public "
-        "API (experiment.h, host_port.h, stm32_port.h: the tests, the co-simulation through "
-        "ctypes, the applications and a Cube/HAL project's tick interrupt call them); in the "
-        "analysed programs only their own file happens to."),
+                                                  "ports/host/hal_host.c", "climbgen.c"),
+        "exp_format_row, exp_init, exp_stop, host_log_reset, stm32_port_tick_isr and "
+        "climbgen_lookahead are public API (experiment.h, host_port.h, stm32_port.h, "
+        "climbgen.h: the tests, the co-simulation through ctypes, the PIL driver, the "
+        "applications and a Cube/HAL project's tick interrupt call them); in the analysed "
+        "programs only their own file happens to."),
     Deviation(
         "misra", "misra-c2012-10.8", "required", ("ports/cortex-m/hal_stm32.c",),
         "(uint32_t)((STM32_PLL_P / 2UL) - 1UL) in the STM32F4 PLL register value: a constant "
