@@ -9,7 +9,11 @@ generator's overload warning come from this linear model, calibrated by the exac
 
 ``idle_axis`` is the measured idle tick (no move queued) per axis: encoder, controller, output,
 fault checks, HAL calls and the trajectory's hold path; ``horner_step`` the measured cost of one
-Horner step of ``traj_step``.  The mean is the load of the paper's case 3 (moving 0.8 s of every
+Horner step with its share of the look-ahead's bookkeeping.  The estimate is the total work of a period: since the look-ahead
+(``climbgen_lookahead()``) the Horner steps of a moving axis run in the main loop just before the
+tick that takes their result (or in the tick when the sample is not ready), so the tick alone is
+about ``idle_axis`` per axis; the load and the warning count both parts (measured: the
+``<t>_period_*`` keys of ``make bench``).  The mean is the load of the paper's case 3 (moving 0.8 s of every
 1.2 s).  Units: cycles on the ATmega328P, instructions on Cortex-M (one per cycle, a lower bound).
 """
 
@@ -38,15 +42,16 @@ class PortCost:
 
 
 #: calibrated by sim/pil/cost.py on `climbgen --pole -50` (docs/pil.md, "Measured"): idle tick
-#: 4481 / 634 / 821, worst tick (both axes moving with feedforward) 13527 / 1444 / 2509, halved
-#: per axis; the output's extra cost while moving from the l298n_map probe
+#: 4497 / 634 / 819 halved per axis; the worst period (tick + look-ahead, both axes moving with
+#: feedforward: keys <t>_period_*_max) 14586 / 1666 / 2853, its Horner steps with the look-ahead's
+#: bookkeeping; the output's extra cost while moving from the l298n_map probe
 PORTS: tuple[PortCost, ...] = (
-    PortCost("ATmega328P (16 MHz)", "avr", 16e6, "cycles", idle_axis=2240.5, output_extra=225.0,
-             horner_step=214.9),
+    PortCost("ATmega328P (16 MHz)", "avr", 16e6, "cycles", idle_axis=2248.5, output_extra=225.0,
+             horner_step=241.0),
     PortCost("Cortex-M3 (72 MHz)", "cortex-m", 72e6, "instructions", idle_axis=317.0, output_extra=18.0,
-             horner_step=19.35),
-    PortCost("Cortex-M0+ (48 MHz)", "cortex-m", 48e6, "instructions", idle_axis=410.5, output_extra=23.0,
-             horner_step=41.05),
+             horner_step=24.9),
+    PortCost("Cortex-M0+ (48 MHz)", "cortex-m", 48e6, "instructions", idle_axis=409.5, output_extra=23.0,
+             horner_step=49.7),
 )
 
 
@@ -72,7 +77,8 @@ def estimate(d: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def warning(d: dict[str, Any]) -> str | None:
-    """One line naming every port whose estimated worst tick exceeds WARN_LOAD of Ts, or None."""
+    """One line naming every port whose estimated worst period (the tick and its look-ahead)
+    exceeds WARN_LOAD of Ts, or None."""
     left_out = {o["port"] for o in d.get("firmware", {}).get("left_out", [])}
     names = {p.name for p in PORTS if p.tree_port in left_out}   # not in the tree: no warning
     over = [e for e in d.get("cost_estimate") or estimate(d)
@@ -81,5 +87,6 @@ def warning(d: dict[str, Any]) -> str | None:
         return None
     ports = ", ".join(f"{e['port']} {e['worst']} {e['measure']} = "
                       f"{100 * e['worst_load']:.0f} %" for e in over)
-    return (f"climbgen: warning: estimated worst tick above {100 * WARN_LOAD:.0f} % of "
-            f"ts = {float(d['ts']) * 1e3:g} ms on {ports} (REPORT.md section 11)")
+    return (f"climbgen: warning: estimated worst period (tick + look-ahead) above "
+            f"{100 * WARN_LOAD:.0f} % of ts = {float(d['ts']) * 1e3:g} ms on {ports} "
+            f"(REPORT.md section 11)")
