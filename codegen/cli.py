@@ -479,8 +479,9 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     tick by tick against a physical model of the climbing robot (sim/plant.py).  Writes
     <scenario>.png (the paper's figure layout), <scenario>.csv and then metrics.json into --out
     after each scenario (an interrupted run's metrics.json lists only what was written; a
-    re-run adds its scenarios to an existing metrics.json) and builds the firmware in
-    --out/work/ (kept as a cache).  Give --config either before or after `sim`, not both.
+    re-run adds its scenarios to an existing metrics.json).  The host library is built once
+    per design into the build cache ($CLIMBGEN_CACHE_DIR, else ~/.cache/climbgen; README
+    "Caches").  Give --config either before or after `sim`, not both.
     """
     import math
 
@@ -530,7 +531,8 @@ def _sim_one(sc: Any, spec: config.RobotSpec, work: Path, out: Path, no_feedforw
 
     ff = sc.feedforward and not no_feedforward
     trace, metrics = cosim.run(sc, spec, work, feedforward=ff, encoder=encoder,
-                               plant_spec=plant_spec)
+                               plant_spec=plant_spec,
+                               before_build=report.preload_plots)  # matplotlib while gcc runs
     meta = {"feedforward": ff, "ts": spec.ts_s, "duration_s": sc.duration_s,
             "encoder": encoder or sc.encoder, "faults": [f.describe() for f in sc.faults]}
     if plant_spec is not None:
