@@ -42,12 +42,6 @@ _PORT_HEADERS = ("ports/avr/avr_port.h", "ports/cortex-m/stm32_port.h",
 
 DEVIATIONS: tuple[Deviation, ...] = (
     Deviation(
-        "misra", "misra-c2012-2.2", "required", ("gpi_controller.c",),
-        "The controller template multiplies every integer product by its exact scale 2^k "
-        "(`CLIMBGEN_<AXIS>_<COEF>_SCALE`); for this design alpha's k is 0, so one product is "
-        "multiplied by 1.  The operation is kept so that every design compiles the same "
-        "expression (the compiler removes it); whether it occurs depends on the coefficients."),
-    Deviation(
         "misra", "misra-c2012-2.3", "advisory",
         ("climbgen_config.h", "experiment.c", "experiment.h", "fault.c", "l298n.h",
          "trajectory.c", *_PORT_HEADERS),
@@ -84,11 +78,11 @@ DEVIATIONS: tuple[Deviation, ...] = (
     Deviation(
         "misra", "misra-c2012-8.7", "advisory", ("experiment.c", "fault.c",
                                                   "ports/cortex-m/hal_stm32.c",
-                                                  "ports/host/hal_host.c"),
-        "exp_format_row, exp_init, exp_stop, fault_init, host_log_reset and stm32_port_tick_isr "
-        "are public API (experiment.h, fault.h, host_port.h, stm32_port.h: the tests, the "
-        "co-simulation through "
-        "ctypes, the applications and a Cube/HAL project's tick interrupt call them); in the "
+                                                  "ports/host/hal_host.c", "climbgen.c"),
+        "exp_format_row, exp_init, exp_stop, fault_init, host_log_reset, stm32_port_tick_isr "
+        "and climbgen_lookahead are public API (experiment.h, fault.h, host_port.h, "
+        "stm32_port.h, climbgen.h: the tests, the co-simulation through ctypes, the PIL "
+        "driver, the applications and a Cube/HAL project's tick interrupt call them); in the "
         "analysed programs only their own file happens to."),
     Deviation(
         "misra", "misra-c2012-10.8", "required", ("ports/cortex-m/hal_stm32.c",),

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: fc8d89bd319fadfedc34755889feba7c6f4c2cc5f1c8968d10f77b684abe813a
+ * climbgen-body-sha256: b357b9b9f3f67b5dfa1a4203f85bcbb477fc5a1cccb8552f4c9aba59831034d8
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -51,70 +51,29 @@ static void climbgen_safe(climbgen_axis_t *ax, uint8_t axis)
     climbgen_output(axis, &out);
 }
 
-/* COAST: command 0, bridge off (IN1 = IN2 = 0, enable low), whatever zero_command says. */
-static void climbgen_coast(climbgen_axis_t *ax, uint8_t axis)
+/* The controller step, skipped at rest: when the last step left the controller state unchanged
+ * (a fixed point) and this tick's inputs are the same as that step's, the step would return the
+ * same command and leave the same state, so the last command stands (bit for bit the same).
+ * While the reference moves, the step runs without that bookkeeping. */
+static void climbgen_control(climbgen_axis_t *ax, int32_t ref_q4, gpi_step_fn step)
 {
-    l298n_out_t out;
+    if (ref_q4 != ax->rest_ref_q4) {
+        ax->cmd_q14 = step(&ax->gpi, ref_q4, ax->pos);
+        ax->rest = 0U;
+        ax->rest_ref_q4 = ref_q4;
+    } else if ((ax->rest == 0U) || (ax->pos != ax->gpi.pos_prev)) {
+        int32_t acc1 = ax->gpi.acc1;
+        int32_t acc2 = ax->gpi.acc2;
+        uint8_t still = (ax->pos == ax->gpi.pos_prev) ? 1U : 0U;     /* dy = 0 */
 
-    ax->cmd_q14 = 0;
-    out.compare = 0U;
-    out.in1 = 0U;
-    out.in2 = 0U;
-    out.enable = 0U;
-    climbgen_output(axis, &out);
-}
-
-/* |x| <= lim */
-static int16_t climbgen_limit(int16_t x, int16_t lim)
-{
-    int16_t result = x;
-
-    if (x > lim) {
-        result = lim;
-    } else if (x < -lim) {
-        result = (int16_t)-lim;
+        ax->cmd_q14 = step(&ax->gpi, ref_q4, ax->pos);
+        ax->rest = ((still != 0U) && (acc1 == ax->gpi.acc1) && (acc2 == ax->gpi.acc2)) ? 1U : 0U;
     } else {
-        /* inside: unchanged */
-    }
-    return result;
-}
-
-/* HOLD begins: the trajectory holds the position of detection, the controller restarts at
- * the current position with the load estimated before the fault. */
-static void climbgen_hold_start(climbgen_axis_t *ax, uint8_t axis)
-{
-    traj_init(&ax->traj, fault_hold_position(&ax->fault));
-    gpi_axes[axis].reset(&ax->gpi, ax->pos, fault_hold_load(&ax->fault));
-}
-
-/* One tick of an axis in fault: the reaction in effect (fault.h, docs/faults.md). */
-static void climbgen_react(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
-{
-    uint8_t before = fault_reaction(&ax->fault);
-    uint8_t reaction = fault_hold(&fault_cfg[axis], &ax->fault, ax->pos, ax->cmd_q14);
-
-    if ((reaction == (uint8_t)CLIMBGEN_REACT_HOLD) && (before != reaction)) {
-        /* the encoder proved alive: back where the fault was detected, closed loop */
-        climbgen_hold_start(ax, axis);
-    }
-    if (reaction == (uint8_t)CLIMBGEN_REACT_HOLD) {
-        /* closed loop at the position of detection, command limited */
-        int32_t ref_q4 = climbgen_reference(ax, axis);
-
-        ax->cmd_q14 = climbgen_limit(step(&ax->gpi, ref_q4, ax->pos), fault_cfg[axis].hold_cmd);
-        climbgen_drive(ax, axis);
-    } else if (reaction == (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP) {
-        /* the encoder is not trusted: the model's stop-and-hold command */
-        ax->cmd_q14 = fault_hold_cmd(&ax->fault);
-        climbgen_drive(ax, axis);
-    } else if (reaction == (uint8_t)CLIMBGEN_REACT_COAST) {
-        climbgen_coast(ax, axis);
-    } else {
-        climbgen_safe(ax, axis);
+        /* at rest: same inputs, same state -> same command */
     }
 }
 
-/* One axis of the tick: trajectory, fault check, then controller and bridge, or the reaction. */
+/* One axis of the tick: trajectory, fault check, then controller and bridge, or the brake. */
 static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
 {
     if (fault_code(&ax->fault) == 0U) {
@@ -123,16 +82,12 @@ static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn st
         /* ax->cmd_q14 is still the command applied during the period that just ended */
         if (fault_update(&fault_cfg[axis], &ax->fault, ax->pos, ax->desired_q4, ax->cmd_q14,
                          ax->enc_errors) == 0U) {
-            ax->cmd_q14 = step(&ax->gpi, ref_q4, ax->pos);
+            climbgen_control(ax, ref_q4, step);
             climbgen_drive(ax, axis);
-        } else if (fault_reaction(&ax->fault) == (uint8_t)CLIMBGEN_REACT_HOLD) {
-            climbgen_hold_start(ax, axis);           /* latched now: hold here */
-        } else {
-            /* the other reactions need no preparation */
         }
     }
     if (fault_code(&ax->fault) != 0U) {
-        climbgen_react(ax, axis, step);
+        climbgen_safe(ax, axis);
     }
 }
 
@@ -157,6 +112,7 @@ void climbgen_init(climbgen_t *cg)
     l298n_out_t out;
 
     cg->ticks = 0U;
+    cg->lookahead_axis = 0U;
     for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
         climbgen_axis_t *ax = &cg->axis[i];
 
@@ -164,8 +120,11 @@ void climbgen_init(climbgen_t *cg)
         ax->pos = 0;
         traj_init(&ax->traj, 0);
         gpi_init(&ax->gpi, 0);
+        /* the zero state is a fixed point for zero inputs (command 0): at rest at reference 0 */
+        ax->rest = 1U;
+        ax->rest_ref_q4 = 0;
         ax->enc_errors = hal_encoder_errors(i);
-        fault_start(&fault_cfg[i], &ax->fault, 0, ax->enc_errors);
+        fault_init(&ax->fault, 0, ax->enc_errors);
         ax->ref_q4 = 0;
         ax->desired_q4 = 0;
         ax->cmd_q14 = 0;
@@ -199,14 +158,38 @@ uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
     return queued;
 }
 
+uint8_t climbgen_lookahead(climbgen_t *cg)
+{
+    uint8_t n;
+    uint8_t worked = 0U;
+    uint8_t i = (cg->lookahead_axis < (uint8_t)CLIMBGEN_NUM_AXES) ? cg->lookahead_axis : 0U;
+
+    /* the axes in turn, from the one after the last that worked: every moving axis gets its
+     * next sample before any gets the one after */
+    for (n = 0U; (n < (uint8_t)CLIMBGEN_NUM_AXES) && (worked == 0U); n++) {
+        if (fault_code(&cg->axis[i].fault) == 0U) {     /* an axis in fault stays frozen */
+            worked = traj_lookahead(&traj_cfg[i], &cg->axis[i].traj);
+        }
+        i = (uint8_t)(i + 1U);
+        if (i >= (uint8_t)CLIMBGEN_NUM_AXES) {
+            i = 0U;
+        }
+    }
+    cg->lookahead_axis = i;
+    return worked;
+}
+
 uint8_t climbgen_service(climbgen_t *cg)
 {
     uint8_t i;
     uint8_t worked = 0U;
 
-    /* one slice of one axis per call (the first with work), so that a call stays short */
+    /* one slice of one axis per call (the first with work), so that a call stays short: first
+     * the look-ahead of the running moves (the next ticks' reference, one sample per call),
+     * then the preparation of the next moves */
+    worked = climbgen_lookahead(cg);
     for (i = 0U; (i < (uint8_t)CLIMBGEN_NUM_AXES) && (worked == 0U); i++) {
-        if (fault_code(&cg->axis[i].fault) == 0U) {     /* an axis in fault stays frozen */
+        if (fault_code(&cg->axis[i].fault) == 0U) {
             worked = traj_prepare(&traj_cfg[i], &cg->axis[i].traj);
         }
     }
@@ -243,11 +226,6 @@ uint8_t climbgen_fault(const climbgen_t *cg, uint8_t axis)
     return (axis < (uint8_t)CLIMBGEN_NUM_AXES) ? fault_code(&cg->axis[axis].fault) : 0U;
 }
 
-uint8_t climbgen_fault_reaction(const climbgen_t *cg, uint8_t axis)
-{
-    return (axis < (uint8_t)CLIMBGEN_NUM_AXES) ? fault_reaction(&cg->axis[axis].fault) : 0U;
-}
-
 uint8_t climbgen_fault_clear(climbgen_t *cg, uint8_t axis)
 {
     uint8_t code = 0U;
@@ -260,7 +238,8 @@ uint8_t climbgen_fault_clear(climbgen_t *cg, uint8_t axis)
             /* bumpless: hold where the wheel is, controller at rest there, detectors anew */
             traj_init(&ax->traj, ax->pos);
             gpi_axes[axis].reset(&ax->gpi, ax->pos, 0);
-            fault_start(&fault_cfg[axis], &ax->fault, ax->pos, ax->enc_errors);
+            ax->rest = 0U;      /* the next step decides (its reference comes from the queue) */
+            fault_init(&ax->fault, ax->pos, ax->enc_errors);
             ax->cmd_q14 = 0;
             ax->desired_q4 = climbgen_q4(ax->pos);
             ax->ref_q4 = ax->desired_q4;

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 75cdbe5d52be93f92ff2964a1c4675c4b6ff3b61d299294c310be07696dac9b5
+ * climbgen-body-sha256: ba998ef4ef9ebbc058324184358d0d880b29adfc534e9189afebd0fb75856a0f
  */
 #ifndef CLIMBGEN_H
 #define CLIMBGEN_H
@@ -20,12 +20,9 @@
  *   if (climbgen_fault(&cg, axis) != 0U) { ...find and remove the cause... climbgen_fault_clear(&cg, axis); }
  *
  * Faults (fault.h, docs/faults.md): a detector that trips LATCHES the axis: from that tick on the
- * axis reacts as configured for its fault bits (climbgen_fault_reaction()): HOLD keeps the
- * controller at the position of detection with a command limit, HOLD_OPEN_LOOP stops and holds
- * the wheel open loop through its model with the load estimated before the fault, BRAKE shorts
- * the motor terminals (IN1 = IN2 = 0, enable on, compare = pwm_top), COAST turns the bridge off.
- * A hold ends after its time limit: then the axis brakes and the code gains HOLD_TIMEOUT.  Moves
- * are rejected until climbgen_fault_clear().  Other axes keep running.
+ * axis is braked (IN1 = IN2 = 0, enable on, compare = pwm_top: both low-side switches on, the
+ * motor terminals shorted), its command is 0, its trajectory and controller stop, and moves are
+ * rejected, until climbgen_fault_clear().  Other axes keep running.
  *
  * Units: positions and targets in encoder counts (1200/1200 per wheel revolution), int32_t, wrapping
  * modulo 2^32 (only differences are used); references in Q4 counts (1/16 count); commands in
@@ -45,6 +42,12 @@
  * the main loop waits for the tick; a move is prepared in time if the slices of its axis run
  * before the previous move (its duration + dwell) ends, otherwise it starts late (the target
  * is held meanwhile) - it is never torn and the tick's cost does not change.
+ * Look-ahead.  While an axis moves, climbgen_service() first evaluates its reference for the
+ * next TRAJ_LOOKAHEAD ticks (theta* and the feedforward, one tick per call, with the
+ * tick's own function) so that the tick only takes the sample; a tick that finds no sample
+ * evaluates it itself, so the outputs are the same bits whatever the main loop did, and only
+ * the tick's cost depends on how often the main loop calls climbgen_service().  The work per
+ * Ts (tick + service) is what the CPU load in REPORT.md and the generator's warning count.
  */
 #include <stdint.h>
 #include "climbgen_config.h"
@@ -73,12 +76,15 @@ typedef struct {
     int32_t desired_q4; /**< last desired position theta*, Q4 counts */
     int16_t cmd_q14;    /**< last command, Q14 (0 while in fault) */
     uint16_t enc_errors; /**< last invalid-transition count, hal_encoder_errors() */
+    int32_t rest_ref_q4; /**< reference of the last controller step, Q4 counts */
+    uint8_t rest;       /**< 1: that step left the controller state unchanged (at rest) */
 } climbgen_axis_t;
 
 /** The whole controller, caller-owned. */
 typedef struct {
     climbgen_axis_t axis[CLIMBGEN_NUM_AXES]; /**< index with CLIMBGEN_<AXIS>_INDEX */
     uint32_t ticks;                           /**< ticks since climbgen_init(), wraps */
+    uint8_t lookahead_axis;                   /**< main loop: the axis climbgen_lookahead() tries first */
 } climbgen_t;
 
 /** Read the encoders (positions start at 0), hold every axis there, brake every bridge. */
@@ -94,11 +100,17 @@ void climbgen_tick(climbgen_t *cg);
 uint8_t climbgen_move(climbgen_t *cg, uint8_t axis, int32_t target_counts,
                       uint32_t duration_ticks, uint32_t dwell_ticks);
 
-/** Main loop: one slice of the preparation of the next queued move of the first axis that has
- *  one (the tick
- *  never does this work; axes in fault are skipped).  Returns 1 if some axis did work (call again), 0 if nothing is left
- *  to prepare.  Cost per call: at most one slice (docs/pil.md, `make bench`). */
+/** Main loop: one slice of work of the first axis that has some (axes in fault are skipped):
+ *  a look-ahead evaluation of a moving axis' reference (traj_lookahead), else a slice of the
+ *  preparation of its next queued move (traj_prepare; the tick never prepares a move).  Returns
+ *  1 if some axis did work (call again), 0 if nothing is left to do.  Cost per call: at most one
+ *  slice (docs/pil.md, `make bench`). */
 uint8_t climbgen_service(climbgen_t *cg);
+
+/** Main loop: only the look-ahead part of climbgen_service(): one look-ahead sample (theta* and
+ *  theta_ref) of a moving axis for a coming tick, the axes taken in turn.  Returns 1 if some axis
+ *  did work, 0 when every moving axis has its next TRAJ_LOOKAHEAD samples. */
+uint8_t climbgen_lookahead(climbgen_t *cg);
 
 /** 1 if the axis has no move in progress or queued (0 for an axis out of range).  An axis in
  *  fault keeps the state its trajectory had when the fault latched: check climbgen_fault() too. */
@@ -118,10 +130,6 @@ int16_t climbgen_command_q14(const climbgen_t *cg, uint8_t axis);
 
 /** Latched fault code of the axis: OR of climbgen_fault_bit_t, 0 = none (0 out of range). */
 uint8_t climbgen_fault(const climbgen_t *cg, uint8_t axis);
-
-/** The reaction in effect on the axis: climbgen_fault_reaction_t, CLIMBGEN_REACT_NONE (0)
- *  without a fault or out of range. */
-uint8_t climbgen_fault_reaction(const climbgen_t *cg, uint8_t axis);
 
 /** Clear the axis' fault with a bumpless restart: the move queue is emptied and the trajectory
  *  holds the current position, the controller restarts there with command 0, the detectors

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 4ec97308de1438ca41ecf9ae6fcb1b8f06b6b7fa1514a21388742447852f3833
+ * climbgen-body-sha256: 58ca150e38cc6dfca96c2a76d478336aa21d4a7fbe120d7ce9468bb8556b4ae4
  */
 #ifndef CLIMBGEN_CONFIG_H
 #define CLIMBGEN_CONFIG_H
@@ -40,25 +40,41 @@ extern "C" {
 #define CLIMBGEN_LEFT_COUNTS_PER_REV 1200L
 #define CLIMBGEN_LEFT_Q_W 11
 #define CLIMBGEN_LEFT_S 16
-#define CLIMBGEN_LEFT_Q_V 23
+#define CLIMBGEN_LEFT_Q_V 22
 #define CLIMBGEN_LEFT_E_MAX 7072        /* |e| clamp, Q4 counts (clamp is transparent) */
 #define CLIMBGEN_LEFT_DY_MAX 6        /* |dy| clamp, counts per tick (28.9091 rad/s) */
 #define CLIMBGEN_LEFT_LAM (3197)        /* lambda = 1 - zo = 0.0487823486, Q16 */
 #define CLIMBGEN_LEFT_G1 (32025)        /* gamma1 = 0.06108284 PWM/count, x 2^8 in Q27 */
 #define CLIMBGEN_LEFT_G1_SCALE INT32_C(256)
+#define CLIMBGEN_LEFT_G1_K 8U        /* the scale 2^K */
+#define CLIMBGEN_LEFT_G1_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_LEFT_G1_POST 8U        /* ... then a shift by k - pre */
 #define CLIMBGEN_LEFT_G2 (-20621)        /* gamma2 = -0.0786628723 PWM/count */
 #define CLIMBGEN_LEFT_G2_SCALE INT32_C(512)
-#define CLIMBGEN_LEFT_ALPHA (-6308)        /* alpha = -1.54003906, Q12 x 2^0 */
+#define CLIMBGEN_LEFT_G2_K 9U        /* the scale 2^K */
+#define CLIMBGEN_LEFT_G2_PRE_SCALE 2        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_LEFT_G2_POST 8U        /* ... then a shift by k - pre */
+#define CLIMBGEN_LEFT_ALPHA (-3154)        /* alpha = -1.54003906, Q11 x 2^0 */
 #define CLIMBGEN_LEFT_ALPHA_SCALE INT32_C(1)
-#define CLIMBGEN_LEFT_M0 (-20795)        /* -m0 = -0.317306519 PWM per count/tick, Q23 x 2^7 */
-#define CLIMBGEN_LEFT_M0_SCALE INT32_C(128)
-#define CLIMBGEN_LEFT_T0 (20716)        /* t0 = 0.0790252686 PWM/count, per Q4 LSB in Q23 x 2^1 */
-#define CLIMBGEN_LEFT_T0_SCALE INT32_C(2)
+#define CLIMBGEN_LEFT_ALPHA_K 0U        /* the scale 2^K */
+#define CLIMBGEN_LEFT_ALPHA_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_LEFT_ALPHA_POST 0U        /* ... then a shift by k - pre */
+#define CLIMBGEN_LEFT_M0 (-20795)        /* -m0 = -0.317306519 PWM per count/tick, Q22 x 2^6 */
+#define CLIMBGEN_LEFT_M0_SCALE INT32_C(64)
+#define CLIMBGEN_LEFT_M0_K 6U        /* the scale 2^K */
+#define CLIMBGEN_LEFT_M0_PRE_SCALE 64        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_LEFT_M0_POST 0U        /* ... then a shift by k - pre */
+#define CLIMBGEN_LEFT_T0 (20716)        /* t0 = 0.0790252686 PWM/count, per Q4 LSB in Q22 x 2^0 */
+#define CLIMBGEN_LEFT_T0_SCALE INT32_C(1)
+#define CLIMBGEN_LEFT_T0_K 0U        /* the scale 2^K */
+#define CLIMBGEN_LEFT_T0_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_LEFT_T0_POST 0U        /* ... then a shift by k - pre */
 #define CLIMBGEN_LEFT_Y_ROUND INT32_C(32768)
 #define CLIMBGEN_LEFT_ACC_ONE INT32_C(65536)        /* 2^S */
-#define CLIMBGEN_LEFT_Y2_SCALE INT32_C(4096)
-#define CLIMBGEN_LEFT_V_SHIFT 9
-#define CLIMBGEN_LEFT_V_ROUND INT32_C(256)
+#define CLIMBGEN_LEFT_Y2_SCALE INT32_C(2048)
+#define CLIMBGEN_LEFT_Y2_SHIFT 11U        /* Y2_SCALE = 2^Y2_SHIFT */
+#define CLIMBGEN_LEFT_V_SHIFT 8
+#define CLIMBGEN_LEFT_V_ROUND INT32_C(128)
 #define CLIMBGEN_LEFT_UW_SHIFT 3
 #define CLIMBGEN_LEFT_BOUND_ACC1 INT32_C(1142680768)
 #define CLIMBGEN_LEFT_BOUND_ACC1_UPDATE INT32_C(1254164713)
@@ -66,15 +82,15 @@ extern "C" {
 #define CLIMBGEN_LEFT_BOUND_ACC2_UPDATE INT32_C(1166876679)
 #define CLIMBGEN_LEFT_BOUND_DY INT32_C(6)
 #define CLIMBGEN_LEFT_BOUND_E INT32_C(7072)
-#define CLIMBGEN_LEFT_BOUND_TERM_ALPHA INT32_C(206158056)
-#define CLIMBGEN_LEFT_BOUND_TERM_M0 INT32_C(15970560)
-#define CLIMBGEN_LEFT_BOUND_TERM_T0 INT32_C(293007104)
-#define CLIMBGEN_LEFT_BOUND_TERM_Y2 INT32_C(62443520)
+#define CLIMBGEN_LEFT_BOUND_TERM_ALPHA INT32_C(103079028)
+#define CLIMBGEN_LEFT_BOUND_TERM_M0 INT32_C(7985280)
+#define CLIMBGEN_LEFT_BOUND_TERM_T0 INT32_C(146503552)
+#define CLIMBGEN_LEFT_BOUND_TERM_Y2 INT32_C(31221760)
 #define CLIMBGEN_LEFT_BOUND_U INT32_C(16384)
 #define CLIMBGEN_LEFT_BOUND_U_MINUS_Y1 INT32_C(19485)
 #define CLIMBGEN_LEFT_BOUND_U_W INT32_C(2048)
-#define CLIMBGEN_LEFT_BOUND_V INT32_C(577579240)
-#define CLIMBGEN_LEFT_BOUND_W INT32_C(284572136)
+#define CLIMBGEN_LEFT_BOUND_V INT32_C(288789620)
+#define CLIMBGEN_LEFT_BOUND_W INT32_C(142286068)
 #define CLIMBGEN_LEFT_BOUND_Y1 INT32_C(17437)
 #define CLIMBGEN_LEFT_BOUND_Y1_MINUS_Y2 INT32_C(32682)
 #define CLIMBGEN_LEFT_BOUND_Y2 INT32_C(15245)
@@ -83,6 +99,12 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_BOUND_Y1_MINUS_Y2 <= 32767 && CLIMBGEN_LEFT
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_BOUND_ACC1_UPDATE <= INT32_MAX && CLIMBGEN_LEFT_BOUND_ACC2_UPDATE <= INT32_MAX, left_accumulators_fit_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_BOUND_V <= INT32_MAX - CLIMBGEN_LEFT_V_ROUND, left_v_fits_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_S >= 1 && CLIMBGEN_LEFT_V_SHIFT >= 1, left_shifts_positive);
+CLIMBGEN_STATIC_ASSERT((CLIMBGEN_LEFT_DY_MAX * CLIMBGEN_LEFT_M0_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_LEFT_DY_MAX * CLIMBGEN_LEFT_G1_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_LEFT_DY_MAX * CLIMBGEN_LEFT_G2_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_LEFT_E_MAX * CLIMBGEN_LEFT_T0_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_LEFT_BOUND_Y1_MINUS_Y2 * CLIMBGEN_LEFT_ALPHA_PRE_SCALE) <= 32767,
+                       left_pre_shifted_signals_fit_int16);
 /* fault detection of axis left (fault.h); a time or limit of 0 turns that detector off */
 #define CLIMBGEN_LEFT_FAULT_STALL_CMD 15565        /* Q14: saturated = |command| >= 0.95 of full PWM */
 #define CLIMBGEN_LEFT_FAULT_STALL_COUNTS 3U        /* counts: not moving = within +-3 counts */
@@ -95,51 +117,63 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_S >= 1 && CLIMBGEN_LEFT_V_SHIFT >= 1, left_
 #define CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS 100U        /* ticks (0.1 s) per forgotten error */
 #define CLIMBGEN_LEFT_FAULT_TRACKING_Q4 INT32_C(917)        /* Q4 counts: |theta* - position| limit (57.3125 counts, 0.3 rad) ... */
 #define CLIMBGEN_LEFT_FAULT_TRACKING_TICKS 500U        /* ... exceeded for ticks (0.5 s) -> TRACKING */
-#define CLIMBGEN_LEFT_FAULT_MODEL_TICKS 24U        /* ticks (0.024 s): plausibility window; tolerance 1.5 counts + 0.35 A, B + 0.5 duty of load */
-#define CLIMBGEN_LEFT_FAULT_HOLD_CMD 14746        /* Q14: |command| limit while holding (0.9 of full PWM) */
-#define CLIMBGEN_LEFT_FAULT_HOLD_ESCAPE_COUNTS 10U        /* counts (0.05 rad) of encoder travel that end an open-loop hold (0 = never) */
-#define CLIMBGEN_LEFT_FAULT_HOLD_TICKS 30000U        /* ticks (30 s) a hold lasts at most, then brake (0 = no limit) */
 
 /* ---- axis right: A = 260 rad/s^2/PWM, B = 13 1/s, pole = -50 rad/s, tustin ---- */
 #define CLIMBGEN_RIGHT_INDEX 1
 #define CLIMBGEN_RIGHT_COUNTS_PER_REV 1200L
 #define CLIMBGEN_RIGHT_Q_W 11
 #define CLIMBGEN_RIGHT_S 16
-#define CLIMBGEN_RIGHT_Q_V 24
-#define CLIMBGEN_RIGHT_E_MAX 9342        /* |e| clamp, Q4 counts (clamp is transparent) */
+#define CLIMBGEN_RIGHT_Q_V 22
+#define CLIMBGEN_RIGHT_E_MAX 9343        /* |e| clamp, Q4 counts (clamp is transparent) */
 #define CLIMBGEN_RIGHT_DY_MAX 8        /* |dy| clamp, counts per tick (40 rad/s) */
 #define CLIMBGEN_RIGHT_LAM (3197)        /* lambda = 1 - zo = 0.0487823486, Q16 */
 #define CLIMBGEN_RIGHT_G1 (18580)        /* gamma1 = 0.0354385376 PWM/count, x 2^8 in Q27 */
 #define CLIMBGEN_RIGHT_G1_SCALE INT32_C(256)
+#define CLIMBGEN_RIGHT_G1_K 8U        /* the scale 2^K */
+#define CLIMBGEN_RIGHT_G1_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_RIGHT_G1_POST 8U        /* ... then a shift by k - pre */
 #define CLIMBGEN_RIGHT_G2 (-25248)        /* gamma2 = -0.0481567383 PWM/count */
 #define CLIMBGEN_RIGHT_G2_SCALE INT32_C(256)
-#define CLIMBGEN_RIGHT_ALPHA (-12335)        /* alpha = -1.5057373, Q13 x 2^0 */
+#define CLIMBGEN_RIGHT_G2_K 8U        /* the scale 2^K */
+#define CLIMBGEN_RIGHT_G2_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_RIGHT_G2_POST 8U        /* ... then a shift by k - pre */
+#define CLIMBGEN_RIGHT_ALPHA (-3084)        /* alpha = -1.50585938, Q11 x 2^0 */
 #define CLIMBGEN_RIGHT_ALPHA_SCALE INT32_C(1)
-#define CLIMBGEN_RIGHT_M0 (-24607)        /* -m0 = -0.187736511 PWM per count/tick, Q24 x 2^7 */
-#define CLIMBGEN_RIGHT_M0_SCALE INT32_C(128)
-#define CLIMBGEN_RIGHT_T0 (25361)        /* t0 = 0.0483722687 PWM/count, per Q4 LSB in Q24 x 2^1 */
-#define CLIMBGEN_RIGHT_T0_SCALE INT32_C(2)
+#define CLIMBGEN_RIGHT_ALPHA_K 0U        /* the scale 2^K */
+#define CLIMBGEN_RIGHT_ALPHA_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_RIGHT_ALPHA_POST 0U        /* ... then a shift by k - pre */
+#define CLIMBGEN_RIGHT_M0 (-24607)        /* -m0 = -0.187736511 PWM per count/tick, Q22 x 2^5 */
+#define CLIMBGEN_RIGHT_M0_SCALE INT32_C(32)
+#define CLIMBGEN_RIGHT_M0_K 5U        /* the scale 2^K */
+#define CLIMBGEN_RIGHT_M0_PRE_SCALE 32        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_RIGHT_M0_POST 0U        /* ... then a shift by k - pre */
+#define CLIMBGEN_RIGHT_T0 (12680)        /* t0 = 0.0483703613 PWM/count, per Q4 LSB in Q22 x 2^0 */
+#define CLIMBGEN_RIGHT_T0_SCALE INT32_C(1)
+#define CLIMBGEN_RIGHT_T0_K 0U        /* the scale 2^K */
+#define CLIMBGEN_RIGHT_T0_PRE_SCALE 1        /* AVR (GPI_BYTE_SHIFTS): 2^pre of the scale on the int16 signal ... */
+#define CLIMBGEN_RIGHT_T0_POST 0U        /* ... then a shift by k - pre */
 #define CLIMBGEN_RIGHT_Y_ROUND INT32_C(32768)
 #define CLIMBGEN_RIGHT_ACC_ONE INT32_C(65536)        /* 2^S */
-#define CLIMBGEN_RIGHT_Y2_SCALE INT32_C(8192)
-#define CLIMBGEN_RIGHT_V_SHIFT 10
-#define CLIMBGEN_RIGHT_V_ROUND INT32_C(512)
+#define CLIMBGEN_RIGHT_Y2_SCALE INT32_C(2048)
+#define CLIMBGEN_RIGHT_Y2_SHIFT 11U        /* Y2_SCALE = 2^Y2_SHIFT */
+#define CLIMBGEN_RIGHT_V_SHIFT 8
+#define CLIMBGEN_RIGHT_V_ROUND INT32_C(128)
 #define CLIMBGEN_RIGHT_UW_SHIFT 3
 #define CLIMBGEN_RIGHT_BOUND_ACC1 INT32_C(914348998)
 #define CLIMBGEN_RIGHT_BOUND_ACC1_UPDATE INT32_C(1003556035)
 #define CLIMBGEN_RIGHT_BOUND_ACC2 INT32_C(829003132)
 #define CLIMBGEN_RIGHT_BOUND_ACC2_UPDATE INT32_C(965764024)
 #define CLIMBGEN_RIGHT_BOUND_DY INT32_C(8)
-#define CLIMBGEN_RIGHT_BOUND_E INT32_C(9342)
-#define CLIMBGEN_RIGHT_BOUND_TERM_ALPHA INT32_C(328160340)
-#define CLIMBGEN_RIGHT_BOUND_TERM_M0 INT32_C(25197568)
-#define CLIMBGEN_RIGHT_BOUND_TERM_T0 INT32_C(473844924)
-#define CLIMBGEN_RIGHT_BOUND_TERM_Y2 INT32_C(103636992)
+#define CLIMBGEN_RIGHT_BOUND_E INT32_C(9343)
+#define CLIMBGEN_RIGHT_BOUND_TERM_ALPHA INT32_C(82046736)
+#define CLIMBGEN_RIGHT_BOUND_TERM_M0 INT32_C(6299392)
+#define CLIMBGEN_RIGHT_BOUND_TERM_T0 INT32_C(118469240)
+#define CLIMBGEN_RIGHT_BOUND_TERM_Y2 INT32_C(25909248)
 #define CLIMBGEN_RIGHT_BOUND_U INT32_C(16384)
 #define CLIMBGEN_RIGHT_BOUND_U_MINUS_Y1 INT32_C(16001)
 #define CLIMBGEN_RIGHT_BOUND_U_W INT32_C(2048)
-#define CLIMBGEN_RIGHT_BOUND_V INT32_C(930839824)
-#define CLIMBGEN_RIGHT_BOUND_W INT32_C(456994900)
+#define CLIMBGEN_RIGHT_BOUND_V INT32_C(232724616)
+#define CLIMBGEN_RIGHT_BOUND_W INT32_C(114255376)
 #define CLIMBGEN_RIGHT_BOUND_Y1 INT32_C(13953)
 #define CLIMBGEN_RIGHT_BOUND_Y1_MINUS_Y2 INT32_C(26604)
 #define CLIMBGEN_RIGHT_BOUND_Y2 INT32_C(12651)
@@ -148,6 +182,12 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_BOUND_Y1_MINUS_Y2 <= 32767 && CLIMBGEN_RIG
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_BOUND_ACC1_UPDATE <= INT32_MAX && CLIMBGEN_RIGHT_BOUND_ACC2_UPDATE <= INT32_MAX, right_accumulators_fit_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_BOUND_V <= INT32_MAX - CLIMBGEN_RIGHT_V_ROUND, right_v_fits_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_S >= 1 && CLIMBGEN_RIGHT_V_SHIFT >= 1, right_shifts_positive);
+CLIMBGEN_STATIC_ASSERT((CLIMBGEN_RIGHT_DY_MAX * CLIMBGEN_RIGHT_M0_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_RIGHT_DY_MAX * CLIMBGEN_RIGHT_G1_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_RIGHT_DY_MAX * CLIMBGEN_RIGHT_G2_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_RIGHT_E_MAX * CLIMBGEN_RIGHT_T0_PRE_SCALE) <= 32767
+                       && (CLIMBGEN_RIGHT_BOUND_Y1_MINUS_Y2 * CLIMBGEN_RIGHT_ALPHA_PRE_SCALE) <= 32767,
+                       right_pre_shifted_signals_fit_int16);
 /* fault detection of axis right (fault.h); a time or limit of 0 turns that detector off */
 #define CLIMBGEN_RIGHT_FAULT_STALL_CMD 15565        /* Q14: saturated = |command| >= 0.95 of full PWM */
 #define CLIMBGEN_RIGHT_FAULT_STALL_COUNTS 3U        /* counts: not moving = within +-3 counts */
@@ -160,10 +200,6 @@ CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_S >= 1 && CLIMBGEN_RIGHT_V_SHIFT >= 1, rig
 #define CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS 100U        /* ticks (0.1 s) per forgotten error */
 #define CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 INT32_C(917)        /* Q4 counts: |theta* - position| limit (57.3125 counts, 0.3 rad) ... */
 #define CLIMBGEN_RIGHT_FAULT_TRACKING_TICKS 500U        /* ... exceeded for ticks (0.5 s) -> TRACKING */
-#define CLIMBGEN_RIGHT_FAULT_MODEL_TICKS 24U        /* ticks (0.024 s): plausibility window; tolerance 1.5 counts + 0.35 A, B + 0.5 duty of load */
-#define CLIMBGEN_RIGHT_FAULT_HOLD_CMD 14746        /* Q14: |command| limit while holding (0.9 of full PWM) */
-#define CLIMBGEN_RIGHT_FAULT_HOLD_ESCAPE_COUNTS 10U        /* counts (0.05 rad) of encoder travel that end an open-loop hold (0 = never) */
-#define CLIMBGEN_RIGHT_FAULT_HOLD_TICKS 30000U        /* ticks (30 s) a hold lasts at most, then brake (0 = no limit) */
 
 #ifdef __cplusplus
 }

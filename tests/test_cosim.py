@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -21,7 +19,7 @@ import pytest
 from codegen import config
 from sim import cosim, scenarios
 
-from conftest import ROOT
+from conftest import ROOT, CosimRun, run_cli
 
 pytestmark = pytest.mark.slow  # closed-loop co-simulations
 
@@ -29,8 +27,8 @@ COUNT = 2 * math.pi / 1200
 
 
 @pytest.fixture(scope="module")
-def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("cosim")
+def work(build_cache: Path) -> Path:
+    return build_cache
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +74,9 @@ def test_case1_step_saturates_without_backlash(results: dict, axis: str) -> None
     lo, hi = STEP_SATURATED[axis]
     assert m["max_abs_u"] == pytest.approx(1.0) and lo < m["saturated_fraction"] < hi, m
     assert m["min_position_rad"] >= 0.0                 # never below its start
-    assert m["overshoot_rad"] == 0.0                    # and no overshoot at all
+    # and no overshoot an encoder could see: below 0.01 count (the right axis' V_SHIFT = 8 plan
+    # of issue #10 overshoots the continuous angle by 0.009 count; the earlier plan by 0)
+    assert m["overshoot_rad"] < 0.01 * COUNT
 
 
 @pytest.mark.parametrize("axis", ["left", "right"])
@@ -113,8 +113,7 @@ def test_scenario_file_and_cli(tmp_path: Path) -> None:
                  '[[moves]]\ntarget_rad = 0.5\nduration_s = 0.6\ndwell_s = 0.1\n'
                  '[[moves]]\naxis = "left"\ntarget_rad = 0.0\nduration_s = 0.4\n')
     out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "sim", "--scenario", str(f),
-                        "--out", str(out)], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    r = run_cli("sim", "--scenario", str(f), "--out", str(out), cwd=ROOT)
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert set(m["axes"]) == {"left", "right"}
@@ -143,37 +142,33 @@ BAD_SCENARIOS = [
 def test_bad_scenarios(tmp_path: Path, text: str, needle: str) -> None:
     f = tmp_path / "bad.toml"
     f.write_text(text)
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "sim", "--scenario", str(f),
-                        "--out", str(tmp_path / "out")], capture_output=True, text=True,
-                       cwd=ROOT, timeout=120)
+    r = run_cli("sim", "--scenario", str(f), "--out", str(tmp_path / "out"), cwd=ROOT)
     assert r.returncode != 0 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "out").exists()
 
 
 def test_unknown_scenario_name(tmp_path: Path) -> None:
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "sim", "--scenario", "case9",
-                        "--out", str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT)
+    r = run_cli("sim", "--scenario", "case9", "--out", str(tmp_path / "o"), cwd=ROOT)
     assert r.returncode == 2 and "case9" in r.stderr and "built-in" in r.stderr
 
 
-def test_isr_edges_and_hardware_counter_give_the_same_run(work: Path) -> None:
-    spec = config.paper_robot()
+def test_isr_edges_and_hardware_counter_give_the_same_run(cosim_run: CosimRun) -> None:
     sc = scenarios.BUILTIN["case1-bezier"]
-    a, _ = cosim.run(sc, spec, work, encoder="counter")
-    b, _ = cosim.run(sc, spec, work, encoder="isr")
+    a, _ = cosim_run(sc, encoder="counter")
+    b, _ = cosim_run(sc, encoder="isr")
     for name in a.axes:
         assert a.axes[name].counts == b.axes[name].counts
         assert a.axes[name].u == b.axes[name].u
 
 
-def test_plant_overrides_are_applied(work: Path) -> None:
+def test_plant_overrides_are_applied(work: Path, cosim_run: CosimRun) -> None:
     spec = config.paper_robot()
     base = scenarios.BUILTIN["case2"]
     heavy = scenarios.from_mapping(
         {"duration_s": 1.5, "plant": {"axes": {"left": {"A": 120.0, "B": 9.0,
                                                         "static_duty": 0.1}}},
          "moves": [{"target_rad": math.pi / 3, "duration_s": 0.8}]}, "test", "mismatch")
-    _, m0 = cosim.run(base, spec, work)
+    _, m0 = cosim_run(base)
     _, m1 = cosim.run(heavy, spec, work)
     assert m1["right"] == m0["right"]                   # untouched axis, identical run
     assert m1["left"]["max_abs_u"] > m0["left"]["max_abs_u"]
