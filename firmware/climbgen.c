@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: b357b9b9f3f67b5dfa1a4203f85bcbb477fc5a1cccb8552f4c9aba59831034d8
+ * climbgen-body-sha256: d851cb617fa3ef57d84734a21c058d4743abe8ec6b154f6b418ab5c07b864590
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -51,6 +51,69 @@ static void climbgen_safe(climbgen_axis_t *ax, uint8_t axis)
     climbgen_output(axis, &out);
 }
 
+/* COAST: command 0, bridge off (IN1 = IN2 = 0, enable low), whatever zero_command says. */
+static void climbgen_coast(climbgen_axis_t *ax, uint8_t axis)
+{
+    l298n_out_t out;
+
+    ax->cmd_q14 = 0;
+    out.compare = 0U;
+    out.in1 = 0U;
+    out.in2 = 0U;
+    out.enable = 0U;
+    climbgen_output(axis, &out);
+}
+
+/* |x| <= lim */
+static int16_t climbgen_limit(int16_t x, int16_t lim)
+{
+    int16_t result = x;
+
+    if (x > lim) {
+        result = lim;
+    } else if (x < -lim) {
+        result = (int16_t)-lim;
+    } else {
+        /* inside: unchanged */
+    }
+    return result;
+}
+
+/* HOLD begins: the trajectory holds the position of detection, the controller restarts at
+ * the current position with the load estimated before the fault. */
+static void climbgen_hold_start(climbgen_axis_t *ax, uint8_t axis)
+{
+    traj_init(&ax->traj, fault_hold_position(&ax->fault));
+    gpi_axes[axis].reset(&ax->gpi, ax->pos, fault_hold_load(&ax->fault));
+}
+
+/* One tick of an axis in fault: the reaction in effect (fault.h, docs/faults.md). */
+static void climbgen_react(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
+{
+    uint8_t before = fault_reaction(&ax->fault);
+    uint8_t reaction = fault_hold(&fault_cfg[axis], &ax->fault, ax->pos, ax->cmd_q14);
+
+    if ((reaction == (uint8_t)CLIMBGEN_REACT_HOLD) && (before != reaction)) {
+        /* the encoder proved alive: back where the fault was detected, closed loop */
+        climbgen_hold_start(ax, axis);
+    }
+    if (reaction == (uint8_t)CLIMBGEN_REACT_HOLD) {
+        /* closed loop at the position of detection, command limited */
+        int32_t ref_q4 = climbgen_reference(ax, axis);
+
+        ax->cmd_q14 = climbgen_limit(step(&ax->gpi, ref_q4, ax->pos), fault_cfg[axis].hold_cmd);
+        climbgen_drive(ax, axis);
+    } else if (reaction == (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP) {
+        /* the encoder is not trusted: the model's stop-and-hold command */
+        ax->cmd_q14 = fault_hold_cmd(&ax->fault);
+        climbgen_drive(ax, axis);
+    } else if (reaction == (uint8_t)CLIMBGEN_REACT_COAST) {
+        climbgen_coast(ax, axis);
+    } else {
+        climbgen_safe(ax, axis);
+    }
+}
+
 /* The controller step, skipped at rest: when the last step left the controller state unchanged
  * (a fixed point) and this tick's inputs are the same as that step's, the step would return the
  * same command and leave the same state, so the last command stands (bit for bit the same).
@@ -73,7 +136,7 @@ static void climbgen_control(climbgen_axis_t *ax, int32_t ref_q4, gpi_step_fn st
     }
 }
 
-/* One axis of the tick: trajectory, fault check, then controller and bridge, or the brake. */
+/* One axis of the tick: trajectory, fault check, then controller and bridge, or the reaction. */
 static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
 {
     if (fault_code(&ax->fault) == 0U) {
@@ -84,10 +147,14 @@ static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn st
                          ax->enc_errors) == 0U) {
             climbgen_control(ax, ref_q4, step);
             climbgen_drive(ax, axis);
+        } else if (fault_reaction(&ax->fault) == (uint8_t)CLIMBGEN_REACT_HOLD) {
+            climbgen_hold_start(ax, axis);           /* latched now: hold here */
+        } else {
+            /* the other reactions need no preparation */
         }
     }
     if (fault_code(&ax->fault) != 0U) {
-        climbgen_safe(ax, axis);
+        climbgen_react(ax, axis, step);
     }
 }
 
@@ -124,7 +191,7 @@ void climbgen_init(climbgen_t *cg)
         ax->rest = 1U;
         ax->rest_ref_q4 = 0;
         ax->enc_errors = hal_encoder_errors(i);
-        fault_init(&ax->fault, 0, ax->enc_errors);
+        fault_start(&fault_cfg[i], &ax->fault, 0, ax->enc_errors);
         ax->ref_q4 = 0;
         ax->desired_q4 = 0;
         ax->cmd_q14 = 0;
@@ -226,6 +293,11 @@ uint8_t climbgen_fault(const climbgen_t *cg, uint8_t axis)
     return (axis < (uint8_t)CLIMBGEN_NUM_AXES) ? fault_code(&cg->axis[axis].fault) : 0U;
 }
 
+uint8_t climbgen_fault_reaction(const climbgen_t *cg, uint8_t axis)
+{
+    return (axis < (uint8_t)CLIMBGEN_NUM_AXES) ? fault_reaction(&cg->axis[axis].fault) : 0U;
+}
+
 uint8_t climbgen_fault_clear(climbgen_t *cg, uint8_t axis)
 {
     uint8_t code = 0U;
@@ -239,7 +311,7 @@ uint8_t climbgen_fault_clear(climbgen_t *cg, uint8_t axis)
             traj_init(&ax->traj, ax->pos);
             gpi_axes[axis].reset(&ax->gpi, ax->pos, 0);
             ax->rest = 0U;      /* the next step decides (its reference comes from the queue) */
-            fault_init(&ax->fault, ax->pos, ax->enc_errors);
+            fault_start(&fault_cfg[axis], &ax->fault, ax->pos, ax->enc_errors);
             ax->cmd_q14 = 0;
             ax->desired_q4 = climbgen_q4(ax->pos);
             ax->ref_q4 = ax->desired_q4;

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: ba998ef4ef9ebbc058324184358d0d880b29adfc534e9189afebd0fb75856a0f
+ * climbgen-body-sha256: 20629b1242abbf85ba195c7cf21aa4cffc883e7c304db012c5821cd93b3905df
  */
 #ifndef CLIMBGEN_H
 #define CLIMBGEN_H
@@ -20,9 +20,12 @@
  *   if (climbgen_fault(&cg, axis) != 0U) { ...find and remove the cause... climbgen_fault_clear(&cg, axis); }
  *
  * Faults (fault.h, docs/faults.md): a detector that trips LATCHES the axis: from that tick on the
- * axis is braked (IN1 = IN2 = 0, enable on, compare = pwm_top: both low-side switches on, the
- * motor terminals shorted), its command is 0, its trajectory and controller stop, and moves are
- * rejected, until climbgen_fault_clear().  Other axes keep running.
+ * axis reacts as configured for its fault bits (climbgen_fault_reaction()): HOLD keeps the
+ * controller at the position of detection with a command limit, HOLD_OPEN_LOOP stops and holds
+ * the wheel open loop through its model with the load estimated before the fault, BRAKE shorts
+ * the motor terminals (IN1 = IN2 = 0, enable on, compare = pwm_top), COAST turns the bridge off.
+ * A hold ends after its time limit: then the axis brakes and the code gains HOLD_TIMEOUT.  Moves
+ * are rejected until climbgen_fault_clear().  Other axes keep running.
  *
  * Units: positions and targets in encoder counts (1200/1200 per wheel revolution), int32_t, wrapping
  * modulo 2^32 (only differences are used); references in Q4 counts (1/16 count); commands in
@@ -130,6 +133,10 @@ int16_t climbgen_command_q14(const climbgen_t *cg, uint8_t axis);
 
 /** Latched fault code of the axis: OR of climbgen_fault_bit_t, 0 = none (0 out of range). */
 uint8_t climbgen_fault(const climbgen_t *cg, uint8_t axis);
+
+/** The reaction in effect on the axis: climbgen_fault_reaction_t, CLIMBGEN_REACT_NONE (0)
+ *  without a fault or out of range. */
+uint8_t climbgen_fault_reaction(const climbgen_t *cg, uint8_t axis);
 
 /** Clear the axis' fault with a bumpless restart: the move queue is emptied and the trajectory
  *  holds the current position, the controller restarts there with command 0, the detectors

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 58ca150e38cc6dfca96c2a76d478336aa21d4a7fbe120d7ce9468bb8556b4ae4
+ * climbgen-body-sha256: 7fc9b14965c34239bfeeb72d009e20ba2a446ece63d24d681c549699c873adac
  */
 #ifndef CLIMBGEN_CONFIG_H
 #define CLIMBGEN_CONFIG_H
@@ -117,6 +117,10 @@ CLIMBGEN_STATIC_ASSERT((CLIMBGEN_LEFT_DY_MAX * CLIMBGEN_LEFT_M0_PRE_SCALE) <= 32
 #define CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS 100U        /* ticks (0.1 s) per forgotten error */
 #define CLIMBGEN_LEFT_FAULT_TRACKING_Q4 INT32_C(917)        /* Q4 counts: |theta* - position| limit (57.3125 counts, 0.3 rad) ... */
 #define CLIMBGEN_LEFT_FAULT_TRACKING_TICKS 500U        /* ... exceeded for ticks (0.5 s) -> TRACKING */
+#define CLIMBGEN_LEFT_FAULT_MODEL_TICKS 24U        /* ticks (0.024 s): plausibility window; tolerance 1.5 counts + 0.35 A, B + 0.5 duty of load */
+#define CLIMBGEN_LEFT_FAULT_HOLD_CMD 14746        /* Q14: |command| limit while holding (0.9 of full PWM) */
+#define CLIMBGEN_LEFT_FAULT_HOLD_ESCAPE_COUNTS 10U        /* counts (0.05 rad) of encoder travel that end an open-loop hold (0 = never) */
+#define CLIMBGEN_LEFT_FAULT_HOLD_TICKS 30000U        /* ticks (30 s) a hold lasts at most, then brake (0 = no limit) */
 
 /* ---- axis right: A = 260 rad/s^2/PWM, B = 13 1/s, pole = -50 rad/s, tustin ---- */
 #define CLIMBGEN_RIGHT_INDEX 1
@@ -200,6 +204,10 @@ CLIMBGEN_STATIC_ASSERT((CLIMBGEN_RIGHT_DY_MAX * CLIMBGEN_RIGHT_M0_PRE_SCALE) <= 
 #define CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS 100U        /* ticks (0.1 s) per forgotten error */
 #define CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 INT32_C(917)        /* Q4 counts: |theta* - position| limit (57.3125 counts, 0.3 rad) ... */
 #define CLIMBGEN_RIGHT_FAULT_TRACKING_TICKS 500U        /* ... exceeded for ticks (0.5 s) -> TRACKING */
+#define CLIMBGEN_RIGHT_FAULT_MODEL_TICKS 24U        /* ticks (0.024 s): plausibility window; tolerance 1.5 counts + 0.35 A, B + 0.5 duty of load */
+#define CLIMBGEN_RIGHT_FAULT_HOLD_CMD 14746        /* Q14: |command| limit while holding (0.9 of full PWM) */
+#define CLIMBGEN_RIGHT_FAULT_HOLD_ESCAPE_COUNTS 10U        /* counts (0.05 rad) of encoder travel that end an open-loop hold (0 = never) */
+#define CLIMBGEN_RIGHT_FAULT_HOLD_TICKS 30000U        /* ticks (30 s) a hold lasts at most, then brake (0 = no limit) */
 
 #ifdef __cplusplus
 }
