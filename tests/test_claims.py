@@ -18,7 +18,7 @@ from codegen import config, fault_data
 from sim import scenarios
 
 from claims import check, find, numbers, table_rows, text
-from test_faults import INJECTED, _detectable, _first, _margins
+from test_faults import INJECTED, _first, _margins
 
 pytestmark = pytest.mark.slow  # reads the closed-loop co-simulations
 
@@ -124,65 +124,68 @@ def test_readme_margins_and_poles(paper_data: dict) -> None:
 def _fault_run(paper_run: Run, name: str) -> dict[str, Any]:
     """What the fault tables state of one injected scenario, measured."""
     trace, m = paper_run(name)
-    axis, kind, _ = INJECTED[name]
+    axis = INJECTED[name][0]
     a = trace.axes[axis]
     (fault,) = scenarios.FAULT_BUILTIN[name].faults
     k0 = int(round(fault.at_s / 1e-3))
     det = _first(lambda k: a.fault[k] != 0, 0, len(a.fault))
-    t = {x["name"]: x for x in fault_data.fault_data(config.paper_robot())["axes"]}[axis]
-    when = _detectable(kind, a, t, k0)
     return {"axis": axis, "at_s": fault.at_s, "detected_s": m[axis]["fault_detected_s"],
             "names": m[axis]["fault_names"], "latency_ms": 1e3 * m[axis]["fault_latency_s"],
-            "from_detectable_ms": float(det - when),          # ticks of 1 ms
             "travel_rad": a.angle_rad[det] - a.angle_rad[k0],
-            "slide_rad": a.angle_rad[-1] - a.angle_rad[det]}
+            "reaction": m[axis]["fault_reaction"], "final": m[axis]["fault_reaction_final"],
+            "drift_rad": m[axis]["hold_drift_rad"], "excursion_rad": m[axis]["hold_excursion_rad"]}
+
+
+def _drift(cell: str) -> list[str]:
+    """"0.004 rad (0.150 rad)" -> drift and excursion; "0.034 rad" -> the drift alone."""
+    return numbers(cell)[:2]
+
+
+def _measured_drift(r: dict[str, Any], cell: str) -> list[float]:
+    return [abs(r["drift_rad"]), abs(r["excursion_rad"])][:len(_drift(cell))]
 
 
 def test_fault_tables(paper_run: Run) -> None:
-    """README "Faults" and docs/faults.md: detection times, latencies, travel, the slide of a
-    braked wheel, and the paper scenarios' distance to every threshold."""
+    """README "Faults" and docs/faults.md: fault, detection time, latency, travel before the
+    detection, the reaction taken and the hold drift (largest excursion) of each injected
+    scenario."""
     runs = {name: _fault_run(paper_run, name) for name in INJECTED}
     bad = []
     for name, r in runs.items():
         (row,) = table_rows("README.md", name + " (")
-        assert row[1] == r["names"][0], (row, r["names"])
-        bad += check("README", f"{name} detected after the injection (ms)", numbers(row[2])[:1],
+        _, code, reaction, latency, drift = row
+        assert code == r["names"][0], (row, r["names"])
+        assert reaction.split(",")[0] == r["reaction"], (row, r["reaction"])
+        assert reaction.split(" ")[-1] == r["final"], (row, r["final"])
+        bad += check("README", f"{name} detected after the injection (ms)", numbers(latency)[:1],
                      [r["latency_ms"]])
+        bad += check("README", f"{name} hold drift (rad)", _drift(drift),
+                     _measured_drift(r, drift))
         (doc,) = table_rows("docs/faults.md", f"`{name}`")
-        _, axis, at, det, code, from_inj, from_def, travel = doc
+        _, axis, at, det, code, from_inj, travel, reaction, drift = doc
         assert (axis, code) == (r["axis"], r["names"][0]), doc
-        stated = [numbers(c)[0] for c in (at, det, from_inj, from_def)]
-        bad += check("docs/faults.md", f"{name} at / detected / latencies", stated,
-                     [r["at_s"], r["detected_s"], r["latency_ms"], r["from_detectable_ms"]])
-        if numbers(travel):
+        assert reaction.split(" ")[0] == r["reaction"], (doc, r["reaction"])
+        stated = [numbers(c)[0] for c in (at, det, from_inj)]
+        bad += check("docs/faults.md", f"{name} at / detected / latency", stated,
+                     [r["at_s"], r["detected_s"], r["latency_ms"]])
+        if numbers(travel) and numbers(travel)[0] != "0":
             bad += check("docs/faults.md", f"{name} travel before detection (rad)",
-                         numbers(travel)[:1], [r["travel_rad"]])
+                         numbers(travel)[:1], [abs(r["travel_rad"])])
         else:
             assert abs(r["travel_rad"]) < 1e-9, (name, r["travel_rad"])
-    faults_md = text("docs/faults.md")
-    slide = find(faults_md, r"([-−0-9.]+) rad in the 1.2 s after the jump fault, ([-−0-9.]+) rad "
-                            r"after the shorted encoder, ([-−0-9.]+) rad with the 0.5 N m load")
-    bad += check("docs/faults.md", "braked wheel slides", slide,
-                 [runs[n]["slide_rad"] for n in ("fault-encoder-jump", "fault-encoder-shorted",
-                                                 "fault-tracking")])
-    bad += check("docs/faults.md", "frozen encoder travel",
-                 find(faults_md, r"\(([0-9.]+) rad before the 0.2 s stall time ends\)"),
-                 [runs["fault-encoder-lost"]["travel_rad"]])
-    bad += check("docs/faults.md", "reversed encoder travel",
-                 find(faults_md, r"runs away for the runaway time\*\* \(([0-9.]+) rad at 0.2 s\)"),
-                 [runs["fault-encoder-reversed"]["travel_rad"]])
+        bad += check("docs/faults.md", f"{name} hold drift (rad)", _drift(drift),
+                     _measured_drift(r, drift))
     assert not bad, "\n".join(bad)
 
-
 def test_distance_to_the_thresholds(paper_run: Run, paper_data: dict) -> None:
-    """docs/faults.md's table of the largest timer values in the paper's four scenarios and
-    the README's summary of it (integers: exact)."""
+    """docs/faults.md's table of the largest timer values and plausibility residuals in the
+    paper's four scenarios and the README's summary of it (integers: exact)."""
     t = {x["name"]: x for x in paper_data["faults"]["axes"]}
     peaks = {(n, a): _margins(paper_run(n)[0].axes[a], t[a]) for n in PAPER for a in AXES}
     bad = []
     for name in PAPER:
         (row,) = table_rows("docs/faults.md", name)
-        _, axes, stall, runaway, tracking, step = row
+        _, axes, stall, runaway, tracking, step, plausibility = row
         assert axes == "left / right", row
         against, back = runaway.split(",")
         bad += check("docs/faults.md", f"{name} stall ticks", numbers(stall)[:2],
@@ -195,12 +198,17 @@ def test_distance_to_the_thresholds(paper_run: Run, paper_data: dict) -> None:
                      [peaks[name, a]["tracking_ticks"] for a in AXES])
         bad += check("docs/faults.md", f"{name} largest step", numbers(step)[:1],
                      [max(peaks[name, a]["jump_counts"] for a in AXES)])
+        bad += check("docs/faults.md", f"{name} plausibility residual / tolerance",
+                     numbers(plausibility)[:2], [peaks[name, a]["model_ratio"] for a in AXES])
     readme = text("README.md")
     stall, tracking = find(readme, r"largest stall timer ([0-9]+) of 200 ticks, tracking "
                                    r"([0-9]+) of 500")
     bad += check("README", "largest stall / tracking timer", [stall, tracking],
                  [max(p["stall_ticks"] for p in peaks.values()),
                   max(p["tracking_ticks"] for p in peaks.values())])
+    (ratio,) = find(readme, r"largest plausibility residual ([0-9.]+) of its tolerance")
+    bad += check("README", "largest plausibility residual", [ratio],
+                 [max(p["model_ratio"] for p in peaks.values())])
     window = find(text("docs/faults.md"), r"window after ([0-9]+) ms \(left\) and ([0-9]+) ms "
                                           r"\(right\)")
     bad += check("docs/faults.md", "case1-step leaves the stall window (ms)", window,
