@@ -155,27 +155,50 @@ class FaultCfg(ctypes.Structure):
                 ("reaction", ctypes.c_uint8 * fault_data.DETECTORS)]
 
 
+class _Detectors(ctypes.Structure):
+    """fault_state_t.x.det: the detectors' state until a fault latches"""
+    _fields_ = [("run_anchor", ctypes.c_int32),
+                *((n, ctypes.c_uint16) for n in ("run_timer", "track_timer", "err_last",
+                                                 "err_bucket", "err_leak")),
+                ("run_dir", ctypes.c_int8)]
+
+
+class _Hold(ctypes.Structure):
+    """fault_state_t.x.hold: the hold's state from the latch"""
+    _fields_ = [("hv", ctypes.c_int32), ("hp", ctypes.c_int32),
+                ("uh", ctypes.c_int16), ("lh", ctypes.c_int16), ("stage", ctypes.c_uint8),
+                ("ol_started", ctypes.c_uint8)]
+
+
+class _DetOrHold(ctypes.Union):
+    _fields_ = [("det", _Detectors), ("hold", _Hold)]
+
+
 class FaultState(ctypes.Structure):
     """fault_state_t"""
+    _anonymous_ = ("x",)
     _fields_ = [("pos_prev", ctypes.c_int32), ("stall_anchor", ctypes.c_int32),
-                ("run_anchor", ctypes.c_int32),
-                *((n, ctypes.c_uint16) for n in ("stall_timer", "run_timer", "track_timer",
-                                                 "err_last", "err_bucket", "err_leak")),
-                ("run_dir", ctypes.c_int8), ("code", ctypes.c_uint8),
+                ("x", _DetOrHold), ("stall_timer", ctypes.c_uint16),
+                ("code", ctypes.c_uint8),
                 *((n, ctypes.c_int32) for n in ("v0", "w", "su", "ssu", "sx", "ssx", "pp")),
                 *((n, ctypes.c_int16) for n in ("p", "u0", "wq", "wh")),
                 ("n", ctypes.c_uint8), ("len", ctypes.c_uint8), ("quiet", ctypes.c_uint8),
-                ("reaction", ctypes.c_uint8),
-                ("uh", ctypes.c_int16), ("lh", ctypes.c_int16), ("stage", ctypes.c_uint8),
-                ("ol_started", ctypes.c_uint8),
-                ("hv", ctypes.c_int32), ("hp", ctypes.c_int32)]
+                ("reaction", ctypes.c_uint8)]
+
+    def value(self, name: str) -> int:
+        """A field by name, in the union's member that holds it."""
+        for part in (self.x.det, self.x.hold):
+            if name in dict(part._fields_):
+                return int(getattr(part, name))
+        return int(getattr(self, name))
 
 
-STATE_FIELDS = ("stall_anchor", "run_anchor", "stall_timer", "run_timer", "track_timer",
-                "err_last", "err_bucket", "err_leak", "run_dir", "code", "pos_prev",
-                "v0", "w", "su", "ssu", "sx", "ssx", "pp", "hv", "hp",
-                "p", "u0", "wq", "wh", "n", "len", "reaction", "uh", "lh",
-                "stage", "ol_started", "quiet")
+#: fault_state_t fields in use without a fault / in use in fault (the union x: det or hold)
+COMMON_FIELDS = ("stall_anchor", "stall_timer", "code", "pos_prev", "v0", "w", "su", "ssu",
+                 "sx", "ssx", "pp", "p", "u0", "wq", "wh", "n", "len", "reaction", "quiet")
+DET_FIELDS = ("run_anchor", "run_timer", "track_timer", "err_last", "err_bucket", "err_leak",
+              "run_dir")
+HOLD_FIELDS = ("hv", "hp", "uh", "lh", "stage", "ol_started")
 
 
 def c_cfg(cfg: dict[str, Any]) -> FaultCfg:
@@ -280,9 +303,8 @@ def test_fault_update_bit_exact(lib: tuple[ctypes.CDLL, dict[str, Any]], cfg: di
             if got:                              # the latch tick's reaction
                 assert clib.fault_hold(ctypes.byref(c), ctypes.byref(s), pos,
                                        cmd) == model.hold(pos, cmd)
-        for name in STATE_FIELDS:
-            want = getattr(model, name)
-            assert getattr(s, name) == want, name
+        for name in COMMON_FIELDS + (HOLD_FIELDS if model.code else DET_FIELDS):
+            assert s.value(name) == getattr(model, name), name
 
 
 def test_each_detector_at_its_threshold(lib: tuple[ctypes.CDLL, dict[str, Any]]) -> None:
