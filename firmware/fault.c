@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 31d5bf868138a0e6321e879e09d0f0b2651893c9fe6c61faa30c76771973be3b
+ * climbgen-body-sha256: f52c31f40b8efaca4763c67184d955f7927a8471e0a9be6c7908729b139b6f83
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -225,29 +225,23 @@ void fault_init(fault_state_t *st, int32_t pos, uint16_t errors)
 {
     st->pos_prev = pos;
     st->stall_anchor = pos;
-    st->run_anchor = pos;
+    st->x.det.run_anchor = pos;
     st->stall_timer = 0U;
-    st->run_timer = 0U;
-    st->track_timer = 0U;
-    st->err_last = errors;
-    st->err_bucket = 0U;
-    st->err_leak = 0U;
-    st->run_dir = 0;
+    st->x.det.run_timer = 0U;
+    st->x.det.track_timer = 0U;
+    st->x.det.err_last = errors;
+    st->x.det.err_bucket = 0U;
+    st->x.det.err_leak = 0U;
+    st->x.det.run_dir = 0;
     st->code = 0U;
     st->v0 = 0;
     st->w = 0;
-    st->hv = 0;
-    st->hp = 0;
     st->u0 = 0;
     st->wq = 0;
     st->wh = 0;
     st->len = 0U;                                /* the first tick starts a window */
     fault_zero(st);
     st->reaction = (uint8_t)CLIMBGEN_REACT_NONE;
-    st->uh = 0;
-    st->lh = 0;
-    st->stage = 0U;
-    st->ol_started = 0U;
     st->quiet = 0U;
 }
 
@@ -278,22 +272,22 @@ static uint8_t fault_stall(const fault_cfg_t *cfg, fault_state_t *st, int32_t po
 /* ENCODER_ERRORS: leaky bucket of invalid quadrature transitions. */
 static uint8_t fault_errors(const fault_cfg_t *cfg, fault_state_t *st, uint16_t errors)
 {
-    uint16_t fresh = (uint16_t)(errors - st->err_last);   /* new errors, mod 2^16 */
-    uint32_t level = (uint32_t)st->err_bucket + (uint32_t)fresh;
+    uint16_t fresh = (uint16_t)(errors - st->x.det.err_last);   /* new errors, mod 2^16 */
+    uint32_t level = (uint32_t)st->x.det.err_bucket + (uint32_t)fresh;
     uint8_t code = 0U;
 
-    st->err_last = errors;
-    st->err_bucket = (level > (uint32_t)FAULT_TIMER_MAX) ? FAULT_TIMER_MAX : (uint16_t)level;
-    if ((cfg->encoder_errors != 0U) && (st->err_bucket >= cfg->encoder_errors)) {
+    st->x.det.err_last = errors;
+    st->x.det.err_bucket = (level > (uint32_t)FAULT_TIMER_MAX) ? FAULT_TIMER_MAX : (uint16_t)level;
+    if ((cfg->encoder_errors != 0U) && (st->x.det.err_bucket >= cfg->encoder_errors)) {
         code = (uint8_t)CLIMBGEN_FAULT_ENCODER_ERRORS;
     }
-    if (st->err_bucket == 0U) {
-        st->err_leak = 0U;
+    if (st->x.det.err_bucket == 0U) {
+        st->x.det.err_leak = 0U;
     } else {
-        st->err_leak = fault_inc(st->err_leak);
-        if (st->err_leak >= cfg->encoder_leak_ticks) {
-            st->err_leak = 0U;
-            st->err_bucket = (uint16_t)(st->err_bucket - 1U);
+        st->x.det.err_leak = fault_inc(st->x.det.err_leak);
+        if (st->x.det.err_leak >= cfg->encoder_leak_ticks) {
+            st->x.det.err_leak = 0U;
+            st->x.det.err_bucket = (uint16_t)(st->x.det.err_bucket - 1U);
         }
     }
     return code;
@@ -312,16 +306,16 @@ static uint8_t fault_runaway(const fault_cfg_t *cfg, fault_state_t *st, int32_t 
             dir = (cmd_q14 > 0) ? (int8_t)1 : (int8_t)-1;
         }
         /* a new (or no) large command, or a step the commanded way: not running away */
-        if ((dir == 0) || (dir != st->run_dir) || ((dir > 0) ? (step > 0) : (step < 0))) {
-            st->run_dir = dir;
-            st->run_anchor = pos;
-            st->run_timer = 0U;
+        if ((dir == 0) || (dir != st->x.det.run_dir) || ((dir > 0) ? (step > 0) : (step < 0))) {
+            st->x.det.run_dir = dir;
+            st->x.det.run_anchor = pos;
+            st->x.det.run_timer = 0U;
         } else {
             /* travel against the command since the last step the commanded way */
-            int32_t back = (dir > 0) ? fault_wrapdiff((uint32_t)st->run_anchor, (uint32_t)pos)
-                                     : fault_wrapdiff((uint32_t)pos, (uint32_t)st->run_anchor);
-            st->run_timer = fault_inc(st->run_timer);
-            if ((st->run_timer >= cfg->runaway_ticks) && (back > (int32_t)cfg->runaway_counts)) {
+            int32_t back = (dir > 0) ? fault_wrapdiff((uint32_t)st->x.det.run_anchor, (uint32_t)pos)
+                                     : fault_wrapdiff((uint32_t)pos, (uint32_t)st->x.det.run_anchor);
+            st->x.det.run_timer = fault_inc(st->x.det.run_timer);
+            if ((st->x.det.run_timer >= cfg->runaway_ticks) && (back > (int32_t)cfg->runaway_counts)) {
                 code = (uint8_t)CLIMBGEN_FAULT_RUNAWAY;
             }
         }
@@ -339,11 +333,11 @@ static uint8_t fault_tracking(const fault_cfg_t *cfg, fault_state_t *st, int32_t
         int32_t e = fault_wrapdiff((uint32_t)desired_q4, (uint32_t)pos << GPI_REF_FRAC_BITS);
 
         if ((e > cfg->tracking_q4) || (e < -cfg->tracking_q4)) {
-            st->track_timer = fault_inc(st->track_timer);
-            code = (st->track_timer >= cfg->tracking_ticks) ? (uint8_t)CLIMBGEN_FAULT_TRACKING
+            st->x.det.track_timer = fault_inc(st->x.det.track_timer);
+            code = (st->x.det.track_timer >= cfg->tracking_ticks) ? (uint8_t)CLIMBGEN_FAULT_TRACKING
                                                               : 0U;
         } else {
-            st->track_timer = 0U;
+            st->x.det.track_timer = 0U;
         }
     }
     return code;
@@ -444,10 +438,10 @@ static uint8_t fault_plausibility(const fault_model_t *m, fault_state_t *st, int
 static void fault_open_loop(const fault_model_t *m, fault_state_t *st)
 {
     st->reaction = (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP;
-    st->hv = fault_speed(m, st);
-    st->hp = 0;
-    st->uh = st->lh;
-    st->ol_started = 0U;
+    st->x.hold.hv = fault_speed(m, st);
+    st->x.hold.hp = 0;
+    st->x.hold.uh = st->x.hold.lh;
+    st->x.hold.ol_started = 0U;
 }
 
 /* The tick a fault latched at pos: the reaction of its bits, the hold's start. */
@@ -462,10 +456,10 @@ static void fault_latch(const fault_cfg_t *cfg, fault_state_t *st, uint8_t code,
         }
     }
     st->stall_timer = 0U;
-    st->stage = 0U;
+    st->x.hold.stage = 0U;
     st->quiet = 0U;
     st->stall_anchor = pos;
-    st->lh = (int16_t)fault_clamp((int32_t)st->wh, (int32_t)cfg->hold_cmd);
+    st->x.hold.lh = (int16_t)fault_clamp((int32_t)st->wh, (int32_t)cfg->hold_cmd);
     fault_open_loop(&cfg->model, st);
     st->reaction = r;
     fault_restart(&cfg->model, st);            /* a closed-loop hold checks a fresh window */
@@ -477,15 +471,15 @@ static void fault_open_loop_step(const fault_cfg_t *cfg, fault_state_t *st)
     const fault_model_t *m = &cfg->model;
     int32_t fb;
 
-    if (st->ol_started != 0U) {
-        st->hv = fault_clamp(st->hv + fault_gain((int32_t)st->uh - (int32_t)st->lh, m->c_a, m->k_a)
-                             - fault_mulq(st->hv, m->c_b), m->v_lim);
-        st->hp = fault_clamp(st->hp + st->hv, (64 * m->v_lim));
+    if (st->x.hold.ol_started != 0U) {
+        st->x.hold.hv = fault_clamp(st->x.hold.hv + fault_gain((int32_t)st->x.hold.uh - (int32_t)st->x.hold.lh, m->c_a, m->k_a)
+                             - fault_mulq(st->x.hold.hv, m->c_b), m->v_lim);
+        st->x.hold.hp = fault_clamp(st->x.hold.hp + st->x.hold.hv, (64 * m->v_lim));
     }
-    st->ol_started = 1U;
-    fb = fault_rnd(((int32_t)m->kv * (int16_t)fault_rnd(st->hv, m->v_shift))
-                   + ((int32_t)m->kp * (int16_t)fault_rnd(st->hp, m->p_shift)), m->k_shift);
-    st->uh = (int16_t)fault_clamp((int32_t)st->lh - fb, (int32_t)cfg->hold_cmd);
+    st->x.hold.ol_started = 1U;
+    fb = fault_rnd(((int32_t)m->kv * (int16_t)fault_rnd(st->x.hold.hv, m->v_shift))
+                   + ((int32_t)m->kp * (int16_t)fault_rnd(st->x.hold.hp, m->p_shift)), m->k_shift);
+    st->x.hold.uh = (int16_t)fault_clamp((int32_t)st->x.hold.lh - fb, (int32_t)cfg->hold_cmd);
 }
 
 uint8_t fault_hold(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int16_t cmd_q14)
@@ -508,16 +502,16 @@ uint8_t fault_hold(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int16
                 if ((st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD) && (bad != 0U)) {
                     /* the model contradicts the encoder the closed loop relies on */
                     st->code = (uint8_t)(st->code | bad);
-                    st->stage = 1U;
+                    st->x.hold.stage = 1U;
                     fault_open_loop(&cfg->model, st);
                 } else if ((st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP)
-                           && (st->stage == 0U) && (cfg->escape_counts != 0U)
+                           && (st->x.hold.stage == 0U) && (cfg->escape_counts != 0U)
                            && (fault_within(fault_wrapdiff((uint32_t)pos,
                                                            (uint32_t)st->stall_anchor),
                                             cfg->escape_counts) == 0U)) {
                     /* the encoder reports the wheel leaving the open-loop hold: it counts, so
                      * trust it and hold closed loop where the fault was detected */
-                    st->stage = 1U;
+                    st->x.hold.stage = 1U;
                     st->reaction = (uint8_t)CLIMBGEN_REACT_HOLD;
                     fault_restart(&cfg->model, st);
                     st->quiet = cfg->model.settle;     /* the observer learns the new load */
@@ -541,12 +535,12 @@ uint8_t fault_reaction(const fault_state_t *st)
 
 int16_t fault_hold_cmd(const fault_state_t *st)
 {
-    return st->uh;
+    return st->x.hold.uh;
 }
 
 int16_t fault_hold_load(const fault_state_t *st)
 {
-    return st->lh;
+    return st->x.hold.lh;
 }
 
 int32_t fault_hold_position(const fault_state_t *st)

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 1dd010e7a42d6b8645f8ae710b8b4963d102b9f3ac95922f7499aec5f390e372
+ * climbgen-body-sha256: 64b2b1cc1365d385b36fffc70ec6031fcf85b36d93cd3f525c3874723bc237a1
  */
 #ifndef CLIMBGEN_FAULT_H
 #define CLIMBGEN_FAULT_H
@@ -151,14 +151,28 @@ typedef struct {
     int32_t pos_prev;     /**< position at the previous update, counts */
     int32_t stall_anchor; /**< position where the current saturation began, counts; in fault:
                            *   the position where the fault was detected (HOLD holds there) */
-    int32_t run_anchor;   /**< position at the last step the commanded way, counts */
+    /* the detectors' state until a fault latches, then the hold's (the AVR's RAM): fault_init()
+     * sets det, the latch sets hold, and neither is read while the other is in use */
+    union {
+        struct {
+            int32_t run_anchor;   /**< position at the last step the commanded way, counts */
+            uint16_t run_timer;   /**< ticks without a step the commanded way */
+            uint16_t track_timer; /**< ticks beyond the tracking limit */
+            uint16_t err_last;    /**< error counter at the previous update */
+            uint16_t err_bucket;  /**< leaky bucket of invalid transitions */
+            uint16_t err_leak;    /**< ticks towards the next forgotten error */
+            int8_t run_dir;       /**< direction of the current large command: -1, 0, 1 */
+        } det;
+        struct {
+            int32_t hv;           /**< open-loop hold: the model wheel's speed, Q F counts/tick */
+            int32_t hp;           /**< open-loop hold: the model wheel's position, Q F counts */
+            int16_t uh;           /**< open-loop hold: command, Q14 */
+            int16_t lh;           /**< holding load (observer, before the fault), Q14 */
+            uint8_t stage;        /**< 0: first reaction; 1: switched once (hold <-> open loop) */
+            uint8_t ol_started;   /**< open-loop hold: the model wheel has taken its first step */
+        } hold;
+    } x;
     uint16_t stall_timer; /**< ticks saturated without moving; in fault: ticks held */
-    uint16_t run_timer;   /**< ticks without a step the commanded way */
-    uint16_t track_timer; /**< ticks beyond the tracking limit */
-    uint16_t err_last;    /**< error counter at the previous update */
-    uint16_t err_bucket;  /**< leaky bucket of invalid transitions */
-    uint16_t err_leak;    /**< ticks towards the next forgotten error */
-    int8_t run_dir;       /**< direction of the current large command: -1, 0, 1 */
     uint8_t code;         /**< latched fault bits, 0 = none */
     /* PLAUSIBILITY: observer (Q F counts, Q22 duty) and window predictor */
     int32_t v0;           /**< window observer: speed at the window's start, Q F counts/tick */
@@ -177,13 +191,6 @@ typedef struct {
     uint8_t quiet;        /**< ticks left without the check (observer settling) */
     /* reaction */
     uint8_t reaction;     /**< climbgen_fault_reaction_t in effect */
-    int16_t uh;           /**< open-loop hold: command, Q14 */
-    int16_t lh;           /**< holding load (observer, before the fault), Q14 */
-    uint8_t stage;        /**< 0: first reaction; 1: switched once (hold <-> open loop) */
-    uint8_t ol_started;   /**< open-loop hold: the model wheel has taken its first step */
-    /* last: the hot fields above stay within the AVR's 63-byte displacement */
-    int32_t hv;           /**< open-loop hold: the model wheel's speed, Q F counts/tick */
-    int32_t hp;           /**< open-loop hold: the model wheel's position, Q F counts */
 } fault_state_t;
 
 /** Restart the detectors (no fault) at position pos with the error counter reading errors. */
