@@ -1,8 +1,9 @@
 """Bit-exact model of one axis of ``climbgen_tick()`` (climbgen.c): detectors and reactions.
 
 The trajectory has no Python model, so the caller supplies it: ``traj_step()`` returns
-``(ref_q4, desired_q4)`` of the axis' trajectory for this tick and ``traj_init(pos)`` restarts
-it holding ``pos`` (a shadow instance of the C module, or the values a record holds).  The
+``(ref_q4, desired_q4)`` of the axis' trajectory for this tick (a shadow instance of the C
+module, or the values a record holds).  An axis in fault leaves its trajectory frozen; a HOLD's
+reference is the position of detection in Q4 (:func:`q4`).  The
 controller is :class:`codegen.model.GpiModel`, the detectors and the reactions
 :class:`codegen.fault_model.FaultModel`.
 """
@@ -29,9 +30,13 @@ class TickResult:
     desired_q4: int | None
 
 
+def q4(pos: int) -> int:
+    """climbgen_q4(): pos (counts) in Q4, modulo 2^32, as int32_t."""
+    return ((pos * 16 + (1 << 31)) % (1 << 32)) - (1 << 31)
+
+
 def axis_tick(fault: FaultModel, gpi: GpiModel, pos: int, cmd_prev: int, errors: int,
-              traj_step: Callable[[], tuple[int, int]], traj_init: Callable[[int], None],
-              top: int) -> TickResult:
+              traj_step: Callable[[], tuple[int, int]], top: int) -> TickResult:
     """One axis of the tick, as climbgen_axis_tick(): returns the new command and pins."""
     ref = desired = None
     cmd, pins = cmd_prev, None
@@ -40,15 +45,13 @@ def axis_tick(fault: FaultModel, gpi: GpiModel, pos: int, cmd_prev: int, errors:
         if fault.update(pos, desired, cmd_prev, errors) == 0:
             return TickResult(gpi.step(ref, pos), None, ref, desired)
         if fault.reaction == HOLD:
-            traj_init(fault.pos_hold)
             gpi.reset(pos, fault.lh)
     before = fault.reaction
     r = fault.hold(pos, cmd_prev)
     if r == HOLD and before != r:
-        traj_init(fault.pos_hold)
         gpi.reset(pos, fault.lh)
     if r == HOLD:
-        ref, desired = traj_step()
+        ref = desired = q4(fault.pos_hold)
         cmd = clamp(gpi.step(ref, pos), fault.cfg["hold_cmd_q14"])
     elif r == HOLD_OPEN_LOOP:
         cmd = fault.uh

@@ -132,7 +132,7 @@ class Harness:
                 return ref, desired.value
 
             r = axis_tick(self.fault[i], self.gpi[i], self.pos[i], self.cmd[i], 0, traj_step,
-                          lambda p, i=i: lib.shadow_init(i, p), self.top)
+                          self.top)
             self.cmd[i] = r.cmd
             if r.ref_q4 is not None:
                 self.ref[i], self.desired[i] = r.ref_q4, r.desired_q4

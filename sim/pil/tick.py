@@ -404,8 +404,7 @@ void pil_uut_step(const int32_t *in, int32_t *out)
                     # detectors and reactions (codegen.tick_model); the trajectory's outputs
                     # are the record's
                     r = axis_tick(faults[i], gpis[i], enc_pos[i], cmds[i], 0,
-                                  lambda f=f: (f["ref_q4"], f["desired_q4"]), lambda p: None,
-                                  top)
+                                  lambda f=f: (f["ref_q4"], f["desired_q4"]), top)
                     cmd = r.cmd
                     pins = r.pins or l298n(cmd, top, int(cfg[a]["min_compare"]), brake,
                                            cfg[a]["invert_motor"])
