@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: d851cb617fa3ef57d84734a21c058d4743abe8ec6b154f6b418ab5c07b864590
+ * climbgen-body-sha256: 823329e43b3344625339b39bdf471b3a43dac14d1b69db14716ea641f358a545
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -79,11 +79,28 @@ static int16_t climbgen_limit(int16_t x, int16_t lim)
     return result;
 }
 
-/* HOLD begins: the trajectory holds the position of detection, the controller restarts at
- * the current position with the load estimated before the fault. */
+/* pos (counts) in Q4, modulo 2^32, as int32_t (no out-of-range conversion). */
+static int32_t climbgen_q4(int32_t pos)
+{
+    uint32_t x = (uint32_t)pos << GPI_REF_FRAC_BITS;
+    int32_t result;
+
+    if (x <= UINT32_C(0x7FFFFFFF)) {
+        result = (int32_t)x;
+    } else {
+        uint32_t inverted = ~x;                  /* 0 .. 2^31 - 1 */
+        result = -(int32_t)inverted - 1;
+    }
+    return result;
+}
+
+/* HOLD begins: the reference is the position of detection (the trajectory stays frozen, as
+ * under every reaction, until climbgen_fault_clear() restarts it: no traj_init() in the tick),
+ * the controller restarts at the current position with the load estimated before the fault. */
 static void climbgen_hold_start(climbgen_axis_t *ax, uint8_t axis)
 {
-    traj_init(&ax->traj, fault_hold_position(&ax->fault));
+    ax->ref_q4 = climbgen_q4(fault_hold_position(&ax->fault));
+    ax->desired_q4 = ax->ref_q4;
     gpi_axes[axis].reset(&ax->gpi, ax->pos, fault_hold_load(&ax->fault));
 }
 
@@ -98,10 +115,9 @@ static void climbgen_react(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
         climbgen_hold_start(ax, axis);
     }
     if (reaction == (uint8_t)CLIMBGEN_REACT_HOLD) {
-        /* closed loop at the position of detection, command limited */
-        int32_t ref_q4 = climbgen_reference(ax, axis);
-
-        ax->cmd_q14 = climbgen_limit(step(&ax->gpi, ref_q4, ax->pos), fault_cfg[axis].hold_cmd);
+        /* closed loop at the position of detection (ax->ref_q4), command limited */
+        ax->cmd_q14 = climbgen_limit(step(&ax->gpi, ax->ref_q4, ax->pos),
+                                     fault_cfg[axis].hold_cmd);
         climbgen_drive(ax, axis);
     } else if (reaction == (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP) {
         /* the encoder is not trusted: the model's stop-and-hold command */
@@ -156,21 +172,6 @@ static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn st
     if (fault_code(&ax->fault) != 0U) {
         climbgen_react(ax, axis, step);
     }
-}
-
-/* pos (counts) in Q4, modulo 2^32, as int32_t (no out-of-range conversion). */
-static int32_t climbgen_q4(int32_t pos)
-{
-    uint32_t x = (uint32_t)pos << GPI_REF_FRAC_BITS;
-    int32_t result;
-
-    if (x <= UINT32_C(0x7FFFFFFF)) {
-        result = (int32_t)x;
-    } else {
-        uint32_t inverted = ~x;                  /* 0 .. 2^31 - 1 */
-        result = -(int32_t)inverted - 1;
-    }
-    return result;
 }
 
 void climbgen_init(climbgen_t *cg)
