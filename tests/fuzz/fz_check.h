@@ -378,8 +378,8 @@ static inline void fz_check_trajectory(fz_world_t *w, int i)
 
 /* An axis in fault after the tick: latched (the code only gains PLAUSIBILITY, when a closed-loop
  * hold turns open loop, and HOLD_TIMEOUT), and the reaction in effect: HOLD drives the mapped
- * command within the hold limit (controller and trajectory restarted at the position of
- * detection: the trajectory holds there), HOLD_OPEN_LOOP the same with the controller and the
+ * command within the hold limit (the controller restarted, the reference the position of
+ * detection, the trajectory frozen), HOLD_OPEN_LOOP the same with the controller and the
  * trajectory frozen, BRAKE command 0 and the bridge braked, COAST command 0 and the bridge off. */
 static inline void fz_check_fault(fz_world_t *w, int i, uint8_t code)
 {
@@ -414,7 +414,15 @@ static inline void fz_check_fault(fz_world_t *w, int i, uint8_t code)
                    "brake in fault (compare)", host_hal.compare[i], l298n_cfg[i].pwm_top);
     }
     if (reaction == (uint8_t)CLIMBGEN_REACT_HOLD) {
-        fz_check_trajectory(w, i);      /* restarted where the fault was detected: held */
+        /* the reference is the position of detection; the trajectory stays frozen (after the
+         * latch tick, in which it stepped) until the clear restarts it */
+        int64_t expect = fz_wrap32((int64_t)fault_hold_position(&ax->fault) * 16);
+
+        fz_require(w, i, ax->ref_q4 == expect && ax->desired_q4 == expect, "hold reference",
+                   (long long)ax->ref_q4, (long long)expect);
+        fz_require(w, i, before == 0U
+                   || memcmp(&ax->traj, &w->traj_before[i], sizeof ax->traj) == 0,
+                   "trajectory moved in a hold", ax->traj.k, w->traj_before[i].k);
     } else if (before != 0U) {
         /* open loop, brake, coast: the controller and the trajectory stay where they were
          * (a closed-loop hold may have stepped them in an earlier tick) */
