@@ -42,7 +42,10 @@ def paper(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any
 @pytest.fixture(scope="module")
 def million(paper: tuple[Path, dict[str, Any], Path]) -> dict[str, Any]:
     _, _, exe = paper
-    proc = fzbuild.run_random(exe, seed=1, ticks=MILLION, timeout=120)
+    # Which fault kinds a random stream latches depends on the design's exact dynamics: with the
+    # V_SHIFT = 8 plans, seed 1's reversed-encoder segments on the right axis all latch TRACKING
+    # before RUNAWAY (seeds 2..5 see every kind on both axes), so the run uses seed 2.
+    proc = fzbuild.run_random(exe, seed=2, ticks=MILLION, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = fzbuild.parse_random(proc.stdout)
     print(f"\nfz_random: {res['ticks']} ticks at {res['ticks_per_s']:.0f} ticks/s (UBSan+ASan)")

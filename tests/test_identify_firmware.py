@@ -16,7 +16,7 @@ entry point, in process), which must recover A and B within 1 % and the static f
 the identified robot.toml is generated (``climbgen --config``)
 and co-simulated in the paper's case 2 against the plant with the *true* parameters
 (``climbgen sim --plant``); it must track as well as the design from the true parameters
-(max |error| <= 0.9 count, and within 0.07 count of it; measured 0.74 and 0.055).
+(max |error| <= 0.9 count, and within 0.035 count of it; measured 0.71 and 0.027).
 docs/identify.md's tables of both must state what this measures.
 """
 
@@ -57,7 +57,7 @@ ROBOTS = {"table1-and-fast": ("table1-left", "fast"),
 A_B_TOL = 0.01
 FRICTION_TOL = 0.006
 ROUND_TRIP_COUNTS = 0.9
-ROUND_TRIP_VS_TRUE_COUNTS = 0.07
+ROUND_TRIP_VS_TRUE_COUNTS = 0.035
 
 
 def climbgen(*args: str) -> str:
