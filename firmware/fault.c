@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f52c31f40b8efaca4763c67184d955f7927a8471e0a9be6c7908729b139b6f83
+ * climbgen-body-sha256: 10cee31f925f9c93ceeceb2ef558ab6e547dc97ddcbefef81c854579d0bdae6e
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -388,47 +388,72 @@ FAULT_OUT_OF_LINE static int32_t fault_tolerance(const fault_model_t *m, const f
     return m->q_tol + fault_gain(var, m->c_k, m->k_k) + (m->load_tol * (int32_t)nn);
 }
 
-/* PLAUSIBILITY (docs/faults.md): every tick only adds; every FAULT_CHECK_EVERY ticks, counted
- * back from the window's end, the residual is checked; on the tick after the end it corrects
- * the observer (never both in one tick).  armed = 0: the observer only follows. */
-static uint8_t fault_plausibility(const fault_model_t *m, fault_state_t *st, int32_t step,
-                                  int16_t cmd_q14, uint8_t armed)
+/* A window's edge, the rare part of a plausibility tick: the close of the window that ended
+ * on the last tick (its residual corrects the observer) and the start of the next. */
+FAULT_OUT_OF_LINE static void fault_window_edge(const fault_model_t *m, fault_state_t *st,
+                                                int16_t u)
 {
-    int16_t s = (int16_t)fault_clamp(step, (int32_t)m->vmax);
-    int16_t u = (int16_t)fault_clamp((int32_t)cmd_q14, (int32_t)GPI_CMD_ONE);
-    uint8_t check = ((armed != 0U) && (m->check != 0U)) ? 1U : 0U;
-    uint8_t code = 0U;
-
     if (st->len == 0U) {
         st->len = m->window;                     /* a restart at a window's end */
     } else if (st->n >= st->len) {
         /* the tick after a window's end: its residual corrects the observer */
         fault_close(m, st, fault_residual(m, st));
     } else {
-        /* inside the window */
+        /* a window's first tick after a restart */
     }
-    if (st->n == 0U) {
-        st->u0 = u;
-        st->wq = (int16_t)fault_clamp(fault_rnd(st->w, FAULT_W_BITS), (int32_t)GPI_CMD_ONE);
-        st->wh = (int16_t)(st->wh + fault_asr((int32_t)st->wq - (int32_t)st->wh, 2U));
+    st->u0 = u;
+    st->wq = (int16_t)fault_clamp(fault_rnd(st->w, FAULT_W_BITS), (int32_t)GPI_CMD_ONE);
+    st->wh = (int16_t)(st->wh + fault_asr((int32_t)st->wq - (int32_t)st->wh, 2U));
+}
+
+/* The check of the residual after n ticks of the window. */
+FAULT_OUT_OF_LINE static uint8_t fault_check(const fault_model_t *m, const fault_state_t *st)
+{
+    int32_t r = fault_abs(fault_residual(m, st));
+
+    return ((r > m->q_tol) && (r > fault_tolerance(m, st)))   /* tol >= q_tol */
+           ? (uint8_t)CLIMBGEN_FAULT_PLAUSIBILITY : 0U;
+}
+
+/* PLAUSIBILITY (docs/faults.md): every tick only adds; every FAULT_CHECK_EVERY ticks, counted
+ * back from the window's end, the residual is checked; on the tick after the end it corrects
+ * the observer (never both in one tick).  armed = 0: the observer only follows. */
+static uint8_t fault_plausibility(const fault_model_t *m, fault_state_t *st, int32_t step,
+                                  int16_t cmd_q14, uint8_t armed)
+{
+    /* the clamps of fault_clamp(), each in the narrowest type it needs (AVR cycles) */
+    int16_t lim = m->vmax;
+    int16_t s = (step > (int32_t)lim) ? lim
+                : ((step < -(int32_t)lim) ? (int16_t)-lim : (int16_t)step);
+    int16_t u = (cmd_q14 > (int16_t)GPI_CMD_ONE) ? (int16_t)GPI_CMD_ONE
+                : ((cmd_q14 < -(int16_t)GPI_CMD_ONE) ? (int16_t)-(int16_t)GPI_CMD_ONE : cmd_q14);
+    uint16_t du;
+    int32_t sum;
+    uint8_t code = 0U;
+
+    if ((st->n == 0U) || (st->n >= st->len)) {   /* len = 0 only with n = 0 */
+        fault_window_edge(m, st, u);
     }
-    st->su += u;
-    st->ssu += st->su;
-    st->sx += fault_abs((int32_t)u - (int32_t)st->u0);
-    st->ssx += st->sx;
+    /* |u - u0| <= 2^15 in uint16_t: the difference modulo 2^16, the larger minus the smaller */
+    du = (u >= st->u0) ? (uint16_t)((uint16_t)u - (uint16_t)st->u0)
+                       : (uint16_t)((uint16_t)st->u0 - (uint16_t)u);
+    sum = st->su + u;
+    st->su = sum;
+    st->ssu += sum;
+    sum = st->sx + (int32_t)du;
+    st->sx = sum;
+    st->ssx += sum;
     st->pp += st->p;
     st->p = (int16_t)(st->p + s);
     st->n = (uint8_t)(st->n + 1U);
-    if ((armed != 0U) && (st->quiet != 0U)) {
-        st->quiet = (uint8_t)(st->quiet - 1U);   /* the observer is still settling */
-        check = 0U;
-    }
-    if ((check != 0U)
-        && (((uint8_t)(st->len - st->n) & (uint8_t)(FAULT_CHECK_EVERY - 1U)) == 0U)) {
-        int32_t r = fault_abs(fault_residual(m, st));
-
-        if ((r > m->q_tol) && (r > fault_tolerance(m, st))) {   /* tol >= q_tol */
-            code = (uint8_t)CLIMBGEN_FAULT_PLAUSIBILITY;
+    if (armed != 0U) {
+        if (st->quiet != 0U) {
+            st->quiet = (uint8_t)(st->quiet - 1U);   /* the observer is still settling */
+        } else if ((m->check != 0U)
+                   && (((uint8_t)(st->len - st->n) & (uint8_t)(FAULT_CHECK_EVERY - 1U)) == 0U)) {
+            code = fault_check(m, st);
+        } else {
+            /* no check this tick */
         }
     }
     return code;
