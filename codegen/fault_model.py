@@ -168,7 +168,7 @@ class FaultModel:
         if self.len == 0:
             self.len = m["window_ticks"]
         elif self.n >= self.len:             # the tick after a window's end
-            self._close(self._residual())
+            self._close(self.sx)             # its residual, kept in sx on its last tick
         if self.n == 0:
             self.u0 = u
             self.wq = clamp(rnd(self.w, m["w_bits"]), Q14_ONE)
@@ -184,7 +184,10 @@ class FaultModel:
             self.quiet -= 1
             check = False
         code = 0
-        if check and (self.len - self.n) % m["check_every"] == 0:
+        check = check and (self.len - self.n) % m["check_every"] == 0
+        if self.n >= self.len:               # the last tick: sx (not read again) keeps the
+            self.sx = self._residual()       # residual for the close on the next tick
+        if check:
             r = abs(self._residual())
             self.resid, self.tol = r, self._tolerance()   # the C skips tol for r <= q_tol
             code = PLAUSIBILITY if r > m["q_tol"] and r > self.tol else 0

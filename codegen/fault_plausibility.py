@@ -171,10 +171,11 @@ def plan(axis: AxisSpec, ts: float, index: int = 0, where: str = "") -> dict[str
         r = n * vmax * one + pred
         d = pp * one + tn * vlim
         k_arg = _gain_bound(tn * DU_MAX, c_a, k_a) + _gain_bound(d, c_b, 0)
+        # sx: the sum of |u - u0|, after the window's last tick its residual (for the close)
         ve = (vlim + _gain_bound(n * vmax * one, c_b, 0)
               + _gain_bound(n * U_MAX + n * wq, c_a, k_a))
         bounds = {
-            "su": n * U_MAX, "ssu": tn * U_MAX, "sx": n * DU_MAX, "ssx": tn * DU_MAX,
+            "su": n * U_MAX, "ssu": tn * U_MAX, "sx": max(n * DU_MAX, r), "ssx": tn * DU_MAX,
             "p": n * vmax, "pp": pp, "pp_q": pp * one, "nv": nv, "v": vlim,
             "w_nn": wq * n * n, "acc_arg": x_acc, "acc": acc, "damp_arg": dmp_arg, "pred": pred,
             "r": r, "d": d, "mismatch_arg": k_arg,
