@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 10cee31f925f9c93ceeceb2ef558ab6e547dc97ddcbefef81c854579d0bdae6e
+ * climbgen-body-sha256: 11312dc68d7e9d796a7af384db771c4f1f6bf8cf3bbef4cbeac138f53681f8be
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -396,8 +396,8 @@ FAULT_OUT_OF_LINE static void fault_window_edge(const fault_model_t *m, fault_st
     if (st->len == 0U) {
         st->len = m->window;                     /* a restart at a window's end */
     } else if (st->n >= st->len) {
-        /* the tick after a window's end: its residual corrects the observer */
-        fault_close(m, st, fault_residual(m, st));
+        /* the tick after a window's end: its residual (kept in sx) corrects the observer */
+        fault_close(m, st, st->sx);
     } else {
         /* a window's first tick after a restart */
     }
@@ -406,13 +406,25 @@ FAULT_OUT_OF_LINE static void fault_window_edge(const fault_model_t *m, fault_st
     st->wh = (int16_t)(st->wh + fault_asr((int32_t)st->wq - (int32_t)st->wh, 2U));
 }
 
-/* The check of the residual after n ticks of the window. */
-FAULT_OUT_OF_LINE static uint8_t fault_check(const fault_model_t *m, const fault_state_t *st)
+/* The residual after n ticks of the window: checked (check = 1) and, on the window's last
+ * tick, kept in sx for the close on the next tick (sx is not read again before the close: the
+ * tolerance uses ssx), so the close does not compute the same residual again. */
+FAULT_OUT_OF_LINE static uint8_t fault_check(const fault_model_t *m, fault_state_t *st,
+                                             uint8_t check)
 {
-    int32_t r = fault_abs(fault_residual(m, st));
+    int32_t r = fault_residual(m, st);
+    uint8_t code = 0U;
 
-    return ((r > m->q_tol) && (r > fault_tolerance(m, st)))   /* tol >= q_tol */
-           ? (uint8_t)CLIMBGEN_FAULT_PLAUSIBILITY : 0U;
+    if (st->n >= st->len) {
+        st->sx = r;
+    }
+    if (check != 0U) {
+        r = fault_abs(r);
+        if ((r > m->q_tol) && (r > fault_tolerance(m, st))) {   /* tol >= q_tol */
+            code = (uint8_t)CLIMBGEN_FAULT_PLAUSIBILITY;
+        }
+    }
+    return code;
 }
 
 /* PLAUSIBILITY (docs/faults.md): every tick only adds; every FAULT_CHECK_EVERY ticks, counted
@@ -429,6 +441,7 @@ static uint8_t fault_plausibility(const fault_model_t *m, fault_state_t *st, int
                 : ((cmd_q14 < -(int16_t)GPI_CMD_ONE) ? (int16_t)-(int16_t)GPI_CMD_ONE : cmd_q14);
     uint16_t du;
     int32_t sum;
+    uint8_t check = 0U;
     uint8_t code = 0U;
 
     if ((st->n == 0U) || (st->n >= st->len)) {   /* len = 0 only with n = 0 */
@@ -451,10 +464,13 @@ static uint8_t fault_plausibility(const fault_model_t *m, fault_state_t *st, int
             st->quiet = (uint8_t)(st->quiet - 1U);   /* the observer is still settling */
         } else if ((m->check != 0U)
                    && (((uint8_t)(st->len - st->n) & (uint8_t)(FAULT_CHECK_EVERY - 1U)) == 0U)) {
-            code = fault_check(m, st);
+            check = 1U;
         } else {
             /* no check this tick */
         }
+    }
+    if ((check != 0U) || (st->n >= st->len)) {
+        code = fault_check(m, st, check);
     }
     return code;
 }

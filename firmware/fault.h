@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 64b2b1cc1365d385b36fffc70ec6031fcf85b36d93cd3f525c3874723bc237a1
+ * climbgen-body-sha256: 9402351e31821888002007915b24fcaf01b792618f4b13e07b5a25c6fd313668
  */
 #ifndef CLIMBGEN_FAULT_H
 #define CLIMBGEN_FAULT_H
@@ -179,7 +179,7 @@ typedef struct {
     int32_t w;            /**< window observer: load, Q22 duty */
     int32_t su;           /**< window: sum of the command, Q14 */
     int32_t ssu;          /**< window: double sum of the command */
-    int32_t sx;           /**< window: sum of |u - u0| */
+    int32_t sx;           /**< window: sum of |u - u0|; after its last tick: its residual, Q F */
     int32_t ssx;          /**< window: double sum of |u - u0| */
     int32_t pp;           /**< window: double sum of the measured travel, counts */
     int16_t p;            /**< window: measured travel, counts */
