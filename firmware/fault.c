@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 11312dc68d7e9d796a7af384db771c4f1f6bf8cf3bbef4cbeac138f53681f8be
+ * climbgen-body-sha256: f15dcdba303c2b65cfdaec9eac97c68f47b4679826a58c830e90b3a0c68c3655
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -35,6 +35,7 @@
 
 CLIMBGEN_STATIC_ASSERT(GPI_CMD_ONE == 16384 && GPI_REF_FRAC_BITS == 4, fault_formats_q14_q4);
 CLIMBGEN_STATIC_ASSERT(FAULT_CHECK_EVERY == 4U, fault_check_every_is_a_mask);
+CLIMBGEN_STATIC_ASSERT(FAULT_W_BITS == 8U && FAULT_W_LIM < (INT32_C(1) << 23), fault_w_rounds_in_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_STALL_CMD >= 1 && CLIMBGEN_LEFT_FAULT_STALL_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD >= 1 && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD <= GPI_CMD_ONE, left_fault_commands_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_TRACKING_Q4 >= 1 && CLIMBGEN_LEFT_FAULT_TRACKING_Q4 <= INT32_MAX && CLIMBGEN_LEFT_FAULT_JUMP_COUNTS <= 32767 && CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS >= 1, left_fault_limits_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_HOLD_CMD >= 1 && CLIMBGEN_LEFT_FAULT_HOLD_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_MODEL_TICKS >= FAULT_CHECK_EVERY && CLIMBGEN_LEFT_FAULT_MODEL_TICKS <= 252 && (CLIMBGEN_LEFT_FAULT_MODEL_TICKS % FAULT_CHECK_EVERY) == 0U, left_fault_hold_in_range);
@@ -402,7 +403,10 @@ FAULT_OUT_OF_LINE static void fault_window_edge(const fault_model_t *m, fault_st
         /* a window's first tick after a restart */
     }
     st->u0 = u;
-    st->wq = (int16_t)fault_clamp(fault_rnd(st->w, FAULT_W_BITS), (int32_t)GPI_CMD_ONE);
+    /* fault_rnd(w, FAULT_W_BITS) with one whole-byte shift: |w| <= FAULT_W_LIM < 2^23, so
+     * w + 2^7 cannot overflow (the same bits) */
+    st->wq = (int16_t)fault_clamp(fault_asr(st->w + (INT32_C(1) << (FAULT_W_BITS - 1U)),
+                                            FAULT_W_BITS), (int32_t)GPI_CMD_ONE);
     st->wh = (int16_t)(st->wh + fault_asr((int32_t)st->wq - (int32_t)st->wh, 2U));
 }
 
