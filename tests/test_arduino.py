@@ -18,6 +18,7 @@ import pytest
 from codegen import render
 from sim import arduino
 
+import claims
 import fwbuild
 from conftest import IN_CI, need_tool
 
@@ -204,6 +205,18 @@ def test_arduino_builder_builds_every_example(arduino_sizes: list[arduino.Sketch
         assert s.flash_max == 32256                      # Uno: 32 KiB minus the bootloader
         assert 1000 < s.flash < s.flash_max and 0 < s.ram < 2048, s
         assert len(s.lines) == 2 and s.lines[0].startswith("Sketch uses"), s
+
+
+def test_readme_states_the_ides_sizes(arduino_sizes: list[arduino.SketchSize]) -> None:
+    """The flash/RAM bytes the README quotes are the IDE's report of this build, exactly."""
+    doc = claims.text("README.md")
+    (mf, mr) = claims.find(doc, r"climbgen_move (\d+) bytes flash, (\d+) bytes RAM;")
+    (cf, cr) = claims.find(doc, r"climbgen_controller (\d+)/(\d+);")
+    (ef, er) = claims.find(doc, r"climbgen_experiment (\d+)/(\d+)\)")
+    stated = {"climbgen_move": (mf, mr), "climbgen_controller": (cf, cr),
+              "climbgen_experiment": (ef, er)}
+    measured = {s.sketch: (str(s.flash), str(s.ram)) for s in arduino_sizes}
+    assert stated == measured, "README: make arduino sizes are stale"
 
 
 def test_arduino_builder_fails_on_a_warning_in_a_sketch(
