@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 149a4e70ad20ff08c74157522e5cdd68dbcead03e6e05106c60d628699511618
+ * climbgen-body-sha256: b85fcb70679f0b1d9ed6b6db534d0a60d79e96e88056a33025be499f38879377
  */
 /*
  * AVR example (bare avr-gcc, make avr): every axis moves one wheel revolution out and back,
@@ -44,6 +44,19 @@
 
 #define EXAMPLE_DURATION_TICKS 2000UL
 #define EXAMPLE_DWELL_TICKS 500UL
+
+#if CLIMBGEN_EXPERIMENT == 0
+/* Until the next tick is due, the main loop's climbgen_service() slices (look-ahead samples,
+ * move preparation), each only inside a service window, so that none delays a tick. */
+static void wait_for_tick(climbgen_t *cg)
+{
+    while (avr_port_tick_due() == 0U) {
+        if (avr_port_service_window() != 0U) {
+            (void)climbgen_service(cg);
+        }
+    }
+}
+#endif
 
 #if CLIMBGEN_EXPERIMENT != 0
 int main(void)
@@ -89,12 +102,7 @@ int main(void)
     avr_port_init();
     climbgen_init(&cg);
     for (;;) {
-        if (avr_port_tick_due() == 0U) {
-            if (avr_port_service_window() != 0U) {
-                (void)climbgen_service(&cg);   /* prepare queued moves; never into the next tick */
-            }
-            continue;
-        }
+        wait_for_tick(&cg);
         climbgen_tick(&cg);
         if (cg.ticks < CLIMBGEN_SCENARIO_PREROLL_TICKS) {
             continue;
@@ -131,12 +139,7 @@ int main(void)
     avr_port_init();
     climbgen_init(&cg);
     for (;;) {
-        if (avr_port_tick_due() == 0U) {
-            if (avr_port_service_window() != 0U) {
-                (void)climbgen_service(&cg);   /* prepare queued moves; never into the next tick */
-            }
-            continue;
-        }
+        wait_for_tick(&cg);
         climbgen_tick(&cg);
         /* every idle axis: out to one revolution, then back to 0 */
         for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {
