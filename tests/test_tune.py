@@ -1,6 +1,6 @@
 """``climbgen tune``: the selection logic on a synthetic plant model (fast), one real co-simulated
-point, and the CLI's bad inputs.  The full sweep on case3 is measured by ``make bench``
-(``tune_case3_s``), not here."""
+point, the README's numbers against the real case3 sweep (about 20 s), and the CLI's bad
+inputs.  The sweep's time is measured by ``make bench`` (``tune_case3_s``), not here."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 
 from codegen import cli, config
+
+from claims import check, find, text
 from sim import scenarios, tune
 
 pytestmark = pytest.mark.slow  # co-simulated sweeps
@@ -62,6 +64,28 @@ def test_one_real_point(tmp_path: Path) -> None:
         assert pt.pole == -50.0 and 0 < pt.max_abs_u < 1
         assert pt.u_noise_rms == pytest.approx(pt.u_noise_analytic, rel=0.15)
         assert pt.phase_margin_deg > 40 and not pt.warnings
+
+
+def test_readme_states_the_case3_sweep(tmp_path: Path) -> None:
+    """The README's "Choosing the pole" paragraph is this sweep: the chosen poles, the left
+    wheel's noise at -50, the right wheel's at its chosen pole, max |u| and margins at -50."""
+    assert cli.main(["tune", "--scenario", "case3", "--out", str(tmp_path), "-q"]) == 0
+    result = json.loads((tmp_path / "tune.json").read_text())
+    points = {(p["axis"], p["pole"]): p for p in result["points"]}
+    doc = text("README.md")
+    left, right = find(doc, r"picks \*\*p = (−?-?[0-9]+) for the left wheel and (−?-?[0-9]+) for "
+                            r"the right\*\*")
+    assert (float(left), float(right)) == (result["chosen"]["left"], result["chosen"]["right"])
+    at50 = points[("left", -50.0)], points[("right", -50.0)]
+    (u_l, u_r) = find(doc, r"command limit \(max \|u\| ([0-9.]+) / ([0-9.]+)\)")
+    (pm, mm) = find(doc, r"ample margins \(([0-9]+)°, ([0-9.]+)\)")
+    (noise_l,) = find(doc, r"chatter by ([0-9.]+) PWM RMS")
+    (noise_r,) = find(doc, r"before its noise \(([0-9.]+)\) reaches the limit")
+    bad = check("README", "tune case3", [u_l, u_r, pm, mm, noise_l, noise_r],
+                [at50[0]["max_abs_u"], at50[1]["max_abs_u"], at50[0]["phase_margin_deg"],
+                 at50[0]["modulus_margin"], at50[0]["u_noise_rms"],
+                 points[("right", result["chosen"]["right"])]["u_noise_rms"]])
+    assert not bad, "\n".join(bad)
 
 
 @pytest.mark.parametrize("args, needle", [
