@@ -3,8 +3,6 @@ completion of scenario names (_CLIMBGEN_COMPLETE), no progress bar when stderr i
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import shutil
@@ -14,17 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from codegen import cli
 from conftest import IN_CI
+from fwbuild import climbgen
 
 SAMPLES = Path(__file__).resolve().parent.parent / "codegen" / "samples"
-
-
-def climbgen(*args: str) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        status = cli.main(list(args))
-    return status, out.getvalue(), err.getvalue()
 
 
 def test_generate_json_quiet_verbose(tmp_path: Path) -> None:

@@ -8,8 +8,6 @@ input is one line with exit 2 and nothing written.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import re
@@ -19,20 +17,12 @@ from pathlib import Path
 
 import pytest
 
-from codegen import cli
-
 from claims import check, find, text
+from fwbuild import climbgen
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "codegen" / "samples"
 TRUE = tomllib.loads((SAMPLES / "true_robot.toml").read_text())["axes"]["left"]
-
-
-def climbgen(*args: str) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        status = cli.main(list(args))
-    return status, out.getvalue(), err.getvalue()
 
 
 def readme_example() -> list[list[str]]:

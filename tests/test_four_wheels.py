@@ -3,24 +3,14 @@ that can drive it, and co-simulated on the paper's case 2 with every wheel on it
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 from pathlib import Path
 
-from codegen import cli
-
 from claims import check, find, text
+from fwbuild import climbgen
 
 ROBOT = Path(__file__).resolve().parent.parent / "codegen" / "samples" / "four_wheels.toml"
 WHEELS = ["front_left", "front_right", "rear_left", "rear_right"]
-
-
-def climbgen(*args: str) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        status = cli.main(list(args))
-    return status, out.getvalue(), err.getvalue()
 
 
 def test_four_wheel_robot_generates_and_cosimulates(tmp_path: Path) -> None:

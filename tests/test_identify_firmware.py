@@ -34,6 +34,7 @@ from typing import Any
 import pytest
 
 from claims import check, find, numbers, table_rows, text
+import fwbuild
 from codegen import cli
 from sim import experiment, params
 from sim.harness import HostFirmware, build_host
@@ -62,11 +63,9 @@ ROUND_TRIP_VS_TRUE_COUNTS = 0.035
 
 def climbgen(*args: str) -> str:
     """``climbgen ARGS`` through the CLI entry point; returns stdout, fails on an error."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        status = cli.main(list(args))
-    assert status == 0, f"climbgen {' '.join(args)}: exit {status}\n{err.getvalue()}"
-    return out.getvalue()
+    status, out, err = fwbuild.climbgen(*args)
+    assert status == 0, f"climbgen {' '.join(args)}: exit {status}\n{err}"
+    return out
 
 
 @pytest.fixture(scope="module")
