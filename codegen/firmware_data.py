@@ -26,8 +26,8 @@ CMD_ONE = 1 << 14
 #: templates; the list is the architecture's contract, not a render result.
 CORE_SOURCES = ("climbgen.c", "encoder.c", "fault.c", "gpi_controller.c", "l298n.c",
                 "trajectory.c", "experiment.c")
-CORE_HEADERS = ("climbgen.h", "climbgen_config.h", "encoder.h", "fault.h", "gpi_controller.h",
-                "hal.h", "l298n.h", "trajectory.h", "experiment.h")
+CORE_HEADERS = ("climbgen.h", "climbgen_config.h", "climbgen_util.h", "encoder.h", "fault.h",
+                "gpi_controller.h", "hal.h", "l298n.h", "trajectory.h", "experiment.h")
 
 #: The warning set every generated C file must pass, on every compiler, as errors.
 WARN_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wsign-conversion",

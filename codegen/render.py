@@ -27,6 +27,7 @@ HASH_RE = re.compile(HASH_TAG + r": ([0-9a-f]{64})")
 #: (template, output path, comment style)
 TEMPLATES: tuple[tuple[str, str, str], ...] = (
     ("climbgen_config.h.j2", "climbgen_config.h", "c"),
+    ("climbgen_util.h.j2", "climbgen_util.h", "c"),
     ("gpi_controller.h.j2", "gpi_controller.h", "c"),
     ("gpi_controller.c.j2", "gpi_controller.c", "c"),
     ("hal.h.j2", "hal.h", "c"),

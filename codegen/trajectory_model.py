@@ -22,7 +22,7 @@ MODE_IDLE, MODE_MOVE, MODE_DWELL = 0, 1, 2
 
 
 def wrap32(x: int) -> int:
-    """x modulo 2^32 as a signed 32-bit value (like ``traj_wrap32``)."""
+    """x modulo 2^32 as a signed 32-bit value (like ``climbgen_to_int32``, climbgen_util.h)."""
     x &= _M32
     return x - (1 << 32) if x & 0x80000000 else x
 

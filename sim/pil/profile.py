@@ -96,7 +96,7 @@ def _parse_mnemonics(t: Target, elf: Path) -> tuple[dict[int, str], set[int]]:
 
 def _lines(t: Target, elf: Path, pcs: Iterable[int]) -> dict[int, tuple[str, str]]:
     """Per address: (file:line, where) with ``where`` the innermost function and, for code
-    inlined from a helper, the line of its call site (``gpi_asr, called at line 129``)."""
+    inlined from a helper, the line of its call site (``climbgen_asr32, called at line 129``)."""
     pcs = sorted(set(pcs))
     if not pcs:
         return {}

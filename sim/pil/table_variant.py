@@ -74,19 +74,19 @@ static int16_t gpi_step(const gpi_coef_t *c, gpi_state_t *st, int32_t ref_q4, in
     int16_t u_w;
     int32_t v;
 
-    dy = (int16_t)gpi_clamp(gpi_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev), c->dy_max);
+    dy = (int16_t)gpi_clamp(climbgen_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev), c->dy_max);
     st->pos_prev = pos;
-    e = (int16_t)gpi_clamp(gpi_wrapdiff((uint32_t)ref_q4, (uint32_t)pos << GPI_REF_FRAC_BITS),
+    e = (int16_t)gpi_clamp(climbgen_wrapdiff((uint32_t)ref_q4, (uint32_t)pos << GPI_REF_FRAC_BITS),
                            c->e_max);
-    y1 = (int16_t)gpi_asr(st->acc1 + c->y_round, c->s);
-    y2 = (int16_t)gpi_asr(st->acc2 + c->y_round, c->s);
+    y1 = (int16_t)climbgen_asr32(st->acc1 + c->y_round, c->s);
+    y2 = (int16_t)climbgen_asr32(st->acc2 + c->y_round, c->s);
     d12 = (int16_t)(y1 - y2);
     v = gpi_shl_var((int32_t)y2, c->y2_shift)
         + gpi_shl_var((int32_t)c->alpha * d12, c->alpha_k)
         + gpi_shl_var((int32_t)c->m0 * dy, c->m0_k);
     v += gpi_shl_var((int32_t)c->t0 * e, c->t0_k);
-    u = (int16_t)gpi_clamp(gpi_asr(v + c->v_round, c->v_shift), GPI_CMD_ONE);
-    u_w = (int16_t)gpi_asr(u, c->uw_shift);
+    u = (int16_t)gpi_clamp(climbgen_asr32(v + c->v_round, c->v_shift), GPI_CMD_ONE);
+    u_w = (int16_t)climbgen_asr32(u, c->uw_shift);
     st->acc1 += ((int32_t)c->lam * (int16_t)(u_w - y1)) + gpi_shl_var((int32_t)c->g1 * dy, c->g1_k);
     st->acc2 += ((int32_t)c->lam * d12) + gpi_shl_var((int32_t)c->g2 * dy, c->g2_k);
     return u;
