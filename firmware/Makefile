@@ -3,7 +3,7 @@
 #   ts = 0.001 s, discretization = tustin, pwm_top = 799
 #   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
 #   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
-# climbgen-body-sha256: 6d6911b40169e02d2d7ff179962692a9a5c2cacf8b9ef9713feb8072ac9e0196
+# climbgen-body-sha256: 0ae2f046c1e1ef2fc4de5c49b2981be00db5035911606a7a40fe874391feae81
 # Build the generated firmware.  Targets:
 #   make host        build/host/libclimbgen.so (the co-simulation loads it; with the batch API of
 #                    ports/host/host_batch.h) + build/host/example
@@ -45,7 +45,7 @@ SCENARIO ?=
 
 WARN := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wsign-conversion -Wshadow -Wdouble-promotion -Werror
 CORE_SRC := climbgen.c encoder.c fault.c gpi_controller.c l298n.c trajectory.c experiment.c
-CORE_HDR := climbgen.h climbgen_config.h encoder.h fault.h gpi_controller.h hal.h l298n.h trajectory.h experiment.h
+CORE_HDR := climbgen.h climbgen_config.h climbgen_util.h encoder.h fault.h gpi_controller.h hal.h l298n.h trajectory.h experiment.h
 
 HOST_CFLAGS := -O2 -I. -Iports/host
 AVR_CFLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -ffunction-sections -fdata-sections -I. -Iports/avr

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 823329e43b3344625339b39bdf471b3a43dac14d1b69db14716ea641f358a545
+ * climbgen-body-sha256: 4c15880f391a6c867921488b848f70c400cfe2cc4f66d1b7e27dd735af0faef0
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -12,6 +12,7 @@
  */
 #include "climbgen.h"
 #include "hal.h"
+#include "climbgen_util.h"
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "climbgen.c does not match climbgen_config.h: regenerate both with the same climbgen"
@@ -82,16 +83,7 @@ static int16_t climbgen_limit(int16_t x, int16_t lim)
 /* pos (counts) in Q4, modulo 2^32, as int32_t (no out-of-range conversion). */
 static int32_t climbgen_q4(int32_t pos)
 {
-    uint32_t x = (uint32_t)pos << GPI_REF_FRAC_BITS;
-    int32_t result;
-
-    if (x <= UINT32_C(0x7FFFFFFF)) {
-        result = (int32_t)x;
-    } else {
-        uint32_t inverted = ~x;                  /* 0 .. 2^31 - 1 */
-        result = -(int32_t)inverted - 1;
-    }
-    return result;
+    return climbgen_to_int32((uint32_t)pos << GPI_REF_FRAC_BITS);
 }
 
 /* HOLD begins: the reference is the position of detection (the trajectory stays frozen, as

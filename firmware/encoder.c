@@ -4,14 +4,16 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: b974096913f50e8a7739b04936eb9f9e336a0f23f24ea77d1d27932ca6b585da
+ * climbgen-body-sha256: 48ab1d74253a8ba7e161f3eb2436a339c9e3db924e37487c40f8bd3b44ea35d3
  */
 /*
  * Quadrature encoders (see encoder.h).  All arithmetic on positions and counters is unsigned
- * (modular by definition); the only conversion to a signed type goes through enc_to_int32(),
- * which is exact for every value, so nothing here is undefined or implementation-defined.
+ * (modular by definition); the only conversion to a signed type goes through
+ * climbgen_to_int32() (climbgen_util.h), which is exact for every value, so nothing here is
+ * undefined or implementation-defined.
  */
 #include "encoder.h"
+#include "climbgen_util.h"
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "encoder.c does not match climbgen_config.h: regenerate both with the same climbgen"
@@ -21,19 +23,6 @@ const enc_cfg_t enc_cfg[CLIMBGEN_NUM_AXES] = {
     { 1200L, 0U }, /* left */
     { 1200L, 0U }, /* right */
 };
-
-/* x modulo 2^32 as a signed value, without an out-of-range conversion. */
-static int32_t enc_to_int32(uint32_t x)
-{
-    int32_t result;
-    if (x <= UINT32_C(0x7FFFFFFF)) {
-        result = (int32_t)x;
-    } else {
-        uint32_t inverted = ~x;                  /* 0 .. 2^31 - 1 */
-        result = -(int32_t)inverted - 1;
-    }
-    return result;
-}
 
 void enc_init(enc_state_t *st, uint16_t raw, int32_t pos)
 {
@@ -52,12 +41,12 @@ int32_t enc_update(const enc_cfg_t *cfg, enc_state_t *st, uint16_t raw)
     }
     /* sign-extend the 16-bit step modulo 2^32 */
     st->pos += (uint32_t)step - (((step & 0x8000U) != 0U) ? UINT32_C(0x10000) : UINT32_C(0));
-    return enc_to_int32(st->pos);
+    return climbgen_to_int32(st->pos);
 }
 
 int32_t enc_position(const enc_state_t *st)
 {
-    return enc_to_int32(st->pos);
+    return climbgen_to_int32(st->pos);
 }
 
 #define ENC_NONE 0U /* no change */

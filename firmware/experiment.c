@@ -4,16 +4,17 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: a95613b6ffe7d1afd4e61c943f53089bec916588d17a9789007538d0f2bc951a
+ * climbgen-body-sha256: 75bfe60086c9a2d5028af39f58fd71c9c80ff97ef5c0e20ba3abbf2ccc4df297
  */
 /*
  * Identification experiments (see experiment.h).  Integer only, all arithmetic on positions
- * unsigned (modular); the only conversion to a signed type goes through exp_to_int32(), exact
- * for every value.  The ranges below are proven by climbgen (codegen/experiment_data.py) and
+ * unsigned (modular); the only conversion to a signed type goes through climbgen_to_int32()
+ * (climbgen_util.h), exact for every value.  The ranges below are proven by climbgen (codegen/experiment_data.py) and
  * re-checked by the static asserts.  No globals: the state is the caller's exp_t, the
  * configuration the const tables below and of encoder.c and l298n.c.
  */
 #include "experiment.h"
+#include "climbgen_util.h"
 #include "hal.h"
 #include "l298n.h"
 
@@ -66,27 +67,6 @@ typedef struct {
 
 /* Digit characters, indexed by the digit (no character arithmetic). */
 static const char exp_digit_char[10] = { '0', '1', '2', '3', '4', '5', '6', '7', '8', '9' };
-
-/* x modulo 2^32 as a signed value, without an out-of-range conversion. */
-static int32_t exp_to_int32(uint32_t v)
-{
-    int32_t r;
-
-    if (v <= UINT32_C(0x7FFFFFFF)) {
-        r = (int32_t)v;
-    } else {
-        uint32_t below = ~v;                     /* 2^32 - 1 - v <= 2^31 - 1 */
-
-        r = -(int32_t)below - 1;
-    }
-    return r;
-}
-
-/* a - b modulo 2^32, signed (positions wrap). */
-static int32_t exp_diff(int32_t a, int32_t b)
-{
-    return exp_to_int32((uint32_t)a - (uint32_t)b);
-}
 
 /* |v| for every int32_t, 0 .. 2^31. */
 static uint32_t exp_abs(int32_t v)
@@ -341,7 +321,8 @@ static uint8_t exp_phase_over(const exp_t *x)
 
     if ((x->kind == EXP_RAMP) && ((x->phase & 1U) != 0U)) {
         over = ((x->phase_tick > EXP_RAMP_TICKS)
-                || (exp_abs(exp_diff(x->pos, x->phase_pos)) >= EXP_RAMP_STOP_COUNTS)) ? 1U : 0U;
+                || (exp_abs(climbgen_wrapdiff((uint32_t)x->pos, (uint32_t)x->phase_pos))
+                    >= EXP_RAMP_STOP_COUNTS)) ? 1U : 0U;
     } else if ((x->kind == EXP_RAMP) || (x->phase == 0U)) {
         over = (x->phase_tick >= EXP_REST_TICKS) ? 1U : 0U;
     } else {
@@ -364,7 +345,7 @@ static int32_t exp_ramp_command(const exp_t *x)
 /* u = kp (ref - pos) in compare ticks, saturated at +-pwm_top. */
 static int32_t exp_p_command(const exp_t *x)
 {
-    int32_t e = exp_diff(x->ref, x->pos);
+    int32_t e = climbgen_wrapdiff((uint32_t)x->ref, (uint32_t)x->pos);
     uint32_t m = exp_abs(e);
     uint32_t c;
 

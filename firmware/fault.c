@@ -4,20 +4,22 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f15dcdba303c2b65cfdaec9eac97c68f47b4679826a58c830e90b3a0c68c3655
+ * climbgen-body-sha256: 997c751d40c38c0ce8935052ce6e1da7624173f52c3eadcb60cd5eccf4fb87ba
  */
 /*
- * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
+ * Fault detection (see fault.h).  Positions are compared through climbgen_wrapdiff(), the
  * difference modulo 2^32 as a signed value (exact for every input, no out-of-range
  * conversion); commands are widened to int32_t before taking |cmd|; timers and the error
  * bucket saturate.  So nothing here is undefined or implementation-defined, and host, ARM and
  * AVR compute the same bits.  Cost per tick and axis: about 15 compares and 10 adds for the
  * threshold detectors, 6 adds (no product) for the plausibility check; every FAULT_CHECK_EVERY
  * ticks its residual (10 int16 x int16 products), once per window the observer's correction.
- * Right shifts go through fault_asr() (floor, no shift of a negative value), scales are whole
- * bytes; the bound of every intermediate is proven in fault_plausibility.py.
+ * Right shifts go through climbgen_asr32() (climbgen_util.h: floor, no shift of a negative
+ * value), scales are whole bytes; the bound of every intermediate is proven in
+ * fault_plausibility.py.
  */
 #include "fault.h"
+#include "climbgen_util.h"
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "fault.c does not match climbgen_config.h: regenerate both with the same climbgen"
@@ -67,21 +69,6 @@ const fault_cfg_t fault_cfg[CLIMBGEN_NUM_AXES] = {
       (uint16_t)CLIMBGEN_RIGHT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } } /* right: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop */
 };
 
-/* (a - b) modulo 2^32 as a signed value. */
-static int32_t fault_wrapdiff(uint32_t a, uint32_t b)
-{
-    uint32_t diff = a - b;
-    int32_t result;
-
-    if (diff <= UINT32_C(0x7FFFFFFF)) {
-        result = (int32_t)diff;
-    } else {
-        uint32_t inverted = ~diff;               /* 0 .. 2^31 - 1 */
-        result = -(int32_t)inverted - 1;
-    }
-    return result;
-}
-
 /* -lim <= x <= lim */
 static uint8_t fault_within(int32_t x, uint16_t lim)
 {
@@ -98,37 +85,6 @@ static uint16_t fault_inc(uint16_t timer)
     return next;
 }
 
-/* floor(x / 2^n), 0 <= n <= 31, with one unsigned shift (no shift of a negative value; the
- * ATmega328P shifts by a variable count one bit per loop): -x - 1 >= 0 for x < 0, and
- * floor(x / 2^n) = -floor((-x - 1) / 2^n) - 1 there (n < 32: fault_shr). */
-static uint32_t fault_shr(uint32_t u, uint8_t n)
-{
-    uint32_t r = u;
-    uint8_t k = n;
-
-    if (k >= 16U) {                  /* whole bytes first: byte moves on the ATmega328P */
-        r >>= 16;
-        k = (uint8_t)(k - 16U);
-    }
-    if (k >= 8U) {
-        r >>= 8;
-        k = (uint8_t)(k - 8U);
-    }
-    return r >> k;
-}
-
-static int32_t fault_asr(int32_t x, uint8_t n)
-{
-    int32_t result;
-
-    if (x >= 0) {
-        result = (int32_t)fault_shr((uint32_t)x, n);
-    } else {
-        result = -(int32_t)fault_shr((uint32_t)(-(x + 1)), n) - 1;
-    }
-    return result;
-}
-
 /* round(x / 2^n), ties up; |x| < 2^30 (the proven bounds) */
 static int32_t fault_rnd(int32_t x, uint8_t n)
 {
@@ -136,7 +92,7 @@ static int32_t fault_rnd(int32_t x, uint8_t n)
 
     if (n != 0U) {
         /* floor((x + 2^(n-1)) / 2^n) = floor((floor(x / 2^(n-1)) + 1) / 2): one long shift */
-        result = fault_asr(fault_asr(x, (uint8_t)(n - 1U)) + 1, 1U);
+        result = climbgen_asr32(climbgen_asr32(x, (uint8_t)(n - 1U)) + 1, 1U);
     }
     return result;
 }
@@ -181,7 +137,7 @@ static int32_t fault_gain(int32_t x, int16_t c, int8_t k)
     int8_t i;
 
     if (k < 0) {
-        r = fault_asr(r, 8U);
+        r = climbgen_asr32(r, 8U);
     }
     for (i = 0; i < k; i++) {
         r *= 256;
@@ -258,7 +214,7 @@ static uint8_t fault_stall(const fault_cfg_t *cfg, fault_state_t *st, int32_t po
 
     if (cfg->stall_ticks != 0U) {
         if ((mag >= (int32_t)cfg->stall_cmd)
-            && (fault_within(fault_wrapdiff((uint32_t)pos, (uint32_t)st->stall_anchor),
+            && (fault_within(climbgen_wrapdiff((uint32_t)pos, (uint32_t)st->stall_anchor),
                              cfg->stall_counts) != 0U)) {
             st->stall_timer = fault_inc(st->stall_timer);
             code = (st->stall_timer >= cfg->stall_ticks) ? (uint8_t)CLIMBGEN_FAULT_STALL : 0U;
@@ -313,8 +269,8 @@ static uint8_t fault_runaway(const fault_cfg_t *cfg, fault_state_t *st, int32_t 
             st->x.det.run_timer = 0U;
         } else {
             /* travel against the command since the last step the commanded way */
-            int32_t back = (dir > 0) ? fault_wrapdiff((uint32_t)st->x.det.run_anchor, (uint32_t)pos)
-                                     : fault_wrapdiff((uint32_t)pos, (uint32_t)st->x.det.run_anchor);
+            int32_t back = (dir > 0) ? climbgen_wrapdiff((uint32_t)st->x.det.run_anchor, (uint32_t)pos)
+                                     : climbgen_wrapdiff((uint32_t)pos, (uint32_t)st->x.det.run_anchor);
             st->x.det.run_timer = fault_inc(st->x.det.run_timer);
             if ((st->x.det.run_timer >= cfg->runaway_ticks) && (back > (int32_t)cfg->runaway_counts)) {
                 code = (uint8_t)CLIMBGEN_FAULT_RUNAWAY;
@@ -331,7 +287,7 @@ static uint8_t fault_tracking(const fault_cfg_t *cfg, fault_state_t *st, int32_t
     uint8_t code = 0U;
 
     if (cfg->tracking_ticks != 0U) {
-        int32_t e = fault_wrapdiff((uint32_t)desired_q4, (uint32_t)pos << GPI_REF_FRAC_BITS);
+        int32_t e = climbgen_wrapdiff((uint32_t)desired_q4, (uint32_t)pos << GPI_REF_FRAC_BITS);
 
         if ((e > cfg->tracking_q4) || (e < -cfg->tracking_q4)) {
             st->x.det.track_timer = fault_inc(st->x.det.track_timer);
@@ -371,8 +327,8 @@ FAULT_OUT_OF_LINE static int32_t fault_residual(const fault_model_t *m, const fa
 {
     uint16_t nn = (uint16_t)((uint16_t)st->n * (uint16_t)st->n);
     int32_t nv = (int32_t)st->n * st->v0;
-    int32_t pred = nv - fault_mulq(fault_up(st->pp, m->f_bytes) + fault_asr(nv, 1U), m->c_b)
-                   + fault_gain(st->ssu - fault_asr(st->su + ((int32_t)st->wq * (int32_t)nn), 1U),
+    int32_t pred = nv - fault_mulq(fault_up(st->pp, m->f_bytes) + climbgen_asr32(nv, 1U), m->c_b)
+                   + fault_gain(st->ssu - climbgen_asr32(st->su + ((int32_t)st->wq * (int32_t)nn), 1U),
                                 m->c_a, m->k_a);
 
     return fault_up((int32_t)st->p, m->f_bytes) - pred;
@@ -405,9 +361,9 @@ FAULT_OUT_OF_LINE static void fault_window_edge(const fault_model_t *m, fault_st
     st->u0 = u;
     /* fault_rnd(w, FAULT_W_BITS) with one whole-byte shift: |w| <= FAULT_W_LIM < 2^23, so
      * w + 2^7 cannot overflow (the same bits) */
-    st->wq = (int16_t)fault_clamp(fault_asr(st->w + (INT32_C(1) << (FAULT_W_BITS - 1U)),
+    st->wq = (int16_t)fault_clamp(climbgen_asr32(st->w + (INT32_C(1) << (FAULT_W_BITS - 1U)),
                                             FAULT_W_BITS), (int32_t)GPI_CMD_ONE);
-    st->wh = (int16_t)(st->wh + fault_asr((int32_t)st->wq - (int32_t)st->wh, 2U));
+    st->wh = (int16_t)(st->wh + climbgen_asr32((int32_t)st->wq - (int32_t)st->wh, 2U));
 }
 
 /* The residual after n ticks of the window: checked (check = 1) and, on the window's last
@@ -537,7 +493,7 @@ uint8_t fault_hold(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int16
         } else {
             if (st->stall_timer != 0U) {
                 /* after the latch tick: the observer follows the wheel under the hold */
-                int32_t step = fault_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev);
+                int32_t step = climbgen_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev);
                 uint8_t bad;
 
                 st->pos_prev = pos;
@@ -551,7 +507,7 @@ uint8_t fault_hold(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int16
                     fault_open_loop(&cfg->model, st);
                 } else if ((st->reaction == (uint8_t)CLIMBGEN_REACT_HOLD_OPEN_LOOP)
                            && (st->x.hold.stage == 0U) && (cfg->escape_counts != 0U)
-                           && (fault_within(fault_wrapdiff((uint32_t)pos,
+                           && (fault_within(climbgen_wrapdiff((uint32_t)pos,
                                                            (uint32_t)st->stall_anchor),
                                             cfg->escape_counts) == 0U)) {
                     /* the encoder reports the wheel leaving the open-loop hold: it counts, so
@@ -607,7 +563,7 @@ uint8_t fault_update(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int
     uint8_t code = st->code;                     /* latched until fault_init() */
 
     if (code == 0U) {
-        int32_t step = fault_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev);
+        int32_t step = climbgen_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev);
 
         st->pos_prev = pos;
         if ((cfg->jump_counts != 0U) && (fault_within(step, cfg->jump_counts) == 0U)) {

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 779fdab9273e950e6773c5cff9831fce5ad112ab86477533354dee732a0c4d87
+ * climbgen-body-sha256: fbd1875703d883d37650e374c91d804f00fab2c3e5ce8ea246605216912d9b25
  */
 /*
  * Integer GPI controllers.  Realization (see REPORT.md):
@@ -12,61 +12,16 @@
  *   acc1 += lam (u - y1) + gamma1 dy               y1 = round(acc1 / 2^S)
  *   acc2 += lam (y1 - y2) + gamma2 dy              y2 = round(acc2 / 2^S)
  * All products are int16 x int16 -> int32; every sum is proven to fit (bounds in
- * climbgen_config.h).  Right shifts go through gpi_asr(), which floors without shifting a
- * negative value, so nothing here is implementation-defined or undefined for any input.
+ * climbgen_config.h).  Right shifts go through climbgen_asr32() (climbgen_util.h), which
+ * floors without shifting a negative value, so nothing here is implementation-defined or
+ * undefined for any input.
  */
 #include "gpi_controller.h"
+#include "climbgen_util.h"
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "gpi_controller.c does not match climbgen_config.h: regenerate both with the same climbgen"
 #endif
-
-/* 2^31 as an unsigned 32-bit constant. */
-#define GPI_OFFSET ((uint32_t)0x80000000UL)
-
-/* floor(x / 2^n) for 0 <= n <= 31, via an unsigned offset (no shift of a negative value).
- * Whole bytes first: an 8-bit CPU moves bytes for >> 8/16/24 and loops one bit at a time
- * only over the remainder (n mod 8), on the narrowed value. */
-static int32_t gpi_asr(int32_t x, uint8_t n)
-{
-    int32_t result = x;
-    if (n != 0U) {
-        uint32_t ux = (uint32_t)x + GPI_OFFSET;
-        uint32_t shifted;
-        uint32_t bias = GPI_OFFSET >> n;
-        if (n >= 24U) {
-            uint8_t top = (uint8_t)(ux >> 24);
-            uint8_t rest = (uint8_t)(top >> (uint8_t)(n - 24U));
-            shifted = (uint32_t)rest;
-        } else if (n >= 16U) {
-            uint16_t top = (uint16_t)(ux >> 16);
-            uint16_t rest = (uint16_t)(top >> (uint8_t)(n - 16U));
-            shifted = (uint32_t)rest;
-        } else if (n >= 8U) {
-            shifted = (ux >> 8) >> (uint8_t)(n - 8U);
-        } else {
-            shifted = ux >> n;
-        }
-        /* shifted = floor(ux / 2^n) < 2^31: fits int32_t */
-        result = (int32_t)shifted - (int32_t)bias;
-    }
-    return result;
-}
-
-/* (a - b) modulo 2^32, as a signed value (wrap-safe position difference). */
-static int32_t gpi_wrapdiff(uint32_t a, uint32_t b)
-{
-    uint32_t diff = a - b;
-    int32_t result;
-    if (diff <= (uint32_t)0x7FFFFFFFUL) {
-        result = (int32_t)diff;
-    } else {
-        uint32_t inverted = ~diff;               /* 0 .. 2^31 - 1 */
-        int32_t complement = (int32_t)inverted;
-        result = -complement - 1;
-    }
-    return result;
-}
 
 /* Clamp x to [-lim, lim]. */
 static int32_t gpi_clamp(int32_t x, int32_t lim)
@@ -100,36 +55,10 @@ static int32_t gpi_clamp(int32_t x, int32_t lim)
  * shift, whole bytes as byte moves.  The value is the same (proven to fit int32_t); elsewhere
  * the compiler's own code for c x 2^k is already one multiply. */
 
-/* x modulo 2^32 as a signed value, without an out-of-range conversion. */
-static int32_t gpi_to_int32(uint32_t x)
-{
-    int32_t result;
-    if (x <= (uint32_t)0x7FFFFFFFUL) {
-        result = (int32_t)x;
-    } else {
-        uint32_t inverted = ~x;                  /* 0 .. 2^31 - 1 */
-        result = -(int32_t)inverted - 1;
-    }
-    return result;
-}
-
 /* The two's-complement bits of x (a product, as the unsigned operand of GPI_SCALED). */
 static uint32_t gpi_bits(int32_t x)
 {
     return (uint32_t)x;
-}
-
-/* floor(x / 2^n) for 0 <= n <= 15 on 16 bits, via an unsigned offset (like gpi_asr). */
-static int16_t gpi_asr16(int16_t x, uint8_t n)
-{
-    int16_t result = x;
-    if (n != 0U) {
-        uint16_t ux = (uint16_t)((uint16_t)x + 0x8000U);
-        uint16_t shifted = (uint16_t)(ux >> n);         /* < 2^15 */
-        uint16_t bias = (uint16_t)(0x8000U >> n);
-        result = (int16_t)((int16_t)shifted - (int16_t)bias);
-    }
-    return result;
 }
 
 /* x 2^n (n an unsigned constant), proven to fit int32_t: the bits below a byte first, then whole
@@ -137,15 +66,15 @@ static int16_t gpi_asr16(int16_t x, uint8_t n)
  * bit loop; a shift by 0 costs nothing).  Macros: avr-gcc -Os does not inline functions used
  * this often. */
 #define GPI_SCALED(x, scale, n) \
-    gpi_to_int32((uint32_t)gpi_to_int32(gpi_bits(x) << ((n) & 7U)) << ((n) & 0x18U))
+    climbgen_to_int32((uint32_t)climbgen_to_int32(gpi_bits(x) << ((n) & 7U)) << ((n) & 0x18U))
 /* c x 2^k: (x 2^pre) on 16 bits (proven to fit), 16 x 16 -> 32, then 2^post, post = k - pre */
 #define GPI_TERM(c, x, scale, pre_scale, post) \
     GPI_SCALED((int32_t)(c) * (int16_t)((x) * (pre_scale)), 0, post)
-#define GPI_ASR16(x, n) gpi_asr16((x), (n))
+#define GPI_ASR16(x, n) climbgen_asr16((x), (n))
 #else
 #define GPI_SCALED(x, scale, n) ((int32_t)(x) * (scale))
 #define GPI_TERM(c, x, scale, pre_scale, post) (((int32_t)(c) * (x)) * (scale))
-#define GPI_ASR16(x, n) ((int16_t)gpi_asr((x), (n)))
+#define GPI_ASR16(x, n) ((int16_t)climbgen_asr32((x), (n)))
 #endif
 
 void gpi_init(gpi_state_t *st, int32_t pos)
@@ -166,18 +95,19 @@ int16_t gpi_step_left(gpi_state_t *st, int32_t ref_q4, int32_t pos)
     int16_t u_w;
     int32_t v;
 
-    dy = (int16_t)gpi_clamp(gpi_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev), CLIMBGEN_LEFT_DY_MAX);
+    dy = (int16_t)gpi_clamp(climbgen_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev),
+                            CLIMBGEN_LEFT_DY_MAX);
     st->pos_prev = pos;
-    e = (int16_t)gpi_clamp(gpi_wrapdiff((uint32_t)ref_q4, (uint32_t)pos << GPI_REF_FRAC_BITS),
+    e = (int16_t)gpi_clamp(climbgen_wrapdiff((uint32_t)ref_q4, (uint32_t)pos << GPI_REF_FRAC_BITS),
                            CLIMBGEN_LEFT_E_MAX);
-    y1 = (int16_t)gpi_asr(st->acc1 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
-    y2 = (int16_t)gpi_asr(st->acc2 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
+    y1 = (int16_t)climbgen_asr32(st->acc1 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
+    y2 = (int16_t)climbgen_asr32(st->acc2 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
     d12 = (int16_t)(y1 - y2);
     v = GPI_SCALED(y2, CLIMBGEN_LEFT_Y2_SCALE, CLIMBGEN_LEFT_Y2_SHIFT)
         + GPI_TERM(CLIMBGEN_LEFT_ALPHA, d12, CLIMBGEN_LEFT_ALPHA_SCALE, CLIMBGEN_LEFT_ALPHA_PRE_SCALE, CLIMBGEN_LEFT_ALPHA_POST)
         + GPI_TERM(CLIMBGEN_LEFT_M0, dy, CLIMBGEN_LEFT_M0_SCALE, CLIMBGEN_LEFT_M0_PRE_SCALE, CLIMBGEN_LEFT_M0_POST);
     v += GPI_TERM(CLIMBGEN_LEFT_T0, e, CLIMBGEN_LEFT_T0_SCALE, CLIMBGEN_LEFT_T0_PRE_SCALE, CLIMBGEN_LEFT_T0_POST);
-    u = (int16_t)gpi_clamp(gpi_asr(v + CLIMBGEN_LEFT_V_ROUND, CLIMBGEN_LEFT_V_SHIFT), GPI_CMD_ONE);
+    u = (int16_t)gpi_clamp(climbgen_asr32(v + CLIMBGEN_LEFT_V_ROUND, CLIMBGEN_LEFT_V_SHIFT), GPI_CMD_ONE);
     u_w = GPI_ASR16(u, CLIMBGEN_LEFT_UW_SHIFT);
     st->acc1 += ((int32_t)CLIMBGEN_LEFT_LAM * (int16_t)(u_w - y1))
         + GPI_TERM(CLIMBGEN_LEFT_G1, dy, CLIMBGEN_LEFT_G1_SCALE, CLIMBGEN_LEFT_G1_PRE_SCALE, CLIMBGEN_LEFT_G1_POST);
@@ -187,7 +117,7 @@ int16_t gpi_step_left(gpi_state_t *st, int32_t ref_q4, int32_t pos)
 
 void gpi_reset_left(gpi_state_t *st, int32_t pos, int16_t cmd)
 {
-    int32_t acc = (int32_t)gpi_asr(gpi_clamp(cmd, GPI_CMD_ONE), CLIMBGEN_LEFT_UW_SHIFT)
+    int32_t acc = (int32_t)climbgen_asr32(gpi_clamp(cmd, GPI_CMD_ONE), CLIMBGEN_LEFT_UW_SHIFT)
         * CLIMBGEN_LEFT_ACC_ONE;
     st->acc1 = acc;
     st->acc2 = acc;
@@ -205,18 +135,19 @@ int16_t gpi_step_right(gpi_state_t *st, int32_t ref_q4, int32_t pos)
     int16_t u_w;
     int32_t v;
 
-    dy = (int16_t)gpi_clamp(gpi_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev), CLIMBGEN_RIGHT_DY_MAX);
+    dy = (int16_t)gpi_clamp(climbgen_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev),
+                            CLIMBGEN_RIGHT_DY_MAX);
     st->pos_prev = pos;
-    e = (int16_t)gpi_clamp(gpi_wrapdiff((uint32_t)ref_q4, (uint32_t)pos << GPI_REF_FRAC_BITS),
+    e = (int16_t)gpi_clamp(climbgen_wrapdiff((uint32_t)ref_q4, (uint32_t)pos << GPI_REF_FRAC_BITS),
                            CLIMBGEN_RIGHT_E_MAX);
-    y1 = (int16_t)gpi_asr(st->acc1 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
-    y2 = (int16_t)gpi_asr(st->acc2 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
+    y1 = (int16_t)climbgen_asr32(st->acc1 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
+    y2 = (int16_t)climbgen_asr32(st->acc2 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
     d12 = (int16_t)(y1 - y2);
     v = GPI_SCALED(y2, CLIMBGEN_RIGHT_Y2_SCALE, CLIMBGEN_RIGHT_Y2_SHIFT)
         + GPI_TERM(CLIMBGEN_RIGHT_ALPHA, d12, CLIMBGEN_RIGHT_ALPHA_SCALE, CLIMBGEN_RIGHT_ALPHA_PRE_SCALE, CLIMBGEN_RIGHT_ALPHA_POST)
         + GPI_TERM(CLIMBGEN_RIGHT_M0, dy, CLIMBGEN_RIGHT_M0_SCALE, CLIMBGEN_RIGHT_M0_PRE_SCALE, CLIMBGEN_RIGHT_M0_POST);
     v += GPI_TERM(CLIMBGEN_RIGHT_T0, e, CLIMBGEN_RIGHT_T0_SCALE, CLIMBGEN_RIGHT_T0_PRE_SCALE, CLIMBGEN_RIGHT_T0_POST);
-    u = (int16_t)gpi_clamp(gpi_asr(v + CLIMBGEN_RIGHT_V_ROUND, CLIMBGEN_RIGHT_V_SHIFT), GPI_CMD_ONE);
+    u = (int16_t)gpi_clamp(climbgen_asr32(v + CLIMBGEN_RIGHT_V_ROUND, CLIMBGEN_RIGHT_V_SHIFT), GPI_CMD_ONE);
     u_w = GPI_ASR16(u, CLIMBGEN_RIGHT_UW_SHIFT);
     st->acc1 += ((int32_t)CLIMBGEN_RIGHT_LAM * (int16_t)(u_w - y1))
         + GPI_TERM(CLIMBGEN_RIGHT_G1, dy, CLIMBGEN_RIGHT_G1_SCALE, CLIMBGEN_RIGHT_G1_PRE_SCALE, CLIMBGEN_RIGHT_G1_POST);
@@ -226,7 +157,7 @@ int16_t gpi_step_right(gpi_state_t *st, int32_t ref_q4, int32_t pos)
 
 void gpi_reset_right(gpi_state_t *st, int32_t pos, int16_t cmd)
 {
-    int32_t acc = (int32_t)gpi_asr(gpi_clamp(cmd, GPI_CMD_ONE), CLIMBGEN_RIGHT_UW_SHIFT)
+    int32_t acc = (int32_t)climbgen_asr32(gpi_clamp(cmd, GPI_CMD_ONE), CLIMBGEN_RIGHT_UW_SHIFT)
         * CLIMBGEN_RIGHT_ACC_ONE;
     st->acc1 = acc;
     st->acc2 = acc;

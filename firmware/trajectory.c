@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 2e6273064f14f3374aeddd28ccfcb2a846e4d983a86e39f78fda92bd674a5eb4
+ * climbgen-body-sha256: 0c84640fca8df36291ddc23aaa46c9d02618b8aa6c681b2d6e2013b29987d30c
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -14,11 +14,13 @@
  * arithmetic; the preparation (traj_prepare, main loop) does.
  * Every range below is proven for every accepted input in trajectory_data.py (design.json:
  * trajectory.bound_*, axes.<axis>.trajectory.ff_*); signed right shifts go through traj_round_asr64
- * (unsigned offset), conversions to signed types through traj_wrap32/64, so nothing here is
- * undefined or implementation-defined, and host, ARM and AVR compute the same bits.
+ * (unsigned offset), conversions to signed types through climbgen_to_int32/64 and differences
+ * of positions through climbgen_wrapdiff (climbgen_util.h), so nothing here is undefined or
+ * implementation-defined, and host, ARM and AVR compute the same bits.
  */
 #include <stddef.h>
 #include "trajectory.h"
+#include "climbgen_util.h"
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "trajectory.c does not match climbgen_config.h: regenerate both with the same climbgen"
@@ -57,32 +59,6 @@ const traj_cfg_t traj_cfg[CLIMBGEN_NUM_AXES] = {
     { UINT64_C(5764607523034234760), UINT64_C(7205759403792793300), 7UL, 56U, 52U }
 };
 
-/* x modulo 2^32 as int32_t (no out-of-range conversion). */
-static int32_t traj_wrap32(uint32_t x)
-{
-    int32_t result;
-    if (x <= UINT32_C(0x7FFFFFFF)) {
-        result = (int32_t)x;
-    } else {
-        uint32_t inverted = ~x;
-        result = -(int32_t)inverted - 1;
-    }
-    return result;
-}
-
-/* x modulo 2^64 as int64_t. */
-static int64_t traj_wrap64(uint64_t x)
-{
-    int64_t result;
-    if (x < TRAJ_SIGN64) {
-        result = (int64_t)x;
-    } else {
-        uint64_t inverted = ~x;
-        result = -(int64_t)inverted - 1;
-    }
-    return result;
-}
-
 /* round(x / 2^n) = floor((x + 2^(n-1)) / 2^n), 1 <= n <= 62, |x| < 2^62, without shifting a
  * negative value: the sum is formed modulo 2^64 with the offset 2^63, then shifted unsigned. */
 static int64_t traj_round_asr64(int64_t x, uint8_t n)
@@ -90,7 +66,7 @@ static int64_t traj_round_asr64(int64_t x, uint8_t n)
     uint64_t half = (uint64_t)1 << (uint8_t)(n - 1U);
     uint64_t shifted = ((uint64_t)x + TRAJ_SIGN64 + half) >> n;
     uint64_t bias = TRAJ_SIGN64 >> n;
-    return traj_wrap64(shifted) - (int64_t)bias;
+    return climbgen_to_int64(shifted) - (int64_t)bias;
 }
 
 /* floor(a b / 2^sh) for 1 <= sh <= 127; the caller guarantees the result is below 2^63. */
@@ -126,7 +102,7 @@ static uint64_t traj_mulshr(uint64_t a, uint64_t b, uint8_t sh)
 static int64_t traj_smulshr(int64_t x, uint64_t a, uint8_t sh)
 {
     uint64_t mag = (x < 0) ? ((uint64_t)0 - (uint64_t)x) : (uint64_t)x;
-    int64_t p = traj_wrap64(traj_mulshr(mag, a, sh));
+    int64_t p = climbgen_to_int64(traj_mulshr(mag, a, sh));
     return (x < 0) ? -p : p;
 }
 
@@ -154,7 +130,7 @@ static int32_t traj_horner(const int64_t *c, int32_t v)
         j--;
         bv = b * (int64_t)v;
         shifted = ((uint64_t)bv + bias) >> 16;
-        b = c[j] + traj_wrap64(shifted - (TRAJ_SIGN64 >> 16));
+        b = c[j] + climbgen_to_int64(shifted - (TRAJ_SIGN64 >> 16));
     }
     return (int32_t)traj_round_asr64(b, (uint8_t)TRAJ_GUARD_BITS);
 }
@@ -203,14 +179,14 @@ static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
     }
     /* floor((b + 2^5) / 2^6) = (a2 2^16 + a1) 2^10 + floor((a0 + 2^5) / 2^6), modulo 2^32 */
     r = ((uint32_t)a0 + ((uint32_t)1 << (TRAJ_GUARD_BITS - 1U))) >> TRAJ_GUARD_BITS;
-    return traj_wrap32(((((uint32_t)a2 << 16) | a1) << (16U - TRAJ_GUARD_BITS)) + r);
+    return climbgen_to_int32(((((uint32_t)a2 << 16) | a1) << (16U - TRAJ_GUARD_BITS)) + r);
 }
 #endif /* TRAJ_HORNER64 */
 
 /* 16 p + offset, modulo 2^32. */
 static int32_t traj_q4(int32_t p, int32_t offset)
 {
-    return traj_wrap32(((uint32_t)p << 4) + (uint32_t)offset);
+    return climbgen_to_int32(((uint32_t)p << 4) + (uint32_t)offset);
 }
 
 /* Store coefficient j of polynomial which (0 theta*, 1 theta_ref), |x| < 2^47 (producer,
@@ -222,7 +198,7 @@ static void traj_put(volatile traj_poly_t *poly, uint8_t which, uint8_t j, int64
 #else
     uint64_t ux = (uint64_t)x;
     poly->lo[which][j] = (uint16_t)(ux & 0xFFFFU);
-    poly->hi[which][j] = traj_wrap32((uint32_t)((ux >> 16) & TRAJ_M32));
+    poly->hi[which][j] = climbgen_to_int32((uint32_t)((ux >> 16) & TRAJ_M32));
 #endif
 }
 
@@ -309,7 +285,7 @@ static void traj_prep_start(const traj_cfg_t *cfg, traj_state_t *st, volatile tr
     poly->v_step = (int32_t)v_step;
     poly->ff = (n >= cfg->ff_min_ticks) ? 1U : 0U;
     poly->n = (uint16_t)n;                             /* the look-ahead ring starts empty */
-    poly->p0 = traj_wrap32((uint32_t)mv->target - (uint32_t)mv->delta);  /* = the previous target */
+    poly->p0 = climbgen_wrapdiff((uint32_t)mv->target, (uint32_t)mv->delta);  /* = the previous target */
     poly->la_next = 1U;
     poly->la_head = 0U;
     poly->la_tail = 0U;
@@ -501,7 +477,7 @@ void traj_init(traj_state_t *st, int32_t pos_counts)
 uint8_t traj_push(traj_state_t *st, int32_t target_counts, uint32_t duration_ticks,
                   uint32_t dwell_ticks)
 {
-    int32_t diff = traj_wrap32((uint32_t)target_counts - (uint32_t)st->last);
+    int32_t diff = climbgen_wrapdiff((uint32_t)target_counts, (uint32_t)st->last);
     uint8_t queued = 0U;
 
     if ((traj_count(st) < TRAJ_QUEUE_LENGTH) && (duration_ticks != 0U)
