@@ -21,9 +21,16 @@ from typing import Any, Sequence
 
 from codegen.fixedpoint import FixedPointPlan, Term
 from codegen.model import GpiModel, GpiState
+from codegen.render import environment
 
 from . import cases as casegen
 from .vectors import Case, Model, Record, int32
+
+
+def driver_text(template: str, **values: Any) -> str:
+    """The C text of a PIL driver file: ``templates/pil/<template>.j2`` rendered by the
+    firmware's Jinja environment (:func:`codegen.render.environment`) with ``values``."""
+    return environment().get_template(f"pil/{template}.j2").render(**values)
 
 
 @dataclass(frozen=True)
@@ -79,16 +86,8 @@ class Uut:
 
     def header(self) -> str:
         """pil_uut.h: the sizes the runner needs.  Probe 0 is the empty calibration probe."""
-        ins = ", ".join(self.inputs)
-        outs = ", ".join(self.outputs)
-        return (f"/* PIL unit under test '{self.name}': written by sim/pil/uut.py (test support).\n"
-                f" * inputs:  {ins}\n * outputs: {outs}\n */\n"
-                "#ifndef PIL_UUT_H\n#define PIL_UUT_H\n"
-                f"#define PIL_NIN {len(self.inputs)}U\n"
-                f"#define PIL_NOUT {len(self.outputs)}U\n"
-                f"#define PIL_MAX_ARGS {max(1, self.max_args)}U\n"
-                f"#define PIL_NPROBES {len(self.probes) + 1}U\n"
-                "#endif\n")
+        return driver_text("uut.h", name=self.name, inputs=self.inputs, outputs=self.outputs,
+                           max_args=max(1, self.max_args), nprobes=len(self.probes) + 1)
 
     # -- model and vectors -------------------------------------------------------------
     def model(self) -> Model | None:
@@ -184,39 +183,8 @@ class ControllerUut(Uut):
         return [tree / "gpi_controller.c"]
 
     def driver(self) -> dict[str, str]:
-        n = len(self.axes)
-        init = "".join(f"        gpi_init(&pil_st[{i}], a[{i}]);\n" for i in range(n))
-        resets = "".join(
-            f"        case {i}: gpi_reset_{a}(&pil_st[{i}], a[1], (int16_t)a[2]); return 0;\n"
-            for i, a in enumerate(self.axes))
-        steps = []
-        for i, a in enumerate(self.axes):
-            steps.append(
-                f"    PIL_MARK({2 * i + 3}U);\n"
-                f"    u = gpi_step_{a}(&pil_st[{i}], in[{2 * i}], in[{2 * i + 1}]);\n"
-                f"    PIL_MARK({2 * i + 4}U);\n"
-                f"    out[{4 * i}] = u;\n"
-                f"    out[{4 * i + 1}] = pil_st[{i}].acc1;\n"
-                f"    out[{4 * i + 2}] = pil_st[{i}].acc2;\n"
-                f"    out[{4 * i + 3}] = pil_st[{i}].pos_prev;\n")
-        c = (f"/* PIL driver for the controller of every axis: written by sim/pil/uut.py (test\n"
-             " * support, not generated firmware).  Probe 0 is empty (mark overhead); probe i+1 is\n"
-             " * gpi_step of axis i. */\n"
-             '#include "pil.h"\n#include "gpi_controller.h"\n\n'
-             "static gpi_state_t pil_st[CLIMBGEN_NUM_AXES];\n\n"
-             f"CLIMBGEN_STATIC_ASSERT(CLIMBGEN_NUM_AXES == {n}, pil_driver_matches_tree);\n\n"
-             "uint16_t pil_uut_state_bytes(void)\n{\n"
-             "    return (uint16_t)sizeof pil_st;\n}\n\n"
-             "int32_t pil_uut_event(uint8_t kind, uint8_t nargs, const int32_t *a, uint8_t *ok)\n"
-             "{\n"
-             f"    if (kind == {EV_INIT}U && nargs == {n}U) {{\n{init}        return 0;\n    }}\n"
-             f"    if (kind == {EV_RESET}U && nargs == 3U && a[2] >= INT16_MIN && a[2] <= INT16_MAX) {{\n"
-             f"        switch (a[0]) {{\n{resets}        default: break;\n        }}\n    }}\n"
-             "    *ok = 0U;\n    return 0;\n}\n\n"
-             "void pil_uut_step(const int32_t *in, int32_t *out)\n{\n"
-             "    int16_t u;\n"
-             "    PIL_MARK(1U);\n    PIL_MARK(2U);\n"
-             + "".join(steps) + "}\n")
+        c = driver_text("controller_driver.c", axes=self.axes, n=len(self.axes),
+                        EV_INIT=EV_INIT, EV_RESET=EV_RESET)
         return {"pil_uut.h": self.header(), "pil_uut.c": c}
 
     def model(self) -> ControllerModel:
