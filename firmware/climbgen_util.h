@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 9a074a0831a8ff1f93360ec2f56e6fbcfbeccf208a9fae19df5bc21cabeedb0a
+ * climbgen-body-sha256: 3d7d53c729263ca0f25392666d3992655204637450ec4b33d9ea448fc85adb37
  */
 #ifndef CLIMBGEN_UTIL_H
 #define CLIMBGEN_UTIL_H
@@ -60,16 +60,18 @@ static inline int32_t climbgen_wrapdiff(uint32_t a, uint32_t b)
 /* 2^31 as an unsigned 32-bit constant. */
 #define CLIMBGEN_SIGN32 UINT32_C(0x80000000)
 
-/* floor(x / 2^n) for 0 <= n <= 31, via an unsigned offset (no shift of a negative value):
- * floor((x + 2^31) / 2^n) - 2^31 / 2^n; with a constant n, compilers for 32-bit CPUs make it
- * one arithmetic shift.  Whole bytes first: an 8-bit CPU moves bytes for >> 8/16/24 and shifts
- * a variable count one bit per loop pass, here only over the rest k = n mod 8: the value on its
- * narrowed width, the offset's 0x80 >> k on one byte. */
+/* floor(x / 2^n) for 0 <= n <= 31, without shifting a negative value.  An 8-bit CPU moves
+ * bytes for >> 8, 16, 24 and shifts a variable count one bit per loop pass, so the rest
+ * k = n mod 8 is shifted on the narrowest value.  n >= 8: through the unsigned offset 2^31,
+ * floor((x + 2^31) / 2^n) - 2^31 / 2^n, the offset's 2^(7 - k) on one byte, then placed (with
+ * a constant n, compilers for 32-bit CPUs make this one arithmetic shift).  n < 8: one
+ * unsigned shift of x, or of -x - 1 >= 0 for x < 0, where floor(x / 2^n) =
+ * -floor((-x - 1) / 2^n) - 1 (one bit loop instead of two on the ATmega328P). */
 static inline int32_t climbgen_asr32(int32_t x, uint8_t n)
 {
-    int32_t result = x;
+    int32_t result;
 
-    if (n != 0U) {
+    if (n >= 8U) {
         uint32_t ux = (uint32_t)x + CLIMBGEN_SIGN32;
         uint8_t k = (uint8_t)(n & 7U);
         uint32_t bias = (uint32_t)(uint8_t)(0x80U >> k);   /* 2^31 / 2^n, placed below */
@@ -82,15 +84,16 @@ static inline int32_t climbgen_asr32(int32_t x, uint8_t n)
             uint16_t top = (uint16_t)(ux >> 16);
             shifted = (uint32_t)(uint16_t)(top >> k);
             bias <<= 8;
-        } else if (n >= 8U) {
+        } else {
             shifted = (ux >> 8) >> k;
             bias <<= 16;
-        } else {
-            shifted = ux >> k;
-            bias <<= 24;
         }
-        /* shifted = floor(ux / 2^n) < 2^31: fits int32_t */
-        result = (int32_t)shifted - (int32_t)bias;
+        result = (int32_t)shifted - (int32_t)bias;         /* shifted < 2^24 */
+    } else {
+        uint32_t r = (x >= 0) ? (uint32_t)x : (uint32_t)(-(x + 1));
+
+        r >>= n;                                           /* r < 2^31 */
+        result = (x >= 0) ? (int32_t)r : (-(int32_t)r - 1);
     }
     return result;
 }
