@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 3d7d53c729263ca0f25392666d3992655204637450ec4b33d9ea448fc85adb37
+ * climbgen-body-sha256: 0deeaf7b1bc6a33a81ce359200de071fff1328291407874379e6e5f701ad2734
  */
 #ifndef CLIMBGEN_UTIL_H
 #define CLIMBGEN_UTIL_H
@@ -21,6 +21,10 @@
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "climbgen_util.h does not match climbgen_config.h: regenerate both with the same climbgen"
+#endif
+
+#ifdef __cplusplus
+extern "C" {
 #endif
 
 /* x modulo 2^32 as a signed value, without an out-of-range conversion. */
@@ -111,5 +115,9 @@ static inline int16_t climbgen_asr16(int16_t x, uint8_t n)
     }
     return result;
 }
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* CLIMBGEN_UTIL_H */
