@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f15dcdba303c2b65cfdaec9eac97c68f47b4679826a58c830e90b3a0c68c3655
+ * climbgen-body-sha256: cee6f9d90bdae8ae5daa8fd4266c01dc49c759604ac01f3ae979cae7adcf55a2
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -32,9 +32,17 @@
 #else
 #define FAULT_OUT_OF_LINE
 #endif
+/* The small helpers with a constant shift count inline (GCC, Clang): a shift by a constant is
+ * a few instructions, or byte moves, where a call shifts one bit per loop pass on the AVR. */
+#if defined(__GNUC__)
+#define FAULT_INLINE __attribute__((always_inline)) static inline
+#else
+#define FAULT_INLINE static
+#endif
 
 CLIMBGEN_STATIC_ASSERT(GPI_CMD_ONE == 16384 && GPI_REF_FRAC_BITS == 4, fault_formats_q14_q4);
 CLIMBGEN_STATIC_ASSERT(FAULT_CHECK_EVERY == 4U, fault_check_every_is_a_mask);
+CLIMBGEN_STATIC_ASSERT(FAULT_DETECTORS <= 8U, fault_detector_bits_fit_uint8);
 CLIMBGEN_STATIC_ASSERT(FAULT_W_BITS == 8U && FAULT_W_LIM < (INT32_C(1) << 23), fault_w_rounds_in_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_STALL_CMD >= 1 && CLIMBGEN_LEFT_FAULT_STALL_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD >= 1 && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD <= GPI_CMD_ONE, left_fault_commands_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_TRACKING_Q4 >= 1 && CLIMBGEN_LEFT_FAULT_TRACKING_Q4 <= INT32_MAX && CLIMBGEN_LEFT_FAULT_JUMP_COUNTS <= 32767 && CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS >= 1, left_fault_limits_in_range);
@@ -101,7 +109,7 @@ static uint16_t fault_inc(uint16_t timer)
 /* floor(x / 2^n), 0 <= n <= 31, with one unsigned shift (no shift of a negative value; the
  * ATmega328P shifts by a variable count one bit per loop): -x - 1 >= 0 for x < 0, and
  * floor(x / 2^n) = -floor((-x - 1) / 2^n) - 1 there (n < 32: fault_shr). */
-static uint32_t fault_shr(uint32_t u, uint8_t n)
+FAULT_INLINE uint32_t fault_shr(uint32_t u, uint8_t n)
 {
     uint32_t r = u;
     uint8_t k = n;
@@ -117,7 +125,7 @@ static uint32_t fault_shr(uint32_t u, uint8_t n)
     return r >> k;
 }
 
-static int32_t fault_asr(int32_t x, uint8_t n)
+FAULT_INLINE int32_t fault_asr(int32_t x, uint8_t n)
 {
     int32_t result;
 
@@ -163,7 +171,7 @@ static int32_t fault_abs(int32_t x)
 /* round(x c / 2^16) (ties up), 0 <= c <= 32767, exact for every x: x = hi 2^16 + lo with
  * 0 <= lo < 2^16, so (x c + 2^15) / 2^16 = hi c + (lo c + 2^15) / 2^16; two 16 x 16 -> 32 bit
  * products, lo c + 2^15 < 2^31. */
-static int32_t fault_mulq(int32_t x, int16_t c)
+FAULT_INLINE int32_t fault_mulq(int32_t x, int16_t c)
 {
     uint32_t ux = (uint32_t)x;
     uint16_t hu = (uint16_t)(ux >> 16);          /* the high half, two's complement */
@@ -174,31 +182,38 @@ static int32_t fault_mulq(int32_t x, int16_t c)
     return ((int32_t)hi * (int32_t)c) + (int32_t)(low >> 16);
 }
 
-/* the gain (c, k): mulq(x, c) 256^k, k = -1: floor(mulq(x, c) / 256) (bounded: the plan) */
-static int32_t fault_gain(int32_t x, int16_t c, int8_t k)
+/* the gain (c, k): mulq(x, c) 256^k, k = -1 .. 2 (the plan), k = -1: floor(mulq(x, c) / 256)
+ * (bounded: the plan); each scale a constant byte shift */
+FAULT_INLINE int32_t fault_gain(int32_t x, int16_t c, int8_t k)
 {
     int32_t r = fault_mulq(x, c);
-    int8_t i;
 
     if (k < 0) {
         r = fault_asr(r, 8U);
-    }
-    for (i = 0; i < k; i++) {
-        r *= 256;
+    } else if (k == 1) {
+        r *= INT32_C(256);
+    } else if (k >= 2) {
+        r *= INT32_C(65536);
+    } else {
+        /* k = 0: as it is */
     }
     return r;
 }
 
-/* x 2^F in Q F, F = 8 f_bytes: whole bytes (bounded: the plan) */
-static int32_t fault_up(int32_t x, uint8_t f_bytes)
+/* x 2^F in Q F, F = 8 f_bytes, f_bytes = 1 or 2 (the plan): whole bytes (bounded: the plan) */
+FAULT_INLINE int32_t fault_up(int32_t x, uint8_t f_bytes)
 {
-    int32_t r = x;
-    uint8_t i;
+    return (f_bytes >= 2U) ? (x * INT32_C(65536)) : (x * INT32_C(256));
+}
 
-    for (i = 0U; i < f_bytes; i++) {
-        r *= 256;
-    }
-    return r;
+/* mulq(x 2^F, c) of a count x, F = 8 f_bytes (1 or 2: the plan), with one product: for F = 16,
+ * (x 2^16 c + 2^15) / 2^16 floors to x c; for F = 8 to floor((x c + 2^7) / 2^8) (the same bits
+ * as mulq, |x c| < 2^31: |x| <= 32767, 0 <= c <= 32767) */
+FAULT_INLINE int32_t fault_mulq_up(int16_t x, int16_t c, uint8_t f_bytes)
+{
+    int32_t xc = (int32_t)x * (int32_t)c;
+
+    return (f_bytes >= 2U) ? xc : fault_asr(xc + INT32_C(128), 8U);
 }
 
 /* The model's speed now, from the window's start: v0 - b n v0 + a (sum u - n wq), Q F. */
@@ -356,7 +371,7 @@ static void fault_restart(const fault_model_t *m, fault_state_t *st)
  * at the end) and w, and the next window begins. */
 FAULT_OUT_OF_LINE static void fault_close(const fault_model_t *m, fault_state_t *st, int32_t r)
 {
-    int32_t ve = st->v0 - fault_mulq(fault_up((int32_t)st->p, m->f_bytes), m->c_b)
+    int32_t ve = st->v0 - fault_mulq_up(st->p, m->c_b, m->f_bytes)
                  + fault_gain(st->su - ((int32_t)st->n * (int32_t)st->wq), m->c_a, m->k_a);
 
     st->v0 = fault_clamp(ve + fault_gain(r, m->c_lv, m->k_lv), m->v_lim);
@@ -367,7 +382,7 @@ FAULT_OUT_OF_LINE static void fault_close(const fault_model_t *m, fault_state_t 
 
 /* The residual after n ticks of the window: measured - predicted travel (each tick's travel
  * the mean of its start and end speed), Q F counts. */
-FAULT_OUT_OF_LINE static int32_t fault_residual(const fault_model_t *m, const fault_state_t *st)
+FAULT_INLINE int32_t fault_residual(const fault_model_t *m, const fault_state_t *st)
 {
     uint16_t nn = (uint16_t)((uint16_t)st->n * (uint16_t)st->n);
     int32_t nv = (int32_t)st->n * st->v0;
@@ -378,15 +393,16 @@ FAULT_OUT_OF_LINE static int32_t fault_residual(const fault_model_t *m, const fa
     return fault_up((int32_t)st->p, m->f_bytes) - pred;
 }
 
-/* The tolerance after n ticks: q_tol + mismatch (a SSX + b |PP - n(n-1)/2 v0|) + load n^2. */
-FAULT_OUT_OF_LINE static int32_t fault_tolerance(const fault_model_t *m, const fault_state_t *st)
+/* The tolerance after n ticks: q_tol + mismatch (a SSX + b |PP - n(n-1)/2 v0|) + load n^2;
+ * fixed = q_tol + load n^2 (nn = n^2), which the caller has computed. */
+FAULT_OUT_OF_LINE static int32_t fault_tolerance(const fault_model_t *m, const fault_state_t *st,
+                                                 uint16_t nn, int32_t fixed)
 {
-    uint16_t nn = (uint16_t)((uint16_t)st->n * (uint16_t)st->n);
     uint16_t t = (uint16_t)((uint16_t)(nn - st->n) >> 1);
     int32_t d = fault_up(st->pp, m->f_bytes) - ((int32_t)t * st->v0);
     int32_t var = fault_gain(st->ssx, m->c_a, m->k_a) + fault_mulq(fault_abs(d), m->c_b);
 
-    return m->q_tol + fault_gain(var, m->c_k, m->k_k) + (m->load_tol * (int32_t)nn);
+    return fixed + fault_gain(var, m->c_k, m->k_k);
 }
 
 /* A window's edge, the rare part of a plausibility tick: the close of the window that ended
@@ -423,8 +439,13 @@ FAULT_OUT_OF_LINE static uint8_t fault_check(const fault_model_t *m, fault_state
         st->sx = r;
     }
     if (check != 0U) {
+        uint16_t nn = (uint16_t)((uint16_t)st->n * (uint16_t)st->n);
+        int32_t fixed = m->q_tol + (m->load_tol * (int32_t)nn);
+
         r = fault_abs(r);
-        if ((r > m->q_tol) && (r > fault_tolerance(m, st))) {   /* tol >= q_tol */
+        /* tol >= q_tol + load n^2 (its mismatch term is a gain of sums >= 0 with c >= 0): a
+         * residual within that cannot trip, and the tolerance is not needed */
+        if ((r > fixed) && (r > fault_tolerance(m, st, nn, fixed))) {
             code = (uint8_t)CLIMBGEN_FAULT_PLAUSIBILITY;
         }
     }
@@ -493,12 +514,14 @@ static void fault_open_loop(const fault_model_t *m, fault_state_t *st)
 static void fault_latch(const fault_cfg_t *cfg, fault_state_t *st, uint8_t code, int32_t pos)
 {
     uint8_t r = (uint8_t)CLIMBGEN_REACT_NONE;
+    uint8_t bit = 1U;                            /* bit i of code (a shift per pass, not 32-bit) */
     uint8_t i;
 
     for (i = 0U; i < FAULT_DETECTORS; i++) {
-        if ((((uint32_t)code >> i) & 1U) != 0U) {
+        if ((code & bit) != 0U) {
             r = (cfg->reaction[i] > r) ? cfg->reaction[i] : r;
         }
+        bit = (uint8_t)(bit << 1);
     }
     st->stall_timer = 0U;
     st->x.hold.stage = 0U;
