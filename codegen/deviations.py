@@ -99,6 +99,14 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "would be undefined).  Both are what register-level firmware needs; no vendor headers "
         "are used."),
     Deviation(
+        "misra", "misra-c2012-19.2", "advisory", ("fault.h",),
+        "fault_state_t keeps the threshold detectors' state and the fault reaction's hold state "
+        "in one union (14 B of RAM per axis, which the ATmega328P's 2 kB needs): fault_init() "
+        "sets the detectors' member, the latch of a fault sets the hold's, and neither is read "
+        "while the other is in use (fault_update() returns the latched code before touching "
+        "the detectors; fault_hold() runs only in fault).  No value is written as one member "
+        "and read as the other."),
+    Deviation(
         "misra", "misra-c2012-20.10", "advisory", ("climbgen_config.h",),
         "CLIMBGEN_STATIC_ASSERT pastes the check's tag into the typedef name with ##, so that "
         "a failing check names itself in the compiler's message and every check has its own "
