@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: cee6f9d90bdae8ae5daa8fd4266c01dc49c759604ac01f3ae979cae7adcf55a2
+ * climbgen-body-sha256: c51bf35d199c061d7b24f4a27a96e81613a1b4aa6f49b05579b21a808637fd66
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -203,7 +203,12 @@ FAULT_INLINE int32_t fault_gain(int32_t x, int16_t c, int8_t k)
 /* x 2^F in Q F, F = 8 f_bytes, f_bytes = 1 or 2 (the plan): whole bytes (bounded: the plan) */
 FAULT_INLINE int32_t fault_up(int32_t x, uint8_t f_bytes)
 {
-    return (f_bytes >= 2U) ? (x * INT32_C(65536)) : (x * INT32_C(256));
+    int32_t r = x * INT32_C(256);
+
+    if (f_bytes >= 2U) {
+        r *= INT32_C(256);
+    }
+    return r;
 }
 
 /* mulq(x 2^F, c) of a count x, F = 8 f_bytes (1 or 2: the plan), with one product: for F = 16,
@@ -420,8 +425,8 @@ FAULT_OUT_OF_LINE static void fault_window_edge(const fault_model_t *m, fault_st
     }
     st->u0 = u;
     /* fault_rnd(w, FAULT_W_BITS) with one whole-byte shift: |w| <= FAULT_W_LIM < 2^23, so
-     * w + 2^7 cannot overflow (the same bits) */
-    st->wq = (int16_t)fault_clamp(fault_asr(st->w + (INT32_C(1) << (FAULT_W_BITS - 1U)),
+     * w + 2^7 (FAULT_W_BITS = 8: static assert) cannot overflow (the same bits) */
+    st->wq = (int16_t)fault_clamp(fault_asr(st->w + INT32_C(128),
                                             FAULT_W_BITS), (int32_t)GPI_CMD_ONE);
     st->wh = (int16_t)(st->wh + fault_asr((int32_t)st->wq - (int32_t)st->wh, 2U));
 }
