@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 0deeaf7b1bc6a33a81ce359200de071fff1328291407874379e6e5f701ad2734
+ * climbgen-body-sha256: 347859cf8a1bc8afc83e5c39efee7160336b6507aa754fa06c41628fd0ce7e44
  */
 #ifndef CLIMBGEN_UTIL_H
 #define CLIMBGEN_UTIL_H
@@ -13,8 +13,8 @@
  * the public headers).  Every function is exact for every input it names: conversions to a
  * signed type never leave its range, and no negative value is shifted, so nothing here is
  * undefined or implementation-defined, and host, ARM and AVR compute the same bits.
- * static inline: each file gets its own copy (or none, when it does not use a helper), so the
- * compiler sees the constant shift counts of its call sites.
+ * Inline at every call (no copy in a file that does not use a helper), so the compiler sees
+ * the call's constant shift count.
  */
 #include <stdint.h>
 #include "climbgen_config.h"
@@ -27,8 +27,16 @@
 extern "C" {
 #endif
 
+/* Every helper inline at its call (GCC, Clang): with the call's constant shift count a shift is
+ * a few instructions, or byte moves, where a call shifts one bit per loop pass on the AVR. */
+#if defined(__GNUC__)
+#define CLIMBGEN_INLINE __attribute__((always_inline)) static inline
+#else
+#define CLIMBGEN_INLINE static inline
+#endif
+
 /* x modulo 2^32 as a signed value, without an out-of-range conversion. */
-static inline int32_t climbgen_to_int32(uint32_t x)
+CLIMBGEN_INLINE int32_t climbgen_to_int32(uint32_t x)
 {
     int32_t result;
 
@@ -42,7 +50,7 @@ static inline int32_t climbgen_to_int32(uint32_t x)
 }
 
 /* x modulo 2^64 as a signed value, without an out-of-range conversion. */
-static inline int64_t climbgen_to_int64(uint64_t x)
+CLIMBGEN_INLINE int64_t climbgen_to_int64(uint64_t x)
 {
     int64_t result;
 
@@ -56,7 +64,7 @@ static inline int64_t climbgen_to_int64(uint64_t x)
 }
 
 /* (a - b) modulo 2^32 as a signed value: the wrap-safe difference of two positions. */
-static inline int32_t climbgen_wrapdiff(uint32_t a, uint32_t b)
+CLIMBGEN_INLINE int32_t climbgen_wrapdiff(uint32_t a, uint32_t b)
 {
     return climbgen_to_int32(a - b);
 }
@@ -64,46 +72,59 @@ static inline int32_t climbgen_wrapdiff(uint32_t a, uint32_t b)
 /* 2^31 as an unsigned 32-bit constant. */
 #define CLIMBGEN_SIGN32 UINT32_C(0x80000000)
 
-/* floor(x / 2^n) for 0 <= n <= 31, without shifting a negative value.  An 8-bit CPU moves
- * bytes for >> 8, 16, 24 and shifts a variable count one bit per loop pass, so the rest
- * k = n mod 8 is shifted on the narrowest value.  n >= 8: through the unsigned offset 2^31,
- * floor((x + 2^31) / 2^n) - 2^31 / 2^n, the offset's 2^(7 - k) on one byte, then placed (with
- * a constant n, compilers for 32-bit CPUs make this one arithmetic shift).  n < 8: one
- * unsigned shift of x, or of -x - 1 >= 0 for x < 0, where floor(x / 2^n) =
- * -floor((-x - 1) / 2^n) - 1 (one bit loop instead of two on the ATmega328P). */
-static inline int32_t climbgen_asr32(int32_t x, uint8_t n)
+/* Does a constant shift count at this call (after inlining) go through the offset (below)?
+ * On 32-bit CPUs it is one instruction shorter there; avr-gcc makes the sign test shorter.
+ * Only chooses between two exact ways of computing the same value. */
+#if defined(__GNUC__) && !defined(__AVR__)
+#define CLIMBGEN_ASR_BY_OFFSET(n) __builtin_constant_p(n)
+#else
+#define CLIMBGEN_ASR_BY_OFFSET(n) 0
+#endif
+
+/* floor(u / 2^n), 0 <= n <= 31: whole bytes first (byte moves on an 8-bit CPU, which shifts a
+ * variable count one bit per loop pass), then the rest n mod 8. */
+CLIMBGEN_INLINE uint32_t climbgen_shr32(uint32_t u, uint8_t n)
 {
-    int32_t result;
+    uint32_t r = u;
+    uint8_t k = n;
 
-    if (n >= 8U) {
-        uint32_t ux = (uint32_t)x + CLIMBGEN_SIGN32;
-        uint8_t k = (uint8_t)(n & 7U);
-        uint32_t bias = (uint32_t)(uint8_t)(0x80U >> k);   /* 2^31 / 2^n, placed below */
-        uint32_t shifted;
+    if (k >= 16U) {
+        r >>= 16;
+        k = (uint8_t)(k - 16U);
+    }
+    if (k >= 8U) {
+        r >>= 8;
+        k = (uint8_t)(k - 8U);
+    }
+    return r >> k;
+}
 
-        if (n >= 24U) {
-            uint8_t top = (uint8_t)(ux >> 24);
-            shifted = (uint32_t)(uint8_t)(top >> k);
-        } else if (n >= 16U) {
-            uint16_t top = (uint16_t)(ux >> 16);
-            shifted = (uint32_t)(uint16_t)(top >> k);
-            bias <<= 8;
+/* floor(x / 2^n) for 0 <= n <= 31, without shifting a negative value, in one of two exact ways:
+ * one unsigned shift of x, or of -x - 1 >= 0 for x < 0, where floor(x / 2^n) =
+ * -floor((-x - 1) / 2^n) - 1 (compilers turn it into a sign test and a shift); or, for a
+ * constant n on a 32-bit CPU, through the unsigned offset 2^31: floor((x + 2^31) / 2^n) -
+ * 2^31 / 2^n (add, shift, subtract). */
+CLIMBGEN_INLINE int32_t climbgen_asr32(int32_t x, uint8_t n)
+{
+    int32_t result = x;
+
+    if (CLIMBGEN_ASR_BY_OFFSET(n) == 0) {
+        if (x >= 0) {
+            result = (int32_t)climbgen_shr32((uint32_t)x, n);
         } else {
-            shifted = (ux >> 8) >> k;
-            bias <<= 16;
+            result = -(int32_t)climbgen_shr32((uint32_t)(-(x + 1)), n) - 1;
         }
-        result = (int32_t)shifted - (int32_t)bias;         /* shifted < 2^24 */
+    } else if (n != 0U) {
+        /* floor((x + 2^31) / 2^n) < 2^31: fits int32_t */
+        result = (int32_t)(((uint32_t)x + CLIMBGEN_SIGN32) >> n) - (int32_t)(CLIMBGEN_SIGN32 >> n);
     } else {
-        uint32_t r = (x >= 0) ? (uint32_t)x : (uint32_t)(-(x + 1));
-
-        r >>= n;                                           /* r < 2^31 */
-        result = (x >= 0) ? (int32_t)r : (-(int32_t)r - 1);
+        /* n = 0: x */
     }
     return result;
 }
 
-/* floor(x / 2^n) for 0 <= n <= 15 on 16 bits, via an unsigned offset (like climbgen_asr32). */
-static inline int16_t climbgen_asr16(int16_t x, uint8_t n)
+/* floor(x / 2^n) for 0 <= n <= 15 on 16 bits, via the unsigned offset 2^15. */
+CLIMBGEN_INLINE int16_t climbgen_asr16(int16_t x, uint8_t n)
 {
     int16_t result = x;
 
