@@ -1,0 +1,71 @@
+/*
+ * traj_horner (trajectory.c, included for its static function) on pseudo-random coefficient
+ * sets at the extremes of every operand, for tests/test_trajectory.py, which computes the same
+ * cases (xorshift32, below) with the model's horner() and compares line by line.  On the
+ * ATmega328P this is the assembly loop (TRAJ_HORNER_AVR_ASM), elsewhere the C.
+ * Case i: coefficient j has a random sign and 1 .. 43 random magnitude bits (all 43 in every
+ * eighth case), so |b| < 11 2^43 < 2^47 at every Horner step for any |v| < 2^16; v is one of the
+ * extremes 0, +-1, +-255, +-256, +-32768, +-65535 or random.
+ */
+#include <stdio.h>
+#include "trajectory.c"
+
+#define HORNER_CASES 320U
+
+static uint32_t horner_rng = 2463534242UL;
+
+static uint32_t horner_next(void)
+{
+    horner_rng ^= horner_rng << 13;
+    horner_rng ^= horner_rng >> 17;
+    horner_rng ^= horner_rng << 5;
+    return horner_rng;
+}
+
+int main(void)
+{
+    static const int32_t extremes[12] = { 0, 1, -1, 255, -256, 256, 32768, -32768, 65535,
+                                          -65535, 65534, -65534 };
+    int32_t hi[TRAJ_DEGREE + 1];
+    uint16_t lo[TRAJ_DEGREE + 1];
+    uint16_t i;
+    uint8_t j;
+
+    for (i = 0U; i < HORNER_CASES; i++) {
+        int32_t v;
+        uint32_t pick;
+        for (j = 0U; j <= (uint8_t)TRAJ_DEGREE; j++) {
+            uint32_t r_hi = horner_next();
+            uint32_t r_lo = horner_next();
+            uint8_t bits = ((i % 8U) == 0U) ? 43U : (uint8_t)(1U + (horner_next() % 43U));
+            /* magnitude: the low `bits` bits of r_hi 2^16 + (r_lo mod 2^16) */
+            uint32_t mhi = r_hi;
+            uint16_t mlo = (uint16_t)(r_lo & 0xFFFFU);
+            if (bits <= 16U) {
+                mhi = 0U;
+                mlo = (uint16_t)(mlo & (uint16_t)((1UL << bits) - 1UL));
+            } else {
+                mhi &= (uint32_t)((1UL << (bits - 16U)) - 1UL);
+            }
+            if ((r_lo & 0x10000UL) != 0U) {          /* negative: -(mhi 2^16 + mlo) */
+                if (mlo != 0U) {
+                    mlo = (uint16_t)(0U - mlo);
+                    mhi = ~mhi;
+                } else {
+                    mhi = 0U - mhi;
+                }
+            }
+            hi[j] = traj_wrap32(mhi);
+            lo[j] = mlo;
+        }
+        pick = horner_next();
+        if ((pick & 1U) != 0U) {
+            v = extremes[(pick >> 1) % 12U];
+        } else {
+            v = (int32_t)((pick >> 1) % 131071UL) - 65535;
+        }
+        printf("%08lx\n", (unsigned long)(uint32_t)traj_horner(hi, lo, v));
+    }
+    printf("END\n");
+    return 0;
+}
