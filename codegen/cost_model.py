@@ -43,11 +43,12 @@ class PortCost:
 
 #: calibrated by sim/pil/cost.py on `climbgen --pole -50` (docs/pil.md, "Measured"): idle tick
 #: 4497 / 634 / 819 halved per axis; the worst period (tick + look-ahead, both axes moving with
-#: feedforward: keys <t>_period_*_max) 14586 / 1666 / 2853, its Horner steps with the look-ahead's
-#: bookkeeping; the output's extra cost while moving from the l298n_map probe
+#: feedforward: keys <t>_period_*_max) 10676 / 1666 / 2853 (AVR: with the `mul`-step assembly
+#: Horner; 14586 with the C), its Horner steps with the look-ahead's bookkeeping; the output's
+#: extra cost while moving from the l298n_map probe
 PORTS: tuple[PortCost, ...] = (
     PortCost("ATmega328P (16 MHz)", "avr", 16e6, "cycles", idle_axis=2248.5, output_extra=225.0,
-             horner_step=241.0),
+             horner_step=143.2),
     PortCost("Cortex-M3 (72 MHz)", "cortex-m", 72e6, "instructions", idle_axis=317.0, output_extra=18.0,
              horner_step=24.9),
     PortCost("Cortex-M0+ (48 MHz)", "cortex-m", 48e6, "instructions", idle_axis=409.5, output_extra=23.0,

@@ -215,10 +215,12 @@ def _axes(spec: RobotSpec, ts: Fraction) -> list[dict[str, Any]]:
 
 #: Cycle budget of one climbgen_service() slice on the ATmega328P: the main loop starts a slice
 #: only while at least this many cycles remain before the next tick compare, so preparing a move
-#: never delays a tick.  Measured worst slice 4,707 cycles (PIL probe "service", `make cost`: a
-#: preparation slice of 4,091 after the look-ahead found nothing to do), plus 12.5 % margin;
-#: tests/test_emulate.py holds it (zero late ticks in case3 on the image).
-AVR_SERVICE_SLICE_CYCLES = 5312
+#: never delays a tick.  Measured worst slice 4,247 cycles (PIL probe "service", `make bench
+#: BENCH=pil_cost`: a preparation slice of about 3,640 (T2) after the look-ahead found nothing
+#: to do; one look-ahead sample is about 2,800), plus 12.5 % margin, rounded up to 64 cycles
+#: (a Timer2 count at the 1 ms tick); tests/test_emulate.py holds it (zero late ticks in case3
+#: on the image).
+AVR_SERVICE_SLICE_CYCLES = 4800
 
 
 def _avr(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
