@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 2e6273064f14f3374aeddd28ccfcb2a846e4d983a86e39f78fda92bd674a5eb4
+ * climbgen-body-sha256: 5f372675c99294fec2b5696153e0c6ec5bc6a43e117ff88075424a17cce7a6e7
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -158,6 +158,106 @@ static int32_t traj_horner(const int64_t *c, int32_t v)
     }
     return (int32_t)traj_round_asr64(b, (uint8_t)TRAJ_GUARD_BITS);
 }
+#elif TRAJ_HORNER_AVR_ASM
+/* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven).
+ * ATmega (MUL instruction): the 48-bit Horner below written with 8 x 8 -> 16 `mul` steps, the
+ * same bits as the 16-bit-limb C (PIL: host = M3 = M0+ = AVR; tests/test_trajectory.py runs
+ * this loop on simavr against the model at the extremes of every operand).  b = B5..B0
+ * (bytes, two's complement, |b| < 2^47) stays in registers for the whole loop; per step, with
+ * m = |v| = M1 M0:
+ *   1. the unsigned product (b mod 2^48) m = sum B_i M_k 2^(8(i+k)), 64 bits, as P7..P1 (P0,
+ *      the low byte of B0 M0, never carries): for each M_k the products at even and at odd
+ *      byte offsets do not overlap, so each group is moved into place (movw) and added with
+ *      one carry chain;
+ *   2. b signed: if B5 < 0, b = (b mod 2^48) - 2^48, so subtract m 2^48 (m from P7:P6); the
+ *      result is b m modulo 2^64, exact since |b m| < 2^63;
+ *   3. floor(b m / 2^16) = P7..P2 (two's complement: dropping the low bytes floors);
+ *   4. b = c_j + floor(b m / 2^16) for v >= 0, c_j - floor(b m / 2^16) for v < 0 (the T flag;
+ *      c_j loaded by pre-decrement from the two coefficient arrays), modulo 2^48: the model's
+ *      c_j + sgn(v) floor(b |v| / 2^16) (trajectory_model.mulv), no wrap (|b| < 2^47 proven).
+ * About 90 cycles a step instead of about 215 for the C below compiled by avr-gcc -Os (three
+ * __umulhisi3 calls and 32-bit glue).  r1 (avr-gcc's zero register) is cleared again before
+ * the asm ends. */
+static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
+{
+    uint32_t bh = (uint32_t)c_hi[TRAJ_DEGREE];           /* B5 B4 B3 B2 */
+    uint16_t bl = c_lo[TRAJ_DEGREE];                     /* B1 B0 */
+    uint16_t m = (uint16_t)((v < 0) ? -v : v);
+    uint8_t nc = (uint8_t)((uint8_t)TRAJ_DEGREE | ((v < 0) ? 0x80U : 0U));  /* sign, steps */
+    const uint8_t *zh = (const uint8_t *)&c_hi[TRAJ_DEGREE];
+    const uint8_t *xl = (const uint8_t *)&c_lo[TRAJ_DEGREE];
+    uint8_t p1;
+    uint32_t pm;                                         /* P5 P4 P3 P2 */
+    uint16_t pt;                                         /* P7 P6 */
+    uint32_t qa;
+    uint16_t qb;
+    uint32_t r;
+
+    __asm__ __volatile__ (
+        "bst %[nc], 7\n\t"                 /* T = (v < 0) */
+        "lsl %[nc]\n\t"
+        "lsr %[nc]\n"                       /* nc = the number of steps */
+        "1:\n\t"
+        /* M0, even offsets: B0 M0 (high byte only) @0, B2 M0 @2, B4 M0 @4; P7:P6 = 0 */
+        "mul %A[bl], %A[m]\n\t"   "mov %[p1], r1\n\t"
+        "mul %A[bh], %A[m]\n\t"   "movw %A[pm], r0\n\t"
+        "mul %C[bh], %A[m]\n\t"   "movw %C[pm], r0\n\t"
+        "clr %A[pt]\n\t"          "clr %B[pt]\n\t"
+        /* M0, odd offsets: B1 M0 @1, B3 M0 @3, B5 M0 @5 */
+        "mul %B[bl], %A[m]\n\t"   "movw %A[qa], r0\n\t"
+        "mul %B[bh], %A[m]\n\t"   "movw %C[qa], r0\n\t"
+        "mul %D[bh], %A[m]\n\t"   "movw %A[qb], r0\n\t"
+        "clr r1\n\t"
+        "add %[p1], %A[qa]\n\t"   "adc %A[pm], %B[qa]\n\t"  "adc %B[pm], %C[qa]\n\t"
+        "adc %C[pm], %D[qa]\n\t"  "adc %D[pm], %A[qb]\n\t"  "adc %A[pt], %B[qb]\n\t"
+        "adc %B[pt], r1\n\t"
+        /* M1, odd offsets: B0 M1 @1, B2 M1 @3, B4 M1 @5 */
+        "mul %A[bl], %B[m]\n\t"   "movw %A[qa], r0\n\t"
+        "mul %A[bh], %B[m]\n\t"   "movw %C[qa], r0\n\t"
+        "mul %C[bh], %B[m]\n\t"   "movw %A[qb], r0\n\t"
+        "clr r1\n\t"
+        "add %[p1], %A[qa]\n\t"   "adc %A[pm], %B[qa]\n\t"  "adc %B[pm], %C[qa]\n\t"
+        "adc %C[pm], %D[qa]\n\t"  "adc %D[pm], %A[qb]\n\t"  "adc %A[pt], %B[qb]\n\t"
+        "adc %B[pt], r1\n\t"
+        /* M1, even offsets: B1 M1 @2, B3 M1 @4, B5 M1 @6 (the carry out of P7 is mod 2^64) */
+        "mul %B[bl], %B[m]\n\t"   "movw %A[qa], r0\n\t"
+        "mul %B[bh], %B[m]\n\t"   "movw %C[qa], r0\n\t"
+        "mul %D[bh], %B[m]\n\t"   "movw %A[qb], r0\n\t"
+        "add %A[pm], %A[qa]\n\t"  "adc %B[pm], %B[qa]\n\t"  "adc %C[pm], %C[qa]\n\t"
+        "adc %D[pm], %D[qa]\n\t"  "adc %A[pt], %A[qb]\n\t"  "adc %B[pt], %B[qb]\n\t"
+        /* b < 0: subtract m 2^48 */
+        "sbrs %D[bh], 7\n\t"
+        "rjmp 2f\n\t"
+        "sub %A[pt], %A[m]\n\t"   "sbc %B[pt], %B[m]\n"
+        "2:\n\t"
+        /* b = c_j (the next lower coefficient) */
+        "ld %D[bh], -Z\n\t"       "ld %C[bh], -Z\n\t"
+        "ld %B[bh], -Z\n\t"       "ld %A[bh], -Z\n\t"
+        "ld %B[bl], -X\n\t"       "ld %A[bl], -X\n\t"
+        "brts 3f\n\t"
+        "add %A[bl], %A[pm]\n\t"  "adc %B[bl], %B[pm]\n\t"  "adc %A[bh], %C[pm]\n\t"
+        "adc %B[bh], %D[pm]\n\t"  "adc %C[bh], %A[pt]\n\t"  "adc %D[bh], %B[pt]\n\t"
+        "rjmp 4f\n"
+        "3:\n\t"
+        "sub %A[bl], %A[pm]\n\t"  "sbc %B[bl], %B[pm]\n\t"  "sbc %A[bh], %C[pm]\n\t"
+        "sbc %B[bh], %D[pm]\n\t"  "sbc %C[bh], %A[pt]\n\t"  "sbc %D[bh], %B[pt]\n"
+        "4:\n\t"
+        "dec %[nc]\n\t"
+        "breq 5f\n\t"
+        "rjmp 1b\n"                         /* the loop is longer than a branch reaches */
+        "5:\n\t"
+        "clr r1"
+        : [bh] "+r" (bh), [bl] "+r" (bl), [nc] "+r" (nc), [zh] "+z" (zh), [xl] "+x" (xl),
+          [p1] "=&r" (p1), [pm] "=&r" (pm), [pt] "=&r" (pt), [qa] "=&r" (qa), [qb] "=&r" (qb)
+        : [m] "r" (m)
+        : "r0", "memory");
+    (void)p1;
+    (void)zh;
+    (void)xl;
+    /* floor((b + 2^5) / 2^6) = (B5..B2) 2^10 + floor((B1 B0 + 2^5) / 2^6), modulo 2^32 */
+    r = ((uint32_t)bl + ((uint32_t)1 << (TRAJ_GUARD_BITS - 1U))) >> TRAJ_GUARD_BITS;
+    return traj_wrap32((bh << (16U - TRAJ_GUARD_BITS)) + r);
+}
 #else
 /* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven).
  * The Horner value b (|b| < 2^47) is kept as three 16-bit limbs a2 2^32 + a1 2^16 + a0 (a2 two's
@@ -268,6 +368,27 @@ static uint8_t traj_count(const traj_state_t *st)
     return (t >= h) ? (uint8_t)(t - h) : (uint8_t)((t + TRAJ_RING) - h);
 }
 
+/* One 16-bit digit of a long division by n <= 65535: floor(rem 2^16 / n) for rem < n, and
+ * rem = rem 2^16 mod n.  Restoring division in 16 steps (r < 2n <= 2^17 throughout), where a
+ * 32-bit `/` and `%` cost avr-gcc's 32-step division helper. */
+static uint16_t traj_div_digit(uint32_t *rem, uint32_t n)
+{
+    uint32_t r = *rem;
+    uint16_t q = 0U;
+    uint8_t i;
+
+    for (i = 0U; i < 16U; i++) {
+        r <<= 1;
+        q = (uint16_t)(q << 1);
+        if (r >= n) {
+            r -= n;
+            q = (uint16_t)(q | 1U);
+        }
+    }
+    *rem = r;
+    return q;
+}
+
 /*
  * Slice 1 of a move's preparation: time variable, rho = floor(2^(62 + sigma) / n) by 16-bit
  * long division, feedforward flag.  For n = 1 the move needs no coefficients: published here.
@@ -280,21 +401,23 @@ static void traj_prep_start(const traj_cfg_t *cfg, traj_state_t *st, volatile tr
     uint32_t rem;
     uint32_t half_span;
     uint32_t v_step;
-    uint64_t q = 0U;
+    uint32_t q_hi;
+    uint32_t q_lo;
+    uint32_t pow2 = 1U;                                /* 2^sigma, doubled (no variable shift) */
     uint8_t sigma = 0U;
-    uint8_t i;
 
-    while (((uint32_t)1 << sigma) < n) {
+    while (pow2 < n) {
+        pow2 <<= 1;
         sigma++;
     }
-    rem = ((uint32_t)1 << sigma) - n;                  /* < n: 16-bit long division of rem / n */
-    for (i = 0U; i < 4U; i++) {
-        rem <<= 16;
-        uint32_t digit = rem / n;
-        q = (q << 16) | (uint64_t)digit;
-        rem %= n;
-    }
-    pr->rho = ((uint64_t)1 << TRAJ_RHO_BITS) + (q >> 2);   /* floor(2^(62 + sigma) / n), < 2^63 */
+    rem = pow2 - n;                                    /* < n: 16-bit long division of rem / n */
+    q_hi = (uint32_t)traj_div_digit(&rem, n) << 16;    /* q = floor(rem 2^64 / n) = q_hi 2^32 + q_lo */
+    q_hi |= traj_div_digit(&rem, n);
+    q_lo = (uint32_t)traj_div_digit(&rem, n) << 16;
+    q_lo |= traj_div_digit(&rem, n);
+    /* floor(2^(62 + sigma) / n) = 2^62 + floor(q / 4) (q_hi / 4 < 2^30), < 2^63 */
+    pr->rho = ((uint64_t)((q_hi >> 2) | ((uint32_t)1 << (TRAJ_RHO_BITS - 32U))) << 32)
+              | (uint64_t)((q_lo >> 2) | (q_hi << 30));
     pr->mant = (uint64_t)1 << TRAJ_RHO_BITS;
     pr->expo = 0U;
     pr->sigma = sigma;
@@ -399,8 +522,9 @@ static void traj_prep_t2(const traj_cfg_t *cfg, traj_state_t *st, volatile traj_
     uint8_t i = (uint8_t)(pr->j - 2U);
 
     if (poly->ff != 0U) {
-        int64_t j1 = (int64_t)i + 1;
-        int64_t t2 = traj_smulshr(pr->x[2] * (j1 * (j1 + 1)), cfg->a2,
+        uint8_t j1 = (uint8_t)(i + 1U);
+        uint8_t k = (uint8_t)(j1 * (j1 + 1U));      /* <= 132: one 64-bit product, not two */
+        int64_t t2 = traj_smulshr(pr->x[2] * (int64_t)k, cfg->a2,
                                   (uint8_t)(cfg->a2_shift + (2U * pr->sigma)));
         traj_put(poly, 1U, i, traj_round14(pr->x[0] + pr->t1 + t2));
     } else {

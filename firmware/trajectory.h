@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: e9b695b8fefef6828f3627f6429e85b37526a126c7324535065e5ae9cf09a934
+ * climbgen-body-sha256: 92d83975461c701171d00c8d4c4eddb4a442730b8f4569778d63e27d8ff56b53
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -119,6 +119,15 @@ typedef struct {
 #define TRAJ_HORNER64 1
 #else
 #define TRAJ_HORNER64 0
+#endif
+#endif
+/* On the ATmega (AVR with MUL) the 48-bit Horner is written in assembly with 8 x 8 -> 16 `mul`
+ * steps (same bits as the C, see trajectory.c); 0 selects the C. */
+#ifndef TRAJ_HORNER_AVR_ASM
+#if defined(__AVR__) && defined(__AVR_HAVE_MUL__) && !TRAJ_HORNER64
+#define TRAJ_HORNER_AVR_ASM 1
+#else
+#define TRAJ_HORNER_AVR_ASM 0
 #endif
 #endif
 

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 93cfb49e56c28bebbd2579284e1579d00f25ab9965ca8313aaa02d062b6e7e59
+ * climbgen-body-sha256: 1e7f1fddd8e9b399afa4b05ab121c77e5b25fed283b580972c85fac40e7a467d
  */
 #ifndef CLIMBGEN_AVR_PORT_H
 #define CLIMBGEN_AVR_PORT_H
@@ -43,9 +43,9 @@
 #define CLIMBGEN_AVR_TICK_PRESCALER 64ULL
 #define CLIMBGEN_AVR_TICK_CS 4U
 #define CLIMBGEN_AVR_TICK_OCR 249U
-/** Timer2 counts a climbgen_service() slice may take (5312 cycles, the measured
+/** Timer2 counts a climbgen_service() slice may take (4800 cycles, the measured
  *  worst slice plus margin): avr_port_service_window() opens only this far before the tick. */
-#define CLIMBGEN_AVR_SERVICE_WINDOW_COUNTS 83U
+#define CLIMBGEN_AVR_SERVICE_WINDOW_COUNTS 75U
 
 /* PWM frequency F_CPU / (N (TOP + 1)) within CLIMBGEN_PWM_TOLERANCE_PERCENT of the setting */
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_ABSDIFF(CLIMBGEN_AVR_F_CPU, CLIMBGEN_AVR_PWM_PRESCALER * (CLIMBGEN_PWM_TOP + 1ULL) * CLIMBGEN_PWM_FREQUENCY_HZ) * 100ULL <= CLIMBGEN_PWM_TOLERANCE_PERCENT * CLIMBGEN_AVR_PWM_PRESCALER * (CLIMBGEN_PWM_TOP + 1ULL) * CLIMBGEN_PWM_FREQUENCY_HZ, avr_pwm_frequency_reachable);
