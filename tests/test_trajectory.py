@@ -110,8 +110,8 @@ VARIANTS = {
     "queue3": {"queue_length": 3},
     "paper48": {},          # the paper's design with the 48-bit Horner (AVR, M0+) on the host
 }
-#: extra compiler flags of a variant's shared library
-VARIANT_FLAGS = {"paper48": ["-DTRAJ_HORNER64=0"]}
+#: extra compiler flags of a variant's shared library (paper48: also the AVR's division loop)
+VARIANT_FLAGS = {"paper48": ["-DTRAJ_HORNER64=0", "-DTRAJ_DIV_LOOP=1"]}
 
 
 @functools.lru_cache(maxsize=None)
