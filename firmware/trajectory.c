@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 5f372675c99294fec2b5696153e0c6ec5bc6a43e117ff88075424a17cce7a6e7
+ * climbgen-body-sha256: f3d875f7750f30ce82032a3f77dfbcff7dcd6534b0820a6bfd96646599a1ae2a
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -44,6 +44,13 @@
 #define TRAJ_PRODUCER_HOOK(point) ((void)0)
 #endif
 #define TRAJ_SIGN64 UINT64_C(0x8000000000000000)
+#ifndef TRAJ_DIV_LOOP
+#if defined(__AVR__)
+#define TRAJ_DIV_LOOP 1
+#else
+#define TRAJ_DIV_LOOP 0
+#endif
+#endif
 
 CLIMBGEN_STATIC_ASSERT(TRAJ_QUEUE_LENGTH >= 1U && TRAJ_QUEUE_LENGTH <= 64U, traj_queue_length);
 CLIMBGEN_STATIC_ASSERT(TRAJ_MAX_TICKS <= 65535UL, traj_ticks_fit_time_variable);
@@ -369,10 +376,12 @@ static uint8_t traj_count(const traj_state_t *st)
 }
 
 /* One 16-bit digit of a long division by n <= 65535: floor(rem 2^16 / n) for rem < n, and
- * rem = rem 2^16 mod n.  Restoring division in 16 steps (r < 2n <= 2^17 throughout), where a
- * 32-bit `/` and `%` cost avr-gcc's 32-step division helper. */
+ * rem = rem 2^16 mod n.  With TRAJ_DIV_LOOP (default on AVR) a restoring division in 16 steps
+ * (r < 2n <= 2^17 throughout), where a 32-bit `/` and `%` cost avr-gcc's 32-step division
+ * helper; elsewhere `/` and `%` (Cortex-M3: one udiv; both give the same bits). */
 static uint16_t traj_div_digit(uint32_t *rem, uint32_t n)
 {
+#if TRAJ_DIV_LOOP
     uint32_t r = *rem;
     uint16_t q = 0U;
     uint8_t i;
@@ -387,6 +396,11 @@ static uint16_t traj_div_digit(uint32_t *rem, uint32_t n)
     }
     *rem = r;
     return q;
+#else
+    uint32_t r = *rem << 16;
+    *rem = r % n;
+    return (uint16_t)(r / n);
+#endif
 }
 
 /*
