@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f3d875f7750f30ce82032a3f77dfbcff7dcd6534b0820a6bfd96646599a1ae2a
+ * climbgen-body-sha256: 624c24841e88d683341c23bed5a7a1432fd0763b2433167a420be6f2d07b3043
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -417,6 +417,8 @@ static void traj_prep_start(const traj_cfg_t *cfg, traj_state_t *st, volatile tr
     uint32_t v_step;
     uint32_t q_hi;
     uint32_t q_lo;
+    uint32_t rho_hi;
+    uint32_t rho_lo;
     uint32_t pow2 = 1U;                                /* 2^sigma, doubled (no variable shift) */
     uint8_t sigma = 0U;
 
@@ -430,8 +432,9 @@ static void traj_prep_start(const traj_cfg_t *cfg, traj_state_t *st, volatile tr
     q_lo = (uint32_t)traj_div_digit(&rem, n) << 16;
     q_lo |= traj_div_digit(&rem, n);
     /* floor(2^(62 + sigma) / n) = 2^62 + floor(q / 4) (q_hi / 4 < 2^30), < 2^63 */
-    pr->rho = ((uint64_t)((q_hi >> 2) | ((uint32_t)1 << (TRAJ_RHO_BITS - 32U))) << 32)
-              | (uint64_t)((q_lo >> 2) | (q_hi << 30));
+    rho_hi = (q_hi >> 2) | ((uint32_t)1 << (TRAJ_RHO_BITS - 32U));
+    rho_lo = (q_lo >> 2) | (q_hi << 30);
+    pr->rho = ((uint64_t)rho_hi << 32) | (uint64_t)rho_lo;
     pr->mant = (uint64_t)1 << TRAJ_RHO_BITS;
     pr->expo = 0U;
     pr->sigma = sigma;
