@@ -23,10 +23,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .c_text import driver_text
 from .cost import collect
 from .run import load_design
 from .targets import PilError
-from .uut import driver_text
 
 #: the per-axis constants that the table holds, in gpi_coef_t's field order
 FIELDS = ("DY_MAX", "E_MAX", "Y_ROUND", "V_ROUND", "LAM", "G1", "G2", "ALPHA", "M0", "T0", "S",

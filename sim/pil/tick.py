@@ -31,7 +31,8 @@ from codegen.fault_model import FaultModel
 from codegen.model import GpiModel
 from codegen.tick_model import axis_tick
 
-from .uut import Probe, Uut, driver_text, plan_from_design
+from .c_text import driver_text
+from .uut import Probe, Uut, plan_from_design
 from .vectors import Case, Event, Record, Step, int32
 
 EV_INIT = 0      # args: counter per axis (0..65535)   -> climbgen_init

@@ -21,16 +21,10 @@ from typing import Any, Sequence
 
 from codegen.fixedpoint import FixedPointPlan, Term
 from codegen.model import GpiModel, GpiState
-from codegen.render import environment
 
 from . import cases as casegen
+from .c_text import driver_text
 from .vectors import Case, Model, Record, int32
-
-
-def driver_text(template: str, **values: Any) -> str:
-    """The C text of a PIL driver file: ``templates/pil/<template>.j2`` rendered by the
-    firmware's Jinja environment (:func:`codegen.render.environment`) with ``values``."""
-    return environment().get_template(f"pil/{template}.j2").render(**values)
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Iterable, Protocol, Sequence, Union
 
+from .c_text import driver_text
+
 OP_END, OP_CASE, OP_STEP, OP_REPEAT, OP_EVENT = 0, 1, 2, 3, 4
 MASK32 = (1 << 32) - 1
 #: FNV-1a offset basis and prime (32 bit), as in pil_runner.c.
@@ -198,12 +200,7 @@ def decode(data: bytes, nin: int) -> list[list[Item]]:
 def c_source(data: bytes, what: str) -> str:
     """pil_vector.c: the bytecode as a const array (``PIL_IN_FLASH``: program memory on AVR)."""
     rows = [", ".join(f"0x{b:02x}" for b in data[i:i + 16]) for i in range(0, len(data), 16)]
-    body = ",\n    ".join(rows)
-    return (f"/* PIL vector ({what}): {len(data)} bytes of bytecode, written by "
-            "sim/pil/vectors.py.  Test support, not generated firmware. */\n"
-            '#include "pil.h"\n\n'
-            f"const uint8_t pil_vector[{len(data)}] PIL_IN_FLASH = {{\n    {body}\n}};\n"
-            f"const uint32_t pil_vector_size = {len(data)}U;\n")
+    return driver_text("vector.c", what=what, size=len(data), rows=rows)
 
 
 # ---------------------------------------------------------------------------------- expected
