@@ -55,7 +55,7 @@ int main(void)
                     mhi = 0U - mhi;
                 }
             }
-            hi[j] = traj_wrap32(mhi);
+            hi[j] = climbgen_to_int32(mhi);
             lo[j] = mlo;
         }
         pick = horner_next();
