@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 347859cf8a1bc8afc83e5c39efee7160336b6507aa754fa06c41628fd0ce7e44
+ * climbgen-body-sha256: 6e255ccd01d525a2b2f65ef474b801ff71784dfe2292f5924ea692c38efb6e85
  */
 #ifndef CLIMBGEN_UTIL_H
 #define CLIMBGEN_UTIL_H
@@ -115,8 +115,10 @@ CLIMBGEN_INLINE int32_t climbgen_asr32(int32_t x, uint8_t n)
             result = -(int32_t)climbgen_shr32((uint32_t)(-(x + 1)), n) - 1;
         }
     } else if (n != 0U) {
-        /* floor((x + 2^31) / 2^n) < 2^31: fits int32_t */
-        result = (int32_t)(((uint32_t)x + CLIMBGEN_SIGN32) >> n) - (int32_t)(CLIMBGEN_SIGN32 >> n);
+        uint32_t shifted = ((uint32_t)x + CLIMBGEN_SIGN32) >> n;   /* < 2^31: fits int32_t */
+        uint32_t bias = CLIMBGEN_SIGN32 >> n;
+
+        result = (int32_t)shifted - (int32_t)bias;
     } else {
         /* n = 0: x */
     }
