@@ -1,6 +1,6 @@
 """climbgen_util.h, the generated C helpers every module shares: each helper against its
 Python definition (floor division, arithmetic modulo 2^32 / 2^64) on the host, the ATmega328P
-(16-bit int) and the Cortex-M3, for every shift count, once with the count a variable and once
+(16-bit int), the Cortex-M3 and the Cortex-M0+, for every shift count, once with the count a variable and once
 a constant (the compilers take different paths through the same function after inlining)."""
 
 from __future__ import annotations
@@ -108,6 +108,7 @@ int main(void)
     "host",
     pytest.param("avr", marks=pytest.mark.toolchain),
     pytest.param("m3", marks=pytest.mark.toolchain),
+    pytest.param("m0plus", marks=pytest.mark.toolchain),
 ])
 def test_helpers_match_their_definitions(target: str, paper_tree: Path, tmp_path: Path) -> None:
     from sim.pil import targets
