@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 6e255ccd01d525a2b2f65ef474b801ff71784dfe2292f5924ea692c38efb6e85
+ * climbgen-body-sha256: 2ecd8b0a1e46c94f839de0b76e711536f6d042f687b2890206d44d4d0caa9633
  */
 #ifndef CLIMBGEN_UTIL_H
 #define CLIMBGEN_UTIL_H
@@ -13,8 +13,8 @@
  * the public headers).  Every function is exact for every input it names: conversions to a
  * signed type never leave its range, and no negative value is shifted, so nothing here is
  * undefined or implementation-defined, and host, ARM and AVR compute the same bits.
- * Inline at every call (no copy in a file that does not use a helper), so the compiler sees
- * the call's constant shift count.
+ * Inline (no copy in a file that does not use a helper), so the compiler sees the call's
+ * constant shift count.
  */
 #include <stdint.h>
 #include "climbgen_config.h"
@@ -27,8 +27,9 @@
 extern "C" {
 #endif
 
-/* Every helper inline at its call (GCC, Clang): with the call's constant shift count a shift is
- * a few instructions, or byte moves, where a call shifts one bit per loop pass on the AVR. */
+/* The shift helpers inline at every call (GCC, Clang): with the call's constant count a shift
+ * is a few instructions, or byte moves, where a call shifts one bit per loop pass on the AVR.
+ * The conversions stay plain static inline (the compiler's choice is the shorter code). */
 #if defined(__GNUC__)
 #define CLIMBGEN_INLINE __attribute__((always_inline)) static inline
 #else
@@ -36,7 +37,7 @@ extern "C" {
 #endif
 
 /* x modulo 2^32 as a signed value, without an out-of-range conversion. */
-CLIMBGEN_INLINE int32_t climbgen_to_int32(uint32_t x)
+static inline int32_t climbgen_to_int32(uint32_t x)
 {
     int32_t result;
 
@@ -50,7 +51,7 @@ CLIMBGEN_INLINE int32_t climbgen_to_int32(uint32_t x)
 }
 
 /* x modulo 2^64 as a signed value, without an out-of-range conversion. */
-CLIMBGEN_INLINE int64_t climbgen_to_int64(uint64_t x)
+static inline int64_t climbgen_to_int64(uint64_t x)
 {
     int64_t result;
 
@@ -64,7 +65,7 @@ CLIMBGEN_INLINE int64_t climbgen_to_int64(uint64_t x)
 }
 
 /* (a - b) modulo 2^32 as a signed value: the wrap-safe difference of two positions. */
-CLIMBGEN_INLINE int32_t climbgen_wrapdiff(uint32_t a, uint32_t b)
+static inline int32_t climbgen_wrapdiff(uint32_t a, uint32_t b)
 {
     return climbgen_to_int32(a - b);
 }
@@ -73,9 +74,10 @@ CLIMBGEN_INLINE int32_t climbgen_wrapdiff(uint32_t a, uint32_t b)
 #define CLIMBGEN_SIGN32 UINT32_C(0x80000000)
 
 /* Does a constant shift count at this call (after inlining) go through the offset (below)?
- * On 32-bit CPUs it is one instruction shorter there; avr-gcc makes the sign test shorter.
- * Only chooses between two exact ways of computing the same value. */
-#if defined(__GNUC__) && !defined(__AVR__)
+ * On 32-bit CPUs with 32-bit immediates it is one instruction shorter there; avr-gcc makes the
+ * sign test shorter, and so does a Cortex-M0+ (ARMv6-M loads 2^31 from a literal pool).  Only
+ * chooses between two exact ways of computing the same value. */
+#if defined(__GNUC__) && !defined(__AVR__) && !defined(__ARM_ARCH_6M__)
 #define CLIMBGEN_ASR_BY_OFFSET(n) __builtin_constant_p(n)
 #else
 #define CLIMBGEN_ASR_BY_OFFSET(n) 0
