@@ -4,12 +4,14 @@ Plain generation stays fast and toolchain-free, so the CPU load that REPORT.md s
 generator's overload warning come from this linear model, calibrated by the exact measurements of
 ``python -m sim.pil.cost`` (simavr cycles, QEMU instructions; docs/pil.md) on the paper's robot:
 
-    tick = axes * (idle_axis + moving_axis_extra)      (worst: every axis moving)
+    tick = axes * (idle_axis + plausibility_axis + moving_axis_extra)   (worst: every axis moving)
     moving_axis_extra = output_extra + horner_step * degree * (2 with feedforward, 1 without)
 
 ``idle_axis`` is the measured idle tick (no move queued) per axis: encoder, controller, output,
 fault checks, HAL calls and the trajectory's hold path; ``horner_step`` the measured cost of one
-Horner step with its share of the look-ahead's bookkeeping.  The estimate is the total work of a period: since the look-ahead
+Horner step with its share of the look-ahead's bookkeeping; ``plausibility_axis`` what the
+fault module's plausibility check (issue #12) adds per axis to the worst period (its sums run
+every tick, its residuals and window closes on some), ``plausibility_axis_mean`` to the mean.  The estimate is the total work of a period: since the look-ahead
 (``climbgen_lookahead()``) the Horner steps of a moving axis run in the main loop just before the
 tick that takes their result (or in the tick when the sample is not ready), so the tick alone is
 about ``idle_axis`` per axis; the load and the warning count both parts (measured: the
@@ -39,20 +41,25 @@ class PortCost:
     idle_axis: float
     output_extra: float
     horner_step: float
+    plausibility_axis: float
+    plausibility_axis_mean: float
 
 
 #: calibrated by sim/pil/cost.py on `climbgen --pole -50` (docs/pil.md, "Measured"): idle tick
 #: 4497 / 634 / 819 halved per axis; the worst period (tick + look-ahead, both axes moving with
 #: feedforward: keys <t>_period_*_max) 10676 / 1666 / 2853 (AVR: with the `mul`-step assembly
 #: Horner; 14586 with the C), its Horner steps with the look-ahead's bookkeeping; the output's
-#: extra cost while moving from the l298n_map probe
+#: extra cost while moving from the l298n_map probe.  The plausibility check: half the
+#: difference the check makes to the worst period (AVR 12171 - 10676, M3 1985 - 1693, M0+
+#: 3264 - 2888) and, for the mean, to the case-3 mean period on AVR (8773 - 7701) and to the
+#: idle tick on Cortex-M (760 - 518, 981 - 691; QEMU has no case-3 run)
 PORTS: tuple[PortCost, ...] = (
     PortCost("ATmega328P (16 MHz)", "avr", 16e6, "cycles", idle_axis=2248.5, output_extra=225.0,
-             horner_step=143.2),
+             horner_step=143.2, plausibility_axis=747.5, plausibility_axis_mean=536.0),
     PortCost("Cortex-M3 (72 MHz)", "cortex-m", 72e6, "instructions", idle_axis=317.0, output_extra=18.0,
-             horner_step=24.9),
+             horner_step=24.9, plausibility_axis=146.0, plausibility_axis_mean=121.0),
     PortCost("Cortex-M0+ (48 MHz)", "cortex-m", 48e6, "instructions", idle_axis=409.5, output_extra=23.0,
-             horner_step=49.7),
+             horner_step=49.7, plausibility_axis=188.0, plausibility_axis_mean=145.0),
 )
 
 
@@ -68,8 +75,8 @@ def estimate(d: dict[str, Any]) -> list[dict[str, Any]]:
         idle = axes * p.idle_axis
         moving = (axes * p.output_extra
                   + p.horner_step * degree * (axes + ff_axes))
-        worst = idle + moving
-        mean = idle + MOVING_FRACTION * moving
+        worst = idle + axes * p.plausibility_axis + moving
+        mean = idle + axes * p.plausibility_axis_mean + MOVING_FRACTION * moving
         budget = p.clock_hz * ts
         out.append({"port": p.name, "measure": p.measure, "worst": round(worst),
                     "mean": round(mean), "worst_load": round(worst / budget, 4),
