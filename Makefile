@@ -2,7 +2,8 @@
 #   make run     generate the paper robot's firmware (with loop plots), build it, co-simulate
 #                it -> build/
 #   make sim     only the co-simulation of the paper's four experiments -> build/sim
-#   make test    the whole test suite
+#   make test    the whole test suite, on every core (pytest-xdist: TEST_JOBS=auto workers,
+#                TEST_JOBS=0 runs it in this process)
 #   make test-fast  the inner loop: the suite without tests marked slow or toolchain (<= 60 s)
 #   make golden  refresh the committed firmware/ from the generator
 #   make bench   measured numbers (timings, sizes, cycles) -> build/bench.json; BENCH=generate,sim_case2
@@ -30,6 +31,12 @@ OUT    ?= build
 FUZZ_TIME ?= 60
 EMULATE_SCENARIO ?=
 BENCH ?=
+# pytest-xdist workers of make test / test-fast (auto: one per core; 0: none, one process).
+# loadfile: a module runs on one worker (its fixtures are built once); the longest modules are
+# handed out first (tests/conftest.py LONGEST_FIRST, kept by --no-loadscope-reorder).
+TEST_JOBS ?= auto
+PYTEST := $(PY) -m pytest tests -q \
+    $(if $(filter 0,$(TEST_JOBS)),,-n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder)
 
 .PHONY: all setup run sim test test-fast golden bench pil cost longrun arduino toolchains fuzz emulate emulate-flash clean
 
@@ -62,10 +69,10 @@ sim: setup
 	$(VENV)/bin/climbgen sim --scenario all --out "$(OUT)/sim"
 
 test: setup
-	$(PY) -m pytest tests -q
+	$(PYTEST)
 
 test-fast: setup
-	$(PY) -m pytest tests -q -m "not slow and not toolchain"
+	$(PYTEST) -m "not slow and not toolchain"
 
 golden: setup
 	$(VENV)/bin/climbgen --pole -50 --out firmware --force

@@ -26,6 +26,14 @@ from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 _OWN_CACHE: list[str] = []
+#: The modules that take longest (``pytest --durations=0`` summed per file, longest first).
+#: Under pytest-xdist (``make test``: ``--dist loadfile --no-loadscope-reorder``) they are handed
+#: out first, so that no worker is still busy with a long module when the other has run dry.
+#: It orders, never selects: a module missing here only starts later.
+LONGEST_FIRST = ("test_static_analysis.py", "test_pil.py", "test_batch.py", "test_ports.py",
+                 "test_fuzz.py", "test_identify_firmware.py", "test_cli_progress.py",
+                 "test_emulate.py", "test_tune.py", "test_longrun.py", "test_cli.py",
+                 "test_identify.py")
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -55,6 +63,16 @@ def _derive_once() -> None:
             derived[spec] = real(spec)
         return copy.deepcopy(derived[spec])
     pipeline.build = build  # type: ignore[assignment]
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """In a pytest-xdist worker: the modules of :data:`LONGEST_FIRST` first, in that order,
+    then the others in file order (a stable sort: every worker collects the same order, and
+    the tests of a module keep theirs).  A run without workers keeps pytest's file order."""
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

@@ -3,12 +3,15 @@ derived nor built again; a changed design, template or compiler builds anew."""
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import shutil
 import subprocess
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 from conftest import ROOT
@@ -124,6 +127,51 @@ def test_before_build_runs_only_when_the_compiler_does(tmp_path: Path,
     assert calls == [0] and len(builds) == 1               # once, before the build
     cosim.firmware_for(spec, True, tmp_path, before_build=lambda: calls.append(-1))
     assert calls == [0]
+
+
+def _build_in_child(files: dict[str, str], cache: Path, start: Any, out: Any) -> None:
+    """A process of the race below: wait for the start signal, ask for the library, report
+    its path (or the error)."""
+    start.wait()
+    try:
+        out.put(str(buildcache.host_library(files, cache)))
+    except Exception as exc:                       # reported to the test, not lost in a child
+        out.put(f"error: {exc}")
+
+
+def test_processes_asking_at_once_share_one_build(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cache is shared between processes (every pytest-xdist worker, campaign workers):
+    four processes that miss the same entry at the same moment build it once, all get the
+    complete library, and no temporary is left.  The build is slow on purpose (0.3 s), so
+    without the lock every process would build."""
+    built = tmp_path / "builds"
+    built.mkdir()
+
+    def slow(files: dict[str, str], tmp: Path) -> None:
+        (built / str(os.getpid())).touch()
+        time.sleep(0.3)
+        output.write_tree(tmp / "firmware", files, force=True)
+        (tmp / buildcache.LIB).parent.mkdir(parents=True)
+        (tmp / buildcache.LIB).write_bytes(b"library")
+    monkeypatch.setattr(buildcache, "_build", slow)
+    ctx = multiprocessing.get_context("fork")          # the children inherit the slow build
+    start, out = ctx.Event(), ctx.Queue()
+    cache = tmp_path / "shared cache"
+    files = {"Makefile": "all:\n", "climbgen.c": "int climbgen_x;\n"}
+    procs = [ctx.Process(target=_build_in_child, args=(files, cache, start, out))
+             for _ in range(4)]
+    for p in procs:
+        p.start()
+    start.set()
+    libs = {out.get(timeout=60) for _ in procs}
+    for p in procs:
+        p.join(timeout=60)
+    assert len(list(built.iterdir())) == 1, libs           # one build, however many asked
+    (lib,) = libs
+    assert Path(lib).read_bytes() == b"library"
+    assert Path(lib) == buildcache.host_library(files, cache)
+    assert not [p.name for p in cache.iterdir() if p.name.startswith(".")]
 
 
 WARM_SIM = """
