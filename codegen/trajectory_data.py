@@ -145,7 +145,9 @@ def max_ticks(ts: float) -> int:
 
 
 def _sigma(n: np.ndarray) -> np.ndarray:
-    return np.array([(int(v) - 1).bit_length() for v in n], dtype=np.float64)
+    """``(N - 1).bit_length()`` of every N (whole numbers >= 1 as floats), vectorized: frexp's
+    exponent of a whole number m >= 1 is exactly m.bit_length() (and 0 for m = 0)."""
+    return np.frexp(n - 1.0)[1].astype(np.float64)
 
 
 def _abs_max_on_unit(coeffs: list[float]) -> float:

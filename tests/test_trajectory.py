@@ -824,3 +824,11 @@ def test_avr_tick_path_has_no_64bit_helpers(tmp_path: Path) -> None:
     helpers = {c for c in tick if c.startswith("__")}
     assert helpers and not {c for c in helpers if c.endswith(("di3", "di2", "di3_s8"))}, helpers
     assert {c for c in _calls_reachable(dump, "traj_prepare") if c.endswith("di3")}  # control
+
+
+def test_sigma_is_the_bit_length_of_n_minus_1() -> None:
+    """The vectorized sigma(N) of the proof is (N - 1).bit_length() for every N up to
+    2^20 (the proof uses N <= 65535), at each power of two and both its neighbours."""
+    n = np.arange(1, 2**20 + 2, dtype=np.float64)
+    want = np.array([(v - 1).bit_length() for v in range(1, 2**20 + 2)], dtype=np.float64)
+    assert np.array_equal(td._sigma(n), want)
