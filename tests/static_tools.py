@@ -13,6 +13,7 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -21,8 +22,20 @@ from typing import Any
 
 from codegen import render
 
+
+def addon_python() -> str:
+    """The interpreter for cppcheck's MISRA addon (one run per source file and configuration):
+    the python3 installed beside cppcheck (Debian's cppcheck depends on it), else the one
+    running the tests.  Never a wrapper found on PATH, such as a pyenv shim: its bash start
+    costs about 0.2 s per addon run, a third of the static analysis."""
+    cppcheck = shutil.which("cppcheck")
+    beside = Path(cppcheck).resolve().parent / "python3" if cppcheck else None
+    return str(beside) if beside is not None and beside.is_file() else sys.executable
+
+
 CPPCHECK = ["cppcheck", "--enable=all", "--error-exitcode=1", "--suppress=missingIncludeSystem",
-            "-q", "--template={file}:{line}:{severity}:{id}:{message}"]
+            "-q", "--template={file}:{line}:{severity}:{id}:{message}",
+            f"--addon-python={addon_python()}"]
 ANALYZER_WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion",
                  "-Wsign-conversion", "-Wshadow", "-Wdouble-promotion"]
 AVR_LIBC_INCLUDE = Path("/usr/lib/avr/include")
