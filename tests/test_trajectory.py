@@ -882,3 +882,11 @@ def test_avr_assembly_horner_matches_the_model_at_the_extremes(tmp_path: Path, v
     bad = [i for i, (g, w) in enumerate(zip(got, want)) if g != w]
     assert not bad, (f"{len(bad)} mismatches, first at case {bad[0]}: "
                      f"{got[bad[0]]:08x} != {want[bad[0]]:08x}")
+
+
+def test_sigma_is_the_bit_length_of_n_minus_1() -> None:
+    """The vectorized sigma(N) of the proof is (N - 1).bit_length() for every N up to
+    2^20 (the proof uses N <= 65535), at each power of two and both its neighbours."""
+    n = np.arange(1, 2**20 + 2, dtype=np.float64)
+    want = np.array([(v - 1).bit_length() for v in range(1, 2**20 + 2)], dtype=np.float64)
+    assert np.array_equal(td._sigma(n), want)
