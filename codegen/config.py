@@ -75,6 +75,12 @@ class FaultSpec:
             fraction, that the check tolerates.
         model_counts: fixed tolerance (quantization, observer error), counts.
         model_bandwidth_rad_s: bandwidth of the model observer and of the open-loop hold, rad/s.
+        check: run the power-up wiring check (docs/faults.md) before the axis' first move.
+        check_duty: PWM fraction the check applies, first forward, then backward; it must
+            exceed the break-away friction, and the load (gravity) plus the friction for the
+            check to decide on a wall.
+        check_counts: travel, counts, that decides each half of the check (N).
+        check_time_s: longest half of the check, s (the timeout of each direction).
     """
 
     stall_duty: float = 0.95
@@ -97,6 +103,10 @@ class FaultSpec:
     model_load_duty: float = 0.5
     model_counts: float = 1.5
     model_bandwidth_rad_s: float = 50.0
+    check: bool = False
+    check_duty: float = 0.5
+    check_counts: int = 4
+    check_time_s: float = 0.05
 
     def reaction(self, bit_name: str) -> str:
         """The reaction to the fault bit ``bit_name`` (configured, else the default)."""
@@ -214,6 +224,8 @@ FAULT_KEYS: dict[str, tuple[str, str, str]] = {
     "fault_tracking_rad": ("rad", "0.3", "0 < x <= 100 (|theta* - position|)"),
     "fault_tracking_time_s": ("s", "0.5", "0 (off) or 1 ... 65535 ticks"),
 }
+#: Largest travel of the power-up check, counts (it moves at most a few times this).
+CHECK_MAX_COUNTS = 1000
 #: Fault reactions (docs/faults.md), in precedence order: when several bits latch in one tick
 #: the later one in this tuple wins.
 REACTIONS = ("hold", "hold_open_loop", "brake", "coast")
@@ -221,7 +233,8 @@ REACTIONS = ("hold", "hold_open_loop", "brake", "coast")
 #: model-based open-loop hold where it is not.  Every default keeps the paper robot on the wall.
 DEFAULT_REACTIONS: dict[str, str] = {
     "STALL": "hold", "ENCODER_ERRORS": "hold_open_loop", "ENCODER_JUMP": "hold_open_loop",
-    "RUNAWAY": "hold_open_loop", "TRACKING": "hold", "PLAUSIBILITY": "hold_open_loop"}
+    "RUNAWAY": "hold_open_loop", "TRACKING": "hold", "PLAUSIBILITY": "hold_open_loop",
+    "WIRING": "brake"}
 #: Reaction and model keys (docs/faults.md), top level and per axis like FAULT_KEYS.
 FAULT_REACTION_KEYS: dict[str, tuple[str, str, str]] = {
     **{f"fault_reaction_{b.lower()}": ("-", r, " | ".join(REACTIONS))
@@ -236,6 +249,11 @@ FAULT_REACTION_KEYS: dict[str, tuple[str, str, str]] = {
     "fault_model_load_duty": ("PWM fraction", "0.5", "0 <= x <= 2: tolerated load change"),
     "fault_model_counts": ("counts", "1.5", "0 < x <= 100: fixed tolerance"),
     "fault_model_bandwidth_rad_s": ("rad/s", "50", "1 <= x <= 0.2/ts (observer, open-loop hold)"),
+    "fault_check": ("bool", "false", "power-up wiring check before the first move"),
+    "fault_check_duty": ("PWM fraction", "0.5", "0 < x <= 1: duty of the check's two pushes"),
+    "fault_check_counts": ("counts", "4", f"1 <= x <= {CHECK_MAX_COUNTS}: travel that decides "
+                           "each push"),
+    "fault_check_time_s": ("s", "0.05", "1 ... 65535 ticks: longest push (timeout)"),
 }
 FAULT_KEYS.update(FAULT_REACTION_KEYS)
 #: Default longest hold (s); fault_data limits it to FAULT_MAX_TICKS ticks of ts.
@@ -455,6 +473,25 @@ def _parse_reactions(table: Mapping[str, Any], base: FaultSpec, ts: float, prefi
     if "fault_model_time_s" in table:
         vals["model_time_s"] = _number(table["fault_model_time_s"], prefix + "fault_model_time_s",
                                        source)
+    vals.update(_parse_check(table, ts, prefix, source))
+    return vals
+
+
+def _parse_check(table: Mapping[str, Any], ts: float, prefix: str,
+                 source: str) -> dict[str, Any]:
+    """The power-up wiring check's keys of ``table`` (``fault_check*``)."""
+    vals: dict[str, Any] = {}
+    if "fault_check" in table:
+        vals["check"] = _boolean(table["fault_check"], prefix + "fault_check", source)
+    if "fault_check_duty" in table:
+        vals["check_duty"] = _fraction(table["fault_check_duty"], prefix + "fault_check_duty",
+                                       source)
+    if "fault_check_counts" in table:
+        vals["check_counts"] = _count(table["fault_check_counts"], prefix + "fault_check_counts",
+                                      source, 1, CHECK_MAX_COUNTS)
+    if "fault_check_time_s" in table:
+        vals["check_time_s"] = _fault_time(table["fault_check_time_s"],
+                                           prefix + "fault_check_time_s", ts, source, False)
     return vals
 
 
@@ -482,6 +519,7 @@ def check_faults(f: FaultSpec, ts: float, prefix: str = "", source: str = "") ->
     if f.hold_time_s is not None:
         check_fault_time(f.hold_time_s, f"{prefix}fault_hold_time_s", ts, source, True)
     check_model_time(f.model_time_s, f"{prefix}fault_model_time_s", ts, source)
+    check_fault_time(f.check_time_s, f"{prefix}fault_check_time_s", ts, source, False)
     if f.model_bandwidth_rad_s * ts > 0.2:
         raise ConfigError(f"{prefix}fault_model_bandwidth_rad_s", f.model_bandwidth_rad_s,
                           f"must be <= 0.2/ts = {0.2 / ts:g} rad/s", source)

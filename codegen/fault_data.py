@@ -43,13 +43,24 @@ BITS: tuple[tuple[int, str, str], ...] = (
     (0x20, "PLAUSIBILITY", "the encoder disagrees with the motion the wheel's model predicts "
                            "from the applied command (frozen or reversed encoder, blocked wheel)"),
     (0x40, "HOLD_TIMEOUT", "a holding reaction reached its time limit: the axis now brakes"),
+    (0x80, "WIRING", "the power-up check found the encoder counting against the motor "
+                     "(reversed encoder or motor polarity), no motion, or could not decide"),
 )
 #: The bits a detector sets (HOLD_TIMEOUT is set by the reaction, not a detector).
 DETECTOR_BITS = BITS[:6]
+#: The bit of the power-up wiring check (its reaction: fault_check_cfg[], not reaction[]).
+WIRING_BIT = BITS[7]
+#: After a first push that moved, the second may coast this many times the check's counts the
+#: first push's way before it counts as moving against its command (its stopping distance).
+CHECK_AWAY = 4
 #: Number of detector bits (fault.h FAULT_DETECTORS).
 DETECTORS = len(DETECTOR_BITS)
 #: Reaction codes of fault.h (climbgen_fault_reaction_t), by robot.toml name.
 REACTION_CODES = {"hold": 1, "hold_open_loop": 2, "brake": 3, "coast": 4}
+
+
+#: Results of the power-up wiring check (fault.h climbgen_check_t), by code.
+CHECK_RESULTS = ("off", "running", "passed", "reversed", "no_motion", "undecided", "aborted")
 
 
 def names(code: int) -> list[str]:
@@ -96,7 +107,7 @@ def axis_faults(axis: AxisSpec, index: int, ts: float) -> dict[str, Any]:
         "tracking_rad": f.tracking_rad,
         "tracking_ticks": ticks["tracking_time"],
         "tracking_time_s": f.tracking_time_s,
-        "reactions": {name: f.reaction(name) for _, name, _ in DETECTOR_BITS},
+        "reactions": {name: f.reaction(name) for _, name, _ in (*DETECTOR_BITS, WIRING_BIT)},
         "reaction_codes": [REACTION_CODES[f.reaction(name)] for _, name, _ in DETECTOR_BITS],
         "hold_duty": f.hold_duty,
         "hold_cmd_q14": _q14(f.hold_duty),
@@ -105,6 +116,25 @@ def axis_faults(axis: AxisSpec, index: int, ts: float) -> dict[str, Any]:
         "hold_escape_rad": f.hold_escape_rad,
         "hold_escape_counts": min(65535, int(math.floor(f.hold_escape_rad * counts_per_rad + 0.5))),
         "model": _model(axis, index, ts),
+        "check": _check(axis, ts),
+    }
+
+
+def _check(axis: AxisSpec, ts: float) -> dict[str, Any]:
+    """The power-up wiring check (fault_check_cfg[]): two pushes of +-duty, each decided by
+    ``counts`` of travel or ended after ``ticks``; the second push, after a first one that
+    moved, tolerates ``away_counts`` of coasting the first push's way (CHECK_AWAY x counts)."""
+    f = axis.faults
+    return {
+        "enabled": f.check,
+        "duty": f.check_duty,
+        "cmd_q14": _q14(f.check_duty),
+        "counts": f.check_counts,
+        "away_counts": CHECK_AWAY * f.check_counts,
+        "time_s": f.check_time_s,
+        "ticks": fault_ticks(f.check_time_s, ts),
+        "reaction": f.reaction("WIRING"),
+        "reaction_code": REACTION_CODES[f.reaction("WIRING")],
     }
 
 
@@ -132,5 +162,6 @@ def fault_data(spec: RobotSpec) -> dict[str, Any]:
         "w_lim": ((fault_plausibility.W_LIM_DUTY << 14) - 1) << fault_plausibility.W_BITS,
         "reactions": [{"code": c, "name": n, "c": "CLIMBGEN_REACT_" + n.upper()}
                       for n, c in REACTION_CODES.items()],
+        "checks": [{"code": c, "name": n} for c, n in enumerate(CHECK_RESULTS)],
         "axes": [axis_faults(ax, i, spec.ts_s) for i, ax in enumerate(spec.axes)],
     }
