@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 STALL, ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, TRACKING = 0x01, 0x02, 0x04, 0x08, 0x10
-PLAUSIBILITY, HOLD_TIMEOUT = 0x20, 0x40
+PLAUSIBILITY, HOLD_TIMEOUT, WIRING = 0x20, 0x40, 0x80
 #: Reactions (fault.h climbgen_fault_reaction_t); a larger value takes precedence.
 NONE, HOLD, HOLD_OPEN_LOOP, BRAKE, COAST = 0, 1, 2, 3, 4
 M32 = 0xFFFFFFFF
@@ -216,6 +216,17 @@ class FaultModel:
         for i, react in enumerate(self.cfg["reaction_codes"]):
             if code & (1 << i):
                 r = max(r, react)
+        self._latch_as(r, pos)
+
+    def raise_wiring(self, pos: int, reaction: int) -> int:
+        """The power-up check's verdict latches WIRING with its own reaction (fault_check_step);
+        returns the code."""
+        self.code = WIRING
+        self._latch_as(reaction, pos)
+        return self.code
+
+    def _latch_as(self, r: int, pos: int) -> None:
+        """``fault_latch_as``: reaction ``r`` from now, the hold's start at ``pos``."""
         self.stall_timer = 0
         self.stage = self.quiet = 0
         self.stall_anchor = pos

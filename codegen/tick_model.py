@@ -5,7 +5,8 @@ The trajectory has no Python model, so the caller supplies it: ``traj_step()`` r
 module, or the values a record holds).  An axis in fault leaves its trajectory frozen; a HOLD's
 reference is the position of detection in Q4 (:func:`q4`).  The
 controller is :class:`codegen.model.GpiModel`, the detectors and the reactions
-:class:`codegen.fault_model.FaultModel`.
+:class:`codegen.fault_model.FaultModel`, the power-up wiring check
+:class:`codegen.check_model.CheckModel`.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+from .check_model import PASSED, RUNNING, CheckModel
 from .fault_model import BRAKE, COAST, HOLD, HOLD_OPEN_LOOP, FaultModel, clamp
 from .model import GpiModel
 
@@ -35,12 +37,42 @@ def q4(pos: int) -> int:
     return ((pos * 16 + (1 << 31)) % (1 << 32)) - (1 << 31)
 
 
+def _check_tick(fault: FaultModel, gpi: GpiModel, check: CheckModel, pos: int,
+                cmd_prev: int, errors: int, desired_prev: int,
+                traj_step: Callable[[], tuple[int, int]]) -> TickResult | None:
+    """climbgen_check_tick(): the detectors, then the check's push; None when a fault latched
+    (the reaction follows), else this tick's result."""
+    if fault.update(pos, desired_prev, cmd_prev, errors):
+        check.abort()
+    else:
+        verdict = check.step(pos)
+        if verdict not in (RUNNING, PASSED):
+            fault.raise_wiring(pos, check.cfg["reaction_code"])
+    if fault.code:
+        if fault.reaction == HOLD:
+            gpi.reset(pos, fault.lh)
+        return None
+    if check.phase:
+        return TickResult(check.cmd(), None, None, None)
+    gpi.reset(pos, 0)
+    ref, desired = traj_step()
+    return TickResult(gpi.step(ref, pos), None, ref, desired)
+
+
 def axis_tick(fault: FaultModel, gpi: GpiModel, pos: int, cmd_prev: int, errors: int,
-              traj_step: Callable[[], tuple[int, int]], top: int) -> TickResult:
-    """One axis of the tick, as climbgen_axis_tick(): returns the new command and pins."""
+              traj_step: Callable[[], tuple[int, int]], top: int,
+              check: CheckModel | None = None, desired_prev: int = 0) -> TickResult:
+    """One axis of the tick, as climbgen_axis_tick(): returns the new command and pins.
+
+    ``check``: the axis' power-up check (None: as if it were off); ``desired_prev``: theta* of
+    the last tick (the detectors see it while the check runs, the trajectory waits)."""
     ref = desired = None
     cmd, pins = cmd_prev, None
-    if fault.code == 0:
+    if check is not None and check.phase:
+        r = _check_tick(fault, gpi, check, pos, cmd_prev, errors, desired_prev, traj_step)
+        if r is not None:
+            return r
+    elif fault.code == 0:
         ref, desired = traj_step()
         if fault.update(pos, desired, cmd_prev, errors) == 0:
             return TickResult(gpi.step(ref, pos), None, ref, desired)

@@ -157,6 +157,7 @@ def declare(lib: ctypes.CDLL) -> ctypes.CDLL:
         "host_position": (i32, [u8]), "host_reference_q4": (i32, [u8]),
         "host_desired_q4": (i32, [u8]), "host_command_q14": (i16, [u8]),
         "host_fault": (u8, [u8]), "host_fault_clear": (u8, [u8]), "host_fault_reaction": (u8, [u8]),
+        "host_check": (u8, [u8]),
         "host_ticks": (u32, []), "host_num_axes": (u8, []), "host_pwm_top": (u16, []),
         "host_ts_us": (u32, []), "host_counts_per_rev": (i32, [u8]),
         "host_format_version": (u16, []),

@@ -19,6 +19,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from codegen.check_model import CheckModel
 from codegen.fault_model import FaultModel
 from codegen.fixedpoint import FixedPointPlan, Term
 from codegen.model import GpiModel
@@ -99,6 +100,7 @@ class Harness:
         self.fault = [FaultModel(self.fault_cfg[i], 0, 0) for i in range(self.n)]
         for f in self.fault:
             f.start(0, 0)
+        self.check = [CheckModel(self.fault_cfg[i]["check"], 0) for i in range(self.n)]
         self.cmd = [0] * self.n
         self.ref = [0] * self.n
         self.desired = [0] * self.n
@@ -132,13 +134,14 @@ class Harness:
                 return ref, desired.value
 
             r = axis_tick(self.fault[i], self.gpi[i], self.pos[i], self.cmd[i], 0, traj_step,
-                          self.top)
+                          self.top, self.check[i], self.desired[i])
             self.cmd[i] = r.cmd
             if r.ref_q4 is not None:
                 self.ref[i], self.desired[i] = r.ref_q4, r.desired_q4
             braked = r.pins
             out = l298n_model(self.cmd[i], self.top, self.lo[i], self.brake, self.invert_motor[i])
             assert lib.host_fault(i) == self.fault[i].code
+            assert lib.host_check(i) == self.check[i].result
             assert lib.host_position(i) == self.pos[i]
             assert lib.host_reference_q4(i) == self.ref[i]
             assert lib.host_desired_q4(i) == self.desired[i]
@@ -180,6 +183,16 @@ def coast(tmp_path_factory: pytest.TempPathFactory) -> Harness:
                          zero_command="coast", min_duty=0.06, **FAULTS_OFF)
     tree, data = fwbuild.cached_tree(tmp_path_factory, "tick-coast", data)
     return Harness(_lib(tree, "libtickc.so"), data)
+
+
+@pytest.fixture(scope="module")
+def checked(tmp_path_factory: pytest.TempPathFactory) -> Harness:
+    """The power-up wiring check on (fault_check = true): short pushes (2 counts, 30 ms) on the
+    left axis, the defaults on the right; the left's WIRING reaction is the closed-loop hold."""
+    data = fwbuild.robot(left={"fault_check_counts": 2, "fault_check_time_s": 0.03,
+                               "fault_reaction_wiring": "hold"}, fault_check=True)
+    tree, data = fwbuild.cached_tree(tmp_path_factory, "tick-check", data)
+    return Harness(_lib(tree, "libtickw.so"), data)
 
 
 def test_init_reads_encoders_holds_and_brakes(harness: Harness, coast: Harness) -> None:
@@ -224,14 +237,16 @@ def test_queue_rejections_are_passed_through(harness: Harness) -> None:
 
 
 def _plant_run(h: Harness, ticks: int, moves: dict[int, list[tuple[int, int, int, int]]],
-               counters: list[int]) -> None:
+               counters: list[int], miswired: tuple[int, ...] = ()) -> None:
     """Closed loop with an integer toy wheel per axis (the C sees only counter values).
 
     A motor or encoder configured as inverted is wired backwards in the toy too, so the loop is
-    stable in every configuration.
+    stable in every configuration; the motors of the axes in ``miswired`` are wired the other
+    way round than configured.
     """
     h.start(counters)
-    motor = [-1 if inv else 1 for inv in h.invert_motor]
+    motor = [(1 if i in miswired else -1) if inv else (-1 if i in miswired else 1)
+             for i, inv in enumerate(h.invert_motor)]
     enc = [-1 if inv else 1 for inv in h.invert_enc]
     speed = [0] * h.n
     pos_q8 = [(enc[i] * c) << 8 for i, c in enumerate(counters)]
@@ -282,3 +297,49 @@ def test_tick_bit_exact_any_inputs(harness: Harness, coast: Harness, counters: t
                     h.move(axis, target, duration, dwell)
             raw = [(r + s) & M16 for r, s in zip(raw, step)]
             h.tick(raw)
+
+
+def test_power_up_check_bit_exact(checked: Harness) -> None:
+    """The check pushes, passes and hands over to the controller (moves queued meanwhile wait
+    and then run); with a miswired motor it latches WIRING (left: hold, right: brake), tick by
+    tick as codegen.check_model / tick_model say."""
+    from codegen.check_model import PASSED, REVERSED, RUNNING
+    moves = {0: [(0, 300, 200, 0), (1, -300, 200, 0)]}
+    _plant_run(checked, 400, moves, [65530, 3])
+    assert [c.result for c in checked.check] == [PASSED, PASSED]
+    assert [f.code for f in checked.fault] == [0, 0]
+    assert abs(checked.lib.host_position(0) - 300) < 10      # the queued move ran
+    checked.start([0, 0])
+    assert [checked.lib.host_check(i) for i in range(2)] == [RUNNING, RUNNING]
+    _plant_run(checked, 300, moves, [0, 0], miswired=(0, 1))
+    assert [c.result for c in checked.check] == [REVERSED, REVERSED]
+    # right: WIRING, braked; left: WIRING, held closed loop, which with the wrong sign the
+    # plausibility check contradicts: the hold turns open loop (PLAUSIBILITY)
+    assert [f.code for f in checked.fault] == [0x80 | 0x20, 0x80]
+    assert [f.reaction for f in checked.fault] == [2, 3]
+    # a clear runs the check again (the cause persists: WIRING again), in the models too
+    for i in range(2):
+        assert checked.lib.host_fault_clear(i) == checked.fault[i].code
+        checked.fault[i].start(checked.pos[i], 0)
+        checked.gpi[i].reset(checked.pos[i], 0)
+        checked.cmd[i] = 0
+        checked.check[i].start(checked.pos[i])
+        checked.lib.shadow_init(i, checked.pos[i])
+        checked.ref[i] = checked.desired[i] = 16 * checked.pos[i]
+        assert checked.lib.host_check(i) == RUNNING
+
+
+@settings(max_examples=15, deadline=None)
+@given(counters=st.tuples(st.integers(0, M16), st.integers(0, M16)),
+       steps=st.lists(st.tuples(st.integers(-12, 12), st.integers(-12, 12)),
+                      min_size=1, max_size=120))
+def test_power_up_check_bit_exact_any_inputs(checked: Harness, counters: tuple[int, int],
+                                             steps: list[tuple[int, int]]) -> None:
+    """Arbitrary encoder steps during the check (each verdict, jumps that abort it)."""
+    checked.start(list(counters))
+    raw = list(counters)
+    for t, step in enumerate(steps):
+        if t == 3:
+            checked.move(0, 50, 20, 0)
+        raw = [(r + s) & M16 for r, s in zip(raw, step)]
+        checked.tick(raw)

@@ -1,0 +1,76 @@
+"""Bit-exact Python model of the power-up wiring check of ``fault.c`` (one axis).
+
+``CheckModel(cfg, pos)`` is ``fault_check_t`` after ``fault_check_start()``; ``cfg`` is one
+axis' ``d["faults"]["axes"][i]["check"]`` (the design data).  ``step(pos)`` advances the two
+pushes with this tick's position (counts, modulo 2^32) and returns the verdict
+(:data:`RUNNING` while a push goes on); ``cmd()`` is the Q14 command of the running push.
+docs/faults.md explains the pushes and why each verdict is what it says.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from .fault_model import TIMER_MAX, wrapdiff
+
+#: climbgen_check_t (fault.h), by code: codegen.fault_data.CHECK_RESULTS names them.
+OFF, RUNNING, PASSED, REVERSED, NO_MOTION, UNDECIDED, ABORTED = range(7)
+
+
+@dataclass
+class CheckModel:
+    """State and step of one axis' check, like ``fault_check_t`` / ``fault_check_step``."""
+
+    cfg: dict[str, Any]
+    pos: int = 0
+
+    def __post_init__(self) -> None:
+        self.start(self.pos)
+
+    def start(self, pos: int) -> None:
+        """``fault_check_start``: the forward push from ``pos`` (or OFF)."""
+        on = bool(self.cfg["enabled"])
+        self.origin = self.ext = pos
+        self.timer = self.moved = 0
+        self.phase = 1 if on else 0
+        self.result = RUNNING if on else OFF
+
+    def abort(self) -> None:
+        """``fault_check_abort``: another detector latched during the check."""
+        if self.phase:
+            self.phase, self.result = 0, ABORTED
+
+    def cmd(self) -> int:
+        """``fault_check_cmd``: +cmd forward, -cmd backward, Q14."""
+        return self.cfg["cmd_q14"] if self.phase == 1 else -self.cfg["cmd_q14"]
+
+    def _push(self, pos: int, moved: int) -> None:
+        self.phase, self.origin, self.ext, self.timer, self.moved = 2, pos, pos, 0, moved
+
+    def step(self, pos: int) -> int:
+        """``fault_check_step`` without the latch: the verdict of this tick (RUNNING: none)."""
+        c = self.cfg
+        fwd = self.phase == 1
+        with_ = wrapdiff(pos, self.ext) if fwd else wrapdiff(self.ext, pos)
+        against = wrapdiff(self.origin, pos) if fwd else wrapdiff(pos, self.origin)
+        limit = c["away_counts"] if not fwd and self.moved else c["counts"]
+        verdict = RUNNING
+        if with_ < 0:
+            self.ext, with_ = pos, 0
+        self.timer = min(TIMER_MAX, self.timer + 1)
+        if with_ >= c["counts"]:
+            if fwd:
+                self._push(pos, 1)
+            else:
+                verdict = PASSED
+        elif against >= limit:
+            verdict = UNDECIDED if self.moved else REVERSED
+        elif self.timer >= c["ticks"]:
+            if fwd:
+                self._push(pos, 0)
+            else:
+                verdict = UNDECIDED if self.moved else NO_MOTION
+        if verdict != RUNNING:
+            self.phase, self.result = 0, verdict
+        return verdict
