@@ -32,7 +32,7 @@ def _complete_scenario(ctx: click.Context, param: click.Parameter,
 
     from sim import scenarios as scen
 
-    names = ["all", "faults", *scen.BUILTIN, *scen.FAULT_BUILTIN]
+    names = ["all", "faults", "checks", *scen.BUILTIN, *scen.FAULT_BUILTIN, *scen.CHECK_BUILTIN]
     items: list[Any] = [CompletionItem(n) for n in names if n.startswith(incomplete)]
     return items or [CompletionItem(incomplete, type="file")]
 
@@ -429,11 +429,13 @@ def check_scenario(sc: Any, spec: config.RobotSpec,
 
 def load_scenarios(names: tuple[str, ...], spec: config.RobotSpec,
                    plant_spec: config.RobotSpec | None = None) -> list:
-    """The scenarios named (built-in names, the groups 'all' and 'faults', or TOML files), each
-    checked against the robot before anything runs (``climbgen sim`` and ``climbgen emulate``)."""
+    """The scenarios named (built-in names, the groups 'all', 'faults' and 'checks', or TOML
+    files), each checked against the robot before anything runs (``climbgen sim`` and
+    ``climbgen emulate``)."""
     from sim import scenarios as scen
 
-    groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
+    groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN),
+              "checks": list(scen.CHECK_BUILTIN)}
     expanded = [n for s in names for n in groups.get(s, [s])]
     loaded = [scen.load(n) for n in expanded]
     seen: dict[str, str] = {}
@@ -451,8 +453,10 @@ def load_scenarios(names: tuple[str, ...], spec: config.RobotSpec,
               shell_complete=_complete_scenario,
               help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all'; the "
                    "fault injections fault-stall, fault-encoder-lost, fault-encoder-jump, "
-                   "fault-encoder-reversed, fault-encoder-shorted, fault-tracking, or 'faults') "
-                   "or a scenario TOML file; repeatable.")
+                   "fault-encoder-reversed, fault-encoder-shorted, fault-tracking, or 'faults'; "
+                   "the power-up check's check-encoder-reversed, check-motor-reversed, or "
+                   "'checks', for a robot with fault_check = true) or a scenario TOML file; "
+                   "repeatable.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=True), required=True,
               help="Directory for metrics.json, the PNG plots and the CSV traces, and work/ "
                    "(the generated firmware and its host build per design, reused by later "

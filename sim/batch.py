@@ -196,6 +196,10 @@ def _run(scenarios: Sequence[Scenario], spec: config.RobotSpec, cache_dir: Path 
         raise config.ConfigError("encoder", "isr", "the batch co-simulation feeds 16-bit "
                                  "counters only (a shorted encoder needs climbgen sim)",
                                  sc0.description)
+    wiring = [f for f in sc0.faults if f.at_power_up()]
+    if wiring:
+        raise config.ConfigError("faults.kind", wiring[0].kind, "the batch co-simulation has "
+                                 "no miswired wheels (climbgen sim runs them)", sc0.description)
     names = [ax.name for ax in spec.axes]
     check_fault_axes(spec, sc0)
     ff = sc0.feedforward if feedforward is None else feedforward

@@ -84,8 +84,10 @@ def check_plant(spec: config.RobotSpec, plant_spec: config.RobotSpec) -> None:
 
 
 def bridge(out, pwm_top: int, invert: bool) -> BridgeInput:
-    """The plant's view of the pins."""
-    return BridgeInput(duty=out.compare / pwm_top, in1=bool(out.in1), in2=bool(out.in2),
+    """The plant's view of the pins; ``invert``: the motor's leads are swapped (IN1 and IN2
+    reach the bridge the other way round)."""
+    in1, in2 = (out.in2, out.in1) if invert else (out.in1, out.in2)
+    return BridgeInput(duty=out.compare / pwm_top, in1=bool(in1), in2=bool(in2),
                        enable=bool(out.enable))
 
 
@@ -164,9 +166,12 @@ class EncoderFeed:
 
 
 def _events(scenario: Scenario, ts: float) -> dict[int, list[tuple[str, Fault]]]:
-    """Tick -> [(action, fault)] with action inject | remove | clear (ticks after t = 0)."""
+    """Tick -> [(action, fault)] with action inject | remove | clear (ticks after t = 0); a
+    wiring fault is there from power-up (:func:`_wire`), not an event."""
     ev: dict[int, list[tuple[str, Fault]]] = {}
     for f in scenario.faults:
+        if f.at_power_up():
+            continue
         for action, t in (("inject", f.at_s), ("remove", f.until_s), ("clear", f.clear_s)):
             if t is not None:
                 ev.setdefault(int(round(t / ts)), []).append((action, f))
@@ -185,6 +190,46 @@ def _apply(action: str, f: Fault, plant: Plant, feeds: dict[str, EncoderFeed],
         feeds[f.axis].inject(f.mode, f.jump_counts)
     else:
         feeds[f.axis].remove()
+
+
+def _wire(scenario: Scenario, feeds: dict[str, EncoderFeed]) -> set[str]:
+    """The wiring faults, before power-up: a reversed encoder is fed reversed from the start
+    (mirrored at the plant's initial count); returns the axes whose motor leads are swapped."""
+    motors = set()
+    for f in scenario.faults:
+        if f.kind == "wiring" and f.mode == "encoder_reversed":
+            feeds[f.axis].inject("reversed")
+        elif f.kind == "wiring":
+            motors.add(f.axis)
+    return motors
+
+
+def check_metrics(angles: list[dict[str, float]], results: list[list[int]],
+                  names: list[str], ts: float) -> dict[str, dict[str, object]]:
+    """The power-up check of each axis from the pre-roll: ``angles[k]`` the true wheel angles
+    before tick k (k = 0: at power-up), ``results[k]`` climbgen_check() after it.  Per axis:
+    ``check`` (the result's name), ``check_s`` (power-up to the verdict, s),
+    ``check_travel_rad`` (the largest |true travel| from the power-up position until the
+    verdict) and ``check_excursion_rad`` (until the pre-roll's end, i.e. with the handover to the
+    controller or the reaction); None without a check."""
+    from codegen.fault_data import CHECK_RESULTS
+
+    out: dict[str, dict[str, object]] = {}
+    for i, n in enumerate(names):
+        final = results[-1][i] if results else 0
+        m: dict[str, object] = {"check": CHECK_RESULTS[final], "check_s": None,
+                                "check_travel_rad": None, "check_excursion_rad": None}
+        if final != 0:
+            running = [k for k, r in enumerate(results) if r[i] == 1]
+            end = (running[-1] + 1) if running else 0          # the verdict's tick
+            a0 = angles[0][n]
+            travel = [abs(a[n] - a0) for a in angles]
+            if end < len(results):                               # else: still running
+                m["check_s"] = round((end + 1) * ts, 9)
+            m["check_travel_rad"] = round(max(travel[:end + 1]), 6)
+            m["check_excursion_rad"] = round(max(travel), 6)
+        out[n] = m
+    return out
 
 
 ENCODER_MODES = ("counter", "isr")
@@ -228,6 +273,7 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path | None = None,
     ts = spec.ts_s
     isr = scenario.encoder == "isr"
     feeds = {n: EncoderFeed(plant, n, isr) for n in names}
+    swapped = _wire(scenario, feeds)
     fw.start([plant.counter16(n) for n in names],
              [feeds[n].levels() for n in names] if isr else None)
 
@@ -238,12 +284,16 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path | None = None,
             for i, n in enumerate(names):
                 fw.feed_edges(i, feeds[n].edges())
         outs[:] = fw.tick([feeds[n].counter() for n in names])
-        drive = {n: bridge(o, fw.pwm_top, False) for n, o in zip(names, outs)}
+        drive = {n: bridge(o, fw.pwm_top, n in swapped) for n, o in zip(names, outs)}
         plant.step(drive)
         return [drive[n] for n in names]
 
+    angles: list[dict[str, float]] = []
+    checks: list[list[int]] = []
     for _ in range(int(round(PREROLL_S / ts))):
+        angles.append({n: plant.angle(n) for n in names})
         step()
+        checks.append([fw.check(i) for i in range(len(names))])
     start_angle = {n: plant.angle(n) for n in names}
     origin = {i: fw.internals(i)[0] for i in range(len(names))}
     pending = {i: list(scenario.moves_for(n)) for i, n in enumerate(names)}
@@ -292,8 +342,11 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path | None = None,
     clears = {n: min((f.clear_s for f in scenario.faults_for(n) if f.clear_s is not None),
                      default=None) for n in names}
     m = metrics(trace, {n: 1.0 / kc[n] for n in names}, clears)
+    angles.append(start_angle)
+    for n, cm in check_metrics(angles, checks, names, ts).items():
+        m[n].update(cm)
     for n in names:
-        injected = [f.at_s for f in scenario.faults_for(n)]
+        injected = [f.at_s for f in scenario.faults_for(n) if not f.at_power_up()]
         if injected:
             m[n]["fault_injected_s"] = min(injected)
             det = m[n]["fault_detected_s"]

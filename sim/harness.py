@@ -91,7 +91,7 @@ class HostFirmware:
             "host_num_axes": (u8, []), "host_pwm_top": (u16, []), "host_ts_us": (u32, []),
             "host_counts_per_rev": (i32, [u8]), "host_format_version": (u16, []),
             "host_fault": (u8, [u8]), "host_fault_clear": (u8, [u8]),
-            "host_fault_reaction": (u8, [u8]),
+            "host_fault_reaction": (u8, [u8]), "host_check": (u8, [u8]),
             "host_quad_init": (None, [u8, u8, u8]), "host_feed_ab": (None, [u8, u8, u8]),
             "host_encoder_errors": (u16, [u8]),
         }
@@ -148,6 +148,11 @@ class HostFirmware:
     def fault_reaction(self, axis: int) -> int:
         """``climbgen_fault_reaction``: 0 none, 1 hold, 2 hold_open_loop, 3 brake, 4 coast."""
         return int(self.lib.host_fault_reaction(axis))
+
+    def check(self, axis: int) -> int:
+        """``climbgen_check``: the power-up wiring check (0 off, 1 running, 2 passed, 3 reversed,
+        4 no motion, 5 undecided, 6 aborted)."""
+        return int(self.lib.host_check(axis))
 
     def fault_clear(self, axis: int) -> int:
         """``climbgen_fault_clear``: bumpless restart; returns the code that was cleared."""

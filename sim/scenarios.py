@@ -47,6 +47,10 @@ Fault kinds and their own keys:
   transitions reach the decoder; needs the ISR input, see ``encoder``).
 * ``tracking``: a heavy external load, ``torque_nm`` at the wheel (default -0.5, negative pulls
   down the wall) (``Plant.set_external_torque``).
+* ``wiring``: miswired from power-up (no ``at_s``, ``until_s``, ``clear_s``), what the firmware's
+  power-up check (robot.toml ``fault_check``) is for: ``mode = "encoder_reversed"`` (default; A
+  and B swapped: the count runs backwards) or ``"motor_reversed"`` (the motor's leads swapped:
+  IN1 and IN2 reach the bridge the other way round).
 
 ``encoder = "counter" | "isr"`` (top level, optional) chooses how the encoder reaches the firmware:
 a 16-bit counter value per tick (default) or every A/B edge through the firmware's 4x ISR decoder
@@ -84,14 +88,14 @@ class Move:
     start_s: float | None = None
 
 
-FAULT_KINDS = ("stall", "encoder_lost", "encoder_miswired", "tracking")
+FAULT_KINDS = ("stall", "encoder_lost", "encoder_miswired", "tracking", "wiring")
 #: per kind: its own keys and the allowed modes (first = default)
 _FAULT_KEYS: dict[str, tuple[str, ...]] = {
     "stall": (), "encoder_lost": ("mode", "jump_counts"), "encoder_miswired": ("mode",),
-    "tracking": ("torque_nm",)}
+    "tracking": ("torque_nm",), "wiring": ("mode",)}
 _FAULT_MODES: dict[str, tuple[str, ...]] = {
     "stall": ("",), "encoder_lost": ("freeze", "jump"), "encoder_miswired": ("reversed", "shorted"),
-    "tracking": ("",)}
+    "tracking": ("",), "wiring": ("encoder_reversed", "motor_reversed")}
 ENCODER_INPUTS = ("counter", "isr")
 
 
@@ -111,6 +115,10 @@ class Fault:
     def needs_isr(self) -> bool:
         """A fault that only exists on the A/B lines (the decoder must see the edges)."""
         return self.kind == "encoder_miswired" and self.mode == "shorted"
+
+    def at_power_up(self) -> bool:
+        """A wiring fault: there from power-up (before the pre-roll), never removed."""
+        return self.kind == "wiring"
 
     def needs_counter(self) -> bool:
         """A fault that only exists as a counter value (edges cannot jump)."""
@@ -213,6 +221,19 @@ FAULT_BUILTIN: dict[str, Scenario] = {
         "fault-tracking", "a 0.5 N m load on the left wheel during a 4 rad climb in 2 s",
         0.2 + HOLD_S, (Move(4.0, 2.0, 0.0),),
         faults=(Fault("tracking", "left", 0.2, torque_nm=-0.5),)),
+}
+
+
+#: The power-up check experiments (``climbgen sim --scenario checks``; the firmware needs
+#: ``fault_check = true``): the case-2 move queued at t = 0, with one axis miswired from
+#: power-up, on the vertical wall.
+CHECK_BUILTIN: dict[str, Scenario] = {
+    "check-encoder-reversed": Scenario(
+        "check-encoder-reversed", "right encoder A/B swapped from power-up, case-2 move", 1.5,
+        (_CLIMB,), faults=(Fault("wiring", "right", 0.0, mode="encoder_reversed"),)),
+    "check-motor-reversed": Scenario(
+        "check-motor-reversed", "left motor leads swapped from power-up, case-2 move", 1.5,
+        (_CLIMB,), faults=(Fault("wiring", "left", 0.0, mode="motor_reversed"),)),
 }
 
 
@@ -363,14 +384,15 @@ def _faults(raw: Any, source: str) -> tuple[Fault, ...]:
         if kind not in FAULT_KINDS:
             raise ConfigError(prefix + "kind", kind, "must be one of " + " | ".join(FAULT_KINDS),
                               source)
-        _known(f, ("kind", "axis", "at_s", "until_s", "clear_s", *_FAULT_KEYS[kind]), prefix,
-               source)
-        for key in ("axis", "at_s"):
+        wiring = kind == "wiring"
+        _known(f, ("kind", "axis", *(() if wiring else ("at_s", "until_s", "clear_s")),
+                   *_FAULT_KEYS[kind]), prefix, source)
+        for key in ("axis",) if wiring else ("axis", "at_s"):
             if key not in f:
                 raise ConfigError(prefix + key, None, "required key is missing", source)
         if not isinstance(f["axis"], str):
             raise ConfigError(prefix + "axis", f["axis"], "must be an axis name", source)
-        at = _num(f["at_s"], prefix + "at_s", source, 0.0, 3600.0)
+        at = 0.0 if wiring else _num(f["at_s"], prefix + "at_s", source, 0.0, 3600.0)
         later = {}
         for key in ("until_s", "clear_s"):
             if key in f:
@@ -450,10 +472,12 @@ def load(name_or_path: str) -> Scenario:
         return BUILTIN[name_or_path]
     if name_or_path in FAULT_BUILTIN:
         return FAULT_BUILTIN[name_or_path]
+    if name_or_path in CHECK_BUILTIN:
+        return CHECK_BUILTIN[name_or_path]
     path = Path(name_or_path)
     if not path.exists():
         raise ConfigError("--scenario", name_or_path,
-                          f"neither a built-in scenario ({', '.join([*BUILTIN, *FAULT_BUILTIN])})"
+                          f"neither a built-in scenario ({', '.join([*BUILTIN, *FAULT_BUILTIN, *CHECK_BUILTIN])})"
                           " nor a file")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8").removeprefix("\ufeff"))
