@@ -54,7 +54,9 @@ class CheckModel:
         fwd = self.phase == 1
         with_ = wrapdiff(pos, self.ext) if fwd else wrapdiff(self.ext, pos)
         against = wrapdiff(self.origin, pos) if fwd else wrapdiff(pos, self.origin)
-        limit = c["away_counts"] if not fwd and self.moved else c["counts"]
+        away = not fwd and self.moved
+        limit = c["away_counts"] if away else c["counts"]
+        ticks = c["away_ticks"] if away else c["ticks"]
         verdict = RUNNING
         if with_ < 0:
             self.ext, with_ = pos, 0
@@ -66,7 +68,7 @@ class CheckModel:
                 verdict = PASSED
         elif against >= limit:
             verdict = UNDECIDED if self.moved else REVERSED
-        elif self.timer >= c["ticks"]:
+        elif self.timer >= ticks:
             if fwd:
                 self._push(pos, 0)
             else:

@@ -53,6 +53,8 @@ WIRING_BIT = BITS[7]
 #: After a first push that moved, the second may coast this many times the check's counts the
 #: first push's way before it counts as moving against its command (its stopping distance).
 CHECK_AWAY = 4
+#: ... and it lasts up to this many times the check's time (it has to stop the wheel first).
+CHECK_AWAY_TIME = 2
 #: Number of detector bits (fault.h FAULT_DETECTORS).
 DETECTORS = len(DETECTOR_BITS)
 #: Reaction codes of fault.h (climbgen_fault_reaction_t), by robot.toml name.
@@ -123,7 +125,8 @@ def axis_faults(axis: AxisSpec, index: int, ts: float) -> dict[str, Any]:
 def _check(axis: AxisSpec, ts: float) -> dict[str, Any]:
     """The power-up wiring check (fault_check_cfg[]): two pushes of +-duty, each decided by
     ``counts`` of travel or ended after ``ticks``; the second push, after a first one that
-    moved, tolerates ``away_counts`` of coasting the first push's way (CHECK_AWAY x counts)."""
+    moved, tolerates ``away_counts`` of coasting the first push's way (CHECK_AWAY x counts) and
+    lasts up to ``away_ticks`` (CHECK_AWAY_TIME x ticks)."""
     f = axis.faults
     return {
         "enabled": f.check,
@@ -133,6 +136,7 @@ def _check(axis: AxisSpec, ts: float) -> dict[str, Any]:
         "away_counts": CHECK_AWAY * f.check_counts,
         "time_s": f.check_time_s,
         "ticks": fault_ticks(f.check_time_s, ts),
+        "away_ticks": min(FAULT_MAX_TICKS, CHECK_AWAY_TIME * fault_ticks(f.check_time_s, ts)),
         "reaction": f.reaction("WIRING"),
         "reaction_code": REACTION_CODES[f.reaction("WIRING")],
     }

@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 from codegen import config, fault_data, pipeline
 from codegen.config import ConfigError
 from codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, HOLD_TIMEOUT, PLAUSIBILITY,
-                                 RUNAWAY, STALL, TRACKING, FaultModel)
+                                 RUNAWAY, STALL, TRACKING, WIRING, FaultModel)
 from sim import cosim, scenarios
 
 import fwbuild
@@ -56,7 +56,7 @@ def test_defaults_and_their_integer_form() -> None:
     assert left["tracking_q4"] == round(0.3 * 1200 / (2 * math.pi) * 16) == 917
     assert left["tracking_ticks"] == 500
     assert [b["bit"] for b in f["bits"]] == [STALL, ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY,
-                                            TRACKING, PLAUSIBILITY, HOLD_TIMEOUT]
+                                            TRACKING, PLAUSIBILITY, HOLD_TIMEOUT, WIRING]
     assert left["reactions"] == config.DEFAULT_REACTIONS
     assert (left["hold_cmd_q14"], left["hold_ticks"]) == (14746, 30000)   # ceil(0.9 * 2^14)
     assert (left["model"]["window_ticks"], left["model"]["check"]) == (24, True)

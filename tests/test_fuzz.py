@@ -80,9 +80,10 @@ def test_random_ticks_exercise_saturation_moves_and_faults(
         # every detector trips but RUNAWAY: a reversed encoder contradicts the model
         # (PLAUSIBILITY) within a few ticks, long before the 0.2 s of RUNAWAY (see the test
         # below); HOLD_TIMEOUT needs a 30 s hold, longer than the driver keeps a fault
-        # (test_faults.py checks it)
+        # (test_faults.py checks it); WIRING needs the power-up check, off in this design
+        # (test_tick.py checks it)
         every = sum(b["bit"] for b in data["faults"]["bits"]
-                    if b["name"] not in ("HOLD_TIMEOUT", "RUNAWAY"))
+                    if b["name"] not in ("HOLD_TIMEOUT", "RUNAWAY", "WIRING"))
         assert bits & every == every, f"fault bits seen {bits:#x}, not all of {every:#x}"
     assert million["traj_err_max"] < 1.0
 

@@ -343,3 +343,18 @@ def test_power_up_check_bit_exact_any_inputs(checked: Harness, counters: tuple[i
             checked.move(0, 50, 20, 0)
         raw = [(r + s) & M16 for r, s in zip(raw, step)]
         checked.tick(raw)
+
+
+@pytest.mark.parametrize("drift, verdict", [(0, 4), (1, 5)])
+def test_power_up_check_no_motion_and_undecided(checked: Harness, drift: int,
+                                                verdict: int) -> None:
+    """A wheel that does not move under either push (encoder or motor not connected): NO_MOTION
+    (4) after both timeouts; one that moves one way under both pushes (a load larger than the
+    check's duty): UNDECIDED (5); both latch WIRING, bit-exact."""
+    checked.start([100, 100])
+    raw = [100, 100]
+    for _ in range(400):
+        raw = [(r + drift) & M16 for r in raw]
+        checked.tick(raw)
+    assert [c.result for c in checked.check] == [verdict, verdict]
+    assert [f.code & 0x80 for f in checked.fault] == [0x80, 0x80]
