@@ -145,6 +145,18 @@ CASES: dict[str, Case] = {
     "cfg axis fault_jump_counts": Case(("--config", "W/in.toml", "--out", "GEN"),
                                        ("axes.left.fault_jump_counts = -1", ">= 0"),
                                        files=toml(AX + "fault_jump_counts = -1\n")),
+    "cfg fault_check": Case(("--config", "W/in.toml", "--out", "GEN"),
+                            ("fault_check = 1", "true or false"),
+                            files=toml("fault_check = 1\n" + AX)),
+    "cfg axis fault_check_duty": Case(("--config", "W/in.toml", "--out", "GEN"),
+                                      ("axes.left.fault_check_duty = 0", "> 0"),
+                                      files=toml(AX + "fault_check_duty = 0\n")),
+    "cfg fault_check_counts": Case(("--config", "W/in.toml", "--out", "GEN"),
+                                   ("fault_check_counts = 0", ">= 1"),
+                                   files=toml("fault_check_counts = 0\n" + AX)),
+    "cfg fault_check_time_s": Case(("--config", "W/in.toml", "--out", "GEN"),
+                                   ("fault_check_time_s = 0", "shorter than one tick"),
+                                   files=toml("fault_check_time_s = 0\n" + AX)),
     "cfg experiment key": Case(("--config", "W/in.toml", "--out", "GEN"),
                                ("experiment.speed = 3", "unknown key"),
                                files=toml("[experiment]\nspeed = 3\n" + AX)),
@@ -203,6 +215,11 @@ CASES: dict[str, Case] = {
                            ("faults.axis = 'middle'", "not an axis"),
                            files=toml("duration_s = 1\n" + STEP + "[[faults]]\nkind = 'stall'\n"
                                       "axis = 'middle'\nat_s = 0.1\n")),
+    "sim wiring fault with a time": Case(
+        ("sim", "--scenario", "W/in.toml", "--out", "SIM"),
+        ("faults[0].at_s = 0.1", "unknown key"),
+        files=toml("duration_s = 1\n" + STEP + "[[faults]]\nkind = 'wiring'\n"
+                   "axis = 'left'\nat_s = 0.1\n")),
     "sim fault after the end": Case(("sim", "--scenario", "W/in.toml", "--out", "SIM"),
                                     ("faults[0].at_s = 5.0", "< duration_s = 1"),
                                     files=toml("duration_s = 1\n" + STEP + "[[faults]]\n"

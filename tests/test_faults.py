@@ -68,7 +68,7 @@ def test_defaults_and_their_integer_form() -> None:
 def test_every_fault_key_is_documented_at_both_levels() -> None:
     for key in config.FAULT_KEYS:
         assert key in config.TOP_KEYS and key in config.AXIS_KEYS
-    assert len(config.FAULT_KEYS) == 11 + 6 + 8
+    assert len(config.FAULT_KEYS) == 11 + 7 + 8 + 4     # thresholds, reactions, model, check
 
 
 def test_top_level_keys_and_per_axis_overrides() -> None:
