@@ -1,7 +1,9 @@
 """Bit-exact Python model of the power-up wiring check of ``fault.c`` (one axis).
 
-``CheckModel(cfg, pos)`` is ``fault_check_t`` after ``fault_check_start()``; ``cfg`` is one
-axis' ``d["faults"]["axes"][i]["check"]`` (the design data).  ``step(pos)`` advances the two
+``CheckModel(cfg, pos)`` is the check of one axis after ``climbgen_check_start()``: ``result``
+is climbgen.c's byte (climbgen_check_t), the rest ``fault_check_t``, which the C keeps in the
+bytes of the idle controller state (:meth:`CheckModel.words`); ``cfg`` is one axis'
+``d["faults"]["axes"][i]["check"]`` (the design data).  ``step(pos)`` advances the two
 pushes with this tick's position (counts, modulo 2^32) and returns the verdict
 (:data:`RUNNING` while a push goes on); ``cmd()`` is the Q14 command of the running push.
 docs/faults.md explains the pushes and why each verdict is what it says.
@@ -29,17 +31,29 @@ class CheckModel:
         self.start(self.pos)
 
     def start(self, pos: int) -> None:
-        """``fault_check_start``: the forward push from ``pos`` (or OFF)."""
+        """``climbgen_check_start``: the forward push from ``pos`` (or OFF)."""
         on = bool(self.cfg["enabled"])
-        self.origin = self.ext = pos
-        self.timer = self.moved = 0
-        self.phase = 1 if on else 0
         self.result = RUNNING if on else OFF
+        if on:
+            self.origin = self.ext = pos
+            self.timer = self.moved = 0
+            self.phase = 1
+
+    @property
+    def running(self) -> bool:
+        """climbgen_check() == RUNNING."""
+        return self.result == RUNNING
 
     def abort(self) -> None:
-        """``fault_check_abort``: another detector latched during the check."""
-        if self.phase:
-            self.phase, self.result = 0, ABORTED
+        """Another detector latched during the check (climbgen_check_tick)."""
+        if self.result == RUNNING:
+            self.result = ABORTED
+
+    def words(self) -> tuple[int, int, int]:
+        """The int32 words of the controller state (acc1, acc2, pos_prev) that climbgen.c's copy
+        of ``fault_check_t`` leaves in it (little-endian: start, ext, timer | phase << 16 |
+        moved << 24)."""
+        return (self.origin, self.ext, self.timer | self.phase << 16 | self.moved << 24)
 
     def cmd(self) -> int:
         """``fault_check_cmd``: +cmd forward, -cmd backward, Q14."""
@@ -73,6 +87,5 @@ class CheckModel:
                 self._push(pos, 0)
             else:
                 verdict = UNDECIDED if self.moved else NO_MOTION
-        if verdict != RUNNING:
-            self.phase, self.result = 0, verdict
+        self.result = verdict
         return verdict

@@ -16,7 +16,7 @@ from typing import Callable
 
 from .check_model import PASSED, RUNNING, CheckModel
 from .fault_model import BRAKE, COAST, HOLD, HOLD_OPEN_LOOP, FaultModel, clamp
-from .model import GpiModel
+from .model import GpiModel, GpiState, to_int32
 
 #: Bridge pins (compare, in1, in2, enable) of COAST; BRAKE is (pwm_top, 0, 0, 1).
 COASTED = (0, 0, 0, 0)
@@ -37,6 +37,20 @@ def q4(pos: int) -> int:
     return ((pos * 16 + (1 << 31)) % (1 << 32)) - (1 << 31)
 
 
+def _alias(check: CheckModel, gpi: GpiModel) -> None:
+    """The check's state in the bytes of the controller state (climbgen.c's memcpy)."""
+    acc1, acc2, pos_prev = (to_int32(w) for w in check.words())
+    gpi.state = GpiState(acc1=acc1, acc2=acc2, pos_prev=pos_prev)
+
+
+def check_start(check: CheckModel, gpi: GpiModel, pos: int) -> None:
+    """climbgen_check_start(): the check from ``pos`` (if configured), in the controller's
+    bytes."""
+    check.start(pos)
+    if check.running:
+        _alias(check, gpi)
+
+
 def _check_tick(fault: FaultModel, gpi: GpiModel, check: CheckModel, pos: int,
                 cmd_prev: int, errors: int, desired_prev: int,
                 traj_step: Callable[[], tuple[int, int]]) -> TickResult | None:
@@ -46,13 +60,14 @@ def _check_tick(fault: FaultModel, gpi: GpiModel, check: CheckModel, pos: int,
         check.abort()
     else:
         verdict = check.step(pos)
+        _alias(check, gpi)
         if verdict not in (RUNNING, PASSED):
             fault.raise_wiring(pos, check.cfg["reaction_code"])
     if fault.code:
         if fault.reaction == HOLD:
             gpi.reset(pos, fault.lh)
         return None
-    if check.phase:
+    if check.running:
         return TickResult(check.cmd(), None, None, None)
     gpi.reset(pos, 0)
     ref, desired = traj_step()
@@ -68,7 +83,7 @@ def axis_tick(fault: FaultModel, gpi: GpiModel, pos: int, cmd_prev: int, errors:
     the last tick (the detectors see it while the check runs, the trajectory waits)."""
     ref = desired = None
     cmd, pins = cmd_prev, None
-    if check is not None and check.phase:
+    if check is not None and check.running:
         r = _check_tick(fault, gpi, check, pos, cmd_prev, errors, desired_prev, traj_step)
         if r is not None:
             return r

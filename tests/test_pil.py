@@ -327,6 +327,44 @@ def test_tick_matches_the_host_bit_for_bit(tick_unit: tick.TickUut, tick_vector:
     assert out.lines == sum(len(r.lines) for r in records) + out.programs
 
 
+@pytest.fixture(scope="session")
+def checked_tick(tmp_path_factory: pytest.TempPathFactory
+                 ) -> tuple[tick.TickUut, list[Case], list[vectors.Record]]:
+    """The tick with the power-up wiring check on (fault_check = true) and a short vector: the
+    co-simulation (the check passes, the moves run), a wheel counting against the push
+    (REVERSED), one counting one way under both pushes (UNDECIDED), counter jumps during the
+    check (ENCODER_JUMP aborts it)."""
+    need_target("host")
+    need_tool("make")
+    tree = tmp_path_factory.mktemp("tick-check") / "firmware"
+    fwbuild.generate(tree, fwbuild.robot(fault_check=True))
+    unit = {u.name: u for u in uut.units(run.load_design(tree), tree)}["tick"]
+    work = tmp_path_factory.mktemp("tick-check-work")
+    n = len(unit.axes)
+    cases = [c for c in unit.cases(SEED, work / "cosim")
+             if c.name in ("cosim_case2_and_back", "counter_max_steps", "long_idle")]
+    cases.append(tick._counter_case("check_reversed", "the encoder counts against the push",
+                                    [500] * n, [[-1] * n] * 200))
+    return unit, cases, run.reference(unit, cases, unit.tree, work)  # type: ignore[return-value]
+
+
+def test_power_up_check_on_every_target(checked_tick: tuple, tmp_path: Path) -> None:
+    """host = the models (tick_model with the check) = QEMU (M3, M0+) = simavr, bit for bit."""
+    unit, cases, records = checked_tick
+    assert unit.verify(records, cases) == ""
+    by = {c.name: (c, r) for c, r in zip(cases, records)}
+    finals = {name: _field(unit, r, c, "fault_left")[-1] for name, (c, r) in by.items()}
+    assert finals["cosim_case2_and_back"] == 0                  # passed, then the moves ran
+    pos = _field(unit, by["cosim_case2_and_back"][1], by["cosim_case2_and_back"][0], "pos_left")
+    assert abs(pos[1000] - 1200 // 6) <= 2
+    assert finals["check_reversed"] == finals["long_idle"] == 0x80      # WIRING
+    assert finals["counter_max_steps"] & 0x04                           # a jump aborted it
+    for target in ("m3", "m0plus", "avr"):
+        t = need_target(target)
+        out = run.run_unit(unit, t, unit.tree, tmp_path / target, cases, records)
+        assert out.ok, (target, out.message)
+
+
 def test_tick_cost_is_split_by_module(tick_unit: tick.TickUut, tmp_path: Path) -> None:
     for name in cost.COST_TARGETS:
         need_target(name)

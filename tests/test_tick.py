@@ -23,7 +23,7 @@ from codegen.check_model import CheckModel
 from codegen.fault_model import FaultModel
 from codegen.fixedpoint import FixedPointPlan, Term
 from codegen.model import GpiModel
-from codegen.tick_model import axis_tick
+from codegen.tick_model import axis_tick, check_start
 
 import fwbuild
 from test_encoder import M16, wrap32
@@ -101,6 +101,8 @@ class Harness:
         for f in self.fault:
             f.start(0, 0)
         self.check = [CheckModel(self.fault_cfg[i]["check"], 0) for i in range(self.n)]
+        for c, g in zip(self.check, self.gpi):
+            check_start(c, g, 0)
         self.cmd = [0] * self.n
         self.ref = [0] * self.n
         self.desired = [0] * self.n
@@ -323,7 +325,7 @@ def test_power_up_check_bit_exact(checked: Harness) -> None:
         checked.fault[i].start(checked.pos[i], 0)
         checked.gpi[i].reset(checked.pos[i], 0)
         checked.cmd[i] = 0
-        checked.check[i].start(checked.pos[i])
+        check_start(checked.check[i], checked.gpi[i], checked.pos[i])
         checked.lib.shadow_init(i, checked.pos[i])
         checked.ref[i] = checked.desired[i] = 16 * checked.pos[i]
         assert checked.lib.host_check(i) == RUNNING

@@ -27,9 +27,10 @@ import random
 from pathlib import Path
 from typing import Any, Sequence
 
+from codegen.check_model import CheckModel
 from codegen.fault_model import FaultModel
 from codegen.model import GpiModel
-from codegen.tick_model import axis_tick
+from codegen.tick_model import axis_tick, check_start
 
 from .uut import Probe, Uut, plan_from_design
 from .vectors import Case, Event, Record, Step, int32
@@ -113,7 +114,16 @@ class TickUut(Uut):
         ref_q4 = traj_step(&traj_cfg[{i}], &pil_cg.axis[{i}].traj, &desired_q4);
         PIL_MARK({base + 3}U);
         pil_traj_restore(&pil_cg.axis[{i}].traj);
-        pil_scratch.gpi = pil_cg.axis[{i}].gpi;
+        /* while the power-up check runs, the controller's bytes hold its state: the probe
+         * then steps a controller at rest (its result is not compared) */
+        checking[{i}] = (climbgen_check(&pil_cg, {i}U) == 1U) ? 1U : 0U;
+        if (checking[{i}] != 0U) {{{{
+            pil_scratch.gpi.acc1 = 0;
+            pil_scratch.gpi.acc2 = 0;
+            pil_scratch.gpi.pos_prev = pos;
+        }}}} else {{{{
+            pil_scratch.gpi = pil_cg.axis[{i}].gpi;
+        }}}}
         PIL_MARK({base + 4}U);
         cmd_q14 = gpi_step_{a}(&pil_scratch.gpi, ref_q4, pos);
         PIL_MARK({base + 5}U);
@@ -124,9 +134,9 @@ class TickUut(Uut):
                                    pil_scratch.gpi.acc2, &pins);
     }}}}
 """)
-        # an axis in fault (latched in this tick or before) skips controller and output: the
-        # chained module probes only describe a healthy axis
-        checks = "".join(f"""    if (climbgen_fault(&pil_cg, {i}U) == 0U) {{{{
+        # an axis in fault (latched in this tick or before) or in its power-up check skips
+        # controller and output: the chained module probes only describe a healthy axis
+        checks = "".join(f"""    if ((climbgen_fault(&pil_cg, {i}U) == 0U) && (checking[{i}] == 0U)) {{{{
         l298n_out_t pins;
 
         pins.compare = pil_compare[{i}];
@@ -331,6 +341,7 @@ void pil_uut_step(const int32_t *in, int32_t *out)
 {{
     const climbgen_axis_t *ax = pil_cg.axis;
     int32_t bad = 0;
+    uint8_t checking[{n}];
     uint8_t i;
 
     for (i = 0U; i < {n}U; ++i) {{
@@ -376,7 +387,9 @@ void pil_uut_step(const int32_t *in, int32_t *out)
             last = [0] * len(self.axes)
             gpis = [GpiModel(p) for p in plans]
             faults = _start(fault_cfg, len(self.axes))
+            checks = _checks(fault_cfg, gpis)
             cmds = [0] * len(self.axes)
+            desired = [0] * len(self.axes)
             ticks = 0
             for item in case.items:
                 n = len(self.outputs) if isinstance(item, Step) else 1
@@ -388,7 +401,9 @@ void pil_uut_step(const int32_t *in, int32_t *out)
                         enc_pos = [0] * len(self.axes)
                         gpis = [GpiModel(p) for p in plans]
                         faults = _start(fault_cfg, len(self.axes))
+                        checks = _checks(fault_cfg, gpis)
                         cmds = [0] * len(self.axes)
+                        desired = [0] * len(self.axes)
                         ticks = 0
                     elif item.kind == EV_TICKS and vals != [int32(ticks)]:
                         return f"case {ci} '{case.name}': ticks = {vals}, counted {ticks}"
@@ -404,7 +419,9 @@ void pil_uut_step(const int32_t *in, int32_t *out)
                     # detectors and reactions (codegen.tick_model); the trajectory's outputs
                     # are the record's
                     r = axis_tick(faults[i], gpis[i], enc_pos[i], cmds[i], 0,
-                                  lambda f=f: (f["ref_q4"], f["desired_q4"]), top)
+                                  lambda f=f: (f["ref_q4"], f["desired_q4"]), top, checks[i],
+                                  desired[i])
+                    desired[i] = f["desired_q4"]
                     cmd = r.cmd
                     pins = r.pins or l298n(cmd, top, int(cfg[a]["min_compare"]), brake,
                                            cfg[a]["invert_motor"])
@@ -435,6 +452,14 @@ def _start(fault_cfg: list[dict[str, Any]], n: int) -> list[FaultModel]:
     for f in faults:
         f.start(0, 0)
     return faults
+
+
+def _checks(fault_cfg: list[dict[str, Any]], gpis: list[GpiModel]) -> list[CheckModel]:
+    """The power-up checks as climbgen_init() starts them (climbgen_check_start)."""
+    checks = [CheckModel(fault_cfg[i]["check"], 0) for i in range(len(gpis))]
+    for c, g in zip(checks, gpis):
+        check_start(c, g, 0)
+    return checks
 
 
 def l298n(cmd: int, top: int, lo: int, zero_brake: int, invert: int) -> tuple[int, int, int, int]:
