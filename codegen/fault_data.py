@@ -168,4 +168,5 @@ def fault_data(spec: RobotSpec) -> dict[str, Any]:
                       for n, c in REACTION_CODES.items()],
         "checks": [{"code": c, "name": n} for c, n in enumerate(CHECK_RESULTS)],
         "axes": [axis_faults(ax, i, spec.ts_s) for i, ax in enumerate(spec.axes)],
+        "check_any": any(ax.faults.check for ax in spec.axes),
     }
