@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 823329e43b3344625339b39bdf471b3a43dac14d1b69db14716ea641f358a545
+ * climbgen-body-sha256: d86bda6352ae737c2ea3aa46bf314902cf0638f17e9664f6d031449a1863ae30
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -15,6 +15,14 @@
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "climbgen.c does not match climbgen_config.h: regenerate both with the same climbgen"
+#endif
+
+/* The power-up check's tick runs only before an axis' first move: out of line, so that the
+ * moving tick does not pay for it (GCC, Clang; elsewhere the compiler decides). */
+#if defined(__GNUC__)
+#define CLIMBGEN_OUT_OF_LINE __attribute__((noinline))
+#else
+#define CLIMBGEN_OUT_OF_LINE
 #endif
 
 /* Write one bridge channel: direction first, then duty, then enable. */
@@ -152,9 +160,75 @@ static void climbgen_control(climbgen_axis_t *ax, int32_t ref_q4, gpi_step_fn st
     }
 }
 
-/* One axis of the tick: trajectory, fault check, then controller and bridge, or the reaction. */
+#if CLIMBGEN_FAULT_CHECK
+#include <string.h>
+
+/* The power-up check starts at the axis' position (if configured): while it runs, its state
+ * lives in the bytes of the controller state, which is idle then and reset when it passes (the
+ * ATmega328P's RAM); the copy goes through memcpy (no type punning). */
+CLIMBGEN_STATIC_ASSERT(sizeof(fault_check_t) <= sizeof(gpi_state_t), check_fits_the_gpi_state);
+
+static void climbgen_check_start(climbgen_axis_t *ax, uint8_t axis)
+{
+    fault_check_t ck;
+
+    ax->check = (uint8_t)CLIMBGEN_CHECK_OFF;
+    if (fault_check_enabled(axis) != 0U) {
+        fault_check_start(&ck, ax->pos);
+        (void)memcpy(&ax->gpi, &ck, sizeof ck);
+        ax->check = (uint8_t)CLIMBGEN_CHECK_RUNNING;
+    }
+}
+
+/* A tick of the power-up check, after the detectors found nothing (before the axis' first
+ * move; the trajectory waits): the check's push, or its verdict.  Returns 1 the tick it passes
+ * (the caller starts the controller). */
+CLIMBGEN_OUT_OF_LINE static uint8_t climbgen_check_tick(climbgen_axis_t *ax, uint8_t axis)
+{
+    fault_check_t ck;
+    uint8_t verdict;
+
+    (void)memcpy(&ck, &ax->gpi, sizeof ck);
+    verdict = fault_check_step(axis, &fault_cfg[axis], &ck, &ax->fault, ax->pos);
+    (void)memcpy(&ax->gpi, &ck, sizeof ck);
+    ax->check = verdict;
+    if (verdict == (uint8_t)CLIMBGEN_CHECK_RUNNING) {
+        ax->cmd_q14 = fault_check_cmd(axis, &ck);
+        climbgen_drive(ax, axis);
+    } else if (fault_reaction(&ax->fault) == (uint8_t)CLIMBGEN_REACT_HOLD) {
+        climbgen_hold_start(ax, axis);           /* WIRING latched, its reaction: hold */
+    } else {
+        /* passed, or another reaction */
+    }
+    return (verdict == (uint8_t)CLIMBGEN_CHECK_PASSED) ? 1U : 0U;
+}
+#endif
+
+/* One axis of the tick: trajectory, fault check, then controller and bridge, or the reaction
+ * (or, before the axis' first move, a tick of the power-up check). */
 static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
 {
+#if CLIMBGEN_FAULT_CHECK
+    if (ax->check == (uint8_t)CLIMBGEN_CHECK_RUNNING) {
+        /* the power-up check (before the first move): the detectors, then its push */
+        if (fault_update(&fault_cfg[axis], &ax->fault, ax->pos, ax->desired_q4, ax->cmd_q14,
+                         ax->enc_errors) != 0U) {
+            ax->check = (uint8_t)CLIMBGEN_CHECK_ABORTED;     /* another detector latched */
+            if (fault_reaction(&ax->fault) == (uint8_t)CLIMBGEN_REACT_HOLD) {
+                climbgen_hold_start(ax, axis);
+            }
+        } else if (climbgen_check_tick(ax, axis) != 0U) {
+            /* passed: the controller starts here (load 0, as at power-up), the trajectory's
+             * reference still holds the start position */
+            gpi_axes[axis].reset(&ax->gpi, ax->pos, 0);
+            ax->rest = 0U;
+            climbgen_control(ax, climbgen_reference(ax, axis), step);
+            climbgen_drive(ax, axis);
+        } else {
+            /* pushing, or WIRING latched */
+        }
+    } else
+#endif
     if (fault_code(&ax->fault) == 0U) {
         int32_t ref_q4 = climbgen_reference(ax, axis);
 
@@ -196,6 +270,9 @@ void climbgen_init(climbgen_t *cg)
         ax->ref_q4 = 0;
         ax->desired_q4 = 0;
         ax->cmd_q14 = 0;
+#if CLIMBGEN_FAULT_CHECK
+        climbgen_check_start(ax, i);
+#endif
         l298n_brake(&l298n_cfg[i], &out);
         climbgen_output(i, &out);
     }
@@ -316,7 +393,25 @@ uint8_t climbgen_fault_clear(climbgen_t *cg, uint8_t axis)
             ax->cmd_q14 = 0;
             ax->desired_q4 = climbgen_q4(ax->pos);
             ax->ref_q4 = ax->desired_q4;
+#if CLIMBGEN_FAULT_CHECK
+            if (ax->check != (uint8_t)CLIMBGEN_CHECK_PASSED) {
+                /* the check never passed (it found the wiring wrong or was interrupted):
+                 * again, from here; a check that is off stays off */
+                climbgen_check_start(ax, axis);
+            }
+#endif
         }
     }
     return code;
+}
+
+uint8_t climbgen_check(const climbgen_t *cg, uint8_t axis)
+{
+#if CLIMBGEN_FAULT_CHECK
+    return (axis < (uint8_t)CLIMBGEN_NUM_AXES) ? cg->axis[axis].check : 0U;
+#else
+    (void)cg;
+    (void)axis;
+    return (uint8_t)CLIMBGEN_CHECK_OFF;          /* no axis has the check */
+#endif
 }

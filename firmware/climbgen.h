@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 20629b1242abbf85ba195c7cf21aa4cffc883e7c304db012c5821cd93b3905df
+ * climbgen-body-sha256: e4850651ae6113cd73ff65095bddfa697c25ed04e00698d8931d51738f83bebf
  */
 #ifndef CLIMBGEN_H
 #define CLIMBGEN_H
@@ -26,6 +26,11 @@
  * the motor terminals (IN1 = IN2 = 0, enable on, compare = pwm_top), COAST turns the bridge off.
  * A hold ends after its time limit: then the axis brakes and the code gains HOLD_TIMEOUT.  Moves
  * are rejected until climbgen_fault_clear().  Other axes keep running.
+ *
+ * Power-up check (fault_check = true in robot.toml; docs/faults.md): climbgen_init() starts it;
+ * the first ticks push each such axis open loop, +duty then -duty, until the encoder confirms
+ * the motor's direction (climbgen_check() PASSED: the controller starts where the wheel is and
+ * returns it to the start position), or latch WIRING.  Moves queued meanwhile wait.
  *
  * Units: positions and targets in encoder counts (1200/1200 per wheel revolution), int32_t, wrapping
  * modulo 2^32 (only differences are used); references in Q4 counts (1/16 count); commands in
@@ -81,6 +86,10 @@ typedef struct {
     uint16_t enc_errors; /**< last invalid-transition count, hal_encoder_errors() */
     int32_t rest_ref_q4; /**< reference of the last controller step, Q4 counts */
     uint8_t rest;       /**< 1: that step left the controller state unchanged (at rest) */
+#if CLIMBGEN_FAULT_CHECK
+    uint8_t check;      /**< the power-up wiring check: climbgen_check_t; while RUNNING, gpi
+                         *   holds the check's state (fault_check_t), not the controller's */
+#endif
 } climbgen_axis_t;
 
 /** The whole controller, caller-owned. */
@@ -138,9 +147,14 @@ uint8_t climbgen_fault(const climbgen_t *cg, uint8_t axis);
  *  without a fault or out of range. */
 uint8_t climbgen_fault_reaction(const climbgen_t *cg, uint8_t axis);
 
+/** The power-up wiring check of the axis: climbgen_check_t (CLIMBGEN_CHECK_OFF when it is not
+ *  configured, or out of range).  While it is RUNNING the tick pushes the wheel open loop and
+ *  the axis' queued moves wait; PASSED: the controller has started, moves run. */
+uint8_t climbgen_check(const climbgen_t *cg, uint8_t axis);
+
 /** Clear the axis' fault with a bumpless restart: the move queue is emptied and the trajectory
  *  holds the current position, the controller restarts there with command 0, the detectors
- *  restart.  Returns the code that was cleared; 0 (and nothing happens) if the axis had no
+ *  restart; an axis whose power-up check had not passed runs it again from there.  Returns the code that was cleared; 0 (and nothing happens) if the axis had no
  *  fault or is out of range.  A cause that persists trips again after its detection time. */
 uint8_t climbgen_fault_clear(climbgen_t *cg, uint8_t axis);
 

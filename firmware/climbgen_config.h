@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 7fc9b14965c34239bfeeb72d009e20ba2a446ece63d24d681c549699c873adac
+ * climbgen-body-sha256: ff58e5e7d82f0c3543cbe0cbac1cc619df214436fec0b033816f1dcccd622d3e
  */
 #ifndef CLIMBGEN_CONFIG_H
 #define CLIMBGEN_CONFIG_H
@@ -28,6 +28,8 @@ extern "C" {
 #define CLIMBGEN_TS_US 1000L
 #define CLIMBGEN_PWM_TOP 799U
 #define CLIMBGEN_NUM_AXES 2
+/* 1: some axis runs the power-up wiring check (fault_check); 0: its code is left out */
+#define CLIMBGEN_FAULT_CHECK 0
 
 /* C99 compile-time check (no _Static_assert before C11). */
 #define CLIMBGEN_STATIC_ASSERT(cond, tag) typedef char climbgen_assert_##tag[(cond) ? 1 : -1]
@@ -121,6 +123,12 @@ CLIMBGEN_STATIC_ASSERT((CLIMBGEN_LEFT_DY_MAX * CLIMBGEN_LEFT_M0_PRE_SCALE) <= 32
 #define CLIMBGEN_LEFT_FAULT_HOLD_CMD 14746        /* Q14: |command| limit while holding (0.9 of full PWM) */
 #define CLIMBGEN_LEFT_FAULT_HOLD_ESCAPE_COUNTS 10U        /* counts (0.05 rad) of encoder travel that end an open-loop hold (0 = never) */
 #define CLIMBGEN_LEFT_FAULT_HOLD_TICKS 30000U        /* ticks (30 s) a hold lasts at most, then brake (0 = no limit) */
+#define CLIMBGEN_LEFT_FAULT_CHECK_ENABLED 0U        /* power-up wiring check before the first move (off; fault_check) */
+#define CLIMBGEN_LEFT_FAULT_CHECK_CMD 8192        /* Q14: the check pushes with +-0.5 of full PWM */
+#define CLIMBGEN_LEFT_FAULT_CHECK_COUNTS 4U        /* counts of travel that decide a push */
+#define CLIMBGEN_LEFT_FAULT_CHECK_AWAY_COUNTS 16U        /* counts the second push may coast the first push's way */
+#define CLIMBGEN_LEFT_FAULT_CHECK_TICKS 50U        /* ticks (0.05 s) a push lasts at most */
+#define CLIMBGEN_LEFT_FAULT_CHECK_AWAY_TICKS 100U        /* ticks the second push lasts at most after a first that moved */
 
 /* ---- axis right: A = 260 rad/s^2/PWM, B = 13 1/s, pole = -50 rad/s, tustin ---- */
 #define CLIMBGEN_RIGHT_INDEX 1
@@ -208,6 +216,12 @@ CLIMBGEN_STATIC_ASSERT((CLIMBGEN_RIGHT_DY_MAX * CLIMBGEN_RIGHT_M0_PRE_SCALE) <= 
 #define CLIMBGEN_RIGHT_FAULT_HOLD_CMD 14746        /* Q14: |command| limit while holding (0.9 of full PWM) */
 #define CLIMBGEN_RIGHT_FAULT_HOLD_ESCAPE_COUNTS 10U        /* counts (0.05 rad) of encoder travel that end an open-loop hold (0 = never) */
 #define CLIMBGEN_RIGHT_FAULT_HOLD_TICKS 30000U        /* ticks (30 s) a hold lasts at most, then brake (0 = no limit) */
+#define CLIMBGEN_RIGHT_FAULT_CHECK_ENABLED 0U        /* power-up wiring check before the first move (off; fault_check) */
+#define CLIMBGEN_RIGHT_FAULT_CHECK_CMD 8192        /* Q14: the check pushes with +-0.5 of full PWM */
+#define CLIMBGEN_RIGHT_FAULT_CHECK_COUNTS 4U        /* counts of travel that decide a push */
+#define CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_COUNTS 16U        /* counts the second push may coast the first push's way */
+#define CLIMBGEN_RIGHT_FAULT_CHECK_TICKS 50U        /* ticks (0.05 s) a push lasts at most */
+#define CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_TICKS 100U        /* ticks the second push lasts at most after a first that moved */
 
 #ifdef __cplusplus
 }

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 9402351e31821888002007915b24fcaf01b792618f4b13e07b5a25c6fd313668
+ * climbgen-body-sha256: 2648121b8811d525f785a1af5da5224f63bece40838a5113949e30707b462991
  */
 #ifndef CLIMBGEN_FAULT_H
 #define CLIMBGEN_FAULT_H
@@ -45,6 +45,10 @@
  * closed-loop hold at the position of detection.  A hold lasts hold_ticks at most (0 = no limit); then the axis brakes and the
  * code gains HOLD_TIMEOUT.
  *
+ * WIRING is not a detector of fault_update(): the power-up check (fault_check_step(), run by
+ * the tick before the axis' first move when fault_check_config() enables it) latches it when the
+ * encoder counts against the motor's pushes, does not count, or cannot decide.
+ *
  * The result is a bit mask (climbgen_fault_bit_t); once nonzero it is LATCHED: fault_update()
  * returns it unchanged and evaluates nothing until fault_init() restarts the detectors.  All
  * position arithmetic is modulo 2^32 (wrap-safe differences), every timer saturates at 65535:
@@ -70,7 +74,8 @@ typedef enum {
     CLIMBGEN_FAULT_RUNAWAY = 0x08, /**< position moves persistently against a large command (miswired or reversed encoder, motor polarity) */
     CLIMBGEN_FAULT_TRACKING = 0x10, /**< the tracking error theta* - position beyond the limit for too long (overload) */
     CLIMBGEN_FAULT_PLAUSIBILITY = 0x20, /**< the encoder disagrees with the motion the wheel's model predicts from the applied command (frozen or reversed encoder, blocked wheel) */
-    CLIMBGEN_FAULT_HOLD_TIMEOUT = 0x40 /**< a holding reaction reached its time limit: the axis now brakes */
+    CLIMBGEN_FAULT_HOLD_TIMEOUT = 0x40, /**< a holding reaction reached its time limit: the axis now brakes */
+    CLIMBGEN_FAULT_WIRING = 0x80 /**< the power-up check found the encoder counting against the motor (reversed encoder or motor polarity), no motion, or could not decide */
 } climbgen_fault_bit_t;
 
 /** Reaction of an axis in fault; a larger value takes precedence when several bits latch. */
@@ -81,6 +86,54 @@ typedef enum {
     CLIMBGEN_REACT_BRAKE = 3,          /**< motor terminals shorted */
     CLIMBGEN_REACT_COAST = 4           /**< bridge off */
 } climbgen_fault_reaction_t;
+
+/** Result of the power-up wiring check (climbgen_check()). */
+typedef enum {
+    CLIMBGEN_CHECK_OFF = 0,       /**< not configured (fault_check = false): no check */
+    CLIMBGEN_CHECK_RUNNING = 1,   /**< pushing; the axis' moves wait */
+    CLIMBGEN_CHECK_PASSED = 2,    /**< the encoder counts the way the motor pushes */
+    CLIMBGEN_CHECK_REVERSED = 3,  /**< it counts against the push: encoder or motor reversed
+                                   *   (which of the two cannot be told apart), or a load
+                                   *   larger than the check's duty; WIRING */
+    CLIMBGEN_CHECK_NO_MOTION = 4, /**< no travel in either push: encoder or motor not
+                                   *   connected, wheel blocked; WIRING */
+    CLIMBGEN_CHECK_UNDECIDED = 5, /**< the wheel moved the first push's way under both pushes:
+                                   *   a load larger than the check's duty; WIRING */
+    CLIMBGEN_CHECK_ABORTED = 6    /**< another detector latched during the check */
+} climbgen_check_t;
+
+/** The power-up wiring check of one axis (ROM): a forward push of +cmd, then a backward push of
+ *  -cmd, each until the wheel has moved counts its way (from its extreme the other way) or
+ *  moved against it from the push's start (counts), or for ticks; the second push after a
+ *  first that moved: away counts, away_ticks (it stops the wheel first; docs/faults.md). */
+typedef struct {
+    int16_t cmd;          /**< Q14 duty of the pushes, 1 .. 16384 */
+    uint16_t counts;      /**< travel that decides a push, counts, >= 1 */
+    uint16_t away;        /**< second push after a first that moved: travel against it, counts */
+    uint16_t ticks;       /**< longest push, ticks, >= 1 */
+    uint16_t away_ticks;  /**< longest second push after a first that moved, ticks, >= 1 */
+    uint8_t enabled;      /**< 1: climbgen_init() starts the check */
+    uint8_t reaction;     /**< climbgen_fault_reaction_t of WIRING */
+} fault_check_cfg_t;
+
+/** The running check's state of one axis (its verdict is the caller's: climbgen.c keeps it in a
+ *  byte and this state, while the check runs, in the bytes of the then idle controller state;
+ *  little-endian targets lay it out alike: offsets 0, 4, 8, 10, 11). */
+typedef struct {
+    int32_t start;        /**< position at the push's start, counts */
+    int32_t ext;          /**< the push's extreme against its command (lowest forward, highest
+                           *   backward), counts */
+    uint16_t timer;       /**< ticks of this push */
+    uint8_t phase;        /**< 1: forward push; 2: backward push */
+    uint8_t moved;        /**< 1: the forward push moved counts its way */
+} fault_check_t;
+
+/** The check's configuration of axis (from immediates: the ATmega328P keeps const tables in
+ *  RAM, and the check runs before the first move only); an axis out of range: disabled. */
+void fault_check_config(uint8_t axis, fault_check_cfg_t *cc);
+
+/** 1 if the axis' power-up check is configured (fault_check). */
+uint8_t fault_check_enabled(uint8_t axis);
 
 /** The observer's load: Q(14 + FAULT_W_BITS) duty, clamped to +-FAULT_W_LIM (its Q14 value
  *  fits int16_t). */
@@ -225,6 +278,18 @@ int16_t fault_hold_load(const fault_state_t *st);
 
 /** The position where the fault was detected, counts (HOLD holds there). */
 int32_t fault_hold_position(const fault_state_t *st);
+
+/** Start the power-up check's forward push at pos. */
+void fault_check_start(fault_check_t *ck, int32_t pos);
+
+/** One tick of axis' running check, after fault_update() found no fault: advances the pushes
+ *  with this tick's position and returns the verdict (climbgen_check_t: RUNNING while a push
+ *  goes on); a verdict other than RUNNING and PASSED latches WIRING (with its reaction). */
+uint8_t fault_check_step(uint8_t axis, const fault_cfg_t *cfg, fault_check_t *ck,
+                         fault_state_t *st, int32_t pos);
+
+/** The running check's command for this tick, Q14 (+cmd forward, -cmd backward). */
+int16_t fault_check_cmd(uint8_t axis, const fault_check_t *ck);
 
 #ifdef __cplusplus
 }

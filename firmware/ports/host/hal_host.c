@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 2c43113e557f9e9c4a92f1785d5cd8a54fb8bb3c5c0e07c4679d0acf4e9d74d2
+ * climbgen-body-sha256: 9c7fc5402b9dd518b9ad8f3043794bc595f61ff4c28ca1dda738c7605e047015
  */
 /*
  * Host port (see host_port.h): hal.h on plain variables, plus the co-simulation API.
@@ -230,6 +230,11 @@ uint8_t host_fault_reaction(uint8_t axis)
 uint8_t host_fault_clear(uint8_t axis)
 {
     return climbgen_fault_clear(&host_cg, axis);
+}
+
+uint8_t host_check(uint8_t axis)
+{
+    return climbgen_check(&host_cg, axis);
 }
 
 uint32_t host_ticks(void)

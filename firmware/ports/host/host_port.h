@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 62eb401d69d76dc8bde737e898fa3ae46913fb78ca88b1405b36154eff3afd7a
+ * climbgen-body-sha256: 78784c9d19d4bbcb0beb5320b9316ac96dd32849db6906d3371bcb5859eb84b1
  */
 #ifndef CLIMBGEN_HOST_PORT_H
 #define CLIMBGEN_HOST_PORT_H
@@ -104,6 +104,8 @@ uint8_t host_fault(uint8_t axis);
 uint8_t host_fault_reaction(uint8_t axis);
 /** climbgen_fault_clear(): bumpless restart of an axis in fault; returns the cleared code. */
 uint8_t host_fault_clear(uint8_t axis);
+/** climbgen_check(): the power-up wiring check's state (climbgen_check_t), 0 = off. */
+uint8_t host_check(uint8_t axis);
 
 /** Identification experiments (experiment.h) on the port's own exp_t: exp_start(),
  *  exp_tick() (call it instead of host_tick() while it returns 1), exp_stop(), exp_running(). */
