@@ -4,25 +4,18 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: d86bda6352ae737c2ea3aa46bf314902cf0638f17e9664f6d031449a1863ae30
+ * climbgen-body-sha256: 3cef92108e34638fd43d2718aedf46e0bc2bbc29ec1ef8447f142b0a5f7b5730
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
  * configuration the const tables of encoder.c, fault.c, l298n.c and trajectory.c.
  */
+#include <string.h>
 #include "climbgen.h"
 #include "hal.h"
 
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "climbgen.c does not match climbgen_config.h: regenerate both with the same climbgen"
-#endif
-
-/* The power-up check's tick runs only before an axis' first move: out of line, so that the
- * moving tick does not pay for it (GCC, Clang; elsewhere the compiler decides). */
-#if defined(__GNUC__)
-#define CLIMBGEN_OUT_OF_LINE __attribute__((noinline))
-#else
-#define CLIMBGEN_OUT_OF_LINE
 #endif
 
 /* Write one bridge channel: direction first, then duty, then enable. */
@@ -161,7 +154,13 @@ static void climbgen_control(climbgen_axis_t *ax, int32_t ref_q4, gpi_step_fn st
 }
 
 #if CLIMBGEN_FAULT_CHECK
-#include <string.h>
+/* The power-up check's tick runs only before an axis' first move: out of line, so that the
+ * moving tick does not pay for it (GCC, Clang; elsewhere the compiler decides). */
+#if defined(__GNUC__)
+#define CLIMBGEN_OUT_OF_LINE __attribute__((noinline))
+#else
+#define CLIMBGEN_OUT_OF_LINE
+#endif
 
 /* The power-up check starts at the axis' position (if configured): while it runs, its state
  * lives in the bytes of the controller state, which is idle then and reset when it passes (the
