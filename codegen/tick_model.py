@@ -54,8 +54,8 @@ def check_start(check: CheckModel, gpi: GpiModel, pos: int) -> None:
 def _check_tick(fault: FaultModel, gpi: GpiModel, check: CheckModel, pos: int,
                 cmd_prev: int, errors: int, desired_prev: int,
                 traj_step: Callable[[], tuple[int, int]]) -> TickResult | None:
-    """climbgen_check_tick(): the detectors, then the check's push; None when a fault latched
-    (the reaction follows), else this tick's result."""
+    """climbgen_check_axis_tick(): the detectors, then the check's push; None when a fault
+    latched (the reaction follows), else this tick's result."""
     if fault.update(pos, desired_prev, cmd_prev, errors):
         check.abort()
     else:
@@ -69,9 +69,8 @@ def _check_tick(fault: FaultModel, gpi: GpiModel, check: CheckModel, pos: int,
         return None
     if check.running:
         return TickResult(check.cmd(), None, None, None)
-    gpi.reset(pos, 0)
-    ref, desired = traj_step()
-    return TickResult(gpi.step(ref, pos), None, ref, desired)
+    gpi.reset(pos, 0)                       # passed: command 0 this tick, the controller next
+    return TickResult(0, None, None, None)
 
 
 def axis_tick(fault: FaultModel, gpi: GpiModel, pos: int, cmd_prev: int, errors: int,
