@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 3cef92108e34638fd43d2718aedf46e0bc2bbc29ec1ef8447f142b0a5f7b5730
+ * climbgen-body-sha256: 11d1f8a79c3b68e5c7a57a90fc967342b748060f3e3ea25c15cc4b7c0738b4aa
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -201,33 +201,37 @@ CLIMBGEN_OUT_OF_LINE static uint8_t climbgen_check_tick(climbgen_axis_t *ax, uin
     }
     return (verdict == (uint8_t)CLIMBGEN_CHECK_PASSED) ? 1U : 0U;
 }
+
+/* One axis of the tick in its power-up check (before its first move; the trajectory waits):
+ * the detectors as in every tick, then the check's push.  The tick it passes, the controller
+ * restarts here (load 0, as at power-up) and the command is 0; from the next tick the axis
+ * runs as every axis (the trajectory's reference still holds the start position).  Returns 1
+ * when a fault latched (the caller's climbgen_axis_tick() reacts), else 0.  Kept apart from
+ * climbgen_axis_tick(), so that the moving tick's code is what it is without the check. */
+CLIMBGEN_OUT_OF_LINE static uint8_t climbgen_check_axis_tick(climbgen_axis_t *ax, uint8_t axis)
+{
+    if (fault_update(&fault_cfg[axis], &ax->fault, ax->pos, ax->desired_q4, ax->cmd_q14,
+                     ax->enc_errors) != 0U) {
+        ax->check = (uint8_t)CLIMBGEN_CHECK_ABORTED;         /* another detector latched */
+        if (fault_reaction(&ax->fault) == (uint8_t)CLIMBGEN_REACT_HOLD) {
+            climbgen_hold_start(ax, axis);
+        }
+    } else if (climbgen_check_tick(ax, axis) != 0U) {
+        gpi_axes[axis].reset(&ax->gpi, ax->pos, 0);
+        ax->rest = 0U;
+        ax->cmd_q14 = 0;
+        climbgen_drive(ax, axis);
+    } else {
+        /* pushing, or WIRING latched */
+    }
+    return (fault_code(&ax->fault) != 0U) ? 1U : 0U;
+}
+
 #endif
 
-/* One axis of the tick: trajectory, fault check, then controller and bridge, or the reaction
- * (or, before the axis' first move, a tick of the power-up check). */
+/* One axis of the tick: trajectory, fault check, then controller and bridge, or the reaction. */
 static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
 {
-#if CLIMBGEN_FAULT_CHECK
-    if (ax->check == (uint8_t)CLIMBGEN_CHECK_RUNNING) {
-        /* the power-up check (before the first move): the detectors, then its push */
-        if (fault_update(&fault_cfg[axis], &ax->fault, ax->pos, ax->desired_q4, ax->cmd_q14,
-                         ax->enc_errors) != 0U) {
-            ax->check = (uint8_t)CLIMBGEN_CHECK_ABORTED;     /* another detector latched */
-            if (fault_reaction(&ax->fault) == (uint8_t)CLIMBGEN_REACT_HOLD) {
-                climbgen_hold_start(ax, axis);
-            }
-        } else if (climbgen_check_tick(ax, axis) != 0U) {
-            /* passed: the controller starts here (load 0, as at power-up), the trajectory's
-             * reference still holds the start position */
-            gpi_axes[axis].reset(&ax->gpi, ax->pos, 0);
-            ax->rest = 0U;
-            climbgen_control(ax, climbgen_reference(ax, axis), step);
-            climbgen_drive(ax, axis);
-        } else {
-            /* pushing, or WIRING latched */
-        }
-    } else
-#endif
     if (fault_code(&ax->fault) == 0U) {
         int32_t ref_q4 = climbgen_reference(ax, axis);
 
@@ -286,8 +290,20 @@ void climbgen_tick(climbgen_t *cg)
         cg->axis[i].pos = enc_update(&enc_cfg[i], &cg->axis[i].enc, hal_encoder_counter(i));
         cg->axis[i].enc_errors = hal_encoder_errors(i);
     }
-    climbgen_axis_tick(&cg->axis[CLIMBGEN_LEFT_INDEX], CLIMBGEN_LEFT_INDEX, gpi_step_left); /* axis left */
-    climbgen_axis_tick(&cg->axis[CLIMBGEN_RIGHT_INDEX], CLIMBGEN_RIGHT_INDEX, gpi_step_right); /* axis right */
+#if CLIMBGEN_FAULT_CHECK
+    if ((cg->axis[CLIMBGEN_LEFT_INDEX].check != (uint8_t)CLIMBGEN_CHECK_RUNNING)
+        || (climbgen_check_axis_tick(&cg->axis[CLIMBGEN_LEFT_INDEX], CLIMBGEN_LEFT_INDEX) != 0U))
+#endif
+    {
+        climbgen_axis_tick(&cg->axis[CLIMBGEN_LEFT_INDEX], CLIMBGEN_LEFT_INDEX, gpi_step_left); /* axis left */
+    }
+#if CLIMBGEN_FAULT_CHECK
+    if ((cg->axis[CLIMBGEN_RIGHT_INDEX].check != (uint8_t)CLIMBGEN_CHECK_RUNNING)
+        || (climbgen_check_axis_tick(&cg->axis[CLIMBGEN_RIGHT_INDEX], CLIMBGEN_RIGHT_INDEX) != 0U))
+#endif
+    {
+        climbgen_axis_tick(&cg->axis[CLIMBGEN_RIGHT_INDEX], CLIMBGEN_RIGHT_INDEX, gpi_step_right); /* axis right */
+    }
     cg->ticks++;
 }
 
