@@ -51,16 +51,17 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "compiler."),
     Deviation(
         "misra", "misra-c2012-2.5", "advisory",
-        ("climbgen_config.h", "experiment.h", "hal.h", "trajectory.h", "ports/avr/main.c",
-         "ports/cortex-m/hal_stm32.c", "ports/cortex-m/main.c", "ports/cortex-m/startup.c",
-         "ports/cortex-m/stm32.h", "ports/cortex-m/stm32_port.h"),
+        ("climbgen.c", "climbgen_config.h", "experiment.h", "hal.h", "trajectory.h",
+         "ports/avr/main.c", "ports/cortex-m/hal_stm32.c", "ports/cortex-m/main.c",
+         "ports/cortex-m/startup.c", "ports/cortex-m/stm32.h", "ports/cortex-m/stm32_port.h"),
         "Unused macros: the public configuration (every design constant and proven bound as "
         "`CLIMBGEN_<AXIS>_*`, the version string, the PWM tolerances, TRAJ_ORDER, the "
         "experiments' start delay) is there for the application, the tests and the fuzz "
         "drivers, not for the modules; the STM32 register map and clock constants cover three "
         "families, and the example mains serve both the move demo and the identification "
-        "experiment: each build uses its own part (the addon counts macros of inactive #if "
-        "branches as well)."),
+        "experiment, and climbgen.c's out-of-line marker serves the power-up check, compiled "
+        "only when a robot has it: each build uses its own part (the addon counts macros of "
+        "inactive #if branches as well)."),
     Deviation(
         "misra", "misra-c2012-2.4", "advisory", ("fault.h",),
         "`climbgen_fault_bit_t` names the fault bits of the public API (a fault code is their "
