@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 00b99d36e6f5863fbe8c5773e31c73864a452f51307acbb030c54206473af4dd
+ * climbgen-body-sha256: c51bf35d199c061d7b24f4a27a96e81613a1b4aa6f49b05579b21a808637fd66
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -32,17 +32,23 @@
 #else
 #define FAULT_OUT_OF_LINE
 #endif
+/* The small helpers with a constant shift count inline (GCC, Clang): a shift by a constant is
+ * a few instructions, or byte moves, where a call shifts one bit per loop pass on the AVR. */
+#if defined(__GNUC__)
+#define FAULT_INLINE __attribute__((always_inline)) static inline
+#else
+#define FAULT_INLINE static
+#endif
 
 CLIMBGEN_STATIC_ASSERT(GPI_CMD_ONE == 16384 && GPI_REF_FRAC_BITS == 4, fault_formats_q14_q4);
 CLIMBGEN_STATIC_ASSERT(FAULT_CHECK_EVERY == 4U, fault_check_every_is_a_mask);
+CLIMBGEN_STATIC_ASSERT(FAULT_DETECTORS <= 8U, fault_detector_bits_fit_uint8);
 CLIMBGEN_STATIC_ASSERT(FAULT_W_BITS == 8U && FAULT_W_LIM < (INT32_C(1) << 23), fault_w_rounds_in_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_STALL_CMD >= 1 && CLIMBGEN_LEFT_FAULT_STALL_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD >= 1 && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD <= GPI_CMD_ONE, left_fault_commands_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_TRACKING_Q4 >= 1 && CLIMBGEN_LEFT_FAULT_TRACKING_Q4 <= INT32_MAX && CLIMBGEN_LEFT_FAULT_JUMP_COUNTS <= 32767 && CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS >= 1, left_fault_limits_in_range);
-CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_CHECK_CMD >= 1 && CLIMBGEN_LEFT_FAULT_CHECK_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_CHECK_COUNTS >= 1 && CLIMBGEN_LEFT_FAULT_CHECK_AWAY_COUNTS >= CLIMBGEN_LEFT_FAULT_CHECK_COUNTS && CLIMBGEN_LEFT_FAULT_CHECK_AWAY_COUNTS <= 65535 && CLIMBGEN_LEFT_FAULT_CHECK_TICKS >= 1 && CLIMBGEN_LEFT_FAULT_CHECK_AWAY_TICKS >= CLIMBGEN_LEFT_FAULT_CHECK_TICKS && CLIMBGEN_LEFT_FAULT_CHECK_AWAY_TICKS <= 65535, left_fault_check_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_HOLD_CMD >= 1 && CLIMBGEN_LEFT_FAULT_HOLD_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_MODEL_TICKS >= FAULT_CHECK_EVERY && CLIMBGEN_LEFT_FAULT_MODEL_TICKS <= 252 && (CLIMBGEN_LEFT_FAULT_MODEL_TICKS % FAULT_CHECK_EVERY) == 0U, left_fault_hold_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_STALL_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_STALL_CMD <= GPI_CMD_ONE && CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD <= GPI_CMD_ONE, right_fault_commands_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 >= 1 && CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 <= INT32_MAX && CLIMBGEN_RIGHT_FAULT_JUMP_COUNTS <= 32767 && CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS >= 1, right_fault_limits_in_range);
-CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_CHECK_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_CHECK_CMD <= GPI_CMD_ONE && CLIMBGEN_RIGHT_FAULT_CHECK_COUNTS >= 1 && CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_COUNTS >= CLIMBGEN_RIGHT_FAULT_CHECK_COUNTS && CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_COUNTS <= 65535 && CLIMBGEN_RIGHT_FAULT_CHECK_TICKS >= 1 && CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_TICKS >= CLIMBGEN_RIGHT_FAULT_CHECK_TICKS && CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_TICKS <= 65535, right_fault_check_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_HOLD_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_HOLD_CMD <= GPI_CMD_ONE && CLIMBGEN_RIGHT_FAULT_MODEL_TICKS >= FAULT_CHECK_EVERY && CLIMBGEN_RIGHT_FAULT_MODEL_TICKS <= 252 && (CLIMBGEN_RIGHT_FAULT_MODEL_TICKS % FAULT_CHECK_EVERY) == 0U, right_fault_hold_in_range);
 
 /* Per axis: the reduced model (bounds, Q F counts: left F = 16, |v| <= 917504, |residual| <= 48383522, tol <= 2922837, hold products <= 1591100498; right F = 16, |v| <= 1179648, |residual| <= 63360488, tol <= 4471190, hold products <= 973016321). */
@@ -56,7 +62,7 @@ const fault_cfg_t fault_cfg[CLIMBGEN_NUM_AXES] = {
       (uint16_t)CLIMBGEN_LEFT_FAULT_RUNAWAY_TICKS, (uint16_t)CLIMBGEN_LEFT_FAULT_JUMP_COUNTS, (uint16_t)CLIMBGEN_LEFT_FAULT_ENCODER_ERRORS,
       (uint16_t)CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS, (uint16_t)CLIMBGEN_LEFT_FAULT_TRACKING_TICKS,
       (int16_t)CLIMBGEN_LEFT_FAULT_HOLD_CMD, (uint16_t)CLIMBGEN_LEFT_FAULT_HOLD_TICKS,
-      (uint16_t)CLIMBGEN_LEFT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } }, /* left: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop, WIRING brake */
+      (uint16_t)CLIMBGEN_LEFT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } }, /* left: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop */
     { { INT32_C(1179648), INT32_C(98304), INT32_C(814),
         13017, 852, 22938, 3166, 282, 16497, 13198, 18,
         0, 0, 0, 1, 2U, 7U, 12U, 8U,
@@ -66,7 +72,7 @@ const fault_cfg_t fault_cfg[CLIMBGEN_NUM_AXES] = {
       (uint16_t)CLIMBGEN_RIGHT_FAULT_RUNAWAY_TICKS, (uint16_t)CLIMBGEN_RIGHT_FAULT_JUMP_COUNTS, (uint16_t)CLIMBGEN_RIGHT_FAULT_ENCODER_ERRORS,
       (uint16_t)CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS, (uint16_t)CLIMBGEN_RIGHT_FAULT_TRACKING_TICKS,
       (int16_t)CLIMBGEN_RIGHT_FAULT_HOLD_CMD, (uint16_t)CLIMBGEN_RIGHT_FAULT_HOLD_TICKS,
-      (uint16_t)CLIMBGEN_RIGHT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } } /* right: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop, WIRING brake */
+      (uint16_t)CLIMBGEN_RIGHT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } } /* right: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop */
 };
 
 /* (a - b) modulo 2^32 as a signed value. */
@@ -103,7 +109,7 @@ static uint16_t fault_inc(uint16_t timer)
 /* floor(x / 2^n), 0 <= n <= 31, with one unsigned shift (no shift of a negative value; the
  * ATmega328P shifts by a variable count one bit per loop): -x - 1 >= 0 for x < 0, and
  * floor(x / 2^n) = -floor((-x - 1) / 2^n) - 1 there (n < 32: fault_shr). */
-static uint32_t fault_shr(uint32_t u, uint8_t n)
+FAULT_INLINE uint32_t fault_shr(uint32_t u, uint8_t n)
 {
     uint32_t r = u;
     uint8_t k = n;
@@ -119,7 +125,7 @@ static uint32_t fault_shr(uint32_t u, uint8_t n)
     return r >> k;
 }
 
-static int32_t fault_asr(int32_t x, uint8_t n)
+FAULT_INLINE int32_t fault_asr(int32_t x, uint8_t n)
 {
     int32_t result;
 
@@ -165,7 +171,7 @@ static int32_t fault_abs(int32_t x)
 /* round(x c / 2^16) (ties up), 0 <= c <= 32767, exact for every x: x = hi 2^16 + lo with
  * 0 <= lo < 2^16, so (x c + 2^15) / 2^16 = hi c + (lo c + 2^15) / 2^16; two 16 x 16 -> 32 bit
  * products, lo c + 2^15 < 2^31. */
-static int32_t fault_mulq(int32_t x, int16_t c)
+FAULT_INLINE int32_t fault_mulq(int32_t x, int16_t c)
 {
     uint32_t ux = (uint32_t)x;
     uint16_t hu = (uint16_t)(ux >> 16);          /* the high half, two's complement */
@@ -176,31 +182,43 @@ static int32_t fault_mulq(int32_t x, int16_t c)
     return ((int32_t)hi * (int32_t)c) + (int32_t)(low >> 16);
 }
 
-/* the gain (c, k): mulq(x, c) 256^k, k = -1: floor(mulq(x, c) / 256) (bounded: the plan) */
-static int32_t fault_gain(int32_t x, int16_t c, int8_t k)
+/* the gain (c, k): mulq(x, c) 256^k, k = -1 .. 2 (the plan), k = -1: floor(mulq(x, c) / 256)
+ * (bounded: the plan); each scale a constant byte shift */
+FAULT_INLINE int32_t fault_gain(int32_t x, int16_t c, int8_t k)
 {
     int32_t r = fault_mulq(x, c);
-    int8_t i;
 
     if (k < 0) {
         r = fault_asr(r, 8U);
-    }
-    for (i = 0; i < k; i++) {
-        r *= 256;
+    } else if (k == 1) {
+        r *= INT32_C(256);
+    } else if (k >= 2) {
+        r *= INT32_C(65536);
+    } else {
+        /* k = 0: as it is */
     }
     return r;
 }
 
-/* x 2^F in Q F, F = 8 f_bytes: whole bytes (bounded: the plan) */
-static int32_t fault_up(int32_t x, uint8_t f_bytes)
+/* x 2^F in Q F, F = 8 f_bytes, f_bytes = 1 or 2 (the plan): whole bytes (bounded: the plan) */
+FAULT_INLINE int32_t fault_up(int32_t x, uint8_t f_bytes)
 {
-    int32_t r = x;
-    uint8_t i;
+    int32_t r = x * INT32_C(256);
 
-    for (i = 0U; i < f_bytes; i++) {
-        r *= 256;
+    if (f_bytes >= 2U) {
+        r *= INT32_C(256);
     }
     return r;
+}
+
+/* mulq(x 2^F, c) of a count x, F = 8 f_bytes (1 or 2: the plan), with one product: for F = 16,
+ * (x 2^16 c + 2^15) / 2^16 floors to x c; for F = 8 to floor((x c + 2^7) / 2^8) (the same bits
+ * as mulq, |x c| < 2^31: |x| <= 32767, 0 <= c <= 32767) */
+FAULT_INLINE int32_t fault_mulq_up(int16_t x, int16_t c, uint8_t f_bytes)
+{
+    int32_t xc = (int32_t)x * (int32_t)c;
+
+    return (f_bytes >= 2U) ? xc : fault_asr(xc + INT32_C(128), 8U);
 }
 
 /* The model's speed now, from the window's start: v0 - b n v0 + a (sum u - n wq), Q F. */
@@ -358,7 +376,7 @@ static void fault_restart(const fault_model_t *m, fault_state_t *st)
  * at the end) and w, and the next window begins. */
 FAULT_OUT_OF_LINE static void fault_close(const fault_model_t *m, fault_state_t *st, int32_t r)
 {
-    int32_t ve = st->v0 - fault_mulq(fault_up((int32_t)st->p, m->f_bytes), m->c_b)
+    int32_t ve = st->v0 - fault_mulq_up(st->p, m->c_b, m->f_bytes)
                  + fault_gain(st->su - ((int32_t)st->n * (int32_t)st->wq), m->c_a, m->k_a);
 
     st->v0 = fault_clamp(ve + fault_gain(r, m->c_lv, m->k_lv), m->v_lim);
@@ -369,7 +387,7 @@ FAULT_OUT_OF_LINE static void fault_close(const fault_model_t *m, fault_state_t 
 
 /* The residual after n ticks of the window: measured - predicted travel (each tick's travel
  * the mean of its start and end speed), Q F counts. */
-FAULT_OUT_OF_LINE static int32_t fault_residual(const fault_model_t *m, const fault_state_t *st)
+FAULT_INLINE int32_t fault_residual(const fault_model_t *m, const fault_state_t *st)
 {
     uint16_t nn = (uint16_t)((uint16_t)st->n * (uint16_t)st->n);
     int32_t nv = (int32_t)st->n * st->v0;
@@ -380,15 +398,16 @@ FAULT_OUT_OF_LINE static int32_t fault_residual(const fault_model_t *m, const fa
     return fault_up((int32_t)st->p, m->f_bytes) - pred;
 }
 
-/* The tolerance after n ticks: q_tol + mismatch (a SSX + b |PP - n(n-1)/2 v0|) + load n^2. */
-FAULT_OUT_OF_LINE static int32_t fault_tolerance(const fault_model_t *m, const fault_state_t *st)
+/* The tolerance after n ticks: q_tol + mismatch (a SSX + b |PP - n(n-1)/2 v0|) + load n^2;
+ * fixed = q_tol + load n^2 (nn = n^2), which the caller has computed. */
+FAULT_OUT_OF_LINE static int32_t fault_tolerance(const fault_model_t *m, const fault_state_t *st,
+                                                 uint16_t nn, int32_t fixed)
 {
-    uint16_t nn = (uint16_t)((uint16_t)st->n * (uint16_t)st->n);
     uint16_t t = (uint16_t)((uint16_t)(nn - st->n) >> 1);
     int32_t d = fault_up(st->pp, m->f_bytes) - ((int32_t)t * st->v0);
     int32_t var = fault_gain(st->ssx, m->c_a, m->k_a) + fault_mulq(fault_abs(d), m->c_b);
 
-    return m->q_tol + fault_gain(var, m->c_k, m->k_k) + (m->load_tol * (int32_t)nn);
+    return fixed + fault_gain(var, m->c_k, m->k_k);
 }
 
 /* A window's edge, the rare part of a plausibility tick: the close of the window that ended
@@ -406,8 +425,8 @@ FAULT_OUT_OF_LINE static void fault_window_edge(const fault_model_t *m, fault_st
     }
     st->u0 = u;
     /* fault_rnd(w, FAULT_W_BITS) with one whole-byte shift: |w| <= FAULT_W_LIM < 2^23, so
-     * w + 2^7 cannot overflow (the same bits) */
-    st->wq = (int16_t)fault_clamp(fault_asr(st->w + (INT32_C(1) << (FAULT_W_BITS - 1U)),
+     * w + 2^7 (FAULT_W_BITS = 8: static assert) cannot overflow (the same bits) */
+    st->wq = (int16_t)fault_clamp(fault_asr(st->w + INT32_C(128),
                                             FAULT_W_BITS), (int32_t)GPI_CMD_ONE);
     st->wh = (int16_t)(st->wh + fault_asr((int32_t)st->wq - (int32_t)st->wh, 2U));
 }
@@ -425,8 +444,13 @@ FAULT_OUT_OF_LINE static uint8_t fault_check(const fault_model_t *m, fault_state
         st->sx = r;
     }
     if (check != 0U) {
+        uint16_t nn = (uint16_t)((uint16_t)st->n * (uint16_t)st->n);
+        int32_t fixed = m->q_tol + (m->load_tol * (int32_t)nn);
+
         r = fault_abs(r);
-        if ((r > m->q_tol) && (r > fault_tolerance(m, st))) {   /* tol >= q_tol */
+        /* tol >= q_tol + load n^2 (its mismatch term is a gain of sums >= 0 with c >= 0): a
+         * residual within that cannot trip, and the tolerance is not needed */
+        if ((r > fixed) && (r > fault_tolerance(m, st, nn, fixed))) {
             code = (uint8_t)CLIMBGEN_FAULT_PLAUSIBILITY;
         }
     }
@@ -491,9 +515,19 @@ static void fault_open_loop(const fault_model_t *m, fault_state_t *st)
     st->x.hold.ol_started = 0U;
 }
 
-/* The tick a fault latched at pos: reaction r, the hold's start. */
-static void fault_latch_as(const fault_cfg_t *cfg, fault_state_t *st, uint8_t r, int32_t pos)
+/* The tick a fault latched at pos: the reaction of its bits, the hold's start. */
+static void fault_latch(const fault_cfg_t *cfg, fault_state_t *st, uint8_t code, int32_t pos)
 {
+    uint8_t r = (uint8_t)CLIMBGEN_REACT_NONE;
+    uint8_t bit = 1U;                            /* bit i of code (a shift per pass, not 32-bit) */
+    uint8_t i;
+
+    for (i = 0U; i < FAULT_DETECTORS; i++) {
+        if ((code & bit) != 0U) {
+            r = (cfg->reaction[i] > r) ? cfg->reaction[i] : r;
+        }
+        bit = (uint8_t)(bit << 1);
+    }
     st->stall_timer = 0U;
     st->x.hold.stage = 0U;
     st->quiet = 0U;
@@ -502,20 +536,6 @@ static void fault_latch_as(const fault_cfg_t *cfg, fault_state_t *st, uint8_t r,
     fault_open_loop(&cfg->model, st);
     st->reaction = r;
     fault_restart(&cfg->model, st);            /* a closed-loop hold checks a fresh window */
-}
-
-/* The tick a fault latched at pos: the reaction of its bits (the most conservative). */
-static void fault_latch(const fault_cfg_t *cfg, fault_state_t *st, uint8_t code, int32_t pos)
-{
-    uint8_t r = (uint8_t)CLIMBGEN_REACT_NONE;
-    uint8_t i;
-
-    for (i = 0U; i < FAULT_DETECTORS; i++) {
-        if ((((uint32_t)code >> i) & 1U) != 0U) {
-            r = (cfg->reaction[i] > r) ? cfg->reaction[i] : r;
-        }
-    }
-    fault_latch_as(cfg, st, r, pos);
 }
 
 /* HOLD_OPEN_LOOP: the model wheel under last period's command, then this tick's command. */
@@ -633,126 +653,3 @@ uint8_t fault_update(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int
     }
     return code;
 }
-
-#if CLIMBGEN_FAULT_CHECK
-/* Per axis: the power-up wiring check (docs/faults.md). */
-void fault_check_config(uint8_t axis, fault_check_cfg_t *cc)
-{
-    cc->enabled = 0U;
-    cc->reaction = (uint8_t)CLIMBGEN_REACT_BRAKE;
-    cc->cmd = 1;
-    cc->counts = 1U;
-    cc->away = 1U;
-    cc->ticks = 1U;
-    cc->away_ticks = 1U;
-    switch (axis) {
-    case 0U:                    /* left: WIRING brake */
-        cc->enabled = CLIMBGEN_LEFT_FAULT_CHECK_ENABLED;
-        cc->reaction = 3U;
-        cc->cmd = (int16_t)CLIMBGEN_LEFT_FAULT_CHECK_CMD;
-        cc->counts = (uint16_t)CLIMBGEN_LEFT_FAULT_CHECK_COUNTS;
-        cc->away = (uint16_t)CLIMBGEN_LEFT_FAULT_CHECK_AWAY_COUNTS;
-        cc->ticks = (uint16_t)CLIMBGEN_LEFT_FAULT_CHECK_TICKS;
-        cc->away_ticks = (uint16_t)CLIMBGEN_LEFT_FAULT_CHECK_AWAY_TICKS;
-        break;
-    case 1U:                    /* right: WIRING brake */
-        cc->enabled = CLIMBGEN_RIGHT_FAULT_CHECK_ENABLED;
-        cc->reaction = 3U;
-        cc->cmd = (int16_t)CLIMBGEN_RIGHT_FAULT_CHECK_CMD;
-        cc->counts = (uint16_t)CLIMBGEN_RIGHT_FAULT_CHECK_COUNTS;
-        cc->away = (uint16_t)CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_COUNTS;
-        cc->ticks = (uint16_t)CLIMBGEN_RIGHT_FAULT_CHECK_TICKS;
-        cc->away_ticks = (uint16_t)CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_TICKS;
-        break;
-    default:
-        /* out of range: disabled */
-        break;
-    }
-}
-
-void fault_check_start(fault_check_t *ck, int32_t pos)
-{
-    ck->start = pos;
-    ck->ext = pos;
-    ck->timer = 0U;
-    ck->moved = 0U;
-    ck->phase = 1U;
-}
-
-uint8_t fault_check_enabled(uint8_t axis)
-{
-    fault_check_cfg_t cc;
-
-    fault_check_config(axis, &cc);
-    return cc.enabled;
-}
-
-int16_t fault_check_cmd(uint8_t axis, const fault_check_t *ck)
-{
-    fault_check_cfg_t cc;
-
-    fault_check_config(axis, &cc);
-    return (ck->phase == 1U) ? cc.cmd : (int16_t)-cc.cmd;
-}
-
-/* The next push (backward) from pos. */
-static void fault_check_push(fault_check_t *ck, int32_t pos, uint8_t moved)
-{
-    ck->phase = 2U;
-    ck->start = pos;
-    ck->ext = pos;
-    ck->timer = 0U;
-    ck->moved = moved;
-}
-
-uint8_t fault_check_step(uint8_t axis, const fault_cfg_t *cfg, fault_check_t *ck,
-                         fault_state_t *st, int32_t pos)
-{
-    fault_check_cfg_t c;
-    const fault_check_cfg_t *cc = &c;
-    uint8_t fwd = (ck->phase == 1U) ? 1U : 0U;
-    /* travel the push's way from its extreme the other way, and against it from its start:
-     * wrap-safe differences, no negation */
-    int32_t with = (fwd != 0U) ? fault_wrapdiff((uint32_t)pos, (uint32_t)ck->ext)
-                               : fault_wrapdiff((uint32_t)ck->ext, (uint32_t)pos);
-    int32_t against = (fwd != 0U) ? fault_wrapdiff((uint32_t)ck->start, (uint32_t)pos)
-                                  : fault_wrapdiff((uint32_t)pos, (uint32_t)ck->start);
-    uint8_t away = ((fwd == 0U) && (ck->moved != 0U)) ? 1U : 0U;
-    uint16_t limit;
-    uint16_t ticks;
-    uint8_t verdict = (uint8_t)CLIMBGEN_CHECK_RUNNING;
-
-    fault_check_config(axis, &c);
-    limit = (away != 0U) ? cc->away : cc->counts;
-    ticks = (away != 0U) ? cc->away_ticks : cc->ticks;
-    if (with < 0) {
-        ck->ext = pos;                           /* a new extreme against the push */
-        with = 0;
-    }
-    ck->timer = fault_inc(ck->timer);
-    if (with >= (int32_t)cc->counts) {
-        if (fwd != 0U) {
-            fault_check_push(ck, pos, 1U);
-        } else {
-            verdict = (uint8_t)CLIMBGEN_CHECK_PASSED;
-        }
-    } else if (against >= (int32_t)limit) {
-        verdict = (ck->moved != 0U) ? (uint8_t)CLIMBGEN_CHECK_UNDECIDED
-                                    : (uint8_t)CLIMBGEN_CHECK_REVERSED;
-    } else if (ck->timer >= ticks) {
-        if (fwd != 0U) {
-            fault_check_push(ck, pos, 0U);
-        } else {
-            verdict = (ck->moved != 0U) ? (uint8_t)CLIMBGEN_CHECK_UNDECIDED
-                                        : (uint8_t)CLIMBGEN_CHECK_NO_MOTION;
-        }
-    } else {
-        /* the push goes on */
-    }
-    if ((verdict != (uint8_t)CLIMBGEN_CHECK_RUNNING) && (verdict != (uint8_t)CLIMBGEN_CHECK_PASSED)) {
-        st->code = (uint8_t)CLIMBGEN_FAULT_WIRING;
-        fault_latch_as(cfg, st, cc->reaction, pos);
-    }
-    return verdict;
-}
-#endif
