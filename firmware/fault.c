@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c51bf35d199c061d7b24f4a27a96e81613a1b4aa6f49b05579b21a808637fd66
+ * climbgen-body-sha256: 29a60ad4c472bcaf5f4b063805d46bc0c5ec9562bee4f1743f451bbe39777e68
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through fault_wrapdiff(), the
@@ -46,9 +46,11 @@ CLIMBGEN_STATIC_ASSERT(FAULT_DETECTORS <= 8U, fault_detector_bits_fit_uint8);
 CLIMBGEN_STATIC_ASSERT(FAULT_W_BITS == 8U && FAULT_W_LIM < (INT32_C(1) << 23), fault_w_rounds_in_int32);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_STALL_CMD >= 1 && CLIMBGEN_LEFT_FAULT_STALL_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD >= 1 && CLIMBGEN_LEFT_FAULT_RUNAWAY_CMD <= GPI_CMD_ONE, left_fault_commands_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_TRACKING_Q4 >= 1 && CLIMBGEN_LEFT_FAULT_TRACKING_Q4 <= INT32_MAX && CLIMBGEN_LEFT_FAULT_JUMP_COUNTS <= 32767 && CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS >= 1, left_fault_limits_in_range);
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_CHECK_CMD >= 1 && CLIMBGEN_LEFT_FAULT_CHECK_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_CHECK_COUNTS >= 1 && CLIMBGEN_LEFT_FAULT_CHECK_AWAY_COUNTS >= CLIMBGEN_LEFT_FAULT_CHECK_COUNTS && CLIMBGEN_LEFT_FAULT_CHECK_AWAY_COUNTS <= 65535 && CLIMBGEN_LEFT_FAULT_CHECK_TICKS >= 1 && CLIMBGEN_LEFT_FAULT_CHECK_AWAY_TICKS >= CLIMBGEN_LEFT_FAULT_CHECK_TICKS && CLIMBGEN_LEFT_FAULT_CHECK_AWAY_TICKS <= 65535, left_fault_check_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_LEFT_FAULT_HOLD_CMD >= 1 && CLIMBGEN_LEFT_FAULT_HOLD_CMD <= GPI_CMD_ONE && CLIMBGEN_LEFT_FAULT_MODEL_TICKS >= FAULT_CHECK_EVERY && CLIMBGEN_LEFT_FAULT_MODEL_TICKS <= 252 && (CLIMBGEN_LEFT_FAULT_MODEL_TICKS % FAULT_CHECK_EVERY) == 0U, left_fault_hold_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_STALL_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_STALL_CMD <= GPI_CMD_ONE && CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_RUNAWAY_CMD <= GPI_CMD_ONE, right_fault_commands_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 >= 1 && CLIMBGEN_RIGHT_FAULT_TRACKING_Q4 <= INT32_MAX && CLIMBGEN_RIGHT_FAULT_JUMP_COUNTS <= 32767 && CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS >= 1, right_fault_limits_in_range);
+CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_CHECK_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_CHECK_CMD <= GPI_CMD_ONE && CLIMBGEN_RIGHT_FAULT_CHECK_COUNTS >= 1 && CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_COUNTS >= CLIMBGEN_RIGHT_FAULT_CHECK_COUNTS && CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_COUNTS <= 65535 && CLIMBGEN_RIGHT_FAULT_CHECK_TICKS >= 1 && CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_TICKS >= CLIMBGEN_RIGHT_FAULT_CHECK_TICKS && CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_TICKS <= 65535, right_fault_check_in_range);
 CLIMBGEN_STATIC_ASSERT(CLIMBGEN_RIGHT_FAULT_HOLD_CMD >= 1 && CLIMBGEN_RIGHT_FAULT_HOLD_CMD <= GPI_CMD_ONE && CLIMBGEN_RIGHT_FAULT_MODEL_TICKS >= FAULT_CHECK_EVERY && CLIMBGEN_RIGHT_FAULT_MODEL_TICKS <= 252 && (CLIMBGEN_RIGHT_FAULT_MODEL_TICKS % FAULT_CHECK_EVERY) == 0U, right_fault_hold_in_range);
 
 /* Per axis: the reduced model (bounds, Q F counts: left F = 16, |v| <= 917504, |residual| <= 48383522, tol <= 2922837, hold products <= 1591100498; right F = 16, |v| <= 1179648, |residual| <= 63360488, tol <= 4471190, hold products <= 973016321). */
@@ -62,7 +64,7 @@ const fault_cfg_t fault_cfg[CLIMBGEN_NUM_AXES] = {
       (uint16_t)CLIMBGEN_LEFT_FAULT_RUNAWAY_TICKS, (uint16_t)CLIMBGEN_LEFT_FAULT_JUMP_COUNTS, (uint16_t)CLIMBGEN_LEFT_FAULT_ENCODER_ERRORS,
       (uint16_t)CLIMBGEN_LEFT_FAULT_ENCODER_LEAK_TICKS, (uint16_t)CLIMBGEN_LEFT_FAULT_TRACKING_TICKS,
       (int16_t)CLIMBGEN_LEFT_FAULT_HOLD_CMD, (uint16_t)CLIMBGEN_LEFT_FAULT_HOLD_TICKS,
-      (uint16_t)CLIMBGEN_LEFT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } }, /* left: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop */
+      (uint16_t)CLIMBGEN_LEFT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } }, /* left: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop, WIRING brake */
     { { INT32_C(1179648), INT32_C(98304), INT32_C(814),
         13017, 852, 22938, 3166, 282, 16497, 13198, 18,
         0, 0, 0, 1, 2U, 7U, 12U, 8U,
@@ -72,7 +74,7 @@ const fault_cfg_t fault_cfg[CLIMBGEN_NUM_AXES] = {
       (uint16_t)CLIMBGEN_RIGHT_FAULT_RUNAWAY_TICKS, (uint16_t)CLIMBGEN_RIGHT_FAULT_JUMP_COUNTS, (uint16_t)CLIMBGEN_RIGHT_FAULT_ENCODER_ERRORS,
       (uint16_t)CLIMBGEN_RIGHT_FAULT_ENCODER_LEAK_TICKS, (uint16_t)CLIMBGEN_RIGHT_FAULT_TRACKING_TICKS,
       (int16_t)CLIMBGEN_RIGHT_FAULT_HOLD_CMD, (uint16_t)CLIMBGEN_RIGHT_FAULT_HOLD_TICKS,
-      (uint16_t)CLIMBGEN_RIGHT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } } /* right: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop */
+      (uint16_t)CLIMBGEN_RIGHT_FAULT_HOLD_ESCAPE_COUNTS, { 1U, 2U, 2U, 2U, 1U, 2U } } /* right: reactions STALL hold, ENCODER_ERRORS hold_open_loop, ENCODER_JUMP hold_open_loop, RUNAWAY hold_open_loop, TRACKING hold, PLAUSIBILITY hold_open_loop, WIRING brake */
 };
 
 /* (a - b) modulo 2^32 as a signed value. */
@@ -515,7 +517,20 @@ static void fault_open_loop(const fault_model_t *m, fault_state_t *st)
     st->x.hold.ol_started = 0U;
 }
 
-/* The tick a fault latched at pos: the reaction of its bits, the hold's start. */
+/* The tick a fault latched at pos: reaction r, the hold's start. */
+static void fault_latch_as(const fault_cfg_t *cfg, fault_state_t *st, uint8_t r, int32_t pos)
+{
+    st->stall_timer = 0U;
+    st->x.hold.stage = 0U;
+    st->quiet = 0U;
+    st->stall_anchor = pos;
+    st->x.hold.lh = (int16_t)fault_clamp((int32_t)st->wh, (int32_t)cfg->hold_cmd);
+    fault_open_loop(&cfg->model, st);
+    st->reaction = r;
+    fault_restart(&cfg->model, st);            /* a closed-loop hold checks a fresh window */
+}
+
+/* The tick a fault latched at pos: the reaction of its bits (the most conservative). */
 static void fault_latch(const fault_cfg_t *cfg, fault_state_t *st, uint8_t code, int32_t pos)
 {
     uint8_t r = (uint8_t)CLIMBGEN_REACT_NONE;
@@ -528,14 +543,7 @@ static void fault_latch(const fault_cfg_t *cfg, fault_state_t *st, uint8_t code,
         }
         bit = (uint8_t)(bit << 1);
     }
-    st->stall_timer = 0U;
-    st->x.hold.stage = 0U;
-    st->quiet = 0U;
-    st->stall_anchor = pos;
-    st->x.hold.lh = (int16_t)fault_clamp((int32_t)st->wh, (int32_t)cfg->hold_cmd);
-    fault_open_loop(&cfg->model, st);
-    st->reaction = r;
-    fault_restart(&cfg->model, st);            /* a closed-loop hold checks a fresh window */
+    fault_latch_as(cfg, st, r, pos);
 }
 
 /* HOLD_OPEN_LOOP: the model wheel under last period's command, then this tick's command. */
@@ -653,3 +661,126 @@ uint8_t fault_update(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int
     }
     return code;
 }
+
+#if CLIMBGEN_FAULT_CHECK
+/* Per axis: the power-up wiring check (docs/faults.md). */
+void fault_check_config(uint8_t axis, fault_check_cfg_t *cc)
+{
+    cc->enabled = 0U;
+    cc->reaction = (uint8_t)CLIMBGEN_REACT_BRAKE;
+    cc->cmd = 1;
+    cc->counts = 1U;
+    cc->away = 1U;
+    cc->ticks = 1U;
+    cc->away_ticks = 1U;
+    switch (axis) {
+    case 0U:                    /* left: WIRING brake */
+        cc->enabled = CLIMBGEN_LEFT_FAULT_CHECK_ENABLED;
+        cc->reaction = 3U;
+        cc->cmd = (int16_t)CLIMBGEN_LEFT_FAULT_CHECK_CMD;
+        cc->counts = (uint16_t)CLIMBGEN_LEFT_FAULT_CHECK_COUNTS;
+        cc->away = (uint16_t)CLIMBGEN_LEFT_FAULT_CHECK_AWAY_COUNTS;
+        cc->ticks = (uint16_t)CLIMBGEN_LEFT_FAULT_CHECK_TICKS;
+        cc->away_ticks = (uint16_t)CLIMBGEN_LEFT_FAULT_CHECK_AWAY_TICKS;
+        break;
+    case 1U:                    /* right: WIRING brake */
+        cc->enabled = CLIMBGEN_RIGHT_FAULT_CHECK_ENABLED;
+        cc->reaction = 3U;
+        cc->cmd = (int16_t)CLIMBGEN_RIGHT_FAULT_CHECK_CMD;
+        cc->counts = (uint16_t)CLIMBGEN_RIGHT_FAULT_CHECK_COUNTS;
+        cc->away = (uint16_t)CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_COUNTS;
+        cc->ticks = (uint16_t)CLIMBGEN_RIGHT_FAULT_CHECK_TICKS;
+        cc->away_ticks = (uint16_t)CLIMBGEN_RIGHT_FAULT_CHECK_AWAY_TICKS;
+        break;
+    default:
+        /* out of range: disabled */
+        break;
+    }
+}
+
+void fault_check_start(fault_check_t *ck, int32_t pos)
+{
+    ck->start = pos;
+    ck->ext = pos;
+    ck->timer = 0U;
+    ck->moved = 0U;
+    ck->phase = 1U;
+}
+
+uint8_t fault_check_enabled(uint8_t axis)
+{
+    fault_check_cfg_t cc;
+
+    fault_check_config(axis, &cc);
+    return cc.enabled;
+}
+
+int16_t fault_check_cmd(uint8_t axis, const fault_check_t *ck)
+{
+    fault_check_cfg_t cc;
+
+    fault_check_config(axis, &cc);
+    return (ck->phase == 1U) ? cc.cmd : (int16_t)-cc.cmd;
+}
+
+/* The next push (backward) from pos. */
+static void fault_check_push(fault_check_t *ck, int32_t pos, uint8_t moved)
+{
+    ck->phase = 2U;
+    ck->start = pos;
+    ck->ext = pos;
+    ck->timer = 0U;
+    ck->moved = moved;
+}
+
+uint8_t fault_check_step(uint8_t axis, const fault_cfg_t *cfg, fault_check_t *ck,
+                         fault_state_t *st, int32_t pos)
+{
+    fault_check_cfg_t c;
+    const fault_check_cfg_t *cc = &c;
+    uint8_t fwd = (ck->phase == 1U) ? 1U : 0U;
+    /* travel the push's way from its extreme the other way, and against it from its start:
+     * wrap-safe differences, no negation */
+    int32_t with = (fwd != 0U) ? fault_wrapdiff((uint32_t)pos, (uint32_t)ck->ext)
+                               : fault_wrapdiff((uint32_t)ck->ext, (uint32_t)pos);
+    int32_t against = (fwd != 0U) ? fault_wrapdiff((uint32_t)ck->start, (uint32_t)pos)
+                                  : fault_wrapdiff((uint32_t)pos, (uint32_t)ck->start);
+    uint8_t away = ((fwd == 0U) && (ck->moved != 0U)) ? 1U : 0U;
+    uint16_t limit;
+    uint16_t ticks;
+    uint8_t verdict = (uint8_t)CLIMBGEN_CHECK_RUNNING;
+
+    fault_check_config(axis, &c);
+    limit = (away != 0U) ? cc->away : cc->counts;
+    ticks = (away != 0U) ? cc->away_ticks : cc->ticks;
+    if (with < 0) {
+        ck->ext = pos;                           /* a new extreme against the push */
+        with = 0;
+    }
+    ck->timer = fault_inc(ck->timer);
+    if (with >= (int32_t)cc->counts) {
+        if (fwd != 0U) {
+            fault_check_push(ck, pos, 1U);
+        } else {
+            verdict = (uint8_t)CLIMBGEN_CHECK_PASSED;
+        }
+    } else if (against >= (int32_t)limit) {
+        verdict = (ck->moved != 0U) ? (uint8_t)CLIMBGEN_CHECK_UNDECIDED
+                                    : (uint8_t)CLIMBGEN_CHECK_REVERSED;
+    } else if (ck->timer >= ticks) {
+        if (fwd != 0U) {
+            fault_check_push(ck, pos, 0U);
+        } else {
+            verdict = (ck->moved != 0U) ? (uint8_t)CLIMBGEN_CHECK_UNDECIDED
+                                        : (uint8_t)CLIMBGEN_CHECK_NO_MOTION;
+        }
+    } else {
+        /* the push goes on */
+    }
+    if ((verdict != (uint8_t)CLIMBGEN_CHECK_RUNNING) && (verdict != (uint8_t)CLIMBGEN_CHECK_PASSED)) {
+        st->code = (uint8_t)CLIMBGEN_FAULT_WIRING;
+        fault_latch_as(cfg, st, cc->reaction, pos);
+    }
+    return verdict;
+}
+#endif
