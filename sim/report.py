@@ -120,6 +120,12 @@ def table(name: str, metrics: dict, rad_per_count: dict[str, float]) -> str:
             f"{100 * m['saturated_fraction']:6.2f} {m['overshoot_rad']:10.5f} "
             f"{m['min_position_rad']:9.5f} {fault:>15s} {_opt(det):>10s} {_opt(lat):>9s}"
             f" {m.get('fault_reaction') or '-':>14s} {_opt(m.get('hold_drift_rad')):>9s}")
+    checks = [f"{axis} {m['check']}" + ("" if m.get("check_s") is None else
+                                         f" after {1e3 * m['check_s']:.0f} ms and "
+                                         f"{m['check_travel_rad']:.3f} rad")
+              for axis, m in metrics.items() if m.get("check", "off") != "off"]
+    if checks:
+        lines.append("  power-up check: " + ", ".join(checks))
     return "\n".join(lines)
 
 
