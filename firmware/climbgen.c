@@ -4,12 +4,13 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 823329e43b3344625339b39bdf471b3a43dac14d1b69db14716ea641f358a545
+ * climbgen-body-sha256: 11d1f8a79c3b68e5c7a57a90fc967342b748060f3e3ea25c15cc4b7c0738b4aa
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
  * configuration the const tables of encoder.c, fault.c, l298n.c and trajectory.c.
  */
+#include <string.h>
 #include "climbgen.h"
 #include "hal.h"
 
@@ -152,6 +153,82 @@ static void climbgen_control(climbgen_axis_t *ax, int32_t ref_q4, gpi_step_fn st
     }
 }
 
+#if CLIMBGEN_FAULT_CHECK
+/* The power-up check's tick runs only before an axis' first move: out of line, so that the
+ * moving tick does not pay for it (GCC, Clang; elsewhere the compiler decides). */
+#if defined(__GNUC__)
+#define CLIMBGEN_OUT_OF_LINE __attribute__((noinline))
+#else
+#define CLIMBGEN_OUT_OF_LINE
+#endif
+
+/* The power-up check starts at the axis' position (if configured): while it runs, its state
+ * lives in the bytes of the controller state, which is idle then and reset when it passes (the
+ * ATmega328P's RAM); the copy goes through memcpy (no type punning). */
+CLIMBGEN_STATIC_ASSERT(sizeof(fault_check_t) <= sizeof(gpi_state_t), check_fits_the_gpi_state);
+
+static void climbgen_check_start(climbgen_axis_t *ax, uint8_t axis)
+{
+    fault_check_t ck;
+
+    ax->check = (uint8_t)CLIMBGEN_CHECK_OFF;
+    if (fault_check_enabled(axis) != 0U) {
+        fault_check_start(&ck, ax->pos);
+        (void)memcpy(&ax->gpi, &ck, sizeof ck);
+        ax->check = (uint8_t)CLIMBGEN_CHECK_RUNNING;
+    }
+}
+
+/* A tick of the power-up check, after the detectors found nothing (before the axis' first
+ * move; the trajectory waits): the check's push, or its verdict.  Returns 1 the tick it passes
+ * (the caller starts the controller). */
+CLIMBGEN_OUT_OF_LINE static uint8_t climbgen_check_tick(climbgen_axis_t *ax, uint8_t axis)
+{
+    fault_check_t ck;
+    uint8_t verdict;
+
+    (void)memcpy(&ck, &ax->gpi, sizeof ck);
+    verdict = fault_check_step(axis, &fault_cfg[axis], &ck, &ax->fault, ax->pos);
+    (void)memcpy(&ax->gpi, &ck, sizeof ck);
+    ax->check = verdict;
+    if (verdict == (uint8_t)CLIMBGEN_CHECK_RUNNING) {
+        ax->cmd_q14 = fault_check_cmd(axis, &ck);
+        climbgen_drive(ax, axis);
+    } else if (fault_reaction(&ax->fault) == (uint8_t)CLIMBGEN_REACT_HOLD) {
+        climbgen_hold_start(ax, axis);           /* WIRING latched, its reaction: hold */
+    } else {
+        /* passed, or another reaction */
+    }
+    return (verdict == (uint8_t)CLIMBGEN_CHECK_PASSED) ? 1U : 0U;
+}
+
+/* One axis of the tick in its power-up check (before its first move; the trajectory waits):
+ * the detectors as in every tick, then the check's push.  The tick it passes, the controller
+ * restarts here (load 0, as at power-up) and the command is 0; from the next tick the axis
+ * runs as every axis (the trajectory's reference still holds the start position).  Returns 1
+ * when a fault latched (the caller's climbgen_axis_tick() reacts), else 0.  Kept apart from
+ * climbgen_axis_tick(), so that the moving tick's code is what it is without the check. */
+CLIMBGEN_OUT_OF_LINE static uint8_t climbgen_check_axis_tick(climbgen_axis_t *ax, uint8_t axis)
+{
+    if (fault_update(&fault_cfg[axis], &ax->fault, ax->pos, ax->desired_q4, ax->cmd_q14,
+                     ax->enc_errors) != 0U) {
+        ax->check = (uint8_t)CLIMBGEN_CHECK_ABORTED;         /* another detector latched */
+        if (fault_reaction(&ax->fault) == (uint8_t)CLIMBGEN_REACT_HOLD) {
+            climbgen_hold_start(ax, axis);
+        }
+    } else if (climbgen_check_tick(ax, axis) != 0U) {
+        gpi_axes[axis].reset(&ax->gpi, ax->pos, 0);
+        ax->rest = 0U;
+        ax->cmd_q14 = 0;
+        climbgen_drive(ax, axis);
+    } else {
+        /* pushing, or WIRING latched */
+    }
+    return (fault_code(&ax->fault) != 0U) ? 1U : 0U;
+}
+
+#endif
+
 /* One axis of the tick: trajectory, fault check, then controller and bridge, or the reaction. */
 static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
 {
@@ -196,6 +273,9 @@ void climbgen_init(climbgen_t *cg)
         ax->ref_q4 = 0;
         ax->desired_q4 = 0;
         ax->cmd_q14 = 0;
+#if CLIMBGEN_FAULT_CHECK
+        climbgen_check_start(ax, i);
+#endif
         l298n_brake(&l298n_cfg[i], &out);
         climbgen_output(i, &out);
     }
@@ -210,8 +290,20 @@ void climbgen_tick(climbgen_t *cg)
         cg->axis[i].pos = enc_update(&enc_cfg[i], &cg->axis[i].enc, hal_encoder_counter(i));
         cg->axis[i].enc_errors = hal_encoder_errors(i);
     }
-    climbgen_axis_tick(&cg->axis[CLIMBGEN_LEFT_INDEX], CLIMBGEN_LEFT_INDEX, gpi_step_left); /* axis left */
-    climbgen_axis_tick(&cg->axis[CLIMBGEN_RIGHT_INDEX], CLIMBGEN_RIGHT_INDEX, gpi_step_right); /* axis right */
+#if CLIMBGEN_FAULT_CHECK
+    if ((cg->axis[CLIMBGEN_LEFT_INDEX].check != (uint8_t)CLIMBGEN_CHECK_RUNNING)
+        || (climbgen_check_axis_tick(&cg->axis[CLIMBGEN_LEFT_INDEX], CLIMBGEN_LEFT_INDEX) != 0U))
+#endif
+    {
+        climbgen_axis_tick(&cg->axis[CLIMBGEN_LEFT_INDEX], CLIMBGEN_LEFT_INDEX, gpi_step_left); /* axis left */
+    }
+#if CLIMBGEN_FAULT_CHECK
+    if ((cg->axis[CLIMBGEN_RIGHT_INDEX].check != (uint8_t)CLIMBGEN_CHECK_RUNNING)
+        || (climbgen_check_axis_tick(&cg->axis[CLIMBGEN_RIGHT_INDEX], CLIMBGEN_RIGHT_INDEX) != 0U))
+#endif
+    {
+        climbgen_axis_tick(&cg->axis[CLIMBGEN_RIGHT_INDEX], CLIMBGEN_RIGHT_INDEX, gpi_step_right); /* axis right */
+    }
     cg->ticks++;
 }
 
@@ -316,7 +408,25 @@ uint8_t climbgen_fault_clear(climbgen_t *cg, uint8_t axis)
             ax->cmd_q14 = 0;
             ax->desired_q4 = climbgen_q4(ax->pos);
             ax->ref_q4 = ax->desired_q4;
+#if CLIMBGEN_FAULT_CHECK
+            if (ax->check != (uint8_t)CLIMBGEN_CHECK_PASSED) {
+                /* the check never passed (it found the wiring wrong or was interrupted):
+                 * again, from here; a check that is off stays off */
+                climbgen_check_start(ax, axis);
+            }
+#endif
         }
     }
     return code;
+}
+
+uint8_t climbgen_check(const climbgen_t *cg, uint8_t axis)
+{
+#if CLIMBGEN_FAULT_CHECK
+    return (axis < (uint8_t)CLIMBGEN_NUM_AXES) ? cg->axis[axis].check : 0U;
+#else
+    (void)cg;
+    (void)axis;
+    return (uint8_t)CLIMBGEN_CHECK_OFF;          /* no axis has the check */
+#endif
 }
