@@ -27,9 +27,10 @@ import random
 from pathlib import Path
 from typing import Any, Sequence
 
+from codegen.check_model import CheckModel
 from codegen.fault_model import FaultModel
 from codegen.model import GpiModel
-from codegen.tick_model import axis_tick
+from codegen.tick_model import axis_tick, check_start
 
 from .c_text import driver_text
 from .uut import Probe, Uut, plan_from_design
@@ -115,7 +116,9 @@ class TickUut(Uut):
             last = [0] * len(self.axes)
             gpis = [GpiModel(p) for p in plans]
             faults = _start(fault_cfg, len(self.axes))
+            checks = _checks(fault_cfg, gpis)
             cmds = [0] * len(self.axes)
+            desired = [0] * len(self.axes)
             ticks = 0
             for item in case.items:
                 n = len(self.outputs) if isinstance(item, Step) else 1
@@ -127,7 +130,9 @@ class TickUut(Uut):
                         enc_pos = [0] * len(self.axes)
                         gpis = [GpiModel(p) for p in plans]
                         faults = _start(fault_cfg, len(self.axes))
+                        checks = _checks(fault_cfg, gpis)
                         cmds = [0] * len(self.axes)
+                        desired = [0] * len(self.axes)
                         ticks = 0
                     elif item.kind == EV_TICKS and vals != [int32(ticks)]:
                         return f"case {ci} '{case.name}': ticks = {vals}, counted {ticks}"
@@ -143,7 +148,9 @@ class TickUut(Uut):
                     # detectors and reactions (codegen.tick_model); the trajectory's outputs
                     # are the record's
                     r = axis_tick(faults[i], gpis[i], enc_pos[i], cmds[i], 0,
-                                  lambda f=f: (f["ref_q4"], f["desired_q4"]), top)
+                                  lambda f=f: (f["ref_q4"], f["desired_q4"]), top, checks[i],
+                                  desired[i])
+                    desired[i] = f["desired_q4"]
                     cmd = r.cmd
                     pins = r.pins or l298n(cmd, top, int(cfg[a]["min_compare"]), brake,
                                            cfg[a]["invert_motor"])
@@ -174,6 +181,14 @@ def _start(fault_cfg: list[dict[str, Any]], n: int) -> list[FaultModel]:
     for f in faults:
         f.start(0, 0)
     return faults
+
+
+def _checks(fault_cfg: list[dict[str, Any]], gpis: list[GpiModel]) -> list[CheckModel]:
+    """The power-up checks as climbgen_init() starts them (climbgen_check_start)."""
+    checks = [CheckModel(fault_cfg[i]["check"], 0) for i in range(len(gpis))]
+    for c, g in zip(checks, gpis):
+        check_start(c, g, 0)
+    return checks
 
 
 def l298n(cmd: int, top: int, lo: int, zero_brake: int, invert: int) -> tuple[int, int, int, int]:
