@@ -16,18 +16,20 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any, Mapping
 
-#: Fastest allowed pole, as a fraction of the sample rate: ``|pole| * ts <= MAX_POLE_TS``.
-#: With four poles at p and the controller pole at -(4p + B), |p|*Ts = 0.2 already puts the
-#: controller pole near |c_a|*Ts = 0.8; beyond it the discrete design no longer resembles the
-#: continuous one (Tustin warps the poles by tens of percent) and one encoder count moves the
-#: command by several times full scale.
-MAX_POLE_TS = 0.2
-#: Slowest allowed pole (rad/s).  Slower poles give gains too small to represent in 16 bits.
-MIN_POLE_ABS = 1.0
-DISCRETIZATIONS = ("tustin", "exact")
+from .config_keys import (AXIS_KEYS, DEFAULT_HOLD_TIME_S, DEFAULT_REACTIONS,  # noqa: F401
+                          EXPERIMENT_KEYS, FAULT_KEYS, FAULT_MAX_TICKS, MAX_COUNTS_PER_TICK,
+                          MAX_POLE_TS, MIN_POLE_ABS, MODEL_MAX_TICKS, REACTIONS, TOP_KEYS,
+                          TS_MIN_S, Key, key, keys)
+
+DISCRETIZATIONS: tuple[str, ...] = key("top", "discretization").choices
 #: Axis names: a lowercase letter, then up to 15 lowercase letters, digits or underscores.
 AXIS_NAME_PATTERN = "[a-z][a-z0-9_]{0,15}"
 AXIS_NAME_RE = re.compile(f"^{AXIS_NAME_PATTERN}$")
+
+
+def _d(name: str, scope: str = "top") -> Any:
+    """The default of a key (the spec dataclasses take their defaults from the key table)."""
+    return key(scope, name).default
 
 
 class ConfigError(ValueError):
@@ -77,26 +79,26 @@ class FaultSpec:
         model_bandwidth_rad_s: bandwidth of the model observer and of the open-loop hold, rad/s.
     """
 
-    stall_duty: float = 0.95
-    stall_counts: int = 3
-    stall_time_s: float = 0.2
-    runaway_duty: float = 0.5
-    runaway_counts: int = 20
-    runaway_time_s: float = 0.2
-    jump_counts: int | None = None
-    encoder_errors: int = 8
-    encoder_leak_s: float = 0.1
-    tracking_rad: float = 0.3
-    tracking_time_s: float = 0.5
+    stall_duty: float = _d("fault_stall_duty")
+    stall_counts: int = _d("fault_stall_counts")
+    stall_time_s: float = _d("fault_stall_time_s")
+    runaway_duty: float = _d("fault_runaway_duty")
+    runaway_counts: int = _d("fault_runaway_counts")
+    runaway_time_s: float = _d("fault_runaway_time_s")
+    jump_counts: int | None = _d("fault_jump_counts")
+    encoder_errors: int = _d("fault_encoder_errors")
+    encoder_leak_s: float = _d("fault_encoder_leak_s")
+    tracking_rad: float = _d("fault_tracking_rad")
+    tracking_time_s: float = _d("fault_tracking_time_s")
     reactions: tuple[tuple[str, str], ...] = ()
-    hold_duty: float = 0.9
-    hold_time_s: float | None = None
-    hold_escape_rad: float = 0.05
-    model_time_s: float = 0.024
-    model_mismatch: float = 0.35
-    model_load_duty: float = 0.5
-    model_counts: float = 1.5
-    model_bandwidth_rad_s: float = 50.0
+    hold_duty: float = _d("fault_hold_duty")
+    hold_time_s: float | None = _d("fault_hold_time_s")
+    hold_escape_rad: float = _d("fault_hold_escape_rad")
+    model_time_s: float = _d("fault_model_time_s")
+    model_mismatch: float = _d("fault_model_mismatch")
+    model_load_duty: float = _d("fault_model_load_duty")
+    model_counts: float = _d("fault_model_counts")
+    model_bandwidth_rad_s: float = _d("fault_model_bandwidth_rad_s")
 
     def reaction(self, bit_name: str) -> str:
         """The reaction to the fault bit ``bit_name`` (configured, else the default)."""
@@ -128,14 +130,12 @@ class AxisSpec:
     counts_per_rev: int
     pole: float
     max_speed_rad_s: float
-    invert_encoder: bool = False
-    invert_motor: bool = False
+    invert_encoder: bool = _d("invert_encoder", "axis")
+    invert_motor: bool = _d("invert_motor", "axis")
     faults: FaultSpec = field(default_factory=FaultSpec)
     min_duty: float | None = None
 
 
-#: Default relative reference steps of the closed-loop experiment, rad (docs/identify.md).
-DEFAULT_STEPS_RAD: tuple[float, ...] = (1.0, -2.0, 1.5, -0.5, -1.0, 1.0, -0.8, 0.4)
 
 
 @dataclass(frozen=True)
@@ -157,13 +157,13 @@ class ExperimentSpec:
         steps_rad: the reference steps, relative to the previous reference, rad.
     """
 
-    kp: float = 0.005
-    ramp_rate: float = 0.02
-    ramp_max: float = 0.2
-    ramp_stop_counts: int = 100
-    rest_s: float = 1.0
-    step_hold_s: float = 1.0
-    steps_rad: tuple[float, ...] = DEFAULT_STEPS_RAD
+    kp: float = _d("kp", "experiment")
+    ramp_rate: float = _d("ramp_rate", "experiment")
+    ramp_max: float = _d("ramp_max", "experiment")
+    ramp_stop_counts: int = _d("ramp_stop_counts", "experiment")
+    rest_s: float = _d("rest_s", "experiment")
+    step_hold_s: float = _d("step_hold_s", "experiment")
+    steps_rad: tuple[float, ...] = _d("steps_rad", "experiment")
 
 
 @dataclass(frozen=True)
@@ -173,13 +173,13 @@ class RobotSpec:
     ts_s: float
     discretization: str
     axes: tuple[AxisSpec, ...]
-    pwm_top: int = 799
-    pwm_frequency_hz: float = 20000.0
-    zero_command: str = "brake"
-    min_duty: float = 0.0
-    feedforward: bool = True
-    trajectory_order: int = 10
-    queue_length: int = 8
+    pwm_top: int = _d("pwm_top")
+    pwm_frequency_hz: float = _d("pwm_frequency_hz")
+    zero_command: str = _d("zero_command")
+    min_duty: float = _d("min_duty")
+    feedforward: bool = _d("feedforward")
+    trajectory_order: int = _d("trajectory_order")
+    queue_length: int = _d("queue_length")
     experiment: ExperimentSpec = ExperimentSpec()
     #: ``[stm32]``: the Cortex-M port's timers and pins per STM32 family
     #: (:class:`codegen.stm32_map.FamilyMap`); () = the defaults, filled in by from_mapping.
@@ -198,96 +198,12 @@ class RobotSpec:
         raise KeyError(name)
 
 
-#: Fault-detection keys (docs/faults.md), allowed at the top level (every axis) and per axis
-#: (overrides): key -> (unit, default, range).  Times become ticks of ts (rounded, ties up).
-FAULT_KEYS: dict[str, tuple[str, str, str]] = {
-    "fault_stall_duty": ("PWM fraction", "0.95", "0 < x <= 1: |command| >= x is saturated"),
-    "fault_stall_counts": ("counts", "3", "0 <= x <= 10000: 'not moving' = within x counts"),
-    "fault_stall_time_s": ("s", "0.2", "0 (off) or 1 tick ... 65535 ticks (65.5 s at 1 ms)"),
-    "fault_runaway_duty": ("PWM fraction", "0.5", "0 < x <= 1: |command| >= x is large"),
-    "fault_runaway_counts": ("counts", "20", "0 <= x <= 10000: wrong-way travel that trips"),
-    "fault_runaway_time_s": ("s", "0.2", "0 (off) or 1 ... 65535 ticks; above braking time"),
-    "fault_jump_counts": ("counts per tick", "max_speed_rad_s per tick, rounded up",
-                          "0 (off) or 1 <= x <= 32767"),
-    "fault_encoder_errors": ("invalid transitions", "8", "0 (off) <= x <= 65535 (ISR mode)"),
-    "fault_encoder_leak_s": ("s per error", "0.1", "1 ... 65535 ticks"),
-    "fault_tracking_rad": ("rad", "0.3", "0 < x <= 100 (|theta* - position|)"),
-    "fault_tracking_time_s": ("s", "0.5", "0 (off) or 1 ... 65535 ticks"),
-}
-#: Fault reactions (docs/faults.md), in precedence order: when several bits latch in one tick
-#: the later one in this tuple wins.
-REACTIONS = ("hold", "hold_open_loop", "brake", "coast")
-#: Default reaction per fault bit: closed-loop hold where the encoder is still trusted, the
-#: model-based open-loop hold where it is not.  Every default keeps the paper robot on the wall.
-DEFAULT_REACTIONS: dict[str, str] = {
-    "STALL": "hold", "ENCODER_ERRORS": "hold_open_loop", "ENCODER_JUMP": "hold_open_loop",
-    "RUNAWAY": "hold_open_loop", "TRACKING": "hold", "PLAUSIBILITY": "hold_open_loop"}
-#: Reaction and model keys (docs/faults.md), top level and per axis like FAULT_KEYS.
-FAULT_REACTION_KEYS: dict[str, tuple[str, str, str]] = {
-    **{f"fault_reaction_{b.lower()}": ("-", r, " | ".join(REACTIONS))
-       for b, r in DEFAULT_REACTIONS.items()},
-    "fault_hold_duty": ("PWM fraction", "0.9", "0 < x <= 1: command limit while holding"),
-    "fault_hold_time_s": ("s", "30 (at most 65535 ticks)", "0 (no limit) or 1 ... 65535 ticks; "
-                          "then brake"),
-    "fault_hold_escape_rad": ("rad", "0.05", "0 (never) <= x <= 10: encoder travel that ends an "
-                              "open-loop hold"),
-    "fault_model_time_s": ("s", "0.024", "0 (off) or 2 ... 255 ticks (plausibility window)"),
-    "fault_model_mismatch": ("-", "0.35", "0 <= x <= 1: tolerated relative error of A, B"),
-    "fault_model_load_duty": ("PWM fraction", "0.5", "0 <= x <= 2: tolerated load change"),
-    "fault_model_counts": ("counts", "1.5", "0 < x <= 100: fixed tolerance"),
-    "fault_model_bandwidth_rad_s": ("rad/s", "50", "1 <= x <= 0.2/ts (observer, open-loop hold)"),
-}
-FAULT_KEYS.update(FAULT_REACTION_KEYS)
-#: Default longest hold (s); fault_data limits it to FAULT_MAX_TICKS ticks of ts.
-DEFAULT_HOLD_TIME_S = 30.0
-#: Longest fault timer, ticks (the C keeps them in uint16_t).
-FAULT_MAX_TICKS = 65535
-
-#: The documented keys: (key, unit, default, range) for the README and ``--help``.
-TOP_KEYS: dict[str, tuple[str, str, str]] = {
-    "ts": ("s", "0.001", "1e-5 <= ts <= 0.1"),
-    "pole": ("rad/s", "-50", f"-{MAX_POLE_TS}/ts <= pole <= -{MIN_POLE_ABS}"),
-    "discretization": ("-", "tustin", "tustin | exact"),
-    "pwm_top": ("timer ticks", "799", "15 <= pwm_top <= 65535"),
-    "pwm_frequency_hz": ("Hz", "20000", "100 <= pwm_frequency_hz <= 100000"),
-    "zero_command": ("-", "brake", "brake | coast (what the L298N does at command 0)"),
-    "min_duty": ("PWM fraction", "0 (off)", "0 <= min_duty <= 0.5 (deadband compensation)"),
-    "feedforward": ("bool", "true", "flatness feedforward theta* + 2a theta*' + a^2 theta*''"),
-    "trajectory_order": ("-", "10", "10 | 5 (Bezier polynomial order)"),
-    "queue_length": ("moves", "8", "1 <= queue_length <= 64 (motion queue per axis)"),
-    **FAULT_KEYS,
-}
-AXIS_KEYS: dict[str, tuple[str, str, str]] = {
-    "A": ("rad/s^2 per PWM", "required", "0 < A <= 1e5"),
-    "B": ("1/s", "required", "0 <= B <= 1e3"),
-    "counts_per_rev": ("counts", "required", "16 <= counts_per_rev <= 1048576"),
-    "pole": ("rad/s", "top-level pole", "as top-level pole"),
-    "max_speed_rad_s": ("rad/s", "2*A/B (or 100 if B = 0)", "> 0, at most 1000 counts per tick"),
-    "invert_encoder": ("bool", "false", "count the encoder backwards"),
-    "invert_motor": ("bool", "false", "swap IN1/IN2 (motor wired backwards)"),
-    "min_duty": ("PWM fraction", "top-level min_duty", "0 <= min_duty <= 0.5 (this wheel's "
-                 "deadband compensation; identify writes its static friction)"),
-    **{k: (unit, "top-level " + k, rng) for k, (unit, _d, rng) in FAULT_KEYS.items()},
-}
-
-#: ``[experiment]`` keys (the firmware's identification experiments, docs/identify.md).
-EXPERIMENT_KEYS: dict[str, tuple[str, str, str]] = {
-    "kp": ("PWM per count", "0.005", "0 < kp <= 1 (P gain of the step experiment)"),
-    "ramp_rate": ("PWM/s", "0.02", "0.001 <= ramp_rate <= 0.05 (open-loop ramp slope)"),
-    "ramp_max": ("PWM fraction", "0.2", "0.02 <= ramp_max <= 1 (end of the ramp)"),
-    "ramp_stop_counts": ("counts", "100", "15 <= ramp_stop_counts <= 1000000 (ramp ends once "
-                         "the wheel moved this far)"),
-    "rest_s": ("s", "1", "0.1 <= rest_s <= 60 (u = 0 before/after each ramp, before the steps)"),
-    "step_hold_s": ("s", "1", "0.1 <= step_hold_s <= 60 (hold of each reference step)"),
-    "steps_rad": ("rad", "[1, -2, 1.5, -0.5, -1, 1, -0.8, 0.4]", "2..64 relative steps, "
-                  "0 < |step| <= 100, both signs, each at least one count"),
-}
 #: Longest experiment (every phase at its full length), s; its t column must fit 32 bits in us.
 MAX_EXPERIMENT_S = 3600.0
 
 PAPER_AXES: tuple[tuple[str, float, float], ...] = (("left", 159.0, 11.0), ("right", 260.0, 13.0))
-DEFAULT_TS_S = 0.001
-DEFAULT_POLE = -50.0
+DEFAULT_TS_S: float = _d("ts")
+DEFAULT_POLE: float = _d("pole")
 DEFAULT_COUNTS_PER_REV = 1200
 
 
@@ -317,12 +233,46 @@ def _check_range(value: float, field_name: str, lo: float | None, hi: float | No
         raise ConfigError(field_name, raw, f"must be <= {hi:g}", source)
 
 
+def _boolean(raw: Any, field_name: str, source: str) -> bool:
+    if not isinstance(raw, bool):
+        raise ConfigError(field_name, raw, "must be true or false", source)
+    return raw
+
+
+def _choice(raw: Any, field_name: str, k: Key, source: str) -> Any:
+    if k.integer:  # an integer (10.0 would reach the firmware as a floating-point literal)
+        raw = _integer(raw, field_name, source)
+    if isinstance(raw, bool) or raw not in k.choices:
+        raise ConfigError(field_name, raw, k.message or "must be one of "
+                          + " | ".join(map(str, k.choices)), source)
+    return raw
+
+
+def _parse_key(k: Key, raw: Any, field_name: str, source: str, ts: float) -> Any:
+    """One value of key ``k``, validated as the key table says (``ts`` in s)."""
+    if k.kind == "bool":
+        return _boolean(raw, field_name, source)
+    if k.kind == "choice":
+        return _choice(raw, field_name, k, source)
+    if k.kind == "ts":
+        return check_ts(raw, source, field_name)
+    if k.kind == "pole":
+        return check_pole(raw, ts, field_name, source)
+    if k.kind == "time":
+        return _fault_time(raw, field_name, ts, source, bool(k.off))
+    value: float = _integer(raw, field_name, source) if k.kind == "integer" else \
+        _number(raw, field_name, source)
+    _check_range(value, field_name, k.lo, k.high(ts), k.lo_open, source, raw)
+    return value
+
+
 def check_ts(raw: Any, source: str = "", field_name: str = "ts") -> float:
     """Validate a sample time in seconds."""
+    k = key("top", "ts")
     ts = _number(raw, field_name, source)
-    _check_range(ts, field_name, 0.0, 0.1, True, source, raw)
-    if ts < 1e-5:
-        raise ConfigError(field_name, raw, "must be >= 1e-05 (10 us)", source)
+    _check_range(ts, field_name, 0.0, k.hi, True, source, raw)
+    if ts < TS_MIN_S:
+        raise ConfigError(field_name, raw, f"must be >= {TS_MIN_S:g} (10 us)", source)
     return ts
 
 
@@ -374,88 +324,28 @@ def check_fault_time(value: float, field_name: str, ts: float, source: str, allo
                           f"({FAULT_MAX_TICKS * ts:g} s at ts = {ts:g} s)", source)
 
 
-def _fraction(raw: Any, field_name: str, source: str) -> float:
-    value = _number(raw, field_name, source)
-    _check_range(value, field_name, 0.0, 1.0, True, source, raw)
-    return value
-
-
-def _count(raw: Any, field_name: str, source: str, lo: int, hi: int) -> int:
-    value = _integer(raw, field_name, source)
-    _check_range(value, field_name, lo, hi, False, source, raw)
-    return value
+#: the fault keys (top level and per axis), in table order
+_FAULT_KEYS: tuple[Key, ...] = tuple(k for k in keys("top") if k.scope == "both")
 
 
 def parse_faults(table: Mapping[str, Any], base: FaultSpec, ts: float, prefix: str,
                  source: str) -> FaultSpec:
     """The ``fault_*`` keys of ``table`` on top of ``base`` (validated; times checked vs ts)."""
-    def key(k: str) -> str:
-        return f"{prefix}{k}"
-
     vals: dict[str, Any] = {}
-    if "fault_stall_duty" in table:
-        vals["stall_duty"] = _fraction(table["fault_stall_duty"], key("fault_stall_duty"), source)
-    if "fault_runaway_duty" in table:
-        vals["runaway_duty"] = _fraction(table["fault_runaway_duty"], key("fault_runaway_duty"),
-                                         source)
-    for k, attr in (("fault_stall_counts", "stall_counts"),
-                    ("fault_runaway_counts", "runaway_counts")):
-        if k in table:
-            vals[attr] = _count(table[k], key(k), source, 0, 10000)
-    if "fault_jump_counts" in table:
-        vals["jump_counts"] = _count(table["fault_jump_counts"], key("fault_jump_counts"),
-                                     source, 0, 32767)
-    if "fault_encoder_errors" in table:
-        vals["encoder_errors"] = _count(table["fault_encoder_errors"],
-                                        key("fault_encoder_errors"), source, 0, 65535)
-    for k, attr, off in (("fault_stall_time_s", "stall_time_s", True),
-                         ("fault_runaway_time_s", "runaway_time_s", True),
-                         ("fault_tracking_time_s", "tracking_time_s", True),
-                         ("fault_encoder_leak_s", "encoder_leak_s", False)):
-        if k in table:
-            vals[attr] = _fault_time(table[k], key(k), ts, source, off)
-    if "fault_tracking_rad" in table:
-        v = _number(table["fault_tracking_rad"], key("fault_tracking_rad"), source)
-        _check_range(v, key("fault_tracking_rad"), 0.0, 100.0, True, source,
-                     table["fault_tracking_rad"])
-        vals["tracking_rad"] = v
-    vals.update(_parse_reactions(table, base, ts, prefix, source))
+    reactions = dict(base.reactions)
+    for k in _FAULT_KEYS:
+        if k.name not in table:
+            continue
+        value = _parse_key(k, table[k.name], prefix + k.name, source, ts)
+        if k.attr:
+            vals[k.attr] = value
+        else:  # fault_reaction_<bit>
+            reactions[k.name[len("fault_reaction_"):].upper()] = value
+    if reactions:
+        vals["reactions"] = tuple(sorted(reactions.items()))
     spec = replace(base, **vals)
     check_faults(spec, ts, prefix, source)
     return spec
-
-
-def _parse_reactions(table: Mapping[str, Any], base: FaultSpec, ts: float, prefix: str,
-                     source: str) -> dict[str, Any]:
-    """The reaction and plausibility-model keys of ``table`` (FAULT_REACTION_KEYS)."""
-    vals: dict[str, Any] = {}
-    reactions = dict(base.reactions)
-    for bit in DEFAULT_REACTIONS:
-        k = f"fault_reaction_{bit.lower()}"
-        if k in table:
-            reactions[bit] = _choice(table[k], prefix + k, REACTIONS, source)
-    if reactions:
-        vals["reactions"] = tuple(sorted(reactions.items()))
-    if "fault_hold_duty" in table:
-        vals["hold_duty"] = _fraction(table["fault_hold_duty"], prefix + "fault_hold_duty",
-                                      source)
-    if "fault_hold_time_s" in table:
-        vals["hold_time_s"] = _fault_time(table["fault_hold_time_s"], prefix + "fault_hold_time_s",
-                                          ts, source, True)
-    for k, attr, lo, hi, lo_open in (("fault_hold_escape_rad", "hold_escape_rad", 0.0, 10.0, False),
-                                     ("fault_model_mismatch", "model_mismatch", 0.0, 1.0, False),
-                                     ("fault_model_load_duty", "model_load_duty", 0.0, 2.0, False),
-                                     ("fault_model_counts", "model_counts", 0.0, 100.0, True),
-                                     ("fault_model_bandwidth_rad_s", "model_bandwidth_rad_s",
-                                      1.0, 0.2 / ts, False)):
-        if k in table:
-            v = _number(table[k], prefix + k, source)
-            _check_range(v, prefix + k, lo, hi, lo_open, source, table[k])
-            vals[attr] = v
-    if "fault_model_time_s" in table:
-        vals["model_time_s"] = _number(table["fault_model_time_s"], prefix + "fault_model_time_s",
-                                       source)
-    return vals
 
 
 def check_model_time(value: float, field_name: str, ts: float, source: str = "") -> None:
@@ -468,23 +358,27 @@ def check_model_time(value: float, field_name: str, ts: float, source: str = "")
                           f"of ts = {ts:g} s", source)
 
 
-#: Longest plausibility window, ticks (uint8_t in the C).
-MODEL_MAX_TICKS = 255
-
-
 def check_faults(f: FaultSpec, ts: float, prefix: str = "", source: str = "") -> None:
     """Re-check the times of ``f`` against ``ts`` (a --ts override changes the tick counts)."""
-    for k, attr, off in (("fault_stall_time_s", "stall_time_s", True),
-                         ("fault_runaway_time_s", "runaway_time_s", True),
-                         ("fault_tracking_time_s", "tracking_time_s", True),
-                         ("fault_encoder_leak_s", "encoder_leak_s", False)):
-        check_fault_time(getattr(f, attr), f"{prefix}{k}", ts, source, off)
-    if f.hold_time_s is not None:
-        check_fault_time(f.hold_time_s, f"{prefix}fault_hold_time_s", ts, source, True)
-    check_model_time(f.model_time_s, f"{prefix}fault_model_time_s", ts, source)
-    if f.model_bandwidth_rad_s * ts > 0.2:
-        raise ConfigError(f"{prefix}fault_model_bandwidth_rad_s", f.model_bandwidth_rad_s,
-                          f"must be <= 0.2/ts = {0.2 / ts:g} rad/s", source)
+    for k in _FAULT_KEYS:
+        value = getattr(f, k.attr) if k.attr else None
+        if value is None:
+            continue
+        if k.kind == "time":
+            check_fault_time(value, prefix + k.name, ts, source, bool(k.off))
+        elif k.kind == "window":
+            check_model_time(value, prefix + k.name, ts, source)
+        elif k.hi_ts is not None and value * ts > k.hi_ts:
+            raise ConfigError(prefix + k.name, value, f"must be <= {k.hi_ts:g}/ts = "
+                              f"{k.hi_ts / ts:g} {k.unit}", source)
+
+
+def _known(table: Mapping[str, Any], known: tuple[str, ...], prefix: str, source: str) -> None:
+    """Every key of ``table`` is one of ``known``."""
+    for name in table:
+        if name not in known:
+            raise ConfigError(f"{prefix}{name}", table[name],
+                              f"unknown key (known: {', '.join(known)})", source)
 
 
 def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
@@ -494,62 +388,31 @@ def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
         raise ConfigError(prefix, name, f"axis names must match {AXIS_NAME_PATTERN}", source)
     if not isinstance(table, Mapping):
         raise ConfigError(prefix, table, "must be a table", source)
-    for key in table:
-        if key not in AXIS_KEYS:
-            raise ConfigError(f"{prefix}.{key}", table[key],
-                              f"unknown key (known: {', '.join(AXIS_KEYS)})", source)
-    for key in ("A", "B", "counts_per_rev"):
-        if key not in table:
-            raise ConfigError(f"{prefix}.{key}", None, "required key is missing", source)
-    a = _number(table["A"], f"{prefix}.A", source)
-    _check_range(a, f"{prefix}.A", 0.0, 1e5, True, source, table["A"])
-    b = _number(table["B"], f"{prefix}.B", source)
-    _check_range(b, f"{prefix}.B", 0.0, 1e3, False, source, table["B"])
-    cpr = _integer(table["counts_per_rev"], f"{prefix}.counts_per_rev", source)
-    _check_range(cpr, f"{prefix}.counts_per_rev", 16, 1 << 20, False, source,
-                 table["counts_per_rev"])
-    pole = check_pole(table.get("pole", default_pole), ts, f"{prefix}.pole", source)
-    default_speed = 2.0 * a / b if b > 0 else 100.0
-    speed = _number(table.get("max_speed_rad_s", default_speed), f"{prefix}.max_speed_rad_s",
-                    source)
-    _check_range(speed, f"{prefix}.max_speed_rad_s", 0.0, None, True, source,
-                 table.get("max_speed_rad_s", default_speed))
-    counts_per_tick = speed * ts * cpr / (2 * math.pi)
-    if counts_per_tick > 1000:
-        raise ConfigError(f"{prefix}.max_speed_rad_s", speed,
-                          f"too fast: {counts_per_tick:.0f} counts per tick (limit 1000)", source)
-    duty = None
-    if "min_duty" in table:
-        duty = _number(table["min_duty"], f"{prefix}.min_duty", source)
-        _check_range(duty, f"{prefix}.min_duty", 0.0, 0.5, False, source, table["min_duty"])
-    return AxisSpec(name=name, A=a, B=b, counts_per_rev=cpr, pole=pole, max_speed_rad_s=speed,
-                    min_duty=duty,
-                    invert_encoder=_boolean(table.get("invert_encoder", False),
-                                            f"{prefix}.invert_encoder", source),
-                    invert_motor=_boolean(table.get("invert_motor", False),
-                                          f"{prefix}.invert_motor", source),
+    _known(table, tuple(AXIS_KEYS), prefix + ".", source)
+    own = tuple(k for k in keys("axis") if k.scope == "axis")
+    for k in own:
+        if k.default_doc == "required" and k.name not in table:
+            raise ConfigError(f"{prefix}.{k.name}", None, "required key is missing", source)
+    vals: dict[str, Any] = {}
+    for k in own:
+        if k.kind == "speed":  # the default depends on A and B
+            a, b = vals["A"], vals["B"]
+            raw = table.get(k.name, 2.0 * a / b if b > 0 else 100.0)
+        elif k.kind == "pole":
+            raw = table.get(k.name, default_pole)
+        elif k.name in table or k.default is not None:
+            raw = table.get(k.name, k.default)
+        else:
+            vals[k.name] = None
+            continue
+        vals[k.name] = _parse_key(k, raw, f"{prefix}.{k.name}", source, ts)
+    speed = vals["max_speed_rad_s"]
+    counts_per_tick = speed * ts * vals["counts_per_rev"] / (2 * math.pi)
+    if counts_per_tick > MAX_COUNTS_PER_TICK:
+        raise ConfigError(f"{prefix}.max_speed_rad_s", speed, f"too fast: {counts_per_tick:.0f} "
+                          f"counts per tick (limit {MAX_COUNTS_PER_TICK})", source)
+    return AxisSpec(name=name, **vals,
                     faults=parse_faults(table, faults or FaultSpec(), ts, f"{prefix}.", source))
-
-
-def _boolean(raw: Any, field_name: str, source: str) -> bool:
-    if not isinstance(raw, bool):
-        raise ConfigError(field_name, raw, "must be true or false", source)
-    return raw
-
-
-def _choice(raw: Any, field_name: str, choices: tuple[Any, ...], source: str) -> Any:
-    if isinstance(raw, bool) or raw not in choices:
-        raise ConfigError(field_name, raw, "must be one of " + " | ".join(map(str, choices)),
-                          source)
-    return raw
-
-
-def _bounded(table: Mapping[str, Any], key: str, default: float, lo: float, hi: float,
-             lo_open: bool, source: str) -> float:
-    raw = table.get(key, default)
-    value = _number(raw, f"experiment.{key}", source)
-    _check_range(value, f"experiment.{key}", lo, hi, lo_open, source, raw)
-    return value
 
 
 def _experiment(raw: Any, ts: float, axes: tuple[AxisSpec, ...], source: str) -> ExperimentSpec:
@@ -558,20 +421,10 @@ def _experiment(raw: Any, ts: float, axes: tuple[AxisSpec, ...], source: str) ->
         raw = {}
     if not isinstance(raw, Mapping):
         raise ConfigError("experiment", raw, "must be a table", source)
-    for key in raw:
-        if key not in EXPERIMENT_KEYS:
-            raise ConfigError(f"experiment.{key}", raw[key],
-                              f"unknown key (known: {', '.join(EXPERIMENT_KEYS)})", source)
-    d = ExperimentSpec()
-    kp = _bounded(raw, "kp", d.kp, 0.0, 1.0, True, source)
-    rate = _bounded(raw, "ramp_rate", d.ramp_rate, 0.001, 0.05, False, source)
-    top = _bounded(raw, "ramp_max", d.ramp_max, 0.02, 1.0, False, source)
-    stop_raw = raw.get("ramp_stop_counts", d.ramp_stop_counts)
-    stop = _integer(stop_raw, "experiment.ramp_stop_counts", source)
-    _check_range(stop, "experiment.ramp_stop_counts", 15, 1_000_000, False, source, stop_raw)
-    rest = _bounded(raw, "rest_s", d.rest_s, 0.1, 60.0, False, source)
-    hold = _bounded(raw, "step_hold_s", d.step_hold_s, 0.1, 60.0, False, source)
-    steps_raw = raw.get("steps_rad", list(d.steps_rad))
+    _known(raw, tuple(EXPERIMENT_KEYS), "experiment.", source)
+    vals = {k.name: _parse_key(k, raw.get(k.name, k.default), f"experiment.{k.name}", source, ts)
+            for k in keys("experiment") if k.kind != "steps"}
+    steps_raw = raw.get("steps_rad", list(_d("steps_rad", "experiment")))
     if not isinstance(steps_raw, list) or not 2 <= len(steps_raw) <= 64:
         raise ConfigError("experiment.steps_rad", steps_raw, "must be a list of 2 to 64 steps",
                           source)
@@ -594,41 +447,25 @@ def _experiment(raw: Any, ts: float, axes: tuple[AxisSpec, ...], source: str) ->
         if max(abs(r) for r in ref) > 1000.0 * per_rad:
             raise ConfigError("experiment.steps_rad", steps_raw, "the reference must stay "
                               "within 1000 rad of the start", source)
+    rest, hold, top, rate = vals["rest_s"], vals["step_hold_s"], vals["ramp_max"], \
+        vals["ramp_rate"]
     longest = max(3 * rest + 2 * top / rate, rest + len(steps) * hold) + 10 * ts
     if longest > MAX_EXPERIMENT_S:
         raise ConfigError("experiment", f"{longest:.0f} s", f"an experiment may take at most "
                           f"{MAX_EXPERIMENT_S:g} s (shorter holds, fewer steps or a faster "
                           "ramp)", source)
-    return ExperimentSpec(kp=kp, ramp_rate=rate, ramp_max=top, ramp_stop_counts=stop,
-                          rest_s=rest, step_hold_s=hold, steps_rad=steps)
+    return ExperimentSpec(**vals, steps_rad=steps)
 
 
 def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSpec:
     """Build a validated RobotSpec from parsed TOML data."""
-    for key in data:
-        if key not in TOP_KEYS and key not in ("axes", "experiment", "stm32"):
-            raise ConfigError(key, data[key], "unknown key (known: "
-                              f"{', '.join([*TOP_KEYS, 'axes', 'experiment', 'stm32'])})",
-                              source)
-    ts = check_ts(data.get("ts", DEFAULT_TS_S), source)
-    default_pole = check_pole(data.get("pole", DEFAULT_POLE), ts, "pole", source)
-    disc = data.get("discretization", "tustin")
-    if disc not in DISCRETIZATIONS:
-        raise ConfigError("discretization", disc, "must be 'tustin' or 'exact'", source)
-    pwm_top = _integer(data.get("pwm_top", 799), "pwm_top", source)
-    _check_range(pwm_top, "pwm_top", 15, 65535, False, source, data.get("pwm_top"))
-    freq = _number(data.get("pwm_frequency_hz", 20000.0), "pwm_frequency_hz", source)
-    _check_range(freq, "pwm_frequency_hz", 100.0, 100000.0, False, source,
-                 data.get("pwm_frequency_hz"))
-    zero = _choice(data.get("zero_command", "brake"), "zero_command", ("brake", "coast"), source)
-    min_duty = _number(data.get("min_duty", 0.0), "min_duty", source)
-    _check_range(min_duty, "min_duty", 0.0, 0.5, False, source, data.get("min_duty"))
-    feedforward = _boolean(data.get("feedforward", True), "feedforward", source)
-    # an integer (10.0 would reach the firmware as a floating-point literal)
-    order = _choice(_integer(data.get("trajectory_order", 10), "trajectory_order", source),
-                    "trajectory_order", (10, 5), source)
-    queue = _integer(data.get("queue_length", 8), "queue_length", source)
-    _check_range(queue, "queue_length", 1, 64, False, source, data.get("queue_length"))
+    _known(data, (*TOP_KEYS, "axes", "experiment", "stm32"), "", source)
+    top: dict[str, Any] = {}
+    for k in keys("top"):
+        if k.scope == "top":
+            top[k.name] = _parse_key(k, data.get(k.name, k.default), k.name, source,
+                                     top.get("ts", 0.0))
+    ts, default_pole = top.pop("ts"), top.pop("pole")
     axes_raw = data.get("axes")
     if not isinstance(axes_raw, Mapping) or not axes_raw:
         raise ConfigError("axes", axes_raw, "at least one [axes.<name>] table is required",
@@ -638,9 +475,7 @@ def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSp
     faults = parse_faults(data, FaultSpec(), ts, "", source)
     axes = tuple(_axis(name, tbl, ts, default_pole, source, faults)
                  for name, tbl in axes_raw.items())
-    return RobotSpec(ts_s=ts, discretization=disc, axes=axes, pwm_top=pwm_top,
-                     pwm_frequency_hz=freq, zero_command=zero, min_duty=min_duty,
-                     feedforward=feedforward, trajectory_order=order, queue_length=queue,
+    return RobotSpec(ts_s=ts, axes=axes, **top,
                      experiment=_experiment(data.get("experiment"), ts, axes, source),
                      stm32=stm32_map.parse(data.get("stm32"), tuple(a.name for a in axes),
                                            source),
@@ -699,7 +534,6 @@ def override(spec: RobotSpec, *, pole: float | None = None, ts: float | None = N
     for ax in axes:
         check_faults(ax.faults, ts_s, f"axes.{ax.name}.", spec.source if ts is None
                      else "command line --ts")
-    disc = spec.discretization if discretization is None else discretization
-    if disc not in DISCRETIZATIONS:
-        raise ConfigError("--discretization", disc, "must be 'tustin' or 'exact'", "command line")
+    disc = spec.discretization if discretization is None else \
+        _choice(discretization, "--discretization", key("top", "discretization"), "command line")
     return replace(spec, ts_s=ts_s, axes=axes, discretization=disc)

@@ -1,0 +1,343 @@
+"""The one table of robot.toml keys: scope, unit, type, default, range and meaning of each.
+
+:data:`KEYS` drives everything that knows a key: the defaults of the frozen specs in
+codegen/config.py, the range checks and their one-line messages (``config._parse_key``), the
+``climbgen --help`` key list (:data:`TOP_KEYS`, :data:`AXIS_KEYS`, :data:`EXPERIMENT_KEYS`:
+key -> (unit, default, range) text) and the key tables of README.md and docs/faults.md
+(:func:`markdown`, kept in step by ``make docs-keys``; tests/test_config_keys.py fails when they
+drift).  Units are in the table; times are seconds and become ticks of ts (rounded, ties up).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+#: Fastest allowed pole, as a fraction of the sample rate: ``|pole| * ts <= MAX_POLE_TS``.
+#: With four poles at p and the controller pole at -(4p + B), |p|*Ts = 0.2 already puts the
+#: controller pole near |c_a|*Ts = 0.8; beyond it the discrete design no longer resembles the
+#: continuous one (Tustin warps the poles by tens of percent) and one encoder count moves the
+#: command by several times full scale.
+MAX_POLE_TS = 0.2
+#: Slowest allowed pole (rad/s).  Slower poles give gains too small to represent in 16 bits.
+MIN_POLE_ABS = 1.0
+#: Sample time limits, s.
+TS_MIN_S = 1e-5
+TS_MAX_S = 0.1
+#: Longest fault timer, ticks (the C keeps them in uint16_t).
+FAULT_MAX_TICKS = 65535
+#: Longest plausibility window, ticks (uint8_t in the C).
+MODEL_MAX_TICKS = 255
+#: Default longest hold (s); fault_data limits it to FAULT_MAX_TICKS ticks of ts.
+DEFAULT_HOLD_TIME_S = 30.0
+#: Fault reactions (docs/faults.md), in precedence order: when several bits latch in one tick
+#: the later one in this tuple wins.
+REACTIONS = ("hold", "hold_open_loop", "brake", "coast")
+#: Fastest encoder reading the speed clamp may allow, counts per tick.
+MAX_COUNTS_PER_TICK = 1000
+
+#: Where a key may stand: the top level, an ``[axes.<name>]`` table, both (a top-level value
+#: for every axis that an axis table overrides) or the ``[experiment]`` table.
+SCOPES = ("top", "axis", "both", "experiment")
+
+
+@dataclass(frozen=True)
+class Key:
+    """One robot.toml key.
+
+    Attributes:
+        name: the TOML key.
+        scope: one of :data:`SCOPES`.
+        unit: unit of the value ("-" for none, "bool").
+        kind: how it is parsed: ``number``, ``integer``, ``bool``, ``choice`` (one of
+            ``choices``; ``integer`` ones are integers first), ``time`` (a fault time: 0 = off
+            where ``off`` is set, else 1 ... FAULT_MAX_TICKS ticks of ts), ``window`` (the
+            plausibility window, checked against ts by ``config.check_model_time``), ``ts``,
+            ``pole``, ``speed`` (max_speed_rad_s), ``steps`` (a list of steps, rad).
+        default: the value when the key is absent (None: required, computed or inherited;
+            ``default_doc`` says which).
+        lo, hi, lo_open: the range of a number (``lo < x`` when ``lo_open``, else ``lo <= x``;
+            None: no limit on that side).
+        hi_ts: the upper limit is ``hi_ts / ts``.
+        choices: the allowed values of a ``choice``.
+        integer: a ``choice`` of integers (parsed as an integer first).
+        off: a ``time`` that 0 turns off, and the word for it ("off", "no limit").
+        attr: the field of the spec it fills (FaultSpec, AxisSpec, RobotSpec, ExperimentSpec).
+        doc: what it means (the text after the range in --help and the tables).
+        default_doc, range_doc: the text of the default / range where it is not the value.
+        message: the error text of a ``choice`` (default "must be one of a | b").
+    """
+
+    name: str
+    scope: str
+    unit: str
+    kind: str
+    default: Any = None
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_ts: float | None = None
+    choices: tuple[Any, ...] = ()
+    integer: bool = False
+    off: str = ""
+    attr: str = ""
+    doc: str = ""
+    default_doc: str = ""
+    range_doc: str = ""
+    message: str = ""
+
+    def high(self, ts: float) -> float | None:
+        """The upper limit at sample time ``ts`` (s)."""
+        return self.hi_ts / ts if self.hi_ts is not None else self.hi
+
+    def default_text(self) -> str:
+        """The default as the docs show it."""
+        return self.default_doc or _value_text(self.default)
+
+    def range_text(self) -> str:
+        """The allowed values as the docs show it (ASCII), with the meaning after a colon."""
+        rng = self.range_doc or _range(self)
+        return f"{rng}: {self.doc}" if self.doc and rng else rng or self.doc
+
+
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e7 else f"{x:g}"
+
+
+def _value_text(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return _num(v)
+    if isinstance(v, tuple):
+        return "[" + ", ".join(_num(x) for x in v) + "]"
+    return str(v)
+
+
+def _range(k: Key) -> str:
+    if k.kind == "bool":
+        return "true | false"
+    if k.kind == "choice":
+        return " | ".join(map(str, k.choices))
+    if k.kind == "time":
+        lo = "1 tick" if k.off else "1"
+        rng = f"{lo} ... {FAULT_MAX_TICKS} ticks"
+        return f"0 ({k.off}) or {rng}" if k.off else rng
+    if k.kind == "window":
+        return f"0 (off) or 2 ... {MODEL_MAX_TICKS} ticks"
+    lo = "" if k.lo is None else f"{_num(k.lo)} {'<' if k.lo_open else '<='} "
+    hi = f" <= {_num(k.hi_ts)}/ts" if k.hi_ts is not None else \
+        "" if k.hi is None else f" <= {_num(k.hi)}"
+    return f"{lo}x{hi}" if lo or hi else ""
+
+
+def _fault(name: str, unit: str, kind: str, default: Any, **kw: Any) -> Key:
+    return Key(name, "both", unit, kind, default, attr=kw.pop("attr", name[len("fault_"):]),
+               **kw)
+
+
+#: Default reaction per fault bit: closed-loop hold where the encoder is still trusted, the
+#: model-based open-loop hold where it is not.  Every default keeps the paper robot on the wall.
+_REACTION_DEFAULTS = (("STALL", "hold"), ("ENCODER_ERRORS", "hold_open_loop"),
+                      ("ENCODER_JUMP", "hold_open_loop"), ("RUNAWAY", "hold_open_loop"),
+                      ("TRACKING", "hold"), ("PLAUSIBILITY", "hold_open_loop"))
+
+KEYS: tuple[Key, ...] = (
+    # ---- top level -----------------------------------------------------------------------
+    Key("ts", "top", "s", "ts", 0.001, TS_MIN_S, TS_MAX_S, attr="ts_s",
+        range_doc=f"{TS_MIN_S:g} <= ts <= {TS_MAX_S:g}", doc="sample time"),
+    Key("pole", "top", "rad/s", "pole", -50.0,
+        range_doc=f"-{MAX_POLE_TS}/ts <= pole <= -{_num(MIN_POLE_ABS)}",
+        doc="the quadruple closed-loop pole of every axis"),
+    Key("discretization", "top", "-", "choice", "tustin", choices=("tustin", "exact"),
+        message="must be 'tustin' or 'exact'"),
+    Key("pwm_top", "top", "timer ticks", "integer", 799, 15, 65535),
+    Key("pwm_frequency_hz", "top", "Hz", "number", 20000.0, 100.0, 100000.0),
+    Key("zero_command", "top", "-", "choice", "brake", choices=("brake", "coast"),
+        doc="what the L298N does at command 0"),
+    Key("min_duty", "top", "PWM fraction", "number", 0.0, 0.0, 0.5, default_doc="0 (off)",
+        doc="deadband compensation: nonzero commands start at this duty"),
+    Key("feedforward", "top", "bool", "bool", True,
+        doc="flatness feedforward theta* + 2a theta*' + a^2 theta*''"),
+    Key("trajectory_order", "top", "-", "choice", 10, choices=(10, 5), integer=True,
+        doc="Bezier polynomial order"),
+    Key("queue_length", "top", "moves", "integer", 8, 1, 64, doc="motion queue per axis"),
+    # ---- per axis ([axes.<name>]) --------------------------------------------------------
+    Key("A", "axis", "rad/s^2 per PWM", "number", None, 0.0, 1e5, True, default_doc="required",
+        doc="plant gain"),
+    Key("B", "axis", "1/s", "number", None, 0.0, 1e3, default_doc="required", doc="plant pole"),
+    Key("counts_per_rev", "axis", "counts", "integer", None, 16, 1 << 20, default_doc="required",
+        doc="encoder counts per wheel revolution (4x decoding, after the gearbox)"),
+    Key("pole", "axis", "rad/s", "pole", None, default_doc="top-level pole",
+        range_doc="as top-level pole"),
+    Key("max_speed_rad_s", "axis", "rad/s", "speed", None, 0.0, None, True,
+        default_doc="2*A/B (or 100 if B = 0)",
+        doc=f"at most {MAX_COUNTS_PER_TICK} counts per tick; faster readings are clamped"),
+    Key("invert_encoder", "axis", "bool", "bool", False, doc="count the encoder backwards"),
+    Key("invert_motor", "axis", "bool", "bool", False,
+        doc="swap IN1/IN2 (motor wired backwards)"),
+    Key("min_duty", "axis", "PWM fraction", "number", None, 0.0, 0.5,
+        default_doc="top-level min_duty",
+        doc="this wheel's deadband compensation (identify writes its static friction)"),
+    # ---- fault detection (docs/faults.md): top level and per axis ------------------------
+    _fault("fault_stall_duty", "PWM fraction", "number", 0.95, lo=0.0, hi=1.0, lo_open=True,
+           doc="|command| >= x is saturated"),
+    _fault("fault_stall_counts", "counts", "integer", 3, lo=0, hi=10000,
+           doc="'not moving' = within x counts"),
+    _fault("fault_stall_time_s", "s", "time", 0.2, off="off"),
+    _fault("fault_runaway_duty", "PWM fraction", "number", 0.5, lo=0.0, hi=1.0, lo_open=True,
+           doc="|command| >= x is large"),
+    _fault("fault_runaway_counts", "counts", "integer", 20, lo=0, hi=10000,
+           doc="wrong-way travel that trips"),
+    _fault("fault_runaway_time_s", "s", "time", 0.2, off="off",
+           doc="must exceed the longest braking"),
+    _fault("fault_jump_counts", "counts per tick", "integer", None, lo=0, hi=32767,
+           default_doc="max_speed_rad_s per tick, rounded up", doc="0 = off"),
+    _fault("fault_encoder_errors", "invalid transitions", "integer", 8, lo=0, hi=65535,
+           doc="0 = off (ISR mode)"),
+    _fault("fault_encoder_leak_s", "s per forgotten error", "time", 0.1),
+    _fault("fault_tracking_rad", "rad", "number", 0.3, lo=0.0, hi=100.0, lo_open=True,
+           doc="|theta* - position|"),
+    _fault("fault_tracking_time_s", "s", "time", 0.5, off="off"),
+    *(_fault(f"fault_reaction_{bit.lower()}", "-", "choice", r, choices=REACTIONS, attr="",
+             doc=f"the reaction to {bit}") for bit, r in _REACTION_DEFAULTS),
+    _fault("fault_hold_duty", "PWM fraction", "number", 0.9, lo=0.0, hi=1.0, lo_open=True,
+           doc="command limit of a hold"),
+    _fault("fault_hold_time_s", "s", "time", None, off="no limit",
+           default_doc=f"{_num(DEFAULT_HOLD_TIME_S)} (at most {FAULT_MAX_TICKS} ticks)",
+           doc="then brake + HOLD_TIMEOUT"),
+    _fault("fault_hold_escape_rad", "rad", "number", 0.05, lo=0.0, hi=10.0,
+           doc="0 = never; encoder travel that ends an open-loop hold"),
+    _fault("fault_model_time_s", "s", "window", 0.024,
+           doc="plausibility window, rounded up to a multiple of 4 ticks (at most 252); "
+               "0: the model only serves the open-loop hold"),
+    _fault("fault_model_mismatch", "-", "number", 0.35, lo=0.0, hi=1.0,
+           doc="tolerated relative error of A and B"),
+    _fault("fault_model_load_duty", "PWM fraction", "number", 0.5, lo=0.0, hi=2.0,
+           doc="tolerated load change within a window"),
+    _fault("fault_model_counts", "counts", "number", 1.5, lo=0.0, hi=100.0, lo_open=True,
+           doc="fixed tolerance (quantization, observer error)"),
+    _fault("fault_model_bandwidth_rad_s", "rad/s", "number", 50.0, lo=1.0, hi_ts=0.2,
+           doc="observer and open-loop hold"),
+    # ---- [experiment] (the firmware's identification experiments, docs/identify.md) -----
+    Key("kp", "experiment", "PWM per count", "number", 0.005, 0.0, 1.0, True,
+        doc="P gain of the step experiment"),
+    Key("ramp_rate", "experiment", "PWM/s", "number", 0.02, 0.001, 0.05,
+        doc="open-loop ramp slope"),
+    Key("ramp_max", "experiment", "PWM fraction", "number", 0.2, 0.02, 1.0,
+        doc="end of the ramp"),
+    Key("ramp_stop_counts", "experiment", "counts", "integer", 100, 15, 1_000_000,
+        doc="the ramp ends once the wheel moved this far"),
+    Key("rest_s", "experiment", "s", "number", 1.0, 0.1, 60.0,
+        doc="u = 0 before/after each ramp, before the steps"),
+    Key("step_hold_s", "experiment", "s", "number", 1.0, 0.1, 60.0,
+        doc="hold of each reference step"),
+    Key("steps_rad", "experiment", "rad", "steps", (1.0, -2.0, 1.5, -0.5, -1.0, 1.0, -0.8, 0.4),
+        range_doc="2..64 relative steps, 0 < |step| <= 100, both signs, each at least one "
+                  "count"),
+)
+
+
+def keys(scope: str) -> tuple[Key, ...]:
+    """The keys of one table: ``top`` and ``axis`` include the ``both`` (fault) keys."""
+    return tuple(k for k in KEYS if k.scope == scope or (k.scope == "both"
+                                                          and scope in ("top", "axis")))
+
+
+def key(scope: str, name: str) -> Key:
+    """The key ``name`` of ``scope`` (KeyError if there is none)."""
+    for k in keys(scope):
+        if k.name == name:
+            return k
+    raise KeyError(f"{scope}.{name}")
+
+
+def _texts(scope: str) -> dict[str, tuple[str, str, str]]:
+    return {k.name: (k.unit, "top-level " + k.name if scope == "axis" and k.scope == "both"
+                     else k.default_text(), k.range_text()) for k in keys(scope)}
+
+
+#: key -> (unit, default, range) of each table, for ``--help`` and the tests.
+TOP_KEYS = _texts("top")
+AXIS_KEYS = _texts("axis")
+EXPERIMENT_KEYS = _texts("experiment")
+FAULT_KEYS = {k.name: TOP_KEYS[k.name] for k in KEYS if k.scope == "both"}
+#: Default reaction per fault bit name (STALL, ..., PLAUSIBILITY).
+DEFAULT_REACTIONS: dict[str, str] = {bit: key("top", f"fault_reaction_{bit.lower()}").default
+                                     for bit, _ in _REACTION_DEFAULTS}
+
+
+# ---- the docs' tables -----------------------------------------------------------------------
+
+_MD = (("<=", "≤"), (">=", "≥"), ("...", "…"), ("|", "\\|"))
+#: the marker lines around a generated table in a markdown file
+BEGIN = "<!-- generated by `make docs-keys` from codegen/config_keys.py: {name} -->"
+END = "<!-- end of generated table -->"
+
+
+def _md(text: str) -> str:
+    for a, b in _MD:
+        text = text.replace(a, b)
+    return text
+
+
+def _row(label: str, k: Key, default: str) -> str:
+    return f"| {label} | {_md(k.unit)} | {_md(default)} | {_md(k.range_text())} |"
+
+
+def markdown(name: str) -> str:
+    """The generated table ``name``: ``config`` (README) or ``faults`` (docs/faults.md)."""
+    rows = ["| key | unit | default | range |", "|---|---|---|---|"]
+    if name == "config":
+        rows += [_row(f"`{k.name}`", k, k.default_text()) for k in KEYS if k.scope == "top"]
+        rows += [_row(f"`axes.<name>.{k.name}`", k, k.default_text())
+                 for k in KEYS if k.scope == "axis"]
+        rows.append("| `fault_*` (top level or per axis) | see \"Faults\" | | fault detection "
+                    "thresholds and reactions |")
+        rows += [_row(f"`experiment.{k.name}`", k, k.default_text())
+                 for k in KEYS if k.scope == "experiment"]
+    elif name == "faults":
+        rows += [_row(f"`{k.name}`", k, k.default_text()) for k in KEYS if k.scope == "both"]
+    else:
+        raise KeyError(name)
+    return "\n".join(rows) + "\n"
+
+
+#: the files that hold each generated table, relative to the repository
+TABLE_FILES = {"config": ("README.md",), "faults": ("README.md", "docs/faults.md")}
+
+
+def refresh(text: str) -> str:
+    """``text`` with every generated table replaced by its current rendering."""
+    for name in TABLE_FILES:
+        begin = BEGIN.format(name=name)
+        while begin in text:
+            head, rest = text.split(begin, 1)
+            if END not in rest:
+                raise ValueError(f"{begin} without {END}")
+            _old, tail = rest.split(END, 1)
+            text = head + "\x00" + tail
+        text = text.replace("\x00", f"{begin}\n{markdown(name)}{END}")
+    return text
+
+
+def main(argv: list[str]) -> int:
+    """``make docs-keys``: rewrite the generated tables of the given markdown files in place."""
+    from .output import write_files
+    changed = {}
+    for arg in argv:
+        path = Path(arg)
+        text = path.read_text(encoding="utf-8")
+        new = refresh(text)
+        if new != text:
+            changed[path] = new
+    write_files(changed, option="docs-keys")
+    for path in changed:
+        print(f"docs-keys: {path} updated")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
