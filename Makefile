@@ -33,7 +33,7 @@ FUZZ_TIME ?= 60
 EMULATE_SCENARIO ?=
 BENCH ?=
 
-.PHONY: all setup run sim test test-fast golden bench pil cost longrun faultsweep arduino toolchains fuzz emulate emulate-flash clean
+.PHONY: all setup run sim test test-fast golden docs-keys bench pil cost longrun faultsweep arduino toolchains fuzz emulate emulate-flash clean
 
 all: run
 
@@ -71,6 +71,10 @@ test-fast: setup
 
 golden: setup
 	$(VENV)/bin/climbgen --pole -50 --out firmware --force
+
+# the robot.toml key tables of README.md and docs/faults.md, from codegen/config_keys.py
+docs-keys: setup
+	$(PY) -m codegen.config_keys README.md docs/faults.md
 
 bench: setup
 	$(PY) -m sim.bench --out "$(OUT)/bench.json" $(if $(BENCH),--only "$(BENCH)")

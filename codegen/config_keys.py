@@ -64,7 +64,8 @@ class Key:
         choices: the allowed values of a ``choice``.
         integer: a ``choice`` of integers (parsed as an integer first).
         off: a ``time`` that 0 turns off, and the word for it ("off", "no limit").
-        attr: the field of the spec it fills (FaultSpec, AxisSpec, RobotSpec, ExperimentSpec).
+        attr: the field of the spec it fills (FaultSpec, AxisSpec, RobotSpec, ExperimentSpec;
+            default: the key's name; "" for the reactions, which fill FaultSpec.reactions).
         doc: what it means (the text after the range in --help and the tables).
         default_doc, range_doc: the text of the default / range where it is not the value.
         message: the error text of a ``choice`` (default "must be one of a | b").
@@ -87,6 +88,10 @@ class Key:
     default_doc: str = ""
     range_doc: str = ""
     message: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.attr and self.scope != "both":  # a field of the same name
+            object.__setattr__(self, "attr", self.name)
 
     def high(self, ts: float) -> float | None:
         """The upper limit at sample time ``ts`` (s)."""
@@ -147,7 +152,7 @@ _REACTION_DEFAULTS = (("STALL", "hold"), ("ENCODER_ERRORS", "hold_open_loop"),
 KEYS: tuple[Key, ...] = (
     # ---- top level -----------------------------------------------------------------------
     Key("ts", "top", "s", "ts", 0.001, TS_MIN_S, TS_MAX_S, attr="ts_s",
-        range_doc=f"{TS_MIN_S:g} <= ts <= {TS_MAX_S:g}", doc="sample time"),
+        range_doc=f"{TS_MIN_S:g} <= ts <= {TS_MAX_S:g}".replace("e-0", "e-"), doc="sample time"),
     Key("pole", "top", "rad/s", "pole", -50.0,
         range_doc=f"-{MAX_POLE_TS}/ts <= pole <= -{_num(MIN_POLE_ABS)}",
         doc="the quadruple closed-loop pole of every axis"),

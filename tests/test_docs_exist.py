@@ -108,10 +108,13 @@ def check_path(token: str, tree: set[str]) -> str:
 
 
 def check_key(token: str) -> str:
-    """'' or why a robot.toml key (``key``, ``axes.<name>.key``) is unknown."""
+    """'' or why a robot.toml key (``key``, ``axes.<name>.key``, ``experiment.key``) is unknown."""
     m = re.fullmatch(r"axes\.<name>\.([A-Za-z_]+)", token)
     if m:
         return "" if m.group(1) in config.AXIS_KEYS else f"no axis key {m.group(1)}"
+    m = re.fullmatch(r"experiment\.([A-Za-z_]+)", token)
+    if m:
+        return "" if m.group(1) in config.EXPERIMENT_KEYS else f"no experiment key {m.group(1)}"
     return "" if token in config.TOP_KEYS else f"no key {token}"
 
 
