@@ -27,17 +27,14 @@ Use :func:`write_files` for a set of named files (``{path: text or bytes}``), or
 from __future__ import annotations
 
 import os
-import stat
 import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import png_banner
+from .atomic import TMP_SUFFIX, fsync_dir, stage_beside
 from .render import HASH_TAG, body_hash, json_hash, split_banner
-
-#: suffix of the temporary files staged beside their targets
-TMP_SUFFIX = ".climbgen-tmp"
 
 
 class OutputError(RuntimeError):
@@ -128,25 +125,6 @@ def check_dir(out: Path, option: str = "--out", target: Path | None = None) -> N
         raise OutputError(f"{name}: {probe} is not writable")
 
 
-def _umask_mode() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 @dataclass
 class _Commit:
     """One write: staged temporaries, then renames, then removals (see the module doc)."""
@@ -174,20 +152,7 @@ class _Commit:
 
     def stage(self, target: Path, data: bytes) -> None:
         self.mkdirs(target.parent)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=TMP_SUFFIX,
-                                        dir=target.parent)
-        tmp = Path(tmp_name)
-        self.staged.append((tmp, target))
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        try:
-            mode = stat.S_IMODE(os.stat(target, follow_symlinks=False).st_mode) \
-                if target.is_file() and not target.is_symlink() else _umask_mode()
-        except OSError:
-            mode = _umask_mode()
-        os.chmod(tmp, mode)
+        self.staged.append((stage_beside(target, data), target))
 
     def rollback(self) -> None:
         for tmp, _ in self.staged:
@@ -237,9 +202,9 @@ class _Commit:
             _prune_empty(path.parent, stop)
         for d in touched:
             if d.exists():
-                _fsync_dir(d)
+                fsync_dir(d)
         for d in {d.parent for d in self.created_dirs}:
-            _fsync_dir(d)
+            fsync_dir(d)
 
 
 def _prune_empty(directory: Path, stop: Path | None) -> None:

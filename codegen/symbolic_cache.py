@@ -12,13 +12,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from .atomic import replace_file
 from .jinja_cache import cache_root
 
 _DERIVATION_SOURCE = Path(__file__).with_name("design.py")
@@ -95,13 +94,7 @@ def put(kind: str, key: str, value: Any) -> None:
     merged = _load()
     for k, entries in _entries().items():
         merged.setdefault(k, {}).update(entries)
-    tmp: str | None = None
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".symbolic-", suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(merged, f, sort_keys=True)
-        os.replace(tmp, path)
+        replace_file(path, json.dumps(merged, sort_keys=True))
     except OSError:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
+        pass

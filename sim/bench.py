@@ -18,6 +18,8 @@ import time
 from pathlib import Path
 from typing import Callable
 
+from codegen.output import write_files
+
 Result = dict[str, float | dict[str, int]]
 Bench = Callable[[], Result]
 
@@ -258,8 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.only is not None and args.out.is_file():
         # a partial run updates its keys in the earlier results, the others stay
         results = {**json.loads(args.out.read_text()), **results}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
+    write_files({args.out: json.dumps(results, indent=2, sort_keys=True) + "\n"})
     print(f"wrote {args.out}")
     return 0
 

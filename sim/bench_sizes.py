@@ -181,8 +181,8 @@ def markdown(sizes: dict[str, Any], standalone: bool = True) -> str:
 def write(tree: Path, sizes: dict[str, Any]) -> Path:
     """Write tree/SIZES.md with a climbgen banner (so --out treats it as generated)."""
     path = tree / SIZES_FILE
-    path.write_text(render.with_banner(SIZES_FILE, "md", markdown(sizes), sizes["data"]),
-                    encoding="utf-8")
+    output.write_files({path: render.with_banner(SIZES_FILE, "md", markdown(sizes),
+                                                 sizes["data"])})
     return path
 
 

@@ -43,6 +43,7 @@ from typing import Callable
 
 import codegen
 from codegen import output, render
+from codegen.atomic import replace_file
 from codegen.config import RobotSpec
 from codegen.jinja_cache import cache_root
 
@@ -125,15 +126,10 @@ def design_library(spec: RobotSpec, cache_dir: Path | None = None) -> Path | Non
 
 def _remember(root: Path, spec: RobotSpec, k: str) -> None:
     """Record that ``spec`` builds entry ``k`` (atomically; only speed depends on it)."""
-    tmp: str | None = None
     try:
-        fd, tmp = tempfile.mkstemp(dir=root, prefix=".design-", suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="ascii") as f:
-            f.write(k + "\n")
-        os.replace(tmp, root / f"design-{design_key(spec)}")
+        replace_file(root / f"design-{design_key(spec)}", k + "\n")
     except OSError:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
+        pass
 
 
 def _build(files: dict[str, str], tmp: Path) -> None:

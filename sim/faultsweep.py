@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from codegen import config
+from codegen.output import write_files
 
 from . import cosim
 from .scenarios import BUILTIN, Fault, PlantSetup
@@ -142,9 +143,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     result = sweep(args.runs, args.seed, args.out / "work", progress=True)
-    tmp = args.out / "faultsweep.json.tmp"
-    tmp.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n", encoding="utf-8")
-    tmp.replace(args.out / "faultsweep.json")
+    write_files({args.out / "faultsweep.json":
+                 json.dumps(result, indent=2, sort_keys=True) + "\n"})
     s = result["summary"]
     print(f"faultsweep: {s['runs']} runs of case3 (seed {args.seed}), {s['runs_with_fault']} with "
           f"a fault: false trips {s['false_trips']}, detected {s['detected']}, missed "

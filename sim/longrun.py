@@ -175,7 +175,7 @@ def build(spec: config.RobotSpec, workdir: Path) -> Path:
     if lib.exists():
         return lib
     output.write_tree(tree, render.render(data), force=True)
-    (tree / "transit.c").write_text(TRANSIT_C)
+    output.write_files({tree / "transit.c": TRANSIT_C})
     srcs = [tree / s for s in data["firmware"]["core_sources"]]
     cmd = ["gcc", *data["firmware"]["warn_flags"], "-O2", "-fPIC", "-shared", f"-I{tree}",
            f"-I{tree / 'ports' / 'host'}", "-o", str(lib), *map(str, srcs),
@@ -411,7 +411,8 @@ def main(argv: list[str] | None = None) -> int:
     res = run(config.paper_robot(), args.out, int(2 ** args.goal_log2),
               physical_s=args.hours * 3600.0, log=print)
     summary = res.summary()
-    (args.out / "longrun.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    output.write_files({args.out / "longrun.json": json.dumps(summary, indent=2, sort_keys=True)
+                        + "\n"})
     for key, value in summary.items():
         print(f"{key:28s} {value}")
     ok = all(v <= 1.0 for v in res.max_difference_counts().values()) and \

@@ -11,9 +11,9 @@ Everything is written into a temporary directory first and moved into --out file
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
-import tempfile
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -96,10 +96,9 @@ def document(meta: dict[str, Any], stats: dict[str, Any], m: dict[str, np.ndarra
             "axes": axes}
 
 
-def histograms(m: dict[str, np.ndarray], names: Sequence[str], title: str,
-               out: Path) -> list[Path]:
-    """One PNG per campaign metric, every axis overlaid."""
-    paths = []
+def histograms(m: dict[str, np.ndarray], names: Sequence[str], title: str) -> dict[str, bytes]:
+    """One PNG per campaign metric, every axis overlaid: {file name: PNG bytes}."""
+    pngs = {}
     for key in STAT_METRICS:
         fig, ax = plt.subplots(figsize=(7, 4))
         for a, name in enumerate(names):
@@ -113,24 +112,25 @@ def histograms(m: dict[str, np.ndarray], names: Sequence[str], title: str,
         ax.set_title(title, fontsize=9)
         ax.legend(fontsize=8)
         fig.tight_layout()
-        p = out / f"hist_{key}.png"
-        fig.savefig(p, dpi=90)
+        buf = io.BytesIO()
+        fig.savefig(buf, dpi=90, format="png")
         plt.close(fig)
-        paths.append(p)
-    return paths
+        pngs[f"hist_{key}.png"] = buf.getvalue()
+    return pngs
 
 
-def write_csv(m: dict[str, np.ndarray], robots: Sequence[dict[str, float]],
-              names: Sequence[str], path: Path) -> None:
+def csv_text(m: dict[str, np.ndarray], robots: Sequence[dict[str, float]],
+             names: Sequence[str]) -> str:
     """robots.csv: one row per robot, its drawn parameters and every axis' metrics."""
     keys = list(m)
     pkeys = list(robots[0])
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["robot", *pkeys, *[f"{n}.{k}" for n in names for k in keys]])
-        for i, p in enumerate(robots):
-            w.writerow([i, *[repr(p[k]) for k in pkeys],
-                        *[repr(float(m[k][i, a])) for a in range(len(names)) for k in keys]])
+    fh = io.StringIO(newline="")
+    w = csv.writer(fh)
+    w.writerow(["robot", *pkeys, *[f"{n}.{k}" for n in names for k in keys]])
+    for i, p in enumerate(robots):
+        w.writerow([i, *[repr(p[k]) for k in pkeys],
+                    *[repr(float(m[k][i, a])) for a in range(len(names)) for k in keys]])
+    return fh.getvalue()
 
 
 def write(out: Path, doc: dict[str, Any], m: dict[str, np.ndarray],
@@ -138,22 +138,16 @@ def write(out: Path, doc: dict[str, Any], m: dict[str, np.ndarray],
           names: Sequence[str], title: str) -> list[Path]:
     """Write everything into ``out`` (created); return the paths written.
 
-    Rendered into a private temporary directory, then written with codegen.output.write_files
-    (each file staged beside its target and renamed; a failure changes nothing in ``out``).
+    Rendered in memory, then written with codegen.output.write_files (each file staged beside
+    its target and renamed; a failure changes nothing in ``out``).
     """
     output.check_dir(out)
-    with tempfile.TemporaryDirectory(prefix="climbgen-robust-") as name:
-        tmp = Path(name)
-        (tmp / "worst").mkdir()
-        (tmp / "robust.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n",
-                                         encoding="utf-8")
-        write_csv(m, params, names, tmp / "robots.csv")
-        for r in worst.values():
-            (tmp / "worst" / f"{r.scenario.name}.toml").write_text(scenario_toml(r.scenario),
-                                                                   encoding="utf-8")
-        histograms(m, names, title, tmp)
-        files = {out / p.relative_to(tmp): p.read_bytes()
-                 for p in sorted(tmp.rglob("*")) if p.is_file()}
+    rendered: dict[str, str | bytes] = {
+        "robust.json": json.dumps(doc, indent=2, sort_keys=True) + "\n",
+        "robots.csv": csv_text(m, params, names),
+        **{f"worst/{r.scenario.name}.toml": scenario_toml(r.scenario) for r in worst.values()},
+        **histograms(m, names, title)}
+    files = {out / name: rendered[name] for name in sorted(rendered)}
     stale = _listed_replays(out / "robust.json") - set(files)
     output.write_files(files)
     for path in sorted(stale):            # an earlier campaign's worst robots, not this one's

@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import io
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -55,7 +54,3 @@ class Trace:
                         a.fault[i] if a.fault else 0]
             w.writerow(row)
         return fh.getvalue()
-
-    def write_csv(self, path: Path) -> None:
-        """:meth:`csv_text` into ``path``."""
-        path.write_text(self.csv_text(), encoding="utf-8", newline="")

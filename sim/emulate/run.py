@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from codegen import config
+from codegen.output import write_files
 
 from .. import cosim
 from ..metrics import metrics as tracking_metrics
@@ -128,14 +129,13 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
     text = build.scenario_header(scenario, spec, preroll)
     elf = run_dir / "build" / "avr" / "climbgen.elf"
     if not (elf.is_file() and header.is_file() and header.read_text() == text):
-        header.write_text(text)
+        write_files({header: text})
         elf = build.build_image(tree, run_dir, run_dir / "build")
     exe = build.build_runner(tree, workdir / f"build-{key}" / "climbgen_emulate")
     hz, _, tick = _avr(data)
     rows = preroll + n_ticks
     params = run_dir / "params.txt"
-    params.write_text(params_text(spec, scenario, data, rows,
-                                  SLACK * (rows + 10) * tick))
+    write_files({params: params_text(spec, scenario, data, rows, SLACK * (rows + 10) * tick)})
     trace_path, uart, report = run_dir / "trace.txt", run_dir / "uart.bin", run_dir / "report.txt"
     cmd = [str(exe), "-p", str(params), "-o", str(trace_path), "-u", str(uart), "-r",
            str(report)]

@@ -302,11 +302,12 @@ def _pkg_version(pkg: str) -> str:
 def write_report(tree: Path, work: Path) -> Path:
     """Measure ``tree`` and write ``tree/COST.md`` (with a climbgen banner: regenerating the
     tree removes it, since the figures describe the code that was measured)."""
+    from codegen.output import write_files
     from codegen.render import with_banner
 
     rep = collect(tree, work)
     path = tree / "COST.md"
-    path.write_text(with_banner("COST.md", "md", rep.markdown(), rep.design))
+    write_files({path: with_banner("COST.md", "md", rep.markdown(), rep.design)})
     print(rep.table())
     return path
 

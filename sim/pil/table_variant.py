@@ -23,6 +23,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from codegen.output import write_files
+
 from .cost import collect
 from .run import load_design
 from .targets import PilError
@@ -131,7 +133,7 @@ def compare(tree: Path, work: Path, targets: tuple[str, ...] = ("avr", "m3", "m0
     variant = work / "table_variant"
     shutil.copytree(tree, variant)
     gpi = variant / "gpi_controller.c"
-    gpi.write_text(variant_source(gpi.read_text(), axes))
+    write_files({gpi: variant_source(gpi.read_text(), axes)})
     lines = [f"{'target':8s} {'variant':12s} {'per axis (max)':>15s} {'flash B':>8s} {'RAM B':>6s}"]
     for label, t in (("copies", tree), ("table", variant)):
         rep = collect(t, work / label, targets, ("controller",))

@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from codegen.firmware_data import WARN_FLAGS  # noqa: E402
+from codegen.output import write_files
 
 SUPPORT = Path(__file__).resolve().parent / "support"
 STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
@@ -247,10 +248,8 @@ def build(t: Target, generated: list[Path], tree: Path, driver: dict[str, str],
     missing = t.missing()
     if missing:
         raise PilError(f"{t.name}: missing {', '.join(missing)}")
-    work.mkdir(parents=True, exist_ok=True)
-    for name, text in driver.items():
-        (work / name).write_text(text)
-    (work / "pil_vector.c").write_text(vector_c)
+    write_files({**{work / name: text for name, text in driver.items()},
+                 work / "pil_vector.c": vector_c}, option="PIL work directory")
     defines = ["-DPIL_QUIET"] if quiet else []
     if t.runner == "simavr":
         defines.append("-DPIL_IN_FLASH=__attribute__((__progmem__))")
