@@ -28,7 +28,8 @@ AXIS_NAME_RE = re.compile(f"^{AXIS_NAME_PATTERN}$")
 
 
 def _d(name: str, scope: str = "top") -> Any:
-    """The default of a key (the spec dataclasses take their defaults from the key table)."""
+    """The default of a key in the key table (the spec dataclasses below repeat the plain ones
+    as literals, for the reader; tests/test_config_keys.py checks that they agree)."""
     return key(scope, name).default
 
 
@@ -79,26 +80,26 @@ class FaultSpec:
         model_bandwidth_rad_s: bandwidth of the model observer and of the open-loop hold, rad/s.
     """
 
-    stall_duty: float = _d("fault_stall_duty")
-    stall_counts: int = _d("fault_stall_counts")
-    stall_time_s: float = _d("fault_stall_time_s")
-    runaway_duty: float = _d("fault_runaway_duty")
-    runaway_counts: int = _d("fault_runaway_counts")
-    runaway_time_s: float = _d("fault_runaway_time_s")
-    jump_counts: int | None = _d("fault_jump_counts")
-    encoder_errors: int = _d("fault_encoder_errors")
-    encoder_leak_s: float = _d("fault_encoder_leak_s")
-    tracking_rad: float = _d("fault_tracking_rad")
-    tracking_time_s: float = _d("fault_tracking_time_s")
+    stall_duty: float = 0.95
+    stall_counts: int = 3
+    stall_time_s: float = 0.2
+    runaway_duty: float = 0.5
+    runaway_counts: int = 20
+    runaway_time_s: float = 0.2
+    jump_counts: int | None = None
+    encoder_errors: int = 8
+    encoder_leak_s: float = 0.1
+    tracking_rad: float = 0.3
+    tracking_time_s: float = 0.5
     reactions: tuple[tuple[str, str], ...] = ()
-    hold_duty: float = _d("fault_hold_duty")
-    hold_time_s: float | None = _d("fault_hold_time_s")
-    hold_escape_rad: float = _d("fault_hold_escape_rad")
-    model_time_s: float = _d("fault_model_time_s")
-    model_mismatch: float = _d("fault_model_mismatch")
-    model_load_duty: float = _d("fault_model_load_duty")
-    model_counts: float = _d("fault_model_counts")
-    model_bandwidth_rad_s: float = _d("fault_model_bandwidth_rad_s")
+    hold_duty: float = 0.9
+    hold_time_s: float | None = None
+    hold_escape_rad: float = 0.05
+    model_time_s: float = 0.024
+    model_mismatch: float = 0.35
+    model_load_duty: float = 0.5
+    model_counts: float = 1.5
+    model_bandwidth_rad_s: float = 50.0
 
     def reaction(self, bit_name: str) -> str:
         """The reaction to the fault bit ``bit_name`` (configured, else the default)."""
@@ -130,12 +131,16 @@ class AxisSpec:
     counts_per_rev: int
     pole: float
     max_speed_rad_s: float
-    invert_encoder: bool = _d("invert_encoder", "axis")
-    invert_motor: bool = _d("invert_motor", "axis")
+    invert_encoder: bool = False
+    invert_motor: bool = False
     faults: FaultSpec = field(default_factory=FaultSpec)
     min_duty: float | None = None
 
 
+
+
+#: Default relative reference steps of the closed-loop experiment, rad (docs/identify.md).
+DEFAULT_STEPS_RAD: tuple[float, ...] = _d("steps_rad", "experiment")
 
 
 @dataclass(frozen=True)
@@ -157,13 +162,13 @@ class ExperimentSpec:
         steps_rad: the reference steps, relative to the previous reference, rad.
     """
 
-    kp: float = _d("kp", "experiment")
-    ramp_rate: float = _d("ramp_rate", "experiment")
-    ramp_max: float = _d("ramp_max", "experiment")
-    ramp_stop_counts: int = _d("ramp_stop_counts", "experiment")
-    rest_s: float = _d("rest_s", "experiment")
-    step_hold_s: float = _d("step_hold_s", "experiment")
-    steps_rad: tuple[float, ...] = _d("steps_rad", "experiment")
+    kp: float = 0.005
+    ramp_rate: float = 0.02
+    ramp_max: float = 0.2
+    ramp_stop_counts: int = 100
+    rest_s: float = 1.0
+    step_hold_s: float = 1.0
+    steps_rad: tuple[float, ...] = DEFAULT_STEPS_RAD
 
 
 @dataclass(frozen=True)
@@ -173,13 +178,13 @@ class RobotSpec:
     ts_s: float
     discretization: str
     axes: tuple[AxisSpec, ...]
-    pwm_top: int = _d("pwm_top")
-    pwm_frequency_hz: float = _d("pwm_frequency_hz")
-    zero_command: str = _d("zero_command")
-    min_duty: float = _d("min_duty")
-    feedforward: bool = _d("feedforward")
-    trajectory_order: int = _d("trajectory_order")
-    queue_length: int = _d("queue_length")
+    pwm_top: int = 799
+    pwm_frequency_hz: float = 20000.0
+    zero_command: str = "brake"
+    min_duty: float = 0.0
+    feedforward: bool = True
+    trajectory_order: int = 10
+    queue_length: int = 8
     experiment: ExperimentSpec = ExperimentSpec()
     #: ``[stm32]``: the Cortex-M port's timers and pins per STM32 family
     #: (:class:`codegen.stm32_map.FamilyMap`); () = the defaults, filled in by from_mapping.
@@ -202,7 +207,6 @@ class RobotSpec:
 MAX_EXPERIMENT_S = 3600.0
 
 PAPER_AXES: tuple[tuple[str, float, float], ...] = (("left", 159.0, 11.0), ("right", 260.0, 13.0))
-DEFAULT_TS_S: float = _d("ts")
 DEFAULT_POLE: float = _d("pole")
 DEFAULT_COUNTS_PER_REV = 1200
 
@@ -424,7 +428,7 @@ def _experiment(raw: Any, ts: float, axes: tuple[AxisSpec, ...], source: str) ->
     _known(raw, tuple(EXPERIMENT_KEYS), "experiment.", source)
     vals = {k.name: _parse_key(k, raw.get(k.name, k.default), f"experiment.{k.name}", source, ts)
             for k in keys("experiment") if k.kind != "steps"}
-    steps_raw = raw.get("steps_rad", list(_d("steps_rad", "experiment")))
+    steps_raw = raw.get("steps_rad", list(DEFAULT_STEPS_RAD))
     if not isinstance(steps_raw, list) or not 2 <= len(steps_raw) <= 64:
         raise ConfigError("experiment.steps_rad", steps_raw, "must be a list of 2 to 64 steps",
                           source)

@@ -90,6 +90,8 @@ class Key:
     message: str = ""
 
     def __post_init__(self) -> None:
+        if self.scope not in SCOPES:
+            raise ValueError(f"key {self.name}: scope {self.scope!r} is not one of {SCOPES}")
         if not self.attr and self.scope != "both":  # a field of the same name
             object.__setattr__(self, "attr", self.name)
 

@@ -11,7 +11,7 @@ radians, seconds) into what the C compares against, exactly and deterministicall
   (:func:`codegen.fixedpoint.dy_limit`: ``max_speed_rad_s`` per tick, rounded up).
 
 The templates only print these numbers; the bit-exact Python model of the C is
-:mod:`codegen.fault_model`, and the meaning of every detector is in docs/faults.md.
+:mod:`codegen.models.fault`, and the meaning of every detector is in docs/faults.md.
 """
 
 from __future__ import annotations

@@ -26,7 +26,7 @@ Everything is Q``F`` counts (F = 16, or 8 when the window is long: byte-aligned,
 a byte move); the load is Q(14 + W_BITS) duty.  Products are ``mulq(x, c) = round(x c / 2^16)``
 (two 16 x 16 -> 32 bit products, exact) times ``256^k``.  :func:`plan` returns the integer
 constants and the proven bound of every intermediate (checked here, listed in design.json); the
-model of the C is :class:`codegen.fault_model.FaultModel`.
+model of the C is :class:`codegen.models.fault.FaultModel`.
 """
 
 from __future__ import annotations
@@ -59,17 +59,6 @@ PRODUCT_LIMIT = (1 << 31) - 1
 #: the load is clamped to +-1 duty too.
 U_MAX = 1 << Q14
 DU_MAX = 2 * U_MAX
-
-
-def _coef(x: float, max_shift: int = 30) -> tuple[int, int]:
-    """(C, S) with C = round(x 2^S) <= INT16_MAX, S as large as possible (0 .. max_shift)."""
-    if x < 0:
-        raise ValueError("negative coefficient")
-    for s in range(max_shift, -1, -1):
-        c = int(math.floor(x * 2**s + 0.5))
-        if c <= INT16_MAX:
-            return c, s
-    raise ValueError(f"coefficient {x:g} does not fit int16_t")
 
 
 def _gain(x: float) -> tuple[int, int]:

@@ -188,7 +188,6 @@ def _axis(family: str, index: int, name: str, table: Mapping[str, Any], pwm_time
           claims: _Claims, channels: dict[int, str], encoders: dict[str, str],
           source: str) -> AxisPins:
     prefix = f"stm32.{family}.axes.{name}"
-    note = "" if table else " (default)"
 
     # PWM: the pin names the channel of pwm_timer
     channel_pins = {ch: _free_pins(family, pwm_timer, ch) for ch in TIMER_PINS[family][pwm_timer]}

@@ -1,4 +1,5 @@
-"""Controller behaviour on the bit-exact model against the linear plant with 1200-count encoder."""
+"""Controller behaviour on the bit-exact model against the linear plant with 1200-count encoder
+(codegen/models/reduced_plant.py without friction)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ import numpy as np
 import pytest
 
 from codegen import config, discrete, pipeline
-from codegen.model import GpiModel
+from codegen.models.gpi import GpiModel
 
-from linear_plant import LinearWheel, run
+from codegen.models.reduced_plant import ReducedWheel, run
 
 SPEC = config.paper_robot()
 STEP = round(math.pi / 3 * 1200 / (2 * math.pi))      # 200 counts
@@ -31,7 +32,7 @@ CASES = [(a.name, m) for a in SPEC.axes for m in config.DISCRETIZATIONS]
 def test_exact_integrator_under_constant_load(name: str, method: str) -> None:
     ax, plan = plan_for(name, method)
     for load in (0.3, -0.45, 0.06):
-        wheel = LinearWheel(ax, SPEC.ts_s)
+        wheel = ReducedWheel.of_axis(ax, SPEC.ts_s)
         ys, _ = run(GpiModel(plan), wheel, STEP * 16, 3000, load=load)
         assert abs(ys[-500:] - STEP).max() <= 1, (load, ys[-10:])
 
@@ -41,7 +42,7 @@ def test_response_does_not_depend_on_absolute_position(name: str, method: str) -
     ax, plan = plan_for(name, method)
     base = None
     for offset in (0, 10**7, -(10**7), 2**31 - 150):
-        wheel = LinearWheel(ax, SPEC.ts_s, offset_counts=offset)
+        wheel = ReducedWheel.of_axis(ax, SPEC.ts_s, offset)
         wrapped = (offset + 2**31) % 2**32 - 2**31
         model = GpiModel(plan, pos=wrapped)
 
@@ -59,7 +60,7 @@ def test_response_does_not_depend_on_absolute_position(name: str, method: str) -
 @pytest.mark.parametrize("name,method", CASES)
 def test_antiwindup_step_saturates_without_backlash(name: str, method: str) -> None:
     ax, plan = plan_for(name, method)
-    ys, us = run(GpiModel(plan), LinearWheel(ax, SPEC.ts_s), STEP * 16, 1500)
+    ys, us = run(GpiModel(plan), ReducedWheel.of_axis(ax, SPEC.ts_s), STEP * 16, 1500)
     assert us.max() == 16384                       # the step saturates the command
     assert ys.min() >= -1                          # never backwards by more than 1 count
     backwards = max(0, max(np.maximum.accumulate(ys) - ys))
@@ -92,5 +93,5 @@ def test_clamped_velocity_form_would_fail() -> None:
             self.u = min(1.0, max(-1.0, self.u + d))
             return round(self.u * 16384)
 
-    ys, us = run(VelocityForm(), LinearWheel(ax, SPEC.ts_s), STEP * 16, 1500)
+    ys, us = run(VelocityForm(), ReducedWheel.of_axis(ax, SPEC.ts_s), STEP * 16, 1500)
     assert ys.max() - STEP > 2 or ys.min() < -1

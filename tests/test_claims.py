@@ -14,7 +14,6 @@ from typing import Any, Callable
 
 import pytest
 
-from codegen import config, fault_data
 from sim import scenarios
 
 from claims import check, find, numbers, table_rows, text

@@ -1,7 +1,7 @@
 """Encoder module (encoder.c): 4x quadrature table, counter extension, wraps, inversion.
 
-The C is built with UBSan into a shared library and compared bit-exactly with Python models
-written from the definitions (Gray-code order, true movement modulo 2^32), not from the C.
+The C is built with UBSan into a shared library and compared bit-exactly with the Python models
+of codegen/models/encoder.py, written from the definitions, not from the C.
 """
 
 from __future__ import annotations
@@ -15,41 +15,10 @@ from hypothesis import strategies as st
 import fwbuild
 from fwbuild import EncCfg, EncQuad, EncState
 
-M16 = 0xFFFF
-M32 = 0xFFFFFFFF
-#: AB = (A << 1) | B through one forward cycle (A leads B).
-FORWARD_CYCLE = (0b00, 0b10, 0b11, 0b01)
-FORWARD = {(FORWARD_CYCLE[i], FORWARD_CYCLE[(i + 1) % 4]) for i in range(4)}
-
-
-def wrap32(x: int) -> int:
-    """x modulo 2^32 as int32."""
-    x &= M32
-    return x - (1 << 32) if x & 0x80000000 else x
-
-
-def quad_model(prev: int, cur: int) -> int | None:
-    """+1, -1, 0, or None (invalid) for the transition prev -> cur."""
-    if prev == cur:
-        return 0
-    if (prev, cur) in FORWARD:
-        return 1
-    if (cur, prev) in FORWARD:
-        return -1
-    return None
-
-
-def counter_model(pos0: int, raw0: int, raws: list[int], invert: bool) -> list[int]:
-    """Positions after each raw counter value: each step read as signed 16-bit."""
-    pos, last, out = pos0, raw0, []
-    for raw in raws:
-        step = (raw - last) & M16
-        last = raw
-        if invert:
-            step = (-step) & M16
-        pos = wrap32(pos + (step - 0x10000 if step & 0x8000 else step))
-        out.append(pos)
-    return out
+from codegen.models.encoder import FORWARD_CYCLE, M16
+from codegen.models.encoder import counter_positions as counter_model
+from codegen.models.encoder import quad_step as quad_model
+from codegen.models.ints import to_int32 as wrap32
 
 
 @pytest.fixture(scope="module")

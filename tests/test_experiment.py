@@ -1,5 +1,5 @@
 """The firmware's identification experiments (experiment.{h,c}): bit-exact against
-tests/experiment_model.py on the host port (built with UBSan), the log format against exact
+codegen/models/experiment.py on the host port (built with UBSan), the log format against exact
 arithmetic, the log FIFO, the [experiment] keys, the cross builds of the experiment examples,
 and the ATmega328P streaming the host's exact bytes on its UART (simavr).
 """
@@ -22,7 +22,7 @@ from codegen import arduino_library, config, output, pipeline
 from codegen.identify import logs
 from sim.pil import targets
 
-import experiment_model as em
+from codegen.models import experiment as em
 import fwbuild
 from conftest import need_tool
 

@@ -24,8 +24,8 @@ from typing import Any
 import pytest
 
 from codegen import config
-from codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, TRACKING,
-                                 FaultModel)
+from codegen.models.fault import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, TRACKING,
+                                  FaultModel)
 
 import fwbuild
 from test_faults import MODEL_FIELDS, FaultCfg, FaultState
@@ -51,7 +51,7 @@ def detector(tmp_path_factory: pytest.TempPathFactory) -> tuple[ctypes.CDLL, lis
 def trips(lib: ctypes.CDLL, cfg: FaultCfg, ticks: list[Tick], start: int = 0) -> tuple[int, int]:
     """(first tick that latches, its code), ticks counted from 1 after fault_init at position
     ``start``; (0, 0) if none does.  The C result is also checked against
-    codegen.fault_model tick by tick."""
+    codegen.models.fault tick by tick."""
     s = FaultState()
     lib.fault_init(ctypes.byref(s), start, 0)
     model = FaultModel(cfg_dict(cfg), start, 0)

@@ -1,4 +1,4 @@
-"""Fault detection: configuration, the C detectors bit-exact against codegen.fault_model, latching
+"""Fault detection: configuration, the C detectors bit-exact against codegen.models.fault, latching
 and the bumpless clear through the host port, and fault-injection co-simulation.
 
 The co-simulation part checks, for every fault kind, that the firmware latches the right bit
@@ -23,9 +23,9 @@ from hypothesis import strategies as st
 
 from codegen import config, fault_data, pipeline
 from codegen.config import ConfigError
-from codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, HOLD_TIMEOUT, PLAUSIBILITY,
-                                 RUNAWAY, STALL, TRACKING, FaultModel)
-from sim import cosim, scenarios
+from codegen.models.fault import (ENCODER_ERRORS, ENCODER_JUMP, HOLD_TIMEOUT, PLAUSIBILITY,
+                                  RUNAWAY, STALL, TRACKING, FaultModel)
+from sim import scenarios
 
 import fwbuild
 from conftest import ROOT, CosimRun, run_cli
@@ -627,7 +627,7 @@ INJECTED = {
 
 
 def _model_trip(a: Any, cfg: dict[str, Any]) -> int | None:
-    """The tick codegen.fault_model latches on the recorded inputs (the firmware's own
+    """The tick codegen.models.fault latches on the recorded inputs (the firmware's own
     signals, replayed through the model: the C and the model agree in closed loop)."""
     model, prev = _replay_start(a, cfg)
     for k in range(len(a.counts)):

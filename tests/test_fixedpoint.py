@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from codegen import config, fixedpoint, pipeline
-from codegen.model import GpiModel
+from codegen.models.gpi import GpiModel
 
 from conftest import build_shared
 

@@ -28,7 +28,7 @@ from claims import check, numbers, table_rows  # noqa: E402
 from codegen import config, discrete  # noqa: E402
 from codegen.cli import main  # noqa: E402
 from codegen.identify import IdentifyError, fit, friction, logs, report  # noqa: E402
-from codegen.identify.simulate import ReducedPlant, closed_loop, open_loop  # noqa: E402
+from codegen.models.reduced_plant import ReducedPlant, closed_loop, open_loop  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 CPR = 1200

@@ -1,4 +1,5 @@
-"""L298N output (l298n.c): every Q14 command against an exact rational model, many configurations.
+"""L298N output (l298n.c): every Q14 command against the exact rational model
+(codegen/models/l298n.py), many configurations.
 
 The model rounds m (top - lo) / 2^14 as an exact rational (ties up, unbounded Python integers);
 the C does it with one 32-bit multiply and shift.  All 32769 commands of the range [-16384, 16384], plus out-of-range values,
@@ -12,11 +13,12 @@ import ctypes
 import pytest
 
 from codegen import config, firmware_data, pipeline
+from codegen.models.l298n import ONE
+from codegen.models.l298n import output as model
 
 import fwbuild
 from fwbuild import L298nCfg, L298nOut
 
-ONE = 1 << 14
 
 SHIM = r"""
 #include "l298n.h"
@@ -32,20 +34,6 @@ void l298n_map_range(const l298n_cfg_t *cfg, int32_t first, uint32_t n, uint16_t
     }
 }
 """
-
-
-def model(cmd: int, top: int, lo: int, zero_brake: bool, invert: bool) -> tuple[int, int, int, int]:
-    """(compare, in1, in2, enable) from the definition in l298n.h.
-
-    round(x / 2^14), ties up, as the exact rational floor((2 x + 2^14) / 2^15).
-    """
-    c = max(-ONE, min(ONE, cmd))
-    if c == 0:
-        return (top, 0, 0, 1) if zero_brake else (0, 0, 0, 0)
-    lo = min(lo, top)
-    compare = lo + (2 * abs(c) * (top - lo) + ONE) // (2 * ONE)
-    fwd = (c > 0) != invert
-    return compare, int(fwd), int(not fwd), 1
 
 
 @pytest.fixture(scope="module")

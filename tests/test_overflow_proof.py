@@ -41,14 +41,13 @@ from __future__ import annotations
 
 import ctypes
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from codegen import config, discrete, fixedpoint, pipeline
-from codegen.model import GpiModel, to_int32
-from conftest import STRICT, build_shared, need_tool
+from codegen.models.gpi import GpiModel, to_int32
+from conftest import build_shared, need_tool
 
 #: Signals whose bound is the state's l1 bound (plus exactly attained terms): P/B >= this.
 TIGHT = 0.999

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import fwbuild
 from conftest import ROOT, need_target, need_tool, write_tree
 from codegen import output, render
-from codegen.model import wrapdiff32
+from codegen.models.gpi import wrapdiff32
 from sim.pil import compare, cost, run, targets, tick, uut, vectors
 from sim.pil.vectors import Case, Event, Step
 

@@ -8,8 +8,8 @@ import time
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-from scipy.signal import cont2discrete
 
+from codegen.models.reduced_plant import ReducedWheel
 from sim import params as P
 from sim.plant import GRAY, BridgeInput, Disturbances, Plant
 
@@ -26,14 +26,13 @@ def drive_all(plant: Plant, bi: BridgeInput) -> dict[str, BridgeInput]:
 
 
 def zoh_reference(A: float, B: float, u: np.ndarray) -> np.ndarray:
-    """theta[k] after k periods of A/(s(s+B)) driven by u held over each period (exact ZOH)."""
-    ad, bd, _, _, _ = cont2discrete((np.array([[0.0, 1.0], [0.0, -B]]), np.array([[0.0], [A]]),
-                                     np.eye(2), np.zeros((2, 1))), TS, method="zoh")
-    x = np.zeros(2)
+    """theta[k] after k periods of A/(s(s+B)) driven by u held over each period (exact ZOH:
+    the one reduced-plant simulator, checked against scipy in tests/test_reduced_plant.py)."""
+    wheel = ReducedWheel.linear(A, B, 1200, TS)
     out = []
     for uk in u:
-        x = ad @ x + bd[:, 0] * uk
-        out.append(x[0])
+        wheel.step(float(uk))
+        out.append(wheel.angle_rad)
     return np.array(out)
 
 

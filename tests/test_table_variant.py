@@ -6,7 +6,7 @@ import ctypes
 import random
 from pathlib import Path
 
-from codegen.model import GpiModel
+from codegen.models.gpi import GpiModel
 from sim.pil import table_variant
 from sim.pil.uut import plan_from_design
 

@@ -2,9 +2,9 @@
 
 Per tick and axis the C must give: position = the encoder model of the counters, reference and
 desired = what the trajectory module returns for the same pushes (a shadow instance of it, run
-beside the tick in the same library), fault code = codegen.fault_model.FaultModel of (position,
-desired, previous command), command = codegen.model.GpiModel of (reference, position) while there
-is no fault, and from the tick a fault latches the reaction (codegen.tick_model: hold, open-loop
+beside the tick in the same library), fault code = codegen.models.fault.FaultModel of (position,
+desired, previous command), command = codegen.models.gpi.GpiModel of (reference, position) while there
+is no fault, and from the tick a fault latches the reaction (codegen.models.tick: hold, open-loop
 hold, brake, coast; moves are rejected), outputs = the L298N model of the command or the pins of
 the reaction.  The trajectory itself is
 not modelled here, so the test holds for the real module as well as for the test stand-in.
@@ -19,14 +19,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen.fault_model import FaultModel
+from codegen.models.fault import FaultModel
 from codegen.fixedpoint import FixedPointPlan, Term
-from codegen.model import GpiModel
-from codegen.tick_model import axis_tick
+from codegen.models.gpi import GpiModel
+from codegen.models.tick import axis_tick
 
 import fwbuild
-from test_encoder import M16, wrap32
-from test_l298n import model as l298n_model
+from codegen.models.encoder import M16
+from codegen.models.ints import to_int32 as wrap32
+from codegen.models.l298n import output as l298n_model
 
 SHADOW = r"""
 #include "trajectory.h"

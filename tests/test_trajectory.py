@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 from codegen import config, pipeline, render
 from codegen import trajectory_data as td
-from codegen import trajectory_model as tm
+from codegen.models import trajectory as tm
 from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 from sim.pil import targets
 

@@ -3,7 +3,7 @@
 As in the paper, the identification experiment itself is simulated: the same P controller
 (``kp``, the same encoder quantization, the same reference samples, saturation at +-1) closing
 the loop around the reduced plant ``A/(s(s+B))`` with the static-friction dead zone
-(:mod:`.simulate`), and the parameters are chosen by nonlinear least squares
+(:mod:`codegen.models.reduced_plant`), and the parameters are chosen by nonlinear least squares
 (``scipy.optimize.least_squares``, trust-region reflective) to minimise the sum of squared
 differences between simulated and measured position over every sample of every log.
 
@@ -54,7 +54,7 @@ from scipy.signal import savgol_filter
 
 from .errors import IdentifyError
 from .logs import STEP_MIN_COUNTS, Log
-from .simulate import ReducedPlant, closed_loop
+from ..models.reduced_plant import ReducedPlant, closed_loop
 
 #: Largest normalised RMS error, RMS(residual) / RMS(pos - mean(pos)), of an accepted fit.
 MAX_NRMSE = 0.05

@@ -29,7 +29,7 @@ from scipy.optimize import least_squares
 
 from .errors import IdentifyError
 from .logs import Log
-from .simulate import ReducedPlant, open_loop
+from ..models.reduced_plant import ReducedPlant, open_loop
 
 #: A motion counts once the wheel has travelled this many counts from rest.
 MOVE_COUNTS = 3

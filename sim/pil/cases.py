@@ -13,12 +13,12 @@ Replayed open-loop on the target, they must give the same commands as in the co-
 
 from __future__ import annotations
 
-import math
 import random
 from typing import Any, Callable, Sequence
 
 from codegen.fixedpoint import FixedPointPlan
-from codegen.model import GpiModel
+from codegen.models.gpi import GpiModel
+from codegen.models.reduced_plant import ReducedWheel
 
 from .vectors import Case, Event, Step, int32
 
@@ -44,37 +44,26 @@ def _per_axis(plans: Sequence[FixedPointPlan], name: str, purpose: str,
 
 # ------------------------------------------------------------------------ co-simulation
 class ZohPlant:
-    """Fallback plant: exact ZOH of theta'' = A u - B theta' per axis (rad, u = signed duty),
-    encoder counts = floor; the bridge is ideal (brake and coast both give u = 0)."""
+    """Fallback plant: exact ZOH of theta'' = A u - B theta' per axis (rad, u = signed duty;
+    :class:`codegen.models.reduced_plant.ReducedWheel`), encoders starting at ``c0``; the bridge
+    is ideal (brake and coast both give u = 0)."""
 
     def __init__(self, design: dict[str, Any], c0: Sequence[int]) -> None:
-        self.ts = float(design["ts"])
-        self.ax = {}
-        for a, c in zip(design["axis_order"], c0):
-            d = design["axes"][a]
-            self.ax[a] = {"A": d["A"], "B": d["B"], "k": d["counts_per_rev"] / (2 * math.pi),
-                          "c0": int(c), "th": 0.0, "w": 0.0}
+        ts = float(design["ts"])
+        self.wheels = {a: ReducedWheel.linear(design["axes"][a]["A"], design["axes"][a]["B"],
+                                              design["axes"][a]["counts_per_rev"], ts, int(c))
+                       for a, c in zip(design["axis_order"], c0)}
 
     def counts(self, axis: str) -> int:
-        x = self.ax[axis]
-        return x["c0"] + math.floor(x["th"] * x["k"])
+        return self.wheels[axis].counts()
 
     def counter16(self, axis: str) -> int:
         return self.counts(axis) & 0xFFFF
 
     def step(self, drive: dict[str, Any]) -> None:
-        t = self.ts
         for a, bi in drive.items():
-            x = self.ax[a]
             u = (bi.duty if bi.in1 else -bi.duty) if (bi.enable and bi.in1 != bi.in2) else 0.0
-            b = x["B"]
-            if b > 1e-9:
-                e = math.exp(-b * t)
-                x["th"] += (1 - e) / b * x["w"] + x["A"] * u * (t / b - (1 - e) / b**2)
-                x["w"] = e * x["w"] + (1 - e) * x["A"] * u / b
-            else:
-                x["th"] += x["w"] * t + 0.5 * x["A"] * u * t * t
-                x["w"] += x["A"] * u * t
+            self.wheels[a].step(u)
 
 
 def plant_for(design: dict[str, Any], c0: Sequence[int]) -> Any:

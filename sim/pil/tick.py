@@ -14,7 +14,7 @@ the tick then computed (always 0).
 
 Reference: the trajectory module has no Python model, so the expected outputs are the host
 (gcc, SIL) run of the same vector, and :meth:`TickUut.verify` checks that reference against the
-models that exist: the encoder extension, :class:`codegen.model.GpiModel` and the L298N
+models that exist: the encoder extension, :class:`codegen.models.gpi.GpiModel` and the L298N
 mapping, taking the trajectory's reference from the record.  Every target must then print the
 host's bytes exactly.
 """
@@ -27,9 +27,9 @@ import random
 from pathlib import Path
 from typing import Any, Sequence
 
-from codegen.fault_model import FaultModel
-from codegen.model import GpiModel
-from codegen.tick_model import axis_tick
+from codegen.models.fault import FaultModel
+from codegen.models.gpi import GpiModel
+from codegen.models.tick import axis_tick
 
 from .uut import Probe, Uut, plan_from_design
 from .vectors import Case, Event, Record, Step, int32
@@ -401,7 +401,7 @@ void pil_uut_step(const int32_t *in, int32_t *out)
                     if cfg[a]["invert_encoder"]:
                         step = (-step) & 0xFFFF
                     enc_pos[i] = int32(enc_pos[i] + step - (0x10000 if step & 0x8000 else 0))
-                    # detectors and reactions (codegen.tick_model); the trajectory's outputs
+                    # detectors and reactions (codegen.models.tick); the trajectory's outputs
                     # are the record's
                     r = axis_tick(faults[i], gpis[i], enc_pos[i], cmds[i], 0,
                                   lambda f=f: (f["ref_q4"], f["desired_q4"]), top)

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from codegen.fixedpoint import FixedPointPlan, Term
-from codegen.model import GpiModel, GpiState
+from codegen.models.gpi import GpiModel, GpiState
 
 from . import cases as casegen
 from .vectors import Case, Model, Record, int32
@@ -130,7 +130,7 @@ EV_RESET = 1     # args: axis index, pos, cmd    -> gpi_reset_<axis>(&st[axis], 
 
 
 class ControllerModel:
-    """Every axis's :class:`codegen.model.GpiModel`, stepped like the driver does."""
+    """Every axis's :class:`codegen.models.gpi.GpiModel`, stepped like the driver does."""
 
     def __init__(self, plans: list[FixedPointPlan]) -> None:
         self.axes = [GpiModel(p) for p in plans]

@@ -22,16 +22,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Iterable, Protocol, Sequence, Union
 
+from codegen.models.ints import MASK32, to_int32
+
 OP_END, OP_CASE, OP_STEP, OP_REPEAT, OP_EVENT = 0, 1, 2, 3, 4
-MASK32 = (1 << 32) - 1
 #: FNV-1a offset basis and prime (32 bit), as in pil_runner.c.
 FNV_OFFSET, FNV_PRIME = 2166136261, 16777619
 
 
-def int32(x: int) -> int:
-    """x reduced modulo 2^32 into [-2^31, 2^31)."""
-    x &= MASK32
-    return x - (1 << 32) if x & 0x80000000 else x
+#: x reduced modulo 2^32 into [-2^31, 2^31)
+int32 = to_int32
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from .ints import clamp, rshift_round, wrapdiff32
+
 STALL, ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, TRACKING = 0x01, 0x02, 0x04, 0x08, 0x10
 PLAUSIBILITY, HOLD_TIMEOUT = 0x20, 0x40
 #: Reactions (fault.h climbgen_fault_reaction_t); a larger value takes precedence.
@@ -34,25 +36,8 @@ def gain(x: int, c: int, k: int) -> int:
     return mulq(x, c) * 256**k if k >= 0 else mulq(x, c) >> 8
 
 
-def asr(x: int, n: int) -> int:
-    """floor(x / 2^n)."""
-    return x >> n
-
-
-def rnd(x: int, n: int) -> int:
-    """round(x / 2^n), ties up (x + 2^(n-1) then floor); x for n = 0."""
-    return (x + (1 << (n - 1))) >> n if n > 0 else x
-
-
-def clamp(x: int, lim: int) -> int:
-    """x limited to [-lim, lim]."""
-    return -lim if x < -lim else lim if x > lim else x
-
-
-def wrapdiff(a: int, b: int) -> int:
-    """(a - b) modulo 2^32 as a signed 32-bit value."""
-    d = (a - b) & M32
-    return d - (1 << 32) if d & 0x80000000 else d
+#: round(x / 2^n), ties up; (a - b) modulo 2^32 as int32 (the shared integer helpers)
+rnd, wrapdiff = rshift_round, wrapdiff32
 
 
 def _inc(t: int) -> int:

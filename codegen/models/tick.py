@@ -4,8 +4,8 @@ The trajectory has no Python model, so the caller supplies it: ``traj_step()`` r
 ``(ref_q4, desired_q4)`` of the axis' trajectory for this tick (a shadow instance of the C
 module, or the values a record holds).  An axis in fault leaves its trajectory frozen; a HOLD's
 reference is the position of detection in Q4 (:func:`q4`).  The
-controller is :class:`codegen.model.GpiModel`, the detectors and the reactions
-:class:`codegen.fault_model.FaultModel`.
+controller is :class:`codegen.models.gpi.GpiModel`, the detectors and the reactions
+:class:`codegen.models.fault.FaultModel`.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from .fault_model import BRAKE, COAST, HOLD, HOLD_OPEN_LOOP, FaultModel, clamp
-from .model import GpiModel
+from .fault import BRAKE, COAST, HOLD, HOLD_OPEN_LOOP, FaultModel, clamp
+from .gpi import GpiModel
 
 #: Bridge pins (compare, in1, in2, enable) of COAST; BRAKE is (pwm_top, 0, 0, 1).
 COASTED = (0, 0, 0, 0)

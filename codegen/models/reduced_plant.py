@@ -1,4 +1,6 @@
-"""The reduced plant of the paper's section 3.4, simulated sample by sample.
+"""The reduced plant of the paper's section 3.4, simulated sample by sample: the one
+reduced-plant simulator (identification's fits, the tests' linear wheel, the PIL vectors'
+fallback plant).
 
 Plant, in encoder counts ``x`` (continuous) and PWM fraction ``u``::
 
@@ -18,13 +20,16 @@ integrated from there.  The closed loop is the identification experiment's P con
 
     count_k = round(x_k),   u_k = clip(kp * (ref_counts_k - count_k), -1, 1)
 
-applied from ``t_k`` to ``t_k + Ts``.
+applied from ``t_k`` to ``t_k + Ts``.  :class:`ReducedWheel` steps one wheel (with an
+encoder) one sample at a time for any controller (:func:`run`); without friction it is the
+exact ZOH of A/(s(s+B)).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -63,16 +68,21 @@ def _advance(x: float, v: float, c: float, b: float, t: float) -> tuple[float, f
     return x + c * t + (v - c) * g, c + (v - c) * e
 
 
+def _drive(u: float, k: float, b: float, p: ReducedPlant) -> float:
+    """The final speed c (counts/s) that ``u`` drives a wheel at rest towards; 0 inside the
+    static-friction dead zone."""
+    if u > p.fs_pos:
+        return k * (u - p.fc_pos) / b
+    if u < -p.fs_neg:
+        return k * (u + p.fc_neg) / b
+    return 0.0
+
+
 def _step(x: float, v: float, u: float, k: float, b: float, p: ReducedPlant, ts: float,
           e_ts: float, g_ts: float) -> tuple[float, float]:
     """One sample of length ts with u held: returns (x, v) at its end (counts, counts/s)."""
     if v == 0.0:
-        if u > p.fs_pos:
-            c = k * (u - p.fc_pos) / b
-        elif u < -p.fs_neg:
-            c = k * (u + p.fc_neg) / b
-        else:
-            return x, 0.0
+        c = _drive(u, k, b, p)
         if c == 0.0:
             return x, 0.0
         v1 = c - c * e_ts
@@ -88,12 +98,7 @@ def _step(x: float, v: float, u: float, k: float, b: float, p: ReducedPlant, ts:
     t_stop = min(max(t_stop, 0.0), ts)
     x, _ = _advance(x, v, c, b, t_stop)
     rest = ts - t_stop
-    if u > p.fs_pos:
-        c = k * (u - p.fc_pos) / b
-    elif u < -p.fs_neg:
-        c = k * (u + p.fc_neg) / b
-    else:
-        return x, 0.0
+    c = _drive(u, k, b, p)
     if rest <= 0.0 or c == 0.0 or (c > 0.0) != (u > 0.0):
         return x, 0.0
     return _advance(x, 0.0, c, b, rest)
@@ -149,3 +154,79 @@ def open_loop(plant: ReducedPlant, u: np.ndarray, x0: float, counts_per_rev: int
         xs[i] = x
         x, v = _step(x, v, ui, k, b, plant, ts, e_ts, g_ts)
     return np.asarray(xs)
+
+
+class ReducedWheel:
+    """One wheel of the reduced model, stepped one sample at a time, with its encoder.
+
+    ``theta'' = A (u - load) - B theta'`` (rad, u and load in PWM fraction), the command held
+    over each sample of ``ts`` seconds and integrated in closed form: with the friction of
+    ``plant`` by :func:`_step` (B at least :data:`MIN_B`), without friction as the exact ZOH of
+    A/(s(s+B)) for any B >= 0 (series where B ts is small, so B = 0 is the double integrator).
+    The encoder reads ``offset_counts + floor(theta counts_per_rev / 2 pi)`` (+ 1e-9 counts,
+    so that a position exactly on a count reads as that count).
+    """
+
+    def __init__(self, plant: ReducedPlant, counts_per_rev: int, ts: float,
+                 offset_counts: int = 0) -> None:
+        self.plant, self.ts, self.offset = plant, ts, offset_counts
+        self.kc = counts_per_rev / (2.0 * math.pi)
+        self.k = plant.A * self.kc
+        self.friction = any((plant.fs_pos, plant.fs_neg, plant.fc_pos, plant.fc_neg))
+        self.b = max(plant.B, MIN_B) if self.friction else plant.B
+        bt = self.b * ts
+        self.e_ts = math.exp(-bt)
+        self.g_ts = -math.expm1(-bt) / self.b if self.b > 0 else ts      # int_0^ts e^-bt
+        # int_0^ts g(t) dt = (ts - g_ts) / b, by its series where that difference cancels
+        self.h_ts = (ts - self.g_ts) / self.b if bt > 1e-3 else \
+            ts * ts * (0.5 - bt / 6.0 + bt * bt / 24.0)
+        self.x, self.v = 0.0, 0.0     # position (counts, continuous) and speed (counts/s)
+
+    @classmethod
+    def linear(cls, A: float, B: float, counts_per_rev: int, ts: float,
+               offset_counts: int = 0) -> "ReducedWheel":
+        """The frictionless wheel A/(s(s+B))."""
+        return cls(ReducedPlant.paper(A, B, 0.0, 0.0), counts_per_rev, ts, offset_counts)
+
+    @classmethod
+    def of_axis(cls, axis: Any, ts: float, offset_counts: int = 0) -> "ReducedWheel":
+        """The frictionless wheel of an axis (``A``, ``B``, ``counts_per_rev``: an AxisSpec)."""
+        return cls.linear(axis.A, axis.B, axis.counts_per_rev, ts, offset_counts)
+
+    @property
+    def angle_rad(self) -> float:
+        """The wheel angle since the start, rad."""
+        return self.x / self.kc
+
+    def counts(self) -> int:
+        """The encoder reading, counts."""
+        return self.offset + math.floor(self.x + 1e-9)
+
+    def step(self, u: float, load: float = 0.0) -> None:
+        """Hold ``u - load`` (PWM fraction) for one sample."""
+        if self.friction:
+            self.x, self.v = _step(self.x, self.v, u - load, self.k, self.b, self.plant,
+                                   self.ts, self.e_ts, self.g_ts)
+            return
+        f = self.k * (u - load)
+        self.x, self.v = self.x + self.v * self.g_ts + f * self.h_ts, \
+            self.v * self.e_ts + f * self.g_ts
+
+
+class Controller(Protocol):
+    """What :func:`run` closes the loop with: one command (Q14) per (reference Q4, counts)."""
+
+    def step(self, ref_q4: int, pos: int) -> int: ...
+
+
+def run(controller: Controller, wheel: ReducedWheel, ref_counts_q4: int, n: int,
+        load: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Closed loop for n samples; returns (counts relative to the offset, commands in Q14)."""
+    ys, us = [], []
+    for _ in range(n):
+        y = wheel.counts()
+        u = controller.step(ref_counts_q4, y)
+        wheel.step(u / 16384.0, load)
+        ys.append(y - wheel.offset)
+        us.append(u)
+    return np.array(ys), np.array(us)

@@ -9,30 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .fixedpoint import E_FRAC_BITS, Q_U, U_ONE, FixedPointPlan
-
-_MASK32 = (1 << 32) - 1
-
-
-def wrapdiff32(a: int, b: int) -> int:
-    """(a - b) modulo 2^32 as a signed 32-bit value, like the C helper."""
-    d = (a - b) & _MASK32
-    return d - (1 << 32) if d & 0x80000000 else d
-
-
-def to_int32(x: int) -> int:
-    """Reduce x modulo 2^32 into the int32 range (positions may wrap)."""
-    return wrapdiff32(x, 0)
-
-
-def clamp(x: int, lim: int) -> int:
-    """Clamp to [-lim, lim]."""
-    return -lim if x < -lim else lim if x > lim else x
-
-
-def rshift_round(x: int, n: int) -> int:
-    """round(x / 2^n), ties towards +infinity."""
-    return (x + (1 << (n - 1))) >> n if n > 0 else x
+from ..fixedpoint import E_FRAC_BITS, Q_U, U_ONE, FixedPointPlan
+from .ints import MASK32, clamp, rshift_round, to_int32, wrapdiff32  # noqa: F401 (the API)
 
 
 class BoundViolation(AssertionError):
@@ -77,7 +55,7 @@ class GpiModel:
         ref_q4, pos = to_int32(ref_q4), to_int32(pos)
         dy = see("dy", clamp(wrapdiff32(pos, st.pos_prev), p.dy_max))
         st.pos_prev = pos
-        e = see("e", clamp(wrapdiff32(ref_q4, (pos << E_FRAC_BITS) & _MASK32), p.e_max))
+        e = see("e", clamp(wrapdiff32(ref_q4, (pos << E_FRAC_BITS) & MASK32), p.e_max))
         y1 = see("y1", rshift_round(see("acc1", st.acc1), p.s))
         y2 = see("y2", rshift_round(see("acc2", st.acc2), p.s))
         t_y2 = y2 << (p.q_v - p.q_w)

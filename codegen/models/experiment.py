@@ -12,12 +12,8 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
 
-M32 = (1 << 32) - 1
-
-
-def to_int32(v: int) -> int:
-    v &= M32
-    return v - (1 << 32) if v & 0x80000000 else v
+from .ints import MASK32 as M32
+from .ints import to_int32  # noqa: F401 (the model's API)
 
 
 def fmt_fixed(v: int, decimals: int) -> str:

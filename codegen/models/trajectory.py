@@ -15,16 +15,15 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
 
-from . import trajectory_data as td
+from .. import trajectory_data as td
+from .ints import to_int32
 
 _M32 = (1 << 32) - 1
 MODE_IDLE, MODE_MOVE, MODE_DWELL = 0, 1, 2
 
 
-def wrap32(x: int) -> int:
-    """x modulo 2^32 as a signed 32-bit value (like ``traj_wrap32``)."""
-    x &= _M32
-    return x - (1 << 32) if x & 0x80000000 else x
+#: x modulo 2^32 as a signed 32-bit value (like ``traj_wrap32``)
+wrap32 = to_int32
 
 
 class RangeViolation(AssertionError):
