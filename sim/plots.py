@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
@@ -18,9 +17,9 @@ from .trace import Trace
 MARGINS_IN = (0.85, 0.15, 0.55, 0.75, 0.95, 0.45)
 
 
-def plot(trace: Trace, title: str, path: Path | BinaryIO) -> None:
-    """Write a PNG (to a path or a binary file): columns (a) reference and position,
-    (b) control signal, (c) error."""
+def plot(trace: Trace, title: str, out: BinaryIO) -> None:
+    """Write a PNG into the binary file ``out`` (the caller writes it with codegen.output):
+    columns (a) reference and position, (b) control signal, (c) error."""
     t = np.asarray(trace.t_s)
     names = list(trace.axes)
     width, height = 15.0, 3.4 * len(names)
@@ -63,4 +62,4 @@ def plot(trace: Trace, title: str, path: Path | BinaryIO) -> None:
     for ax in axs[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(title)
-    fig.savefig(path, dpi=90, format="png")
+    fig.savefig(out, dpi=90, format="png")
