@@ -153,6 +153,7 @@ _REACTION_DEFAULTS = (("STALL", "hold"), ("ENCODER_ERRORS", "hold_open_loop"),
 
 KEYS: tuple[Key, ...] = (
     # ---- top level -----------------------------------------------------------------------
+    # (ts first: the checks of the keys after it depend on it)
     Key("ts", "top", "s", "ts", 0.001, TS_MIN_S, TS_MAX_S, attr="ts_s",
         range_doc=f"{TS_MIN_S:g} <= ts <= {TS_MAX_S:g}".replace("e-0", "e-"), doc="sample time"),
     Key("pole", "top", "rad/s", "pole", -50.0,
