@@ -16,9 +16,10 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any, Mapping
 
-from .config_keys import (AXIS_KEYS, DEFAULT_HOLD_TIME_S, DEFAULT_REACTIONS,  # noqa: F401
-                          EXPERIMENT_KEYS, FAULT_KEYS, FAULT_MAX_TICKS, MAX_COUNTS_PER_TICK,
-                          MAX_POLE_TS, MIN_POLE_ABS, MODEL_MAX_TICKS, REACTIONS, TOP_KEYS,
+from .config_keys import (AXIS_KEYS, DEFAULT_HOLD_TIME_S, DEFAULT_MODEL_TIME_S,  # noqa: F401
+                          DEFAULT_REACTIONS, EXPERIMENT_KEYS, FAULT_KEYS, FAULT_MAX_TICKS, MAX_COUNTS_PER_TICK,
+                          MAX_POLE_TS, MIN_POLE_ABS, MODEL_DEFAULT_TICKS, MODEL_MAX_TICKS,
+                          REACTIONS, TOP_KEYS,
                           TS_MIN_S, Key, key, keys)
 
 DISCRETIZATIONS: tuple[str, ...] = key("top", "discretization").choices
@@ -72,12 +73,19 @@ class FaultSpec:
             0 = no limit; None = DEFAULT_HOLD_TIME_S, at most FAULT_MAX_TICKS ticks.
         hold_escape_rad: encoder travel (rad) from the position of detection that ends an
             open-loop hold (the encoder counts, so the wheel moves: hold closed loop); 0 = never.
-        model_time_s: length of the plausibility window (s); 0 turns PLAUSIBILITY off.
+        model_time_s: length of the plausibility window (s); 0 turns PLAUSIBILITY off; None =
+            DEFAULT_MODEL_TIME_S within MODEL_DEFAULT_TICKS ticks of ts (:meth:`model_window_s`).
         model_mismatch: relative uncertainty of A and B the plausibility check tolerates.
         model_load_duty: change of the load (gravity, friction) within one window, PWM
             fraction, that the check tolerates.
         model_counts: fixed tolerance (quantization, observer error), counts.
         model_bandwidth_rad_s: bandwidth of the model observer and of the open-loop hold, rad/s.
+        check: run the power-up wiring check (docs/faults.md) before the axis' first move.
+        check_duty: PWM fraction the check applies, first forward, then backward; it must
+            exceed the break-away friction, and the load (gravity) plus the friction for the
+            check to decide on a wall.
+        check_counts: travel, counts, that decides each half of the check (N).
+        check_time_s: longest half of the check, s (the timeout of each direction).
     """
 
     stall_duty: float = 0.95
@@ -95,15 +103,28 @@ class FaultSpec:
     hold_duty: float = 0.9
     hold_time_s: float | None = None
     hold_escape_rad: float = 0.05
-    model_time_s: float = 0.024
+    model_time_s: float | None = None
     model_mismatch: float = 0.35
     model_load_duty: float = 0.5
     model_counts: float = 1.5
     model_bandwidth_rad_s: float = 50.0
+    check: bool = False
+    check_duty: float = 0.5
+    check_counts: int = 4
+    check_time_s: float = 0.05
 
     def reaction(self, bit_name: str) -> str:
         """The reaction to the fault bit ``bit_name`` (configured, else the default)."""
         return dict(self.reactions).get(bit_name, DEFAULT_REACTIONS[bit_name])
+
+    def model_window_s(self, ts: float) -> float:
+        """The plausibility window at sample time ``ts`` (s), s: the configured one, else
+        DEFAULT_MODEL_TIME_S moved into MODEL_DEFAULT_TICKS ticks of ts (0.024 s at ts = 1 ms;
+        252 ticks at ts = 10 us), so that the default is valid at every allowed ts."""
+        if self.model_time_s is not None:
+            return self.model_time_s
+        lo, hi = MODEL_DEFAULT_TICKS
+        return round(min(max(DEFAULT_MODEL_TIME_S, lo * ts), hi * ts), 12)
 
 
 @dataclass(frozen=True)

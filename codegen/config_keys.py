@@ -30,11 +30,19 @@ TS_MAX_S = 0.1
 FAULT_MAX_TICKS = 65535
 #: Longest plausibility window, ticks (uint8_t in the C).
 MODEL_MAX_TICKS = 255
+#: Default plausibility window (s); when the key is absent it is limited to
+#: MODEL_DEFAULT_TICKS ticks of ts (FaultSpec.model_window_s), so that any allowed ts works.
+DEFAULT_MODEL_TIME_S = 0.024
+#: Range of the default window, ticks: the shortest allowed window ... the longest one that is
+#: a multiple of the 4-tick check period within MODEL_MAX_TICKS.
+MODEL_DEFAULT_TICKS = (2, 252)
 #: Default longest hold (s); fault_data limits it to FAULT_MAX_TICKS ticks of ts.
 DEFAULT_HOLD_TIME_S = 30.0
 #: Fault reactions (docs/faults.md), in precedence order: when several bits latch in one tick
 #: the later one in this tuple wins.
 REACTIONS = ("hold", "hold_open_loop", "brake", "coast")
+#: Largest travel of the power-up check, counts (it moves at most a few times this).
+CHECK_MAX_COUNTS = 1000
 #: Fastest encoder reading the speed clamp may allow, counts per tick.
 MAX_COUNTS_PER_TICK = 1000
 
@@ -149,7 +157,8 @@ def _fault(name: str, unit: str, kind: str, default: Any, **kw: Any) -> Key:
 #: model-based open-loop hold where it is not.  Every default keeps the paper robot on the wall.
 _REACTION_DEFAULTS = (("STALL", "hold"), ("ENCODER_ERRORS", "hold_open_loop"),
                       ("ENCODER_JUMP", "hold_open_loop"), ("RUNAWAY", "hold_open_loop"),
-                      ("TRACKING", "hold"), ("PLAUSIBILITY", "hold_open_loop"))
+                      ("TRACKING", "hold"), ("PLAUSIBILITY", "hold_open_loop"),
+                      ("WIRING", "brake"))
 
 KEYS: tuple[Key, ...] = (
     # ---- top level -----------------------------------------------------------------------
@@ -218,7 +227,9 @@ KEYS: tuple[Key, ...] = (
            doc="then brake + HOLD_TIMEOUT"),
     _fault("fault_hold_escape_rad", "rad", "number", 0.05, lo=0.0, hi=10.0,
            doc="0 = never; encoder travel that ends an open-loop hold"),
-    _fault("fault_model_time_s", "s", "window", 0.024,
+    _fault("fault_model_time_s", "s", "window", None,
+           default_doc=f"{_num(DEFAULT_MODEL_TIME_S)} (within {MODEL_DEFAULT_TICKS[0]} ... "
+                       f"{MODEL_DEFAULT_TICKS[1]} ticks)",
            doc="plausibility window, rounded up to a multiple of 4 ticks (at most 252); "
                "0: the model only serves the open-loop hold"),
     _fault("fault_model_mismatch", "-", "number", 0.35, lo=0.0, hi=1.0,
@@ -229,6 +240,14 @@ KEYS: tuple[Key, ...] = (
            doc="fixed tolerance (quantization, observer error)"),
     _fault("fault_model_bandwidth_rad_s", "rad/s", "number", 50.0, lo=1.0, hi_ts=0.2,
            doc="observer and open-loop hold"),
+    _fault("fault_check", "bool", "bool", False,
+           doc="the power-up wiring check before the first move; off: not compiled in"),
+    _fault("fault_check_duty", "PWM fraction", "number", 0.5, lo=0.0, hi=1.0, lo_open=True,
+           doc="the pushes' duty; above the holding duty plus the friction"),
+    _fault("fault_check_counts", "counts", "integer", 4, lo=1, hi=CHECK_MAX_COUNTS,
+           doc="the travel that decides a push (N)"),
+    _fault("fault_check_time_s", "s", "time", 0.05,
+           doc="the longest push (the backward push after a moving forward one: twice)"),
     # ---- [experiment] (the firmware's identification experiments, docs/identify.md) -----
     Key("kp", "experiment", "PWM per count", "number", 0.005, 0.0, 1.0, True,
         doc="P gain of the step experiment"),
@@ -272,7 +291,7 @@ TOP_KEYS = _texts("top")
 AXIS_KEYS = _texts("axis")
 EXPERIMENT_KEYS = _texts("experiment")
 FAULT_KEYS = {k.name: TOP_KEYS[k.name] for k in KEYS if k.scope == "both"}
-#: Default reaction per fault bit name (STALL, ..., PLAUSIBILITY).
+#: Default reaction per fault bit name (STALL, ..., PLAUSIBILITY, WIRING).
 DEFAULT_REACTIONS: dict[str, str] = {bit: key("top", f"fault_reaction_{bit.lower()}").default
                                      for bit, _ in _REACTION_DEFAULTS}
 

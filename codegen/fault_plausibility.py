@@ -84,7 +84,7 @@ def _gain_bound(x: int, c: int, k: int) -> int:
 
 def window_ticks(f: FaultSpec, ts: float) -> int:
     """The window in ticks: fault_model_time_s rounded up to a multiple of CHECK_EVERY."""
-    n = fault_ticks(f.model_time_s, ts)
+    n = fault_ticks(f.model_window_s(ts), ts)
     return max(CHECK_EVERY, -(-n // CHECK_EVERY) * CHECK_EVERY)
 
 
@@ -190,7 +190,7 @@ def plan(axis: AxisSpec, ts: float, index: int = 0, where: str = "") -> dict[str
                 "a_counts_per_tick2": round(a, 9), "b_per_tick": round(b, 9),
                 "bounds": bounds,
             }
-    raise ConfigError(f"{where}fault_model_time_s", f.model_time_s,
+    raise ConfigError(f"{where}fault_model_time_s", f.model_window_s(ts),
                       f"no integer plan of the plausibility check fits int32 for axis "
                       f"{axis.name} (A = {axis.A:g}, B = {axis.B:g}, counts_per_rev = "
                       f"{axis.counts_per_rev}, window {n} ticks); shorten the window or set it "

@@ -83,3 +83,26 @@ def test_pole_limit_follows_ts() -> None:
     assert config.override(spec, pole=-200.0).axes[0].pole == -200.0
     with pytest.raises(ConfigError, match="-100"):
         config.override(spec, pole=-150.0, ts=0.002)
+
+
+@pytest.mark.parametrize("ts,ticks", [(1e-5, 252), (1e-4, 240), (0.001, 24), (0.004, 6)])
+def test_default_model_window_follows_ts(ts: float, ticks: int) -> None:
+    """Without fault_model_time_s the window is 0.024 s moved into 2 ... 252 ticks of ts, so
+    every allowed --ts passes the window check (the paper design keeps its 24 ticks)."""
+    spec = config.override(config.paper_robot(), ts=ts, pole=-1.0)
+    f = spec.axes[0].faults
+    assert f.model_time_s is None
+    assert config.fault_ticks(f.model_window_s(ts), ts) == ticks
+    assert config.fault_ticks(f.model_window_s(0.05), 0.05) == 2      # 0.024 s: 0 ticks
+
+
+def test_explicit_model_window_is_checked_against_ts(tmp_path: Path) -> None:
+    """A window the user set keeps its value; a --ts that makes it too long is the one-line
+    error naming the key."""
+    f = tmp_path / "robot.toml"
+    f.write_text("fault_model_time_s = 0.024\n[axes.left]\nA = 5\nB = 1\ncounts_per_rev = 1200\n")
+    spec = config.load(f)
+    assert spec.axes[0].faults.model_window_s(spec.ts_s) == 0.024
+    with pytest.raises(ConfigError, match="255 ticks") as info:
+        config.override(spec, ts=1e-5, pole=-1.0)
+    assert info.value.field == "axes.left.fault_model_time_s"
