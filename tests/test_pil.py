@@ -349,7 +349,7 @@ def checked_tick(tmp_path_factory: pytest.TempPathFactory
 
 
 def test_power_up_check_on_every_target(checked_tick: tuple, tmp_path: Path) -> None:
-    """host = the models (tick_model with the check) = QEMU (M3, M0+) = simavr, bit for bit."""
+    """host = the models (models/tick.py with the check) = QEMU (M3, M0+) = simavr, bit for bit."""
     unit, cases, records = checked_tick
     assert unit.verify(records, cases) == ""
     by = {c.name: (c, r) for c, r in zip(cases, records)}
