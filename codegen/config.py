@@ -16,7 +16,8 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any, Mapping
 
-from .config_keys import (AXIS_KEYS, DEFAULT_HOLD_TIME_S, DEFAULT_MODEL_TIME_S,  # noqa: F401
+from .config_keys import (AXIS_KEYS, DEFAULT_HOLD_TIME_S, DEFAULT_MODEL_BANDWIDTH_RAD_S,
+                          DEFAULT_MODEL_TIME_S, MODEL_BANDWIDTH_TS,  # noqa: F401
                           DEFAULT_REACTIONS, EXPERIMENT_KEYS, FAULT_KEYS, FAULT_MAX_TICKS, MAX_COUNTS_PER_TICK,
                           MAX_POLE_TS, MIN_POLE_ABS, MODEL_DEFAULT_TICKS, MODEL_MAX_TICKS,
                           REACTIONS, TOP_KEYS,
@@ -79,7 +80,8 @@ class FaultSpec:
         model_load_duty: change of the load (gravity, friction) within one window, PWM
             fraction, that the check tolerates.
         model_counts: fixed tolerance (quantization, observer error), counts.
-        model_bandwidth_rad_s: bandwidth of the model observer and of the open-loop hold, rad/s.
+        model_bandwidth_rad_s: bandwidth of the model observer and of the open-loop hold, rad/s;
+            None = DEFAULT_MODEL_BANDWIDTH_RAD_S within 0.2/ts (:meth:`model_bandwidth`).
         check: run the power-up wiring check (docs/faults.md) before the axis' first move.
         check_duty: PWM fraction the check applies, first forward, then backward; it must
             exceed the break-away friction, and the load (gravity) plus the friction for the
@@ -107,7 +109,7 @@ class FaultSpec:
     model_mismatch: float = 0.35
     model_load_duty: float = 0.5
     model_counts: float = 1.5
-    model_bandwidth_rad_s: float = 50.0
+    model_bandwidth_rad_s: float | None = None
     check: bool = False
     check_duty: float = 0.5
     check_counts: int = 4
@@ -116,6 +118,14 @@ class FaultSpec:
     def reaction(self, bit_name: str) -> str:
         """The reaction to the fault bit ``bit_name`` (configured, else the default)."""
         return dict(self.reactions).get(bit_name, DEFAULT_REACTIONS[bit_name])
+
+    def model_bandwidth(self, ts: float) -> float:
+        """The observer / open-loop hold bandwidth at sample time ``ts`` (s), rad/s: the
+        configured one, else DEFAULT_MODEL_BANDWIDTH_RAD_S limited to 0.2/ts (50 rad/s up to
+        ts = 4 ms), so that the default is valid at every allowed ts."""
+        if self.model_bandwidth_rad_s is not None:
+            return self.model_bandwidth_rad_s
+        return min(DEFAULT_MODEL_BANDWIDTH_RAD_S, MODEL_BANDWIDTH_TS / ts)
 
     def model_window_s(self, ts: float) -> float:
         """The plausibility window at sample time ``ts`` (s), s: the configured one, else

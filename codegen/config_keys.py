@@ -33,6 +33,10 @@ MODEL_MAX_TICKS = 255
 #: Default plausibility window (s); when the key is absent it is limited to
 #: MODEL_DEFAULT_TICKS ticks of ts (FaultSpec.model_window_s), so that any allowed ts works.
 DEFAULT_MODEL_TIME_S = 0.024
+#: Default observer / open-loop hold bandwidth, rad/s, limited to MODEL_BANDWIDTH_TS / ts
+#: (FaultSpec.model_bandwidth), so that any allowed ts works.
+DEFAULT_MODEL_BANDWIDTH_RAD_S = 50.0
+MODEL_BANDWIDTH_TS = 0.2
 #: Range of the default window, ticks: the shortest allowed window ... the longest one that is
 #: a multiple of the 4-tick check period within MODEL_MAX_TICKS.
 MODEL_DEFAULT_TICKS = (2, 252)
@@ -238,7 +242,10 @@ KEYS: tuple[Key, ...] = (
            doc="tolerated load change within a window"),
     _fault("fault_model_counts", "counts", "number", 1.5, lo=0.0, hi=100.0, lo_open=True,
            doc="fixed tolerance (quantization, observer error)"),
-    _fault("fault_model_bandwidth_rad_s", "rad/s", "number", 50.0, lo=1.0, hi_ts=0.2,
+    _fault("fault_model_bandwidth_rad_s", "rad/s", "number", None, lo=1.0,
+           hi_ts=MODEL_BANDWIDTH_TS,
+           default_doc=f"{_num(DEFAULT_MODEL_BANDWIDTH_RAD_S)} (at most "
+                       f"{_num(MODEL_BANDWIDTH_TS)}/ts)",
            doc="observer and open-loop hold"),
     _fault("fault_check", "bool", "bool", False,
            doc="the power-up wiring check before the first move; off: not compiled in"),

@@ -152,7 +152,7 @@ def _model(axis: AxisSpec, index: int, ts: float) -> dict[str, Any]:
     m = fault_plausibility.plan(axis, ts, index, f"axes.{axis.name}.")
     return {**m, "check": check, "model_time_s": window_s,
             "mismatch": f.model_mismatch, "load_duty": f.model_load_duty,
-            "counts": f.model_counts, "bandwidth_rad_s": f.model_bandwidth_rad_s}
+            "counts": f.model_counts, "bandwidth_rad_s": f.model_bandwidth(ts)}
 
 
 def fault_data(spec: RobotSpec) -> dict[str, Any]:

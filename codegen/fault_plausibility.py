@@ -111,11 +111,11 @@ def plan(axis: AxisSpec, ts: float, index: int = 0, where: str = "") -> dict[str
     kc = axis.counts_per_rev / (2 * math.pi)
     a = axis.A * ts * ts * kc                     # counts/tick^2 at full duty
     b = axis.B * ts
-    lam = f.model_bandwidth_rad_s * ts            # observer pole, per tick
+    lam = f.model_bandwidth(ts) * ts            # observer pole, per tick
     n = window_ticks(f, ts)
     tn = n * (n + 1) // 2
     vmax = 2 * fixedpoint.dy_limit(axis, ts) + 2  # counts/tick: step clamp of the model inputs
-    z = math.exp(-f.model_bandwidth_rad_s * n * ts / OBSERVER_SLOWDOWN)
+    z = math.exp(-f.model_bandwidth(ts) * n * ts / OBSERVER_SLOWDOWN)
     phase = 2 * (index % 2)
     for f_bytes in (2, 1):
         one = 1 << (8 * f_bytes)

@@ -106,3 +106,27 @@ def test_explicit_model_window_is_checked_against_ts(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="255 ticks") as info:
         config.override(spec, ts=1e-5, pole=-1.0)
     assert info.value.field == "axes.left.fault_model_time_s"
+
+
+@pytest.mark.parametrize("ts, bandwidth", [(0.001, 50.0), (0.004, 50.0), (0.005, 40.0),
+                                           (0.05, 4.0)])
+def test_default_model_bandwidth_follows_ts(ts: float, bandwidth: float) -> None:
+    """Without fault_model_bandwidth_rad_s the bandwidth is 50 rad/s limited to 0.2/ts, so a
+    slow --ts passes its check (the paper design keeps 50 rad/s); a value the user set that a
+    --ts makes too fast is the one-line error naming the key."""
+    spec = config.override(config.paper_robot(), ts=ts, pole=-0.1 / ts)
+    f = spec.axes[0].faults
+    assert f.model_bandwidth_rad_s is None
+    assert f.model_bandwidth(ts) == pytest.approx(bandwidth)
+
+
+def test_explicit_model_bandwidth_is_checked_against_ts(tmp_path: Path) -> None:
+    """fault_model_bandwidth_rad_s = 50 is kept at 1 ms and refused at ts = 5 ms (0.2/ts)."""
+    f = tmp_path / "robot.toml"
+    f.write_text("fault_model_bandwidth_rad_s = 50\n[axes.left]\nA = 5\nB = 1\n"
+                 "counts_per_rev = 1200\n")
+    spec = config.load(f)
+    assert spec.axes[0].faults.model_bandwidth(spec.ts_s) == 50.0
+    with pytest.raises(ConfigError, match="0.2/ts") as info:
+        config.override(spec, ts=0.005, pole=-20.0)
+    assert info.value.field == "axes.left.fault_model_bandwidth_rad_s"
