@@ -40,7 +40,7 @@ TEST_JOBS ?= auto
 PYTEST := $(PY) -m pytest tests -q \
     $(if $(filter 0,$(TEST_JOBS)),,-n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder)
 
-.PHONY: all setup run sim test test-fast golden bench pil cost longrun faultsweep arduino toolchains fuzz emulate emulate-flash clean
+.PHONY: all setup run sim test test-fast golden docs-keys bench pil cost longrun faultsweep arduino toolchains fuzz emulate emulate-flash clean
 
 all: run
 
@@ -78,6 +78,10 @@ test-fast: setup
 
 golden: setup
 	$(VENV)/bin/climbgen --pole -50 --out firmware --force
+
+# the robot.toml key tables of README.md and docs/faults.md, from codegen/config_keys.py
+docs-keys: setup
+	$(PY) -m codegen.config_keys README.md docs/faults.md
 
 bench: setup
 	$(PY) -m sim.bench --out "$(OUT)/bench.json" $(if $(BENCH),--only "$(BENCH)")

@@ -11,7 +11,7 @@ radians, seconds) into what the C compares against, exactly and deterministicall
   (:func:`codegen.fixedpoint.dy_limit`: ``max_speed_rad_s`` per tick, rounded up).
 
 The templates only print these numbers; the bit-exact Python model of the C is
-:mod:`codegen.fault_model`, and the meaning of every detector is in docs/faults.md.
+:mod:`codegen.models.fault`, and the meaning of every detector is in docs/faults.md.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from fractions import Fraction
 from typing import Any
 
 from . import fault_plausibility, fixedpoint
-from .config import (DEFAULT_HOLD_TIME_S, FAULT_MAX_TICKS, AxisSpec, FaultSpec, RobotSpec,
+from .config import (DEFAULT_HOLD_TIME_S, FAULT_MAX_TICKS, AxisSpec, RobotSpec,
                      fault_ticks)
 
 #: Q14 full scale of the command (1.0 == full PWM).
@@ -146,13 +146,13 @@ def _model(axis: AxisSpec, index: int, ts: float) -> dict[str, Any]:
     """The plausibility plan; with the check off (window 0) the observer and the predictor
     still run, on the default window, for the open-loop hold."""
     f = axis.faults
-    check = f.model_time_s > 0
-    if not check:
-        axis = replace(axis, faults=replace(f, model_time_s=FaultSpec().model_time_s))
+    window_s = f.model_window_s(ts)
+    check = window_s > 0
+    axis = replace(axis, faults=replace(f, model_time_s=window_s if check else None))
     m = fault_plausibility.plan(axis, ts, index, f"axes.{axis.name}.")
-    return {**m, "check": check, "model_time_s": f.model_time_s,
+    return {**m, "check": check, "model_time_s": window_s,
             "mismatch": f.model_mismatch, "load_duty": f.model_load_duty,
-            "counts": f.model_counts, "bandwidth_rad_s": f.model_bandwidth_rad_s}
+            "counts": f.model_counts, "bandwidth_rad_s": f.model_bandwidth(ts)}
 
 
 def fault_data(spec: RobotSpec) -> dict[str, Any]:

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import fwbuild
 from conftest import ROOT, need_target, need_tool, write_tree
 from codegen import output, render
-from codegen.model import wrapdiff32
+from codegen.models.gpi import wrapdiff32
 from sim.pil import compare, cost, run, targets, tick, uut, vectors
 from sim.pil.vectors import Case, Event, Step
 
@@ -349,7 +349,7 @@ def checked_tick(tmp_path_factory: pytest.TempPathFactory
 
 
 def test_power_up_check_on_every_target(checked_tick: tuple, tmp_path: Path) -> None:
-    """host = the models (tick_model with the check) = QEMU (M3, M0+) = simavr, bit for bit."""
+    """host = the models (models/tick.py with the check) = QEMU (M3, M0+) = simavr, bit for bit."""
     unit, cases, records = checked_tick
     assert unit.verify(records, cases) == ""
     by = {c.name: (c, r) for c, r in zip(cases, records)}

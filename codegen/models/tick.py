@@ -4,9 +4,9 @@ The trajectory has no Python model, so the caller supplies it: ``traj_step()`` r
 ``(ref_q4, desired_q4)`` of the axis' trajectory for this tick (a shadow instance of the C
 module, or the values a record holds).  An axis in fault leaves its trajectory frozen; a HOLD's
 reference is the position of detection in Q4 (:func:`q4`).  The
-controller is :class:`codegen.model.GpiModel`, the detectors and the reactions
-:class:`codegen.fault_model.FaultModel`, the power-up wiring check
-:class:`codegen.check_model.CheckModel`.
+controller is :class:`codegen.models.gpi.GpiModel`, the detectors and the reactions
+:class:`codegen.models.fault.FaultModel`, the power-up wiring check
+:class:`codegen.models.check.CheckModel`.
 """
 
 from __future__ import annotations
@@ -14,9 +14,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from .check_model import PASSED, RUNNING, CheckModel
-from .fault_model import BRAKE, COAST, HOLD, HOLD_OPEN_LOOP, FaultModel, clamp
-from .model import GpiModel, GpiState, to_int32
+from .check import PASSED, RUNNING, CheckModel
+from .fault import BRAKE, COAST, HOLD, HOLD_OPEN_LOOP, FaultModel, clamp
+from .gpi import GpiModel, GpiState
+from .ints import to_int32
 
 #: Bridge pins (compare, in1, in2, enable) of COAST; BRAKE is (pwm_top, 0, 0, 1).
 COASTED = (0, 0, 0, 0)
