@@ -11,7 +11,9 @@ recipes, same size report.  Debian's core 1.8.7 with avr-gcc 5.4 needs ``-DDECIM
 its WString.cpp; it is passed as ``compiler.cpp.extra_flags`` (the core is not patched).
 A warning in the library's own sources or in a sketch fails the build (``-warnings all``;
 the core's own warnings are ignored).  Prints, per sketch, the IDE's two size lines
-("Sketch uses N bytes (P%) of program storage space ..." / "Global variables use ...").
+("Sketch uses N bytes (P%) of program storage space ..." / "Global variables use ...") and,
+with libsimavr installed, the RAM budget of its ELF: static RAM, the deepest stack measured on
+simavr (sim/avr_stack.py) and the bytes left free.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from codegen import arduino_library, output
+from sim import avr_stack
 
 #: Where Debian installs the AVR core (hardware/arduino/avr) and the builder's own platform.txt.
 HARDWARE_DIRS: tuple[str, ...] = ("/usr/share/arduino/hardware", "/usr/share/arduino-builder")
@@ -48,6 +51,7 @@ class SketchSize:
     flash_max: int
     ram: int
     lines: tuple[str, ...]   # the IDE's two size lines, verbatim
+    elf: Path | None = None  # the linked image arduino-builder wrote
 
 
 class ArduinoBuildError(RuntimeError):
@@ -66,7 +70,7 @@ def sketches(library: Path) -> list[Path]:
     return sorted(p for p in (library / "examples").glob("*/*.ino") if p.stem == p.parent.name)
 
 
-def parse_size(sketch: str, output: str) -> SketchSize:
+def parse_size(sketch: str, output: str, elf: Path | None = None) -> SketchSize:
     """The size lines of arduino-builder's output (the IDE prints the same two lines)."""
     flash = _FLASH_RE.search(output)
     ram = _RAM_RE.search(output)
@@ -74,7 +78,8 @@ def parse_size(sketch: str, output: str) -> SketchSize:
         raise ArduinoBuildError(f"{sketch}: arduino-builder printed no size report")
     lines = tuple(line.strip() for line in output.splitlines()
                   if line.startswith(("Sketch uses", "Global variables use")))
-    return SketchSize(sketch, int(flash.group(1)), int(flash.group(3)), int(ram.group(1)), lines)
+    return SketchSize(sketch, int(flash.group(1)), int(flash.group(3)), int(ram.group(1)), lines,
+                      elf)
 
 
 def _own_warnings(output: str, roots: tuple[Path, ...]) -> list[str]:
@@ -130,8 +135,48 @@ def build_library(source: Path, work: Path, fqbn: str = DEFAULT_FQBN,
         own = _own_warnings(output, (lib, build))
         if own:
             raise ArduinoBuildError(f"{ino.stem}: warnings in climbgen code:\n" + "\n".join(own))
-        sizes.append(parse_size(ino.stem, output))
+        sizes.append(parse_size(ino.stem, output, build / f"{ino.name}.elf"))
     return sizes
+
+
+_FEED_RE = re.compile(r"enc_isr_feed\(&avr_quad\[\d+\], \(uint8_t\)\(pins & \(1U << (\d)\)\), "
+                      r"\(uint8_t\)\(pins & \(1U << (\d)\)\)\)")
+_DEFINE_RE = r"#define {} (\d+)U?L?\b"
+
+
+def encoder_masks(library: Path) -> tuple[int, int]:
+    """The PORTD masks of the encoder A and B pins, read from the library's hal_avr.c."""
+    text = (library / "src" / "hal_avr.c").read_text(encoding="utf-8")
+    pairs = [(int(a), int(b)) for a, b in _FEED_RE.findall(text)]
+    if not pairs:
+        raise ArduinoBuildError(f"{library}: no enc_isr_feed() line in src/hal_avr.c")
+    return sum(1 << a for a, _ in pairs), sum(1 << b for _, b in pairs)
+
+
+def stack_seconds(library: Path) -> float:
+    """Simulated time a RAM budget is measured over: 1 s past the experiment example's start
+    delay (so exp_start() and its log rows run), at least 3 s, seconds."""
+    src = library / "src"
+    delay = re.search(_DEFINE_RE.format("EXP_START_DELAY_TICKS"),
+                      (src / "experiment.h").read_text(encoding="utf-8"))
+    ts_us = re.search(_DEFINE_RE.format("CLIMBGEN_TS_US"),
+                      (src / "climbgen_config.h").read_text(encoding="utf-8"))
+    if delay is None or ts_us is None:
+        raise ArduinoBuildError(f"{library}: no EXP_START_DELAY_TICKS / CLIMBGEN_TS_US")
+    return max(3.0, int(delay.group(1)) * int(ts_us.group(1)) * 1e-6 + 1.0)
+
+
+def ram_budgets(sizes: list[SketchSize], library: Path,
+                work: Path) -> dict[str, avr_stack.RamBudget]:
+    """The RAM budget of every built sketch (simavr run of its ELF, sim/avr_stack.py)."""
+    a_mask, b_mask = encoder_masks(library)
+    seconds = stack_seconds(library)
+    out = {}
+    for s in sizes:
+        if s.elf is None:
+            raise ArduinoBuildError(f"{s.sketch}: no ELF")
+        out[s.sketch] = avr_stack.measure(s.elf, work, seconds, a_mask, b_mask)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -153,10 +198,21 @@ def main(argv: list[str] | None = None) -> int:
     except ArduinoBuildError as err:
         print(err, file=sys.stderr)
         return 1
+    budgets: dict[str, avr_stack.RamBudget] = {}
+    if avr_stack.available():
+        try:
+            budgets = ram_budgets(sizes, work.resolve() / "libraries" / LIBRARY_NAME, work)
+        except (avr_stack.StackMeasureError, ArduinoBuildError) as err:
+            print(err, file=sys.stderr)
+            return 1
     for s in sizes:
         print(f"{s.sketch} ({args.fqbn}):")
         for line in s.lines:
             print(f"  {line}")
+        if s.sketch in budgets:
+            print(f"  {budgets[s.sketch].line()}")
+    if not budgets:
+        print("libsimavr not installed: no stack measurement (make toolchains)", file=sys.stderr)
     return 0
 
 

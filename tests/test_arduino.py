@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from codegen import render
-from sim import arduino
+from sim import arduino, avr_stack
 
 import claims
 import fwbuild
@@ -232,3 +232,44 @@ def test_arduino_builder_fails_on_a_warning_in_a_sketch(
                                            "void setup()\n{\n    int unused_here;\n"))
     with pytest.raises(arduino.ArduinoBuildError, match="unused_here"):
         arduino.build_library(broken, tmp_path / "work")
+
+
+@pytest.fixture(scope="module")
+def ram_budgets(library: Path, arduino_sizes: list[arduino.SketchSize],
+                tmp_path_factory: pytest.TempPathFactory) -> dict[str, avr_stack.RamBudget]:
+    """Every sketch's ELF run on simavr: static RAM, deepest measured stack, free bytes."""
+    if not avr_stack.available():
+        if IN_CI:
+            pytest.fail("libsimavr-dev is required in CI but not installed")
+        pytest.skip("libsimavr-dev not installed")
+    return arduino.ram_budgets(arduino_sizes, library, tmp_path_factory.mktemp("stack"))
+
+
+def test_every_sketch_leaves_its_stack_headroom(arduino_sizes: list[arduino.SketchSize],
+                                                ram_budgets: dict[str, avr_stack.RamBudget]
+                                                ) -> None:
+    """Static RAM (as the IDE reports it) + HEADROOM_FACTOR x the deepest stack measured on
+    simavr fit the Uno's 2 KiB: the stack cannot run into .bss on the paths that ran, and
+    paths that did not run have as much again."""
+    for s in arduino_sizes:
+        b = ram_budgets[s.sketch]
+        assert b.static == s.ram, (s.sketch, b)          # the ELF's symbols agree with the IDE
+        assert b.stack > 20, (s.sketch, b)               # the run measured a real call chain
+        assert b.headroom_ok, (f"{s.sketch}: static {b.static} B + {avr_stack.HEADROOM_FACTOR} x "
+                               f"stack {b.stack} B > {avr_stack.RAM_BYTES} B")
+
+
+def test_the_headroom_rule_fails_a_full_sketch() -> None:
+    """The rule of the test above rejects the experiment sketch as it was (2 042 B static)."""
+    assert not avr_stack.RamBudget(2042, 77, 3.0).headroom_ok
+    assert avr_stack.RamBudget(2042 - 154, 77, 3.0).headroom_ok
+    assert avr_stack.RamBudget(1615, 187, 3.0).free == 246
+
+
+def test_readme_states_the_ram_budgets(ram_budgets: dict[str, avr_stack.RamBudget]) -> None:
+    """The static RAM / deepest stack / free bytes the README quotes are this measurement."""
+    doc = claims.text("README.md")
+    stated = {name: tuple(claims.find(doc, name + r" (\d+) \+ (\d+) B, (\d+) B free"))
+              for name in ram_budgets}
+    measured = {name: (str(b.static), str(b.stack), str(b.free)) for name, b in ram_budgets.items()}
+    assert stated == measured, "README: make arduino RAM budgets are stale"
