@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 8918350f7a6ff59dd3805240ff26ea33615a1e50c48a81e8d86cacaa1562fd06
+ * climbgen-body-sha256: a0588f48e2437899f1cbe4d3c3f61d7fa4e4743c411a7f8b912575f3baa45acd
  */
 /*
  * climbgen identification experiment (docs/identify.md): 2 s after reset, run EXPERIMENT
@@ -14,23 +14,33 @@
  * the Uno) and record until the empty line that ends the log, e.g.
  *     stty -F /dev/ttyACM0 1000000 raw -echo && cat /dev/ttyACM0 > ramp.csv
  * Do not use Serial in this sketch: the log owns the USART.  A late tick aborts the experiment.
+ * The sketch does not run the controller, so it has no climbgen_t (1.3 kB of the Uno's 2 kB
+ * RAM): it brakes the bridges itself until the experiment takes them over.
  */
-#include <climbgen.h>
 #include <experiment.h>
+#include <l298n.h>
+#include <hal.h>
 #include <avr_port.h>
 
 #define EXPERIMENT EXP_RAMP                      /* or EXP_STEPS */
 #define EXPERIMENT_AXIS CLIMBGEN_LEFT_INDEX
 
-static climbgen_t cg;
 static exp_t ex;
 static uint32_t wait_ticks;
 static uint16_t late;
 
 void setup()
 {
+    uint8_t i;
+    l298n_out_t out;
+
     avr_port_init();
-    climbgen_init(&cg);                          /* bridges braked */
+    for (i = 0U; i < (uint8_t)CLIMBGEN_NUM_AXES; i++) {   /* bridges braked */
+        l298n_brake(&l298n_cfg[i], &out);
+        hal_dir_write(i, out.in1, out.in2);
+        hal_pwm_write(i, out.compare);
+        hal_enable(i, out.enable);
+    }
     avr_port_log_init();
     exp_init(&ex);
 }
