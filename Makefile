@@ -17,6 +17,7 @@
 #   make arduino the Arduino library (climbgen --arduino) -> build/arduino/climbgen and
 #                build/arduino/climbgen.zip; then every example sketch of it built by
 #                arduino-builder (board arduino:avr:uno), with the IDE's flash/RAM report
+#                and each sketch's RAM budget (static + deepest stack measured on simavr)
 #                (scratch: build/arduino-build)
 #   make emulate the AVR image of make avr on an emulated ATmega328P (simavr) against the plant:
 #                case2 and case3 (and EMULATE_SCENARIO=FILE) -> build/emulate (docs/emulate.md)
