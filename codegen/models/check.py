@@ -14,7 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from .fault_model import TIMER_MAX, wrapdiff
+from .fault import TIMER_MAX
+from .ints import wrapdiff32
 
 #: climbgen_check_t (fault.h), by code: codegen.fault_data.CHECK_RESULTS names them.
 OFF, RUNNING, PASSED, REVERSED, NO_MOTION, UNDECIDED, ABORTED = range(7)
@@ -66,8 +67,8 @@ class CheckModel:
         """``fault_check_step`` without the latch: the verdict of this tick (RUNNING: none)."""
         c = self.cfg
         fwd = self.phase == 1
-        with_ = wrapdiff(pos, self.ext) if fwd else wrapdiff(self.ext, pos)
-        against = wrapdiff(self.origin, pos) if fwd else wrapdiff(pos, self.origin)
+        with_ = wrapdiff32(pos, self.ext) if fwd else wrapdiff32(self.ext, pos)
+        against = wrapdiff32(self.origin, pos) if fwd else wrapdiff32(pos, self.origin)
         away = not fwd and self.moved
         limit = c["away_counts"] if away else c["counts"]
         ticks = c["away_ticks"] if away else c["ticks"]
