@@ -117,6 +117,11 @@ def plan(axis: AxisSpec, ts: float, index: int = 0, where: str = "") -> dict[str
     vmax = 2 * fixedpoint.dy_limit(axis, ts) + 2  # counts/tick: step clamp of the model inputs
     z = math.exp(-f.model_bandwidth(ts) * n * ts / OBSERVER_SLOWDOWN)
     phase = 2 * (index % 2)
+    if b * 65536 + 0.5 >= INT16_MAX + 1:
+        # the model's damping per tick is a Q16 int16_t: it needs B ts < 1/2
+        raise ConfigError("ts", ts, f"must be < 0.5/B = {0.5 / axis.B:.6g} s for axis "
+                          f"{axis.name} (B = {axis.B:g} 1/s): the plausibility model's damping "
+                          f"B*ts = {b:.6g} per tick must stay below 0.5")
     for f_bytes in (2, 1):
         one = 1 << (8 * f_bytes)
         vlim = vmax * one

@@ -77,6 +77,8 @@ CASES: dict[str, Case] = {
     "gen --out missing": Case(("--pole", "-50"), ("--out", "required")),
     "gen unrepresentable": Case(("--ts", "1e-5", "--pole", "-1", "--out", "GEN"),
                                 ("pole = -1 rad/s", "cannot be represented")),
+    "gen ts past the fault model": Case(("--ts", "0.05", "--pole", "-2", "--out", "GEN"),
+                                        ("ts = 0.05", "0.5/B = 0.0454545 s", "axis left")),
     # ---- generate: robot.toml ----
     "cfg missing file": Case(("--config", "W/none.toml", "--out", "GEN"),
                              ("--config", "none.toml", "does not exist")),

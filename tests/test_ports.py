@@ -204,7 +204,7 @@ STM32_FLAGS = [("-mcpu=cortex-m0plus", "-DCLIMBGEN_STM32_G0"), ("-mcpu=cortex-m3
     ({"pwm_top": 65535, "pwm_frequency_hz": 100000}, "avr_pwm_frequency_reachable",
      "stm32_pwm_frequency_reachable"),
     ({"pwm_top": 1000}, "avr_pwm_frequency_reachable", "stm32_pwm_frequency_reachable"),
-    ({"ts": 0.05, "pole": -2.0}, "avr_tick_period_reachable", None),
+    ({"ts": 0.03, "pole": -2.0}, "avr_tick_period_reachable", None),
 ])
 def test_ports_refuse_impossible_settings(tmp_path: Path, robot: dict[str, Any], avr_tag: str,
                                           stm32_tag: str | None) -> None:
