@@ -218,7 +218,7 @@ def test_measure_puts_sizes_and_cycles_into_the_report(tmp_path: Path) -> None:
 def test_overload_warning_is_one_nonfatal_line(tmp_path: Path) -> None:
     """The cost model's estimate: the paper's design at 0.5 ms is over 70 % of Ts on the
     ATmega328P (one warning line on stderr, files written, exit 0); at 2 ms (38 %) it is not
-    (at 1 ms it is 76 % with the plausibility check, 67 % without: docs/pil.md)."""
+    (at 1 ms it is 73 % with the plausibility check: docs/pil.md)."""
     r = climbgen("--pole", "-50", "--ts", "0.0005", "--out", str(tmp_path / "fast"))
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 0 and (tmp_path / "fast" / "trajectory.c").is_file()
