@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 624c24841e88d683341c23bed5a7a1432fd0763b2433167a420be6f2d07b3043
+ * climbgen-body-sha256: 1081ba6495bc6e192e6058ae314fcca8d64a91dca2ea066b79a2ee9156f5fddd
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -166,6 +166,7 @@ static int32_t traj_horner(const int64_t *c, int32_t v)
     return (int32_t)traj_round_asr64(b, (uint8_t)TRAJ_GUARD_BITS);
 }
 #elif TRAJ_HORNER_AVR_ASM
+CLIMBGEN_STATIC_ASSERT(TRAJ_GUARD_BITS == 6U, traj_horner_asm_rounds_by_2_to_the_6);
 /* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven).
  * ATmega (MUL instruction): the 48-bit Horner below written with 8 x 8 -> 16 `mul` steps, the
  * same bits as the 16-bit-limb C (PIL: host = M3 = M0+ = AVR; tests/test_trajectory.py runs
@@ -198,7 +199,6 @@ static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
     uint16_t pt;                                         /* P7 P6 */
     uint32_t qa;
     uint16_t qb;
-    uint32_t r;
 
     __asm__ __volatile__ (
         "bst %[nc], 7\n\t"                 /* T = (v < 0) */
@@ -261,9 +261,23 @@ static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
     (void)p1;
     (void)zh;
     (void)xl;
-    /* floor((b + 2^5) / 2^6) = (B5..B2) 2^10 + floor((B1 B0 + 2^5) / 2^6), modulo 2^32 */
-    r = ((uint32_t)bl + ((uint32_t)1 << (TRAJ_GUARD_BITS - 1U))) >> TRAJ_GUARD_BITS;
-    return traj_wrap32((bh << (16U - TRAJ_GUARD_BITS)) + r);
+    __asm__ (
+        /* floor((b + 2^5) / 2^6) modulo 2^32 = bits 6..37 of b + 2^5 (mod 2^48): add 2^5 up
+         * to B4, shift B4..B0 left by 2, the result is B4 B3 B2 B1 (moved into bh) */
+        "clr r0\n\t"            "set\n\t"               "bld r0, 5\n\t"      /* r0 = 32 */
+        "add %A[bl], r0\n\t"    "adc %B[bl], r1\n\t"   "adc %A[bh], r1\n\t"
+        "adc %B[bh], r1\n\t"    "adc %C[bh], r1\n\t"
+        "lsl %A[bl]\n\t"        "rol %B[bl]\n\t"       "rol %A[bh]\n\t"
+        "rol %B[bh]\n\t"        "rol %C[bh]\n\t"
+        "lsl %A[bl]\n\t"        "rol %B[bl]\n\t"       "rol %A[bh]\n\t"
+        "rol %B[bh]\n\t"        "rol %C[bh]\n\t"
+        "mov %D[bh], %C[bh]\n\t" "mov %C[bh], %B[bh]\n\t" "mov %B[bh], %A[bh]\n\t"
+        "mov %A[bh], %B[bl]"
+        : [bh] "+r" (bh), [bl] "+r" (bl)
+        :
+        : "r0");
+    (void)bl;
+    return traj_wrap32(bh);      /* floor((b + 2^5) / 2^6) modulo 2^32, rounded in the asm */
 }
 #else
 /* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven).
@@ -318,6 +332,12 @@ static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
 static int32_t traj_q4(int32_t p, int32_t offset)
 {
     return traj_wrap32(((uint32_t)p << 4) + (uint32_t)offset);
+}
+
+/* p_q4 + offset, modulo 2^32 (= traj_q4(p, offset) for p_q4 = traj_q4(p, 0)). */
+static int32_t traj_add_q4(int32_t p_q4, int32_t offset)
+{
+    return traj_wrap32((uint32_t)p_q4 + (uint32_t)offset);
 }
 
 /* Store coefficient j of polynomial which (0 theta*, 1 theta_ref), |x| < 2^47 (producer,
@@ -449,7 +469,8 @@ static void traj_prep_start(const traj_cfg_t *cfg, traj_state_t *st, volatile tr
     poly->v_step = (int32_t)v_step;
     poly->ff = (n >= cfg->ff_min_ticks) ? 1U : 0U;
     poly->n = (uint16_t)n;                             /* the look-ahead ring starts empty */
-    poly->p0 = traj_wrap32((uint32_t)mv->target - (uint32_t)mv->delta);  /* = the previous target */
+    /* 16 x the previous target (= target - delta) */
+    poly->p0_q4 = traj_q4(traj_wrap32((uint32_t)mv->target - (uint32_t)mv->delta), 0);
     poly->la_next = 1U;
     poly->la_head = 0U;
     poly->la_tail = 0U;
@@ -598,7 +619,7 @@ void traj_init(traj_state_t *st, int32_t pos_counts)
             st->poly[b].la_k[j] = 0U;
         }
         st->poly[b].n = 0U;                         /* nothing to look ahead for */
-        st->poly[b].p0 = pos_counts;
+        st->poly[b].p0_q4 = traj_q4(pos_counts, 0);
         st->poly[b].la_next = 1U;
         st->poly[b].la_head = 0U;
         st->poly[b].la_tail = 0U;
@@ -694,11 +715,11 @@ uint8_t traj_prepare(const traj_cfg_t *cfg, traj_state_t *st)
 /*
  * Look-ahead (single producer traj_lookahead, single consumer traj_step, per buffer): the
  * producer evaluates theta* and theta_ref of tick la_next of the current move (traj_eval, then
- * traj_q4 with the move's start p0), stores them and the tick in slot la_tail (volatile
+ * traj_add_q4 with 16 x the move's start, p0_q4), stores them and the tick in slot la_tail (volatile
  * stores), then publishes them with one uint8_t store of la_tail.  The consumer takes the
  * sample at la_head only if its tick is the one it steps (older ones are dropped), else it
- * evaluates it itself: the same functions of the same coefficients, start (p0 = target - delta
- * of the move = the previous target = st->start) and v = v0 + k v_step (exact), so the tick's
+ * evaluates it itself: the same functions of the same coefficients, start (p0_q4 = 16 (target -
+ * delta) of the move = 16 x the previous target = 16 st->start, modulo 2^32) and v = v0 + k v_step (exact), so the tick's
  * outputs are the same bits whatever the main loop did.  When the ring is empty the producer skips to the tick after
  * la_seen (the consumer fell back meanwhile); a stale or missing sample only costs the tick
  * the evaluation.  The producer writes the ring of poly[cur] while it is current (cur is one
@@ -757,10 +778,11 @@ uint8_t traj_lookahead(const traj_cfg_t *cfg, traj_state_t *st)
             uint8_t slot = tail % TRAJ_LOOKAHEAD;
             /* v = v0 + k v_step exactly: k < n <= 2^sigma, v_step = 2^(17 - sigma), |v| < 2^16 */
             int32_t v = poly->v0 + ((int32_t)poly->la_next * poly->v_step);
-            int32_t des = traj_q4(poly->p0, traj_eval(poly, 0U, v));
+            int32_t des = traj_add_q4(poly->p0_q4, traj_eval(poly, 0U, v));
             out->la_des[slot] = des;
             TRAJ_PRODUCER_HOOK(90U);
-            out->la_ref[slot] = (poly->ff != 0U) ? traj_q4(poly->p0, traj_eval(poly, 1U, v)) : des;
+            out->la_ref[slot] = (poly->ff != 0U) ? traj_add_q4(poly->p0_q4, traj_eval(poly, 1U, v))
+                                                 : des;
             TRAJ_PRODUCER_HOOK(91U);
             traj_la_publish(out, tail);
             worked = 1U;

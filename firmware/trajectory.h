@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 92d83975461c701171d00c8d4c4eddb4a442730b8f4569778d63e27d8ff56b53
+ * climbgen-body-sha256: e023431156099a4df1df073548608db2d29c0c818bedfa1ed68d7c20f1028c38
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -146,7 +146,8 @@ typedef struct {
      * traj_lookahead() (main loop) with the same traj_horner; slot = index mod TRAJ_LOOKAHEAD */
     int32_t la_des[TRAJ_LOOKAHEAD];  /**< theta* at tick la_k[], Q4 counts (what traj_step returns) */
     int32_t la_ref[TRAJ_LOOKAHEAD];  /**< theta_ref at tick la_k[], Q4 counts */
-    int32_t p0;         /**< start of the move (the previous target), counts (producer) */
+    int32_t p0_q4;      /**< 16 x the start of the move (the previous target), Q4 counts
+                             modulo 2^32 (producer; shifted once, not per sample) */
     uint16_t la_k[TRAJ_LOOKAHEAD];   /**< tick k of the sample */
     uint16_t n;         /**< duration of the move, ticks (producer, while preparing) */
     uint16_t la_next;   /**< producer: tick of the next sample to evaluate */
