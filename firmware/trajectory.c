@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 1081ba6495bc6e192e6058ae314fcca8d64a91dca2ea066b79a2ee9156f5fddd
+ * climbgen-body-sha256: 483fab9a4f453dc2fe1f695c8a1f5658409eaa9f6f0bad9c355086d61f8e2972
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -469,8 +469,8 @@ static void traj_prep_start(const traj_cfg_t *cfg, traj_state_t *st, volatile tr
     poly->v_step = (int32_t)v_step;
     poly->ff = (n >= cfg->ff_min_ticks) ? 1U : 0U;
     poly->n = (uint16_t)n;                             /* the look-ahead ring starts empty */
-    /* 16 x the previous target (= target - delta) */
-    poly->p0_q4 = traj_q4(traj_wrap32((uint32_t)mv->target - (uint32_t)mv->delta), 0);
+    /* 16 x the previous target (= target - delta), modulo 2^32 */
+    poly->p0_q4 = traj_wrap32(((uint32_t)mv->target - (uint32_t)mv->delta) << 4);
     poly->la_next = 1U;
     poly->la_head = 0U;
     poly->la_tail = 0U;
@@ -619,7 +619,7 @@ void traj_init(traj_state_t *st, int32_t pos_counts)
             st->poly[b].la_k[j] = 0U;
         }
         st->poly[b].n = 0U;                         /* nothing to look ahead for */
-        st->poly[b].p0_q4 = traj_q4(pos_counts, 0);
+        st->poly[b].p0_q4 = 0;                      /* set with n by traj_prep_start */
         st->poly[b].la_next = 1U;
         st->poly[b].la_head = 0U;
         st->poly[b].la_tail = 0U;
