@@ -17,6 +17,7 @@
 #   make arduino the Arduino library (climbgen --arduino) -> build/arduino/climbgen and
 #                build/arduino/climbgen.zip; then every example sketch of it built by
 #                arduino-builder (board arduino:avr:uno), with the IDE's flash/RAM report
+#                and each sketch's RAM budget (static + deepest stack measured on simavr)
 #                (scratch: build/arduino-build)
 #   make emulate the AVR image of make avr on an emulated ATmega328P (simavr) against the plant:
 #                case2 and case3 (and EMULATE_SCENARIO=FILE) -> build/emulate (docs/emulate.md)
@@ -40,7 +41,7 @@ TEST_JOBS ?= auto
 PYTEST := $(PY) -m pytest tests -q \
     $(if $(filter 0,$(TEST_JOBS)),,-n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder)
 
-.PHONY: all setup run sim test test-fast golden bench pil cost longrun faultsweep arduino toolchains fuzz emulate emulate-flash clean
+.PHONY: all setup run sim test test-fast golden docs-keys bench pil cost longrun faultsweep arduino toolchains fuzz emulate emulate-flash clean
 
 all: run
 
@@ -78,6 +79,10 @@ test-fast: setup
 
 golden: setup
 	$(VENV)/bin/climbgen --pole -50 --out firmware --force
+
+# the robot.toml key tables of README.md and docs/faults.md, from codegen/config_keys.py
+docs-keys: setup
+	$(PY) -m codegen.config_keys README.md docs/faults.md
 
 bench: setup
 	$(PY) -m sim.bench --out "$(OUT)/bench.json" $(if $(BENCH),--only "$(BENCH)")

@@ -26,7 +26,7 @@ Everything is Q``F`` counts (F = 16, or 8 when the window is long: byte-aligned,
 a byte move); the load is Q(14 + W_BITS) duty.  Products are ``mulq(x, c) = round(x c / 2^16)``
 (two 16 x 16 -> 32 bit products, exact) times ``256^k``.  :func:`plan` returns the integer
 constants and the proven bound of every intermediate (checked here, listed in design.json); the
-model of the C is :class:`codegen.fault_model.FaultModel`.
+model of the C is :class:`codegen.models.fault.FaultModel`.
 """
 
 from __future__ import annotations
@@ -61,17 +61,6 @@ U_MAX = 1 << Q14
 DU_MAX = 2 * U_MAX
 
 
-def _coef(x: float, max_shift: int = 30) -> tuple[int, int]:
-    """(C, S) with C = round(x 2^S) <= INT16_MAX, S as large as possible (0 .. max_shift)."""
-    if x < 0:
-        raise ValueError("negative coefficient")
-    for s in range(max_shift, -1, -1):
-        c = int(math.floor(x * 2**s + 0.5))
-        if c <= INT16_MAX:
-            return c, s
-    raise ValueError(f"coefficient {x:g} does not fit int16_t")
-
-
 def _gain(x: float) -> tuple[int, int]:
     """(c, k): x ~ c 256^k / 2^16 with c <= INT16_MAX, k = -1 .. 2 as small as possible."""
     if x < 0:
@@ -95,7 +84,7 @@ def _gain_bound(x: int, c: int, k: int) -> int:
 
 def window_ticks(f: FaultSpec, ts: float) -> int:
     """The window in ticks: fault_model_time_s rounded up to a multiple of CHECK_EVERY."""
-    n = fault_ticks(f.model_time_s, ts)
+    n = fault_ticks(f.model_window_s(ts), ts)
     return max(CHECK_EVERY, -(-n // CHECK_EVERY) * CHECK_EVERY)
 
 
@@ -122,11 +111,11 @@ def plan(axis: AxisSpec, ts: float, index: int = 0, where: str = "") -> dict[str
     kc = axis.counts_per_rev / (2 * math.pi)
     a = axis.A * ts * ts * kc                     # counts/tick^2 at full duty
     b = axis.B * ts
-    lam = f.model_bandwidth_rad_s * ts            # observer pole, per tick
+    lam = f.model_bandwidth(ts) * ts            # observer pole, per tick
     n = window_ticks(f, ts)
     tn = n * (n + 1) // 2
     vmax = 2 * fixedpoint.dy_limit(axis, ts) + 2  # counts/tick: step clamp of the model inputs
-    z = math.exp(-f.model_bandwidth_rad_s * n * ts / OBSERVER_SLOWDOWN)
+    z = math.exp(-f.model_bandwidth(ts) * n * ts / OBSERVER_SLOWDOWN)
     phase = 2 * (index % 2)
     for f_bytes in (2, 1):
         one = 1 << (8 * f_bytes)
@@ -201,7 +190,7 @@ def plan(axis: AxisSpec, ts: float, index: int = 0, where: str = "") -> dict[str
                 "a_counts_per_tick2": round(a, 9), "b_per_tick": round(b, 9),
                 "bounds": bounds,
             }
-    raise ConfigError(f"{where}fault_model_time_s", f.model_time_s,
+    raise ConfigError(f"{where}fault_model_time_s", f.model_window_s(ts),
                       f"no integer plan of the plausibility check fits int32 for axis "
                       f"{axis.name} (A = {axis.A:g}, B = {axis.B:g}, counts_per_rev = "
                       f"{axis.counts_per_rev}, window {n} ticks); shorten the window or set it "
