@@ -63,11 +63,15 @@ def shared_lib(tree: Path, extra_c: str = "", name: str = "libtest.so",
     """Build the core sources + host port (+ ``extra_c``, a test shim) into a loadable library."""
     srcs = [tree / s for s in json.loads((tree / "design.json").read_text())["firmware"][
         "core_sources"]] + [tree / "ports" / "host" / "hal_host.c"]
+    # the shim and the library go beside the tree, never into it: a session-shared tree must
+    # hold only generated files (the Arduino library of the tree takes every top-level .c)
+    out = tree.parent / f"{tree.name}.testlibs"
+    out.mkdir(exist_ok=True)
     if extra_c:
-        shim = tree / f"{name}.shim.c"
+        shim = out / f"{name}.shim.c"
         shim.write_text(extra_c)
         srcs.append(shim)
-    lib = tree / name
+    lib = out / name
     run(["gcc", *WARN, "-O2", "-fPIC", "-shared", *extra_flags, f"-I{tree}",
          f"-I{tree / 'ports' / 'host'}", "-o", str(lib), *map(str, srcs)])
     return ctypes.CDLL(str(lib))
