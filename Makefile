@@ -51,7 +51,7 @@ run: setup
 	    $(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force --measure --plots; \
 	else echo "cross toolchains not installed: REPORT.md without sizes and cycle costs"; \
 	    $(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force --plots; fi
-	$(PY) -m sim.build_check "$(OUT)/firmware" "$(OUT)/objects"
+	$(VENV)/bin/climbgen build-check "$(OUT)/firmware" "$(OUT)/objects"
 	$(MAKE) -s -C "$(OUT)/firmware" host BUILD=../host
 	$(VENV)/bin/climbgen sim --scenario all --out "$(OUT)/sim"
 	$(VENV)/bin/climbgen sim --scenario case2 --no-feedforward --out "$(OUT)/sim-no-feedforward"
@@ -71,15 +71,15 @@ golden: setup
 	$(VENV)/bin/climbgen --pole -50 --out firmware --force
 
 bench: setup
-	$(PY) -m sim.bench --out "$(OUT)/bench.json" $(if $(BENCH),--only "$(BENCH)")
+	$(VENV)/bin/climbgen bench --out "$(OUT)/bench.json" $(if $(BENCH),--only "$(BENCH)")
 
 pil: setup
 	$(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force
-	$(PY) -m sim.pil --tree "$(OUT)/firmware" --work "$(OUT)/pil"
+	$(VENV)/bin/climbgen pil --tree "$(OUT)/firmware" --work "$(OUT)/pil"
 
 cost: setup
 	$(VENV)/bin/climbgen --pole -50 --out "$(OUT)/firmware" --force
-	$(PY) -m sim.pil.cost --report "$(OUT)/firmware" --work "$(OUT)/pil-cost"
+	$(VENV)/bin/climbgen cost --report "$(OUT)/firmware" --work "$(OUT)/pil-cost"
 
 # The cross toolchains and analysers (Debian; root).  --no-install-recommends keeps it ~1 GB.
 toolchains:
@@ -89,12 +89,12 @@ toolchains:
 	    avrdude arduino-core-avr arduino-builder cmake ninja-build
 
 longrun: setup
-	$(PY) -m sim.longrun --hours 1 --goal-log2 28 --out "$(OUT)/longrun"
+	$(VENV)/bin/climbgen longrun --hours 1 --goal-log2 28 --out "$(OUT)/longrun"
 
 arduino: setup
 	$(VENV)/bin/climbgen --pole -50 --arduino "$(OUT)/arduino/climbgen" \
 	    --arduino-zip "$(OUT)/arduino/climbgen.zip" --force
-	$(PY) -m sim.arduino "$(OUT)/arduino/climbgen" --work "$(OUT)/arduino-build"
+	$(VENV)/bin/climbgen arduino-build "$(OUT)/arduino/climbgen" --work "$(OUT)/arduino-build"
 emulate: setup
 	$(VENV)/bin/climbgen emulate --scenario case2 --scenario case3 \
 	    $(if $(EMULATE_SCENARIO),--scenario "$(EMULATE_SCENARIO)") --out $(OUT)/emulate
@@ -103,7 +103,7 @@ emulate-flash: setup
 	$(VENV)/bin/climbgen emulate --bootloader --scenario case2 --out $(OUT)/emulate-flash
 
 fuzz: setup
-	$(PY) tests/fuzz/fzbuild.py --out "$(OUT)/fuzz" --time $(FUZZ_TIME)
+	$(VENV)/bin/climbgen fuzz --out "$(OUT)/fuzz" --time $(FUZZ_TIME)
 
 clean:
 	rm -rf "$(OUT)" .pytest_cache

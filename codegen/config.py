@@ -16,6 +16,9 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any, Mapping
 
+from . import stm32_map
+from .errors import ConfigError  # raised here; codegen.config.ConfigError stays its name
+
 #: Fastest allowed pole, as a fraction of the sample rate: ``|pole| * ts <= MAX_POLE_TS``.
 #: With four poles at p and the controller pole at -(4p + B), |p|*Ts = 0.2 already puts the
 #: controller pole near |c_a|*Ts = 0.8; beyond it the discrete design no longer resembles the
@@ -28,18 +31,6 @@ DISCRETIZATIONS = ("tustin", "exact")
 #: Axis names: a lowercase letter, then up to 15 lowercase letters, digits or underscores.
 AXIS_NAME_PATTERN = "[a-z][a-z0-9_]{0,15}"
 AXIS_NAME_RE = re.compile(f"^{AXIS_NAME_PATTERN}$")
-
-
-class ConfigError(ValueError):
-    """A bad input: names the field, the value it had and the limit it broke."""
-
-    def __init__(self, field_name: str, value: object, limit: str, source: str = "") -> None:
-        self.field = field_name
-        self.value = value
-        self.limit = limit
-        self.source = source
-        where = f"{source}: " if source else ""
-        super().__init__(f"{where}{field_name} = {value!r}: {limit}")
 
 
 @dataclass(frozen=True)
@@ -540,8 +531,6 @@ def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSp
                                            source),
                      source=source)
 
-
-from . import stm32_map  # noqa: E402  (it raises this module's ConfigError)
 
 
 def paper_robot() -> RobotSpec:

@@ -2,7 +2,7 @@
 
 Plain generation stays fast and toolchain-free, so the CPU load that REPORT.md states and the
 generator's overload warning come from this linear model, calibrated by the exact measurements of
-``python -m sim.pil.cost`` (simavr cycles, QEMU instructions; docs/pil.md) on the paper's robot:
+``climbgen cost`` (simavr cycles, QEMU instructions; docs/pil.md) on the paper's robot:
 
     tick = axes * (idle_axis + moving_axis_extra)      (worst: every axis moving)
     moving_axis_extra = output_extra + horner_step * degree * (2 with feedforward, 1 without)

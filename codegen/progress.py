@@ -2,7 +2,7 @@
 
 Shown only when the stream is a terminal and the command was not given ``--quiet`` (or
 ``--json``): a pipe, a log file or CI never sees it.  ``climbgen sim`` uses click's bar over its
-scenarios (codegen.cli.progress); the long single jobs use this one: ``--measure`` (its
+scenarios (climbgen.cli.progress); the long single jobs use this one: ``--measure`` (its
 stages), ``identify`` on large logs (reading, fitting), ``tune`` (runs) and ``robust`` (robots).
 """
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from .config import ConfigError
+from .errors import ConfigError
 
 #: timer -> channel -> {pin: GPIO alternate function number} (F1: 0, fixed mapping).
 TIMER_PINS: dict[str, dict[str, dict[int, dict[str, int]]]] = {

@@ -1,6 +1,6 @@
 """Build the generated Arduino library's examples with the real Arduino build tool.
 
-Usage: ``python -m sim.arduino LIBRARY_DIR [--work DIR] [--fqbn arduino:avr:uno]``.
+Usage: ``climbgen arduino-build LIBRARY_DIR [--work DIR] [--fqbn arduino:avr:uno]``.
 
 LIBRARY_DIR is the Arduino library ``climbgen --arduino LIBRARY_DIR`` wrote (``make arduino``:
 build/arduino/climbgen), or a generated firmware tree, whose library layout
@@ -16,11 +16,9 @@ the core's own warnings are ignored).  Prints, per sketch, the IDE's two size li
 
 from __future__ import annotations
 
-import argparse
 import re
 import shutil
 import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -132,33 +130,3 @@ def build_library(source: Path, work: Path, fqbn: str = DEFAULT_FQBN,
             raise ArduinoBuildError(f"{ino.stem}: warnings in climbgen code:\n" + "\n".join(own))
         sizes.append(parse_size(ino.stem, output))
     return sizes
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sim.arduino", description=__doc__.split("\n")[0])
-    ap.add_argument("library", type=Path,
-                    help="the Arduino library (climbgen --arduino DIR), or a generated tree")
-    ap.add_argument("--work", type=Path, default=None,
-                    help="scratch directory (default: LIBRARY/../arduino-build)")
-    ap.add_argument("--fqbn", default=DEFAULT_FQBN, help=f"board (default {DEFAULT_FQBN})")
-    args = ap.parse_args(argv)
-    exe = builder()
-    if exe is None:
-        print("arduino-builder / arduino-core-avr not installed (make toolchains)", file=sys.stderr)
-        return 1
-    work = args.work if args.work is not None else \
-        args.library.resolve().parent / "arduino-build"
-    try:
-        sizes = build_library(args.library, work, args.fqbn, exe)
-    except ArduinoBuildError as err:
-        print(err, file=sys.stderr)
-        return 1
-    for s in sizes:
-        print(f"{s.sketch} ({args.fqbn}):")
-        for line in s.lines:
-            print(f"  {line}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -6,7 +6,6 @@ merged.  Nothing here asserts a target: it measures and prints.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import resource
@@ -31,7 +30,7 @@ def _cli_run(args: list[str], cache: Path | None = None) -> tuple[float, float]:
         env["CLIMBGEN_CACHE_DIR"] = str(cache)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "codegen.cli", *args], check=True, capture_output=True,
+    subprocess.run([sys.executable, "-m", "climbgen", *args], check=True, capture_output=True,
                    env=env)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -231,38 +230,27 @@ BENCHES: list[tuple[str, Bench, str]] = [
 ]
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--out", type=Path, default=Path("build/bench.json"))
-    names = [name for name, _, _ in BENCHES]
-    parser.add_argument("--only", default=None, metavar="NAME[,NAME]",
-                        help="run only these benchmarks (" + ", ".join(names) + ")")
-    args = parser.parse_args(argv)
-    only = names if args.only is None else args.only.split(",")
-    unknown = sorted(set(only) - set(names))
-    if unknown:
-        parser.error(f"--only: unknown benchmark {unknown[0]!r} (one of {', '.join(names)})")
+
+def run(only: list[str] | None, out: Path, log: Callable[[str], None] = print) -> Result:
+    """Run the benchmarks named in ``only`` (None: all) in order, ``log`` their numbers and
+    write ``out`` (JSON, sorted keys); a partial run updates its keys in an existing ``out``."""
     results: Result = {}
     for name, fn, what in BENCHES:
-        if name not in only:
+        if only is not None and name not in only:
             continue
         got = fn()
         results.update(got)
-        print(f"== {name}: {what}")
+        log(f"== {name}: {what}")
         for key, value in got.items():
             if isinstance(value, dict):
                 for sub, v in value.items():
-                    print(f"   {key + '[' + sub + ']':40s} {v:12.4g}")
+                    log(f"   {key + '[' + sub + ']':40s} {v:12.4g}")
             else:
-                print(f"   {key:40s} {value:12.4g}")
-    if args.only is not None and args.out.is_file():
+                log(f"   {key:40s} {value:12.4g}")
+    if only is not None and out.is_file():
         # a partial run updates its keys in the earlier results, the others stay
-        results = {**json.loads(args.out.read_text()), **results}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
-    print(f"wrote {args.out}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+        results = {**json.loads(out.read_text()), **results}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
+    log(f"wrote {out}")
+    return results

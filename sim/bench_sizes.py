@@ -1,8 +1,8 @@
 """Flash and RAM of the generated firmware, per module and per port (explicit step, not generation).
 
-    python -m sim.bench_sizes                  # generate the default firmware in a temp dir, measure
-    python -m sim.bench_sizes --tree firmware  # measure an existing generated tree
-    python -m sim.bench_sizes --tree DIR --write   # also write DIR/SIZES.md (a generated file)
+    climbgen sizes                  # generate the default firmware in a temp dir, measure
+    climbgen sizes --tree firmware  # measure an existing generated tree
+    climbgen sizes --tree DIR --write   # also write DIR/SIZES.md (a generated file)
 
 Generation itself never runs a compiler (it must be fast, deterministic and toolchain-free), so the
 numbers live here.  Per module: every core source compiled alone with the port's flags (``-Os``,
@@ -16,17 +16,15 @@ numbers would be stale).
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import subprocess
-import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from codegen import config, output, pipeline, render
+from codegen import render
 from sim.harness import build_arg
 
 SIZES_FILE = "SIZES.md"
@@ -152,7 +150,7 @@ def markdown(sizes: dict[str, Any], standalone: bool = True) -> str:
     ``standalone=False``: the same tables for REPORT.md (``climbgen --measure``), without
     SIZES.md's note that regenerating the tree removes it (REPORT.md says how it was made)."""
     data = sizes["data"]
-    how = ("Measured by `python -m sim.bench_sizes --tree <dir> --write`; regenerating the "
+    how = ("Measured by `climbgen sizes --tree <dir> --write`; regenerating the "
            "tree removes this file." if standalone else
            "Measured by `climbgen --measure` while generating these files.")
     lines = ["# Flash and RAM", "",
@@ -184,35 +182,3 @@ def write(tree: Path, sizes: dict[str, Any]) -> Path:
     path.write_text(render.with_banner(SIZES_FILE, "md", markdown(sizes), sizes["data"]),
                     encoding="utf-8")
     return path
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Command line entry point."""
-    ap = argparse.ArgumentParser(prog="python -m sim.bench_sizes", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--tree", type=Path, default=None,
-                    help="generated firmware directory (default: the paper robot, generated "
-                         "into a temporary directory)")
-    ap.add_argument("--write", action="store_true", help="write <tree>/SIZES.md")
-    args = ap.parse_args(argv)
-    try:
-        if args.tree is None:
-            if args.write:
-                ap.error("--write needs --tree")
-            with tempfile.TemporaryDirectory(prefix="climbgen-tree-") as tmp:
-                tree = Path(tmp) / "firmware"
-                output.write_tree(tree, render.render(pipeline.build(config.paper_robot())))
-                sizes = measure(tree)
-        else:
-            sizes = measure(args.tree)
-            if args.write:
-                print(f"wrote {write(args.tree, sizes)}", file=sys.stderr)
-    except (RuntimeError, OSError) as exc:
-        print(f"bench_sizes: error: {exc}", file=sys.stderr)
-        return 1
-    sys.stdout.write(markdown(sizes))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,6 +1,6 @@
 """Build every generated C file for every available target with the strict warning set.
 
-Usage: ``python -m sim.build_check FIRMWARE_DIR OBJ_DIR``.  Prints one line per target with the
+Usage: ``climbgen build-check FIRMWARE_DIR OBJ_DIR``.  Prints one line per target with the
 object sizes; exits non-zero if anything fails to compile.  Targets whose compiler is missing
 are reported and skipped (the test suite, under CI, requires them).
 """
@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
@@ -56,14 +55,3 @@ def build(fw: Path, objdir: Path) -> int:
             sizes.append(f"{src.stem} {flash} B flash/{ram} B RAM")
         print(f"{name:14s} ok: " + ", ".join(sizes))
     return failures
-
-
-def main(argv: list[str]) -> int:
-    if len(argv) != 2:
-        print("usage: python -m sim.build_check FIRMWARE_DIR OBJ_DIR", file=sys.stderr)
-        return 2
-    return 1 if build(Path(argv[0]), Path(argv[1])) else 0
-
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))

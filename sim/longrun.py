@@ -23,22 +23,21 @@ same move at 0.  This module shows it:
    profile, recorded the same way.
 
 The two error traces are compared tick by tick.  Every fault detector stays armed throughout
-and must not trip.  Run ``python -m sim.longrun --help`` (``make longrun`` for the full hour);
+and must not trip.  Run ``climbgen longrun --help`` (``make longrun`` for the full hour);
 tests/test_longrun.py runs a bounded slice (past 2^24 counts).
 """
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import hashlib
 import json
 import math
 import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from codegen import config, output, pipeline, render
 
@@ -397,28 +396,19 @@ def run(spec: config.RobotSpec, workdir: Path, goal_counts: int, physical_s: flo
                    wall_s=time.perf_counter() - t0)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sim.longrun", description=__doc__.split("\n")[0])
-    ap.add_argument("--hours", type=float, default=1.0,
-                    help="simulated climb against the nonlinear plant, h (default 1)")
-    ap.add_argument("--goal-log2", type=float, default=28.0,
-                    help="carry the position past 2^N counts (default 28: 4096 counter wraps, "
-                         "theta* in Q4 wraps int32)")
-    ap.add_argument("--out", type=Path, default=Path("build/longrun"),
-                    help="directory for longrun.json and the build")
-    args = ap.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    res = run(config.paper_robot(), args.out, int(2 ** args.goal_log2),
-              physical_s=args.hours * 3600.0, log=print)
+
+def campaign(out: Path, hours: float, goal_log2: float,
+             log: Callable[[str], None] = print) -> bool:
+    """``make longrun``: ``hours`` of simulated climbing, then a transit past 2^goal_log2
+    counts; writes ``out/longrun.json`` and ``log``s its summary.  True if the error trace far
+    away matched within one count and no fault latched."""
+    out.mkdir(parents=True, exist_ok=True)
+    res = run(config.paper_robot(), out, int(2 ** goal_log2), physical_s=hours * 3600.0, log=log)
     summary = res.summary()
-    (args.out / "longrun.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    (out / "longrun.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
     for key, value in summary.items():
-        print(f"{key:28s} {value}")
+        log(f"{key:28s} {value}")
     ok = all(v <= 1.0 for v in res.max_difference_counts().values()) and \
         not any(res.faults.values())
-    print("OK: same error trace far away (within 1 count), no fault" if ok else "FAILED")
-    return 0 if ok else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    log("OK: same error trace far away (within 1 count), no fault" if ok else "FAILED")
+    return ok

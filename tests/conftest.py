@@ -89,10 +89,10 @@ def need_target(name: str):  # -> sim.pil.targets.Target
 
 
 def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    """``climbgen ARGS`` in this process (``codegen.cli.main``, the console script's function):
+    """``climbgen ARGS`` in this process (``climbgen.cli.main``, the console script's function):
     the exit status and what it printed, as a subprocess would report them, without paying
     for a new interpreter and its imports on every call."""
-    from codegen.cli import main
+    from climbgen.cli import main
 
     out, err = io.StringIO(), io.StringIO()
     before = Path.cwd()

@@ -14,7 +14,8 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
-from codegen import arduino_library, cli, config, output, pipeline, render
+from climbgen import cli
+from codegen import arduino_library, config, output, pipeline, render
 from codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent

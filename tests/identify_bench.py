@@ -4,7 +4,7 @@
 
 writes (once; reused while it exists) a step log of about MB megabytes (default 100) of a
 Table 1 wheel with noise and glitches (tests/identify_plant.py, the paper's 8-step protocol
-repeated, 1 kHz), then runs ``python -m codegen.cli identify LOG --out robot.toml`` in a child
+repeated, 1 kHz), then runs ``python -m climbgen identify LOG --out robot.toml`` in a child
 process and prints its wall time, its peak resident memory (getrusage of the child) and the
 fitted A and B.  Not part of the test suite: generating 100 MB takes about a minute.
 """
@@ -60,7 +60,7 @@ def main() -> None:
         make_log(log, megabytes)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "codegen.cli", "identify", str(log),
+        proc = subprocess.run([sys.executable, "-m", "climbgen", "identify", str(log),
                                "--out", str(Path(tmp) / "robot.toml")], cwd=ROOT,
                               capture_output=True, text=True)
         wall = time.perf_counter() - t0

@@ -51,7 +51,7 @@ def _run(cmd: list[str], cwd: Path, timeout: int = 300) -> subprocess.CompletedP
 @pytest.fixture(scope="module")
 def generated(copy: Path) -> Path:
     """``climbgen --config "cfg é/robot é.toml" --out "out é/b 1/firmware"`` in the copy."""
-    r = _run([sys.executable, "-m", "codegen.cli", "--config", "cfg é/robot é.toml", "--out",
+    r = _run([sys.executable, "-m", "climbgen", "--config", "cfg é/robot é.toml", "--out",
               "out é/b 1/firmware"], copy)
     assert r.returncode == 0, r.stderr
     return copy / "out é" / "b 1" / "firmware"
@@ -67,7 +67,7 @@ def test_build_and_simulate(copy: Path, generated: Path) -> None:
     lib = harness.build_host(generated, generated.parent / "b é 3")
     assert lib.is_file() and lib.parent.parent == (generated.parent / "b é 3").resolve()
     # the co-simulation builds its firmware with make -C "<out>/work/firmware-<hash>" host
-    r = _run([sys.executable, "-m", "codegen.cli", "--config", str(copy / "cfg é" /
+    r = _run([sys.executable, "-m", "climbgen", "--config", str(copy / "cfg é" /
                                                                    "robot é.toml"),
               "sim", "--scenario", "cfg é/short é.toml", "--out", "res é/sim 1"], copy)
     assert r.returncode == 0, r.stderr

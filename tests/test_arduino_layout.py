@@ -96,7 +96,7 @@ def test_zip_holds_the_library_under_one_folder(written: Path) -> None:
 
 
 def test_builder_stages_a_tree_as_its_library(written: Path, tmp_path: Path) -> None:
-    """python -m sim.arduino takes the library or a generated tree: the same library either way."""
+    """climbgen arduino-build takes the library or a generated tree: the same library either way."""
     arduino.stage_library(written / "fw", tmp_path / "from-tree")
     arduino.stage_library(written / "lib" / "climbgen", tmp_path / "from-lib")
     assert snapshot(tmp_path / "from-tree") == snapshot(tmp_path / "from-lib")

@@ -9,9 +9,9 @@ co-simulation result and an existing robot.toml + plot, which are snapshotted be
 compared after (byte for byte, no file added or removed anywhere in the directory).
 
 The cases run in two forked worker processes that imported the CLI once (each case calls
-``codegen.cli.main(argv)``, the function behind the ``climbgen`` console script, in its own
+``climbgen.cli.main(argv)``, the function behind the ``climbgen`` console script, in its own
 directory, with stdout and stderr captured and any escaping exception printed as the
-interpreter would); three of them also run as real ``python -m codegen.cli`` subprocesses, which
+interpreter would); three of them also run as real ``python -m climbgen`` subprocesses, which
 must give the very same exit status and output.  The tests then check one case each.
 """
 
@@ -482,15 +482,15 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _warm() -> None:
     """Worker start: import what the subcommands import, once."""
-    import codegen.cli  # noqa: F401
+    import climbgen.cli  # noqa: F401
     import codegen.identify.fit  # noqa: F401
     import sim.cosim  # noqa: F401
     import sim.report  # noqa: F401
 
 
 def _call(job: tuple[str, list[str]]) -> tuple[int, str, str]:
-    """codegen.cli.main(argv) in case_dir: (exit status, stdout, stderr)."""
-    from codegen.cli import main
+    """climbgen.cli.main(argv) in case_dir: (exit status, stdout, stderr)."""
+    from climbgen.cli import main
 
     case_dir, argv, env = job
     os.chdir(case_dir)
@@ -560,7 +560,7 @@ def test_bad_input(name: str, results: dict[str, tuple]) -> None:
 def test_real_process_agrees(name: str, results: dict[str, tuple]) -> None:
     """The console-script path (a new interpreter) prints and exits exactly as main() did."""
     outcome, before, _, case_dir, argv = results[name]
-    proc = subprocess.run([sys.executable, "-m", "codegen.cli", *argv], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "climbgen", *argv], capture_output=True,
                           text=True, env=ENV, cwd=case_dir, timeout=300)
     assert (proc.returncode, proc.stdout, proc.stderr) == outcome
     assert _snapshot(Path(case_dir)) == before
@@ -570,7 +570,7 @@ def test_integral_float_order_is_the_integer(tmp_path: Path) -> None:
     """trajectory_order = 10.0 means 10 (it used to reach trajectory.h as `10.0`)."""
     cfg = tmp_path / "robot.toml"
     cfg.write_text("trajectory_order = 10.0\n" + AX)
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "--config", str(cfg), "--out",
+    r = subprocess.run([sys.executable, "-m", "climbgen", "--config", str(cfg), "--out",
                         str(tmp_path / "fw")], capture_output=True, text=True, env=ENV,
                        timeout=120)
     assert r.returncode == 0, r.stderr

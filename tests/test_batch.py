@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from codegen import config, pipeline, render
-from codegen.cli import main
+from climbgen.cli import main
 from sim import batch, buildcache, params, robust, scenarios
 from sim.plant import BridgeInput, Plant
 from sim.vecplant import VecPlant
@@ -161,7 +161,7 @@ def _robust_args(tmp_path: Path, out: str, *extra: str) -> list[str]:
 
 
 def test_robust_campaign_is_deterministic_and_replayable(tmp_path: Path) -> None:
-    r1 = subprocess.run([sys.executable, "-m", "codegen.cli",
+    r1 = subprocess.run([sys.executable, "-m", "climbgen",
                          *_robust_args(tmp_path, "a", "--workers", "2")],
                         capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert r1.returncode == 0, r1.stderr

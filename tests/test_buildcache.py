@@ -128,7 +128,8 @@ def test_before_build_runs_only_when_the_compiler_does(tmp_path: Path,
 
 WARM_SIM = """
 import sys
-from codegen import cli, pipeline
+from climbgen import cli
+from codegen import pipeline
 
 def derive(spec):
     raise SystemExit("derived again")

@@ -19,7 +19,8 @@ from typing import Any
 
 import pytest
 
-from codegen import cli, progress
+from climbgen import cli
+from codegen import progress
 from codegen.identify import logs
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -173,7 +174,7 @@ def test_progress_on_a_real_pty() -> None:
     """The progress as a user sees it: stderr a pseudo-terminal, in a child process."""
     master, slave = pty.openpty()
     code = ("import sys; from codegen.identify import logs; logs.PROGRESS_BYTES = 1000; "
-            "from codegen.cli import main; sys.exit(main(sys.argv[1:]))")
+            "from climbgen.cli import main; sys.exit(main(sys.argv[1:]))")
     try:
         proc = subprocess.run([sys.executable, "-c", code, "identify", RAMP],
                               stdout=subprocess.PIPE, stderr=slave, cwd=ROOT, timeout=120,

@@ -12,7 +12,7 @@ import click
 import pytest
 
 from codegen import config, pipeline, render
-from codegen.cli import cli
+from climbgen.cli import cli
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Files written on demand into a generated tree by explicit steps (docs say which); other

@@ -337,7 +337,7 @@ def test_experiment_must_be_a_table() -> None:
 
 
 def test_help_documents_the_experiment_keys() -> None:
-    r = subprocess.run([sys.executable, "-m", "codegen.cli", "--help"],
+    r = subprocess.run([sys.executable, "-m", "climbgen", "--help"],
                        capture_output=True, text=True, cwd=fwbuild.ROOT,
                        env={"PYTHONPATH": str(fwbuild.ROOT), "PATH": "/usr/bin:/bin"})
     assert r.returncode == 0

@@ -1,6 +1,6 @@
 """Sanitizers and fuzzing of the control tick: 10^6 checked ticks under UBSan + ASan, libFuzzer.
 
-The C drivers live in tests/fuzz/ (see fz_check.h for the invariants checked on every tick);
+The C drivers live in sim/fuzz/ (see fz_check.h for the invariants checked on every tick);
 ``make fuzz`` runs the same programs for longer.  Here: one million random ticks of the paper's
 robot through the host port and ``climbgen_tick()`` (fault detection on: faults latch, are
 checked, and are cleared), 5 x 10^5 ticks of the same robot with fault detection off (so that the
@@ -13,18 +13,15 @@ libFuzzer run of each target.
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 import fwbuild
-from conftest import IN_CI, need_tool
+from conftest import IN_CI, ROOT, need_tool
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "fuzz"))
-import fzbuild  # noqa: E402
+from sim.fuzz import build as fzbuild
 
 pytestmark = [pytest.mark.toolchain, pytest.mark.slow]  # clang sanitizers and libFuzzer
 
@@ -162,8 +159,8 @@ def test_fzbuild_axes_header(paper_data: dict) -> None:
 
 
 def test_make_fuzz_is_documented() -> None:
-    make = (fzbuild.ROOT / "Makefile").read_text()
-    assert re.search(r"^fuzz: ", make, re.M) and "tests/fuzz/fzbuild.py" in make
-    assert "-max_total_time" in (Path(fzbuild.FUZZ_DIR) / "fzbuild.py").read_text()
-    subprocess.run([sys.executable, str(Path(fzbuild.FUZZ_DIR) / "fzbuild.py"), "--help"],
-                   check=True, capture_output=True)
+    make = (ROOT / "Makefile").read_text()
+    assert re.search(r"^fuzz: setup\n\t\$\(VENV\)/bin/climbgen fuzz ", make, re.M)
+    assert "-max_total_time" in Path(fzbuild.__file__).read_text()
+    status, out, _ = fwbuild.climbgen("fuzz", "--help")
+    assert status == 0 and "--time" in out and "--ticks" in out

@@ -15,7 +15,7 @@ from codegen import symbolic_cache
 
 pytestmark = pytest.mark.slow  # new interpreters
 
-RUN = ("import sys; from codegen import cli; code = cli.main(['--pole', '-50', '--out', sys.argv[1]]);"
+RUN = ("import sys; from climbgen import cli; code = cli.main(['--pole', '-50', '--out', sys.argv[1]]);"
        " print('sympy' in sys.modules); sys.exit(code)")
 
 

@@ -26,7 +26,7 @@ import identify_plant as ip  # noqa: E402
 from claims import check, numbers, table_rows  # noqa: E402
 
 from codegen import config, discrete  # noqa: E402
-from codegen.cli import main  # noqa: E402
+from climbgen.cli import main  # noqa: E402
 from codegen.identify import IdentifyError, fit, friction, logs, report  # noqa: E402
 from codegen.identify.simulate import ReducedPlant, closed_loop, open_loop  # noqa: E402
 
@@ -587,7 +587,7 @@ def test_subprocess_error_has_no_traceback(tmp_path: Path) -> None:
     """The installed entry point path: a real process prints one line and exits 2."""
     log = tmp_path / "log.csv"
     log.write_text("t,ref,pos\n0,0,0\n")
-    proc = subprocess.run([sys.executable, "-m", "codegen.cli", "identify", str(log)],
+    proc = subprocess.run([sys.executable, "-m", "climbgen", "identify", str(log)],
                           cwd=ROOT, capture_output=True, text=True, timeout=60,
                           env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
     assert proc.returncode == 2

@@ -35,7 +35,7 @@ import pytest
 
 from claims import check, find, numbers, table_rows, text
 import fwbuild
-from codegen import cli
+from climbgen import cli
 from sim import experiment, params
 from sim.harness import HostFirmware, build_host
 from sim.plant import Disturbances, Plant

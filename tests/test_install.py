@@ -38,7 +38,7 @@ def test_non_editable_install_runs_elsewhere(tmp_path: Path) -> None:
     work.mkdir()
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PYTHONPATH"] = str(target)
-    r = subprocess.run([sys.executable, "-c", "import sys; from codegen.cli import main; "
+    r = subprocess.run([sys.executable, "-c", "import sys; from climbgen.cli import main; "
                         "sys.exit(main(['--pole', '-50', '--out', 'fw']))"],
                        cwd=work, env=env, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from codegen import cli, loop_plots, png_banner
+from climbgen import cli
+from codegen import loop_plots, png_banner
 
 pytestmark = pytest.mark.slow  # renders every plot with matplotlib
 

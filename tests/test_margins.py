@@ -146,7 +146,7 @@ def test_design_json_has_the_margins(paper_data: dict) -> None:
 
 
 def test_cli_warns_in_one_line_per_poor_axis(capsys) -> None:
-    from codegen import cli
+    from climbgen import cli
 
     data = {"axis_order": ["left", "right"],
             "axes": {"left": {"warnings": robustness.warnings("left", 25.0, 0.3, [0.8, 1.4])},

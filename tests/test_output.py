@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 from codegen import config, output, pipeline, render
-from codegen.cli import main
+from climbgen.cli import main
 
 STALE = "ports/host/README.md"       # in tree A only: stale when B is written
 

@@ -4,8 +4,6 @@
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -27,7 +25,7 @@ I32 = st.integers(-(2**31), 2**31 - 1)
 
 @pytest.fixture(scope="session")
 def unit(paper_tree: Path) -> uut.ControllerUut:
-    found = {u.name: u for u in uut.units(run.load_design(paper_tree), paper_tree)}
+    found = {u.name: u for u in run.units(run.load_design(paper_tree), paper_tree)}
     assert "controller" in found
     assert ("tick" in found) == (paper_tree / "trajectory.c").is_file()
     return found["controller"]  # type: ignore[return-value]
@@ -188,13 +186,12 @@ def test_target_matches_the_model_bit_for_bit(unit: uut.ControllerUut, paper_tre
 
 def test_make_pil_entry_point(paper_tree: Path, tmp_path: Path) -> None:
     need_target("host")
-    r = subprocess.run([sys.executable, "-m", "sim.pil", "--tree", str(paper_tree), "--work",
-                        str(tmp_path), "--targets", "host"], capture_output=True, text=True,
-                       cwd=ROOT)
-    assert r.returncode == 0, r.stderr
-    assert re.search(r"controller\s+host\s+ok", r.stdout)
+    status, out, err = fwbuild.climbgen("pil", "--tree", str(paper_tree), "--work",
+                                        str(tmp_path), "--targets", "host")
+    assert status == 0, err
+    assert re.search(r"controller\s+host\s+ok", out)
     make = (ROOT / "Makefile").read_text()
-    assert re.search(r"^pil: setup\n(\t.*\n)*\t\$\(PY\) -m sim\.pil ", make, re.M)
+    assert re.search(r"^pil: setup\n(\t.*\n)*\t\$\(VENV\)/bin/climbgen pil ", make, re.M)
 
 
 # --------------------------------------------------------------------------- cost
@@ -252,7 +249,7 @@ def tick_unit(tmp_path_factory: pytest.TempPathFactory) -> tick.TickUut:
     then with the project's test stand-in (tests/fwbuild.py, written into the scratch tree)."""
     tree = tmp_path_factory.mktemp("tick") / "firmware"
     fwbuild.generate(tree)
-    found = {u.name: u for u in uut.units(run.load_design(tree), tree)}
+    found = {u.name: u for u in run.units(run.load_design(tree), tree)}
     assert "tick" in found
     return found["tick"]  # type: ignore[return-value]
 

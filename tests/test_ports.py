@@ -337,7 +337,7 @@ def test_generate_warns_once_per_left_out_port(tmp_path: Path) -> None:
     import contextlib
     import io
 
-    from codegen import cli
+    from climbgen import cli
 
     robot = tmp_path / "four.toml"
     robot.write_text("".join(f"[axes.w{i}]\nA = 159.0\nB = 11.0\ncounts_per_rev = 1200\n"

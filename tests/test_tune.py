@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from codegen import cli, config
+from climbgen import cli
+from codegen import config
 
 from claims import check, find, text
 from sim import scenarios, tune

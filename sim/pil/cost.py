@@ -15,15 +15,13 @@ The empty probe 0 (two marks back to back) is measured in the same run and subtr
 figure is the call as the caller sees it: argument set-up, call, body, return.  Every cost run
 also checks the result hash against the model, so the measured code computed the right numbers.
 
-``python -m sim.pil.cost --report DIR`` measures the generated tree DIR and writes ``DIR/COST.md``
+``climbgen cost --report DIR`` measures the generated tree DIR and writes ``DIR/COST.md``
 beside REPORT.md; :func:`bench` is the ``make bench`` hook (keys into build/bench.json).
 Nothing here asserts a goal: :data:`GOALS` are printed with the margin or the miss and its causes.
 """
 from __future__ import annotations
 
-import argparse
 import subprocess
-import sys
 import tempfile
 from collections import defaultdict
 from dataclasses import dataclass
@@ -37,9 +35,10 @@ from . import targets, vectors
 from .cost_report import (CLOCK_HZ, CLOCK_NOTE, COST_TARGETS, GOALS, CostReport, ModuleSize,
                           ProbeCost, period_keys)
 from .profile import split, symbols, tool
-from .run import load_design, reference
+from .run import load_design, reference, units
 from .targets import PilError, Program, Target
-from .uut import Uut, units
+from .tick import TickUut, case3_cost_case
+from .uut import Uut
 
 __all__ = ["CLOCK_HZ", "CLOCK_NOTE", "COST_TARGETS", "GOALS", "CostReport", "ModuleSize",
            "ProbeCost", "bench", "collect", "measure", "module_sizes", "write_report"]
@@ -276,7 +275,6 @@ def case_keys(got: Sequence[ProbeCost], cases: Sequence[vectors.Case]) -> dict[s
 def case3_keys(tree: Path, work: Path) -> dict[str, float]:
     """ATmega328P cycles of the tick during the paper's case 3 (closed loop, 7.8 s):
     ``avr_tick_cycles_case3_{max,mean}``; empty without simavr."""
-    from .tick import TickUut, case3_cost_case
 
     t = targets.TARGETS["avr"]
     if t.missing():
@@ -347,29 +345,3 @@ def bench() -> dict[str, float]:
         print(rep.table())
         out.update({prefix + k: v for k, v in keys.items()})
     return out
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sim.pil.cost", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    g = parser.add_mutually_exclusive_group(required=True)
-    g.add_argument("--report", type=Path, metavar="DIR",
-                   help="measure the generated tree DIR and write DIR/COST.md")
-    g.add_argument("--tree", type=Path, metavar="DIR", help="measure DIR and print the table")
-    parser.add_argument("--work", type=Path, default=None, help="build directory (default: temp)")
-    args = parser.parse_args(argv)
-    with tempfile.TemporaryDirectory(prefix="pil-cost-") as tmp:
-        work = args.work or Path(tmp)
-        try:
-            if args.report:
-                print(f"wrote {write_report(args.report, work)}")
-            else:
-                print(collect(args.tree, work).table())
-        except PilError as exc:
-            print(f"sim.pil.cost: {exc}", file=sys.stderr)
-            return 1
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -297,7 +297,7 @@ class CostReport:
         d = self.design
         ts = float(d["ts"])
         md = ["# climbgen cost report (processor-in-the-loop)", "",
-              f"Measured on the generated code of this directory by `python -m sim.pil.cost "
+              f"Measured on the generated code of this directory by `climbgen cost "
               f"--report DIR` (see docs/pil.md).  Ts = {ts * 1e3:g} ms, axes: "
               f"{', '.join(d['axis_order'])}.  Cost vectors: closed-loop moves (co-simulation), "
               "saturation, clamps, random inputs; every run's result hash matched its reference "

@@ -17,13 +17,25 @@ from typing import Any, Sequence
 
 from . import compare, targets, vectors
 from .targets import PilError, Target
-from .uut import Uut, units
+from .tick import TickUut, has_tick
+from .uut import ControllerUut, Uut
 
 #: Bytes of vector per program, per target (None: no limit).  ATmega328P: 32 kB flash minus
 #: about 6 kB of runner, driver and generated code.
 VECTOR_BUDGET: dict[str, int | None] = {"host": None, "m3": None, "m0plus": None,
                                         "avr": 26_000}
 DEFAULT_SEED = 20240611
+
+
+def units(design: dict[str, Any], tree: Path) -> list[Uut]:
+    """Every unit under test that the generated tree ``tree`` supports: the controller, and the
+    whole tick once the tree has every module it needs (trajectory.c included)."""
+    found: list[Uut] = []
+    if (tree / "gpi_controller.c").is_file():
+        found.append(ControllerUut(design, tree))
+    if has_tick(tree):
+        found.append(TickUut(design, tree))
+    return found
 
 
 def load_design(tree: Path) -> dict[str, Any]:

@@ -9,18 +9,15 @@ from a ``const gpi_coef_t`` table), runs the controller unit of :mod:`sim.pil.co
 numbers) and prints per target the worst cycles / instructions per axis and the flash and RAM of
 ``gpi_controller.o``::
 
-    python -m sim.pil.table_variant --tree DIR
+    climbgen table-variant --tree DIR
 
 Measurement only: the generator keeps the per-axis copies (docs/pil.md has the numbers).
 """
 
 from __future__ import annotations
 
-import argparse
 import re
 import shutil
-import sys
-import tempfile
 from pathlib import Path
 
 from .cost import collect
@@ -140,21 +137,3 @@ def compare(tree: Path, work: Path, targets: tuple[str, ...] = ("avr", "m3", "m0
             size = next(s for s in rep.sizes if s.target == name and s.module == "gpi_controller")
             lines.append(f"{name:8s} {label:12s} {max(costs):15d} {size.flash:8d} {size.ram:6d}")
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sim.pil.table_variant", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tree", type=Path, required=True, help="a generated tree")
-    args = parser.parse_args(argv)
-    with tempfile.TemporaryDirectory(prefix="pil-table-") as tmp:
-        try:
-            print(compare(args.tree, Path(tmp)))
-        except PilError as exc:
-            print(f"sim.pil.table_variant: {exc}", file=sys.stderr)
-            return 1
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

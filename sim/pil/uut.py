@@ -227,16 +227,3 @@ class ControllerUut(Uut):
 
     def cost_cases(self, work: Path | None = None) -> list[Case]:
         return casegen.controller_cost_cases(self.design, self.plans())
-
-
-def units(design: dict[str, Any], tree: Path) -> list[Uut]:
-    """Every unit under test that the generated tree ``tree`` supports: the controller, and the
-    whole tick once the tree has every module it needs (trajectory.c included)."""
-    from .tick import TickUut, has_tick
-
-    found: list[Uut] = []
-    if (tree / "gpi_controller.c").is_file():
-        found.append(ControllerUut(design, tree))
-    if has_tick(tree):
-        found.append(TickUut(design, tree))
-    return found

@@ -27,7 +27,7 @@
  * and that the tick counter advanced by one.  A violation prints one line naming the tick,
  * axis, signal, value and bound, and calls abort() (libFuzzer and the sanitizers report it).
  *
- * Needs fz_axes.h, written by fzbuild.py from design.json:
+ * Needs fz_axes.h, written by sim/fuzz/build.py from design.json:
  *     #define FZ_AXES(X) X(LEFT, left) X(RIGHT, right)
  */
 #ifndef FZ_CHECK_H

@@ -1,4 +1,4 @@
-"""Build and run the fuzz and sanitizer drivers of ``tests/fuzz`` (tests and ``make fuzz``).
+"""Build and run the fuzz and sanitizer drivers of ``sim/fuzz`` (tests and ``make fuzz``).
 
 Three programs, all on the generated core modules and the host port's HAL (``hal_host.c``):
 
@@ -10,9 +10,9 @@ Three programs, all on the generated core modules and the host port's HAL (``hal
 Every tick is checked by :file:`fz_check.h` against the bounds of ``climbgen_config.h``; the only
 design-specific input besides the generated tree is ``fz_axes.h`` (the axis names), written here.
 
-Command line (``make fuzz`` runs it from the repository root with the project's venv)::
+Command line (``make fuzz``)::
 
-    python tests/fuzz/fzbuild.py --out build/fuzz [--time 60] [--ticks 10000000] [--tree DIR]
+    climbgen fuzz --out build/fuzz [--time 60] [--ticks 10000000] [--tree DIR]
 
 generates the paper robot's firmware (unless ``--tree`` names one), builds the three programs,
 runs ``fz_random`` with three seeds, then each libFuzzer target for ``--time`` seconds
@@ -22,18 +22,17 @@ and prints the throughput.  Exit status 0 only if nothing failed.
 
 from __future__ import annotations
 
-import argparse
 import json
 import re
 import shutil
 import subprocess
-import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
+
+from codegen import config, output, pipeline, render
 
 FUZZ_DIR = Path(__file__).resolve().parent
-ROOT = FUZZ_DIR.parent.parent
 WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wshadow", "-Werror"]
 SANITIZE = ["-fsanitize=undefined,address", "-fno-sanitize-recover=all",
             "-fno-omit-frame-pointer", "-g", "-O1"]
@@ -45,7 +44,7 @@ HARNESSES = {"tick": "fz_tick.c", "encoder": "fz_encoder.c"}
 def axes_header(data: dict[str, Any]) -> str:
     """``fz_axes.h``: the X-macro list of the design's axes (macro token, C name)."""
     items = " ".join(f"X({name.upper()}, {name})" for name in data["axis_order"])
-    return ("/* fz_axes.h: written by tests/fuzz/fzbuild.py from design.json. */\n"
+    return ("/* fz_axes.h: written by sim/fuzz/build.py from design.json. */\n"
             f"#define FZ_AXES(X) {items}\n")
 
 
@@ -137,52 +136,43 @@ def run_fuzzer(exe: Path, corpus: Path, artifacts: Path, seconds: int | None = N
     return proc.returncode, proc.stderr, stats
 
 
-def _generate(out: Path) -> Path:
-    sys.path.insert(0, str(ROOT))
-    from codegen import config, output, pipeline, render
-
+def generate(out: Path) -> Path:
+    """The paper robot's firmware in ``out/firmware`` (the tree fuzzed without ``--tree``)."""
     tree = out / "firmware"
     output.write_tree(tree, render.render(pipeline.build(config.paper_robot())), force=True)
     return tree
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=Path("build/fuzz"))
-    ap.add_argument("--time", type=int, default=60, help="seconds per libFuzzer target")
-    ap.add_argument("--ticks", type=int, default=10_000_000, help="ticks per random seed")
-    ap.add_argument("--tree", type=Path, default=None, help="generated tree (default: paper)")
-    args = ap.parse_args(argv)
-    for tool in ("gcc", "clang"):
-        if shutil.which(tool) is None:
-            print(f"fzbuild: {tool} not found", file=sys.stderr)
-            return 1
-    out = args.out.resolve()
-    tree = args.tree.resolve() if args.tree else _generate(out)
+def missing_tools() -> list[str]:
+    """The compilers ``climbgen fuzz`` needs that are not installed."""
+    return [tool for tool in ("gcc", "clang") if shutil.which(tool) is None]
+
+
+def campaign(tree: Path, out: Path, seconds: int, ticks: int,
+             log: Callable[[str], None], err: Callable[[str], None]) -> bool:
+    """``make fuzz``: ``fz_random`` with three seeds of ``ticks`` ticks, then each libFuzzer
+    target for ``seconds`` s on its corpus in ``out``; ``log`` gets one line per run, ``err``
+    a failed run's sanitizer output.  True if nothing failed."""
     work = out / "bin"
     ok = True
     exe = build_random(tree, work)
     for seed in (1, 2, 3):
         t0 = time.monotonic()
-        proc = run_random(exe, seed, args.ticks, bytes_runs=1000)
+        proc = run_random(exe, seed, ticks, bytes_runs=1000)
         res = parse_random(proc.stdout)
-        print(f"fz_random seed {seed}: {res['ticks']} ticks, {res['ticks_per_s']:.0f} ticks/s "
-              f"(UBSan+ASan), {time.monotonic() - t0:.1f} s, status {proc.returncode}")
+        log(f"fz_random seed {seed}: {res['ticks']} ticks, {res['ticks_per_s']:.0f} ticks/s "
+            f"(UBSan+ASan), {time.monotonic() - t0:.1f} s, status {proc.returncode}")
         if proc.returncode != 0:
-            print(proc.stderr, file=sys.stderr)
+            err(proc.stderr)
             ok = False
     for name in HARNESSES:
         fz = build_fuzzer(tree, work, name)
-        status, err, stats = run_fuzzer(fz, out / f"corpus-{name}", out, seconds=args.time,
-                                        timeout=args.time + 300)
-        print(f"fuzz_{name}: {stats.get('runs', 0)} inputs in {args.time} s, "
-              f"{stats.get('exec_s', 0)} exec/s, coverage {stats.get('cov', 0)}, "
-              f"status {status}")
+        status, stderr, stats = run_fuzzer(fz, out / f"corpus-{name}", out, seconds=seconds,
+                                           timeout=seconds + 300)
+        log(f"fuzz_{name}: {stats.get('runs', 0)} inputs in {seconds} s, "
+            f"{stats.get('exec_s', 0)} exec/s, coverage {stats.get('cov', 0)}, "
+            f"status {status}")
         if status != 0:
-            print(err[-4000:], file=sys.stderr)
+            err(stderr[-4000:])
             ok = False
-    return 0 if ok else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return ok

@@ -1,4 +1,5 @@
-"""``climbgen identify``: the click command; the only part of identification touching files.
+"""``climbgen identify``: the click command over codegen.identify; the only part of
+identification touching files (application layer).
 
 Order of work: read and validate every log and option, analyse the ramp, fit the step logs,
 build every output in memory (the robot.toml text is validated with ``codegen.config.loads``),
@@ -17,16 +18,16 @@ from typing import TYPE_CHECKING
 
 import click
 
-from .. import config, output
-from ..config import ConfigError
-from ..output import OutputError
-from ..progress import Progress
-from .errors import IdentifyError
+from codegen import config, output
+from codegen.config import ConfigError
+from codegen.identify.errors import IdentifyError
+from codegen.output import OutputError
+from codegen.progress import Progress
 
 if TYPE_CHECKING:  # the numerical modules load scipy: imported when the command runs
     import numpy as np
 
-    from . import friction, logs
+    from codegen.identify import friction, logs
 
 DEFAULT_KP = 0.005
 PLOT_FORMATS = ("png", "pdf", "svg")
@@ -84,7 +85,7 @@ def _check_existing_out(out: Path) -> bool:
 
 def _validated_toml(out: Path, axis: str, values: dict[str, float | int], note: str) -> str:
     """The new robot.toml text, proven loadable by codegen.config.loads."""
-    from . import report
+    from codegen.identify import report
 
     existing = _read(out) if _check_existing_out(out) else None
     text = report.toml_with_axis(existing, axis, values, note)
@@ -103,7 +104,7 @@ def _validated_toml(out: Path, axis: str, values: dict[str, float | int], note: 
 
 def _check_options(kp: float, counts_per_rev: int, static: float | None, axis: str,
                    plot_path: Path | None, friction_log: Path | None) -> str | None:
-    from . import friction
+    from codegen.identify import friction
 
     if not (math.isfinite(kp) and 0.0 < kp <= 1.0):
         raise ConfigError("--kp", kp, "must be > 0 and <= 1 PWM per count")
@@ -192,8 +193,8 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
               axis: str, out: Path | None, plot_path: Path | None,
               as_json: bool = False, quiet: bool = False) -> None:
     """The body of :func:`identify` (see there)."""
-    from . import fit as fitmod
-    from . import friction, logs, report
+    from codegen.identify import fit as fitmod
+    from codegen.identify import friction, logs, report
 
     fmt = _check_options(kp, counts_per_rev, static_friction, axis, plot_path, friction_log)
     if out is not None and plot_path is not None and out.absolute() == plot_path.absolute():
