@@ -141,7 +141,7 @@ def problems(doc: str, text: str, repo: set[str], tree_targets: set[str],
 
 
 HELP_PATH = re.compile(r"\b((?:codegen/)?docs/[\w.-]+\.md)")
-HELP_OPTION = re.compile(r"(?<![\w-])(--[a-z][a-z-]+)")
+HELP_OPTION = re.compile(r"(?<![\w-])(--[a-z][a-z0-9-]+)")
 
 
 def help_problems(doc: str, text: str) -> list[str]:
