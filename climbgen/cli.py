@@ -19,8 +19,7 @@ from typing import Any
 
 import click
 
-from codegen import __version__, arduino_library, config, cost_model, output, pipeline, render
-from codegen import stm32_map
+from codegen import __version__, arduino_library, config, cost_model, output, render, stm32_map
 from codegen.config import ConfigError
 from codegen.fixedpoint import FixedPointError
 from codegen.identify import IdentifyError
@@ -157,6 +156,8 @@ def generate(spec: config.RobotSpec, out: Path | None, force: bool,
     only those.  Everything is checked and rendered before the first file is written
     (codegen.output).
     """
+    from codegen import pipeline  # numpy and the derivation: for start-up speed of the rest
+
     data = pipeline.build(spec)
     check_required_ports(data, required_ports)
     check_arduino_paths(data, out, arduino, arduino_zip)
