@@ -28,12 +28,20 @@ def test_non_editable_install_runs_elsewhere(tmp_path: Path) -> None:
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert not _warnings(r.stdout + r.stderr), r.stdout + r.stderr
-    assert list(target.glob("codegen/templates/*.j2")), "templates missing from the install"
+
+    def installed(package: str) -> Path:
+        """Where the install put an import name (package data included)."""
+        return target.joinpath(*package.split("."))
+
+    assert list(installed("codegen.templates").glob("*.j2")), "templates missing from the install"
     for port in ("host", "cortex-m", "avr", "avr/examples/climbgen_move"):
-        assert list(target.glob(f"codegen/templates/ports/{port}/*.j2")), f"ports/{port} missing"
-    assert list(target.glob("sim/pil/support/*.c")), "PIL support files missing"
+        assert list(installed("codegen.templates").glob(f"ports/{port}/*.j2")), \
+            f"ports/{port} missing"
+    assert list(installed("sim.pil.support").glob("*.c")), "PIL support files missing"
+    assert list(installed("sim.fuzz").glob("fz_*.c")), "fuzz drivers missing"
     for doc in ("identify.md", "errata.md"):  # --help and README point to them
-        assert (target / "codegen" / "docs" / doc).is_file(), f"docs/{doc} missing"
+        assert (installed("codegen.docs") / doc).is_file(), f"docs/{doc} missing"
+    assert (installed("climbgen") / "cli.py").is_file()
     work = tmp_path / "elsewhere"
     work.mkdir()
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
