@@ -156,7 +156,7 @@ def generate(spec: config.RobotSpec, out: Path | None, force: bool,
     only those.  Everything is checked and rendered before the first file is written
     (codegen.output).
     """
-    from codegen import pipeline  # numpy and the derivation: for start-up speed of the rest
+    from codegen import pipeline  # numpy: lazy, for start-up speed
 
     data = pipeline.build(spec)
     check_required_ports(data, required_ports)

@@ -70,6 +70,7 @@ COMMANDS = [
 TEXT_SUFFIXES = {".md", ".toml", ".j2", ".sh", ".txt", ".cfg", ".ini", ".yml", ".yaml"}
 TEXT_NAMES = {"Makefile", "run"}
 SKIP_PREFIXES = ("firmware/", "tools/rename_imports.py")
+WIDTH = 99
 
 #: The source-tree mechanism: climbgen.codegen is ../codegen etc. without an install.
 INIT_MARK = "# source tree:"
@@ -148,8 +149,28 @@ def _from_line(m: re.Match[str]) -> str:
             item = leaf + item[len(name):] if leaf != name else item
         groups.setdefault(base, []).append(item)
     tail = f"  #{comment}" if comment else ""
-    lines = [f"{indent}from {base} import {', '.join(items)}" for base, items in groups.items()]
+    lines = [wrap(f"{indent}from {base} import ", items) for base, items in groups.items()]
     return "\n".join(lines[:-1] + [lines[-1] + tail])
+
+
+def fill(head: str, items: list[str], close: str, width: int = WIDTH) -> str:
+    """``head`` + the comma-separated ``items`` + ``close``, continued under the first item
+    when a line would be wider than ``width`` (the project's 100 columns)."""
+    lines, line, pad = [], head, " " * len(head)
+    for i, item in enumerate(items):
+        piece = item + (close if i == len(items) - 1 else ",")
+        if line != head and len(line) + len(piece) > width:
+            lines.append(line.rstrip())
+            line = pad
+        line += piece + " "
+    lines.append(line.rstrip())
+    return "\n".join(lines)
+
+
+def wrap(head: str, items: list[str]) -> str:
+    """An import line, in parentheses over several lines if it would be too wide."""
+    one = head + ", ".join(items)
+    return one if len(one) <= WIDTH else fill(head + "(", items, ")")
 
 
 def _import_line(m: re.Match[str], uses_name: set[str], path: Path) -> str:
@@ -221,8 +242,21 @@ _TOML_NAME = re.compile(r'"((?:codegen|sim)(?:\.\w+)*)"')
 _ENTRY = re.compile(r'"((?:codegen|sim)(?:\.\w+)*):(\w+)"')
 
 
+_PACKAGES = re.compile(r"^packages = \[(?P<items>[^\]]*)\]\n", re.M)
+
+
 def rewrite_pyproject(text: str) -> str:
-    """Package names (list items, table keys) and the entry point; the folders stay."""
+    """Package names (list items, table keys) and the entry point; the folders stay; the
+    ``packages`` list reflowed to the project's width."""
+    text = _rewrite_pyproject_names(text)
+
+    def reflow(m: re.Match[str]) -> str:
+        return fill("packages = [", [i.strip() for i in m.group("items").split(",")
+                                     if i.strip()], "]") + "\n"
+    return _PACKAGES.sub(reflow, text)
+
+
+def _rewrite_pyproject_names(text: str) -> str:
     out = []
     for line in text.splitlines(keepends=True):
         line = _ENTRY.sub(lambda m: f'"{new_name(m.group(1))}:{m.group(2)}"', line)
