@@ -27,7 +27,7 @@ class ToolError(RuntimeError):
 
 
 def complete_scenario(ctx: click.Context, param: click.Parameter,
-                       incomplete: str) -> list[Any]:
+                      incomplete: str) -> list[Any]:
     """Shell completion of --scenario: the built-in names and groups, then TOML files."""
     from click.shell_completion import CompletionItem
 

@@ -18,7 +18,7 @@ from codegen.config import ConfigError
 
 from .common import ToolError
 
-_TREE = click.Path(path_type=Path, file_okay=False)
+#: a directory option (a generated tree, a build or output directory)
 _DIR = click.Path(path_type=Path, file_okay=False)
 
 
@@ -37,7 +37,7 @@ def _echo_err(text: str) -> None:
 
 
 @click.command("pil")
-@click.option("--tree", type=_TREE, required=True, help="Generated firmware directory.")
+@click.option("--tree", type=_DIR, required=True, help="Generated firmware directory.")
 @click.option("--work", type=_DIR, default=None,
               help="Build directory (default: a temporary one).")
 @click.option("--targets", "target_names", default="",
@@ -74,9 +74,9 @@ def pil_cmd(tree: Path, work: Path | None, target_names: str, unit_names: str,
 
 
 @click.command("cost")
-@click.option("--report", type=_TREE, default=None, metavar="DIR",
+@click.option("--report", type=_DIR, default=None, metavar="DIR",
               help="Measure the generated tree DIR and write DIR/COST.md.")
-@click.option("--tree", type=_TREE, default=None, metavar="DIR",
+@click.option("--tree", type=_DIR, default=None, metavar="DIR",
               help="Measure DIR and print the table.")
 @click.option("--work", type=_DIR, default=None, help="Build directory (default: temporary).")
 def cost_cmd(report: Path | None, tree: Path | None, work: Path | None) -> None:
@@ -102,7 +102,7 @@ def cost_cmd(report: Path | None, tree: Path | None, work: Path | None) -> None:
 
 
 @click.command("sizes")
-@click.option("--tree", type=_TREE, default=None,
+@click.option("--tree", type=_DIR, default=None,
               help="Generated firmware directory (default: the paper robot, generated into a "
                    "temporary directory).")
 @click.option("--write", is_flag=True, help="Also write TREE/SIZES.md (a generated file).")
@@ -130,7 +130,7 @@ def sizes_cmd(tree: Path | None, write: bool) -> None:
 
 
 @click.command("table-variant")
-@click.option("--tree", type=_TREE, required=True, help="A generated tree.")
+@click.option("--tree", type=_DIR, required=True, help="A generated tree.")
 def table_variant_cmd(tree: Path) -> None:
     """The trajectory's table variant against the generated one: same outputs, their cost."""
     from sim.pil.table_variant import compare
@@ -184,7 +184,7 @@ def longrun_cmd(hours: float, goal_log2: float, out: Path) -> None:
 
 
 @click.command("arduino-build")
-@click.argument("library", type=_TREE)
+@click.argument("library", type=_DIR)
 @click.option("--work", type=_DIR, default=None,
               help="Scratch directory (default: LIBRARY/../arduino-build).")
 @click.option("--fqbn", default=None, help="Board (default arduino:avr:uno).")
@@ -213,7 +213,7 @@ def arduino_build_cmd(library: Path, work: Path | None, fqbn: str | None) -> Non
 
 
 @click.command("build-check")
-@click.argument("firmware", type=_TREE)
+@click.argument("firmware", type=_DIR)
 @click.argument("objects", type=_DIR)
 def build_check_cmd(firmware: Path, objects: Path) -> None:
     """Compile FIRMWARE's sources for every installed target into OBJECTS (`make run`).
@@ -233,7 +233,7 @@ def build_check_cmd(firmware: Path, objects: Path) -> None:
               show_default=True, help="Seconds per libFuzzer target (-max_total_time).")
 @click.option("--ticks", type=click.IntRange(1, 10**10), default=10_000_000, show_default=True,
               help="Ticks per random seed of fz_random.")
-@click.option("--tree", type=_TREE, default=None,
+@click.option("--tree", type=_DIR, default=None,
               help="Generated tree to fuzz (default: the paper robot's, generated into --out).")
 def fuzz_cmd(out: Path, seconds: int, ticks: int, tree: Path | None) -> None:
     """Sanitized random ticks and libFuzzer on the control tick and the encoder (`make fuzz`).

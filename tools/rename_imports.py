@@ -213,6 +213,9 @@ def rewrite_python(text: str, pattern: re.Pattern[str], path: Path) -> str:
     for i, tok in enumerate(tokens):
         if tok.type in (tokenize.STRING, tokenize.COMMENT):
             new = rewrite_text(tok.string, pattern)
+            if new != tok.string and tok.string[:3] in ('"""', "'''"):   # a docstring: prose
+                pad = " " * tok.start[1]
+                new = reflow(pad + tok.string, pad + new)[len(pad):]
             if new != tok.string:
                 start = offsets[tok.start[0] - 1] + tok.start[1]
                 end = offsets[tok.end[0] - 1] + tok.end[1]
@@ -296,7 +299,60 @@ def rewrite_file(root: Path, rel: str, pattern: re.Pattern[str]) -> str | None:
     if path.suffix == ".py":
         new = rewrite_python(text, pattern, Path(rel))
         return rewrite_init(new) if rel == "climbgen/__init__.py" else new
-    return rewrite_text(text, pattern)
+    new = rewrite_text(text, pattern)
+    return reflow(text, new) if path.suffix == ".md" else new
+
+
+_NOT_PROSE = ("|", "```", "#", "- ", "* ", ">", '"""', "'''", "+", "$")
+
+
+def _split_at(line: str, width: int) -> int:
+    """The last space at or before ``width`` outside a backtick code span (0: none)."""
+    best, ticks = 0, 0
+    indent = len(line) - len(line.lstrip())
+    for i, ch in enumerate(line):
+        if ch == "`":
+            ticks += 1
+        elif ch == " " and ticks % 2 == 0 and indent < i <= width:
+            best = i
+    return best
+
+
+def _prose(line: str) -> bool:
+    stripped = line.strip()
+    return bool(stripped) and not stripped.startswith(_NOT_PROSE) and \
+        not re.match(r"\d+\. ", stripped)
+
+
+def reflow(old: str, new: str, width: int = WIDTH + 1) -> str:
+    """``new`` (``old`` with longer names, line for line) with every line that the rename
+    pushed past ``width`` columns broken at a space, its tail carried into the next line of
+    the same paragraph (then that one, as far as needed) or onto a line of its own.  Lines
+    that were long before, tables, code blocks and headings stay as they are."""
+    olds, news = old.split("\n"), new.split("\n")
+    if len(olds) != len(news):
+        return new
+    out: list[str] = []
+    carry, carry_indent, fence = "", "", False
+    for before, line in zip(olds, news):
+        if line.lstrip().startswith("```"):
+            fence = not fence
+        if carry:
+            if _prose(line) and not fence:
+                indent = line[:len(line) - len(line.lstrip())]
+                line = indent + carry + " " + line.lstrip()
+            else:
+                out.append(carry_indent + carry)
+            carry = ""
+        if len(line) > width and len(before) <= width and not fence and _prose(line):
+            cut = _split_at(line, width)
+            if cut:
+                carry_indent = line[:len(line) - len(line.lstrip())]
+                line, carry = line[:cut].rstrip(), line[cut + 1:].strip()
+        out.append(line)
+    if carry:
+        out.append(carry_indent + carry)
+    return "\n".join(out)
 
 
 def main(argv: list[str]) -> int:
