@@ -303,7 +303,8 @@ def rewrite_file(root: Path, rel: str, pattern: re.Pattern[str]) -> str | None:
     return reflow(text, new) if path.suffix == ".md" else new
 
 
-_NOT_PROSE = ("|", "```", "#", "- ", "* ", ">", '"""', "'''", "+", "$")
+_NOT_PROSE = ("|", "```", "#", "- ", "* ", ">", "+", "$")
+_BULLETS = ("- ", "* ")
 
 
 def _split_at(line: str, width: int) -> int:
@@ -319,9 +320,15 @@ def _split_at(line: str, width: int) -> int:
 
 
 def _prose(line: str) -> bool:
+    """A line that continues a paragraph (not a new bullet, row, heading or closing quote)."""
     stripped = line.strip()
     return bool(stripped) and not stripped.startswith(_NOT_PROSE) and \
-        not re.match(r"\d+\. ", stripped)
+        stripped not in ('"""', "'''") and not re.match(r"\d+\. ", stripped)
+
+
+def _splittable(line: str) -> bool:
+    """A paragraph's or a bullet's line (a table row or heading is never broken)."""
+    return _prose(line) or line.strip().startswith(_BULLETS)
 
 
 def reflow(old: str, new: str, width: int = WIDTH + 1) -> str:
@@ -344,10 +351,12 @@ def reflow(old: str, new: str, width: int = WIDTH + 1) -> str:
             else:
                 out.append(carry_indent + carry)
             carry = ""
-        if len(line) > width and len(before) <= width and not fence and _prose(line):
+        if len(line) > width and len(before) <= width and not fence and _splittable(line):
             cut = _split_at(line, width)
             if cut:
                 carry_indent = line[:len(line) - len(line.lstrip())]
+                if line.strip().startswith(_BULLETS):
+                    carry_indent += "  "
                 line, carry = line[:cut].rstrip(), line[cut + 1:].strip()
         out.append(line)
     if carry:
