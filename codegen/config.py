@@ -16,12 +16,14 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any, Mapping
 
+from . import stm32_map
 from .config_keys import (AXIS_KEYS, DEFAULT_HOLD_TIME_S, DEFAULT_MODEL_BANDWIDTH_RAD_S,
                           DEFAULT_MODEL_TIME_S, MODEL_BANDWIDTH_TS,  # noqa: F401
                           DEFAULT_REACTIONS, EXPERIMENT_KEYS, FAULT_KEYS, FAULT_MAX_TICKS, MAX_COUNTS_PER_TICK,
                           MAX_POLE_TS, MIN_POLE_ABS, MODEL_DEFAULT_TICKS, MODEL_MAX_TICKS,
                           REACTIONS, TOP_KEYS,
                           TS_MIN_S, Key, key, keys)
+from .errors import ConfigError  # raised here; codegen.config.ConfigError stays its name
 
 DISCRETIZATIONS: tuple[str, ...] = key("top", "discretization").choices
 #: Axis names: a lowercase letter, then up to 15 lowercase letters, digits or underscores.
@@ -33,18 +35,6 @@ def _d(name: str, scope: str = "top") -> Any:
     """The default of a key in the key table (the spec dataclasses below repeat the plain ones
     as literals, for the reader; tests/test_config_keys.py checks that they agree)."""
     return key(scope, name).default
-
-
-class ConfigError(ValueError):
-    """A bad input: names the field, the value it had and the limit it broke."""
-
-    def __init__(self, field_name: str, value: object, limit: str, source: str = "") -> None:
-        self.field = field_name
-        self.value = value
-        self.limit = limit
-        self.source = source
-        where = f"{source}: " if source else ""
-        super().__init__(f"{where}{field_name} = {value!r}: {limit}")
 
 
 @dataclass(frozen=True)
@@ -516,8 +506,6 @@ def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSp
                                            source),
                      source=source)
 
-
-from . import stm32_map  # noqa: E402  (it raises this module's ConfigError)
 
 
 def paper_robot() -> RobotSpec:

@@ -10,7 +10,6 @@ drift).  Units are in the table; times are seconds and become ticks of ts (round
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -356,22 +355,3 @@ def refresh(text: str) -> str:
         text = text.replace("\x00", f"{begin}\n{markdown(name)}{END}")
     return text
 
-
-def main(argv: list[str]) -> int:
-    """``make docs-keys``: rewrite the generated tables of the given markdown files in place."""
-    from .output import write_files
-    changed = {}
-    for arg in argv:
-        path = Path(arg)
-        text = path.read_text(encoding="utf-8")
-        new = refresh(text)
-        if new != text:
-            changed[path] = new
-    write_files(changed, option="docs-keys")
-    for path in changed:
-        print(f"docs-keys: {path} updated")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))

@@ -9,14 +9,12 @@ the wheel moves; a frozen encoder of a wheel at rest cannot be told from a wheel
 
 Counted per run: a false trip (any fault in a run without one, on the healthy axis, or before
 the injection), the detection latency from the injection and the true wheel travel until then.
-``python -m sim.faultsweep --runs 200 --out build/faultsweep`` writes faultsweep.json and prints
+``climbgen faultsweep --runs 200 --out build/faultsweep`` writes faultsweep.json and prints
 the latency distribution.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import random
 import sys
@@ -27,7 +25,6 @@ from typing import Any
 import numpy as np
 
 from codegen import config
-from codegen.output import write_files
 
 from . import cosim
 from .scenarios import BUILTIN, Fault, PlantSetup
@@ -131,32 +128,3 @@ def sweep(n: int, seed: int, work: Path, spec: config.RobotSpec | None = None,
             print(f"  {i + 1}/{n} runs", file=sys.stderr, flush=True)
     return {"seed": seed, "summary": summary(results), "runs": results}
 
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs", type=int, default=200)
-    ap.add_argument("--seed", type=int, default=12)
-    ap.add_argument("--out", type=Path, default=Path("build/faultsweep"))
-    args = ap.parse_args(argv)
-    if args.runs < 1:
-        print(f"faultsweep: error: --runs = {args.runs}: must be >= 1", file=sys.stderr)
-        return 2
-    args.out.mkdir(parents=True, exist_ok=True)
-    result = sweep(args.runs, args.seed, args.out / "work", progress=True)
-    write_files({args.out / "faultsweep.json":
-                 json.dumps(result, indent=2, sort_keys=True) + "\n"})
-    s = result["summary"]
-    print(f"faultsweep: {s['runs']} runs of case3 (seed {args.seed}), {s['runs_with_fault']} with "
-          f"a fault: false trips {s['false_trips']}, detected {s['detected']}, missed "
-          f"{s['missed']}, within 50 ms {s['detected_within_50ms']}, travel <= 0.1 rad "
-          f"{s['travel_within_0.1rad']}")
-    print(f"  latency (s) {s['latency_s']}")
-    print(f"  travel (rad) {s['travel_rad']}")
-    print(f"  by mode {s['by_mode']}")
-    print(f"  histogram {s['latency_histogram']}")
-    print(f"  -> {args.out / 'faultsweep.json'}")
-    return 0 if s["false_trips"] == 0 and s["missed"] == 0 else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -176,7 +176,8 @@ def test_processes_asking_at_once_share_one_build(tmp_path: Path,
 
 WARM_SIM = """
 import sys
-from codegen import cli, pipeline
+from climbgen import cli
+from codegen import pipeline
 
 def derive(spec):
     raise SystemExit("derived again")

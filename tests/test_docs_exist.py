@@ -12,7 +12,7 @@ import click
 import pytest
 
 from codegen import config, pipeline, render
-from codegen.cli import cli
+from climbgen.cli import cli
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Files written on demand into a generated tree by explicit steps (docs say which); other
@@ -144,7 +144,7 @@ def problems(doc: str, text: str, repo: set[str], tree_targets: set[str],
 
 
 HELP_PATH = re.compile(r"\b((?:codegen/)?docs/[\w.-]+\.md)")
-HELP_OPTION = re.compile(r"(?<![\w-])(--[a-z][a-z-]+)")
+HELP_OPTION = re.compile(r"(?<![\w-])(--[a-z][a-z0-9-]+)")
 
 
 def help_problems(doc: str, text: str) -> list[str]:

@@ -21,6 +21,9 @@ def test_sweep_slice_has_no_false_trip_and_finds_every_fault(tmp_path: Path) -> 
             assert r["code"] & 0x20 and r["reaction"] == 2      # PLAUSIBILITY, open-loop hold
 
 
-def test_cli_rejects_a_bad_run_count(tmp_path: Path) -> None:
-    assert faultsweep.main(["--runs", "0", "--out", str(tmp_path)]) == 2
+def test_cli_rejects_a_bad_run_count(tmp_path: Path, capsys) -> None:
+    from climbgen.cli import main
+
+    assert main(["faultsweep", "--runs", "0", "--out", str(tmp_path / "o")]) == 2
+    assert "--runs" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
