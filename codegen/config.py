@@ -23,7 +23,7 @@ from .config_keys import (AXIS_KEYS, DEFAULT_HOLD_TIME_S, DEFAULT_MODEL_BANDWIDT
                           MAX_POLE_TS, MIN_POLE_ABS, MODEL_DEFAULT_TICKS, MODEL_MAX_TICKS,
                           REACTIONS, TOP_KEYS,
                           TS_MIN_S, Key, key, keys)
-from .errors import ConfigError  # raised here; codegen.config.ConfigError stays its name
+from .errors import ConfigError  # raised here; climbgen.codegen.config.ConfigError stays its name
 
 DISCRETIZATIONS: tuple[str, ...] = key("top", "discretization").choices
 #: Axis names: a lowercase letter, then up to 15 lowercase letters, digits or underscores.
@@ -208,7 +208,7 @@ class RobotSpec:
     queue_length: int = 8
     experiment: ExperimentSpec = ExperimentSpec()
     #: ``[stm32]``: the Cortex-M port's timers and pins per STM32 family
-    #: (:class:`codegen.stm32_map.FamilyMap`); () = the defaults, filled in by from_mapping.
+    #: (:class:`climbgen.codegen.stm32_map.FamilyMap`); () = the defaults, filled in by from_mapping.
     stm32: tuple[Any, ...] = ()
     source: str = field(default="built-in paper robot", compare=False)
 

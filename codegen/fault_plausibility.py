@@ -26,7 +26,7 @@ Everything is Q``F`` counts (F = 16, or 8 when the window is long: byte-aligned,
 a byte move); the load is Q(14 + W_BITS) duty.  Products are ``mulq(x, c) = round(x c / 2^16)``
 (two 16 x 16 -> 32 bit products, exact) times ``256^k``.  :func:`plan` returns the integer
 constants and the proven bound of every intermediate (checked here, listed in design.json); the
-model of the C is :class:`codegen.models.fault.FaultModel`.
+model of the C is :class:`climbgen.codegen.models.fault.FaultModel`.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from sim.pil import targets
+from climbgen.sim.pil import targets
 
 #: ATmega328P SRAM, bytes (0x100 .. RAMEND = 0x8FF).
 RAM_BYTES = 2048

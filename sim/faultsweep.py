@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from codegen import config
+from climbgen.codegen import config
 
 from . import cosim
 from .scenarios import BUILTIN, Fault, PlantSetup

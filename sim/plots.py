@@ -18,7 +18,7 @@ MARGINS_IN = (0.85, 0.15, 0.55, 0.75, 0.95, 0.45)
 
 
 def plot(trace: Trace, title: str, out: BinaryIO) -> None:
-    """Write a PNG into the binary file ``out`` (the caller writes it with codegen.output):
+    """Write a PNG into the binary file ``out`` (the caller writes it with climbgen.codegen.output):
     columns (a) reference and position, (b) control signal, (c) error."""
     t = np.asarray(trace.t_s)
     names = list(trace.axes)

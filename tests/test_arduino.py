@@ -15,8 +15,8 @@ from typing import Any
 
 import pytest
 
-from codegen import render
-from sim import arduino, avr_stack
+from climbgen.codegen import render
+from climbgen.sim import arduino, avr_stack
 
 import claims
 import fwbuild

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from codegen import atomic
+from climbgen.codegen import atomic
 
 
 def test_replace_keeps_the_mode_and_leaves_no_temporary(tmp_path: Path) -> None:

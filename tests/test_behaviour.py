@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from codegen import config, discrete, pipeline
-from codegen.models.gpi import GpiModel
+from climbgen.codegen import config, discrete, pipeline
+from climbgen.codegen.models.gpi import GpiModel
 
-from codegen.models.reduced_plant import ReducedWheel, run
+from climbgen.codegen.models.reduced_plant import ReducedWheel, run
 
 SPEC = config.paper_robot()
 STEP = round(math.pi / 3 * 1200 / (2 * math.pi))      # 200 counts

@@ -16,8 +16,8 @@ from typing import Any
 import pytest
 from conftest import ROOT
 
-from codegen import config, output, pipeline, render
-from sim import buildcache, cosim
+from climbgen.codegen import config, output, pipeline, render
+from climbgen.sim import buildcache, cosim
 
 
 def _counting(monkeypatch: pytest.MonkeyPatch, make: bool) -> list[dict[str, str]]:
@@ -177,7 +177,7 @@ def test_processes_asking_at_once_share_one_build(tmp_path: Path,
 WARM_SIM = """
 import sys
 from climbgen import cli
-from codegen import pipeline
+from climbgen.codegen import pipeline
 
 def derive(spec):
     raise SystemExit("derived again")

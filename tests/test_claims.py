@@ -14,7 +14,7 @@ from typing import Any, Callable
 
 import pytest
 
-from sim import scenarios
+from climbgen.sim import scenarios
 
 from claims import check, find, numbers, table_rows, text
 from test_faults import INJECTED, _first, _margins

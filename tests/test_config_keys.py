@@ -6,8 +6,8 @@ import dataclasses
 
 import pytest
 
-from codegen import config, config_keys
-from codegen.config import ConfigError
+from climbgen.codegen import config, config_keys
+from climbgen.codegen.config import ConfigError
 from fwbuild import ROOT
 
 AX = {"A": 159.0, "B": 11.0, "counts_per_rev": 1200}

@@ -15,10 +15,10 @@ from hypothesis import strategies as st
 import fwbuild
 from fwbuild import EncCfg, EncQuad, EncState
 
-from codegen.models.encoder import FORWARD_CYCLE, M16
-from codegen.models.encoder import counter_positions as counter_model
-from codegen.models.encoder import quad_step as quad_model
-from codegen.models.ints import to_int32 as wrap32
+from climbgen.codegen.models.encoder import FORWARD_CYCLE, M16
+from climbgen.codegen.models.encoder import counter_positions as counter_model
+from climbgen.codegen.models.encoder import quad_step as quad_model
+from climbgen.codegen.models.ints import to_int32 as wrap32
 
 
 @pytest.fixture(scope="module")

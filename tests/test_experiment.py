@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from codegen import arduino_library, config, output, pipeline
-from codegen.identify import logs
-from sim.pil import targets
+from climbgen.codegen import arduino_library, config, output, pipeline
+from climbgen.codegen.identify import logs
+from climbgen.sim.pil import targets
 
-from codegen.models import experiment as em
+from climbgen.codegen.models import experiment as em
 import fwbuild
 from conftest import need_tool
 

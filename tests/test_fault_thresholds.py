@@ -23,9 +23,9 @@ from typing import Any
 
 import pytest
 
-from codegen import config
-from codegen.models.fault import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, TRACKING,
-                                  FaultModel)
+from climbgen.codegen import config
+from climbgen.codegen.models.fault import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, TRACKING,
+                                           FaultModel)
 
 import fwbuild
 from test_faults import MODEL_FIELDS, FaultCfg, FaultState
@@ -51,7 +51,7 @@ def detector(tmp_path_factory: pytest.TempPathFactory) -> tuple[ctypes.CDLL, lis
 def trips(lib: ctypes.CDLL, cfg: FaultCfg, ticks: list[Tick], start: int = 0) -> tuple[int, int]:
     """(first tick that latches, its code), ticks counted from 1 after fault_init at position
     ``start``; (0, 0) if none does.  The C result is also checked against
-    codegen.models.fault tick by tick."""
+    climbgen.codegen.models.fault tick by tick."""
     s = FaultState()
     lib.fault_init(ctypes.byref(s), start, 0)
     model = FaultModel(cfg_dict(cfg), start, 0)
@@ -65,7 +65,7 @@ def trips(lib: ctypes.CDLL, cfg: FaultCfg, ticks: list[Tick], start: int = 0) ->
 
 def cfg_dict(c: FaultCfg) -> dict[str, Any]:
     """The design-data form of a fault_cfg_t row (what FaultModel takes)."""
-    from codegen import fault_data, fault_plausibility
+    from climbgen.codegen import fault_data, fault_plausibility
     model: dict[str, Any] = {n: getattr(c.model, n) for n in MODEL_FIELDS}
     model.update(frac_bits=8 * c.model.f_bytes, w_bits=fault_plausibility.W_BITS,
                  w_lim=fault_data.fault_data(config.paper_robot())["w_lim"],

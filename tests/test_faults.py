@@ -1,5 +1,5 @@
-"""Fault detection: configuration, the C detectors bit-exact against codegen.models.fault, latching
-and the bumpless clear through the host port, and fault-injection co-simulation.
+"""Fault detection: configuration, the C detectors bit-exact against climbgen.codegen.models.fault,
+latching and the bumpless clear through the host port, and fault-injection co-simulation.
 
 The co-simulation part checks, for every fault kind, that the firmware latches the right bit
 in the very tick the fault becomes detectable as docs/faults.md specifies (computed here from
@@ -21,11 +21,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen import config, fault_data, pipeline
-from codegen.config import ConfigError
-from codegen.models.fault import (ENCODER_ERRORS, ENCODER_JUMP, HOLD_TIMEOUT, PLAUSIBILITY,
-                                  RUNAWAY, STALL, TRACKING, WIRING, FaultModel)
-from sim import cosim, scenarios
+from climbgen.codegen import config, fault_data, pipeline
+from climbgen.codegen.config import ConfigError
+from climbgen.codegen.models.fault import (ENCODER_ERRORS, ENCODER_JUMP, HOLD_TIMEOUT, PLAUSIBILITY,
+                                           RUNAWAY, STALL, TRACKING, WIRING, FaultModel)
+from climbgen.sim import cosim, scenarios
 
 import fwbuild
 from conftest import ROOT, CosimRun, run_cli
@@ -387,7 +387,7 @@ def _follow(h: ctypes.CDLL) -> None:
 
 def test_latch_hold_open_loop_reject_and_bumpless_clear(host: ctypes.CDLL) -> None:
     """Default reaction to a jump: the model's open-loop hold, whatever the encoder says."""
-    from sim.pil.tick import l298n
+    from climbgen.sim.pil.tick import l298n
     h = host
     code = _jump_then_hold(h)
     hold = fault_data.fault_data(config.paper_robot())["axes"][0]["hold_cmd_q14"]
@@ -522,7 +522,7 @@ def _margins(a: Any, cfg: dict[str, Any]) -> dict[str, int]:
 def _replay_start(a: Any, cfg: dict[str, Any]) -> tuple[FaultModel, int]:
     """The model at the recorded run's t = 0, after the pre-roll: the wheel held still, so the
     observer's load is the holding command (what the firmware's observer converged to)."""
-    from sim.cosim import PREROLL_S
+    from climbgen.sim.cosim import PREROLL_S
     model = FaultModel(cfg, a.counts[0], a.enc_errors[0])
     model.w = a.cmd_q14[0] << cfg["model"]["w_bits"]
     # the firmware's window phase: its windows end first_ticks, first_ticks + L, ... ticks
@@ -627,7 +627,7 @@ INJECTED = {
 
 
 def _model_trip(a: Any, cfg: dict[str, Any]) -> int | None:
-    """The tick codegen.models.fault latches on the recorded inputs (the firmware's own
+    """The tick climbgen.codegen.models.fault latches on the recorded inputs (the firmware's own
     signals, replayed through the model: the C and the model agree in closed loop)."""
     model, prev = _replay_start(a, cfg)
     for k in range(len(a.counts)):
@@ -793,8 +793,8 @@ def test_cli_reports_fault_metrics(tmp_path: Path) -> None:
 # ---- plant fault injection, generated documentation ----------------------------------------
 
 def test_plant_lock_and_external_torque() -> None:
-    from sim.params import paper_robot
-    from sim.plant import BridgeInput, Plant
+    from climbgen.sim.params import paper_robot
+    from climbgen.sim.plant import BridgeInput, Plant
 
     axes, robot = paper_robot()
     plant = Plant(axes, robot, disturbances=True)
@@ -823,7 +823,7 @@ def test_plant_lock_and_external_torque() -> None:
 
 
 def test_thresholds_reach_the_header_and_the_report() -> None:
-    from codegen import render
+    from climbgen.codegen import render
 
     files = render.render(pipeline.build(_robot(fault_tracking_time_s=0.25)))
     header = files["climbgen_config.h"]

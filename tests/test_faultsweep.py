@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sim import faultsweep
+from climbgen.sim import faultsweep
 
 
 def test_sweep_slice_has_no_false_trip_and_finds_every_fault(tmp_path: Path) -> None:

@@ -12,9 +12,9 @@ import ctypes
 
 import pytest
 
-from codegen import config, firmware_data, pipeline
-from codegen.models.l298n import ONE
-from codegen.models.l298n import output as model
+from climbgen.codegen import config, firmware_data, pipeline
+from climbgen.codegen.models.l298n import ONE
+from climbgen.codegen.models.l298n import output as model
 
 import fwbuild
 from fwbuild import L298nCfg, L298nOut

@@ -12,8 +12,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import codegen
-import sim
+from climbgen import codegen
+from climbgen import sim
 
 import climbgen
 from conftest import ROOT

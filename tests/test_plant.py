@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from codegen.models.reduced_plant import ReducedWheel
-from sim import params as P
-from sim.plant import GRAY, BridgeInput, Disturbances, Plant
+from climbgen.codegen.models.reduced_plant import ReducedWheel
+from climbgen.sim import params as P
+from climbgen.sim.plant import GRAY, BridgeInput, Disturbances, Plant
 
 TS = 1e-3
 BRAKE = BridgeInput(0.0, True, True)

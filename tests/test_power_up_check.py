@@ -16,8 +16,8 @@ from typing import Any
 
 import pytest
 
-from codegen import config
-from sim import cosim, scenarios
+from climbgen.codegen import config
+from climbgen.sim import cosim, scenarios
 
 from conftest import ROOT
 

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.signal import cont2discrete
 
-from codegen.models.reduced_plant import ReducedWheel
+from climbgen.codegen.models.reduced_plant import ReducedWheel
 
 TS = 0.001
 

@@ -2,11 +2,11 @@
 
 Per tick and axis the C must give: position = the encoder model of the counters, reference and
 desired = what the trajectory module returns for the same pushes (a shadow instance of it, run
-beside the tick in the same library), fault code = codegen.models.fault.FaultModel of (position,
-desired, previous command), command = codegen.models.gpi.GpiModel of (reference, position) while there
-is no fault, and from the tick a fault latches the reaction (codegen.models.tick: hold, open-loop
-hold, brake, coast; moves are rejected), outputs = the L298N model of the command or the pins of
-the reaction.  The trajectory itself is
+beside the tick in the same library), fault code = climbgen.codegen.models.fault.FaultModel of
+(position, desired, previous command), command = climbgen.codegen.models.gpi.GpiModel of (reference, position) while there
+is no fault, and from the tick a fault latches the reaction (climbgen.codegen.models.tick: hold,
+open-loop hold, brake, coast; moves are rejected), outputs = the L298N model of the command or the
+pins of the reaction.  The trajectory itself is
 not modelled here, so the test holds for the real module as well as for the test stand-in.
 """
 
@@ -19,16 +19,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen.fixedpoint import FixedPointPlan, Term
-from codegen.models.check import CheckModel
-from codegen.models.fault import FaultModel
-from codegen.models.gpi import GpiModel
-from codegen.models.tick import axis_tick, check_start
+from climbgen.codegen.fixedpoint import FixedPointPlan, Term
+from climbgen.codegen.models.check import CheckModel
+from climbgen.codegen.models.fault import FaultModel
+from climbgen.codegen.models.gpi import GpiModel
+from climbgen.codegen.models.tick import axis_tick, check_start
 
 import fwbuild
-from codegen.models.encoder import M16
-from codegen.models.ints import to_int32 as wrap32
-from codegen.models.l298n import output as l298n_model
+from climbgen.codegen.models.encoder import M16
+from climbgen.codegen.models.ints import to_int32 as wrap32
+from climbgen.codegen.models.l298n import output as l298n_model
 
 SHADOW = r"""
 #include "trajectory.h"
@@ -305,8 +305,8 @@ def test_tick_bit_exact_any_inputs(harness: Harness, coast: Harness, counters: t
 def test_power_up_check_bit_exact(checked: Harness) -> None:
     """The check pushes, passes and hands over to the controller (moves queued meanwhile wait
     and then run); with a miswired motor it latches WIRING (left: hold, right: brake), tick by
-    tick as codegen.models.check / models.tick say."""
-    from codegen.models.check import PASSED, REVERSED, RUNNING
+    tick as climbgen.codegen.models.check / models.tick say."""
+    from climbgen.codegen.models.check import PASSED, REVERSED, RUNNING
     moves = {0: [(0, 300, 200, 0), (1, -300, 200, 0)]}
     _plant_run(checked, 400, moves, [65530, 3])
     assert [c.result for c in checked.check] == [PASSED, PASSED]

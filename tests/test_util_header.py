@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from codegen import render
+from climbgen.codegen import render
 
 from conftest import need_target
 
@@ -111,7 +111,7 @@ int main(void)
     pytest.param("m0plus", marks=pytest.mark.toolchain),
 ])
 def test_helpers_match_their_definitions(target: str, paper_tree: Path, tmp_path: Path) -> None:
-    from sim.pil import targets
+    from climbgen.sim.pil import targets
 
     t = targets.TARGETS["host"] if target == "host" else need_target(target)
     xs = _samples()

@@ -3,8 +3,8 @@
 As in the paper, the identification experiment itself is simulated: the same P controller
 (``kp``, the same encoder quantization, the same reference samples, saturation at +-1) closing
 the loop around the reduced plant ``A/(s(s+B))`` with the static-friction dead zone
-(:mod:`codegen.models.reduced_plant`), and the parameters are chosen by nonlinear least squares
-(``scipy.optimize.least_squares``, trust-region reflective) to minimise the sum of squared
+(:mod:`climbgen.codegen.models.reduced_plant`), and the parameters are chosen by nonlinear least
+squares (``scipy.optimize.least_squares``, trust-region reflective) to minimise the sum of squared
 differences between simulated and measured position over every sample of every log.
 
 Parameters (see :class:`_Params`): ``ln A``, ``ln B``; the friction (PWM) per direction -- the

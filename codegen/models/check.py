@@ -17,7 +17,7 @@ from typing import Any
 from .fault import TIMER_MAX
 from .ints import wrapdiff32
 
-#: climbgen_check_t (fault.h), by code: codegen.fault_data.CHECK_RESULTS names them.
+#: climbgen_check_t (fault.h), by code: climbgen.codegen.fault_data.CHECK_RESULTS names them.
 OFF, RUNNING, PASSED, REVERSED, NO_MOTION, UNDECIDED, ABORTED = range(7)
 
 

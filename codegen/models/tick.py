@@ -4,9 +4,9 @@ The trajectory has no Python model, so the caller supplies it: ``traj_step()`` r
 ``(ref_q4, desired_q4)`` of the axis' trajectory for this tick (a shadow instance of the C
 module, or the values a record holds).  An axis in fault leaves its trajectory frozen; a HOLD's
 reference is the position of detection in Q4 (:func:`q4`).  The
-controller is :class:`codegen.models.gpi.GpiModel`, the detectors and the reactions
-:class:`codegen.models.fault.FaultModel`, the power-up wiring check
-:class:`codegen.models.check.CheckModel`.
+controller is :class:`climbgen.codegen.models.gpi.GpiModel`, the detectors and the reactions
+:class:`climbgen.codegen.models.fault.FaultModel`, the power-up wiring check
+:class:`climbgen.codegen.models.check.CheckModel`.
 """
 
 from __future__ import annotations

@@ -14,8 +14,8 @@ the tick then computed (always 0).
 
 Reference: the trajectory module has no Python model, so the expected outputs are the host
 (gcc, SIL) run of the same vector, and :meth:`TickUut.verify` checks that reference against the
-models that exist: the encoder extension, :class:`codegen.models.gpi.GpiModel` and the L298N
-mapping, taking the trajectory's reference from the record.  Every target must then print the
+models that exist: the encoder extension, :class:`climbgen.codegen.models.gpi.GpiModel` and the
+L298N mapping, taking the trajectory's reference from the record.  Every target must then print the
 host's bytes exactly.
 """
 
@@ -27,10 +27,10 @@ import random
 from pathlib import Path
 from typing import Any, Sequence
 
-from codegen.models.check import CheckModel
-from codegen.models.fault import FaultModel
-from codegen.models.gpi import GpiModel
-from codegen.models.tick import axis_tick, check_start
+from climbgen.codegen.models.check import CheckModel
+from climbgen.codegen.models.fault import FaultModel
+from climbgen.codegen.models.gpi import GpiModel
+from climbgen.codegen.models.tick import axis_tick, check_start
 
 from .c_text import driver_text
 from .uut import Probe, Uut, plan_from_design
@@ -145,7 +145,7 @@ class TickUut(Uut):
                     if cfg[a]["invert_encoder"]:
                         step = (-step) & 0xFFFF
                     enc_pos[i] = int32(enc_pos[i] + step - (0x10000 if step & 0x8000 else 0))
-                    # detectors and reactions (codegen.models.tick); the trajectory's outputs
+                    # detectors and reactions (climbgen.codegen.models.tick); the trajectory's outputs
                     # are the record's
                     r = axis_tick(faults[i], gpis[i], enc_pos[i], cmds[i], 0,
                                   lambda f=f: (f["ref_q4"], f["desired_q4"]), top, checks[i],
@@ -225,8 +225,8 @@ def cosim_tick_case(u: TickUut, work: Path, name: str, moves: list[tuple[int, in
                     n: int, c0: list[int]) -> Case:
     """Closed loop: the generated tick, built for the host (ctypes, sim/harness.py), drives the
     nonlinear plant (sim/plant.py); the counters it saw and the moves become the vector."""
-    from sim.harness import BuildError, HostFirmware, build_host
-    from sim.plant import BridgeInput
+    from climbgen.sim.harness import BuildError, HostFirmware, build_host
+    from climbgen.sim.plant import BridgeInput
 
     from .cases import plant_for
     from .targets import PilError
@@ -345,7 +345,7 @@ def case3_cost_case(u: TickUut, work: Path) -> Case:
     """The paper's case 3 (three moves of pi/3 up, three down, 0.8 s each, 0.4 s rest), closed
     loop against the plant: the mean tick during it (`make bench`, AVR only: a whole case-3
     instruction trace of QEMU would take gigabytes)."""
-    from sim import scenarios
+    from climbgen.sim import scenarios
 
     n = len(u.axes)
     cpr = [int(u.design["axes"][a]["counts_per_rev"]) for a in u.axes]

@@ -22,7 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Iterable, Protocol, Sequence, Union
 
-from codegen.models.ints import MASK32, to_int32
+from climbgen.codegen.models.ints import MASK32, to_int32
 
 from .c_text import driver_text
 
@@ -309,7 +309,7 @@ def assemble(records: Sequence[Record], cases: Sequence[Case]) -> Expected:
 
 def expected(cases: Sequence[Case], make_model: "ModelFactory", first_id: int = 0) -> Expected:
     """Run the vector through a fresh model and format the lines exactly like pil_runner.c
-    (without its ``R n`` compression: :func:`sim.pil.compare.expand` undoes that)."""
+    (without its ``R n`` compression: :func:`climbgen.sim.pil.compare.expand` undoes that)."""
     return assemble(model_records(cases, make_model, first_id), cases)
 
 
