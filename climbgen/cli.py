@@ -19,12 +19,13 @@ from typing import Any
 
 import click
 
-from codegen import __version__, arduino_library, config, cost_model, output, render, stm32_map
-from codegen.config import ConfigError
-from codegen.fixedpoint import FixedPointError
-from codegen.identify import IdentifyError
-from codegen.output import OutputError
-from codegen.progress import Progress
+from climbgen.codegen import (__version__, arduino_library, config, cost_model, output, render,
+                              stm32_map)
+from climbgen.codegen.config import ConfigError
+from climbgen.codegen.fixedpoint import FixedPointError
+from climbgen.codegen.identify import IdentifyError
+from climbgen.codegen.output import OutputError
+from climbgen.codegen.progress import Progress
 
 from . import sim_commands, tools
 from .common import (EXIT_BAD_INPUT, EXIT_OUTPUT, ToolError, load_spec, output_options,
@@ -70,12 +71,13 @@ def measure(files: dict[str, str], quiet: bool = True) -> dict[str, str]:
     """Build the rendered tree with the cross toolchains and measure it (sizes, cycles).
 
     Returns markdown sections for REPORT.md: flash and RAM per module and per port
-    (sim.bench_sizes) and exact cycles / executed instructions per call (sim.pil.cost).
+    (climbgen.sim.bench_sizes) and exact cycles / executed instructions per call
+    (climbgen.sim.pil.cost).
     """
     import tempfile
 
-    from sim import bench_sizes
-    from sim.pil import cost
+    from climbgen.sim import bench_sizes
+    from climbgen.sim.pil import cost
 
 
     bar = Progress(2, "--measure", "steps (about 30 s)", quiet=quiet)
@@ -103,7 +105,7 @@ MEASURE_MODES = ("all", "auto")
 
 def measure_missing() -> list[str]:
     """The tools --measure needs that are not installed (empty: it can measure everything)."""
-    from sim.pil import cost, targets
+    from climbgen.sim.pil import cost, targets
 
     return sorted({tool for name in cost.COST_TARGETS
                    for tool in targets.TARGETS[name].missing()})
@@ -152,11 +154,11 @@ def generate(spec: config.RobotSpec, out: Path | None, force: bool,
 
     ``measured``: False, "all" (True): every toolchain must be installed, or "auto": measure on
     what is installed (REPORT.md names what was skipped).  ``arduino`` / ``arduino_zip``: also
-    write the Arduino library (codegen.arduino_library) as a directory / a zip; ``out`` None:
-    only those.  Everything is checked and rendered before the first file is written
-    (codegen.output).
+    write the Arduino library (climbgen.codegen.arduino_library) as a directory / a zip; ``out``
+    None: only those.  Everything is checked and rendered before the first file is written
+    (climbgen.codegen.output).
     """
-    from codegen import pipeline  # numpy: lazy, for start-up speed
+    from climbgen.codegen import pipeline  # numpy: lazy, for start-up speed
 
     data = pipeline.build(spec)
     check_required_ports(data, required_ports)
@@ -164,7 +166,7 @@ def generate(spec: config.RobotSpec, out: Path | None, force: bool,
     for left_out in data["firmware"]["left_out"]:
         click.echo(f"climbgen: warning: {left_out['message']}", err=True)
     if plots:
-        from codegen import loop_plots
+        from climbgen.codegen import loop_plots
 
         data["plots"] = loop_plots.plot_files()
     files: dict[str, str | bytes] = dict(render.render(data))

@@ -15,8 +15,8 @@ from typing import Any
 
 import click
 
-from codegen import config
-from codegen.config import ConfigError
+from climbgen.codegen import config
+from climbgen.codegen.config import ConfigError
 
 EXIT_BAD_INPUT = 2
 EXIT_OUTPUT = 1
@@ -31,7 +31,7 @@ def complete_scenario(ctx: click.Context, param: click.Parameter,
     """Shell completion of --scenario: the built-in names and groups, then TOML files."""
     from click.shell_completion import CompletionItem
 
-    from sim import scenarios as scen
+    from climbgen.sim import scenarios as scen
 
     names = ["all", "faults", *scen.BUILTIN, *scen.FAULT_BUILTIN]
     items: list[Any] = [CompletionItem(n) for n in names if n.startswith(incomplete)]
@@ -106,7 +106,7 @@ def one_config(ctx: click.Context, config_path: Path | None) -> Path | None:
 def check_scenario(sc: Any, spec: config.RobotSpec,
                    plant_spec: config.RobotSpec | None = None) -> None:
     """A scenario's axes, limits and plant overrides against the robot, before anything runs."""
-    from sim import cosim, scenarios as scen
+    from climbgen.sim import cosim, scenarios as scen
 
     robot_axes = ", ".join(a.name for a in spec.axes)
     for what, axes in (("moves.axis", {m.axis for m in sc.moves} - {None}),
@@ -128,7 +128,7 @@ def load_scenarios(names: tuple[str, ...], spec: config.RobotSpec,
                    plant_spec: config.RobotSpec | None = None) -> list:
     """The scenarios named (built-in names, the groups 'all' and 'faults', or TOML files), each
     checked against the robot before anything runs (``climbgen sim`` and ``climbgen emulate``)."""
-    from sim import scenarios as scen
+    from climbgen.sim import scenarios as scen
 
     groups = {"all": list(scen.BUILTIN), "faults": list(scen.FAULT_BUILTIN)}
     expanded = [n for s in names for n in groups.get(s, [s])]

@@ -1,10 +1,11 @@
-"""``climbgen identify``: the click command over codegen.identify; the only part of
+"""``climbgen identify``: the click command over climbgen.codegen.identify; the only part of
 identification touching files (application layer).
 
 Order of work: read and validate every log and option, analyse the ramp, fit the step logs,
-build every output in memory (the robot.toml text is validated with ``codegen.config.loads``),
-then write them with ``codegen.output.write_files`` (staged beside their targets, then one
-rename each).  A failure at any point leaves existing files untouched.
+build every output in memory (the robot.toml text is validated with
+``climbgen.codegen.config.loads``), then write them with ``climbgen.codegen.output.write_files``
+(staged beside their targets, then one rename each).  A failure at any point leaves existing files
+untouched.
 """
 
 from __future__ import annotations
@@ -18,16 +19,16 @@ from typing import TYPE_CHECKING
 
 import click
 
-from codegen import config, output
-from codegen.config import ConfigError
-from codegen.identify.errors import IdentifyError
-from codegen.output import OutputError
-from codegen.progress import Progress
+from climbgen.codegen import config, output
+from climbgen.codegen.config import ConfigError
+from climbgen.codegen.identify.errors import IdentifyError
+from climbgen.codegen.output import OutputError
+from climbgen.codegen.progress import Progress
 
 if TYPE_CHECKING:  # the numerical modules load scipy: imported when the command runs
     import numpy as np
 
-    from codegen.identify import friction, logs
+    from climbgen.codegen.identify import friction, logs
 
 DEFAULT_KP = 0.005
 PLOT_FORMATS = ("png", "pdf", "svg")
@@ -84,8 +85,8 @@ def _check_existing_out(out: Path) -> bool:
 
 
 def _validated_toml(out: Path, axis: str, values: dict[str, float | int], note: str) -> str:
-    """The new robot.toml text, proven loadable by codegen.config.loads."""
-    from codegen.identify import report
+    """The new robot.toml text, proven loadable by climbgen.codegen.config.loads."""
+    from climbgen.codegen.identify import report
 
     existing = _read(out) if _check_existing_out(out) else None
     text = report.toml_with_axis(existing, axis, values, note)
@@ -104,7 +105,7 @@ def _validated_toml(out: Path, axis: str, values: dict[str, float | int], note: 
 
 def _check_options(kp: float, counts_per_rev: int, static: float | None, axis: str,
                    plot_path: Path | None, friction_log: Path | None) -> str | None:
-    from codegen.identify import friction
+    from climbgen.codegen.identify import friction
 
     if not (math.isfinite(kp) and 0.0 < kp <= 1.0):
         raise ConfigError("--kp", kp, "must be > 0 and <= 1 PWM per count")
@@ -175,7 +176,7 @@ def identify(ctx: click.Context, log_paths: tuple[Path, ...], kind: str,
     two steps (one up, one down) is fitted; the fit is refused only when the model does not
     reproduce the log or a parameter is not determined (its 95 % interval is +-50 % or wider,
     +-0.05 PWM for a fitted friction); wider than +-5 % (0.01 PWM) warns.  Experiments, log
-    format and accuracy: docs/identify.md (installed with climbgen as codegen/docs/identify.md).
+    format and accuracy: docs/identify.md (installed with climbgen as climbgen/docs/identify.md).
     """
     import numpy as np
 
@@ -193,8 +194,8 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
               axis: str, out: Path | None, plot_path: Path | None,
               as_json: bool = False, quiet: bool = False) -> None:
     """The body of :func:`identify` (see there)."""
-    from codegen.identify import fit as fitmod
-    from codegen.identify import friction, logs, report
+    from climbgen.codegen.identify import fit as fitmod
+    from climbgen.codegen.identify import friction, logs, report
 
     fmt = _check_options(kp, counts_per_rev, static_friction, axis, plot_path, friction_log)
     if out is not None and plot_path is not None and out.absolute() == plot_path.absolute():

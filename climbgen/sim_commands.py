@@ -13,9 +13,9 @@ from typing import Any
 
 import click
 
-from codegen import config, output
-from codegen.progress import Progress
-from codegen.config import ConfigError
+from climbgen.codegen import config, output
+from climbgen.codegen.progress import Progress
+from climbgen.codegen.config import ConfigError
 
 from .common import (bar_shown, check_scenario, complete_scenario, list_files, load_scenarios,
                      load_spec, one_config, output_options, output_style, progress)
@@ -59,7 +59,7 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     """
     import math
 
-    from sim import cosim, report
+    from climbgen.sim import cosim, report
 
     o = ctx.obj
     spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
@@ -70,7 +70,7 @@ def sim_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_feedfo
     loaded = load_scenarios(scenarios, spec, plant_spec)
     output.check_dir(out)
     report.read_metrics(out / "metrics.json")     # refuse a metrics.json that is not ours
-    from sim import buildcache
+    from climbgen.sim import buildcache
 
     work = buildcache.default_dir()           # each distinct design is built once
     rpc = {a.name: 2 * math.pi / a.counts_per_rev for a in spec.axes}
@@ -99,7 +99,7 @@ def _sim_one(sc: Any, spec: config.RobotSpec, work: Path, out: Path, no_feedforw
              encoder: str | None, plant_spec: config.RobotSpec | None,
              rpc: dict[str, float], results: dict[str, Any]) -> str:
     """Co-simulate one scenario, write its outputs; returns its text table."""
-    from sim import cosim, report
+    from climbgen.sim import cosim, report
 
     ff = sc.feedforward and not no_feedforward
     trace, metrics = cosim.run(sc, spec, work, feedforward=ff, encoder=encoder,
@@ -138,7 +138,7 @@ def experiment_cmd(ctx: click.Context, kind: str, axis: str | None, out: Path,
     nonlinear plant, free on the bench (friction, no gravity, no adhesion).  The log is what a
     robot would stream on its log UART: feed it to climbgen identify (docs/identify.md).
     """
-    from sim import experiment_cli
+    from climbgen.sim import experiment_cli
 
     o = ctx.obj
     spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
@@ -185,7 +185,7 @@ def emulate_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_fe
     <scenario>.csv and <scenario>.uart into --out.  With --bootloader the board is programmed
     the way a user programs an Uno first.
     """
-    from sim.emulate import main as emulate_main
+    from climbgen.sim.emulate import main as emulate_main
 
     o = ctx.obj
     spec = load_spec(one_config(ctx, config_path), o["pole"], o["ts"], o["discretization"])
@@ -195,7 +195,7 @@ def emulate_cmd(ctx: click.Context, scenarios: tuple[str, ...], out: Path, no_fe
         if not (style["json"] or style["quiet"]):
             click.echo(line)
     if style["json"]:
-        from sim import report
+        from climbgen.sim import report
 
         metrics = (report.read_metrics(out / "metrics.json") or {}).get("scenarios", {})
         click.echo(json.dumps({"out": str(out), "scenarios": {
@@ -247,7 +247,7 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
     import shlex
     import time
 
-    from sim import robust, robust_report, scenarios as scen
+    from climbgen.sim import robust, robust_report, scenarios as scen
 
 
     o = ctx.obj
@@ -266,7 +266,7 @@ def robust_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None,
     output.check_dir(out)
     library = None
     if scheduler is None:                    # build once here for every local worker
-        from sim import cosim
+        from climbgen.sim import cosim
         library = str(cosim.firmware_for(spec, sc.feedforward))
     tasks = robust.chunks(samples, chunk, spread=sp, spec=spec, plant_spec=None, scenario=sc,
                           seed=seed, feedforward=sc.feedforward, library=library)
@@ -332,7 +332,7 @@ def tune_cmd(ctx: click.Context, scenario_name: str, config_path: Path | None, m
     """
     import math
 
-    from sim import scenarios as scen, tune
+    from climbgen.sim import scenarios as scen, tune
 
 
     o = ctx.obj

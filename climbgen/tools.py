@@ -14,7 +14,7 @@ from pathlib import Path
 
 import click
 
-from codegen.config import ConfigError
+from climbgen.codegen.config import ConfigError
 
 from .common import ToolError
 
@@ -56,8 +56,8 @@ def pil_cmd(tree: Path, work: Path | None, target_names: str, unit_names: str,
     ATmega328P (simavr) and prints one line per (unit, target).  Exit status 0 only if every
     output of every target matched (docs/pil.md; `make pil`).
     """
-    from sim.pil import targets
-    from sim.pil.run import DEFAULT_SEED, back_to_back, table
+    from climbgen.sim.pil import targets
+    from climbgen.sim.pil.run import DEFAULT_SEED, back_to_back, table
 
     names = _names(target_names, "--targets", list(targets.TARGETS))
     with tempfile.TemporaryDirectory(prefix="pil-") as tmp:
@@ -85,8 +85,8 @@ def cost_cmd(report: Path | None, tree: Path | None, work: Path | None) -> None:
     Exact counts on simavr (ATmega328P) and QEMU (Cortex-M3/M0+), with the CPU load at the
     design's Ts (docs/pil.md).  Give exactly one of --report and --tree.
     """
-    from sim.pil.cost import collect, write_report
-    from sim.pil.targets import PilError
+    from climbgen.sim.pil.cost import collect, write_report
+    from climbgen.sim.pil.targets import PilError
 
     if (report is None) == (tree is None):
         raise ConfigError("--report/--tree", None, "give exactly one of them", "command line")
@@ -108,8 +108,8 @@ def cost_cmd(report: Path | None, tree: Path | None, work: Path | None) -> None:
 @click.option("--write", is_flag=True, help="Also write TREE/SIZES.md (a generated file).")
 def sizes_cmd(tree: Path | None, write: bool) -> None:
     """Flash and RAM per module and per port, built with the cross compilers (markdown)."""
-    from codegen import config, output, pipeline, render
-    from sim import bench_sizes
+    from climbgen.codegen import config, output, pipeline, render
+    from climbgen.sim import bench_sizes
 
     if write and tree is None:
         raise ConfigError("--write", True, "needs --tree (the tree SIZES.md belongs to)",
@@ -133,8 +133,8 @@ def sizes_cmd(tree: Path | None, write: bool) -> None:
 @click.option("--tree", type=_DIR, required=True, help="A generated tree.")
 def table_variant_cmd(tree: Path) -> None:
     """The trajectory's table variant against the generated one: same outputs, their cost."""
-    from sim.pil.table_variant import compare
-    from sim.pil.targets import PilError
+    from climbgen.sim.pil.table_variant import compare
+    from climbgen.sim.pil.targets import PilError
 
     with tempfile.TemporaryDirectory(prefix="pil-table-") as tmp:
         try:
@@ -156,7 +156,7 @@ def bench_cmd(out: Path, only: str | None) -> None:
 
     Nothing is asserted: each benchmark measures and prints.
     """
-    from sim import bench
+    from climbgen.sim import bench
 
     names = [name for name, _, _ in bench.BENCHES]
     chosen = None if only is None else _names(only, "--only", names)
@@ -177,7 +177,7 @@ def longrun_cmd(hours: float, goal_log2: float, out: Path) -> None:
     Exit status 0 only if the error trace far away matches the one near zero within one count
     and no fault latched (`make longrun`).
     """
-    from sim import longrun
+    from climbgen.sim import longrun
 
     if not longrun.campaign(out, hours, goal_log2, log=click.echo):
         raise ToolError("longrun: the error trace differs far away or a fault latched")
@@ -194,7 +194,7 @@ def arduino_build_cmd(library: Path, work: Path | None, fqbn: str | None) -> Non
     LIBRARY is what climbgen --arduino DIR wrote, or a generated tree; prints the IDE's flash
     and RAM lines per sketch.
     """
-    from sim import arduino
+    from climbgen.sim import arduino
 
     board = fqbn or arduino.DEFAULT_FQBN
     exe = arduino.builder()
@@ -220,7 +220,7 @@ def build_check_cmd(firmware: Path, objects: Path) -> None:
 
     Prints one line per target; exit status 1 if one failed.
     """
-    from sim import build_check
+    from climbgen.sim import build_check
 
     if build_check.build(firmware, objects):
         raise ToolError("build-check: a target failed to build (above)")
@@ -241,7 +241,7 @@ def fuzz_cmd(out: Path, seconds: int, ticks: int, tree: Path | None) -> None:
     Builds with clang (UBSan + ASan), runs fz_random with three seeds, then each libFuzzer
     target for --time seconds (docs/verification.md).  Exit status 0 only if nothing failed.
     """
-    from sim.fuzz import build
+    from climbgen.sim.fuzz import build
 
     missing = build.missing_tools()
     if missing:

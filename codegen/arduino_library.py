@@ -3,7 +3,7 @@
 The generated tree (``firmware/``) holds every source once.  The Arduino IDE (library format
 1.5) and PlatformIO compile only what is under a library's ``src/``, so the library is an
 arrangement of the tree's own files, each copied byte for byte (banner and hash included: the
-writer of :mod:`codegen.output` recognises them in DIR exactly as in the tree):
+writer of :mod:`climbgen.codegen.output` recognises them in DIR exactly as in the tree):
 
 ==================================  ===================================================
 library                             generated tree
@@ -20,8 +20,8 @@ library                             generated tree
 library: the Arduino core has the ``main()``.  :func:`layout` is pure (a mapping in, a mapping
 out); :func:`zip_bytes` makes the zip the IDE's *Add .ZIP Library* takes, the same bytes for the
 same tree (fixed timestamps, modes and order).  :func:`check_outputs` and :func:`write` write
-both through :mod:`codegen.output` (the contract of ``--out``); :func:`zip_state` recognises a
-zip climbgen wrote by the hash in its archive comment.
+both through :mod:`climbgen.codegen.output` (the contract of ``--out``); :func:`zip_state`
+recognises a zip climbgen wrote by the hash in its archive comment.
 """
 
 from __future__ import annotations
@@ -151,7 +151,7 @@ def zip_state(path: Path) -> str:
 def check_outputs(library: Mapping[str, str | bytes], directory: Path | None,
                   zip_file: Path | None, force: bool, version: str) -> bytes | None:
     """Validate ``--arduino DIR`` and ``--arduino-zip FILE`` before anything is written (the
-    contract of :mod:`codegen.output`); returns the zip's bytes (None without a zip).
+    contract of :mod:`climbgen.codegen.output`); returns the zip's bytes (None without a zip).
 
     ``version``: the climbgen version named in the zip's banner.  Raises OutputError (exit 1):
     a hand-edited or foreign file in DIR, a file at FILE that is not a climbgen zip (or one
@@ -176,7 +176,7 @@ def check_outputs(library: Mapping[str, str | bytes], directory: Path | None,
 
 def write(library: Mapping[str, str | bytes], directory: Path | None, zip_file: Path | None,
           force: bool, zipped: bytes | None) -> None:
-    """Write what :func:`check_outputs` validated, each through :mod:`codegen.output`."""
+    """Write what :func:`check_outputs` validated, each through :mod:`climbgen.codegen.output`."""
     if directory is not None:
         output.write_tree(directory, library, force=force, option="--arduino")
     if zip_file is not None and zipped is not None:

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from . import stm32_map
-from .errors import ConfigError  # raised here; codegen.config.ConfigError stays its name
+from .errors import ConfigError  # raised here; climbgen.codegen.config.ConfigError stays its name
 
 #: Fastest allowed pole, as a fraction of the sample rate: ``|pole| * ts <= MAX_POLE_TS``.
 #: With four poles at p and the controller pole at -(4p + B), |p|*Ts = 0.2 already puts the
@@ -147,7 +147,7 @@ class RobotSpec:
     queue_length: int = 8
     experiment: ExperimentSpec = ExperimentSpec()
     #: ``[stm32]``: the Cortex-M port's timers and pins per STM32 family
-    #: (:class:`codegen.stm32_map.FamilyMap`); () = the defaults, filled in by from_mapping.
+    #: (:class:`climbgen.codegen.stm32_map.FamilyMap`); () = the defaults, filled in by from_mapping.
     stm32: tuple[Any, ...] = ()
     source: str = field(default="built-in paper robot", compare=False)
 

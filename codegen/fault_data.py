@@ -1,17 +1,18 @@
 """Fault-detection data: the integer thresholds of ``fault.c`` (``d["faults"]``, render input).
 
-``fault_data(spec)`` turns each axis' :class:`codegen.config.FaultSpec` (PWM fractions, counts,
-radians, seconds) into what the C compares against, exactly and deterministically:
+``fault_data(spec)`` turns each axis' :class:`climbgen.codegen.config.FaultSpec` (PWM fractions,
+counts, radians, seconds) into what the C compares against, exactly and deterministically:
 
 * command thresholds in Q14: ``ceil(duty * 2^14)`` (decimal-exact), so ``|cmd| >= threshold``
   is exactly ``|cmd| / 2^14 >= duty``;
-* times in ticks of Ts: ``round(t / ts)`` ties up (:func:`codegen.config.fault_ticks`); 0 = off;
+* times in ticks of Ts: ``round(t / ts)`` ties up (:func:`climbgen.codegen.config.fault_ticks`); 0 =
+  off;
 * the tracking limit in Q4 counts (1/16 count): ``round(rad * counts_per_rev / (2 pi) * 16)``;
 * the jump limit in counts per tick: by default the controller's speed clamp
-  (:func:`codegen.fixedpoint.dy_limit`: ``max_speed_rad_s`` per tick, rounded up).
+  (:func:`climbgen.codegen.fixedpoint.dy_limit`: ``max_speed_rad_s`` per tick, rounded up).
 
 The templates only print these numbers; the bit-exact Python model of the C is
-:mod:`codegen.fault_model`, and the meaning of every detector is in docs/faults.md.
+:mod:`climbgen.codegen.fault_model`, and the meaning of every detector is in docs/faults.md.
 """
 
 from __future__ import annotations

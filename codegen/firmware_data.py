@@ -19,7 +19,7 @@ from typing import Any
 from . import stm32_map
 from .config import RobotSpec
 
-#: Q14 command scale of the controller (1.0 == full PWM), see :mod:`codegen.fixedpoint`.
+#: Q14 command scale of the controller (1.0 == full PWM), see :mod:`climbgen.codegen.fixedpoint`.
 CMD_ONE = 1 << 14
 
 #: Core sources of every build, in link order.  ``trajectory.c`` comes from the trajectory
@@ -314,7 +314,7 @@ def _cortex(spec: RobotSpec, ts: Fraction, freq_hz: int) -> dict[str, Any]:
         memory[f"ports/cortex-m/{name}"] = {
             "flash_origin": flash[0], "flash_length": flash[1],
             "ram_origin": ram[0], "ram_length": ram[1], "what": f"QEMU {machines}"}
-    # Pins: per family from robot.toml [stm32.<family>] (codegen.stm32_map); the summary
+    # Pins: per family from robot.toml [stm32.<family>] (climbgen.codegen.stm32_map); the summary
     # rows list a value once when every family uses it.
     maps = {t["family"]: t["map"] for t in targets}
     pins = []

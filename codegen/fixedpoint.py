@@ -10,9 +10,9 @@ grows with absolute position)::
 
 with ``e`` the tracking error (counts, from ``ref - pos``), ``dy`` the position increment per tick
 (counts), ``lambda = 1 - zo``.  Unsaturated, this is exactly ``R u = T e - (S - T) y`` of
-:mod:`codegen.discrete`; saturated, it is the Astrom-Wittenmark anti-windup form with the observer
-polynomial ``(z - zo)^2``: the states follow the *applied* command.  The u -> w path has DC gain
-exactly 1 in integers (each state is an accumulator that stops only when its input equals its
+:mod:`climbgen.codegen.discrete`; saturated, it is the Astrom-Wittenmark anti-windup form with the
+observer polynomial ``(z - zo)^2``: the states follow the *applied* command.  The u -> w path has DC
+gain exactly 1 in integers (each state is an accumulator that stops only when its input equals its
 output), so the integral action is exact: at rest with any constant load, ``e = 0``.
 
 Integer formats (chosen automatically, per axis):

@@ -8,8 +8,8 @@ quantized realization and the float RST controller), so the plots show what the 
 
 Deterministic bytes: matplotlib's object API with the Agg canvas (no pyplot, no global
 backend), default rc parameters, fixed size and dpi, and no ``Software`` metadata; each PNG then
-gets its banner chunk (:mod:`codegen.png_banner`).  matplotlib is imported only here, only when
-plots are asked for.
+gets its banner chunk (:mod:`climbgen.codegen.png_banner`).  matplotlib is imported only here, only
+when plots are asked for.
 """
 
 from __future__ import annotations

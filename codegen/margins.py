@@ -1,8 +1,8 @@
 """Stability margins of the discrete loop that runs, broken at the plant input.
 
 The loop gain is ``L(z) = S(z) Bz(z) / (R(z) Az(z))``: the RST controller (float, or the
-integer controller's exact coefficients, :func:`codegen.analysis.quantized_rst`) times the ZOH
-plant in counts per PWM.  It is evaluated on the unit circle ``z = exp(j w Ts)`` for
+integer controller's exact coefficients, :func:`climbgen.codegen.analysis.quantized_rst`) times the
+ZOH plant in counts per PWM.  It is evaluated on the unit circle ``z = exp(j w Ts)`` for
 ``0 < w <= pi/Ts``; crossings found on a log grid are refined by bisection, the modulus margin by golden-section
 search (no scipy.optimize: its import alone would double the generation time).
 

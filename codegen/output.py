@@ -64,7 +64,7 @@ def _state(path: Path) -> str:
             if (png_banner.KEYWORD if png else HASH_TAG.encode()) not in head:
                 return "foreign"
             data = head + fh.read()
-        if png:  # the plots carry their hash in a tEXt chunk (codegen.png_banner)
+        if png:  # the plots carry their hash in a tEXt chunk (climbgen.codegen.png_banner)
             recorded, actual = png_banner.hashes(data)
             if recorded is None:
                 return "foreign"

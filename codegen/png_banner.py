@@ -1,8 +1,8 @@
 """The generated-file banner of a PNG: a tEXt chunk holding the SHA-256 of the rest of the file.
 
-Text outputs carry their body hash in a comment banner (:mod:`codegen.render`); a PNG carries
-it in a ``tEXt`` chunk with keyword ``climbgen-sha256`` right after ``IHDR``, so that
-:mod:`codegen.output` can tell a generated plot from one that was edited or is not ours.
+Text outputs carry their body hash in a comment banner (:mod:`climbgen.codegen.render`); a PNG
+carries it in a ``tEXt`` chunk with keyword ``climbgen-sha256`` right after ``IHDR``, so that
+:mod:`climbgen.codegen.output` can tell a generated plot from one that was edited or is not ours.
 """
 
 from __future__ import annotations

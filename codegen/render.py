@@ -99,7 +99,7 @@ def emitted(path: str, data: dict[str, Any]) -> bool:
 def template_dir() -> Path:
     """The installed templates (package data), or the source tree's ``templates/``."""
     try:
-        path = Path(str(resources.files("codegen.templates")))
+        path = Path(str(resources.files("climbgen.templates")))
         if (path / TEMPLATES[0][0]).is_file():
             return path
     except ModuleNotFoundError:

@@ -3,7 +3,7 @@ real-valued reference.
 
 The integer model mirrors every C operation (Python's ``>>`` floors like ``traj_asr64``; the
 sign-magnitude products truncate like ``traj_smulshr`` and ``traj_mulv``) and asserts every range
-that :mod:`codegen.trajectory_data` proves, so a test that drives it is also a test of the
+that :mod:`climbgen.codegen.trajectory_data` proves, so a test that drives it is also a test of the
 proof.  Units: positions and targets in counts, references in Q4 counts (1/16 count), durations
 and dwells in ticks.  :func:`exact_offsets` is the real-valued trajectory in exact rational
 arithmetic, the yardstick for the error bound.
@@ -171,7 +171,8 @@ class TrajModel:
     The producer side (``push``, ``prepare``) and the consumer side (``step``) share only what
     the C publishes: the queue and the ``ready`` flag of the spare coefficient buffer.
     ``prepare`` is one slice of ``traj_prepare``; the coefficients of a move become visible to
-    ``step`` after :func:`codegen.trajectory_data.prep_slices` slices (1 for a 1-tick move).
+    ``step`` after :func:`climbgen.codegen.trajectory_data.prep_slices` slices (1 for a 1-tick
+    move).
     """
 
     cfg: TrajConfig

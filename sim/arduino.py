@@ -4,7 +4,7 @@ Usage: ``climbgen arduino-build LIBRARY_DIR [--work DIR] [--fqbn arduino:avr:uno
 
 LIBRARY_DIR is the Arduino library ``climbgen --arduino LIBRARY_DIR`` wrote (``make arduino``:
 build/arduino/climbgen), or a generated firmware tree, whose library layout
-(codegen.arduino_library) is then written first.  It is copied into a scratch
+(climbgen.codegen.arduino_library) is then written first.  It is copied into a scratch
 ``libraries/climbgen`` folder and every ``examples/<name>/<name>.ino`` is compiled by ``arduino-builder`` (Debian packages
 arduino-builder and arduino-core-avr) exactly as the Arduino IDE 1.8 would: same core, same
 recipes, same size report.  Debian's core 1.8.7 with avr-gcc 5.4 needs ``-DDECIMAL_DIG=17`` for
@@ -22,7 +22,7 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from codegen import arduino_library, output
+from climbgen.codegen import arduino_library, output
 
 #: Where Debian installs the AVR core (hardware/arduino/avr) and the builder's own platform.txt.
 HARDWARE_DIRS: tuple[str, ...] = ("/usr/share/arduino/hardware", "/usr/share/arduino-builder")

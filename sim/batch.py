@@ -2,12 +2,13 @@
 
 One ctypes call per tick steps every robot's firmware (``host_batch_tick`` of
 ports/host/host_batch.c: per robot its own ``climbgen_t`` and HAL, the public tick API), one
-:class:`sim.vecplant.VecPlant` step advances every robot's wheels.  The sequence of a tick is
-exactly that of :func:`sim.cosim.run` (events, moves, counters in, tick, pins out, plant step),
-with the same preroll, the same error definition and the same metrics (:mod:`sim.metrics`),
-accumulated per tick instead of from stored traces.  The design (firmware) is the same for every
-robot; the plants differ (one :class:`sim.scenarios.Scenario` per robot, e.g. with plant
-overrides drawn by :mod:`sim.robust`).  Counter input only.
+:class:`climbgen.sim.vecplant.VecPlant` step advances every robot's wheels.  The sequence of a tick
+is exactly that of :func:`climbgen.sim.cosim.run` (events, moves, counters in, tick, pins out, plant
+step), with the same preroll, the same error definition and the same metrics
+(:mod:`climbgen.sim.metrics`), accumulated per tick instead of from stored traces.  The design
+(firmware) is the same for every robot; the plants differ (one
+:class:`climbgen.sim.scenarios.Scenario` per robot, e.g. with plant overrides drawn by
+:mod:`climbgen.sim.robust`).  Counter input only.
 """
 
 from __future__ import annotations
@@ -21,8 +22,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from codegen import config
-from codegen.fault_data import names as fault_names
+from climbgen.codegen import config
+from climbgen.codegen.fault_data import names as fault_names
 
 from .cosim import (PREROLL_S, _events, _targets, check_fault_axes, firmware_for,
                     make_plant)
@@ -30,7 +31,7 @@ from .harness import FORMAT_VERSION, BuildError
 from .scenarios import Scenario
 from .vecplant import VecPlant
 
-#: per-axis metrics of a batch run (arrays of shape (robots, axes)), as in sim.metrics (all
+#: per-axis metrics of a batch run (arrays of shape (robots, axes)), as in climbgen.sim.metrics (all
 #: but u_noise_rms, which needs the whole command trace)
 METRICS = ("max_abs_error_rad", "rms_error_rad", "final_error_rad", "max_abs_u",
            "saturated_fraction", "overshoot_rad", "min_position_rad", "max_abs_error_counts",
@@ -265,7 +266,7 @@ def _run(scenarios: Sequence[Scenario], spec: config.RobotSpec, cache_dir: Path 
         for a in range(na):
             _queue(fw, a, moves[a], pending[a], origin[a::na], kc[a], ts, k, names[a], sc0)
         step()
-        # per-move target for the overshoot (the nominal schedule, as sim.metrics)
+        # per-move target for the overshoot (the nominal schedule, as climbgen.sim.metrics)
         for a in range(na):
             t = timeline[a](k)
             if seg_target[a] is None or t != seg_target[a]:
@@ -345,7 +346,8 @@ def _queue(fw: BatchFirmware, a: int, moves: tuple, pending: np.ndarray, origin:
 
 
 def metrics_of(m: dict[str, np.ndarray], robot: int, names: Sequence[str]) -> dict[str, dict]:
-    """One robot's metrics in the layout of sim.metrics.metrics (for comparison and reports)."""
+    """One robot's metrics in the layout of climbgen.sim.metrics.metrics (for comparison and
+    reports)."""
     out: dict[str, dict] = {}
     for a, name in enumerate(names):
         row = {k: float(m[k][robot, a]) for k in METRICS if k not in ("fault_code",

@@ -76,7 +76,7 @@ def bench_sim_case2() -> Result:
 
 def bench_margins(runs: int = 5) -> Result:
     """In-process time of the margins, A/B ranges and noise of every axis of the paper robot."""
-    from codegen import config, discrete, fixedpoint, pipeline
+    from climbgen.codegen import config, discrete, fixedpoint, pipeline
 
     spec = config.paper_robot()
     prepared = []
@@ -106,8 +106,8 @@ def bench_tune() -> Result:
 
 def bench_cosim() -> Result:
     """Wall time of the four built-in scenarios (firmware already built), ticks per second."""
-    from codegen import config
-    from sim import cosim, scenarios
+    from climbgen.codegen import config
+    from climbgen.sim import cosim, scenarios
 
     spec = config.paper_robot()
     with tempfile.TemporaryDirectory() as tmp:
@@ -126,8 +126,8 @@ def bench_batch(n: int = 1000) -> Result:
     """case3 for ``n`` identical robots in one batch (sim/batch.py) against the single-robot
     loop (sim/cosim.py), same firmware, same run; and ``n`` drawn robots (the default spread
     of climbgen robust, one process), whose plants leave lock step."""
-    from codegen import config
-    from sim import batch, cosim, robust, scenarios
+    from climbgen.codegen import config
+    from climbgen.sim import batch, cosim, robust, scenarios
 
     spec = config.paper_robot()
     sc = scenarios.BUILTIN["case3"]
@@ -153,8 +153,8 @@ def bench_batch(n: int = 1000) -> Result:
 
 def bench_sizes() -> Result:
     """Flash and RAM (bytes) of the whole two-axis firmware image per port (needs toolchains)."""
-    from codegen import config, output, pipeline, render
-    from sim import bench_sizes as sizes
+    from climbgen.codegen import config, output, pipeline, render
+    from climbgen.sim import bench_sizes as sizes
 
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "fw"
@@ -174,8 +174,8 @@ def bench_sizes() -> Result:
 def bench_arduino() -> Result:
     """Flash and RAM (bytes) of every Arduino example as arduino-builder reports them for
     arduino:avr:uno (the IDE's numbers); empty without arduino-builder / arduino-core-avr."""
-    from codegen import config, output, pipeline, render
-    from sim import arduino
+    from climbgen.codegen import config, output, pipeline, render
+    from climbgen.sim import arduino
 
     exe = arduino.builder()
     if exe is None:
@@ -190,7 +190,7 @@ def bench_arduino() -> Result:
 
 def bench_pil_cost() -> Result:
     """Cycles (ATmega328P), instructions (Cortex-M3/M0+), flash and RAM of the generated code."""
-    from sim.pil import cost
+    from climbgen.sim.pil import cost
 
     return dict(cost.bench())
 
@@ -199,9 +199,9 @@ def bench_emulate() -> Result:
     """Emulated MHz of the whole AVR image against the plant (case3, sim/emulate; needs
     avr-gcc and libsimavr): emulated cycles per wall second (``emulate_mhz``) and per CPU
     second of the runner (``emulate_mhz_cpu``), and the wall time."""
-    from codegen import config
-    from sim import scenarios
-    from sim.emulate import run
+    from climbgen.codegen import config
+    from climbgen.sim import scenarios
+    from climbgen.sim.emulate import run
 
     with tempfile.TemporaryDirectory() as tmp:
         res = run.run(scenarios.BUILTIN["case3"], config.paper_robot(), Path(tmp))

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from codegen import render
-from sim.harness import build_arg
+from climbgen.codegen import render
+from climbgen.sim.harness import build_arg
 
 SIZES_FILE = "SIZES.md"
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import shutil
 import subprocess
 from pathlib import Path
-from codegen.firmware_data import WARN_FLAGS  # noqa: E402
+from climbgen.codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
 STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 TARGETS: dict[str, tuple[list[str], str]] = {

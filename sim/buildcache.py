@@ -41,10 +41,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Callable
 
-import codegen
-from codegen import output, render
-from codegen.config import RobotSpec
-from codegen.jinja_cache import cache_root
+from climbgen import codegen
+from climbgen.codegen import output, render
+from climbgen.codegen.config import RobotSpec
+from climbgen.codegen.jinja_cache import cache_root
 
 from .harness import BuildError
 

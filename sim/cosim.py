@@ -2,9 +2,9 @@
 
 ``run(scenario, spec, workdir)`` generates the firmware for ``spec`` (feedforward as the
 scenario asks), builds it with its own Makefile (once per design: ``workdir`` is the build
-cache, default the user's, :mod:`sim.buildcache`), loads it and runs it against
-:class:`sim.plant.Plant`, injecting the scenario's faults (a blocked wheel, a lost, jumping,
-reversed or shorted encoder, a heavy load; see :class:`EncoderFeed` and docs/faults.md).
+cache, default the user's, :mod:`climbgen.sim.buildcache`), loads it and runs it against
+:class:`climbgen.sim.plant.Plant`, injecting the scenario's faults (a blocked wheel, a lost,
+jumping, reversed or shorted encoder, a heavy load; see :class:`EncoderFeed` and docs/faults.md).
 Before t = 0 the robot holds its position for ``PREROLL_S`` so that the integrator has taken
 up gravity, as on a robot that was standing on the wall; only t >= 0 is recorded.
 """
@@ -16,7 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
-from codegen import config, pipeline, render
+from climbgen.codegen import config, pipeline, render
 
 from . import buildcache
 from . import params as plant_params
@@ -35,8 +35,8 @@ def firmware_for(spec: config.RobotSpec, feedforward: bool, cache_dir: Path | No
     """Generate and build the firmware (feedforward as given); returns the .so.
 
     Built once per distinct generated host library, in the build cache ``cache_dir`` (default:
-    the user's, see :mod:`sim.buildcache`); a design built before is not even derived again.
-    ``data``: ``pipeline.build(replace(spec, feedforward=feedforward))`` if the caller has it
+    the user's, see :mod:`climbgen.sim.buildcache`); a design built before is not even derived
+    again. ``data``: ``pipeline.build(replace(spec, feedforward=feedforward))`` if the caller has it
     already (climbgen tune reads the margins from it), else computed here.  ``before_build``:
     called just before the compiler starts, if it does (:func:`buildcache.host_library`)."""
     spec = replace(spec, feedforward=feedforward)

@@ -1,7 +1,7 @@
 """Co-simulate the firmware's identification experiments (``experiment.c``) on the plant.
 
 The generated firmware's host port runs ``exp_tick()`` once per Ts against one axis of
-:class:`sim.plant.Plant`; the CSV log the firmware writes through ``hal_log_write()`` is
+:class:`climbgen.sim.plant.Plant`; the CSV log the firmware writes through ``hal_log_write()`` is
 collected from the host port's FIFO (``host_log_read``), exactly the bytes a robot would send
 on its log UART.  Optional disturbances the plant itself does not model (see
 :class:`BenchNoise`) are added here, between the firmware's pins and the plant.

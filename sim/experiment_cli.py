@@ -13,9 +13,9 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from codegen import config, output
-from codegen.config import ConfigError
-from codegen.output import OutputError
+from climbgen.codegen import config, output
+from climbgen.codegen.config import ConfigError
+from climbgen.codegen.output import OutputError
 
 from . import experiment, params
 from .cosim import firmware_for

@@ -14,7 +14,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from codegen.output import OutputError
+from climbgen.codegen.output import OutputError
 
 FORMAT_VERSION = 1
 

@@ -7,8 +7,8 @@ The firmware uses wrap-safe differences only, so a move far away must behave exa
 same move at 0.  This module shows it:
 
 1. **reference**: the generated firmware (host port) against the nonlinear plant of
-   :mod:`sim.plant` on the vertical wall, 1 s of holding (the integrator takes up gravity), then
-   a move profile (pi/3 up in 0.8 s, 0.4 s rest, back down, 0.4 s rest); the error
+   :mod:`climbgen.sim.plant` on the vertical wall, 1 s of holding (the integrator takes up gravity),
+   then a move profile (pi/3 up in 0.8 s, 0.4 s rest, back down, 0.4 s rest); the error
    theta* - theta (counts) of every tick is recorded;
 2. **climb** (optional, ``physical_s``): a long sequence of the longest moves up the wall, still
    against the nonlinear plant (``make longrun``: one simulated hour of it);
@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from codegen import config, output, pipeline, render
+from climbgen.codegen import config, output, pipeline, render
 
 from .cosim import PREROLL_S, bridge, make_plant
 from .harness import BuildError, HostFirmware

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from codegen.fault_data import names as fault_names
-from codegen.noise import centred_residual, window
+from climbgen.codegen.fault_data import names as fault_names
+from climbgen.codegen.noise import centred_residual, window
 
 from .trace import AxisTrace, Trace
 
@@ -51,7 +51,7 @@ def u_noise_rms(u: np.ndarray, desired: np.ndarray, ts: float) -> float:
     """RMS (PWM) of u minus its centred 0.02 s moving average, on the ticks where theta* moves.
 
     The moving average carries the commanded motion; what is left is the command noise that
-    encoder quantization causes (codegen.noise predicts it as ``u_noise.rms_hp_pwm``).
+    encoder quantization causes (climbgen.codegen.noise predicts it as ``u_noise.rms_hp_pwm``).
     """
     n = window(ts)
     res = centred_residual(u, n)

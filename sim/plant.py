@@ -1,6 +1,6 @@
 """Nonlinear plant of the two-wheel magnetic climbing robot, one controller period at a time.
 
-Per wheel axis (all at the wheel, see :mod:`sim.params` and docs/plant.md)::
+Per wheel axis (all at the wheel, see :mod:`climbgen.sim.params` and docs/plant.md)::
 
     J_w dw/dt = K_u u - D w - tau_g - F(w),      dtheta/dt = w
 

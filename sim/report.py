@@ -14,20 +14,20 @@ import json
 import threading
 from pathlib import Path
 
-from codegen.output import OutputError, write_files
+from climbgen.codegen.output import OutputError, write_files
 
 from .scenarios import Scenario
 from .trace import Trace
 
 
 def preload_plots() -> None:
-    """Import :mod:`sim.plots` (matplotlib, about half a second) in a background thread.
+    """Import :mod:`climbgen.sim.plots` (matplotlib, about half a second) in a background thread.
 
     Matplotlib is imported only when a plot is written.  A command that will write one passes
     this as the build cache's ``before_build``: the import then runs on the second core while the
     main thread only waits for the compiler (it imports nothing meanwhile, so the two cannot
     contend for a module), and the later ``from .plots import plot`` waits for it to finish."""
-    threading.Thread(target=importlib.import_module, args=("sim.plots",), daemon=True,
+    threading.Thread(target=importlib.import_module, args=("climbgen.sim.plots",), daemon=True,
                      name="climbgen-preload-plots").start()
 
 
@@ -56,7 +56,7 @@ def write(out: Path, scenario: Scenario, trace: Trace, metrics: dict, meta: dict
           title_suffix: str = "") -> list[Path]:
     """Write <name>.png, <name>.csv, then metrics.json into ``out``; return the paths.
 
-    Each file is replaced atomically (codegen.output); metrics.json comes last, so that an
+    Each file is replaced atomically (climbgen.codegen.output); metrics.json comes last, so that an
     interrupted run's metrics.json lists only scenarios whose plot and trace are written (its
     "writing" list names the scenario before them, so that a re-run knows them as its own).
     A <name>.png/.csv that metrics.json does not list is a user's file: OutputError, untouched.

@@ -26,10 +26,10 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
-from codegen import config
-from codegen.config import ConfigError
-from codegen.fault_data import names as fault_names
-from codegen.progress import Progress as _Progress
+from climbgen.codegen import config
+from climbgen.codegen.config import ConfigError
+from climbgen.codegen.fault_data import names as fault_names
+from climbgen.codegen.progress import Progress as _Progress
 
 from . import batch
 from . import params as plant_params

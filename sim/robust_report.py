@@ -23,7 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from codegen import output  # noqa: E402
+from climbgen.codegen import output  # noqa: E402
 
 from .robust import PERCENTILES, STAT_METRICS, Robot  # noqa: E402
 from .scenarios import Scenario  # noqa: E402
@@ -138,8 +138,9 @@ def write(out: Path, doc: dict[str, Any], m: dict[str, np.ndarray],
           names: Sequence[str], title: str) -> list[Path]:
     """Write everything into ``out`` (created); return the paths written.
 
-    Rendered into a private temporary directory, then written with codegen.output.write_files
-    (each file staged beside its target and renamed; a failure changes nothing in ``out``).
+    Rendered into a private temporary directory, then written with
+    climbgen.codegen.output.write_files (each file staged beside its target and renamed; a failure
+    changes nothing in ``out``).
     """
     output.check_dir(out)
     with tempfile.TemporaryDirectory(prefix="climbgen-robust-") as name:

@@ -62,8 +62,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from codegen.config import ConfigError, RobotSpec
-from codegen.trajectory_data import MAX_DELTA_COUNTS, max_ticks
+from climbgen.codegen.config import ConfigError, RobotSpec
+from climbgen.codegen.trajectory_data import MAX_DELTA_COUNTS, max_ticks
 
 STEP_RAD = math.pi / 3
 #: A scenario's name names its output files (<name>.png, <name>.csv in --out): a plain file

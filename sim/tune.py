@@ -3,8 +3,8 @@
 For a scenario, the quadruple pole p is swept per axis with co-simulation of the generated
 firmware against the nonlinear plant.  A pole is *admissible* for an axis when, on that run,
 max |u| <= max_u, u_noise_rms <= max_noise (sim/metrics.py), and the design's margins are above
-the warning limits of codegen.robustness (phase margin >= 30 deg, modulus margin >= 0.4, stable
-for A x [0.7, 1.5]).  The tuner picks the fastest admissible pole (most negative p).
+the warning limits of climbgen.codegen.robustness (phase margin >= 30 deg, modulus margin >= 0.4,
+stable for A x [0.7, 1.5]).  The tuner picks the fastest admissible pole (most negative p).
 
 Sweep: every pole of COARSE_POLES that the sample time allows (|p| Ts <= 0.2) is given to all axes
 at once (one firmware build and one run per pole); then REFINE_ROUNDS rounds that, per axis, try
@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
-from codegen import config, output, pipeline, robustness
+from climbgen.codegen import config, output, pipeline, robustness
 
 from .scenarios import Scenario
 
@@ -291,7 +291,7 @@ def write(out: Path, spec: config.RobotSpec, scenario: Scenario, lim: Limits, re
           ) -> list[Path]:
     """tune.json, tune.md (table and snippet), robot-poles.toml and pareto.png into ``out``.
 
-    Written with codegen.output.write_files: a failure leaves the previous files.
+    Written with climbgen.codegen.output.write_files: a failure leaves the previous files.
     """
     snip = snippet(spec, res)
     final = "\n".join(f"- {p.axis}: pole {p.pole:g}: max abs e {p.max_abs_error_rad * 1e3:.3f} "

@@ -1,8 +1,8 @@
-"""The plant of :mod:`sim.plant` for many robots at once: numpy arrays over every wheel.
+"""The plant of :mod:`climbgen.sim.plant` for many robots at once: numpy arrays over every wheel.
 
 :class:`VecPlant` holds M = (robots x axes) independent wheel axes and advances them all by one
 controller period per :meth:`VecPlant.step`, with the physics and the integration scheme of
-:class:`sim.plant.Plant` element by element: the same per-axis constants (taken from scalar
+:class:`climbgen.sim.plant.Plant` element by element: the same per-axis constants (taken from scalar
 ``Plant`` objects, so the parameter derivation exists once), the same decisions (stuck / Karnopp
 band / fast linear period / substepped Stribeck region), the same RK4 substeps and the same
 zero-crossing location (the scalar routine, called for the few wheels whose velocity crosses
@@ -11,7 +11,7 @@ two agree to rounding (tests/test_batch.py: within 1e-9 rad over a whole case-3 
 
 Layout: element ``r * n_axes + a`` is axis ``a`` of robot ``r`` (robot-major), the layout of the
 batch firmware's arrays (ports/host/host_batch.h).  Counter input only: no A/B edge lists.
-Units as in :mod:`sim.plant`: rad, rad/s, signed PWM duty.
+Units as in :mod:`climbgen.sim.plant`: rad, rad/s, signed PWM duty.
 """
 
 from __future__ import annotations

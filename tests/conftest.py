@@ -20,8 +20,8 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from codegen import config, pipeline, render  # noqa: E402
-from codegen.firmware_data import WARN_FLAGS  # noqa: E402
+from climbgen.codegen import config, pipeline, render  # noqa: E402
+from climbgen.codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
 STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
@@ -72,10 +72,10 @@ def need_tool(name: str) -> str:
     return path
 
 
-def need_target(name: str):  # -> sim.pil.targets.Target
+def need_target(name: str):  # -> climbgen.sim.pil.targets.Target
     """A target of the cross-run harness, if its toolchain is installed: skip without it
     locally, fail in CI."""
-    from sim.pil import targets
+    from climbgen.sim.pil import targets
 
     t = targets.TARGETS[name]
     for tool in t.tools:
@@ -118,7 +118,7 @@ def paper_spec() -> config.RobotSpec:
 def build_cache() -> Path:
     """The session's firmware build cache ($CLIMBGEN_CACHE_DIR, see pytest_configure): every
     design is derived, rendered and built once for the whole suite."""
-    from sim import buildcache
+    from climbgen.sim import buildcache
 
     return buildcache.default_dir()
 
@@ -133,7 +133,7 @@ def cosim_run(build_cache: Path) -> CosimRun:
     shared, so tests only read them."""
     from dataclasses import replace
 
-    from sim import cosim
+    from climbgen.sim import cosim
 
     spec = config.paper_robot()
     runs: dict[tuple[str, bool], tuple[Any, dict]] = {}
@@ -156,11 +156,11 @@ def paper_data(paper_spec: config.RobotSpec) -> dict:
 
 @pytest.fixture(scope="session")
 def paper_run(cosim_run: CosimRun) -> Callable[..., tuple[Any, dict]]:
-    """``paper_run(name, feedforward=None)``: (trace, metrics) of ``sim.cosim.run`` of the
+    """``paper_run(name, feedforward=None)``: (trace, metrics) of ``climbgen.sim.cosim.run`` of the
     built-in scenario ``name`` (``scenarios.BUILTIN`` or ``FAULT_BUILTIN``) on the paper robot,
     run once per session whichever test asks first (the runs are deterministic): the
     :func:`cosim_run` of that scenario, so both share every run."""
-    from sim import scenarios
+    from climbgen.sim import scenarios
 
     def run(name: str, feedforward: bool | None = None) -> tuple[Any, dict]:
         return cosim_run({**scenarios.BUILTIN, **scenarios.FAULT_BUILTIN}[name], feedforward)

@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from climbgen import cli
-from codegen import arduino_library, config, output, pipeline, render
-from codegen.firmware_data import WARN_FLAGS  # noqa: E402
+from climbgen.codegen import arduino_library, config, output, pipeline, render
+from climbgen.codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 WARN = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)

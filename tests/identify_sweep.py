@@ -21,7 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import identify_plant as ip  # noqa: E402
 
-from codegen.identify import IdentifyError, fit, friction, logs  # noqa: E402
+from climbgen.codegen.identify import IdentifyError, fit, friction, logs  # noqa: E402
 
 CPR = 1200
 S8 = [1.0, -2.0, 1.5, -0.5, -1.0, 1.0, -0.8, 0.4]

@@ -7,7 +7,7 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from codegen.config import AxisSpec
+from climbgen.codegen.config import AxisSpec
 
 
 class LinearWheel:

@@ -5,7 +5,7 @@ Every generated C file is analysed in the build configurations it is really comp
 Arduino library's ``src/`` holds, as copies of the same files), each Cortex-M family, and the
 QEMU semihosting build.  A finding is normalised to ``(tool, rule, file)`` with ``tool`` one of
 ``cppcheck`` / ``misra`` / ``gcc-analyzer`` and ``file`` relative to the tree, so it can be
-compared with :data:`codegen.deviations.DEVIATIONS`.
+compared with :data:`climbgen.codegen.deviations.DEVIATIONS`.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from codegen import render
+from climbgen.codegen import render
 
 CPPCHECK = ["cppcheck", "--enable=all", "--error-exitcode=1", "--suppress=missingIncludeSystem",
             "-q", "--template={file}:{line}:{severity}:{id}:{message}"]
@@ -117,9 +117,9 @@ def configurations(data: dict[str, Any]) -> list[Config]:
 
 def _write_scenario(tree: Path) -> None:
     """The scenario table of case3 for the avr-scenario configuration (sim/emulate/build.py)."""
-    from codegen import config
-    from sim import scenarios
-    from sim.emulate import build
+    from climbgen.codegen import config
+    from climbgen.sim import scenarios
+    from climbgen.sim.emulate import build
 
     header = tree / SCENARIO_DIR / "climbgen_scenario.h"
     header.parent.mkdir(exist_ok=True)

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from conftest import ROOT, need_tool
-from sim import harness
+from climbgen.sim import harness
 
 pytestmark = pytest.mark.slow  # a copy of the repository, co-simulated
 

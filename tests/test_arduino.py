@@ -15,8 +15,8 @@ from typing import Any
 
 import pytest
 
-from codegen import render
-from sim import arduino
+from climbgen.codegen import render
+from climbgen.sim import arduino
 
 import claims
 import fwbuild

@@ -3,8 +3,8 @@
 
 The golden tree holds every source once; the library is the tree's own files rearranged
 (byte-identical copies), the same bytes on every run, written under the output contract of
-codegen.output (README "Where the outputs go").  The Arduino builder and PlatformIO checks of
-the library are in test_arduino.py and test_platformio.py.
+climbgen.codegen.output (README "Where the outputs go").  The Arduino builder and PlatformIO checks
+of the library are in test_arduino.py and test_platformio.py.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from codegen import arduino_library, render
-from sim import arduino
+from climbgen.codegen import arduino_library, render
+from climbgen.sim import arduino
 
 import fwbuild
 from fwbuild import climbgen

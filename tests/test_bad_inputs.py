@@ -31,7 +31,7 @@ from pathlib import Path
 import pytest
 
 import fwbuild
-from codegen import config
+from climbgen.codegen import config
 from conftest import ROOT
 
 pytestmark = pytest.mark.slow  # real subprocesses of every subcommand
@@ -483,9 +483,9 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def _warm() -> None:
     """Worker start: import what the subcommands import, once."""
     import climbgen.cli  # noqa: F401
-    import codegen.identify.fit  # noqa: F401
-    import sim.cosim  # noqa: F401
-    import sim.report  # noqa: F401
+    import climbgen.codegen.identify.fit  # noqa: F401
+    import climbgen.sim.cosim  # noqa: F401
+    import climbgen.sim.report  # noqa: F401
 
 
 def _call(job: tuple[str, list[str]]) -> tuple[int, str, str]:

@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen import config, pipeline, render
+from climbgen.codegen import config, pipeline, render
 from climbgen.cli import main
-from sim import batch, buildcache, params, robust, scenarios
-from sim.plant import BridgeInput, Plant
-from sim.vecplant import VecPlant
+from climbgen.sim import batch, buildcache, params, robust, scenarios
+from climbgen.sim.plant import BridgeInput, Plant
+from climbgen.sim.vecplant import VecPlant
 
 from conftest import IN_CI, ROOT, CosimRun
 

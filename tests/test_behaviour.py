@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from codegen import config, discrete, pipeline
-from codegen.model import GpiModel
+from climbgen.codegen import config, discrete, pipeline
+from climbgen.codegen.model import GpiModel
 
 from linear_plant import LinearWheel, run
 

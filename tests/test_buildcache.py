@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 from conftest import ROOT
 
-from codegen import config, output, pipeline, render
-from sim import buildcache, cosim
+from climbgen.codegen import config, output, pipeline, render
+from climbgen.sim import buildcache, cosim
 
 
 def _counting(monkeypatch: pytest.MonkeyPatch, make: bool) -> list[dict[str, str]]:
@@ -129,7 +129,7 @@ def test_before_build_runs_only_when_the_compiler_does(tmp_path: Path,
 WARM_SIM = """
 import sys
 from climbgen import cli
-from codegen import pipeline
+from climbgen.codegen import pipeline
 
 def derive(spec):
     raise SystemExit("derived again")

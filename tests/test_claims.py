@@ -14,8 +14,8 @@ from typing import Any, Callable
 
 import pytest
 
-from codegen import config, fault_data
-from sim import scenarios
+from climbgen.codegen import config, fault_data
+from climbgen.sim import scenarios
 
 from claims import check, find, numbers, table_rows, text
 from test_faults import INJECTED, _detectable, _first, _margins

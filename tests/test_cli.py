@@ -191,7 +191,7 @@ def test_replacing_leaves_no_temporaries(tmp_path: Path) -> None:
 def test_help_documents_every_key() -> None:
     r = climbgen("--help")
     assert r.returncode == 0
-    from codegen import config
+    from climbgen.codegen import config
     for key in [*config.TOP_KEYS, *config.AXIS_KEYS]:
         assert key in r.stdout, key
     assert "--pole" in r.stdout and "--discretization" in r.stdout

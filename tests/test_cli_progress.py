@@ -1,7 +1,7 @@
 """Progress on a terminal and -q/-v/--json on every subcommand that prints a summary.
 
-Progress (codegen.progress) is drawn only on a terminal and never with -q or --json: checked
-on a fake terminal in-process, and once for real on a pseudo-terminal.  Scenario names
+Progress (climbgen.codegen.progress) is drawn only on a terminal and never with -q or --json:
+checked on a fake terminal in-process, and once for real on a pseudo-terminal.  Scenario names
 complete on every --scenario option (_CLIMBGEN_COMPLETE, click's completion, in-process).
 """
 
@@ -20,8 +20,8 @@ from typing import Any
 import pytest
 
 from climbgen import cli
-from codegen import progress
-from codegen.identify import logs
+from climbgen.codegen import progress
+from climbgen.codegen.identify import logs
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "codegen" / "samples"
@@ -59,8 +59,8 @@ def test_progress_only_on_a_terminal_and_not_quiet() -> None:
 
 
 def test_measure_shows_its_stages_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
-    from sim import bench_sizes
-    from sim.pil import cost
+    from climbgen.sim import bench_sizes
+    from climbgen.sim.pil import cost
 
     class Cycles:
         def markdown(self) -> str:
@@ -109,7 +109,7 @@ def test_robust_bar_on_a_terminal_and_json(tmp_path: Path) -> None:
 
 def _fake_tune(monkeypatch: pytest.MonkeyPatch) -> None:
     """tune.tune without the co-simulations: 3 runs, progress after each."""
-    from sim import tune
+    from climbgen.sim import tune
 
     def fake(spec: Any, scenario: Any, lim: Any, workdir: Path, workers: Any = None,
              progress: Any = None) -> Any:
@@ -141,7 +141,7 @@ def test_tune_bar_json_quiet_verbose(tmp_path: Path, monkeypatch: pytest.MonkeyP
 
 def test_emulate_json_quiet(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The summary of emulate (its metrics.json) without the emulation itself (test_emulate)."""
-    from sim.emulate import main as emulate_main
+    from climbgen.sim.emulate import main as emulate_main
 
     def fake(scenarios: Any, spec: Any, out: Path, no_ff: bool, boot: bool) -> Any:
         out.mkdir(parents=True, exist_ok=True)
@@ -173,7 +173,7 @@ def test_identify_quiet_and_progress_on_a_terminal(monkeypatch: pytest.MonkeyPat
 def test_progress_on_a_real_pty() -> None:
     """The progress as a user sees it: stderr a pseudo-terminal, in a child process."""
     master, slave = pty.openpty()
-    code = ("import sys; from codegen.identify import logs; logs.PROGRESS_BYTES = 1000; "
+    code = ("import sys; from climbgen.codegen.identify import logs; logs.PROGRESS_BYTES = 1000; "
             "from climbgen.cli import main; sys.exit(main(sys.argv[1:]))")
     try:
         proc = subprocess.run([sys.executable, "-c", code, "identify", RAMP],

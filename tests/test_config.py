@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from codegen import config
-from codegen.config import ConfigError
+from climbgen.codegen import config
+from climbgen.codegen.config import ConfigError
 
 
 def test_paper_robot_is_table_1() -> None:

@@ -21,8 +21,8 @@ import pytest
 
 import fwbuild
 from conftest import need_tool, run_cli
-from codegen import config, stm32_map
-from sim.pil import targets
+from climbgen.codegen import config, stm32_map
+from climbgen.sim.pil import targets
 
 CROSS = Path(__file__).resolve().parent / "cross"
 BASE = """

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from codegen import config
-from sim import cosim, scenarios
+from climbgen.codegen import config
+from climbgen.sim import cosim, scenarios
 
 from conftest import ROOT, CosimRun, run_cli
 
@@ -89,7 +89,8 @@ def test_case3_returns_to_zero(results: dict, axis: str) -> None:
 @pytest.mark.parametrize("axis", ["left", "right"])
 def test_case3_command_noise_matches_the_analytic_figure(results: dict, paper_data: dict,
                                                          axis: str) -> None:
-    """u_noise_rms of the co-simulation within 2 % of codegen.noise (measured: 0.7 %, 0.4 %)."""
+    """u_noise_rms of the co-simulation within 2 % of climbgen.codegen.noise (measured: 0.7 %, 0.4
+    %)."""
     want = paper_data["axes"][axis]["u_noise"]["rms_hp_pwm"]
     assert results["case3"][axis]["u_noise_rms"] == pytest.approx(want, rel=0.02)
 

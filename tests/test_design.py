@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from codegen import design
-from codegen.design import A, B, p, s
+from climbgen.codegen import design
+from climbgen.codegen.design import A, B, p, s
 
 
 def test_closed_forms_equal_corrected_table_2() -> None:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from codegen import analysis, config, design, discrete
+from climbgen.codegen import analysis, config, design, discrete
 
 SPEC = config.paper_robot()
 

@@ -1,6 +1,7 @@
 """Every command, make target, file and config key that README.md, ``--help`` and REPORT.md name
 in backticks exists: checked against the real CLI, both Makefiles, the repository, the generated
-tree and codegen.config at test time (so a new correct name passes and a wrong one fails)."""
+tree and climbgen.codegen.config at test time (so a new correct name passes and a wrong one
+fails)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from pathlib import Path
 import click
 import pytest
 
-from codegen import config, pipeline, render
+from climbgen.codegen import config, pipeline, render
 from climbgen.cli import cli
 
 ROOT = Path(__file__).resolve().parent.parent

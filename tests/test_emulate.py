@@ -15,10 +15,10 @@ import pytest
 
 from claims import check, find, numbers, table_rows, text
 from conftest import IN_CI
-from codegen import config
-from sim import cosim, scenarios
-from sim.emulate import build, run
-from sim.scenarios import Move, Scenario
+from climbgen.codegen import config
+from climbgen.sim import cosim, scenarios
+from climbgen.sim.emulate import build, run
+from climbgen.sim.scenarios import Move, Scenario
 
 pytestmark = [pytest.mark.toolchain, pytest.mark.slow]  # the whole AVR image on simavr
 

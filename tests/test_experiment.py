@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from codegen import arduino_library, config, output, pipeline
-from codegen.identify import logs
-from sim.pil import targets
+from climbgen.codegen import arduino_library, config, output, pipeline
+from climbgen.codegen.identify import logs
+from climbgen.sim.pil import targets
 
 import experiment_model as em
 import fwbuild

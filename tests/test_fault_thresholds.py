@@ -21,7 +21,7 @@ from typing import Any
 
 import pytest
 
-from codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, TRACKING,
+from climbgen.codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, TRACKING,
                                  FaultModel)
 
 import fwbuild
@@ -48,7 +48,7 @@ def detector(tmp_path_factory: pytest.TempPathFactory) -> tuple[ctypes.CDLL, lis
 def trips(lib: ctypes.CDLL, cfg: FaultCfg, ticks: list[Tick], start: int = 0) -> tuple[int, int]:
     """(first tick that latches, its code), ticks counted from 1 after fault_init at position
     ``start``; (0, 0) if none does.  The C result is also checked against
-    codegen.fault_model tick by tick."""
+    climbgen.codegen.fault_model tick by tick."""
     s = FaultState()
     lib.fault_init(ctypes.byref(s), start, 0)
     model = FaultModel(cfg_dict(cfg), start, 0)

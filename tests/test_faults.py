@@ -1,5 +1,5 @@
-"""Fault detection: configuration, the C detectors bit-exact against codegen.fault_model, latching
-and the bumpless clear through the host port, and fault-injection co-simulation.
+"""Fault detection: configuration, the C detectors bit-exact against climbgen.codegen.fault_model,
+latching and the bumpless clear through the host port, and fault-injection co-simulation.
 
 The co-simulation part checks, for every fault kind, that the firmware latches the right bit
 in the very tick the fault becomes detectable as docs/faults.md specifies (computed here from
@@ -21,11 +21,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen import config, fault_data, pipeline
-from codegen.config import ConfigError
-from codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, TRACKING,
+from climbgen.codegen import config, fault_data, pipeline
+from climbgen.codegen.config import ConfigError
+from climbgen.codegen.fault_model import (ENCODER_ERRORS, ENCODER_JUMP, RUNAWAY, STALL, TRACKING,
                                  FaultModel)
-from sim import scenarios
+from climbgen.sim import scenarios
 
 import fwbuild
 from conftest import ROOT, CosimRun, run_cli
@@ -585,8 +585,8 @@ def test_cli_reports_fault_metrics(tmp_path: Path) -> None:
 # ---- plant fault injection, generated documentation ----------------------------------------
 
 def test_plant_lock_and_external_torque() -> None:
-    from sim.params import paper_robot
-    from sim.plant import BridgeInput, Plant
+    from climbgen.sim.params import paper_robot
+    from climbgen.sim.plant import BridgeInput, Plant
 
     axes, robot = paper_robot()
     plant = Plant(axes, robot, disturbances=True)
@@ -615,7 +615,7 @@ def test_plant_lock_and_external_torque() -> None:
 
 
 def test_thresholds_reach_the_header_and_the_report() -> None:
-    from codegen import render
+    from climbgen.codegen import render
 
     files = render.render(pipeline.build(_robot(fault_tracking_time_s=0.25)))
     header = files["climbgen_config.h"]

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from codegen import config, fixedpoint, pipeline
-from codegen.model import GpiModel
+from climbgen.codegen import config, fixedpoint, pipeline
+from climbgen.codegen.model import GpiModel
 
 from conftest import build_shared
 
@@ -43,7 +43,7 @@ def lib(request: pytest.FixtureRequest, paper_tree: Path,
 def _plan(paper_spec: config.RobotSpec, name: str) -> fixedpoint.FixedPointPlan:
     data = pipeline.build(paper_spec)["axes"][name]["fixed_point"]
     ax = paper_spec.axis(name)
-    from codegen import discrete
+    from climbgen.codegen import discrete
     ctrl = discrete.discretize(ax, paper_spec.ts_s, paper_spec.discretization)
     plan, _ = pipeline.choose_plan(ax, ctrl, discrete.zoh_plant(ax, paper_spec.ts_s),
                                    paper_spec.ts_s)
@@ -156,7 +156,7 @@ def test_plan_search_prefers_byte_aligned_shifts_within_the_pole_tolerance() -> 
     """The paper's axes run S = 16 and V_SHIFT = 8 (byte moves on 8-bit CPUs), and the chosen
     plan's closed-loop poles stay within BYTE_ALIGNED_POLE_TOL |pole| of the design (or as close
     as the most precise plan)."""
-    from codegen import analysis, discrete
+    from climbgen.codegen import analysis, discrete
 
     spec = config.paper_robot()
     for ax in spec.axes:

@@ -21,7 +21,7 @@ import pytest
 import fwbuild
 from conftest import IN_CI, ROOT, need_tool
 
-from sim.fuzz import build as fzbuild
+from climbgen.sim.fuzz import build as fzbuild
 
 pytestmark = [pytest.mark.toolchain, pytest.mark.slow]  # clang sanitizers and libFuzzer
 

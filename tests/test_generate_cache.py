@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from conftest import ROOT
 
-from codegen import symbolic_cache
+from climbgen.codegen import symbolic_cache
 
 pytestmark = pytest.mark.slow  # new interpreters
 

@@ -25,10 +25,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import identify_plant as ip  # noqa: E402
 from claims import check, numbers, table_rows  # noqa: E402
 
-from codegen import config, discrete  # noqa: E402
+from climbgen.codegen import config, discrete  # noqa: E402
 from climbgen.cli import main  # noqa: E402
-from codegen.identify import IdentifyError, fit, friction, logs, report  # noqa: E402
-from codegen.identify.simulate import ReducedPlant, closed_loop, open_loop  # noqa: E402
+from climbgen.codegen.identify import IdentifyError, fit, friction, logs, report  # noqa: E402
+from climbgen.codegen.identify.simulate import ReducedPlant, closed_loop, open_loop  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 CPR = 1200
@@ -127,7 +127,7 @@ def test_multiple_step_logs_fit_jointly() -> None:
 @settings(max_examples=40, deadline=None, database=None)
 @given(a=st.floats(10, 1000), b=st.floats(0.5, 60), seed=st.integers(0, 2**16))
 def test_frictionless_simulation_is_the_zoh_plant(a: float, b: float, seed: int) -> None:
-    """Without friction, open_loop equals codegen.discrete's ZOH transfer function."""
+    """Without friction, open_loop equals climbgen.codegen.discrete's ZOH transfer function."""
     u = np.random.default_rng(seed).uniform(-1, 1, 300)
     x = open_loop(ReducedPlant.paper(a, b, 0.0, 0.0), u, 0.0, CPR, 0.001)
     axis = config.AxisSpec("x", a, b, CPR, -50.0, 100.0)

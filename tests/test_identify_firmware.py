@@ -36,9 +36,9 @@ import pytest
 from claims import check, find, numbers, table_rows, text
 import fwbuild
 from climbgen import cli
-from sim import experiment, params
-from sim.harness import HostFirmware, build_host
-from sim.plant import Disturbances, Plant
+from climbgen.sim import experiment, params
+from climbgen.sim.harness import HostFirmware, build_host
+from climbgen.sim.plant import Disturbances, Plant
 
 pytestmark = pytest.mark.slow  # co-simulated experiments
 

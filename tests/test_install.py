@@ -33,14 +33,14 @@ def test_non_editable_install_runs_elsewhere(tmp_path: Path) -> None:
         """Where the install put an import name (package data included)."""
         return target.joinpath(*package.split("."))
 
-    assert list(installed("codegen.templates").glob("*.j2")), "templates missing from the install"
+    assert list(installed("climbgen.templates").glob("*.j2")), "templates missing from the install"
     for port in ("host", "cortex-m", "avr", "avr/examples/climbgen_move"):
-        assert list(installed("codegen.templates").glob(f"ports/{port}/*.j2")), \
+        assert list(installed("climbgen.templates").glob(f"ports/{port}/*.j2")), \
             f"ports/{port} missing"
-    assert list(installed("sim.pil.support").glob("*.c")), "PIL support files missing"
-    assert list(installed("sim.fuzz").glob("fz_*.c")), "fuzz drivers missing"
+    assert list(installed("climbgen.sim.pil.support").glob("*.c")), "PIL support files missing"
+    assert list(installed("climbgen.sim.fuzz").glob("fz_*.c")), "fuzz drivers missing"
     for doc in ("identify.md", "errata.md"):  # --help and README point to them
-        assert (installed("codegen.docs") / doc).is_file(), f"docs/{doc} missing"
+        assert (installed("climbgen.docs") / doc).is_file(), f"docs/{doc} missing"
     assert (installed("climbgen") / "cli.py").is_file()
     work = tmp_path / "elsewhere"
     work.mkdir()
@@ -51,5 +51,5 @@ def test_non_editable_install_runs_elsewhere(tmp_path: Path) -> None:
                        cwd=work, env=env, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert (work / "fw" / "gpi_controller.c").is_file()
-    import codegen
+    from climbgen import codegen
     assert not Path(codegen.__file__).is_relative_to(target)

@@ -11,7 +11,7 @@ import ctypes
 
 import pytest
 
-from codegen import config, firmware_data, pipeline
+from climbgen.codegen import config, firmware_data, pipeline
 
 import fwbuild
 from fwbuild import L298nCfg, L298nOut

@@ -12,8 +12,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import codegen
-import sim
+from climbgen import codegen
+from climbgen import sim
 
 import climbgen
 from conftest import ROOT
@@ -55,7 +55,7 @@ def _imports(name: str, path: Path) -> list[tuple[str, int, str]]:
         else:
             continue
         for t in targets:
-            while t and t not in MODULES:          # `import codegen.model.x` -> the module
+            while t and t not in MODULES:          # `import climbgen.codegen.model.x` -> the module
                 t = t.rpartition(".")[0]
             if t:
                 out.append((t, node.lineno, ast.get_source_segment(source, node) or ""))

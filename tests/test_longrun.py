@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import pytest
 
-from codegen import config
-from sim import longrun
+from climbgen.codegen import config
+from climbgen.sim import longrun
 
 from claims import check, numbers, table_rows
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from climbgen import cli
-from codegen import loop_plots, png_banner
+from climbgen.codegen import loop_plots, png_banner
 
 pytestmark = pytest.mark.slow  # renders every plot with matplotlib
 

@@ -17,8 +17,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.signal import lfilter
 
-from codegen import config, discrete, fixedpoint, margins, noise, pipeline, robustness
-from codegen.analysis import char_poly
+from climbgen.codegen import config, discrete, fixedpoint, margins, noise, pipeline, robustness
+from climbgen.codegen.analysis import char_poly
 
 
 def _loops(spec: config.RobotSpec, axis: config.AxisSpec):

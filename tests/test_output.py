@@ -1,4 +1,4 @@
-"""The output-directory contract of codegen.output (README "Where the outputs go").
+"""The output-directory contract of climbgen.codegen.output (README "Where the outputs go").
 
 The directory the user named is never replaced (same inode, mode, owner), symlinks are written
 through, the user's files are never touched (same inode, bytes and mode), each generated file is
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from codegen import config, output, pipeline, render
+from climbgen.codegen import config, output, pipeline, render
 from climbgen.cli import main
 
 STALE = "ports/host/README.md"       # in tree A only: stale when B is written
@@ -315,8 +315,8 @@ def _no_firmware(*args, **kwargs):
 
 def _fake_run(spec: config.RobotSpec):
     """(trace, metrics) of 100 ticks standing still, the shapes cosim.run returns."""
-    from sim.metrics import metrics
-    from sim.trace import AxisTrace, Trace
+    from climbgen.sim.metrics import metrics
+    from climbgen.sim.trace import AxisTrace, Trace
 
     trace = Trace(t_s=[k * spec.ts_s for k in range(100)],
                   axes={a.name: AxisTrace() for a in spec.axes})
@@ -334,7 +334,7 @@ def test_interrupted_sim_lists_only_what_it_wrote(tmp_path: Path, monkeypatch, c
     trace) lists the earlier run's scenario and the first one, whose files are all there."""
     import json
 
-    from sim import cosim
+    from climbgen.sim import cosim
 
     out = tmp_path / "res"
     out.mkdir()
@@ -362,7 +362,7 @@ def test_interrupted_sim_lists_only_what_it_wrote(tmp_path: Path, monkeypatch, c
 
 def test_byte_order_mark_is_accepted(tmp_path: Path) -> None:
     """A UTF-8 BOM (as Windows editors write it) in robot.toml and a scenario file."""
-    from sim import scenarios
+    from climbgen.sim import scenarios
 
     cfg = tmp_path / "robot.toml"
     cfg.write_bytes(b"\xef\xbb\xbfpole = -45\n[axes.left]\nA = 159\nB = 11\n"
@@ -379,7 +379,7 @@ def test_sim_never_overwrites_a_users_file_with_an_output_name(tmp_path: Path, m
     run interrupted between announcing and finishing a scenario is recognised on a re-run."""
     import json
 
-    from sim import cosim
+    from climbgen.sim import cosim
 
     out = tmp_path / "res"
     out.mkdir()

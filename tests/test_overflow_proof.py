@@ -46,8 +46,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen import config, discrete, fixedpoint, pipeline
-from codegen.model import GpiModel, to_int32
+from climbgen.codegen import config, discrete, fixedpoint, pipeline
+from climbgen.codegen.model import GpiModel, to_int32
 from conftest import STRICT, build_shared, need_tool
 
 #: Signals whose bound is the state's l1 bound (plus exactly attained terms): P/B >= this.
@@ -201,7 +201,7 @@ DESIGNS = {
 @pytest.fixture(scope="module", params=sorted(DESIGNS))
 def design(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory):
     need_tool("gcc")
-    from codegen import render
+    from climbgen.codegen import render
     from conftest import write_tree
 
     spec = DESIGNS[request.param]

@@ -12,10 +12,10 @@ from hypothesis import strategies as st
 
 import fwbuild
 from conftest import ROOT, need_target, need_tool, write_tree
-from codegen import output, render
-from codegen.model import wrapdiff32
-from sim.pil import compare, cost, run, targets, tick, uut, vectors
-from sim.pil.vectors import Case, Event, Step
+from climbgen.codegen import output, render
+from climbgen.codegen.model import wrapdiff32
+from climbgen.sim.pil import compare, cost, run, targets, tick, uut, vectors
+from climbgen.sim.pil.vectors import Case, Event, Step
 
 pytestmark = [pytest.mark.toolchain, pytest.mark.slow]  # QEMU and simavr
 
@@ -346,6 +346,6 @@ def test_tick_cost_is_split_by_module(tick_unit: tick.TickUut, tmp_path: Path) -
 
 
 def test_bench_runs_the_cost_hook() -> None:
-    from sim import bench
+    from climbgen.sim import bench
 
     assert "pil_cost" in [name for name, _, _ in bench.BENCHES]

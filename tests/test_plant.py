@@ -10,8 +10,8 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete
 
-from sim import params as P
-from sim.plant import GRAY, BridgeInput, Disturbances, Plant
+from climbgen.sim import params as P
+from climbgen.sim.plant import GRAY, BridgeInput, Disturbances, Plant
 
 TS = 1e-3
 BRAKE = BridgeInput(0.0, True, True)

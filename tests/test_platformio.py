@@ -22,7 +22,7 @@ from typing import Any
 
 import pytest
 
-from codegen import render
+from climbgen.codegen import render
 
 import fwbuild
 from conftest import IN_CI, need_tool

@@ -13,9 +13,9 @@ from typing import Any
 
 import pytest
 
-from codegen import arduino_library, config, output, pipeline, render
-from sim import bench_sizes
-from sim.pil import targets
+from climbgen.codegen import arduino_library, config, output, pipeline, render
+from climbgen.sim import bench_sizes
+from climbgen.sim.pil import targets
 
 import fwbuild
 
@@ -271,7 +271,7 @@ def test_golden_firmware_is_current() -> None:
 def test_report_documents_the_ports() -> None:
     report = render.render(fwbuild.design())["REPORT.md"]
     assert "Firmware around the controller" in report
-    for needle in ("Timer1", "Timer2", "TIM1", "SysTick", "SIZES.md", "sim.bench_sizes",
+    for needle in ("Timer1", "Timer2", "TIM1", "SysTick", "SIZES.md", "climbgen.sim.bench_sizes",
                    "stm32f103", "20000 Hz"):
         assert needle in report, needle
 

@@ -16,7 +16,7 @@ import pytest
 
 import fwbuild
 import static_tools as st
-from codegen import deviations
+from climbgen.codegen import deviations
 from conftest import IN_CI, need_tool
 
 pytestmark = pytest.mark.toolchain  # cppcheck, clang

@@ -1,4 +1,5 @@
-"""sim.pil.table_variant: the table-driven gpi_step variant computes the model's numbers."""
+"""climbgen.sim.pil.table_variant: the table-driven gpi_step variant computes the model's
+numbers."""
 
 from __future__ import annotations
 
@@ -6,9 +7,9 @@ import ctypes
 import random
 from pathlib import Path
 
-from codegen.model import GpiModel
-from sim.pil import table_variant
-from sim.pil.uut import plan_from_design
+from climbgen.codegen.model import GpiModel
+from climbgen.sim.pil import table_variant
+from climbgen.sim.pil.uut import plan_from_design
 
 from conftest import build_shared
 

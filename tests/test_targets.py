@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from conftest import need_target as need
-from sim.pil import targets
+from climbgen.sim.pil import targets
 
 HELLO = r"""
 #include <stdio.h>

@@ -2,11 +2,12 @@
 
 Per tick and axis the C must give: position = the encoder model of the counters, reference and
 desired = what the trajectory module returns for the same pushes (a shadow instance of it, run
-beside the tick in the same library), fault code = codegen.fault_model.FaultModel of (position,
-desired, previous command), command = codegen.model.GpiModel of (reference, position) while there
-is no fault, outputs = the L298N model of the command, or the brake from the tick a fault latches
-(then the trajectory and the controller stop and moves are rejected).  The trajectory itself is
-not modelled here, so the test holds for the real module as well as for the test stand-in.
+beside the tick in the same library), fault code = climbgen.codegen.fault_model.FaultModel of
+(position, desired, previous command), command = climbgen.codegen.model.GpiModel of (reference,
+position) while there is no fault, outputs = the L298N model of the command, or the brake from the
+tick a fault latches (then the trajectory and the controller stop and moves are rejected).  The
+trajectory itself is not modelled here, so the test holds for the real module as well as for the
+test stand-in.
 """
 
 from __future__ import annotations
@@ -18,9 +19,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen.fault_model import FaultModel
-from codegen.fixedpoint import FixedPointPlan, Term
-from codegen.model import GpiModel
+from climbgen.codegen.fault_model import FaultModel
+from climbgen.codegen.fixedpoint import FixedPointPlan, Term
+from climbgen.codegen.model import GpiModel
 
 import fwbuild
 from test_encoder import M16, wrap32

@@ -21,11 +21,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from codegen import config, pipeline, render
-from codegen import trajectory_data as td
-from codegen import trajectory_model as tm
-from codegen.firmware_data import WARN_FLAGS  # noqa: E402
-from sim.pil import targets
+from climbgen.codegen import config, pipeline, render
+from climbgen.codegen import trajectory_data as td
+from climbgen.codegen import trajectory_model as tm
+from climbgen.codegen.firmware_data import WARN_FLAGS  # noqa: E402
+from climbgen.sim.pil import targets
 
 WARN = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 MAXD = td.MAX_DELTA_COUNTS

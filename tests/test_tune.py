@@ -10,10 +10,10 @@ from pathlib import Path
 import pytest
 
 from climbgen import cli
-from codegen import config
+from climbgen.codegen import config
 
 from claims import check, find, text
-from sim import scenarios, tune
+from climbgen.sim import scenarios, tune
 
 pytestmark = pytest.mark.slow  # co-simulated sweeps
 

@@ -1,12 +1,12 @@
 """Build what the emulation runs: the scenario table, the AVR image and the runner.
 
 * :func:`scenario_header`: ``climbgen_scenario.h``, the scenario's moves per axis in counts and
-  ticks, rounded exactly as :func:`sim.cosim.run` rounds them;
+  ticks, rounded exactly as :func:`climbgen.sim.cosim.run` rounds them;
 * :func:`build_image`: ``make avr SCENARIO=<dir>`` in the generated tree (the generated Makefile,
   the flags of the image a user flashes);
 * :func:`build_runner`: ``emulate_runner.c`` + the shared simavr support, against the tree's
   headers (the layout of ``climbgen_t`` comes from there), built by the harness
-  (:func:`sim.pil.targets.simavr_tool`).
+  (:func:`climbgen.sim.pil.targets.simavr_tool`).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from codegen import config, output, render
-from codegen.output import OutputError
+from climbgen.codegen import config, output, render
+from climbgen.codegen.output import OutputError
 
 from .. import buildcache
 from ..pil import targets

@@ -8,8 +8,8 @@ import math
 from collections.abc import Iterator
 from pathlib import Path
 
-from codegen import config, output
-from codegen.output import OutputError
+from climbgen.codegen import config, output
+from climbgen.codegen.output import OutputError
 
 from .. import report
 from ..scenarios import Scenario

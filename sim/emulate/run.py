@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen import config
+from climbgen.codegen import config
 
 from .. import cosim
 from ..metrics import metrics as tracking_metrics
@@ -113,7 +113,7 @@ def run(scenario: Scenario, spec: config.RobotSpec, workdir: Path,
     bootloader (Intel HEX) with an erased application area and USART0 on a pseudo-terminal,
     program the image with the generated Makefile's ``make flash-avr AVR_PORT=<pty>`` (avrdude
     -c arduino), then run what was flashed (sim/emulate/flash.py)."""
-    from codegen import pipeline
+    from climbgen.codegen import pipeline
 
     check(scenario, spec)
     ff = scenario.feedforward if feedforward is None else feedforward

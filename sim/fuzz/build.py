@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from codegen import config, output, pipeline, render
+from climbgen.codegen import config, output, pipeline, render
 
 FUZZ_DIR = Path(__file__).resolve().parent
 WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wshadow", "-Werror"]

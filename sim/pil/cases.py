@@ -6,9 +6,10 @@ clamp ``e_max`` (Q4 counts) and the speed clamp ``dy_max`` (counts per tick).  P
 counts (int32, wrapping), references Q4 counts (1/16 count, int32, wrapping).
 
 The closed-loop cases record the inputs of a co-simulation: the bit-exact model drives the
-nonlinear plant of :mod:`sim.plant` (friction, gravity; encoder of the axis's counts_per_rev),
-or, for an (A, B) the physical motor model cannot represent, the exact ZOH of A/(s(s+B)).
-Replayed open-loop on the target, they must give the same commands as in the co-simulation.
+nonlinear plant of :mod:`climbgen.sim.plant` (friction, gravity; encoder of the axis's
+counts_per_rev), or, for an (A, B) the physical motor model cannot represent, the exact ZOH of
+A/(s(s+B)). Replayed open-loop on the target, they must give the same commands as in the
+co-simulation.
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ import math
 import random
 from typing import Any, Callable, Sequence
 
-from codegen.fixedpoint import FixedPointPlan
-from codegen.model import GpiModel
+from climbgen.codegen.fixedpoint import FixedPointPlan
+from climbgen.codegen.model import GpiModel
 
 from .vectors import Case, Event, Step, int32
 
@@ -79,10 +80,10 @@ class ZohPlant:
 
 def plant_for(design: dict[str, Any], c0: Sequence[int]) -> Any:
     """The co-simulation plant of a design, encoders starting at ``c0`` (counts): the nonlinear
-    :class:`sim.plant.Plant` (friction, gravity) whose reduced model is each axis's (A, B), or
-    :class:`ZohPlant` when the physical motor model cannot give that (A, B)."""
-    from sim.params import RobotParams, for_reduced_model
-    from sim.plant import Plant
+    :class:`climbgen.sim.plant.Plant` (friction, gravity) whose reduced model is each axis's (A, B),
+    or :class:`ZohPlant` when the physical motor model cannot give that (A, B)."""
+    from climbgen.sim.params import RobotParams, for_reduced_model
+    from climbgen.sim.plant import Plant
 
     axes = design["axis_order"]
     try:
@@ -98,7 +99,7 @@ def plant_for(design: dict[str, Any], c0: Sequence[int]) -> Any:
 def _plant(design: dict[str, Any], c0: list[int]) -> tuple[Callable[[int], int],
                                                            Callable[[list[int]], None]]:
     """(counts(axis index), step(commands Q14)) of the co-simulation plant."""
-    from sim.plant import BridgeInput
+    from climbgen.sim.plant import BridgeInput
 
     axes = design["axis_order"]
     plant = plant_for(design, c0)

@@ -1,8 +1,8 @@
 """Back-to-back comparison of what a target printed with what the model predicts.
 
 The target's text (see support/pil_runner.c) is expanded (``R n`` lines back into n copies of
-the previous step line) and compared line by line with :class:`sim.pil.vectors.Expected`; the
-first difference is reported by case name, step number and output field.
+the previous step line) and compared line by line with :class:`climbgen.sim.pil.vectors.Expected`;
+the first difference is reported by case name, step number and output field.
 """
 
 from __future__ import annotations

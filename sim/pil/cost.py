@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Iterable, Sequence
 
 if TYPE_CHECKING:
-    from codegen.config import RobotSpec
+    from climbgen.codegen.config import RobotSpec
 
 from . import targets, vectors
 from .cost_report import (CLOCK_HZ, CLOCK_NOTE, COST_TARGETS, GOALS, CostReport, ModuleSize,
@@ -300,7 +300,7 @@ def _pkg_version(pkg: str) -> str:
 def write_report(tree: Path, work: Path) -> Path:
     """Measure ``tree`` and write ``tree/COST.md`` (with a climbgen banner: regenerating the
     tree removes it, since the figures describe the code that was measured)."""
-    from codegen.render import with_banner
+    from climbgen.codegen.render import with_banner
 
     rep = collect(tree, work)
     path = tree / "COST.md"
@@ -315,7 +315,7 @@ SECOND_ROBOT_PREFIX = "ts2ms_cpr4096_"
 
 def second_robot() -> "RobotSpec":
     """The paper's two axes at ts = 2 ms with 4096-count encoders."""
-    from codegen import config
+    from climbgen.codegen import config
 
     axes = {"left": {"A": 159.0, "B": 11.0, "counts_per_rev": 4096},
             "right": {"A": 260.0, "B": 13.0, "counts_per_rev": 4096}}
@@ -325,7 +325,7 @@ def second_robot() -> "RobotSpec":
 def bench() -> dict[str, float]:
     """``make bench`` hook: cost of the paper robot's generated code (--pole -50), and the same
     keys with :data:`SECOND_ROBOT_PREFIX` for :func:`second_robot`."""
-    from codegen import config, output, pipeline, render
+    from climbgen.codegen import config, output, pipeline, render
 
     out: dict[str, float] = {}
     for prefix, spec in (("", config.paper_robot()), (SECOND_ROBOT_PREFIX, second_robot())):

@@ -1,6 +1,6 @@
 """The cost figures of one generated tree and their presentations: flat keys for
 build/bench.json, the text table of ``make bench``, COST.md, and the goal check with its causes.
-Nothing here measures (that is :mod:`sim.pil.cost`) and nothing asserts a goal.
+Nothing here measures (that is :mod:`climbgen.sim.pil.cost`) and nothing asserts a goal.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Where a probe's cycles or instructions go: split an address profile by function, source
 line and instruction class, from the program's symbols, disassembly and line table (binutils of
-the target).  Used by :mod:`sim.pil.cost`; exact, because the profiles are.
+the target).  Used by :mod:`climbgen.sim.pil.cost`; exact, because the profiles are.
 """
 
 from __future__ import annotations

@@ -4,8 +4,8 @@ Issue #10 asks whether one ``gpi_step(const gpi_coef_t *, ...)`` for every axis 
 generated per-axis ``gpi_step_<axis>`` copies in cycles and flash.  This module writes that
 variant into a copy of a generated tree (``gpi_step_<axis>`` become one-line wrappers around the
 shared ``gpi_step``, so the caller's call is the same; coefficients, scales and shift counts come
-from a ``const gpi_coef_t`` table), runs the controller unit of :mod:`sim.pil.cost` on both trees
-(the result hash is checked against the bit-exact model, so the variant computes the same
+from a ``const gpi_coef_t`` table), runs the controller unit of :mod:`climbgen.sim.pil.cost` on both
+trees (the result hash is checked against the bit-exact model, so the variant computes the same
 numbers) and prints per target the worst cycles / instructions per axis and the flash and RAM of
 ``gpi_controller.o``::
 

@@ -1,11 +1,11 @@
 """The cross-run harness: how to compile, link and run a C program on each CPU.
 
-Everything in the project that runs C on a target goes through here: PIL (:mod:`sim.pil.run`),
-the cost measurement (:mod:`sim.pil.cost`), the whole-image emulation's runner
-(:mod:`sim.emulate.build`) and the tests.  :func:`build_elf` + :func:`run_elf` (or
-:func:`run_c`, both at once) build and run any sources; :func:`build` is the PIL program
-(generated sources + driver + vector + runner) built with them; :func:`simavr_tool` builds the
-host-side libsimavr programs (support/simavr_runner.c, sim/emulate/emulate_runner.c).
+Everything in the project that runs C on a target goes through here: PIL
+(:mod:`climbgen.sim.pil.run`), the cost measurement (:mod:`climbgen.sim.pil.cost`), the whole-image
+emulation's runner (:mod:`climbgen.sim.emulate.build`) and the tests.  :func:`build_elf` +
+:func:`run_elf` (or :func:`run_c`, both at once) build and run any sources; :func:`build` is the PIL
+program (generated sources + driver + vector + runner) built with them; :func:`simavr_tool` builds
+the host-side libsimavr programs (support/simavr_runner.c, sim/emulate/emulate_runner.c).
 
 ======== ============================================ =========================================
 target   compiler, flags                              runs on
@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from codegen.firmware_data import WARN_FLAGS  # noqa: E402
+from climbgen.codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
 SUPPORT = Path(__file__).resolve().parent / "support"
 STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)

@@ -14,7 +14,7 @@ the tick then computed (always 0).
 
 Reference: the trajectory module has no Python model, so the expected outputs are the host
 (gcc, SIL) run of the same vector, and :meth:`TickUut.verify` checks that reference against the
-models that exist: the encoder extension, :class:`codegen.model.GpiModel` and the L298N
+models that exist: the encoder extension, :class:`climbgen.codegen.model.GpiModel` and the L298N
 mapping, taking the trajectory's reference from the record.  Every target must then print the
 host's bytes exactly.
 """
@@ -27,8 +27,8 @@ import random
 from pathlib import Path
 from typing import Any, Sequence
 
-from codegen.fault_model import FaultModel
-from codegen.model import GpiModel
+from climbgen.codegen.fault_model import FaultModel
+from climbgen.codegen.model import GpiModel
 
 from .uut import Probe, Uut, plan_from_design
 from .vectors import Case, Event, Record, Step, int32
@@ -436,8 +436,8 @@ def cosim_tick_case(u: TickUut, work: Path, name: str, moves: list[tuple[int, in
                     n: int, c0: list[int]) -> Case:
     """Closed loop: the generated tick, built for the host (ctypes, sim/harness.py), drives the
     nonlinear plant (sim/plant.py); the counters it saw and the moves become the vector."""
-    from sim.harness import BuildError, HostFirmware, build_host
-    from sim.plant import BridgeInput
+    from climbgen.sim.harness import BuildError, HostFirmware, build_host
+    from climbgen.sim.plant import BridgeInput
 
     from .cases import plant_for
     from .targets import PilError
@@ -549,7 +549,7 @@ def case3_cost_case(u: TickUut, work: Path) -> Case:
     """The paper's case 3 (three moves of pi/3 up, three down, 0.8 s each, 0.4 s rest), closed
     loop against the plant: the mean tick during it (`make bench`, AVR only: a whole case-3
     instruction trace of QEMU would take gigabytes)."""
-    from sim import scenarios
+    from climbgen.sim import scenarios
 
     n = len(u.axes)
     cpr = [int(u.design["axes"][a]["counts_per_rev"]) for a in u.axes]

@@ -5,12 +5,12 @@ A :class:`Uut` bundles
 * the C side: the generated sources to link and a small driver (``pil_uut.h`` / ``pil_uut.c``,
   written here per design) that maps the runner's channels onto the generated API and brackets
   every call to be costed with ``PIL_MARK`` (a *probe*);
-* the bit-exact Python model that predicts every output (:class:`sim.pil.vectors.Model`);
+* the bit-exact Python model that predicts every output (:class:`climbgen.sim.pil.vectors.Model`);
 * its vectors: the full back-to-back vector and a shorter one for cost measurement.
 
 :func:`units` lists the units a generated tree supports: the controller here, the whole control
-tick in :mod:`sim.pil.tick` (a driver that is also the replaying PIL HAL).  Runner, encoding,
-targets, comparison and cost accounting are the same for both.
+tick in :mod:`climbgen.sim.pil.tick` (a driver that is also the replaying PIL HAL).  Runner,
+encoding, targets, comparison and cost accounting are the same for both.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from codegen.fixedpoint import FixedPointPlan, Term
-from codegen.model import GpiModel, GpiState
+from climbgen.codegen.fixedpoint import FixedPointPlan, Term
+from climbgen.codegen.model import GpiModel, GpiState
 
 from . import cases as casegen
 from .vectors import Case, Model, Record, int32
@@ -130,7 +130,7 @@ EV_RESET = 1     # args: axis index, pos, cmd    -> gpi_reset_<axis>(&st[axis], 
 
 
 class ControllerModel:
-    """Every axis's :class:`codegen.model.GpiModel`, stepped like the driver does."""
+    """Every axis's :class:`climbgen.codegen.model.GpiModel`, stepped like the driver does."""
 
     def __init__(self, plans: list[FixedPointPlan]) -> None:
         self.axes = [GpiModel(p) for p in plans]

@@ -313,7 +313,7 @@ def assemble(records: Sequence[Record], cases: Sequence[Case]) -> Expected:
 
 def expected(cases: Sequence[Case], make_model: "ModelFactory", first_id: int = 0) -> Expected:
     """Run the vector through a fresh model and format the lines exactly like pil_runner.c
-    (without its ``R n`` compression: :func:`sim.pil.compare.expand` undoes that)."""
+    (without its ``R n`` compression: :func:`climbgen.sim.pil.compare.expand` undoes that)."""
     return assemble(model_records(cases, make_model, first_id), cases)
 
 
