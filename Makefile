@@ -38,11 +38,15 @@ all: run
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
+	rm -rf build/lib build/bdist.*
 	$(PY) -m pip install --quiet ".[test]"
 	rm -f $(VENV)/.installed-*
 	touch $@
 
+# setuptools builds in build/lib and build/bdist.*: removed first, so that files of an older
+# layout (the import names before climbgen.*) cannot ship in the wheel
 setup: $(STAMP)
+	rm -rf build/lib build/bdist.*
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall .
 
 run: setup
