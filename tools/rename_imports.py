@@ -69,7 +69,7 @@ COMMANDS = [
 ]
 TEXT_SUFFIXES = {".md", ".toml", ".j2", ".sh", ".txt", ".cfg", ".ini", ".yml", ".yaml"}
 TEXT_NAMES = {"Makefile", "run"}
-SKIP_PREFIXES = ("firmware/", "tools/rename_imports.py")
+SKIP_PREFIXES = ("firmware/", "tools/rename_imports.py", "tests/test_rename_imports.py")
 WIDTH = 99
 
 #: The source-tree mechanism: climbgen.codegen is ../codegen etc. without an install.
@@ -227,11 +227,21 @@ def rewrite_python(text: str, pattern: re.Pattern[str], path: Path) -> str:
     for start, end, new in reversed(edits):
         text = text[:start] + new + text[end:]
     out = []
+    shift = None                  # columns the names of an open ``from x import (`` moved by
     for line in text.splitlines(keepends=True):
         body, nl = (line[:-1], "\n") if line.endswith("\n") else (line, "")
+        if shift is not None:     # a continuation line: keep it under the first name
+            body = " " * shift + body if shift > 0 else body[min(-shift, len(body) -
+                                                                 len(body.lstrip())):]
+            shift = None if ")" in body else shift
+            out.append(body + nl)
+            continue
         m = _FROM.match(body)
         if m:
-            body = _from_line(m)
+            new_body = _from_line(m)
+            if "(" in body and ")" not in body:
+                shift = new_body.index("(") - body.index("(")
+            body = new_body
         else:
             m = _IMPORT.match(body)
             if m:
