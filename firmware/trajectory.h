@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: e023431156099a4df1df073548608db2d29c0c818bedfa1ed68d7c20f1028c38
+ * climbgen-body-sha256: 7cbb3eab0473c2f1128c61a1682dff827ced1b44f9e5822a603cb4e9c8d63ee7
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -49,7 +49,7 @@
  * needs about 170-bit words (or per-level shifts) to stay within 1/16 count.  Horner in a
  * rounded 32-bit tau was rejected: for N = 10 ticks and D = 2^20 counts the shaped reference
  * reaches 2^29.6 Q4 and needs about 36-bit precision in tau and in the result.
- * Costs: measured per target by `make bench` / `python -m sim.pil.cost` (docs/pil.md).  The
+ * Costs: measured per target by `make bench` / `climbgen cost` (docs/pil.md).  The
  * preparation of a move (4 32/16 divisions, about 15*10 32x32->64 multiplies, 128-bit shifts)
  * runs in 46 slices (traj_prepare calls), each at most one 64x64->128 product.
  *
