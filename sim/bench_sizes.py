@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from climbgen.codegen import render
+from climbgen.codegen import output, render
 from climbgen.sim.harness import build_arg
 
 SIZES_FILE = "SIZES.md"

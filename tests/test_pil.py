@@ -335,7 +335,7 @@ def checked_tick(tmp_path_factory: pytest.TempPathFactory
     need_tool("make")
     tree = tmp_path_factory.mktemp("tick-check") / "firmware"
     fwbuild.generate(tree, fwbuild.robot(fault_check=True))
-    unit = {u.name: u for u in uut.units(run.load_design(tree), tree)}["tick"]
+    unit = {u.name: u for u in run.units(run.load_design(tree), tree)}["tick"]
     work = tmp_path_factory.mktemp("tick-check-work")
     n = len(unit.axes)
     cases = [c for c in unit.cases(SEED, work / "cosim")

@@ -271,7 +271,7 @@ def test_golden_firmware_is_current() -> None:
 def test_report_documents_the_ports() -> None:
     report = render.render(fwbuild.design())["REPORT.md"]
     assert "Firmware around the controller" in report
-    for needle in ("Timer1", "Timer2", "TIM1", "SysTick", "SIZES.md", "climbgen.sim.bench_sizes",
+    for needle in ("Timer1", "Timer2", "TIM1", "SysTick", "SIZES.md", "climbgen sizes",
                    "stm32f103", "20000 Hz"):
         assert needle in report, needle
 

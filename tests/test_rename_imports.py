@@ -84,12 +84,12 @@ def test_pyproject_names_not_folders() -> None:
 
 
 def test_markdown_commands_and_references() -> None:
-    old = ("Run `python -m sim.pil.cost --report DIR`; the model is `codegen.model.GpiModel`, "
-           "the file\ncodegen/model.py, the plot sim.png.\n")
+    old = ("Run `python -m sim.pil.cost --report DIR`; the model is "
+           "`codegen.models.gpi.GpiModel`, the file\ncodegen/models/gpi.py, the plot sim.png.\n")
     got = rename.reflow(old, rename.rewrite_text(old, PATTERN))
     assert got == ("Run `climbgen cost --report DIR`; the model is "
-                   "`climbgen.codegen.model.GpiModel`, the file\n"
-                   "codegen/model.py, the plot sim.png.\n")
+                   "`climbgen.codegen.models.gpi.GpiModel`, the file\n"
+                   "codegen/models/gpi.py, the plot sim.png.\n")
 
 
 def test_the_tree_has_no_old_import_name() -> None:
