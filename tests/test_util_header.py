@@ -50,6 +50,8 @@ def _expected(xs: list[int]) -> int:
             h = _mix(h, x16 >> n)                              # asr16
         h = _mix(h, _signed(x, 32))                            # to_int32
         h = _mix(h, _signed(x - 12345 * x, 32))                # wrapdiff
+        for lim in (0, 1, 1000, 2**31 - 1):
+            h = _mix(h, max(-lim, min(lim, x)))                 # clamp32
         w = ((x & MASK32) << 32) | ((x * 2654435761) & MASK32)
         h = _mix(h, w >> 63)                                   # to_int64: the sign, and
         h = _mix(h, 1)                                         # the value modulo 2^64
@@ -94,6 +96,10 @@ int main(void)
         }}
         h = mix(h, climbgen_to_int32(ux));
         h = mix(h, climbgen_wrapdiff(ux, ux * UINT32_C(12345)));
+        h = mix(h, climbgen_clamp32(x, 0));
+        h = mix(h, climbgen_clamp32(x, 1));
+        h = mix(h, climbgen_clamp32(x, 1000));
+        h = mix(h, climbgen_clamp32(x, INT32_MAX));
         sw = climbgen_to_int64(w);
         h = mix(h, (sw < 0) ? 1 : 0);
         h = mix(h, ((uint64_t)sw == w) ? 1 : 0);
