@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 2ecd8b0a1e46c94f839de0b76e711536f6d042f687b2890206d44d4d0caa9633
+ * climbgen-body-sha256: 14cb284a90e08365cdae41a702341e42f6525fbb5ea297ef48726936cdb692a1
  */
 #ifndef CLIMBGEN_UTIL_H
 #define CLIMBGEN_UTIL_H
@@ -68,6 +68,21 @@ static inline int64_t climbgen_to_int64(uint64_t x)
 static inline int32_t climbgen_wrapdiff(uint32_t a, uint32_t b)
 {
     return climbgen_to_int32(a - b);
+}
+
+/* x clamped to [-lim, lim] (lim >= 0): the controller's and the fault model's limits. */
+static inline int32_t climbgen_clamp32(int32_t x, int32_t lim)
+{
+    int32_t result = x;
+
+    if (x > lim) {
+        result = lim;
+    } else if (x < -lim) {
+        result = -lim;
+    } else {
+        /* inside: unchanged */
+    }
+    return result;
 }
 
 /* 2^31 as an unsigned 32-bit constant. */

@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 6b8269cafd0f4df76cb503716c8f9487cab135737c1e960ba5d51c2f44c58f96
+ * climbgen-body-sha256: 6767cfa0d408133511c79d2d1943a76b6c174cbd926e4bc7a491db34db102302
  */
 /*
  * Fault detection (see fault.h).  Positions are compared through climbgen_wrapdiff(), the
@@ -107,20 +107,6 @@ static int32_t fault_rnd(int32_t x, uint8_t n)
     return result;
 }
 
-static int32_t fault_clamp(int32_t x, int32_t lim)
-{
-    int32_t result = x;
-
-    if (x > lim) {
-        result = lim;
-    } else if (x < -lim) {
-        result = -lim;
-    } else {
-        /* inside: unchanged */
-    }
-    return result;
-}
-
 static int32_t fault_abs(int32_t x)
 {
     return (x < 0) ? -x : x;
@@ -186,7 +172,7 @@ static int32_t fault_speed(const fault_model_t *m, const fault_state_t *st)
     int32_t v = st->v0 - fault_mulq(nv, m->c_b)
                 + fault_gain(st->su - ((int32_t)st->n * (int32_t)st->wq), m->c_a, m->k_a);
 
-    return fault_clamp(v, m->v_lim);
+    return climbgen_clamp32(v, m->v_lim);
 }
 
 static void fault_zero(fault_state_t *st)
@@ -337,8 +323,8 @@ FAULT_OUT_OF_LINE static void fault_close(const fault_model_t *m, fault_state_t 
     int32_t ve = st->v0 - fault_mulq_up(st->p, m->c_b, m->f_bytes)
                  + fault_gain(st->su - ((int32_t)st->n * (int32_t)st->wq), m->c_a, m->k_a);
 
-    st->v0 = fault_clamp(ve + fault_gain(r, m->c_lv, m->k_lv), m->v_lim);
-    st->w = fault_clamp(st->w - fault_gain(r, m->c_lw, m->k_lw), FAULT_W_LIM);
+    st->v0 = climbgen_clamp32(ve + fault_gain(r, m->c_lv, m->k_lv), m->v_lim);
+    st->w = climbgen_clamp32(st->w - fault_gain(r, m->c_lw, m->k_lw), FAULT_W_LIM);
     st->len = m->window;
     fault_zero(st);
 }
@@ -385,7 +371,7 @@ FAULT_OUT_OF_LINE static void fault_window_edge(const fault_model_t *m, fault_st
     st->u0 = u;
     /* fault_rnd(w, FAULT_W_BITS) with one whole-byte shift: |w| <= FAULT_W_LIM < 2^23, so
      * w + 2^7 (FAULT_W_BITS = 8: static assert) cannot overflow (the same bits) */
-    st->wq = (int16_t)fault_clamp(climbgen_asr32(st->w + INT32_C(128),
+    st->wq = (int16_t)climbgen_clamp32(climbgen_asr32(st->w + INT32_C(128),
                                             FAULT_W_BITS), (int32_t)GPI_CMD_ONE);
     st->wh = (int16_t)(st->wh + climbgen_asr32((int32_t)st->wq - (int32_t)st->wh, 2U));
 }
@@ -422,7 +408,7 @@ FAULT_OUT_OF_LINE static uint8_t fault_check(const fault_model_t *m, fault_state
 static uint8_t fault_plausibility(const fault_model_t *m, fault_state_t *st, int32_t step,
                                   int16_t cmd_q14, uint8_t armed)
 {
-    /* the clamps of fault_clamp(), each in the narrowest type it needs (AVR cycles) */
+    /* the clamps of climbgen_clamp32(), each in the narrowest type it needs (AVR cycles) */
     int16_t lim = m->vmax;
     int16_t s = (step > (int32_t)lim) ? lim
                 : ((step < -(int32_t)lim) ? (int16_t)-lim : (int16_t)step);
@@ -481,7 +467,7 @@ static void fault_latch_as(const fault_cfg_t *cfg, fault_state_t *st, uint8_t r,
     st->x.hold.stage = 0U;
     st->quiet = 0U;
     st->stall_anchor = pos;
-    st->x.hold.lh = (int16_t)fault_clamp((int32_t)st->wh, (int32_t)cfg->hold_cmd);
+    st->x.hold.lh = (int16_t)climbgen_clamp32((int32_t)st->wh, (int32_t)cfg->hold_cmd);
     fault_open_loop(&cfg->model, st);
     st->reaction = r;
     fault_restart(&cfg->model, st);            /* a closed-loop hold checks a fresh window */
@@ -510,14 +496,14 @@ static void fault_open_loop_step(const fault_cfg_t *cfg, fault_state_t *st)
     int32_t fb;
 
     if (st->x.hold.ol_started != 0U) {
-        st->x.hold.hv = fault_clamp(st->x.hold.hv + fault_gain((int32_t)st->x.hold.uh - (int32_t)st->x.hold.lh, m->c_a, m->k_a)
+        st->x.hold.hv = climbgen_clamp32(st->x.hold.hv + fault_gain((int32_t)st->x.hold.uh - (int32_t)st->x.hold.lh, m->c_a, m->k_a)
                              - fault_mulq(st->x.hold.hv, m->c_b), m->v_lim);
-        st->x.hold.hp = fault_clamp(st->x.hold.hp + st->x.hold.hv, (64 * m->v_lim));
+        st->x.hold.hp = climbgen_clamp32(st->x.hold.hp + st->x.hold.hv, (64 * m->v_lim));
     }
     st->x.hold.ol_started = 1U;
     fb = fault_rnd(((int32_t)m->kv * (int16_t)fault_rnd(st->x.hold.hv, m->v_shift))
                    + ((int32_t)m->kp * (int16_t)fault_rnd(st->x.hold.hp, m->p_shift)), m->k_shift);
-    st->x.hold.uh = (int16_t)fault_clamp((int32_t)st->x.hold.lh - fb, (int32_t)cfg->hold_cmd);
+    st->x.hold.uh = (int16_t)climbgen_clamp32((int32_t)st->x.hold.lh - fb, (int32_t)cfg->hold_cmd);
 }
 
 uint8_t fault_hold(const fault_cfg_t *cfg, fault_state_t *st, int32_t pos, int16_t cmd_q14)

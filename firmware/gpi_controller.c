@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: fbd1875703d883d37650e374c91d804f00fab2c3e5ce8ea246605216912d9b25
+ * climbgen-body-sha256: fec7e1dd3f2c60ddd86fef28aa8c4873324b5531fd7609999074139d555c3a18
  */
 /*
  * Integer GPI controllers.  Realization (see REPORT.md):
@@ -22,20 +22,6 @@
 #if CLIMBGEN_FORMAT_VERSION != 1
 #error "gpi_controller.c does not match climbgen_config.h: regenerate both with the same climbgen"
 #endif
-
-/* Clamp x to [-lim, lim]. */
-static int32_t gpi_clamp(int32_t x, int32_t lim)
-{
-    int32_t result = x;
-    if (x > lim) {
-        result = lim;
-    } else if (x < -lim) {
-        result = -lim;
-    } else {
-        /* inside the range: unchanged */
-    }
-    return result;
-}
 
 /* GPI_BYTE_SHIFTS: how the scaled terms are written (the same values either way; a build may
  * set it explicitly, the tests run the host both ways).  Default: 1 on AVR, 0 elsewhere. */
@@ -95,10 +81,10 @@ int16_t gpi_step_left(gpi_state_t *st, int32_t ref_q4, int32_t pos)
     int16_t u_w;
     int32_t v;
 
-    dy = (int16_t)gpi_clamp(climbgen_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev),
+    dy = (int16_t)climbgen_clamp32(climbgen_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev),
                             CLIMBGEN_LEFT_DY_MAX);
     st->pos_prev = pos;
-    e = (int16_t)gpi_clamp(climbgen_wrapdiff((uint32_t)ref_q4, (uint32_t)pos << GPI_REF_FRAC_BITS),
+    e = (int16_t)climbgen_clamp32(climbgen_wrapdiff((uint32_t)ref_q4, (uint32_t)pos << GPI_REF_FRAC_BITS),
                            CLIMBGEN_LEFT_E_MAX);
     y1 = (int16_t)climbgen_asr32(st->acc1 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
     y2 = (int16_t)climbgen_asr32(st->acc2 + CLIMBGEN_LEFT_Y_ROUND, CLIMBGEN_LEFT_S);
@@ -107,7 +93,7 @@ int16_t gpi_step_left(gpi_state_t *st, int32_t ref_q4, int32_t pos)
         + GPI_TERM(CLIMBGEN_LEFT_ALPHA, d12, CLIMBGEN_LEFT_ALPHA_SCALE, CLIMBGEN_LEFT_ALPHA_PRE_SCALE, CLIMBGEN_LEFT_ALPHA_POST)
         + GPI_TERM(CLIMBGEN_LEFT_M0, dy, CLIMBGEN_LEFT_M0_SCALE, CLIMBGEN_LEFT_M0_PRE_SCALE, CLIMBGEN_LEFT_M0_POST);
     v += GPI_TERM(CLIMBGEN_LEFT_T0, e, CLIMBGEN_LEFT_T0_SCALE, CLIMBGEN_LEFT_T0_PRE_SCALE, CLIMBGEN_LEFT_T0_POST);
-    u = (int16_t)gpi_clamp(climbgen_asr32(v + CLIMBGEN_LEFT_V_ROUND, CLIMBGEN_LEFT_V_SHIFT), GPI_CMD_ONE);
+    u = (int16_t)climbgen_clamp32(climbgen_asr32(v + CLIMBGEN_LEFT_V_ROUND, CLIMBGEN_LEFT_V_SHIFT), GPI_CMD_ONE);
     u_w = GPI_ASR16(u, CLIMBGEN_LEFT_UW_SHIFT);
     st->acc1 += ((int32_t)CLIMBGEN_LEFT_LAM * (int16_t)(u_w - y1))
         + GPI_TERM(CLIMBGEN_LEFT_G1, dy, CLIMBGEN_LEFT_G1_SCALE, CLIMBGEN_LEFT_G1_PRE_SCALE, CLIMBGEN_LEFT_G1_POST);
@@ -117,7 +103,7 @@ int16_t gpi_step_left(gpi_state_t *st, int32_t ref_q4, int32_t pos)
 
 void gpi_reset_left(gpi_state_t *st, int32_t pos, int16_t cmd)
 {
-    int32_t acc = (int32_t)climbgen_asr32(gpi_clamp(cmd, GPI_CMD_ONE), CLIMBGEN_LEFT_UW_SHIFT)
+    int32_t acc = (int32_t)climbgen_asr32(climbgen_clamp32(cmd, GPI_CMD_ONE), CLIMBGEN_LEFT_UW_SHIFT)
         * CLIMBGEN_LEFT_ACC_ONE;
     st->acc1 = acc;
     st->acc2 = acc;
@@ -135,10 +121,10 @@ int16_t gpi_step_right(gpi_state_t *st, int32_t ref_q4, int32_t pos)
     int16_t u_w;
     int32_t v;
 
-    dy = (int16_t)gpi_clamp(climbgen_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev),
+    dy = (int16_t)climbgen_clamp32(climbgen_wrapdiff((uint32_t)pos, (uint32_t)st->pos_prev),
                             CLIMBGEN_RIGHT_DY_MAX);
     st->pos_prev = pos;
-    e = (int16_t)gpi_clamp(climbgen_wrapdiff((uint32_t)ref_q4, (uint32_t)pos << GPI_REF_FRAC_BITS),
+    e = (int16_t)climbgen_clamp32(climbgen_wrapdiff((uint32_t)ref_q4, (uint32_t)pos << GPI_REF_FRAC_BITS),
                            CLIMBGEN_RIGHT_E_MAX);
     y1 = (int16_t)climbgen_asr32(st->acc1 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
     y2 = (int16_t)climbgen_asr32(st->acc2 + CLIMBGEN_RIGHT_Y_ROUND, CLIMBGEN_RIGHT_S);
@@ -147,7 +133,7 @@ int16_t gpi_step_right(gpi_state_t *st, int32_t ref_q4, int32_t pos)
         + GPI_TERM(CLIMBGEN_RIGHT_ALPHA, d12, CLIMBGEN_RIGHT_ALPHA_SCALE, CLIMBGEN_RIGHT_ALPHA_PRE_SCALE, CLIMBGEN_RIGHT_ALPHA_POST)
         + GPI_TERM(CLIMBGEN_RIGHT_M0, dy, CLIMBGEN_RIGHT_M0_SCALE, CLIMBGEN_RIGHT_M0_PRE_SCALE, CLIMBGEN_RIGHT_M0_POST);
     v += GPI_TERM(CLIMBGEN_RIGHT_T0, e, CLIMBGEN_RIGHT_T0_SCALE, CLIMBGEN_RIGHT_T0_PRE_SCALE, CLIMBGEN_RIGHT_T0_POST);
-    u = (int16_t)gpi_clamp(climbgen_asr32(v + CLIMBGEN_RIGHT_V_ROUND, CLIMBGEN_RIGHT_V_SHIFT), GPI_CMD_ONE);
+    u = (int16_t)climbgen_clamp32(climbgen_asr32(v + CLIMBGEN_RIGHT_V_ROUND, CLIMBGEN_RIGHT_V_SHIFT), GPI_CMD_ONE);
     u_w = GPI_ASR16(u, CLIMBGEN_RIGHT_UW_SHIFT);
     st->acc1 += ((int32_t)CLIMBGEN_RIGHT_LAM * (int16_t)(u_w - y1))
         + GPI_TERM(CLIMBGEN_RIGHT_G1, dy, CLIMBGEN_RIGHT_G1_SCALE, CLIMBGEN_RIGHT_G1_PRE_SCALE, CLIMBGEN_RIGHT_G1_POST);
@@ -157,7 +143,7 @@ int16_t gpi_step_right(gpi_state_t *st, int32_t ref_q4, int32_t pos)
 
 void gpi_reset_right(gpi_state_t *st, int32_t pos, int16_t cmd)
 {
-    int32_t acc = (int32_t)climbgen_asr32(gpi_clamp(cmd, GPI_CMD_ONE), CLIMBGEN_RIGHT_UW_SHIFT)
+    int32_t acc = (int32_t)climbgen_asr32(climbgen_clamp32(cmd, GPI_CMD_ONE), CLIMBGEN_RIGHT_UW_SHIFT)
         * CLIMBGEN_RIGHT_ACC_ONE;
     st->acc1 = acc;
     st->acc2 = acc;
