@@ -110,15 +110,20 @@ class TickUut(Uut):
         plans = [plan_from_design(self.design["axes"][a]) for a in self.axes]
         fault_cfg = self.design["faults"]["axes"]
         nf = len(FIELDS)
+        n_axes = len(self.axes)
+
+        def fresh() -> tuple[list[int], list[GpiModel], list[FaultModel], list[CheckModel],
+                             list[int], list[int]]:
+            """The model state after climbgen_init(): encoder positions, controllers,
+            detectors, power-up checks, last commands, last desired references."""
+            gpis = [GpiModel(p) for p in plans]
+            return ([0] * n_axes, gpis, _start(fault_cfg, n_axes), _checks(fault_cfg, gpis),
+                    [0] * n_axes, [0] * n_axes)
+
         for ci, (rec, case) in enumerate(zip(records, cases)):
             k = 0
-            enc_pos = [0] * len(self.axes)
-            last = [0] * len(self.axes)
-            gpis = [GpiModel(p) for p in plans]
-            faults = _start(fault_cfg, len(self.axes))
-            checks = _checks(fault_cfg, gpis)
-            cmds = [0] * len(self.axes)
-            desired = [0] * len(self.axes)
+            last = [0] * n_axes
+            enc_pos, gpis, faults, checks, cmds, desired = fresh()
             ticks = 0
             for item in case.items:
                 n = len(self.outputs) if isinstance(item, Step) else 1
@@ -127,12 +132,7 @@ class TickUut(Uut):
                 if isinstance(item, Event):
                     if item.kind == EV_INIT:
                         last = [int(c) for c in item.args]
-                        enc_pos = [0] * len(self.axes)
-                        gpis = [GpiModel(p) for p in plans]
-                        faults = _start(fault_cfg, len(self.axes))
-                        checks = _checks(fault_cfg, gpis)
-                        cmds = [0] * len(self.axes)
-                        desired = [0] * len(self.axes)
+                        enc_pos, gpis, faults, checks, cmds, desired = fresh()
                         ticks = 0
                     elif item.kind == EV_TICKS and vals != [int32(ticks)]:
                         return f"case {ci} '{case.name}': ticks = {vals}, counted {ticks}"
