@@ -828,8 +828,10 @@ def test_avr_tick_path_has_no_64bit_helpers(tmp_path: Path) -> None:
 
 # ---- the ATmega's assembly Horner loop against the model, at the extremes -----------------
 
-def _horner_cases(degree: int, n: int = 320) -> list[int]:
-    """The results tests/cross/horner.c prints, from the model's horner() (same xorshift32)."""
+def _horner_cases(degree: int, n: int = 320) -> list[tuple[int, int]]:
+    """The (theta*, theta_ref) lines tests/cross/horner.c prints, from the model's horner()
+    (same xorshift32): two random coefficient sets per case, the second's top coefficient
+    replaced by the first's (c_ref[deg] = c_des[deg], as for every move)."""
     state = 2463534242
     extremes = (0, 1, -1, 255, -256, 256, 32768, -32768, 65535, -65535, 65534, -65534)
 
@@ -840,21 +842,28 @@ def _horner_cases(degree: int, n: int = 320) -> list[int]:
         state ^= (state << 5) & 0xFFFFFFFF
         return state
 
-    out = []
-    for i in range(n):
-        coeffs = []
-        for _ in range(degree + 1):
-            r_hi, r_lo = nxt(), nxt()
-            bits = 43 if i % 8 == 0 else 1 + nxt() % 43
-            mag = ((r_hi << 16) | (r_lo & 0xFFFF)) & ((1 << bits) - 1)
-            coeffs.append(-mag if r_lo & 0x10000 else mag)
-        pick = nxt()
-        v = extremes[(pick >> 1) % 12] if pick & 1 else (pick >> 1) % 131071 - 65535
+    def horner(coeffs: list[int], v: int) -> int:
         b = coeffs[-1]          # tm.horner without its output-range check (|b| up to 2^46.5)
         for cj in reversed(coeffs[:-1]):
             b = cj + tm.mulv(b, v)
         assert abs(b) < td.HORNER_LIMIT
-        out.append(((b + (1 << (td.GUARD_BITS - 1))) >> td.GUARD_BITS) & 0xFFFFFFFF)
+        return ((b + (1 << (td.GUARD_BITS - 1))) >> td.GUARD_BITS) & 0xFFFFFFFF
+
+    out = []
+    for i in range(n):
+        sets = []
+        for _ in range(2):
+            coeffs = []
+            for _ in range(degree + 1):
+                r_hi, r_lo = nxt(), nxt()
+                bits = 43 if i % 8 == 0 else 1 + nxt() % 43
+                mag = ((r_hi << 16) | (r_lo & 0xFFFF)) & ((1 << bits) - 1)
+                coeffs.append(-mag if r_lo & 0x10000 else mag)
+            sets.append(coeffs)
+        sets[1][-1] = sets[0][-1]
+        pick = nxt()
+        v = extremes[(pick >> 1) % 12] if pick & 1 else (pick >> 1) % 131071 - 65535
+        out.append((horner(sets[0], v), horner(sets[1], v)))
     return out
 
 
@@ -863,9 +872,10 @@ def _horner_cases(degree: int, n: int = 320) -> list[int]:
 @pytest.mark.parametrize("variant", ["paper", "order5"])
 def test_avr_assembly_horner_matches_the_model_at_the_extremes(tmp_path: Path, variant: str,
                                                                machine: str) -> None:
-    """The ATmega328P's `mul`-step Horner loop (TRAJ_HORNER_AVR_ASM) and the 16-bit-limb C
-    (host, TRAJ_HORNER64=0) print the model's horner() for 320 coefficient sets with 1 .. 43
-    magnitude bits per coefficient, both signs, |v| up to 2^16 - 1."""
+    """The ATmega328P's `mul`-step Horner loop (TRAJ_HORNER_AVR_ASM, theta* and theta_ref of
+    one sample with their shared first product) and the 16-bit-limb C (host, TRAJ_HORNER64=0)
+    print the model's horner() for 320 pairs of coefficient sets with 1 .. 43 magnitude bits
+    per coefficient, both signs, |v| up to 2^16 - 1."""
     name, opt, extra = RUNNERS[machine]
     t = targets.TARGETS[name]
     for tool in t.missing():
@@ -874,14 +884,14 @@ def test_avr_assembly_horner_matches_the_model_at_the_extremes(tmp_path: Path, v
     defines = ["-DTRAJ_HORNER64=0"] if machine == "host" else []
     out = targets.run_c(t, [CROSS_DIR / "horner.c"], tmp_path / "build", include=[d],
                         defines=defines, opt=opt, extra=extra)
-    words = out.split()
-    assert words[-1:] == ["END"], out[-200:]
-    got = [int(x, 16) for x in words[:-1]]
+    lines = out.split("\n")
+    assert "END" in lines, out[-200:]
+    got = [tuple(int(x, 16) for x in ln.split()) for ln in lines[:lines.index("END")]]
     want = _horner_cases(design(variant)["trajectory"]["degree"])
     assert len(got) == len(want)
     bad = [i for i, (g, w) in enumerate(zip(got, want)) if g != w]
     assert not bad, (f"{len(bad)} mismatches, first at case {bad[0]}: "
-                     f"{got[bad[0]]:08x} != {want[bad[0]]:08x}")
+                     f"{got[bad[0]]} != {want[bad[0]]}")
 
 
 def test_sigma_is_the_bit_length_of_n_minus_1() -> None:

@@ -130,6 +130,9 @@ def setup(cfg: TrajConfig, d: int, n: int) -> MoveCoefficients:
             _check(abs(total) < 1 << 62, "coefficient sum")
             out.append((total + half) >> td.X_FRAC_BITS)
         ref = tuple(out)
+        # T1 and T2 of the top coefficient use X_(deg+1) = X_(deg+2) = 0: the ATmega's
+        # evaluation shares the first Horner product of theta* and theta_ref (traj_eval2)
+        _check(ref[-1] == des[-1], "theta_ref's top coefficient differs from theta*'s")
     return MoveCoefficients(n=n, sigma=sigma, des=des, ref=ref)
 
 
