@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c3114e71efd8dafa3a053f58146547a07e3278e166eced208f6efe0e5eeb9eb4
+ * climbgen-body-sha256: 56c0cf100a9db06af264e8dee56741afbbdc2de5917b2b997731025466cea0d8
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -143,12 +143,10 @@ static int32_t traj_horner(const int64_t *c, int32_t v)
 }
 #elif TRAJ_HORNER_AVR_ASM
 CLIMBGEN_STATIC_ASSERT(TRAJ_GUARD_BITS == 6U, traj_horner_asm_rounds_by_2_to_the_6);
-/* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven).
- * ATmega (MUL instruction): the 48-bit Horner below written with 8 x 8 -> 16 `mul` steps, the
- * same bits as the 16-bit-limb C (PIL: host = M3 = M0+ = AVR; tests/test_trajectory.py runs
- * this loop on simavr against the model at the extremes of every operand).  b = B5..B0
- * (bytes, two's complement, |b| < 2^47) stays in registers for the whole loop; per step, with
- * m = |v| = M1 M0:
+/* ATmega (MUL instruction): the 48-bit Horner of the 16-bit-limb C below written with 8 x 8 ->
+ * 16 `mul` steps, the same bits (PIL: host = M3 = M0+ = AVR; tests/test_trajectory.py runs it
+ * on simavr against the model at the extremes of every operand).  b = B5..B0 (bytes, two's
+ * complement, |b| < 2^47) stays in registers for the whole loop; per step, with m = |v| = M1 M0:
  *   1. the unsigned product (b mod 2^48) m = sum B_i M_k 2^(8(i+k)), 64 bits, as P7..P1 (P0,
  *      the low byte of B0 M0, never carries): for each M_k the products at even and at odd
  *      byte offsets do not overlap, so each group is moved into place (movw) and added with
@@ -159,61 +157,105 @@ CLIMBGEN_STATIC_ASSERT(TRAJ_GUARD_BITS == 6U, traj_horner_asm_rounds_by_2_to_the
  *   4. b = c_j + floor(b m / 2^16) for v >= 0, c_j - floor(b m / 2^16) for v < 0 (the T flag;
  *      c_j loaded by pre-decrement from the two coefficient arrays), modulo 2^48: the model's
  *      c_j + sgn(v) floor(b |v| / 2^16) (trajectory_model.mulv), no wrap (|b| < 2^47 proven).
- * About 90 cycles a step instead of about 215 for the C below compiled by avr-gcc -Os (three
- * __umulhisi3 calls and 32-bit glue).  r1 (avr-gcc's zero register) is cleared again before
- * the asm ends. */
-static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
+ * About 88 cycles a step instead of about 215 for the C below compiled by avr-gcc -Os (three
+ * __umulhisi3 calls and 32-bit glue).  theta_ref's top coefficient is theta*'s (c_ref[deg] =
+ * c_des[deg]: its T1 and T2 terms use X_(deg+1) = X_(deg+2) = 0; the model checks it), so the
+ * first product is computed once for both polynomials of a sample (traj_asm_eval2), and the
+ * loop after it starts at the add of c_(deg-1).  r1 (avr-gcc's zero register) is cleared again
+ * before the asm ends. */
+#define TRAJ_ASM_PRODUCT \
+        /* M0, even offsets: B0 M0 (high byte only) @0, B2 M0 @2, B4 M0 @4; P7:P6 = 0 */ \
+        "mul %A[bl], %A[m]\n\t"   "mov %[p1], r1\n\t" \
+        "mul %A[bh], %A[m]\n\t"   "movw %A[pm], r0\n\t" \
+        "mul %C[bh], %A[m]\n\t"   "movw %C[pm], r0\n\t" \
+        "clr %A[pt]\n\t"          "clr %B[pt]\n\t" \
+        /* M0, odd offsets: B1 M0 @1, B3 M0 @3, B5 M0 @5 */ \
+        "mul %B[bl], %A[m]\n\t"   "movw %A[qa], r0\n\t" \
+        "mul %B[bh], %A[m]\n\t"   "movw %C[qa], r0\n\t" \
+        "mul %D[bh], %A[m]\n\t"   "movw %A[qb], r0\n\t" \
+        "clr r1\n\t" \
+        "add %[p1], %A[qa]\n\t"   "adc %A[pm], %B[qa]\n\t"  "adc %B[pm], %C[qa]\n\t" \
+        "adc %C[pm], %D[qa]\n\t"  "adc %D[pm], %A[qb]\n\t"  "adc %A[pt], %B[qb]\n\t" \
+        "adc %B[pt], r1\n\t" \
+        /* M1, odd offsets: B0 M1 @1, B2 M1 @3, B4 M1 @5 */ \
+        "mul %A[bl], %B[m]\n\t"   "movw %A[qa], r0\n\t" \
+        "mul %A[bh], %B[m]\n\t"   "movw %C[qa], r0\n\t" \
+        "mul %C[bh], %B[m]\n\t"   "movw %A[qb], r0\n\t" \
+        "clr r1\n\t" \
+        "add %[p1], %A[qa]\n\t"   "adc %A[pm], %B[qa]\n\t"  "adc %B[pm], %C[qa]\n\t" \
+        "adc %C[pm], %D[qa]\n\t"  "adc %D[pm], %A[qb]\n\t"  "adc %A[pt], %B[qb]\n\t" \
+        "adc %B[pt], r1\n\t" \
+        /* M1, even offsets: B1 M1 @2, B3 M1 @4, B5 M1 @6 (the carry out of P7 is mod 2^64) */ \
+        "mul %B[bl], %B[m]\n\t"   "movw %A[qa], r0\n\t" \
+        "mul %B[bh], %B[m]\n\t"   "movw %C[qa], r0\n\t" \
+        "mul %D[bh], %B[m]\n\t"   "movw %A[qb], r0\n\t" \
+        "add %A[pm], %A[qa]\n\t"  "adc %B[pm], %B[qa]\n\t"  "adc %C[pm], %C[qa]\n\t" \
+        "adc %D[pm], %D[qa]\n\t"  "adc %A[pt], %A[qb]\n\t"  "adc %B[pt], %B[qb]\n\t" \
+        /* b < 0: subtract m 2^48 */ \
+        "sbrs %D[bh], 7\n\t" \
+        "rjmp 2f\n\t" \
+        "sub %A[pt], %A[m]\n\t"   "sbc %B[pt], %B[m]\n" \
+        "2:\n\t"
+
+CLIMBGEN_STATIC_ASSERT((2 * TRAJ_DEGREE + 1) * 2 <= 63, traj_asm_adiw_reaches_the_ref_row);
+/* Both polynomials of one sample in one asm statement (traj_eval2): v's magnitude m, nc = deg
+ * | 0x80 (v < 0) | 0x40 (feedforward); Z and X start one past the top of theta*'s rows
+ * (hi[1], lo[1]).  b = c_des[deg], its product P is kept on the stack; the loop (a local
+ * subroutine, entered at its add) runs theta* down to c_des[0] and rounds; with feedforward
+ * it runs again for theta_ref from the same P (Z, X moved to the top of theta_ref's rows,
+ * whose own c_ref[deg] is skipped).  Results: offset of theta* in `od`, of theta_ref in bh. */
+typedef struct {
+    int32_t des;
+    int32_t ref;
+} traj_pair_t;
+
+/* Not inlined: the asm needs 26 registers besides r0 and r1, so no caller value may stay live
+ * across it (the pair returns in registers). */
+__attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *poly, uint16_t m,
+                                                             uint8_t nc)
 {
-    uint32_t bh = (uint32_t)c_hi[TRAJ_DEGREE];           /* B5 B4 B3 B2 */
-    uint16_t bl = c_lo[TRAJ_DEGREE];                     /* B1 B0 */
-    uint16_t m = (uint16_t)((v < 0) ? -v : v);
-    uint8_t nc = (uint8_t)((uint8_t)TRAJ_DEGREE | ((v < 0) ? 0x80U : 0U));  /* sign, steps */
-    const uint8_t *zh = (const uint8_t *)&c_hi[TRAJ_DEGREE];
-    const uint8_t *xl = (const uint8_t *)&c_lo[TRAJ_DEGREE];
+    traj_pair_t out;
+    const uint8_t *zh = (const uint8_t *)poly->hi[1];
+    const uint8_t *xl = (const uint8_t *)poly->lo[1];
+    uint32_t bh;                                        /* B5 B4 B3 B2 */
+    uint16_t bl;                                        /* B1 B0 */
     uint8_t p1;
-    uint32_t pm;                                         /* P5 P4 P3 P2 */
-    uint16_t pt;                                         /* P7 P6 */
-    uint32_t qa;
+    uint32_t pm;                                        /* P5 P4 P3 P2 */
+    uint16_t pt;                                        /* P7 P6 */
+    uint32_t qa;                                        /* scratch; theta*'s offset at the end */
     uint16_t qb;
 
     __asm__ __volatile__ (
-        "bst %[nc], 7\n\t"                 /* T = (v < 0) */
-        "lsl %[nc]\n\t"
-        "lsr %[nc]\n"                       /* nc = the number of steps */
+        "bst %[nc], 7\n\t"                  /* T = (v < 0) for the whole statement */
+        "push %[nc]\n\t"                    /* bit 6: feedforward */
+        /* b = c_des[deg], P = floor(b m / 2^16) */
+        "ld %D[bh], -Z\n\t"       "ld %C[bh], -Z\n\t"
+        "ld %B[bh], -Z\n\t"       "ld %A[bh], -Z\n\t"
+        "ld %B[bl], -X\n\t"       "ld %A[bl], -X\n\t"
+        TRAJ_ASM_PRODUCT
+        "push %A[pm]\n\t"  "push %B[pm]\n\t"  "push %C[pm]\n\t"  "push %D[pm]\n\t"
+        "push %A[pt]\n\t"  "push %B[pt]\n\t"
+        "rcall 7f\n\t"                      /* theta* */
+        "pop %B[pt]\n\t"   "pop %A[pt]\n\t"
+        "pop %D[pm]\n\t"   "pop %C[pm]\n\t"   "pop %B[pm]\n\t"   "pop %A[pm]\n\t"
+        "pop %[nc]\n\t"
+        "movw %A[qa], %A[bh]\n\t"  "movw %C[qa], %C[bh]\n\t"
+        "sbrs %[nc], 6\n\t"
+        "rjmp 9f\n\t"                       /* no feedforward: theta_ref = theta* */
+        /* Z, X from c_des[0] to one past c_ref[deg - 1] */
+        "subi %A[zh], lo8(-(%[dz]))\n\t"    "sbci %B[zh], hi8(-(%[dz]))\n\t"
+        "adiw %A[xl], %[dx]\n\t"
+        "push %A[qa]\n\t"  "push %B[qa]\n\t"  "push %C[qa]\n\t"  "push %D[qa]\n\t"
+        "rcall 7f\n\t"                      /* theta_ref */
+        "pop %D[qa]\n\t"   "pop %C[qa]\n\t"   "pop %B[qa]\n\t"   "pop %A[qa]\n\t"
+        "rjmp 9f\n"
+        /* subroutine: b = c_j +- P for j = deg - 1 .. 0 with a product between, then round */
+        "7:\n\t"
+        "ldi %[nc], %[deg]\n\t"
+        "rjmp 6f\n"
         "1:\n\t"
-        /* M0, even offsets: B0 M0 (high byte only) @0, B2 M0 @2, B4 M0 @4; P7:P6 = 0 */
-        "mul %A[bl], %A[m]\n\t"   "mov %[p1], r1\n\t"
-        "mul %A[bh], %A[m]\n\t"   "movw %A[pm], r0\n\t"
-        "mul %C[bh], %A[m]\n\t"   "movw %C[pm], r0\n\t"
-        "clr %A[pt]\n\t"          "clr %B[pt]\n\t"
-        /* M0, odd offsets: B1 M0 @1, B3 M0 @3, B5 M0 @5 */
-        "mul %B[bl], %A[m]\n\t"   "movw %A[qa], r0\n\t"
-        "mul %B[bh], %A[m]\n\t"   "movw %C[qa], r0\n\t"
-        "mul %D[bh], %A[m]\n\t"   "movw %A[qb], r0\n\t"
-        "clr r1\n\t"
-        "add %[p1], %A[qa]\n\t"   "adc %A[pm], %B[qa]\n\t"  "adc %B[pm], %C[qa]\n\t"
-        "adc %C[pm], %D[qa]\n\t"  "adc %D[pm], %A[qb]\n\t"  "adc %A[pt], %B[qb]\n\t"
-        "adc %B[pt], r1\n\t"
-        /* M1, odd offsets: B0 M1 @1, B2 M1 @3, B4 M1 @5 */
-        "mul %A[bl], %B[m]\n\t"   "movw %A[qa], r0\n\t"
-        "mul %A[bh], %B[m]\n\t"   "movw %C[qa], r0\n\t"
-        "mul %C[bh], %B[m]\n\t"   "movw %A[qb], r0\n\t"
-        "clr r1\n\t"
-        "add %[p1], %A[qa]\n\t"   "adc %A[pm], %B[qa]\n\t"  "adc %B[pm], %C[qa]\n\t"
-        "adc %C[pm], %D[qa]\n\t"  "adc %D[pm], %A[qb]\n\t"  "adc %A[pt], %B[qb]\n\t"
-        "adc %B[pt], r1\n\t"
-        /* M1, even offsets: B1 M1 @2, B3 M1 @4, B5 M1 @6 (the carry out of P7 is mod 2^64) */
-        "mul %B[bl], %B[m]\n\t"   "movw %A[qa], r0\n\t"
-        "mul %B[bh], %B[m]\n\t"   "movw %C[qa], r0\n\t"
-        "mul %D[bh], %B[m]\n\t"   "movw %A[qb], r0\n\t"
-        "add %A[pm], %A[qa]\n\t"  "adc %B[pm], %B[qa]\n\t"  "adc %C[pm], %C[qa]\n\t"
-        "adc %D[pm], %D[qa]\n\t"  "adc %A[pt], %A[qb]\n\t"  "adc %B[pt], %B[qb]\n\t"
-        /* b < 0: subtract m 2^48 */
-        "sbrs %D[bh], 7\n\t"
-        "rjmp 2f\n\t"
-        "sub %A[pt], %A[m]\n\t"   "sbc %B[pt], %B[m]\n"
-        "2:\n\t"
-        /* b = c_j (the next lower coefficient) */
+        TRAJ_ASM_PRODUCT
+        "6:\n\t"
         "ld %D[bh], -Z\n\t"       "ld %C[bh], -Z\n\t"
         "ld %B[bh], -Z\n\t"       "ld %A[bh], -Z\n\t"
         "ld %B[bl], -X\n\t"       "ld %A[bl], -X\n\t"
@@ -229,31 +271,36 @@ static int32_t traj_horner(const int32_t *c_hi, const uint16_t *c_lo, int32_t v)
         "breq 5f\n\t"
         "rjmp 1b\n"                         /* the loop is longer than a branch reaches */
         "5:\n\t"
-        "clr r1"
-        : [bh] "+r" (bh), [bl] "+r" (bl), [nc] "+r" (nc), [zh] "+z" (zh), [xl] "+x" (xl),
-          [p1] "=&r" (p1), [pm] "=&r" (pm), [pt] "=&r" (pt), [qa] "=&r" (qa), [qb] "=&r" (qb)
-        : [m] "r" (m)
-        : "r0", "memory");
-    (void)p1;
-    (void)zh;
-    (void)xl;
-    __asm__ (
+        "clr r1\n\t"
         /* floor((b + 2^5) / 2^6) modulo 2^32 = bits 6..37 of b + 2^5 (mod 2^48): add 2^5 up
-         * to B4, shift B4..B0 left by 2, the result is B4 B3 B2 B1 (moved into bh) */
-        "clr r0\n\t"            "set\n\t"               "bld r0, 5\n\t"      /* r0 = 32 */
-        "add %A[bl], r0\n\t"    "adc %B[bl], r1\n\t"   "adc %A[bh], r1\n\t"
+         * to B4, shift B4..B0 left by 2, the result is B4 B3 B2 B1 (moved into bh); r0 = 32
+         * without touching T */
+        "ldi %[nc], 32\n\t"
+        "add %A[bl], %[nc]\n\t" "adc %B[bl], r1\n\t"   "adc %A[bh], r1\n\t"
         "adc %B[bh], r1\n\t"    "adc %C[bh], r1\n\t"
         "lsl %A[bl]\n\t"        "rol %B[bl]\n\t"       "rol %A[bh]\n\t"
         "rol %B[bh]\n\t"        "rol %C[bh]\n\t"
         "lsl %A[bl]\n\t"        "rol %B[bl]\n\t"       "rol %A[bh]\n\t"
         "rol %B[bh]\n\t"        "rol %C[bh]\n\t"
         "mov %D[bh], %C[bh]\n\t" "mov %C[bh], %B[bh]\n\t" "mov %B[bh], %A[bh]\n\t"
-        "mov %A[bh], %B[bl]"
-        : [bh] "+r" (bh), [bl] "+r" (bl)
-        :
-        : "r0");
+        "mov %A[bh], %B[bl]\n\t"
+        "ret\n"
+        "9:"
+        : [bh] "=&r" (bh), [bl] "=&r" (bl), [nc] "+d" (nc), [zh] "+z" (zh), [xl] "+x" (xl),
+          [p1] "=&r" (p1), [pm] "=&r" (pm), [pt] "=&r" (pt), [qa] "=&r" (qa), [qb] "=&r" (qb)
+        : [m] "r" (m), [deg] "M" (TRAJ_DEGREE), [dz] "n" ((2 * TRAJ_DEGREE + 1) * 4),
+          [dx] "n" ((2 * TRAJ_DEGREE + 1) * 2)
+        : "r0", "memory");
+    (void)p1;
+    (void)zh;
+    (void)xl;
+    (void)qb;
     (void)bl;
-    return climbgen_to_int32(bh);      /* floor((b + 2^5) / 2^6) modulo 2^32, rounded in the asm */
+    (void)pm;
+    (void)pt;
+    out.des = climbgen_to_int32(qa);   /* floor((b + 2^5) / 2^6) modulo 2^32, rounded in the asm */
+    out.ref = climbgen_to_int32(bh);
+    return out;
 }
 #else
 /* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven).
@@ -340,14 +387,36 @@ static void traj_copy_des(volatile traj_poly_t *poly, uint8_t j)
 #endif
 }
 
-/* Offset of polynomial which of the current move at time v (see traj_horner). */
-static int32_t traj_eval(const traj_poly_t *poly, uint8_t which, int32_t v)
+/* theta* and theta_ref of the current move at time v, Q4 counts: p_q4 (16 x the move's start,
+ * modulo 2^32) + the Horner offsets; theta_ref = theta* without feedforward (ff = 0).  On the
+ * ATmega both polynomials share the first product of their Horner loops (traj_asm_eval2). */
+CLIMBGEN_INLINE void traj_eval2(const traj_poly_t *poly, int32_t v, uint8_t ff, int32_t p_q4,
+                       int32_t *des, int32_t *ref)
 {
 #if TRAJ_HORNER64
-    return traj_horner(poly->c[which], v);
+    int32_t d = traj_add_q4(p_q4, traj_horner(poly->c[0], v));
+    *des = d;
+    *ref = (ff != 0U) ? traj_add_q4(p_q4, traj_horner(poly->c[1], v)) : d;
+#elif TRAJ_HORNER_AVR_ASM
+    uint8_t nc = (uint8_t)((uint8_t)TRAJ_DEGREE | ((v < 0) ? 0x80U : 0U) | ((ff != 0U) ? 0x40U : 0U));
+    traj_pair_t o = traj_asm_eval2(poly, (uint16_t)((v < 0) ? -v : v), nc);
+
+    *des = traj_add_q4(p_q4, o.des);
+    *ref = traj_add_q4(p_q4, o.ref);
 #else
-    return traj_horner(poly->hi[which], poly->lo[which], v);
+    int32_t d = traj_add_q4(p_q4, traj_horner(poly->hi[0], poly->lo[0], v));
+    *des = d;
+    *ref = (ff != 0U) ? traj_add_q4(p_q4, traj_horner(poly->hi[1], poly->lo[1], v)) : d;
 #endif
+}
+
+/* The time variable at tick 0 < k < n of a move: v0 + k v_step exactly (|v| < 2^16), with k
+ * v_step = k (v_step / 2) 2 formed as one 16 x 16 -> 32 product: v_step = 2^(17 - sigma) with
+ * sigma >= 1 for every evaluated move (n >= 2), so v_step / 2 <= 2^15 and k v_step / 2 < 2^16. */
+static int32_t traj_time(int32_t v0, int32_t v_step, uint16_t k)
+{
+    uint16_t half = (uint16_t)((uint32_t)v_step >> 1);
+    return climbgen_to_int32((uint32_t)v0 + (((uint32_t)k * half) << 1));
 }
 
 /* free-running ring index -> queue slot */
@@ -690,8 +759,8 @@ uint8_t traj_prepare(const traj_cfg_t *cfg, traj_state_t *st)
 
 /*
  * Look-ahead (single producer traj_lookahead, single consumer traj_step, per buffer): the
- * producer evaluates theta* and theta_ref of tick la_next of the current move (traj_eval, then
- * traj_add_q4 with 16 x the move's start, p0_q4), stores them and the tick in slot la_tail (volatile
+ * producer evaluates theta* and theta_ref of tick la_next of the current move (traj_eval2, with
+ * 16 x the move's start, p0_q4), stores them and the tick in slot la_tail (volatile
  * stores), then publishes them with one uint8_t store of la_tail.  The consumer takes the
  * sample at la_head only if its tick is the one it steps (older ones are dropped), else it
  * evaluates it itself: the same functions of the same coefficients, start (p0_q4 = 16 (target -
@@ -753,12 +822,13 @@ uint8_t traj_lookahead(const traj_cfg_t *cfg, traj_state_t *st)
         if (poly->la_next < poly->n) {
             uint8_t slot = tail % TRAJ_LOOKAHEAD;
             /* v = v0 + k v_step exactly: k < n <= 2^sigma, v_step = 2^(17 - sigma), |v| < 2^16 */
-            int32_t v = poly->v0 + ((int32_t)poly->la_next * poly->v_step);
-            int32_t des = traj_add_q4(poly->p0_q4, traj_eval(poly, 0U, v));
+            int32_t des;
+            int32_t ref;
+            traj_eval2(poly, traj_time(poly->v0, poly->v_step, poly->la_next), poly->ff,
+                       poly->p0_q4, &des, &ref);
             out->la_des[slot] = des;
             TRAJ_PRODUCER_HOOK(90U);
-            out->la_ref[slot] = (poly->ff != 0U) ? traj_add_q4(poly->p0_q4, traj_eval(poly, 1U, v))
-                                                 : des;
+            out->la_ref[slot] = ref;
             TRAJ_PRODUCER_HOOK(91U);
             traj_la_publish(out, tail);
             worked = 1U;
@@ -782,10 +852,10 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
         } else {
             traj_poly_t *poly = &st->poly[st->cur];
             if (traj_la_take(poly, st->k, &des, &ref) == 0U) {
-                /* not looked ahead: v = v0 + k v_step exactly, |v| < 2^16 for 0 < k < n */
-                int32_t v = st->v + ((int32_t)st->k * st->v_step);
-                des = traj_q4(st->start, traj_eval(poly, 0U, v));
-                ref = (st->ff != 0U) ? traj_q4(st->start, traj_eval(poly, 1U, v)) : des;
+                /* not looked ahead: v = v0 + k v_step exactly, |v| < 2^16 for 0 < k < n;
+                 * p0_q4 = 16 st->start (modulo 2^32) */
+                traj_eval2(poly, traj_time(st->v, st->v_step, st->k), st->ff, poly->p0_q4,
+                           &des, &ref);
             }
             evaluated = 1U;
         }
