@@ -1,7 +1,7 @@
 /*
- * traj_eval2 (trajectory.c, included for its static functions: theta* and theta_ref of one
- * sample) on pseudo-random coefficient sets at the extremes of every operand, for
- * tests/test_trajectory.py, which computes the same cases (xorshift32, below) with the model's
+ * traj_eval2 on the ATmega, traj_eval elsewhere (trajectory.c, included for its static
+ * functions: theta* and theta_ref of one sample) on pseudo-random coefficient sets at the
+ * extremes of every operand, for tests/test_trajectory.py, which computes the same cases (xorshift32, below) with the model's
  * horner() and compares line by line.  On the ATmega328P this is the assembly loop
  * (TRAJ_HORNER_AVR_ASM, the first product shared by both polynomials), elsewhere the C.
  * Case i: coefficient j of either polynomial has a random sign and 1 .. 43 random magnitude
@@ -70,7 +70,12 @@ int main(void)
         } else {
             v = (int32_t)((pick >> 1) % 131071UL) - 65535;
         }
+#if TRAJ_HORNER_AVR_ASM
         traj_eval2(&poly, v, 1U, 0, &des, &ref);
+#else
+        des = traj_eval(&poly, 0U, v);
+        ref = traj_eval(&poly, 1U, v);
+#endif
         printf("%08lx %08lx\n", (unsigned long)(uint32_t)des, (unsigned long)(uint32_t)ref);
     }
     printf("END\n");
