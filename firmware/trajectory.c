@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 56c0cf100a9db06af264e8dee56741afbbdc2de5917b2b997731025466cea0d8
+ * climbgen-body-sha256: 22a32baf962876a814f92ddb61be259038c7aadfab188b30d95dbd7da6e94d58
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -387,37 +387,40 @@ static void traj_copy_des(volatile traj_poly_t *poly, uint8_t j)
 #endif
 }
 
+#if TRAJ_HORNER_AVR_ASM
 /* theta* and theta_ref of the current move at time v, Q4 counts: p_q4 (16 x the move's start,
- * modulo 2^32) + the Horner offsets; theta_ref = theta* without feedforward (ff = 0).  On the
- * ATmega both polynomials share the first product of their Horner loops (traj_asm_eval2). */
+ * modulo 2^32) + the Horner offsets; theta_ref = theta* without feedforward (ff = 0).  Both
+ * polynomials share the first product of their Horner loops (traj_asm_eval2). */
 CLIMBGEN_INLINE void traj_eval2(const traj_poly_t *poly, int32_t v, uint8_t ff, int32_t p_q4,
-                       int32_t *des, int32_t *ref)
+                                int32_t *des, int32_t *ref)
 {
-#if TRAJ_HORNER64
-    int32_t d = traj_add_q4(p_q4, traj_horner(poly->c[0], v));
-    *des = d;
-    *ref = (ff != 0U) ? traj_add_q4(p_q4, traj_horner(poly->c[1], v)) : d;
-#elif TRAJ_HORNER_AVR_ASM
     uint8_t nc = (uint8_t)((uint8_t)TRAJ_DEGREE | ((v < 0) ? 0x80U : 0U) | ((ff != 0U) ? 0x40U : 0U));
     traj_pair_t o = traj_asm_eval2(poly, (uint16_t)((v < 0) ? -v : v), nc);
 
     *des = traj_add_q4(p_q4, o.des);
     *ref = traj_add_q4(p_q4, o.ref);
-#else
-    int32_t d = traj_add_q4(p_q4, traj_horner(poly->hi[0], poly->lo[0], v));
-    *des = d;
-    *ref = (ff != 0U) ? traj_add_q4(p_q4, traj_horner(poly->hi[1], poly->lo[1], v)) : d;
-#endif
 }
 
 /* The time variable at tick 0 < k < n of a move: v0 + k v_step exactly (|v| < 2^16), with k
- * v_step = k (v_step / 2) 2 formed as one 16 x 16 -> 32 product: v_step = 2^(17 - sigma) with
- * sigma >= 1 for every evaluated move (n >= 2), so v_step / 2 <= 2^15 and k v_step / 2 < 2^16. */
+ * v_step = k (v_step / 2) 2 formed as one 16 x 16 -> 32 product (avr-gcc calls a 32 x 32
+ * helper for k v_step): v_step = 2^(17 - sigma) with sigma >= 1 for every evaluated move
+ * (n >= 2), so v_step / 2 <= 2^15 and k v_step / 2 < 2^16. */
 static int32_t traj_time(int32_t v0, int32_t v_step, uint16_t k)
 {
     uint16_t half = (uint16_t)((uint32_t)v_step >> 1);
     return climbgen_to_int32((uint32_t)v0 + (((uint32_t)k * half) << 1));
 }
+#else
+/* Offset of polynomial which of the current move at time v (see traj_horner). */
+static int32_t traj_eval(const traj_poly_t *poly, uint8_t which, int32_t v)
+{
+#if TRAJ_HORNER64
+    return traj_horner(poly->c[which], v);
+#else
+    return traj_horner(poly->hi[which], poly->lo[which], v);
+#endif
+}
+#endif
 
 /* free-running ring index -> queue slot */
 static uint8_t traj_slot(uint8_t idx)
@@ -822,6 +825,7 @@ uint8_t traj_lookahead(const traj_cfg_t *cfg, traj_state_t *st)
         if (poly->la_next < poly->n) {
             uint8_t slot = tail % TRAJ_LOOKAHEAD;
             /* v = v0 + k v_step exactly: k < n <= 2^sigma, v_step = 2^(17 - sigma), |v| < 2^16 */
+#if TRAJ_HORNER_AVR_ASM
             int32_t des;
             int32_t ref;
             traj_eval2(poly, traj_time(poly->v0, poly->v_step, poly->la_next), poly->ff,
@@ -829,6 +833,14 @@ uint8_t traj_lookahead(const traj_cfg_t *cfg, traj_state_t *st)
             out->la_des[slot] = des;
             TRAJ_PRODUCER_HOOK(90U);
             out->la_ref[slot] = ref;
+#else
+            int32_t v = poly->v0 + ((int32_t)poly->la_next * poly->v_step);
+            int32_t des = traj_add_q4(poly->p0_q4, traj_eval(poly, 0U, v));
+            out->la_des[slot] = des;
+            TRAJ_PRODUCER_HOOK(90U);
+            out->la_ref[slot] = (poly->ff != 0U) ? traj_add_q4(poly->p0_q4, traj_eval(poly, 1U, v))
+                                                 : des;
+#endif
             TRAJ_PRODUCER_HOOK(91U);
             traj_la_publish(out, tail);
             worked = 1U;
@@ -854,8 +866,14 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
             if (traj_la_take(poly, st->k, &des, &ref) == 0U) {
                 /* not looked ahead: v = v0 + k v_step exactly, |v| < 2^16 for 0 < k < n;
                  * p0_q4 = 16 st->start (modulo 2^32) */
+#if TRAJ_HORNER_AVR_ASM
                 traj_eval2(poly, traj_time(st->v, st->v_step, st->k), st->ff, poly->p0_q4,
                            &des, &ref);
+#else
+                int32_t v = st->v + ((int32_t)st->k * st->v_step);
+                des = traj_q4(st->start, traj_eval(poly, 0U, v));
+                ref = (st->ff != 0U) ? traj_q4(st->start, traj_eval(poly, 1U, v)) : des;
+#endif
             }
             evaluated = 1U;
         }
