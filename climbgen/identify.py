@@ -246,7 +246,7 @@ def _identify(log_paths: tuple[Path, ...], kind: str, friction_log: Path | None,
     bar.close()
     toml_text = None
     if out is not None and result is not None:
-        values: dict[str, float | int] = {"A": result.A, "B": result.B,
+        values: dict[str, float | int] = {"A": result.plant.A, "B": result.plant.B,
                                           "counts_per_rev": counts_per_rev,
                                           "min_duty": report.min_duty(result, ramp,
                                                                       static_friction)}

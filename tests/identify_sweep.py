@@ -68,10 +68,11 @@ def main(n: int, seed: int) -> None:
         except IdentifyError as exc:
             print(f"{head}: REFUSED {exc}")
             continue
-        e = (res.A / a - 1, res.B / b - 1, max(abs(res.fs_pos - fs), abs(res.fs_neg - fs2)))
+        est = res.plant
+        e = (est.A / a - 1, est.B / b - 1, max(abs(est.fs_pos - fs), abs(est.fs_neg - fs2)))
         errors.append(e)
-        print(f"{head}: A {e[0]:+.2%} (+- {res.ci['A'] / res.A:.2%})  B {e[1]:+.2%} "
-              f"(+- {res.ci['B'] / res.B:.2%})  static friction {e[2]:.4f} PWM")
+        print(f"{head}: A {e[0]:+.2%} (+- {res.ci['A'] / res.plant.A:.2%})  B {e[1]:+.2%} "
+              f"(+- {res.ci['B'] / res.plant.B:.2%})  static friction {e[2]:.4f} PWM")
     if errors:
         worst = np.abs(np.array(errors)).max(axis=0)
         print(f"accepted {len(errors)} of {n}; largest |error|: A {worst[0]:.2%}, "

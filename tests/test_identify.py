@@ -93,20 +93,21 @@ def test_recovers_parameters(name: str) -> None:
         known = (w.fs_pos, w.fs_neg)
     res = fit.fit([step_data(step_csv(name), kp)], kp, CPR, known, source,
                   kinetic="static" if source == "given" else "fit")
-    err_a, err_b = res.A / w.A - 1, res.B / w.B - 1
-    err_f = max(abs(res.fs_pos - w.fs_pos), abs(res.fs_neg - w.fs_neg))
-    print(f"{name}: A {err_a:+.2%} (+- {res.ci['A'] / res.A:.2%}), B {err_b:+.2%} "
-          f"(+- {res.ci['B'] / res.B:.2%}), static friction {err_f:.4f} PWM, "
+    err_a, err_b = res.plant.A / w.A - 1, res.plant.B / w.B - 1
+    err_f = max(abs(res.plant.fs_pos - w.fs_pos), abs(res.plant.fs_neg - w.fs_neg))
+    print(f"{name}: A {err_a:+.2%} (+- {res.ci['A'] / res.plant.A:.2%}), B {err_b:+.2%} "
+          f"(+- {res.ci['B'] / res.plant.B:.2%}), static friction {err_f:.4f} PWM, "
           f"NRMSE {res.nrmse:.2%}")
     assert abs(err_a) < 0.01 and abs(err_b) < 0.01
     assert err_f < 0.002
     (row,) = table_rows("docs/identify.md", name, columns=6)   # its row of the measured table
     stated = numbers(row[3]) + numbers(row[4]) + numbers(row[5])
-    measured = [100 * err_a, 100 * res.ci["A"] / res.A, 100 * err_b, 100 * res.ci["B"] / res.B]
+    measured = [100 * err_a, 100 * res.ci["A"] / res.plant.A, 100 * err_b,
+                100 * res.ci["B"] / res.plant.B]
     bad = check("docs/identify.md", f"{name} A, B errors, 95 % CI (%), friction error (PWM)",
                 stated, measured + ([err_f] if len(stated) == 5 else []))
     assert not bad, "\n".join(bad)
-    assert res.nrmse < fit.MAX_NRMSE and res.ci["A"] / res.A < fit.WARN_REL_CI
+    assert res.nrmse < fit.MAX_NRMSE and res.ci["A"] / res.plant.A < fit.WARN_REL_CI
     assert not res.warnings
 
 
@@ -116,7 +117,7 @@ def test_multiple_step_logs_fit_jointly() -> None:
     w, kp, *_ = SETS["table1-left"]
     data = [step_data(step_csv("table1-left", seed), kp, f"s{seed}.csv") for seed in (7, 8)]
     res = fit.fit(data, kp, CPR, None, "fitted")
-    assert abs(res.A / w.A - 1) < 0.03 and abs(res.B / w.B - 1) < 0.03
+    assert abs(res.plant.A / w.A - 1) < 0.03 and abs(res.plant.B / w.B - 1) < 0.03
     assert res.steps == 16 and len(res.sims) == 2
 
 
@@ -364,7 +365,7 @@ def test_streaming_reader_equals_in_memory_parse(tmp_path: Path,
     assert part.used is not None and part.used[1] == len(long.pos_c) and part.n <= 8000
     assert len(part.fitted) == 2 and part.steps >= 6
     for k in ("A", "B"):
-        assert abs(getattr(part, k) - getattr(full, k)) < part.ci[k] + full.ci[k]
+        assert abs(getattr(part.plant, k) - getattr(full.plant, k)) < part.ci[k] + full.ci[k]
 
 
 def test_toml_update_keeps_the_users_file() -> None:

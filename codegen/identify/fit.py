@@ -120,9 +120,8 @@ class FitResult:
     """Estimates, 95 % confidence half-widths and fit quality.
 
     Attributes:
-        A: rad/s^2 per PWM.  B: 1/s.
-        fs_pos, fs_neg: static friction (dead zone) used, PWM.
-        fc_pos, fc_neg: friction of the moving wheel used, PWM.
+        plant: the estimated reduced model (A rad/s^2 per PWM, B 1/s, the static friction
+            fs_pos/fs_neg and the moving wheel's friction fc_pos/fc_neg used, PWM).
         ci: 95 % half-widths keyed 'A', 'B', and 'f_pos', 'f_neg' (friction fitted) or
             'fc_pos', 'fc_neg' (moving friction fitted), PWM.
         friction_source: 'ramp', 'given' or 'fitted'.
@@ -140,12 +139,7 @@ class FitResult:
         fitted: the step data actually fitted (the logs, or their windows), one per sim.
     """
 
-    A: float
-    B: float
-    fs_pos: float
-    fs_neg: float
-    fc_pos: float
-    fc_neg: float
+    plant: ReducedPlant
     ci: dict[str, float]
     friction_source: str
     kinetic: str
@@ -477,8 +471,7 @@ def fit(data: list[StepData], kp: float, counts_per_rev: int,
         ci[name] = tq * sd[i]
     denom = math.sqrt(abs(cov[0, 0] * cov[1, 1]))
     corr = float(cov[0, 1] / denom) if denom > 0 and math.isfinite(denom) else 1.0
-    result = FitResult(A=est.A, B=est.B, fs_pos=est.fs_pos, fs_neg=est.fs_neg,
-                       fc_pos=est.fc_pos, fc_neg=est.fc_neg, ci=ci,
+    result = FitResult(plant=est, ci=ci,
                        friction_source="fitted" if mode == "fitted" else friction_source,
                        kinetic=mode, rms_counts=rms_counts, rms_rad=rms_counts / per_rad,
                        r2=1.0 - ssr / sst if sst > 0 else -math.inf, nrmse=nrmse, n=n, steps=m,
@@ -505,14 +498,14 @@ def _judge(res: FitResult, data: list[StepData], x: np.ndarray, par: _Params, kp
     order); record a warning in ``res.warnings`` for every interval that is merely wide."""
     src = ", ".join(dict.fromkeys(d.log.source for d in data))
     per_rad = counts_per_rev / (2.0 * math.pi)
-    settle = settling_time(res.A, res.B, kp, counts_per_rev)
+    settle = settling_time(res.plant.A, res.plant.B, kp, counts_per_rev)
     steps = (f"record more steps in both directions of about {0.5 / kp:.0f} counts "
              f"({0.5 / kp / per_rad:.2f} rad at --kp {kp:g}), each held at least "
              f"{max(settle, 0.3):.2g} s so the wheel settles")
     if res.steps < MIN_STEPS:
         raise IdentifyError(src, f"only {res.steps} step response: at least {MIN_STEPS} (one up, "
                             "one down) are needed to estimate the confidence intervals", steps)
-    f_dead = max(res.fs_pos, res.fs_neg)
+    f_dead = max(res.plant.fs_pos, res.plant.fs_neg)
     if f_dead >= DEADZONE_MIN_FRICTION and f_dead / kp < MIN_DEADZONE_COUNTS:
         raise IdentifyError(src, f"--kp {kp:g} PWM/count is too coarse for this wheel: its "
                             f"friction dead zone F/kp = {f_dead / kp:.2g} counts is narrower than "
@@ -536,7 +529,7 @@ def _judge(res: FitResult, data: list[StepData], x: np.ndarray, par: _Params, kp
         if cost > best * (1.0 + UNIQUE_COST_RATIO):
             continue
         for i, name in enumerate(("A", "B")):
-            val = res.A if name == "A" else res.B
+            val = getattr(res.plant, name)
             alt = math.exp(other[i])
             if abs(alt - val) > max(2.0 * res.ci[name], UNIQUE_MIN_REL * val):
                 raise IdentifyError(src, f"the fit is not unique: another start ended at {name} "
@@ -545,16 +538,17 @@ def _judge(res: FitResult, data: list[StepData], x: np.ndarray, par: _Params, kp
                                     f"squares only {cost / best - 1:.0%} higher", steps +
                                     "; or use a smaller --kp")
     for name in ("A", "B"):
-        val = res.A if name == "A" else res.B
+        val = getattr(res.plant, name)
         rel = res.ci[name] / val if val > 0 else math.inf
         if math.isfinite(rel) and rel <= WARN_REL_CI:
             continue
         fix = steps
         if abs(res.corr_ab) > RATIO_ONLY_CORR:
-            f_max = max(res.fs_pos, res.fs_neg)
+            f_max = max(res.plant.fs_pos, res.plant.fs_neg)
             top = f" (at most F/3 = {f_max / MIN_DEADZONE_COUNTS:.3g})" if f_max > 0 else ""
-            fix = (f"only the top speed A/B = {res.A / res.B:.3g} rad/s per PWM is known well: "
-                   f"the loop is too slow to show the time constant 1/B = {1 / res.B:.2g} s; "
+            fix = (f"only the top speed A/B = {res.plant.A / res.plant.B:.3g} rad/s per PWM is "
+                   "known well: the loop is too slow to show the time constant 1/B = "
+                   f"{1 / res.plant.B:.2g} s; "
                    f"record with a larger --kp{top} or with larger steps that saturate u for "
                    "a moment")
         what = (f"{name} = {val:.4g} +- {rel:.0%} (95 %, {res.steps} step responses; "

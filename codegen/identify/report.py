@@ -9,6 +9,7 @@ import io
 import math
 import re
 import tomllib
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -40,19 +41,20 @@ def table(fit: FitResult | None, ramp: RampResult | None, *, axis: str, kp: floa
         used = f" of {fit.used[1]}" if fit.used is not None else ""
         head += (f", {n_logs} step log{'s' if n_logs != 1 else ''} ({fit.n}{used} samples, "
                  f"{fit.steps} steps), kp {kp:g} PWM/count, {counts_per_rev} counts/rev")
-        rows = [("A", f"{fit.A:.5g}", _pm(fit.ci["A"]), "rad/s^2 per PWM"),
-                ("B", f"{fit.B:.5g}", _pm(fit.ci["B"]), "1/s")] + rows
+        p = fit.plant
+        rows = [("A", f"{p.A:.5g}", _pm(fit.ci["A"]), "rad/s^2 per PWM"),
+                ("B", f"{p.B:.5g}", _pm(fit.ci["B"]), "1/s")] + rows
         if fit.kinetic == "fitted":
-            rows += [("static friction fwd", f"{fit.fs_pos:.4f}", _pm(fit.ci["f_pos"], 2),
+            rows += [("static friction fwd", f"{p.fs_pos:.4f}", _pm(fit.ci["f_pos"], 2),
                       "PWM (fitted, also in motion)"),
-                     ("static friction back", f"{fit.fs_neg:.4f}", _pm(fit.ci["f_neg"], 2),
+                     ("static friction back", f"{p.fs_neg:.4f}", _pm(fit.ci["f_neg"], 2),
                       "PWM (fitted, also in motion)"),
-                     ("static friction mean", f"{0.5 * (fit.fs_pos + fit.fs_neg):.4f}", "",
+                     ("static friction mean", f"{0.5 * (p.fs_pos + p.fs_neg):.4f}", "",
                       "PWM")]
         elif fit.kinetic == "kinetic":
-            rows += [("moving friction fwd", f"{fit.fc_pos:.4f}", _pm(fit.ci["fc_pos"], 2),
+            rows += [("moving friction fwd", f"{p.fc_pos:.4f}", _pm(fit.ci["fc_pos"], 2),
                       "PWM (fitted)"),
-                     ("moving friction back", f"{fit.fc_neg:.4f}", _pm(fit.ci["fc_neg"], 2),
+                     ("moving friction back", f"{p.fc_neg:.4f}", _pm(fit.ci["fc_neg"], 2),
                       "PWM (fitted)")]
         else:
             rows.append(("moving friction", "= static", "(static friction used in motion)", ""))
@@ -76,8 +78,7 @@ def as_json(fit: FitResult | None, ramp: RampResult | None, *, axis: str, kp: fl
                        "first_count_back": ramp.raw_neg}
     if fit is not None:
         finite = {k: (v if math.isfinite(v) else None) for k, v in fit.ci.items()}
-        out["fit"] = {"A": fit.A, "B": fit.B, "ci": finite, "fs_pos": fit.fs_pos,
-                      "fs_neg": fit.fs_neg, "fc_pos": fit.fc_pos, "fc_neg": fit.fc_neg,
+        out["fit"] = {**asdict(fit.plant), "ci": finite,
                       "friction_source": fit.friction_source, "kinetic": fit.kinetic,
                       "rms_counts": fit.rms_counts, "r2": fit.r2, "nrmse": fit.nrmse,
                       "samples": fit.n, "steps": fit.steps}
@@ -92,7 +93,7 @@ def min_duty(fit: FitResult, ramp: RampResult | None, static_given: float | None
     elif static_given is not None:
         f = static_given
     else:
-        f = 0.5 * (fit.fs_pos + fit.fs_neg)
+        f = 0.5 * (fit.plant.fs_pos + fit.plant.fs_neg)
     return round(min(max(f, 0.0), 0.5), 4)
 
 
@@ -104,9 +105,10 @@ def comment(fit: FitResult, ramp: RampResult | None, static_given: float | None,
     elif static_given is not None:
         fr = f"static friction {static_given:.4f} PWM (given)"
     else:
-        fr = f"static friction +{fit.fs_pos:.4f}/-{fit.fs_neg:.4f} PWM (fitted)"
+        fr = f"static friction +{fit.plant.fs_pos:.4f}/-{fit.plant.fs_neg:.4f} PWM (fitted)"
     wide = "; WIDE INTERVALS (see identify's warnings)" if fit.warnings else ""
-    return (f"# climbgen identify: A = {fit.A:.6g} +- {fit.ci['A']:.2g}, B = {fit.B:.6g} +- "
+    return (f"# climbgen identify: A = {fit.plant.A:.6g} +- {fit.ci['A']:.2g}, "
+            f"B = {fit.plant.B:.6g} +- "
             f"{fit.ci['B']:.2g} (95 %), {fr} (min_duty), from {', '.join(sources)}; RMS "
             f"residual {fit.rms_counts:.3g} counts{wide}")
 
@@ -232,7 +234,7 @@ def plot(fit: FitResult | None, data: list[StepData], ramp: RampResult | None,
             ax.plot(d.log.t, d.pos_c / per_rad, lw=1.2, label="measured")
             ax.plot(d.log.t, sim / per_rad, lw=1.0, label="reduced model")
             ax.set_ylabel("position [rad]")
-            ax.set_title(f"{d.log.source}: A = {fit.A:.4g}, B = {fit.B:.4g}, "
+            ax.set_title(f"{d.log.source}: A = {fit.plant.A:.4g}, B = {fit.plant.B:.4g}, "
                          f"RMS residual {fit.rms_counts:.2g} counts", fontsize=9)
             ax.legend(loc="best", fontsize=8)
             axr.plot(d.log.t, sim - d.pos_c, lw=0.8, color="C3")
