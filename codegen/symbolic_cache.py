@@ -2,7 +2,9 @@
 not import sympy (about half a second of a cold generation).
 
 Entries are exact: floats are stored as ``float.hex`` and read back bit for bit, so a cached
-run renders the same bytes as one that derives.  The file name carries a hash of the
+run renders the same bytes as one that derives.  :func:`put` merges into the file under an
+exclusive ``flock`` of ``<file>.lock`` beside it (read, merge, atomic replace), so that
+concurrent processes (pytest-xdist workers) never drop each other's entries.  The file name carries a hash of the
 derivation's source (``design.py``) and the sympy version, so a change to either starts a new
 file.  Only speed depends on it: an unreadable or unwritable cache is a miss, never an error.
 The directory is :func:`jinja_cache.cache_root` (``$CLIMBGEN_CACHE_DIR``, else ``~/.cache/climbgen``).
@@ -10,6 +12,7 @@ The directory is :func:`jinja_cache.cache_root` (``$CLIMBGEN_CACHE_DIR``, else `
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 from functools import lru_cache
@@ -86,15 +89,19 @@ def get(kind: str, key: str) -> Any | None:
 
 
 def put(kind: str, key: str, value: Any) -> None:
-    """Store ``value`` (nested dicts of str, float); written atomically, merged with the file."""
+    """Store ``value`` (nested dicts of str, float); merged with the file under its lock and
+    written atomically."""
     _entries().setdefault(kind, {})[key] = _encode(value)
     path = _path()
     if path is None:
         return
-    merged = _load()
-    for k, entries in _entries().items():
-        merged.setdefault(k, {}).update(entries)
     try:
-        replace_file(path, json.dumps(merged, sort_keys=True))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path.with_name(path.name + ".lock"), "a", encoding="utf-8") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)   # released when the file closes
+            merged = _load()
+            for k, entries in _entries().items():
+                merged.setdefault(k, {}).update(entries)
+            replace_file(path, json.dumps(merged, sort_keys=True))
     except OSError:
         pass
