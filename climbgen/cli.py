@@ -19,8 +19,8 @@ from typing import Any
 
 import click
 
-from climbgen.codegen import (__version__, arduino_library, config, cost_model, output, render,
-                              stm32_map)
+from climbgen.codegen import (__version__, arduino_library, config, config_keys, cost_model,
+                              output, render)
 from climbgen.codegen.config import ConfigError
 from climbgen.codegen.fixedpoint import FixedPointError
 from climbgen.codegen.identify import IdentifyError
@@ -37,24 +37,19 @@ __all__ = ["EXIT_BAD_INPUT", "EXIT_OUTPUT", "cli", "generate", "main", "measure"
 
 
 def _keys_help() -> str:
-    rows = ["\b", "robot.toml keys (unit; default; range):"]
-    for key, (unit, default, rng) in config.TOP_KEYS.items():
-        rows.append(f"  {key:<22} {unit}; default {default}; {rng}")
+    lines = config_keys.help_lines
+    rows = ["\b", "robot.toml keys (unit; default; range):", *lines(config.TOP_KEYS, 2)]
     rows.append("  [axes.<name>]          one table per axis (1 to 8), names "
                 f"{config.AXIS_NAME_PATTERN}")
-    for key, (unit, default, rng) in config.AXIS_KEYS.items():
-        rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
+    rows += lines(config.AXIS_KEYS, 4)
     rows.append("  [experiment]           the firmware's identification experiments "
                 "(docs/identify.md)")
-    for key, (unit, default, rng) in config.EXPERIMENT_KEYS.items():
-        rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
+    rows += lines(config.EXPERIMENT_KEYS, 4)
     rows.append("  [stm32.<family>]       the Cortex-M port's timers and pins, family G0 | F1 | F4 "
                 "(ports/cortex-m/README.md)")
-    for key, (unit, default, rng) in stm32_map.FAMILY_KEYS.items():
-        rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
+    rows += lines(config_keys.STM32_KEYS, 4)
     rows.append("  [stm32.<family>.axes.<name>]")
-    for key, (unit, default, rng) in stm32_map.AXIS_KEYS.items():
-        rows.append(f"    {key:<20} {unit}; default {default}; {rng}")
+    rows += lines(config_keys.STM32_AXIS_KEYS, 4)
     rows.append("Without --config: the paper's robot, axes left (A=159, B=11) and right "
                 "(A=260, B=13), 1200 counts/rev.")
     return "\n".join(rows)

@@ -13,14 +13,28 @@ from typing import Any
 
 import click
 
-from climbgen.codegen import config, output
+from climbgen.codegen import config, config_keys, output
 from climbgen.codegen.progress import Progress
 from climbgen.codegen.config import ConfigError
 
 from .common import (bar_shown, check_scenario, complete_scenario, list_files, load_scenarios,
                      load_spec, one_config, output_options, output_style, progress)
 
-@click.command("sim")
+
+def _scenario_keys_help() -> str:
+    """The scenario file's keys, from the key table (codegen/config_keys.py)."""
+    texts, lines = config_keys.SCENARIO_KEYS, config_keys.help_lines
+    return "\n".join(["\b", "scenario file keys (unit; default; range; README \"Co-simulation\"):",
+                      *lines(texts["scenario"], 2), "  [plant]", *lines(texts["plant"], 4),
+                      "  [plant.axes.<name>]", *lines(texts["plant_axis"], 4),
+                      "  [[moves]]              in order", *lines(texts["move"], 4),
+                      "  [[faults]]             own keys per kind: " + "; ".join(
+                          f"{kind} {', '.join(own) or '-'}"
+                          for kind, own in config_keys.FAULT_KIND_KEYS.items()),
+                      *lines(texts["fault"], 4)])
+
+
+@click.command("sim", epilog=_scenario_keys_help())
 @click.option("--scenario", "scenarios", multiple=True, required=True,
               shell_complete=complete_scenario,
               help="Built-in scenario (case1-bezier, case1-step, case2, case3, or 'all'; the "

@@ -273,8 +273,11 @@ def _choice(raw: Any, field_name: str, k: Key, source: str) -> Any:
     return raw
 
 
-def _parse_key(k: Key, raw: Any, field_name: str, source: str, ts: float) -> Any:
-    """One value of key ``k``, validated as the key table says (``ts`` in s)."""
+def parse_key(k: Key, raw: Any, field_name: str, source: str, ts: float = 0.0) -> Any:
+    """One value of key ``k``, validated as the key table says: a ``bool``, ``choice``,
+    ``number`` or ``integer`` (in its range), or one of the robot's kinds that depend on the
+    sample time ``ts`` (s; ``ts``, ``pole``, ``time``, ``hi_ts``), which the other tables do
+    not use."""
     if k.kind == "bool":
         return _boolean(raw, field_name, source)
     if k.kind == "choice":
@@ -361,7 +364,7 @@ def parse_faults(table: Mapping[str, Any], base: FaultSpec, ts: float, prefix: s
     for k in _FAULT_KEYS:
         if k.name not in table:
             continue
-        value = _parse_key(k, table[k.name], prefix + k.name, source, ts)
+        value = parse_key(k, table[k.name], prefix + k.name, source, ts)
         if k.attr:
             vals[k.attr] = value
         else:  # fault_reaction_<bit>
@@ -398,7 +401,8 @@ def check_faults(f: FaultSpec, ts: float, prefix: str = "", source: str = "") ->
                               f"{k.hi_ts / ts:g} {k.unit}", source)
 
 
-def _known(table: Mapping[str, Any], known: tuple[str, ...], prefix: str, source: str) -> None:
+def check_known(table: Mapping[str, Any], known: tuple[str, ...], prefix: str,
+                source: str) -> None:
     """Every key of ``table`` is one of ``known``."""
     for name in table:
         if name not in known:
@@ -413,7 +417,7 @@ def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
         raise ConfigError(prefix, name, f"axis names must match {AXIS_NAME_PATTERN}", source)
     if not isinstance(table, Mapping):
         raise ConfigError(prefix, table, "must be a table", source)
-    _known(table, tuple(AXIS_KEYS), prefix + ".", source)
+    check_known(table, tuple(AXIS_KEYS), prefix + ".", source)
     own = tuple(k for k in keys("axis") if k.scope == "axis")
     for k in own:
         if k.default_doc == "required" and k.name not in table:
@@ -430,7 +434,7 @@ def _axis(name: str, table: Mapping[str, Any], ts: float, default_pole: float,
         else:
             vals[k.name] = None
             continue
-        vals[k.name] = _parse_key(k, raw, f"{prefix}.{k.name}", source, ts)
+        vals[k.name] = parse_key(k, raw, f"{prefix}.{k.name}", source, ts)
     speed = vals["max_speed_rad_s"]
     counts_per_tick = speed * ts * vals["counts_per_rev"] / (2 * math.pi)
     if counts_per_tick > MAX_COUNTS_PER_TICK:
@@ -446,8 +450,8 @@ def _experiment(raw: Any, ts: float, axes: tuple[AxisSpec, ...], source: str) ->
         raw = {}
     if not isinstance(raw, Mapping):
         raise ConfigError("experiment", raw, "must be a table", source)
-    _known(raw, tuple(EXPERIMENT_KEYS), "experiment.", source)
-    vals = {k.name: _parse_key(k, raw.get(k.name, k.default), f"experiment.{k.name}", source, ts)
+    check_known(raw, tuple(EXPERIMENT_KEYS), "experiment.", source)
+    vals = {k.name: parse_key(k, raw.get(k.name, k.default), f"experiment.{k.name}", source, ts)
             for k in keys("experiment") if k.kind != "steps"}
     steps_raw = raw.get("steps_rad", list(DEFAULT_STEPS_RAD))
     if not isinstance(steps_raw, list) or not 2 <= len(steps_raw) <= 64:
@@ -484,11 +488,11 @@ def _experiment(raw: Any, ts: float, axes: tuple[AxisSpec, ...], source: str) ->
 
 def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSpec:
     """Build a validated RobotSpec from parsed TOML data."""
-    _known(data, (*TOP_KEYS, "axes", "experiment", "stm32"), "", source)
+    check_known(data, (*TOP_KEYS, "axes", "experiment", "stm32"), "", source)
     top: dict[str, Any] = {}
     for k in keys("top"):
         if k.scope == "top":
-            top[k.name] = _parse_key(k, data.get(k.name, k.default), k.name, source,
+            top[k.name] = parse_key(k, data.get(k.name, k.default), k.name, source,
                                      top.get("ts", 0.0))
     ts, default_pole = top.pop("ts"), top.pop("pole")
     axes_raw = data.get("axes")

@@ -1,7 +1,7 @@
 """The one table of robot.toml keys: scope, unit, type, default, range and meaning of each.
 
 :data:`KEYS` drives everything that knows a key: the defaults of the frozen specs in
-codegen/config.py, the range checks and their one-line messages (``config._parse_key``), the
+codegen/config.py, the range checks and their one-line messages (``config.parse_key``), the
 ``climbgen --help`` key list (:data:`TOP_KEYS`, :data:`AXIS_KEYS`, :data:`EXPERIMENT_KEYS`:
 key -> (unit, default, range) text) and the key tables of README.md and docs/faults.md
 (:func:`markdown`, kept in step by ``make docs-keys``; tests/test_config_keys.py fails when they
@@ -49,9 +49,20 @@ CHECK_MAX_COUNTS = 1000
 #: Fastest encoder reading the speed clamp may allow, counts per tick.
 MAX_COUNTS_PER_TICK = 1000
 
-#: Where a key may stand: the top level, an ``[axes.<name>]`` table, both (a top-level value
-#: for every axis that an axis table overrides) or the ``[experiment]`` table.
-SCOPES = ("top", "axis", "both", "experiment")
+#: Where a key may stand.  robot.toml: the top level, an ``[axes.<name>]`` table, both (a
+#: top-level value for every axis that an axis table overrides), the ``[experiment]`` table,
+#: ``[stm32.<family>]`` and ``[stm32.<family>.axes.<name>]`` (the Cortex-M port's timers and
+#: pins, checked by codegen/stm32_map.py).  A scenario file (sim/scenarios.py): its top level,
+#: ``[plant]``, ``[plant.axes.<name>]``, each ``[[moves]]`` and each ``[[faults]]`` table.
+SCOPES = ("top", "axis", "both", "experiment", "stm32", "stm32_axis",
+          "scenario", "plant", "plant_axis", "move", "fault")
+#: Where each scope's keys stand, as a field name prefix (``<name>``: the table's own name).
+PREFIXES = {"top": "", "axis": "axes.<name>.", "both": "", "experiment": "experiment.",
+            "stm32": "stm32.<family>.", "stm32_axis": "stm32.<family>.axes.<name>.",
+            "scenario": "", "plant": "plant.", "plant_axis": "plant.axes.<name>.",
+            "move": "moves[].", "fault": "faults[]."}
+#: Kinds of a key that hold a table or a list of tables: known keys, but no row of their own.
+STRUCTURE_KINDS = ("table", "list")
 
 
 @dataclass(frozen=True)
@@ -66,7 +77,9 @@ class Key:
             ``choices``; ``integer`` ones are integers first), ``time`` (a fault time: 0 = off
             where ``off`` is set, else 1 ... FAULT_MAX_TICKS ticks of ts), ``window`` (the
             plausibility window, checked against ts by ``config.check_model_time``), ``ts``,
-            ``pole``, ``speed`` (max_speed_rad_s), ``steps`` (a list of steps, rad).
+            ``pole``, ``speed`` (max_speed_rad_s), ``steps`` (a list of steps, rad), ``text``
+            (a string), ``timer``, ``pin``, ``pins`` (stm32_map checks them against the
+            family's part), ``table`` / ``list`` (:data:`STRUCTURE_KINDS`).
         default: the value when the key is absent (None: required, computed or inherited;
             ``default_doc`` says which).
         lo, hi, lo_open: the range of a number (``lo < x`` when ``lo_open``, else ``lo <= x``;
@@ -79,7 +92,8 @@ class Key:
             default: the key's name; "" for the reactions, which fill FaultSpec.reactions).
         doc: what it means (the text after the range in --help and the tables).
         default_doc, range_doc: the text of the default / range where it is not the value.
-        message: the error text of a ``choice`` (default "must be one of a | b").
+        message: the error text of a ``choice`` (default "must be one of a | b") or a ``text``
+            (default "must be a non-empty string").
     """
 
     name: str
@@ -273,6 +287,98 @@ KEYS: tuple[Key, ...] = (
 )
 
 
+# ---- [stm32.<family>] (codegen/stm32_map.py; the Cortex-M port's README.md) -----------------
+_STM32_KEYS: tuple[Key, ...] = (
+    Key("pwm_timer", "stm32", "-", "timer", "TIM1",
+        range_doc="a 4-channel timer of the family: G0 TIM1-TIM3, F1 TIM1-TIM4, F4 TIM1-TIM5; "
+                  "not an encoder timer"),
+    Key("axes", "stm32", "-", "table", doc="one [stm32.<family>.axes.<name>] table per axis"),
+    Key("pwm_pin", "stm32_axis", "pin", "pin",
+        default_doc="channel n+1 of pwm_timer (TIM1: PA8, PA9, PA10, PA11)",
+        range_doc="a pin of a pwm_timer channel; one channel per axis"),
+    Key("encoder_timer", "stm32_axis", "-", "timer",
+        default_doc="G0/F1 TIM2, TIM3, TIM4; F4 TIM5, TIM3, TIM4, TIM2",
+        range_doc="an encoder-mode timer of the family other than pwm_timer, one per axis"),
+    Key("encoder_pins", "stm32_axis", "[A, B]", "pins",
+        default_doc="first CH1, CH2 pins of encoder_timer (F4 fourth axis: PA15, PB3)",
+        range_doc="a CH1 pin and a CH2 pin of encoder_timer"),
+    Key("dir_pins", "stm32_axis", "[IN1, IN2]", "pins",
+        default_doc="PB12/PB13, PB14/PB15, PB0/PB1, PB8/PB9",
+        range_doc="GPIO pins of ports A/B the part has, not reserved (PA2 log TX, PA13/PA14 "
+                  "SWD; F1 also PA15/PB3/PB4 JTAG), each pin used once"),
+)
+
+# ---- scenario files (sim/scenarios.py; `climbgen sim --scenario FILE`) -------------------------
+#: Fault kinds of a scenario's [[faults]] and, per kind, its own keys and modes (first: default).
+FAULT_KINDS = ("stall", "encoder_lost", "encoder_miswired", "tracking", "wiring")
+FAULT_KIND_KEYS: dict[str, tuple[str, ...]] = {
+    "stall": (), "encoder_lost": ("mode", "jump_counts"), "encoder_miswired": ("mode",),
+    "tracking": ("torque_nm",), "wiring": ("mode",)}
+FAULT_MODES: dict[str, tuple[str, ...]] = {
+    "stall": ("",), "encoder_lost": ("freeze", "jump"), "encoder_miswired": ("reversed", "shorted"),
+    "tracking": ("",), "wiring": ("encoder_reversed", "motor_reversed")}
+#: Keys of a [[faults]] table of every kind but ``wiring`` (there from power-up).
+FAULT_TIMES = ("at_s", "until_s", "clear_s")
+#: Longest scenario and latest event, s.
+SCENARIO_MAX_S = 3600.0
+
+_SCENARIO_KEYS: tuple[Key, ...] = (
+    Key("name", "scenario", "-", "text", default_doc="the file name",
+        range_doc="letters, digits and _ . + -, not starting with a dot or a dash, at most 64 "
+                  "characters", doc="names <name>.png and <name>.csv in --out"),
+    Key("description", "scenario", "-", "text", default_doc="the file's path",
+        doc="the plot's title and the messages name it"),
+    Key("duration_s", "scenario", "s", "number", None, 0.0, SCENARIO_MAX_S, True,
+        default_doc="required", doc="simulated time; at least until the last move arrives"),
+    Key("feedforward", "scenario", "bool", "bool", True, doc="the firmware's flatness feedforward"),
+    Key("encoder", "scenario", "-", "choice", choices=("counter", "isr"),
+        default_doc="isr if a fault needs it, else counter",
+        doc="a 16-bit counter per tick, or every A/B edge through the ISR decoder"),
+    Key("plant", "scenario", "-", "table"),
+    Key("moves", "scenario", "-", "list"),
+    Key("faults", "scenario", "-", "list"),
+    Key("disturbances", "plant", "bool", "bool", True, doc="friction, gravity, adhesion"),
+    Key("inclination_deg", "plant", "deg", "number", 90.0, 0.0, 90.0, doc="90 = vertical wall"),
+    Key("heading_deg", "plant", "deg", "number", 0.0, -360.0, 360.0, doc="0 = straight up"),
+    Key("payload_kg", "plant", "kg", "number", 0.0, 0.0, 20.0, doc="added to the robot mass"),
+    Key("axes", "plant", "-", "table"),
+    Key("A", "plant_axis", "rad/s^2 per PWM", "number", None, 0.0, 1e5, True,
+        default_doc="the design's", doc="reduced-model A of the physical wheel"),
+    Key("B", "plant_axis", "1/s", "number", None, 0.0, 1e3, default_doc="the design's",
+        doc="reduced-model B of the physical wheel"),
+    Key("static_duty", "plant_axis", "PWM fraction", "number", None, 0.0, 0.5,
+        default_doc="the plant's", doc="break-away friction"),
+    Key("coulomb_duty", "plant_axis", "PWM fraction", "number", None, 0.0, 0.5,
+        default_doc="the plant's", doc="sliding friction"),
+    Key("target_rad", "move", "rad", "number", None, -5000.0, 5000.0, default_doc="required",
+        doc="relative to the start position"),
+    Key("duration_s", "move", "s", "number", None, 0.0, 60.0, True, default_doc="required"),
+    Key("dwell_s", "move", "s", "number", 0.0, 0.0, SCENARIO_MAX_S, doc="rest after the move"),
+    Key("axis", "move", "-", "text", default_doc="every axis", doc="the one axis that moves",
+        message="must be an axis name"),
+    Key("start_s", "move", "s", "number", None, 0.0, SCENARIO_MAX_S, default_doc="at once",
+        doc="not queued before this time"),
+    Key("kind", "fault", "-", "choice", choices=FAULT_KINDS, default_doc="required"),
+    Key("axis", "fault", "-", "text", default_doc="required", doc="the faulty axis",
+        message="must be an axis name"),
+    Key("at_s", "fault", "s", "number", None, 0.0, SCENARIO_MAX_S, default_doc="required",
+        doc="the fault appears (not for wiring)"),
+    Key("until_s", "fault", "s", "number", None, 0.0, SCENARIO_MAX_S, default_doc="never",
+        range_doc=f"at_s < x <= {_num(SCENARIO_MAX_S)}", doc="the cause goes away"),
+    Key("clear_s", "fault", "s", "number", None, 0.0, SCENARIO_MAX_S, default_doc="never",
+        range_doc=f"at_s < x <= {_num(SCENARIO_MAX_S)}",
+        doc="the harness calls host_fault_clear(axis)"),
+    Key("mode", "fault", "-", "text", default_doc="the kind's first",
+        range_doc="; ".join(f"{k}: {' | '.join(m)}" for k, m in FAULT_MODES.items() if m[0])),
+    Key("jump_counts", "fault", "counts", "integer", 1000, -32767, 32767,
+        doc="nonzero; encoder_lost with mode = jump"),
+    Key("torque_nm", "fault", "N m", "number", -0.5, -20.0, 20.0,
+        doc="tracking: the external load at the wheel (negative pulls down the wall)"),
+)
+
+KEYS += _STM32_KEYS + _SCENARIO_KEYS
+
+
 def keys(scope: str) -> tuple[Key, ...]:
     """The keys of one table: ``top`` and ``axis`` include the ``both`` (fault) keys."""
     return tuple(k for k in KEYS if k.scope == scope or (k.scope == "both"
@@ -287,9 +393,22 @@ def key(scope: str, name: str) -> Key:
     raise KeyError(f"{scope}.{name}")
 
 
+def names(scope: str) -> tuple[str, ...]:
+    """The names of the keys of one table, tables and lists included (the known keys)."""
+    return tuple(k.name for k in keys(scope))
+
+
 def _texts(scope: str) -> dict[str, tuple[str, str, str]]:
     return {k.name: (k.unit, "top-level " + k.name if scope == "axis" and k.scope == "both"
-                     else k.default_text(), k.range_text()) for k in keys(scope)}
+                     else k.default_text(), k.range_text())
+            for k in keys(scope) if k.kind not in STRUCTURE_KINDS}
+
+
+def help_lines(texts: dict[str, tuple[str, str, str]], indent: int) -> list[str]:
+    """One ``--help`` line per key of ``texts`` (key -> (unit, default, range)), indented by
+    ``indent`` spaces, the key padded to column 24."""
+    return [f"{' ' * indent}{k:<{24 - indent}} {unit}; default {default}; {rng}"
+            for k, (unit, default, rng) in texts.items()]
 
 
 #: key -> (unit, default, range) of each table, for ``--help`` and the tests.
@@ -297,6 +416,11 @@ TOP_KEYS = _texts("top")
 AXIS_KEYS = _texts("axis")
 EXPERIMENT_KEYS = _texts("experiment")
 FAULT_KEYS = {k.name: TOP_KEYS[k.name] for k in KEYS if k.scope == "both"}
+STM32_KEYS = _texts("stm32")
+STM32_AXIS_KEYS = _texts("stm32_axis")
+#: scope -> its keys' texts, for the scenario file's key list (``climbgen sim --help``)
+SCENARIO_KEYS = {scope: _texts(scope) for scope in ("scenario", "plant", "plant_axis", "move",
+                                                    "fault")}
 #: Default reaction per fault bit name (STALL, ..., PLAUSIBILITY, WIRING).
 DEFAULT_REACTIONS: dict[str, str] = {bit: key("top", f"fault_reaction_{bit.lower()}").default
                                      for bit, _ in _REACTION_DEFAULTS}
@@ -321,7 +445,8 @@ def _row(label: str, k: Key, default: str) -> str:
 
 
 def markdown(name: str) -> str:
-    """The generated table ``name``: ``config`` (README) or ``faults`` (docs/faults.md)."""
+    """The generated table ``name``: ``config``, ``stm32``, ``scenario`` (README) or
+    ``faults`` (README, docs/faults.md)."""
     rows = ["| key | unit | default | range |", "|---|---|---|---|"]
     if name == "config":
         rows += [_row(f"`{k.name}`", k, k.default_text()) for k in KEYS if k.scope == "top"]
@@ -333,13 +458,20 @@ def markdown(name: str) -> str:
                  for k in KEYS if k.scope == "experiment"]
     elif name == "faults":
         rows += [_row(f"`{k.name}`", k, k.default_text()) for k in KEYS if k.scope == "both"]
+    elif name in _SCOPE_TABLES:
+        rows += [_row(f"`{PREFIXES[k.scope]}{k.name}`", k, k.default_text()) for k in KEYS
+                 if k.scope in _SCOPE_TABLES[name] and k.kind not in STRUCTURE_KINDS]
     else:
         raise KeyError(name)
     return "\n".join(rows) + "\n"
 
 
+#: the tables that are one row per key of their scopes, in order
+_SCOPE_TABLES = {"stm32": ("stm32", "stm32_axis"),
+                 "scenario": ("scenario", "plant", "plant_axis", "move", "fault")}
 #: the files that hold each generated table, relative to the repository
-TABLE_FILES = {"config": ("README.md",), "faults": ("README.md", "docs/faults.md")}
+TABLE_FILES = {"config": ("README.md",), "faults": ("README.md", "docs/faults.md"),
+               "stm32": ("README.md",), "scenario": ("README.md",)}
 
 
 def refresh(text: str) -> str:

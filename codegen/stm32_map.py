@@ -3,19 +3,22 @@
 ``[stm32.<family>]`` in robot.toml (family G0, F1 or F4, as ``-DCLIMBGEN_STM32_<family>``)
 chooses the PWM timer and, per axis (``[stm32.<family>.axes.<name>]``), the PWM pin, the
 encoder timer with its two pins and the two L298N direction pins.  Every key has a default,
-the mapping climbgen used before the keys existed.  The tables below are the pins each
-family's part really has for each timer channel (GPIO ports A and B of the boards the port is
-built for: STM32G071RB, STM32F103C8, STM32F411CE; datasheet alternate-function tables), so a
-timer or pin the part does not have is refused at generation time with the allowed set.
-F1 parts use the default (not remapped) timer pins only: a remap would need AFIO and, for
-PA15/PB3/PB4, switching JTAG off.
+the mapping climbgen used before the keys existed.  The keys, their defaults and ranges as the
+docs show them are rows of the one key table (codegen/config_keys.py, scopes ``stm32`` and
+``stm32_axis``); this module checks the values against the family's part.  The tables below
+are the pins each family's part really has for each timer channel (GPIO ports A and B of the
+boards the port is built for: STM32G071RB, STM32F103C8, STM32F411CE; datasheet
+alternate-function tables), so a timer or pin the part does not have is refused at generation
+time with the allowed set.  F1 parts use the default (not remapped) timer pins only: a remap
+would need AFIO and, for PA15/PB3/PB4, switching JTAG off.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
+from .config_keys import key, names
 from .errors import ConfigError
 
 #: timer -> channel -> {pin: GPIO alternate function number} (F1: 0, fixed mapping).
@@ -74,7 +77,7 @@ GPIO_RCC_BIT = {"G0": 0, "F1": 2, "F4": 0}
 #: The defaults (the mapping before these keys existed): PWM on TIM1 CH1..4 = PA8..PA11,
 #: encoders per family (TIM5 exists on F4 only and only on PA0/PA1, so there axis 0 takes TIM5
 #: and the fourth axis TIM2 on PA15/PB3), direction pins PB12/PB13, PB14/PB15, PB0/PB1, PB8/PB9.
-DEFAULT_PWM_TIMER = "TIM1"
+DEFAULT_PWM_TIMER: str = key("stm32", "pwm_timer").default
 DEFAULT_ENCODERS: dict[str, tuple[tuple[str, str, str], ...]] = {
     "G0": (("TIM2", "PA0", "PA1"), ("TIM3", "PA6", "PA7")),
     "F1": (("TIM2", "PA0", "PA1"), ("TIM3", "PA6", "PA7"), ("TIM4", "PB6", "PB7")),
@@ -82,24 +85,6 @@ DEFAULT_ENCODERS: dict[str, tuple[tuple[str, str, str], ...]] = {
            ("TIM2", "PA15", "PB3")),
 }
 DEFAULT_DIR = (("PB12", "PB13"), ("PB14", "PB15"), ("PB0", "PB1"), ("PB8", "PB9"))
-
-#: ``[stm32.<family>]`` and ``[stm32.<family>.axes.<name>]`` keys: (unit, default, allowed).
-FAMILY_KEYS: dict[str, tuple[str, str, str]] = {
-    "pwm_timer": ("-", "TIM1", "a 4-channel timer of the family: G0 TIM1-TIM3, F1 TIM1-TIM4, "
-                  "F4 TIM1-TIM5; not an encoder timer"),
-}
-AXIS_KEYS: dict[str, tuple[str, str, str]] = {
-    "pwm_pin": ("pin", "channel n+1 of pwm_timer (TIM1: PA8, PA9, PA10, PA11)",
-                "a pin of a pwm_timer channel; one channel per axis"),
-    "encoder_timer": ("-", "G0/F1 TIM2, TIM3, TIM4; F4 TIM5, TIM3, TIM4, TIM2",
-                      "an encoder-mode timer of the family other than pwm_timer, one per axis"),
-    "encoder_pins": ("[A, B]", "first CH1, CH2 pins of encoder_timer (F4 fourth axis: "
-                     "PA15, PB3)", "a CH1 pin and a CH2 pin of encoder_timer"),
-    "dir_pins": ("[IN1, IN2]", "PB12/PB13, PB14/PB15, PB0/PB1, PB8/PB9",
-                 "GPIO pins of ports A/B the part has, not reserved (PA2 log TX, PA13/PA14 "
-                 "SWD; F1 also PA15/PB3/PB4 JTAG), each pin used once"),
-}
-
 
 @dataclass(frozen=True)
 class AxisPins:
@@ -171,16 +156,16 @@ class _Claims:
         self.owner[pin] = field
 
 
-def _table(raw: Any, field: str, known: Mapping[str, Any], source: str,
-           extra: tuple[str, ...] = ()) -> Mapping[str, Any]:
+def _table(raw: Any, field: str, known: Iterable[str], source: str) -> Mapping[str, Any]:
     if raw is None:
         return {}
     if not isinstance(raw, Mapping):
         raise ConfigError(field, raw, "must be a table", source)
-    for key in raw:
-        if key not in known and key not in extra:
-            raise ConfigError(f"{field}.{key}", raw[key],
-                              f"unknown key (known: {_allowed([*known, *extra])})", source)
+    known = tuple(known)
+    for name in raw:
+        if name not in known:
+            raise ConfigError(f"{field}.{name}", raw[name],
+                              f"unknown key (known: {_allowed(known)})", source)
     return raw
 
 
@@ -273,7 +258,7 @@ def parse(raw: Any, axis_names: tuple[str, ...], source: str) -> tuple[FamilyMap
     top = _table(raw, "stm32", TIMER_PINS, source)
     out = []
     for family in TIMER_PINS:
-        table = _table(top.get(family), f"stm32.{family}", FAMILY_KEYS, source, ("axes",))
+        table = _table(top.get(family), f"stm32.{family}", names("stm32"), source)
         if len(axis_names) > MAX_AXES[family]:
             if table:
                 raise ConfigError(f"stm32.{family}", dict(table), f"the {family} board drives at "
@@ -285,14 +270,13 @@ def parse(raw: Any, axis_names: tuple[str, ...], source: str) -> tuple[FamilyMap
             raise ConfigError(f"stm32.{family}.pwm_timer", timer, f"not a timer of {family} "
                               f"(allowed: {_allowed(TIMER_PINS[family])})", source)
         timer = timer.upper()
-        axes_raw = _table(table.get("axes"), f"stm32.{family}.axes",
-                          {n: None for n in axis_names}, source)
+        axes_raw = _table(table.get("axes"), f"stm32.{family}.axes", axis_names, source)
         claims = _Claims(family)
         channels: dict[int, str] = {}
         encoders: dict[str, str] = {}
         axes = tuple(_axis(family, i, name,
-                           _table(axes_raw.get(name), f"stm32.{family}.axes.{name}", AXIS_KEYS,
-                                  source),
+                           _table(axes_raw.get(name), f"stm32.{family}.axes.{name}",
+                                  names("stm32_axis"), source),
                            timer, claims, channels, encoders, source)
                      for i, name in enumerate(axis_names))
         out.append(FamilyMap(family=family, pwm_timer=timer, axes=axes))

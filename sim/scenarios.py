@@ -66,15 +66,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from climbgen.codegen.config import ConfigError, RobotSpec
+from climbgen.codegen.config import ConfigError, RobotSpec, check_known, parse_key
+from climbgen.codegen.config_keys import (FAULT_KIND_KEYS, FAULT_MODES, FAULT_TIMES,
+                                          STRUCTURE_KINDS, key, keys, names)
 from climbgen.codegen.trajectory_data import MAX_DELTA_COUNTS, max_ticks
 
 STEP_RAD = math.pi / 3
 #: A scenario's name names its output files (<name>.png, <name>.csv in --out): a plain file
 #: name, no directory part, not hidden.
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$")
-PLANT_AXIS_KEYS = {"A": (0.0, 1e5), "B": (0.0, 1e3), "static_duty": (0.0, 0.5),
-                   "coulomb_duty": (0.0, 0.5)}
+#: the plant parameters a scenario may override per axis (``[plant.axes.<name>]``)
+PLANT_AXIS_KEYS: tuple[str, ...] = names("plant_axis")
 
 
 @dataclass(frozen=True)
@@ -88,15 +90,7 @@ class Move:
     start_s: float | None = None
 
 
-FAULT_KINDS = ("stall", "encoder_lost", "encoder_miswired", "tracking", "wiring")
-#: per kind: its own keys and the allowed modes (first = default)
-_FAULT_KEYS: dict[str, tuple[str, ...]] = {
-    "stall": (), "encoder_lost": ("mode", "jump_counts"), "encoder_miswired": ("mode",),
-    "tracking": ("torque_nm",), "wiring": ("mode",)}
-_FAULT_MODES: dict[str, tuple[str, ...]] = {
-    "stall": ("",), "encoder_lost": ("freeze", "jump"), "encoder_miswired": ("reversed", "shorted"),
-    "tracking": ("",), "wiring": ("encoder_reversed", "motor_reversed")}
-ENCODER_INPUTS = ("counter", "isr")
+ENCODER_INPUTS: tuple[str, ...] = key("scenario", "encoder").choices
 
 
 @dataclass(frozen=True)
@@ -237,47 +231,53 @@ CHECK_BUILTIN: dict[str, Scenario] = {
 }
 
 
-def _num(raw: Any, name: str, source: str, lo: float | None = None,
-         hi: float | None = None, lo_open: bool = False) -> float:
-    if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw):
-        raise ConfigError(name, raw, "must be a finite number", source)
-    v = float(raw)
-    if lo is not None and (v <= lo if lo_open else v < lo):
-        raise ConfigError(name, raw, f"must be {'>' if lo_open else '>='} {lo:g}", source)
-    if hi is not None and v > hi:
-        raise ConfigError(name, raw, f"must be <= {hi:g}", source)
-    return v
+def _values(scope: str, table: Mapping[str, Any], prefix: str, source: str,
+            only: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """The keys of one ``scope`` table of the key table (codegen/config_keys.py), or of its keys
+    ``only``: an unknown key or a missing required one is refused, each value is checked as its
+    key says (text: a non-empty string), and an absent key with a default gets it."""
+    known = names(scope) if only is None else only
+    check_known(table, known, prefix, source)
+    out: dict[str, Any] = {}
+    for k in keys(scope):
+        if k.name not in known:
+            continue
+        field_name = prefix + k.name
+        if k.name not in table:
+            if k.default_doc == "required":
+                raise ConfigError(field_name, None, "required key is missing", source)
+            if k.default is not None:
+                out[k.name] = k.default
+            continue
+        raw = table[k.name]
+        if k.kind in STRUCTURE_KINDS:
+            out[k.name] = raw
+        elif k.kind == "text":
+            if not isinstance(raw, str) or not raw:
+                raise ConfigError(field_name, raw, k.message or "must be a non-empty string",
+                                  source)
+            out[k.name] = raw
+        else:
+            out[k.name] = parse_key(k, raw, field_name, source)
+    return out
 
 
-def _known(table: Mapping[str, Any], keys: tuple[str, ...], prefix: str, source: str) -> None:
-    for key in table:
-        if key not in keys:
-            raise ConfigError(f"{prefix}{key}", table[key],
-                              f"unknown key (known: {', '.join(keys)})", source)
+def _table(raw: Any, field_name: str, source: str) -> Mapping[str, Any]:
+    if not isinstance(raw, Mapping):
+        raise ConfigError(field_name, raw, "must be a table", source)
+    return raw
 
 
 def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Scenario:
-    """Validate parsed TOML into a Scenario."""
-    _known(data, ("name", "description", "duration_s", "feedforward", "plant", "moves",
-                  "faults", "encoder"), "", source)
-    name = data.get("name", default_name)
-    if not isinstance(name, str) or not name:
-        raise ConfigError("name", name, "must be a non-empty string", source)
+    """Validate parsed TOML into a Scenario (keys: the key table's scenario scopes)."""
+    top = _values("scenario", data, "", source)
+    name = top.get("name", default_name)
     if not NAME_RE.match(name):
         raise ConfigError("name", name, "must be a plain file name (it names <name>.png and "
                           "<name>.csv in --out): letters, digits and _ . + -, not starting with "
                           "a dot or a dash, at most 64 characters", source)
-    if "duration_s" not in data:
-        raise ConfigError("duration_s", None, "required key is missing", source)
-    duration = _num(data["duration_s"], "duration_s", source, 0.0, 3600.0, lo_open=True)
-    ff = data.get("feedforward", True)
-    if not isinstance(ff, bool):
-        raise ConfigError("feedforward", ff, "must be true or false", source)
-    pt = data.get("plant", {})
-    if not isinstance(pt, Mapping):
-        raise ConfigError("plant", pt, "must be a table", source)
-    _known(pt, ("disturbances", "inclination_deg", "heading_deg", "payload_kg", "axes"),
-           "plant.", source)
+    duration = top["duration_s"]
+    pt = _values("plant", _table(top.get("plant", {}), "plant", source), "plant.", source)
     overrides: list[tuple[str, str, float]] = []
     axes_tbl = pt.get("axes", {})
     if not isinstance(axes_tbl, Mapping):
@@ -285,48 +285,19 @@ def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Sce
                           source)
     for axis_name, tbl in axes_tbl.items():
         prefix = f"plant.axes.{axis_name}."
-        if not isinstance(tbl, Mapping):
-            raise ConfigError(prefix[:-1], tbl, "must be a table", source)
-        _known(tbl, tuple(PLANT_AXIS_KEYS), prefix, source)
-        for key, value in tbl.items():
-            lo, hi = PLANT_AXIS_KEYS[key]
-            overrides.append((axis_name, key, _num(value, prefix + key, source, lo, hi,
-                                                   lo_open=key == "A")))
-    dist = pt.get("disturbances", True)
-    if not isinstance(dist, bool):
-        raise ConfigError("plant.disturbances", dist, "must be true or false", source)
-    plant = PlantSetup(
-        disturbances=dist,
-        inclination_deg=_num(pt.get("inclination_deg", 90.0), "plant.inclination_deg", source,
-                             0.0, 90.0),
-        heading_deg=_num(pt.get("heading_deg", 0.0), "plant.heading_deg", source, -360.0, 360.0),
-        payload_kg=_num(pt.get("payload_kg", 0.0), "plant.payload_kg", source, 0.0, 20.0),
-        axis_overrides=tuple(overrides),
-    )
-    raw_moves = data.get("moves", [])
+        tbl = _table(tbl, prefix[:-1], source)
+        check_known(tbl, PLANT_AXIS_KEYS, prefix, source)
+        overrides += [(axis_name, k, parse_key(key("plant_axis", k), v, prefix + k, source))
+                      for k, v in tbl.items()]        # in file order
+    plant = PlantSetup(disturbances=pt["disturbances"], inclination_deg=pt["inclination_deg"],
+                       heading_deg=pt["heading_deg"], payload_kg=pt["payload_kg"],
+                       axis_overrides=tuple(overrides))
+    raw_moves = top.get("moves", [])
     if not isinstance(raw_moves, list) or not raw_moves:
         raise ConfigError("moves", raw_moves, "at least one [[moves]] table is required", source)
-    moves = []
-    for i, m in enumerate(raw_moves):
-        prefix = f"moves[{i}]."
-        if not isinstance(m, Mapping):
-            raise ConfigError(f"moves[{i}]", m, "must be a table", source)
-        _known(m, ("target_rad", "duration_s", "dwell_s", "axis", "start_s"), prefix, source)
-        for key in ("target_rad", "duration_s"):
-            if key not in m:
-                raise ConfigError(prefix + key, None, "required key is missing", source)
-        axis = m.get("axis")
-        if axis is not None and not isinstance(axis, str):
-            raise ConfigError(prefix + "axis", axis, "must be an axis name", source)
-        moves.append(Move(
-            target_rad=_num(m["target_rad"], prefix + "target_rad", source, -5000.0, 5000.0),
-            duration_s=_num(m["duration_s"], prefix + "duration_s", source, 0.0, 60.0,
-                            lo_open=True),
-            dwell_s=_num(m.get("dwell_s", 0.0), prefix + "dwell_s", source, 0.0, 3600.0),
-            axis=axis,
-            start_s=(None if "start_s" not in m else
-                     _num(m["start_s"], prefix + "start_s", source, 0.0, 3600.0))))
-    faults = _faults(data.get("faults", []), source)
+    moves = [Move(**_values("move", _table(m, f"moves[{i}]", source), f"moves[{i}].", source))
+             for i, m in enumerate(raw_moves)]
+    faults = _faults(top.get("faults", []), source)
     # an event after the end of the simulation would silently never happen
     for i, f in enumerate(faults):
         if f.at_s >= duration:
@@ -337,10 +308,10 @@ def from_mapping(data: Mapping[str, Any], source: str, default_name: str) -> Sce
             raise ConfigError(f"moves[{i}].start_s", m.start_s, f"must be < duration_s = "
                               f"{duration:g} (the move would never start)", source)
     _check_moves_fit(moves, duration, source)
-    encoder = _encoder_input(data.get("encoder"), faults, source)
-    return Scenario(name=name, description=str(data.get("description", source)),
-                    duration_s=duration, moves=tuple(moves), feedforward=ff, plant=plant,
-                    faults=faults, encoder=encoder)
+    encoder = _encoder_input(top.get("encoder"), faults, source)
+    return Scenario(name=name, description=top.get("description", source),
+                    duration_s=duration, moves=tuple(moves), feedforward=top["feedforward"],
+                    plant=plant, faults=faults, encoder=encoder)
 
 
 def moves_end_s(moves: Sequence[Move], axis: str | None) -> tuple[float, int]:
@@ -378,43 +349,29 @@ def _faults(raw: Any, source: str) -> tuple[Fault, ...]:
     out = []
     for i, f in enumerate(raw):
         prefix = f"faults[{i}]."
-        if not isinstance(f, Mapping):
-            raise ConfigError(f"faults[{i}]", f, "must be a table", source)
-        kind = f.get("kind")
-        if kind not in FAULT_KINDS:
-            raise ConfigError(prefix + "kind", kind, "must be one of " + " | ".join(FAULT_KINDS),
-                              source)
+        f = _table(f, f"faults[{i}]", source)
+        kind = parse_key(key("fault", "kind"), f.get("kind"), prefix + "kind", source)
         wiring = kind == "wiring"
-        _known(f, ("kind", "axis", *(() if wiring else ("at_s", "until_s", "clear_s")),
-                   *_FAULT_KEYS[kind]), prefix, source)
-        for key in ("axis",) if wiring else ("axis", "at_s"):
-            if key not in f:
-                raise ConfigError(prefix + key, None, "required key is missing", source)
-        if not isinstance(f["axis"], str):
-            raise ConfigError(prefix + "axis", f["axis"], "must be an axis name", source)
-        at = 0.0 if wiring else _num(f["at_s"], prefix + "at_s", source, 0.0, 3600.0)
-        later = {}
-        for key in ("until_s", "clear_s"):
-            if key in f:
-                later[key] = _num(f[key], prefix + key, source, at, 3600.0, lo_open=True)
-        modes = _FAULT_MODES[kind]
-        mode = f.get("mode", modes[0])
+        vals = _values("fault", f, prefix, source,
+                       only=("kind", "axis", *(() if wiring else FAULT_TIMES),
+                             *FAULT_KIND_KEYS[kind]))
+        at = vals.setdefault("at_s", 0.0)
+        for later in ("until_s", "clear_s"):
+            if later in vals and vals[later] <= at:
+                raise ConfigError(prefix + later, f[later], f"must be > at_s = {at:g}", source)
+        modes = FAULT_MODES[kind]
+        mode = vals.setdefault("mode", modes[0])
         if mode not in modes:
             raise ConfigError(prefix + "mode", mode, "must be one of " + " | ".join(modes),
                               source)
-        extra: dict[str, Any] = {}
         if "jump_counts" in f:
             if mode != "jump":
                 raise ConfigError(prefix + "jump_counts", f["jump_counts"],
                                   'only with mode = "jump"', source)
-            j = _num(f["jump_counts"], prefix + "jump_counts", source, -32767.0, 32767.0)
-            if j != int(j) or j == 0:
+            if vals["jump_counts"] == 0:
                 raise ConfigError(prefix + "jump_counts", f["jump_counts"],
                                   "must be a nonzero integer", source)
-            extra["jump_counts"] = int(j)
-        if "torque_nm" in f:
-            extra["torque_nm"] = _num(f["torque_nm"], prefix + "torque_nm", source, -20.0, 20.0)
-        out.append(Fault(kind=kind, axis=f["axis"], at_s=at, mode=mode, **later, **extra))
+        out.append(Fault(**vals))
     return tuple(out)
 
 

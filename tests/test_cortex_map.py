@@ -21,7 +21,7 @@ import pytest
 
 import fwbuild
 from conftest import need_tool, run_cli
-from climbgen.codegen import config, stm32_map
+from climbgen.codegen import config, config_keys, stm32_map
 from climbgen.sim.pil import targets
 
 CROSS = Path(__file__).resolve().parent / "cross"
@@ -317,6 +317,10 @@ def test_register_setup_matches_the_mapping_on_qemu(which: str, request: pytest.
 
 
 def test_documented_keys_match_the_parser() -> None:
+    """README's generated [stm32] table (tests/test_config_keys.py checks it is current) has a
+    row for every key the parser knows."""
     readme = (fwbuild.ROOT / "README.md").read_text()
-    for key in [*stm32_map.FAMILY_KEYS, *stm32_map.AXIS_KEYS]:
-        assert f"`{key}`" in readme or f"`axes.<name>.{key}`" in readme, key
+    for key in config_keys.names("stm32"):
+        assert key == "axes" or f"`stm32.<family>.{key}`" in readme, key
+    for key in config_keys.names("stm32_axis"):
+        assert f"`stm32.<family>.axes.<name>.{key}`" in readme, key

@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 import pytest
 
-from climbgen.codegen import config, pipeline, render
+from climbgen.codegen import config, config_keys, pipeline, render
 from climbgen.cli import cli
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -109,14 +109,12 @@ def check_path(token: str, tree: set[str]) -> str:
 
 
 def check_key(token: str) -> str:
-    """'' or why a robot.toml key (``key``, ``axes.<name>.key``, ``experiment.key``) is unknown."""
-    m = re.fullmatch(r"axes\.<name>\.([A-Za-z_]+)", token)
-    if m:
-        return "" if m.group(1) in config.AXIS_KEYS else f"no axis key {m.group(1)}"
-    m = re.fullmatch(r"experiment\.([A-Za-z_]+)", token)
-    if m:
-        return "" if m.group(1) in config.EXPERIMENT_KEYS else f"no experiment key {m.group(1)}"
-    return "" if token in config.TOP_KEYS else f"no key {token}"
+    """'' or why a robot.toml key (``key``, ``axes.<name>.key``, ``experiment.key``,
+    ``stm32.<family>.key``, ``stm32.<family>.axes.<name>.key``) is unknown."""
+    spelled = {config_keys.PREFIXES[scope] + name
+               for scope in ("top", "axis", "experiment", "stm32", "stm32_axis")
+               for name in config_keys.names(scope)}
+    return "" if token in spelled else f"no key {token}"
 
 
 def problems(doc: str, text: str, repo: set[str], tree_targets: set[str],
