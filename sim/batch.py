@@ -29,7 +29,7 @@ from .cosim import (PREROLL_S, _events, _targets, check_fault_axes, firmware_for
                     make_plant)
 from .harness import FORMAT_VERSION, BuildError
 from .scenarios import Scenario
-from .vecplant import VecPlant
+from .vecplant import VecPlant, require_same
 
 #: per-axis metrics of a batch run (arrays of shape (robots, axes)), as in climbgen.sim.metrics (all
 #: but u_noise_rms, which needs the whole command trace)
@@ -189,10 +189,7 @@ def _run(scenarios: Sequence[Scenario], spec: config.RobotSpec, cache_dir: Path 
     if not scenarios:
         raise ValueError("batch.run needs at least one robot")
     sc0 = scenarios[0]
-    for sc in scenarios:
-        if (sc.moves, sc.duration_s, sc.faults, sc.feedforward) != (
-                sc0.moves, sc0.duration_s, sc0.faults, sc0.feedforward):
-            raise ValueError("every robot of a batch runs the same moves, duration and faults")
+    require_same(scenarios, ("moves", "duration_s", "faults", "feedforward"), "robot of a batch")
     if sc0.encoder == "isr":
         raise config.ConfigError("encoder", "isr", "the batch co-simulation feeds 16-bit "
                                  "counters only (a shorted encoder needs climbgen sim)",

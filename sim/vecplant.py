@@ -26,17 +26,22 @@ from .plant import Plant, _rk4
 _CONSTS = ("cuJ", "gJ", "kinJ", "dSJ", "statJ", "ivs", "cut", "b_on", "b_off", "cnt_k", "jw")
 
 
+def require_same(items: Sequence[object], fields: tuple[str, ...], what: str) -> None:
+    """ValueError unless every one of ``items`` has the first one's values of ``fields``
+    (attribute names): the members of a batch differ only in what the batch varies."""
+    first = tuple(getattr(items[0], f) for f in fields)
+    if any(tuple(getattr(x, f) for f in fields) != first for x in items):
+        raise ValueError(f"every {what} needs the same {', '.join(fields)}")
+
+
 class VecPlant:
     """Many robots' wheel axes, advanced together; built from scalar plants at rest."""
 
     def __init__(self, plants: Sequence[Plant]) -> None:
         if not plants:
             raise ValueError("VecPlant needs at least one robot")
+        require_same(plants, ("ts", "substeps", "stick_velocity", "axes"), "robot")
         first = plants[0]
-        for p in plants:
-            if (p.ts, p.substeps, p.stick_velocity, p.axes) != (
-                    first.ts, first.substeps, first.stick_velocity, first.axes):
-                raise ValueError("every robot needs the same ts, substeps, stick_velocity and axes")
         axes = [ax for p in plants for ax in p._axes]
         self.n_robots = len(plants)
         self.axis_names = first.axes
