@@ -23,23 +23,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include "encoder.h"
-
-typedef struct {
-    const uint8_t *data;
-    size_t size;
-    size_t pos;
-} fz_enc_reader_t;
-
-static uint8_t fz_enc_u8(fz_enc_reader_t *r)
-{
-    return r->pos < r->size ? r->data[r->pos++] : 0U;
-}
-
-static uint16_t fz_enc_u16(fz_enc_reader_t *r)
-{
-    uint16_t lo = fz_enc_u8(r);
-    return (uint16_t)(lo | (uint16_t)(fz_enc_u8(r) << 8));
-}
+#include "fz_reader.h"
 
 typedef struct {
     uint16_t count;
@@ -110,7 +94,7 @@ static void fz_update(const enc_cfg_t *cfg, enc_state_t *st, fz_enc_model_t *m, 
 uint64_t fz_encoder_input(const uint8_t *data, size_t size);
 uint64_t fz_encoder_input(const uint8_t *data, size_t size)
 {
-    fz_enc_reader_t r = {data, size, 0};
+    fz_reader_t r = {data, size, 0};
     volatile enc_quad_t q;
     enc_state_t st;
     enc_cfg_t cfg = {1200, 0U};
@@ -121,12 +105,12 @@ uint64_t fz_encoder_input(const uint8_t *data, size_t size)
     enc_quad_init(&q, 0U, 0U);
     enc_init(&st, 0U, 0);
     while (r.pos < r.size) {
-        uint8_t op = (uint8_t)(fz_enc_u8(&r) % 8U);
+        uint8_t op = (uint8_t)(fz_u8(&r) % 8U);
         switch (op) {
         case 0:
-            n = 1U + fz_enc_u8(&r) % 64U;
+            n = 1U + fz_u8(&r) % 64U;
             for (k = 0; k < n; k++) {
-                uint8_t lv = fz_enc_u8(&r);
+                uint8_t lv = fz_u8(&r);
                 fz_feed(&q, &m, (uint8_t)(lv & 0x0FU), (uint8_t)(lv & 0xF0U));
                 edges++;
             }
@@ -135,11 +119,11 @@ uint64_t fz_encoder_input(const uint8_t *data, size_t size)
             fz_update(&cfg, &st, &m, q.count);
             break;
         case 2:
-            fz_update(&cfg, &st, &m, fz_enc_u16(&r));
+            fz_update(&cfg, &st, &m, fz_u16(&r));
             break;
         case 3: {
-            uint16_t raw = fz_enc_u16(&r);
-            int32_t pos = (int32_t)((uint32_t)fz_enc_u16(&r) | ((uint32_t)fz_enc_u16(&r) << 16));
+            uint16_t raw = fz_u16(&r);
+            int32_t pos = (int32_t)((uint32_t)fz_u16(&r) | ((uint32_t)fz_u16(&r) << 16));
             enc_init(&st, raw, pos);
             m.pos = pos;
             m.last_raw = raw;
@@ -149,7 +133,7 @@ uint64_t fz_encoder_input(const uint8_t *data, size_t size)
             break;
         }
         case 4: {
-            uint8_t lv = fz_enc_u8(&r);
+            uint8_t lv = fz_u8(&r);
             enc_quad_init(&q, (uint8_t)(lv & 1U), (uint8_t)(lv & 2U));
             m.count = 0U;
             m.errors = 0U;
@@ -163,7 +147,7 @@ uint64_t fz_encoder_input(const uint8_t *data, size_t size)
             cfg.invert = (uint8_t)(cfg.invert == 0U);
             break;
         case 6:
-            n = (1U + fz_enc_u8(&r) % 80U) * 1024U;
+            n = (1U + fz_u8(&r) % 80U) * 1024U;
             for (k = 0; k < n; k++) {
                 unsigned ph = (m.phase + 2U) & 3U;                 /* the opposite levels */
                 static const uint8_t a_of[4] = {0U, 1U, 1U, 0U};
@@ -173,7 +157,7 @@ uint64_t fz_encoder_input(const uint8_t *data, size_t size)
             edges += n;
             break;
         default: {
-            int16_t walk = (int16_t)fz_enc_u16(&r);
+            int16_t walk = (int16_t)fz_u16(&r);
             unsigned steps = (unsigned)(walk < 0 ? -(int32_t)walk : walk) % 4096U;
             static const uint8_t a_of[4] = {0U, 1U, 1U, 0U};
             static const uint8_t b_of[4] = {0U, 0U, 1U, 1U};

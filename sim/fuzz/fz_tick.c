@@ -20,33 +20,11 @@
  * At most FZ_MAX_TICKS ticks per input, so one input runs in well under a millisecond.
  */
 #include "fz_check.h"
+#include "fz_reader.h"
 
 #ifndef FZ_MAX_TICKS
 #define FZ_MAX_TICKS 20000U
 #endif
-
-typedef struct {
-    const uint8_t *data;
-    size_t size;
-    size_t pos;
-} fz_reader_t;
-
-static uint8_t fz_u8(fz_reader_t *r)
-{
-    return r->pos < r->size ? r->data[r->pos++] : 0U;
-}
-
-static uint16_t fz_u16(fz_reader_t *r)
-{
-    uint16_t lo = fz_u8(r);
-    return (uint16_t)(lo | (uint16_t)(fz_u8(r) << 8));
-}
-
-static uint32_t fz_u32(fz_reader_t *r)
-{
-    uint32_t lo = fz_u16(r);
-    return lo | ((uint32_t)fz_u16(r) << 16);
-}
 
 static fz_world_t fz_tick_world;
 
