@@ -1,11 +1,16 @@
-"""The one table of robot.toml keys: scope, unit, type, default, range and meaning of each.
+"""The one table of keys: robot.toml's and a scenario file's; scope, unit, type, default,
+range and meaning of each.
 
 :data:`KEYS` drives everything that knows a key: the defaults of the frozen specs in
-codegen/config.py, the range checks and their one-line messages (``config.parse_key``), the
-``climbgen --help`` key list (:data:`TOP_KEYS`, :data:`AXIS_KEYS`, :data:`EXPERIMENT_KEYS`:
-key -> (unit, default, range) text) and the key tables of README.md and docs/faults.md
-(:func:`markdown`, kept in step by ``make docs-keys``; tests/test_config_keys.py fails when they
-drift).  Units are in the table; times are seconds and become ticks of ts (rounded, ties up).
+codegen/config.py, the range checks and their one-line messages (``config.parse_key``,
+``config.check_known``; sim/scenarios.py uses the same two for a scenario file, and
+codegen/stm32_map.py the known keys of ``[stm32]``, whose pins and timers it checks itself),
+the ``climbgen --help`` and ``climbgen sim --help`` key lists (:data:`TOP_KEYS`,
+:data:`AXIS_KEYS`, :data:`EXPERIMENT_KEYS`, :data:`STM32_KEYS`, :data:`STM32_AXIS_KEYS`,
+:data:`SCENARIO_KEYS`: key -> (unit, default, range) text, :func:`help_lines`) and the key
+tables of README.md and docs/faults.md (:func:`markdown`, kept in step by ``make docs-keys``;
+tests/test_config_keys.py fails when they drift).  Units are in the table; times are seconds
+and become ticks of ts (rounded, ties up).
 """
 
 from __future__ import annotations
