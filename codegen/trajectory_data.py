@@ -62,6 +62,14 @@ Ranges (no overflow, for every accepted input; ``|D| <= 2^20``, ``2 <= N <= 6553
 * Output offset: ``|q - 16 P0| <= 16 |D| max|r| + 1 < OUT_LIMIT = 2^31 - 2^12``.
 theta* satisfies all of these for every N (largest Horner magnitude 2^39.3); theta_ref defines
 ``ff_min_ticks`` as one more than the largest N that fails any of them.
+
+theta* on 40 bits (the ATmega's assembly, ``DES_HORNER_LIMIT = 2^39``): the bound above uses
+only ``|v| < 2^16``; with ``y = rho v / 2^16`` in (-1, 1) the exact Horner value of step j is
+``B_j = D rho^j R_j(y)``, ``R_j(y) = sum_{i>=j} eps_i y^(i-j)``, and the computed one differs
+from it by at most ``(deg - j + 1)(1/2 + setup) + (deg - j)`` (the rounded coefficients, the
+floors, each carried with ``|v / 2^16| < 1``), so
+``|b_j| <= |D| rho^j max|R_j| + 2 (deg - j) + 1`` (:func:`des_horner_bound`): 2^37.4 for order
+10, checked below 2^39 for every N by :func:`global_data`, and by the model at every step.
 """
 
 from __future__ import annotations
@@ -94,6 +102,7 @@ MAX_DELTA_COUNTS = 1 << 20  #: largest |target - previous target| accepted
 MAX_TICKS_LIMIT = 65535     #: the time variable needs N <= 2^16 - 1
 MAX_DURATION_S = 60.0
 HORNER_LIMIT = 2.0**47
+DES_HORNER_LIMIT = 2.0**39  #: theta*'s Horner values on the ATmega: 40-bit two's complement
 TERM_LIMIT = 2.0**62
 OUT_LIMIT = 2.0**31 - 2.0**12
 PRE_ROUND_LIMIT_ULP = float(1 << (GUARD_BITS - 1))   # 32 ulp = 1/2 LSB
@@ -200,6 +209,20 @@ def bounds(eps: list[int], a_ticks: float, n: np.ndarray) -> dict[str, np.ndarra
     }
 
 
+def des_horner_bound(eps: list[int], n: np.ndarray) -> np.ndarray:
+    """Largest |b_j| (ulp) of theta*'s Horner over every step j and |D| <= 2^20, per N in n:
+    ``|D| rho^j max over |y| <= 1 of |sum_{i>=j} eps_i y^(i-j)| + 2 (deg - j) + 1`` (module
+    docstring, "theta* on 40 bits")."""
+    deg = len(eps) - 1
+    rho = 2.0**_sigma(n) / n
+    worst = np.zeros_like(rho)
+    for j in range(deg + 1):
+        peak = _abs_max_on_unit([float(e) for e in eps[j:]])
+        step = (MAX_DELTA_COUNTS * rho**j * peak * (1.0 + 1e-6) + 2.0 * (deg - j) + 1.0)
+        worst = np.maximum(worst, step)
+    return worst * _SAFETY
+
+
 def _ok(b: dict[str, np.ndarray]) -> np.ndarray:
     return ((b["terms"] < TERM_LIMIT) & (b["horner"] < HORNER_LIMIT)
             & (b["pre_round_error"] < PRE_ROUND_LIMIT_ULP))
@@ -257,6 +280,10 @@ def global_data(spec: RobotSpec) -> dict[str, Any]:
     first, worst = feedforward_limit(eps, 0.0, n_max)
     if first != 2:
         raise ValueError(f"theta* does not fit its proven ranges for N = {first - 1}")
+    des40 = float(des_horner_bound(eps, np.arange(2, n_max + 1, dtype=np.float64)).max())
+    if des40 >= DES_HORNER_LIMIT:
+        raise ValueError(f"theta*'s Horner values reach 2^{math.log2(des40):.2f}, "
+                         f"limit 2^{math.log2(DES_HORNER_LIMIT):.0f}")
     return {
         "order": spec.trajectory_order,
         "degree": len(eps) - 1,
@@ -276,8 +303,10 @@ def global_data(spec: RobotSpec) -> dict[str, Any]:
         "max_delta_counts": MAX_DELTA_COUNTS,
         "feedforward": spec.feedforward,
         "bound_horner_log2": round(worst["horner_log2"], 3),
+        "bound_des_horner40_log2": round(math.log2(des40), 3),
         "bound_pre_round_error_lsb": round(worst["pre_round_error_lsb"], 6),
-        "limits": {"horner_log2": 47, "terms_log2": 62, "out": int(OUT_LIMIT)},
+        "limits": {"horner_log2": 47, "des_horner_log2": 39, "terms_log2": 62,
+                   "out": int(OUT_LIMIT)},
     }
 
 

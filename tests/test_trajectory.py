@@ -842,28 +842,29 @@ def _horner_cases(degree: int, n: int = 320) -> list[tuple[int, int]]:
         state ^= (state << 5) & 0xFFFFFFFF
         return state
 
-    def horner(coeffs: list[int], v: int) -> int:
+    def horner(coeffs: list[int], v: int, limit: float) -> int:
         b = coeffs[-1]          # tm.horner without its output-range check (|b| up to 2^46.5)
         for cj in reversed(coeffs[:-1]):
             b = cj + tm.mulv(b, v)
-        assert abs(b) < td.HORNER_LIMIT
+            assert abs(b) < limit
         return ((b + (1 << (td.GUARD_BITS - 1))) >> td.GUARD_BITS) & 0xFFFFFFFF
 
     out = []
     for i in range(n):
         sets = []
-        for _ in range(2):
+        for top in (35, 43):    # theta* (40-bit Horner on the ATmega), theta_ref
             coeffs = []
             for _ in range(degree + 1):
                 r_hi, r_lo = nxt(), nxt()
-                bits = 43 if i % 8 == 0 else 1 + nxt() % 43
+                bits = top if i % 8 == 0 else 1 + nxt() % top
                 mag = ((r_hi << 16) | (r_lo & 0xFFFF)) & ((1 << bits) - 1)
                 coeffs.append(-mag if r_lo & 0x10000 else mag)
             sets.append(coeffs)
         sets[1][-1] = sets[0][-1]
         pick = nxt()
         v = extremes[(pick >> 1) % 12] if pick & 1 else (pick >> 1) % 131071 - 65535
-        out.append((horner(sets[0], v), horner(sets[1], v)))
+        out.append((horner(sets[0], v, td.DES_HORNER_LIMIT),
+                    horner(sets[1], v, td.HORNER_LIMIT)))
     return out
 
 
@@ -872,10 +873,11 @@ def _horner_cases(degree: int, n: int = 320) -> list[tuple[int, int]]:
 @pytest.mark.parametrize("variant", ["paper", "order5"])
 def test_avr_assembly_horner_matches_the_model_at_the_extremes(tmp_path: Path, variant: str,
                                                                machine: str) -> None:
-    """The ATmega328P's `mul`-step Horner loop (TRAJ_HORNER_AVR_ASM, theta* and theta_ref of
-    one sample with their shared first product) and the 16-bit-limb C (host, TRAJ_HORNER64=0)
-    print the model's horner() for 320 pairs of coefficient sets with 1 .. 43 magnitude bits
-    per coefficient, both signs, |v| up to 2^16 - 1."""
+    """The ATmega328P's `mul`-step Horner (TRAJ_HORNER_AVR_ASM: theta* on 40 bits and theta_ref
+    on 48 of one sample, with their shared first product) and the 16-bit-limb C (host,
+    TRAJ_HORNER64=0) print the model's horner() for 320 pairs of coefficient sets with 1 .. 35
+    (theta*) and 1 .. 43 (theta_ref) magnitude bits per coefficient, both signs, |v| up to
+    2^16 - 1."""
     name, opt, extra = RUNNERS[machine]
     t = targets.TARGETS[name]
     for tool in t.missing():

@@ -136,12 +136,14 @@ def setup(cfg: TrajConfig, d: int, n: int) -> MoveCoefficients:
     return MoveCoefficients(n=n, sigma=sigma, des=des, ref=ref)
 
 
-def horner(c: tuple[int, ...], v: int) -> int:
-    """Offset in Q4 LSB: round(sum c_j (v / 2^16)^j / 2^6), evaluated as the C does."""
+def horner(c: tuple[int, ...], v: int, limit: float = td.HORNER_LIMIT) -> int:
+    """Offset in Q4 LSB: round(sum c_j (v / 2^16)^j / 2^6), evaluated as the C does; every
+    Horner value must stay below ``limit`` (theta*: ``DES_HORNER_LIMIT``, the ATmega's 40 bits)."""
     b = c[-1]
+    _check(abs(b) < limit, f"Horner value 2^{abs(b).bit_length()} >= limit")
     for cj in reversed(c[:-1]):
         b = cj + mulv(b, v)
-    _check(abs(b) < 1 << 47, "Horner result")
+        _check(abs(b) < limit, f"Horner value 2^{abs(b).bit_length()} >= limit")
     out = (b + (1 << (td.GUARD_BITS - 1))) >> td.GUARD_BITS
     _check(abs(out) < td.OUT_LIMIT, "output offset")
     return out
@@ -154,7 +156,7 @@ def evaluate(mc: MoveCoefficients, k: int) -> tuple[int, int]:
     if k >= mc.n:
         raise ValueError("k = n is the exact target, not an evaluation")
     v = mc.v(k)
-    des = horner(mc.des, v)
+    des = horner(mc.des, v, td.DES_HORNER_LIMIT)
     return des, (horner(mc.ref, v) if mc.ref is not None else des)
 
 

@@ -4,10 +4,10 @@
  * extremes of every operand, for tests/test_trajectory.py, which computes the same cases (xorshift32, below) with the model's
  * horner() and compares line by line.  On the ATmega328P this is the assembly loop
  * (TRAJ_HORNER_AVR_ASM, the first product shared by both polynomials), elsewhere the C.
- * Case i: coefficient j of either polynomial has a random sign and 1 .. 43 random magnitude
- * bits (all 43 in every eighth case), the top coefficient is the same in both (as for every
- * move: c_ref[deg] = c_des[deg]), so |b| < 11 2^43 < 2^47 at every Horner step for any
- * |v| < 2^16; v is one of the extremes 0, +-1, +-255, +-256, +-32768, +-65535 or random.
+ * Case i: coefficient j has a random sign and 1 .. 35 random magnitude bits for theta*, 1 .. 43
+ * for theta_ref (all of them in every eighth case), the top coefficient is the same in both (as
+ * for every move: c_ref[deg] = c_des[deg]), so |b| < 11 2^35 < 2^39 (theta*: the ATmega's 40
+ * bits) and < 11 2^43 < 2^47 at every Horner step for any |v| < 2^16; v is one of the extremes 0, +-1, +-255, +-256, +-32768, +-65535 or random.
  */
 #include <stdio.h>
 #include "trajectory.c"
@@ -42,10 +42,14 @@ int main(void)
             for (j = 0U; j <= (uint8_t)TRAJ_DEGREE; j++) {
                 uint32_t r_hi = horner_next();
                 uint32_t r_lo = horner_next();
-                uint8_t bits = ((i % 8U) == 0U) ? 43U : (uint8_t)(1U + (horner_next() % 43U));
+                uint8_t top = (w == 0U) ? 35U : 43U;     /* theta*: |b| < 11 2^35 < 2^39 */
+                uint8_t bits = top;
                 /* magnitude: the low `bits` bits of r_hi 2^16 + (r_lo mod 2^16) */
                 uint32_t mhi = r_hi;
                 uint16_t mlo = (uint16_t)(r_lo & 0xFFFFU);
+                if ((i % 8U) != 0U) {
+                    bits = (uint8_t)(1U + (horner_next() % (uint32_t)top));
+                }
                 if (bits <= 16U) {
                     mhi = 0U;
                     mlo = (uint16_t)(mlo & (uint16_t)((1UL << bits) - 1UL));
@@ -71,7 +75,11 @@ int main(void)
             v = (int32_t)((pick >> 1) % 131071UL) - 65535;
         }
 #if TRAJ_HORNER_AVR_ASM
-        traj_eval2(&poly, v, 1U, 0, &des, &ref);
+        {
+            traj_pair_t o = traj_eval2(&poly, v, 1U, 0);
+            des = o.des;
+            ref = o.ref;
+        }
 #else
         des = traj_eval(&poly, 0U, v);
         ref = traj_eval(&poly, 1U, v);
