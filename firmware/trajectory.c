@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 22a32baf962876a814f92ddb61be259038c7aadfab188b30d95dbd7da6e94d58
+ * climbgen-body-sha256: fbc8975d64173966ee7266011bfe49438ad07b9814aea9b6f9874e9dee5047ab
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -198,6 +198,67 @@ CLIMBGEN_STATIC_ASSERT(TRAJ_GUARD_BITS == 6U, traj_horner_asm_rounds_by_2_to_the
         "2:\n\t"
 
 CLIMBGEN_STATIC_ASSERT((2 * TRAJ_DEGREE + 1) * 2 <= 63, traj_asm_adiw_reaches_the_ref_row);
+/* The same product for theta* on 40 bits (|b| < 2^39 proven: trajectory_data.des_horner_bound):
+ * b = B4..B0 (B5, the top byte of c_hi, is loaded and ignored), (b mod 2^40) m as P6..P1,
+ * minus m 2^40 for b < 0, floor(b m / 2^16) = P6..P2 in pm and the low byte of pt: ten `mul`s. */
+#define TRAJ_ASM_PRODUCT40 \
+        /* M0, even offsets: B0 M0 (high byte only) @0, B2 M0 @2, B4 M0 @4; P6 = 0 */ \
+        "mul %A[bl], %A[m]\n\t"   "mov %[p1], r1\n\t" \
+        "mul %A[bh], %A[m]\n\t"   "movw %A[pm], r0\n\t" \
+        "mul %C[bh], %A[m]\n\t"   "movw %C[pm], r0\n\t" \
+        "clr %A[pt]\n\t" \
+        /* M0, odd offsets: B1 M0 @1, B3 M0 @3 */ \
+        "mul %B[bl], %A[m]\n\t"   "movw %A[qa], r0\n\t" \
+        "mul %B[bh], %A[m]\n\t"   "movw %C[qa], r0\n\t" \
+        "clr r1\n\t" \
+        "add %[p1], %A[qa]\n\t"   "adc %A[pm], %B[qa]\n\t"  "adc %B[pm], %C[qa]\n\t" \
+        "adc %C[pm], %D[qa]\n\t"  "adc %D[pm], r1\n\t"      "adc %A[pt], r1\n\t" \
+        /* M1, odd offsets: B0 M1 @1, B2 M1 @3, B4 M1 @5 */ \
+        "mul %A[bl], %B[m]\n\t"   "movw %A[qa], r0\n\t" \
+        "mul %A[bh], %B[m]\n\t"   "movw %C[qa], r0\n\t" \
+        "mul %C[bh], %B[m]\n\t"   "movw %A[qb], r0\n\t" \
+        "add %[p1], %A[qa]\n\t"   "adc %A[pm], %B[qa]\n\t"  "adc %B[pm], %C[qa]\n\t" \
+        "adc %C[pm], %D[qa]\n\t"  "adc %D[pm], %A[qb]\n\t"  "adc %A[pt], %B[qb]\n\t" \
+        /* M1, even offsets: B1 M1 @2, B3 M1 @4 (the carry out of P6 is mod 2^56) */ \
+        "mul %B[bl], %B[m]\n\t"   "movw %A[qa], r0\n\t" \
+        "mul %B[bh], %B[m]\n\t"   "movw %C[qa], r0\n\t" \
+        "clr r1\n\t" \
+        "add %A[pm], %A[qa]\n\t"  "adc %B[pm], %B[qa]\n\t"  "adc %C[pm], %C[qa]\n\t" \
+        "adc %D[pm], %D[qa]\n\t"  "adc %A[pt], r1\n\t" \
+        /* b < 0: subtract m 2^40 */ \
+        "sbrs %C[bh], 7\n\t" \
+        "rjmp 2f\n\t" \
+        "sub %D[pm], %A[m]\n\t"   "sbc %A[pt], %B[m]\n" \
+        "2:\n\t"
+
+/* b = c_j +- P on 40 bits (theta*) */
+#define TRAJ_ASM_ADD40 \
+        "ld %D[bh], -Z\n\t"       "ld %C[bh], -Z\n\t" \
+        "ld %B[bh], -Z\n\t"       "ld %A[bh], -Z\n\t" \
+        "ld %B[bl], -X\n\t"       "ld %A[bl], -X\n\t" \
+        "brts 3f\n\t" \
+        "add %A[bl], %A[pm]\n\t"  "adc %B[bl], %B[pm]\n\t"  "adc %A[bh], %C[pm]\n\t" \
+        "adc %B[bh], %D[pm]\n\t"  "adc %C[bh], %A[pt]\n\t" \
+        "rjmp 4f\n" \
+        "3:\n\t" \
+        "sub %A[bl], %A[pm]\n\t"  "sbc %B[bl], %B[pm]\n\t"  "sbc %A[bh], %C[pm]\n\t" \
+        "sbc %B[bh], %D[pm]\n\t"  "sbc %C[bh], %A[pt]\n" \
+        "4:\n\t"
+
+/* b = c_j + P for v >= 0, c_j - P for v < 0 (T), c_j loaded by pre-decrement through Z, X */
+#define TRAJ_ASM_ADD \
+        "ld %D[bh], -Z\n\t"       "ld %C[bh], -Z\n\t" \
+        "ld %B[bh], -Z\n\t"       "ld %A[bh], -Z\n\t" \
+        "ld %B[bl], -X\n\t"       "ld %A[bl], -X\n\t" \
+        "brts 3f\n\t" \
+        "add %A[bl], %A[pm]\n\t"  "adc %B[bl], %B[pm]\n\t"  "adc %A[bh], %C[pm]\n\t" \
+        "adc %B[bh], %D[pm]\n\t"  "adc %C[bh], %A[pt]\n\t"  "adc %D[bh], %B[pt]\n\t" \
+        "rjmp 4f\n" \
+        "3:\n\t" \
+        "sub %A[bl], %A[pm]\n\t"  "sbc %B[bl], %B[pm]\n\t"  "sbc %A[bh], %C[pm]\n\t" \
+        "sbc %B[bh], %D[pm]\n\t"  "sbc %C[bh], %A[pt]\n\t"  "sbc %D[bh], %B[pt]\n" \
+        "4:\n\t"
+
 /* Both polynomials of one sample in one asm statement (traj_eval2): v's magnitude m, nc = deg
  * | 0x80 (v < 0) | 0x40 (feedforward); Z and X start one past the top of theta*'s rows
  * (hi[1], lo[1]).  b = c_des[deg], its product P is kept on the stack; the loop (a local
@@ -235,7 +296,7 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         TRAJ_ASM_PRODUCT
         "push %A[pm]\n\t"  "push %B[pm]\n\t"  "push %C[pm]\n\t"  "push %D[pm]\n\t"
         "push %A[pt]\n\t"  "push %B[pt]\n\t"
-        "rcall 7f\n\t"                      /* theta* */
+        "rcall 8f\n\t"                      /* theta* (40 bits) */
         "pop %B[pt]\n\t"   "pop %A[pt]\n\t"
         "pop %D[pm]\n\t"   "pop %C[pm]\n\t"   "pop %B[pm]\n\t"   "pop %A[pm]\n\t"
         "pop %[nc]\n\t"
@@ -249,32 +310,19 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         "rcall 7f\n\t"                      /* theta_ref */
         "pop %D[qa]\n\t"   "pop %C[qa]\n\t"   "pop %B[qa]\n\t"   "pop %A[qa]\n\t"
         "rjmp 9f\n"
-        /* subroutine: b = c_j +- P for j = deg - 1 .. 0 with a product between, then round */
+        /* subroutine: b = c_j +- P for j = deg - 1 .. 0 with a product between (unrolled by
+         * the assembler: no loop counter), then round */
         "7:\n\t"
-        "ldi %[nc], %[deg]\n\t"
-        "rjmp 6f\n"
-        "1:\n\t"
+        TRAJ_ASM_ADD
+        ".rept %[deg1]\n\t"
         TRAJ_ASM_PRODUCT
-        "6:\n\t"
-        "ld %D[bh], -Z\n\t"       "ld %C[bh], -Z\n\t"
-        "ld %B[bh], -Z\n\t"       "ld %A[bh], -Z\n\t"
-        "ld %B[bl], -X\n\t"       "ld %A[bl], -X\n\t"
-        "brts 3f\n\t"
-        "add %A[bl], %A[pm]\n\t"  "adc %B[bl], %B[pm]\n\t"  "adc %A[bh], %C[pm]\n\t"
-        "adc %B[bh], %D[pm]\n\t"  "adc %C[bh], %A[pt]\n\t"  "adc %D[bh], %B[pt]\n\t"
-        "rjmp 4f\n"
-        "3:\n\t"
-        "sub %A[bl], %A[pm]\n\t"  "sbc %B[bl], %B[pm]\n\t"  "sbc %A[bh], %C[pm]\n\t"
-        "sbc %B[bh], %D[pm]\n\t"  "sbc %C[bh], %A[pt]\n\t"  "sbc %D[bh], %B[pt]\n"
-        "4:\n\t"
-        "dec %[nc]\n\t"
-        "breq 5f\n\t"
-        "rjmp 1b\n"                         /* the loop is longer than a branch reaches */
-        "5:\n\t"
-        "clr r1\n\t"
-        /* floor((b + 2^5) / 2^6) modulo 2^32 = bits 6..37 of b + 2^5 (mod 2^48): add 2^5 up
-         * to B4, shift B4..B0 left by 2, the result is B4 B3 B2 B1 (moved into bh); r0 = 32
-         * without touching T */
+        TRAJ_ASM_ADD
+        ".endr\n\t"
+        "clr r1\n"
+        /* floor((b + 2^5) / 2^6) modulo 2^32 = bits 6..37 of b + 2^5 (mod 2^48, or 2^40 for
+         * theta*, which jumps here): add 2^5 up to B4, shift B4..B0 left by 2, the result is
+         * B4 B3 B2 B1 (moved into bh); 32 from nc (an upper register), T untouched */
+        "10:\n\t"
         "ldi %[nc], 32\n\t"
         "add %A[bl], %[nc]\n\t" "adc %B[bl], r1\n\t"   "adc %A[bh], r1\n\t"
         "adc %B[bh], r1\n\t"    "adc %C[bh], r1\n\t"
@@ -285,10 +333,19 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         "mov %D[bh], %C[bh]\n\t" "mov %C[bh], %B[bh]\n\t" "mov %B[bh], %A[bh]\n\t"
         "mov %A[bh], %B[bl]\n\t"
         "ret\n"
+        /* the same for theta* on 40 bits */
+        "8:\n\t"
+        TRAJ_ASM_ADD40
+        ".rept %[deg1]\n\t"
+        TRAJ_ASM_PRODUCT40
+        TRAJ_ASM_ADD40
+        ".endr\n\t"
+        "clr r1\n\t"
+        "rjmp 10b\n"
         "9:"
         : [bh] "=&r" (bh), [bl] "=&r" (bl), [nc] "+d" (nc), [zh] "+z" (zh), [xl] "+x" (xl),
           [p1] "=&r" (p1), [pm] "=&r" (pm), [pt] "=&r" (pt), [qa] "=&r" (qa), [qb] "=&r" (qb)
-        : [m] "r" (m), [deg] "M" (TRAJ_DEGREE), [dz] "n" ((2 * TRAJ_DEGREE + 1) * 4),
+        : [m] "r" (m), [deg1] "M" (TRAJ_DEGREE - 1), [dz] "n" ((2 * TRAJ_DEGREE + 1) * 4),
           [dx] "n" ((2 * TRAJ_DEGREE + 1) * 2)
         : "r0", "memory");
     (void)p1;
@@ -391,14 +448,15 @@ static void traj_copy_des(volatile traj_poly_t *poly, uint8_t j)
 /* theta* and theta_ref of the current move at time v, Q4 counts: p_q4 (16 x the move's start,
  * modulo 2^32) + the Horner offsets; theta_ref = theta* without feedforward (ff = 0).  Both
  * polynomials share the first product of their Horner loops (traj_asm_eval2). */
-CLIMBGEN_INLINE void traj_eval2(const traj_poly_t *poly, int32_t v, uint8_t ff, int32_t p_q4,
-                                int32_t *des, int32_t *ref)
+CLIMBGEN_INLINE traj_pair_t traj_eval2(const traj_poly_t *poly, int32_t v, uint8_t ff,
+                                       int32_t p_q4)
 {
     uint8_t nc = (uint8_t)((uint8_t)TRAJ_DEGREE | ((v < 0) ? 0x80U : 0U) | ((ff != 0U) ? 0x40U : 0U));
     traj_pair_t o = traj_asm_eval2(poly, (uint16_t)((v < 0) ? -v : v), nc);
 
-    *des = traj_add_q4(p_q4, o.des);
-    *ref = traj_add_q4(p_q4, o.ref);
+    o.des = traj_add_q4(p_q4, o.des);
+    o.ref = traj_add_q4(p_q4, o.ref);
+    return o;
 }
 
 /* The time variable at tick 0 < k < n of a move: v0 + k v_step exactly (|v| < 2^16), with k
@@ -775,8 +833,8 @@ uint8_t traj_prepare(const traj_cfg_t *cfg, traj_state_t *st)
  * buffer, which the next traj_prep_start resets before that buffer is published again.
  */
 
-/* The sample of tick k from the current move's ring, if it holds it (consumer). */
-static uint8_t traj_la_take(traj_poly_t *poly, uint16_t k, int32_t *des, int32_t *ref)
+/* 1 + the slot of tick k's sample in the current move's ring, 0 if it holds none (consumer). */
+static uint8_t traj_la_take(traj_poly_t *poly, uint16_t k)
 {
     uint8_t head = poly->la_head;
     uint8_t tail = poly->la_tail;
@@ -786,10 +844,8 @@ static uint8_t traj_la_take(traj_poly_t *poly, uint16_t k, int32_t *des, int32_t
         head++;                                     /* a sample of a tick already stepped */
     }
     if ((head != tail) && (poly->la_k[head % TRAJ_LOOKAHEAD] == k)) {
-        *des = poly->la_des[head % TRAJ_LOOKAHEAD];
-        *ref = poly->la_ref[head % TRAJ_LOOKAHEAD];
+        found = (uint8_t)((head % TRAJ_LOOKAHEAD) + 1U);
         head++;
-        found = 1U;
     }
     poly->la_head = head;
     poly->la_seen = (uint8_t)(k & 0xFFU);
@@ -818,7 +874,8 @@ uint8_t traj_lookahead(const traj_cfg_t *cfg, traj_state_t *st)
         if (tail == poly->la_head) {
             /* empty: the consumer may have stepped past la_next without the ring */
             uint8_t gap = (uint8_t)((uint8_t)(poly->la_seen + 1U) - (uint8_t)(poly->la_next & 0xFFU));
-            if ((gap < 128U) && (((uint32_t)poly->la_next + gap) <= poly->n)) {
+            if ((gap < 128U) && (poly->la_next <= poly->n)
+                && (gap <= (uint16_t)(poly->n - poly->la_next))) {
                 out->la_next = (uint16_t)(poly->la_next + gap);
             }
         }
@@ -826,13 +883,11 @@ uint8_t traj_lookahead(const traj_cfg_t *cfg, traj_state_t *st)
             uint8_t slot = tail % TRAJ_LOOKAHEAD;
             /* v = v0 + k v_step exactly: k < n <= 2^sigma, v_step = 2^(17 - sigma), |v| < 2^16 */
 #if TRAJ_HORNER_AVR_ASM
-            int32_t des;
-            int32_t ref;
-            traj_eval2(poly, traj_time(poly->v0, poly->v_step, poly->la_next), poly->ff,
-                       poly->p0_q4, &des, &ref);
-            out->la_des[slot] = des;
+            traj_pair_t o = traj_eval2(poly, traj_time(poly->v0, poly->v_step, poly->la_next),
+                                       poly->ff, poly->p0_q4);
+            out->la_des[slot] = o.des;
             TRAJ_PRODUCER_HOOK(90U);
-            out->la_ref[slot] = ref;
+            out->la_ref[slot] = o.ref;
 #else
             int32_t v = poly->v0 + ((int32_t)poly->la_next * poly->v_step);
             int32_t des = traj_add_q4(poly->p0_q4, traj_eval(poly, 0U, v));
@@ -863,12 +918,18 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
             st->dwell_left = st->dwell;
         } else {
             traj_poly_t *poly = &st->poly[st->cur];
-            if (traj_la_take(poly, st->k, &des, &ref) == 0U) {
+            uint8_t slot = traj_la_take(poly, st->k);
+            if (slot != 0U) {
+                des = poly->la_des[slot - 1U];
+                ref = poly->la_ref[slot - 1U];
+            } else {
                 /* not looked ahead: v = v0 + k v_step exactly, |v| < 2^16 for 0 < k < n;
                  * p0_q4 = 16 st->start (modulo 2^32) */
 #if TRAJ_HORNER_AVR_ASM
-                traj_eval2(poly, traj_time(st->v, st->v_step, st->k), st->ff, poly->p0_q4,
-                           &des, &ref);
+                traj_pair_t o = traj_eval2(poly, traj_time(st->v, st->v_step, st->k), st->ff,
+                                           poly->p0_q4);
+                des = o.des;
+                ref = o.ref;
 #else
                 int32_t v = st->v + ((int32_t)st->k * st->v_step);
                 des = traj_q4(st->start, traj_eval(poly, 0U, v));
