@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: fbc8975d64173966ee7266011bfe49438ad07b9814aea9b6f9874e9dee5047ab
+ * climbgen-body-sha256: be508c290b62a02587a3ecf3f691a6100b0a3f440bab3a227e3e82a132906900
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -231,33 +231,22 @@ CLIMBGEN_STATIC_ASSERT((2 * TRAJ_DEGREE + 1) * 2 <= 63, traj_asm_adiw_reaches_th
         "sub %D[pm], %A[m]\n\t"   "sbc %A[pt], %B[m]\n" \
         "2:\n\t"
 
-/* b = c_j +- P on 40 bits (theta*) */
-#define TRAJ_ASM_ADD40 \
+/* b = c_j op P on 40 bits (theta*), op = add (v >= 0) or sub (v < 0); c_j loaded by
+ * pre-decrement through Z, X (B5, c_hi's top byte, loaded and ignored) */
+#define TRAJ_ASM_ADD40(op, opc) \
         "ld %D[bh], -Z\n\t"       "ld %C[bh], -Z\n\t" \
         "ld %B[bh], -Z\n\t"       "ld %A[bh], -Z\n\t" \
         "ld %B[bl], -X\n\t"       "ld %A[bl], -X\n\t" \
-        "brts 3f\n\t" \
-        "add %A[bl], %A[pm]\n\t"  "adc %B[bl], %B[pm]\n\t"  "adc %A[bh], %C[pm]\n\t" \
-        "adc %B[bh], %D[pm]\n\t"  "adc %C[bh], %A[pt]\n\t" \
-        "rjmp 4f\n" \
-        "3:\n\t" \
-        "sub %A[bl], %A[pm]\n\t"  "sbc %B[bl], %B[pm]\n\t"  "sbc %A[bh], %C[pm]\n\t" \
-        "sbc %B[bh], %D[pm]\n\t"  "sbc %C[bh], %A[pt]\n" \
-        "4:\n\t"
+        op " %A[bl], %A[pm]\n\t"  opc " %B[bl], %B[pm]\n\t"  opc " %A[bh], %C[pm]\n\t" \
+        opc " %B[bh], %D[pm]\n\t" opc " %C[bh], %A[pt]\n\t"
 
-/* b = c_j + P for v >= 0, c_j - P for v < 0 (T), c_j loaded by pre-decrement through Z, X */
-#define TRAJ_ASM_ADD \
+/* b = c_j op P on 48 bits (theta_ref) */
+#define TRAJ_ASM_ADD(op, opc) \
         "ld %D[bh], -Z\n\t"       "ld %C[bh], -Z\n\t" \
         "ld %B[bh], -Z\n\t"       "ld %A[bh], -Z\n\t" \
         "ld %B[bl], -X\n\t"       "ld %A[bl], -X\n\t" \
-        "brts 3f\n\t" \
-        "add %A[bl], %A[pm]\n\t"  "adc %B[bl], %B[pm]\n\t"  "adc %A[bh], %C[pm]\n\t" \
-        "adc %B[bh], %D[pm]\n\t"  "adc %C[bh], %A[pt]\n\t"  "adc %D[bh], %B[pt]\n\t" \
-        "rjmp 4f\n" \
-        "3:\n\t" \
-        "sub %A[bl], %A[pm]\n\t"  "sbc %B[bl], %B[pm]\n\t"  "sbc %A[bh], %C[pm]\n\t" \
-        "sbc %B[bh], %D[pm]\n\t"  "sbc %C[bh], %A[pt]\n\t"  "sbc %D[bh], %B[pt]\n" \
-        "4:\n\t"
+        op " %A[bl], %A[pm]\n\t"  opc " %B[bl], %B[pm]\n\t"  opc " %A[bh], %C[pm]\n\t" \
+        opc " %B[bh], %D[pm]\n\t" opc " %C[bh], %A[pt]\n\t"  opc " %D[bh], %B[pt]\n\t"
 
 /* Both polynomials of one sample in one asm statement (traj_eval2): v's magnitude m, nc = deg
  * | 0x80 (v < 0) | 0x40 (feedforward); Z and X start one past the top of theta*'s rows
@@ -287,7 +276,7 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
     uint16_t qb;
 
     __asm__ __volatile__ (
-        "bst %[nc], 7\n\t"                  /* T = (v < 0) for the whole statement */
+        "bst %[nc], 7\n\t"                  /* T = (v < 0): which copy of the loops */
         "push %[nc]\n\t"                    /* bit 6: feedforward */
         /* b = c_des[deg], P = floor(b m / 2^16) */
         "ld %D[bh], -Z\n\t"       "ld %C[bh], -Z\n\t"
@@ -296,27 +285,46 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         TRAJ_ASM_PRODUCT
         "push %A[pm]\n\t"  "push %B[pm]\n\t"  "push %C[pm]\n\t"  "push %D[pm]\n\t"
         "push %A[pt]\n\t"  "push %B[pt]\n\t"
-        "rcall 8f\n\t"                      /* theta* (40 bits) */
+        "brts 11f\n\t"                      /* theta* (40 bits), v >= 0 or v < 0 */
+        "call 8f\n\t"
+        "rjmp 12f\n"
+        "11:\n\t"
+        "call 13f\n"
+        "12:\n\t"
         "pop %B[pt]\n\t"   "pop %A[pt]\n\t"
         "pop %D[pm]\n\t"   "pop %C[pm]\n\t"   "pop %B[pm]\n\t"   "pop %A[pm]\n\t"
         "pop %[nc]\n\t"
         "movw %A[qa], %A[bh]\n\t"  "movw %C[qa], %C[bh]\n\t"
         "sbrs %[nc], 6\n\t"
-        "rjmp 9f\n\t"                       /* no feedforward: theta_ref = theta* */
+        "jmp 9f\n\t"                        /* no feedforward: theta_ref = theta* */
         /* Z, X from c_des[0] to one past c_ref[deg - 1] */
         "subi %A[zh], lo8(-(%[dz]))\n\t"    "sbci %B[zh], hi8(-(%[dz]))\n\t"
         "adiw %A[xl], %[dx]\n\t"
         "push %A[qa]\n\t"  "push %B[qa]\n\t"  "push %C[qa]\n\t"  "push %D[qa]\n\t"
-        "rcall 7f\n\t"                      /* theta_ref */
+        "brts 14f\n\t"                      /* theta_ref */
+        "call 7f\n\t"
+        "rjmp 15f\n"
+        "14:\n\t"
+        "call 16f\n"
+        "15:\n\t"
         "pop %D[qa]\n\t"   "pop %C[qa]\n\t"   "pop %B[qa]\n\t"   "pop %A[qa]\n\t"
-        "rjmp 9f\n"
-        /* subroutine: b = c_j +- P for j = deg - 1 .. 0 with a product between (unrolled by
-         * the assembler: no loop counter), then round */
-        "7:\n\t"
-        TRAJ_ASM_ADD
+        "jmp 9f\n"
+        /* subroutines: b = c_j +- P for j = deg - 1 .. 0 with a product between (unrolled by
+         * the assembler: no loop counter, and one copy per sign of v: no branch per step),
+         * then round: 16 theta_ref for v < 0, 7 for v >= 0, 8 and 13 theta* */
+        "16:\n\t"
+        TRAJ_ASM_ADD("sub", "sbc")
         ".rept %[deg1]\n\t"
         TRAJ_ASM_PRODUCT
-        TRAJ_ASM_ADD
+        TRAJ_ASM_ADD("sub", "sbc")
+        ".endr\n\t"
+        "clr r1\n\t"
+        "rjmp 10f\n"
+        "7:\n\t"
+        TRAJ_ASM_ADD("add", "adc")
+        ".rept %[deg1]\n\t"
+        TRAJ_ASM_PRODUCT
+        TRAJ_ASM_ADD("add", "adc")
         ".endr\n\t"
         "clr r1\n"
         /* floor((b + 2^5) / 2^6) modulo 2^32 = bits 6..37 of b + 2^5 (mod 2^48, or 2^40 for
@@ -335,10 +343,18 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         "ret\n"
         /* the same for theta* on 40 bits */
         "8:\n\t"
-        TRAJ_ASM_ADD40
+        TRAJ_ASM_ADD40("add", "adc")
         ".rept %[deg1]\n\t"
         TRAJ_ASM_PRODUCT40
-        TRAJ_ASM_ADD40
+        TRAJ_ASM_ADD40("add", "adc")
+        ".endr\n\t"
+        "clr r1\n\t"
+        "rjmp 10b\n"
+        "13:\n\t"
+        TRAJ_ASM_ADD40("sub", "sbc")
+        ".rept %[deg1]\n\t"
+        TRAJ_ASM_PRODUCT40
+        TRAJ_ASM_ADD40("sub", "sbc")
         ".endr\n\t"
         "clr r1\n\t"
         "rjmp 10b\n"
@@ -460,13 +476,15 @@ CLIMBGEN_INLINE traj_pair_t traj_eval2(const traj_poly_t *poly, int32_t v, uint8
 }
 
 /* The time variable at tick 0 < k < n of a move: v0 + k v_step exactly (|v| < 2^16), with k
- * v_step = k (v_step / 2) 2 formed as one 16 x 16 -> 32 product (avr-gcc calls a 32 x 32
- * helper for k v_step): v_step = 2^(17 - sigma) with sigma >= 1 for every evaluated move
- * (n >= 2), so v_step / 2 <= 2^15 and k v_step / 2 < 2^16. */
+ * v_step = k (v_step / 2) 2 and k (v_step / 2) one 16 x 16 -> 16 product (inline `mul`s;
+ * avr-gcc calls a 32 x 32 helper for k v_step): v_step = 2^(17 - sigma) with sigma >= 1 for
+ * every evaluated move (n >= 2), so v_step / 2 <= 2^15 and k v_step / 2 = k 2^(16 - sigma)
+ * < n 2^(16 - sigma) <= 2^16. */
 static int32_t traj_time(int32_t v0, int32_t v_step, uint16_t k)
 {
     uint16_t half = (uint16_t)((uint32_t)v_step >> 1);
-    return climbgen_to_int32((uint32_t)v0 + (((uint32_t)k * half) << 1));
+    uint16_t kh = (uint16_t)((unsigned int)k * (unsigned int)half);    /* < 2^16: exact */
+    return climbgen_to_int32((uint32_t)v0 + ((uint32_t)kh << 1));
 }
 #else
 /* Offset of polynomial which of the current move at time v (see traj_horner). */
@@ -904,7 +922,21 @@ uint8_t traj_lookahead(const traj_cfg_t *cfg, traj_state_t *st)
     return worked;
 }
 
-int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
+#if TRAJ_HORNER_AVR_ASM
+/* ATmega: traj_step below takes a ready sample itself and calls this (the whole step) for
+ * everything else; in one function the common tick saved all 18 call-saved registers that
+ * the move start and the tick's own evaluation need. */
+__attribute__((noinline)) static int32_t traj_step_full(const traj_cfg_t *cfg, traj_state_t *st,
+                                                         int32_t *desired_q4);
+#define TRAJ_STEP_FULL traj_step_full
+#else
+#define TRAJ_STEP_FULL traj_step
+#endif
+
+#if TRAJ_HORNER_AVR_ASM
+static
+#endif
+int32_t TRAJ_STEP_FULL(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
 {
     int32_t des = 0;
     int32_t ref = 0;
@@ -959,6 +991,40 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
     }
     return ref;
 }
+
+#if TRAJ_HORNER_AVR_ASM
+int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
+{
+    /* a moving tick before k = n whose sample the look-ahead has ready, or an idle tick with
+     * nothing prepared: what traj_step_full does for them (k + 1 and the sample; the held
+     * target); otherwise nothing is stored here but what traj_la_take stores, which it
+     * stores again with the same values in traj_step_full */
+    if (st->mode == TRAJ_MODE_MOVE) {
+        uint16_t k = (uint16_t)(st->k + 1U);
+        if (k < st->n) {
+            traj_poly_t *poly = &st->poly[st->cur];
+            uint8_t slot = traj_la_take(poly, k);
+            if (slot != 0U) {
+                st->k = k;
+                if (desired_q4 != NULL) {
+                    *desired_q4 = poly->la_des[slot - 1U];
+                }
+                return poly->la_ref[slot - 1U];
+            }
+        }
+    } else if ((st->mode == TRAJ_MODE_IDLE) && (st->ready == 0U)) {
+        /* idle (dwell_left is 0) and nothing prepared: hold the target */
+        int32_t hold = traj_q4(st->target, 0);
+        if (desired_q4 != NULL) {
+            *desired_q4 = hold;
+        }
+        return hold;
+    } else {
+        /* a dwell, a move start or the end of a move: traj_step_full */
+    }
+    return traj_step_full(cfg, st, desired_q4);
+}
+#endif
 
 uint8_t traj_idle(const traj_state_t *st)
 {
