@@ -56,12 +56,13 @@ class PortCost:
 #: recalibrated after the assembly Horner rounds its result in registers and the look-ahead
 #: adds a pre-shifted start (docs/pil.md, "Trimming the look-ahead"): the
 #: worst period with the check fell by 516 cycles (12171 -> 11655) over its 40 Horner steps,
-#: 143.2 - 516 / 40 = 130.3; again after both polynomials of a sample share their first
-#: product in one asm statement (docs/pil.md, "One asm statement per sample"): 11627 -> 11577,
-#: 130.3 - 50 / 40 = 129.1
+#: 143.2 - 516 / 40 = 130.3; again after issue #10's cheaper ATmega evaluation (docs/pil.md,
+#: "One asm statement per sample": the shared first product, theta* on 40 bits, the unrolled
+#: Horner, the small traj_step): the worst period fell by 704 cycles (11627 -> 10923), all of
+#: it counted to the 40 Horner steps, 130.3 - 704 / 40 = 112.7
 PORTS: tuple[PortCost, ...] = (
     PortCost("ATmega328P (16 MHz)", "avr", 16e6, "cycles", idle_axis=2248.5, output_extra=225.0,
-             horner_step=129.1, plausibility_axis=747.5, plausibility_axis_mean=536.0),
+             horner_step=112.7, plausibility_axis=747.5, plausibility_axis_mean=536.0),
     PortCost("Cortex-M3 (72 MHz)", "cortex-m", 72e6, "instructions", idle_axis=317.0, output_extra=18.0,
              horner_step=24.9, plausibility_axis=146.0, plausibility_axis_mean=121.0),
     PortCost("Cortex-M0+ (48 MHz)", "cortex-m", 48e6, "instructions", idle_axis=409.5, output_extra=23.0,

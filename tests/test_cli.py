@@ -216,13 +216,18 @@ def test_measure_puts_sizes_and_cycles_into_the_report(tmp_path: Path) -> None:
 
 
 def test_overload_warning_is_one_nonfatal_line(tmp_path: Path) -> None:
-    """The cost model's estimate: the paper's design at 0.5 ms is over 70 % of Ts on the
-    ATmega328P (one warning line on stderr, files written, exit 0); at 2 ms (38 %) it is not
-    (at 1 ms it is 73 % with the plausibility check: docs/pil.md)."""
-    r = climbgen("--pole", "-50", "--ts", "0.0005", "--out", str(tmp_path / "fast"))
+    """The cost model's estimate: the paper's design at 0.2 ms is over 70 % of Ts on the
+    ATmega328P (one warning line on stderr, REPORT.md "Over budget", files written, exit 0);
+    at 1 ms (68 % since issue #10's cheaper ATmega evaluation, docs/pil.md) and at 2 ms it is
+    not."""
+    r = climbgen("--pole", "-50", "--ts", "0.0002", "--out", str(tmp_path / "fast"))
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 0 and (tmp_path / "fast" / "trajectory.c").is_file()
     assert len(lines) == 1 and lines[0].startswith("climbgen: warning: ") and \
         "ATmega328P" in lines[0] and "Cortex" not in lines[0], r.stderr
+    assert "**Over budget:**" in (tmp_path / "fast" / "REPORT.md").read_text()
+    r = climbgen("--pole", "-50", "--out", str(tmp_path / "paper"))
+    assert r.returncode == 0 and r.stderr.strip() == "", r.stderr
+    assert "Over budget" not in (tmp_path / "paper" / "REPORT.md").read_text()
     r = climbgen("--pole", "-50", "--ts", "0.002", "--out", str(tmp_path / "slow"))
     assert r.returncode == 0 and r.stderr.strip() == "", r.stderr

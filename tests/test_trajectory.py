@@ -810,8 +810,9 @@ def _calls_reachable(objdump: str, root: str) -> set[str]:
 
 
 def test_avr_tick_path_has_no_64bit_helpers(tmp_path: Path) -> None:
-    """traj_step (the tick's part of the trajectory) reaches only 16x16->32 multiply helpers
-    on the ATmega328P; the 64-bit libgcc helpers stay in traj_prepare (main loop)."""
+    """traj_step (the tick's part of the trajectory) reaches no 64-bit libgcc helper on the
+    ATmega328P (its evaluation is the `mul`-step assembly, traj_asm_eval2, the time variable
+    a 16-bit product); the 64-bit helpers stay in traj_prepare (main loop)."""
     if shutil.which("avr-gcc") is None:
         missing("avr-gcc")
     d = write_tree("paper", tmp_path)
@@ -822,7 +823,8 @@ def test_avr_tick_path_has_no_64bit_helpers(tmp_path: Path) -> None:
                           check=True).stdout
     tick = _calls_reachable(dump, "traj_step")
     helpers = {c for c in tick if c.startswith("__")}
-    assert helpers and not {c for c in helpers if c.endswith(("di3", "di2", "di3_s8"))}, helpers
+    assert "traj_asm_eval2" in tick and any(c.startswith("traj_step_full") for c in tick), tick
+    assert not {c for c in helpers if c.endswith(("di3", "di2", "di3_s8"))}, helpers
     assert {c for c in _calls_reachable(dump, "traj_prepare") if c.endswith("di3")}  # control
 
 
