@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: be508c290b62a02587a3ecf3f691a6100b0a3f440bab3a227e3e82a132906900
+ * climbgen-body-sha256: 0fd77eb4c38e0b78bf147a02930cb690644610db198c8c1d839112b4be5f6245
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -248,6 +248,17 @@ CLIMBGEN_STATIC_ASSERT((2 * TRAJ_DEGREE + 1) * 2 <= 63, traj_asm_adiw_reaches_th
         op " %A[bl], %A[pm]\n\t"  opc " %B[bl], %B[pm]\n\t"  opc " %A[bh], %C[pm]\n\t" \
         opc " %B[bh], %D[pm]\n\t" opc " %C[bh], %A[pt]\n\t"  opc " %D[bh], %B[pt]\n\t"
 
+/* Horner steps per pass of the asm loops (a divisor of deg - 1): fewer loop counts, and the
+ * four loops stay within the flash the PIL programs leave (a full unroll did not fit the
+ * case-3 cost program, about 1.9 kB over) */
+#if ((TRAJ_DEGREE - 1) % 3) == 0
+#define TRAJ_ASM_UNROLL 3
+#elif ((TRAJ_DEGREE - 1) % 2) == 0
+#define TRAJ_ASM_UNROLL 2
+#else
+#define TRAJ_ASM_UNROLL 1
+#endif
+
 /* Both polynomials of one sample in one asm statement (traj_eval2): v's magnitude m, nc = deg
  * | 0x80 (v < 0) | 0x40 (feedforward); Z and X start one past the top of theta*'s rows
  * (hi[1], lo[1]).  b = c_des[deg], its product P is kept on the stack; the loop (a local
@@ -309,23 +320,36 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         "15:\n\t"
         "pop %D[qa]\n\t"   "pop %C[qa]\n\t"   "pop %B[qa]\n\t"   "pop %A[qa]\n\t"
         "jmp 9f\n"
-        /* subroutines: b = c_j +- P for j = deg - 1 .. 0 with a product between (unrolled by
-         * the assembler: no loop counter, and one copy per sign of v: no branch per step),
-         * then round: 16 theta_ref for v < 0, 7 for v >= 0, 8 and 13 theta* */
+        /* subroutines: b = c_j +- P for j = deg - 1 .. 0 with a product between (the loop
+         * unrolled TRAJ_ASM_UNROLL times by the assembler, and one copy per sign of v: no
+         * branch per step), then round: 16 theta_ref for v < 0, 7 for v >= 0, 8 and 13
+         * theta* */
         "16:\n\t"
         TRAJ_ASM_ADD("sub", "sbc")
-        ".rept %[deg1]\n\t"
+        "ldi %[nc], %[nl]\n"
+        "17:\n\t"
+        ".rept %[ur]\n\t"
         TRAJ_ASM_PRODUCT
         TRAJ_ASM_ADD("sub", "sbc")
         ".endr\n\t"
+        "dec %[nc]\n\t"
+        "breq 18f\n\t"
+        "rjmp 17b\n"                       /* the loop is longer than a branch reaches */
+        "18:\n\t"
         "clr r1\n\t"
         "rjmp 10f\n"
         "7:\n\t"
         TRAJ_ASM_ADD("add", "adc")
-        ".rept %[deg1]\n\t"
+        "ldi %[nc], %[nl]\n"
+        "17:\n\t"
+        ".rept %[ur]\n\t"
         TRAJ_ASM_PRODUCT
         TRAJ_ASM_ADD("add", "adc")
         ".endr\n\t"
+        "dec %[nc]\n\t"
+        "breq 18f\n\t"
+        "rjmp 17b\n"                       /* the loop is longer than a branch reaches */
+        "18:\n\t"
         "clr r1\n"
         /* floor((b + 2^5) / 2^6) modulo 2^32 = bits 6..37 of b + 2^5 (mod 2^48, or 2^40 for
          * theta*, which jumps here): add 2^5 up to B4, shift B4..B0 left by 2, the result is
@@ -344,24 +368,37 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         /* the same for theta* on 40 bits */
         "8:\n\t"
         TRAJ_ASM_ADD40("add", "adc")
-        ".rept %[deg1]\n\t"
+        "ldi %[nc], %[nl]\n"
+        "17:\n\t"
+        ".rept %[ur]\n\t"
         TRAJ_ASM_PRODUCT40
         TRAJ_ASM_ADD40("add", "adc")
         ".endr\n\t"
+        "dec %[nc]\n\t"
+        "breq 18f\n\t"
+        "rjmp 17b\n"                       /* the loop is longer than a branch reaches */
+        "18:\n\t"
         "clr r1\n\t"
         "rjmp 10b\n"
         "13:\n\t"
         TRAJ_ASM_ADD40("sub", "sbc")
-        ".rept %[deg1]\n\t"
+        "ldi %[nc], %[nl]\n"
+        "17:\n\t"
+        ".rept %[ur]\n\t"
         TRAJ_ASM_PRODUCT40
         TRAJ_ASM_ADD40("sub", "sbc")
         ".endr\n\t"
+        "dec %[nc]\n\t"
+        "breq 18f\n\t"
+        "rjmp 17b\n"                       /* the loop is longer than a branch reaches */
+        "18:\n\t"
         "clr r1\n\t"
         "rjmp 10b\n"
         "9:"
         : [bh] "=&r" (bh), [bl] "=&r" (bl), [nc] "+d" (nc), [zh] "+z" (zh), [xl] "+x" (xl),
           [p1] "=&r" (p1), [pm] "=&r" (pm), [pt] "=&r" (pt), [qa] "=&r" (qa), [qb] "=&r" (qb)
-        : [m] "r" (m), [deg1] "M" (TRAJ_DEGREE - 1), [dz] "n" ((2 * TRAJ_DEGREE + 1) * 4),
+        : [m] "r" (m), [ur] "M" (TRAJ_ASM_UNROLL), [nl] "M" ((TRAJ_DEGREE - 1) / TRAJ_ASM_UNROLL),
+          [dz] "n" ((2 * TRAJ_DEGREE + 1) * 4),
           [dx] "n" ((2 * TRAJ_DEGREE + 1) * 2)
         : "r0", "memory");
     (void)p1;
