@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 7cbb3eab0473c2f1128c61a1682dff827ced1b44f9e5822a603cb4e9c8d63ee7
+ * climbgen-body-sha256: 2a3b462169e61e297cd56527762aa551b469573c4195f86db60060d8c96b9845
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -44,7 +44,10 @@
  *     on 48-bit values (int32 high part + uint16 low part, |value| < 2^47); each step is three
  *     16x16->32 multiplies and 32-bit adds: no 64-bit arithmetic, so no 64-bit libgcc helper
  *     on 8-bit AVR.  The result is bit-identical to the int64 Horner it replaced (same floor
- *     products, same rounding), so the error proof is unchanged.
+ *     products, same rounding), so the error proof is unchanged.  On the ATmega (MUL) both
+ *     polynomials of a sample are one `mul`-step assembly statement that shares their first
+ *     product (theta_ref's top coefficient is theta*'s) and keeps theta* on 40 bits (its
+ *     Horner values are proven below 2^39): the same bits again (trajectory.c).
  * Exact forward differencing was rejected: a 10th-order difference table run over 60000 ticks
  * needs about 170-bit words (or per-level shifts) to stay within 1/16 count.  Horner in a
  * rounded 32-bit tau was rejected: for N = 10 ticks and D = 2^20 counts the shaped reference
