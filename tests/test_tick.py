@@ -23,7 +23,7 @@ from climbgen.codegen.fixedpoint import FixedPointPlan, Term
 from climbgen.codegen.models.check import CheckModel
 from climbgen.codegen.models.fault import FaultModel
 from climbgen.codegen.models.gpi import GpiModel
-from climbgen.codegen.models.tick import axis_tick, check_start
+from climbgen.codegen.models.tick import axis_tick, check_start, start_rest
 
 import fwbuild
 from climbgen.codegen.models.encoder import M16
@@ -98,6 +98,8 @@ class Harness:
         self.raw = list(counters)
         self.pos = [0] * self.n
         self.gpi = [GpiModel(plan_of(self.data["axes"][name]), 0) for name in self.names]
+        for g in self.gpi:
+            start_rest(g, self.brake)
         self.fault = [FaultModel(self.fault_cfg[i], 0, 0) for i in range(self.n)]
         for f in self.fault:
             f.start(0, 0)
@@ -123,7 +125,7 @@ class Harness:
             lib.host_set_counter(i, c)
         writes = lib.host_writes()
         lib.host_tick()
-        assert lib.host_writes() == writes + 3 * self.n          # dir, pwm, enable per axis
+        written = 0
         for i, c in enumerate(counters):
             step = (c - self.raw[i]) & M16
             self.raw[i] = c
@@ -139,6 +141,7 @@ class Harness:
             r = axis_tick(self.fault[i], self.gpi[i], self.pos[i], self.cmd[i], 0, traj_step,
                           self.top, self.check[i], self.desired[i])
             self.cmd[i] = r.cmd
+            written += 3 if r.written else 0     # dir, pwm, enable; none at rest (on change)
             if r.ref_q4 is not None:
                 self.ref[i], self.desired[i] = r.ref_q4, r.desired_q4
             braked = r.pins
@@ -153,6 +156,7 @@ class Harness:
                 == (out if braked is None else braked)
             if not self.fault[i].code:
                 assert lib.host_idle(i) == lib.shadow_idle(i)
+        assert lib.host_writes() == writes + written
 
 
 def _lib(tree: Any, name: str) -> ctypes.CDLL:
@@ -215,6 +219,45 @@ def test_init_reads_encoders_holds_and_brakes(harness: Harness, coast: Harness) 
         assert harness is not h or lib.host_enable(0) == 1
         assert coast is not h or lib.host_enable(0) == 0
         assert lib.host_ticks() == 1
+
+
+def test_the_bridge_is_written_on_change(harness: Harness, coast: Harness) -> None:
+    """At rest (the controller skipped) the tick writes no pin: the bridge still shows the
+    command; it writes every tick the controller steps, every tick of a reaction, and again
+    after climbgen_fault_clear().  The harness checks every pin and the count against the model."""
+    for h in (harness, coast):
+        lib = h.lib
+        h.start([0, 0])
+        w = lib.host_writes()
+        h.tick([0, 0])
+        # braked at init = command 0 with zero_command = brake: no write; coast: map(0) once
+        assert lib.host_writes() - w == (0 if h is harness else 3 * h.n)
+        w = lib.host_writes()
+        for _ in range(5):
+            h.tick([0, 0])
+        assert lib.host_writes() == w                        # at rest: nothing written
+        h.move(0, 40, 20, 0)
+        w = lib.host_writes()
+        for _ in range(5):
+            h.tick([0, 0])
+        # axis 0 steps from the reference's first change (its first tick still at 0), axis 1
+        # rests
+        assert lib.host_writes() - w == 3 * 4
+        if h is harness:
+            h.tick([0, 200])                                 # a jump: ENCODER_JUMP latches
+            assert h.fault[1].code != 0
+            w = lib.host_writes()
+            h.tick([0, 200])
+            assert lib.host_writes() - w == 6                # a reaction writes every tick
+            assert lib.host_fault_clear(1) != 0
+            h.fault[1].start(h.pos[1], 0)
+            h.gpi[1].reset(h.pos[1], 0)
+            h.cmd[1], h.desired[1] = 0, h.pos[1] * 16
+            h.ref[1] = h.desired[1]
+            lib.shadow_init(1, h.pos[1])
+            w = lib.host_writes()
+            h.tick([0, 200])
+            assert lib.host_writes() - w == 6                # after the clear: written again
 
 
 def test_out_of_range_axis(harness: Harness) -> None:

@@ -34,12 +34,17 @@ class GpiModel:
         self.check = check_bounds
         self.state = GpiState(pos_prev=to_int32(pos))
         self.peak: dict[str, int] = {k: 0 for k in plan.bounds}
+        #: the tick's rest bookkeeping for this controller (``climbgen_axis_t.rest`` and
+        #: ``rest_ref_q4``, climbgen_control() in climbgen.c; models/tick.py ``control``)
+        self.rest = False
+        self.rest_ref = 0
 
     def reset(self, pos: int, cmd: int = 0) -> None:
         """Bumpless reset (``gpi_reset_<axis>``): hold command ``cmd`` (Q14) from position pos."""
         p = self.plan
         acc = (clamp(cmd, U_ONE) >> (Q_U - p.q_w)) << p.s
         self.state = GpiState(acc1=acc, acc2=acc, pos_prev=to_int32(pos))
+        self.rest = False           # the tick's next step decides (climbgen.c: ax->rest = 0)
 
     def _see(self, name: str, value: int) -> int:
         a = abs(value)

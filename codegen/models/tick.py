@@ -4,7 +4,8 @@ The trajectory has no Python model, so the caller supplies it: ``traj_step()`` r
 ``(ref_q4, desired_q4)`` of the axis' trajectory for this tick (a shadow instance of the C
 module, or the values a record holds).  An axis in fault leaves its trajectory frozen; a HOLD's
 reference is the position of detection in Q4 (:func:`q4`).  The
-controller is :class:`climbgen.codegen.models.gpi.GpiModel`, the detectors and the reactions
+controller is :class:`climbgen.codegen.models.gpi.GpiModel` (skipped at rest, :func:`control`:
+the bridge is then not written, ``TickResult.written``), the detectors and the reactions
 :class:`climbgen.codegen.models.fault.FaultModel`, the power-up wiring check
 :class:`climbgen.codegen.models.check.CheckModel`.
 """
@@ -31,6 +32,31 @@ class TickResult:
     pins: tuple[int, int, int, int] | None   # None: l298n_map(cmd)
     ref_q4: int | None                      # None: the trajectory did not step
     desired_q4: int | None
+    written: bool = True                    # False: at rest, the bridge was not written
+
+
+def start_rest(gpi: GpiModel, zero_brake: bool) -> None:
+    """climbgen_init()'s rest flag: at rest (the zero state, command 0) if the braked bridge
+    is what command 0 maps to (zero_command = brake), else the first tick steps."""
+    gpi.rest = bool(zero_brake)
+    gpi.rest_ref = 0
+
+
+def control(gpi: GpiModel, ref_q4: int, pos: int) -> tuple[int, bool]:
+    """climbgen_control(): (command, stepped).  stepped = False: at rest (the last step left
+    the state unchanged with dy = 0, same reference and position), the C skips the step and
+    the bridge write; the model steps anyway, which gives the same command and state."""
+    ref_q4, pos = to_int32(ref_q4), to_int32(pos)
+    st = gpi.state
+    if ref_q4 != gpi.rest_ref:
+        gpi.rest, gpi.rest_ref = False, ref_q4
+        return gpi.step(ref_q4, pos), True
+    if not gpi.rest or pos != st.pos_prev:
+        still, acc = pos == st.pos_prev, (st.acc1, st.acc2)
+        u = gpi.step(ref_q4, pos)
+        gpi.rest = still and acc == (gpi.state.acc1, gpi.state.acc2)
+        return u, True
+    return gpi.step(ref_q4, pos), False
 
 
 def q4(pos: int) -> int:
@@ -90,7 +116,8 @@ def axis_tick(fault: FaultModel, gpi: GpiModel, pos: int, cmd_prev: int, errors:
     elif fault.code == 0:
         ref, desired = traj_step()
         if fault.update(pos, desired, cmd_prev, errors) == 0:
-            return TickResult(gpi.step(ref, pos), None, ref, desired)
+            u, stepped = control(gpi, ref, pos)
+            return TickResult(u, None, ref, desired, stepped)
         if fault.reaction == HOLD:
             gpi.reset(pos, fault.lh)
     before = fault.reaction

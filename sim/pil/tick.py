@@ -3,7 +3,8 @@
 The driver written here is also the HAL of the program: ``hal_encoder_counter(axis)`` returns
 the counter value of the current step of the vector, ``hal_pwm_write`` / ``hal_dir_write`` /
 ``hal_enable`` record what the tick wrote.  Per step the target prints, per axis, the bridge
-outputs (compare, in1, in2, enable), the number of HAL writes, and the tick's internal state
+outputs (compare, in1, in2, enable), the number of HAL writes (3, or 0 on a tick at rest: the
+bridge is written on change), and the tick's internal state
 (position, reference, desired position, command, controller accumulators), then ``ticks``.
 
 Probes: the whole tick and, per axis, each module's function called alone just before it, on a
@@ -30,7 +31,7 @@ from typing import Any, Sequence
 from climbgen.codegen.models.check import CheckModel
 from climbgen.codegen.models.fault import FaultModel
 from climbgen.codegen.models.gpi import GpiModel
-from climbgen.codegen.models.tick import axis_tick, check_start
+from climbgen.codegen.models.tick import axis_tick, check_start, start_rest
 
 from .c_text import driver_text
 from .uut import Probe, Uut, plan_from_design
@@ -117,6 +118,8 @@ class TickUut(Uut):
             """The model state after climbgen_init(): encoder positions, controllers,
             detectors, power-up checks, last commands, last desired references."""
             gpis = [GpiModel(p) for p in plans]
+            for g in gpis:
+                start_rest(g, brake)
             return ([0] * n_axes, gpis, _start(fault_cfg, n_axes), _checks(fault_cfg, gpis),
                     [0] * n_axes, [0] * n_axes)
 
@@ -156,7 +159,7 @@ class TickUut(Uut):
                                            cfg[a]["invert_motor"])
                     cmds[i] = cmd
                     want = {"pos": enc_pos[i], "cmd_q14": cmd, "acc1": gpis[i].state.acc1,
-                            "acc2": gpis[i].state.acc2, "writes": 3,
+                            "acc2": gpis[i].state.acc2, "writes": 3 if r.written else 0,
                             "fault": faults[i].code, "reaction": faults[i].reaction,
                             **dict(zip(("compare", "in1", "in2", "enable"), pins))}
                     for key, v in want.items():
