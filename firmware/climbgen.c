@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 42a602cc5ff5f9ab364679d321faa079d8cf25d341002dab9546128882f3ff25
+ * climbgen-body-sha256: 7d6734f32e1174d41082dce53f8f1854cddcba9514eb84990d692cda29b8a3e8
  */
 /*
  * The control tick (see climbgen.h).  No globals: the state is the caller's climbgen_t, the
@@ -126,9 +126,14 @@ static void climbgen_react(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
 /* The controller step, skipped at rest: when the last step left the controller state unchanged
  * (a fixed point) and this tick's inputs are the same as that step's, the step would return the
  * same command and leave the same state, so the last command stands (bit for bit the same).
- * While the reference moves, the step runs without that bookkeeping. */
-static void climbgen_control(climbgen_axis_t *ax, int32_t ref_q4, gpi_step_fn step)
+ * While the reference moves, the step runs without that bookkeeping.  Returns 0 when it skipped
+ * the step: then the bridge still shows this command (ax->rest is set only by a step, and the
+ * tick that stepped drove the bridge; every other writer of the bridge leaves the axis in fault,
+ * whose climbgen_fault_clear() zeroes rest, or zeroes it itself), so the caller skips the write. */
+static uint8_t climbgen_control(climbgen_axis_t *ax, int32_t ref_q4, gpi_step_fn step)
 {
+    uint8_t stepped = 1U;
+
     if (ref_q4 != ax->rest_ref_q4) {
         ax->cmd_q14 = step(&ax->gpi, ref_q4, ax->pos);
         ax->rest = 0U;
@@ -141,8 +146,10 @@ static void climbgen_control(climbgen_axis_t *ax, int32_t ref_q4, gpi_step_fn st
         ax->cmd_q14 = step(&ax->gpi, ref_q4, ax->pos);
         ax->rest = ((still != 0U) && (acc1 == ax->gpi.acc1) && (acc2 == ax->gpi.acc2)) ? 1U : 0U;
     } else {
-        /* at rest: same inputs, same state -> same command */
+        /* at rest: same inputs, same state -> same command, and the bridge shows it */
+        stepped = 0U;
     }
+    return stepped;
 }
 
 #if CLIMBGEN_FAULT_CHECK
@@ -224,21 +231,25 @@ CLIMBGEN_OUT_OF_LINE static uint8_t climbgen_check_axis_tick(climbgen_axis_t *ax
 /* One axis of the tick: trajectory, fault check, then controller and bridge, or the reaction. */
 static void climbgen_axis_tick(climbgen_axis_t *ax, uint8_t axis, gpi_step_fn step)
 {
-    if (fault_code(&ax->fault) == 0U) {
+    uint8_t code = fault_code(&ax->fault);
+
+    if (code == 0U) {
         int32_t ref_q4 = climbgen_reference(ax, axis);
 
         /* ax->cmd_q14 is still the command applied during the period that just ended */
-        if (fault_update(&fault_cfg[axis], &ax->fault, ax->pos, ax->desired_q4, ax->cmd_q14,
-                         ax->enc_errors) == 0U) {
-            climbgen_control(ax, ref_q4, step);
-            climbgen_drive(ax, axis);
+        code = fault_update(&fault_cfg[axis], &ax->fault, ax->pos, ax->desired_q4, ax->cmd_q14,
+                            ax->enc_errors);
+        if (code == 0U) {
+            if (climbgen_control(ax, ref_q4, step) != 0U) {
+                climbgen_drive(ax, axis);
+            }
         } else if (fault_reaction(&ax->fault) == (uint8_t)CLIMBGEN_REACT_HOLD) {
             climbgen_hold_start(ax, axis);           /* latched now: hold here */
         } else {
             /* the other reactions need no preparation */
         }
     }
-    if (fault_code(&ax->fault) != 0U) {
+    if (code != 0U) {                                /* fault_update() returns the latched code */
         climbgen_react(ax, axis, step);
     }
 }
@@ -257,8 +268,10 @@ void climbgen_init(climbgen_t *cg)
         ax->pos = 0;
         traj_init(&ax->traj, 0);
         gpi_init(&ax->gpi, 0);
-        /* the zero state is a fixed point for zero inputs (command 0): at rest at reference 0 */
-        ax->rest = 1U;
+        /* the zero state is a fixed point for zero inputs (command 0): at rest at reference 0,
+         * if the braked bridge below is what command 0 maps to (zero_command = brake; else
+         * the first tick steps, the same command 0, and writes the bridge) */
+        ax->rest = (uint8_t)CLIMBGEN_L298N_ZERO_BRAKE;
         ax->rest_ref_q4 = 0;
         ax->enc_errors = hal_encoder_errors(i);
         fault_start(&fault_cfg[i], &ax->fault, 0, ax->enc_errors);
