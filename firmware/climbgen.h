@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: e4850651ae6113cd73ff65095bddfa697c25ed04e00698d8931d51738f83bebf
+ * climbgen-body-sha256: 312cdd30160f2ec281907da2fdb86fc7ec8259b21091be3f64e09bf368699240
  */
 #ifndef CLIMBGEN_H
 #define CLIMBGEN_H
@@ -103,7 +103,9 @@ typedef struct {
 void climbgen_init(climbgen_t *cg);
 
 /** One control period: sample all encoders, then per axis trajectory, fault check,
- *  controller, output (an axis in fault only gets its brake rewritten). */
+ *  controller, output (an axis in fault only gets its reaction's pins rewritten).  The bridge
+ *  is written on change: an axis at rest (controller skipped, same command) writes no pin, a
+ *  fault reaction writes them every tick (docs/firmware.md). */
 void climbgen_tick(climbgen_t *cg);
 
 /** Queue a move of axis to target (counts) in duration_ticks, then rest dwell_ticks.
