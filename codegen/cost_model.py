@@ -6,12 +6,16 @@ generator's overload warning come from this linear model, calibrated by the exac
 
     tick = axes * (idle_axis + plausibility_axis + moving_axis_extra)   (worst: every axis moving)
     moving_axis_extra = output_extra + horner_step * degree * (2 with feedforward, 1 without)
+    mean = axes * (idle_axis + plausibility_axis_mean - (1 - moving) * rest_axis)
+           + moving * axes * moving_axis_extra                           (moving: MOVING_FRACTION)
 
 ``idle_axis`` is the measured idle tick (no move queued) per axis: encoder, controller, output,
 fault checks, HAL calls and the trajectory's hold path; ``horner_step`` the measured cost of one
 Horner step with its share of the look-ahead's bookkeeping; ``plausibility_axis`` what the
 fault module's plausibility check (issue #12) adds per axis to the worst period (its sums run
-every tick, its residuals and window closes on some), ``plausibility_axis_mean`` to the mean.  The estimate is the total work of a period: since the look-ahead
+every tick, its residuals and window closes on some), ``plausibility_axis_mean`` to the mean;
+``rest_axis`` what a tick at rest saves per axis since the bridge is written on change (no
+``l298n_map`` and HAL writes while the controller is skipped, docs/firmware.md).  The estimate is the total work of a period: since the look-ahead
 (``climbgen_lookahead()``) the Horner steps of a moving axis run in the main loop just before the
 tick that takes their result (or in the tick when the sample is not ready), so the tick alone is
 about ``idle_axis`` per axis; the load and the warning count both parts (measured: the
@@ -43,6 +47,7 @@ class PortCost:
     horner_step: float
     plausibility_axis: float
     plausibility_axis_mean: float
+    rest_axis: float
 
 
 #: calibrated by sim/pil/cost.py on `climbgen --pole -50` (docs/pil.md, "Measured"): idle tick
@@ -56,14 +61,20 @@ class PortCost:
 #: recalibrated after the assembly Horner rounds its result in registers and the look-ahead
 #: adds a pre-shifted start (docs/pil.md, "Trimming the look-ahead"): the
 #: worst period with the check fell by 516 cycles (12171 -> 11655) over its 40 Horner steps,
-#: 143.2 - 516 / 40 = 130.3
+#: 143.2 - 516 / 40 = 130.3.  rest_axis (issue #10's at-rest tick, docs/pil.md): on AVR the
+#: case-3 mean period's drop 8440 -> 7975 over the axes' rest third, 465 / (2 / 3) = 697.5; on
+#: Cortex-M the idle tick's drop halved per axis (QEMU has no case-3 run): (750 - 598) / 2,
+#: (982 - 818) / 2
 PORTS: tuple[PortCost, ...] = (
     PortCost("ATmega328P (16 MHz)", "avr", 16e6, "cycles", idle_axis=2248.5, output_extra=225.0,
-             horner_step=130.3, plausibility_axis=747.5, plausibility_axis_mean=536.0),
+             horner_step=130.3, plausibility_axis=747.5, plausibility_axis_mean=536.0,
+             rest_axis=697.5),
     PortCost("Cortex-M3 (72 MHz)", "cortex-m", 72e6, "instructions", idle_axis=317.0, output_extra=18.0,
-             horner_step=24.9, plausibility_axis=146.0, plausibility_axis_mean=121.0),
+             horner_step=24.9, plausibility_axis=146.0, plausibility_axis_mean=121.0,
+             rest_axis=76.0),
     PortCost("Cortex-M0+ (48 MHz)", "cortex-m", 48e6, "instructions", idle_axis=409.5, output_extra=23.0,
-             horner_step=49.7, plausibility_axis=188.0, plausibility_axis_mean=145.0),
+             horner_step=49.7, plausibility_axis=188.0, plausibility_axis_mean=145.0,
+             rest_axis=82.0),
 )
 
 
@@ -80,7 +91,8 @@ def estimate(d: dict[str, Any]) -> list[dict[str, Any]]:
         moving = (axes * p.output_extra
                   + p.horner_step * degree * (axes + ff_axes))
         worst = idle + axes * p.plausibility_axis + moving
-        mean = idle + axes * p.plausibility_axis_mean + MOVING_FRACTION * moving
+        mean = (idle + axes * (p.plausibility_axis_mean - (1 - MOVING_FRACTION) * p.rest_axis)
+                + MOVING_FRACTION * moving)
         budget = p.clock_hz * ts
         out.append({"port": p.name, "measure": p.measure, "worst": round(worst),
                     "mean": round(mean), "worst_load": round(worst / budget, 4),
