@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: c3114e71efd8dafa3a053f58146547a07e3278e166eced208f6efe0e5eeb9eb4
+ * climbgen-body-sha256: ffb1a14c2ea9d6c5868163ebaf250a2f47c739fadc58c8eed352dbe3d389d0b7
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -143,6 +143,8 @@ static int32_t traj_horner(const int64_t *c, int32_t v)
 }
 #elif TRAJ_HORNER_AVR_ASM
 CLIMBGEN_STATIC_ASSERT(TRAJ_GUARD_BITS == 6U, traj_horner_asm_rounds_by_2_to_the_6);
+/* the loop counter nc carries the sign of v in bit 7 and counts the steps down to 0 */
+CLIMBGEN_STATIC_ASSERT((TRAJ_DEGREE >= 1) && (TRAJ_DEGREE <= 127), traj_horner_asm_step_count);
 /* Q4 offset of 16 P0: round(sum c_j (v / 2^16)^j / 2^6); |offset| < 2^31 - 2^12 (proven).
  * ATmega (MUL instruction): the 48-bit Horner below written with 8 x 8 -> 16 `mul` steps, the
  * same bits as the 16-bit-limb C (PIL: host = M3 = M0+ = AVR; tests/test_trajectory.py runs

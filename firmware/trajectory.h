@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 7cbb3eab0473c2f1128c61a1682dff827ced1b44f9e5822a603cb4e9c8d63ee7
+ * climbgen-body-sha256: 4e7e6bb80f1c6e26331ca98127a8414c488b181b60e65dcf3e017962db973b99
  */
 #ifndef TRAJECTORY_H
 #define TRAJECTORY_H
@@ -122,9 +122,12 @@ typedef struct {
 #endif
 #endif
 /* On the ATmega (AVR with MUL) the 48-bit Horner is written in assembly with 8 x 8 -> 16 `mul`
- * steps (same bits as the C, see trajectory.c); 0 selects the C. */
+ * steps (same bits as the C, see trajectory.c); 0 selects the C.  GCC only: the asm's 32-bit
+ * "r" operands (bytes %A..%D) are avr-gcc's; clang's AVR back end cannot allocate an operand
+ * wider than 16 bits (llvm-project issue 55159), so clang --target=avr compiles the C. */
 #ifndef TRAJ_HORNER_AVR_ASM
-#if defined(__AVR__) && defined(__AVR_HAVE_MUL__) && !TRAJ_HORNER64
+#if defined(__AVR__) && defined(__AVR_HAVE_MUL__) && defined(__GNUC__) && !defined(__clang__) \
+    && !TRAJ_HORNER64
 #define TRAJ_HORNER_AVR_ASM 1
 #else
 #define TRAJ_HORNER_AVR_ASM 0
