@@ -6,7 +6,10 @@ compiled in (tests/static_tools.py; the commands are in docs/verification.md).  
 tools report is either fixed in the templates or listed here: rule, the files it occurs in, and
 the justification.  tests/test_static_analysis.py fails on any finding that is not listed and on
 any listed (rule, file) that no longer occurs, so this table is exactly the tools' output for
-the paper robot's tree.  ``d["static_analysis"]`` (REPORT.md section 12) renders it.
+the paper robot's tree.  The same tree with the power-up check compiled in (``fault_check =
+true``, CLIMBGEN_FAULT_CHECK = 1; tests/test_static_check_on.py) differs in a few files:
+``check_files`` lists them where they differ.  ``d["static_analysis"]`` (REPORT.md section 12)
+renders the table of the generated tree's own variant.
 
 Files are paths in the generated tree (every source exists there once; the Arduino library of
 ``climbgen --arduino`` copies them into its ``src/``, codegen/arduino_library.py).
@@ -28,6 +31,12 @@ class Deviation:
     category: str              # MISRA: "required" | "advisory"; cppcheck: its severity
     files: tuple[str, ...]
     justification: str
+    #: the files with the power-up check compiled in, where they differ from ``files``
+    check_files: tuple[str, ...] | None = None
+
+    def files_for(self, check: bool) -> tuple[str, ...]:
+        """The files it occurs in, in a tree with (``check``) or without the power-up check."""
+        return self.check_files if check and self.check_files is not None else self.files
 
     @property
     def short(self) -> str:
@@ -39,21 +48,23 @@ class Deviation:
 
 _PORT_HEADERS = ("ports/avr/avr_port.h", "ports/cortex-m/stm32_port.h",
                  "ports/host/host_port.h")
+_STATIC_ASSERT_FILES = ("climbgen_config.h", "experiment.c", "experiment.h", "fault.c", "l298n.h",
+                        "trajectory.c", *_PORT_HEADERS)
+_UNUSED_MACRO_FILES = ("climbgen_config.h", "experiment.h", "hal.h", "trajectory.h",
+                       "ports/avr/main.c", "ports/cortex-m/hal_stm32.c", "ports/cortex-m/main.c",
+                       "ports/cortex-m/startup.c", "ports/cortex-m/stm32.h",
+                       "ports/cortex-m/stm32_port.h")
 
 DEVIATIONS: tuple[Deviation, ...] = (
     Deviation(
-        "misra", "misra-c2012-2.3", "advisory",
-        ("climbgen_config.h", "experiment.c", "experiment.h", "fault.c", "l298n.h",
-         "trajectory.c", *_PORT_HEADERS),
+        "misra", "misra-c2012-2.3", "advisory", _STATIC_ASSERT_FILES,
         "`CLIMBGEN_STATIC_ASSERT`: C99 has no `_Static_assert`, so a compile-time check is a typedef "
         "of an array whose size is -1 when the condition fails.  The typedef is never used by "
         "design; each one is a proven bound, a timer setting or a table limit checked by the "
-        "compiler."),
+        "compiler (with the power-up check, climbgen.c's too: the check's state fits in the "
+        "controller's bytes).", check_files=("climbgen.c", *_STATIC_ASSERT_FILES)),
     Deviation(
-        "misra", "misra-c2012-2.5", "advisory",
-        ("climbgen.c", "climbgen_config.h", "experiment.h", "hal.h", "trajectory.h",
-         "ports/avr/main.c", "ports/cortex-m/hal_stm32.c", "ports/cortex-m/main.c",
-         "ports/cortex-m/startup.c", "ports/cortex-m/stm32.h", "ports/cortex-m/stm32_port.h"),
+        "misra", "misra-c2012-2.5", "advisory", ("climbgen.c", *_UNUSED_MACRO_FILES),
         "Unused macros: the public configuration (every design constant and proven bound as "
         "`CLIMBGEN_<AXIS>_*`, the version string, the PWM tolerances, TRAJ_ORDER, the "
         "experiments' start delay) is there for the application, the tests and the fuzz "
@@ -61,7 +72,7 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "families, and the example mains serve both the move demo and the identification "
         "experiment, and climbgen.c's out-of-line marker serves the power-up check, compiled "
         "only when a robot has it: each build uses its own part (the addon counts macros of "
-        "inactive #if branches as well)."),
+        "inactive #if branches as well).", check_files=_UNUSED_MACRO_FILES),
     Deviation(
         "misra", "misra-c2012-2.4", "advisory", ("fault.h",),
         "`climbgen_fault_bit_t` names the fault bits of the public API (a fault code is their "
@@ -143,23 +154,31 @@ DEVIATIONS: tuple[Deviation, ...] = (
 )
 
 
-def report_data() -> dict[str, Any]:
-    """``d["static_analysis"]``: the tools, the configurations and the deviation table."""
+def report_data(check: bool = False) -> dict[str, Any]:
+    """``d["static_analysis"]``: the tools, the configurations and the deviation table of a
+    tree without or (``check``) with the power-up check."""
     return {
         "tools": [
             "cppcheck --enable=all --error-exitcode=1 --suppress=missingIncludeSystem "
             "--addon=misra (MISRA C:2012, rule numbers only)",
             "gcc -fanalyzer (host), arm-none-eabi-gcc -fanalyzer (Cortex-M0+, M3, M4)",
+            "clang --target=avr -mmcu=atmega328p (the warning set with -Werror, and clang "
+            "--analyze) on the AVR build; avr-gcc at -O0, -O1, -O2, -O3, -Os and -Og (the inline "
+            "assembly's operands allocated and assembled at every level)",
         ],
         "configurations": [
             "core + host port", "core + AVR port (the Arduino library's src/) + AVR main",
+            "the same AVR build with avr-gcc's predefined macros (`__AVR__`, `__AVR_HAVE_MUL__`: "
+            "the inline-assembly Horner; cppcheck)",
             "core + Cortex-M port, once per STM32 family", "QEMU semihosting build",
             "Arduino sketch (C++, cppcheck only)",
+            "with the power-up check compiled in (fault_check = true): the host, AVR, "
+            "AVR-as-avr-gcc-sees-it and Cortex-M0+ builds again",
         ],
         "analyzer_clean": not any(d.tool == "gcc-analyzer" for d in DEVIATIONS),
         "deviations": [
             {"rule": d.rule, "name": d.short, "tool": d.tool, "category": d.category,
-             "files": list(d.files), "justification": d.justification}
+             "files": list(d.files_for(check)), "justification": d.justification}
             for d in DEVIATIONS
         ],
     }

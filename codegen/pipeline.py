@@ -164,6 +164,7 @@ def axis_data(axis: AxisSpec, spec: RobotSpec) -> dict[str, Any]:
 
 def build(spec: RobotSpec) -> dict[str, Any]:
     """The complete render input for one robot, JSON-ready and deterministic."""
+    faults = fault_data.fault_data(spec)
     data = {
         "climbgen_version": __version__,
         "format_version": FORMAT_VERSION,
@@ -175,9 +176,9 @@ def build(spec: RobotSpec) -> dict[str, Any]:
         "axes": {ax.name: axis_data(ax, spec) for ax in spec.axes},
         "firmware": firmware_data(spec),
         "trajectory": trajectory_data.global_data(spec),
-        "faults": fault_data.fault_data(spec),
+        "faults": faults,
         "experiment": experiment_data.experiment_data(spec),
-        "static_analysis": deviations.report_data(),
+        "static_analysis": deviations.report_data(check=faults["check_any"]),
     }
     data["cost_estimate"] = cost_model.estimate(data)
     return data

@@ -42,6 +42,12 @@ AVR_LIBC_INCLUDE = Path("/usr/lib/avr/include")
 #: where analyse() writes a scenario table (case3) for the avr-scenario configuration
 SCENARIO_DIR = "emulate-scenario"
 CPPCHECK_CFG = Path(__file__).resolve().parent / "cppcheck"
+#: What avr-gcc -mmcu=atmega328p predefines and the generated C tests (``__AVR__`` selects the
+#: AVR branches: the inline-assembly Horner of trajectory.c, gpi_controller.c's shifts,
+#: climbgen_util.h); cppcheck defines none of them.  test_static_check_on.py compares them with
+#: ``avr-gcc -dM -E``.
+AVR_GCC_MACROS = ("__GNUC__=5", "__AVR__=1", "__AVR_ARCH__=5", "__AVR_HAVE_MUL__=1",
+                  "__AVR_HAVE_MOVW__=1", "__AVR_MEGA__=1", "__AVR_ENHANCED__=1")
 
 
 @dataclass(frozen=True)
@@ -117,6 +123,10 @@ def configurations(data: dict[str, Any]) -> list[Config]:
     out.append(Config("avr-scenario", avr.sources, avr.includes + (SCENARIO_DIR,),
                       avr.defines + ("CLIMBGEN_SCENARIO",), analyzer=avr.analyzer,
                       analyzer_flags=avr.analyzer_flags, platform="avr8"))
+    # the AVR build as avr-gcc sees it (its predefined macros): cppcheck only, the host
+    # compiler of the analyzer cannot take AVR inline assembly
+    out.append(Config("avr-gcc", avr.sources, avr.includes, avr.defines + AVR_GCC_MACROS,
+                      analyzer=None, platform="avr8"))
     cm1 = next(c for c in out if c.defines == ("CLIMBGEN_STM32_F1",))
     out.append(Config(f"{cm1.name}-experiment", cm1.sources, cm1.includes,
                       cm1.defines + experiment, analyzer=cm1.analyzer,
