@@ -247,12 +247,15 @@ def build_check_cmd(firmware: Path, objects: Path) -> None:
 @click.option("--ticks", type=click.IntRange(1, 10**10), default=10_000_000, show_default=True,
               help="Ticks per random seed of fz_random.")
 @click.option("--tree", type=_DIR, default=None,
-              help="Generated tree to fuzz (default: the paper robot's, generated into --out).")
+              help="Generated tree to fuzz (default: the paper robot's, without and with the "
+                   "power-up check, generated into --out).")
 def fuzz_cmd(out: Path, seconds: int, ticks: int, tree: Path | None) -> None:
     """Sanitized random ticks and libFuzzer on the control tick and the encoder (`make fuzz`).
 
     Builds with clang (UBSan + ASan), runs fz_random with three seeds, then each libFuzzer
-    target for --time seconds (docs/verification.md).  Exit status 0 only if nothing failed.
+    target for --time seconds, on each tree: without --tree the paper robot's as generated and
+    with the power-up check (fault_check = true) (docs/verification.md).  Exit status 0 only if
+    nothing failed.
     """
     from climbgen.sim.fuzz import build
 
@@ -260,9 +263,14 @@ def fuzz_cmd(out: Path, seconds: int, ticks: int, tree: Path | None) -> None:
     if missing:
         raise ToolError(f"fuzz: {', '.join(missing)} not found")
     out = out.resolve()
-    fuzz_tree = tree.resolve() if tree is not None else build.generate(out)
-    if not build.campaign(fuzz_tree, out, seconds, ticks, log=click.echo, err=_echo_err):
-        raise ToolError("fuzz: a run failed (its sanitizer report is above)")
+    trees = ([(tree.resolve(), "")] if tree is not None
+             else [(build.generate(out), ""), (build.generate(out, check=True), "check")])
+    failed = [tag or "firmware" for fuzz_tree, tag in trees
+              if not build.campaign(fuzz_tree, out, seconds, ticks, log=click.echo,
+                                    err=_echo_err, tag=tag)]
+    if failed:
+        raise ToolError(f"fuzz: a run failed on {', '.join(failed)} (its sanitizer report is "
+                        "above)")
 
 
 @click.command("faultsweep")

@@ -508,10 +508,11 @@ def from_mapping(data: Mapping[str, Any], source: str = "robot.toml") -> RobotSp
 
 
 
-def paper_robot() -> RobotSpec:
-    """The paper's robot (Table 1) with the default pole and sample time."""
-    data = {"axes": {n: {"A": a, "B": b, "counts_per_rev": DEFAULT_COUNTS_PER_REV}
-                     for n, a, b in PAPER_AXES}}
+def paper_robot(**top: Any) -> RobotSpec:
+    """The paper's robot (Table 1) with the default pole and sample time; ``top``: top-level
+    robot.toml keys on top of it (``fault_check=True``)."""
+    data = {**top, "axes": {n: {"A": a, "B": b, "counts_per_rev": DEFAULT_COUNTS_PER_REV}
+                            for n, a, b in PAPER_AXES}}
     spec = from_mapping(data, "built-in paper robot")
     return spec
 

@@ -31,7 +31,7 @@ import pytest
 import fwbuild
 import static_tools as st
 from climbgen.codegen import config, deviations
-from conftest import IN_CI, ROOT, need_tool
+from conftest import IN_CI, need_tool
 
 pytestmark = pytest.mark.toolchain  # cppcheck, gcc, avr-gcc, clang
 
@@ -47,8 +47,7 @@ CLANG_AVR_LIBC = ("-Wno-gnu-zero-variadic-macro-arguments", "-Wno-unknown-attrib
 
 @pytest.fixture(scope="module")
 def on(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
-    spec = config.load(ROOT / "codegen" / "samples" / "power_up_check.toml")
-    data = fwbuild.design(spec)
+    data = fwbuild.design(config.paper_robot(fault_check=True))
     assert data["faults"]["check_any"]
     return fwbuild.cached_tree(tmp_path_factory, "fault-check", data)
 

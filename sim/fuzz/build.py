@@ -14,10 +14,13 @@ Command line (``make fuzz``)::
 
     climbgen fuzz --out build/fuzz [--time 60] [--ticks 10000000] [--tree DIR]
 
-generates the paper robot's firmware (unless ``--tree`` names one), builds the three programs,
-runs ``fz_random`` with three seeds, then each libFuzzer target for ``--time`` seconds
-(``-max_total_time``) on a corpus kept in ``<out>/corpus-<target>`` (crashes land in ``<out>/``),
-and prints the throughput.  Exit status 0 only if nothing failed.
+generates the paper robot's firmware twice (unless ``--tree`` names one): as ``make golden``
+writes it (``<out>/firmware``) and with the power-up wiring check compiled in
+(``fault_check = true``, ``<out>/firmware-check``: the check's pushes, verdicts and restarts
+through the same checker).  For each tree it builds the three programs, runs ``fz_random``
+with three seeds, then each libFuzzer target for ``--time`` seconds (``-max_total_time``) on a
+corpus kept in ``<out>/corpus-<target>`` (``corpus-check-<target>`` for the check's tree;
+crashes land in ``<out>/``), and prints the throughput.  Exit status 0 only if nothing failed.
 """
 
 from __future__ import annotations
@@ -101,7 +104,8 @@ def run_random(exe: Path, seed: int, ticks: int, bytes_runs: int = 300,
 
 def parse_random(stdout: str) -> dict[str, Any]:
     """Peaks {(axis, signal): (peak, bound)}, faults {axis: (latched, ticks in fault, bits)},
-    ticks and ticks per second of a driver run."""
+    check {axis: (ticks of the power-up check pushing, OR of 1 << each verdict that ended
+    one)}, ticks and ticks per second of a driver run."""
     peaks = {}
     for m in re.finditer(r"^peak (\S+) (\S+) (\d+) (\d+)$", stdout, re.M):
         peaks[(m.group(1), m.group(2))] = (int(m.group(3)), int(m.group(4)))
@@ -111,7 +115,10 @@ def parse_random(stdout: str) -> dict[str, Any]:
           for m in re.finditer(r"^evaluated (\S+) (\d+) (\d+)$", stdout, re.M)}
     faults = {m.group(1): (int(m.group(2)), int(m.group(3)), int(m.group(4)))
               for m in re.finditer(r"^faults (\S+) (\d+) (\d+) (\d+)$", stdout, re.M)}
-    return {"peaks": peaks, "faults": faults, "ticks": int(t.group(1)) if t else 0,
+    check = {m.group(1): (int(m.group(2)), int(m.group(3)))
+             for m in re.finditer(r"^check (\S+) (\d+) (\d+)$", stdout, re.M)}
+    return {"peaks": peaks, "faults": faults, "check": check,
+            "ticks": int(t.group(1)) if t else 0,
             "ticks_per_s": float(t.group(3)) if t else 0.0,
             "traj_err_max": float(e.group(1)) if e else None, "evaluated": ev}
 
@@ -136,10 +143,12 @@ def run_fuzzer(exe: Path, corpus: Path, artifacts: Path, seconds: int | None = N
     return proc.returncode, proc.stderr, stats
 
 
-def generate(out: Path) -> Path:
-    """The paper robot's firmware in ``out/firmware`` (the tree fuzzed without ``--tree``)."""
-    tree = out / "firmware"
-    output.write_tree(tree, render.render(pipeline.build(config.paper_robot())), force=True)
+def generate(out: Path, check: bool = False) -> Path:
+    """The paper robot's firmware in ``out/firmware``, or with the power-up check
+    (``fault_check = true``) in ``out/firmware-check`` (the trees fuzzed without ``--tree``)."""
+    spec = config.paper_robot(fault_check=True) if check else config.paper_robot()
+    tree = out / ("firmware-check" if check else "firmware")
+    output.write_tree(tree, render.render(pipeline.build(spec)), force=True)
     return tree
 
 
@@ -149,27 +158,33 @@ def missing_tools() -> list[str]:
 
 
 def campaign(tree: Path, out: Path, seconds: int, ticks: int,
-             log: Callable[[str], None], err: Callable[[str], None]) -> bool:
-    """``make fuzz``: ``fz_random`` with three seeds of ``ticks`` ticks, then each libFuzzer
-    target for ``seconds`` s on its corpus in ``out``; ``log`` gets one line per run, ``err``
-    a failed run's sanitizer output.  True if nothing failed."""
-    work = out / "bin"
+             log: Callable[[str], None], err: Callable[[str], None], tag: str = "") -> bool:
+    """``make fuzz`` on one tree: ``fz_random`` with three seeds of ``ticks`` ticks, then each
+    libFuzzer target for ``seconds`` s on its corpus in ``out`` (``tag``, e.g. "check", keeps
+    the tree's programs and corpora apart and starts its lines); ``log`` gets one line per
+    run, ``err`` a failed run's sanitizer output.  True if nothing failed."""
+    work = out / (f"bin-{tag}" if tag else "bin")
+    pre = f"{tag}: " if tag else ""
     ok = True
     exe = build_random(tree, work)
     for seed in (1, 2, 3):
         t0 = time.monotonic()
         proc = run_random(exe, seed, ticks, bytes_runs=1000)
         res = parse_random(proc.stdout)
-        log(f"fz_random seed {seed}: {res['ticks']} ticks, {res['ticks_per_s']:.0f} ticks/s "
-            f"(UBSan+ASan), {time.monotonic() - t0:.1f} s, status {proc.returncode}")
+        checks = "".join(f", {axis} check {n} ticks, verdicts {v:#x}"
+                         for axis, (n, v) in res["check"].items() if n)
+        log(f"{pre}fz_random seed {seed}: {res['ticks']} ticks, {res['ticks_per_s']:.0f} "
+            f"ticks/s (UBSan+ASan), {time.monotonic() - t0:.1f} s{checks}, "
+            f"status {proc.returncode}")
         if proc.returncode != 0:
             err(proc.stderr)
             ok = False
     for name in HARNESSES:
         fz = build_fuzzer(tree, work, name)
-        status, stderr, stats = run_fuzzer(fz, out / f"corpus-{name}", out, seconds=seconds,
+        corpus = out / (f"corpus-{tag}-{name}" if tag else f"corpus-{name}")
+        status, stderr, stats = run_fuzzer(fz, corpus, out, seconds=seconds,
                                            timeout=seconds + 300)
-        log(f"fuzz_{name}: {stats.get('runs', 0)} inputs in {seconds} s, "
+        log(f"{pre}fuzz_{name}: {stats.get('runs', 0)} inputs in {seconds} s, "
             f"{stats.get('exec_s', 0)} exec/s, coverage {stats.get('cov', 0)}, "
             f"status {status}")
         if status != 0:

@@ -25,6 +25,12 @@
  *     reaction: a hold drives the mapped command within the hold limit, BRAKE command 0 and
  *     the bridge braked, COAST the bridge off; open loop, brake and coast leave the controller
  *     and the trajectory frozen, a closed-loop hold's trajectory holds;
+ *   - the power-up wiring check (a tree with fault_check = true, CLIMBGEN_FAULT_CHECK = 1): while
+ *     it runs the trajectory and both references wait, the command is the check's push
+ *     (fault_check_cmd() of its state, +duty then -duty) mapped onto the bridge; the tick it
+ *     passes the controller restarts at the position with load 0 and the command is 0; a
+ *     fault that latches during it is WIRING with a REVERSED / NO_MOTION / UNDECIDED verdict,
+ *     or another detector's with ABORTED;
  * and that the tick counter advanced by one.  A violation prints one line naming the tick,
  * axis, signal, value and bound, and calls abort() (libFuzzer and the sanitizers report it).
  *
@@ -125,6 +131,9 @@ typedef struct {
     uint64_t faulted_ticks[CLIMBGEN_NUM_AXES];  /* ticks that ended with the axis in fault */
     uint64_t faults[CLIMBGEN_NUM_AXES];         /* faults that latched */
     uint8_t fault_bits_seen[CLIMBGEN_NUM_AXES]; /* OR of every latched code */
+    uint8_t check_before[CLIMBGEN_NUM_AXES];    /* climbgen_check() before the tick */
+    uint64_t check_ticks[CLIMBGEN_NUM_AXES];    /* ticks that ended with the check pushing */
+    uint32_t check_verdicts[CLIMBGEN_NUM_AXES]; /* OR of 1 << every verdict that ended one */
     long double traj_err_max;                   /* largest |q - exact| seen, Q4 LSB */
     double bound_scale;                         /* 1.0; < 1 only to prove the checker bites */
 } fz_world_t;
@@ -197,6 +206,7 @@ static inline void fz_snapshot(fz_world_t *w)
         w->ref_before[i] = w->cg.axis[i].ref_q4;
         w->desired_before[i] = w->cg.axis[i].desired_q4;
         w->fault_before[i] = climbgen_fault(&w->cg, (uint8_t)i);
+        w->check_before[i] = climbgen_check(&w->cg, (uint8_t)i);
     }
     w->ticks_before = w->cg.ticks;
 }
@@ -442,6 +452,64 @@ static inline void fz_check_fault(fz_world_t *w, int i, uint8_t code)
     w->faulted_ticks[i]++;
 }
 
+/* An axis whose power-up check ran in the tick and latched nothing (see the top): pushing, or
+ * passed in this tick. */
+static inline void fz_check_power_up(fz_world_t *w, int i, uint8_t check)
+{
+#if CLIMBGEN_FAULT_CHECK
+    const climbgen_axis_t *ax = &w->cg.axis[i];
+    const traj_state_t *t0 = &w->traj_before[i];
+
+    /* the trajectory's consumer side waits (the main loop may prepare queued moves) */
+    fz_require(w, i, ax->traj.mode == t0->mode && ax->traj.k == t0->k && ax->traj.n == t0->n
+               && ax->traj.head == t0->head && ax->traj.cur == t0->cur
+               && ax->traj.start == t0->start && ax->traj.target == t0->target
+               && ax->traj.dwell_left == t0->dwell_left, "trajectory stepped in the power-up "
+               "check (k)", ax->traj.k, t0->k);
+    fz_require(w, i, ax->ref_q4 == w->ref_before[i] && ax->desired_q4 == w->desired_before[i],
+               "reference moved in the power-up check", ax->ref_q4, w->ref_before[i]);
+    if (check == (uint8_t)CLIMBGEN_CHECK_RUNNING) {
+        fault_check_cfg_t cc;
+        fault_check_t ck;
+
+        fault_check_config((uint8_t)i, &cc);
+        memcpy(&ck, &ax->gpi, sizeof ck);          /* the check's state, in the gpi bytes */
+        fz_require(w, i, (ck.phase == 1U || ck.phase == 2U)
+                   && ax->cmd_q14 == fault_check_cmd((uint8_t)i, &ck)
+                   && (ax->cmd_q14 == cc.cmd || ax->cmd_q14 == -cc.cmd),
+                   "command of the power-up check's push", ax->cmd_q14, cc.cmd);
+        w->check_ticks[i]++;
+    } else {
+        gpi_state_t g;
+
+        memset(&g, 0, sizeof g);
+        gpi_axes[i].reset(&g, ax->pos, 0);
+        fz_require(w, i, check == (uint8_t)CLIMBGEN_CHECK_PASSED,
+                   "power-up check verdict without a fault", check, CLIMBGEN_CHECK_PASSED);
+        fz_require(w, i, ax->cmd_q14 == 0 && ax->gpi.acc1 == g.acc1 && ax->gpi.acc2 == g.acc2
+                   && ax->gpi.pos_prev == g.pos_prev,
+                   "controller restart after the power-up check (acc1)", ax->gpi.acc1, g.acc1);
+    }
+    fz_check_output(w, i);
+#else
+    fz_fail(w, i, "power-up check in a tree without CLIMBGEN_FAULT_CHECK", check, 0);
+#endif
+}
+
+/* A fault latched in a tick of the power-up check: its verdict says which. */
+static inline void fz_check_power_up_fault(const fz_world_t *w, int i, uint8_t code,
+                                           uint8_t check)
+{
+    int wiring = (check == (uint8_t)CLIMBGEN_CHECK_REVERSED)
+                 || (check == (uint8_t)CLIMBGEN_CHECK_NO_MOTION)
+                 || (check == (uint8_t)CLIMBGEN_CHECK_UNDECIDED);
+
+    fz_require(w, i, (code == (uint8_t)CLIMBGEN_FAULT_WIRING) ? wiring
+               : (check == (uint8_t)CLIMBGEN_CHECK_ABORTED
+                  && (code & (uint8_t)CLIMBGEN_FAULT_WIRING) == 0U),
+               "fault code vs power-up check verdict", code, check);
+}
+
 /* One control period through the real tick, then every invariant. */
 static inline void fz_tick(fz_world_t *w)
 {
@@ -455,9 +523,23 @@ static inline void fz_tick(fz_world_t *w)
                w->cg.ticks, (long long)w->ticks_before + 1);
     for (i = 0; i < CLIMBGEN_NUM_AXES; i++) {
         uint8_t code = climbgen_fault(&w->cg, (uint8_t)i);
+        uint8_t check = climbgen_check(&w->cg, (uint8_t)i);
+        int checking = w->check_before[i] == (uint8_t)CLIMBGEN_CHECK_RUNNING;
         fz_check_encoder(w, i);
+        if (checking && check != (uint8_t)CLIMBGEN_CHECK_RUNNING) {
+            w->check_verdicts[i] |= UINT32_C(1) << (check & 31U);
+        }
+        if (!checking) {
+            fz_require(w, i, check == w->check_before[i], "power-up check outside its ticks",
+                       check, w->check_before[i]);
+        }
         if (code != 0U) {
+            if (checking && w->fault_before[i] == 0U) {
+                fz_check_power_up_fault(w, i, code, check);
+            }
             fz_check_fault(w, i, code);
+        } else if (checking) {
+            fz_check_power_up(w, i, check);
         } else {
             fz_require(w, i, w->fault_before[i] == 0U, "fault cleared by the tick",
                        w->fault_before[i], 0);
@@ -493,6 +575,8 @@ static inline void fz_print_peaks(const fz_world_t *w, FILE *out)
         fprintf(out, "faults %s %llu %llu %u\n", fz_axes[i].name,
                 (unsigned long long)w->faults[i], (unsigned long long)w->faulted_ticks[i],
                 (unsigned)w->fault_bits_seen[i]);
+        fprintf(out, "check %s %llu %lu\n", fz_axes[i].name,
+                (unsigned long long)w->check_ticks[i], (unsigned long)w->check_verdicts[i]);
     }
     fprintf(out, "traj_err_max %.9Lf\n", w->traj_err_max);
 }

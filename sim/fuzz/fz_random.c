@@ -16,7 +16,12 @@
  *   faults    counter jumps to any value, nudges, re-inits, decoder restarts;
  *   isr       the closed loop fed through the 4x ISR decoder, edge by edge, with bad edges and
  *             now and then a burst of them (a shorted encoder);
- *   wrap      the counter runs at up to 32767 counts per tick: the 32-bit position wraps.
+ *   wrap      the counter runs at up to 32767 counts per tick: the 32-bit position wraps;
+ *   power-up  (a tree with the power-up check, CLIMBGEN_FAULT_CHECK = 1: three segments in ten)
+ *             re-inits, so that every axis runs its check, with a healthy wheel, a reversed
+ *             encoder, a blocked wheel, a wheel pulled one way (a load), or counter noise,
+ *             until the checks end (passed, or a verdict that latches WIRING and is cleared,
+ *             which restarts the check), with moves queued meanwhile.
  * An axis whose fault detection latches (stall, runaway, tracking, ... in most segments but the
  * first) is cleared with climbgen_fault_clear() after a random 0 .. 10 (80 %) or 11 .. 300 ticks.
  * --scale X < 1 shrinks every bound to X times its value (only to show that the checker fails).
@@ -70,7 +75,7 @@ typedef struct {
 
 static fz_world_t world;
 static plant_t plant[CLIMBGEN_NUM_AXES];
-static uint64_t seg_count[5];
+static uint64_t seg_count[6];
 static uint64_t clear_at[CLIMBGEN_NUM_AXES];   /* 0: no clear scheduled */
 
 static void plant_reset(int i)
@@ -307,6 +312,42 @@ static void seg_wrap(uint64_t len)
     }
 }
 
+#if CLIMBGEN_FAULT_CHECK
+static void seg_power_up(uint64_t len)
+{
+    uint64_t k;
+    int i, wiring[CLIMBGEN_NUM_AXES];
+    int64_t pull[CLIMBGEN_NUM_AXES];
+    world_init();
+    for (i = 0; i < CLIMBGEN_NUM_AXES; i++) {
+        wiring[i] = (int)rint_in(0, 4);     /* healthy, reversed, blocked, pulled, noise */
+        pull[i] = rint_in(-3, 3);
+    }
+    for (k = 0; k < len; k++) {
+        int running = 0;
+        for (i = 0; i < CLIMBGEN_NUM_AXES; i++) {
+            int64_t step = plant_step(i);
+            switch (wiring[i]) {
+            case 1: step = -step; break;
+            case 2: step = 0; break;
+            case 3: step += (rint_in(0, 3) == 0) ? pull[i] : 0; break;
+            case 4: step += rint_in(-2, 2); break;
+            default: break;
+            }
+            counter_add(i, step);
+            if (runi() < 0.002) {
+                random_move(i);
+            }
+            running |= climbgen_check(&world.cg, (uint8_t)i) == (uint8_t)CLIMBGEN_CHECK_RUNNING;
+        }
+        tick();
+        if (!running && runi() < 0.05) {
+            break;                          /* a few ticks after the checks ended */
+        }
+    }
+}
+#endif
+
 int main(int argc, char **argv)
 {
     uint64_t seed = 1, ticks = 1000000, bytes_runs = 300, total_bytes_ticks = 0, edges = 0;
@@ -340,6 +381,11 @@ int main(int argc, char **argv)
         uint64_t left = ticks - world.ticks_total;
         uint64_t len = (uint64_t)rint_in(200, 20000);
         int kind = (int)rint_in(0, 9);
+#if CLIMBGEN_FAULT_CHECK
+        if (runi() < 0.3) {
+            kind = 10;
+        }
+#endif
         if (!wrapped && world.ticks_total > 0 && ticks >= 400000) {
             kind = 9;
             wrapped = 1;
@@ -358,9 +404,14 @@ int main(int argc, char **argv)
         } else if (kind <= 8) {
             seg_track(len, 1);
             seg_count[3]++;
-        } else {
+        } else if (kind == 9) {
             seg_wrap(len);
             seg_count[4]++;
+        } else {
+#if CLIMBGEN_FAULT_CHECK
+            seg_power_up(len);
+            seg_count[5]++;
+#endif
         }
     }
     t1 = (double)clock() / CLOCKS_PER_SEC;
@@ -375,10 +426,10 @@ int main(int argc, char **argv)
     t2 = (double)clock() / CLOCKS_PER_SEC;
 
     fz_print_peaks(&world, stdout);
-    printf("segments track=%llu bangbang=%llu faults=%llu isr=%llu wrap=%llu\n",
+    printf("segments track=%llu bangbang=%llu faults=%llu isr=%llu wrap=%llu power_up=%llu\n",
            (unsigned long long)seg_count[0], (unsigned long long)seg_count[1],
            (unsigned long long)seg_count[2], (unsigned long long)seg_count[3],
-           (unsigned long long)seg_count[4]);
+           (unsigned long long)seg_count[4], (unsigned long long)seg_count[5]);
     printf("ticks %llu seconds %.3f ticks_per_s %.0f\n", (unsigned long long)world.ticks_total,
            t1 - t0, (double)world.ticks_total / (t1 - t0 > 1e-9 ? t1 - t0 : 1e-9));
     printf("bytes_programs %llu tick_programs_ticks %llu encoder_edges %llu seconds %.3f\n",
