@@ -24,7 +24,8 @@
 #   make emulate-flash  the same board started from the Uno bootloader, programmed by the
 #                generated make flash-avr (avrdude -c arduino) over a pty, then case2 runs
 #   make fuzz    libFuzzer (clang, UBSan+ASan) on the control tick and the encoder, FUZZ_TIME s
-#                each (-max_total_time, default 60), after 3 x 10^7 sanitized random ticks
+#                each (-max_total_time, default 60), after 3 x 10^7 sanitized random ticks, on
+#                the paper tree and on the same with the power-up check (fault_check = true)
 #                -> build/fuzz (corpora kept between runs; crashes land there too)
 PYTHON ?= python3
 VENV   := .venv
