@@ -162,9 +162,10 @@ def report_data(check: bool = False) -> dict[str, Any]:
             "cppcheck --enable=all --error-exitcode=1 --suppress=missingIncludeSystem "
             "--addon=misra (MISRA C:2012, rule numbers only)",
             "gcc -fanalyzer (host), arm-none-eabi-gcc -fanalyzer (Cortex-M0+, M3, M4)",
-            "clang --target=avr -mmcu=atmega328p (the warning set with -Werror, and clang "
-            "--analyze) on the AVR build; avr-gcc at -O0, -O1, -O2, -O3, -Os and -Og (the inline "
-            "assembly's operands allocated and assembled at every level)",
+            "clang --target=avr -mmcu=atmega328p on the AVR build (the warning set with "
+            "-Werror; clang --analyze on its modules with `__AVR__` branches); avr-gcc at -O0, "
+            "-O1, -O2, -O3, -Os and -Og (the inline assembly's operands allocated and assembled "
+            "at every level)",
         ],
         "configurations": [
             "core + host port", "core + AVR port (the Arduino library's src/) + AVR main",
