@@ -106,6 +106,20 @@ def need_target(name: str):  # -> climbgen.sim.pil.targets.Target
     return t
 
 
+def need_libfuzzer(tree: Path, work: Path, harness: str) -> Path:
+    """A libFuzzer target of sim/fuzz (``harness``: "tick" or "encoder") built on ``tree``;
+    skip when clang or its libFuzzer runtime (libclang-rt) is missing locally, fail in CI."""
+    from climbgen.sim.fuzz import build as fzbuild
+
+    need_tool("clang")
+    try:
+        return fzbuild.build_fuzzer(tree, work, harness)
+    except RuntimeError as exc:          # clang without libclang-rt (libFuzzer runtime)
+        if IN_CI:
+            raise
+        pytest.skip(f"cannot build a libFuzzer target: {str(exc)[-300:]}")
+
+
 def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """``climbgen ARGS`` in this process (``climbgen.cli.main``, the console script's function):
     the exit status and what it printed, as a subprocess would report them, without paying

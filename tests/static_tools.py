@@ -82,6 +82,19 @@ class Finding:
         return (self.tool, self.rule, self.file)
 
 
+def need_analysers() -> None:
+    """cppcheck, gcc, arm-none-eabi-gcc and avr-libc's headers: skip without a tool locally
+    (without the headers the AVR configurations are not -fanalyzer'd), fail in CI."""
+    import pytest
+
+    from conftest import IN_CI, need_tool
+
+    for tool in ("cppcheck", "gcc", "arm-none-eabi-gcc"):
+        need_tool(tool)
+    if not AVR_LIBC_INCLUDE.is_dir() and IN_CI:
+        pytest.fail(f"avr-libc headers ({AVR_LIBC_INCLUDE}) are required in CI")
+
+
 def configurations(data: dict[str, Any]) -> list[Config]:
     """Every configuration a generated C file is compiled in (see the module docstring)."""
     fw = data["firmware"]

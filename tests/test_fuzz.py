@@ -19,7 +19,7 @@ from typing import Any
 import pytest
 
 import fwbuild
-from conftest import IN_CI, ROOT, need_tool
+from conftest import ROOT, need_libfuzzer, need_tool
 
 from climbgen.sim.fuzz import build as fzbuild
 
@@ -161,14 +161,8 @@ def test_checker_knows_every_bounded_signal(paper_data: dict) -> None:
 @pytest.mark.parametrize("harness", sorted(fzbuild.HARNESSES))
 def test_libfuzzer_target_runs_clean(harness: str, tmp_path: Path,
                                      tmp_path_factory: pytest.TempPathFactory) -> None:
-    need_tool("clang")
     tree, _ = fwbuild.cached_tree(tmp_path_factory)
-    try:
-        exe = fzbuild.build_fuzzer(tree, tmp_path / "bin", harness)
-    except RuntimeError as exc:          # clang without libclang-rt (libFuzzer runtime)
-        if IN_CI:
-            raise
-        pytest.skip(f"cannot build a libFuzzer target: {str(exc)[-300:]}")
+    exe = need_libfuzzer(tree, tmp_path / "bin", harness)
     status, err, stats = fzbuild.run_fuzzer(exe, tmp_path / "corpus", tmp_path, seconds=6,
                                             timeout=120)
     assert status == 0, err[-3000:]

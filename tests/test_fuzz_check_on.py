@@ -21,7 +21,7 @@ import pytest
 import fwbuild
 from climbgen.codegen import config
 from climbgen.sim.fuzz import build as fzbuild
-from conftest import IN_CI, need_tool
+from conftest import need_libfuzzer, need_tool
 
 pytestmark = [pytest.mark.toolchain, pytest.mark.slow]  # clang sanitizers and libFuzzer
 
@@ -78,16 +78,9 @@ def test_checker_fails_on_a_wrong_push(checked: tuple[Path, dict[str, Any]],
 
 def test_libfuzzer_tick_with_the_check(checked: tuple[Path, dict[str, Any]],
                                        tmp_path: Path) -> None:
-    need_tool("clang")
     tree, _ = checked
-    try:
-        exe = fzbuild.build_fuzzer(tree, tmp_path / "bin", "tick")
-    except RuntimeError as exc:          # clang without libclang-rt (libFuzzer runtime)
-        if IN_CI:
-            raise
-        pytest.skip(f"cannot build a libFuzzer target: {str(exc)[-300:]}")
+    exe = need_libfuzzer(tree, tmp_path / "bin", "tick")
     status, err, stats = fzbuild.run_fuzzer(exe, tmp_path / "corpus", tmp_path, seconds=4,
                                             timeout=120)
-    assert status == 0, err[-3000:]
-    assert stats.get("runs", 0) > 1000, err[-2000:]
+    assert status == 0 and stats.get("runs", 0) > 1000, err[-3000:]
     print(f"\nfuzz_tick (power-up check): {stats}")

@@ -17,7 +17,7 @@ import pytest
 import fwbuild
 import static_tools as st
 from climbgen.codegen import deviations
-from conftest import IN_CI, need_tool
+from conftest import need_tool
 
 pytestmark = pytest.mark.toolchain  # cppcheck, clang
 
@@ -31,11 +31,7 @@ def tree(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]
 
 @pytest.fixture(scope="module")
 def findings(tree: tuple[Path, dict[str, Any]]) -> tuple[list[st.Finding], list[str]]:
-    need_tool("cppcheck")
-    need_tool("gcc")
-    need_tool("arm-none-eabi-gcc")
-    if not st.AVR_LIBC_INCLUDE.is_dir() and IN_CI:
-        pytest.fail(f"avr-libc headers ({st.AVR_LIBC_INCLUDE}) are required in CI")
+    st.need_analysers()
     path, data = tree
     return st.analyse(path, data)
 

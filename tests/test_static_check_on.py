@@ -54,11 +54,7 @@ def on(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
 
 @pytest.fixture(scope="module")
 def findings(on: tuple[Path, dict[str, Any]]) -> list[st.Finding]:
-    need_tool("cppcheck")
-    need_tool("gcc")
-    need_tool("arm-none-eabi-gcc")
-    if not st.AVR_LIBC_INCLUDE.is_dir() and IN_CI:
-        pytest.fail(f"avr-libc headers ({st.AVR_LIBC_INCLUDE}) are required in CI")
+    st.need_analysers()
     tree, data = on
     cfgs = {c.name: c for c in st.configurations(data)}
     tasks = [lambda c=cfgs[n]: st.run_cppcheck(tree, c) for n in CPPCHECK_ON]
@@ -141,6 +137,13 @@ def test_avr_asm_horner_is_allocated_and_assembled(level: str, tmp_path: Path,
     fwbuild.run([avr_gcc, f"-mmcu={mcu}", "-c", str(asm), "-o", str(tmp_path / "t.o")])
 
 
+def _need_avr_libc() -> None:
+    if not st.AVR_LIBC_INCLUDE.is_dir():
+        if IN_CI:
+            pytest.fail(f"avr-libc headers ({st.AVR_LIBC_INCLUDE}) are required in CI")
+        pytest.skip(f"avr-libc headers ({st.AVR_LIBC_INCLUDE}) not installed")
+
+
 def _clang_avr(tree: Path, data: dict[str, Any]) -> list[str]:
     avr = next(c for c in st.configurations(data) if c.name == "avr")
     mcu = data["firmware"]["ports"]["avr"]["mcu"]
@@ -155,8 +158,7 @@ def test_clang_compiles_the_avr_build_warning_free(tmp_path: Path,
                                                    on: tuple[Path, dict[str, Any]]) -> None:
     need_tool("clang")
     tree, data = on
-    if not st.AVR_LIBC_INCLUDE.is_dir():
-        pytest.skip(f"avr-libc headers ({st.AVR_LIBC_INCLUDE}) not installed")
+    _need_avr_libc()
     avr = next(c for c in st.configurations(data) if c.name == "avr")
     for src in avr.sources:
         fwbuild.run([*_clang_avr(tree, data), *fwbuild.WARN, *CLANG_AVR_LIBC, "-Os", "-c",
@@ -169,8 +171,7 @@ def test_clang_analyzer_on_the_avr_build(tmp_path: Path,
     check's modules are gcc -fanalyzer's, above)."""
     need_tool("clang")
     tree, data = on
-    if not st.AVR_LIBC_INCLUDE.is_dir():
-        pytest.skip(f"avr-libc headers ({st.AVR_LIBC_INCLUDE}) not installed")
+    _need_avr_libc()
     proc = subprocess.run([*_clang_avr(tree, data), "-std=c99", *CLANG_AVR_LIBC, "--analyze",
                            "--analyzer-output", "text",
                            *(str(tree / s) for s in ("trajectory.c", "gpi_controller.c"))],
