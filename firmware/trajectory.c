@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: 0fd77eb4c38e0b78bf147a02930cb690644610db198c8c1d839112b4be5f6245
+ * climbgen-body-sha256: f605af0468810c0a314c8b20d46497d80c1eba42334834d4376ecfc9365267e1
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -143,6 +143,8 @@ static int32_t traj_horner(const int64_t *c, int32_t v)
 }
 #elif TRAJ_HORNER_AVR_ASM
 CLIMBGEN_STATIC_ASSERT(TRAJ_GUARD_BITS == 6U, traj_horner_asm_rounds_by_2_to_the_6);
+/* nc carries the sign of v in bit 7 and the feedforward flag in bit 6 (traj_asm_eval2) */
+CLIMBGEN_STATIC_ASSERT((TRAJ_DEGREE >= 2) && (TRAJ_DEGREE <= 63), traj_horner_asm_degree);
 /* ATmega (MUL instruction): the 48-bit Horner of the 16-bit-limb C below written with 8 x 8 ->
  * 16 `mul` steps, the same bits (PIL: host = M3 = M0+ = AVR; tests/test_trajectory.py runs it
  * on simavr against the model at the extremes of every operand).  b = B5..B0 (bytes, two's
