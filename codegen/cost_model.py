@@ -66,11 +66,11 @@ class PortCost:
 #: Cortex-M the idle tick's drop halved per axis (QEMU has no case-3 run): (750 - 598) / 2,
 #: (982 - 818) / 2.  AVR horner_step again after issue #10's cheaper ATmega evaluation
 #: (docs/pil.md, "One asm statement per sample": the shared first product, theta* on 40 bits,
-#: the unrolled Horner, the small traj_step): the worst period fell by 704 cycles
-#: (11627 -> 10923), all of it counted to the 40 Horner steps, 130.3 - 704 / 40 = 112.7
+#: the unrolled Horner, the small traj_step): the worst period fell by 730 cycles
+#: (11587 -> 10857), all of it counted to the 40 Horner steps, 130.3 - 730 / 40 = 112.1
 PORTS: tuple[PortCost, ...] = (
     PortCost("ATmega328P (16 MHz)", "avr", 16e6, "cycles", idle_axis=2248.5, output_extra=225.0,
-             horner_step=112.7, plausibility_axis=747.5, plausibility_axis_mean=536.0,
+             horner_step=112.1, plausibility_axis=747.5, plausibility_axis_mean=536.0,
              rest_axis=697.5),
     PortCost("Cortex-M3 (72 MHz)", "cortex-m", 72e6, "instructions", idle_axis=317.0, output_extra=18.0,
              horner_step=24.9, plausibility_axis=146.0, plausibility_axis_mean=121.0,

@@ -50,7 +50,7 @@ _PORT_HEADERS = ("ports/avr/avr_port.h", "ports/cortex-m/stm32_port.h",
                  "ports/host/host_port.h")
 _STATIC_ASSERT_FILES = ("climbgen_config.h", "experiment.c", "experiment.h", "fault.c", "l298n.h",
                         "trajectory.c", *_PORT_HEADERS)
-_UNUSED_MACRO_FILES = ("climbgen_config.h", "experiment.h", "hal.h", "trajectory.h",
+_UNUSED_MACRO_FILES = ("climbgen_config.h", "experiment.h", "hal.h", "trajectory.c", "trajectory.h",
                        "ports/avr/main.c", "ports/cortex-m/hal_stm32.c", "ports/cortex-m/main.c",
                        "ports/cortex-m/startup.c", "ports/cortex-m/stm32.h",
                        "ports/cortex-m/stm32_port.h")
@@ -72,15 +72,18 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "families, and the example mains serve both the move demo and the identification "
         "experiment, and climbgen.c's out-of-line marker serves the power-up check, compiled "
         "only when a robot has it: each build uses its own part (the addon counts macros of "
-        "inactive #if branches as well).", check_files=_UNUSED_MACRO_FILES),
+        "inactive #if branches as well).  trajectory.c's TRAJ_ASM_* macros are pieces of the "
+        "ATmega's inline-assembly text and its unroll count, used inside the __asm__ "
+        "statement, which cppcheck does not look into.", check_files=_UNUSED_MACRO_FILES),
     Deviation(
         "misra", "misra-c2012-2.4", "advisory", ("fault.h",),
         "`climbgen_fault_bit_t` names the fault bits of the public API (a fault code is their "
         "OR, returned as uint8_t); the modules use the enumeration constants, not the type."),
     Deviation(
-        "misra", "misra-c2012-2.7", "advisory", ("ports/cortex-m/hal_stm32.c",),
+        "misra", "misra-c2012-2.7", "advisory", ("ports/cortex-m/hal_stm32.c", "trajectory.c"),
         "stm32_irq_restore(primask) uses its parameter only as the input operand of the "
-        "`msr primask` inline assembly, which cppcheck does not look into."),
+        "`msr primask` inline assembly, and the ATmega's traj_asm_eval2(poly, m, nc) its m and "
+        "nc only as operands of its `mul`-step assembly, which cppcheck does not look into."),
     Deviation(
         "misra", "misra-c2012-8.5", "required",
         ("ports/cortex-m/startup.c", "ports/cortex-m/stm32_port.h"),
