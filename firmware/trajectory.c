@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: f605af0468810c0a314c8b20d46497d80c1eba42334834d4376ecfc9365267e1
+ * climbgen-body-sha256: a2ae654c2d80c079e81b07c5d95525b74cd084cce3e846364e951ac2dd446eaa
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -328,7 +328,10 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
          * theta* */
         "16:\n\t"
         TRAJ_ASM_ADD("sub", "sbc")
-        "ldi %[nc], %[nl]\n"
+        "clr %[nc]\n\t"
+        ".rept %[nl]\n\t"
+        "inc %[nc]\n\t"
+        ".endr\n"
         "17:\n\t"
         ".rept %[ur]\n\t"
         TRAJ_ASM_PRODUCT
@@ -342,7 +345,10 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         "rjmp 10f\n"
         "7:\n\t"
         TRAJ_ASM_ADD("add", "adc")
-        "ldi %[nc], %[nl]\n"
+        "clr %[nc]\n\t"
+        ".rept %[nl]\n\t"
+        "inc %[nc]\n\t"
+        ".endr\n"
         "17:\n\t"
         ".rept %[ur]\n\t"
         TRAJ_ASM_PRODUCT
@@ -355,10 +361,11 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         "clr r1\n"
         /* floor((b + 2^5) / 2^6) modulo 2^32 = bits 6..37 of b + 2^5 (mod 2^48, or 2^40 for
          * theta*, which jumps here): add 2^5 up to B4, shift B4..B0 left by 2, the result is
-         * B4 B3 B2 B1 (moved into bh); 32 from nc (an upper register), T untouched */
+         * B4 B3 B2 B1 (moved into bh); r0 = 32 without touching T */
         "10:\n\t"
-        "ldi %[nc], 32\n\t"
-        "add %A[bl], %[nc]\n\t" "adc %B[bl], r1\n\t"   "adc %A[bh], r1\n\t"
+        "clr r0\n\t"            "inc r0\n\t"            "swap r0\n\t"
+        "lsl r0\n\t"                                                              /* r0 = 32 */
+        "add %A[bl], r0\n\t"    "adc %B[bl], r1\n\t"   "adc %A[bh], r1\n\t"
         "adc %B[bh], r1\n\t"    "adc %C[bh], r1\n\t"
         "lsl %A[bl]\n\t"        "rol %B[bl]\n\t"       "rol %A[bh]\n\t"
         "rol %B[bh]\n\t"        "rol %C[bh]\n\t"
@@ -370,7 +377,10 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         /* the same for theta* on 40 bits */
         "8:\n\t"
         TRAJ_ASM_ADD40("add", "adc")
-        "ldi %[nc], %[nl]\n"
+        "clr %[nc]\n\t"
+        ".rept %[nl]\n\t"
+        "inc %[nc]\n\t"
+        ".endr\n"
         "17:\n\t"
         ".rept %[ur]\n\t"
         TRAJ_ASM_PRODUCT40
@@ -384,7 +394,10 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         "rjmp 10b\n"
         "13:\n\t"
         TRAJ_ASM_ADD40("sub", "sbc")
-        "ldi %[nc], %[nl]\n"
+        "clr %[nc]\n\t"
+        ".rept %[nl]\n\t"
+        "inc %[nc]\n\t"
+        ".endr\n"
         "17:\n\t"
         ".rept %[ur]\n\t"
         TRAJ_ASM_PRODUCT40
@@ -397,7 +410,7 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         "clr r1\n\t"
         "rjmp 10b\n"
         "9:"
-        : [bh] "=&r" (bh), [bl] "=&r" (bl), [nc] "+d" (nc), [zh] "+z" (zh), [xl] "+x" (xl),
+        : [bh] "=&r" (bh), [bl] "=&r" (bl), [nc] "+r" (nc), [zh] "+z" (zh), [xl] "+x" (xl),
           [p1] "=&r" (p1), [pm] "=&r" (pm), [pt] "=&r" (pt), [qa] "=&r" (qa), [qb] "=&r" (qb)
         : [m] "r" (m), [ur] "M" (TRAJ_ASM_UNROLL), [nl] "M" ((TRAJ_DEGREE - 1) / TRAJ_ASM_UNROLL),
           [dz] "n" ((2 * TRAJ_DEGREE + 1) * 4),
@@ -1038,6 +1051,10 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
      * nothing prepared: what traj_step_full does for them (k + 1 and the sample; the held
      * target); otherwise nothing is stored here but what traj_la_take stores, which it
      * stores again with the same values in traj_step_full */
+    int32_t des = 0;
+    int32_t ref = 0;
+    uint8_t done = 0U;
+
     if (st->mode == TRAJ_MODE_MOVE) {
         uint16_t k = (uint16_t)(st->k + 1U);
         if (k < st->n) {
@@ -1045,23 +1062,26 @@ int32_t traj_step(const traj_cfg_t *cfg, traj_state_t *st, int32_t *desired_q4)
             uint8_t slot = traj_la_take(poly, k);
             if (slot != 0U) {
                 st->k = k;
-                if (desired_q4 != NULL) {
-                    *desired_q4 = poly->la_des[slot - 1U];
-                }
-                return poly->la_ref[slot - 1U];
+                des = poly->la_des[slot - 1U];
+                ref = poly->la_ref[slot - 1U];
+                done = 1U;
             }
         }
     } else if ((st->mode == TRAJ_MODE_IDLE) && (st->ready == 0U)) {
-        /* idle (dwell_left is 0) and nothing prepared: hold the target */
-        int32_t hold = traj_q4(st->target, 0);
-        if (desired_q4 != NULL) {
-            *desired_q4 = hold;
-        }
-        return hold;
+        des = traj_q4(st->target, 0);       /* idle (dwell_left is 0), nothing prepared: hold */
+        ref = des;
+        done = 1U;
     } else {
         /* a dwell, a move start or the end of a move: traj_step_full */
     }
-    return traj_step_full(cfg, st, desired_q4);
+    if (done == 0U) {
+        ref = traj_step_full(cfg, st, desired_q4);
+    } else if (desired_q4 != NULL) {
+        *desired_q4 = des;
+    } else {
+        /* theta* not wanted */
+    }
+    return ref;
 }
 #endif
 
