@@ -5,6 +5,8 @@
 #   make test    the whole test suite, on every core (pytest-xdist: TEST_JOBS=auto workers,
 #                TEST_JOBS=0 runs it in this process)
 #   make test-fast  the inner loop: the suite without tests marked slow or toolchain (<= 60 s)
+#   make test-profile  make test with CPU seconds (own + child processes) per test, file and
+#                worker: the top 30 and the totals, every record in build/test-profile.json
 #   make golden  refresh the committed firmware/ from the generator
 #   make bench   measured numbers (timings, sizes, cycles) -> build/bench.json; BENCH=generate,sim_case2
 #                runs only those (their keys updated in an existing bench.json)
@@ -41,7 +43,7 @@ TEST_JOBS ?= auto
 PYTEST := $(PY) -m pytest tests -q \
     $(if $(filter 0,$(TEST_JOBS)),,-n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder)
 
-.PHONY: all setup run sim test test-fast golden docs-keys bench pil cost longrun faultsweep arduino toolchains fuzz emulate emulate-flash clean
+.PHONY: all setup run sim test test-fast test-profile golden docs-keys bench pil cost longrun faultsweep arduino toolchains fuzz emulate emulate-flash clean
 
 all: run
 
@@ -80,6 +82,10 @@ test: setup
 
 test-fast: setup
 	$(PYTEST) -m "not slow and not toolchain"
+
+# the suite's CPU budget (tests/cpu_profile.py): what to cut when make test gets slow
+test-profile: setup
+	$(PYTEST) --cpu-profile --cpu-profile-out "$(OUT)/test-profile.json"
 
 golden: setup
 	$(VENV)/bin/climbgen --pole -50 --out firmware --force

@@ -23,6 +23,9 @@ if str(ROOT) not in sys.path:
 from climbgen.codegen import config, pipeline, render  # noqa: E402
 from climbgen.codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
+#: ``--cpu-profile``: CPU seconds per test, file and worker (tests/cpu_profile.py)
+pytest_plugins = ("cpu_profile",)
+
 STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 _OWN_CACHE: list[str] = []

@@ -9,6 +9,7 @@ output, no more, no less.  Under CI=true a missing tool fails the tests.
 from __future__ import annotations
 
 import shutil
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -133,7 +134,12 @@ int32_t l298n_planted(int32_t x)
     return *p;
 }
 """)
+    # the host configuration on two of its sources (its flags, includes and platform): the
+    # whole configuration is what test_no_finding_outside_the_deviation_list analyses; here
+    # the planted file and a clean one show that findings are parsed and land on their file
     host = next(c for c in st.configurations(data) if c.name == "host")
+    host = replace(host, sources=tuple(s for s in host.sources if s in ("encoder.c", "l298n.c")))
+    assert len(host.sources) == 2, host.sources
     cpp = {(f.tool, f.rule, f.file) for f in st.run_cppcheck(work, host)}
     assert ("misra", "misra-c2012-10.1", "l298n.c") in cpp       # x << 1, x signed
     assert ("cppcheck", "arrayIndexOutOfBounds", "l298n.c") in cpp
