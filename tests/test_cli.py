@@ -197,24 +197,6 @@ def test_help_documents_every_key() -> None:
     assert "--pole" in r.stdout and "--discretization" in r.stdout
 
 
-@pytest.mark.toolchain
-@pytest.mark.slow
-def test_measure_puts_sizes_and_cycles_into_the_report(tmp_path: Path) -> None:
-    from conftest import need_tool
-    for tool in ("avr-gcc", "arm-none-eabi-gcc", "qemu-system-arm"):
-        need_tool(tool)
-    out = tmp_path / "fw"
-    r = climbgen("--pole", "-50", "--out", str(out), "--measure")
-    assert r.returncode == 0, r.stderr
-    report = (out / "REPORT.md").read_text()
-    assert "Measured on this machine" in report
-    assert "Per port (linked example image" in report and "Per call" in report
-    assert "gpi_step_left" in report and "CPU load at Ts" in report
-    # the measured report is still a generated file: regeneration replaces it without --force
-    assert climbgen("--pole", "-50", "--out", str(out)).returncode == 0
-    assert "Measured on this machine" not in (out / "REPORT.md").read_text()
-
-
 def test_overload_warning_is_one_nonfatal_line(tmp_path: Path) -> None:
     """The cost model's estimate: the paper's design at 0.5 ms is over 70 % of Ts on the
     ATmega328P (one warning line on stderr, files written, exit 0); at 2 ms (38 %) it is not

@@ -1,19 +1,24 @@
 """Processor-in-the-loop: the generated C on host, Cortex-M3, Cortex-M0+ (QEMU) and ATmega328P
-(simavr), back to back with the bit-exact model; the vector format; the cost measurement."""
+(simavr), back to back with the bit-exact model; the vector format; the cost measurement, the
+flash and RAM sizes and ``climbgen --measure``."""
 
 from __future__ import annotations
 
+import hashlib
 import re
+import shutil
 from pathlib import Path
+from typing import Any, Iterator
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import fwbuild
-from conftest import ROOT, need_target, need_tool, write_tree
+from conftest import ROOT, need_target, need_tool, run_cli, write_tree
 from climbgen.codegen import output, render
 from climbgen.codegen.models.gpi import wrapdiff32
+from climbgen.sim import bench_sizes
 from climbgen.sim.pil import compare, cost, run, targets, tick, uut, vectors
 from climbgen.sim.pil.vectors import Case, Event, Step
 
@@ -195,6 +200,54 @@ def test_make_pil_entry_point(paper_tree: Path, tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------------- cost
+def _tree_digest(tree: Path) -> str:
+    """SHA-256 of every file of a generated tree (relative path and bytes)."""
+    h = hashlib.sha256()
+    for p in sorted(q for q in tree.rglob("*") if q.is_file()):
+        h.update(p.relative_to(tree).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def cost_runs_once() -> Iterator[None]:
+    """In this module, each unit's cost vector and its run on each cost target are measured
+    once per tree contents (``cost.cost_vector`` and ``cost.measure``, keyed by the unit, the
+    target and a hash of every file of the tree), and so are a tree's flash and RAM sizes
+    (``bench_sizes.measure``, every module and port built): the controller and tick cost
+    tests, the sizes test and the ``--measure`` report of the same design share the builds and
+    emulator runs instead of repeating them (each takes seconds).  A tree that differs in any
+    byte is measured anew."""
+    vecs: dict[tuple[str, str], Any] = {}
+    runs: dict[tuple[str, str, str], Any] = {}
+    sizes: dict[str, dict[str, Any]] = {}
+    real_vector, real_measure, real_sizes = cost.cost_vector, cost.measure, bench_sizes.measure
+
+    def cost_vector(u: Any, tree: Path, work: Path) -> cost.CostVector:
+        key = (u.name, _tree_digest(tree))
+        if key not in vecs:
+            vecs[key] = real_vector(u, tree, work)
+        return vecs[key]
+
+    def measure(u: Any, t: targets.Target, tree: Path, work: Path,
+                vec: cost.CostVector | None = None) -> Any:
+        key = (u.name, repr(t), _tree_digest(tree))
+        if key not in runs:
+            runs[key] = real_measure(u, t, tree, work, vec)
+        return runs[key]
+
+    def measure_sizes(tree: Path) -> dict[str, Any]:
+        key = _tree_digest(tree)
+        if key not in sizes:
+            sizes[key] = real_sizes(tree)
+        return sizes[key]
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(cost, "cost_vector", cost_vector)
+        mp.setattr(cost, "measure", measure)
+        mp.setattr(bench_sizes, "measure", measure_sizes)
+        yield
+
+
 @pytest.fixture(scope="session")
 def cost_report(paper_tree: Path, tmp_path_factory: pytest.TempPathFactory) -> cost.CostReport:
     for name in cost.COST_TARGETS:
@@ -385,6 +438,49 @@ def test_tick_cost_is_split_by_module(tick_unit: tick.TickUut, tmp_path: Path) -
         assert keys[f"{t}_tick_lookahead_{m}_max"] > 0    # the moves were looked ahead
     if "STAND-IN" in (tick_unit.tree / "trajectory.c").read_text():
         assert "TEST STAND-IN" in rep.markdown()
+
+
+def test_bench_sizes_measures_and_writes(paper_tree: Path, paper_data: dict,
+                                        tmp_path: Path) -> None:
+    """Flash and RAM of every module and port (``make bench``'s sizes, SIZES.md; in this module:
+    the same builds as the ``--measure`` report's, see :func:`cost_runs_once`)."""
+    tree, data = tmp_path / "fw", paper_data
+    shutil.copytree(paper_tree, tree)
+    sizes = bench_sizes.measure(tree)
+    ports = sizes["ports"]
+    assert len(ports) == 1 + len(data["firmware"]["ports"]["cortex_m"]["targets"])
+    for flash, ram in ports.values():
+        assert 1000 < flash < 32 * 1024 and 0 < ram < 2048
+    for label, row in sizes["modules"].items():
+        assert set(row) == set(data["firmware"]["core_sources"])
+        for src in ("climbgen.c", "encoder.c", "l298n.c"):
+            assert row[src][0] > 0
+            if not label.startswith("avr"):
+                assert row[src][1] == 0, (label, src)   # no RAM: no globals in the modules
+    path = bench_sizes.write(tree, sizes)
+    recorded, body = render.split_banner(path.read_text())
+    assert recorded == render.body_hash(body) and "| gpi_controller.c |" in body
+    # the next generation into the tree drops the stale SIZES.md (it is a generated file)
+    output.write_tree(tree, render.render(data))
+    assert not path.exists()
+    assert (tree / "trajectory.c").exists() or not (tree / "ports").exists()
+
+
+def test_measure_puts_sizes_and_cycles_into_the_report(tmp_path: Path) -> None:
+    """``climbgen --measure`` (in this module: its builds and cycle runs are those of the cost
+    and sizes tests above, the same tree, see :func:`cost_runs_once`)."""
+    for name in cost.COST_TARGETS:
+        need_target(name)
+    out = tmp_path / "fw"
+    r = run_cli("--pole", "-50", "--out", str(out), "--measure")
+    assert r.returncode == 0, r.stderr
+    report = (out / "REPORT.md").read_text()
+    assert "Measured on this machine" in report
+    assert "Per port (linked example image" in report and "Per call" in report
+    assert "gpi_step_left" in report and "CPU load at Ts" in report
+    # the measured report is still a generated file: regeneration replaces it without --force
+    assert run_cli("--pole", "-50", "--out", str(out)).returncode == 0
+    assert "Measured on this machine" not in (out / "REPORT.md").read_text()
 
 
 def test_bench_runs_the_cost_hook() -> None:

@@ -1,5 +1,5 @@
 """Ports and the generated tree: cross builds with -Werror, QEMU runs, Arduino library, static
-asserts of impossible timer settings, determinism, golden copy, sizes.
+asserts of impossible timer settings, determinism, golden copy (the sizes: tests/test_pil.py).
 
 Needs the cross toolchains (`make toolchains`: avr-gcc, arm-none-eabi-gcc,
 qemu-system-arm); they are part of CI, so a missing one fails rather than skips.
@@ -14,7 +14,6 @@ from typing import Any
 import pytest
 
 from climbgen.codegen import arduino_library, config, output, pipeline, render
-from climbgen.sim import bench_sizes
 from climbgen.sim.pil import targets
 
 import fwbuild
@@ -274,28 +273,6 @@ def test_report_documents_the_ports() -> None:
     for needle in ("Timer1", "Timer2", "TIM1", "SysTick", "SIZES.md", "climbgen sizes",
                    "stm32f103", "20000 Hz"):
         assert needle in report, needle
-
-
-def test_bench_sizes_measures_and_writes(built: tuple[Path, Path, dict[str, Any]]) -> None:
-    tree, _, data = built
-    sizes = bench_sizes.measure(tree)
-    ports = sizes["ports"]
-    assert len(ports) == 1 + len(data["firmware"]["ports"]["cortex_m"]["targets"])
-    for flash, ram in ports.values():
-        assert 1000 < flash < 32 * 1024 and 0 < ram < 2048
-    for label, row in sizes["modules"].items():
-        assert set(row) == set(data["firmware"]["core_sources"])
-        for src in ("climbgen.c", "encoder.c", "l298n.c"):
-            assert row[src][0] > 0
-            if not label.startswith("avr"):
-                assert row[src][1] == 0, (label, src)   # no RAM: no globals in the modules
-    path = bench_sizes.write(tree, sizes)
-    recorded, body = render.split_banner(path.read_text())
-    assert recorded == render.body_hash(body) and "| gpi_controller.c |" in body
-    # the next generation into the tree drops the stale SIZES.md (it is a generated file)
-    output.write_tree(tree, render.render(data))
-    assert not path.exists()
-    assert (tree / "trajectory.c").exists() or not (tree / "ports").exists()
 
 
 def _axes(n: int) -> dict[str, Any]:
