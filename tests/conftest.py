@@ -23,20 +23,21 @@ if str(ROOT) not in sys.path:
 from climbgen.codegen import config, pipeline, render  # noqa: E402
 from climbgen.codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
-#: ``--cpu-profile``: CPU seconds per test, file and worker (tests/cpu_profile.py)
-pytest_plugins = ("cpu_profile",)
+#: ``--cpu-profile``: CPU seconds per test, file and worker (tests/cpu_profile.py); pytester
+#: for its test (tests/test_cpu_profile.py)
+pytest_plugins = ("cpu_profile", "pytester")
 
 STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 _OWN_CACHE: list[str] = []
-#: The modules that take longest (``pytest --durations=0`` summed per file, longest first).
+#: The modules that take longest (CPU seconds per file of ``make test-profile``, most first).
 #: Under pytest-xdist (``make test``: ``--dist loadfile --no-loadscope-reorder``) they are handed
 #: out first, so that no worker is still busy with a long module when the other has run dry.
 #: It orders, never selects: a module missing here only starts later.
-LONGEST_FIRST = ("test_static_analysis.py", "test_pil.py", "test_batch.py", "test_ports.py",
-                 "test_fuzz.py", "test_identify_firmware.py", "test_cli_progress.py",
-                 "test_emulate.py", "test_tune.py", "test_longrun.py", "test_cli.py",
-                 "test_identify.py")
+LONGEST_FIRST = ("test_pil.py", "test_static_analysis.py", "test_identify.py", "test_batch.py",
+                 "test_fuzz.py", "test_ports.py", "test_tune.py", "test_trajectory.py",
+                 "test_identify_firmware.py", "test_arduino.py", "test_emulate.py",
+                 "test_cli_progress.py", "test_experiment.py", "test_longrun.py")
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -80,6 +80,7 @@ class Controller:
         self.start_wall = time.monotonic()
         self.start_time = time.time()
 
+    @pytest.hookimpl(optionalhook=True)      # a pytest-xdist hook: absent without it
     def pytest_testnodedown(self, node: Any, error: Any) -> None:
         out = getattr(node, "workeroutput", {}).get(_KEY)
         if out is not None:
