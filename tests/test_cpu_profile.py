@@ -34,6 +34,7 @@ def _run(pytester: pytest.Pytester, monkeypatch: pytest.MonkeyPatch, *args: str)
     return json.loads(out.read_text())
 
 
+@pytest.mark.slow  # two pytest subprocesses, one with two workers
 @pytest.mark.parametrize("args, workers", [((), {"main"}),
                                            (("-p", "xdist.plugin", "-n", "2"), {"gw0", "gw1"})])
 def test_the_child_process_cpu_is_charged_to_its_test(pytester: pytest.Pytester,
