@@ -17,7 +17,6 @@ FILE`` also writes every record as JSON.  ``make test-profile`` runs the suite w
 from __future__ import annotations
 
 import json
-import os
 import resource
 import time
 from collections import defaultdict
@@ -162,9 +161,9 @@ def format_report(r: dict[str, Any]) -> list[str]:
 def pytest_configure(config: pytest.Config) -> None:
     if not config.getoption("cpu_profile"):
         return
-    worker = os.environ.get("PYTEST_XDIST_WORKER")
-    if worker:
-        rec = Recorder(worker)
+    workerinput = getattr(config, "workerinput", None)      # set in a pytest-xdist worker
+    if workerinput is not None:
+        rec = Recorder(str(workerinput.get("workerid", "worker")))
         config.pluginmanager.register(rec, "cpu_profile_recorder")
         config.stash[_STASH] = rec
         return

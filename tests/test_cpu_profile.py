@@ -24,6 +24,9 @@ def test_idle():
 def _run(pytester: pytest.Pytester, monkeypatch: pytest.MonkeyPatch, *args: str) -> dict:
     monkeypatch.setenv("PYTHONPATH", str(Path(cpu_profile.__file__).parent))
     monkeypatch.setenv("PYTEST_DISABLE_PLUGIN_AUTOLOAD", "1")    # only what the run needs
+    for name in ("PYTEST_ADDOPTS", "PYTEST_XDIST_WORKER", "PYTEST_XDIST_TESTRUNUID",
+                 "PYTEST_XDIST_WORKER_COUNT"):                 # not this session's
+        monkeypatch.delenv(name, raising=False)
     pytester.makeconftest('pytest_plugins = ("cpu_profile",)\n')
     pytester.makepyfile(test_burn=BURN, test_other="def test_other():\n    pass\n")
     out = pytester.path / "profile.json"
