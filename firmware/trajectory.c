@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: a2ae654c2d80c079e81b07c5d95525b74cd084cce3e846364e951ac2dd446eaa
+ * climbgen-body-sha256: ee0e1130b64c2cffae5db6017a4217e0e6f5c9df39432056b92fdd4b8f6926be
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -263,10 +263,11 @@ CLIMBGEN_STATIC_ASSERT((2 * TRAJ_DEGREE + 1) * 2 <= 63, traj_asm_adiw_reaches_th
 
 /* Both polynomials of one sample in one asm statement (traj_eval2): v's magnitude m, nc = deg
  * | 0x80 (v < 0) | 0x40 (feedforward); Z and X start one past the top of theta*'s rows
- * (hi[1], lo[1]).  b = c_des[deg], its product P is kept on the stack; the loop (a local
- * subroutine, entered at its add) runs theta* down to c_des[0] and rounds; with feedforward
- * it runs again for theta_ref from the same P (Z, X moved to the top of theta_ref's rows,
- * whose own c_ref[deg] is skipped).  Results: offset of theta* in `od`, of theta_ref in bh. */
+ * (hi[1], lo[1]).  b = c_des[deg], its product P is kept on the stack; a loop (a local
+ * subroutine per width and sign of v, entered at its add) runs theta* on 40 bits down to
+ * c_des[0] and rounds; with feedforward the 48-bit one runs theta_ref from the same P (Z, X
+ * moved to the top of theta_ref's rows, whose own c_ref[deg] is skipped).  Results: the
+ * offset of theta* in qa, of theta_ref in bh (theta*'s without feedforward). */
 typedef struct {
     int32_t des;
     int32_t ref;
