@@ -23,6 +23,8 @@ if str(ROOT) not in sys.path:
 from climbgen.codegen import config, pipeline, render  # noqa: E402
 from climbgen.codegen.firmware_data import WARN_FLAGS  # noqa: E402
 
+import fwbuild  # noqa: E402  (tests/: the generated-tree cache)
+
 #: ``--cpu-profile``: CPU seconds per test, file and worker (tests/cpu_profile.py); pytester
 #: for its test (tests/test_cpu_profile.py)
 pytest_plugins = ("cpu_profile", "pytester")
@@ -225,3 +227,10 @@ def build_shared(sources: list[Path], out: Path, include: list[Path],
            *(extra or []), *map(str, sources), "-o", str(out)]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     return ctypes.CDLL(str(out))
+
+
+@pytest.fixture(scope="module")
+def tree(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """The paper robot's generated tree and its design data (fwbuild's session-wide cache).
+    A module that needs another tree, or a tool check first, defines its own ``tree``."""
+    return fwbuild.cached_tree(tmp_path_factory)

@@ -93,12 +93,6 @@ def spec_violations(lib: Path) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def tree(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
-    path, data = fwbuild.cached_tree(tmp_path_factory)
-    return path, data
-
-
-@pytest.fixture(scope="module")
 def library(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The Arduino library written from the tree (as climbgen --arduino writes it)."""
     return fwbuild.cached_library(tmp_path_factory)

@@ -113,12 +113,6 @@ def include_dirs(lib: Path, build: dict[str, Any]) -> list[Path]:
 
 
 @pytest.fixture(scope="module")
-def tree(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
-    path, data = fwbuild.cached_tree(tmp_path_factory)
-    return path, data
-
-
-@pytest.fixture(scope="module")
 def libraries(tree: tuple[Path, dict[str, Any]],
               tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """Each manifest's library directory (see MANIFESTS)."""

@@ -186,6 +186,17 @@ class CostReport:
             return None
         return sum(p.max for p in ctrl) if how == "max" else round(sum(p.mean for p in ctrl), 1)
 
+    def load_rows(self, target: str) -> list[tuple[str | None, float, float, float]]:
+        """The CPU-load rows of ``target``: (what, worst, mean, cost per percent of Ts), first
+        the period itself (what = None: :meth:`tick_cost`), then each :meth:`period_rows` row;
+        none if the target was not measured.  Costs in cycles (AVR) or instructions."""
+        worst, mean = self.tick_cost(target), self.tick_cost(target, "mean")
+        if worst is None or mean is None:
+            return []
+        per_pct = CLOCK_HZ[target] * float(self.design["ts"]) / 100.0
+        return [(None, worst, mean, per_pct)] + [(what, float(pw), pm, per_pct)
+                                                 for what, pw, pm in self.period_rows(target)]
+
     def period_rows(self, target: str) -> list[tuple[str, int, float]]:
         """(what, worst, mean) of each :data:`PERIOD_TEXT` row measured on ``target``."""
         out = []
@@ -211,14 +222,14 @@ class CostReport:
             lines.append(f"{pc.target:8s} {pc.unit:10s} {pc.probe.name:22s} {pc.measure:12s} "
                          f"{pc.min:7d} {pc.mean:9.1f} {pc.max:7d} {st:>7s}")
         for t in COST_TARGETS:
-            worst, mean = self.tick_cost(t), self.tick_cost(t, "mean")
-            if worst is not None and mean is not None:
-                f = CLOCK_HZ[t] * ts / 100.0
-                lines.append(f"{t:8s} one period: worst {worst:g} ({worst / f:.2f} % of Ts), mean "
-                             f"{mean:g} ({mean / f:.2f} %), Ts = {ts * 1e3:g} ms at {CLOCK_NOTE[t]}")
-                for what, pw, pm in self.period_rows(t):
-                    lines.append(f"{t:8s} {what}: worst {pw:g} ({pw / f:.2f} % of Ts), mean "
-                                 f"{pm:.1f} ({pm / f:.2f} %)")
+            for what, worst, mean, f in self.load_rows(t):
+                if what is None:
+                    lines.append(f"{t:8s} one period: worst {worst:g} ({worst / f:.2f} % of Ts), "
+                                 f"mean {mean:g} ({mean / f:.2f} %), Ts = {ts * 1e3:g} ms at "
+                                 f"{CLOCK_NOTE[t]}")
+                else:
+                    lines.append(f"{t:8s} {what}: worst {worst:g} ({worst / f:.2f} % of Ts), mean "
+                                 f"{mean:.1f} ({mean / f:.2f} %)")
             for how in ("mean", "worst"):
                 split = self.module_split(t, how)
                 if split:
@@ -321,18 +332,14 @@ class CostReport:
                "| target | clock (assumed) | one period | worst case | load | mean | load |",
                "|---|---|---|---|---|---|---|"]
         for t in COST_TARGETS:
-            worst, mean = self.tick_cost(t), self.tick_cost(t, "mean")
-            if worst is None or mean is None:
-                continue
-            what = "tick" if any(p.probe.module == "tick" and p.target == t for p in self.probes) \
-                else "controller step of every axis"
             unit = "cycles" if t == "avr" else "instructions"
-            f = CLOCK_HZ[t] * ts / 100.0
-            md.append(f"| {t} | {CLOCK_NOTE[t]} | {what} | {worst:g} {unit} | {worst / f:.2f} % | "
-                      f"{mean:g} | {mean / f:.2f} % |")
-            for what, pw, pm in self.period_rows(t):
-                md.append(f"| {t} | {CLOCK_NOTE[t]} | {what} | {pw:g} {unit} | "
-                          f"{pw / f:.2f} % | {pm:.1f} | {pm / f:.2f} % |")
+            for what, worst, mean, f in self.load_rows(t):
+                mean_s = f"{mean:.1f}" if what is not None else f"{mean:g}"
+                if what is None:
+                    what = "tick" if any(p.probe.module == "tick" and p.target == t
+                                         for p in self.probes) else "controller step of every axis"
+                md.append(f"| {t} | {CLOCK_NOTE[t]} | {what} | {worst:g} {unit} | "
+                          f"{worst / f:.2f} % | {mean_s} | {mean / f:.2f} % |")
         split_targets = [t for t in COST_TARGETS if self.module_split(t)]
         if split_targets:
             names = [m for m, _ in self.module_split(split_targets[0])]
