@@ -18,6 +18,7 @@ from typing import Any, Callable
 
 import jinja2
 
+from .config_keys import markdown as key_table
 from .firmware_data import MEMORY_SCRIPTS
 from .jinja_cache import bytecode_cache
 
@@ -137,6 +138,8 @@ def environment() -> jinja2.Environment:
     env.filters["num"] = _fmt
     env.filters["i32"] = _c_int32
     env.filters["cid"] = lambda s: str(s).upper()
+    # the robot.toml key tables (codegen/config_keys.py), e.g. the Cortex-M port's README
+    env.globals["key_table"] = key_table
     return env
 
 
