@@ -84,3 +84,16 @@ unsigned board_sp(const avr_t *avr)
 {
     return (unsigned)avr->data[SPL_DATA_ADDR] | ((unsigned)avr->data[SPH_DATA_ADDR] << 8);
 }
+
+int board_sp_settled(const avr_t *avr, avr_flashaddr_t pc, unsigned *skip)
+{
+    if (pc + 1U <= avr->flashend
+        && ((avr->flash[pc] | (avr->flash[pc + 1U] << 8)) & 0xFE0FU) == 0xBE0EU) {
+        *skip = 2U;                        /* out SPH, r (0xBE0E under mask 0xFE0F) */
+    }
+    if (*skip > 0U) {
+        (*skip)--;                         /* the transient SP of a two-byte update */
+        return 0;
+    }
+    return 1;
+}

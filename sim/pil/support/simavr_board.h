@@ -29,4 +29,11 @@ long board_symbol(const elf_firmware_t *fw, const char *name);
 /* The stack pointer SPH:SPL. */
 unsigned board_sp(const avr_t *avr);
 
+/* Whether SP may be sampled after the instruction at byte address pc ran, given the count
+ * *skip carried from the previous calls (start at 0).  A frame set-up writes SPH, then SREG,
+ * then SPL; until SPL, SP is off by up to 255 bytes when the frame crosses a 256-byte page (no
+ * interrupt can take that SP: the SREG write keeps the I flag clear for one more instruction),
+ * so there is no sample after `out SPH, r` and after the instruction that follows it. */
+int board_sp_settled(const avr_t *avr, avr_flashaddr_t pc, unsigned *skip);
+
 #endif

@@ -186,17 +186,8 @@ int main(int argc, char **argv)
             }
             cur_cycles[pc / 2U] += c;
         }
-        /* no sample after `out SPH, r` (0xBE0E under mask 0xFE0F) and the instruction after
-         * it: a frame set-up writes SPH, then SREG, then SPL, and until SPL SP is off by up to
-         * 255 bytes when the frame crosses a 256-byte page (no interrupt can take that SP: the
-         * SREG write keeps the I flag clear for one more instruction) */
-        if (pc + 1U < (avr_flashaddr_t)(FLASH_WORDS * 2U)
-            && ((avr->flash[pc] | (avr->flash[pc + 1U] << 8)) & 0xFE0FU) == 0xBE0EU) {
-            sp_skip = 2U;
-        }
-        if (sp_skip > 0U) {
-            sp_skip--;                      /* the transient SP of a two-byte update */
-        } else if (open_probe >= 0) {
+        /* no sample of the transient SP of a frame set-up (simavr_board.h) */
+        if (board_sp_settled(avr, pc, &sp_skip) && open_probe >= 0) {
             unsigned sp = board_sp(avr);
             if (sp < open_sp && open_sp - sp > stack_depth[open_probe]) {
                 stack_depth[open_probe] = open_sp - sp;

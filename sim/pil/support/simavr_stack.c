@@ -40,6 +40,7 @@ int main(int argc, char **argv)
     long static_end;
     int state = cpu_Running;
     int pin;
+    unsigned sp_skip = 0U;                 /* samples of SP still to skip (simavr_board.h) */
 
     if (argc != 6) {
         fprintf(stderr, "usage: %s ELF CYCLES A_MASK B_MASK STEP_CYCLES\n", argv[0]);
@@ -60,6 +61,7 @@ int main(int argc, char **argv)
     next_step = step;
     while (avr->cycle < cycles) {
         unsigned sp;
+        avr_flashaddr_t pc;
 
         if (step != 0U && avr->cycle >= next_step) {
             unsigned code = gray ^ (gray >> 1U);       /* 00 01 11 10: one edge per step */
@@ -77,13 +79,16 @@ int main(int argc, char **argv)
                 }
             }
         }
+        pc = avr->pc;
         state = avr_run(avr);
         if (state == cpu_Done || state == cpu_Crashed) {
             break;
         }
-        sp = board_sp(avr);
-        if (sp < lowest) {
-            lowest = sp;
+        if (board_sp_settled(avr, pc, &sp_skip)) {     /* not inside a frame's SP update */
+            sp = board_sp(avr);
+            if (sp < lowest) {
+                lowest = sp;
+            }
         }
     }
     printf("stack %u lowest %u static_end %ld cycles %llu\n", RAMEND - lowest, lowest,
