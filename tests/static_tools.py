@@ -48,6 +48,13 @@ CPPCHECK_CFG = Path(__file__).resolve().parent / "cppcheck"
 #: ``avr-gcc -dM -E``.
 AVR_GCC_MACROS = ("__GNUC__=5", "__AVR__=1", "__AVR_ARCH__=5", "__AVR_HAVE_MUL__=1",
                   "__AVR_HAVE_MOVW__=1", "__AVR_MEGA__=1", "__AVR_ENHANCED__=1")
+#: What the host's gcc (x86-64) predefines and the generated C tests (climbgen_util.h's
+#: ``__GNUC__``, trajectory.h's 64-bit Horner): cppcheck's host run gets them, so it reads the
+#: host build's code only.  Without a -D cppcheck explores every #if combination it finds (the
+#: AVR, Cortex-M and power-up-check paths, each analysed in its own configuration) and costs
+#: three times as much, for the same union of findings (test_static_analysis.py compares them
+#: with ``gcc -dM -E``).
+HOST_GCC_MACROS = ("__GNUC__=12", "__x86_64__=1")
 
 
 @dataclass(frozen=True)
@@ -62,6 +69,7 @@ class Config:
     analyzer_flags: tuple[str, ...] = ()
     language: str = "c"
     platform: str = "native"            # cppcheck --platform: native (x86-64), unix32, avr8
+    predefined: tuple[str, ...] = ()    # what the compiler defines itself: for cppcheck only
 
     @property
     def library(self) -> Path:
@@ -102,7 +110,7 @@ def configurations(data: dict[str, Any]) -> list[Config]:
     cm = fw["ports"]["cortex_m"]
     out = [Config("host", core + ("ports/host/hal_host.c", "ports/host/host_batch.c",
                                   "ports/host/main.c"),
-                  (".", "ports/host"))]
+                  (".", "ports/host"), predefined=HOST_GCC_MACROS)]
     out.append(Config("avr", core + ("ports/avr/hal_avr.c", "ports/avr/main.c"),
                       (".", "ports/avr"),
                       (f"F_CPU={fw['ports']['avr']['f_cpu_hz']}UL",
@@ -187,7 +195,8 @@ def run_cppcheck(tree: Path, cfg: Config, misra: bool = True) -> list[Finding]:
     else:
         cmd += ["--std=c99"]
     cmd += [f"--platform={cfg.platform}", f"--library={cfg.library}"]
-    cmd += [f"-I{i}" for i in cfg.includes] + [f"-D{d}" for d in cfg.defines] + list(cfg.sources)
+    cmd += [f"-I{i}" for i in cfg.includes] + [f"-D{d}" for d in cfg.defines + cfg.predefined]
+    cmd += list(cfg.sources)
     with tempfile.TemporaryDirectory() as build_dir:
         proc = subprocess.run([*cmd, f"--cppcheck-build-dir={build_dir}"], cwd=tree,
                               capture_output=True, text=True, timeout=300)
