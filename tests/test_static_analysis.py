@@ -8,7 +8,9 @@ output, no more, no less.  Under CI=true a missing tool fails the tests.
 
 from __future__ import annotations
 
+import re
 import shutil
+import subprocess
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -141,3 +143,57 @@ int32_t l298n_planted(int32_t x)
     assert ("cppcheck", "arrayIndexOutOfBounds", "l298n.c") in cpp
     gcc = {(f.tool, f.file) for f in st.run_analyzer(work, host)}
     assert ("gcc-analyzer", "l298n.c") in gcc
+
+
+#: Macros the generated C tests that no configuration defines, and why cppcheck need not read
+#: their branch: defining them only removes code or selects a branch another macro selects.
+UNDEFINED_BRANCHES = {
+    "CLIMBGEN_STM32_IN_CUBE": "removes the port's clock, SysTick and handler",
+    "__clang__": "removes the AVR asm Horner (TRAJ_HORNER_AVR_ASM 0, as without __AVR__)",
+    "__ARM_ARCH_6M__": "CLIMBGEN_ASR_BY_OFFSET 0, as without __GNUC__ (avr, stm32*)",
+    "__ARM_ARCH_7M__": "TRAJ_HORNER64 1, as __x86_64__ (host)",
+    "__ARM_ARCH_7EM__": "TRAJ_HORNER64 1, as __x86_64__ (host)",
+    "__aarch64__": "TRAJ_HORNER64 1, as __x86_64__ (host)",
+}
+
+
+def _build_macros(tree: Path) -> set[str]:
+    """The macros the generated C tests in #if/#ifdef/#elif and never #defines itself (the
+    build's -D flags and the compiler's predefined macros)."""
+    text = "\n".join(p.read_text() for p in tree.rglob("*") if p.suffix in (".c", ".h", ".ino"))
+    text = re.sub(r"/\*.*?\*/|//[^\n]*", "", text, flags=re.S)
+    text = text.replace("\\\n", " ")
+    tested = {name for cond in re.findall(r"^\s*#\s*(?:if|ifdef|ifndef|elif)\b(.*)$", text, re.M)
+              for name in re.findall(r"\b[A-Za-z_]\w*\b", cond) if name != "defined"}
+    defined = set(re.findall(r"^\s*#\s*define\s+(\w+)", text, re.M))
+    return tested - defined
+
+
+def test_every_build_macro_is_read_by_some_configuration(
+        tree: tuple[Path, dict[str, Any]]) -> None:
+    """cppcheck reads each configuration with its -D flags only (the host's with the host gcc's
+    predefined macros), not every #if combination: so every branch a build macro selects must
+    be some configuration's, or listed in UNDEFINED_BRANCHES with the reason it adds nothing.
+    (CLIMBGEN_FAULT_CHECK is climbgen_config.h's: tests/test_static_check_on.py.)"""
+    path, data = tree
+    defines: set[str] = set()
+    for c in st.configurations(data):
+        defines |= {d.split("=")[0] for d in c.defines + c.predefined}
+        if c.language == "c++":
+            defines.add("__cplusplus")
+    macros = _build_macros(path)
+    assert {"__AVR__", "__GNUC__", "__x86_64__", "CLIMBGEN_SEMIHOSTING"} <= macros, macros
+    assert macros - defines == set(UNDEFINED_BRANCHES), macros - defines
+
+
+def test_host_macros_are_the_host_compilers() -> None:
+    """static_tools.HOST_GCC_MACROS is what the host's gcc predefines (its version aside)."""
+    gcc = need_tool("gcc")
+    out = subprocess.run([gcc, "-dM", "-E", "-x", "c", "-"], input="", capture_output=True,
+                         text=True, check=True, timeout=60).stdout
+    defined = dict(re.findall(r"^#define (\w+) (.*)$", out, re.M))
+    for macro in st.HOST_GCC_MACROS:
+        name, value = macro.split("=")
+        assert name in defined, name
+        if name != "__GNUC__":                    # the compiler's version
+            assert defined[name] == value, (name, defined[name])
