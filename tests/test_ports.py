@@ -145,13 +145,8 @@ def test_public_headers_compile_as_cpp(built: tuple[Path, Path, dict[str, Any]],
                      f"-I{tree / 'ports' / 'avr'}", str(unit)])
 
 
-def test_gcc_analyzer_finds_nothing(built: tuple[Path, Path, dict[str, Any]],
-                                    tmp_path: Path) -> None:
-    tree, _, data = built
-    srcs = [str(tree / s) for s in data["firmware"]["core_sources"]]
-    fwbuild.run(["gcc", *fwbuild.WARN, "-fanalyzer", "-O2", "-c", f"-I{tree}",
-                 f"-I{tree / 'ports' / 'host'}", *srcs, str(tree / "ports/host/hal_host.c")],
-                cwd=tmp_path)
+# gcc -fanalyzer on the host build (the warning set, core + host port): the static analysis'
+# host configuration, tests/test_static_analysis.py::test_gcc_analyzer_finds_nothing
 
 
 def test_arduino_library_builds(built: tuple[Path, Path, dict[str, Any]], tmp_path: Path) -> None:

@@ -88,6 +88,8 @@ def test_no_listed_deviation_is_stale(findings: tuple[list[st.Finding], list[str
 def test_gcc_analyzer_finds_nothing(findings: tuple[list[st.Finding], list[str]],
                                     tree: tuple[Path, dict[str, Any]]) -> None:
     found, _ = findings
+    # the project's warning set (any warning is a finding here, as -Werror makes it an error)
+    assert st.ANALYZER_WARN == [f for f in fwbuild.WARN if f != "-Werror"]
     analyzer = [f for f in found if f.tool == "gcc-analyzer"]
     assert not analyzer, _show(analyzer, tree[0])
     assert tree[1]["static_analysis"]["analyzer_clean"]
