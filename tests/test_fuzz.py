@@ -158,15 +158,21 @@ def test_checker_knows_every_bounded_signal(paper_data: dict) -> None:
         assert names == sorted(ax["bounds"]), "fz_check.h FZ_SIGNALS != design.json bounds"
 
 
+#: libFuzzer inputs per target (seed 1, from an empty corpus): what 6 s of -max_total_time ran
+#: on the 2-core CI machine (encoder 11993, tick 24307), as a count, so every run fuzzes the
+#: same inputs however loaded the machine is
+FUZZ_RUNS = {"encoder": 12_000, "tick": 24_500}
+
+
 @pytest.mark.parametrize("harness", sorted(fzbuild.HARNESSES))
 def test_libfuzzer_target_runs_clean(harness: str, tmp_path: Path,
                                      tmp_path_factory: pytest.TempPathFactory) -> None:
     tree, _ = fwbuild.cached_tree(tmp_path_factory)
     exe = need_libfuzzer(tree, tmp_path / "bin", harness)
-    status, err, stats = fzbuild.run_fuzzer(exe, tmp_path / "corpus", tmp_path, seconds=6,
-                                            timeout=120)
+    status, err, stats = fzbuild.run_fuzzer(exe, tmp_path / "corpus", tmp_path,
+                                            runs=FUZZ_RUNS[harness], seed=1, timeout=120)
     assert status == 0, err[-3000:]
-    assert stats.get("runs", 0) > 1000, err[-2000:]
+    assert stats.get("runs", 0) >= FUZZ_RUNS[harness], err[-2000:]
     print(f"\nfuzz_{harness}: {stats}")
 
 

@@ -80,7 +80,8 @@ def test_libfuzzer_tick_with_the_check(checked: tuple[Path, dict[str, Any]],
                                        tmp_path: Path) -> None:
     tree, _ = checked
     exe = need_libfuzzer(tree, tmp_path / "bin", "tick")
-    status, err, stats = fzbuild.run_fuzzer(exe, tmp_path / "corpus", tmp_path, seconds=4,
-                                            timeout=120)
-    assert status == 0 and stats.get("runs", 0) > 1000, err[-3000:]
+    # what 4 s of -max_total_time ran on the 2-core CI machine (22122), as a count (seed 1)
+    status, err, stats = fzbuild.run_fuzzer(exe, tmp_path / "corpus", tmp_path, runs=22_500,
+                                            seed=1, timeout=120)
+    assert status == 0 and stats.get("runs", 0) >= 22_500, err[-3000:]
     print(f"\nfuzz_tick (power-up check): {stats}")

@@ -124,14 +124,18 @@ def parse_random(stdout: str) -> dict[str, Any]:
 
 
 def run_fuzzer(exe: Path, corpus: Path, artifacts: Path, seconds: int | None = None,
-               runs: int | None = None, timeout: float = 900) -> tuple[int, str, dict[str, int]]:
-    """Run a libFuzzer target; returns (status, stderr, {"runs", "exec_s", "cov"})."""
+               runs: int | None = None, timeout: float = 900,
+               seed: int | None = None) -> tuple[int, str, dict[str, int]]:
+    """Run a libFuzzer target for ``seconds`` s of wall time or ``runs`` inputs (with ``seed``
+    the same inputs every time); returns (status, stderr, {"runs", "exec_s", "cov"})."""
     corpus.mkdir(parents=True, exist_ok=True)
     cmd = [str(exe), str(corpus), f"-artifact_prefix={artifacts}/", "-print_final_stats=1"]
     if seconds is not None:
         cmd.append(f"-max_total_time={seconds}")
     if runs is not None:
         cmd.append(f"-runs={runs}")
+    if seed is not None:
+        cmd.append(f"-seed={seed}")
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     stats: dict[str, int] = {}
     for key, pat in (("runs", r"stat::number_of_executed_units:\s+(\d+)"),
