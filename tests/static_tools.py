@@ -10,13 +10,14 @@ compared with :data:`climbgen.codegen.deviations.DEVIATIONS`.
 
 from __future__ import annotations
 
+import hashlib
 import re
 import shutil
 import subprocess
 import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -217,12 +218,31 @@ _GCC_LINE = re.compile(r"^(?P<file>[^:\n]+):(?P<line>\d+):\d+: (?:warning|error)
                        r"(?P<msg>.*?) \[(?P<id>-W[\w\-=]+)\]$", re.M)
 
 
+def _analyzer_cmd(tree: Path, cfg: Config) -> list[str]:
+    """The analyzer's compiler with the configuration's warnings, target flags and -I/-D."""
+    assert cfg.analyzer is not None
+    return [cfg.analyzer, *ANALYZER_WARN, *cfg.analyzer_flags,
+            *(f"-I{tree / i}" for i in cfg.includes), *(f"-D{d}" for d in cfg.defines)]
+
+
+def translation_unit(tree: Path, cfg: Config, source: str) -> str:
+    """What ``-fanalyzer`` reads of ``source`` in ``cfg``: the compiler, its target flags and
+    the preprocessed text (sha256).  gcc analyses each translation unit on its own, so two
+    configurations with the same key get the same findings for it."""
+    proc = subprocess.run([*_analyzer_cmd(tree, cfg), "-E", str(tree / source)],
+                          capture_output=True, text=True, timeout=60)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{cfg.analyzer} -E {source} ({cfg.name}) failed:\n"
+                           f"{proc.stderr[-3000:]}")
+    digest = hashlib.sha256(proc.stdout.encode()).hexdigest()
+    return "\0".join((cfg.analyzer or "", *cfg.analyzer_flags, digest))
+
+
 def run_analyzer(tree: Path, cfg: Config) -> list[Finding]:
     """``<cc> -fanalyzer`` (with the project's warning set) on one configuration."""
     assert cfg.analyzer is not None
     with tempfile.TemporaryDirectory() as out:
-        cmd = [cfg.analyzer, *ANALYZER_WARN, "-fanalyzer", "-O2", *cfg.analyzer_flags,
-               *(f"-I{tree / i}" for i in cfg.includes), *(f"-D{d}" for d in cfg.defines),
+        cmd = [*_analyzer_cmd(tree, cfg), "-fanalyzer", "-O2",
                "-S", *(str(tree / s) for s in cfg.sources)]      # no assembler: AVR asm on the host
         proc = subprocess.run(cmd, cwd=out, capture_output=True, text=True, timeout=300)
     found = [Finding("gcc-analyzer", m.group("id"), normalise(m.group("file"), tree),
@@ -235,17 +255,41 @@ def run_analyzer(tree: Path, cfg: Config) -> list[Finding]:
 
 def analyse(tree: Path, data: dict[str, Any], tools: set[str] | None = None,
             jobs: int = 2) -> tuple[list[Finding], list[str]]:
-    """All findings of every configuration (sorted, unique), and the list of what ran."""
+    """All findings of every configuration (sorted, unique), and the list of what ran.
+
+    gcc -fanalyzer reads each distinct translation unit once (:func:`translation_unit`): a
+    source that preprocesses to the same text for the same compiler and target flags in
+    several configurations (the core modules of avr, avr-experiment and avr-scenario) is
+    analysed in the first and its findings stand for all of them."""
     tools = tools or {"cppcheck", "gcc-analyzer"}
     _write_scenario(tree)
+    cfgs = configurations(data)
     tasks = []
-    for cfg in configurations(data):
-        if "cppcheck" in tools:
+    if "cppcheck" in tools:
+        for cfg in cfgs:
             tasks.append((f"cppcheck{'' if cfg.language == 'c++' else ' + misra'} [{cfg.name}]",
                           lambda cfg=cfg: run_cppcheck(tree, cfg)))
-        if "gcc-analyzer" in tools and cfg.analyzer and shutil.which(cfg.analyzer):
-            tasks.append((f"{cfg.analyzer} -fanalyzer [{cfg.name}]",
-                          lambda cfg=cfg: run_analyzer(tree, cfg)))
+    if "gcc-analyzer" in tools:
+        analysed = [c for c in cfgs if c.analyzer and shutil.which(c.analyzer)]
+        units = [(c, s) for c in analysed for s in c.sources]
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            keys = list(pool.map(lambda u: translation_unit(tree, *u), units))
+        first: set[str] = set()
+        for cfg in analysed:
+            own = []
+            for (c, src), key in zip(units, keys):
+                if c is cfg and key not in first:
+                    first.add(key)
+                    own.append(src)
+            shared = len(cfg.sources) - len(own)
+            label = (f"{cfg.analyzer} -fanalyzer"
+                     f"{f' ({shared} translation units as analysed before)' if shared else ''}"
+                     f" [{cfg.name}]")
+            if own:
+                tasks.append((label, lambda cfg=replace(cfg, sources=tuple(own)):
+                              run_analyzer(tree, cfg)))
+            else:
+                tasks.append((label, lambda: []))
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         results = list(pool.map(lambda t: t[1](), tasks))
     found = sorted({f for r in results for f in r})

@@ -199,3 +199,26 @@ def test_host_macros_are_the_host_compilers() -> None:
         assert name in defined, name
         if name != "__GNUC__":                    # the compiler's version
             assert defined[name] == value, (name, defined[name])
+
+
+def test_a_translation_unit_is_shared_only_when_it_preprocesses_the_same(
+        tmp_path: Path, tree: tuple[Path, dict[str, Any]]) -> None:
+    """analyse() runs -fanalyzer once per distinct translation unit: l298n.c is the same in
+    avr and avr-scenario until code under CLIMBGEN_SCENARIO makes it differ, and the same
+    preprocessed text with other target flags (Cortex-M0+ / M3) is not shared."""
+    need_tool("gcc")
+    need_tool("arm-none-eabi-gcc")
+    src, data = tree
+    work = tmp_path / "fw"
+    shutil.copytree(src, work)
+    st._write_scenario(work)
+    cfgs = {c.name: c for c in st.configurations(data)}
+    assert (st.translation_unit(work, cfgs["avr"], "l298n.c")
+            == st.translation_unit(work, cfgs["avr-scenario"], "l298n.c"))
+    assert (st.translation_unit(work, cfgs["stm32g071"], "l298n.c")
+            != st.translation_unit(work, cfgs["stm32f103"], "l298n.c"))
+    bad = work / "l298n.c"
+    bad.write_text(bad.read_text() + "\n#ifdef CLIMBGEN_SCENARIO\n"
+                   "int l298n_planted(int x);\nint l298n_planted(int x) { return x; }\n#endif\n")
+    assert (st.translation_unit(work, cfgs["avr"], "l298n.c")
+            != st.translation_unit(work, cfgs["avr-scenario"], "l298n.c"))
