@@ -113,12 +113,13 @@ def need_target(name: str):  # -> climbgen.sim.pil.targets.Target
 
 def need_libfuzzer(tree: Path, work: Path, harness: str) -> Path:
     """A libFuzzer target of sim/fuzz (``harness``: "tick" or "encoder") built on ``tree``;
-    skip when clang or its libFuzzer runtime (libclang-rt) is missing locally, fail in CI."""
+    skip when clang or its libFuzzer runtime (libclang-rt) is missing locally, fail in CI.
+    Without -g: the same instrumented code, a third less to compile (fzbuild._flags)."""
     from climbgen.sim.fuzz import build as fzbuild
 
     need_tool("clang")
     try:
-        return fzbuild.build_fuzzer(tree, work, harness)
+        return fzbuild.build_fuzzer(tree, work, harness, debug=False)
     except RuntimeError as exc:          # clang without libclang-rt (libFuzzer runtime)
         if IN_CI:
             raise

@@ -32,7 +32,7 @@ MILLION = 1_000_000
 def paper(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], Path]:
     need_tool("gcc")
     tree, data = fwbuild.cached_tree(tmp_path_factory)
-    exe = fzbuild.build_random(tree, tmp_path_factory.mktemp("fz-paper"))
+    exe = fzbuild.build_random(tree, tmp_path_factory.mktemp("fz-paper"), debug=False)
     return tree, data, exe
 
 
@@ -91,7 +91,7 @@ def test_runaway_is_reached_without_the_plausibility_check(tmp_path: Path) -> No
     data = fwbuild.robot(fault_model_time_s=0)
     tree = tmp_path / "fw"
     fwbuild.generate(tree, data)
-    exe = fzbuild.build_random(tree, tmp_path / "bin")
+    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
     proc = fzbuild.run_random(exe, seed=1, ticks=200_000, bytes_runs=0, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = fzbuild.parse_random(proc.stdout)
@@ -111,7 +111,7 @@ def test_worst_case_corners_without_fault_detection(tmp_path: Path) -> None:
     data = fwbuild.robot(**off)
     tree = tmp_path / "fw"
     fwbuild.generate(tree, data)
-    exe = fzbuild.build_random(tree, tmp_path / "bin")
+    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
     proc = fzbuild.run_random(exe, seed=1, ticks=500_000, bytes_runs=0, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = fzbuild.parse_random(proc.stdout)
@@ -132,7 +132,7 @@ def test_other_code_paths_under_sanitizers(tmp_path: Path) -> None:
                          feedforward=False, queue_length=3, pwm_top=1023)
     tree = tmp_path / "fw"
     fwbuild.generate(tree, data)
-    exe = fzbuild.build_random(tree, tmp_path / "bin")
+    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
     proc = fzbuild.run_random(exe, seed=7, ticks=200_000, bytes_runs=100, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = fzbuild.parse_random(proc.stdout)

@@ -41,7 +41,7 @@ def test_power_up_checks_under_sanitizers(checked: tuple[Path, dict[str, Any]],
                                           tmp_path: Path) -> None:
     need_tool("gcc")
     tree, data = checked
-    exe = fzbuild.build_random(tree, tmp_path / "bin")
+    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
     proc = fzbuild.run_random(exe, seed=1, ticks=TICKS, bytes_runs=100, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = fzbuild.parse_random(proc.stdout)
@@ -70,7 +70,7 @@ def test_checker_fails_on_a_wrong_push(checked: tuple[Path, dict[str, Any]],
     assert right in c.read_text()
     c.write_text(c.read_text().replace(
         right, "ax->cmd_q14 = (int16_t)(fault_check_cmd(axis, &ck) / 2);"))
-    exe = fzbuild.build_random(tree, tmp_path / "bin")
+    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
     proc = fzbuild.run_random(exe, seed=1, ticks=20_000, bytes_runs=0, timeout=120)
     assert proc.returncode != 0
     assert "command of the power-up check's push" in proc.stderr, proc.stderr[-2000:]

@@ -74,22 +74,32 @@ def _prepare(tree: Path, work: Path) -> tuple[dict[str, Any], list[str]]:
     return data, inc
 
 
-def build_random(tree: Path, work: Path, cc: str = "gcc") -> Path:
-    """The sanitized random driver ``fz_random`` (tick + both byte-program interpreters)."""
+def _flags(flags: list[str], debug: bool) -> list[str]:
+    """``flags`` with ``-g`` only if ``debug``: debug information names the file and line of
+    each frame of a sanitizer's report and checks nothing (the code is the same without it);
+    it is a third of a build's CPU (tests build without it, ``make fuzz`` with it)."""
+    return [f for f in flags if debug or f != "-g"]
+
+
+def build_random(tree: Path, work: Path, cc: str = "gcc", debug: bool = True) -> Path:
+    """The sanitized random driver ``fz_random`` (tick + both byte-program interpreters);
+    ``debug``: with ``-g`` (:func:`_flags`)."""
     data, inc = _prepare(tree, work)
     exe = work / f"fz_random-{Path(cc).name}"
-    _compile([cc, *WARN, *SANITIZE, *inc, *_sources(tree, data),
+    _compile([cc, *WARN, *_flags(SANITIZE, debug), *inc, *_sources(tree, data),
               *(str(FUZZ_DIR / f) for f in ("fz_random.c", "fz_tick.c", "fz_encoder.c")),
               "-o", str(exe)])
     return exe
 
 
-def build_fuzzer(tree: Path, work: Path, harness: str, cc: str = "clang") -> Path:
-    """A libFuzzer target: ``harness`` is "tick" (whole tick) or "encoder" (encoder.c only)."""
+def build_fuzzer(tree: Path, work: Path, harness: str, cc: str = "clang",
+                 debug: bool = True) -> Path:
+    """A libFuzzer target: ``harness`` is "tick" (whole tick) or "encoder" (encoder.c only);
+    ``debug``: with ``-g`` (:func:`_flags`)."""
     data, inc = _prepare(tree, work)
     srcs = _sources(tree, data) if harness == "tick" else [str(tree / "encoder.c")]
     exe = work / f"fuzz_{harness}"
-    _compile([cc, *WARN, *LIBFUZZER, *inc, *srcs, str(FUZZ_DIR / HARNESSES[harness]),
+    _compile([cc, *WARN, *_flags(LIBFUZZER, debug), *inc, *srcs, str(FUZZ_DIR / HARNESSES[harness]),
               "-o", str(exe)])
     return exe
 
