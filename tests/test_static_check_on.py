@@ -6,8 +6,8 @@ CLIMBGEN_FAULT_CHECK = 1, which compiles the check's code in climbgen.c, climbge
 fault.h.  That tree goes through the tools, flags and deviation policy of
 tests/test_static_analysis.py (cppcheck --enable=all + MISRA, gcc -fanalyzer) in one build per
 integer model: cppcheck on AVR (16-bit int; also with avr-gcc's predefined macros) and
-Cortex-M0+ (32-bit; the host's 64-bit long adds nothing to the check's stdint code, and its
-MISRA run alone costs 15 s), the analyzer on host, AVR and Cortex-M0+; every other
+Cortex-M0+ (32-bit; the host's 64-bit long adds nothing to the check's stdint code), the
+analyzer on host, AVR and Cortex-M0+; every other
 configuration compiles the same files with other ports' mains, which the check does not change
 (the first test shows it).  Every finding must be a deviation of codegen/deviations.py for a tree with the
 check (``Deviation.files_for(True)``), and what differs from the default tree must occur.
