@@ -810,8 +810,9 @@ def _calls_reachable(objdump: str, root: str) -> set[str]:
 
 
 def test_avr_tick_path_has_no_64bit_helpers(tmp_path: Path) -> None:
-    """traj_step (the tick's part of the trajectory) reaches only 16x16->32 multiply helpers
-    on the ATmega328P; the 64-bit libgcc helpers stay in traj_prepare (main loop)."""
+    """traj_step (the tick's part of the trajectory) reaches no 64-bit libgcc helper on the
+    ATmega328P (its evaluation is the `mul`-step assembly, traj_asm_eval2, the time variable
+    a 16-bit product); the 64-bit helpers stay in traj_prepare (main loop)."""
     if shutil.which("avr-gcc") is None:
         missing("avr-gcc")
     d = write_tree("paper", tmp_path)
@@ -822,14 +823,17 @@ def test_avr_tick_path_has_no_64bit_helpers(tmp_path: Path) -> None:
                           check=True).stdout
     tick = _calls_reachable(dump, "traj_step")
     helpers = {c for c in tick if c.startswith("__")}
-    assert helpers and not {c for c in helpers if c.endswith(("di3", "di2", "di3_s8"))}, helpers
+    assert "traj_asm_eval2" in tick and any(c.startswith("traj_step_full") for c in tick), tick
+    assert not {c for c in helpers if c.endswith(("di3", "di2", "di3_s8"))}, helpers
     assert {c for c in _calls_reachable(dump, "traj_prepare") if c.endswith("di3")}  # control
 
 
 # ---- the ATmega's assembly Horner loop against the model, at the extremes -----------------
 
-def _horner_cases(degree: int, n: int = 320) -> list[int]:
-    """The results tests/cross/horner.c prints, from the model's horner() (same xorshift32)."""
+def _horner_cases(degree: int, n: int = 320) -> list[tuple[int, int]]:
+    """The (theta*, theta_ref) lines tests/cross/horner.c prints, from the model's horner()
+    (same xorshift32): two random coefficient sets per case, the second's top coefficient
+    replaced by the first's (c_ref[deg] = c_des[deg], as for every move)."""
     state = 2463534242
     extremes = (0, 1, -1, 255, -256, 256, 32768, -32768, 65535, -65535, 65534, -65534)
 
@@ -840,21 +844,29 @@ def _horner_cases(degree: int, n: int = 320) -> list[int]:
         state ^= (state << 5) & 0xFFFFFFFF
         return state
 
-    out = []
-    for i in range(n):
-        coeffs = []
-        for _ in range(degree + 1):
-            r_hi, r_lo = nxt(), nxt()
-            bits = 43 if i % 8 == 0 else 1 + nxt() % 43
-            mag = ((r_hi << 16) | (r_lo & 0xFFFF)) & ((1 << bits) - 1)
-            coeffs.append(-mag if r_lo & 0x10000 else mag)
-        pick = nxt()
-        v = extremes[(pick >> 1) % 12] if pick & 1 else (pick >> 1) % 131071 - 65535
+    def horner(coeffs: list[int], v: int, limit: float) -> int:
         b = coeffs[-1]          # tm.horner without its output-range check (|b| up to 2^46.5)
         for cj in reversed(coeffs[:-1]):
             b = cj + tm.mulv(b, v)
-        assert abs(b) < td.HORNER_LIMIT
-        out.append(((b + (1 << (td.GUARD_BITS - 1))) >> td.GUARD_BITS) & 0xFFFFFFFF)
+            assert abs(b) < limit
+        return ((b + (1 << (td.GUARD_BITS - 1))) >> td.GUARD_BITS) & 0xFFFFFFFF
+
+    out = []
+    for i in range(n):
+        sets = []
+        for top in (35, 43):    # theta* (40-bit Horner on the ATmega), theta_ref
+            coeffs = []
+            for _ in range(degree + 1):
+                r_hi, r_lo = nxt(), nxt()
+                bits = top if i % 8 == 0 else 1 + nxt() % top
+                mag = ((r_hi << 16) | (r_lo & 0xFFFF)) & ((1 << bits) - 1)
+                coeffs.append(-mag if r_lo & 0x10000 else mag)
+            sets.append(coeffs)
+        sets[1][-1] = sets[0][-1]
+        pick = nxt()
+        v = extremes[(pick >> 1) % 12] if pick & 1 else (pick >> 1) % 131071 - 65535
+        out.append((horner(sets[0], v, td.DES_HORNER_LIMIT),
+                    horner(sets[1], v, td.HORNER_LIMIT)))
     return out
 
 
@@ -863,9 +875,11 @@ def _horner_cases(degree: int, n: int = 320) -> list[int]:
 @pytest.mark.parametrize("variant", ["paper", "order5"])
 def test_avr_assembly_horner_matches_the_model_at_the_extremes(tmp_path: Path, variant: str,
                                                                machine: str) -> None:
-    """The ATmega328P's `mul`-step Horner loop (TRAJ_HORNER_AVR_ASM) and the 16-bit-limb C
-    (host, TRAJ_HORNER64=0) print the model's horner() for 320 coefficient sets with 1 .. 43
-    magnitude bits per coefficient, both signs, |v| up to 2^16 - 1."""
+    """The ATmega328P's `mul`-step Horner (TRAJ_HORNER_AVR_ASM: theta* on 40 bits and theta_ref
+    on 48 of one sample, with their shared first product) and the 16-bit-limb C (host,
+    TRAJ_HORNER64=0) print the model's horner() for 320 pairs of coefficient sets with 1 .. 35
+    (theta*) and 1 .. 43 (theta_ref) magnitude bits per coefficient, both signs, |v| up to
+    2^16 - 1."""
     name, opt, extra = RUNNERS[machine]
     t = targets.TARGETS[name]
     for tool in t.missing():
@@ -874,14 +888,14 @@ def test_avr_assembly_horner_matches_the_model_at_the_extremes(tmp_path: Path, v
     defines = ["-DTRAJ_HORNER64=0"] if machine == "host" else []
     out = targets.run_c(t, [CROSS_DIR / "horner.c"], tmp_path / "build", include=[d],
                         defines=defines, opt=opt, extra=extra)
-    words = out.split()
-    assert words[-1:] == ["END"], out[-200:]
-    got = [int(x, 16) for x in words[:-1]]
+    lines = out.split("\n")
+    assert "END" in lines, out[-200:]
+    got = [tuple(int(x, 16) for x in ln.split()) for ln in lines[:lines.index("END")]]
     want = _horner_cases(design(variant)["trajectory"]["degree"])
     assert len(got) == len(want)
     bad = [i for i, (g, w) in enumerate(zip(got, want)) if g != w]
     assert not bad, (f"{len(bad)} mismatches, first at case {bad[0]}: "
-                     f"{got[bad[0]]:08x} != {want[bad[0]]:08x}")
+                     f"{got[bad[0]]} != {want[bad[0]]}")
 
 
 def test_sigma_is_the_bit_length_of_n_minus_1() -> None:
