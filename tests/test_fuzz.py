@@ -32,7 +32,7 @@ MILLION = 1_000_000
 def paper(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], Path]:
     need_tool("gcc")
     tree, data = fwbuild.cached_tree(tmp_path_factory)
-    exe = fzbuild.build_random(tree, tmp_path_factory.mktemp("fz-paper"))
+    exe = fzbuild.build_random(tree, tmp_path_factory.mktemp("fz-paper"), debug=False)
     return tree, data, exe
 
 
@@ -91,7 +91,7 @@ def test_runaway_is_reached_without_the_plausibility_check(tmp_path: Path) -> No
     data = fwbuild.robot(fault_model_time_s=0)
     tree = tmp_path / "fw"
     fwbuild.generate(tree, data)
-    exe = fzbuild.build_random(tree, tmp_path / "bin")
+    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
     proc = fzbuild.run_random(exe, seed=1, ticks=200_000, bytes_runs=0, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = fzbuild.parse_random(proc.stdout)
@@ -111,7 +111,7 @@ def test_worst_case_corners_without_fault_detection(tmp_path: Path) -> None:
     data = fwbuild.robot(**off)
     tree = tmp_path / "fw"
     fwbuild.generate(tree, data)
-    exe = fzbuild.build_random(tree, tmp_path / "bin")
+    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
     proc = fzbuild.run_random(exe, seed=1, ticks=500_000, bytes_runs=0, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = fzbuild.parse_random(proc.stdout)
@@ -132,7 +132,7 @@ def test_other_code_paths_under_sanitizers(tmp_path: Path) -> None:
                          feedforward=False, queue_length=3, pwm_top=1023)
     tree = tmp_path / "fw"
     fwbuild.generate(tree, data)
-    exe = fzbuild.build_random(tree, tmp_path / "bin")
+    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
     proc = fzbuild.run_random(exe, seed=7, ticks=200_000, bytes_runs=100, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = fzbuild.parse_random(proc.stdout)
@@ -158,15 +158,21 @@ def test_checker_knows_every_bounded_signal(paper_data: dict) -> None:
         assert names == sorted(ax["bounds"]), "fz_check.h FZ_SIGNALS != design.json bounds"
 
 
+#: libFuzzer inputs per target (seed 1, from an empty corpus): what 6 s of -max_total_time ran
+#: on the 2-core CI machine (encoder 11993, tick 24307), as a count, so every run fuzzes the
+#: same inputs however loaded the machine is
+FUZZ_RUNS = {"encoder": 12_000, "tick": 24_500}
+
+
 @pytest.mark.parametrize("harness", sorted(fzbuild.HARNESSES))
 def test_libfuzzer_target_runs_clean(harness: str, tmp_path: Path,
                                      tmp_path_factory: pytest.TempPathFactory) -> None:
     tree, _ = fwbuild.cached_tree(tmp_path_factory)
     exe = need_libfuzzer(tree, tmp_path / "bin", harness)
-    status, err, stats = fzbuild.run_fuzzer(exe, tmp_path / "corpus", tmp_path, seconds=6,
-                                            timeout=120)
+    status, err, stats = fzbuild.run_fuzzer(exe, tmp_path / "corpus", tmp_path,
+                                            runs=FUZZ_RUNS[harness], seed=1, timeout=120)
     assert status == 0, err[-3000:]
-    assert stats.get("runs", 0) > 1000, err[-2000:]
+    assert stats.get("runs", 0) >= FUZZ_RUNS[harness], err[-2000:]
     print(f"\nfuzz_{harness}: {stats}")
 
 
