@@ -91,6 +91,23 @@ class Finding:
         return (self.tool, self.rule, self.file)
 
 
+def predefined_mismatches(compiler: list[str], macros: tuple[str, ...]) -> list[str]:
+    """The ``NAME=VALUE`` of ``macros`` that the compiler (its argv, e.g. ``[gcc]`` or
+    ``[avr-gcc, "-mmcu=atmega328p"]``) does not predefine so (``__GNUC__``: the compiler's
+    version, only its presence is checked)."""
+    out = subprocess.run([*compiler, "-dM", "-E", "-x", "c", "-"], input="", capture_output=True,
+                         text=True, check=True, timeout=60).stdout
+    defined = dict(re.findall(r"^#define (\w+) (.*)$", out, re.M))
+    bad = []
+    for macro in macros:
+        name, value = macro.split("=")
+        if name not in defined:
+            bad.append(f"{name}: not predefined")
+        elif name != "__GNUC__" and defined[name] != value:
+            bad.append(f"{name}: {defined[name]}, not {value}")
+    return bad
+
+
 def need_analysers() -> None:
     """cppcheck, gcc, arm-none-eabi-gcc and avr-libc's headers: skip without a tool locally
     (without the headers the AVR configurations are not -fanalyzer'd), fail in CI."""

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import re
 import shutil
-import subprocess
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -190,15 +189,7 @@ def test_every_build_macro_is_read_by_some_configuration(
 
 def test_host_macros_are_the_host_compilers() -> None:
     """static_tools.HOST_GCC_MACROS is what the host's gcc predefines (its version aside)."""
-    gcc = need_tool("gcc")
-    out = subprocess.run([gcc, "-dM", "-E", "-x", "c", "-"], input="", capture_output=True,
-                         text=True, check=True, timeout=60).stdout
-    defined = dict(re.findall(r"^#define (\w+) (.*)$", out, re.M))
-    for macro in st.HOST_GCC_MACROS:
-        name, value = macro.split("=")
-        assert name in defined, name
-        if name != "__GNUC__":                    # the compiler's version
-            assert defined[name] == value, (name, defined[name])
+    assert st.predefined_mismatches([need_tool("gcc")], st.HOST_GCC_MACROS) == []
 
 
 def test_a_translation_unit_is_shared_only_when_it_preprocesses_the_same(

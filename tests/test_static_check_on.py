@@ -20,7 +20,6 @@ the AVR build warning-free (the asm is GCC's: clang takes the C) and its analyze
 
 from __future__ import annotations
 
-import re
 import subprocess
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -110,15 +109,8 @@ def test_check_on_report_lists_its_own_deviations(on: tuple[Path, dict[str, Any]
 
 
 def test_avr_gcc_predefines_the_analysed_macros() -> None:
-    avr_gcc = need_tool("avr-gcc")
-    out = subprocess.run([avr_gcc, "-mmcu=atmega328p", "-dM", "-E", "-"], input="",
-                         capture_output=True, text=True, check=True, timeout=60).stdout
-    defined = dict(re.findall(r"^#define (\w+) (.*)$", out, re.M))
-    for macro in st.AVR_GCC_MACROS:
-        name, value = macro.split("=")
-        assert name in defined, name
-        if name != "__GNUC__":                    # the compiler's version
-            assert defined[name] == value, (name, defined[name])
+    assert st.predefined_mismatches([need_tool("avr-gcc"), "-mmcu=atmega328p"],
+                                    st.AVR_GCC_MACROS) == []
 
 
 @pytest.mark.parametrize("level", AVR_O_LEVELS)
