@@ -28,6 +28,18 @@ pytestmark = [pytest.mark.toolchain, pytest.mark.slow]  # clang sanitizers and l
 MILLION = 1_000_000
 
 
+def _random_run(data: dict[str, Any], tmp_path: Path, seed: int, ticks: int,
+                bytes_runs: int) -> dict[str, Any]:
+    """Generate ``data``'s tree, build the sanitized random driver, run ``ticks`` ticks with
+    ``seed`` (exit 0 required) and return its parsed summary."""
+    tree = tmp_path / "fw"
+    fwbuild.generate(tree, data)
+    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
+    proc = fzbuild.run_random(exe, seed=seed, ticks=ticks, bytes_runs=bytes_runs, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return fzbuild.parse_random(proc.stdout)
+
+
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], Path]:
     need_tool("gcc")
@@ -89,12 +101,7 @@ def test_runaway_is_reached_without_the_plausibility_check(tmp_path: Path) -> No
     """RUNAWAY is still reachable (and its reaction checked) where PLAUSIBILITY is off."""
     need_tool("gcc")
     data = fwbuild.robot(fault_model_time_s=0)
-    tree = tmp_path / "fw"
-    fwbuild.generate(tree, data)
-    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
-    proc = fzbuild.run_random(exe, seed=1, ticks=200_000, bytes_runs=0, timeout=120)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    res = fzbuild.parse_random(proc.stdout)
+    res = _random_run(data, tmp_path, seed=1, ticks=200_000, bytes_runs=0)
     runaway = next(b["bit"] for b in data["faults"]["bits"] if b["name"] == "RUNAWAY")
     plausibility = next(b["bit"] for b in data["faults"]["bits"] if b["name"] == "PLAUSIBILITY")
     for name in data["axis_order"]:
@@ -109,12 +116,7 @@ def test_worst_case_corners_without_fault_detection(tmp_path: Path) -> None:
     off = {"fault_stall_time_s": 0, "fault_runaway_time_s": 0, "fault_tracking_time_s": 0,
            "fault_jump_counts": 0, "fault_encoder_errors": 0, "fault_model_time_s": 0}
     data = fwbuild.robot(**off)
-    tree = tmp_path / "fw"
-    fwbuild.generate(tree, data)
-    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
-    proc = fzbuild.run_random(exe, seed=1, ticks=500_000, bytes_runs=0, timeout=120)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    res = fzbuild.parse_random(proc.stdout)
+    res = _random_run(data, tmp_path, seed=1, ticks=500_000, bytes_runs=0)
     for name in data["axis_order"]:
         b = data["axes"][name]["bounds"]
         assert res["faults"][name][0] == 0
@@ -130,12 +132,7 @@ def test_other_code_paths_under_sanitizers(tmp_path: Path) -> None:
                                           "pole": -30.0}},
                          zero_command="coast", min_duty=0.1, trajectory_order=5,
                          feedforward=False, queue_length=3, pwm_top=1023)
-    tree = tmp_path / "fw"
-    fwbuild.generate(tree, data)
-    exe = fzbuild.build_random(tree, tmp_path / "bin", debug=False)
-    proc = fzbuild.run_random(exe, seed=7, ticks=200_000, bytes_runs=100, timeout=120)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    res = fzbuild.parse_random(proc.stdout)
+    res = _random_run(data, tmp_path, seed=7, ticks=200_000, bytes_runs=100)
     assert res["ticks"] == 200_000
     assert res["peaks"][("wheel", "u")][0] == 16384
     assert res["evaluated"]["wheel"][1] == 0          # feedforward off: theta_ref = theta*
