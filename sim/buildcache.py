@@ -66,6 +66,18 @@ def is_host_file(path: str) -> bool:
             or ("/" not in path and path.endswith((".c", ".h"))))
 
 
+def tree_files(tree: Path) -> dict[str, str]:
+    """The files of the generated tree on disk at ``tree`` that :func:`is_host_file` accepts
+    (relative POSIX path -> text): what :func:`host_library` needs to build that tree's
+    library, edits included."""
+    files = {}
+    for path in sorted(p for p in tree.rglob("*") if p.is_file()):
+        rel = path.relative_to(tree).as_posix()
+        if is_host_file(rel):
+            files[rel] = path.read_text(encoding="utf-8")
+    return files
+
+
 @functools.lru_cache(maxsize=None)
 def _compiler_id(cc: str) -> str:
     try:

@@ -313,7 +313,7 @@ def tick_vector(tick_unit: tick.TickUut, tmp_path_factory: pytest.TempPathFactor
     need_target("host")
     need_tool("make")
     work = tmp_path_factory.mktemp("tick-work")
-    cases = tick_unit.cases(SEED, work / "cosim")
+    cases = tick_unit.cases(SEED, closed_loop=True)
     return cases, run.reference(tick_unit, cases, tick_unit.tree, work)
 
 
@@ -391,7 +391,7 @@ def checked_tick(tmp_path_factory: pytest.TempPathFactory
     unit = {u.name: u for u in run.units(run.load_design(tree), tree)}["tick"]
     work = tmp_path_factory.mktemp("tick-check-work")
     n = len(unit.axes)
-    cases = [c for c in unit.cases(SEED, work / "cosim")
+    cases = [c for c in unit.cases(SEED, closed_loop=True)
              if c.name in ("cosim_case2_and_back", "counter_max_steps", "long_idle")]
     cases.append(tick._counter_case("check_reversed", "the encoder counts against the push",
                                     [500] * n, [[-1] * n] * 200))

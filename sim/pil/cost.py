@@ -73,7 +73,7 @@ class CostVector:
 
 def cost_vector(u: Uut, tree: Path, work: Path) -> CostVector:
     """The unit's cost vector and the reference its result hash must match."""
-    cases = u.cost_cases(work / "cost" / u.name / "cosim")
+    cases = u.cost_cases(closed_loop=True)
     return CostVector(cases, reference(u, cases, tree, work / "cost-reference"))
 
 
@@ -281,7 +281,7 @@ def case3_keys(tree: Path, work: Path) -> dict[str, float]:
         return {}
     design = load_design(tree)
     u = next(x for x in units(design, tree) if isinstance(x, TickUut))
-    cases = [case3_cost_case(u, work / "case3-cosim")]
+    cases = [case3_cost_case(u)]
     vec = CostVector(cases, reference(u, cases, tree, work / "case3-reference"))
     got, _, _ = measure(u, t, tree, work / "case3", vec)
     return case_keys(got, cases)

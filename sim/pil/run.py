@@ -152,7 +152,7 @@ def back_to_back(tree: Path, work: Path, target_names: list[str] | None = None,
     results = []
     for u in found:
         try:
-            cases = u.cases(seed, work / u.name / "cosim")
+            cases = u.cases(seed, closed_loop=True)
             records = reference(u, cases, tree, work)
         except PilError as exc:
             results.append(Outcome(u.name, "-", ok=False, message=str(exc)))

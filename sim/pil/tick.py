@@ -171,11 +171,11 @@ class TickUut(Uut):
         return ""
 
     # -- vectors -------------------------------------------------------------------------
-    def cases(self, seed: int, work: Path | None = None) -> list[Case]:
-        return tick_cases(self, seed, work)
+    def cases(self, seed: int, closed_loop: bool = False) -> list[Case]:
+        return tick_cases(self, seed, closed_loop)
 
-    def cost_cases(self, work: Path | None = None) -> list[Case]:
-        return tick_cost_cases(self, work)
+    def cost_cases(self, closed_loop: bool = False) -> list[Case]:
+        return tick_cost_cases(self, closed_loop)
 
 
 def _start(fault_cfg: list[dict[str, Any]], n: int) -> list[FaultModel]:
@@ -224,11 +224,15 @@ def _counter_case(name: str, purpose: str, c0: list[int], deltas: list[list[int]
     return case
 
 
-def cosim_tick_case(u: TickUut, work: Path, name: str, moves: list[tuple[int, int, int, int]],
+def cosim_tick_case(u: TickUut, name: str, moves: list[tuple[int, int, int, int]],
                     n: int, c0: list[int]) -> Case:
     """Closed loop: the generated tick, built for the host (ctypes, sim/harness.py), drives the
-    nonlinear plant (sim/plant.py); the counters it saw and the moves become the vector."""
-    from climbgen.sim.harness import BuildError, HostFirmware, build_host
+    nonlinear plant (sim/plant.py); the counters it saw and the moves become the vector.  The
+    tree's host library comes from the firmware build cache (climbgen.sim.buildcache, keyed by
+    the tree's files): built once per distinct tree, as for ``climbgen sim``."""
+    from climbgen.codegen.output import OutputError
+    from climbgen.sim import buildcache
+    from climbgen.sim.harness import BuildError, HostFirmware
     from climbgen.sim.plant import BridgeInput
 
     from .cases import plant_for
@@ -237,8 +241,8 @@ def cosim_tick_case(u: TickUut, work: Path, name: str, moves: list[tuple[int, in
     if u.tree is None:
         raise ValueError("the tick's co-simulation vector needs the generated tree")
     try:
-        lib = build_host(u.tree, work / "host-harness")
-    except (BuildError, OSError) as exc:
+        lib = buildcache.host_library(buildcache.tree_files(u.tree))
+    except (BuildError, OutputError, OSError) as exc:
         raise PilError(f"tick co-simulation: the host build failed: {exc}") from None
     fw = HostFirmware(lib)
     plant = plant_for(u.design, c0)
@@ -260,17 +264,17 @@ def cosim_tick_case(u: TickUut, work: Path, name: str, moves: list[tuple[int, in
     return case
 
 
-def tick_cases(u: TickUut, seed: int, work: Path | None) -> list[Case]:
+def tick_cases(u: TickUut, seed: int, closed_loop: bool) -> list[Case]:
     """Full tick vector: closed-loop co-simulation, counter wraps, speed limits, the motion queue,
     long idle, seeded random counters and moves."""
     n = len(u.axes)
     cpr = [int(u.design["axes"][a]["counts_per_rev"]) for a in u.axes]
     rng = random.Random(seed * 7919 + 3)
     out: list[Case] = []
-    if work is not None:
+    if closed_loop:
         turn = [c // 6 for c in cpr]              # pi/3, the paper's move
         moves = [(i, turn[i], 800, 200) for i in range(n)] + [(i, 0, 1, 0) for i in range(n)]
-        out.append(cosim_tick_case(u, work, "cosim_case2_and_back", moves, 2200, [0] * n))
+        out.append(cosim_tick_case(u, "cosim_case2_and_back", moves, 2200, [0] * n))
     up = [[8 + i for i in range(n)]] * 300
     out.append(_counter_case("counter_wrap_up", "16-bit counters through 65535 -> 0 while a "
                              "move runs", [65535 - 1200] * n, up,
@@ -306,15 +310,15 @@ def tick_cases(u: TickUut, seed: int, work: Path | None) -> list[Case]:
     return out
 
 
-def tick_cost_cases(u: TickUut, work: Path | None) -> list[Case]:
+def tick_cost_cases(u: TickUut, closed_loop: bool) -> list[Case]:
     """Cost vector of the tick: a closed-loop move (or an open-loop one) and random counters."""
     n = len(u.axes)
     cpr = [int(u.design["axes"][a]["counts_per_rev"]) for a in u.axes]
     rng = random.Random(11)
     moves = [(i, cpr[i] // 6, 200, 0) for i in range(n)]
     out: list[Case] = []
-    if work is not None:
-        out.append(cosim_tick_case(u, work, "cosim_move", moves, 250, [0] * n))
+    if closed_loop:
+        out.append(cosim_tick_case(u, "cosim_move", moves, 250, [0] * n))
     else:
         out.append(_counter_case("move", "open-loop move", [0] * n, [[1] * n] * 250,
                                  [(0, 0, m) for m in moves]))
@@ -344,7 +348,7 @@ def full_queue_case(u: TickUut) -> Case:
                          "the same tick on all axes", [0] * n, deltas, moves)
 
 
-def case3_cost_case(u: TickUut, work: Path) -> Case:
+def case3_cost_case(u: TickUut) -> Case:
     """The paper's case 3 (three moves of pi/3 up, three down, 0.8 s each, 0.4 s rest), closed
     loop against the plant: the mean tick during it (`make bench`, AVR only: a whole case-3
     instruction trace of QEMU would take gigabytes)."""
@@ -357,4 +361,4 @@ def case3_cost_case(u: TickUut, work: Path) -> Case:
     moves = [(i, int(round(m.target_rad * cpr[i] / (2 * math.pi))),
               int(round(m.duration_s / ts)), int(round(m.dwell_s / ts)))
              for m in sc.moves for i in range(n)]
-    return cosim_tick_case(u, work, "case3", moves, int(round(sc.duration_s / ts)), [0] * n)
+    return cosim_tick_case(u, "case3", moves, int(round(sc.duration_s / ts)), [0] * n)

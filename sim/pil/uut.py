@@ -92,12 +92,13 @@ class Uut:
         """Check a host reference against partial models: '' or the first problem."""
         return ""
 
-    def cases(self, seed: int, work: Path | None = None) -> list[Case]:
-        """The full back-to-back vector (edge cases and seeded random sequences); ``work`` is
-        a scratch directory for co-simulation builds (None: no closed-loop cases)."""
+    def cases(self, seed: int, closed_loop: bool = False) -> list[Case]:
+        """The full back-to-back vector (edge cases and seeded random sequences);
+        ``closed_loop``: with the cases co-simulated against the plant (their host library
+        comes from the firmware build cache, climbgen.sim.buildcache)."""
         raise NotImplementedError
 
-    def cost_cases(self, work: Path | None = None) -> list[Case]:
+    def cost_cases(self, closed_loop: bool = False) -> list[Case]:
         """A shorter, representative vector for cost measurement."""
         raise NotImplementedError
 
@@ -184,8 +185,8 @@ class ControllerUut(Uut):
     def model(self) -> ControllerModel:
         return ControllerModel(self.plans())
 
-    def cases(self, seed: int, work: Path | None = None) -> list[Case]:
+    def cases(self, seed: int, closed_loop: bool = False) -> list[Case]:
         return casegen.controller_cases(self.design, self.plans(), seed)
 
-    def cost_cases(self, work: Path | None = None) -> list[Case]:
+    def cost_cases(self, closed_loop: bool = False) -> list[Case]:
         return casegen.controller_cost_cases(self.design, self.plans())
