@@ -64,10 +64,11 @@ def available() -> bool:
 
 
 def runner(work: Path) -> Path:
-    """The libsimavr stack meter (support/simavr_stack.c), built once per work dir."""
+    """The libsimavr stack meter (support/simavr_stack.c), built once
+    (:func:`climbgen.sim.pil.targets.cached_simavr_tool`)."""
     sup = targets.SUPPORT
-    return targets.simavr_tool(work / "simavr_stack", [sup / "simavr_stack.c",
-                                                       sup / "simavr_board.c"])
+    return targets.cached_simavr_tool("simavr_stack", [sup / "simavr_stack.c",
+                                                       sup / "simavr_board.c"], work)
 
 
 def measure(elf: Path, work: Path, seconds: float, a_mask: int, b_mask: int) -> RamBudget:

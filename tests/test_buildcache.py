@@ -197,3 +197,24 @@ def test_warm_sim_in_a_new_process_derives_nothing(tmp_path: Path, build_cache: 
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "sim" / "case2.png").stat().st_size > 10000
+
+
+def test_a_generated_tree_on_disk_is_the_entry_of_its_design(tmp_path: Path,
+                                                              builds: list[dict[str, str]]) -> None:
+    """The PIL tick's co-simulation asks for a tree's library by the tree's files on disk
+    (tree_files): the same entry as ``climbgen sim``'s rendering of that design, and an edited
+    file a new one."""
+    spec = config.paper_robot()
+    data = pipeline.build(spec)
+    tree = tmp_path / "fw"
+    output.write_tree(tree, render.render(data))
+    (tree / "COST.md").write_text("not a host file\n")
+    files = buildcache.tree_files(tree)
+    assert files == render.render(data, only=buildcache.is_host_file)
+    lib = buildcache.host_library(files, tmp_path / "cache")
+    assert buildcache.host_library(render.render(data, only=buildcache.is_host_file),
+                                   tmp_path / "cache") == lib and len(builds) == 1
+    cfg = tree / "climbgen_config.h"
+    cfg.write_text(cfg.read_text() + "/* edited */\n")
+    assert buildcache.host_library(buildcache.tree_files(tree), tmp_path / "cache") != lib
+    assert len(builds) == 2

@@ -53,7 +53,7 @@ def test_hold_agrees_with_the_cosimulation(work: Path, paper_spec: config.RobotS
     """Holding against gravity: the emulated image's metrics within half a count of the host's,
     every sample present, the trace's counts those of the wheel angle."""
     res = run.run(HOLD, paper_spec, work)
-    _, host = cosim.run(HOLD, paper_spec, work)
+    _, host = cosim.run(HOLD, paper_spec)   # the session's build cache
     assert res.evidence["complete"] and len(res.trace.t_s) == 300
     assert res.evidence["ticks"] >= 1300 and res.evidence["ticks_run"] >= 1300
     for name, m in host.items():
@@ -79,7 +79,7 @@ def test_paper_cases_in_real_time_and_agree(work: Path, paper_spec: config.Robot
                                             slice_s: float, paper_run) -> None:
     sc = replace(scenarios.BUILTIN[name], duration_s=slice_s)
     res = run.run(sc, paper_spec, work)
-    _, host = cosim.run(sc, paper_spec, work)
+    _, host = cosim.run(sc, paper_spec)     # the session's build cache
     assert res.evidence["tick_overruns"] == 0
     assert res.evidence["encoder_edges_lost"] == 0
     assert res.evidence["complete"]

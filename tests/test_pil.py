@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 import fwbuild
 from conftest import ROOT, need_target, need_tool, run_cli, write_tree
 from climbgen.codegen import output, render
+from climbgen.codegen.jinja_cache import cache_root
 from climbgen.codegen.models.gpi import wrapdiff32
 from climbgen.sim import bench_sizes
 from climbgen.sim.pil import compare, cost, run, targets, tick, uut, vectors
@@ -173,6 +174,20 @@ def test_a_broken_vector_stops_the_target(unit: uut.ControllerUut, paper_tree: P
                          vectors.c_source(data, "truncated"), tmp_path)
     res = targets.run(prog, tmp_path)
     assert res.status == 2 and res.text.splitlines()[-1].startswith("! ")
+
+
+def test_the_simavr_runner_is_built_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every AVR run of every work directory shares one runner in the climbgen cache; with an
+    unusable cache it is built in the work directory."""
+    need_target("avr")
+    exe = targets.simavr_runner(tmp_path / "a")
+    assert exe == targets.simavr_runner(tmp_path / "b") and exe.is_file()
+    assert exe.parent == cache_root() / "simavr" and not (tmp_path / "a").exists()
+    blocker = tmp_path / "not a directory"
+    blocker.write_text("")
+    monkeypatch.setenv("CLIMBGEN_CACHE_DIR", str(blocker))
+    assert targets.simavr_runner(tmp_path / "c") == tmp_path / "c" / "pil_simavr"
+    assert (tmp_path / "c" / "pil_simavr").is_file()
 
 
 # --------------------------------------------------------------------------- three builds

@@ -57,10 +57,11 @@ def test_no_admissible_pole(monkeypatch, tmp_path: Path) -> None:
     assert "no admissible pole" in tune.snippet(config.paper_robot(), res)
 
 
-def test_one_real_point(tmp_path: Path) -> None:
-    """run_once co-simulates: the measured noise is near the analytic one, margins are filled."""
+def test_one_real_point(build_cache: Path) -> None:
+    """run_once co-simulates: the measured noise is near the analytic one, margins are filled
+    (the paper's poles: its library is the session's, see conftest.build_cache)."""
     pts = tune.run_once(tune.with_poles(config.paper_robot(), {"left": -50.0, "right": -50.0}),
-                        scenarios.BUILTIN["case2"], tmp_path)
+                        scenarios.BUILTIN["case2"], build_cache)
     for pt in pts:
         assert pt.pole == -50.0 and 0 < pt.max_abs_u < 1
         assert pt.u_noise_rms == pytest.approx(pt.u_noise_analytic, rel=0.15)

@@ -28,15 +28,19 @@ build raises :class:`BuildError`: one line naming the step, then the compiler's 
 
 from __future__ import annotations
 
+import hashlib
+import os
 import re
 import shutil
 import subprocess
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
 from climbgen.codegen.firmware_data import WARN_FLAGS  # noqa: E402
+from climbgen.codegen.jinja_cache import cache_root
 from climbgen.codegen.output import write_files
 
 SUPPORT = Path(__file__).resolve().parent / "support"
@@ -292,11 +296,39 @@ def simavr_tool(exe: Path, sources: Sequence[Path], include: Sequence[Path] = ()
     return exe
 
 
+def cached_simavr_tool(name: str, sources: Sequence[Path], work: Path) -> Path:
+    """A libsimavr program of support sources only (:func:`simavr_tool`), built once per
+    distinct text of its sources, support/simavr_board.h, this module, libsimavr's sim_avr.h
+    and the host compiler's version into the climbgen cache (``<cache>/simavr/<name>-<hash>``,
+    see climbgen.sim.buildcache), then shared by every run and process.  Built in a private
+    directory and renamed into place (no process sees half a program); built in ``work``
+    instead if the cache cannot be written."""
+    h = hashlib.sha256(subprocess.run(["gcc", "--version"], capture_output=True,
+                                      text=True).stdout.encode())
+    # the flags (this file) and libsimavr's header (the layout of avr_t) count too
+    for src in (*sources, SUPPORT / "simavr_board.h", Path(__file__),
+                SIMAVR_INCLUDE / "sim_avr.h"):
+        h.update(b"\0" + src.name.encode() + b"\0" + src.read_bytes())
+    exe = cache_root() / "simavr" / f"{name}-{h.hexdigest()[:16]}"
+    if exe.is_file():
+        return exe
+    try:
+        exe.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=exe.parent))
+    except OSError:
+        return simavr_tool(work / name, sources)
+    try:
+        os.replace(simavr_tool(tmp / name, sources), exe)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return exe
+
+
 def simavr_runner(work: Path) -> Path:
-    """The libsimavr runner of every AVR program (support/simavr_runner.c), built once per
-    work dir."""
-    return simavr_tool(work / "pil_simavr",
-                       [SUPPORT / "simavr_runner.c", SUPPORT / "simavr_board.c"])
+    """The libsimavr runner of every AVR program (support/simavr_runner.c), built once
+    (:func:`cached_simavr_tool`)."""
+    return cached_simavr_tool("pil_simavr", [SUPPORT / "simavr_runner.c",
+                                             SUPPORT / "simavr_board.c"], work)
 
 
 def run(prog: Program, work: Path, marks: bool = False, trace: Path | None = None,
