@@ -155,10 +155,13 @@ def test_checker_knows_every_bounded_signal(paper_data: dict) -> None:
         assert names == sorted(ax["bounds"]), "fz_check.h FZ_SIGNALS != design.json bounds"
 
 
-#: libFuzzer inputs per target (seed 1, from an empty corpus): what 6 s of -max_total_time ran
-#: on the 2-core CI machine (encoder 11993, tick 24307), as a count, so every run fuzzes the
-#: same inputs however loaded the machine is
-FUZZ_RUNS = {"encoder": 12_000, "tick": 24_500}
+#: libFuzzer inputs per target (seed 1, from an empty corpus), as a count, so every run fuzzes
+#: the same inputs however loaded the machine is.  tick: what 6 s of -max_total_time ran on the
+#: 2-core CI machine (24307); its coverage still grows there (481 features at 6 000 runs, 483 at
+#: 12 000, 594 at 24 500).  encoder: twice the count at which its coverage stops growing (51
+#: features from 2 000 runs on, the same at 4 000, 12 000 and 24 500), where 12 000 runs cost
+#: 6.4 s of CPU and 4 000 cost 0.9 s (the inputs grow longer as it runs)
+FUZZ_RUNS = {"encoder": 4_000, "tick": 24_500}
 
 
 @pytest.mark.parametrize("harness", sorted(fzbuild.HARNESSES))
