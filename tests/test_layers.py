@@ -10,6 +10,7 @@ the test reads the same under any import names.
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 from climbgen import codegen
@@ -38,10 +39,22 @@ def _module_names() -> dict[str, Path]:
 MODULES = _module_names()
 
 
+def _segment(lines: list[bytes], node: ast.stmt) -> str:
+    """The source text of ``node`` (what ``ast.get_source_segment`` returns, from lines split
+    once: that function splits the whole file again on every call, and this walk makes ~500)."""
+    first, last = node.lineno - 1, (node.end_lineno or node.lineno) - 1
+    end = node.end_col_offset if node.end_col_offset is not None else len(lines[last])
+    if first == last:
+        return lines[first][node.col_offset:end].decode("utf-8")
+    return b"".join([lines[first][node.col_offset:], *lines[first + 1:last],
+                     lines[last][:end]]).decode("utf-8")
+
+
 def _imports(name: str, path: Path) -> list[tuple[str, int, str]]:
     """(imported project module, line, source text) of every import in ``path``."""
     package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
     source = path.read_text(encoding="utf-8")
+    lines = source.encode("utf-8").splitlines(keepends=True)
     out = []
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
@@ -58,7 +71,7 @@ def _imports(name: str, path: Path) -> list[tuple[str, int, str]]:
             while t and t not in MODULES:          # `import codegen.model.x` -> the module
                 t = t.rpartition(".")[0]
             if t:
-                out.append((t, node.lineno, ast.get_source_segment(source, node) or ""))
+                out.append((t, node.lineno, _segment(lines, node)))
     return out
 
 
@@ -66,7 +79,11 @@ def _layer(module: str) -> str:
     return MODULES[module].resolve().relative_to(ROOT.resolve()).parts[0]
 
 
-GRAPH = {m: _imports(m, p) for m, p in MODULES.items()}
+@functools.cache
+def _graph() -> dict[str, list[tuple[str, int, str]]]:
+    """Module -> its imports (read when a test asks, not when the file is collected: every
+    pytest-xdist worker collects it)."""
+    return {m: _imports(m, p) for m, p in MODULES.items()}
 
 
 def test_the_layers_are_the_documented_folders() -> None:
@@ -78,7 +95,7 @@ def test_every_import_points_down() -> None:
     """The generator imports nothing of the simulator or the CLI; the simulator nothing of the
     CLI (it may use the generator)."""
     upward = [f"{MODULES[m].relative_to(ROOT)}:{line}: {text}"
-              for m, edges in GRAPH.items() for t, line, text in edges
+              for m, edges in _graph().items() for t, line, text in edges
               if LAYERS[_layer(t)] > LAYERS[_layer(m)]]
     assert not upward, "imports that point up a layer:\n" + "\n".join(upward)
 
@@ -93,7 +110,7 @@ def test_no_import_cycles() -> None:
     def visit(v: str) -> None:
         index[v] = low[v] = len(index)
         stack.append(v)
-        for w in {t for t, _, _ in GRAPH[v]} - {v}:
+        for w in {t for t, _, _ in _graph()[v]} - {v}:
             if w not in index:
                 visit(w)
                 low[v] = min(low[v], low[w])
@@ -109,7 +126,7 @@ def test_no_import_cycles() -> None:
             if len(comp) > 1:
                 cycles.append(sorted(comp))
 
-    for v in sorted(GRAPH):
+    for v in sorted(_graph()):
         if v not in index:
             visit(v)
     assert not cycles, f"import cycles: {cycles}"
