@@ -86,7 +86,8 @@ def measure(u: Uut, t: Target, tree: Path, work: Path,
     data = vectors.encode(cases, nin)
     wdir = work / "cost" / u.name / t.name
     prog = targets.build(t, u.sources(tree), tree, u.driver(),
-                         vectors.c_source(data, f"{u.name} cost vector"), wdir, quiet=True)
+                         vectors.c_source(data, f"{u.name} cost vector"), wdir, quiet=True,
+                         line_tables=True)
     nprobes = len(u.probes) + 1
     generated = {s.stem for s in u.sources(tree)}
     profile: dict[int, dict[int, int]] = defaultdict(lambda: defaultdict(int))

@@ -17,9 +17,11 @@ avr      avr-gcc -mmcu=atmega328p -Os                 libsimavr (support/simavr_
 ======== ============================================ =========================================
 
 Every source (generated and support) is compiled with the project's strict warning set into its
-own object (``-g -ffunction-sections -fdata-sections -fstack-usage``; ``-g`` adds line tables for
-the cost split and does not change the code), so that sizes and stack depth can be read per
-module; the link drops what is unused.  Emulators always run under ``timeout``.  A plain
+own object (``-ffunction-sections -fdata-sections -fstack-usage``), so that sizes and stack depth
+can be read per module; the link drops what is unused.  The cost runs add ``-g``
+(:data:`LINE_TABLES`, ``build(..., line_tables=True)``): their split by source line needs the
+line tables, which do not change the code; nothing else reads them, so the other builds, a
+fifth cheaper on the host, leave them out.  Emulators always run under ``timeout``.  A plain
 program (:func:`build_elf` with ``stdio``) gets the target's C runtime from support/: on
 Cortex-M ``arm_startup.c`` (vector table, reset, semihosting stdout, exit status), on the
 ATmega328P ``avr_stdio.c`` (stdout on USART0, ``exit()`` stops simavr with its status).  A failed
@@ -49,8 +51,10 @@ STRICT = list(WARN_FLAGS)   # the one warning set (codegen/firmware_data.py)
 AVR_HZ = 16_000_000
 RUN_TIMEOUT_S = 120
 BUILD_TIMEOUT_S = 300
-#: Per-object flags of every target build (line tables, per-function sections, stack usage).
-OBJECT_FLAGS = ("-g", "-ffunction-sections", "-fdata-sections", "-fstack-usage")
+#: Per-object flags of every target build (per-function sections, stack usage).
+OBJECT_FLAGS = ("-ffunction-sections", "-fdata-sections", "-fstack-usage")
+#: Added to :data:`OBJECT_FLAGS` where a program's cost is split by source line.
+LINE_TABLES = ("-g",)
 SIMAVR_INCLUDE = Path("/usr/include/simavr")
 #: Lines of compiler output a BuildError keeps (from the first error on).
 ERROR_LINES = 12
@@ -172,10 +176,13 @@ def _tool(cmd: list[str], what: str, timeout: float = BUILD_TIMEOUT_S) -> None:
 
 def compile_c(t: Target, src: Path, obj: Path, include: Sequence[Path] = (),
               defines: Sequence[str] = (), warn: Sequence[str] = STRICT,
-              extra: Sequence[str] = (), opt: str | None = None) -> Path:
+              extra: Sequence[str] = (), opt: str | None = None,
+              line_tables: bool = False) -> Path:
     """Compile one source into ``obj`` with the target's compiler, ``warn`` (default: the
-    project's strict set), ``opt`` (default: the target's) and :data:`OBJECT_FLAGS`."""
-    _tool([*t.cc, *warn, opt or t.opt, *OBJECT_FLAGS, *extra, *(f"-I{i}" for i in include),
+    project's strict set), ``opt`` (default: the target's) and :data:`OBJECT_FLAGS` (and
+    :data:`LINE_TABLES` with ``line_tables``)."""
+    debug = LINE_TABLES if line_tables else ()
+    _tool([*t.cc, *warn, opt or t.opt, *debug, *OBJECT_FLAGS, *extra, *(f"-I{i}" for i in include),
            *defines, "-c", str(src), "-o", str(obj)], f"{t.name}: compiling {src.name}")
     return obj
 
@@ -211,12 +218,14 @@ def _modules(sources: Mapping[str, Path] | Sequence[Path]) -> dict[str, Path]:
 def build_elf(t: Target, sources: Mapping[str, Path] | Sequence[Path], work: Path,
               include: Sequence[Path] = (), defines: Sequence[str] = (),
               warn: Sequence[str] = STRICT, extra: Sequence[str] = (), opt: str | None = None,
-              stdio: bool = True, name: str = "program.elf") -> Program:
+              stdio: bool = True, name: str = "program.elf",
+              line_tables: bool = False) -> Program:
     """Compile every source into its own object under ``work`` and link ``work/name``.
 
     sources: paths, or module name -> path (the object's name, e.g. for the cost split).
     stdio: add the target's :func:`runtime` (a plain program; PIL programs bring their port).
     extra: flags for the compiler and the linker (e.g. sanitizers).
+    line_tables: compile with :data:`LINE_TABLES` (a program whose cost is split by line).
     """
     missing = t.missing()
     if missing:
@@ -226,8 +235,8 @@ def build_elf(t: Target, sources: Mapping[str, Path] | Sequence[Path], work: Pat
     if stdio:
         mods.update(runtime(t))
     include = [*include, *([] if SUPPORT in include else [SUPPORT])]
-    objects = {mod: compile_c(t, src, work / f"{mod}.o", include, defines, warn, extra, opt)
-               for mod, src in mods.items()}
+    objects = {mod: compile_c(t, src, work / f"{mod}.o", include, defines, warn, extra, opt,
+                              line_tables) for mod, src in mods.items()}
     elf = link(t, list(objects.values()), work / name, extra, opt)
     return Program(t, elf, objects)
 
@@ -244,10 +253,12 @@ def _check_fits(t: Target, elf: Path) -> None:
 
 
 def build(t: Target, generated: list[Path], tree: Path, driver: dict[str, str],
-          vector_c: str, work: Path, quiet: bool = False) -> Program:
+          vector_c: str, work: Path, quiet: bool = False,
+          line_tables: bool = False) -> Program:
     """The PIL program: the generated sources, the driver, the vector and the support code.
 
     quiet: build the runner with PIL_QUIET (cost runs: no per-step text, only the hash).
+    line_tables: with :data:`LINE_TABLES` (cost runs: the split by source line).
     """
     missing = t.missing()
     if missing:
@@ -266,7 +277,7 @@ def build(t: Target, generated: list[Path], tree: Path, driver: dict[str, str],
     if t.runner == "qemu":
         sources.update(runtime(t))
     prog = build_elf(t, sources, work, [work, SUPPORT, tree], defines, stdio=False,
-                     name="pil.elf")
+                     name="pil.elf", line_tables=line_tables)
     if t.flash_limit:
         _check_fits(t, prog.elf)
     return prog
