@@ -330,16 +330,21 @@ def split(cases: Sequence[Case], nin: int, budget: int | None) -> list[tuple[int
     """
     if budget is None:
         return [(0, list(cases))]
+    # a vector's bytecode is its cases' (each encoded with its own id) and one OP_END byte, so
+    # a chunk's size is the sum of its cases' sizes, each encoded once
+    sizes = [len(encode([case], nin, i)) - 1 for i, case in enumerate(cases)]
     chunks: list[tuple[int, list[Case]]] = []
     cur: list[Case] = []
     start = 0
+    used = 1                                   # OP_END
     for i, case in enumerate(cases):
-        if cur and len(encode([*cur, case], nin, start)) > budget:
+        if cur and used + sizes[i] > budget:
             chunks.append((start, cur))
-            cur, start = [], i
-        if len(encode([case], nin, i)) > budget:
+            cur, start, used = [], i, 1
+        if 1 + sizes[i] > budget:
             raise ValueError(f"case '{case.name}' alone needs more than {budget} bytes")
         cur.append(case)
+        used += sizes[i]
     if cur:
         chunks.append((start, cur))
     return chunks
