@@ -21,7 +21,10 @@ own object (``-ffunction-sections -fdata-sections -fstack-usage``), so that size
 can be read per module; the link drops what is unused.  The cost runs add ``-g``
 (:data:`LINE_TABLES`, ``build(..., line_tables=True)``): their split by source line needs the
 line tables, which do not change the code; nothing else reads them, so the other builds, a
-fifth cheaper on the host, leave them out.  Emulators always run under ``timeout``.  A plain
+fifth cheaper on the host, leave them out.  A PIL program without line tables is built once
+per process for the same bytes (target, defines, sources, driver, vector, headers, support:
+:func:`build`), e.g. a unit's host reference and its host run.  Emulators always run under
+``timeout``.  A plain
 program (:func:`build_elf` with ``stdio``) gets the target's C runtime from support/: on
 Cortex-M ``arm_startup.c`` (vector table, reset, semihosting stdout, exit status), on the
 ATmega328P ``avr_stdio.c`` (stdout on USART0, ``exit()`` stops simavr with its status).  A failed
@@ -276,11 +279,54 @@ def build(t: Target, generated: list[Path], tree: Path, driver: dict[str, str],
                     "pil_port": SUPPORT / port[t.runner]})
     if t.runner == "qemu":
         sources.update(runtime(t))
-    prog = build_elf(t, sources, work, [work, SUPPORT, tree], defines, stdio=False,
-                     name="pil.elf", line_tables=line_tables)
-    if t.flash_limit:
-        _check_fits(t, prog.elf)
+    # a cost run's line tables name its paths: built every time; any other program once
+    key = None if line_tables else _program_key(t, sources, [work / n for n in driver], tree,
+                                                defines)
+    prog = None if key is None else _built_before(key)
+    if prog is None:
+        prog = build_elf(t, sources, work, [work, SUPPORT, tree], defines, stdio=False,
+                         name="pil.elf", line_tables=line_tables)
+        if t.flash_limit:
+            _check_fits(t, prog.elf)
+        if key is not None:
+            _PROGRAMS[key] = (prog, _digest(prog.elf))
     return prog
+
+
+#: The PIL programs this process built: key (:func:`_program_key`) -> (program, its ELF's hash).
+_PROGRAMS: dict[str, tuple[Program, str]] = {}
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _program_key(t: Target, sources: Mapping[str, Path], driver: Sequence[Path], tree: Path,
+                 defines: Sequence[str]) -> str:
+    """What a PIL program without line tables is made of, wherever its files are: the target
+    and its compiler, the defines, every source (module name and bytes), the driver's files, the tree's headers
+    and the support files."""
+    h = hashlib.sha256(repr((t, shutil.which(t.cc[0]), list(defines))).encode())
+    files = [*sorted(sources.items()), *((f"driver {p.name}", p) for p in driver),
+             *((f"include {p.name}", p) for p in sorted(tree.glob("*.h"))),
+             *((f"support {p.name}", p) for p in sorted(SUPPORT.iterdir()) if p.is_file())]
+    for name, path in files:
+        h.update(f"\0{name}\0".encode() + path.read_bytes())
+    return h.hexdigest()
+
+
+def _built_before(key: str) -> Program | None:
+    """The program of ``key`` if this process built it and its files are still in place: the
+    same bytes make the same program, so the same vector on the same sources is built once
+    (a unit's host reference and its host run, the tests' shared trees)."""
+    if key not in _PROGRAMS:
+        return None
+    prog, digest = _PROGRAMS[key]
+    if (all(o.is_file() for o in prog.objects.values()) and prog.elf.is_file()
+            and _digest(prog.elf) == digest):
+        return prog
+    del _PROGRAMS[key]
+    return None
 
 
 def _one_insn_per_block() -> list[str]:
