@@ -127,7 +127,7 @@ def _host_text(unit: uut.ControllerUut, tree: Path, work: Path, cases: list[Case
     t = need_target("host")
     data = vectors.encode(cases, len(unit.inputs))
     prog = targets.build(t, unit.sources(tree), tree, unit.driver(),
-                         vectors.c_source(data, "test"), work)
+                         vectors.c_source(data, run.vector_label(unit, 0, len(cases))), work)
     res = targets.run(prog, work)
     assert res.status == 0, res.stderr
     return res.text

@@ -77,7 +77,7 @@ def reference(u: Uut, cases: Sequence[vectors.Case], tree: Path, work: Path) -> 
     # labelled like the whole vector's program on a target, so the host target's run of the
     # same vector is the same program (targets.build builds it once)
     prog = targets.build(t, u.sources(tree), tree, u.driver(),
-                         vectors.c_source(data, _label(u, 0, len(cases))), wdir)
+                         vectors.c_source(data, vector_label(u, 0, len(cases))), wdir)
     res = targets.run(prog, wdir)
     _, lines = compare.expand(res.text)
     if res.status != 0 or not lines or not lines[-1].startswith("H "):
@@ -93,7 +93,7 @@ def reference(u: Uut, cases: Sequence[vectors.Case], tree: Path, work: Path) -> 
     return records
 
 
-def _label(u: Uut, first: int, n: int) -> str:
+def vector_label(u: Uut, first: int, n: int) -> str:
     """The comment of a vector's C file: the unit and its cases."""
     return f"{u.name}, cases {first}..{first + n - 1}"
 
@@ -130,7 +130,7 @@ def _run_chunks(u: Uut, t: Target, tree: Path, work: Path, cases: Sequence[vecto
         exp = vectors.assemble(records[first:first + len(chunk)], chunk)
         wdir = work / u.name / t.name / f"chunk{k}"
         prog = targets.build(t, u.sources(tree), tree, u.driver(),
-                             vectors.c_source(data, _label(u, first, len(chunk))), wdir)
+                             vectors.c_source(data, vector_label(u, first, len(chunk))), wdir)
         res = targets.run(prog, wdir)
         out.programs += 1
         out.vector_bytes += len(data)

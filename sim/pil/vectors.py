@@ -19,6 +19,7 @@ every CASE, so each case decodes on its own.
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass, field
 from typing import Iterable, Protocol, Sequence, Union
 
@@ -214,11 +215,11 @@ def num(v: int) -> str:
     return f"{v:x}" if v >= 0 else f"-{-v:x}"
 
 
-def _mix(h: int, v: int) -> int:
-    v &= MASK32
-    for _ in range(4):
-        h = ((h ^ (v & 0xFF)) * FNV_PRIME) & MASK32
-        v >>= 8
+def _mix(h: int, values: Sequence[int]) -> int:
+    """FNV-1a (32 bit) of ``h`` continued over the 32-bit two's complement of each value, its
+    bytes least significant first (as pil_runner.c hashes them)."""
+    for b in struct.pack(f"<{len(values)}I", *(v & MASK32 for v in values)):
+        h = ((h ^ b) * FNV_PRIME) & MASK32
     return h
 
 
@@ -300,8 +301,7 @@ def assemble(records: Sequence[Record], cases: Sequence[Case]) -> Expected:
             where.append((ci, si))
             if isinstance(item, Step):
                 si += 1
-        for v in rec.values:
-            h = _mix(h, v)
+        h = _mix(h, rec.values)
     lines.append("H " + _hex(h))
     where.append((-1, -1))
     return Expected(lines, where, h)
