@@ -123,22 +123,39 @@ def closed_loop(plant: ReducedPlant, ref_counts: np.ndarray, x0: float, kp: floa
     k = plant.A * counts_per_rev / (2.0 * math.pi)
     b = max(plant.B, MIN_B)
     fp, fn = plant.fs_pos, plant.fs_neg
+    fcp, fcn = plant.fc_pos, plant.fc_neg
     e_ts = math.exp(-b * ts)
     g_ts = -math.expm1(-b * ts) / b
-    n = len(ref_counts)
-    xs = [0.0] * n
-    us = [0.0] * n
+    xs: list[float] = []
+    us: list[float] = []
+    put_x, put_u = xs.append, us.append
     x, v = float(x0), 0.0
     floor = math.floor
-    for i, r in enumerate(ref_counts.tolist()):
-        xs[i] = x
+    for r in ref_counts.tolist():
+        put_x(x)
         u = kp * (r - floor(x + 0.5))
         u = 1.0 if u > 1.0 else -1.0 if u < -1.0 else u
-        us[i] = u
-        if v == 0.0 and -fn <= u <= fp:
+        put_u(u)
+        # A moving wheel that keeps its direction: _step's first case, inlined (the same
+        # operations in the same order, so the same bits; it is nearly every sample).
+        if v > 0.0:
+            c = k * (u - fcp) / b
+            d = v - c
+            v1 = c + d * e_ts
+            if v1 > 0.0:
+                x, v = x + c * ts + d * g_ts, v1
+                continue
+        elif v < 0.0:
+            c = k * (u + fcn) / b
+            d = v - c
+            v1 = c + d * e_ts
+            if v1 < 0.0:
+                x, v = x + c * ts + d * g_ts, v1
+                continue
+        elif v == 0.0 and -fn <= u <= fp:   # at rest in the dead zone: stays
             continue
         x, v = _step(x, v, u, k, b, plant, ts, e_ts, g_ts)
-    return np.asarray(xs), np.asarray(us)
+    return np.array(xs), np.array(us)
 
 
 def open_loop(plant: ReducedPlant, u: np.ndarray, x0: float, counts_per_rev: int,
@@ -148,12 +165,33 @@ def open_loop(plant: ReducedPlant, u: np.ndarray, x0: float, counts_per_rev: int
     b = max(plant.B, MIN_B)
     e_ts = math.exp(-b * ts)
     g_ts = -math.expm1(-b * ts) / b
-    xs = [0.0] * len(u)
+    fp, fn = plant.fs_pos, plant.fs_neg
+    fcp, fcn = plant.fc_pos, plant.fc_neg
+    xs: list[float] = []
+    put_x = xs.append
     x, v = float(x0), 0.0
-    for i, ui in enumerate(np.clip(u, -1.0, 1.0).tolist()):
-        xs[i] = x
+    for ui in np.clip(u, -1.0, 1.0).tolist():
+        put_x(x)
+        # _step's cases of a moving wheel keeping its direction and of a wheel staying at
+        # rest, inlined as in closed_loop.
+        if v > 0.0:
+            c = k * (ui - fcp) / b
+            d = v - c
+            v1 = c + d * e_ts
+            if v1 > 0.0:
+                x, v = x + c * ts + d * g_ts, v1
+                continue
+        elif v < 0.0:
+            c = k * (ui + fcn) / b
+            d = v - c
+            v1 = c + d * e_ts
+            if v1 < 0.0:
+                x, v = x + c * ts + d * g_ts, v1
+                continue
+        elif v == 0.0 and -fn <= ui <= fp:
+            continue
         x, v = _step(x, v, ui, k, b, plant, ts, e_ts, g_ts)
-    return np.asarray(xs)
+    return np.array(xs)
 
 
 class ReducedWheel:
