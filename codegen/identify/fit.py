@@ -104,6 +104,8 @@ N_WINDOWS = 4
 PROGRESS_SAMPLES = 20_000
 #: A window starts at a step before which the wheel rested this long, s.
 WINDOW_REST_S = 0.05
+#: Simulated samples (8 bytes each) a fit keeps to answer a point it is asked for again.
+SIM_MEMO_SAMPLES = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -129,7 +131,8 @@ class FitResult:
         rms_counts, rms_rad: RMS of simulated minus measured position.
         r2: 1 - SSR/SST.  nrmse: RMS(residual)/RMS(pos - mean).
         n: samples used.  steps: step responses (clusters of the covariance).
-        corr_ab: correlation of the A and B estimates.  nfev: simulations of one log run.
+        corr_ab: correlation of the A and B estimates.  nfev: simulations of one log the
+            fit asked for (a point asked for again is taken from memory, counted again).
         sims: simulated position (counts) per log, for plots.
         names: the physical parameters of the search vector (phases follow them).
         jacobian, residual: at the optimum (counts), for diagnostics.
@@ -387,12 +390,26 @@ def fit(data: list[StepData], kp: float, counts_per_rev: int,
     a0, b0, f0 = _regression_start(data, counts_per_rev)
 
     runs = [0]
+    # The optimizer asks for the same point more than once (the Jacobian at the point it just
+    # evaluated, each start of the grid it was ranked by, the forward differences at the optimum
+    # again in the central ones): the latest simulations, up to SIM_MEMO_SAMPLES samples, are
+    # kept, keyed by the log and the search vector's bits.
+    memo: dict[tuple[int, bytes], np.ndarray] = {}
+    held = [0]
 
     def sim_one(x: np.ndarray, i: int) -> np.ndarray:
-        runs[0] += 1
-        d = data[i]
-        return closed_loop(par.plant(x), d.ref_c, d.pos_c[0] + x[par.first_phase + i], kp,
-                           counts_per_rev, d.log.ts)[0]
+        runs[0] += 1          # nfev counts the simulations the fit asked for
+        key = (i, np.asarray(x, dtype=float).tobytes())
+        sim = memo.pop(key, None)
+        if sim is None:
+            d = data[i]
+            sim = closed_loop(par.plant(x), d.ref_c, d.pos_c[0] + x[par.first_phase + i], kp,
+                              counts_per_rev, d.log.ts)[0]
+            held[0] += len(sim)
+            while memo and held[0] > SIM_MEMO_SAMPLES:
+                held[0] -= len(memo.pop(next(iter(memo))))
+        memo[key] = sim
+        return sim
 
     def simulate(x: np.ndarray) -> list[np.ndarray]:
         return [sim_one(x, i) for i in range(len(data))]
