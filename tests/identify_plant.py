@@ -59,6 +59,12 @@ class _Sim:
         self.phase = float(rng.uniform(0.0, 1.0))
         self.fc_pos = w.fs_pos if w.fc_pos is None else w.fc_pos
         self.fc_neg = w.fs_neg if w.fc_neg is None else w.fc_neg
+        # Per sub-sample constants (the same expressions sample() would evaluate every time).
+        self.h = h = ts / w.substeps
+        self.lag = -math.expm1(-h / w.tau_e) if w.tau_e > 0.0 else 0.0
+        self.e_h = math.exp(-w.B * h)
+        self.g_h = -math.expm1(-w.B * h)
+        self.quiet = [0.0] * w.substeps
 
     def count(self) -> int:
         """The encoder reading (with glitches)."""
@@ -70,41 +76,45 @@ class _Sim:
     def sample(self, u: float) -> None:
         """Advance one controller period with the PWM command u held."""
         w = self.w
-        h = self.ts / w.substeps
-        noise = (self.rng.normal(0.0, w.torque_noise, w.substeps) if w.torque_noise
-                 else np.zeros(w.substeps))
-        for j in range(w.substeps):
-            if w.tau_e > 0.0:
-                self.torque_u += (u - self.torque_u) * -math.expm1(-h / w.tau_e)
-                drive = self.torque_u + float(noise[j])
+        a, b, fs_pos, fs_neg, vs = w.A, w.B, w.fs_pos, w.fs_neg, w.vs
+        fc_pos, fc_neg = self.fc_pos, self.fc_neg
+        h, lag, e, g_h = self.h, self.lag, self.e_h, self.g_h
+        lagged, load, stop = w.tau_e > 0.0, w.load_amp, w.stop_rad
+        exp = math.exp
+        theta, om, tu = self.theta, self.omega, self.torque_u
+        noise = (self.rng.normal(0.0, w.torque_noise, w.substeps).tolist() if w.torque_noise
+                 else self.quiet)
+        for n in noise:
+            if lagged:
+                tu += (u - tu) * lag
+                drive = tu + n
             else:
-                drive = u + float(noise[j])
-            if w.load_amp:
-                drive -= w.load_amp * math.sin(self.theta)
-            om = self.omega
+                drive = u + n
+            if load:
+                drive -= load * math.sin(theta)
             if om == 0.0:
-                if drive > w.fs_pos:
-                    net = drive - w.fs_pos
-                elif drive < -w.fs_neg:
-                    net = drive + w.fs_neg
+                if drive > fs_pos:
+                    net = drive - fs_pos
+                elif drive < -fs_neg:
+                    net = drive + fs_neg
                 else:
                     continue
             elif om > 0.0:
-                net = drive - (self.fc_pos + (w.fs_pos - self.fc_pos) * math.exp(-om / w.vs))
+                net = drive - (fc_pos + (fs_pos - fc_pos) * exp(-om / vs))
             else:
-                net = drive + (self.fc_neg + (w.fs_neg - self.fc_neg) * math.exp(om / w.vs))
-            c = w.A * net / w.B
-            e = math.exp(-w.B * h)
+                net = drive + (fc_neg + (fs_neg - fc_neg) * exp(om / vs))
+            c = a * net / b
             om1 = c + (om - c) * e
             if om != 0.0 and (om > 0.0) != (om1 > 0.0):
-                t = -math.log(-c / (om - c)) / w.B
-                self.theta += c * t + (om - c) * (-math.expm1(-w.B * t)) / w.B
-                self.omega = 0.0
+                t = -math.log(-c / (om - c)) / b
+                theta += c * t + (om - c) * (-math.expm1(-b * t)) / b
+                om = 0.0
                 continue
-            self.theta += c * h + (om - c) * (-math.expm1(-w.B * h)) / w.B
-            self.omega = om1
-            if w.stop_rad is not None and self.theta > w.stop_rad:
-                self.theta, self.omega = w.stop_rad, 0.0
+            theta += c * h + (om - c) * g_h / b
+            om = om1
+            if stop is not None and theta > stop:
+                theta, om = stop, 0.0
+        self.theta, self.omega, self.torque_u = theta, om, tu
 
 
 def _pwm(w: Wheel, u: float) -> float:
@@ -124,14 +134,14 @@ def step_log(w: Wheel, steps_rad: list[float], hold_s: float, kp: float = 0.005,
     for s in steps_rad:
         level += s
         refs += [level] * int(round(hold_s / ts))
-    rows = np.empty((len(refs), 4))
+    rows = []
     cpr_rad = w.counts_per_rev / (2.0 * math.pi)
     for k, r in enumerate(refs):
         c = sim.count() - c0
         u = _pwm(w, kp * (r * cpr_rad - c))
-        rows[k] = (k * ts, r, c / cpr_rad, u)
+        rows.append((k * ts, r, c / cpr_rad, u))
         sim.sample(u)
-    return rows
+    return np.array(rows).reshape(len(refs), 4)
 
 
 def ramp_log(w: Wheel, rate: float, peak: float, ts: float = 0.001, seed: int = 0,
@@ -147,19 +157,19 @@ def ramp_log(w: Wheel, rate: float, peak: float, ts: float = 0.001, seed: int = 
     for s in directions:
         parts += [s * ramp, np.zeros(int(round(coast_s / ts)))]
     u_seq = np.concatenate(parts)
-    rows = np.empty((len(u_seq), 4))
+    rows = []
     cpr_rad = w.counts_per_rev / (2.0 * math.pi)
-    for k, u_cmd in enumerate(u_seq):
-        u = _pwm(w, float(u_cmd))
-        rows[k] = (k * ts, 0.0, (sim.count() - c0) / cpr_rad, u)
+    for k, u_cmd in enumerate(u_seq.tolist()):
+        u = _pwm(w, u_cmd)
+        rows.append((k * ts, 0.0, (sim.count() - c0) / cpr_rad, u))
         sim.sample(u)
-    return rows
+    return np.array(rows).reshape(len(u_seq), 4)
 
 
 def to_csv(rows: np.ndarray) -> str:
     """The log as CSV text with the header t,ref,pos,u."""
     buf = io.StringIO()
     buf.write("t,ref,pos,u\n")
-    for t, r, p, u in rows:
+    for t, r, p, u in rows.tolist():
         buf.write(f"{t:.6f},{r:.9g},{p:.12g},{u:.9g}\n")
     return buf.getvalue()
