@@ -120,24 +120,40 @@ def closed_loop(plant: ReducedPlant, ref_counts: np.ndarray, x0: float, kp: floa
         (x, u): the continuous position in counts at every sample instant (before the sample's
         command is applied) and the command applied from that instant, PWM fraction.
     """
+    us: list[float] = []
+    xs = _simulate(plant, ref_counts.tolist(), x0, kp, counts_per_rev, ts, us)
+    return xs, np.array(us)
+
+
+def open_loop(plant: ReducedPlant, u: np.ndarray, x0: float, counts_per_rev: int,
+              ts: float) -> np.ndarray:
+    """Position (counts, continuous) at every sample for a logged open-loop command u."""
+    return _simulate(plant, np.clip(u, -1.0, 1.0).tolist(), x0, None, counts_per_rev, ts, [])
+
+
+def _simulate(plant: ReducedPlant, seq: list[float], x0: float, kp: float | None,
+              counts_per_rev: int, ts: float, us: list[float]) -> np.ndarray:
+    """From rest at x0 (counts): x at every sample under u = the P law on the reference ``seq``
+    (counts) with gain ``kp``, appended to ``us``; with ``kp`` None, u = ``seq`` (PWM)."""
     k = plant.A * counts_per_rev / (2.0 * math.pi)
     b = max(plant.B, MIN_B)
     fp, fn = plant.fs_pos, plant.fs_neg
     fcp, fcn = plant.fc_pos, plant.fc_neg
     e_ts = math.exp(-b * ts)
     g_ts = -math.expm1(-b * ts) / b
+    closed = kp is not None
     xs: list[float] = []
-    us: list[float] = []
     put_x, put_u = xs.append, us.append
     x, v = float(x0), 0.0
     floor = math.floor
-    for r in ref_counts.tolist():
+    for u in seq:
         put_x(x)
-        u = kp * (r - floor(x + 0.5))
-        u = 1.0 if u > 1.0 else -1.0 if u < -1.0 else u
-        put_u(u)
-        # A moving wheel that keeps its direction: _step's first case, inlined (the same
-        # operations in the same order, so the same bits; it is nearly every sample).
+        if closed:
+            u = kp * (u - floor(x + 0.5))
+            u = 1.0 if u > 1.0 else -1.0 if u < -1.0 else u
+            put_u(u)
+        # A moving wheel that keeps its direction (nearly every sample) and a wheel at rest in
+        # the dead zone: _step's own operations in the same order, inlined.
         if v > 0.0:
             c = k * (u - fcp) / b
             d = v - c
@@ -152,45 +168,9 @@ def closed_loop(plant: ReducedPlant, ref_counts: np.ndarray, x0: float, kp: floa
             if v1 < 0.0:
                 x, v = x + c * ts + d * g_ts, v1
                 continue
-        elif v == 0.0 and -fn <= u <= fp:   # at rest in the dead zone: stays
+        elif v == 0.0 and -fn <= u <= fp:
             continue
         x, v = _step(x, v, u, k, b, plant, ts, e_ts, g_ts)
-    return np.array(xs), np.array(us)
-
-
-def open_loop(plant: ReducedPlant, u: np.ndarray, x0: float, counts_per_rev: int,
-              ts: float) -> np.ndarray:
-    """Position (counts, continuous) at every sample for a logged open-loop command u."""
-    k = plant.A * counts_per_rev / (2.0 * math.pi)
-    b = max(plant.B, MIN_B)
-    e_ts = math.exp(-b * ts)
-    g_ts = -math.expm1(-b * ts) / b
-    fp, fn = plant.fs_pos, plant.fs_neg
-    fcp, fcn = plant.fc_pos, plant.fc_neg
-    xs: list[float] = []
-    put_x = xs.append
-    x, v = float(x0), 0.0
-    for ui in np.clip(u, -1.0, 1.0).tolist():
-        put_x(x)
-        # _step's cases of a moving wheel keeping its direction and of a wheel staying at
-        # rest, inlined as in closed_loop.
-        if v > 0.0:
-            c = k * (ui - fcp) / b
-            d = v - c
-            v1 = c + d * e_ts
-            if v1 > 0.0:
-                x, v = x + c * ts + d * g_ts, v1
-                continue
-        elif v < 0.0:
-            c = k * (ui + fcn) / b
-            d = v - c
-            v1 = c + d * e_ts
-            if v1 < 0.0:
-                x, v = x + c * ts + d * g_ts, v1
-                continue
-        elif v == 0.0 and -fn <= ui <= fp:
-            continue
-        x, v = _step(x, v, ui, k, b, plant, ts, e_ts, g_ts)
     return np.array(xs)
 
 
