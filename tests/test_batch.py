@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 import threading
@@ -160,16 +161,25 @@ def _robust_args(tmp_path: Path, out: str, *extra: str) -> list[str]:
             "--out", str(tmp_path / out), *extra]
 
 
-def test_robust_campaign_is_deterministic_and_replayable(tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The campaign of :func:`_robust_args` in this process, one worker, one chunk of 8, into
+    ``b`` of the directory returned: the replay test compares it with a 2-worker subprocess run
+    in chunks of 3, the rerun test starts from a copy of it.  Only read, never written."""
+    base = tmp_path_factory.mktemp("campaign")
+    assert main(_robust_args(base, "b", "--workers", "1", "--chunk", "8")) == 0
+    return base
+
+
+def test_robust_campaign_is_deterministic_and_replayable(campaign: Path, tmp_path: Path) -> None:
+    base = campaign
     r1 = subprocess.run([sys.executable, "-m", "climbgen",
-                         *_robust_args(tmp_path, "a", "--workers", "2")],
+                         *_robust_args(base, "a", "--workers", "2")],
                         capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert r1.returncode == 0, r1.stderr
     assert r1.stderr == ""                          # no progress bar without a terminal
-    assert main(_robust_args(tmp_path, "b", "--workers", "1", "--chunk", "8")) == 0
-    a = (tmp_path / "a" / "robust.json").read_text()
-    b = (tmp_path / "b" / "robust.json").read_text().replace(str(tmp_path / "b"),
-                                                             str(tmp_path / "a"))
+    a = (base / "a" / "robust.json").read_text()
+    b = (base / "b" / "robust.json").read_text().replace(str(base / "b"), str(base / "a"))
     assert a == b
     doc = json.loads(a)
     assert doc["samples"] == 8
@@ -180,24 +190,25 @@ def test_robust_campaign_is_deterministic_and_replayable(tmp_path: Path) -> None
             assert s["p50"] <= s["p95"] <= s["p99"] <= s["max"]
         assert st["fault_trips"] == 0
     for key in robust.STAT_METRICS:
-        assert (tmp_path / "a" / f"hist_{key}.png").stat().st_size > 5000
-    rows = (tmp_path / "a" / "robots.csv").read_text().splitlines()
+        assert (base / "a" / f"hist_{key}.png").stat().st_size > 5000
+    rows = (base / "a" / "robots.csv").read_text().splitlines()
     assert len(rows) == 9
     assert "max_abs_error_rad" in r1.stdout and "worst robot" in r1.stdout
     # the worst robot, replayed alone by climbgen sim, has the campaign's numbers
     w = doc["axes"]["left"]["worst"][0]
     rep = tmp_path / "replay"
-    assert main(["sim", "--scenario", str(tmp_path / "a" / w["scenario_file"]),
+    assert main(["sim", "--scenario", str(base / "a" / w["scenario_file"]),
                  "--out", str(rep)]) == 0
     m = json.loads((rep / "metrics.json").read_text())["axes"]["left"]
     assert m["max_abs_error_rad"] == w["metrics"]["max_abs_error_rad"]
     assert m["max_abs_u"] == w["metrics"]["max_abs_u"]
 
 
-def test_robust_rerun_removes_the_earlier_worst_robots(tmp_path: Path) -> None:
+def test_robust_rerun_removes_the_earlier_worst_robots(campaign: Path, tmp_path: Path) -> None:
     """A second, smaller campaign into the same --out: worst/ holds exactly the replay
-    files its robust.json lists; a file of the user's there is kept."""
-    assert main(_robust_args(tmp_path, "c", "--workers", "1")) == 0
+    files its robust.json lists; a file of the user's there is kept.  The first campaign is
+    the shared 8-robot one (the same output whatever the workers and chunks: the replay test)."""
+    shutil.copytree(campaign / "b", tmp_path / "c")
     (tmp_path / "c" / "worst" / "notes.toml").write_text("# mine\n")
     args = _robust_args(tmp_path, "c", "--workers", "1")
     args[args.index("--samples") + 1] = "2"          # robots 0 and 1 only: fewer worst files
