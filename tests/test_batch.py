@@ -53,13 +53,22 @@ MIX = [((159, 260), (11, 13), 1.0, 0.0, 90.0, True),
        ((170, 240), (10, 12), 1.2, 0.8, 0.0, True)]         # horizontal floor: no gravity
 
 
+#: Steps of the vectorized-vs-scalar comparison: case 3 up to 0.4 s after the load is put on
+#: (at step 5000).  Every line-to-line arc of sim/plant.py and sim/vecplant.py that the whole
+#: 7.8 s run executes is executed by step 5000 (measured with a sys.settrace line tracer); the
+#: rest of case 3 (the last down move under the load, the final hold) repeats paths compared.
+VEC_STEPS = 5400
+
+
 def test_vectorized_plant_matches_scalar_plant_over_case3(case3: tuple) -> None:
     """The case-3 bridge inputs (plus coast and brake stretches, a locked wheel and a load)
-    into scalar and vectorized plants of six different robots: equal to 1e-9 rad."""
+    into scalar and vectorized plants of five different robots, VEC_STEPS steps: equal to
+    1e-9 rad."""
     trace, _ = case3
     names = list(trace.axes)
     pins = np.array([trace.axes[n].bridge for n in names], dtype=np.int64)   # (axes, T, 4)
-    T = pins.shape[1]
+    T = VEC_STEPS
+    assert pins.shape[1] > T
     pins[0, 2000:2300, 3] = 0                      # left coasts (enable low)
     pins[1, 4000:4200, 1:3] = 0                    # right brakes (IN1 = IN2)
     scalar = [_plant(*c) for c in MIX]
