@@ -39,13 +39,15 @@ def smulshr(x: int, a: int, sh: int) -> int:
     """sgn(x) floor(|x| a / 2^sh): the C helper ``traj_smulshr`` (result must fit int64)."""
     _check(abs(x) < 1 << 63 and 0 <= a < 1 << 64 and 1 <= sh <= 127, "smulshr operands")
     p = (abs(x) * a) >> sh
-    _check(p < 1 << 63, f"smulshr result 2^{p.bit_length()}")
+    if p >= 1 << 63:          # (the messages of the hot helpers are formatted only to raise)
+        raise RangeViolation(f"smulshr result 2^{p.bit_length()}")
     return -p if x < 0 else p
 
 
 def mulv(b: int, v: int) -> int:
     """sgn(v) floor(b |v| / 2^16) for |b| < 2^47, |v| < 2^16 (``traj_mulv``)."""
-    _check(abs(b) < 1 << 47, f"Horner value 2^{abs(b).bit_length()} >= 2^47")
+    if abs(b) >= 1 << 47:
+        raise RangeViolation(f"Horner value 2^{abs(b).bit_length()} >= 2^47")
     _check(abs(v) < 1 << 16, "time variable")
     p = (b * abs(v)) >> 16
     return -p if v < 0 else p
@@ -136,14 +138,20 @@ def setup(cfg: TrajConfig, d: int, n: int) -> MoveCoefficients:
     return MoveCoefficients(n=n, sigma=sigma, des=des, ref=ref)
 
 
+def _over_limit(b: int) -> RangeViolation:
+    return RangeViolation(f"Horner value 2^{abs(b).bit_length()} >= limit")
+
+
 def horner(c: tuple[int, ...], v: int, limit: float = td.HORNER_LIMIT) -> int:
     """Offset in Q4 LSB: round(sum c_j (v / 2^16)^j / 2^6), evaluated as the C does; every
     Horner value must stay below ``limit`` (theta*: ``DES_HORNER_LIMIT``, the ATmega's 40 bits)."""
     b = c[-1]
-    _check(abs(b) < limit, f"Horner value 2^{abs(b).bit_length()} >= limit")
+    if not abs(b) < limit:
+        raise _over_limit(b)
     for cj in reversed(c[:-1]):
         b = cj + mulv(b, v)
-        _check(abs(b) < limit, f"Horner value 2^{abs(b).bit_length()} >= limit")
+        if not abs(b) < limit:
+            raise _over_limit(b)
     out = (b + (1 << (td.GUARD_BITS - 1))) >> td.GUARD_BITS
     _check(abs(out) < td.OUT_LIMIT, "output offset")
     return out
