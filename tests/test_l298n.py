@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 
+import numpy as np
 import pytest
 
 from climbgen.codegen import config, firmware_data, pipeline
@@ -49,7 +50,7 @@ def map_range(lib: ctypes.CDLL, cfg: L298nCfg, first: int, n: int) -> list[tuple
     arrays = [(ctypes.c_uint16 * n)(), (ctypes.c_uint8 * n)(), (ctypes.c_uint8 * n)(),
               (ctypes.c_uint8 * n)()]
     lib.l298n_map_range(ctypes.byref(cfg), ctypes.c_int32(first), ctypes.c_uint32(n), *arrays)
-    return list(zip(*(list(a) for a in arrays)))
+    return list(zip(*(np.ctypeslib.as_array(a).tolist() for a in arrays)))
 
 
 CONFIGS = [(top, lo, zb, inv)
