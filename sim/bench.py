@@ -76,6 +76,17 @@ def bench_sim_case2() -> Result:
             "sim_case2_cold_cpu_s": cold[1], "sim_case2_warm_cpu_s": warm[1]}
 
 
+def bench_identify(runs: int = 3) -> Result:
+    """``climbgen identify`` of the sample logs that ship in the package (codegen/samples:
+    ramp.csv and steps.csv, 5.6 s and 5.1 s at 1 kHz) in a new process, the median of ``runs``:
+    ``identify_samples_s`` wall, ``identify_samples_cpu_s`` user + system (imports included)."""
+    samples = Path(__file__).resolve().parent.parent / "codegen" / "samples"
+    args = ["identify", str(samples / "ramp.csv"), str(samples / "steps.csv"), "--json"]
+    measured = [_cli_run(args) for _ in range(runs)]
+    return {"identify_samples_s": statistics.median(w for w, _ in measured),
+            "identify_samples_cpu_s": statistics.median(c for _, c in measured)}
+
+
 def bench_margins(runs: int = 5) -> Result:
     """In-process time of the margins, A/B ranges and noise of every axis of the paper robot."""
     from climbgen.codegen import config, discrete, fixedpoint, pipeline
@@ -220,6 +231,8 @@ BENCHES: list[tuple[str, Bench, str]] = [
     ("sim_case2", bench_sim_case2, "climbgen sim --scenario case2 end to end (targets: cold "
      "<= 3 s, warm <= 1.5 s)"),
     ("margins", bench_margins, "margins + A/B ranges + noise, both axes (target well < 0.2 s)"),
+    ("identify", bench_identify, "climbgen identify of the sample ramp and step logs "
+     "(codegen/samples), a new process"),
     ("cosim", bench_cosim, "the four built-in scenarios, closed loop (target < 5 s)"),
     ("batch", bench_batch, "case3, 1000 robots per batch vs the single-robot loop (targets "
      ">= 1e6 robot-ticks/s, speedup >= 50); 1000 drawn robots"),
