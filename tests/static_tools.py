@@ -11,6 +11,7 @@ compared with :data:`climbgen.codegen.deviations.DEVIATIONS`.
 from __future__ import annotations
 
 import hashlib
+import json
 import re
 import shutil
 import subprocess
@@ -25,18 +26,16 @@ from climbgen.codegen import render
 
 
 def addon_python() -> str:
-    """The interpreter for cppcheck's MISRA addon (one run per source file and configuration):
-    the python3 installed beside cppcheck (Debian's cppcheck depends on it), else the one
-    running the tests.  Never a wrapper found on PATH, such as a pyenv shim: its bash start
-    costs about 0.2 s per addon run, a third of the static analysis."""
+    """The interpreter for cppcheck's MISRA addon (:func:`run_misra`): the python3 installed
+    beside cppcheck (Debian's cppcheck depends on it), else the one running the tests.  Never
+    a wrapper found on PATH, such as a pyenv shim (a bash start per run)."""
     cppcheck = shutil.which("cppcheck")
     beside = Path(cppcheck).resolve().parent / "python3" if cppcheck else None
     return str(beside) if beside is not None and beside.is_file() else sys.executable
 
 
 CPPCHECK = ["cppcheck", "--enable=all", "--error-exitcode=1", "--suppress=missingIncludeSystem",
-            "-q", "--template={file}:{line}:{severity}:{id}:{message}",
-            f"--addon-python={addon_python()}"]
+            "-q", "--template={file}:{line}:{severity}:{id}:{message}"]
 ANALYZER_WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion",
                  "-Wsign-conversion", "-Wshadow", "-Wdouble-promotion"]
 AVR_LIBC_INCLUDE = Path("/usr/lib/avr/include")
@@ -204,31 +203,204 @@ _CPPCHECK_LINE = re.compile(r"^(?P<file>[^:\n]+):(?P<line>\d+):(?P<sev>\w+):(?P<
                             r"(?P<msg>.*)$", re.M)
 
 
-def run_cppcheck(tree: Path, cfg: Config, misra: bool = True) -> list[Finding]:
-    """cppcheck --enable=all (+ --addon=misra) on one configuration."""
-    cmd = [*CPPCHECK, *(["--addon=misra"] if misra else [])]
-    if cfg.language == "c++":
-        cmd += ["--language=c++"]
-        cmd = [c for c in cmd if c != "--addon=misra"]       # MISRA C does not apply to C++
-    else:
-        cmd += ["--std=c99"]
+def _cppcheck_cmd(cfg: Config) -> list[str]:
+    """cppcheck --enable=all on one configuration (its platform, library, -I and -D)."""
+    cmd = list(CPPCHECK)
+    cmd += ["--language=c++"] if cfg.language == "c++" else ["--std=c99"]
     cmd += [f"--platform={cfg.platform}", f"--library={cfg.library}"]
     cmd += [f"-I{i}" for i in cfg.includes] + [f"-D{d}" for d in cfg.defines + cfg.predefined]
-    cmd += list(cfg.sources)
-    with tempfile.TemporaryDirectory() as build_dir:
-        proc = subprocess.run([*cmd, f"--cppcheck-build-dir={build_dir}"], cwd=tree,
-                              capture_output=True, text=True, timeout=300)
+    return cmd + list(cfg.sources)
+
+
+def _parse_cppcheck(stderr: str, tree: Path) -> list[Finding]:
     found = []
-    for m in _CPPCHECK_LINE.finditer(proc.stderr):
+    for m in _CPPCHECK_LINE.finditer(stderr):
         rule = m.group("id")
         tool = "misra" if rule.startswith("misra-") else "cppcheck"
         found.append(Finding(tool, rule, normalise(m.group("file"), tree), int(m.group("line")),
                              m.group("msg").strip()))
+    return found
+
+
+def _run_cppcheck_dumps(tree: Path, cfg: Config, build_dir: Path) -> tuple[list[Finding],
+                                                                             list[Path]]:
+    """cppcheck's own findings on one configuration and, for C, the dump of each source (in
+    the order cppcheck checks them) that its MISRA addon would read: cppcheck runs with
+    ``--addon=misra`` and ``true`` as the addon's interpreter, so it writes the dumps and the
+    empty ctu-info files into ``build_dir`` as for the addon, and the addon's runs are
+    :func:`run_misra`'s."""
+    cmd = _cppcheck_cmd(cfg)
+    if cfg.language == "c":                             # MISRA C does not apply to C++
+        cmd += ["--addon=misra", f"--addon-python={_no_addon()}"]
+    build_dir.mkdir()
+    proc = subprocess.run([*cmd, f"--cppcheck-build-dir={build_dir}"], cwd=tree,
+                          capture_output=True, text=True, timeout=300)
+    found = _parse_cppcheck(proc.stderr, tree)
     # (cppcheck's exit code ignores unusedFunction, so only "1 without findings" is odd)
     if proc.returncode not in (0, 1) or (proc.returncode == 1 and not found):
         raise RuntimeError(f"cppcheck ({cfg.name}) exit {proc.returncode} with "
                            f"{len(found)} parsed findings:\n{proc.stderr[-3000:]}")
+    if cfg.language != "c":
+        return found, []
+    # files.txt: "<name>::<source>" per source in the order cppcheck checks them (and
+    # "<name>:<defines>:<source>"); the addon reads <name>.dump
+    files = [line.split("::", 1) for line in
+             (build_dir / "files.txt").read_text().splitlines() if "::" in line]
+    dumps = [build_dir / f"{name}.dump" for name, _ in files]
+    if sorted(s for _, s in files) != sorted(cfg.sources) or not all(d.is_file() for d in dumps):
+        raise RuntimeError(f"cppcheck ({cfg.name}) wrote dumps of {files}, not of "
+                           f"{cfg.sources}:\n{proc.stderr[-3000:]}")
+    return found, dumps
+
+
+def _no_addon() -> str:
+    """An interpreter for cppcheck's addon runs that runs nothing (empty output, exit 0)."""
+    true = shutil.which("true")
+    if true is None:
+        raise RuntimeError("no `true` on PATH")
+    return true
+
+
+def misra_addon() -> Path:
+    """cppcheck's MISRA addon, misra.py: beside the cppcheck executable (cppcheck's own first
+    choice) or in a distribution's data directory (Debian: /usr/lib/<triplet>/cppcheck)."""
+    cppcheck = shutil.which("cppcheck")
+    exe_dir = Path(cppcheck).resolve().parent if cppcheck else None
+    places = ([exe_dir / "addons", exe_dir.parent / "share" / "cppcheck" / "addons"]
+              if exe_dir else [])
+    places += sorted(Path("/usr/lib").glob("*/cppcheck/addons")) + [
+        Path("/usr/lib/cppcheck/addons"), Path("/usr/share/cppcheck/addons")]
+    for place in places:
+        if (place / "misra.py").is_file():
+            return place / "misra.py"
+    raise RuntimeError(f"cppcheck's misra.py is in none of {[str(p) for p in places]}")
+
+
+_DUMP_CFG = re.compile(rb'<dump cfg="[^"]*">')
+#: an object's address (the dump's ids and references), not a token's text
+_DUMP_ID = re.compile(rb'(?<!str)="(0x[0-9a-f]+)"')
+#: sections whose order follows addresses (a set of pointers): compared as sets
+_DUMP_UNORDERED = re.compile(rb"(<(macro-usage|variables|valueflow)>\n)(.*?)(\n  </\2>)", re.S)
+
+
+def dump_key(dump: Path) -> str:
+    """What MISRA reads of a cppcheck dump, as a sha256: the dump with its configuration's
+    name (the -D list) removed, each address replaced by its number in order of first
+    appearance, and the sections written in address order sorted.  Two dumps with the same
+    key are the same program up to where cppcheck put its objects in memory, so the addon's
+    findings and ctu-info for one are those of the other."""
+    parts = _DUMP_ID.split(_DUMP_CFG.sub(b"<dump>", dump.read_bytes(), count=1))
+    ids = parts[1::2]
+    number = {address: b"%d" % n for n, address in enumerate(dict.fromkeys(ids))}
+    parts[1::2] = [b'="' + number[a] + b'"' for a in ids]
+
+    def unordered(m: re.Match[bytes]) -> bytes:
+        body = m.group(3)
+        items = (re.split(rb"(?<=</values>)\n", body) if m.group(2) == b"valueflow"
+                 else body.split(b"\n"))
+        return m.group(1) + b"\n".join(sorted(items)) + m.group(4)
+
+    return hashlib.sha256(_DUMP_UNORDERED.sub(unordered, b"".join(parts))).hexdigest()
+
+
+MISRA_BATCH = CPPCHECK_CFG / "misra_batch.py"
+
+
+def run_misra(tree: Path, runs: list[list[str]]) -> list[list[dict[str, Any]]]:
+    """misra.py's runs (each its arguments after ``--cli``: a dump, or ctu-info files) in one
+    Python process (tests/cppcheck/misra_batch.py): each run's findings, in its order."""
+    if not runs:
+        return []
+    proc = subprocess.run([addon_python(), str(MISRA_BATCH), str(misra_addon())],
+                          input="".join(json.dumps(r) + "\n" for r in runs), cwd=tree,
+                          capture_output=True, text=True, timeout=600)
+    out: list[list[dict[str, Any]]] = [[]]
+    for line in proc.stdout.splitlines():
+        if line == "END":
+            out.append([])
+        elif line.startswith("{"):                      # what cppcheck reads of an addon's output
+            out[-1].append(json.loads(line))
+    if proc.returncode != 0 or len(out) != len(runs) + 1:
+        raise RuntimeError(f"misra.py exit {proc.returncode} after {len(out) - 1} of "
+                           f"{len(runs)} runs:\n{proc.stderr[-3000:]}")
+    return out[:-1]
+
+
+#: what cppcheck's Severity::fromString knows (an addon finding of another severity is dropped)
+_SEVERITIES = {"error", "warning", "style", "performance", "portability", "information", "debug"}
+
+
+def _addon_findings(outputs: list[list[dict[str, Any]]], tree: Path) -> list[Finding]:
+    """The findings of one cppcheck run's addon runs (``outputs`` in cppcheck's order: each
+    file's, then the ctu-info's), as cppcheck reports them: id ``<addon>-<errorId>``, and only
+    the first of those that read the same as ``[file:line]: (severity) message``.  cppcheck
+    reports each such text once per run (CppCheck::reportErr, CppCheckExecutor::reportErr),
+    and misra.py's message is the same for every rule without rule texts: of two rules on
+    one line, only the one misra.py reports first is seen."""
+    seen = set()
+    found = []
+    for msg in (m for run in outputs for m in run):
+        text = (msg["file"], msg["linenr"], msg["severity"], msg["message"])
+        if msg["severity"] not in _SEVERITIES or text in seen:
+            continue
+        seen.add(text)
+        rule = f"{msg['addon']}-{msg['errorId']}"
+        found.append(Finding("misra" if rule.startswith("misra-") else "cppcheck", rule,
+                             normalise(msg["file"], tree), int(msg["linenr"]),
+                             msg["message"].strip()))
     return found
+
+
+def run_cppcheck_all(tree: Path, cfgs: list[Config], jobs: int = 2) -> tuple[list[Finding],
+                                                                            list[str]]:
+    """cppcheck --enable=all (+ its MISRA addon for C) on every configuration: the findings
+    (sorted, unique) and what ran, one entry per configuration.
+
+    cppcheck runs per configuration; the addon (~90 % of the time when cppcheck runs it) runs
+    once per distinct dump (:func:`dump_key`: the core modules of avr, avr-experiment and
+    avr-scenario, or of the Cortex-M builds, are the same program) and once per configuration
+    over its files' ctu-info, as cppcheck would run it, all in few Python processes."""
+    with tempfile.TemporaryDirectory() as work:
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            ran = list(pool.map(lambda ic: _run_cppcheck_dumps(tree, ic[1],
+                                                               Path(work) / str(ic[0])),
+                                enumerate(cfgs)))
+        first: dict[str, Path] = {}                     # dump key -> the dump misra.py reads
+        checked: list[list[Path]] = []                  # per configuration, in cppcheck's order
+        labels = []
+        for cfg, (_, dumps) in zip(cfgs, ran):
+            keys = [dump_key(d) for d in dumps]
+            shared = sum(k in first for k in keys)
+            for key, dump in zip(keys, dumps):
+                first.setdefault(key, dump)
+            checked.append([first[k] for k in keys])
+            labels.append(f"cppcheck{'' if cfg.language == 'c++' else ' + misra'}"
+                          f"{f' ({shared} dumps as checked before)' if shared else ''}"
+                          f" [{cfg.name}]")
+        # each distinct dump once, in about equal parts per process (largest first)
+        parts: list[list[Path]] = [[] for _ in range(max(1, jobs))]
+        sizes = [0] * len(parts)
+        for dump in sorted(first.values(), key=lambda d: -d.stat().st_size):
+            i = sizes.index(min(sizes))
+            parts[i].append(dump)
+            sizes[i] += dump.stat().st_size
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            outputs = list(pool.map(lambda part: run_misra(tree, [[str(d)] for d in part]),
+                                    parts))
+        per_dump = {d: out for part, outs in zip(parts, outputs) for d, out in zip(part, outs)}
+        # then every configuration's ctu-info (of the dumps misra.py read: the same content)
+        ctu = iter(run_misra(tree, [[str(d.with_suffix(".ctu-info")) for d in dumps]
+                                    for dumps in checked if dumps]))
+        found = {f for own, _ in ran for f in own}
+        for dumps in checked:
+            if dumps:
+                found.update(_addon_findings([per_dump[d] for d in dumps] + [next(ctu)], tree))
+    return sorted(found), labels
+
+
+def run_cppcheck(tree: Path, cfg: Config) -> list[Finding]:
+    """cppcheck --enable=all (+ its MISRA addon for C) on one configuration."""
+    return run_cppcheck_all(tree, [cfg], jobs=1)[0]
 
 
 _GCC_LINE = re.compile(r"^(?P<file>[^:\n]+):(?P<line>\d+):\d+: (?:warning|error): "
@@ -281,11 +453,12 @@ def analyse(tree: Path, data: dict[str, Any], tools: set[str] | None = None,
     tools = tools or {"cppcheck", "gcc-analyzer"}
     _write_scenario(tree)
     cfgs = configurations(data)
-    tasks = []
+    found: set[Finding] = set()
+    ran: list[str] = []
     if "cppcheck" in tools:
-        for cfg in cfgs:
-            tasks.append((f"cppcheck{'' if cfg.language == 'c++' else ' + misra'} [{cfg.name}]",
-                          lambda cfg=cfg: run_cppcheck(tree, cfg)))
+        cpp, ran = run_cppcheck_all(tree, cfgs, jobs)
+        found.update(cpp)
+    tasks = []
     if "gcc-analyzer" in tools:
         analysed = [c for c in cfgs if c.analyzer and shutil.which(c.analyzer)]
         units = [(c, s) for c in analysed for s in c.sources]
@@ -309,5 +482,5 @@ def analyse(tree: Path, data: dict[str, Any], tools: set[str] | None = None,
                 tasks.append((label, lambda: []))
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         results = list(pool.map(lambda t: t[1](), tasks))
-    found = sorted({f for r in results for f in r})
-    return found, [t[0] for t in tasks]
+    found.update(f for r in results for f in r)
+    return sorted(found), ran + [t[0] for t in tasks]
