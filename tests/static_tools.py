@@ -222,16 +222,16 @@ def _parse_cppcheck(stderr: str, tree: Path) -> list[Finding]:
     return found
 
 
-def _run_cppcheck_dumps(tree: Path, cfg: Config, build_dir: Path) -> tuple[list[Finding],
-                                                                             list[Path]]:
-    """cppcheck's own findings on one configuration and, for C, the dump of each source (in
-    the order cppcheck checks them) that its MISRA addon would read: cppcheck runs with
+def _run_cppcheck_dumps(tree: Path, cfg: Config, build_dir: Path,
+                        interpreter: str | None = None) -> tuple[list[Finding], list[Path]]:
+    """cppcheck's findings on one configuration and, for C, the dump of each source (in the
+    order cppcheck checks them) that its MISRA addon reads.  By default cppcheck runs with
     ``--addon=misra`` and ``true`` as the addon's interpreter, so it writes the dumps and the
     empty ctu-info files into ``build_dir`` as for the addon, and the addon's runs are
-    :func:`run_misra`'s."""
+    :func:`run_misra`'s; with ``interpreter`` cppcheck runs the addon itself."""
     cmd = _cppcheck_cmd(cfg)
     if cfg.language == "c":                             # MISRA C does not apply to C++
-        cmd += ["--addon=misra", f"--addon-python={_no_addon()}"]
+        cmd += ["--addon=misra", f"--addon-python={interpreter or _no_addon()}"]
     build_dir.mkdir()
     proc = subprocess.run([*cmd, f"--cppcheck-build-dir={build_dir}"], cwd=tree,
                           capture_output=True, text=True, timeout=300)
@@ -276,31 +276,41 @@ def misra_addon() -> Path:
     raise RuntimeError(f"cppcheck's misra.py is in none of {[str(p) for p in places]}")
 
 
-_DUMP_CFG = re.compile(rb'<dump cfg="[^"]*">')
-#: an object's address (the dump's ids and references), not a token's text
-_DUMP_ID = re.compile(rb'(?<!str)="(0x[0-9a-f]+)"')
-#: sections whose order follows addresses (a set of pointers): compared as sets
-_DUMP_UNORDERED = re.compile(rb"(<(macro-usage|variables|valueflow)>\n)(.*?)(\n  </\2>)", re.S)
+#: an object's address (the dump's ids and references), not a token's text (str="0x10")
+_DUMP_ID = re.compile(rb'=(?<!str=)"(0x[0-9a-f]+)"')
+#: the sections written in address order (from sets of pointers), and what separates their
+#: elements: compared as sets
+_DUMP_UNORDERED = ((b"<macro-usage>", b"</macro-usage>", b"\n"),
+                   (b"<variables>", b"</variables>", b"\n"),
+                   (b"<valueflow>", b"</valueflow>", b"</values>\n"))
 
 
 def dump_key(dump: Path) -> str:
-    """What MISRA reads of a cppcheck dump, as a sha256: the dump with its configuration's
-    name (the -D list) removed, each address replaced by its number in order of first
-    appearance, and the sections written in address order sorted.  Two dumps with the same
-    key are the same program up to where cppcheck put its objects in memory, so the addon's
-    findings and ctu-info for one are those of the other."""
-    parts = _DUMP_ID.split(_DUMP_CFG.sub(b"<dump>", dump.read_bytes(), count=1))
+    """What MISRA reads of a cppcheck dump, as a sha256: the dump without its configuration's
+    name (``<dump cfg="...">``, the -D list), each address replaced by its number in order of
+    first appearance, and the elements of the sections written in address order sorted.  Two
+    dumps with the same key are the same program up to where cppcheck put its objects in
+    memory, so the addon's findings and ctu-info for one are those of the other."""
+    text = dump.read_bytes()
+    head = text.index(b"<dump cfg=")
+    text = text[:head] + text[text.index(b">", head):]
+    parts = _DUMP_ID.split(text)
     ids = parts[1::2]
-    number = {address: b"%d" % n for n, address in enumerate(dict.fromkeys(ids))}
-    parts[1::2] = [b'="' + number[a] + b'"' for a in ids]
-
-    def unordered(m: re.Match[bytes]) -> bytes:
-        body = m.group(3)
-        items = (re.split(rb"(?<=</values>)\n", body) if m.group(2) == b"valueflow"
-                 else body.split(b"\n"))
-        return m.group(1) + b"\n".join(sorted(items)) + m.group(4)
-
-    return hashlib.sha256(_DUMP_UNORDERED.sub(unordered, b"".join(parts))).hexdigest()
+    number = {address: b'="%d"' % n for n, address in enumerate(dict.fromkeys(ids))}
+    parts[1::2] = map(number.__getitem__, ids)
+    text = b"".join(parts)
+    digest = hashlib.sha256()
+    pos = 0
+    for begin, end, sep in _DUMP_UNORDERED:
+        a, b = text.find(begin, pos), text.find(end, pos)
+        if a < 0 or b < a:
+            continue                                    # (not in this dump: compared as is)
+        a += len(begin)
+        digest.update(text[pos:a])
+        digest.update(sep.join(sorted(text[a:b].split(sep))))
+        pos = b
+    digest.update(text[pos:])
+    return digest.hexdigest()
 
 
 MISRA_BATCH = CPPCHECK_CFG / "misra_batch.py"
@@ -401,6 +411,14 @@ def run_cppcheck_all(tree: Path, cfgs: list[Config], jobs: int = 2) -> tuple[lis
 def run_cppcheck(tree: Path, cfg: Config) -> list[Finding]:
     """cppcheck --enable=all (+ its MISRA addon for C) on one configuration."""
     return run_cppcheck_all(tree, [cfg], jobs=1)[0]
+
+
+def run_cppcheck_itself(tree: Path, cfg: Config) -> list[Finding]:
+    """What :func:`run_cppcheck` reports, with cppcheck running the addon itself (one Python
+    per source file; the reference for it)."""
+    with tempfile.TemporaryDirectory() as work:
+        found, _ = _run_cppcheck_dumps(tree, cfg, Path(work) / "build", addon_python())
+    return sorted(set(found))
 
 
 _GCC_LINE = re.compile(r"^(?P<file>[^:\n]+):(?P<line>\d+):\d+: (?:warning|error): "

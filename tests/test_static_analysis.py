@@ -114,7 +114,8 @@ def test_deviation_list_is_well_formed(tree: tuple[Path, dict[str, Any]]) -> Non
 def test_the_runner_sees_an_injected_violation(tmp_path: Path,
                                                tree: tuple[Path, dict[str, Any]]) -> None:
     """The parsers are not blind: a planted MISRA violation, a cppcheck error and an
-    analyzer finding are each reported, attributed to the right file."""
+    analyzer finding are each reported, attributed to the right file; and the MISRA runs of
+    static_tools (once per distinct dump, in one process) report what cppcheck does."""
     need_tool("cppcheck")
     need_tool("gcc")
     src, data = tree
@@ -139,9 +140,13 @@ int32_t l298n_planted(int32_t x)
     host = next(c for c in st.configurations(data) if c.name == "host")
     host = replace(host, sources=tuple(s for s in host.sources if s in ("encoder.c", "l298n.c")))
     assert len(host.sources) == 2, host.sources
-    cpp = {(f.tool, f.rule, f.file) for f in st.run_cppcheck(work, host)}
+    found = st.run_cppcheck(work, host)
+    cpp = {(f.tool, f.rule, f.file) for f in found}
     assert ("misra", "misra-c2012-10.1", "l298n.c") in cpp       # x << 1, x signed
     assert ("cppcheck", "arrayIndexOutOfBounds", "l298n.c") in cpp
+    # what cppcheck reports when it runs the addon itself, to the line and message: misra.py
+    # also finds 15.5 on the line of 10.1 (return), which cppcheck does not report
+    assert found == st.run_cppcheck_itself(work, host)
     gcc = {(f.tool, f.file) for f in st.run_analyzer(work, host)}
     assert ("gcc-analyzer", "l298n.c") in gcc
 
@@ -213,3 +218,29 @@ def test_a_translation_unit_is_shared_only_when_it_preprocesses_the_same(
                    "int l298n_planted(int x);\nint l298n_planted(int x) { return x; }\n#endif\n")
     assert (st.translation_unit(work, cfgs["avr"], "l298n.c")
             != st.translation_unit(work, cfgs["avr-scenario"], "l298n.c"))
+
+
+def test_a_dump_is_shared_only_when_it_reads_the_same(
+        tmp_path: Path, tree: tuple[Path, dict[str, Any]]) -> None:
+    """analyse() runs the MISRA addon once per distinct dump (static_tools.dump_key): l298n.c
+    is the same program in avr and avr-scenario (two cppcheck processes, other addresses,
+    other -D) until code under CLIMBGEN_SCENARIO makes it differ, and the same source on
+    another platform (32-bit int) is not shared."""
+    need_tool("cppcheck")
+    src, data = tree
+    work = tmp_path / "fw"
+    shutil.copytree(src, work)
+    st._write_scenario(work)
+    cfgs = {c.name: replace(c, sources=("l298n.c",)) for c in st.configurations(data)}
+
+    def key(name: str, run: str) -> str:
+        _, dumps = st._run_cppcheck_dumps(work, cfgs[name], tmp_path / run)
+        assert len(dumps) == 1
+        return st.dump_key(dumps[0])
+
+    assert key("avr", "a") == key("avr-scenario", "b")
+    assert key("avr", "c") != key("stm32g071", "d")
+    bad = work / "l298n.c"
+    bad.write_text(bad.read_text() + "\n#ifdef CLIMBGEN_SCENARIO\n"
+                   "int l298n_planted(int x);\nint l298n_planted(int x) { return x; }\n#endif\n")
+    assert key("avr", "e") != key("avr-scenario", "f")

@@ -56,11 +56,11 @@ def findings(on: tuple[Path, dict[str, Any]]) -> list[st.Finding]:
     st.need_analysers()
     tree, data = on
     cfgs = {c.name: c for c in st.configurations(data)}
-    tasks = [lambda c=cfgs[n]: st.run_cppcheck(tree, c) for n in CPPCHECK_ON]
+    found, _ = st.run_cppcheck_all(tree, [cfgs[n] for n in CPPCHECK_ON])
     assert all(cfgs[n].analyzer for n in ANALYZER_ON)
-    tasks += [lambda c=cfgs[n]: st.run_analyzer(tree, c) for n in ANALYZER_ON]
     with ThreadPoolExecutor(max_workers=2) as pool:
-        return sorted({f for r in pool.map(lambda t: t(), tasks) for f in r})
+        analyzer = list(pool.map(lambda n: st.run_analyzer(tree, cfgs[n]), ANALYZER_ON))
+    return sorted({*found, *(f for r in analyzer for f in r)})
 
 
 def _sources(tree: Path) -> dict[str, bytes]:
