@@ -213,6 +213,7 @@ def _cppcheck_cmd(cfg: Config) -> list[str]:
 
 
 def _parse_cppcheck(stderr: str, tree: Path) -> list[Finding]:
+    """The findings cppcheck printed (``CPPCHECK``'s template)."""
     found = []
     for m in _CPPCHECK_LINE.finditer(stderr):
         rule = m.group("id")
@@ -292,8 +293,9 @@ def dump_key(dump: Path) -> str:
     dumps with the same key are the same program up to where cppcheck put its objects in
     memory, so the addon's findings and ctu-info for one are those of the other."""
     text = dump.read_bytes()
-    head = text.index(b"<dump cfg=")
-    text = text[:head] + text[text.index(b">", head):]
+    head = text.find(b"<dump cfg=")
+    if head >= 0:
+        text = text[:head] + text[text.index(b">", head):]
     parts = _DUMP_ID.split(text)
     ids = parts[1::2]
     number = {address: b'="%d"' % n for n, address in enumerate(dict.fromkeys(ids))}
@@ -464,10 +466,12 @@ def analyse(tree: Path, data: dict[str, Any], tools: set[str] | None = None,
             jobs: int = 2) -> tuple[list[Finding], list[str]]:
     """All findings of every configuration (sorted, unique), and the list of what ran.
 
-    gcc -fanalyzer reads each distinct translation unit once (:func:`translation_unit`): a
-    source that preprocesses to the same text for the same compiler and target flags in
-    several configurations (the core modules of avr, avr-experiment and avr-scenario) is
-    analysed in the first and its findings stand for all of them."""
+    cppcheck runs on every configuration, its MISRA addon once per distinct dump
+    (:func:`run_cppcheck_all`).  gcc -fanalyzer reads each distinct translation unit once
+    (:func:`translation_unit`): a source that preprocesses to the same text for the same
+    compiler and target flags in several configurations (the core modules of avr,
+    avr-experiment and avr-scenario) is analysed in the first and its findings stand for all
+    of them."""
     tools = tools or {"cppcheck", "gcc-analyzer"}
     _write_scenario(tree)
     cfgs = configurations(data)
