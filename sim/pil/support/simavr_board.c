@@ -28,6 +28,15 @@ void board_verbose(void)
     log_level = LOG_TRACE;
 }
 
+void board_no_poll_sleep(avr_t *avr)
+{
+    uint32_t flags = 0;
+
+    avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
+    flags &= ~(uint32_t)AVR_UART_FLAG_POLL_SLEEP;
+    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+}
+
 avr_t *board_open(const char *prog, const char *elf_path, uint32_t hz, elf_firmware_t *fw)
 {
     avr_t *avr;
@@ -46,6 +55,7 @@ avr_t *board_open(const char *prog, const char *elf_path, uint32_t hz, elf_firmw
     avr_init(avr);
     avr_load_firmware(avr, fw);
     avr->frequency = hz;
+    board_no_poll_sleep(avr);
     return avr;
 }
 

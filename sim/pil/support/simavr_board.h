@@ -15,8 +15,16 @@
 /* Log everything simavr says (LOG_TRACE) instead of warnings only. */
 void board_verbose(void);
 
-/* Read the ELF into *fw, make an ATmega328P at hz, load the firmware.  NULL (after one line on
- * stderr prefixed with prog) when the file or the core is missing. */
+/* USART0 without simavr's poll sleep: by default simavr usleep()s whenever the firmware reads
+ * UCSR0A with nothing to receive and nothing sent (a sketch polling Serial), which cost the
+ * experiment sketch's 3 s stack run 13 s of idle wall time.  The simulated state is the same
+ * without it; a runner that must keep pace with the wall clock does so itself
+ * (emulate_runner.c's bootloader pacing).  board_open() calls it. */
+void board_no_poll_sleep(avr_t *avr);
+
+/* Read the ELF into *fw, make an ATmega328P at hz, load the firmware (USART0 without the poll
+ * sleep).  NULL (after one line on stderr prefixed with prog) when the file or the core is
+ * missing. */
 avr_t *board_open(const char *prog, const char *elf_path, uint32_t hz, elf_firmware_t *fw);
 
 /* Every byte the firmware sends on USART0 goes to out (simavr's own stdio echo is off). */
