@@ -36,11 +36,11 @@ _OWN_CACHE: list[str] = []
 #: Under pytest-xdist (``make test``: ``--dist loadfile --no-loadscope-reorder``) they are handed
 #: out first, so that no worker is still busy with a long module when the other has run dry.
 #: It orders, never selects: a module missing here only starts later.
-LONGEST_FIRST = ("test_pil.py", "test_identify.py", "test_static_analysis.py", "test_fuzz.py",
-                 "test_batch.py", "test_tune.py", "test_ports.py", "test_trajectory.py",
-                 "test_static_check_on.py", "test_identify_firmware.py", "test_fuzz_check_on.py",
-                 "test_arduino.py", "test_emulate.py", "test_cli_progress.py",
-                 "test_experiment.py", "test_longrun.py")
+LONGEST_FIRST = ("test_pil.py", "test_fuzz.py", "test_identify.py", "test_batch.py",
+                 "test_static_analysis.py", "test_ports.py", "test_tune.py", "test_trajectory.py",
+                 "test_static_check_on.py", "test_fuzz_check_on.py", "test_arduino.py",
+                 "test_identify_firmware.py", "test_emulate.py", "test_experiment.py",
+                 "test_longrun.py", "test_cli_progress.py")
 
 
 def pytest_configure(config: pytest.Config) -> None:
