@@ -197,6 +197,19 @@ def test_help_documents_every_key() -> None:
     assert "--pole" in r.stdout and "--discretization" in r.stdout
 
 
+def test_bench_help_names_every_benchmark_in_order() -> None:
+    """``climbgen bench --help`` lists the names --only takes, as sim/bench.py runs them."""
+    import re
+
+    from climbgen.sim import bench
+
+    r = climbgen("bench", "--help")
+    assert r.returncode == 0
+    listed = re.search(r"Run only these benchmarks \(([^)]*)\)", " ".join(r.stdout.split()))
+    assert listed is not None, r.stdout
+    assert listed.group(1).split(", ") == [name for name, _, _ in bench.BENCHES]
+
+
 def test_overload_warning_is_one_nonfatal_line(tmp_path: Path) -> None:
     """The cost model's estimate: the paper's design at 0.2 ms is over 70 % of Ts on the
     ATmega328P (one warning line on stderr, REPORT.md "Over budget", files written, exit 0);
