@@ -149,9 +149,9 @@ def table_variant_cmd(tree: Path) -> None:
               default=Path("build/bench.json"), show_default=True,
               help="The JSON file of every measured number.")
 @click.option("--only", default=None, metavar="NAME[,NAME]",
-              help="Run only these benchmarks (generate, sim_case2, margins, identify, cosim, batch, "
-                   "tune, sizes, arduino, pil_cost, emulate); their keys are updated in an "
-                   "existing --out.")
+              help="Run only these benchmarks (generate, sim_case2, margins, identify, cosim, "
+                   "batch, tune, sizes, arduino, pil_cost, emulate); their keys are updated "
+                   "in an existing --out.")
 def bench_cmd(out: Path, only: str | None) -> None:
     """Measured numbers (timings, sizes, cycles): printed and written to --out (`make bench`).
 

@@ -304,8 +304,8 @@ def _digest(path: Path) -> str:
 def _program_key(t: Target, sources: Mapping[str, Path], driver: Sequence[Path], tree: Path,
                  defines: Sequence[str]) -> str:
     """What a PIL program without line tables is made of, wherever its files are: the target
-    and its compiler, the defines, every source (module name and bytes), the driver's files, the tree's headers
-    and the support files."""
+    and its compiler, the defines, every source (module name and bytes), the driver's files,
+    the tree's headers and the support files."""
     h = hashlib.sha256(repr((t, shutil.which(t.cc[0]), list(defines))).encode())
     files = [*sorted(sources.items()), *((f"driver {p.name}", p) for p in driver),
              *((f"include {p.name}", p) for p in sorted(tree.glob("*.h"))),
