@@ -344,19 +344,20 @@ _SEVERITIES = {"error", "warning", "style", "performance", "portability", "infor
 
 def _addon_findings(outputs: list[list[dict[str, Any]]], tree: Path) -> list[Finding]:
     """The findings of one cppcheck run's addon runs (``outputs`` in cppcheck's order: each
-    file's, then the ctu-info's), as cppcheck reports them: id ``<addon>-<errorId>``, and only
-    the first of those that read the same as ``[file:line]: (severity) message``.  cppcheck
-    reports each such text once per run (CppCheck::reportErr, CppCheckExecutor::reportErr),
-    and misra.py's message is the same for every rule without rule texts: of two rules on
-    one line, only the one misra.py reports first is seen."""
+    file's, then the ctu-info's), id ``<addon>-<errorId>``: every rule on every line.
+
+    cppcheck itself would show fewer: it reports each ``[file:line]: (severity) message`` text
+    once per run (CppCheck::reportErr, CppCheckExecutor::reportErr), and without rule texts
+    misra.py's message is the same for every rule, so of two rules on one line only the one
+    misra.py reports first would be seen (:func:`run_cppcheck_itself`)."""
     seen = set()
     found = []
     for msg in (m for run in outputs for m in run):
-        text = (msg["file"], msg["linenr"], msg["severity"], msg["message"])
+        rule = f"{msg['addon']}-{msg['errorId']}"
+        text = (msg["file"], msg["linenr"], msg["severity"], rule)
         if msg["severity"] not in _SEVERITIES or text in seen:
             continue
         seen.add(text)
-        rule = f"{msg['addon']}-{msg['errorId']}"
         found.append(Finding("misra" if rule.startswith("misra-") else "cppcheck", rule,
                              normalise(msg["file"], tree), int(msg["linenr"]),
                              msg["message"].strip()))

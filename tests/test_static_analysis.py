@@ -144,9 +144,14 @@ int32_t l298n_planted(int32_t x)
     cpp = {(f.tool, f.rule, f.file) for f in found}
     assert ("misra", "misra-c2012-10.1", "l298n.c") in cpp       # x << 1, x signed
     assert ("cppcheck", "arrayIndexOutOfBounds", "l298n.c") in cpp
-    # what cppcheck reports when it runs the addon itself, to the line and message: misra.py
-    # also finds 15.5 on the line of 10.1 (return), which cppcheck does not report
-    assert found == st.run_cppcheck_itself(work, host)
+    # what cppcheck reports when it runs the addon itself, to the line and message, and the
+    # rule it hides: misra.py also finds 15.5 on the line of 10.1 (a second return), which
+    # cppcheck does not show (its message reads the same as 10.1's)
+    itself = st.run_cppcheck_itself(work, host)
+    line = next(f.line for f in found if f.rule == "misra-c2012-10.1" and f.file == "l298n.c")
+    assert set(itself) <= set(found)
+    assert {(f.rule, f.file, f.line) for f in set(found) - set(itself)} == \
+        {("misra-c2012-15.5", "l298n.c", line)}
     gcc = {(f.tool, f.file) for f in st.run_analyzer(work, host)}
     assert ("gcc-analyzer", "l298n.c") in gcc
 
