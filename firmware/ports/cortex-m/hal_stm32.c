@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: ea206487a0f25df07c2acbf8358424ca65f94324ce423e9aa1290c6bf7bddeca
+ * climbgen-body-sha256: dccc8d6d6a01b6988b1baec0ef344b74c02625e165a04d37ba4cec9ffc76c7ed
  */
 /*
  * Cortex-M port (see stm32_port.h): hal.h on STM32 timers and GPIO, register level.
@@ -67,9 +67,11 @@ static void stm32_clock_init(void)
     FLASH_ACR = (FLASH_ACR & ~7UL) | STM32_FLASH_LATENCY;
     while ((FLASH_ACR & 7UL) != STM32_FLASH_LATENCY) {
     }
-    /* PLLR / 2 enabled, PLLQ / 2, PLLP / 2, PLLN, PLLM (M - 1), source HSI16 */
-    RCC_PLLCFGR = ((STM32_PLL_R - 1UL) << 29) | (1UL << 28) | (1UL << 25) | (1UL << 17)
-        | (STM32_PLL_N << 8) | ((STM32_PLL_M - 1UL) << 4) | 2UL;
+    /* PLLR / 2 enabled, PLLQ / 2, PLLP / 2, PLLN, PLLM (M - 1), source HSI16; each field a
+     * uint32_t before it is shifted (MISRA 12.2: a constant's essential type is the smallest
+     * that holds it, so STM32_PLL_R - 1UL alone is 8 bits wide) */
+    RCC_PLLCFGR = (((uint32_t)STM32_PLL_R - 1UL) << 29) | (1UL << 28) | (1UL << 25)
+        | (1UL << 17) | ((uint32_t)STM32_PLL_N << 8) | (((uint32_t)STM32_PLL_M - 1UL) << 4) | 2UL;
     RCC_CR |= 1UL << 24;
     while ((RCC_CR & (1UL << 25)) == 0UL) {
     }
@@ -79,7 +81,7 @@ static void stm32_clock_init(void)
 #elif defined(CLIMBGEN_STM32_F1)
     FLASH_ACR = (1UL << 4) | STM32_FLASH_LATENCY;
     /* PLL source HSI / 2, PLLMUL (MUL - 2), APB1 / 2 (at most 36 MHz; its timers run at x2) */
-    RCC_CFGR = ((STM32_PLL_MUL - 2UL) << 18) | (4UL << 8);
+    RCC_CFGR = (((uint32_t)STM32_PLL_MUL - 2UL) << 18) | (4UL << 8);      /* (MISRA 12.2) */
     RCC_CR |= 1UL << 24;
     while ((RCC_CR & (1UL << 25)) == 0UL) {
     }
