@@ -354,10 +354,10 @@ def _addon_findings(outputs: list[list[dict[str, Any]]], tree: Path) -> list[Fin
     found = []
     for msg in (m for run in outputs for m in run):
         rule = f"{msg['addon']}-{msg['errorId']}"
-        text = (msg["file"], msg["linenr"], msg["severity"], rule)
-        if msg["severity"] not in _SEVERITIES or text in seen:
+        key = (msg["file"], msg["linenr"], msg["severity"], rule)
+        if msg["severity"] not in _SEVERITIES or key in seen:
             continue
-        seen.add(text)
+        seen.add(key)
         found.append(Finding("misra" if rule.startswith("misra-") else "cppcheck", rule,
                              normalise(msg["file"], tree), int(msg["linenr"]),
                              msg["message"].strip()))
@@ -417,8 +417,9 @@ def run_cppcheck(tree: Path, cfg: Config) -> list[Finding]:
 
 
 def run_cppcheck_itself(tree: Path, cfg: Config) -> list[Finding]:
-    """What :func:`run_cppcheck` reports, with cppcheck running the addon itself (one Python
-    per source file; the reference for it)."""
+    """What cppcheck reports when it runs the addon itself (one Python per source file), the
+    reference for :func:`run_cppcheck`: the same findings less the second rules on a line,
+    which cppcheck does not show (:func:`_addon_findings`)."""
     with tempfile.TemporaryDirectory() as work:
         found, _ = _run_cppcheck_dumps(tree, cfg, Path(work) / "build", addon_python())
     return sorted(set(found))
