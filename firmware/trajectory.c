@@ -4,7 +4,7 @@
  *   ts = 0.001 s, discretization = tustin, pwm_top = 799
  *   axis left: A = 159, B = 11, counts_per_rev = 1200, pole = -50
  *   axis right: A = 260, B = 13, counts_per_rev = 1200, pole = -50
- * climbgen-body-sha256: ee0e1130b64c2cffae5db6017a4217e0e6f5c9df39432056b92fdd4b8f6926be
+ * climbgen-body-sha256: 234a90f733bef245b21957ea9e800039486aece27d01edbd186cb6887c73859f
  */
 /*
  * Integer Bezier trajectory (see trajectory.h for the scheme and the guarantee).
@@ -250,6 +250,28 @@ CLIMBGEN_STATIC_ASSERT((2 * TRAJ_DEGREE + 1) * 2 <= 63, traj_asm_adiw_reaches_th
         op " %A[bl], %A[pm]\n\t"  opc " %B[bl], %B[pm]\n\t"  opc " %A[bh], %C[pm]\n\t" \
         opc " %B[bh], %D[pm]\n\t" opc " %C[bh], %A[pt]\n\t"  opc " %D[bh], %B[pt]\n\t"
 
+/* One Horner loop of the subroutines below: b = c_{deg-1} op P, then TRAJ_DEGREE - 1 times a
+ * product and b = c_j op P (PRODUCT: TRAJ_ASM_PRODUCT or TRAJ_ASM_PRODUCT40, ADD the matching
+ * TRAJ_ASM_ADD or TRAJ_ASM_ADD40), the steps unrolled TRAJ_ASM_UNROLL times by the assembler
+ * (%[nl] passes counted in %[nc]); then r1, the compiler's zero register that mul overwrites,
+ * is 0 again */
+#define TRAJ_ASM_LOOP(PRODUCT, ADD) \
+        ADD \
+        "clr %[nc]\n\t" \
+        ".rept %[nl]\n\t" \
+        "inc %[nc]\n\t" \
+        ".endr\n" \
+        "17:\n\t" \
+        ".rept %[ur]\n\t" \
+        PRODUCT \
+        ADD \
+        ".endr\n\t" \
+        "dec %[nc]\n\t" \
+        "breq 18f\n\t" \
+        "rjmp 17b\n"                       /* the loop is longer than a branch reaches */ \
+        "18:\n\t" \
+        "clr r1\n\t"
+
 /* Horner steps per pass of the asm loops (a divisor of deg - 1): fewer loop counts, and the
  * four loops stay within the flash the PIL programs leave (a full unroll did not fit the
  * case-3 cost program, about 1.9 kB over) */
@@ -328,38 +350,10 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
          * branch per step), then round: 16 theta_ref for v < 0, 7 for v >= 0, 8 and 13
          * theta* */
         "16:\n\t"
-        TRAJ_ASM_ADD("sub", "sbc")
-        "clr %[nc]\n\t"
-        ".rept %[nl]\n\t"
-        "inc %[nc]\n\t"
-        ".endr\n"
-        "17:\n\t"
-        ".rept %[ur]\n\t"
-        TRAJ_ASM_PRODUCT
-        TRAJ_ASM_ADD("sub", "sbc")
-        ".endr\n\t"
-        "dec %[nc]\n\t"
-        "breq 18f\n\t"
-        "rjmp 17b\n"                       /* the loop is longer than a branch reaches */
-        "18:\n\t"
-        "clr r1\n\t"
+        TRAJ_ASM_LOOP(TRAJ_ASM_PRODUCT, TRAJ_ASM_ADD("sub", "sbc"))
         "rjmp 10f\n"
         "7:\n\t"
-        TRAJ_ASM_ADD("add", "adc")
-        "clr %[nc]\n\t"
-        ".rept %[nl]\n\t"
-        "inc %[nc]\n\t"
-        ".endr\n"
-        "17:\n\t"
-        ".rept %[ur]\n\t"
-        TRAJ_ASM_PRODUCT
-        TRAJ_ASM_ADD("add", "adc")
-        ".endr\n\t"
-        "dec %[nc]\n\t"
-        "breq 18f\n\t"
-        "rjmp 17b\n"                       /* the loop is longer than a branch reaches */
-        "18:\n\t"
-        "clr r1\n"
+        TRAJ_ASM_LOOP(TRAJ_ASM_PRODUCT, TRAJ_ASM_ADD("add", "adc"))
         /* floor((b + 2^5) / 2^6) modulo 2^32 = bits 6..37 of b + 2^5 (mod 2^48, or 2^40 for
          * theta*, which jumps here): add 2^5 up to B4, shift B4..B0 left by 2, the result is
          * B4 B3 B2 B1 (moved into bh); r0 = 32 without touching T */
@@ -377,38 +371,10 @@ __attribute__((noinline)) static traj_pair_t traj_asm_eval2(const traj_poly_t *p
         "ret\n"
         /* the same for theta* on 40 bits */
         "8:\n\t"
-        TRAJ_ASM_ADD40("add", "adc")
-        "clr %[nc]\n\t"
-        ".rept %[nl]\n\t"
-        "inc %[nc]\n\t"
-        ".endr\n"
-        "17:\n\t"
-        ".rept %[ur]\n\t"
-        TRAJ_ASM_PRODUCT40
-        TRAJ_ASM_ADD40("add", "adc")
-        ".endr\n\t"
-        "dec %[nc]\n\t"
-        "breq 18f\n\t"
-        "rjmp 17b\n"                       /* the loop is longer than a branch reaches */
-        "18:\n\t"
-        "clr r1\n\t"
+        TRAJ_ASM_LOOP(TRAJ_ASM_PRODUCT40, TRAJ_ASM_ADD40("add", "adc"))
         "rjmp 10b\n"
         "13:\n\t"
-        TRAJ_ASM_ADD40("sub", "sbc")
-        "clr %[nc]\n\t"
-        ".rept %[nl]\n\t"
-        "inc %[nc]\n\t"
-        ".endr\n"
-        "17:\n\t"
-        ".rept %[ur]\n\t"
-        TRAJ_ASM_PRODUCT40
-        TRAJ_ASM_ADD40("sub", "sbc")
-        ".endr\n\t"
-        "dec %[nc]\n\t"
-        "breq 18f\n\t"
-        "rjmp 17b\n"                       /* the loop is longer than a branch reaches */
-        "18:\n\t"
-        "clr r1\n\t"
+        TRAJ_ASM_LOOP(TRAJ_ASM_PRODUCT40, TRAJ_ASM_ADD40("sub", "sbc"))
         "rjmp 10b\n"
         "9:"
         : [bh] "=&r" (bh), [bl] "=&r" (bl), [nc] "+r" (nc), [zh] "+z" (zh), [xl] "+x" (xl),
